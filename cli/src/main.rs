@@ -1,0 +1,42 @@
+//! `pinna`: a thin binary over the `deform`, `acoustics` and `lobes` crates.
+//!
+//! Each subcommand lives in `cmd/<name>.rs` as an `Args` struct (clap) and a
+//! `run(args) -> anyhow::Result<()>`: parse and validate first, then call the
+//! libraries, then export. No numerics here.
+//!
+//! Exit codes: 0 success, 1 error (bad input, failed solve, I/O), 2 usage error (clap).
+
+use clap::{Parser, Subcommand};
+
+mod cmd;
+mod output;
+
+/// Bat-biosonar pinna analysis: elastic shape fitting, Helmholtz beampatterns, lobes.
+#[derive(Parser)]
+#[command(name = "pinna", version, about, long_about = None)]
+#[command(after_help = "Example:\n  pinna phantom --out phantom --voxel-mm 0.25\n  pinna inspect phantom/ct.h5")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Generate the synthetic pinna phantom with its ground truth.
+    Phantom(cmd::phantom::Args),
+    /// Print what a volume, mesh or result file holds.
+    Inspect(cmd::inspect::Args),
+    // New subcommands: one line here, one arm in `main`, one module in `cmd/`.
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Phantom(args) => cmd::phantom::run(args),
+        Command::Inspect(args) => cmd::inspect::run(args),
+    };
+    if let Err(err) = result {
+        eprintln!("error: {err:#}");
+        std::process::exit(1);
+    }
+}

@@ -1,0 +1,9 @@
+//! `deform`: from a labelled CT volume and sparse landmark displacements to complete,
+//! elastically fitted ear shapes (thesis chapters 3–4, appendix A).
+//!
+//! Units are SI throughout (metres). See `../shared/DESIGN.md` for the data flow.
+
+pub mod error;
+pub mod volume;
+
+pub use error::{DeformError, Result};

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# Installs what the build and the tests need beyond the Rust toolchain, only where it
+# is missing. Safe to run repeatedly. Debian packages: the HDF5 C library (1.10, with
+# its high-level library for SOFA dimension scales) and pkg-config. Python packages for
+# the peer checks (meshio, h5py, scipy, sofar) go into the user site when pip exists.
+set -euo pipefail
+
+need_apt=()
+pkg-config --exists hdf5 2>/dev/null || need_apt+=(libhdf5-dev)
+command -v pkg-config >/dev/null 2>&1 || need_apt+=(pkg-config)
+if [ ${#need_apt[@]} -gt 0 ]; then
+  echo "setup: installing ${need_apt[*]} (apt-get)" >&2
+  SUDO=""
+  [ "$(id -u)" -ne 0 ] && command -v sudo >/dev/null 2>&1 && SUDO=sudo
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need_apt[@]}" >/dev/null
+fi
+
+if [ "${PINNA_SKIP_PYTHON:-0}" != 1 ] && command -v python3 >/dev/null 2>&1; then
+  missing=$(python3 - <<'PY'
+import importlib.util
+mods = {"meshio": "meshio", "h5py": "h5py", "numpy": "numpy", "scipy": "scipy", "sofar": "sofar"}
+print(" ".join(p for m, p in mods.items() if importlib.util.find_spec(m) is None))
+PY
+)
+  if [ -n "$missing" ]; then
+    echo "setup: pip install $missing" >&2
+    python3 -m pip install -q $missing >&2 || echo "setup: pip install failed; Python peer checks will be skipped" >&2
+  fi
+fi
