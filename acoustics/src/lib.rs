@@ -1,1 +1,6 @@
-//! `acoustics` crate.
+//! `acoustics`: frequency-domain Helmholtz FEM beampatterns of sound-hard scatterers
+//! (DESIGN.md, "Acoustics"). Takes plain arrays; does not depend on `deform`.
+
+pub mod beampattern;
+
+pub use beampattern::Beampattern;

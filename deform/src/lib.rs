@@ -4,6 +4,10 @@
 //! Units are SI throughout (metres). See `../shared/DESIGN.md` for the data flow.
 
 pub mod error;
+pub mod mesh;
+pub mod stereo;
 pub mod volume;
 
 pub use error::{DeformError, Result};
+pub use mesh::HexMesh;
+pub use volume::Volume;
