@@ -54,17 +54,126 @@ impl Camera {
     }
 
     /// Pixel of a point given in this camera's frame (metres), or `None` when the
-    /// point is not in front of the camera.
+    /// point is not in front of the camera: `u = fx·x_d + cx`, `v = fy·y_d + cy`.
+    ///
+    /// **Skew is ignored, as in OpenCV** (`projectPoints`, `undistortPoints` and
+    /// `stereoRectify` read only fx, fy, cx, cy; OpenCV's calibration never estimates
+    /// skew). `../shared/reference/stereo_opencv.json` has `K_left[0][1] = 0.3`, and its
+    /// pixels agree with this model to 1e-13 px but differ by 5.5e-3 px if the skew is
+    /// applied; the inverse map ([`Camera::undistort_pixel`]) follows the same rule.
     pub fn project(&self, p: [f64; 3]) -> Option<[f64; 2]> {
         if !(p[2] > 0.0) {
             return None;
         }
         let [xd, yd] = self.distort(p[0] / p[2], p[1] / p[2]);
         let k = &self.k;
-        Some([
-            k[0][0] * xd + k[0][1] * yd + k[0][2],
-            k[1][1] * yd + k[1][2],
-        ])
+        Some([k[0][0] * xd + k[0][2], k[1][1] * yd + k[1][2]])
+    }
+
+    /// Jacobian `∂(x_d, y_d)/∂(x, y)` of [`Camera::distort`].
+    pub fn distort_jacobian(&self, x: f64, y: f64) -> [[f64; 2]; 2] {
+        let [k1, k2, p1, p2, k3] = self.dist;
+        let r2 = x * x + y * y;
+        let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+        let dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2); // d radial / d r²
+        [
+            [
+                radial + 2.0 * x * x * dradial + 2.0 * p1 * y + 6.0 * p2 * x,
+                2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y,
+            ],
+            [
+                2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y,
+                radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x,
+            ],
+        ]
+    }
+
+    /// Undistorted normalised coordinates `(x, y) = (X/Z, Y/Z)` of a pixel, and the
+    /// Jacobian `∂(x, y)/∂(u, v)`.
+    ///
+    /// Solves `distort(x, y) = ((u − cx)/fx, (v − cy)/fy)` by Newton's method from the
+    /// distorted point (iterative undistortion; converges to |residual| < 1e-15 in a
+    /// few steps for lens distortions of real cameras). The Jacobian follows from the
+    /// implicit function theorem: `(∂distort/∂x)⁻¹ · diag(1/fx, 1/fy)`.
+    pub fn undistort_pixel(&self, px: [f64; 2]) -> Result<([f64; 2], [[f64; 2]; 2])> {
+        if !(px[0].is_finite() && px[1].is_finite()) {
+            return Err(DeformError::Invalid(format!(
+                "pixel ({}, {}) is not finite",
+                px[0], px[1]
+            )));
+        }
+        let k = &self.k;
+        let xd = (px[0] - k[0][2]) / k[0][0];
+        let yd = (px[1] - k[1][2]) / k[1][1];
+        let (mut x, mut y) = (xd, yd);
+        let mut converged = false;
+        for _ in 0..50 {
+            let [fx, fy] = self.distort(x, y);
+            let (rx, ry) = (fx - xd, fy - yd);
+            if rx.abs().max(ry.abs()) <= 1e-15 * (1.0 + xd.abs().max(yd.abs())) {
+                converged = true;
+                break;
+            }
+            let j = self.distort_jacobian(x, y);
+            let jinv = crate::smallmat::inv2(j).ok_or_else(|| {
+                DeformError::Invalid(format!(
+                    "undistortion of pixel ({}, {}): singular distortion Jacobian",
+                    px[0], px[1]
+                ))
+            })?;
+            x -= jinv[0][0] * rx + jinv[0][1] * ry;
+            y -= jinv[1][0] * rx + jinv[1][1] * ry;
+        }
+        if !converged {
+            // Accept a last step that is at the limit of double precision.
+            let [fx, fy] = self.distort(x, y);
+            if !((fx - xd).abs().max((fy - yd).abs()) < 1e-13) {
+                return Err(DeformError::Invalid(format!(
+                    "undistortion of pixel ({}, {}) did not converge (distortion too strong \
+                     or pixel far outside the calibrated field)",
+                    px[0], px[1]
+                )));
+            }
+        }
+        let ji = crate::smallmat::inv2(self.distort_jacobian(x, y)).ok_or_else(|| {
+            DeformError::Invalid(format!(
+                "undistortion of pixel ({}, {}): singular distortion Jacobian",
+                px[0], px[1]
+            ))
+        })?;
+        let (ifx, ify) = (1.0 / k[0][0], 1.0 / k[1][1]);
+        Ok((
+            [x, y],
+            [
+                [ji[0][0] * ifx, ji[0][1] * ify],
+                [ji[1][0] * ifx, ji[1][1] * ify],
+            ],
+        ))
+    }
+
+    /// OpenCV's own undistortion, reproduced for [`super::stereo_rectify`]: the
+    /// fixed-point iteration `x ← (x_d − Δ_tangential(x)) / radial(x)` run exactly
+    /// `iterations` times (OpenCV's `undistortPoints` default is 5). Used only where
+    /// OpenCV itself uses it (choosing the rectified focal length and principal points),
+    /// so that those match OpenCV; triangulation uses [`Camera::undistort_pixel`].
+    pub fn undistort_fixed_point(&self, px: [f64; 2], iterations: usize) -> [f64; 2] {
+        let k = &self.k;
+        let [k1, k2, p1, p2, k3] = self.dist;
+        let x0 = (px[0] - k[0][2]) / k[0][0];
+        let y0 = (px[1] - k[1][2]) / k[1][1];
+        let (mut x, mut y) = (x0, y0);
+        for _ in 0..iterations {
+            let r2 = x * x + y * y;
+            let icdist = 1.0 / (1.0 + ((k3 * r2 + k2) * r2 + k1) * r2);
+            if icdist < 0.0 {
+                return [x0, y0];
+            }
+            let dx = 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x);
+            let dy = p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y;
+            x = (x0 - dx) * icdist;
+            y = (y0 - dy) * icdist;
+        }
+        [x, y]
     }
 }
 

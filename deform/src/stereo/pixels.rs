@@ -1,0 +1,108 @@
+//! Landmark pixel pairs: CSV with the header `id,xl,yl,xr,yr` (any column order, extra
+//! columns ignored), one row per landmark, pixels of the original (distorted) images.
+
+use super::triangulate::{PixelCovariance, StereoRig, TriangulatedPoint};
+use crate::error::{DeformError, Result};
+use std::path::Path;
+
+/// One landmark seen in both images.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PixelPair {
+    /// Landmark id (as written in the file).
+    pub id: String,
+    /// Left image pixel `(x, y)`.
+    pub left: [f64; 2],
+    /// Right image pixel `(x, y)`.
+    pub right: [f64; 2],
+}
+
+/// Parses pixel pairs from CSV text; `path` only names the source in errors.
+pub fn parse_pixel_pairs(text: &str, path: &Path) -> Result<Vec<PixelPair>> {
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
+    let (_, header) = lines
+        .next()
+        .ok_or_else(|| DeformError::bad_file(path, "header", "empty file, expected id,xl,yl,xr,yr"))?;
+    let names: Vec<String> = header.split(',').map(|s| s.trim().to_lowercase()).collect();
+    let col = |name: &str| {
+        names.iter().position(|n| n == name).ok_or_else(|| {
+            DeformError::bad_file(
+                path,
+                name,
+                format!("missing column `{name}` in header `{header}` (expected id,xl,yl,xr,yr)"),
+            )
+        })
+    };
+    let cols = [col("id")?, col("xl")?, col("yl")?, col("xr")?, col("yr")?];
+    let mut out = Vec::new();
+    let mut seen = std::collections::HashSet::new();
+    for (lineno, line) in lines {
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        let get = |c: usize, name: &str| {
+            fields.get(c).copied().ok_or_else(|| {
+                DeformError::bad_file(
+                    path,
+                    format!("line {}: {name}", lineno + 1),
+                    format!("row has {} fields, expected column {}", fields.len(), c + 1),
+                )
+            })
+        };
+        let id = get(cols[0], "id")?.to_string();
+        let mut v = [0.0; 4];
+        for (k, name) in ["xl", "yl", "xr", "yr"].iter().enumerate() {
+            let s = get(cols[k + 1], name)?;
+            let x: f64 = s.parse().map_err(|_| {
+                DeformError::bad_file(
+                    path,
+                    format!("line {}: {name}", lineno + 1),
+                    format!("`{s}` is not a number (landmark {id})"),
+                )
+            })?;
+            if !x.is_finite() {
+                return Err(DeformError::bad_file(
+                    path,
+                    format!("line {}: {name}", lineno + 1),
+                    format!("pixel coordinate `{s}` of landmark {id} is not finite"),
+                ));
+            }
+            v[k] = x;
+        }
+        if !seen.insert(id.clone()) {
+            return Err(DeformError::bad_file(
+                path,
+                format!("line {}: id", lineno + 1),
+                format!("landmark id `{id}` appears twice"),
+            ));
+        }
+        out.push(PixelPair {
+            id,
+            left: [v[0], v[1]],
+            right: [v[2], v[3]],
+        });
+    }
+    Ok(out)
+}
+
+/// Reads a pixel-pair CSV file.
+pub fn read_pixel_pairs(path: &Path) -> Result<Vec<PixelPair>> {
+    let text = std::fs::read_to_string(path).map_err(|e| DeformError::io(path, e))?;
+    parse_pixel_pairs(&text, path)
+}
+
+/// Triangulates every pair; an error names the landmark id.
+pub fn triangulate_pairs(
+    rig: &StereoRig,
+    pairs: &[PixelPair],
+    pc: &PixelCovariance,
+) -> Result<Vec<TriangulatedPoint>> {
+    pairs
+        .iter()
+        .map(|p| {
+            rig.triangulate(p.left, p.right, pc).map_err(|e| {
+                DeformError::Invalid(format!("landmark {}: {e}", p.id))
+            })
+        })
+        .collect()
+}
