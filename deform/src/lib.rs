@@ -5,6 +5,7 @@
 
 pub mod error;
 pub mod mesh;
+pub mod registration;
 pub mod smallmat;
 pub mod stereo;
 pub mod volume;
