@@ -1,0 +1,106 @@
+//! Sparse Cholesky `A = LLᵀ` of a [`SymCsc`] with faer 0.24's low-level API: one
+//! symbolic analysis (with a caller-supplied fill-reducing permutation through
+//! `SymmetricOrdering::Custom`, or faer's AMD), one numeric factorisation, block solves.
+//!
+//! Only the upper triangle is handed to faer (`Side::Upper`).
+
+use super::FitError;
+use crate::elasticity::SymCsc;
+use crate::error::Result;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::perm::PermRef;
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky,
+    SymmetricOrdering,
+};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{Conj, MatMut, Par, Side};
+
+/// A numeric sparse Cholesky factor that owns its symbolic structure.
+#[derive(Debug)]
+pub struct SparseCholesky {
+    symbolic: SymbolicCholesky<usize>,
+    values: Vec<f64>,
+}
+
+impl SparseCholesky {
+    /// Factorises the SPD matrix `a`. `order`: elimination order of the dofs
+    /// (`order[k]` = dof eliminated k-th), or `None` for faer's AMD.
+    pub fn new(a: &SymCsc, order: Option<&[usize]>, par: Par) -> Result<Self> {
+        let n = a.n;
+        let (cp, ri, va) = a.upper_triangle();
+        let sym = SymbolicSparseColMatRef::new_checked(n, n, &cp, None, &ri);
+        let inverse: Vec<usize>;
+        let ord = match order {
+            Some(fwd) => {
+                if fwd.len() != n {
+                    return Err(FitError::Factorization(format!(
+                        "ordering has {} entries for a matrix of dimension {n}",
+                        fwd.len()
+                    ))
+                    .into());
+                }
+                let mut inv = vec![usize::MAX; n];
+                for (k, &d) in fwd.iter().enumerate() {
+                    if d >= n || inv[d] != usize::MAX {
+                        return Err(FitError::Factorization(
+                            "ordering is not a permutation".into(),
+                        )
+                        .into());
+                    }
+                    inv[d] = k;
+                }
+                inverse = inv;
+                SymmetricOrdering::Custom(PermRef::new_checked(fwd, &inverse, n))
+            }
+            None => SymmetricOrdering::Amd,
+        };
+        let symbolic =
+            factorize_symbolic_cholesky(sym, Side::Upper, ord, CholeskySymbolicParams::default())
+                .map_err(|e| FitError::Factorization(format!("symbolic analysis: {e:?}")))?;
+        let mut values = vec![0.0f64; symbolic.len_val()];
+        let mut mem = MemBuffer::try_new(
+            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+        )
+        .map_err(|_| FitError::Factorization("out of memory for Cholesky scratch".into()))?;
+        symbolic
+            .factorize_numeric_llt(
+                &mut values,
+                SparseColMatRef::new(sym, &va),
+                Side::Upper,
+                LltRegularization::default(),
+                par,
+                MemStack::new(&mut mem),
+                Default::default(),
+            )
+            .map_err(|e| {
+                FitError::Factorization(format!("matrix is not positive definite ({e:?})"))
+            })?;
+        Ok(SparseCholesky { symbolic, values })
+    }
+
+    /// Dimension.
+    pub fn n(&self) -> usize {
+        self.symbolic.nrows()
+    }
+
+    /// Number of stored values of `L` (fill).
+    pub fn factor_len(&self) -> usize {
+        self.values.len()
+    }
+
+    /// Solves `A X = B` in place for all columns of `rhs`.
+    pub fn solve_in_place(&self, rhs: MatMut<'_, f64>, par: Par) {
+        let llt = LltRef::new(&self.symbolic, &self.values);
+        let mut mem = MemBuffer::new(self.symbolic.solve_in_place_scratch::<f64>(rhs.ncols(), par));
+        llt.solve_in_place_with_conj(Conj::No, rhs, par, MemStack::new(&mut mem));
+    }
+
+    /// Solves `A x = b` for one vector.
+    pub fn solve_vec(&self, b: &mut [f64], par: Par) {
+        let n = b.len();
+        let m = faer::MatMut::from_column_major_slice_mut(b, n, 1);
+        self.solve_in_place(m, par);
+    }
+}

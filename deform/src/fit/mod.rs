@@ -1,0 +1,143 @@
+//! The penalty fit of the CT model to landmark displacements (thesis 3.2.2,
+//! eq. 3.17–3.27, 3.51).
+//!
+//! Minimise over the nodal displacements `U` (length 3n)
+//!
+//! ```text
+//! W(U) = ½ UᵀKU + ½ Θ (HU − D)ᵀ S (HU − D)                        (eq. 3.25)
+//! ```
+//!
+//! whose minimiser solves `(K + Θ HᵀSH) U = Θ HᵀS D` (eq. 3.27).
+//!
+//! **Scaled weight (eq. 3.26).** The thesis scales Θ by "the average stiffness of the
+//! nodes divided among the l landmarks". We read this as
+//!
+//! ```text
+//! Θ = θ · trace(K) / (n · l)          (n = number of mesh nodes, l = landmarks)
+//! ```
+//!
+//! i.e. `trace(K)/n` is the stiffness per node (summed over its 3 axes), shared among
+//! the `l` landmarks; θ is dimensionless and comparable across models. See
+//! [`theta_scale`].
+//!
+//! Two solvers, which must agree:
+//! * [`penalty::solve_full`] — the reference: one sparse Cholesky of `K + ΘHᵀSH` per θ.
+//! * [`landmark_space::LandmarkSpace`] — one Cholesky of `K₀ = K + cHᵀH` per CT model and
+//!   landmark set, then every (θ, D, S) costs a dense `3l × 3l` solve (DESIGN.md,
+//!   "The θ sweep is almost free").
+//!
+//! [`ordering`] computes the geometric nested-dissection ordering of a voxel mesh that
+//! both Cholesky factorisations use ([`cholesky::SparseCholesky`]).
+
+pub mod cholesky;
+pub mod landmark_space;
+pub mod ordering;
+pub mod penalty;
+
+pub use landmark_space::{LandmarkFit, LandmarkSpace, LandmarkSpaceParams, Workspace};
+pub use penalty::solve_full;
+
+use crate::elasticity::SymCsc;
+
+/// Typed failures of the elastic fit (wrapped in [`crate::DeformError::Fit`]).
+#[derive(Debug, thiserror::Error)]
+pub enum FitError {
+    /// Fewer than three landmarks: rigid motions are not fixed.
+    #[error("the fit needs at least 3 non-collinear landmarks, got {count}")]
+    TooFewLandmarks {
+        /// Number of landmarks given.
+        count: usize,
+    },
+    /// All landmark element centres lie on one line.
+    #[error(
+        "the {count} landmarks are collinear (largest distance from their line is \
+         {relative_spread:e} of its length): the rotation about that line is not fixed"
+    )]
+    CollinearLandmarks {
+        /// Number of landmarks.
+        count: usize,
+        /// Largest distance from the line through the landmarks, relative to its length.
+        relative_spread: f64,
+    },
+    /// A landmark is not inside a solid element of the mesh.
+    #[error("landmark {landmark} at {position:?} m is outside the mesh: {detail}")]
+    LandmarkOutsideMesh {
+        /// Index of the landmark.
+        landmark: usize,
+        /// Its position (NaN when it was given as an element index).
+        position: [f64; 3],
+        /// What exactly is wrong.
+        detail: String,
+    },
+    /// A NaN or infinite input value.
+    #[error("{what} {index} is not finite")]
+    NonFinite {
+        /// Which input.
+        what: String,
+        /// Index of the first bad entry.
+        index: usize,
+    },
+    /// θ must be a positive finite number.
+    #[error("the penalty weight θ must be positive and finite, got {theta}")]
+    BadTheta {
+        /// The rejected value.
+        theta: f64,
+    },
+    /// Input lengths do not match.
+    #[error("{what}: expected length {expected}, got {got}")]
+    DimensionMismatch {
+        /// Which input.
+        what: String,
+        /// Expected length.
+        expected: usize,
+        /// Given length.
+        got: usize,
+    },
+    /// A weight block is not symmetric positive definite.
+    #[error("weight block of landmark {landmark}: {detail}")]
+    BadWeights {
+        /// Landmark index.
+        landmark: usize,
+        /// What is wrong.
+        detail: String,
+    },
+    /// A sparse or dense factorisation failed (matrix not positive definite, e.g. a
+    /// mesh part without three non-collinear landmarks of its own, or out of memory).
+    #[error("factorisation failed: {0}")]
+    Factorization(String),
+}
+
+/// `trace(K) / (n · l)`: the factor of eq. 3.26, `Θ = θ · theta_scale`.
+pub fn theta_scale(k: &SymCsc, landmark_count: usize) -> f64 {
+    let n_nodes = k.n / 3;
+    k.trace() / (n_nodes as f64 * landmark_count as f64)
+}
+
+/// Rejects θ ≤ 0, NaN and ∞.
+pub fn check_theta(theta: f64) -> crate::Result<()> {
+    if theta.is_finite() && theta > 0.0 {
+        Ok(())
+    } else {
+        Err(FitError::BadTheta { theta }.into())
+    }
+}
+
+/// Checks a landmark displacement vector `D` (length 3l, finite).
+pub fn check_displacements(d: &[f64], l: usize) -> crate::Result<()> {
+    if d.len() != 3 * l {
+        return Err(FitError::DimensionMismatch {
+            what: "landmark displacements D".into(),
+            expected: 3 * l,
+            got: d.len(),
+        }
+        .into());
+    }
+    if let Some(i) = d.iter().position(|v| !v.is_finite()) {
+        return Err(FitError::NonFinite {
+            what: "landmark displacement component".into(),
+            index: i,
+        }
+        .into());
+    }
+    Ok(())
+}

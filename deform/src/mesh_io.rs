@@ -1,0 +1,183 @@
+//! Writers for hex meshes (undeformed or deformed) with an optional displacement field.
+//!
+//! **HDF5** ([`write_mesh_hdf5`]), datasets at the file root:
+//! * `/nodes` — `n × 3` f64, node positions in metres (for a deformed mesh: the
+//!   *deformed* positions `x + u`);
+//! * `/elements` — `m × 8` u64, node indices in VTK_HEXAHEDRON vertex order
+//!   ([`crate::mesh`]);
+//! * `/displacement` — `n × 3` f64, metres (present only when a field is given);
+//! * root attribute `units = "m"`.
+//!
+//! **VTK** ([`write_mesh_vtk`]): legacy `UNSTRUCTURED_GRID` format 3.0, BINARY
+//! (big-endian), cell type 12 (VTK_HEXAHEDRON), optional point data `displacement`
+//! (3 components, double). ParaView and meshio read it.
+//!
+//! Both write to a temporary file in the target folder and rename it into place.
+
+use crate::error::{DeformError, Result};
+use crate::mesh::HexMesh;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+fn tmp_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "mesh".into());
+    path.with_file_name(format!(".{name}.tmp{}", std::process::id()))
+}
+
+fn check(nodes: &[[f64; 3]], elements: &[[usize; 8]], disp: Option<&[[f64; 3]]>) -> Result<()> {
+    if let Some(d) = disp {
+        if d.len() != nodes.len() {
+            return Err(DeformError::Invalid(format!(
+                "mesh writer: {} displacement vectors for {} nodes",
+                d.len(),
+                nodes.len()
+            )));
+        }
+    }
+    if let Some(e) = elements.iter().position(|e| e.iter().any(|&p| p >= nodes.len())) {
+        return Err(DeformError::Invalid(format!(
+            "mesh writer: element {e} refers to a node ≥ {}",
+            nodes.len()
+        )));
+    }
+    Ok(())
+}
+
+/// Writes nodes (metres), hex connectivity and an optional displacement field to HDF5.
+pub fn write_mesh_hdf5(
+    path: &Path,
+    nodes: &[[f64; 3]],
+    elements: &[[usize; 8]],
+    displacement: Option<&[[f64; 3]]>,
+) -> Result<()> {
+    check(nodes, elements, displacement)?;
+    let tmp = tmp_path(path);
+    let h5 = |e: hdf5::Error| DeformError::bad_file(path, "hdf5", e.to_string());
+    {
+        let file = hdf5::File::create(&tmp).map_err(h5)?;
+        let n = ndarray::Array2::from_shape_fn((nodes.len(), 3), |(i, d)| nodes[i][d]);
+        file.new_dataset_builder()
+            .with_data(&n)
+            .create("nodes")
+            .map_err(h5)?;
+        let e = ndarray::Array2::from_shape_fn((elements.len(), 8), |(i, a)| elements[i][a] as u64);
+        file.new_dataset_builder()
+            .with_data(&e)
+            .create("elements")
+            .map_err(h5)?;
+        if let Some(d) = displacement {
+            let d = ndarray::Array2::from_shape_fn((d.len(), 3), |(i, k)| d[i][k]);
+            file.new_dataset_builder()
+                .with_data(&d)
+                .create("displacement")
+                .map_err(h5)?;
+        }
+        let units: hdf5::types::VarLenUnicode = "m".parse().expect("ascii");
+        file.new_attr::<hdf5::types::VarLenUnicode>()
+            .create("units")
+            .and_then(|a| a.write_scalar(&units))
+            .map_err(h5)?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| DeformError::io(path, e))
+}
+
+/// Writes a legacy binary VTK unstructured grid of hexahedra, with point data
+/// `displacement` when given.
+pub fn write_mesh_vtk(
+    path: &Path,
+    nodes: &[[f64; 3]],
+    elements: &[[usize; 8]],
+    displacement: Option<&[[f64; 3]]>,
+) -> Result<()> {
+    check(nodes, elements, displacement)?;
+    if nodes.len() > i32::MAX as usize || elements.len() * 9 > i32::MAX as usize {
+        return Err(DeformError::Invalid("mesh too large for legacy VTK".into()));
+    }
+    let tmp = tmp_path(path);
+    let io = |e: std::io::Error| DeformError::io(path, e);
+    {
+        let f = std::fs::File::create(&tmp).map_err(io)?;
+        let mut w = std::io::BufWriter::new(f);
+        write!(
+            w,
+            "# vtk DataFile Version 3.0\npinna hex mesh (metres)\nBINARY\nDATASET UNSTRUCTURED_GRID\nPOINTS {} double\n",
+            nodes.len()
+        )
+        .map_err(io)?;
+        for p in nodes {
+            for v in p {
+                w.write_all(&v.to_be_bytes()).map_err(io)?;
+            }
+        }
+        write!(w, "\nCELLS {} {}\n", elements.len(), 9 * elements.len()).map_err(io)?;
+        for e in elements {
+            w.write_all(&8i32.to_be_bytes()).map_err(io)?;
+            for &p in e {
+                w.write_all(&(p as i32).to_be_bytes()).map_err(io)?;
+            }
+        }
+        write!(w, "\nCELL_TYPES {}\n", elements.len()).map_err(io)?;
+        for _ in elements {
+            w.write_all(&12i32.to_be_bytes()).map_err(io)?;
+        }
+        if let Some(d) = displacement {
+            write!(w, "\nPOINT_DATA {}\nVECTORS displacement double\n", nodes.len()).map_err(io)?;
+            for p in d {
+                for v in p {
+                    w.write_all(&v.to_be_bytes()).map_err(io)?;
+                }
+            }
+        }
+        w.write_all(b"\n").map_err(io)?;
+        w.flush().map_err(io)?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| DeformError::io(path, e))
+}
+
+/// Deformed positions `x + u` for a displacement vector `u` of length 3n (dof `3p + d`).
+pub fn deformed_nodes(mesh: &HexMesh, u: &[f64]) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>)> {
+    if u.len() != 3 * mesh.node_count() {
+        return Err(DeformError::Invalid(format!(
+            "displacement has length {}, expected 3 × {} nodes",
+            u.len(),
+            mesh.node_count()
+        )));
+    }
+    let disp: Vec<[f64; 3]> = (0..mesh.node_count())
+        .map(|p| [u[3 * p], u[3 * p + 1], u[3 * p + 2]])
+        .collect();
+    let pos = mesh
+        .nodes
+        .iter()
+        .zip(&disp)
+        .map(|(x, d)| [x[0] + d[0], x[1] + d[1], x[2] + d[2]])
+        .collect();
+    Ok((pos, disp))
+}
+
+/// Writes the mesh deformed by `u` (3n, metres) to HDF5 and/or VTK; `u = None` writes
+/// the undeformed mesh without a displacement field.
+pub fn write_deformed(
+    mesh: &HexMesh,
+    u: Option<&[f64]>,
+    hdf5_path: Option<&Path>,
+    vtk_path: Option<&Path>,
+) -> Result<()> {
+    let (pos, disp) = match u {
+        Some(u) => {
+            let (p, d) = deformed_nodes(mesh, u)?;
+            (p, Some(d))
+        }
+        None => (mesh.nodes.clone(), None),
+    };
+    if let Some(p) = hdf5_path {
+        write_mesh_hdf5(p, &pos, &mesh.elements, disp.as_deref())?;
+    }
+    if let Some(p) = vtk_path {
+        write_mesh_vtk(p, &pos, &mesh.elements, disp.as_deref())?;
+    }
+    Ok(())
+}
