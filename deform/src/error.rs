@@ -23,6 +23,9 @@ pub enum DeformError {
     /// Input that is well-formed but unusable (empty volume, degenerate geometry, ...).
     #[error("{0}")]
     Invalid(String),
+    /// A failure of the elastic fit (degenerate landmarks, bad θ, NaN input, ...).
+    #[error(transparent)]
+    Fit(#[from] crate::fit::FitError),
 }
 
 impl DeformError {

@@ -3,8 +3,13 @@
 //!
 //! Units are SI throughout (metres). See `../shared/DESIGN.md` for the data flow.
 
+pub mod elasticity;
 pub mod error;
+pub mod fit;
+pub mod landmark_selection;
 pub mod mesh;
+pub mod mesh_boundary;
+pub mod mesh_io;
 pub mod registration;
 pub mod smallmat;
 pub mod stereo;
