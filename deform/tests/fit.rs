@@ -1,0 +1,424 @@
+//! Tests of `deform::fit`: the landmark-space operator against the reference full
+//! solve, rigid null-space modes, limits θ → 0 and θ → ∞, degenerate input.
+
+use deform::elasticity::{assemble_stiffness, Material, SymCsc};
+use deform::fit::cholesky::SparseCholesky;
+use deform::fit::landmark_space::{quadratic_form, Ordering};
+use deform::fit::ordering::nested_dissection_dofs;
+use deform::fit::{solve_full, FitError, LandmarkSpace, LandmarkSpaceParams, Workspace};
+use deform::landmark_selection::{LandmarkSelection, Weights};
+use deform::mesh::HexMesh;
+use deform::volume::{Volume, LANDMARK, TISSUE};
+use deform::DeformError;
+use faer::linalg::solvers::Solve;
+use faer::{Mat, Par};
+
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> f64 {
+        // splitmix64 → uniform in [−1, 1)
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    }
+}
+
+const LANDMARK_VOXELS: [[usize; 3]; 8] = [
+    [1, 1, 0],
+    [10, 1, 2],
+    [5, 4, 1],
+    [2, 5, 2],
+    [11, 5, 0],
+    [7, 0, 2],
+    [0, 3, 1],
+    [9, 3, 0],
+];
+
+/// A 12 × 6 × 3 block (h = 1 mm) with a notch, landmark voxels labelled.
+fn model() -> (Volume, HexMesh, SymCsc, LandmarkSelection) {
+    let h = 1e-3;
+    let mut v = Volume::new([12, 6, 3], h, [0.0, 0.0, 0.0]).unwrap();
+    for k in 0..3 {
+        for j in 0..6 {
+            for i in 0..12 {
+                let notch = (4..8).contains(&i) && j >= 5;
+                if !notch {
+                    let idx = v.index(i, j, k);
+                    v.labels[idx] = TISSUE;
+                }
+            }
+        }
+    }
+    for l in LANDMARK_VOXELS {
+        let idx = v.index(l[0], l[1], l[2]);
+        v.labels[idx] = LANDMARK;
+    }
+    let mesh = HexMesh::from_volume(&v).unwrap();
+    let k = assemble_stiffness(&mesh, Material::default()).unwrap();
+    let pts: Vec<[f64; 3]> = LANDMARK_VOXELS.iter().map(|&l| v.voxel_centre(l)).collect();
+    let sel = LandmarkSelection::from_points(&mesh, &v, &pts).unwrap();
+    (v, mesh, k, sel)
+}
+
+fn random_d(rng: &mut Rng, l: usize) -> Vec<f64> {
+    (0..3 * l).map(|_| 2e-4 * rng.next()).collect()
+}
+
+/// Random SPD inverse covariances: S_r = A Aᵀ + 0.1 I, entries of A in [−1, 1].
+fn random_spd(rng: &mut Rng, l: usize) -> Weights {
+    let blocks: Vec<[[f64; 3]; 3]> = (0..l)
+        .map(|_| {
+            let a: [[f64; 3]; 3] = std::array::from_fn(|_| std::array::from_fn(|_| rng.next()));
+            std::array::from_fn(|i| {
+                std::array::from_fn(|j| {
+                    (0..3).map(|q| a[i][q] * a[j][q]).sum::<f64>() + if i == j { 0.1 } else { 0.0 }
+                })
+            })
+        })
+        .collect();
+    Weights::from_inverse_covariances(&blocks).unwrap()
+}
+
+fn rel_max(a: &[f64], b: &[f64]) -> f64 {
+    let d = a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+    d / b.iter().fold(0.0f64, |m, x| m.max(x.abs()))
+}
+
+#[test]
+fn landmark_space_equals_full_solve() {
+    let (_, mesh, k, sel) = model();
+    let ls = LandmarkSpace::build(&mesh, &k, &sel, LandmarkSpaceParams::default()).unwrap();
+    let order = nested_dissection_dofs(&mesh);
+    let mut rng = Rng(7);
+    let l = sel.len();
+    let d = random_d(&mut rng, l);
+    for (name, s) in [("S = I", Weights::Identity), ("random SPD", random_spd(&mut rng, l))] {
+        for (theta, tol) in [(1e-3, 1e-8), (1.0, 1e-8), (1e3, 1e-8), (1e5, 1e-6)] {
+            let full = solve_full(&k, &sel, &s, &d, theta, Some(&order), Par::Seq).unwrap();
+            let fit = ls.solve(theta, &s, &d).unwrap();
+            let mut u = vec![0.0; k.n];
+            ls.displacement(&fit.g, &mut u);
+            let err = rel_max(&u, &full);
+            let cond = ls.condition_number(theta, &s).unwrap();
+            eprintln!("{name}: θ = {theta:e}: rel. max error {err:.2e}, cond(I + CF) = {cond:.2e}");
+            assert!(err <= tol, "{name} θ = {theta}: {err:e} > {tol:e}");
+            // HU = F g agrees with H applied to the full U.
+            let mut hu = vec![0.0; 3 * l];
+            sel.apply(&full, &mut hu);
+            assert!(rel_max(&fit.hu, &hu) <= tol);
+        }
+    }
+}
+
+#[test]
+fn full_solve_with_amd_and_nested_dissection_agree() {
+    let (_, mesh, k, sel) = model();
+    let mut rng = Rng(3);
+    let d = random_d(&mut rng, sel.len());
+    let a = solve_full(&k, &sel, &Weights::Identity, &d, 10.0, None, Par::Seq).unwrap();
+    let order = nested_dissection_dofs(&mesh);
+    let b = solve_full(&k, &sel, &Weights::Identity, &d, 10.0, Some(&order), Par::Seq).unwrap();
+    assert!(rel_max(&a, &b) < 1e-10);
+    // The full solution satisfies (K + ΘHᵀH)U = ΘHᵀD, checked with K's own mat-vec.
+    let big = 10.0 * deform::fit::theta_scale(&k, sel.len());
+    let mut r = vec![0.0; k.n];
+    k.mul_vec(&a, &mut r);
+    let mut hu = vec![0.0; 3 * sel.len()];
+    sel.apply(&a, &mut hu);
+    let diff: Vec<f64> = hu.iter().zip(&d).map(|(x, y)| big * (x - y)).collect();
+    sel.apply_transpose_add(&diff, &mut r);
+    let scale = k.val.iter().fold(0.0f64, |m, v| m.max(v.abs())) * a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(r.iter().all(|v| v.abs() < 1e-10 * scale));
+}
+
+#[test]
+fn nested_dissection_is_a_permutation_with_less_fill_than_natural_order() {
+    let mut v = Volume::new([16, 16, 4], 1e-3, [0.0; 3]).unwrap();
+    v.labels.iter_mut().for_each(|l| *l = TISSUE);
+    let mesh = HexMesh::from_volume(&v).unwrap();
+    let mut k = assemble_stiffness(&mesh, Material::default()).unwrap();
+    for d in 0..k.n {
+        let p = k.position(d, d).unwrap();
+        k.val[p] *= 1.0 + 1e-3; // make it SPD
+    }
+    let nd = nested_dissection_dofs(&mesh);
+    let mut seen = vec![false; k.n];
+    for &x in &nd {
+        assert!(!seen[x]);
+        seen[x] = true;
+    }
+    let natural: Vec<usize> = (0..k.n).collect();
+    let f_nd = SparseCholesky::new(&k, Some(&nd), Par::Seq).unwrap().factor_len();
+    let f_nat = SparseCholesky::new(&k, Some(&natural), Par::Seq).unwrap().factor_len();
+    let f_amd = SparseCholesky::new(&k, None, Par::Seq).unwrap().factor_len();
+    eprintln!("fill (values of L), 16×16×4 block: ND {f_nd}, AMD {f_amd}, natural {f_nat}");
+    assert!(f_nd < f_nat);
+}
+
+/// The six null-space modes of K evaluated at the nodes.
+fn rigid_mode(mode: usize, x: [f64; 3]) -> [f64; 3] {
+    let c = [6e-3, 3e-3, 1.5e-3];
+    let x = [x[0] - c[0], x[1] - c[1], x[2] - c[2]];
+    match mode {
+        0..=2 => {
+            let mut t = [0.0; 3];
+            t[mode] = 1e-4;
+            t
+        }
+        _ => {
+            let mut w = [0.0; 3];
+            w[mode - 3] = 0.02;
+            [w[1] * x[2] - w[2] * x[1], w[2] * x[0] - w[0] * x[2], w[0] * x[1] - w[1] * x[0]]
+        }
+    }
+}
+
+#[test]
+fn rigid_modes_reproduced_exactly_with_zero_energy() {
+    let (_, mesh, k, sel) = model();
+    let ls = LandmarkSpace::build(&mesh, &k, &sel, LandmarkSpaceParams::default()).unwrap();
+    let mut rng = Rng(11);
+    let s_spd = random_spd(&mut rng, sel.len());
+    let d_elastic = random_d(&mut rng, sel.len());
+    let kmax = k.val.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for mode in 0..6 {
+        let r: Vec<f64> = mesh.nodes.iter().flat_map(|&x| rigid_mode(mode, x)).collect();
+        let mut d = vec![0.0; 3 * sel.len()];
+        sel.apply(&r, &mut d);
+        for s in [&Weights::Identity, &s_spd] {
+            for theta in [1e-6, 1e-3, 1.0, 1e3, 1e6] {
+                let fit = ls.solve(theta, s, &d).unwrap();
+                let mut u = vec![0.0; k.n];
+                ls.displacement(&fit.g, &mut u);
+                let err = rel_max(&u, &r);
+                assert!(err < 1e-9, "mode {mode} θ = {theta}: U differs from the mode by {err:e}");
+                let e_full = 0.5 * k.quadratic_form(&u);
+                let unorm2: f64 = u.iter().map(|v| v * v).sum();
+                assert!(e_full.abs() < 1e-12 * kmax * unorm2, "mode {mode}: ½UᵀKU = {e_full:e}");
+                // the landmark-space energy is zero relative to a non-rigid fit's energy
+                let e_ls = ls.strain_energy(&fit.g);
+                // reference: a non-rigid fit at θ = 1 with D of the same size
+                let dn = d.iter().map(|v| v * v).sum::<f64>().sqrt();
+                let en = d_elastic.iter().map(|v| v * v).sum::<f64>().sqrt();
+                let de: Vec<f64> = d_elastic.iter().map(|v| v * dn / en).collect();
+                let fit2 = ls.solve(1.0, s, &de).unwrap();
+                let e_ref = ls.strain_energy(&fit2.g);
+                assert!(e_ls.abs() < 1e-9 * e_ref, "mode {mode} θ={theta}: {e_ls:e} vs {e_ref:e}");
+            }
+        }
+    }
+}
+
+/// S-weighted least-squares rigid fit of D at the landmark centres (6×6 normal
+/// equations), evaluated at the nodes.
+fn rigid_fit(mesh: &HexMesh, sel: &LandmarkSelection, s: &Weights, d: &[f64]) -> Vec<f64> {
+    let mut n = Mat::<f64>::zeros(6, 6);
+    let mut b = Mat::<f64>::zeros(6, 1);
+    for (r, c) in sel.centres.iter().enumerate() {
+        // r(c) = a + ω × c = G p with G = [I | −[c]×]
+        let g = [
+            [1.0, 0.0, 0.0, 0.0, c[2], -c[1]],
+            [0.0, 1.0, 0.0, -c[2], 0.0, c[0]],
+            [0.0, 0.0, 1.0, c[1], -c[0], 0.0],
+        ];
+        let sr = s.block(r);
+        for i in 0..6 {
+            for j in 0..6 {
+                for a in 0..3 {
+                    for q in 0..3 {
+                        n[(i, j)] += g[a][i] * sr[a][q] * g[q][j];
+                    }
+                }
+            }
+            for a in 0..3 {
+                for q in 0..3 {
+                    b[(i, 0)] += g[a][i] * sr[a][q] * d[3 * r + q];
+                }
+            }
+        }
+    }
+    let p = n.partial_piv_lu().solve(&b);
+    mesh.nodes
+        .iter()
+        .flat_map(|x| {
+            let w = [p[(3, 0)], p[(4, 0)], p[(5, 0)]];
+            [
+                p[(0, 0)] + w[1] * x[2] - w[2] * x[1],
+                p[(1, 0)] + w[2] * x[0] - w[0] * x[2],
+                p[(2, 0)] + w[0] * x[1] - w[1] * x[0],
+            ]
+        })
+        .collect()
+}
+
+#[test]
+fn theta_to_zero_gives_rigid_fit_and_no_deformation() {
+    let (_, mesh, k, sel) = model();
+    let ls = LandmarkSpace::build(&mesh, &k, &sel, LandmarkSpaceParams::default()).unwrap();
+    let mut rng = Rng(5);
+    let d = random_d(&mut rng, sel.len());
+    let s = random_spd(&mut rng, sel.len());
+    for w in [Weights::Identity, s] {
+        let mut ws = Workspace::default();
+        let e1 = ls.evaluate(1.0, &w, &d, &mut ws).unwrap().strain_energy;
+        let e0 = ls.evaluate(1e-8, &w, &d, &mut ws).unwrap().strain_energy;
+        assert!(e0.abs() < 1e-6 * e1, "energy {e0:e} at θ = 1e-8 vs {e1:e} at θ = 1");
+        let mut u = vec![0.0; k.n];
+        ls.displacement(&ws.g, &mut u);
+        let rigid = rigid_fit(&mesh, &sel, &w, &d);
+        let err = rel_max(&u, &rigid);
+        assert!(err < 1e-5, "θ → 0: U differs from the rigid least-squares fit by {err:e}");
+    }
+}
+
+#[test]
+fn rms_decreases_monotonically_to_zero_as_theta_grows() {
+    let (_, mesh, k, sel) = model();
+    let ls = LandmarkSpace::build(&mesh, &k, &sel, LandmarkSpaceParams::default()).unwrap();
+    let mut rng = Rng(9);
+    let d = random_d(&mut rng, sel.len());
+    let d_rms = (d.iter().map(|v| v * v).sum::<f64>() / sel.len() as f64).sqrt();
+    let mut ws = Workspace::default();
+    let mut prev_rms = f64::INFINITY;
+    let mut prev_e = 0.0;
+    for p in -4..=8 {
+        let theta = 10f64.powi(p);
+        let ev = ls.evaluate(theta, &Weights::Identity, &d, &mut ws).unwrap();
+        assert!(ev.rms_landmarks_m < prev_rms, "RMS not decreasing at θ = {theta}");
+        assert!(ev.strain_energy > prev_e, "energy not increasing at θ = {theta}");
+        // cross-check the landmark-space RMS with H applied to the full U
+        let mut u = vec![0.0; k.n];
+        ls.displacement(&ws.g, &mut u);
+        let mut hu = vec![0.0; d.len()];
+        sel.apply(&u, &mut hu);
+        let rms_full = (hu.iter().zip(&d).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / sel.len() as f64).sqrt();
+        assert!((rms_full - ev.rms_landmarks_m).abs() <= 1e-8 * d_rms + 1e-6 * rms_full);
+        // ½UᵀKU from the full vector carries round-off ~ ε‖K‖‖U‖² (U is mostly rigid
+        // at small θ), so allow that besides a relative 1e-7.
+        let e_full = 0.5 * k.quadratic_form(&u);
+        let kmax = k.val.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let u2: f64 = u.iter().map(|v| v * v).sum();
+        let tol = 1e-7 * e_full.abs() + 1e-13 * kmax * u2;
+        assert!((e_full - ev.strain_energy).abs() <= tol, "θ = {theta}: {e_full:e} vs {:e}", ev.strain_energy);
+        prev_rms = ev.rms_landmarks_m;
+        prev_e = ev.strain_energy;
+    }
+    assert!(prev_rms < 1e-5 * d_rms, "RMS at θ = 1e8: {prev_rms:e} (|D| rms {d_rms:e})");
+}
+
+#[test]
+fn projected_quadratic_form_matches_full_vector() {
+    let (_, mesh, k, sel) = model();
+    let ls = LandmarkSpace::build(&mesh, &k, &sel, LandmarkSpaceParams::default()).unwrap();
+    let mut rng = Rng(21);
+    let d = random_d(&mut rng, sel.len());
+    let fit = ls.solve(3.0, &Weights::Identity, &d).unwrap();
+    let mut u = vec![0.0; k.n];
+    ls.displacement(&fit.g, &mut u);
+    // M = K restricted to the dofs with x ≤ 4 mm (a "surface-like" partial operator).
+    let keep: Vec<bool> = (0..k.n).map(|dof| mesh.nodes[dof / 3][0] <= 4e-3 + 1e-12).collect();
+    let mut m = k.clone();
+    for c in 0..m.n {
+        for p in m.col_ptr[c]..m.col_ptr[c + 1] {
+            if !(keep[c] && keep[m.row_idx[p]]) {
+                m.val[p] = 0.0;
+            }
+        }
+    }
+    let q = ls.project(&m).unwrap();
+    let a = quadratic_form(&q, &fit.g);
+    let b = m.quadratic_form(&u);
+    assert!((a - b).abs() < 1e-9 * b.abs(), "{a:e} vs {b:e}");
+    let qk = ls.project(&k).unwrap();
+    let e = 0.5 * quadratic_form(&qk, &fit.g);
+    assert!((e - ls.strain_energy(&fit.g)).abs() < 1e-8 * e);
+}
+
+#[test]
+fn amd_and_nd_landmark_space_agree() {
+    let (_, mesh, k, sel) = model();
+    let a = LandmarkSpace::build(&mesh, &k, &sel, LandmarkSpaceParams::default()).unwrap();
+    let b = LandmarkSpace::build(
+        &mesh,
+        &k,
+        &sel,
+        LandmarkSpaceParams {
+            ordering: Ordering::Amd,
+            c_factor: 0.1,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let mut rng = Rng(1);
+    let d = random_d(&mut rng, sel.len());
+    let (fa, fb) = (a.solve(2.0, &Weights::Identity, &d).unwrap(), b.solve(2.0, &Weights::Identity, &d).unwrap());
+    let (mut ua, mut ub) = (vec![0.0; k.n], vec![0.0; k.n]);
+    a.displacement(&fa.g, &mut ua);
+    b.displacement(&fb.g, &mut ub);
+    assert!(rel_max(&ua, &ub) < 1e-9, "different c must give the same U");
+}
+
+fn fit_err(e: DeformError) -> FitError {
+    match e {
+        DeformError::Fit(f) => f,
+        other => panic!("expected a fit error, got {other}"),
+    }
+}
+
+#[test]
+fn degenerate_input_is_a_typed_error() {
+    let (v, mesh, k, sel) = model();
+    let e = |i: usize, j: usize, kk: usize| mesh.element_voxel.binary_search(&v.index(i, j, kk)).unwrap();
+    // fewer than 3 landmarks
+    let r = LandmarkSelection::from_elements(&mesh, &[e(0, 0, 0), e(3, 3, 1)]);
+    assert!(matches!(fit_err(r.unwrap_err()), FitError::TooFewLandmarks { count: 2 }));
+    // collinear landmarks
+    let r = LandmarkSelection::from_elements(&mesh, &[e(0, 0, 0), e(3, 0, 0), e(9, 0, 0), e(6, 0, 0)]);
+    assert!(matches!(fit_err(r.unwrap_err()), FitError::CollinearLandmarks { .. }));
+    // outside the grid, and in an air voxel (the notch)
+    let pts = [v.voxel_centre([0, 0, 0]), v.voxel_centre([5, 5, 1]), [0.5e-3, 0.5e-3, 9.0]];
+    let r = LandmarkSelection::from_points(&mesh, &v, &pts[..2].iter().chain(&pts[..1]).cloned().collect::<Vec<_>>());
+    assert!(matches!(fit_err(r.unwrap_err()), FitError::LandmarkOutsideMesh { landmark: 1, .. }));
+    let r = LandmarkSelection::from_points(&mesh, &v, &[pts[0], pts[0], pts[2]]);
+    assert!(matches!(fit_err(r.unwrap_err()), FitError::LandmarkOutsideMesh { landmark: 2, .. }));
+    let r = LandmarkSelection::from_points(&mesh, &v, &[pts[0], [f64::NAN, 0.0, 0.0], pts[0]]);
+    assert!(matches!(fit_err(r.unwrap_err()), FitError::NonFinite { index: 1, .. }));
+    // NaN displacement, bad θ, wrong length, non-SPD weights
+    let ls = LandmarkSpace::build(&mesh, &k, &sel, LandmarkSpaceParams::default()).unwrap();
+    let mut d = vec![1e-5; 3 * sel.len()];
+    d[4] = f64::NAN;
+    assert!(matches!(fit_err(ls.solve(1.0, &Weights::Identity, &d).unwrap_err()), FitError::NonFinite { index: 4, .. }));
+    assert!(matches!(fit_err(solve_full(&k, &sel, &Weights::Identity, &d, 1.0, None, Par::Seq).unwrap_err()), FitError::NonFinite { .. }));
+    d[4] = 0.0;
+    for theta in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        assert!(matches!(fit_err(ls.solve(theta, &Weights::Identity, &d).unwrap_err()), FitError::BadTheta { .. }));
+        assert!(matches!(fit_err(solve_full(&k, &sel, &Weights::Identity, &d, theta, None, Par::Seq).unwrap_err()), FitError::BadTheta { .. }));
+    }
+    assert!(matches!(fit_err(ls.solve(1.0, &Weights::Identity, &d[1..]).unwrap_err()), FitError::DimensionMismatch { .. }));
+    let bad = [[[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]]];
+    assert!(matches!(fit_err(Weights::from_covariances(&bad).unwrap_err()), FitError::BadWeights { landmark: 0, .. }));
+    assert!(matches!(fit_err(ls.solve(1.0, &Weights::from_covariances(&[bad[0]; 0]).unwrap(), &d).unwrap_err()), FitError::DimensionMismatch { .. }));
+}
+
+#[test]
+fn disconnected_part_without_landmarks_fails_factorisation() {
+    // Two separate blocks; all landmarks in the first: K₀ stays singular on the second.
+    let mut v = Volume::new([9, 3, 3], 1e-3, [0.0; 3]).unwrap();
+    for kk in 0..3 {
+        for j in 0..3 {
+            for i in (0..4).chain(6..9) {
+                let idx = v.index(i, j, kk);
+                v.labels[idx] = TISSUE;
+            }
+        }
+    }
+    let mesh = HexMesh::from_volume(&v).unwrap();
+    let k = assemble_stiffness(&mesh, Material::default()).unwrap();
+    let pts = [v.voxel_centre([0, 0, 0]), v.voxel_centre([3, 0, 2]), v.voxel_centre([1, 2, 1])];
+    let sel = LandmarkSelection::from_points(&mesh, &v, &pts).unwrap();
+    let r = LandmarkSpace::build(&mesh, &k, &sel, LandmarkSpaceParams::default());
+    assert!(matches!(fit_err(r.unwrap_err()), FitError::Factorization(_)));
+}
