@@ -1,0 +1,125 @@
+//! Tests of `deform::mesh_io` and `HexMesh::boundary_faces`: read the files back with
+//! independent readers (hdf5 crate; meshio and h5py through python3 when installed).
+
+use deform::mesh::HexMesh;
+use deform::mesh_io::{write_deformed, write_mesh_hdf5};
+use deform::volume::{Volume, TISSUE};
+use std::process::Command;
+
+fn mesh() -> HexMesh {
+    let mut v = Volume::new([3, 2, 2], 1e-3, [0.01, 0.02, 0.03]).unwrap();
+    v.labels.iter_mut().for_each(|l| *l = TISSUE);
+    v.labels[0] = 0;
+    HexMesh::from_volume(&v).unwrap()
+}
+
+fn field(m: &HexMesh) -> Vec<f64> {
+    (0..3 * m.node_count()).map(|i| 1e-5 * (i as f64).sin()).collect()
+}
+
+fn python_has(module: &str) -> bool {
+    Command::new("python3")
+        .args(["-c", &format!("import {module}")])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false)
+}
+
+#[test]
+fn boundary_faces_of_a_block() {
+    let mut v = Volume::new([3, 2, 2], 1.0, [0.0; 3]).unwrap();
+    v.labels.iter_mut().for_each(|l| *l = TISSUE);
+    let m = HexMesh::from_volume(&v).unwrap();
+    let f = m.boundary_faces();
+    // 2(3·2 + 3·2 + 2·2) = 32 unit squares on the surface of a 3×2×2 block
+    assert_eq!(f.len(), 32);
+    // Outward orientation: (p1 − p0) × (p3 − p0) points away from the element centre.
+    for b in &f {
+        let p: Vec<[f64; 3]> = b.nodes.iter().map(|&i| m.nodes[i]).collect();
+        let a = [p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]];
+        let c = [p[3][0] - p[0][0], p[3][1] - p[0][1], p[3][2] - p[0][2]];
+        let n = [a[1] * c[2] - a[2] * c[1], a[2] * c[0] - a[0] * c[2], a[0] * c[1] - a[1] * c[0]];
+        let ce = m.element_centre(b.element);
+        let out = [p[0][0] - ce[0], p[0][1] - ce[1], p[0][2] - ce[2]];
+        assert!(n[0] * out[0] + n[1] * out[1] + n[2] * out[2] > 0.0);
+    }
+}
+
+#[test]
+fn hdf5_round_trip() {
+    let m = mesh();
+    let u = field(&m);
+    let dir = std::env::temp_dir().join(format!("pinna-meshio-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("deformed.h5");
+    write_deformed(&m, Some(&u), Some(&p), None).unwrap();
+    let f = hdf5::File::open(&p).unwrap();
+    let nodes: ndarray::Array2<f64> = f.dataset("nodes").unwrap().read_2d().unwrap();
+    let elems: ndarray::Array2<u64> = f.dataset("elements").unwrap().read_2d().unwrap();
+    let disp: ndarray::Array2<f64> = f.dataset("displacement").unwrap().read_2d().unwrap();
+    assert_eq!(nodes.dim(), (m.node_count(), 3));
+    assert_eq!(elems.dim(), (m.element_count(), 8));
+    for p in 0..m.node_count() {
+        for d in 0..3 {
+            assert_eq!(disp[(p, d)], u[3 * p + d]);
+            assert_eq!(nodes[(p, d)], m.nodes[p][d] + u[3 * p + d]);
+        }
+    }
+    for (e, conn) in m.elements.iter().enumerate() {
+        for a in 0..8 {
+            assert_eq!(elems[(e, a)], conn[a] as u64);
+        }
+    }
+    // bad input is an error, not a file
+    assert!(write_mesh_hdf5(&dir.join("bad.h5"), &m.nodes, &m.elements, Some(&m.nodes[..1])).is_err());
+    assert!(!dir.join("bad.h5").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn vtk_and_hdf5_read_by_meshio_and_h5py() {
+    if !python_has("meshio") || !python_has("numpy") {
+        eprintln!("SKIPPED: python3 with meshio and numpy not available (scripts/setup.sh installs them)");
+        return;
+    }
+    let m = mesh();
+    let u = field(&m);
+    let dir = std::env::temp_dir().join(format!("pinna-meshio-py-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let vtk = dir.join("deformed.vtk");
+    let h5 = dir.join("deformed.h5");
+    write_deformed(&m, Some(&u), Some(&h5), Some(&vtk)).unwrap();
+    let (pos, _) = deform::mesh_io::deformed_nodes(&m, &u).unwrap();
+    // The expected values, written as text for python to compare against.
+    let want_pts: Vec<String> = pos.iter().map(|p| format!("[{:e},{:e},{:e}]", p[0], p[1], p[2])).collect();
+    let want_u: Vec<String> = (0..m.node_count())
+        .map(|p| format!("[{:e},{:e},{:e}]", u[3 * p], u[3 * p + 1], u[3 * p + 2]))
+        .collect();
+    let want_c: Vec<String> = m.elements.iter().map(|e| format!("{:?}", e)).collect();
+    let script = format!(
+        "import meshio, numpy as np, sys\n\
+         m = meshio.read(sys.argv[1])\n\
+         P = np.array([{}]); U = np.array([{}]); C = np.array([{}])\n\
+         assert np.allclose(m.points, P, rtol=1e-15, atol=0), 'points'\n\
+         hexes = [c.data for c in m.cells if c.type == 'hexahedron']\n\
+         assert len(hexes) == 1 and (hexes[0] == C).all(), 'cells'\n\
+         assert np.allclose(m.point_data['displacement'], U, rtol=1e-15, atol=0), 'displacement'\n\
+         try:\n    import h5py\nexcept ImportError:\n    sys.exit(0)\n\
+         f = h5py.File(sys.argv[2], 'r')\n\
+         assert np.allclose(f['nodes'][:], P, rtol=1e-15, atol=0)\n\
+         assert (f['elements'][:] == C).all() and f['elements'].dtype == np.uint64\n\
+         assert np.allclose(f['displacement'][:], U, rtol=1e-15, atol=0)\n",
+        want_pts.join(","),
+        want_u.join(","),
+        want_c.join(",")
+    );
+    let out = Command::new("python3")
+        .arg("-c")
+        .arg(&script)
+        .arg(&vtk)
+        .arg(&h5)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "python check failed: {}", String::from_utf8_lossy(&out.stderr));
+    std::fs::remove_dir_all(&dir).ok();
+}
