@@ -1,1 +1,3 @@
 //! `validation` crate.
+
+pub mod analytic;
