@@ -2,5 +2,6 @@
 //! (DESIGN.md, "Acoustics"). Takes plain arrays; does not depend on `deform`.
 
 pub mod beampattern;
+pub mod sofa;
 
 pub use beampattern::Beampattern;
