@@ -7,6 +7,7 @@ pub mod elasticity;
 pub mod error;
 pub mod fit;
 pub mod landmark_selection;
+pub mod landmarks;
 pub mod mesh;
 pub mod mesh_boundary;
 pub mod mesh_io;
@@ -14,6 +15,7 @@ pub mod registration;
 pub mod smallmat;
 pub mod stereo;
 pub mod volume;
+pub mod volume_io;
 
 pub use error::{DeformError, Result};
 pub use mesh::HexMesh;

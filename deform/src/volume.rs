@@ -143,3 +143,137 @@ impl Volume {
         Ok(())
     }
 }
+
+/// Gray-value thresholds that turn a CT reconstruction into labels:
+/// `gray < tissue_min` → air, `tissue_min ≤ gray < landmark_min` → tissue,
+/// `gray ≥ landmark_min` → landmark (the BaSO₄ dots are more radio-opaque than
+/// cartilage, thesis 3.1.1).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct GrayThresholds {
+    /// Lowest gray value counted as tissue.
+    pub tissue_min: f64,
+    /// Lowest gray value counted as landmark contrast agent.
+    pub landmark_min: f64,
+}
+
+impl GrayThresholds {
+    /// Checks `tissue_min < landmark_min`, both finite.
+    pub fn check(&self, what: &str) -> Result<()> {
+        if !(self.tissue_min.is_finite() && self.landmark_min.is_finite())
+            || self.tissue_min >= self.landmark_min
+        {
+            return Err(DeformError::Invalid(format!(
+                "{what}: gray thresholds must be finite with tissue_min < landmark_min, got \
+                 tissue_min = {}, landmark_min = {}",
+                self.tissue_min, self.landmark_min
+            )));
+        }
+        Ok(())
+    }
+
+    /// The label of one gray value.
+    #[inline]
+    pub fn label(&self, gray: f64) -> u8 {
+        if gray >= self.landmark_min {
+            LANDMARK
+        } else if gray >= self.tissue_min {
+            TISSUE
+        } else {
+            AIR
+        }
+    }
+}
+
+impl Volume {
+    /// Integer downsampling by `factor` along every axis (the thesis used ×3:
+    /// 35.78 µm → 107.34 µm, section 3.1.1).
+    ///
+    /// Rule, for each coarse voxel (a block of `factor³` fine voxels; a partial block at
+    /// the far edge counts only its existing voxels):
+    /// 1. **landmark** if *any* fine voxel of the block is landmark — a dot of contrast
+    ///    agent is small, and a majority rule would erase it;
+    /// 2. otherwise **tissue** if at least half of the block's voxels are solid
+    ///    (`2·solid ≥ block size`);
+    /// 3. otherwise **air**.
+    ///
+    /// The origin is unchanged (it is the corner of voxel 0 at both resolutions).
+    pub fn downsample(&self, factor: usize) -> Result<Volume> {
+        if factor == 0 {
+            return Err(DeformError::Invalid("downsampling factor must be ≥ 1".into()));
+        }
+        if factor == 1 {
+            return Ok(self.clone());
+        }
+        let [nx, ny, nz] = self.dims;
+        let coarse = [nx.div_ceil(factor), ny.div_ceil(factor), nz.div_ceil(factor)];
+        let mut out = Volume::new(coarse, self.voxel_size_m * factor as f64, self.origin_m)?;
+        for ck in 0..coarse[2] {
+            for cj in 0..coarse[1] {
+                for ci in 0..coarse[0] {
+                    let (mut total, mut solid, mut landmark) = (0usize, 0usize, false);
+                    for k in ck * factor..((ck + 1) * factor).min(nz) {
+                        for j in cj * factor..((cj + 1) * factor).min(ny) {
+                            for i in ci * factor..((ci + 1) * factor).min(nx) {
+                                let l = self.label(i, j, k);
+                                total += 1;
+                                solid += Volume::is_solid_label(l) as usize;
+                                landmark |= l == LANDMARK;
+                            }
+                        }
+                    }
+                    let idx = out.index(ci, cj, ck);
+                    out.labels[idx] = if landmark {
+                        LANDMARK
+                    } else if 2 * solid >= total {
+                        TISSUE
+                    } else {
+                        AIR
+                    };
+                }
+            }
+        }
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn index_and_ijk_are_inverse() {
+        let v = Volume::new([3, 4, 5], 1e-4, [0.0; 3]).unwrap();
+        for idx in 0..v.len() {
+            let [i, j, k] = v.ijk(idx);
+            assert_eq!(v.index(i, j, k), idx);
+        }
+        assert_eq!(v.voxel_centre([0, 0, 0]), [0.5e-4; 3]);
+    }
+
+    #[test]
+    fn downsample_rule() {
+        // 3×3×3 block: 13 solid of 27 → air; 14 → tissue; one landmark → landmark.
+        let mut v = Volume::new([3, 3, 3], 1.0, [0.0; 3]).unwrap();
+        for l in v.labels.iter_mut().take(13) {
+            *l = TISSUE;
+        }
+        assert_eq!(v.downsample(3).unwrap().labels, vec![AIR]);
+        v.labels[13] = TISSUE;
+        assert_eq!(v.downsample(3).unwrap().labels, vec![TISSUE]);
+        v.labels.iter_mut().for_each(|l| *l = AIR);
+        v.labels[26] = LANDMARK;
+        let d = v.downsample(3).unwrap();
+        assert_eq!(d.labels, vec![LANDMARK]);
+        assert_eq!(d.voxel_size_m, 3.0);
+        // Partial blocks: 4 voxels along x with factor 3 → 2 coarse voxels.
+        let w = Volume::new([4, 1, 1], 1.0, [0.0; 3]).unwrap();
+        assert_eq!(w.downsample(3).unwrap().dims, [2, 1, 1]);
+    }
+
+    #[test]
+    fn empty_volume_is_rejected() {
+        let v = Volume::new([2, 2, 2], 1.0, [0.0; 3]).unwrap();
+        let err = v.validate("test.h5").unwrap_err().to_string();
+        assert!(err.contains("test.h5") && err.contains("empty"), "{err}");
+    }
+}
