@@ -1,7 +1,24 @@
 //! `acoustics`: frequency-domain Helmholtz FEM beampatterns of sound-hard scatterers
 //! (DESIGN.md, "Acoustics"). Takes plain arrays; does not depend on `deform`.
+//!
+//! Pipeline: [`grid`] (structured grid, PML, rigid faces) → [`voxelize`] (tissue cells) →
+//! [`source`] (right-hand side) → [`stencil`] (Q1 assembly) → [`helmholtz`] (Krylov +
+//! [`multigrid`] complex-shifted-Laplacian preconditioner, or direct LU) → [`farfield`]
+//! (volume Kirchhoff–Helmholtz integral) → [`beampattern`].
+//! Time convention e^{−iωt} throughout (see [`grid`]).
 
 pub mod beampattern;
+pub mod cases;
+pub mod error;
+pub mod farfield;
+pub mod grid;
+pub mod helmholtz;
+pub mod krylov;
+pub mod multigrid;
 pub mod sofa;
+pub mod source;
+pub mod stencil;
+pub mod voxelize;
 
 pub use beampattern::Beampattern;
+pub use error::{AcousticsError, Result};

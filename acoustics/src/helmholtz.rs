@@ -1,0 +1,168 @@
+//! One Helmholtz solve: setup (assembly of the operator and the shifted preconditioner,
+//! multigrid hierarchy), Krylov iteration, and the direct reference path.
+//!
+//! Iterative path: right-preconditioned BiCGStab (default) or FGMRES on `A u = b`, A from
+//! [`crate::stencil`], preconditioner one V-cycle ([`crate::multigrid`]) of the shifted
+//! operator with mass term k²(1 + iβ)S, β = 0.5.
+//! Direct path ([`solve_direct`]): faer 0.24 sparse LU of the same matrix over the active
+//! nodes — for small validation cases only (its fill grows fast in 3-D).
+
+use std::time::Instant;
+
+use faer::linalg::solvers::Solve;
+use faer::sparse::{SparseColMat, Triplet};
+use num_complex::Complex64;
+
+use crate::error::{AcousticsError, Result};
+use crate::grid::Grid;
+use crate::krylov::{self, KrylovParams, Method};
+use crate::multigrid::{MgParams, Multigrid};
+use crate::source::{rhs, Source};
+use crate::stencil::Stencil;
+
+/// Parameters of the iterative solve.
+#[derive(Clone, Debug)]
+pub struct SolverParams {
+    /// Imaginary shift β of the preconditioner's mass term k²(1 + iβ).
+    pub shift: f64,
+    /// Multigrid parameters.
+    pub mg: MgParams,
+    /// Krylov parameters.
+    pub krylov: KrylovParams,
+    /// Mass blend α: (1−α) consistent + α lumped 1-D mass (½: fourth-order dispersion).
+    pub blend: f64,
+    /// Refuse grids whose estimated memory exceeds this, bytes.
+    pub memory_limit_bytes: u64,
+}
+
+impl Default for SolverParams {
+    fn default() -> Self {
+        Self {
+            shift: 0.5,
+            blend: 0.5,
+            mg: MgParams::default(),
+            krylov: KrylovParams::default(),
+            memory_limit_bytes: 16 << 30,
+        }
+    }
+}
+
+/// What one solve reports.
+#[derive(Clone, Debug, Default)]
+pub struct SolveInfo {
+    /// Unknowns (active nodes).
+    pub unknowns: usize,
+    /// Krylov iterations.
+    pub iterations: usize,
+    /// Relative residual per iteration.
+    pub history: Vec<f64>,
+    /// Final relative residual ‖b − Au‖/‖b‖.
+    pub residual: f64,
+    /// Active nodes per multigrid level.
+    pub level_unknowns: Vec<usize>,
+    /// Seconds for assembly and multigrid setup.
+    pub setup_seconds: f64,
+    /// Seconds in the Krylov iteration.
+    pub solve_seconds: f64,
+}
+
+/// Nodal solution on the full grid (zero at inactive nodes).
+#[derive(Clone, Debug)]
+pub struct Solution {
+    /// Wavenumber.
+    pub k: f64,
+    /// Nodal values.
+    pub u: Vec<Complex64>,
+    /// Solver report.
+    pub info: SolveInfo,
+}
+
+/// Progress of a solve: (iteration, relative residual).
+pub type Progress<'a> = &'a mut dyn FnMut(usize, f64);
+
+/// Solves the Helmholtz problem on `grid` at wavenumber `k` iteratively.
+pub fn solve(grid: &Grid, k: f64, source: &Source, params: &SolverParams, progress: Progress) -> Result<Solution> {
+    grid.check_memory(params.memory_limit_bytes)?;
+    if !(k > 0.0 && k.is_finite()) {
+        return Err(AcousticsError::InvalidParameter {
+            name: "k",
+            value: format!("{k}"),
+            expected: "a positive finite wavenumber",
+        });
+    }
+    let t0 = Instant::now();
+    let active = grid.active_nodes();
+    let b = rhs(grid, source, &active)?;
+    let a = Stencil::assemble_with_active(grid, k, Complex64::new(1.0, 0.0), active.clone(), params.blend);
+    let ashift = Stencil::assemble_with_active(grid, k, Complex64::new(1.0, params.shift), active, params.blend);
+    let mut mg = Multigrid::new(ashift, params.mg.clone())?;
+    let setup = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let mut u = vec![Complex64::new(0.0, 0.0); b.len()];
+    let res = krylov::solve(
+        |x: &[Complex64], y: &mut [Complex64]| a.apply(x, y),
+        |r: &[Complex64], z: &mut [Complex64]| mg.apply(r, z),
+        &b,
+        &mut u,
+        &params.krylov,
+        progress,
+    )?;
+    let info = SolveInfo {
+        unknowns: a.unknowns(),
+        iterations: res.iterations,
+        history: res.history,
+        residual: res.residual,
+        level_unknowns: mg.level_unknowns(),
+        setup_seconds: setup,
+        solve_seconds: t1.elapsed().as_secs_f64(),
+    };
+    Ok(Solution { k, u, info })
+}
+
+/// Default Krylov method name, for reports.
+pub fn method_name(m: Method) -> String {
+    match m {
+        Method::BiCgStab => "BiCGStab".into(),
+        Method::Fgmres(r) => format!("FGMRES({r})"),
+    }
+}
+
+/// Solves the same discrete problem by sparse LU (faer). Small grids only.
+pub fn solve_direct(grid: &Grid, k: f64, source: &Source, blend: f64) -> Result<Solution> {
+    let t0 = Instant::now();
+    let active = grid.active_nodes();
+    let b = rhs(grid, source, &active)?;
+    let a = Stencil::assemble_with_active(grid, k, Complex64::new(1.0, 0.0), active, blend);
+    let (map, trip) = a.triplets();
+    let n = a.unknowns();
+    let t: Vec<Triplet<usize, usize, Complex64>> = trip.iter().map(|&(r, c, v)| Triplet::new(r, c, v)).collect();
+    let mat = SparseColMat::<usize, Complex64>::try_new_from_triplets(n, n, &t)
+        .map_err(|e| AcousticsError::Direct(format!("{e:?}")))?;
+    let lu = mat.sp_lu().map_err(|e| AcousticsError::Direct(format!("{e:?}")))?;
+    let mut x = vec![Complex64::new(0.0, 0.0); n];
+    for (node, &m) in map.iter().enumerate() {
+        if m != usize::MAX {
+            x[m] = b[node];
+        }
+    }
+    lu.solve_in_place(faer::MatMut::from_column_major_slice_mut(&mut x, n, 1));
+    let mut u = vec![Complex64::new(0.0, 0.0); b.len()];
+    for (node, &m) in map.iter().enumerate() {
+        if m != usize::MAX {
+            u[node] = x[m];
+        }
+    }
+    let mut r = vec![Complex64::new(0.0, 0.0); b.len()];
+    a.residual(&u, &b, &mut r);
+    let residual = krylov::norm(&r) / krylov::norm(&b).max(f64::MIN_POSITIVE);
+    Ok(Solution {
+        k,
+        u,
+        info: SolveInfo {
+            unknowns: n,
+            residual,
+            solve_seconds: t0.elapsed().as_secs_f64(),
+            ..Default::default()
+        },
+    })
+}

@@ -1,0 +1,295 @@
+//! Krylov solvers for `A x = b` with a right preconditioner: BiCGStab and restarted
+//! FGMRES(m). Vectors live on the full node grid; inactive entries stay zero.
+//!
+//! Both stop when ‖b − A x‖₂ ≤ tol ‖b‖₂ (true residual checked at the end) and return
+//! `Err(NotConverged)` with the residual history otherwise. Inner products are the
+//! Hermitian ⟨x, y⟩ = Σ x̄ᵢ yᵢ, summed in fixed-size chunks in a fixed order, so results are
+//! bit-identical whatever the number of threads.
+
+use num_complex::Complex64;
+use rayon::prelude::*;
+
+use crate::error::{AcousticsError, Result};
+
+/// Which Krylov method to use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// BiCGStab (needs a linear preconditioner: Jacobi-smoothed V-cycle is).
+    BiCgStab,
+    /// Flexible GMRES with restart length m.
+    Fgmres(usize),
+}
+
+/// Krylov parameters.
+#[derive(Clone, Debug)]
+pub struct KrylovParams {
+    /// Method.
+    pub method: Method,
+    /// Relative residual tolerance.
+    pub tol: f64,
+    /// Maximum iterations (preconditioner applications).
+    pub max_iter: usize,
+}
+
+impl Default for KrylovParams {
+    fn default() -> Self {
+        Self {
+            method: Method::BiCgStab,
+            tol: 1e-6,
+            max_iter: 1000,
+        }
+    }
+}
+
+/// What a converged solve reports.
+#[derive(Clone, Debug, Default)]
+pub struct KrylovInfo {
+    /// Iterations (BiCGStab: full steps, each with 2 preconditioner applications; FGMRES:
+    /// inner steps).
+    pub iterations: usize,
+    /// Relative residual after each iteration.
+    pub history: Vec<f64>,
+    /// Final true relative residual.
+    pub residual: f64,
+}
+
+const CHUNK: usize = 8192;
+
+/// Deterministic Hermitian inner product ⟨x, y⟩.
+pub fn dot(x: &[Complex64], y: &[Complex64]) -> Complex64 {
+    let parts: Vec<Complex64> = x
+        .par_chunks(CHUNK)
+        .zip(y.par_chunks(CHUNK))
+        .map(|(a, b)| a.iter().zip(b).map(|(a, b)| a.conj() * b).sum())
+        .collect();
+    parts.iter().sum()
+}
+
+/// Deterministic 2-norm.
+pub fn norm(x: &[Complex64]) -> f64 {
+    let parts: Vec<f64> = x
+        .par_chunks(CHUNK)
+        .map(|a| a.iter().map(|v| v.norm_sqr()).sum())
+        .collect();
+    parts.iter().sum::<f64>().sqrt()
+}
+
+/// y += a x.
+fn axpy(a: Complex64, x: &[Complex64], y: &mut [Complex64]) {
+    y.par_iter_mut().zip(x.par_iter()).for_each(|(y, x)| *y += a * x);
+}
+
+/// Solves A x = b (x holds the initial guess) with right preconditioner M.
+/// `op(x, y)`: y = A x; `pre(r, z)`: z ≈ A⁻¹ r; `progress(iter, rel_residual)`.
+pub fn solve<A, P>(
+    mut op: A,
+    mut pre: P,
+    b: &[Complex64],
+    x: &mut [Complex64],
+    params: &KrylovParams,
+    progress: &mut dyn FnMut(usize, f64),
+) -> Result<KrylovInfo>
+where
+    A: FnMut(&[Complex64], &mut [Complex64]),
+    P: FnMut(&[Complex64], &mut [Complex64]),
+{
+    let info = match params.method {
+        Method::BiCgStab => bicgstab(&mut op, &mut pre, b, x, params, progress),
+        Method::Fgmres(m) => fgmres(&mut op, &mut pre, b, x, m.max(1), params, progress),
+    };
+    // True residual check.
+    let n = b.len();
+    let mut r = vec![Complex64::new(0.0, 0.0); n];
+    op(x, &mut r);
+    r.par_iter_mut().zip(b.par_iter()).for_each(|(r, b)| *r = b - *r);
+    let bn = norm(b).max(f64::MIN_POSITIVE);
+    let res = norm(&r) / bn;
+    let mut info = info;
+    info.residual = res;
+    if !(res <= params.tol * 1.0001) {
+        return Err(AcousticsError::NotConverged {
+            iterations: info.iterations,
+            residual: res,
+            tolerance: params.tol,
+            history: info.history,
+        });
+    }
+    Ok(info)
+}
+
+fn bicgstab(
+    op: &mut dyn FnMut(&[Complex64], &mut [Complex64]),
+    pre: &mut dyn FnMut(&[Complex64], &mut [Complex64]),
+    b: &[Complex64],
+    x: &mut [Complex64],
+    params: &KrylovParams,
+    progress: &mut dyn FnMut(usize, f64),
+) -> KrylovInfo {
+    let n = b.len();
+    let z0 = Complex64::new(0.0, 0.0);
+    let bn = norm(b);
+    let mut info = KrylovInfo::default();
+    if bn == 0.0 {
+        x.iter_mut().for_each(|v| *v = z0);
+        return info;
+    }
+    let mut r = vec![z0; n];
+    op(x, &mut r);
+    r.par_iter_mut().zip(b.par_iter()).for_each(|(r, b)| *r = b - *r);
+    let r0 = r.clone();
+    let mut p = vec![z0; n];
+    let mut v = vec![z0; n];
+    let mut phat = vec![z0; n];
+    let mut shat = vec![z0; n];
+    let mut t = vec![z0; n];
+    let (mut rho, mut alpha, mut omega) = (Complex64::new(1.0, 0.0), Complex64::new(1.0, 0.0), Complex64::new(1.0, 0.0));
+    for it in 1..=params.max_iter {
+        let rho_new = dot(&r0, &r);
+        if rho_new.norm() == 0.0 {
+            break;
+        }
+        let beta = (rho_new / rho) * (alpha / omega);
+        rho = rho_new;
+        // p = r + β (p − ω v)
+        p.par_iter_mut()
+            .zip(r.par_iter().zip(v.par_iter()))
+            .for_each(|(p, (r, v))| *p = r + beta * (*p - omega * v));
+        pre(&p, &mut phat);
+        op(&phat, &mut v);
+        alpha = rho / dot(&r0, &v);
+        // s = r − α v (stored in r)
+        axpy(-alpha, &v, &mut r);
+        axpy(alpha, &phat, x);
+        let sn = norm(&r) / bn;
+        if sn <= params.tol {
+            info.iterations = it;
+            info.history.push(sn);
+            progress(it, sn);
+            break;
+        }
+        pre(&r, &mut shat);
+        op(&shat, &mut t);
+        let tt = dot(&t, &t);
+        omega = if tt.norm() == 0.0 { Complex64::new(0.0, 0.0) } else { dot(&t, &r) / tt };
+        axpy(omega, &shat, x);
+        axpy(-omega, &t, &mut r);
+        let rn = norm(&r) / bn;
+        info.iterations = it;
+        info.history.push(rn);
+        progress(it, rn);
+        if rn <= params.tol || !rn.is_finite() || omega.norm() == 0.0 {
+            break;
+        }
+    }
+    info
+}
+
+#[allow(clippy::too_many_arguments)]
+fn fgmres(
+    op: &mut dyn FnMut(&[Complex64], &mut [Complex64]),
+    pre: &mut dyn FnMut(&[Complex64], &mut [Complex64]),
+    b: &[Complex64],
+    x: &mut [Complex64],
+    m: usize,
+    params: &KrylovParams,
+    progress: &mut dyn FnMut(usize, f64),
+) -> KrylovInfo {
+    let n = b.len();
+    let z0 = Complex64::new(0.0, 0.0);
+    let bn = norm(b);
+    let mut info = KrylovInfo::default();
+    if bn == 0.0 {
+        x.iter_mut().for_each(|v| *v = z0);
+        return info;
+    }
+    let mut total = 0;
+    let mut r = vec![z0; n];
+    'outer: loop {
+        op(x, &mut r);
+        r.par_iter_mut().zip(b.par_iter()).for_each(|(r, b)| *r = b - *r);
+        let beta = norm(&r);
+        if beta / bn <= params.tol || total >= params.max_iter {
+            break;
+        }
+        let mut vs: Vec<Vec<Complex64>> = Vec::with_capacity(m + 1);
+        let mut zs: Vec<Vec<Complex64>> = Vec::with_capacity(m);
+        vs.push(r.iter().map(|v| v / beta).collect());
+        let mut hmat = vec![vec![z0; m]; m + 1];
+        let mut cs = vec![0.0f64; m];
+        let mut sn = vec![z0; m];
+        let mut g = vec![z0; m + 1];
+        g[0] = Complex64::new(beta, 0.0);
+        let mut kdone = 0;
+        for j in 0..m {
+            let mut z = vec![z0; n];
+            pre(&vs[j], &mut z);
+            let mut w = vec![z0; n];
+            op(&z, &mut w);
+            zs.push(z);
+            // modified Gram–Schmidt
+            for i in 0..=j {
+                let hij = dot(&vs[i], &w);
+                hmat[i][j] = hij;
+                axpy(-hij, &vs[i], &mut w);
+            }
+            let hn = norm(&w);
+            hmat[j + 1][j] = Complex64::new(hn, 0.0);
+            // apply previous Givens rotations
+            for i in 0..j {
+                let t = cs[i] * hmat[i][j] + sn[i] * hmat[i + 1][j];
+                hmat[i + 1][j] = -sn[i].conj() * hmat[i][j] + cs[i] * hmat[i + 1][j];
+                hmat[i][j] = t;
+            }
+            // new rotation zeroing h[j+1][j]
+            let (a, bb) = (hmat[j][j], hmat[j + 1][j]);
+            let den = (a.norm_sqr() + bb.norm_sqr()).sqrt();
+            if den == 0.0 {
+                kdone = j;
+                break;
+            }
+            let c = a.norm() / den;
+            let s = if a.norm() == 0.0 {
+                Complex64::new(1.0, 0.0)
+            } else {
+                (a / a.norm()) * bb.conj() / den
+            };
+            cs[j] = c;
+            sn[j] = s;
+            hmat[j][j] = c * a + s * bb;
+            hmat[j + 1][j] = z0;
+            g[j + 1] = -s.conj() * g[j];
+            g[j] *= c;
+            total += 1;
+            let rel = g[j + 1].norm() / bn;
+            info.history.push(rel);
+            progress(total, rel);
+            kdone = j + 1;
+            if rel <= params.tol || total >= params.max_iter || !rel.is_finite() {
+                break;
+            }
+            if hn > 0.0 {
+                vs.push(w.iter().map(|v| v / hn).collect());
+            } else {
+                break;
+            }
+        }
+        // back substitution
+        let mut y = vec![z0; kdone];
+        for i in (0..kdone).rev() {
+            let mut acc = g[i];
+            for l in i + 1..kdone {
+                acc -= hmat[i][l] * y[l];
+            }
+            y[i] = acc / hmat[i][i];
+        }
+        for (i, yi) in y.iter().enumerate() {
+            axpy(*yi, &zs[i], x);
+        }
+        info.iterations = total;
+        let last = info.history.last().copied().unwrap_or(1.0);
+        if last <= params.tol || total >= params.max_iter || !last.is_finite() {
+            break 'outer;
+        }
+    }
+    info
+}
