@@ -26,6 +26,10 @@ enum Command {
     Phantom(cmd::phantom::Args),
     /// Print what a volume, mesh or result file holds.
     Inspect(cmd::inspect::Args),
+    /// Mainlobe, sidelobes, sensitivities and overlaps of a beampattern (thesis 6.1).
+    Lobes(cmd::lobes::Args),
+    /// Statistics over shapes or individuals (two-sample KS test, summaries).
+    Stats(cmd::stats::Args),
     // New subcommands: one line here, one arm in `main`, one module in `cmd/`.
 }
 
@@ -34,6 +38,8 @@ fn main() {
     let result = match cli.command {
         Command::Phantom(args) => cmd::phantom::run(args),
         Command::Inspect(args) => cmd::inspect::run(args),
+        Command::Lobes(args) => cmd::lobes::run(args),
+        Command::Stats(args) => cmd::stats::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

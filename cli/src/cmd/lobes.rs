@@ -1,0 +1,213 @@
+//! `pinna lobes BEAMPATTERN --out DIR [--json]`: mainlobe, sidelobes, dominant sidelobe,
+//! total sensitivities and adjacent-frequency beam overlaps of a beampattern
+//! (`lobes` crate, thesis 6.1).
+//!
+//! BEAMPATTERN is a SOFA file (`.sofa`, as `acoustics::sofa::write_sofa` writes it) or a
+//! plain HDF5 beampattern (`.h5`/`.hdf5`). Its directions must be the cell centres of a
+//! full-sphere azimuth/elevation grid or of a HEALPix grid (NESTED), in any order; the
+//! gain is |u∞|. Writes `DIR/lobes.json` (the summary; also printed with `--json`) and
+//! `DIR/regions.csv` (`frequency_index,cell,azimuth_deg,elevation_deg,region`, region ∈
+//! mainlobe | sidelobe | dominant_sidelobe; a dominant-sidelobe cell is listed twice, as
+//! sidelobe and as dominant_sidelobe), both atomically. A single-frequency pattern needs
+//! `--no-overlaps` (overlaps compare adjacent frequencies).
+
+use crate::output::write_bytes_atomic;
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+use lobes::grid::Grid;
+use lobes::lobe::{analyse, LobeParams};
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+/// Arguments of `pinna lobes`.
+#[derive(Parser)]
+pub struct Args {
+    /// Beampattern file (.sofa, .h5, .hdf5).
+    beampattern: PathBuf,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+    /// Mainlobe contour below the global maximum, dB.
+    #[arg(long, default_value_t = 3.0)]
+    mainlobe_db: f64,
+    /// Sidelobe-region floor below the global maximum, dB.
+    #[arg(long, default_value_t = 15.0)]
+    floor_db: f64,
+    /// Dominant-sidelobe contour below its own maximum, dB.
+    #[arg(long, default_value_t = 3.0)]
+    sidelobe_db: f64,
+    /// Skip the adjacent-frequency overlaps (needed for a single frequency).
+    #[arg(long)]
+    no_overlaps: bool,
+}
+
+#[derive(Serialize)]
+struct Summary {
+    file: String,
+    grid: String,
+    directions: usize,
+    params: LobeParams,
+    frequencies: Vec<FreqSummary>,
+    mean_mainlobe_sensitivity_sr: f64,
+    mean_sidelobe_sensitivity_sr: f64,
+    strong_sidelobes: bool,
+    mainlobe_overlaps: Option<Vec<f64>>,
+    mainlobe_mean_overlap: Option<f64>,
+    sidelobe_overlaps: Option<Vec<f64>>,
+    sidelobe_mean_overlap: Option<f64>,
+}
+
+#[derive(Serialize)]
+struct FreqSummary {
+    frequency_hz: f64,
+    mainlobe_azimuth_deg: f64,
+    mainlobe_elevation_deg: f64,
+    mainlobe_solid_angle_sr: f64,
+    mainlobe_sensitivity_sr: f64,
+    sidelobe_solid_angle_sr: f64,
+    sidelobe_sensitivity_sr: f64,
+    dominant_sidelobe: Option<Dominant>,
+}
+
+#[derive(Serialize)]
+struct Dominant {
+    azimuth_deg: f64,
+    elevation_deg: f64,
+    gain_db: f64,
+    solid_angle_sr: f64,
+}
+
+/// Runs `pinna lobes`.
+pub fn run(args: Args) -> Result<()> {
+    // Validate everything before computing.
+    let params = LobeParams {
+        mainlobe_drop_db: args.mainlobe_db,
+        sidelobe_floor_db: args.floor_db,
+        sidelobe_drop_db: args.sidelobe_db,
+        ..LobeParams::default()
+    };
+    let path = &args.beampattern;
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let bp = match ext.as_str() {
+        "sofa" => acoustics::sofa::read_sofa(path)?,
+        "h5" | "hdf5" => acoustics::sofa::read_hdf5(path)?,
+        _ => bail!(
+            "{}: unknown beampattern format '.{ext}'; expected .sofa, .h5 or .hdf5",
+            path.display()
+        ),
+    };
+    let nf = bp.frequencies_hz.len();
+    if nf < 2 && !args.no_overlaps {
+        bail!(
+            "{}: {nf} frequency; beam overlaps need at least 2 adjacent frequencies (pass --no-overlaps to skip them)",
+            path.display()
+        );
+    }
+    let (grid, perm) = Grid::from_directions(&bp.directions_rad, 1e-7)
+        .with_context(|| format!("{}: directions", path.display()))?;
+    let g = grid.as_dyn();
+    let n = g.len();
+    let mut gains = vec![0.0; n * nf];
+    for f in 0..nf {
+        for (d, &cell) in perm.iter().enumerate() {
+            gains[f * n + cell] = bp.values[f * n + d].norm();
+        }
+    }
+    let an = analyse(g, &gains, nf, &params).with_context(|| format!("{}: lobes", path.display()))?;
+    let w = g.solid_angles();
+    let (mo, mm, so, sm) = if args.no_overlaps {
+        (None, None, None, None)
+    } else {
+        let (mo, mm) = an.mainlobe_overlaps(&w)?;
+        let (so, sm) = an.sidelobe_overlaps(&w)?;
+        (Some(mo), Some(mm), Some(so), Some(sm))
+    };
+    let mut regions = String::from("frequency_index,cell,azimuth_deg,elevation_deg,region\n");
+    let mut freqs = Vec::with_capacity(nf);
+    for (f, l) in an.per_frequency.iter().enumerate() {
+        let c = g.centre(l.peak_cell);
+        let mut put = |cells: &[usize], name: &str| {
+            for &i in cells {
+                let d = g.centre(i);
+                let _ = writeln!(regions, "{f},{i},{:.6},{:.6},{name}", d.az.to_degrees(), d.el.to_degrees());
+            }
+        };
+        put(l.mainlobe.cells(), "mainlobe");
+        put(l.sidelobes.cells(), "sidelobe");
+        if let Some(d) = &l.dominant {
+            put(d.region.cells(), "dominant_sidelobe");
+        }
+        freqs.push(FreqSummary {
+            frequency_hz: bp.frequencies_hz[f],
+            mainlobe_azimuth_deg: c.az.to_degrees(),
+            mainlobe_elevation_deg: c.el.to_degrees(),
+            mainlobe_solid_angle_sr: l.mainlobe_solid_angle,
+            mainlobe_sensitivity_sr: l.mainlobe_sensitivity,
+            sidelobe_solid_angle_sr: l.sidelobe_solid_angle,
+            sidelobe_sensitivity_sr: l.sidelobe_sensitivity,
+            dominant_sidelobe: l.dominant.as_ref().map(|d| {
+                let c = g.centre(d.peak_cell);
+                Dominant {
+                    azimuth_deg: c.az.to_degrees(),
+                    elevation_deg: c.el.to_degrees(),
+                    gain_db: 20.0 * d.peak_gain.log10(),
+                    solid_angle_sr: d.solid_angle,
+                }
+            }),
+        });
+    }
+    let summary = Summary {
+        file: path.display().to_string(),
+        grid: g.describe(),
+        directions: n,
+        params,
+        frequencies: freqs,
+        mean_mainlobe_sensitivity_sr: an.mean_mainlobe_sensitivity,
+        mean_sidelobe_sensitivity_sr: an.mean_sidelobe_sensitivity,
+        strong_sidelobes: an.strong_sidelobes,
+        mainlobe_overlaps: mo,
+        mainlobe_mean_overlap: mm,
+        sidelobe_overlaps: so,
+        sidelobe_mean_overlap: sm,
+    };
+    let json = serde_json::to_string_pretty(&summary)?;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    write_bytes_atomic(&args.out.join("lobes.json"), json.as_bytes())?;
+    write_bytes_atomic(&args.out.join("regions.csv"), regions.as_bytes())?;
+    if args.json {
+        println!("{json}");
+    } else {
+        println!("{} ({}, {} frequencies)", summary.file, summary.grid, nf);
+        println!("freq_kHz  ML_az  ML_el  ML_sr   T_ML    SL_sr   T_SL    dominant(az, el, dB, sr)");
+        for f in &summary.frequencies {
+            let dom = f
+                .dominant_sidelobe
+                .as_ref()
+                .map(|d| format!("{:.1}, {:.1}, {:.1}, {:.4}", d.azimuth_deg, d.elevation_deg, d.gain_db, d.solid_angle_sr))
+                .unwrap_or_else(|| "none".into());
+            println!(
+                "{:8.2} {:6.1} {:6.1} {:7.4} {:7.4} {:7.4} {:7.4}  {dom}",
+                f.frequency_hz / 1e3,
+                f.mainlobe_azimuth_deg,
+                f.mainlobe_elevation_deg,
+                f.mainlobe_solid_angle_sr,
+                f.mainlobe_sensitivity_sr,
+                f.sidelobe_solid_angle_sr,
+                f.sidelobe_sensitivity_sr
+            );
+        }
+        println!(
+            "mean T_ML {:.4} sr, mean T_SL {:.4} sr, strong sidelobes: {}",
+            summary.mean_mainlobe_sensitivity_sr, summary.mean_sidelobe_sensitivity_sr, summary.strong_sidelobes
+        );
+        if let (Some(m), Some(s)) = (summary.mainlobe_mean_overlap, summary.sidelobe_mean_overlap) {
+            println!("mean overlap: mainlobe {m:.4}, dominant sidelobe {s:.4}");
+        }
+        println!("wrote {}/lobes.json and regions.csv", args.out.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,163 @@
+//! End-to-end checks of `pinna lobes` and `pinna stats` over the built binary.
+
+use acoustics::sofa::{write_hdf5, write_sofa, SofaMetadata};
+use acoustics::Beampattern;
+use num_complex::Complex64;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn pinna() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_pinna"))
+}
+
+fn tmp(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pinna-cli-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Two von Mises–Fisher lobes on a 2° grid: a mainlobe at (0°, 0°) with its −3 dB
+/// contour at 15°, a sidelobe at (120°, 30°) 6 dB down with its own −3 dB contour at 10°.
+fn pattern(nf: usize) -> Beampattern {
+    let step = 2.0f64;
+    let (na, ne) = (180usize, 90usize);
+    let mut dirs = Vec::new();
+    for r in 0..ne {
+        for c in 0..na {
+            dirs.push([(-180.0 + step * (c as f64 + 0.5)).to_radians(), (-90.0 + step * (r as f64 + 0.5)).to_radians()]);
+        }
+    }
+    let unit = |az: f64, el: f64| [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()];
+    let t3 = 10f64.powf(-0.15);
+    let kappa = |alpha_deg: f64| -t3.ln() / (1.0 - alpha_deg.to_radians().cos());
+    let a = unit(0.0, 0.0);
+    let b = unit(120f64.to_radians(), 30f64.to_radians());
+    let (ka, kb, lb) = (kappa(15.0), kappa(10.0), 10f64.powf(-6.0 / 20.0));
+    let mut values = Vec::new();
+    for f in 0..nf {
+        for d in &dirs {
+            let u = unit(d[0], d[1]);
+            let da = a[0] * u[0] + a[1] * u[1] + a[2] * u[2];
+            let db = b[0] * u[0] + b[1] * u[1] + b[2] * u[2];
+            let g = (ka * (da - 1.0)).exp().max(lb * (kb * (db - 1.0)).exp());
+            values.push(Complex64::from_polar(g, 0.3 * f as f64 + d[0]));
+        }
+    }
+    Beampattern {
+        frequencies_hz: (0..nf).map(|f| 60e3 + 5e3 * f as f64).collect(),
+        directions_rad: dirs,
+        values,
+        source_m: [0.0, 0.0, 0.0],
+    }
+}
+
+fn run_json(args: &[&str]) -> serde_json::Value {
+    let out = pinna().args(args).output().unwrap();
+    assert!(out.status.success(), "pinna {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn lobes_of_a_synthetic_sofa_pattern() {
+    let d = tmp("lobes");
+    let f = d.join("bp.sofa");
+    write_sofa(&f, &pattern(5), &SofaMetadata::default()).unwrap();
+    let out = d.join("out");
+    let j = run_json(&["lobes", f.to_str().unwrap(), "--out", out.to_str().unwrap(), "--json"]);
+    assert_eq!(j["grid"], "azel 180x90");
+    let fr = j["frequencies"].as_array().unwrap();
+    assert_eq!(fr.len(), 5);
+    let cap = |deg: f64| 2.0 * std::f64::consts::PI * (1.0 - deg.to_radians().cos());
+    for x in fr {
+        assert!(x["mainlobe_azimuth_deg"].as_f64().unwrap().abs() <= 1.0);
+        let ml = x["mainlobe_solid_angle_sr"].as_f64().unwrap();
+        assert!((ml / cap(15.0) - 1.0).abs() < 0.03, "{ml}");
+        let dom = &x["dominant_sidelobe"];
+        assert!((dom["azimuth_deg"].as_f64().unwrap() - 120.0).abs() <= 1.0);
+        assert!((dom["gain_db"].as_f64().unwrap() + 6.0).abs() < 0.05);
+        assert!((dom["solid_angle_sr"].as_f64().unwrap() / cap(10.0) - 1.0).abs() < 0.05);
+    }
+    // Same pattern at every frequency: overlaps are 1.
+    assert_eq!(j["mainlobe_overlaps"].as_array().unwrap().len(), 4);
+    assert_eq!(j["mainlobe_mean_overlap"].as_f64().unwrap(), 1.0);
+    assert_eq!(j["sidelobe_mean_overlap"].as_f64().unwrap(), 1.0);
+    assert!(out.join("lobes.json").exists() && out.join("regions.csv").exists());
+    // The plain HDF5 file gives the same answer.
+    let h = d.join("bp.h5");
+    write_hdf5(&h, &pattern(5)).unwrap();
+    let j2 = run_json(&["lobes", h.to_str().unwrap(), "--out", d.join("out2").to_str().unwrap(), "--json"]);
+    assert_eq!(j2["frequencies"], j["frequencies"]);
+}
+
+#[test]
+fn lobes_bad_input_fails_without_output() {
+    let d = tmp("lobes-bad");
+    let f = d.join("one.sofa");
+    write_sofa(&f, &pattern(1), &SofaMetadata::default()).unwrap();
+    let out = d.join("out");
+    let o = pinna().args(["lobes", f.to_str().unwrap(), "--out", out.to_str().unwrap()]).output().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("at least 2 adjacent frequencies"), "{e}");
+    assert!(!out.exists());
+    // With --no-overlaps a single frequency works.
+    let j = run_json(&["lobes", f.to_str().unwrap(), "--out", out.to_str().unwrap(), "--json", "--no-overlaps"]);
+    assert!(j["mainlobe_overlaps"].is_null());
+    // A NaN gain is named.
+    let mut bp = pattern(2);
+    bp.values[123] = Complex64::new(f64::NAN, 0.0);
+    let f = d.join("nan.sofa");
+    write_sofa(&f, &bp, &SofaMetadata::default()).unwrap();
+    let o = pinna().args(["lobes", f.to_str().unwrap(), "--out", d.join("o3").to_str().unwrap()]).output().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("direction index") && e.contains("NaN"), "{e}");
+    assert!(!d.join("o3").join("lobes.json").exists());
+    // Directions that are not a full grid.
+    let mut bp = pattern(2);
+    let nd = bp.directions_rad.len();
+    bp.directions_rad.truncate(nd - 180);
+    bp.values = bp.values[..2 * (nd - 180)].to_vec();
+    let f = d.join("partial.sofa");
+    write_sofa(&f, &bp, &SofaMetadata::default()).unwrap();
+    let o = pinna().args(["lobes", f.to_str().unwrap(), "--out", d.join("o4").to_str().unwrap()]).output().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not the cell centres"));
+}
+
+fn write_csv(p: &Path, header: bool, v: &[f64]) {
+    let mut s = String::new();
+    if header {
+        s.push_str("overlap,shape\n");
+    }
+    for x in v {
+        s.push_str(&format!("{x:?},s\n"));
+    }
+    std::fs::write(p, s).unwrap();
+}
+
+#[test]
+fn stats_ks_matches_scipy() {
+    // Case 0 of shared/reference/ks_2samp.json (scipy 1.17.1).
+    let a = [0.345584192064786, 0.8216181435011584, 0.33043707618338714, -1.303157231604361, 0.9053558666731177, 0.4463745723640113, -0.5369532353602852, 0.5811181041963531];
+    let b = [0.36457239618607573, 0.294132496655526, 0.02842224131579679, 0.5467129866124469, -0.7364540870016669, -0.16290994799305278, -0.48211931267997826, 0.5988462126346276];
+    let d = tmp("ks");
+    let (pa, pb) = (d.join("a.csv"), d.join("b.csv"));
+    write_csv(&pa, true, &a);
+    write_csv(&pb, false, &b);
+    for (m, p) in [("exact", 0.6601398601398599), ("asymp", 0.51953125), ("auto", 0.6601398601398599)] {
+        let j = run_json(&["stats", "ks", pa.to_str().unwrap(), pb.to_str().unwrap(), "--method", m, "--json"]);
+        assert_eq!(j["statistic"].as_f64().unwrap(), 0.375);
+        assert!((j["pvalue"].as_f64().unwrap() / p - 1.0).abs() < 1e-12);
+        assert_eq!(j["method"], if m == "asymp" { "asymp" } else { "exact" });
+    }
+    let j = run_json(&["stats", "summary", pa.to_str().unwrap(), "--json"]);
+    assert_eq!(j["n"], 8);
+    // A bad value names file and line.
+    std::fs::write(d.join("bad.csv"), "1.0\n2.0\nabc\n").unwrap();
+    let o = pinna().args(["stats", "ks", pa.to_str().unwrap(), d.join("bad.csv").to_str().unwrap()]).output().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("bad.csv: line 3") && e.contains("'abc'"), "{e}");
+}
