@@ -1,13 +1,102 @@
-//! `pinna inspect`: see issue 2.
-use anyhow::Result;
-use std::path::PathBuf;
+//! `pinna inspect`: say what a volume, mesh or result file holds.
 
+use anyhow::{Context, Result};
+use deform::volume_io::{self, ReadOptions};
+use std::path::{Path, PathBuf};
+
+/// Print what a file holds: CT volumes (HDF5, NRRD, slice folders, STL/PLY surfaces),
+/// hex meshes (HDF5 `/nodes` + `/elements`), phantom ground truth, SOFA beampatterns,
+/// or any other HDF5 file's datasets.
 #[derive(clap::Args)]
+#[command(after_help = "Examples:\n  pinna inspect phantom/ct.h5\n  pinna inspect scans/slices/ --json\n  pinna inspect head.stl --voxel-mm 0.2")]
 pub struct Args {
-    /// File to describe.
+    /// File or slice folder to describe.
     pub file: PathBuf,
+    /// Voxel edge for surface meshes (STL/PLY), millimetres.
+    #[arg(long)]
+    pub voxel_mm: Option<f64>,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
 }
 
-pub fn run(_args: Args) -> Result<()> {
-    anyhow::bail!("not implemented yet")
+fn describe_volume(path: &Path, v: &deform::Volume, json: bool) -> Result<()> {
+    let c = v.label_counts();
+    let h = v.voxel_size_m;
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({"kind": "volume", "path": path, "dims": v.dims, "voxel_size_m": h,
+                "origin_m": v.origin_m, "air_voxels": c[0], "tissue_voxels": c[1], "landmark_voxels": c[2],
+                "solid_volume_m3": (c[1] + c[2]) as f64 * h.powi(3)})
+        );
+    } else {
+        println!("{}: CT volume", path.display());
+        println!("  dims        {} × {} × {} voxels (x, y, z)", v.dims[0], v.dims[1], v.dims[2]);
+        println!("  voxel       {:.4} mm, origin {:?} m", h * 1e3, v.origin_m);
+        println!("  labels      air {}, tissue {}, landmark {}", c[0], c[1], c[2]);
+        println!("  solid       {:.2} mm³", (c[1] + c[2]) as f64 * h.powi(3) * 1e9);
+    }
+    Ok(())
+}
+
+fn describe_hdf5(path: &Path, json: bool) -> Result<()> {
+    let file = hdf5::File::open(path).with_context(|| format!("{}: not a readable HDF5 file", path.display()))?;
+    let names = file.member_names().unwrap_or_default();
+    if names.iter().any(|n| n == "volume") {
+        let v = volume_io::hdf5_volume::read(path, None)?;
+        return describe_volume(path, &v, json);
+    }
+    let kind = if names.iter().any(|n| n == "nodes_m") {
+        "phantom ground truth"
+    } else if names.iter().any(|n| n == "nodes") && names.iter().any(|n| n == "elements") {
+        "hex mesh"
+    } else if file.attr_names().unwrap_or_default().iter().any(|a| a == "SOFAConventions") {
+        "SOFA file"
+    } else {
+        "HDF5 file"
+    };
+    let mut datasets = Vec::new();
+    for n in &names {
+        if let Ok(ds) = file.dataset(n) {
+            datasets.push((n.clone(), ds.shape()));
+        }
+    }
+    if json {
+        let list: Vec<_> = datasets.iter().map(|(n, s)| serde_json::json!({"name": n, "shape": s})).collect();
+        println!("{}", serde_json::json!({"kind": kind, "path": path, "datasets": list}));
+    } else {
+        println!("{}: {kind}", path.display());
+        for (n, s) in &datasets {
+            println!("  /{n:<24} {s:?}");
+        }
+    }
+    Ok(())
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let path = &args.file;
+    if !path.exists() {
+        anyhow::bail!("{}: no such file or folder", path.display());
+    }
+    let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+    match ext.as_str() {
+        "h5" | "hdf5" | "hdf" | "sofa" => describe_hdf5(path, args.json),
+        "vtk" => {
+            let head = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+            let text = String::from_utf8_lossy(&head[..head.len().min(512)]).into_owned();
+            let lines: Vec<&str> = text.lines().take(5).collect();
+            if args.json {
+                println!("{}", serde_json::json!({"kind": "vtk", "path": path, "header": lines}));
+            } else {
+                println!("{}: legacy VTK\n  {}", path.display(), lines.join("\n  "));
+            }
+            Ok(())
+        }
+        _ => {
+            let options = ReadOptions { voxel_size_m: args.voxel_mm.map(|v| v * 1e-3), ..Default::default() };
+            let v = volume_io::read_any(path, &options)?;
+            describe_volume(path, &v, args.json)
+        }
+    }
 }

@@ -1,14 +1,89 @@
-//! `pinna phantom`: see issue 2.
-use anyhow::Result;
-use std::path::PathBuf;
+//! `pinna phantom`: generate the synthetic pinna phantom and its ground truth.
 
+use anyhow::{Context, Result};
+use std::path::PathBuf;
+use std::time::Instant;
+use validation::phantom::{self, PhantomParams};
+
+/// Generate the synthetic pinna phantom (CT volume, stereo calibration, landmark
+/// observations, correspondence table, ground-truth cycle).
 #[derive(clap::Args)]
+#[command(after_help = "Example:\n  pinna phantom --out phantom --voxel-mm 0.25 --seed 7 --json")]
 pub struct Args {
-    /// Output folder.
+    /// Output folder (created if needed; files are renamed into place when complete).
     #[arg(long)]
     pub out: PathBuf,
+    /// Voxel edge in millimetres (0.1 ≈ a quarter-million tissue voxels).
+    #[arg(long, default_value_t = 0.1)]
+    pub voxel_mm: f64,
+    /// Seed of every random choice.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Pixel noise standard deviation (px).
+    #[arg(long, default_value_t = 1.0)]
+    pub noise_px: f64,
+    /// Print one JSON object on stdout instead of the summary.
+    #[arg(long)]
+    pub json: bool,
 }
 
-pub fn run(_args: Args) -> Result<()> {
-    anyhow::bail!("not implemented yet")
+pub fn run(args: Args) -> Result<()> {
+    if !(args.voxel_mm.is_finite() && args.voxel_mm > 0.0 && args.voxel_mm <= 1.0) {
+        anyhow::bail!("--voxel-mm: expected a voxel edge in (0, 1] mm, got {}", args.voxel_mm);
+    }
+    let params = PhantomParams {
+        voxel_size_m: args.voxel_mm * 1e-3,
+        seed: args.seed,
+        noise_px: args.noise_px,
+        ..PhantomParams::default()
+    };
+    let t0 = Instant::now();
+    let ph = phantom::generate(&params).context("generating the phantom")?;
+    let t_gen = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let files = phantom::output::write(&ph, &args.out)
+        .with_context(|| format!("writing the phantom into {}", args.out.display()))?;
+    let t_write = t1.elapsed().as_secs_f64();
+    let counts = ph.volume.label_counts();
+    let max_strain = ph.truth.max_edge_strain.iter().cloned().fold(0.0, f64::max);
+    let max_tip = ph.truth.tip_displacement_m.iter().cloned().fold(0.0, f64::max);
+    if args.json {
+        let out = serde_json::json!({
+            "landmarks": ph.ct_landmarks.len(),
+            "tissue_voxels": counts[1] + counts[2],
+            "landmark_voxels": counts[2],
+            "voxel_size_m": ph.volume.voxel_size_m,
+            "dims": ph.volume.dims,
+            "nodes": ph.mesh.node_count(),
+            "elements": ph.mesh.element_count(),
+            "instants": ph.truth.amplitude.len(),
+            "observations": ph.observations.len(),
+            "ear_canal_m": ph.params.shape.ear_canal(),
+            "antitragus_top_m": ph.params.shape.antitragus_top_m,
+            "max_edge_strain": max_strain,
+            "max_tip_displacement_m": max_tip,
+            "seconds": {"generate": t_gen, "write": t_write},
+            "files": files,
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        let h = ph.volume.voxel_size_m;
+        let d = ph.volume.dims;
+        println!("pinna phantom → {}", args.out.display());
+        println!(
+            "  volume     {} × {} × {} voxels of {:.3} mm ({:.1} × {:.1} × {:.1} mm)",
+            d[0], d[1], d[2], h * 1e3, d[0] as f64 * h * 1e3, d[1] as f64 * h * 1e3, d[2] as f64 * h * 1e3
+        );
+        println!("  tissue     {} voxels ({} landmark), {:.1} mm³", counts[1] + counts[2], counts[2], (counts[1] + counts[2]) as f64 * h.powi(3) * 1e9);
+        println!("  mesh       {} nodes, {} hex elements", ph.mesh.node_count(), ph.mesh.element_count());
+        println!("  landmarks  {} painted, {} found in the CT", ph.dots.len(), ph.ct_landmarks.len());
+        let per_frame: Vec<usize> = (0..ph.truth.amplitude.len())
+            .map(|f| ph.observations.iter().filter(|o| o.frame == f).count())
+            .collect();
+        println!("  cycle      {} instants, tip displacement up to {:.2} mm, edge-length change ≤ {:.2} %", per_frame.len(), max_tip * 1e3, max_strain * 100.0);
+        println!("  observed   {} rows; per frame {:?}", ph.observations.len(), per_frame);
+        println!("  time       generate {t_gen:.2} s, write {t_write:.2} s");
+        println!("  files      ct.h5 mesh.vtk calibration.json observations.csv correspondence.csv ct_landmarks.csv truth.h5 phantom.json");
+    }
+    Ok(())
 }
