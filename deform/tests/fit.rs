@@ -105,6 +105,15 @@ fn landmark_space_equals_full_solve() {
             let cond = ls.condition_number(theta, &s).unwrap();
             eprintln!("{name}: θ = {theta:e}: rel. max error {err:.2e}, cond(I + CF) = {cond:.2e}");
             assert!(err <= tol, "{name} θ = {theta}: {err:e} > {tol:e}");
+            // The prepared-weights sweep path gives the same U.
+            let sw = ls.prepare_weights(&s).unwrap();
+            let mut ws = Workspace::default();
+            ls.evaluate_sweep(theta, &sw, &d, &mut ws).unwrap();
+            let mut u2 = vec![0.0; k.n];
+            ls.displacement(&ws.g, &mut u2);
+            let err2 = rel_max(&u2, &full);
+            eprintln!("    sweep path: rel. max error {err2:.2e}");
+            assert!(err2 <= tol, "sweep path {name} θ = {theta}: {err2:e} > {tol:e}");
             // HU = F g agrees with H applied to the full U.
             let mut hu = vec![0.0; 3 * l];
             sel.apply(&full, &mut hu);
@@ -199,7 +208,14 @@ fn rigid_modes_reproduced_exactly_with_zero_energy() {
                 let unorm2: f64 = u.iter().map(|v| v * v).sum();
                 assert!(e_full.abs() < 1e-12 * kmax * unorm2, "mode {mode}: ½UᵀKU = {e_full:e}");
                 // the landmark-space energy is zero relative to a non-rigid fit's energy
+                let sw = ls.prepare_weights(s).unwrap();
+                let mut ws = Workspace::default();
+                let ev = ls.evaluate_sweep(theta, &sw, &d, &mut ws).unwrap();
+                let mut u2 = vec![0.0; k.n];
+                ls.displacement(&ws.g, &mut u2);
+                assert!(rel_max(&u2, &r) < 1e-9, "sweep path, mode {mode} θ = {theta}: {:e}", rel_max(&u2, &r));
                 let e_ls = ls.strain_energy(&fit.g);
+                let e_sweep = ev.strain_energy;
                 // reference: a non-rigid fit at θ = 1 with D of the same size
                 let dn = d.iter().map(|v| v * v).sum::<f64>().sqrt();
                 let en = d_elastic.iter().map(|v| v * v).sum::<f64>().sqrt();
@@ -207,6 +223,7 @@ fn rigid_modes_reproduced_exactly_with_zero_energy() {
                 let fit2 = ls.solve(1.0, s, &de).unwrap();
                 let e_ref = ls.strain_energy(&fit2.g);
                 assert!(e_ls.abs() < 1e-9 * e_ref, "mode {mode} θ={theta}: {e_ls:e} vs {e_ref:e}");
+                assert!(e_sweep.abs() < 1e-9 * e_ref, "sweep: mode {mode} θ={theta}: {e_sweep:e} vs {e_ref:e}");
             }
         }
     }
@@ -282,11 +299,21 @@ fn rms_decreases_monotonically_to_zero_as_theta_grows() {
     let d = random_d(&mut rng, sel.len());
     let d_rms = (d.iter().map(|v| v * v).sum::<f64>() / sel.len() as f64).sqrt();
     let mut ws = Workspace::default();
+    let sweep = ls.prepare_weights(&Weights::Identity).unwrap();
     let mut prev_rms = f64::INFINITY;
     let mut prev_e = 0.0;
     for p in -4..=8 {
         let theta = 10f64.powi(p);
         let ev = ls.evaluate(theta, &Weights::Identity, &d, &mut ws).unwrap();
+        let mut ws2 = Workspace::default();
+        let ev2 = ls.evaluate_sweep(theta, &sweep, &d, &mut ws2).unwrap();
+        assert!((ev2.rms_landmarks_m - ev.rms_landmarks_m).abs() <= 1e-9 * d_rms + 1e-6 * ev.rms_landmarks_m);
+        assert!(
+            (ev2.strain_energy - ev.strain_energy).abs() <= 1e-7 * ev.strain_energy,
+            "θ = {theta}: sweep energy {:e} vs {:e}",
+            ev2.strain_energy,
+            ev.strain_energy
+        );
         assert!(ev.rms_landmarks_m < prev_rms, "RMS not decreasing at θ = {theta}");
         assert!(ev.strain_energy > prev_e, "energy not increasing at θ = {theta}");
         // cross-check the landmark-space RMS with H applied to the full U
