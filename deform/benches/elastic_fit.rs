@@ -50,6 +50,18 @@ fn shell(scale: f64) -> Volume {
     v
 }
 
+/// Peak resident set size so far (VmHWM), GB.
+fn peak_rss_gb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse::<f64>().ok()))
+        })
+        .map_or(f64::NAN, |kb| kb * 1024.0 / 1e9)
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -119,6 +131,7 @@ fn elastic_fit_benchmark() {
         info.factor_len,
         info.factor_len as f64 * 8e-9
     );
+    println!("peak RSS after the landmark-space build (VmHWM): {:.2} GB", peak_rss_gb());
 
     // 9 frames: a smooth bending field plus a frame-dependent rigid part.
     let frames: Vec<Vec<f64>> = (0..9)
@@ -191,6 +204,7 @@ fn elastic_fit_benchmark() {
     let nrm = full.iter().fold(0.0f64, |m, a| m.max(a.abs()));
     println!("reference full solve (Cholesky of K + ΘHᵀH, ND ordering): {full_s:.1} s; landmark-space U vs full: rel. max diff {:.2e}", diff / nrm);
     let _ = Ordering::Amd;
+    println!("peak RSS after the reference full solve (VmHWM): {:.2} GB", peak_rss_gb());
 
     if let Some(dir) = out_dir {
         std::fs::create_dir_all(&dir).unwrap();

@@ -228,73 +228,106 @@ fn check_mesh(mesh: &HexMesh) -> Result<()> {
     Ok(())
 }
 
+/// Sorted, unique neighbour nodes of node `p` (nodes sharing an element), into `nbr`.
+fn neighbours(mesh: &HexMesh, inc: &[usize], nbr: &mut Vec<usize>) {
+    nbr.clear();
+    for &e in inc {
+        nbr.extend_from_slice(&mesh.elements[e]);
+    }
+    nbr.sort_unstable();
+    nbr.dedup();
+}
+
 /// Scatter into a [`SymCsc`]; `ke(e)` returns element `e`'s matrix.
+///
+/// Two passes over node chunks: the first counts each node's neighbours (column
+/// lengths, prefix-summed into `col_ptr`), the second fills every chunk's disjoint
+/// slice of `row_idx`/`val` in place, in parallel.
 fn assemble_with<'a, F>(mesh: &HexMesh, ke: F) -> SymCsc
 where
     F: Fn(usize) -> &'a ElementMatrix + Sync,
 {
     let n_nodes = mesh.node_count();
     let (ne_ptr, ne) = node_elements(mesh);
-    const CHUNK: usize = 512;
-    // Each chunk of nodes yields (per-column lengths, rows, values) for its 3·len columns.
-    let chunks: Vec<(Vec<usize>, Vec<usize>, Vec<f64>)> = (0..n_nodes.div_ceil(CHUNK))
+    const CHUNK: usize = 1024;
+    let n_chunks = n_nodes.div_ceil(CHUNK);
+    let chunk_nodes = |ci: usize| ci * CHUNK..((ci + 1) * CHUNK).min(n_nodes);
+    // Pass 1: neighbour counts.
+    let counts: Vec<usize> = (0..n_chunks)
         .into_par_iter()
-        .map(|ci| {
-            let mut lens = Vec::new();
-            let mut rows = Vec::new();
-            let mut vals = Vec::new();
-            let mut nbr: Vec<usize> = Vec::new();
-            for p in ci * CHUNK..((ci + 1) * CHUNK).min(n_nodes) {
-                let inc = &ne[ne_ptr[p]..ne_ptr[p + 1]];
-                nbr.clear();
-                for &e in inc {
-                    nbr.extend_from_slice(&mesh.elements[e]);
-                }
-                nbr.sort_unstable();
-                nbr.dedup();
-                let m = nbr.len();
-                let mut col = vec![0.0; 3 * m * 3]; // [axis i][neighbour k][axis j]
-                for &e in inc {
-                    let k = ke(e);
-                    let conn = &mesh.elements[e];
-                    for (a, _) in conn.iter().enumerate().filter(|&(_, &q)| q == p) {
-                        for (b, &q) in conn.iter().enumerate() {
-                            let kq = nbr.binary_search(&q).expect("neighbour");
-                            for i in 0..3 {
-                                for j in 0..3 {
-                                    // K[3q+j, 3p+i] += kₑ[3b+j, 3a+i]
-                                    col[(i * m + kq) * 3 + j] += k[3 * b + j][3 * a + i];
-                                }
+        .flat_map_iter(|ci| {
+            let mut nbr = Vec::with_capacity(64);
+            chunk_nodes(ci)
+                .map(|p| {
+                    neighbours(mesh, &ne[ne_ptr[p]..ne_ptr[p + 1]], &mut nbr);
+                    nbr.len()
+                })
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let mut col_ptr = Vec::with_capacity(3 * n_nodes + 1);
+    col_ptr.push(0usize);
+    for &m in &counts {
+        for _ in 0..3 {
+            let last = *col_ptr.last().expect("non-empty");
+            col_ptr.push(last + 3 * m);
+        }
+    }
+    let nnz = col_ptr[3 * n_nodes];
+    let mut row_idx = vec![0usize; nnz];
+    let mut val = vec![0.0f64; nnz];
+    // Disjoint output slices per chunk.
+    let mut parts = Vec::with_capacity(n_chunks);
+    {
+        let (mut rest_r, mut rest_v) = (&mut row_idx[..], &mut val[..]);
+        for ci in 0..n_chunks {
+            let r = chunk_nodes(ci);
+            let len = col_ptr[3 * r.end] - col_ptr[3 * r.start];
+            let (a, b) = rest_r.split_at_mut(len);
+            let (c, d) = rest_v.split_at_mut(len);
+            parts.push((ci, a, c));
+            rest_r = b;
+            rest_v = d;
+        }
+    }
+    // Pass 2: fill.
+    parts.into_par_iter().for_each(|(ci, rows, vals)| {
+        let mut nbr = Vec::with_capacity(64);
+        let mut col: Vec<f64> = Vec::with_capacity(3 * 27 * 3);
+        let base = col_ptr[3 * chunk_nodes(ci).start];
+        for p in chunk_nodes(ci) {
+            let inc = &ne[ne_ptr[p]..ne_ptr[p + 1]];
+            neighbours(mesh, inc, &mut nbr);
+            let m = nbr.len();
+            col.clear();
+            col.resize(9 * m, 0.0); // [axis i][neighbour k][axis j]
+            for &e in inc {
+                let k = ke(e);
+                let conn = &mesh.elements[e];
+                for (a, _) in conn.iter().enumerate().filter(|&(_, &q)| q == p) {
+                    for (b, &q) in conn.iter().enumerate() {
+                        let kq = nbr.binary_search(&q).expect("neighbour");
+                        for i in 0..3 {
+                            for j in 0..3 {
+                                // K[3q+j, 3p+i] += kₑ[3b+j, 3a+i]
+                                col[(i * m + kq) * 3 + j] += k[3 * b + j][3 * a + i];
                             }
                         }
                     }
                 }
-                for i in 0..3 {
-                    lens.push(3 * m);
-                    for (kq, &q) in nbr.iter().enumerate() {
-                        for j in 0..3 {
-                            rows.push(3 * q + j);
-                            vals.push(col[(i * m + kq) * 3 + j]);
-                        }
+            }
+            let off = col_ptr[3 * p] - base;
+            for i in 0..3 {
+                for (kq, &q) in nbr.iter().enumerate() {
+                    for j in 0..3 {
+                        let at = off + (i * m + kq) * 3 + j;
+                        rows[at] = 3 * q + j;
+                        vals[at] = col[(i * m + kq) * 3 + j];
                     }
                 }
             }
-            (lens, rows, vals)
-        })
-        .collect();
-    let total: usize = chunks.iter().map(|c| c.1.len()).sum();
-    let mut col_ptr = Vec::with_capacity(3 * n_nodes + 1);
-    let mut row_idx = Vec::with_capacity(total);
-    let mut val = Vec::with_capacity(total);
-    col_ptr.push(0);
-    for (lens, rows, vals) in chunks {
-        for l in lens {
-            let last = *col_ptr.last().expect("non-empty");
-            col_ptr.push(last + l);
         }
-        row_idx.extend_from_slice(&rows);
-        val.extend_from_slice(&vals);
-    }
+    });
     SymCsc {
         n: 3 * n_nodes,
         col_ptr,

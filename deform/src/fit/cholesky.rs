@@ -15,6 +15,7 @@ use faer::sparse::linalg::cholesky::{
     SymmetricOrdering,
 };
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::reborrow::ReborrowMut;
 use faer::{Conj, MatMut, Par, Side};
 
 /// A numeric sparse Cholesky factor that owns its symbolic structure.
@@ -28,8 +29,19 @@ impl SparseCholesky {
     /// Factorises the SPD matrix `a`. `order`: elimination order of the dofs
     /// (`order[k]` = dof eliminated k-th), or `None` for faer's AMD.
     pub fn new(a: &SymCsc, order: Option<&[usize]>, par: Par) -> Result<Self> {
-        let n = a.n;
-        let (cp, ri, va) = a.upper_triangle();
+        let upper = a.upper_triangle();
+        Self::from_upper(a.n, upper, order, par)
+    }
+
+    /// Factorises the SPD matrix given by its upper triangle `(col_ptr, row_idx, val)`
+    /// (CSC, rows ≤ column, sorted), which is consumed so its memory is released early.
+    pub fn from_upper(
+        n: usize,
+        upper: (Vec<usize>, Vec<usize>, Vec<f64>),
+        order: Option<&[usize]>,
+        par: Par,
+    ) -> Result<Self> {
+        let (cp, ri, va) = upper;
         let sym = SymbolicSparseColMatRef::new_checked(n, n, &cp, None, &ri);
         let inverse: Vec<usize>;
         let ord = match order {
@@ -90,11 +102,23 @@ impl SparseCholesky {
         self.values.len()
     }
 
-    /// Solves `A X = B` in place for all columns of `rhs`.
-    pub fn solve_in_place(&self, rhs: MatMut<'_, f64>, par: Par) {
+    /// Solves `A X = B` in place for all columns of `rhs`, in blocks of at most 32
+    /// columns (bounds the solver's n × block scratch).
+    pub fn solve_in_place(&self, mut rhs: MatMut<'_, f64>, par: Par) {
+        const BLOCK: usize = 32;
         let llt = LltRef::new(&self.symbolic, &self.values);
-        let mut mem = MemBuffer::new(self.symbolic.solve_in_place_scratch::<f64>(rhs.ncols(), par));
-        llt.solve_in_place_with_conj(Conj::No, rhs, par, MemStack::new(&mut mem));
+        let k = rhs.ncols();
+        let mut mem = MemBuffer::new(
+            self.symbolic
+                .solve_in_place_scratch::<f64>(k.min(BLOCK), par),
+        );
+        let mut j = 0;
+        while j < k {
+            let w = BLOCK.min(k - j);
+            let block = rhs.rb_mut().subcols_mut(j, w);
+            llt.solve_in_place_with_conj(Conj::No, block, par, MemStack::new(&mut mem));
+            j += w;
+        }
     }
 
     /// Solves `A x = b` for one vector.

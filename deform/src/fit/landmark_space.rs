@@ -35,7 +35,7 @@
 
 use super::cholesky::SparseCholesky;
 use super::ordering::nested_dissection_dofs;
-use super::penalty::add_hts_h;
+use super::penalty::upper_with_hts_h;
 use super::{check_displacements, check_theta, theta_scale, FitError};
 use crate::elasticity::SymCsc;
 use crate::error::Result;
@@ -180,14 +180,12 @@ impl LandmarkSpace {
         let scale = theta_scale(k, l);
         let c = params.c_factor * scale;
         let t0 = std::time::Instant::now();
-        let mut k0 = k.clone();
-        add_hts_h(&mut k0, h, &Weights::Identity, c);
         let order = match params.ordering {
             Ordering::NestedDissection => Some(nested_dissection_dofs(mesh)),
             Ordering::Amd => None,
         };
-        let chol = SparseCholesky::new(&k0, order.as_deref(), params.par)?;
-        drop(k0);
+        let k0_upper = upper_with_hts_h(k, h, &Weights::Identity, c);
+        let chol = SparseCholesky::from_upper(k.n, k0_upper, order.as_deref(), params.par)?;
         let factor_s = t0.elapsed().as_secs_f64();
         let t1 = std::time::Instant::now();
         let m = 3 * l;

@@ -31,6 +31,37 @@ pub fn add_hts_h(a: &mut SymCsc, h: &LandmarkSelection, s: &Weights, alpha: f64)
     }
 }
 
+/// The upper triangle of `k + α HᵀSH` as CSC arrays (no full copy of `k`).
+pub fn upper_with_hts_h(
+    k: &SymCsc,
+    h: &LandmarkSelection,
+    s: &Weights,
+    alpha: f64,
+) -> (Vec<usize>, Vec<usize>, Vec<f64>) {
+    let (cp, ri, mut va) = k.upper_triangle();
+    for (r, nodes) in h.nodes.iter().enumerate() {
+        let blk = s.block(r);
+        for &p in nodes {
+            for &q in nodes {
+                for i in 0..3 {
+                    for j in 0..3 {
+                        let (row, col) = (3 * q + j, 3 * p + i);
+                        if row > col {
+                            continue;
+                        }
+                        let (a, b) = (cp[col], cp[col + 1]);
+                        let pos = a + ri[a..b]
+                            .binary_search(&row)
+                            .expect("landmark element nodes are coupled in K");
+                        va[pos] += alpha * blk[j][i] / 64.0;
+                    }
+                }
+            }
+        }
+    }
+    (cp, ri, va)
+}
+
 /// Solves eq. 3.27 directly: `U` (length 3n) for scaled weight θ
 /// (`Θ = θ · trace(K)/(n·l)`, eq. 3.26), displacements `d` (3l) and weights `s`.
 /// `order`: dof elimination order (e.g. [`super::ordering::nested_dissection_dofs`]) or
@@ -48,9 +79,7 @@ pub fn solve_full(
     check_displacements(d, h.len())?;
     s.check(h.len())?;
     let big_theta = theta * theta_scale(k, h.len());
-    let mut a = k.clone();
-    add_hts_h(&mut a, h, s, big_theta);
-    let chol = SparseCholesky::new(&a, order, par)?;
+    let chol = SparseCholesky::from_upper(k.n, upper_with_hts_h(k, h, s, big_theta), order, par)?;
     let mut sd = vec![0.0; d.len()];
     s.apply(d, &mut sd);
     for v in &mut sd {
