@@ -1,14 +1,378 @@
-//! Triangle surfaces (in progress).
+//! Closed triangle surfaces: STL (binary and ASCII) and PLY (ASCII and binary
+//! little/big endian) readers.
+//!
+//! Vertices with bit-identical coordinates are merged (STL stores each triangle's
+//! corners separately), so that edges can be matched and closedness checked.
+//! Coordinates are multiplied by `unit_m` (1e-3 for files in millimetres).
+
 use crate::error::{DeformError, Result};
+use std::collections::HashMap;
 use std::path::Path;
-/// A triangle surface.
+
+/// An indexed triangle surface, metres.
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct TriangleMesh {
-    /// Vertices, metres.
+    /// Vertex positions, metres.
     pub vertices: Vec<[f64; 3]>,
-    /// Triangles.
+    /// Triangles as vertex indices.
     pub triangles: Vec<[usize; 3]>,
 }
-/// Reads STL/PLY.
-pub fn read_mesh(path: &Path, _unit: f64) -> Result<TriangleMesh> {
-    Err(DeformError::bad_file(path, "format", "mesh reader not available yet"))
+
+impl TriangleMesh {
+    /// Enclosed volume by the divergence theorem, (1/6)Σ a·(b × c), absolute value.
+    pub fn enclosed_volume(&self) -> f64 {
+        let mut v = 0.0;
+        for t in &self.triangles {
+            let [a, b, c] = t.map(|i| self.vertices[i]);
+            v += a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+                + a[2] * (b[0] * c[1] - b[1] * c[0]);
+        }
+        (v / 6.0).abs()
+    }
+
+    /// Edges used by an odd number of triangles (the boundary of an open surface),
+    /// sorted; empty for a closed surface.
+    pub fn odd_edges(&self) -> Vec<[usize; 2]> {
+        let mut count: HashMap<[usize; 2], usize> = HashMap::new();
+        for t in &self.triangles {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                *count.entry([a.min(b), a.max(b)]).or_default() += 1;
+            }
+        }
+        let mut odd: Vec<[usize; 2]> = count.into_iter().filter(|(_, c)| c % 2 == 1).map(|(e, _)| e).collect();
+        odd.sort_unstable();
+        odd
+    }
+
+    /// Axis-aligned bounding box.
+    pub fn bounding_box(&self) -> ([f64; 3], [f64; 3]) {
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for v in &self.vertices {
+            for d in 0..3 {
+                lo[d] = lo[d].min(v[d]);
+                hi[d] = hi[d].max(v[d]);
+            }
+        }
+        (lo, hi)
+    }
+}
+
+/// Builds an indexed mesh from triangle corner triples, merging identical vertices.
+fn from_soup(path: &Path, soup: Vec<[[f64; 3]; 3]>, unit: f64) -> Result<TriangleMesh> {
+    let mut index: HashMap<[u64; 3], usize> = HashMap::new();
+    let mut mesh = TriangleMesh::default();
+    for (t, tri) in soup.iter().enumerate() {
+        let mut ids = [0usize; 3];
+        for (k, v) in tri.iter().enumerate() {
+            if v.iter().any(|c| !c.is_finite()) {
+                return Err(DeformError::bad_file(path, format!("triangle {t}"), "non-finite vertex coordinate"));
+            }
+            let key = v.map(|c| (c + 0.0).to_bits());
+            ids[k] = *index.entry(key).or_insert_with(|| {
+                mesh.vertices.push(v.map(|c| c * unit));
+                mesh.vertices.len() - 1
+            });
+        }
+        if ids[0] != ids[1] && ids[1] != ids[2] && ids[0] != ids[2] {
+            mesh.triangles.push(ids);
+        }
+    }
+    Ok(mesh)
+}
+
+/// Reads an STL or PLY file (by extension).
+pub fn read_mesh(path: &Path, unit_m: f64) -> Result<TriangleMesh> {
+    let bytes = std::fs::read(path).map_err(|e| DeformError::io(path, e))?;
+    let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+    let mesh = match ext.as_str() {
+        "stl" => read_stl(path, &bytes, unit_m)?,
+        "ply" => read_ply(path, &bytes, unit_m)?,
+        _ => return Err(DeformError::bad_file(path, "extension", "expected .stl or .ply")),
+    };
+    if mesh.triangles.is_empty() {
+        return Err(DeformError::bad_file(path, "triangles", "the surface has no (non-degenerate) triangles"));
+    }
+    Ok(mesh)
+}
+
+fn read_stl(path: &Path, bytes: &[u8], unit: f64) -> Result<TriangleMesh> {
+    if bytes.len() >= 84 {
+        let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as usize;
+        if bytes.len() == 84 + 50 * n {
+            let mut soup = Vec::with_capacity(n);
+            for t in 0..n {
+                let o = 84 + 50 * t + 12;
+                let f = |i: usize| {
+                    let p = o + 4 * i;
+                    f32::from_le_bytes([bytes[p], bytes[p + 1], bytes[p + 2], bytes[p + 3]]) as f64
+                };
+                soup.push([[f(0), f(1), f(2)], [f(3), f(4), f(5)], [f(6), f(7), f(8)]]);
+            }
+            return from_soup(path, soup, unit);
+        }
+    }
+    let text = std::str::from_utf8(bytes).map_err(|_| {
+        DeformError::bad_file(path, "STL", "neither a complete binary STL (size ≠ 84 + 50·count) nor ASCII text")
+    })?;
+    if !text.trim_start().starts_with("solid") {
+        return Err(DeformError::bad_file(path, "STL", "ASCII STL must start with `solid`; binary STL size does not match its triangle count (truncated?)"));
+    }
+    let mut soup = Vec::new();
+    let mut corner: Vec<[f64; 3]> = Vec::new();
+    for (line_no, line) in text.lines().enumerate() {
+        let mut words = line.split_whitespace();
+        match words.next() {
+            Some("vertex") => {
+                let c: Vec<f64> = words.map(|w| w.parse::<f64>()).collect::<std::result::Result<_, _>>().map_err(|_| {
+                    DeformError::bad_file(path, format!("line {}", line_no + 1), "vertex needs three numbers")
+                })?;
+                if c.len() != 3 {
+                    return Err(DeformError::bad_file(path, format!("line {}", line_no + 1), "vertex needs three numbers"));
+                }
+                corner.push([c[0], c[1], c[2]]);
+            }
+            Some("endfacet") => {
+                if corner.len() != 3 {
+                    return Err(DeformError::bad_file(path, format!("line {}", line_no + 1), format!("facet has {} vertices, expected 3", corner.len())));
+                }
+                soup.push([corner[0], corner[1], corner[2]]);
+                corner.clear();
+            }
+            _ => {}
+        }
+    }
+    from_soup(path, soup, unit)
+}
+
+#[derive(Clone, Copy)]
+enum Scalar {
+    I8,
+    U8,
+    I16,
+    U16,
+    I32,
+    U32,
+    F32,
+    F64,
+}
+
+impl Scalar {
+    fn parse(s: &str) -> Option<Scalar> {
+        Some(match s {
+            "char" | "int8" => Scalar::I8,
+            "uchar" | "uint8" => Scalar::U8,
+            "short" | "int16" => Scalar::I16,
+            "ushort" | "uint16" => Scalar::U16,
+            "int" | "int32" => Scalar::I32,
+            "uint" | "uint32" => Scalar::U32,
+            "float" | "float32" => Scalar::F32,
+            "double" | "float64" => Scalar::F64,
+            _ => return None,
+        })
+    }
+    fn size(self) -> usize {
+        match self {
+            Scalar::I8 | Scalar::U8 => 1,
+            Scalar::I16 | Scalar::U16 => 2,
+            Scalar::I32 | Scalar::U32 | Scalar::F32 => 4,
+            Scalar::F64 => 8,
+        }
+    }
+    fn read(self, b: &[u8], big: bool) -> f64 {
+        macro_rules! get {
+            ($t:ty, $n:expr) => {{
+                let mut a = [0u8; $n];
+                a.copy_from_slice(&b[..$n]);
+                if big {
+                    <$t>::from_be_bytes(a) as f64
+                } else {
+                    <$t>::from_le_bytes(a) as f64
+                }
+            }};
+        }
+        match self {
+            Scalar::I8 => b[0] as i8 as f64,
+            Scalar::U8 => b[0] as f64,
+            Scalar::I16 => get!(i16, 2),
+            Scalar::U16 => get!(u16, 2),
+            Scalar::I32 => get!(i32, 4),
+            Scalar::U32 => get!(u32, 4),
+            Scalar::F32 => get!(f32, 4),
+            Scalar::F64 => get!(f64, 8),
+        }
+    }
+}
+
+enum Property {
+    Scalar(String, Scalar),
+    List(String, Scalar, Scalar),
+}
+
+struct Element {
+    name: String,
+    count: usize,
+    properties: Vec<Property>,
+}
+
+fn read_ply(path: &Path, bytes: &[u8], unit: f64) -> Result<TriangleMesh> {
+    let bad = |field: &str, problem: String| DeformError::bad_file(path, field.to_string(), problem);
+    let end = bytes
+        .windows(10)
+        .position(|w| w == b"end_header")
+        .ok_or_else(|| bad("header", "no `end_header` line".into()))?;
+    let header = std::str::from_utf8(&bytes[..end]).map_err(|_| bad("header", "not ASCII".into()))?;
+    let mut body = end + 10;
+    while body < bytes.len() && (bytes[body] == b'\r' || bytes[body] == b'\n') {
+        body += 1;
+        if bytes[body - 1] == b'\n' {
+            break;
+        }
+    }
+    let mut lines = header.lines();
+    if lines.next().map(str::trim) != Some("ply") {
+        return Err(bad("magic", "file does not start with `ply`".into()));
+    }
+    let mut format = None;
+    let mut elements: Vec<Element> = Vec::new();
+    for line in lines {
+        let w: Vec<&str> = line.split_whitespace().collect();
+        match w.as_slice() {
+            ["format", f, _] => format = Some(f.to_string()),
+            ["element", name, count] => elements.push(Element {
+                name: name.to_string(),
+                count: count.parse().map_err(|_| bad("element", format!("bad count `{count}`")))?,
+                properties: Vec::new(),
+            }),
+            ["property", "list", c, i, name] => {
+                let (c, i) = (Scalar::parse(c), Scalar::parse(i));
+                let e = elements.last_mut().ok_or_else(|| bad("property", "property before element".into()))?;
+                e.properties.push(Property::List(
+                    name.to_string(),
+                    c.ok_or_else(|| bad("property", "unknown list count type".into()))?,
+                    i.ok_or_else(|| bad("property", "unknown list item type".into()))?,
+                ));
+            }
+            ["property", t, name] => {
+                let t = Scalar::parse(t).ok_or_else(|| bad("property", format!("unknown type `{t}`")))?;
+                let e = elements.last_mut().ok_or_else(|| bad("property", "property before element".into()))?;
+                e.properties.push(Property::Scalar(name.to_string(), t));
+            }
+            _ => {}
+        }
+    }
+    let format = format.ok_or_else(|| bad("format", "missing `format` line".into()))?;
+    let mut vertices: Vec<[f64; 3]> = Vec::new();
+    let mut faces: Vec<Vec<usize>> = Vec::new();
+    match format.as_str() {
+        "ascii" => {
+            let text = std::str::from_utf8(&bytes[body..]).map_err(|_| bad("body", "not ASCII".into()))?;
+            let mut tokens = text.split_whitespace();
+            let mut next = |what: &str| -> Result<f64> {
+                tokens
+                    .next()
+                    .ok_or_else(|| bad(what, "file ends early (truncated?)".into()))?
+                    .parse::<f64>()
+                    .map_err(|_| bad(what, "not a number".into()))
+            };
+            for e in &elements {
+                for _ in 0..e.count {
+                    let mut xyz = [0.0; 3];
+                    let mut list = Vec::new();
+                    for p in &e.properties {
+                        match p {
+                            Property::Scalar(n, _) => {
+                                let v = next(&e.name)?;
+                                if let Some(d) = ["x", "y", "z"].iter().position(|c| c == n) {
+                                    xyz[d] = v;
+                                }
+                            }
+                            Property::List(n, _, _) => {
+                                let c = next(&e.name)? as usize;
+                                let items: Vec<usize> = (0..c).map(|_| next(&e.name).map(|v| v as usize)).collect::<Result<_>>()?;
+                                if n == "vertex_indices" || n == "vertex_index" {
+                                    list = items;
+                                }
+                            }
+                        }
+                    }
+                    if e.name == "vertex" {
+                        vertices.push(xyz);
+                    } else if e.name == "face" {
+                        faces.push(list);
+                    }
+                }
+            }
+        }
+        "binary_little_endian" | "binary_big_endian" => {
+            let big = format == "binary_big_endian";
+            let mut at = body;
+            let mut take = |n: usize, what: &str| -> Result<&[u8]> {
+                if at + n > bytes.len() {
+                    return Err(bad(what, format!("file ends early at byte {} (truncated?)", bytes.len())));
+                }
+                at += n;
+                Ok(&bytes[at - n..at])
+            };
+            for e in &elements {
+                for _ in 0..e.count {
+                    let mut xyz = [0.0; 3];
+                    let mut list = Vec::new();
+                    for p in &e.properties {
+                        match p {
+                            Property::Scalar(n, t) => {
+                                let v = t.read(take(t.size(), &e.name)?, big);
+                                if let Some(d) = ["x", "y", "z"].iter().position(|c| c == n) {
+                                    xyz[d] = v;
+                                }
+                            }
+                            Property::List(n, ct, it) => {
+                                let c = ct.read(take(ct.size(), &e.name)?, big) as usize;
+                                let mut items = Vec::with_capacity(c);
+                                for _ in 0..c {
+                                    items.push(it.read(take(it.size(), &e.name)?, big) as usize);
+                                }
+                                if n == "vertex_indices" || n == "vertex_index" {
+                                    list = items;
+                                }
+                            }
+                        }
+                    }
+                    if e.name == "vertex" {
+                        vertices.push(xyz);
+                    } else if e.name == "face" {
+                        faces.push(list);
+                    }
+                }
+            }
+        }
+        other => return Err(bad("format", format!("unsupported PLY format `{other}`"))),
+    }
+    let mut soup = Vec::new();
+    for (f, face) in faces.iter().enumerate() {
+        if face.len() < 3 || face.iter().any(|&i| i >= vertices.len()) {
+            return Err(bad("face", format!("face {f} has fewer than 3 vertices or an index ≥ {}", vertices.len())));
+        }
+        for k in 1..face.len() - 1 {
+            soup.push([vertices[face[0]], vertices[face[k]], vertices[face[k + 1]]]);
+        }
+    }
+    from_soup(path, soup, unit)
+}
+
+/// Writes a binary STL (for tests and tools), coordinates divided by `unit_m`.
+pub fn write_stl(path: &Path, mesh: &TriangleMesh, unit_m: f64) -> Result<()> {
+    let mut out = vec![0u8; 80];
+    out.extend_from_slice(&(mesh.triangles.len() as u32).to_le_bytes());
+    for t in &mesh.triangles {
+        out.extend_from_slice(&[0u8; 12]);
+        for &i in t {
+            for c in mesh.vertices[i] {
+                out.extend_from_slice(&((c / unit_m) as f32).to_le_bytes());
+            }
+        }
+        out.extend_from_slice(&[0u8; 2]);
+    }
+    std::fs::write(path, out).map_err(|e| DeformError::io(path, e))
 }
