@@ -15,7 +15,10 @@ use lobes::lobe::{analyse, LobeParams};
 use std::time::Instant;
 
 fn main() {
-    let repeats: usize = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(21);
+    let repeats: usize = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(21);
     let g = AzElGrid::with_step_degrees(1.0).expect("1° grid");
     let n = g.len();
     let centres: Vec<[f64; 3]> = (0..n).map(|i| g.centre(i).to_unit()).collect();
@@ -28,7 +31,10 @@ fn main() {
             (Direction::from_degrees(-30.0, -20.0 - 5.0 * ff), 80.0, 0.35),
             (Direction::from_degrees(150.0, 50.0 - 4.0 * ff), 30.0, 0.25),
         ];
-        let lobes: Vec<([f64; 3], f64, f64)> = lobes.iter().map(|(d, k, a)| (d.to_unit(), *k, *a)).collect();
+        let lobes: Vec<([f64; 3], f64, f64)> = lobes
+            .iter()
+            .map(|(d, k, a)| (d.to_unit(), *k, *a))
+            .collect();
         for (i, u) in centres.iter().enumerate() {
             let mut v = 0.02 * (1.0 + (7.0 * u[0] + 3.0 * ff).sin() * (5.0 * u[1]).cos());
             for (mu, k, a) in &lobes {

@@ -100,6 +100,9 @@ pub trait SphericalGrid: Send + Sync {
     fn interpolate(&self, values: &[f64], d: Direction) -> f64;
     /// A short human-readable description, e.g. `azel 360x180`.
     fn describe(&self) -> String;
+    /// Clears `out` and fills it with k × k sample points of cell `i` and their solid
+    /// angles, which partition the cell (they sum to its solid angle).
+    fn subcell_points(&self, i: usize, k: usize, out: &mut Vec<(Direction, f64)>);
 
     /// All solid angles.
     fn solid_angles(&self) -> Vec<f64> {
@@ -171,7 +174,10 @@ impl AzElGrid {
     pub fn with_step_degrees(step_deg: f64) -> Result<Self> {
         let n_az = 360.0 / step_deg;
         let n_el = 180.0 / step_deg;
-        if !(step_deg > 0.0) || (n_az - n_az.round()).abs() > 1e-9 || (n_el - n_el.round()).abs() > 1e-9
+        if step_deg.is_nan()
+            || step_deg <= 0.0
+            || (n_az - n_az.round()).abs() > 1e-9
+            || (n_el - n_el.round()).abs() > 1e-9
         {
             return Err(LobesError::InvalidGrid(format!(
                 "step {step_deg}°: expected a step that divides 180°"
@@ -289,7 +295,8 @@ impl SphericalGrid for AzElGrid {
         if v <= 0.0 {
             let t = (v + 0.5) / 0.5; // 0 at the south pole, 1 at row 0's centres
             let p = self.pole_value(values, 0);
-            return (1.0 - t.clamp(0.0, 1.0)) * p + t.clamp(0.0, 1.0) * self.row_value(values, 0, u);
+            return (1.0 - t.clamp(0.0, 1.0)) * p
+                + t.clamp(0.0, 1.0) * self.row_value(values, 0, u);
         }
         if v >= last {
             let t = (v - last) / 0.5; // 0 at the last centres, 1 at the north pole
@@ -304,6 +311,25 @@ impl SphericalGrid for AzElGrid {
 
     fn describe(&self) -> String {
         format!("azel {}x{}", self.n_az, self.n_el)
+    }
+
+    /// k × k sub-cells, equal in azimuth and elevation, with exact solid angles.
+    fn subcell_points(&self, i: usize, k: usize, out: &mut Vec<(Direction, f64)>) {
+        out.clear();
+        let (row, col) = self.row_col(i);
+        let el0 = -FRAC_PI_2 + row as f64 * self.d_el;
+        let az0 = self.az_start + col as f64 * self.d_az;
+        let (da, de) = (self.d_az / k as f64, self.d_el / k as f64);
+        for a in 0..k {
+            let e_lo = el0 + a as f64 * de;
+            let w = da * ((e_lo + de).sin() - e_lo.sin());
+            for b in 0..k {
+                out.push((
+                    Direction::new(az0 + (b as f64 + 0.5) * da, e_lo + 0.5 * de),
+                    w,
+                ));
+            }
+        }
     }
 }
 
@@ -333,7 +359,10 @@ impl Grid {
         if dirs.is_empty() {
             return Err(LobesError::UnrecognisedDirections("no directions".into()));
         }
-        if let Some(bad) = dirs.iter().position(|d| !d[0].is_finite() || !d[1].is_finite()) {
+        if let Some(bad) = dirs
+            .iter()
+            .position(|d| !d[0].is_finite() || !d[1].is_finite())
+        {
             return Err(LobesError::UnrecognisedDirections(format!(
                 "direction {bad} is not finite"
             )));
@@ -354,7 +383,7 @@ impl Grid {
         els.sort_by(f64::total_cmp);
         els.dedup_by(|a, b| (*a - *b).abs() <= tol_rad);
         let n_el = els.len();
-        if n_el >= 2 && n % n_el == 0 {
+        if n_el >= 2 && n.is_multiple_of(n_el) {
             let n_az = n / n_el;
             // Lower edge of column 0: from the smallest azimuth centre.
             let d_az = 2.0 * PI / n_az as f64;

@@ -119,7 +119,11 @@ impl HealpixGrid {
         if tmp >= 8.0 {
             tmp -= 8.0;
         }
-        let phi = if nr < 1e-15 { 0.0 } else { FRAC_PI_4 * tmp / nr };
+        let phi = if nr < 1e-15 {
+            0.0
+        } else {
+            FRAC_PI_4 * tmp / nr
+        };
         let mut az = phi;
         if az > PI {
             az -= 2.0 * PI;
@@ -139,7 +143,14 @@ impl HealpixGrid {
                 .face_to_direction(f, (ix as f64 + dx) / ns, (iy as f64 + dy) / ns)
                 .to_unit();
             // Orthonormal basis of the tangent plane at the corner.
-            let t1 = normalise(cross(corner, if corner[2].abs() < 0.9 { [0.0, 0.0, 1.0] } else { [1.0, 0.0, 0.0] }));
+            let t1 = normalise(cross(
+                corner,
+                if corner[2].abs() < 0.9 {
+                    [0.0, 0.0, 1.0]
+                } else {
+                    [1.0, 0.0, 0.0]
+                },
+            ));
             let t2 = cross(corner, t1);
             for k in 0..16 {
                 let a = 2.0 * PI * (k as f64 + 0.5) / 16.0;
@@ -252,7 +263,14 @@ impl SphericalGrid for HealpixGrid {
     fn interpolate(&self, values: &[f64], d: Direction) -> f64 {
         let p = self.ang2pix(d);
         let u = d.to_unit();
-        let t1 = normalise(cross(u, if u[2].abs() < 0.9 { [0.0, 0.0, 1.0] } else { [1.0, 0.0, 0.0] }));
+        let t1 = normalise(cross(
+            u,
+            if u[2].abs() < 0.9 {
+                [0.0, 0.0, 1.0]
+            } else {
+                [1.0, 0.0, 0.0]
+            },
+        ));
         let t2 = cross(u, t1);
         let mut m = [[0.0f64; 3]; 3];
         let mut rhs = [0.0f64; 3];
@@ -292,5 +310,21 @@ impl SphericalGrid for HealpixGrid {
 
     fn describe(&self) -> String {
         format!("healpix nside {}", self.nside)
+    }
+
+    /// k × k sub-pixels equal in face coordinates; the HEALPix projection is equal-area in
+    /// them, so each has solid angle ΔΩ/k².
+    fn subcell_points(&self, i: usize, k: usize, out: &mut Vec<(Direction, f64)>) {
+        out.clear();
+        let (f, ix, iy) = self.nest2xyf(i);
+        let ns = self.nside as f64;
+        let w = self.solid_angle(i) / (k * k) as f64;
+        for a in 0..k {
+            for b in 0..k {
+                let x = (ix as f64 + (a as f64 + 0.5) / k as f64) / ns;
+                let y = (iy as f64 + (b as f64 + 0.5) / k as f64) / ns;
+                out.push((self.face_to_direction(f, x, y), w));
+            }
+        }
     }
 }

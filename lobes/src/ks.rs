@@ -147,7 +147,11 @@ pub fn ks_2samp(a: &[f64], b: &[f64], method: KsMethod) -> Result<KsResult> {
         }
     }
     if mode == KsMethod::Asymp {
-        let (m, n) = if n1 >= n2 { (n1 as f64, n2 as f64) } else { (n2 as f64, n1 as f64) };
+        let (m, n) = if n1 >= n2 {
+            (n1 as f64, n2 as f64)
+        } else {
+            (n2 as f64, n1 as f64)
+        };
         let en = (m * n / (m + n)).round_ties_even();
         prob = kolmogn_sf(en as u64, d);
     }
@@ -177,7 +181,11 @@ fn prob_outside_square(n: u64, h: u64) -> f64 {
 /// Share of lattice paths (0,0)→(m,n) that do not stay strictly inside |x/m − y/n| < h/L
 /// (Hodges' inside method, Viehmann's 1 − p recursion).
 fn outer_prob_inside_method(m: u64, n: u64, g: u64, h: u64) -> f64 {
-    let (m, n) = if m < n { (n as i64, m as i64) } else { (m as i64, n as i64) };
+    let (m, n) = if m < n {
+        (n as i64, m as i64)
+    } else {
+        (m as i64, n as i64)
+    };
     let (g, h) = (g as i64, h as i64);
     let mg = m / g;
     let ng = n / g;
@@ -221,8 +229,8 @@ fn outer_prob_inside_method(m: u64, n: u64, g: u64, h: u64) -> f64 {
 // ---------------------------------------------------------------------------------
 
 const E128: i32 = 128;
-const EP128: f64 = 3.402_823_669_209_385e38; // 2^128
-const EM128: f64 = 2.938_735_877_055_718_8e-39; // 2^-128
+const EP128: f64 = (1u128 << 127) as f64 * 2.0; // 2^128
+const EM128: f64 = 1.0 / EP128; // 2^-128
 
 fn ldexp(x: f64, e: i32) -> f64 {
     // Exact scaling by powers of two in steps that do not overflow.
@@ -297,6 +305,8 @@ pub fn kolmogn_sf(n: u64, x: f64) -> f64 {
 }
 
 fn log_nfactorial_div_n_pow_n(n: f64) -> f64 {
+    // Stirling series coefficients as scipy writes them (exact rationals).
+    #[allow(clippy::excessive_precision)]
     const C: [f64; 8] = [
         -2.955065359477124183e-2,
         6.4102564102564102564e-3,

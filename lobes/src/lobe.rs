@@ -10,6 +10,12 @@
 //!   of every neighbour), the largest, D_s at x̂_s; the sidelobe is represented by the
 //!   connected component of {x̂ ∉ ML : D ≥ D_s · 10^(−3/20)} that contains x̂_s ("its own
 //!   −3 dB region about that maximum");
+//! * **contour-refined solid angle** of a lobe: cells are in or out of a region by their
+//!   centre value, which moves a contour by up to half a cell (notably for lobes concentric
+//!   with the grid's rows, e.g. on a pole). The refined value keeps interior cells whole
+//!   and, for the cells on either side of the region's boundary, counts the share of
+//!   k × k sub-cells (k = 8) whose interpolated gain ([`SphericalGrid::interpolate`]) is at
+//!   or above the contour level;
 //! * **total sensitivity** (eq. 6.1, with the correct weight dΩ = cos ϑ dϑ dφ):
 //!   T_R = ∫_R D dΩ ≈ Σ_{i∈R} Dᵢ ΔΩᵢ, for R = ML and R = SL;
 //! * **strong sidelobes**: mean_f T_SL ≥ 3 · mean_f T_ML (ratio configurable);
@@ -83,8 +89,10 @@ pub struct FrequencyLobes {
     pub mainlobe_sensitivity: f64,
     /// T_SL = Σ_{SL} D ΔΩ, sr.
     pub sidelobe_sensitivity: f64,
-    /// |ML|, sr.
+    /// |ML|, sr (sum of the mainlobe cells' solid angles).
     pub mainlobe_solid_angle: f64,
+    /// |ML| with the contour resolved inside the boundary cells, sr (module doc).
+    pub mainlobe_solid_angle_refined: f64,
     /// |SL|, sr.
     pub sidelobe_solid_angle: f64,
 }
@@ -100,11 +108,65 @@ pub struct DominantSidelobe {
     pub region: Region,
     /// Solid angle of that region, sr.
     pub solid_angle: f64,
+    /// The same with the contour resolved inside the boundary cells, sr.
+    pub solid_angle_refined: f64,
+}
+
+/// Sub-cells per side used by [`refined_solid_angle`].
+pub const REFINE_SUBCELLS: usize = 8;
+
+/// Solid angle of `region` (cells with gain ≥ `level`) with its contour resolved inside the
+/// boundary cells (module doc). `excluded` cells (e.g. the mainlobe, for a sidelobe)
+/// never count.
+pub fn refined_solid_angle(
+    grid: &dyn SphericalGrid,
+    solid_angles: &[f64],
+    gains: &[f64],
+    region: &Region,
+    level: f64,
+    excluded: Option<&[bool]>,
+) -> f64 {
+    let mut inside = vec![false; gains.len()];
+    for &i in region.cells() {
+        inside[i] = true;
+    }
+    let mut nb = Vec::with_capacity(8);
+    let mut pts = Vec::with_capacity(REFINE_SUBCELLS * REFINE_SUBCELLS);
+    let mut outside_done = vec![false; gains.len()];
+    let fraction_above = |i: usize, pts: &mut Vec<(Direction, f64)>| -> f64 {
+        grid.subcell_points(i, REFINE_SUBCELLS, pts);
+        pts.iter()
+            .filter(|(d, _)| grid.interpolate(gains, *d) >= level)
+            .map(|(_, w)| w)
+            .sum::<f64>()
+    };
+    let mut total = 0.0;
+    for &i in region.cells() {
+        grid.neighbours(i, &mut nb);
+        let boundary = nb.iter().any(|&j| !inside[j]);
+        if !boundary {
+            total += solid_angles[i];
+            continue;
+        }
+        total += fraction_above(i, &mut pts);
+        for &j in nb.iter() {
+            if inside[j] || outside_done[j] || excluded.is_some_and(|e| e[j]) {
+                continue;
+            }
+            outside_done[j] = true;
+            total += fraction_above(j, &mut pts);
+        }
+    }
+    total
 }
 
 /// Checks gains: right length, finite, non-negative.
 pub fn validate_gains(grid: &dyn SphericalGrid, gains: &[f64], frequency: usize) -> Result<()> {
-    check_len(grid, gains.len(), &format!("gains at frequency index {frequency}"))?;
+    check_len(
+        grid,
+        gains.len(),
+        &format!("gains at frequency index {frequency}"),
+    )?;
     if let Some((i, &v)) = gains
         .iter()
         .enumerate()
@@ -130,11 +192,15 @@ pub fn find_lobes(
     params.validate()?;
     validate_gains(grid, gains, frequency)?;
     check_len(grid, solid_angles.len(), "solid angles")?;
-    let (peak_cell, peak_gain) = gains
-        .iter()
-        .copied()
-        .enumerate()
-        .fold((0, f64::NEG_INFINITY), |acc, (i, v)| if v > acc.1 { (i, v) } else { acc });
+    let (peak_cell, peak_gain) =
+        gains
+            .iter()
+            .copied()
+            .enumerate()
+            .fold(
+                (0, f64::NEG_INFINITY),
+                |acc, (i, v)| if v > acc.1 { (i, v) } else { acc },
+            );
     if peak_gain <= 0.0 {
         return Err(LobesError::ZeroPattern { frequency });
     }
@@ -178,21 +244,37 @@ pub fn find_lobes(
                 .collect();
             let region = component_containing(grid, &m, cell)?;
             let solid_angle = region.solid_angle(solid_angles);
+            let solid_angle_refined =
+                refined_solid_angle(grid, solid_angles, gains, &region, t, Some(&in_main));
             Some(DominantSidelobe {
                 peak_cell: cell,
                 peak_gain: g * inv,
                 region,
                 solid_angle,
+                solid_angle_refined,
             })
         }
     };
-    let sens = |r: &Region| -> f64 { r.cells().iter().map(|&i| gains[i] * inv * solid_angles[i]).sum() };
+    let sens = |r: &Region| -> f64 {
+        r.cells()
+            .iter()
+            .map(|&i| gains[i] * inv * solid_angles[i])
+            .sum()
+    };
     Ok(FrequencyLobes {
         peak_cell,
         peak_gain,
         mainlobe_sensitivity: sens(&mainlobe),
         sidelobe_sensitivity: sens(&sidelobes),
         mainlobe_solid_angle: mainlobe.solid_angle(solid_angles),
+        mainlobe_solid_angle_refined: refined_solid_angle(
+            grid,
+            solid_angles,
+            gains,
+            &mainlobe,
+            peak_gain * t_main,
+            None,
+        ),
         sidelobe_solid_angle: sidelobes.solid_angle(solid_angles),
         mainlobe,
         sidelobes,
@@ -202,13 +284,21 @@ pub fn find_lobes(
 
 /// Total sensitivity ∫_R D dΩ ≈ Σ_{i∈R} Dᵢ ΔΩᵢ (thesis eq. 6.1) of region `r` for linear
 /// gains `gains` normalised by `norm` (pass the pattern's maximum).
-pub fn total_sensitivity(r: &Region, gains: &[f64], norm: f64, solid_angles: &[f64]) -> Result<f64> {
+pub fn total_sensitivity(
+    r: &Region,
+    gains: &[f64],
+    norm: f64,
+    solid_angles: &[f64],
+) -> Result<f64> {
     if r.is_empty() {
         return Err(LobesError::EmptyRegion {
             what: "region of the total sensitivity".into(),
         });
     }
-    Ok(r.cells().iter().map(|&i| gains[i] / norm * solid_angles[i]).sum())
+    Ok(r.cells()
+        .iter()
+        .map(|&i| gains[i] / norm * solid_angles[i])
+        .sum())
 }
 
 /// dB → linear amplitude ratio, 10^(dB/20).
@@ -218,7 +308,11 @@ pub fn db_to_lin(db: f64) -> f64 {
 
 /// Overlaps of consecutive regions (frequency f with f+1) and their mean.
 /// Needs at least two regions; an empty union is an error.
-pub fn adjacent_overlaps(regions: &[&Region], solid_angles: &[f64], what: &str) -> Result<(Vec<f64>, f64)> {
+pub fn adjacent_overlaps(
+    regions: &[&Region],
+    solid_angles: &[f64],
+    what: &str,
+) -> Result<(Vec<f64>, f64)> {
     if regions.len() < 2 {
         return Err(LobesError::TooFewFrequencies {
             what: format!("beam overlap of the {what}"),
@@ -267,8 +361,16 @@ pub fn analyse(
         .map(|f| find_lobes(grid, &w, &gains[f * n..(f + 1) * n], params, f))
         .collect::<Result<Vec<_>>>()?;
     let nf = n_frequencies as f64;
-    let mean_ml = per_frequency.iter().map(|l| l.mainlobe_sensitivity).sum::<f64>() / nf;
-    let mean_sl = per_frequency.iter().map(|l| l.sidelobe_sensitivity).sum::<f64>() / nf;
+    let mean_ml = per_frequency
+        .iter()
+        .map(|l| l.mainlobe_sensitivity)
+        .sum::<f64>()
+        / nf;
+    let mean_sl = per_frequency
+        .iter()
+        .map(|l| l.sidelobe_sensitivity)
+        .sum::<f64>()
+        / nf;
     Ok(LobeAnalysis {
         strong_sidelobes: mean_sl >= params.strong_ratio * mean_ml,
         mean_mainlobe_sensitivity: mean_ml,

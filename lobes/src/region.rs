@@ -115,7 +115,11 @@ pub fn connected_components(grid: &dyn SphericalGrid, mask: &[bool]) -> Result<V
 
 /// The connected component of `mask` that contains `seed` (empty if `mask[seed]` is
 /// false).
-pub fn component_containing(grid: &dyn SphericalGrid, mask: &[bool], seed: usize) -> Result<Region> {
+pub fn component_containing(
+    grid: &dyn SphericalGrid,
+    mask: &[bool],
+    seed: usize,
+) -> Result<Region> {
     check_len(grid, mask.len(), "mask")?;
     if seed >= mask.len() {
         return Err(LobesError::InvalidParameter {

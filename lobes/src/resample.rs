@@ -9,7 +9,11 @@ use crate::grid::SphericalGrid;
 use crate::region::check_len;
 
 /// Values of `values` (on `from`) at the cell centres of `to`.
-pub fn resample(from: &dyn SphericalGrid, values: &[f64], to: &dyn SphericalGrid) -> Result<Vec<f64>> {
+pub fn resample(
+    from: &dyn SphericalGrid,
+    values: &[f64],
+    to: &dyn SphericalGrid,
+) -> Result<Vec<f64>> {
     check_len(from, values.len(), "values to resample")?;
     Ok((0..to.len())
         .map(|i| from.interpolate(values, to.centre(i)))

@@ -28,7 +28,11 @@ fn rel(a: f64, b: f64) -> f64 {
 }
 
 fn vec(v: &Value) -> Vec<f64> {
-    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
 }
 
 #[test]
@@ -52,13 +56,24 @@ fn matches_scipy_reference_json() {
             assert_eq!(got.statistic, want_d, "case {ci} {name}: statistic");
             let e = rel(got.pvalue, want_p);
             worst[k] = worst[k].max(e);
-            assert!(e <= tol, "case {ci} {name}: p {} vs scipy {want_p}, rel {e:e}", got.pvalue);
+            assert!(
+                e <= tol,
+                "case {ci} {name}: p {} vs scipy {want_p}, rel {e:e}",
+                got.pvalue
+            );
             // scipy picks exact for max(n) <= 10000: all reference cases.
-            let resolved = if m == KsMethod::Auto { KsMethod::Exact } else { m };
+            let resolved = if m == KsMethod::Auto {
+                KsMethod::Exact
+            } else {
+                m
+            };
             assert_eq!(got.method, resolved, "case {ci} {name}: method");
         }
     }
-    eprintln!("worst relative p error: exact {:e}, asymp {:e}, auto {:e}", worst[0], worst[1], worst[2]);
+    eprintln!(
+        "worst relative p error: exact {:e}, asymp {:e}, auto {:e}",
+        worst[0], worst[1], worst[2]
+    );
 }
 
 /// scipy.stats.kstwo.sf(x, n), scipy 1.17.1.
@@ -88,7 +103,10 @@ fn kstwo_sf_matches_scipy_on_all_branches() {
     for (n, x, want) in KSTWO_SF {
         let got = kolmogn_sf(n, x);
         let e = rel(got, want);
-        assert!(e <= 1e-9, "kstwo.sf({x}, {n}) = {got}, scipy {want}, rel {e:e}");
+        assert!(
+            e <= 1e-9,
+            "kstwo.sf({x}, {n}) = {got}, scipy {want}, rel {e:e}"
+        );
     }
 }
 
@@ -100,20 +118,68 @@ fn seq(n: usize, c: f64, s: f64, o: f64) -> Vec<f64> {
 fn large_samples_match_scipy() {
     // a_i = frac(i·0.618…), b_j = 0.9·frac(j·√2) + 0.05, as generated in Python.
     let cases: [(usize, usize, KsMethod, KsMethod, f64, f64, f64); 5] = [
-        (12000, 9000, KsMethod::Auto, KsMethod::Asymp, 0.05011111111111111, 1.1565235292857597e-11, 1e-9),
-        (300, 200, KsMethod::Exact, KsMethod::Exact, 0.056666666666666664, 0.821203623563264, 1e-12),
-        (300, 200, KsMethod::Asymp, KsMethod::Asymp, 0.05666666666666664, 0.8145870265335418, 1e-9),
-        (1000, 1000, KsMethod::Exact, KsMethod::Exact, 0.051, 0.14836452078962484, 1e-12),
-        (2500, 1700, KsMethod::Auto, KsMethod::Exact, 0.050611764705882356, 0.010747755377119889, 1e-12),
+        (
+            12000,
+            9000,
+            KsMethod::Auto,
+            KsMethod::Asymp,
+            0.05011111111111111,
+            1.1565235292857597e-11,
+            1e-9,
+        ),
+        (
+            300,
+            200,
+            KsMethod::Exact,
+            KsMethod::Exact,
+            0.056666666666666664,
+            0.821203623563264,
+            1e-12,
+        ),
+        (
+            300,
+            200,
+            KsMethod::Asymp,
+            KsMethod::Asymp,
+            0.05666666666666664,
+            0.8145870265335418,
+            1e-9,
+        ),
+        (
+            1000,
+            1000,
+            KsMethod::Exact,
+            KsMethod::Exact,
+            0.051,
+            0.14836452078962484,
+            1e-12,
+        ),
+        (
+            2500,
+            1700,
+            KsMethod::Auto,
+            KsMethod::Exact,
+            0.050611764705882356,
+            0.010747755377119889,
+            1e-12,
+        ),
     ];
     for (n1, n2, m, used, d, p, tol) in cases {
         let a = seq(n1, 0.6180339887498949, 1.0, 0.0);
-        let b = seq(n2, 1.4142135623730951, 0.9, 0.05);
+        let b = seq(n2, std::f64::consts::SQRT_2, 0.9, 0.05);
         let r = ks_2samp(&a, &b, m).unwrap();
         assert_eq!(r.method, used, "{n1}x{n2} {m:?}");
-        assert!((r.statistic - d).abs() <= 1e-15, "{n1}x{n2}: D {} vs {d}", r.statistic);
+        assert!(
+            (r.statistic - d).abs() <= 1e-15,
+            "{n1}x{n2}: D {} vs {d}",
+            r.statistic
+        );
         let e = rel(r.pvalue, p);
-        assert!(e <= tol, "{n1}x{n2} {m:?}: p {} vs {p}, rel {e:e}", r.pvalue);
+        assert!(
+            e <= tol,
+            "{n1}x{n2} {m:?}: p {} vs {p}, rel {e:e}",
+            r.pvalue
+        );
     }
 }
 

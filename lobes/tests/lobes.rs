@@ -6,7 +6,9 @@
 
 use lobes::grid::{AzElGrid, Direction, SphericalGrid};
 use lobes::healpix::HealpixGrid;
-use lobes::lobe::{adjacent_overlaps, analyse, db_to_lin, find_lobes, total_sensitivity, LobeParams};
+use lobes::lobe::{
+    adjacent_overlaps, analyse, db_to_lin, find_lobes, total_sensitivity, LobeParams,
+};
 use lobes::region::{connected_components, overlap, Region};
 use lobes::LobesError;
 use std::f64::consts::PI;
@@ -26,7 +28,10 @@ fn cap_area(alpha_deg: f64) -> f64 {
 
 fn vmf_map(g: &dyn SphericalGrid, lobes: &[(Direction, f64, f64)]) -> Vec<f64> {
     // max over lobes of level · exp(κ(μ·x − 1)): exact caps for every contour.
-    let lobes: Vec<([f64; 3], f64, f64)> = lobes.iter().map(|(d, k, l)| (d.to_unit(), *k, *l)).collect();
+    let lobes: Vec<([f64; 3], f64, f64)> = lobes
+        .iter()
+        .map(|(d, k, l)| (d.to_unit(), *k, *l))
+        .collect();
     (0..g.len())
         .map(|i| {
             let u = g.centre(i).to_unit();
@@ -38,7 +43,8 @@ fn vmf_map(g: &dyn SphericalGrid, lobes: &[(Direction, f64, f64)]) -> Vec<f64> {
         .collect()
 }
 
-fn mainlobe_area_error(g: &dyn SphericalGrid, centre: Direction, alpha: f64) -> (f64, usize) {
+/// (relative error of the cell-sum area, of the contour-refined area, number of regions).
+fn mainlobe_area_error(g: &dyn SphericalGrid, centre: Direction, alpha: f64) -> (f64, f64, usize) {
     let k = kappa_for(alpha, 3.0);
     let gains = vmf_map(g, &[(centre, k, 1.0)]);
     let w = g.solid_angles();
@@ -47,7 +53,11 @@ fn mainlobe_area_error(g: &dyn SphericalGrid, centre: Direction, alpha: f64) -> 
     let t = db_to_lin(-3.0);
     let mask: Vec<bool> = gains.iter().map(|&v| v >= t).collect();
     let n_regions = connected_components(g, &mask).unwrap().len();
-    ((l.mainlobe_solid_angle - cap_area(alpha)) / cap_area(alpha), n_regions)
+    (
+        (l.mainlobe_solid_angle - cap_area(alpha)) / cap_area(alpha),
+        (l.mainlobe_solid_angle_refined - cap_area(alpha)) / cap_area(alpha),
+        n_regions,
+    )
 }
 
 #[test]
@@ -55,53 +65,85 @@ fn vmf_cap_area_within_1_percent_and_converging() {
     let centre = Direction::from_degrees(30.0, 10.0);
     let alpha = 20.0;
     let mut errs = Vec::new();
+    let mut rerrs = Vec::new();
     for step in [4.0, 2.0, 1.0, 0.5] {
         let g = AzElGrid::with_step_degrees(step).unwrap();
-        let (e, n) = mainlobe_area_error(&g, centre, alpha);
+        let (e, r, n) = mainlobe_area_error(&g, centre, alpha);
         assert_eq!(n, 1);
         errs.push(e.abs());
-        eprintln!("azel {step}°: relative area error {e:+.3e}");
+        rerrs.push(r.abs());
+        eprintln!("azel {step}°: relative area error {e:+.3e} (cells), {r:+.3e} (refined)");
     }
     assert!(errs[3] < 0.01, "0.5° grid: {}", errs[3]);
-    assert!(errs[3] < errs[0] / 4.0 && errs[2] < errs[0] / 2.0, "no convergence: {errs:?}");
+    assert!(
+        errs[3] < errs[0] / 4.0 && errs[2] < errs[0] / 2.0,
+        "no convergence: {errs:?}"
+    );
+    assert!(
+        rerrs[3] < 1e-3 && rerrs[3] < rerrs[0] / 4.0,
+        "refined: {rerrs:?}"
+    );
     let mut herrs = Vec::new();
+    let mut hrerrs = Vec::new();
     for nside in [16, 32, 64, 128] {
         let g = HealpixGrid::new(nside).unwrap();
-        let (e, n) = mainlobe_area_error(&g, centre, alpha);
+        let (e, r, n) = mainlobe_area_error(&g, centre, alpha);
         assert_eq!(n, 1);
         herrs.push(e.abs());
-        eprintln!("healpix {nside}: relative area error {e:+.3e}");
+        hrerrs.push(r.abs());
+        eprintln!("healpix {nside}: relative area error {e:+.3e} (cells), {r:+.3e} (refined)");
     }
     assert!(herrs[3] < 0.01, "nside 128: {}", herrs[3]);
     assert!(herrs[3] < herrs[0] / 4.0, "no convergence: {herrs:?}");
+    assert!(
+        hrerrs[3] < 1e-3 && hrerrs[3] < hrerrs[0] / 4.0,
+        "refined: {hrerrs:?}"
+    );
 }
 
 /// Lobes on a pole are concentric with the grid's rows (az/el) or rings (HEALPix near the
 /// poles), so classifying cells by their centres moves the contour by up to half a row:
-/// the area error is bounded by half the area of one row of cells at the contour,
+/// the cell-sum area error is bounded by half the area of one row of cells at the contour,
 /// π sin α · Δθ (Δθ = 0.5° for the 0.5° grid, √(2/3)/nside rad between HEALPix polar
-/// rings). Lobes elsewhere (e.g. across the azimuth seam) meet the 1 % bound.
+/// rings). The contour-refined area meets 1 % there too; lobes elsewhere (across the
+/// azimuth seam) meet it with either. α = 15.3° puts the contour inside a row, not on an
+/// edge.
 #[test]
 fn lobe_on_a_pole_and_across_the_seam_is_one_region() {
     let g = AzElGrid::with_step_degrees(0.5).unwrap();
     let h = HealpixGrid::new(128).unwrap();
-    let alpha = 15.0f64;
+    let alpha = 15.3f64;
     for (name, centre, pole) in [
         ("north pole", Direction::from_degrees(0.0, 90.0), true),
         ("south pole", Direction::from_degrees(77.0, -90.0), true),
         ("azimuth ±180°", Direction::from_degrees(180.0, 5.0), false),
-        ("azimuth ±180° near the pole", Direction::from_degrees(-179.0, 70.0), false),
+        (
+            "azimuth ±180° near the pole",
+            Direction::from_degrees(-179.0, 70.0),
+            false,
+        ),
     ] {
-        for (grid, dtheta) in [(&g as &dyn SphericalGrid, 0.5f64.to_radians()), (&h, (2.0f64 / 3.0).sqrt() / 128.0)] {
-            let (e, n) = mainlobe_area_error(grid, centre, alpha);
+        for (grid, dtheta) in [
+            (&g as &dyn SphericalGrid, 0.5f64.to_radians()),
+            (&h, (2.0f64 / 3.0).sqrt() / 128.0),
+        ] {
+            let (e, r, n) = mainlobe_area_error(grid, centre, alpha);
             let bound = if pole {
                 PI * alpha.to_radians().sin() * dtheta / cap_area(alpha)
             } else {
                 0.01
             };
-            eprintln!("{name} on {}: {n} region(s), relative area error {e:+.3e} (bound {bound:.3e})", grid.describe());
+            eprintln!(
+                "{name} on {}: {n} region(s), relative area error {e:+.3e} (cells; bound {bound:.3e}), {r:+.3e} (refined)",
+                grid.describe()
+            );
             assert_eq!(n, 1, "{name} on {}", grid.describe());
             assert!(e.abs() <= bound, "{name} on {}: {e}", grid.describe());
+            assert!(
+                r.abs() <= 0.01,
+                "{name} on {}: refined {r}",
+                grid.describe()
+            );
         }
     }
 }
@@ -115,7 +157,11 @@ fn two_lobes_give_mainlobe_sidelobe_and_dominant_sidelobe() {
     let c = Direction::from_degrees(-100.0, -40.0);
     let (alpha_a, alpha_b, alpha_c) = (15.0, 10.0, 12.0);
     let (lev_b, lev_c) = (db_to_lin(-6.0), db_to_lin(-9.0));
-    let (ka, kb, kc) = (kappa_for(alpha_a, 3.0), kappa_for(alpha_b, 3.0), kappa_for(alpha_c, 3.0));
+    let (ka, kb, kc) = (
+        kappa_for(alpha_a, 3.0),
+        kappa_for(alpha_b, 3.0),
+        kappa_for(alpha_c, 3.0),
+    );
     let gains: Vec<f64> = vmf_map(&g, &[(a, ka, 1.0), (b, kb, lev_b), (c, kc, lev_c)])
         .into_iter()
         .map(|v| 2.5 * v) // the normalisation must not matter
@@ -132,21 +178,28 @@ fn two_lobes_give_mainlobe_sidelobe_and_dominant_sidelobe() {
     let e_sl = l.sidelobe_solid_angle / sl_area - 1.0;
     // T_SL analytically: ∫ level·exp(κ(u−1)) over the caps.
     let sens = |k: f64, lev: f64, drop_db: f64| 2.0 * PI * lev * (1.0 - db_to_lin(-drop_db)) / k;
-    let t_sl = (sens(ka, 1.0, 15.0) - sens(ka, 1.0, 3.0)) + sens(kb, lev_b, 9.0) + sens(kc, lev_c, 6.0);
+    let t_sl =
+        (sens(ka, 1.0, 15.0) - sens(ka, 1.0, 3.0)) + sens(kb, lev_b, 9.0) + sens(kc, lev_c, 6.0);
     let e_tsl = l.sidelobe_sensitivity / t_sl - 1.0;
     // Dominant sidelobe: B, its own −3 dB cap.
     let d = l.dominant.as_ref().expect("a dominant sidelobe");
     assert!(g.centre(d.peak_cell).angle_to(b) < 0.5f64.to_radians());
     assert!((d.peak_gain - lev_b).abs() < 1e-3);
     let e_dom = d.solid_angle / cap_area(alpha_b) - 1.0;
+    let e_dom_r = d.solid_angle_refined / cap_area(alpha_b) - 1.0;
+    let e_ml_r = l.mainlobe_solid_angle_refined / cap_area(alpha_a) - 1.0;
     eprintln!(
-        "relative errors: |ML| {e_ml:+.2e}, T_ML {e_tml:+.2e}, |SL| {e_sl:+.2e}, T_SL {e_tsl:+.2e}, |dominant| {e_dom:+.2e}"
+        "relative errors: |ML| {e_ml:+.2e} (refined {e_ml_r:+.2e}), T_ML {e_tml:+.2e}, |SL| {e_sl:+.2e}, T_SL {e_tsl:+.2e}, |dominant| {e_dom:+.2e} (refined {e_dom_r:+.2e})"
     );
-    for e in [e_ml, e_tml, e_sl, e_tsl, e_dom] {
+    for e in [e_ml, e_tml, e_sl, e_tsl, e_dom, e_ml_r, e_dom_r] {
         assert!(e.abs() < 0.01, "{e}");
     }
     // Dominant sidelobe region lies inside the sidelobe region, disjoint from the mainlobe.
-    assert!(d.region.cells().iter().all(|&i| l.sidelobes.contains(i) && !l.mainlobe.contains(i)));
+    assert!(d
+        .region
+        .cells()
+        .iter()
+        .all(|&i| l.sidelobes.contains(i) && !l.mainlobe.contains(i)));
     // total_sensitivity agrees with the stored value.
     let t = total_sensitivity(&l.mainlobe, &gains, l.peak_gain, &w).unwrap();
     assert!((t - l.mainlobe_sensitivity).abs() < 1e-12);
@@ -167,7 +220,11 @@ fn overlaps_self_disjoint_and_rotated_cap() {
     let cap = |centre: Direction, r_deg: f64| {
         let u = centre.to_unit();
         let c = r_deg.to_radians().cos();
-        Region::from_mask(&(0..g.len()).map(|i| dot(g.centre(i).to_unit(), u) >= c).collect::<Vec<_>>())
+        Region::from_mask(
+            &(0..g.len())
+                .map(|i| dot(g.centre(i).to_unit(), u) >= c)
+                .collect::<Vec<_>>(),
+        )
     };
     let a = cap(Direction::from_degrees(10.0, 20.0), 20.0);
     assert_eq!(overlap(&a, &a, &w).unwrap(), 1.0);
@@ -176,7 +233,8 @@ fn overlaps_self_disjoint_and_rotated_cap() {
     // Rotate the centre by γ along a great circle.
     for gamma in [5.0f64, 15.0, 30.0] {
         let b = cap(Direction::from_degrees(10.0 + gamma, 20.0), 20.0);
-        let d = Direction::from_degrees(10.0, 20.0).angle_to(Direction::from_degrees(10.0 + gamma, 20.0));
+        let d = Direction::from_degrees(10.0, 20.0)
+            .angle_to(Direction::from_degrees(10.0 + gamma, 20.0));
         let r = 20f64.to_radians();
         let i = cap_intersection(r, r, d);
         let want = i / (2.0 * cap_area(20.0) - i);
@@ -193,12 +251,24 @@ fn strong_sidelobes_and_adjacent_overlaps() {
     // 5 frequencies: a mainlobe that narrows, a wide sidelobe that moves.
     let mut gains = Vec::new();
     for f in 0..5 {
-        let ml = (Direction::from_degrees(0.0, 0.0), kappa_for(12.0 - f as f64, 3.0), 1.0);
-        let sl = (Direction::from_degrees(90.0 + 10.0 * f as f64, 0.0), kappa_for(40.0, 3.0), db_to_lin(-4.0));
+        let ml = (
+            Direction::from_degrees(0.0, 0.0),
+            kappa_for(12.0 - f as f64, 3.0),
+            1.0,
+        );
+        let sl = (
+            Direction::from_degrees(90.0 + 10.0 * f as f64, 0.0),
+            kappa_for(40.0, 3.0),
+            db_to_lin(-4.0),
+        );
         gains.extend(vmf_map(&g, &[ml, sl]));
     }
     let an = analyse(&g, &gains, 5, &LobeParams::default()).unwrap();
-    assert!(an.strong_sidelobes, "{} vs {}", an.mean_sidelobe_sensitivity, an.mean_mainlobe_sensitivity);
+    assert!(
+        an.strong_sidelobes,
+        "{} vs {}",
+        an.mean_sidelobe_sensitivity, an.mean_mainlobe_sensitivity
+    );
     let (v, mean) = an.mainlobe_overlaps(&w).unwrap();
     assert_eq!(v.len(), 4);
     assert!((mean - v.iter().sum::<f64>() / 4.0).abs() < 1e-15);
@@ -211,7 +281,12 @@ fn strong_sidelobes_and_adjacent_overlaps() {
     assert!(sv.iter().all(|&o| o > 0.3 && o < 0.9), "{sv:?}");
     // Without the sidelobe: not strong.
     let weak: Vec<f64> = (0..5)
-        .flat_map(|_| vmf_map(&g, &[(Direction::from_degrees(0.0, 0.0), kappa_for(12.0, 3.0), 1.0)]))
+        .flat_map(|_| {
+            vmf_map(
+                &g,
+                &[(Direction::from_degrees(0.0, 0.0), kappa_for(12.0, 3.0), 1.0)],
+            )
+        })
         .collect();
     let an = analyse(&g, &weak, 5, &LobeParams::default()).unwrap();
     assert!(!an.strong_sidelobes);
@@ -226,7 +301,11 @@ fn bad_input_is_a_clear_error() {
     let mut nan = good.clone();
     nan[17] = f64::NAN;
     match find_lobes(&g, &w, &nan, &p, 3) {
-        Err(LobesError::InvalidGain { frequency: 3, direction: 17, value }) => assert!(value.is_nan()),
+        Err(LobesError::InvalidGain {
+            frequency: 3,
+            direction: 17,
+            value,
+        }) => assert!(value.is_nan()),
         other => panic!("{other:?}"),
     }
     let mut neg = good.clone();
@@ -234,19 +313,48 @@ fn bad_input_is_a_clear_error() {
     let e = find_lobes(&g, &w, &neg, &p, 0).unwrap_err();
     assert!(e.to_string().contains("direction index 5 is -1"), "{e}");
     let e = find_lobes(&g, &w, &good[..100], &p, 0).unwrap_err();
-    assert!(matches!(e, LobesError::GridMismatch { expected: 648, got: 100, .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            LobesError::GridMismatch {
+                expected: 648,
+                got: 100,
+                ..
+            }
+        ),
+        "{e}"
+    );
     let e = analyse(&g, &good[..600], 1, &p).unwrap_err();
     assert!(e.to_string().contains("648"), "{e}");
     let e = find_lobes(&g, &w, &vec![0.0; g.len()], &p, 0).unwrap_err();
     assert!(matches!(e, LobesError::ZeroPattern { frequency: 0 }));
     let empty = Region::default();
-    assert!(matches!(overlap(&empty, &empty, &w), Err(LobesError::EmptyRegion { .. })));
-    assert!(matches!(total_sensitivity(&empty, &good, 1.0, &w), Err(LobesError::EmptyRegion { .. })));
+    assert!(matches!(
+        overlap(&empty, &empty, &w),
+        Err(LobesError::EmptyRegion { .. })
+    ));
+    assert!(matches!(
+        total_sensitivity(&empty, &good, 1.0, &w),
+        Err(LobesError::EmptyRegion { .. })
+    ));
     // One frequency: overlaps are undefined.
     let an = analyse(&g, &good, 1, &p).unwrap();
     let e = an.mainlobe_overlaps(&w).unwrap_err();
-    assert!(matches!(e, LobesError::TooFewFrequencies { needed: 2, got: 1, .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            LobesError::TooFewFrequencies {
+                needed: 2,
+                got: 1,
+                ..
+            }
+        ),
+        "{e}"
+    );
     assert!(adjacent_overlaps(&[], &w, "x").is_err());
-    let bad = LobeParams { mainlobe_drop_db: -3.0, ..p };
+    let bad = LobeParams {
+        mainlobe_drop_db: -3.0,
+        ..p
+    };
     assert!(find_lobes(&g, &w, &good, &bad, 0).is_err());
 }
