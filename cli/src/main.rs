@@ -30,6 +30,8 @@ enum Command {
     Lobes(cmd::lobes::Args),
     /// Statistics over shapes or individuals (two-sample KS test, summaries).
     Stats(cmd::stats::Args),
+    /// Fit each phantom instant from its true landmark displacements (issue 3).
+    FitTruth(cmd::fit_truth::Args),
     // New subcommands: one line here, one arm in `main`, one module in `cmd/`.
 }
 
@@ -37,6 +39,7 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Phantom(args) => cmd::phantom::run(args),
+        Command::FitTruth(args) => cmd::fit_truth::run(args),
         Command::Inspect(args) => cmd::inspect::run(args),
         Command::Lobes(args) => cmd::lobes::run(args),
         Command::Stats(args) => cmd::stats::run(args),

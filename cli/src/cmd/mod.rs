@@ -1,5 +1,6 @@
 //! One module per subcommand.
 
+pub mod fit_truth;
 pub mod inspect;
 pub mod lobes;
 pub mod phantom;

@@ -1,0 +1,165 @@
+//! `pinna fit-truth`: fit every ground-truth instant of a phantom from its true
+//! landmark displacements (issue 3) and score the fit against the true node positions.
+//!
+//! Reads `DIR/ct.h5` (volume → hex mesh), `DIR/ct_landmarks.csv` (landmark elements and
+//! CT positions) and `DIR/truth.h5` (`/nodes_m`, `/landmarks_m`, both `[T, ·, 3]`).
+//! For each instant t: D = true landmark positions − CT landmark positions, the
+//! landmark-space fit at each θ (S = I), U = Φg, and the errors against the true node
+//! displacements.
+
+use anyhow::{bail, Context, Result};
+use deform::elasticity::{assemble_stiffness, Material};
+use deform::fit::{LandmarkSpace, LandmarkSpaceParams, Workspace};
+use deform::landmark_selection::{LandmarkSelection, Weights};
+use deform::mesh::HexMesh;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Fit each ground-truth instant of a phantom from its true landmark displacements.
+#[derive(clap::Args)]
+#[command(after_help = "Example:\n  pinna fit-truth --phantom phantom --theta 1 --theta 100 --json")]
+pub struct Args {
+    /// Phantom folder written by `pinna phantom`.
+    #[arg(long)]
+    pub phantom: PathBuf,
+    /// Scaled penalty weight θ (eq. 3.26); repeat for a sweep.
+    #[arg(long, required = true)]
+    pub theta: Vec<f64>,
+    /// Print one JSON object on stdout instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(serde::Serialize)]
+struct Frame {
+    frame: usize,
+    theta: f64,
+    rms_landmarks_m: f64,
+    truth_rms_m: f64,
+    truth_max_m: f64,
+}
+
+fn read_landmark_elements(path: &Path) -> Result<(Vec<usize>, Vec<[f64; 3]>)> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines();
+    let header = lines.next().unwrap_or_default();
+    let cols: Vec<&str> = header.split(',').collect();
+    let col = |name: &str| {
+        cols.iter()
+            .position(|c| c.trim() == name)
+            .with_context(|| format!("{}: header has no column `{name}`", path.display()))
+    };
+    let (ce, cx, cy, cz) = (col("element")?, col("x_m")?, col("y_m")?, col("z_m")?);
+    let mut elems = Vec::new();
+    let mut pos = Vec::new();
+    for (i, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let f: Vec<&str> = line.split(',').collect();
+        let get = |c: usize| f.get(c).map(|s| s.trim()).with_context(|| format!("{}: line {}: missing column", path.display(), i + 2));
+        elems.push(get(ce)?.parse::<usize>().with_context(|| format!("{}: line {}: `element`", path.display(), i + 2))?);
+        let p = [cx, cy, cz].map(|c| get(c).and_then(|s| s.parse::<f64>().map_err(anyhow::Error::from)));
+        let [a, b, c] = p;
+        pos.push([
+            a.with_context(|| format!("{}: line {}: x_m", path.display(), i + 2))?,
+            b.with_context(|| format!("{}: line {}: y_m", path.display(), i + 2))?,
+            c.with_context(|| format!("{}: line {}: z_m", path.display(), i + 2))?,
+        ]);
+    }
+    Ok((elems, pos))
+}
+
+fn read_t_n_3(file: &hdf5::File, path: &Path, name: &str, n: usize) -> Result<(usize, Vec<f64>)> {
+    let ds = file.dataset(name).with_context(|| format!("{}: dataset /{name} missing", path.display()))?;
+    let shape = ds.shape();
+    if shape.len() != 3 || shape[1] != n || shape[2] != 3 {
+        bail!("{}: /{name} has shape {shape:?}, expected [T, {n}, 3]", path.display());
+    }
+    let data: Vec<f64> = ds.read_raw().with_context(|| format!("{}: reading /{name}", path.display()))?;
+    Ok((shape[0], data))
+}
+
+pub fn run(args: Args) -> Result<()> {
+    for &t in &args.theta {
+        if !(t.is_finite() && t > 0.0) {
+            bail!("--theta: expected positive finite values, got {t}");
+        }
+    }
+    let dir = &args.phantom;
+    let ct = dir.join("ct.h5");
+    let volume = deform::volume_io::hdf5_volume::read(&ct, None).with_context(|| format!("reading {}", ct.display()))?;
+    let mesh = HexMesh::from_volume(&volume)?;
+    let (elements, ct_pos) = read_landmark_elements(&dir.join("ct_landmarks.csv"))?;
+    let truth_path = dir.join("truth.h5");
+    let truth = hdf5::File::open(&truth_path).with_context(|| format!("opening {}", truth_path.display()))?;
+    let n = mesh.node_count();
+    let l = elements.len();
+    let (t_nodes, nodes_m) = read_t_n_3(&truth, &truth_path, "nodes_m", n)?;
+    let (t_lm, landmarks_m) = read_t_n_3(&truth, &truth_path, "landmarks_m", l)?;
+    if t_nodes != t_lm {
+        bail!("{}: /nodes_m has {t_nodes} instants but /landmarks_m {t_lm}", truth_path.display());
+    }
+
+    let t0 = Instant::now();
+    let k = assemble_stiffness(&mesh, Material::default())?;
+    let sel = LandmarkSelection::from_elements(&mesh, &elements)?;
+    let ls = LandmarkSpace::build(&mesh, &k, &sel, LandmarkSpaceParams::default())?;
+    let sweep = ls.prepare_weights(&Weights::Identity)?;
+    let build_s = t0.elapsed().as_secs_f64();
+
+    let mut frames = Vec::new();
+    let mut ws = Workspace::default();
+    let mut u = vec![0.0; 3 * n];
+    for t in 0..t_nodes {
+        let d: Vec<f64> = (0..l)
+            .flat_map(|r| (0..3).map(move |c| (r, c)))
+            .map(|(r, c)| landmarks_m[(t * l + r) * 3 + c] - ct_pos[r][c])
+            .collect();
+        for &theta in &args.theta {
+            let ev = ls.evaluate_sweep(theta, &sweep, &d, &mut ws)?;
+            ls.displacement(&ws.g, &mut u);
+            let (mut sq, mut mx) = (0.0f64, 0.0f64);
+            for p in 0..n {
+                let e2: f64 = (0..3)
+                    .map(|c| (mesh.nodes[p][c] + u[3 * p + c] - nodes_m[(t * n + p) * 3 + c]).powi(2))
+                    .sum();
+                sq += e2;
+                mx = mx.max(e2.sqrt());
+            }
+            frames.push(Frame {
+                frame: t,
+                theta,
+                rms_landmarks_m: ev.rms_landmarks_m,
+                truth_rms_m: (sq / n as f64).sqrt(),
+                truth_max_m: mx,
+            });
+        }
+    }
+    if args.json {
+        let out = serde_json::json!({
+            "phantom": dir,
+            "nodes": n,
+            "elements": mesh.element_count(),
+            "landmarks": l,
+            "theta_scale": ls.theta_scale(),
+            "build_s": build_s,
+            "frames": frames,
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        println!(
+            "{}: {} nodes, {} landmarks; landmark-space build {:.1} s; Θ = θ · {:.4e}",
+            dir.display(),
+            n,
+            l,
+            build_s,
+            ls.theta_scale()
+        );
+        println!("{:>5} {:>10} {:>16} {:>14} {:>14}", "frame", "theta", "rms_landmarks_m", "truth_rms_m", "truth_max_m");
+        for f in &frames {
+            println!(
+                "{:>5} {:>10.3e} {:>16.4e} {:>14.4e} {:>14.4e}",
+                f.frame, f.theta, f.rms_landmarks_m, f.truth_rms_m, f.truth_max_m
+            );
+        }
+    }
+    Ok(())
+}
