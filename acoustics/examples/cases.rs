@@ -29,7 +29,9 @@ fn main() {
         .collect();
     let ga = gain_db(&ana);
     for ppw in ppws {
-        let s = CaseSettings { ppw, ..Default::default() };
+        let mut s = CaseSettings { ppw, ..Default::default() };
+        if let Ok(m) = std::env::var("MARGIN") { s.margin_wavelengths = m.parse().unwrap(); }
+        if let Ok(m) = std::env::var("PMLW") { s.pml.min_wavelengths = m.parse().unwrap(); }
         let r = run_case(case, ka, &rad, &s, &mut |_, _| {}).unwrap();
         let gf = gain_db(&r.far_field.iter().map(|v| v.norm()).collect::<Vec<_>>());
         let rms = rms_db_error(&ga, &gf, -20.0);

@@ -26,3 +26,114 @@ impl Beampattern {
         &self.values[f * n..(f + 1) * n]
     }
 }
+
+use crate::error::Result;
+use crate::farfield::{direction, Cutoff, FarField};
+use crate::grid::{Grid, GridSpec};
+use crate::helmholtz::{solve, SolveInfo, SolverParams};
+use crate::source::{check_monopole, Source};
+use crate::voxelize::fill_hex_mesh;
+
+/// Default frequencies of a beampattern sweep, Hz (60, 65, 70, 75, 80 kHz).
+pub const DEFAULT_FREQUENCIES_HZ: [f64; 5] = [60e3, 65e3, 70e3, 75e3, 80e3];
+
+/// A voxelised shape on its acoustic grid, with the far-field cutoff, ready for a sweep.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    /// Grid with tissue cells.
+    pub grid: Grid,
+    /// Far-field cutoff χ.
+    pub cutoff: Cutoff,
+    /// Monopole source (ear-canal point), m.
+    pub source_m: [f64; 3],
+}
+
+/// Progress of a sweep: frequency index, Krylov iteration, relative residual.
+pub type SweepProgress<'a> = &'a mut dyn FnMut(usize, usize, f64);
+
+impl Scene {
+    /// Grid of spacing λ_max/ppw (λ_max at the highest frequency) around a hex mesh
+    /// (nodes in metres, VTK-ordered 8-node elements) and the source, with an air margin
+    /// of `margin_m`, PML on all faces; the mesh is voxelised conservatively. Refuses grids
+    /// over `memory_limit_bytes` before allocating them, and a source in tissue/PML.
+    pub fn from_hex_mesh(
+        nodes: &[[f64; 3]],
+        elements: &[[usize; 8]],
+        source_m: [f64; 3],
+        frequencies_hz: &[f64],
+        ppw: f64,
+        margin_m: f64,
+        memory_limit_bytes: u64,
+    ) -> Result<Self> {
+        let (f_min, f_max) = freq_range(frequencies_hz)?;
+        let c = crate::grid::SPEED_OF_SOUND;
+        let h = c / f_max / ppw;
+        let mut lo = source_m;
+        let mut hi = source_m;
+        for e in elements {
+            for &id in e {
+                if let Some(p) = nodes.get(id) {
+                    for a in 0..3 {
+                        lo[a] = lo[a].min(p[a]);
+                        hi[a] = hi[a].max(p[a]);
+                    }
+                }
+            }
+        }
+        let spec = GridSpec::new(lo, hi, h, margin_m.max(6.0 * h), f_min);
+        let mut grid = Grid::new_checked(&spec, memory_limit_bytes)?;
+        fill_hex_mesh(&mut grid, nodes, elements)?;
+        check_monopole(&grid, source_m)?;
+        let cutoff = Cutoff::for_grid(&grid, lo, hi, h)?;
+        Ok(Self { grid, cutoff, source_m })
+    }
+
+    /// Solves at each frequency and evaluates u∞ on `directions_rad` ([azimuth, elevation]).
+    pub fn beampattern(
+        &self,
+        frequencies_hz: &[f64],
+        directions_rad: &[[f64; 2]],
+        params: &SolverParams,
+        progress: SweepProgress,
+    ) -> Result<(Beampattern, Vec<SolveInfo>)> {
+        freq_range(frequencies_hz)?;
+        let dirs: Vec<[f64; 3]> = directions_rad.iter().map(|d| direction(d[0], d[1])).collect();
+        let mut values = Vec::with_capacity(frequencies_hz.len() * dirs.len());
+        let mut infos = Vec::new();
+        for (fi, &f) in frequencies_hz.iter().enumerate() {
+            let k = 2.0 * std::f64::consts::PI * f / self.grid.c;
+            let sol = solve(
+                &self.grid,
+                k,
+                &Source::Monopole(self.source_m),
+                params,
+                &mut |it, r| progress(fi, it, r),
+            )?;
+            let ff = FarField::new(&self.grid, &sol.u, k, &self.cutoff)?;
+            values.extend(ff.eval_many(&dirs));
+            infos.push(sol.info);
+        }
+        Ok((
+            Beampattern {
+                frequencies_hz: frequencies_hz.to_vec(),
+                directions_rad: directions_rad.to_vec(),
+                values,
+                source_m: self.source_m,
+            },
+            infos,
+        ))
+    }
+}
+
+fn freq_range(f: &[f64]) -> Result<(f64, f64)> {
+    if f.is_empty() || f.iter().any(|v| !(*v > 0.0 && v.is_finite())) {
+        return Err(crate::error::AcousticsError::InvalidParameter {
+            name: "frequencies_hz",
+            value: format!("{f:?}"),
+            expected: "a non-empty list of positive frequencies",
+        });
+    }
+    let lo = f.iter().cloned().fold(f64::INFINITY, f64::min);
+    let hi = f.iter().cloned().fold(0.0, f64::max);
+    Ok((lo, hi))
+}

@@ -18,7 +18,7 @@ use num_complex::Complex64;
 
 use crate::error::{AcousticsError, Result};
 use crate::farfield::{Cutoff, FarField};
-use crate::grid::{Face, Grid, GridSpec};
+use crate::grid::{Face, Grid, GridSpec, PmlParams};
 use crate::helmholtz::{solve, SolveInfo, SolverParams};
 use crate::source::Source;
 use crate::voxelize::fill_sphere;
@@ -51,6 +51,8 @@ pub struct CaseSettings {
     pub ppw: f64,
     /// Air margin between object box and PML, wavelengths (at least 6 cells are kept).
     pub margin_wavelengths: f64,
+    /// PML profile and thickness.
+    pub pml: PmlParams,
     /// Solver parameters.
     pub solver: SolverParams,
 }
@@ -60,6 +62,7 @@ impl Default for CaseSettings {
         Self {
             ppw: DEFAULT_PPW,
             margin_wavelengths: 0.3,
+            pml: PmlParams::default(),
             solver: SolverParams::default(),
         }
     }
@@ -125,8 +128,8 @@ pub fn case_grid(case: Case, ka: f64, settings: &CaseSettings) -> Result<(Grid, 
     };
     let mut spec = GridSpec::new(omin, omax, h, margin, f);
     spec.faces = faces;
-    let mut grid = Grid::new(&spec)?;
-    grid.check_memory(settings.solver.memory_limit_bytes)?;
+    spec.pml = settings.pml;
+    let mut grid = Grid::new_checked(&spec, settings.solver.memory_limit_bytes)?;
     if !matches!(case, Case::Piston) {
         fill_sphere(&mut grid, [0.0; 3], a);
     }

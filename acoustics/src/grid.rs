@@ -20,7 +20,7 @@
 //! multiplied by `s_x s_y s_z`, is `−∇·(Λ∇u) − k² s_x s_y s_z u = f` with
 //! `Λ = diag(s_y s_z / s_x, s_x s_z / s_y, s_x s_y / s_z)`.
 //! σ₀ does not depend on ω (only on c, d, R), so one grid serves a frequency sweep.
-//! The outer boundary of the PML is Dirichlet (u = 0). Defaults: m = 2, R = 1e-4,
+//! The outer boundary of the PML is Dirichlet (u = 0). Defaults: m = 2, R = 1e-2,
 //! thickness max(8 cells, 0.5 λ at the lowest frequency), studied in BENCHMARKS.md.
 //!
 //! # Rigid faces
@@ -58,7 +58,7 @@ impl Default for PmlParams {
     fn default() -> Self {
         Self {
             degree: 2.0,
-            reflection: 1e-4,
+            reflection: 1e-2,
             min_cells: 8,
             min_wavelengths: 0.5,
         }
@@ -107,6 +107,9 @@ pub struct GridSpec {
     pub c: f64,
     /// Cell counts are rounded up to a multiple of this (multigrid coarsening); 0 = auto.
     pub multiple: usize,
+    /// If non-zero, [`Grid::new`] refuses, before allocating, a grid whose
+    /// [`Grid::memory_estimate`] exceeds this many bytes.
+    pub memory_limit_bytes: u64,
 }
 
 /// Speed of sound in air used by default, m/s.
@@ -125,6 +128,7 @@ impl GridSpec {
             min_frequency_hz: f_min,
             c: SPEED_OF_SOUND,
             multiple: 0,
+            memory_limit_bytes: 0,
         }
     }
 }
@@ -177,7 +181,7 @@ impl Grid {
         } else {
             let mx = *n.iter().max().unwrap();
             let mut m = 1;
-            while mx / m > 24 {
+            while mx / m > 12 {
                 m *= 2;
             }
             m
@@ -207,6 +211,16 @@ impl Grid {
             n[a] = target;
         }
         let ncell = n[0] * n[1] * n[2];
+        let nodes = (n[0] + 1) * (n[1] + 1) * (n[2] + 1);
+        let est = nodes as u64 * BYTES_PER_NODE + ncell as u64;
+        if spec.memory_limit_bytes > 0 && est > spec.memory_limit_bytes {
+            return Err(AcousticsError::TooLarge {
+                cells: n,
+                nodes,
+                estimate_bytes: est,
+                limit_bytes: spec.memory_limit_bytes,
+            });
+        }
         Ok(Self {
             h,
             origin,
@@ -217,6 +231,14 @@ impl Grid {
             c: spec.c,
             tissue: vec![false; ncell],
         })
+    }
+
+    /// As [`Grid::new`], but refuses (before allocating) a grid whose estimated solver
+    /// memory exceeds `limit_bytes`.
+    pub fn new_checked(spec: &GridSpec, limit_bytes: u64) -> Result<Self> {
+        let mut s = spec.clone();
+        s.memory_limit_bytes = limit_bytes;
+        Self::new(&s)
     }
 
     /// Nodes per axis.

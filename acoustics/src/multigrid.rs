@@ -46,7 +46,7 @@ impl Default for MgParams {
             omega: 0.3,
             pre: 2,
             post: 2,
-            coarsest_max: 6000,
+            coarsest_max: 2000,
             max_levels: 8,
         }
     }
@@ -245,7 +245,7 @@ pub fn galerkin(fine: &Stencil) -> Stencil {
 }
 
 /// Restriction r_c = Pᵀ r_f.
-fn restrict(fine: &Stencil, coarse: &Stencil, rf: &[Complex64], rc: &mut [Complex64]) {
+pub fn restrict(fine: &Stencil, coarse: &Stencil, rf: &[Complex64], rc: &mut [Complex64]) {
     let mf = fine.m;
     let mc = coarse.m;
     let cplane = mc[0] * mc[1];
@@ -276,7 +276,7 @@ fn restrict(fine: &Stencil, coarse: &Stencil, rf: &[Complex64], rc: &mut [Comple
 }
 
 /// x_f += P e_c.
-fn prolong_add(fine: &Stencil, coarse: &Stencil, ec: &[Complex64], xf: &mut [Complex64]) {
+pub fn prolong_add(fine: &Stencil, coarse: &Stencil, ec: &[Complex64], xf: &mut [Complex64]) {
     let mf = fine.m;
     let mc = coarse.m;
     let fplane = mf[0] * mf[1];
