@@ -92,8 +92,15 @@ impl Default for SofaMetadata {
 
 #[link(name = "hdf5_hl")]
 extern "C" {
-    fn H5DSset_scale(dsid: sys::h5i::hid_t, dimname: *const std::os::raw::c_char) -> sys::h5::herr_t;
-    fn H5DSattach_scale(did: sys::h5i::hid_t, dsid: sys::h5i::hid_t, idx: std::os::raw::c_uint) -> sys::h5::herr_t;
+    fn H5DSset_scale(
+        dsid: sys::h5i::hid_t,
+        dimname: *const std::os::raw::c_char,
+    ) -> sys::h5::herr_t;
+    fn H5DSattach_scale(
+        did: sys::h5i::hid_t,
+        dsid: sys::h5i::hid_t,
+        idx: std::os::raw::c_uint,
+    ) -> sys::h5::herr_t;
 }
 
 fn h5err(path: &Path, action: &str, e: impl std::fmt::Display) -> SofaError {
@@ -108,7 +115,8 @@ fn h5err(path: &Path, action: &str, e: impl std::fmt::Display) -> SofaError {
 fn write_str_attr(path: &Path, loc: sys::h5i::hid_t, name: &str, value: &str) -> Result<()> {
     let value = if value.is_empty() { "unknown" } else { value };
     let cname = CString::new(name).map_err(|e| h5err(path, "naming an attribute", e))?;
-    let cval = CString::new(value).map_err(|e| h5err(path, &format!("writing attribute {name}"), e))?;
+    let cval =
+        CString::new(value).map_err(|e| h5err(path, &format!("writing attribute {name}"), e))?;
     let _lock = sys::LOCK.lock();
     // SAFETY: plain HDF5 C calls on ids owned by this function or by a live hdf5-metno
     // object; every id created here is closed before returning; the library lock is held.
@@ -120,7 +128,14 @@ fn write_str_attr(path: &Path, loc: sys::h5i::hid_t, name: &str, value: &str) ->
         sys::h5t::H5Tset_size(t, value.len());
         sys::h5t::H5Tset_strpad(t, sys::h5t::H5T_str_t::H5T_STR_NULLTERM);
         let s = sys::h5s::H5Screate(sys::h5s::H5S_class_t::H5S_SCALAR);
-        let a = sys::h5a::H5Acreate2(loc, cname.as_ptr(), t, s, sys::h5p::H5P_DEFAULT, sys::h5p::H5P_DEFAULT);
+        let a = sys::h5a::H5Acreate2(
+            loc,
+            cname.as_ptr(),
+            t,
+            s,
+            sys::h5p::H5P_DEFAULT,
+            sys::h5p::H5P_DEFAULT,
+        );
         let ok = a >= 0 && sys::h5a::H5Awrite(a, t, cval.as_ptr().cast()) >= 0;
         if a >= 0 {
             sys::h5a::H5Aclose(a);
@@ -140,7 +155,11 @@ fn set_scale(path: &Path, ds: &hdf5::Dataset, name: &str) -> Result<()> {
     // SAFETY: `ds` is a live dataset id; the library lock is held.
     let r = unsafe { H5DSset_scale(ds.id(), c.as_ptr()) };
     if r < 0 {
-        return Err(h5err(path, &format!("making {} a dimension scale", ds.name()), name));
+        return Err(h5err(
+            path,
+            &format!("making {} a dimension scale", ds.name()),
+            name,
+        ));
     }
     Ok(())
 }
@@ -151,7 +170,11 @@ fn attach(path: &Path, var: &hdf5::Dataset, scales: &[&hdf5::Dataset]) -> Result
         // SAFETY: live dataset ids; the library lock is held.
         let r = unsafe { H5DSattach_scale(var.id(), s.id(), i as u32) };
         if r < 0 {
-            return Err(h5err(path, &format!("attaching dimension {i} of {}", var.name()), s.name()));
+            return Err(h5err(
+                path,
+                &format!("attaching dimension {i} of {}", var.name()),
+                s.name(),
+            ));
         }
     }
     Ok(())
@@ -171,7 +194,11 @@ fn check(bp: &Beampattern) -> Result<()> {
             nf * nd
         )));
     }
-    if let Some(i) = bp.frequencies_hz.iter().position(|f| !(f.is_finite() && *f > 0.0)) {
+    if let Some(i) = bp
+        .frequencies_hz
+        .iter()
+        .position(|f| !(f.is_finite() && *f > 0.0))
+    {
         return Err(SofaError::Invalid(format!(
             "frequency {i} is {}; expected a positive number of hertz",
             bp.frequencies_hz[i]
@@ -202,13 +229,20 @@ fn atomically(target: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<
     }
 }
 
-fn dataset(path: &Path, f: &hdf5::File, name: &str, shape: &[usize], data: &[f64]) -> Result<hdf5::Dataset> {
+fn dataset(
+    path: &Path,
+    f: &hdf5::File,
+    name: &str,
+    shape: &[usize],
+    data: &[f64],
+) -> Result<hdf5::Dataset> {
     let ds = f
         .new_dataset::<f64>()
         .shape(shape)
         .create(name)
         .map_err(|e| h5err(path, &format!("creating {name}"), e))?;
-    ds.write_raw(data).map_err(|e| h5err(path, &format!("writing {name}"), e))?;
+    ds.write_raw(data)
+        .map_err(|e| h5err(path, &format!("writing {name}"), e))?;
     Ok(ds)
 }
 
@@ -256,7 +290,11 @@ fn write_sofa_now(path: &Path, bp: &Beampattern, meta: &SofaMetadata) -> Result<
             .map_err(|e| h5err(path, &format!("creating dimension {name}"), e))?;
         ds.write_raw(&vec![0f32; len])
             .map_err(|e| h5err(path, &format!("writing dimension {name}"), e))?;
-        set_scale(path, &ds, &format!("This is a netCDF dimension but not a netCDF variable.{len:>10}"))?;
+        set_scale(
+            path,
+            &ds,
+            &format!("This is a netCDF dimension but not a netCDF variable.{len:>10}"),
+        )?;
         Ok(ds)
     };
     let dim_m = placeholder("M", 1)?;
@@ -278,11 +316,21 @@ fn write_sofa_now(path: &Path, bp: &Beampattern, meta: &SofaMetadata) -> Result<
             write_str_attr(path, ds.id(), "Units", "metre")?;
         }
         if reference {
-            write_str_attr(path, ds.id(), "Reference", "the radiating ear's frame (origin)")?;
+            write_str_attr(
+                path,
+                ds.id(),
+                "Reference",
+                "the radiating ear's frame (origin)",
+            )?;
         }
         Ok(())
     };
-    ic("ListenerPosition", [0.0, 0.0, 0.0], Some("cartesian"), false)?;
+    ic(
+        "ListenerPosition",
+        [0.0, 0.0, 0.0],
+        Some("cartesian"),
+        false,
+    )?;
     ic("ListenerView", [1.0, 0.0, 0.0], Some("cartesian"), false)?;
     ic("ListenerUp", [0.0, 0.0, 1.0], None, false)?;
     ic("SourcePosition", [0.0, 0.0, 0.0], Some("cartesian"), true)?;
@@ -379,25 +427,47 @@ pub fn read_sofa(path: &Path) -> Result<Beampattern> {
     let (freqs, _) = read_f64(path, &f, "N")?;
     let (rp, rshape) = read_f64(path, &f, "ReceiverPosition")?;
     if rshape.len() != 2 || rshape[1] != 3 {
-        return Err(fmt("ReceiverPosition", format!("shape {rshape:?}; expected [R, 3]")));
+        return Err(fmt(
+            "ReceiverPosition",
+            format!("shape {rshape:?}; expected [R, 3]"),
+        ));
     }
     let nd = rshape[0];
     let nf = freqs.len();
-    let rds = f.dataset("ReceiverPosition").map_err(|e| h5err(path, "opening ReceiverPosition", e))?;
+    let rds = f
+        .dataset("ReceiverPosition")
+        .map_err(|e| h5err(path, "opening ReceiverPosition", e))?;
     let ty = read_str_attr(&rds, "Type").unwrap_or_else(|| "spherical".into());
     let directions_rad: Vec<[f64; 2]> = match ty.as_str() {
         "spherical" => {
-            let units = read_str_attr(&rds, "Units").unwrap_or_else(|| "degree, degree, metre".into());
+            let units =
+                read_str_attr(&rds, "Units").unwrap_or_else(|| "degree, degree, metre".into());
             let deg = units.starts_with("degree");
             rp.chunks(3)
-                .map(|c| if deg { [c[0].to_radians(), c[1].to_radians()] } else { [c[0], c[1]] })
+                .map(|c| {
+                    if deg {
+                        [c[0].to_radians(), c[1].to_radians()]
+                    } else {
+                        [c[0], c[1]]
+                    }
+                })
                 .collect()
         }
         "cartesian" => rp
             .chunks(3)
-            .map(|c| [c[1].atan2(c[0]), (c[2] / (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt()).asin()])
+            .map(|c| {
+                [
+                    c[1].atan2(c[0]),
+                    (c[2] / (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt()).asin(),
+                ]
+            })
             .collect(),
-        other => return Err(fmt("ReceiverPosition:Type", format!("is '{other}'; expected spherical or cartesian"))),
+        other => {
+            return Err(fmt(
+                "ReceiverPosition:Type",
+                format!("is '{other}'; expected spherical or cartesian"),
+            ))
+        }
     };
     let (re, shape) = read_f64(path, &f, "Data.Real")?;
     let (im, ishape) = read_f64(path, &f, "Data.Imag")?;
@@ -441,7 +511,11 @@ pub fn write_hdf5(target: &Path, bp: &Beampattern) -> Result<()> {
             write_str_attr(path, f.id(), k, v)?;
         }
         dataset(path, &f, "frequencies_hz", &[nf], &bp.frequencies_hz)?;
-        let d: Vec<f64> = bp.directions_rad.iter().flat_map(|d| [d[0], d[1]]).collect();
+        let d: Vec<f64> = bp
+            .directions_rad
+            .iter()
+            .flat_map(|d| [d[0], d[1]])
+            .collect();
         dataset(path, &f, "directions_rad", &[nd, 2], &d)?;
         let re: Vec<f64> = bp.values.iter().map(|v| v.re).collect();
         let im: Vec<f64> = bp.values.iter().map(|v| v.im).collect();
@@ -463,13 +537,19 @@ pub fn read_hdf5(path: &Path) -> Result<Beampattern> {
     let (freqs, _) = read_f64(path, &f, "frequencies_hz")?;
     let (d, dshape) = read_f64(path, &f, "directions_rad")?;
     if dshape.len() != 2 || dshape[1] != 2 {
-        return Err(fmt("directions_rad", format!("shape {dshape:?}; expected [D, 2]")));
+        return Err(fmt(
+            "directions_rad",
+            format!("shape {dshape:?}; expected [D, 2]"),
+        ));
     }
     let (re, rs) = read_f64(path, &f, "values_re")?;
     let (im, is) = read_f64(path, &f, "values_im")?;
     let want = vec![freqs.len(), dshape[0]];
     if rs != want || is != want {
-        return Err(fmt("values_re/values_im", format!("shapes {rs:?} / {is:?}; expected {want:?}")));
+        return Err(fmt(
+            "values_re/values_im",
+            format!("shapes {rs:?} / {is:?}; expected {want:?}"),
+        ));
     }
     let (s, _) = read_f64(path, &f, "source_m")?;
     if s.len() != 3 {
@@ -478,7 +558,11 @@ pub fn read_hdf5(path: &Path) -> Result<Beampattern> {
     let bp = Beampattern {
         frequencies_hz: freqs,
         directions_rad: d.chunks(2).map(|c| [c[0], c[1]]).collect(),
-        values: re.iter().zip(&im).map(|(&a, &b)| Complex64::new(a, b)).collect(),
+        values: re
+            .iter()
+            .zip(&im)
+            .map(|(&a, &b)| Complex64::new(a, b))
+            .collect(),
         source_m: [s[0], s[1], s[2]],
     };
     check(&bp).map_err(|e| fmt("data", e.to_string()))?;
@@ -518,9 +602,14 @@ mod tests {
 
     fn sample() -> Beampattern {
         let dirs: Vec<[f64; 2]> = (0..36)
-            .flat_map(|i| (0..18).map(move |j| {
-                [(-175.0 + 10.0 * i as f64).to_radians(), (-85.0 + 10.0 * j as f64).to_radians()]
-            }))
+            .flat_map(|i| {
+                (0..18).map(move |j| {
+                    [
+                        (-175.0 + 10.0 * i as f64).to_radians(),
+                        (-85.0 + 10.0 * j as f64).to_radians(),
+                    ]
+                })
+            })
             .collect();
         let freqs = vec![60e3, 65e3, 70e3, 75e3, 80e3];
         let values = (0..freqs.len() * dirs.len())
@@ -541,7 +630,10 @@ mod tests {
     }
 
     fn sofar_available() -> bool {
-        match Command::new("python3").args(["-c", "import sofar"]).output() {
+        match Command::new("python3")
+            .args(["-c", "import sofar"])
+            .output()
+        {
             Ok(o) if o.status.success() => true,
             _ => {
                 eprintln!("skipping the sofar check: python3 with sofar is not available (scripts/setup.sh installs it)");
@@ -583,7 +675,10 @@ mod tests {
         bp.values.pop();
         let p = tmpdir("bad").join("bp.sofa");
         let e = write_sofa(&p, &bp, &SofaMetadata::default()).unwrap_err();
-        assert!(e.to_string().contains("expected frequencies × directions"), "{e}");
+        assert!(
+            e.to_string().contains("expected frequencies × directions"),
+            "{e}"
+        );
         assert!(!p.exists());
         let e = read_sofa(&tmpdir("bad").join("missing.sofa")).unwrap_err();
         assert!(e.to_string().contains("missing.sofa"), "{e}");
@@ -617,7 +712,10 @@ sofar.write_sofa(r"{q}", s)
             nd = bp.directions_rad.len(),
             nf = bp.frequencies_hz.len()
         );
-        let out = Command::new("python3").args(["-c", &script]).output().unwrap();
+        let out = Command::new("python3")
+            .args(["-c", &script])
+            .output()
+            .unwrap();
         assert!(
             out.status.success(),
             "sofar rejected the file:\n{}\n{}",

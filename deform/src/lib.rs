@@ -11,9 +11,11 @@ pub mod landmarks;
 pub mod mesh;
 pub mod mesh_boundary;
 pub mod mesh_io;
+pub mod quality;
 pub mod registration;
 pub mod smallmat;
 pub mod stereo;
+pub mod surface;
 pub mod volume;
 pub mod volume_io;
 

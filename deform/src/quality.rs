@@ -1,0 +1,515 @@
+//! Deformation quality measures (thesis 3.3, A.3.4, A.4.2): matching RMS, curvature of
+//! the surface, and the surface stretching energy.
+//!
+//! **Matching RMS** (eq. 3.28): `e = sqrt((HU − D)ᵀ(HU − D) / l)` for `l` landmarks.
+//!
+//! **Curvature** (A.3.4, `getcurv.m`). At each vertex `p`:
+//! 1. the vertex normal `n` is the mean of the unit normals of the triangles at `p`,
+//!    each weighted by the inverse distance from `p` to the triangle's centroid;
+//! 2. the neighbourhood is the 3-ring (vertices within 3 edges, `p` itself excluded), or
+//!    — because a fixed ring shrinks in physical size as the mesh is refined and the fit
+//!    then sees more of the mesh noise — the vertices within a fixed physical radius
+//!    `r` of `p` that are connected to `p` through such vertices (so the far face of a
+//!    thin wall is not picked up);
+//! 3. in a frame with origin `p` and z along `n`, the cubic without constant term
+//!    `z = a₁x + a₂y + a₃x² + a₄xy + a₅y² + a₆x³ + a₇x²y + a₈xy² + a₉y³` is fitted by
+//!    weighted least squares with Gaussian weights `W = exp(−s²/h²)` (eq. 3.29; `s` the
+//!    distance to `p`, `h` one third of the farthest neighbour's distance). `getcurv.m`
+//!    codes `exp(−s/h²)`; we follow eq. 3.29;
+//! 4. the principal curvatures of the graph at the origin follow from the first and
+//!    second fundamental forms (`f_x = a₁, f_y = a₂, f_xx = 2a₃, f_xy = a₄, f_yy = 2a₅`):
+//!    `H = (E N − 2F M + G L) / (2(EG − F²))`, `K = (LN − M²)/(EG − F²)`,
+//!    `κ_max,min = H ± sqrt(H² − K)` (thesis: `k_max = H + sqrt(H² − K)`).
+//!
+//! **Sign convention**: with the normals pointing out of the tissue, a convex surface
+//! has *positive* curvature (a sphere of radius R: κ₁ = κ₂ = 1/R), i.e. κ is measured
+//! positive when the surface bends away from its outward normal. `κ_max` is the
+//! algebraically larger principal curvature; the smoothness measure is its mean over
+//! the vertices where the fit is defined.
+//!
+//! **Surface stretching energy** (eq. 3.30–3.45, A.4.2 `mkesrfsys.m`, α = I). For each
+//! triangle, `u` along edge 1→2, `w` its normal, `v = w × u`; with linear shape
+//! functions the in-plane displacements `ε = û·d`, `η = v̂·d` give constant strains
+//! `[∂ε/∂u, ∂η/∂v] = B d` (B: 2 × 9), and
+//!
+//! ```text
+//! E = ½ Σ_triangles ∫ [ε_u, η_v] α [ε_u, η_v]ᵀ dA = ½ Dᵀ K_srf D,   K_srf = Σ A_t B_tᵀ α B_t
+//! ```
+//!
+//! (the thesis's 3-point Gauss rule integrates the constant integrand exactly). Only
+//! the normal in-plane strains enter, as in the thesis (no shear term): the energy is
+//! zero for translations and for infinitesimal rotations. K_srf is assembled on the
+//! hex mesh's dofs (`3·node + axis`) from the boundary triangles ([`crate::surface::quads`]),
+//! so it can be projected into landmark space, `UᵀK_srfU = gᵀ(ΦᵀK_srfΦ)g`.
+
+use crate::error::{DeformError, Result};
+use crate::smallmat::{cholesky_solve, cross, dot, norm, scale, sub, V3};
+use crate::surface::{QuadSurface, TriSurface};
+use rayon::prelude::*;
+
+/// Matching RMS error (eq. 3.28) between model landmark displacements `hu = HU` and
+/// measured ones `d` (both `3l`, metres).
+pub fn matching_rms(hu: &[f64], d: &[f64]) -> Result<f64> {
+    if hu.len() != d.len() || d.is_empty() || d.len() % 3 != 0 {
+        return Err(DeformError::Invalid(format!(
+            "matching RMS: {} model and {} measured displacement entries (expected equal, 3·l > 0)",
+            hu.len(),
+            d.len()
+        )));
+    }
+    let l = d.len() / 3;
+    let ss: f64 = hu.iter().zip(d).map(|(a, b)| (a - b) * (a - b)).sum();
+    Ok((ss / l as f64).sqrt())
+}
+
+/// The neighbourhood of a vertex used for the curvature fit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Neighbourhood {
+    /// Vertices within this many edges (thesis: 3).
+    Rings(usize),
+    /// Vertices within this Euclidean distance (metres), connected to the centre
+    /// through vertices also within it.
+    Radius(f64),
+}
+
+impl Default for Neighbourhood {
+    fn default() -> Self {
+        Neighbourhood::Rings(3)
+    }
+}
+
+/// Principal curvatures per vertex.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Curvature {
+    /// Maximum principal curvature per vertex, 1/m (NaN where the fit is undefined).
+    pub k_max: Vec<f64>,
+    /// Minimum principal curvature per vertex, 1/m (NaN where undefined).
+    pub k_min: Vec<f64>,
+    /// Mean of `k_max` over the vertices where it is defined, 1/m.
+    pub mean_k_max: f64,
+    /// Vertices where the fit was undefined (fewer than 9 neighbours or singular).
+    pub undefined: usize,
+}
+
+/// Neighbour lists of every vertex, fixed on the rest surface and reused for every
+/// deformed position set with the same connectivity (one stencil for all θ, frames).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CurvatureStencil {
+    /// Triangles (shared connectivity).
+    pub triangles: Vec<[usize; 3]>,
+    /// Neighbourhood of each vertex (excluding the vertex).
+    pub neighbours: Vec<Vec<usize>>,
+    /// Triangles incident to each vertex.
+    pub vertex_triangles: Vec<Vec<usize>>,
+}
+
+impl CurvatureStencil {
+    /// Builds the neighbourhoods on `surface` (its positions define a `Radius`
+    /// neighbourhood).
+    pub fn new(surface: &TriSurface, nb: Neighbourhood) -> Result<Self> {
+        match nb {
+            Neighbourhood::Rings(k) if k >= 1 => {}
+            Neighbourhood::Radius(r) if r > 0.0 && r.is_finite() => {}
+            _ => {
+                return Err(DeformError::Invalid(format!(
+                    "curvature: neighbourhood {nb:?} must be ≥ 1 ring or a positive radius"
+                )))
+            }
+        }
+        let adj = surface.vertex_neighbours();
+        let n = surface.vertices.len();
+        let neighbours: Vec<Vec<usize>> = (0..n)
+            .into_par_iter()
+            .map_init(
+                || (vec![u32::MAX; n], Vec::new()),
+                |(mark, frontier): &mut (Vec<u32>, Vec<usize>), v| {
+                    let stamp = v as u32;
+                    mark[v] = stamp;
+                    let mut out = Vec::new();
+                    frontier.clear();
+                    frontier.push(v);
+                    let p = surface.vertices[v];
+                    let mut ring = 0;
+                    while !frontier.is_empty() {
+                        if let Neighbourhood::Rings(k) = nb {
+                            if ring == k {
+                                break;
+                            }
+                        }
+                        let mut next = Vec::new();
+                        for &a in frontier.iter() {
+                            for &b in &adj[a] {
+                                if mark[b] == stamp {
+                                    continue;
+                                }
+                                mark[b] = stamp;
+                                if let Neighbourhood::Radius(r) = nb {
+                                    if crate::smallmat::dist(surface.vertices[b], p) > r {
+                                        continue;
+                                    }
+                                }
+                                out.push(b);
+                                next.push(b);
+                            }
+                        }
+                        *frontier = next;
+                        ring += 1;
+                    }
+                    out.sort_unstable();
+                    out
+                },
+            )
+            .collect();
+        let mut vertex_triangles = vec![Vec::new(); n];
+        for (t, tri) in surface.triangles.iter().enumerate() {
+            for &v in tri {
+                vertex_triangles[v].push(t);
+            }
+        }
+        Ok(CurvatureStencil {
+            triangles: surface.triangles.clone(),
+            neighbours,
+            vertex_triangles,
+        })
+    }
+
+    /// Principal curvatures at `positions` (same vertex count as the rest surface).
+    pub fn evaluate(&self, positions: &[V3]) -> Result<Curvature> {
+        let n = self.neighbours.len();
+        if positions.len() != n {
+            return Err(DeformError::Invalid(format!(
+                "curvature: {} positions for a stencil of {n} vertices",
+                positions.len()
+            )));
+        }
+        let res: Vec<(f64, f64)> = (0..n)
+            .into_par_iter()
+            .map(|v| self.vertex_curvature(positions, v))
+            .collect();
+        let (mut sum, mut cnt) = (0.0, 0usize);
+        for r in &res {
+            if r.0.is_finite() {
+                sum += r.0;
+                cnt += 1;
+            }
+        }
+        if cnt == 0 {
+            return Err(DeformError::Invalid(
+                "curvature: the fit failed at every vertex (surface too small?)".into(),
+            ));
+        }
+        Ok(Curvature {
+            k_max: res.iter().map(|r| r.0).collect(),
+            k_min: res.iter().map(|r| r.1).collect(),
+            mean_k_max: sum / cnt as f64,
+            undefined: n - cnt,
+        })
+    }
+
+    fn vertex_normal(&self, pos: &[V3], v: usize) -> Option<V3> {
+        let p = pos[v];
+        let mut nsum = [0.0; 3];
+        for &t in &self.vertex_triangles[v] {
+            let [a, b, c] = self.triangles[t].map(|i| pos[i]);
+            let fnr = cross(sub(b, a), sub(c, a));
+            let l = norm(fnr);
+            if !(l > 0.0) {
+                continue;
+            }
+            let cen = scale([a[0] + b[0] + c[0], a[1] + b[1] + c[1], a[2] + b[2] + c[2]], 1.0 / 3.0);
+            let dcen = crate::smallmat::dist(p, cen);
+            if !(dcen > 0.0) {
+                continue;
+            }
+            for d in 0..3 {
+                nsum[d] += fnr[d] / l / dcen;
+            }
+        }
+        let l = norm(nsum);
+        (l > 0.0).then(|| scale(nsum, 1.0 / l))
+    }
+
+    fn vertex_curvature(&self, pos: &[V3], v: usize) -> (f64, f64) {
+        let nb = &self.neighbours[v];
+        if nb.len() < 9 {
+            return (f64::NAN, f64::NAN);
+        }
+        let Some(z) = self.vertex_normal(pos, v) else {
+            return (f64::NAN, f64::NAN);
+        };
+        // Any unit x ⟂ z, y = z × x.
+        let a = if z[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
+        let x = {
+            let t = sub(a, scale(z, dot(a, z)));
+            scale(t, 1.0 / norm(t))
+        };
+        let y = cross(z, x);
+        let p = pos[v];
+        let rho = nb
+            .iter()
+            .map(|&j| crate::smallmat::dist(pos[j], p))
+            .fold(0.0f64, f64::max);
+        if !(rho > 0.0) {
+            return (f64::NAN, f64::NAN);
+        }
+        let h = 1.0 / 3.0; // in units of rho
+        let mut ata = [0.0; 81];
+        let mut atb = [0.0; 9];
+        for &j in nb {
+            let d = scale(sub(pos[j], p), 1.0 / rho);
+            let (lx, ly, lz) = (dot(d, x), dot(d, y), dot(d, z));
+            let s2 = lx * lx + ly * ly + lz * lz;
+            let w = (-s2 / (h * h)).exp();
+            let phi = [
+                lx,
+                ly,
+                lx * lx,
+                lx * ly,
+                ly * ly,
+                lx * lx * lx,
+                lx * lx * ly,
+                lx * ly * ly,
+                ly * ly * ly,
+            ];
+            for r in 0..9 {
+                let wr = w * phi[r];
+                atb[r] += wr * lz;
+                for c in r..9 {
+                    ata[r * 9 + c] += wr * phi[c];
+                }
+            }
+        }
+        for r in 0..9 {
+            for c in 0..r {
+                ata[r * 9 + c] = ata[c * 9 + r];
+            }
+        }
+        // Tiny relative ridge: keeps degenerate (e.g. coplanar-line) neighbourhoods solvable
+        // without changing well-posed fits (1e-12 of the diagonal).
+        let tr: f64 = (0..9).map(|r| ata[r * 10]).sum::<f64>() / 9.0;
+        for r in 0..9 {
+            ata[r * 10] += 1e-12 * tr;
+        }
+        if !cholesky_solve(&mut ata, &mut atb, 9) {
+            return (f64::NAN, f64::NAN);
+        }
+        let (fx, fy) = (atb[0], atb[1]);
+        let (fxx, fxy, fyy) = (2.0 * atb[2], atb[3], 2.0 * atb[4]);
+        let (e, f, g) = (1.0 + fx * fx, fx * fy, 1.0 + fy * fy);
+        let wn = (1.0 + fx * fx + fy * fy).sqrt();
+        let (l, m, nn) = (fxx / wn, fxy / wn, fyy / wn);
+        let den = e * g - f * f;
+        // Outward-normal convention: convex = positive, hence the minus sign.
+        let hm = -(e * nn - 2.0 * f * m + g * l) / (2.0 * den);
+        let k = (l * nn - m * m) / den;
+        let disc = (hm * hm - k).max(0.0).sqrt();
+        ((hm + disc) / rho, (hm - disc) / rho)
+    }
+}
+
+/// Curvature of a surface at its own positions (see the module doc).
+pub fn curvature(surface: &TriSurface, nb: Neighbourhood) -> Result<Curvature> {
+    CurvatureStencil::new(surface, nb)?.evaluate(&surface.vertices)
+}
+
+/// A symmetric sparse matrix on mesh dofs: compressed columns holding **both**
+/// triangles with sorted row indices (the layout of the elastic model's `SymCsc`, so
+/// the arrays convert directly).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SparseSym {
+    /// Dimension (3 × mesh nodes).
+    pub n: usize,
+    /// Column pointers, `n + 1`.
+    pub col_ptr: Vec<usize>,
+    /// Row indices, sorted per column.
+    pub row_idx: Vec<usize>,
+    /// Values.
+    pub val: Vec<f64>,
+}
+
+impl SparseSym {
+    /// `y = A x`.
+    pub fn mul_vec(&self, x: &[f64]) -> Vec<f64> {
+        (0..self.n)
+            .into_par_iter()
+            .map(|c| {
+                (self.col_ptr[c]..self.col_ptr[c + 1])
+                    .map(|p| self.val[p] * x[self.row_idx[p]])
+                    .sum()
+            })
+            .collect()
+    }
+
+    /// `xᵀ A x`.
+    pub fn quadratic_form(&self, x: &[f64]) -> f64 {
+        self.mul_vec(x).iter().zip(x).map(|(a, b)| a * b).sum()
+    }
+
+    /// The same matrix as the elastic model's sparse type, for the landmark-space
+    /// projection `ΦᵀK_srfΦ` (`deform::fit::LandmarkSpace::project`).
+    pub fn to_sym_csc(&self) -> Result<crate::elasticity::assembly::SymCsc> {
+        crate::elasticity::assembly::SymCsc::from_parts(
+            self.n,
+            self.col_ptr.clone(),
+            self.row_idx.clone(),
+            self.val.clone(),
+        )
+    }
+
+    /// Entry `(row, col)` (0 when not stored).
+    pub fn get(&self, row: usize, col: usize) -> f64 {
+        let s = &self.row_idx[self.col_ptr[col]..self.col_ptr[col + 1]];
+        s.binary_search(&row)
+            .map_or(0.0, |k| self.val[self.col_ptr[col] + k])
+    }
+}
+
+/// Element stretching stiffness (9 × 9, row major, dofs `3·local + axis`) of the
+/// triangle `x` (eq. 3.40–3.44, α = I), and its area.
+pub fn triangle_stretch_stiffness(x: [V3; 3]) -> Option<([f64; 81], f64)> {
+    let e12 = sub(x[1], x[0]);
+    let l12 = norm(e12);
+    let nrm = cross(e12, sub(x[2], x[0]));
+    let ln = norm(nrm);
+    if !(l12 > 0.0 && ln > 0.0) {
+        return None;
+    }
+    let u = scale(e12, 1.0 / l12);
+    let w = scale(nrm, 1.0 / ln);
+    let v = cross(w, u);
+    let c: [[f64; 2]; 3] = x.map(|p| [dot(u, sub(p, x[0])), dot(v, sub(p, x[0]))]);
+    let a2 = (c[1][0] - c[0][0]) * (c[2][1] - c[0][1]) - (c[2][0] - c[0][0]) * (c[1][1] - c[0][1]);
+    let area = 0.5 * a2;
+    let dndu = [
+        (c[1][1] - c[2][1]) / a2,
+        (c[2][1] - c[0][1]) / a2,
+        (c[0][1] - c[1][1]) / a2,
+    ];
+    let dndv = [
+        (c[2][0] - c[1][0]) / a2,
+        (c[0][0] - c[2][0]) / a2,
+        (c[1][0] - c[0][0]) / a2,
+    ];
+    let mut b = [[0.0; 9]; 2];
+    for a in 0..3 {
+        for d in 0..3 {
+            b[0][3 * a + d] = dndu[a] * u[d];
+            b[1][3 * a + d] = dndv[a] * v[d];
+        }
+    }
+    let mut k = [0.0; 81];
+    for i in 0..9 {
+        for j in 0..9 {
+            k[i * 9 + j] = area * (b[0][i] * b[0][j] + b[1][i] * b[1][j]);
+        }
+    }
+    Some((k, area))
+}
+
+/// `K_srf` on `node_count` mesh nodes from triangles over mesh nodes: `positions[v]` and
+/// `nodes[v]` are the position and mesh node of triangle vertex `v`. Degenerate
+/// (zero-area) triangles are skipped.
+pub fn surface_stiffness(
+    positions: &[V3],
+    triangles: &[[usize; 3]],
+    nodes: &[usize],
+    node_count: usize,
+) -> Result<SparseSym> {
+    if positions.len() != nodes.len() {
+        return Err(DeformError::Invalid(format!(
+            "surface stiffness: {} positions but {} node ids",
+            positions.len(),
+            nodes.len()
+        )));
+    }
+    if let Some(&bad) = nodes.iter().find(|&&n| n >= node_count) {
+        return Err(DeformError::Invalid(format!(
+            "surface stiffness: node {bad} ≥ node count {node_count}"
+        )));
+    }
+    // Node adjacency (sorted, with self) from the triangles.
+    let mut nbr: Vec<Vec<usize>> = vec![Vec::new(); node_count];
+    for t in triangles {
+        for &a in t {
+            for &b in t {
+                nbr[nodes[a]].push(nodes[b]);
+            }
+        }
+    }
+    for l in nbr.iter_mut() {
+        l.sort_unstable();
+        l.dedup();
+    }
+    let mut start = vec![0usize; node_count + 1];
+    for a in 0..node_count {
+        start[a + 1] = start[a] + nbr[a].len();
+    }
+    let mut blocks = vec![[[0.0f64; 3]; 3]; start[node_count]];
+    for t in triangles {
+        let Some((k, _)) = triangle_stretch_stiffness(t.map(|v| positions[v])) else {
+            continue;
+        };
+        for (la, &va) in t.iter().enumerate() {
+            let a = nodes[va];
+            for (lb, &vb) in t.iter().enumerate() {
+                let b = nodes[vb];
+                let pos = start[a] + nbr[a].binary_search(&b).expect("adjacency");
+                for i in 0..3 {
+                    for j in 0..3 {
+                        blocks[pos][i][j] += k[(3 * la + i) * 9 + 3 * lb + j];
+                    }
+                }
+            }
+        }
+    }
+    // Column 3a+i holds rows 3b+j with value K[3b+j][3a+i] = block(a,b)[i][j] (symmetry).
+    let n = 3 * node_count;
+    let mut col_ptr = Vec::with_capacity(n + 1);
+    let mut row_idx = Vec::with_capacity(9 * start[node_count]);
+    let mut val = Vec::with_capacity(9 * start[node_count]);
+    col_ptr.push(0);
+    for a in 0..node_count {
+        for i in 0..3 {
+            for (q, &b) in nbr[a].iter().enumerate() {
+                for j in 0..3 {
+                    row_idx.push(3 * b + j);
+                    val.push(blocks[start[a] + q][i][j]);
+                }
+            }
+            col_ptr.push(row_idx.len());
+        }
+    }
+    Ok(SparseSym {
+        n,
+        col_ptr,
+        row_idx,
+        val,
+    })
+}
+
+/// `K_srf` of a boundary-triangle surface of a hex mesh with `node_count` nodes.
+pub fn surface_stiffness_of(quads: &QuadSurface, node_count: usize) -> Result<SparseSym> {
+    surface_stiffness(
+        &quads.surface.vertices,
+        &quads.surface.triangles,
+        &quads.nodes,
+        node_count,
+    )
+}
+
+/// Stretching energy `½ UᵀK_srfU` (eq. 3.45).
+pub fn surface_energy(k_srf: &SparseSym, u: &[f64]) -> Result<f64> {
+    if u.len() != k_srf.n {
+        return Err(DeformError::Invalid(format!(
+            "surface energy: displacement has {} entries, K_srf is {}×{}",
+            u.len(),
+            k_srf.n,
+            k_srf.n
+        )));
+    }
+    Ok(0.5 * k_srf.quadratic_form(u))
+}
+
+#[cfg(test)]
+#[path = "quality_tests.rs"]
+mod tests;

@@ -1,0 +1,95 @@
+//! Principal-axis alignment of the ear (thesis A.3.1, `autorotmodel.m`).
+//!
+//! With the centroid `c` and the eigenvectors `e₁, e₂, e₃` of the covariance of the
+//! points (ascending eigenvalues), the aligned coordinates are `x' = Eᵀ(x − c)`,
+//! `E = [e₁ e₂ e₃]`: the longest axis becomes z (bottom → top), the middle one y
+//! (left–right), the shortest x (back → front, the ear faces +x). The signs follow
+//! the thesis's rules, evaluated on `x'` with the raw eigenvectors:
+//!
+//! 1. the centre of mass is towards the base, so the ear reaches farther above it:
+//!    if `|min z'| > |max z'|`, `e₃ ← −e₃`;
+//! 2. a horizontal section through the centre of mass (`|z'| < slab`, default 1 mm)
+//!    reaches farther to the front: if `|min x'| > |max x'|` there, `e₁ ← −e₁`;
+//! 3. `e₂ = e₃ × e₁`, so that the frame is right-handed.
+
+use crate::error::{DeformError, Result};
+use crate::smallmat::{cross, mul_v, sub, M3, V3};
+
+/// Parameters of [`align_principal`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AlignParams {
+    /// Half thickness of the horizontal section of rule 2, metres (default 1 mm, the
+    /// thesis's `0.001`).
+    pub slab_half_m: f64,
+}
+
+impl Default for AlignParams {
+    fn default() -> Self {
+        AlignParams { slab_half_m: 1e-3 }
+    }
+}
+
+/// `x' = R (x − c)`: the rows of `R` are the ear axes (front, left–right, up).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Alignment {
+    /// Proper rotation; rows `e₁, e₂, e₃`.
+    pub rotation: M3,
+    /// Centre of mass of the points, metres.
+    pub centroid: V3,
+}
+
+impl Alignment {
+    /// Aligned coordinates of a point.
+    pub fn apply(&self, x: V3) -> V3 {
+        mul_v(&self.rotation, sub(x, self.centroid))
+    }
+}
+
+/// The A.3.1 alignment of a point set (mesh nodes or surface vertices).
+pub fn align_principal(points: &[V3], params: &AlignParams) -> Result<Alignment> {
+    let (c, vals, e) = crate::registration::pca_frame(points)?;
+    if !(vals[0] < vals[1] && vals[1] < vals[2]) {
+        return Err(DeformError::Invalid(format!(
+            "principal alignment: covariance eigenvalues {vals:?} are not distinct, the axes \
+             are undetermined"
+        )));
+    }
+    let col = |k: usize| [e[0][k], e[1][k], e[2][k]];
+    let (mut e1, mut e3) = (col(0), col(2));
+    let e2 = col(1);
+    let local: Vec<V3> = points
+        .iter()
+        .map(|p| {
+            let d = sub(*p, c);
+            [
+                crate::smallmat::dot(e1, d),
+                crate::smallmat::dot(e2, d),
+                crate::smallmat::dot(e3, d),
+            ]
+        })
+        .collect();
+    let (zmin, zmax) = local
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[2]), b.max(p[2])));
+    if zmin.abs() > zmax.abs() {
+        e3 = e3.map(|v| -v);
+    }
+    let (xmin, xmax) = local
+        .iter()
+        .filter(|p| p[2].abs() < params.slab_half_m)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[0]), b.max(p[0])));
+    if !xmin.is_finite() {
+        return Err(DeformError::Invalid(format!(
+            "principal alignment: no point within ±{} m of the centre-of-mass height",
+            params.slab_half_m
+        )));
+    }
+    if xmin.abs() > xmax.abs() {
+        e1 = e1.map(|v| -v);
+    }
+    let e2 = cross(e3, e1);
+    Ok(Alignment {
+        rotation: [e1, e2, e3],
+        centroid: c,
+    })
+}
