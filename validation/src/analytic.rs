@@ -71,7 +71,11 @@ pub fn spherical_jn(n_max: usize, x: f64) -> Vec<f64> {
     let (s, c) = x.sin_cos();
     let j0 = s / x;
     let j1 = s / (x * x) - c / x;
-    let scale = if j0.abs() >= j1.abs() { j0 / vals[0] } else { j1 / vals[1] };
+    let scale = if j0.abs() >= j1.abs() {
+        j0 / vals[0]
+    } else {
+        j1 / vals[1]
+    };
     for n in 0..=n_max {
         out[n] = vals[n] * scale;
     }
@@ -95,11 +99,20 @@ pub fn spherical_yn(n_max: usize, x: f64) -> Vec<f64> {
 /// Derivatives fₙ′ from values fₙ (n = 0..len−1; the last needs fₙ₊₁, so pass one extra).
 fn derivatives<T>(f: &[T], x: f64) -> Vec<T>
 where
-    T: Copy + std::ops::Sub<Output = T> + std::ops::Mul<f64, Output = T> + std::ops::Neg<Output = T>,
+    T: Copy
+        + std::ops::Sub<Output = T>
+        + std::ops::Mul<f64, Output = T>
+        + std::ops::Neg<Output = T>,
 {
     let n = f.len() - 1;
     (0..n)
-        .map(|k| if k == 0 { -f[1] } else { f[k - 1] - f[k] * ((k + 1) as f64 / x) })
+        .map(|k| {
+            if k == 0 {
+                -f[1]
+            } else {
+                f[k - 1] - f[k] * ((k + 1) as f64 / x)
+            }
+        })
         .collect()
 }
 
@@ -107,7 +120,10 @@ where
 pub fn spherical_hn(n_max: usize, x: f64) -> Vec<Complex64> {
     let j = spherical_jn(n_max, x);
     let y = spherical_yn(n_max, x);
-    j.iter().zip(&y).map(|(&a, &b)| Complex64::new(a, b)).collect()
+    j.iter()
+        .zip(&y)
+        .map(|(&a, &b)| Complex64::new(a, b))
+        .collect()
 }
 
 /// Legendre polynomials P₀..P_{n_max} at μ.
@@ -135,7 +151,7 @@ pub fn bessel_j1(x: f64) -> f64 {
     let (mut f_next, mut f) = (0.0f64, 1e-300f64); // J_{k+1}, J_k, k = start
     let mut norm = 0.0; // J₀ + 2 Σ J₂ₖ
     let mut j1 = 0.0;
-    if start % 2 == 0 {
+    if start.is_multiple_of(2) {
         norm += 2.0 * f;
     }
     for k in (1..=start).rev() {
@@ -148,7 +164,7 @@ pub fn bessel_j1(x: f64) -> f64 {
         }
         if m == 0 {
             norm += f;
-        } else if m % 2 == 0 {
+        } else if m.is_multiple_of(2) {
             norm += 2.0 * f;
         }
         if f.abs() > 1e250 {
@@ -235,7 +251,11 @@ pub fn sphere_cap_far_field(ka: f64, cap_half_angle_rad: f64, polar_rad: f64) ->
     let mut sum = Complex64::new(0.0, 0.0);
     let mut mi_n = Complex64::new(1.0, 0.0);
     for n in 0..=n_max {
-        let vn = if n == 0 { (1.0 - c) / 2.0 } else { (pc[n - 1] - pc[n + 1]) / 2.0 };
+        let vn = if n == 0 {
+            (1.0 - c) / 2.0
+        } else {
+            (pc[n - 1] - pc[n + 1]) / 2.0
+        };
         sum += mi_n * (vn * p[n]) / dha[n];
         mi_n *= Complex64::new(0.0, -1.0);
     }
@@ -248,6 +268,12 @@ pub fn gain_db_normalised(values: &[f64]) -> Vec<f64> {
     let m = values.iter().fold(0.0f64, |a, v| a.max(v.abs()));
     values
         .iter()
-        .map(|v| if m > 0.0 { 20.0 * (v.abs() / m).log10() } else { f64::NEG_INFINITY })
+        .map(|v| {
+            if m > 0.0 {
+                20.0 * (v.abs() / m).log10()
+            } else {
+                f64::NEG_INFINITY
+            }
+        })
         .collect()
 }

@@ -11,7 +11,8 @@ use std::path::PathBuf;
 use validation::analytic::*;
 
 fn reference() -> Option<Value> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/reference/farfield_directivity.json");
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/reference/farfield_directivity.json");
     match std::fs::read_to_string(&p) {
         Ok(s) => Some(serde_json::from_str(&s).expect("farfield_directivity.json parses")),
         Err(_) => {
@@ -29,23 +30,46 @@ fn matches_reference_json_to_1e_6_db() {
     for c in cases {
         let case = c["case"].as_str().unwrap();
         let ka = c["ka"].as_f64().unwrap();
-        let polar: Vec<f64> = c["polar_deg"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
-        let want: Vec<f64> = c["gain_db"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let polar: Vec<f64> = c["polar_deg"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let want: Vec<f64> = c["gain_db"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
         let mags: Vec<f64> = polar
             .iter()
             .map(|&d| {
                 let t = d.to_radians();
                 match case {
                     "piston" => piston_far_field(ka, t),
-                    "sphere-monopole" => sphere_monopole_far_field(ka, c["param"].as_f64().unwrap(), t).norm(),
-                    "sphere-cap" => sphere_cap_far_field(ka, c["param"].as_f64().unwrap().to_radians(), t).norm(),
+                    "sphere-monopole" => {
+                        sphere_monopole_far_field(ka, c["param"].as_f64().unwrap(), t).norm()
+                    }
+                    "sphere-cap" => {
+                        sphere_cap_far_field(ka, c["param"].as_f64().unwrap().to_radians(), t)
+                            .norm()
+                    }
                     other => panic!("unknown case {other}"),
                 }
             })
             .collect();
         let got = gain_db_normalised(&mags);
-        let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-        eprintln!("{case} ka={ka} param={}: max |ΔdB| = {worst:.2e} over {} angles", c["param"], polar.len());
+        let worst = got
+            .iter()
+            .zip(&want)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        eprintln!(
+            "{case} ka={ka} param={}: max |ΔdB| = {worst:.2e} over {} angles",
+            c["param"],
+            polar.len()
+        );
         assert!(worst <= 1e-6, "{case} ka={ka}: {worst}");
     }
 }
@@ -57,7 +81,11 @@ fn spherical_bessel_values() {
     let j = spherical_jn(10, 1.0);
     let (s, c) = 1f64.sin_cos();
     assert!((j[2] - ((3.0 - 1.0) * s - 3.0 * c)).abs() < 1e-15);
-    assert!((j[10] / 7.116552640047341e-11 - 1.0).abs() < 1e-12, "{}", j[10]);
+    assert!(
+        (j[10] / 7.116552640047341e-11 - 1.0).abs() < 1e-12,
+        "{}",
+        j[10]
+    );
     let y = spherical_yn(2, 1.0);
     assert!((y[2] - (-(3.0 - 1.0) * c - 3.0 * s)).abs() < 1e-14);
     let j = spherical_jn(5, 10.0);
@@ -73,7 +101,7 @@ fn spherical_bessel_values() {
     }
     assert!((bessel_j1(1.0) - 0.44005058574493355).abs() < 1e-15);
     assert!((bessel_j1(3.8317059702075125)).abs() < 1e-15);
-    assert!((bessel_j1(25.0) - (-0.12535024958028990)).abs() < 1e-14);
+    assert!((bessel_j1(25.0) - (-0.1253502495802898)).abs() < 1e-14);
 }
 
 #[test]
@@ -83,7 +111,10 @@ fn wronskian_form_equals_general_form_at_r0_a() {
             let t = f64::to_radians(deg);
             let a = sphere_monopole_far_field(ka, 1.0, t);
             let b = sphere_monopole_far_field_general(ka, 1.0, t);
-            assert!((a - b).norm() <= 1e-12 * a.norm(), "ka {ka} θ {deg}: {a} vs {b}");
+            assert!(
+                (a - b).norm() <= 1e-12 * a.norm(),
+                "ka {ka} θ {deg}: {a} vs {b}"
+            );
         }
     }
 }
@@ -106,12 +137,15 @@ fn free_space_part_is_a_plane_phase() {
             let want = Complex64::from_polar(1.0, -kr0 * mu);
             // The N = x + 4.05 x^{1/3} + 10 rule truncates this sum at 7.4e-12 for x = 11
             // (the same N with scipy.special.spherical_jn gives 7.415e-12).
-            assert!((s - want).norm() < 1e-11, "kr0 {kr0} θ {deg}: {s} vs {want}");
+            assert!(
+                (s - want).norm() < 1e-11,
+                "kr0 {kr0} θ {deg}: {s} vs {want}"
+            );
         }
     }
     // A small sphere barely disturbs a distant monopole's field: ka = 0.01, r₀ = 100 a.
     let u = sphere_monopole_far_field(0.01, 100.0, 0.7);
-    let want = Complex64::from_polar(1.0 / (4.0 * PI), -1.0 * 0.7f64.cos());
+    let want = Complex64::from_polar(1.0 / (4.0 * PI), -(0.7f64.cos()));
     assert!((u - want).norm() < 1e-4 * want.norm(), "{u} vs {want}");
 }
 
@@ -121,7 +155,10 @@ fn piston_small_ka_and_first_null() {
         let d = piston_far_field(ka, 1.0);
         let x = ka * 1f64.sin();
         // 2J₁(x)/x = 1 − x²/8 + x⁴/192 − …
-        assert!((d - (1.0 - x * x / 8.0)).abs() <= x.powi(4) / 150.0, "ka {ka}: {d}");
+        assert!(
+            (d - (1.0 - x * x / 8.0)).abs() <= x.powi(4) / 150.0,
+            "ka {ka}: {d}"
+        );
     }
     // First null at ka sin θ = 3.8317…
     let ka = 8.0;
@@ -149,7 +186,10 @@ fn small_cap_tends_to_surface_monopole() {
         }
         eprintln!("ka {ka}: small-cap relative difference at 4°, 2°, 1°: {errs:?}");
         // Second order in the cap angle: halving it quarters the difference.
-        assert!(errs[2] < errs[1] / 3.5 && errs[1] < errs[0] / 3.5 && errs[2] < 1e-3, "{errs:?}");
+        assert!(
+            errs[2] < errs[1] / 3.5 && errs[1] < errs[0] / 3.5 && errs[2] < 1e-3,
+            "{errs:?}"
+        );
     }
 }
 
@@ -179,8 +219,16 @@ fn cap_radiated_power_balances_surface_power() {
             let p = legendre(n_max, t.cos());
             let mut s = Complex64::new(0.0, 0.0);
             for n in 0..=n_max {
-                let vn = if n == 0 { (1.0 - c) / 2.0 } else { (pc[n - 1] - pc[n + 1]) / 2.0 };
-                let dh = if n == 0 { -h[1] } else { h[n - 1] - h[n] * ((n + 1) as f64 / ka) };
+                let vn = if n == 0 {
+                    (1.0 - c) / 2.0
+                } else {
+                    (pc[n - 1] - pc[n + 1]) / 2.0
+                };
+                let dh = if n == 0 {
+                    -h[1]
+                } else {
+                    h[n - 1] - h[n] * ((n + 1) as f64 / ka)
+                };
                 s += Complex64::new(0.0, vn) / dh * h[n] * p[n];
             }
             s.re * t.sin() * cap / nq as f64
@@ -199,5 +247,7 @@ fn gain_db_normalisation() {
     let g = gain_db_normalised(&[0.5, -1.0, 0.1]);
     assert_eq!(g[1], 0.0);
     assert!((g[0] + 6.020599913279624).abs() < 1e-12);
-    assert!(gain_db_normalised(&[0.0, 0.0]).iter().all(|v| *v == f64::NEG_INFINITY));
+    assert!(gain_db_normalised(&[0.0, 0.0])
+        .iter()
+        .all(|v| *v == f64::NEG_INFINITY));
 }
