@@ -13,6 +13,9 @@
 //! solution are exported as .npy files for the scipy comparison.
 //! `PINNA_BENCH_SCALE` (default 1) scales the shell's radius and height.
 
+// Index loops mirror the component formulas (a, b nodes; i, j axes) of the equations.
+#![allow(clippy::needless_range_loop)]
+
 use deform::elasticity::{assemble_stiffness, Material};
 use deform::fit::landmark_space::Ordering;
 use deform::fit::penalty::add_hts_h;
@@ -55,9 +58,11 @@ fn peak_rss_gb() -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
         .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
-                .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse::<f64>().ok()))
+            s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| {
+                l.split_whitespace()
+                    .nth(1)
+                    .and_then(|v| v.parse::<f64>().ok())
+            })
         })
         .map_or(f64::NAN, |kb| kb * 1024.0 / 1e9)
 }
@@ -68,10 +73,22 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn write_npy_f64(path: &std::path::Path, data: &[f64]) {
-    write_npy(path, "<f8", data.len(), data.iter().flat_map(|v| v.to_le_bytes()).collect());
+    write_npy(
+        path,
+        "<f8",
+        data.len(),
+        data.iter().flat_map(|v| v.to_le_bytes()).collect(),
+    );
 }
 fn write_npy_i64(path: &std::path::Path, data: &[usize]) {
-    write_npy(path, "<i8", data.len(), data.iter().flat_map(|&v| (v as i64).to_le_bytes()).collect());
+    write_npy(
+        path,
+        "<i8",
+        data.len(),
+        data.iter()
+            .flat_map(|&v| (v as i64).to_le_bytes())
+            .collect(),
+    );
 }
 fn write_npy(path: &std::path::Path, descr: &str, n: usize, bytes: Vec<u8>) {
     let mut header = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': ({n},), }}");
@@ -89,8 +106,13 @@ fn write_npy(path: &std::path::Path, descr: &str, n: usize, bytes: Vec<u8>) {
 #[test]
 #[ignore]
 fn elastic_fit_benchmark() {
-    let scale: f64 = std::env::var("PINNA_BENCH_SCALE").ok().and_then(|s| s.parse().ok()).unwrap_or(1.0);
-    let out_dir = std::env::var("PINNA_BENCH_OUT").ok().map(std::path::PathBuf::from);
+    let scale: f64 = std::env::var("PINNA_BENCH_SCALE")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1.0);
+    let out_dir = std::env::var("PINNA_BENCH_OUT")
+        .ok()
+        .map(std::path::PathBuf::from);
     let threads = rayon::current_num_threads();
     let vol = shell(scale);
     let t = Instant::now();
@@ -111,7 +133,12 @@ fn elastic_fit_benchmark() {
         times.push(t.elapsed().as_secs_f64());
     }
     let k = k.unwrap();
-    println!("stiffness assembly: median {:.3} s of {:?} (nnz {}, both triangles)", median(times.clone()), times, k.nnz());
+    println!(
+        "stiffness assembly: median {:.3} s of {:?} (nnz {}, both triangles)",
+        median(times.clone()),
+        times,
+        k.nnz()
+    );
 
     // 60 landmarks spread over the shell (every element_count/60-th element).
     let l = 60;
@@ -131,7 +158,10 @@ fn elastic_fit_benchmark() {
         info.factor_len,
         info.factor_len as f64 * 8e-9
     );
-    println!("peak RSS after the landmark-space build (VmHWM): {:.2} GB", peak_rss_gb());
+    println!(
+        "peak RSS after the landmark-space build (VmHWM): {:.2} GB",
+        peak_rss_gb()
+    );
 
     // 9 frames: a smooth bending field plus a frame-dependent rigid part.
     let frames: Vec<Vec<f64>> = (0..9)
@@ -141,33 +171,55 @@ fn elastic_fit_benchmark() {
                 .iter()
                 .flat_map(|c| {
                     let z = c[2] / 0.02;
-                    [a * z * z + 1e-5 * f as f64, 0.3 * a * z, -0.1 * a * c[0] / 0.04]
+                    [
+                        a * z * z + 1e-5 * f as f64,
+                        0.3 * a * z,
+                        -0.1 * a * c[0] / 0.04,
+                    ]
                 })
                 .collect()
         })
         .collect();
-    let thetas: Vec<f64> = (0..64).map(|i| 10f64.powf(-3.0 + 8.0 * i as f64 / 63.0)).collect();
+    let thetas: Vec<f64> = (0..64)
+        .map(|i| 10f64.powf(-3.0 + 8.0 * i as f64 / 63.0))
+        .collect();
     let mut ws = Workspace::default();
-    ls.evaluate(1.0, &Weights::Identity, &frames[0], &mut ws).unwrap();
+    ls.evaluate(1.0, &Weights::Identity, &frames[0], &mut ws)
+        .unwrap();
     let mut one = Vec::new();
     for rep in 0..200 {
         let t = Instant::now();
-        let ev = ls.evaluate(thetas[rep % 64], &Weights::Identity, &frames[rep % 9], &mut ws).unwrap();
+        let ev = ls
+            .evaluate(
+                thetas[rep % 64],
+                &Weights::Identity,
+                &frames[rep % 9],
+                &mut ws,
+            )
+            .unwrap();
         one.push(t.elapsed().as_secs_f64());
         std::hint::black_box(ev);
     }
     println!("one (θ, frame) evaluation, Woodbury LU path (HU, RMS, strain energy; 3l = {}): median {:.3} ms", 3 * l, 1e3 * median(one));
     let t = Instant::now();
     let sweep_w = ls.prepare_weights(&Weights::Identity).unwrap();
-    println!("prepare weights (one 3l×3l eigen-decomposition, once per S): {:.1} ms", 1e3 * t.elapsed().as_secs_f64());
+    println!(
+        "prepare weights (one 3l×3l eigen-decomposition, once per S): {:.1} ms",
+        1e3 * t.elapsed().as_secs_f64()
+    );
     let mut one = Vec::new();
     for rep in 0..2000 {
         let t = Instant::now();
-        let ev = ls.evaluate_sweep(thetas[rep % 64], &sweep_w, &frames[rep % 9], &mut ws).unwrap();
+        let ev = ls
+            .evaluate_sweep(thetas[rep % 64], &sweep_w, &frames[rep % 9], &mut ws)
+            .unwrap();
         one.push(t.elapsed().as_secs_f64());
         std::hint::black_box(ev);
     }
-    println!("one (θ, frame) evaluation, prepared sweep path: median {:.4} ms", 1e3 * median(one));
+    println!(
+        "one (θ, frame) evaluation, prepared sweep path: median {:.4} ms",
+        1e3 * median(one)
+    );
     let t = Instant::now();
     let mut best = (f64::INFINITY, 0.0);
     let sweep_w = ls.prepare_weights(&Weights::Identity).unwrap();
@@ -179,7 +231,12 @@ fn elastic_fit_benchmark() {
             }
         }
     }
-    println!("64-θ × 9-frame sweep (incl. preparing S): {:.4} s (smallest RMS {:.2e} m at θ = {:.1e})", t.elapsed().as_secs_f64(), best.0, best.1);
+    println!(
+        "64-θ × 9-frame sweep (incl. preparing S): {:.4} s (smallest RMS {:.2e} m at θ = {:.1e})",
+        t.elapsed().as_secs_f64(),
+        best.0,
+        best.1
+    );
 
     let theta = 1.0;
     let fit = ls.solve(theta, &Weights::Identity, &frames[8]).unwrap();
@@ -198,13 +255,28 @@ fn elastic_fit_benchmark() {
 
     let order = deform::fit::ordering::nested_dissection_dofs(&mesh);
     let t = Instant::now();
-    let full = solve_full(&k, &sel, &Weights::Identity, &frames[8], theta, Some(&order), Par::rayon(0)).unwrap();
+    let full = solve_full(
+        &k,
+        &sel,
+        &Weights::Identity,
+        &frames[8],
+        theta,
+        Some(&order),
+        Par::rayon(0),
+    )
+    .unwrap();
     let full_s = t.elapsed().as_secs_f64();
-    let diff = full.iter().zip(&u).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    let diff = full
+        .iter()
+        .zip(&u)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
     let nrm = full.iter().fold(0.0f64, |m, a| m.max(a.abs()));
     println!("reference full solve (Cholesky of K + ΘHᵀH, ND ordering): {full_s:.1} s; landmark-space U vs full: rel. max diff {:.2e}", diff / nrm);
     let _ = Ordering::Amd;
-    println!("peak RSS after the reference full solve (VmHWM): {:.2} GB", peak_rss_gb());
+    println!(
+        "peak RSS after the reference full solve (VmHWM): {:.2} GB",
+        peak_rss_gb()
+    );
 
     if let Some(dir) = out_dir {
         std::fs::create_dir_all(&dir).unwrap();
@@ -219,6 +291,11 @@ fn elastic_fit_benchmark() {
         write_npy_f64(&dir.join("rhs.npy"), &rhs);
         write_npy_f64(&dir.join("u_rust.npy"), &full);
         std::fs::write(dir.join("rust_full_solve_s.txt"), format!("{full_s}\n")).unwrap();
-        println!("exported K + ΘHᵀH ({} dofs, {} nnz) to {}", a.n, a.nnz(), dir.display());
+        println!(
+            "exported K + ΘHᵀH ({} dofs, {} nnz) to {}",
+            a.n,
+            a.nnz(),
+            dir.display()
+        );
     }
 }

@@ -16,6 +16,9 @@
 //! landmark element centres on one line (then `K + cHᵀH` keeps the rotation about that
 //! line as a null vector), landmarks outside the mesh, non-finite positions.
 
+// Index loops mirror the component formulas (a, b nodes; i, j axes) of the equations.
+#![allow(clippy::needless_range_loop)]
+
 use crate::error::{DeformError, Result};
 use crate::fit::FitError;
 use crate::mesh::HexMesh;
@@ -131,7 +134,7 @@ impl LandmarkSelection {
                 best = best.max(norm2(cr).sqrt() / len2);
             }
         }
-        if !(best > 1e-9) {
+        if best.is_nan() || best <= 1e-9 {
             return Err(FitError::CollinearLandmarks {
                 count: l,
                 relative_spread: best,

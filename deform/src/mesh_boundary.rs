@@ -4,6 +4,9 @@
 //! counter-clockwise seen from outside (outward normal by the right-hand rule):
 //! `x−: 0 4 7 3`, `x+: 1 2 6 5`, `y−: 0 1 5 4`, `y+: 3 7 6 2`, `z−: 0 3 2 1`, `z+: 4 5 6 7`.
 
+// Index loops mirror the component formulas (a, b nodes; i, j axes) of the equations.
+#![allow(clippy::needless_range_loop)]
+
 use crate::mesh::HexMesh;
 use std::collections::HashMap;
 

@@ -14,6 +14,9 @@
 //!
 //! Both write to a temporary file in the target folder and rename it into place.
 
+// Index loops mirror the component formulas (a, b nodes; i, j axes) of the equations.
+#![allow(clippy::needless_range_loop)]
+
 use crate::error::{DeformError, Result};
 use crate::mesh::HexMesh;
 use std::io::Write;
@@ -37,7 +40,10 @@ fn check(nodes: &[[f64; 3]], elements: &[[usize; 8]], disp: Option<&[[f64; 3]]>)
             )));
         }
     }
-    if let Some(e) = elements.iter().position(|e| e.iter().any(|&p| p >= nodes.len())) {
+    if let Some(e) = elements
+        .iter()
+        .position(|e| e.iter().any(|&p| p >= nodes.len()))
+    {
         return Err(DeformError::Invalid(format!(
             "mesh writer: element {e} refers to a node ≥ {}",
             nodes.len()
@@ -124,7 +130,12 @@ pub fn write_mesh_vtk(
             w.write_all(&12i32.to_be_bytes()).map_err(io)?;
         }
         if let Some(d) = displacement {
-            write!(w, "\nPOINT_DATA {}\nVECTORS displacement double\n", nodes.len()).map_err(io)?;
+            write!(
+                w,
+                "\nPOINT_DATA {}\nVECTORS displacement double\n",
+                nodes.len()
+            )
+            .map_err(io)?;
             for p in d {
                 for v in p {
                     w.write_all(&v.to_be_bytes()).map_err(io)?;
@@ -137,8 +148,12 @@ pub fn write_mesh_vtk(
     std::fs::rename(&tmp, path).map_err(|e| DeformError::io(path, e))
 }
 
-/// Deformed positions `x + u` for a displacement vector `u` of length 3n (dof `3p + d`).
-pub fn deformed_nodes(mesh: &HexMesh, u: &[f64]) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>)> {
+/// Per-node 3-vectors (positions or displacements), metres.
+pub type NodeVectors = Vec<[f64; 3]>;
+
+/// Deformed positions `x + u` and displacements for a displacement vector `u` of
+/// length 3n (dof `3p + d`).
+pub fn deformed_nodes(mesh: &HexMesh, u: &[f64]) -> Result<(NodeVectors, NodeVectors)> {
     if u.len() != 3 * mesh.node_count() {
         return Err(DeformError::Invalid(format!(
             "displacement has length {}, expected 3 × {} nodes",

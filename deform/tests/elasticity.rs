@@ -1,6 +1,9 @@
 //! Tests of `deform::elasticity`: element matrix against hand-derived integrals, rigid
 //! modes, patch test, general path vs voxel path, determinism, cantilever convergence.
 
+// Index loops mirror the component formulas (a, b nodes; i, j axes) of the equations.
+#![allow(clippy::needless_range_loop)]
+
 use deform::elasticity::element::{cube_stiffness, cube_vertices, hex8_stiffness, strain_at};
 use deform::elasticity::{assemble_stiffness, assemble_stiffness_general, Material, SymCsc};
 use deform::fit::cholesky::SparseCholesky;
@@ -29,12 +32,24 @@ fn cube_matrix_matches_hand_derived_entries() {
     for a in [1.0, 2.0, 1e-4] {
         let k = cube_stiffness(a, lame).unwrap();
         let tol = 1e-13 * a;
-        assert!((k[0][0] - (LAMBDA + 4.0 * MU) * a / 9.0).abs() < tol, "{}", k[0][0]);
-        assert!((k[0][1] - (LAMBDA + MU) * a / 12.0).abs() < tol, "{}", k[0][1]);
+        assert!(
+            (k[0][0] - (LAMBDA + 4.0 * MU) * a / 9.0).abs() < tol,
+            "{}",
+            k[0][0]
+        );
+        assert!(
+            (k[0][1] - (LAMBDA + MU) * a / 12.0).abs() < tol,
+            "{}",
+            k[0][1]
+        );
         assert!((k[0][18] - (-(LAMBDA + 4.0 * MU) * a / 36.0)).abs() < tol);
         // ∂N₀/∂x ∂N₆/∂y: ∫ −(1−y)(1−z) · xz = −(1/2)(1/2)(1/6)·a → (λ+μ)-type coupling
         // k[0x,6y] = λ∫N₀,x N₆,y + μ∫N₀,y N₆,x = −(λ+μ)a/24.
-        assert!((k[0][19] - (-(LAMBDA + MU) * a / 24.0)).abs() < tol, "{}", k[0][19]);
+        assert!(
+            (k[0][19] - (-(LAMBDA + MU) * a / 24.0)).abs() < tol,
+            "{}",
+            k[0][19]
+        );
     }
 }
 
@@ -104,14 +119,22 @@ fn general_path_equals_voxel_path_on_cubes() {
 
 /// Linear field u = A x + b (A not symmetric: includes a rotation part).
 fn linear_field(x: [f64; 3]) -> [f64; 3] {
-    let a = [[1e-3, 2e-3, -5e-4], [-1e-3, 3e-3, 7e-4], [4e-4, -2e-3, -1e-3]];
+    let a = [
+        [1e-3, 2e-3, -5e-4],
+        [-1e-3, 3e-3, 7e-4],
+        [4e-4, -2e-3, -1e-3],
+    ];
     let b = [1e-5, -2e-5, 3e-5];
     std::array::from_fn(|i| b[i] + a[i][0] * x[0] + a[i][1] * x[1] + a[i][2] * x[2])
 }
 
 fn patch_test(mesh: &HexMesh, k: &SymCsc) {
     // Expected engineering strain: sym(A).
-    let a = [[1e-3, 2e-3, -5e-4], [-1e-3, 3e-3, 7e-4], [4e-4, -2e-3, -1e-3]];
+    let a = [
+        [1e-3, 2e-3, -5e-4],
+        [-1e-3, 3e-3, 7e-4],
+        [4e-4, -2e-3, -1e-3],
+    ];
     let want = [
         a[0][0],
         a[1][1],
@@ -130,18 +153,20 @@ fn patch_test(mesh: &HexMesh, k: &SymCsc) {
         for xi in [[0.0, 0.0, 0.0], [-0.77, 0.3, 0.9], [0.5, -0.5, -0.2]] {
             let s = strain_at(&x, &ue, xi).unwrap();
             for c in 0..6 {
-                assert!((s[c] - want[c]).abs() < 1e-10 * 3e-3, "strain {c}: {} vs {}", s[c], want[c]);
+                assert!(
+                    (s[c] - want[c]).abs() < 1e-10 * 3e-3,
+                    "strain {c}: {} vs {}",
+                    s[c],
+                    want[c]
+                );
             }
         }
     }
     // Interior nodes carry no force under a constant stress field.
     let mut f = vec![0.0; u.len()];
     k.mul_vec(&u, &mut f);
-    let bnd: std::collections::HashSet<usize> = mesh
-        .boundary_faces()
-        .iter()
-        .flat_map(|b| b.nodes)
-        .collect();
+    let bnd: std::collections::HashSet<usize> =
+        mesh.boundary_faces().iter().flat_map(|b| b.nodes).collect();
     let scale = max_abs(&f);
     assert!(scale > 0.0);
     let mut interior = 0;
@@ -149,7 +174,11 @@ fn patch_test(mesh: &HexMesh, k: &SymCsc) {
         if !bnd.contains(&p) {
             interior += 1;
             for d in 0..3 {
-                assert!(f[3 * p + d].abs() < 1e-10 * scale, "node {p}: {}", f[3 * p + d]);
+                assert!(
+                    f[3 * p + d].abs() < 1e-10 * scale,
+                    "node {p}: {}",
+                    f[3 * p + d]
+                );
             }
         }
     }
@@ -196,14 +225,21 @@ fn rigid_motions_have_zero_energy() {
                 _ => {
                     let mut w = [0.0; 3];
                     w[mode - 3] = 1.0;
-                    [w[1] * x[2] - w[2] * x[1], w[2] * x[0] - w[0] * x[2], w[0] * x[1] - w[1] * x[0]]
+                    [
+                        w[1] * x[2] - w[2] * x[1],
+                        w[2] * x[0] - w[0] * x[2],
+                        w[0] * x[1] - w[1] * x[0],
+                    ]
                 }
             };
             u[3 * p..3 * p + 3].copy_from_slice(&v);
         }
         let e = 0.5 * k.quadratic_form(&u);
         let unorm2: f64 = u.iter().map(|v| v * v).sum();
-        assert!(e.abs() < 1e-14 * knorm * unorm2, "mode {mode}: energy {e:e}");
+        assert!(
+            e.abs() < 1e-14 * knorm * unorm2,
+            "mode {mode}: energy {e:e}"
+        );
     }
 }
 
@@ -227,7 +263,11 @@ fn assembly_bit_identical_across_thread_counts() {
         let a = run(1, general);
         let b = run(3, general);
         assert_eq!(a.col_ptr, b.col_ptr);
-        assert!(a.val.iter().zip(&b.val).all(|(x, y)| x.to_bits() == y.to_bits()));
+        assert!(a
+            .val
+            .iter()
+            .zip(&b.val)
+            .all(|(x, y)| x.to_bits() == y.to_bits()));
     }
 }
 
@@ -254,7 +294,10 @@ fn cantilever_ratio(nt: usize) -> f64 {
         }
     }
     for b in mesh.boundary_faces() {
-        if b.nodes.iter().all(|&p| (mesh.nodes[p][0] - len).abs() < 1e-9) {
+        if b.nodes
+            .iter()
+            .all(|&p| (mesh.nodes[p][0] - len).abs() < 1e-9)
+        {
             for &p in &b.nodes {
                 f[3 * p + 2] += p_total * el * el / 4.0 / (hh * hh);
             }
@@ -288,10 +331,22 @@ fn cantilever_converges_toward_timoshenko() {
         assert!(r > prev, "not monotone: {r} after {prev}");
         // Same discretisation as the independent reference run (2×2×2 Gauss is exact for
         // cubes, as is 27-point): agree to its 3 printed digits.
-        assert!((r - reference[k]).abs() < 1.5e-3, "{r} vs reference {}", reference[k]);
+        assert!(
+            (r - reference[k]).abs() < 1.5e-3,
+            "{r} vs reference {}",
+            reference[k]
+        );
         prev = r;
         ratios.push(r);
     }
-    assert!(ratios[0] < 0.8, "1 element should lock in shear, got {}", ratios[0]);
-    assert!(ratios[3] > 0.97 && ratios[3] < 1.01, "8 elements: {}", ratios[3]);
+    assert!(
+        ratios[0] < 0.8,
+        "1 element should lock in shear, got {}",
+        ratios[0]
+    );
+    assert!(
+        ratios[3] > 0.97 && ratios[3] < 1.01,
+        "8 elements: {}",
+        ratios[3]
+    );
 }

@@ -1,6 +1,9 @@
 //! Tests of `deform::fit`: the landmark-space operator against the reference full
 //! solve, rigid null-space modes, limits θ → 0 and θ → ∞, degenerate input.
 
+// Index loops mirror the component formulas (a, b nodes; i, j axes) of the equations.
+#![allow(clippy::needless_range_loop)]
+
 use deform::elasticity::{assemble_stiffness, Material, SymCsc};
 use deform::fit::cholesky::SparseCholesky;
 use deform::fit::landmark_space::{quadratic_form, Ordering};
@@ -83,7 +86,10 @@ fn random_spd(rng: &mut Rng, l: usize) -> Weights {
 }
 
 fn rel_max(a: &[f64], b: &[f64]) -> f64 {
-    let d = a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+    let d = a
+        .iter()
+        .zip(b)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
     d / b.iter().fold(0.0f64, |m, x| m.max(x.abs()))
 }
 
@@ -95,7 +101,10 @@ fn landmark_space_equals_full_solve() {
     let mut rng = Rng(7);
     let l = sel.len();
     let d = random_d(&mut rng, l);
-    for (name, s) in [("S = I", Weights::Identity), ("random SPD", random_spd(&mut rng, l))] {
+    for (name, s) in [
+        ("S = I", Weights::Identity),
+        ("random SPD", random_spd(&mut rng, l)),
+    ] {
         for (theta, tol) in [(1e-3, 1e-8), (1.0, 1e-8), (1e3, 1e-8), (1e5, 1e-6)] {
             let full = solve_full(&k, &sel, &s, &d, theta, Some(&order), Par::Seq).unwrap();
             let fit = ls.solve(theta, &s, &d).unwrap();
@@ -113,7 +122,10 @@ fn landmark_space_equals_full_solve() {
             ls.displacement(&ws.g, &mut u2);
             let err2 = rel_max(&u2, &full);
             eprintln!("    sweep path: rel. max error {err2:.2e}");
-            assert!(err2 <= tol, "sweep path {name} θ = {theta}: {err2:e} > {tol:e}");
+            assert!(
+                err2 <= tol,
+                "sweep path {name} θ = {theta}: {err2:e} > {tol:e}"
+            );
             // HU = F g agrees with H applied to the full U.
             let mut hu = vec![0.0; 3 * l];
             sel.apply(&full, &mut hu);
@@ -129,7 +141,16 @@ fn full_solve_with_amd_and_nested_dissection_agree() {
     let d = random_d(&mut rng, sel.len());
     let a = solve_full(&k, &sel, &Weights::Identity, &d, 10.0, None, Par::Seq).unwrap();
     let order = nested_dissection_dofs(&mesh);
-    let b = solve_full(&k, &sel, &Weights::Identity, &d, 10.0, Some(&order), Par::Seq).unwrap();
+    let b = solve_full(
+        &k,
+        &sel,
+        &Weights::Identity,
+        &d,
+        10.0,
+        Some(&order),
+        Par::Seq,
+    )
+    .unwrap();
     assert!(rel_max(&a, &b) < 1e-10);
     // The full solution satisfies (K + ΘHᵀH)U = ΘHᵀD, checked with K's own mat-vec.
     let big = 10.0 * deform::fit::theta_scale(&k, sel.len());
@@ -139,7 +160,8 @@ fn full_solve_with_amd_and_nested_dissection_agree() {
     sel.apply(&a, &mut hu);
     let diff: Vec<f64> = hu.iter().zip(&d).map(|(x, y)| big * (x - y)).collect();
     sel.apply_transpose_add(&diff, &mut r);
-    let scale = k.val.iter().fold(0.0f64, |m, v| m.max(v.abs())) * a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let scale = k.val.iter().fold(0.0f64, |m, v| m.max(v.abs()))
+        * a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     assert!(r.iter().all(|v| v.abs() < 1e-10 * scale));
 }
 
@@ -160,9 +182,15 @@ fn nested_dissection_is_a_permutation_with_less_fill_than_natural_order() {
         seen[x] = true;
     }
     let natural: Vec<usize> = (0..k.n).collect();
-    let f_nd = SparseCholesky::new(&k, Some(&nd), Par::Seq).unwrap().factor_len();
-    let f_nat = SparseCholesky::new(&k, Some(&natural), Par::Seq).unwrap().factor_len();
-    let f_amd = SparseCholesky::new(&k, None, Par::Seq).unwrap().factor_len();
+    let f_nd = SparseCholesky::new(&k, Some(&nd), Par::Seq)
+        .unwrap()
+        .factor_len();
+    let f_nat = SparseCholesky::new(&k, Some(&natural), Par::Seq)
+        .unwrap()
+        .factor_len();
+    let f_amd = SparseCholesky::new(&k, None, Par::Seq)
+        .unwrap()
+        .factor_len();
     eprintln!("fill (values of L), 16×16×4 block: ND {f_nd}, AMD {f_amd}, natural {f_nat}");
     assert!(f_nd < f_nat);
 }
@@ -180,7 +208,11 @@ fn rigid_mode(mode: usize, x: [f64; 3]) -> [f64; 3] {
         _ => {
             let mut w = [0.0; 3];
             w[mode - 3] = 0.02;
-            [w[1] * x[2] - w[2] * x[1], w[2] * x[0] - w[0] * x[2], w[0] * x[1] - w[1] * x[0]]
+            [
+                w[1] * x[2] - w[2] * x[1],
+                w[2] * x[0] - w[0] * x[2],
+                w[0] * x[1] - w[1] * x[0],
+            ]
         }
     }
 }
@@ -194,7 +226,11 @@ fn rigid_modes_reproduced_exactly_with_zero_energy() {
     let d_elastic = random_d(&mut rng, sel.len());
     let kmax = k.val.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     for mode in 0..6 {
-        let r: Vec<f64> = mesh.nodes.iter().flat_map(|&x| rigid_mode(mode, x)).collect();
+        let r: Vec<f64> = mesh
+            .nodes
+            .iter()
+            .flat_map(|&x| rigid_mode(mode, x))
+            .collect();
         let mut d = vec![0.0; 3 * sel.len()];
         sel.apply(&r, &mut d);
         for s in [&Weights::Identity, &s_spd] {
@@ -203,17 +239,27 @@ fn rigid_modes_reproduced_exactly_with_zero_energy() {
                 let mut u = vec![0.0; k.n];
                 ls.displacement(&fit.g, &mut u);
                 let err = rel_max(&u, &r);
-                assert!(err < 1e-9, "mode {mode} θ = {theta}: U differs from the mode by {err:e}");
+                assert!(
+                    err < 1e-9,
+                    "mode {mode} θ = {theta}: U differs from the mode by {err:e}"
+                );
                 let e_full = 0.5 * k.quadratic_form(&u);
                 let unorm2: f64 = u.iter().map(|v| v * v).sum();
-                assert!(e_full.abs() < 1e-12 * kmax * unorm2, "mode {mode}: ½UᵀKU = {e_full:e}");
+                assert!(
+                    e_full.abs() < 1e-12 * kmax * unorm2,
+                    "mode {mode}: ½UᵀKU = {e_full:e}"
+                );
                 // the landmark-space energy is zero relative to a non-rigid fit's energy
                 let sw = ls.prepare_weights(s).unwrap();
                 let mut ws = Workspace::default();
                 let ev = ls.evaluate_sweep(theta, &sw, &d, &mut ws).unwrap();
                 let mut u2 = vec![0.0; k.n];
                 ls.displacement(&ws.g, &mut u2);
-                assert!(rel_max(&u2, &r) < 1e-9, "sweep path, mode {mode} θ = {theta}: {:e}", rel_max(&u2, &r));
+                assert!(
+                    rel_max(&u2, &r) < 1e-9,
+                    "sweep path, mode {mode} θ = {theta}: {:e}",
+                    rel_max(&u2, &r)
+                );
                 let e_ls = ls.strain_energy(&fit.g);
                 let e_sweep = ev.strain_energy;
                 // reference: a non-rigid fit at θ = 1 with D of the same size
@@ -222,8 +268,14 @@ fn rigid_modes_reproduced_exactly_with_zero_energy() {
                 let de: Vec<f64> = d_elastic.iter().map(|v| v * dn / en).collect();
                 let fit2 = ls.solve(1.0, s, &de).unwrap();
                 let e_ref = ls.strain_energy(&fit2.g);
-                assert!(e_ls.abs() < 1e-9 * e_ref, "mode {mode} θ={theta}: {e_ls:e} vs {e_ref:e}");
-                assert!(e_sweep.abs() < 1e-9 * e_ref, "sweep: mode {mode} θ={theta}: {e_sweep:e} vs {e_ref:e}");
+                assert!(
+                    e_ls.abs() < 1e-9 * e_ref,
+                    "mode {mode} θ={theta}: {e_ls:e} vs {e_ref:e}"
+                );
+                assert!(
+                    e_sweep.abs() < 1e-9 * e_ref,
+                    "sweep: mode {mode} θ={theta}: {e_sweep:e} vs {e_ref:e}"
+                );
             }
         }
     }
@@ -282,12 +334,18 @@ fn theta_to_zero_gives_rigid_fit_and_no_deformation() {
         let mut ws = Workspace::default();
         let e1 = ls.evaluate(1.0, &w, &d, &mut ws).unwrap().strain_energy;
         let e0 = ls.evaluate(1e-8, &w, &d, &mut ws).unwrap().strain_energy;
-        assert!(e0.abs() < 1e-6 * e1, "energy {e0:e} at θ = 1e-8 vs {e1:e} at θ = 1");
+        assert!(
+            e0.abs() < 1e-6 * e1,
+            "energy {e0:e} at θ = 1e-8 vs {e1:e} at θ = 1"
+        );
         let mut u = vec![0.0; k.n];
         ls.displacement(&ws.g, &mut u);
         let rigid = rigid_fit(&mesh, &sel, &w, &d);
         let err = rel_max(&u, &rigid);
-        assert!(err < 1e-5, "θ → 0: U differs from the rigid least-squares fit by {err:e}");
+        assert!(
+            err < 1e-5,
+            "θ → 0: U differs from the rigid least-squares fit by {err:e}"
+        );
     }
 }
 
@@ -307,21 +365,32 @@ fn rms_decreases_monotonically_to_zero_as_theta_grows() {
         let ev = ls.evaluate(theta, &Weights::Identity, &d, &mut ws).unwrap();
         let mut ws2 = Workspace::default();
         let ev2 = ls.evaluate_sweep(theta, &sweep, &d, &mut ws2).unwrap();
-        assert!((ev2.rms_landmarks_m - ev.rms_landmarks_m).abs() <= 1e-9 * d_rms + 1e-6 * ev.rms_landmarks_m);
+        assert!(
+            (ev2.rms_landmarks_m - ev.rms_landmarks_m).abs()
+                <= 1e-9 * d_rms + 1e-6 * ev.rms_landmarks_m
+        );
         assert!(
             (ev2.strain_energy - ev.strain_energy).abs() <= 1e-7 * ev.strain_energy,
             "θ = {theta}: sweep energy {:e} vs {:e}",
             ev2.strain_energy,
             ev.strain_energy
         );
-        assert!(ev.rms_landmarks_m < prev_rms, "RMS not decreasing at θ = {theta}");
-        assert!(ev.strain_energy > prev_e, "energy not increasing at θ = {theta}");
+        assert!(
+            ev.rms_landmarks_m < prev_rms,
+            "RMS not decreasing at θ = {theta}"
+        );
+        assert!(
+            ev.strain_energy > prev_e,
+            "energy not increasing at θ = {theta}"
+        );
         // cross-check the landmark-space RMS with H applied to the full U
         let mut u = vec![0.0; k.n];
         ls.displacement(&ws.g, &mut u);
         let mut hu = vec![0.0; d.len()];
         sel.apply(&u, &mut hu);
-        let rms_full = (hu.iter().zip(&d).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / sel.len() as f64).sqrt();
+        let rms_full = (hu.iter().zip(&d).map(|(a, b)| (a - b).powi(2)).sum::<f64>()
+            / sel.len() as f64)
+            .sqrt();
         assert!((rms_full - ev.rms_landmarks_m).abs() <= 1e-8 * d_rms + 1e-6 * rms_full);
         // ½UᵀKU from the full vector carries round-off ~ ε‖K‖‖U‖² (U is mostly rigid
         // at small θ), so allow that besides a relative 1e-7.
@@ -329,11 +398,18 @@ fn rms_decreases_monotonically_to_zero_as_theta_grows() {
         let kmax = k.val.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let u2: f64 = u.iter().map(|v| v * v).sum();
         let tol = 1e-7 * e_full.abs() + 1e-13 * kmax * u2;
-        assert!((e_full - ev.strain_energy).abs() <= tol, "θ = {theta}: {e_full:e} vs {:e}", ev.strain_energy);
+        assert!(
+            (e_full - ev.strain_energy).abs() <= tol,
+            "θ = {theta}: {e_full:e} vs {:e}",
+            ev.strain_energy
+        );
         prev_rms = ev.rms_landmarks_m;
         prev_e = ev.strain_energy;
     }
-    assert!(prev_rms < 1e-5 * d_rms, "RMS at θ = 1e8: {prev_rms:e} (|D| rms {d_rms:e})");
+    assert!(
+        prev_rms < 1e-5 * d_rms,
+        "RMS at θ = 1e8: {prev_rms:e} (|D| rms {d_rms:e})"
+    );
 }
 
 #[test]
@@ -346,7 +422,9 @@ fn projected_quadratic_form_matches_full_vector() {
     let mut u = vec![0.0; k.n];
     ls.displacement(&fit.g, &mut u);
     // M = K restricted to the dofs with x ≤ 4 mm (a "surface-like" partial operator).
-    let keep: Vec<bool> = (0..k.n).map(|dof| mesh.nodes[dof / 3][0] <= 4e-3 + 1e-12).collect();
+    let keep: Vec<bool> = (0..k.n)
+        .map(|dof| mesh.nodes[dof / 3][0] <= 4e-3 + 1e-12)
+        .collect();
     let mut m = k.clone();
     for c in 0..m.n {
         for p in m.col_ptr[c]..m.col_ptr[c + 1] {
@@ -381,7 +459,10 @@ fn amd_and_nd_landmark_space_agree() {
     .unwrap();
     let mut rng = Rng(1);
     let d = random_d(&mut rng, sel.len());
-    let (fa, fb) = (a.solve(2.0, &Weights::Identity, &d).unwrap(), b.solve(2.0, &Weights::Identity, &d).unwrap());
+    let (fa, fb) = (
+        a.solve(2.0, &Weights::Identity, &d).unwrap(),
+        b.solve(2.0, &Weights::Identity, &d).unwrap(),
+    );
     let (mut ua, mut ub) = (vec![0.0; k.n], vec![0.0; k.n]);
     a.displacement(&fa.g, &mut ua);
     b.displacement(&fb.g, &mut ub);
@@ -398,36 +479,94 @@ fn fit_err(e: DeformError) -> FitError {
 #[test]
 fn degenerate_input_is_a_typed_error() {
     let (v, mesh, k, sel) = model();
-    let e = |i: usize, j: usize, kk: usize| mesh.element_voxel.binary_search(&v.index(i, j, kk)).unwrap();
+    let e = |i: usize, j: usize, kk: usize| {
+        mesh.element_voxel
+            .binary_search(&v.index(i, j, kk))
+            .unwrap()
+    };
     // fewer than 3 landmarks
     let r = LandmarkSelection::from_elements(&mesh, &[e(0, 0, 0), e(3, 3, 1)]);
-    assert!(matches!(fit_err(r.unwrap_err()), FitError::TooFewLandmarks { count: 2 }));
+    assert!(matches!(
+        fit_err(r.unwrap_err()),
+        FitError::TooFewLandmarks { count: 2 }
+    ));
     // collinear landmarks
-    let r = LandmarkSelection::from_elements(&mesh, &[e(0, 0, 0), e(3, 0, 0), e(9, 0, 0), e(6, 0, 0)]);
-    assert!(matches!(fit_err(r.unwrap_err()), FitError::CollinearLandmarks { .. }));
+    let r =
+        LandmarkSelection::from_elements(&mesh, &[e(0, 0, 0), e(3, 0, 0), e(9, 0, 0), e(6, 0, 0)]);
+    assert!(matches!(
+        fit_err(r.unwrap_err()),
+        FitError::CollinearLandmarks { .. }
+    ));
     // outside the grid, and in an air voxel (the notch)
-    let pts = [v.voxel_centre([0, 0, 0]), v.voxel_centre([5, 5, 1]), [0.5e-3, 0.5e-3, 9.0]];
-    let r = LandmarkSelection::from_points(&mesh, &v, &pts[..2].iter().chain(&pts[..1]).cloned().collect::<Vec<_>>());
-    assert!(matches!(fit_err(r.unwrap_err()), FitError::LandmarkOutsideMesh { landmark: 1, .. }));
+    let pts = [
+        v.voxel_centre([0, 0, 0]),
+        v.voxel_centre([5, 5, 1]),
+        [0.5e-3, 0.5e-3, 9.0],
+    ];
+    let r = LandmarkSelection::from_points(
+        &mesh,
+        &v,
+        &pts[..2]
+            .iter()
+            .chain(&pts[..1])
+            .cloned()
+            .collect::<Vec<_>>(),
+    );
+    assert!(matches!(
+        fit_err(r.unwrap_err()),
+        FitError::LandmarkOutsideMesh { landmark: 1, .. }
+    ));
     let r = LandmarkSelection::from_points(&mesh, &v, &[pts[0], pts[0], pts[2]]);
-    assert!(matches!(fit_err(r.unwrap_err()), FitError::LandmarkOutsideMesh { landmark: 2, .. }));
+    assert!(matches!(
+        fit_err(r.unwrap_err()),
+        FitError::LandmarkOutsideMesh { landmark: 2, .. }
+    ));
     let r = LandmarkSelection::from_points(&mesh, &v, &[pts[0], [f64::NAN, 0.0, 0.0], pts[0]]);
-    assert!(matches!(fit_err(r.unwrap_err()), FitError::NonFinite { index: 1, .. }));
+    assert!(matches!(
+        fit_err(r.unwrap_err()),
+        FitError::NonFinite { index: 1, .. }
+    ));
     // NaN displacement, bad θ, wrong length, non-SPD weights
     let ls = LandmarkSpace::build(&mesh, &k, &sel, LandmarkSpaceParams::default()).unwrap();
     let mut d = vec![1e-5; 3 * sel.len()];
     d[4] = f64::NAN;
-    assert!(matches!(fit_err(ls.solve(1.0, &Weights::Identity, &d).unwrap_err()), FitError::NonFinite { index: 4, .. }));
-    assert!(matches!(fit_err(solve_full(&k, &sel, &Weights::Identity, &d, 1.0, None, Par::Seq).unwrap_err()), FitError::NonFinite { .. }));
+    assert!(matches!(
+        fit_err(ls.solve(1.0, &Weights::Identity, &d).unwrap_err()),
+        FitError::NonFinite { index: 4, .. }
+    ));
+    assert!(matches!(
+        fit_err(solve_full(&k, &sel, &Weights::Identity, &d, 1.0, None, Par::Seq).unwrap_err()),
+        FitError::NonFinite { .. }
+    ));
     d[4] = 0.0;
     for theta in [0.0, -1.0, f64::NAN, f64::INFINITY] {
-        assert!(matches!(fit_err(ls.solve(theta, &Weights::Identity, &d).unwrap_err()), FitError::BadTheta { .. }));
-        assert!(matches!(fit_err(solve_full(&k, &sel, &Weights::Identity, &d, theta, None, Par::Seq).unwrap_err()), FitError::BadTheta { .. }));
+        assert!(matches!(
+            fit_err(ls.solve(theta, &Weights::Identity, &d).unwrap_err()),
+            FitError::BadTheta { .. }
+        ));
+        assert!(matches!(
+            fit_err(
+                solve_full(&k, &sel, &Weights::Identity, &d, theta, None, Par::Seq).unwrap_err()
+            ),
+            FitError::BadTheta { .. }
+        ));
     }
-    assert!(matches!(fit_err(ls.solve(1.0, &Weights::Identity, &d[1..]).unwrap_err()), FitError::DimensionMismatch { .. }));
+    assert!(matches!(
+        fit_err(ls.solve(1.0, &Weights::Identity, &d[1..]).unwrap_err()),
+        FitError::DimensionMismatch { .. }
+    ));
     let bad = [[[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]]];
-    assert!(matches!(fit_err(Weights::from_covariances(&bad).unwrap_err()), FitError::BadWeights { landmark: 0, .. }));
-    assert!(matches!(fit_err(ls.solve(1.0, &Weights::from_covariances(&[bad[0]; 0]).unwrap(), &d).unwrap_err()), FitError::DimensionMismatch { .. }));
+    assert!(matches!(
+        fit_err(Weights::from_covariances(&bad).unwrap_err()),
+        FitError::BadWeights { landmark: 0, .. }
+    ));
+    assert!(matches!(
+        fit_err(
+            ls.solve(1.0, &Weights::from_covariances(&[bad[0]; 0]).unwrap(), &d)
+                .unwrap_err()
+        ),
+        FitError::DimensionMismatch { .. }
+    ));
 }
 
 #[test]
@@ -444,8 +583,15 @@ fn disconnected_part_without_landmarks_fails_factorisation() {
     }
     let mesh = HexMesh::from_volume(&v).unwrap();
     let k = assemble_stiffness(&mesh, Material::default()).unwrap();
-    let pts = [v.voxel_centre([0, 0, 0]), v.voxel_centre([3, 0, 2]), v.voxel_centre([1, 2, 1])];
+    let pts = [
+        v.voxel_centre([0, 0, 0]),
+        v.voxel_centre([3, 0, 2]),
+        v.voxel_centre([1, 2, 1]),
+    ];
     let sel = LandmarkSelection::from_points(&mesh, &v, &pts).unwrap();
     let r = LandmarkSpace::build(&mesh, &k, &sel, LandmarkSpaceParams::default());
-    assert!(matches!(fit_err(r.unwrap_err()), FitError::Factorization(_)));
+    assert!(matches!(
+        fit_err(r.unwrap_err()),
+        FitError::Factorization(_)
+    ));
 }

@@ -1,6 +1,9 @@
 //! Tests of `deform::mesh_io` and `HexMesh::boundary_faces`: read the files back with
 //! independent readers (hdf5 crate; meshio and h5py through python3 when installed).
 
+// Index loops mirror the component formulas (a, b nodes; i, j axes) of the equations.
+#![allow(clippy::needless_range_loop)]
+
 use deform::mesh::HexMesh;
 use deform::mesh_io::{write_deformed, write_mesh_hdf5};
 use deform::volume::{Volume, TISSUE};
@@ -14,7 +17,9 @@ fn mesh() -> HexMesh {
 }
 
 fn field(m: &HexMesh) -> Vec<f64> {
-    (0..3 * m.node_count()).map(|i| 1e-5 * (i as f64).sin()).collect()
+    (0..3 * m.node_count())
+        .map(|i| 1e-5 * (i as f64).sin())
+        .collect()
 }
 
 fn python_has(module: &str) -> bool {
@@ -38,7 +43,11 @@ fn boundary_faces_of_a_block() {
         let p: Vec<[f64; 3]> = b.nodes.iter().map(|&i| m.nodes[i]).collect();
         let a = [p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]];
         let c = [p[3][0] - p[0][0], p[3][1] - p[0][1], p[3][2] - p[0][2]];
-        let n = [a[1] * c[2] - a[2] * c[1], a[2] * c[0] - a[0] * c[2], a[0] * c[1] - a[1] * c[0]];
+        let n = [
+            a[1] * c[2] - a[2] * c[1],
+            a[2] * c[0] - a[0] * c[2],
+            a[0] * c[1] - a[1] * c[0],
+        ];
         let ce = m.element_centre(b.element);
         let out = [p[0][0] - ce[0], p[0][1] - ce[1], p[0][2] - ce[2]];
         assert!(n[0] * out[0] + n[1] * out[1] + n[2] * out[2] > 0.0);
@@ -71,7 +80,13 @@ fn hdf5_round_trip() {
         }
     }
     // bad input is an error, not a file
-    assert!(write_mesh_hdf5(&dir.join("bad.h5"), &m.nodes, &m.elements, Some(&m.nodes[..1])).is_err());
+    assert!(write_mesh_hdf5(
+        &dir.join("bad.h5"),
+        &m.nodes,
+        &m.elements,
+        Some(&m.nodes[..1])
+    )
+    .is_err());
     assert!(!dir.join("bad.h5").exists());
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -79,7 +94,9 @@ fn hdf5_round_trip() {
 #[test]
 fn vtk_and_hdf5_read_by_meshio_and_h5py() {
     if !python_has("meshio") || !python_has("numpy") {
-        eprintln!("SKIPPED: python3 with meshio and numpy not available (scripts/setup.sh installs them)");
+        eprintln!(
+            "SKIPPED: python3 with meshio and numpy not available (scripts/setup.sh installs them)"
+        );
         return;
     }
     let m = mesh();
@@ -91,7 +108,10 @@ fn vtk_and_hdf5_read_by_meshio_and_h5py() {
     write_deformed(&m, Some(&u), Some(&h5), Some(&vtk)).unwrap();
     let (pos, _) = deform::mesh_io::deformed_nodes(&m, &u).unwrap();
     // The expected values, written as text for python to compare against.
-    let want_pts: Vec<String> = pos.iter().map(|p| format!("[{:e},{:e},{:e}]", p[0], p[1], p[2])).collect();
+    let want_pts: Vec<String> = pos
+        .iter()
+        .map(|p| format!("[{:e},{:e},{:e}]", p[0], p[1], p[2]))
+        .collect();
     let want_u: Vec<String> = (0..m.node_count())
         .map(|p| format!("[{:e},{:e},{:e}]", u[3 * p], u[3 * p + 1], u[3 * p + 2]))
         .collect();
@@ -120,6 +140,10 @@ fn vtk_and_hdf5_read_by_meshio_and_h5py() {
         .arg(&h5)
         .output()
         .unwrap();
-    assert!(out.status.success(), "python check failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "python check failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

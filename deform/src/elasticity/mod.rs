@@ -15,6 +15,9 @@
 //! ([`assembly::SymCsc`]) in an order fixed by the mesh numbering, so the result is
 //! bit-identical whatever the number of rayon threads.
 
+// Index loops mirror the component formulas (a, b nodes; i, j axes) of the equations.
+#![allow(clippy::needless_range_loop)]
+
 pub mod assembly;
 pub mod element;
 pub mod quadrature;

@@ -321,14 +321,17 @@ impl LandmarkSpace {
     pub fn solve(&self, theta: f64, s: &Weights, d: &[f64]) -> Result<LandmarkFit> {
         let mut ws = Workspace::default();
         self.solve_into(theta, s, d, &mut ws)?;
-        Ok(LandmarkFit {
-            g: ws.g,
-            hu: ws.hu,
-        })
+        Ok(LandmarkFit { g: ws.g, hu: ws.hu })
     }
 
     /// RMS landmark mismatch and strain energy for (θ, S, D), reusing `ws`.
-    pub fn evaluate(&self, theta: f64, s: &Weights, d: &[f64], ws: &mut Workspace) -> Result<Evaluation> {
+    pub fn evaluate(
+        &self,
+        theta: f64,
+        s: &Weights,
+        d: &[f64],
+        ws: &mut Workspace,
+    ) -> Result<Evaluation> {
         self.solve_into(theta, s, d, ws)?;
         let m = 3 * self.l;
         let mut sq = 0.0;
@@ -440,7 +443,13 @@ impl LandmarkSpace {
         Ok(max / min)
     }
 
-    fn solve_into_matrix(&self, theta: f64, s: &Weights, d: &[f64], ws: &mut Workspace) -> Result<()> {
+    fn solve_into_matrix(
+        &self,
+        theta: f64,
+        s: &Weights,
+        d: &[f64],
+        ws: &mut Workspace,
+    ) -> Result<()> {
         // Same assembly as solve_into, without the factorisation.
         check_theta(theta)?;
         s.check(self.l)?;
@@ -473,7 +482,13 @@ impl LandmarkSpace {
 /// rigid modes) and `P = I − QQᵀ`, the exact `F` equals `QQᵀ/c + PFP`. Using this form
 /// removes the rounding of `I − cF` on `range(HR)`, which the solve would otherwise
 /// amplify by `c/Θ` at small θ, and makes the strain energy of rigid fits exactly 0.
-fn deflate_rigid(f: &mut [f64], m: usize, mesh: &HexMesh, h: &LandmarkSelection, c: f64) -> Vec<f64> {
+fn deflate_rigid(
+    f: &mut [f64],
+    m: usize,
+    mesh: &HexMesh,
+    h: &LandmarkSelection,
+    c: f64,
+) -> Vec<f64> {
     let n = mesh.node_count() as f64;
     let mut centre = [0.0; 3];
     for x in &mesh.nodes {
@@ -491,7 +506,11 @@ fn deflate_rigid(f: &mut [f64], m: usize, mesh: &HexMesh, h: &LandmarkSelection,
     // HR: the rigid modes evaluated at the landmark centres (exact for trilinear H).
     let mut q = vec![vec![0.0; m]; 6];
     for (r, x) in h.centres.iter().enumerate() {
-        let y = [(x[0] - centre[0]) / ext, (x[1] - centre[1]) / ext, (x[2] - centre[2]) / ext];
+        let y = [
+            (x[0] - centre[0]) / ext,
+            (x[1] - centre[1]) / ext,
+            (x[2] - centre[2]) / ext,
+        ];
         for d in 0..3 {
             q[d][3 * r + d] = 1.0;
         }
@@ -522,7 +541,11 @@ fn deflate_rigid(f: &mut [f64], m: usize, mesh: &HexMesh, h: &LandmarkSelection,
     let mut pfp = vec![0.0; m * m];
     let fq: Vec<Vec<f64>> = q
         .iter()
-        .map(|qa| (0..m).map(|i| (0..m).map(|j| f[i * m + j] * qa[j]).sum()).collect())
+        .map(|qa| {
+            (0..m)
+                .map(|i| (0..m).map(|j| f[i * m + j] * qa[j]).sum())
+                .collect()
+        })
         .collect();
     let mut qfq = [[0.0; 6]; 6];
     for a in 0..6 {
@@ -574,7 +597,7 @@ fn landmark_stiffness(pfp: &[f64], m: usize, c: f64) -> Result<Vec<f64>> {
     order.sort_by(|&x, &y| lam[x].total_cmp(&lam[y]));
     let mut g = vec![0.0; m * m];
     for &k in &order[6..] {
-        if !(lam[k] > 0.0) {
+        if lam[k].is_nan() || lam[k] <= 0.0 {
             return Err(FitError::Factorization(format!(
                 "F is not positive definite off the rigid modes (eigenvalue {:e})",
                 lam[k]
@@ -705,7 +728,11 @@ impl LandmarkSpace {
             // x: row-major m×m, solve L X' = X block-row-wise for every column
             for (r, lb) in l_blocks.iter().enumerate() {
                 for j in 0..m {
-                    let b = [x[(3 * r) * m + j], x[(3 * r + 1) * m + j], x[(3 * r + 2) * m + j]];
+                    let b = [
+                        x[(3 * r) * m + j],
+                        x[(3 * r + 1) * m + j],
+                        x[(3 * r + 2) * m + j],
+                    ];
                     let y0 = b[0] / lb[0][0];
                     let y1 = (b[1] - lb[1][0] * y0) / lb[1][1];
                     let y2 = (b[2] - lb[2][0] * y0 - lb[2][1] * y1) / lb[2][2];
@@ -739,11 +766,7 @@ impl LandmarkSpace {
                 v[i * m + kk] = vv[(i, k)];
             }
         }
-        Ok(SweepWeights {
-            l_blocks,
-            v,
-            mu,
-        })
+        Ok(SweepWeights { l_blocks, v, mu })
     }
 
     /// Fast (θ, frame) evaluation with prepared weights: fills `ws.hu` (= HU), `ws.g`

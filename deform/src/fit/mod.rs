@@ -29,6 +29,9 @@
 //! [`ordering`] computes the geometric nested-dissection ordering of a voxel mesh that
 //! both Cholesky factorisations use ([`cholesky::SparseCholesky`]).
 
+// Index loops mirror the component formulas (a, b nodes; i, j axes) of the equations.
+#![allow(clippy::needless_range_loop)]
+
 pub mod cholesky;
 pub mod landmark_space;
 pub mod ordering;
