@@ -29,7 +29,7 @@ fn main() {
         .collect();
     let ga = gain_db(&ana);
     for ppw in ppws {
-        let mut s = CaseSettings { ppw, ..Default::default() };
+        let mut s = CaseSettings { ppw, resolve_standoff: std::env::var("STANDOFF").is_ok(), ..Default::default() };
         if let Ok(m) = std::env::var("MARGIN") { s.margin_wavelengths = m.parse().unwrap(); }
         if let Ok(m) = std::env::var("PMLW") { s.pml.min_wavelengths = m.parse().unwrap(); }
         let r = run_case(case, ka, &rad, &s, &mut |_, _| {}).unwrap();

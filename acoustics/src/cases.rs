@@ -51,6 +51,10 @@ pub struct CaseSettings {
     pub ppw: f64,
     /// Air margin between object box and PML, wavelengths (at least 6 cells are kept).
     pub margin_wavelengths: f64,
+    /// Also resolve the source standoff: for `SphereMonopole`, h ≤ r₀ − a (the staircase
+    /// must not swallow the gap between sphere and source). Part of the default
+    /// resolution; off for pure nodes-per-wavelength studies.
+    pub resolve_standoff: bool,
     /// PML profile and thickness.
     pub pml: PmlParams,
     /// Solver parameters.
@@ -62,6 +66,7 @@ impl Default for CaseSettings {
         Self {
             ppw: DEFAULT_PPW,
             margin_wavelengths: 0.3,
+            resolve_standoff: true,
             pml: PmlParams::default(),
             solver: SolverParams::default(),
         }
@@ -97,7 +102,12 @@ pub fn case_grid(case: Case, ka: f64, settings: &CaseSettings) -> Result<(Grid, 
     let k = 2.0 * PI * f / c;
     let lambda = c / f;
     let a = ka / k;
-    let h = lambda / settings.ppw;
+    let mut h = lambda / settings.ppw;
+    if let (Case::SphereMonopole { r0_over_a }, true) = (case, settings.resolve_standoff) {
+        if r0_over_a > 1.0 {
+            h = h.min((r0_over_a - 1.0) * a);
+        }
+    }
     let margin = (settings.margin_wavelengths * lambda).max(6.0 * h);
     let (omin, omax, faces) = match case {
         Case::Piston => {

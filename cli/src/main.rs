@@ -32,6 +32,10 @@ enum Command {
     Stats(cmd::stats::Args),
     /// Fit each phantom instant from its true landmark displacements (issue 3).
     FitTruth(cmd::fit_truth::Args),
+    /// Validate the Helmholtz FEM against analytic cases (issue 5).
+    Validate(cmd::validate::Args),
+    /// Receiver beampattern of a hex-mesh shape by Helmholtz FEM (issue 5).
+    Beampattern(cmd::beampattern::Args),
     // New subcommands: one line here, one arm in `main`, one module in `cmd/`.
 }
 
@@ -43,6 +47,8 @@ fn main() {
         Command::Inspect(args) => cmd::inspect::run(args),
         Command::Lobes(args) => cmd::lobes::run(args),
         Command::Stats(args) => cmd::stats::run(args),
+        Command::Validate(args) => cmd::validate::run(args),
+        Command::Beampattern(args) => cmd::beampattern::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

@@ -1,7 +1,9 @@
 //! One module per subcommand.
 
+pub mod beampattern;
 pub mod fit_truth;
 pub mod inspect;
 pub mod lobes;
 pub mod phantom;
 pub mod stats;
+pub mod validate;

@@ -1,0 +1,193 @@
+//! `pinna beampattern`: receiver beampattern of one shape (a hex mesh in HDF5) at a list
+//! of frequencies, by Helmholtz FEM with a monopole at the ear-canal point (reciprocity).
+//! Glue only: parse and validate, read the mesh, `acoustics::beampattern::Scene`, write
+//! with `acoustics::sofa` (SOFA if the output ends in `.sofa`, else plain HDF5).
+
+use anyhow::{bail, Context, Result};
+use std::path::PathBuf;
+
+use acoustics::beampattern::Scene;
+use acoustics::helmholtz::SolverParams;
+
+/// Compute the receiver beampattern of a shape.
+#[derive(clap::Args)]
+#[command(
+    after_help = "Example:\n  pinna beampattern --shape fit/frame012.h5 --source 0.001,0.002,-0.003 --freqs 60e3:5e3:80e3 --out frame012.sofa"
+)]
+pub struct Args {
+    /// HDF5 file with `/nodes` (n×3 f64, metres) and `/elements` (m×8 u64, VTK hex order).
+    #[arg(long)]
+    pub shape: PathBuf,
+    /// Source (ear-canal entrance) `x,y,z`, metres, in the mesh's frame.
+    #[arg(long)]
+    pub source: String,
+    /// Frequencies `start:step:stop` or a comma list, Hz.
+    #[arg(long, default_value = "60e3:5e3:80e3")]
+    pub freqs: String,
+    /// Grid nodes per wavelength at the highest frequency.
+    #[arg(long, default_value_t = 12.0)]
+    pub ppw: f64,
+    /// Direction grid step, degrees (azimuth −180..180, elevation −90..90).
+    #[arg(long, default_value_t = 10.0)]
+    pub dir_step: f64,
+    /// Refuse grids whose estimated memory exceeds this, GiB.
+    #[arg(long, default_value_t = 16.0)]
+    pub max_memory_gib: f64,
+    /// Output file (`.sofa`: SOFA FreeFieldDirectivityTF; otherwise HDF5).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+fn parse_freqs(s: &str) -> Result<Vec<f64>> {
+    let parts: Vec<&str> = s.split(':').collect();
+    let v: Vec<f64> = if parts.len() == 3 {
+        let p: Vec<f64> = parts
+            .iter()
+            .map(|x| x.trim().parse::<f64>())
+            .collect::<std::result::Result<_, _>>()
+            .with_context(|| format!("--freqs {s}: expected start:step:stop in Hz"))?;
+        if !(p[1] > 0.0 && p[2] >= p[0]) {
+            bail!("--freqs {s}: expected step > 0 and stop ≥ start");
+        }
+        let n = ((p[2] - p[0]) / p[1] + 1e-9).floor() as usize;
+        (0..=n).map(|i| p[0] + i as f64 * p[1]).collect()
+    } else {
+        s.split(',')
+            .map(|x| x.trim().parse::<f64>())
+            .collect::<std::result::Result<_, _>>()
+            .with_context(|| format!("--freqs {s}: expected a comma list of Hz"))?
+    };
+    if v.is_empty() || v.iter().any(|f| !(*f > 0.0 && f.is_finite())) {
+        bail!("--freqs {s}: expected positive frequencies");
+    }
+    Ok(v)
+}
+
+/// Runs the subcommand.
+pub fn run(a: Args) -> Result<()> {
+    // 1. parse and validate
+    let freqs = parse_freqs(&a.freqs)?;
+    let src: Vec<f64> = a
+        .source
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<std::result::Result<_, _>>()
+        .with_context(|| format!("--source {}: expected x,y,z in metres", a.source))?;
+    if src.len() != 3 || src.iter().any(|v| !v.is_finite()) {
+        bail!(
+            "--source {}: expected three finite numbers x,y,z (metres)",
+            a.source
+        );
+    }
+    if !(a.ppw >= 4.0) {
+        bail!("--ppw {}: expected at least 4 nodes per wavelength", a.ppw);
+    }
+    if !(a.dir_step > 0.0 && a.dir_step <= 90.0) {
+        bail!("--dir-step {}: expected 0 < D ≤ 90 degrees", a.dir_step);
+    }
+    // 2. read the mesh
+    let file = hdf5::File::open(&a.shape)
+        .with_context(|| format!("{}: not a readable HDF5 file", a.shape.display()))?;
+    let nds = file
+        .dataset("nodes")
+        .with_context(|| format!("{}: no dataset /nodes", a.shape.display()))?;
+    let shape = nds.shape();
+    if shape.len() != 2 || shape[1] != 3 {
+        bail!(
+            "{}: /nodes has shape {shape:?}; expected [n, 3] (metres)",
+            a.shape.display()
+        );
+    }
+    let raw: Vec<f64> = nds
+        .read_raw()
+        .with_context(|| format!("{}: reading /nodes as f64", a.shape.display()))?;
+    let nodes: Vec<[f64; 3]> = raw.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let eds = file
+        .dataset("elements")
+        .with_context(|| format!("{}: no dataset /elements", a.shape.display()))?;
+    let eshape = eds.shape();
+    if eshape.len() != 2 || eshape[1] != 8 {
+        bail!(
+            "{}: /elements has shape {eshape:?}; expected [m, 8] (VTK hex order)",
+            a.shape.display()
+        );
+    }
+    let eraw: Vec<u64> = eds
+        .read_raw()
+        .with_context(|| format!("{}: reading /elements as u64", a.shape.display()))?;
+    let elements: Vec<[usize; 8]> = eraw
+        .chunks(8)
+        .map(|c| {
+            let mut e = [0usize; 8];
+            for (d, s) in e.iter_mut().zip(c) {
+                *d = *s as usize;
+            }
+            e
+        })
+        .collect();
+    // 3. grid (memory estimated and refused before allocation), voxelisation, sweep
+    let f_max = freqs.iter().cloned().fold(0.0, f64::max);
+    let margin = 0.3 * acoustics::grid::SPEED_OF_SOUND / f_max;
+    let limit = (a.max_memory_gib * (1u64 << 30) as f64) as u64;
+    let scene = Scene::from_hex_mesh(
+        &nodes,
+        &elements,
+        [src[0], src[1], src[2]],
+        &freqs,
+        a.ppw,
+        margin,
+        limit,
+    )
+    .with_context(|| format!("setting up the acoustic grid for {}", a.shape.display()))?;
+    eprintln!(
+        "grid {:?} cells, h = {:.3e} m, {} nodes, estimated {:.2} GiB",
+        scene.grid.n,
+        scene.grid.h,
+        scene.grid.node_count(),
+        scene.grid.memory_estimate() as f64 / (1u64 << 30) as f64
+    );
+    let step = a.dir_step;
+    let mut dirs = Vec::new();
+    let ne = (180.0 / step + 1e-9).floor() as usize;
+    let na = (360.0 / step + 1e-9).floor() as usize;
+    for ie in 0..=ne {
+        let el = -90.0 + ie as f64 * step;
+        for ia in 0..na {
+            let az = -180.0 + ia as f64 * step;
+            dirs.push([az.to_radians(), el.to_radians()]);
+        }
+    }
+    let params = SolverParams {
+        memory_limit_bytes: limit,
+        ..Default::default()
+    };
+    let mut progress = |fi: usize, it: usize, r: f64| {
+        if it % 10 == 0 || it == 1 {
+            eprintln!("  {:.0} Hz  iteration {it:4}  residual {r:.3e}", freqs[fi]);
+        }
+    };
+    let (bp, infos) = scene
+        .beampattern(&freqs, &dirs, &params, &mut progress)
+        .context("Helmholtz solve (no output written)")?;
+    for (f, i) in freqs.iter().zip(&infos) {
+        eprintln!(
+            "{:.0} Hz: {} unknowns, {} iterations, residual {:.2e}, setup {:.1} s, solve {:.1} s",
+            f, i.unknowns, i.iterations, i.residual, i.setup_seconds, i.solve_seconds
+        );
+    }
+    // 4. write (atomically, by the writer)
+    let is_sofa = a
+        .out
+        .extension()
+        .map(|e| e.eq_ignore_ascii_case("sofa"))
+        .unwrap_or(false);
+    if is_sofa {
+        acoustics::sofa::write_sofa(&a.out, &bp, &Default::default())
+            .with_context(|| format!("writing {}", a.out.display()))?;
+    } else {
+        acoustics::sofa::write_hdf5(&a.out, &bp)
+            .with_context(|| format!("writing {}", a.out.display()))?;
+    }
+    eprintln!("wrote {}", a.out.display());
+    Ok(())
+}
