@@ -5,7 +5,9 @@
 //! BEAMPATTERN is a SOFA file (`.sofa`, as `acoustics::sofa::write_sofa` writes it) or a
 //! plain HDF5 beampattern (`.h5`/`.hdf5`). Its directions must be the cell centres of a
 //! full-sphere azimuth/elevation grid or of a HEALPix grid (NESTED), in any order; the
-//! gain is |u∞|. Writes `DIR/lobes.json` (the summary; also printed with `--json`) and
+//! gain is |u∞|. Solid angles are reported as sums over whole cells (`*_solid_angle_sr`,
+//! the regions' own measure, also used for overlaps) and with the contour resolved inside
+//! the boundary cells (`*_solid_angle_refined_sr`, see `lobes::lobe`). Writes `DIR/lobes.json` (the summary; also printed with `--json`) and
 //! `DIR/regions.csv` (`frequency_index,cell,azimuth_deg,elevation_deg,region`, region ∈
 //! mainlobe | sidelobe | dominant_sidelobe; a dominant-sidelobe cell is listed twice, as
 //! sidelobe and as dominant_sidelobe), both atomically. A single-frequency pattern needs
@@ -67,6 +69,7 @@ struct FreqSummary {
     mainlobe_azimuth_deg: f64,
     mainlobe_elevation_deg: f64,
     mainlobe_solid_angle_sr: f64,
+    mainlobe_solid_angle_refined_sr: f64,
     mainlobe_sensitivity_sr: f64,
     sidelobe_solid_angle_sr: f64,
     sidelobe_sensitivity_sr: f64,
@@ -79,6 +82,7 @@ struct Dominant {
     elevation_deg: f64,
     gain_db: f64,
     solid_angle_sr: f64,
+    solid_angle_refined_sr: f64,
 }
 
 /// Runs `pinna lobes`.
@@ -91,7 +95,11 @@ pub fn run(args: Args) -> Result<()> {
         ..LobeParams::default()
     };
     let path = &args.beampattern;
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     let bp = match ext.as_str() {
         "sofa" => acoustics::sofa::read_sofa(path)?,
         "h5" | "hdf5" => acoustics::sofa::read_hdf5(path)?,
@@ -117,7 +125,8 @@ pub fn run(args: Args) -> Result<()> {
             gains[f * n + cell] = bp.values[f * n + d].norm();
         }
     }
-    let an = analyse(g, &gains, nf, &params).with_context(|| format!("{}: lobes", path.display()))?;
+    let an =
+        analyse(g, &gains, nf, &params).with_context(|| format!("{}: lobes", path.display()))?;
     let w = g.solid_angles();
     let (mo, mm, so, sm) = if args.no_overlaps {
         (None, None, None, None)
@@ -133,7 +142,12 @@ pub fn run(args: Args) -> Result<()> {
         let mut put = |cells: &[usize], name: &str| {
             for &i in cells {
                 let d = g.centre(i);
-                let _ = writeln!(regions, "{f},{i},{:.6},{:.6},{name}", d.az.to_degrees(), d.el.to_degrees());
+                let _ = writeln!(
+                    regions,
+                    "{f},{i},{:.6},{:.6},{name}",
+                    d.az.to_degrees(),
+                    d.el.to_degrees()
+                );
             }
         };
         put(l.mainlobe.cells(), "mainlobe");
@@ -146,6 +160,7 @@ pub fn run(args: Args) -> Result<()> {
             mainlobe_azimuth_deg: c.az.to_degrees(),
             mainlobe_elevation_deg: c.el.to_degrees(),
             mainlobe_solid_angle_sr: l.mainlobe_solid_angle,
+            mainlobe_solid_angle_refined_sr: l.mainlobe_solid_angle_refined,
             mainlobe_sensitivity_sr: l.mainlobe_sensitivity,
             sidelobe_solid_angle_sr: l.sidelobe_solid_angle,
             sidelobe_sensitivity_sr: l.sidelobe_sensitivity,
@@ -156,6 +171,7 @@ pub fn run(args: Args) -> Result<()> {
                     elevation_deg: c.el.to_degrees(),
                     gain_db: 20.0 * d.peak_gain.log10(),
                     solid_angle_sr: d.solid_angle,
+                    solid_angle_refined_sr: d.solid_angle_refined,
                 }
             }),
         });
@@ -175,19 +191,27 @@ pub fn run(args: Args) -> Result<()> {
         sidelobe_mean_overlap: sm,
     };
     let json = serde_json::to_string_pretty(&summary)?;
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
     write_bytes_atomic(&args.out.join("lobes.json"), json.as_bytes())?;
     write_bytes_atomic(&args.out.join("regions.csv"), regions.as_bytes())?;
     if args.json {
         println!("{json}");
     } else {
         println!("{} ({}, {} frequencies)", summary.file, summary.grid, nf);
-        println!("freq_kHz  ML_az  ML_el  ML_sr   T_ML    SL_sr   T_SL    dominant(az, el, dB, sr)");
+        println!(
+            "freq_kHz  ML_az  ML_el  ML_sr   T_ML    SL_sr   T_SL    dominant(az, el, dB, sr)"
+        );
         for f in &summary.frequencies {
             let dom = f
                 .dominant_sidelobe
                 .as_ref()
-                .map(|d| format!("{:.1}, {:.1}, {:.1}, {:.4}", d.azimuth_deg, d.elevation_deg, d.gain_db, d.solid_angle_sr))
+                .map(|d| {
+                    format!(
+                        "{:.1}, {:.1}, {:.1}, {:.4}",
+                        d.azimuth_deg, d.elevation_deg, d.gain_db, d.solid_angle_sr
+                    )
+                })
                 .unwrap_or_else(|| "none".into());
             println!(
                 "{:8.2} {:6.1} {:6.1} {:7.4} {:7.4} {:7.4} {:7.4}  {dom}",
@@ -202,7 +226,9 @@ pub fn run(args: Args) -> Result<()> {
         }
         println!(
             "mean T_ML {:.4} sr, mean T_SL {:.4} sr, strong sidelobes: {}",
-            summary.mean_mainlobe_sensitivity_sr, summary.mean_sidelobe_sensitivity_sr, summary.strong_sidelobes
+            summary.mean_mainlobe_sensitivity_sr,
+            summary.mean_sidelobe_sensitivity_sr,
+            summary.strong_sidelobes
         );
         if let (Some(m), Some(s)) = (summary.mainlobe_mean_overlap, summary.sidelobe_mean_overlap) {
             println!("mean overlap: mainlobe {m:.4}, dominant sidelobe {s:.4}");
