@@ -26,6 +26,8 @@ enum Command {
     Phantom(cmd::phantom::Args),
     /// Print what a volume, mesh or result file holds.
     Inspect(cmd::inspect::Args),
+    /// Stereo triangulation of landmark pixels with covariances.
+    Stereo(cmd::stereo::Args),
     /// Mainlobe, sidelobes, sensitivities and overlaps of a beampattern (thesis 6.1).
     Lobes(cmd::lobes::Args),
     /// Statistics over shapes or individuals (two-sample KS test, summaries).
@@ -47,6 +49,7 @@ fn main() {
         Command::Inspect(args) => cmd::inspect::run(args),
         Command::Lobes(args) => cmd::lobes::run(args),
         Command::Stats(args) => cmd::stats::run(args),
+        Command::Stereo(args) => cmd::stereo::run(args),
         Command::Validate(args) => cmd::validate::run(args),
         Command::Beampattern(args) => cmd::beampattern::run(args),
     };

@@ -42,6 +42,9 @@
 //! hex mesh's dofs (`3·node + axis`) from the boundary triangles ([`crate::surface::quads`]),
 //! so it can be projected into landmark space, `UᵀK_srfU = gᵀ(ΦᵀK_srfΦ)g`.
 
+// `!(x > 0.0)` is deliberate: it rejects NaN as well. Index loops mirror the formulas.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
 use crate::error::{DeformError, Result};
 use crate::smallmat::{cholesky_solve, cross, dot, norm, scale, sub, V3};
 use crate::surface::{QuadSurface, TriSurface};
@@ -50,7 +53,7 @@ use rayon::prelude::*;
 /// Matching RMS error (eq. 3.28) between model landmark displacements `hu = HU` and
 /// measured ones `d` (both `3l`, metres).
 pub fn matching_rms(hu: &[f64], d: &[f64]) -> Result<f64> {
-    if hu.len() != d.len() || d.is_empty() || d.len() % 3 != 0 {
+    if hu.len() != d.len() || d.is_empty() || !d.len().is_multiple_of(3) {
         return Err(DeformError::Invalid(format!(
             "matching RMS: {} model and {} measured displacement entries (expected equal, 3·l > 0)",
             hu.len(),
@@ -216,7 +219,10 @@ impl CurvatureStencil {
             if !(l > 0.0) {
                 continue;
             }
-            let cen = scale([a[0] + b[0] + c[0], a[1] + b[1] + c[1], a[2] + b[2] + c[2]], 1.0 / 3.0);
+            let cen = scale(
+                [a[0] + b[0] + c[0], a[1] + b[1] + c[1], a[2] + b[2] + c[2]],
+                1.0 / 3.0,
+            );
             let dcen = crate::smallmat::dist(p, cen);
             if !(dcen > 0.0) {
                 continue;
@@ -238,7 +244,11 @@ impl CurvatureStencil {
             return (f64::NAN, f64::NAN);
         };
         // Any unit x ⟂ z, y = z × x.
-        let a = if z[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
+        let a = if z[0].abs() < 0.9 {
+            [1.0, 0.0, 0.0]
+        } else {
+            [0.0, 1.0, 0.0]
+        };
         let x = {
             let t = sub(a, scale(z, dot(a, z)));
             scale(t, 1.0 / norm(t))

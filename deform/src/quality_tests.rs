@@ -14,17 +14,43 @@ use std::collections::HashMap;
 fn icosphere(r: f64, levels: usize) -> TriSurface {
     let t = (1.0 + 5f64.sqrt()) / 2.0;
     let mut v: Vec<V3> = [
-        [-1.0, t, 0.0], [1.0, t, 0.0], [-1.0, -t, 0.0], [1.0, -t, 0.0],
-        [0.0, -1.0, t], [0.0, 1.0, t], [0.0, -1.0, -t], [0.0, 1.0, -t],
-        [t, 0.0, -1.0], [t, 0.0, 1.0], [-t, 0.0, -1.0], [-t, 0.0, 1.0],
+        [-1.0, t, 0.0],
+        [1.0, t, 0.0],
+        [-1.0, -t, 0.0],
+        [1.0, -t, 0.0],
+        [0.0, -1.0, t],
+        [0.0, 1.0, t],
+        [0.0, -1.0, -t],
+        [0.0, 1.0, -t],
+        [t, 0.0, -1.0],
+        [t, 0.0, 1.0],
+        [-t, 0.0, -1.0],
+        [-t, 0.0, 1.0],
     ]
     .iter()
     .map(|p| scale(*p, 1.0 / norm(*p)))
     .collect();
     let mut f: Vec<[usize; 3]> = vec![
-        [0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4],
-        [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8],
-        [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1],
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
     ];
     for _ in 0..levels {
         let mut mid: HashMap<(usize, usize), usize> = HashMap::new();
@@ -45,9 +71,15 @@ fn icosphere(r: f64, levels: usize) -> TriSurface {
         }
         f = nf;
     }
-    let mut s = TriSurface { vertices: v.iter().map(|p| scale(*p, r)).collect(), triangles: f };
+    let mut s = TriSurface {
+        vertices: v.iter().map(|p| scale(*p, r)).collect(),
+        triangles: f,
+    };
     for t in s.triangles.iter_mut() {
-        let n = crate::smallmat::cross(sub(s.vertices[t[1]], s.vertices[t[0]]), sub(s.vertices[t[2]], s.vertices[t[0]]));
+        let n = crate::smallmat::cross(
+            sub(s.vertices[t[1]], s.vertices[t[0]]),
+            sub(s.vertices[t[2]], s.vertices[t[0]]),
+        );
         if dot(n, s.vertices[t[0]]) < 0.0 {
             t.swap(1, 2);
         }
@@ -78,15 +110,34 @@ fn smooth_sphere_curvature_is_one_over_r() {
 }
 
 /// (mean relative error of mean k_max, per-vertex RMS relative error of k_max).
-fn ball_errors(rh: f64, sigma: f64, taubin: usize, nb: impl Fn(f64) -> Neighbourhood) -> (f64, f64, usize) {
+fn ball_errors(
+    rh: f64,
+    sigma: f64,
+    taubin: usize,
+    nb: impl Fn(f64) -> Neighbourhood,
+) -> (f64, f64, usize) {
     let h = 1e-4;
     let (vol, _) = voxel_ball(rh, h);
-    let s = marching_surface(&vol, &MarchingParams { smoothing_sigma_voxels: sigma, taubin_iterations: taubin, ..Default::default() }).unwrap();
+    let s = marching_surface(
+        &vol,
+        &MarchingParams {
+            smoothing_sigma_voxels: sigma,
+            taubin_iterations: taubin,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     let r = rh * h;
     let c = curvature(&s, nb(r)).unwrap();
     let ok: Vec<f64> = c.k_max.iter().copied().filter(|k| k.is_finite()).collect();
     let rms = (ok.iter().map(|k| (k * r - 1.0).powi(2)).sum::<f64>() / ok.len() as f64).sqrt();
-    let hs: Vec<f64> = c.k_max.iter().zip(&c.k_min).filter(|(a, _)| a.is_finite()).map(|(a, b)| 0.5 * (a + b)).collect();
+    let hs: Vec<f64> = c
+        .k_max
+        .iter()
+        .zip(&c.k_min)
+        .filter(|(a, _)| a.is_finite())
+        .map(|(a, b)| 0.5 * (a + b))
+        .collect();
     let mean_h = hs.iter().sum::<f64>() / hs.len() as f64;
     eprintln!("    (mean H error {:+.2} %)", 100.0 * (mean_h * r - 1.0));
     (c.mean_k_max * r - 1.0, rms, s.vertices.len())
@@ -106,8 +157,11 @@ fn ball_errors(rh: f64, sigma: f64, taubin: usize, nb: impl Fn(f64) -> Neighbour
 fn voxel_sphere_mean_curvature_within_3_percent() {
     for rh in [10.0, 20.0, 40.0] {
         let (mean, rms, nv) = ball_errors(rh, 1.0, 0, |_| Neighbourhood::Rings(3));
-        eprintln!("ball R/h = {rh}: {nv} vertices, mean k_max error {:+.2} %, per-vertex RMS {:.2} %",
-            100.0 * mean, 100.0 * rms);
+        eprintln!(
+            "ball R/h = {rh}: {nv} vertices, mean k_max error {:+.2} %, per-vertex RMS {:.2} %",
+            100.0 * mean,
+            100.0 * rms
+        );
         assert!(mean.abs() < 0.03, "R/h = {rh}: mean error {mean}");
     }
 }
@@ -145,8 +199,12 @@ fn voxel_cylinder_curvatures() {
         .collect();
     let kmax = mid.iter().map(|&i| cu.k_max[i]).sum::<f64>() / mid.len() as f64;
     let kmin = mid.iter().map(|&i| cu.k_min[i]).sum::<f64>() / mid.len() as f64;
-    eprintln!("cylinder R/h = {rh}: mean k_max·R = {:.4}, mean k_min·R = {:+.4} ({} vertices)",
-        kmax * r, kmin * r, mid.len());
+    eprintln!(
+        "cylinder R/h = {rh}: mean k_max·R = {:.4}, mean k_min·R = {:+.4} ({} vertices)",
+        kmax * r,
+        kmin * r,
+        mid.len()
+    );
     assert!((kmax * r - 1.0).abs() < 0.03, "k_max R = {}", kmax * r);
     assert!((kmin * r).abs() < 0.03, "k_min R = {}", kmin * r);
 }
@@ -159,7 +217,14 @@ fn radius_neighbourhood_on_smooth_sphere() {
     let s = icosphere(r, 5);
     let e: Vec<f64> = [0.3, 0.15]
         .iter()
-        .map(|f| (curvature(&s, Neighbourhood::Radius(f * r)).unwrap().mean_k_max * r - 1.0).abs())
+        .map(|f| {
+            (curvature(&s, Neighbourhood::Radius(f * r))
+                .unwrap()
+                .mean_k_max
+                * r
+                - 1.0)
+                .abs()
+        })
         .collect();
     eprintln!("icosphere radius 0.3R, 0.15R: mean k_max error {e:?}");
     assert!(e[0] / e[1] > 3.0 && e[0] < 1e-2, "{e:?}");
@@ -171,11 +236,17 @@ fn surface_energy_zero_for_rigid_motions() {
     let mesh = HexMesh::from_volume(&vol).unwrap();
     let q = boundary_triangles(&mesh, |_| true);
     let k = surface_stiffness_of(&q, mesh.nodes.len()).unwrap();
-    let trans: Vec<f64> = (0..mesh.nodes.len()).flat_map(|_| [1e-4, -2e-4, 3e-4]).collect();
+    let trans: Vec<f64> = (0..mesh.nodes.len())
+        .flat_map(|_| [1e-4, -2e-4, 3e-4])
+        .collect();
     let e_t = surface_energy(&k, &trans).unwrap();
     // Infinitesimal rotation u = ω × x.
     let w = [1e-3, -2e-3, 5e-4];
-    let rot: Vec<f64> = mesh.nodes.iter().flat_map(|x| crate::smallmat::cross(w, *x)).collect();
+    let rot: Vec<f64> = mesh
+        .nodes
+        .iter()
+        .flat_map(|x| crate::smallmat::cross(w, *x))
+        .collect();
     let e_r = surface_energy(&k, &rot).unwrap();
     // Scale: energy of a 1e-3 isotropic stretch, for comparison.
     let st: Vec<f64> = mesh.nodes.iter().flat_map(|x| scale(*x, 1e-3)).collect();
@@ -192,7 +263,10 @@ fn surface_energy_zero_for_rigid_motions() {
     };
     let (st_abs, sr_abs) = (abs_form(&trans), abs_form(&rot));
     eprintln!("K_srf: translation {e_t:e} (scale {st_abs:e}), rotation {e_r:e} (scale {sr_abs:e}), stretch {e_s:e}");
-    assert!(e_t.abs() < 1e-13 * st_abs && e_r.abs() < 1e-13 * sr_abs, "{e_t} {e_r} {e_s}");
+    assert!(
+        e_t.abs() < 1e-13 * st_abs && e_r.abs() < 1e-13 * sr_abs,
+        "{e_t} {e_r} {e_s}"
+    );
     assert!(e_s > 0.0);
 }
 
@@ -212,10 +286,17 @@ fn surface_energy_of_stretched_flat_plate() {
     let k = surface_stiffness_of(&top, mesh.nodes.len()).unwrap();
     let area = (nx * ny) as f64 * h * h;
     for (a, b) in [(1e-3, 1e-3), (2e-3, -5e-4), (0.0, 1e-3)] {
-        let u: Vec<f64> = mesh.nodes.iter().flat_map(|x| [a * (x[0] - 3e-4), b * (x[1] - 1e-4), 0.0]).collect();
+        let u: Vec<f64> = mesh
+            .nodes
+            .iter()
+            .flat_map(|x| [a * (x[0] - 3e-4), b * (x[1] - 1e-4), 0.0])
+            .collect();
         let e = surface_energy(&k, &u).unwrap();
         let want = area / 2.0 * (0.5 * (a * a + b * b) + 0.25 * (a + b) * (a + b));
-        assert!((e - want).abs() < 1e-12 * want, "a {a} b {b}: {e:e} vs {want:e}");
+        assert!(
+            (e - want).abs() < 1e-12 * want,
+            "a {a} b {b}: {e:e} vs {want:e}"
+        );
         if a == b {
             // Isotropic stretch: s² A (α = I), whatever the triangulation.
             assert!((e - a * a * area).abs() < 1e-12 * e);
@@ -233,8 +314,15 @@ fn surface_energy_isotropic_stretch_tilted_plate() {
     for j in 0..=n {
         for i in 0..=n {
             // Jittered interior points keep the plate flat but the triangles irregular.
-            let jit = if i > 0 && i < n && j > 0 && j < n { 0.2 * h * ((i * 7 + j * 3) % 5) as f64 / 5.0 } else { 0.0 };
-            pts.push(crate::smallmat::mul_v(&rot, [i as f64 * h + jit, j as f64 * h - jit, 0.0]));
+            let jit = if i > 0 && i < n && j > 0 && j < n {
+                0.2 * h * ((i * 7 + j * 3) % 5) as f64 / 5.0
+            } else {
+                0.0
+            };
+            pts.push(crate::smallmat::mul_v(
+                &rot,
+                [i as f64 * h + jit, j as f64 * h - jit, 0.0],
+            ));
         }
     }
     let id = |i: usize, j: usize| i + (n + 1) * j;
@@ -247,7 +335,10 @@ fn surface_energy_isotropic_stretch_tilted_plate() {
     }
     let nodes: Vec<usize> = (0..pts.len()).collect();
     let k = surface_stiffness(&pts, &tris, &nodes, pts.len()).unwrap();
-    let surf = TriSurface { vertices: pts.clone(), triangles: tris };
+    let surf = TriSurface {
+        vertices: pts.clone(),
+        triangles: tris,
+    };
     let s = 2e-3;
     let u: Vec<f64> = pts.iter().flat_map(|x| scale(sub(*x, pts[0]), s)).collect();
     let e = surface_energy(&k, &u).unwrap();
@@ -274,10 +365,15 @@ fn matching_rms_by_hand() {
 #[test]
 #[ignore]
 fn curvature_survey() {
-    let rhs: Vec<f64> = std::env::var("SURVEY_RH").map(|s| s.split(',').map(|x| x.parse().unwrap()).collect()).unwrap_or(vec![10.0, 20.0]);
+    let rhs: Vec<f64> = std::env::var("SURVEY_RH")
+        .map(|s| s.split(',').map(|x| x.parse().unwrap()).collect())
+        .unwrap_or(vec![10.0, 20.0]);
     for (sigma, taubin) in [(0.0, 0), (1.0, 0), (1.5, 0)] {
         for (name, nb) in [
-            ("3-ring", Box::new(|_r: f64| Neighbourhood::Rings(3)) as Box<dyn Fn(f64) -> Neighbourhood>),
+            (
+                "3-ring",
+                Box::new(|_r: f64| Neighbourhood::Rings(3)) as Box<dyn Fn(f64) -> Neighbourhood>,
+            ),
             ("r=3h", Box::new(|_r: f64| Neighbourhood::Radius(3e-4))),
             ("r=0.3R", Box::new(|r: f64| Neighbourhood::Radius(0.3 * r))),
         ] {
@@ -298,8 +394,13 @@ fn curvature_projected_ball_diagnostic() {
         let mut s = marching_surface(&vol, &MarchingParams::default()).unwrap();
         let radial: Vec<f64> = s.vertices.iter().map(|p| dist(*p, c)).collect();
         let mean_r = radial.iter().sum::<f64>() / radial.len() as f64;
-        let sd = (radial.iter().map(|r| (r - mean_r).powi(2)).sum::<f64>() / radial.len() as f64).sqrt();
-        eprintln!("R/h={rh}: radial mean {:.4} h, sd {:.4} h", mean_r / h, sd / h);
+        let sd =
+            (radial.iter().map(|r| (r - mean_r).powi(2)).sum::<f64>() / radial.len() as f64).sqrt();
+        eprintln!(
+            "R/h={rh}: radial mean {:.4} h, sd {:.4} h",
+            mean_r / h,
+            sd / h
+        );
         let r = rh * h;
         for v in s.vertices.iter_mut() {
             let d = sub(*v, c);
@@ -308,8 +409,13 @@ fn curvature_projected_ball_diagnostic() {
         for nb in [Neighbourhood::Rings(3), Neighbourhood::Radius(0.3 * r)] {
             let cu = curvature(&s, nb).unwrap();
             let ok: Vec<f64> = cu.k_max.iter().copied().filter(|k| k.is_finite()).collect();
-            let rms = (ok.iter().map(|k| (k * r - 1.0).powi(2)).sum::<f64>() / ok.len() as f64).sqrt();
-            eprintln!("  projected exactly, {nb:?}: mean {:+.3} %, rms {:.3} %", 100.0 * (cu.mean_k_max * r - 1.0), 100.0 * rms);
+            let rms =
+                (ok.iter().map(|k| (k * r - 1.0).powi(2)).sum::<f64>() / ok.len() as f64).sqrt();
+            eprintln!(
+                "  projected exactly, {nb:?}: mean {:+.3} %, rms {:.3} %",
+                100.0 * (cu.mean_k_max * r - 1.0),
+                100.0 * rms
+            );
         }
     }
 }
@@ -321,7 +427,9 @@ fn k_srf_converts_to_the_elastic_sparse_type() {
     let q = boundary_triangles(&mesh, |_| true);
     let k = surface_stiffness_of(&q, mesh.nodes.len()).unwrap();
     let s = k.to_sym_csc().unwrap();
-    let u: Vec<f64> = (0..k.n).map(|i| ((i * 37 % 11) as f64 - 5.0) * 1e-6).collect();
+    let u: Vec<f64> = (0..k.n)
+        .map(|i| ((i * 37 % 11) as f64 - 5.0) * 1e-6)
+        .collect();
     let (a, b) = (k.quadratic_form(&u), s.quadratic_form(&u));
     assert!((a - b).abs() <= 1e-14 * a.abs(), "{a} {b}");
 }

@@ -25,6 +25,9 @@
 //! after a rigid fit of a shape that has since deformed can be wrong, so the caller
 //! shows it for review rather than using it silently.
 
+// `!(x > 0.0)` is deliberate: it rejects NaN as well. Index loops mirror the formulas.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
 use crate::error::{DeformError, Result};
 use crate::smallmat::{add, dist, dot, mul, mul_v, scale, sub, sym_eigen, sym_eigen3, M3, V3};
 
@@ -51,7 +54,10 @@ impl RigidTransform {
 
     /// Applies the transform to a point.
     pub fn apply(&self, x: V3) -> V3 {
-        add(scale(mul_v(&self.rotation, x), self.scale), self.translation)
+        add(
+            scale(mul_v(&self.rotation, x), self.scale),
+            self.translation,
+        )
     }
 
     /// Angle (radians) of the rotation `R_selfᵀ R_other`.
@@ -559,10 +565,17 @@ mod tests {
         assert!(ang < 1e-9 && dt < 1e-9);
         assert!((crate::smallmat::det(&t.rotation) - 1.0).abs() < 1e-12);
         // Umeyama with scale recovers a scale too.
-        let tgt2: Vec<V3> = src.iter().map(|x| add(scale(mul_v(&t0.rotation, *x), 1.3), t0.translation)).collect();
+        let tgt2: Vec<V3> = src
+            .iter()
+            .map(|x| add(scale(mul_v(&t0.rotation, *x), 1.3), t0.translation))
+            .collect();
         let t2 = umeyama(&src, &tgt2, true).unwrap();
         let ang2 = t2.rotation_angle_to(&t0);
-        assert!((t2.scale - 1.3).abs() < 1e-12 && ang2 < 1e-9, "scale {} angle {ang2:e}", t2.scale);
+        assert!(
+            (t2.scale - 1.3).abs() < 1e-12 && ang2 < 1e-9,
+            "scale {} angle {ang2:e}",
+            t2.scale
+        );
     }
 
     #[test]
@@ -625,7 +638,10 @@ mod tests {
             let dt = dist(reg.transform.apply(c), t0.apply(c));
             worst = (worst.0.max(ang), worst.1.max(dt));
         }
-        eprintln!("PCA+ICP worst over 8 flips: {:.4}°, {:.2e} m at the centroid", worst.0, worst.1);
+        eprintln!(
+            "PCA+ICP worst over 8 flips: {:.4}°, {:.2e} m at the centroid",
+            worst.0, worst.1
+        );
         assert!(worst.0 < 0.5 && worst.1 < 1e-4);
     }
 
@@ -633,11 +649,21 @@ mod tests {
     fn hungarian_matches_brute_force() {
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         for (rows, cols) in [(4, 4), (4, 6), (5, 5), (1, 3)] {
-            let cost: Vec<f64> = (0..rows * cols).map(|_| rng.random_range(0.0..10.0)).collect();
+            let cost: Vec<f64> = (0..rows * cols)
+                .map(|_| rng.random_range(0.0..10.0))
+                .collect();
             let a = hungarian(&cost, rows, cols).unwrap();
             let total: f64 = a.iter().enumerate().map(|(r, &c)| cost[r * cols + c]).sum();
             // Brute force over injective maps rows → cols.
-            fn rec(r: usize, rows: usize, cols: usize, used: &mut Vec<bool>, acc: f64, cost: &[f64], best: &mut f64) {
+            fn rec(
+                r: usize,
+                rows: usize,
+                cols: usize,
+                used: &mut Vec<bool>,
+                acc: f64,
+                cost: &[f64],
+                best: &mut f64,
+            ) {
                 if r == rows {
                     *best = best.min(acc);
                     return;
@@ -645,14 +671,25 @@ mod tests {
                 for c in 0..cols {
                     if !used[c] {
                         used[c] = true;
-                        rec(r + 1, rows, cols, used, acc + cost[r * cols + c], cost, best);
+                        rec(
+                            r + 1,
+                            rows,
+                            cols,
+                            used,
+                            acc + cost[r * cols + c],
+                            cost,
+                            best,
+                        );
                         used[c] = false;
                     }
                 }
             }
             let mut best = f64::INFINITY;
             rec(0, rows, cols, &mut vec![false; cols], 0.0, &cost, &mut best);
-            assert!((total - best).abs() < 1e-12, "{rows}x{cols}: {total} vs {best}");
+            assert!(
+                (total - best).abs() < 1e-12,
+                "{rows}x{cols}: {total} vs {best}"
+            );
         }
     }
 

@@ -5,6 +5,9 @@
 //! Everything here is allocation-free or allocates only `n×n` scratch; none of it is
 //! meant for large matrices.
 
+// `!(x > 0.0)` is deliberate: it rejects NaN as well. Index loops mirror the formulas.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
 /// A 3-vector.
 pub type V3 = [f64; 3];
 /// A 3×3 matrix, row major: `m[row][col]`.

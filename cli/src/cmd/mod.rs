@@ -6,4 +6,5 @@ pub mod inspect;
 pub mod lobes;
 pub mod phantom;
 pub mod stats;
+pub mod stereo;
 pub mod validate;

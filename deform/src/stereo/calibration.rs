@@ -211,7 +211,12 @@ impl Calibration {
     /// Checks finiteness, positive focal lengths and a proper rotation.
     pub fn check(&self, path: &Path) -> Result<()> {
         for (name, cam) in [("left", &self.left), ("right", &self.right)] {
-            let finite = cam.k.iter().flatten().chain(cam.dist.iter()).all(|v| v.is_finite());
+            let finite = cam
+                .k
+                .iter()
+                .flatten()
+                .chain(cam.dist.iter())
+                .all(|v| v.is_finite());
             if !finite || cam.k[0][0] <= 0.0 || cam.k[1][1] <= 0.0 {
                 return Err(DeformError::bad_file(
                     path,
@@ -232,7 +237,11 @@ impl Calibration {
             ));
         }
         if self.t.iter().any(|v| !v.is_finite()) {
-            return Err(DeformError::bad_file(path, "T", "expected 3 finite numbers"));
+            return Err(DeformError::bad_file(
+                path,
+                "T",
+                "expected 3 finite numbers",
+            ));
         }
         Ok(())
     }

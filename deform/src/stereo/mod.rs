@@ -4,6 +4,9 @@
 //!
 //! Points are in the left camera frame (x right, y down, z along the view), metres.
 
+// `!(x > 0.0)` is deliberate: it rejects NaN as well. Index loops mirror the formulas.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
 pub mod calibration;
 pub mod pixels;
 pub mod rectify;

@@ -22,9 +22,9 @@ pub fn parse_pixel_pairs(text: &str, path: &Path) -> Result<Vec<PixelPair>> {
         .lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-    let (_, header) = lines
-        .next()
-        .ok_or_else(|| DeformError::bad_file(path, "header", "empty file, expected id,xl,yl,xr,yr"))?;
+    let (_, header) = lines.next().ok_or_else(|| {
+        DeformError::bad_file(path, "header", "empty file, expected id,xl,yl,xr,yr")
+    })?;
     let names: Vec<String> = header.split(',').map(|s| s.trim().to_lowercase()).collect();
     let col = |name: &str| {
         names.iter().position(|n| n == name).ok_or_else(|| {
@@ -100,9 +100,8 @@ pub fn triangulate_pairs(
     pairs
         .iter()
         .map(|p| {
-            rig.triangulate(p.left, p.right, pc).map_err(|e| {
-                DeformError::Invalid(format!("landmark {}: {e}", p.id))
-            })
+            rig.triangulate(p.left, p.right, pc)
+                .map_err(|e| DeformError::Invalid(format!("landmark {}: {e}", p.id)))
         })
         .collect()
 }

@@ -127,7 +127,10 @@ pub fn stereo_rectify(cal: &Calibration) -> Result<Rectification> {
     let (nxf, nyf) = (nx as f64, ny as f64);
     let mut fc = 0.5 * (cal.left.k[1][1] + cal.right.k[1][1]);
     let mut cc = [[0.0; 2]; 2];
-    for (kk, (cam, rot)) in [(&cal.left, &r1), (&cal.right, &r2)].into_iter().enumerate() {
+    for (kk, (cam, rot)) in [(&cal.left, &r1), (&cal.right, &r2)]
+        .into_iter()
+        .enumerate()
+    {
         let mut avg = [0.0; 2];
         for i in 0..4 {
             let px = [(i % 2) as f64 * (nxf - 1.0), (i / 2) as f64 * (nyf - 1.0)];

@@ -31,7 +31,10 @@ fn reference() -> (Calibration, Value) {
     let text = std::fs::read_to_string(&path).expect("reference file");
     let v: Value = serde_json::from_str(&text).unwrap();
     let cal = Calibration {
-        image_size: [v["image_size"][0].as_u64().unwrap() as u32, v["image_size"][1].as_u64().unwrap() as u32],
+        image_size: [
+            v["image_size"][0].as_u64().unwrap() as u32,
+            v["image_size"][1].as_u64().unwrap() as u32,
+        ],
         left: Camera {
             k: m3(&v["K_left"]),
             dist: vecn(&v["dist_left"]),
@@ -70,8 +73,10 @@ fn rectification_matches_opencv() {
     let dcy = (rect.p1[1][2] - p1[1][2].as_f64().unwrap()).abs();
     let dtx = (rect.p2[0][3] - p2[0][3].as_f64().unwrap()).abs();
     eprintln!("P: rel f {rel_f:e}, cx {dcx:e} px, cy {dcy:e} px, P2[0][3] {dtx:e} px");
-    assert!(rel_f < 1e-8 && dcx < 1e-4 && dcy < 1e-4 && dtx < 1e-4,
-        "P: rel f {rel_f:e}, cx {dcx:e}, cy {dcy:e}, P2[0][3] {dtx:e}");
+    assert!(
+        rel_f < 1e-8 && dcx < 1e-4 && dcy < 1e-4 && dtx < 1e-4,
+        "P: rel f {rel_f:e}, cx {dcx:e}, cy {dcy:e}, P2[0][3] {dtx:e}"
+    );
     let q32 = v["rectify"]["Q"][3][2].as_f64().unwrap();
     assert!((rect.q[3][2] - q32).abs() < 1e-9 * q32.abs());
 }
@@ -134,7 +139,10 @@ fn jacobian_matches_finite_differences() {
         for i in 0..3 {
             let fd = (pp[i] - pm[i]) / (2.0 * h);
             let an = tp.jacobian[i][a];
-            assert!((fd - an).abs() <= 1e-6 * an.abs().max(1e-7), "J[{i}][{a}]: {an:e} vs {fd:e}");
+            assert!(
+                (fd - an).abs() <= 1e-6 * an.abs().max(1e-7),
+                "J[{i}][{a}]: {an:e} vs {fd:e}"
+            );
         }
     }
 }
@@ -150,18 +158,38 @@ fn covariance_matches_monte_carlo_and_z_dominates() {
         let l = vecn::<2>(&v["pixels_left"][i]);
         let r = vecn::<2>(&v["pixels_right"][i]);
         let tp = rig.triangulate(l, r, &pc).unwrap();
-        let (_, mc) =
-            monte_carlo_covariance(|a, b| rig.triangulate_point(a, b), l, r, &pc, 100_000, 7 + k as u64)
-                .unwrap();
+        let (_, mc) = monte_carlo_covariance(
+            |a, b| rig.triangulate_point(a, b),
+            l,
+            r,
+            &pc,
+            100_000,
+            7 + k as u64,
+        )
+        .unwrap();
         for d in 0..3 {
             let rel = (tp.cov[d][d].sqrt() - mc[d][d].sqrt()).abs() / mc[d][d].sqrt();
-            eprintln!("point {i} axis {d}: std J {:.4e} m, MC {:.4e} m, rel {rel:.4}",
-                tp.cov[d][d].sqrt(), mc[d][d].sqrt());
-            assert!(rel < 0.03, "point {i} axis {d}: std {:e} vs MC {:e} ({rel:.4})",
-                tp.cov[d][d].sqrt(), mc[d][d].sqrt());
+            eprintln!(
+                "point {i} axis {d}: std J {:.4e} m, MC {:.4e} m, rel {rel:.4}",
+                tp.cov[d][d].sqrt(),
+                mc[d][d].sqrt()
+            );
+            assert!(
+                rel < 0.03,
+                "point {i} axis {d}: std {:e} vs MC {:e} ({rel:.4})",
+                tp.cov[d][d].sqrt(),
+                mc[d][d].sqrt()
+            );
         }
-        let (sx, sy, sz) = (tp.cov[0][0].sqrt(), tp.cov[1][1].sqrt(), tp.cov[2][2].sqrt());
-        assert!(sz > 4.0 * sx && sz > 4.0 * sy, "std x {sx:e} y {sy:e} z {sz:e}");
+        let (sx, sy, sz) = (
+            tp.cov[0][0].sqrt(),
+            tp.cov[1][1].sqrt(),
+            tp.cov[2][2].sqrt(),
+        );
+        assert!(
+            sz > 4.0 * sx && sz > 4.0 * sy,
+            "std x {sx:e} y {sy:e} z {sz:e}"
+        );
     }
 }
 
@@ -174,7 +202,10 @@ fn frontal_parallel_eq_3_46_and_monte_carlo() {
         baseline_m: 0.1,
     };
     let truth = [0.01, -0.02, 0.6];
-    let l = [640.0 + 6000.0 * truth[0] / 0.6, 512.0 + 6000.0 * truth[1] / 0.6];
+    let l = [
+        640.0 + 6000.0 * truth[0] / 0.6,
+        512.0 + 6000.0 * truth[1] / 0.6,
+    ];
     let r = [640.0 + 6000.0 * (truth[0] - 0.1) / 0.6, l[1]];
     let pc = PixelCovariance::default();
     let tp = fp.triangulate(l, r, &pc).unwrap();
@@ -207,9 +238,16 @@ fn bad_pixels_are_errors() {
     let (l, r) = rig.calibration.project_pair([0.0, 0.0, 0.6]).unwrap();
     assert!(rig.triangulate(r, l, &pc).is_err());
     let text = "id,xl,yl,xr,yr\n1,1,2,3,4\n2,1,nan,3,4\n";
-    let e = parse_pixel_pairs(text, Path::new("p.csv")).unwrap_err().to_string();
-    assert!(e.contains("p.csv") && e.contains("yl") && e.contains("line 3"), "{e}");
-    let e = parse_pixel_pairs("id,xl,yl,xr\n", Path::new("p.csv")).unwrap_err().to_string();
+    let e = parse_pixel_pairs(text, Path::new("p.csv"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("p.csv") && e.contains("yl") && e.contains("line 3"),
+        "{e}"
+    );
+    let e = parse_pixel_pairs("id,xl,yl,xr\n", Path::new("p.csv"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("yr"), "{e}");
 }
 

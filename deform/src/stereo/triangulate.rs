@@ -324,8 +324,14 @@ where
     let mut m2 = [[0.0; 3]; 3];
     for n in 0..draws {
         let z: [f64; 4] = std::array::from_fn(|_| StandardNormal.sample(&mut rng));
-        let ls = [l[0] + cl[0][0] * z[0], l[1] + cl[1][0] * z[0] + cl[1][1] * z[1]];
-        let rs = [r[0] + cr[0][0] * z[2], r[1] + cr[1][0] * z[2] + cr[1][1] * z[3]];
+        let ls = [
+            l[0] + cl[0][0] * z[0],
+            l[1] + cl[1][0] * z[0] + cl[1][1] * z[1],
+        ];
+        let rs = [
+            r[0] + cr[0][0] * z[2],
+            r[1] + cr[1][0] * z[2] + cr[1][1] * z[3],
+        ];
         let p = map(ls, rs)?;
         // Welford's update.
         let k = (n + 1) as f64;

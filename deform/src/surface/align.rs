@@ -70,14 +70,18 @@ pub fn align_principal(points: &[V3], params: &AlignParams) -> Result<Alignment>
         .collect();
     let (zmin, zmax) = local
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[2]), b.max(p[2])));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p[2]), b.max(p[2]))
+        });
     if zmin.abs() > zmax.abs() {
         e3 = e3.map(|v| -v);
     }
     let (xmin, xmax) = local
         .iter()
         .filter(|p| p[2].abs() < params.slab_half_m)
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[0]), b.max(p[0])));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p[0]), b.max(p[0]))
+        });
     if !xmin.is_finite() {
         return Err(DeformError::Invalid(format!(
             "principal alignment: no point within ±{} m of the centre-of-mass height",

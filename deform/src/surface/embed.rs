@@ -54,8 +54,7 @@ impl Embedding {
         for (e, &v) in mesh.element_voxel.iter().enumerate() {
             if v >= volume.len() {
                 return Err(DeformError::Invalid(
-                    "embedding: mesh element outside the volume (mesh from another volume?)"
-                        .into(),
+                    "embedding: mesh element outside the volume (mesh from another volume?)".into(),
                 ));
             }
             voxel_element[v] = e as u32;
@@ -81,7 +80,12 @@ impl Embedding {
                                 continue;
                             }
                             let v = [c[0] + di, c[1] + dj, c[2] + dk];
-                            if v[0] < 0 || v[1] < 0 || v[2] < 0 || v[0] >= nx || v[1] >= ny || v[2] >= nz
+                            if v[0] < 0
+                                || v[1] < 0
+                                || v[2] < 0
+                                || v[0] >= nx
+                                || v[1] >= ny
+                                || v[2] >= nz
                             {
                                 continue;
                             }

@@ -157,7 +157,11 @@ pub fn taubin_smooth(surf: &mut TriSurface, iterations: usize) {
                     m[d] += surf.vertices[j][d] / nb[v].len() as f64;
                 }
             }
-            *out = [p[0] + f * (m[0] - p[0]), p[1] + f * (m[1] - p[1]), p[2] + f * (m[2] - p[2])];
+            *out = [
+                p[0] + f * (m[0] - p[0]),
+                p[1] + f * (m[1] - p[1]),
+                p[2] + f * (m[2] - p[2]),
+            ];
         }
         std::mem::swap(&mut surf.vertices, &mut next);
     }
@@ -294,8 +298,14 @@ pub fn marching_surface(volume: &Volume, params: &MarchingParams) -> Result<TriS
                     let ins: Vec<usize> = (0..4).filter(|&a| inside[tet[a]]).collect();
                     let outs: Vec<usize> = (0..4).filter(|&a| !inside[tet[a]]).collect();
                     let polygon: Vec<usize> = match ins.len() {
-                        1 => outs.iter().map(|&b| vertex_on(g[ins[0]], g[b], &mut surf)).collect(),
-                        3 => ins.iter().map(|&a| vertex_on(g[a], g[outs[0]], &mut surf)).collect(),
+                        1 => outs
+                            .iter()
+                            .map(|&b| vertex_on(g[ins[0]], g[b], &mut surf))
+                            .collect(),
+                        3 => ins
+                            .iter()
+                            .map(|&a| vertex_on(g[a], g[outs[0]], &mut surf))
+                            .collect(),
                         2 => {
                             let (a, b, c, e) = (ins[0], ins[1], outs[0], outs[1]);
                             vec![

@@ -18,6 +18,9 @@
 //! [`align`] puts the ear in its principal frame (A.3.1) and [`sweep`] finds the part
 //! above the antitragus (A.3.3).
 
+// `!(x > 0.0)` is deliberate: it rejects NaN as well. Index loops mirror the formulas.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
 pub mod align;
 pub mod embed;
 pub mod marching;
@@ -27,7 +30,7 @@ pub mod sweep;
 #[cfg(test)]
 pub(crate) mod tests;
 
-pub use align::{align_principal, Alignment, AlignParams};
+pub use align::{align_principal, AlignParams, Alignment};
 pub use embed::Embedding;
 pub use marching::{marching_surface, MarchingParams};
 pub use quads::{boundary_quads, boundary_triangles, QuadSurface};
@@ -154,7 +157,9 @@ impl TriSurface {
         for &l in &label {
             size[l] += 1;
         }
-        let best = (0..n).max_by_key(|&c| (size[c], std::cmp::Reverse(c))).unwrap_or(0);
+        let best = (0..n)
+            .max_by_key(|&c| (size[c], std::cmp::Reverse(c)))
+            .unwrap_or(0);
         self.subset(|t| label[t] == best)
     }
 }

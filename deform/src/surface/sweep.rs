@@ -68,7 +68,9 @@ pub fn plane_sweep(aligned: &TriSurface, params: &SweepParams) -> Result<SweepRe
     let (zb, zt) = surf
         .vertices
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[2]), b.max(p[2])));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p[2]), b.max(p[2]))
+        });
     if !zt.is_finite() {
         return Err(DeformError::Invalid("plane sweep: empty surface".into()));
     }

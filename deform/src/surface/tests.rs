@@ -43,9 +43,17 @@ fn assert_closed_oriented(s: &TriSurface) {
 fn marching_ball_is_closed_outward_and_round() {
     for sigma in [0.0, 1.0] {
         let (vol, c) = voxel_ball(8.0, 1e-4);
-        let s = marching_surface(&vol, &MarchingParams { smoothing_sigma_voxels: sigma, ..Default::default() }).unwrap();
+        let s = marching_surface(
+            &vol,
+            &MarchingParams {
+                smoothing_sigma_voxels: sigma,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         assert_closed_oriented(&s);
-        let euler = s.vertices.len() as i64 - (3 * s.triangles.len() / 2) as i64 + s.triangles.len() as i64;
+        let euler =
+            s.vertices.len() as i64 - (3 * s.triangles.len() / 2) as i64 + s.triangles.len() as i64;
         assert_eq!(euler, 2, "sphere Euler characteristic");
         // Outward: every triangle normal points away from the centre.
         for t in &s.triangles {
@@ -65,7 +73,10 @@ fn marching_ball_is_closed_outward_and_round() {
         // (voxel units), so the expected volume ratio is (1 − σ²/R²)³.
         let vox = vol.label_counts()[1] as f64 * 1e-12;
         let expect = (1.0 - sigma * sigma / 64.0f64).powi(3);
-        assert!((vol_s / vox / expect - 1.0).abs() < 0.02, "σ={sigma}: {vol_s:e} vs {vox:e}·{expect}");
+        assert!(
+            (vol_s / vox / expect - 1.0).abs() < 0.02,
+            "σ={sigma}: {vol_s:e} vs {vox:e}·{expect}"
+        );
     }
 }
 
@@ -90,7 +101,11 @@ fn embedding_moves_vertices_with_affine_fields_exactly() {
     let moved = emb.deformed(&mesh, &u).unwrap();
     for (p, q) in s.vertices.iter().zip(&moved) {
         let ax = mul_v(&a, *p);
-        let want = [p[0] + t[0] + ax[0], p[1] + t[1] + ax[1], p[2] + t[2] + ax[2]];
+        let want = [
+            p[0] + t[0] + ax[0],
+            p[1] + t[1] + ax[1],
+            p[2] + t[2] + ax[2],
+        ];
         assert!(dist(*q, want) < 1e-15, "{q:?} vs {want:?}");
     }
     for w in &emb.weights {
@@ -117,12 +132,18 @@ fn shell_points() -> Vec<V3> {
 #[test]
 fn principal_alignment_sign_rules() {
     let base = shell_points();
-    for (k, w) in [[0.3, -2.0, 0.7], [2.5, 0.1, -0.4], [-1.0, 1.0, 2.8]].iter().enumerate() {
+    for (k, w) in [[0.3, -2.0, 0.7], [2.5, 0.1, -0.4], [-1.0, 1.0, 2.8]]
+        .iter()
+        .enumerate()
+    {
         let r = rodrigues(*w);
-        let pts: Vec<V3> = base.iter().map(|x| {
-            let y = mul_v(&r, *x);
-            [y[0] + 0.1, y[1] - 0.2, y[2] + 0.6]
-        }).collect();
+        let pts: Vec<V3> = base
+            .iter()
+            .map(|x| {
+                let y = mul_v(&r, *x);
+                [y[0] + 0.1, y[1] - 0.2, y[2] + 0.6]
+            })
+            .collect();
         let al = align_principal(&pts, &AlignParams::default()).unwrap();
         // The aligned axes are the canonical ones carried by r.
         for (axis, row) in al.rotation.iter().enumerate() {
@@ -162,9 +183,19 @@ fn antitragus_volume(with_antitragus: bool) -> Volume {
 #[test]
 fn plane_sweep_finds_antitragus_height() {
     let vol = antitragus_volume(true);
-    let s = marching_surface(&vol, &MarchingParams { smoothing_sigma_voxels: 0.0, ..Default::default() }).unwrap();
+    let s = marching_surface(
+        &vol,
+        &MarchingParams {
+            smoothing_sigma_voxels: 0.0,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     // Start 8.05 mm below the tip so that no plane coincides with a surface height.
-    let p = SweepParams { start_below_top_m: 8.05e-3, step_m: 2e-4 };
+    let p = SweepParams {
+        start_below_top_m: 8.05e-3,
+        step_m: 2e-4,
+    };
     let r = plane_sweep(&s, &p).unwrap();
     // The antitragus surface tops out half a voxel above its last voxel centre row:
     // voxel rows end at 6 mm, the marching surface at 6.0 mm - 0.1 mm + 0.1 mm = 6.0 mm.
@@ -174,17 +205,28 @@ fn plane_sweep_finds_antitragus_height() {
         .filter(|v| v[1] > 4.6e-3)
         .map(|v| v[2])
         .fold(f64::MIN, f64::max);
-    assert!(r.z_two_pieces_m < top_anti && top_anti <= r.z_cut_m + 1e-12, "{r:?} top {top_anti}");
+    assert!(
+        r.z_two_pieces_m < top_anti && top_anti <= r.z_cut_m + 1e-12,
+        "{r:?} top {top_anti}"
+    );
     assert!((r.z_cut_m - r.z_two_pieces_m - p.step_m).abs() < 1e-15);
-    eprintln!("sweep: antitragus top {top_anti:.5} m, cut at {:.5} m after {} steps", r.z_cut_m, r.steps);
+    eprintln!(
+        "sweep: antitragus top {top_anti:.5} m, cut at {:.5} m after {} steps",
+        r.z_cut_m, r.steps
+    );
 }
 
 #[test]
 fn plane_sweep_reports_the_bottom() {
     let vol = antitragus_volume(false);
     let s = marching_surface(&vol, &MarchingParams::default()).unwrap();
-    let e = plane_sweep(&s, &SweepParams::default()).unwrap_err().to_string();
-    assert!(e.contains("bottom of the ear") && e.contains("steps"), "{e}");
+    let e = plane_sweep(&s, &SweepParams::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("bottom of the ear") && e.contains("steps"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -193,7 +235,8 @@ fn boundary_quads_of_a_voxel_block() {
     v.labels = vec![TISSUE; 6];
     let m = HexMesh::from_volume(&v).unwrap();
     let q = boundary_quads(&m);
-    assert_eq!(q.len(), 2 * (3 * 2 + 3 * 1 + 2 * 1));
+    // Faces: 2 × (x·y + x·z + y·z) = 2 × (6 + 3 + 2).
+    assert_eq!(q.len(), 22);
     let qs = boundary_triangles(&m, |_| true);
     // Closed, outward, area = box surface.
     assert_closed_oriented(&qs.surface);

@@ -1,0 +1,114 @@
+//! Benchmark (issue 4): curvature on a ~100 k-vertex marching surface, plus surface
+//! extraction, embedding and K_srf assembly, and a per-vertex accuracy table on voxel
+//! balls. `cargo run --release -p deform --example bench_curvature [runs]`
+use deform::mesh::HexMesh;
+use deform::quality::{curvature, surface_stiffness_of, CurvatureStencil, Neighbourhood};
+use deform::surface::{boundary_triangles, marching_surface, Embedding, MarchingParams};
+use deform::volume::{Volume, TISSUE};
+use std::time::Instant;
+
+fn ball(r: f64, h: f64) -> Volume {
+    let n = (2.0 * r).ceil() as usize + 4;
+    let mut v = Volume::new([n, n, n], h, [0.0; 3]).unwrap();
+    let c = n as f64 * h / 2.0;
+    for k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                let p = v.voxel_centre([i, j, k]);
+                if ((p[0] - c).powi(2) + (p[1] - c).powi(2) + (p[2] - c).powi(2)).sqrt() <= r * h {
+                    let idx = v.index(i, j, k);
+                    v.labels[idx] = TISSUE;
+                }
+            }
+        }
+    }
+    v
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn main() {
+    let runs: usize = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(5);
+    let h = 1e-4;
+    let vol = ball(42.0, h);
+    let t = Instant::now();
+    let s = marching_surface(&vol, &MarchingParams::default()).unwrap();
+    let t_mc = t.elapsed().as_secs_f64();
+    println!(
+        "voxel ball R/h = 42: {} vertices, {} triangles; marching surface {:.3} s",
+        s.vertices.len(),
+        s.triangles.len(),
+        t_mc
+    );
+    let mesh = HexMesh::from_volume(&vol).unwrap();
+    let t = Instant::now();
+    let emb = Embedding::new(&s.vertices, &vol, &mesh).unwrap();
+    println!(
+        "embedding {} vertices: {:.3} s",
+        emb.len(),
+        t.elapsed().as_secs_f64()
+    );
+    let t = Instant::now();
+    let q = boundary_triangles(&mesh, |_| true);
+    let k = surface_stiffness_of(&q, mesh.nodes.len()).unwrap();
+    println!(
+        "K_srf on {} boundary triangles ({} dofs, nnz {}): {:.3} s",
+        q.surface.triangles.len(),
+        k.n,
+        k.val.len(),
+        t.elapsed().as_secs_f64()
+    );
+    for nb in [Neighbourhood::Rings(3), Neighbourhood::Radius(3e-4)] {
+        let (mut tb, mut te) = (Vec::new(), Vec::new());
+        let mut mean = 0.0;
+        for _ in 0..runs {
+            let t = Instant::now();
+            let st = CurvatureStencil::new(&s, nb).unwrap();
+            tb.push(t.elapsed().as_secs_f64());
+            let t = Instant::now();
+            let c = st.evaluate(&s.vertices).unwrap();
+            te.push(t.elapsed().as_secs_f64());
+            mean = c.mean_k_max;
+        }
+        println!("curvature {nb:?}: stencil {:.3} s, evaluation {:.3} s, total {:.3} s (median of {runs}); mean k_max·R = {:.3}",
+            median(tb.clone()), median(te.clone()), median(tb.iter().zip(&te).map(|(a, b)| a + b).collect()), mean * 42.0 * h);
+    }
+    // Accuracy table on voxel balls (default surface, two neighbourhoods).
+    println!("| R/h | vertices | neighbourhood | mean k_max error | per-vertex RMS of k_max | mean H error |");
+    println!("| --- | --- | --- | --- | --- | --- |");
+    for rh in [10.0, 20.0, 40.0] {
+        let vol = ball(rh, h);
+        let s = marching_surface(&vol, &MarchingParams::default()).unwrap();
+        let r = rh * h;
+        for (name, nb) in [
+            ("3-ring", Neighbourhood::Rings(3)),
+            ("radius 0.3 R", Neighbourhood::Radius(0.3 * r)),
+        ] {
+            let c = curvature(&s, nb).unwrap();
+            let ok: Vec<(f64, f64)> = c
+                .k_max
+                .iter()
+                .zip(&c.k_min)
+                .filter(|(a, _)| a.is_finite())
+                .map(|(a, b)| (*a, *b))
+                .collect();
+            let rms = (ok.iter().map(|(a, _)| (a * r - 1.0).powi(2)).sum::<f64>()
+                / ok.len() as f64)
+                .sqrt();
+            let mh = ok.iter().map(|(a, b)| 0.5 * (a + b)).sum::<f64>() / ok.len() as f64;
+            println!(
+                "| {rh} | {} | {name} | {:+.1} % | {:.1} % | {:+.1} % |",
+                s.vertices.len(),
+                100.0 * (c.mean_k_max * r - 1.0),
+                100.0 * rms,
+                100.0 * (mh * r - 1.0)
+            );
+        }
+    }
+}
