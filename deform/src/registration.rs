@@ -524,6 +524,156 @@ pub fn suggest_correspondence(
     })
 }
 
+/// Landmarks observed in one frame: (observed id, position in the camera frame, metres).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrameObservation {
+    /// Frame number.
+    pub frame: usize,
+    /// Observed landmarks.
+    pub points: Vec<(String, V3)>,
+}
+
+/// Displacements of one frame, in the **CT frame** (the frame of the mesh the fit uses).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrameDisplacement {
+    /// Frame number.
+    pub frame: usize,
+    /// CT landmark index of each displacement (the rows of H), in observation order.
+    pub landmarks: Vec<usize>,
+    /// `D` (3 per landmark, metres): `T⁻¹(observed) − CT landmark`.
+    pub d: Vec<f64>,
+    /// Why the frame was skipped (fewer than 3 landmarks), if it was.
+    pub skipped: Option<String>,
+}
+
+/// Result of [`landmark_displacements`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Displacements {
+    /// CT → camera transform fitted on the reference frame.
+    pub transform: RigidTransform,
+    /// The reference (most upright) frame.
+    pub reference_frame: usize,
+    /// RMS residual of the registration on the reference frame, metres.
+    pub reference_rms_m: f64,
+    /// One entry per input frame, in input order.
+    pub frames: Vec<FrameDisplacement>,
+}
+
+/// Landmark displacements per frame (thesis 3.1.3, A.1): register the CT landmarks to
+/// the reference (most upright) frame with the given correspondence (observed id → CT
+/// landmark index; [`kabsch`]), then for every frame `D = T⁻¹(observed) − CT landmark`
+/// for the landmarks seen in it, i.e. the displacement expressed in the CT frame (a
+/// covariance Σ of an observed point becomes `Rᵀ Σ R` there).
+///
+/// Errors: an observed id absent from the correspondence table (naming id and frame),
+/// a CT index out of range, a duplicate id in a frame, a reference frame that is missing
+/// or has fewer than 3 landmarks. Other frames with fewer than 3 landmarks are returned
+/// with `skipped` set and no displacements.
+pub fn landmark_displacements(
+    ct: &[V3],
+    frames: &[FrameObservation],
+    correspondence: &std::collections::HashMap<String, usize>,
+    reference_frame: usize,
+) -> Result<Displacements> {
+    let mut resolved: Vec<Vec<(usize, V3)>> = Vec::with_capacity(frames.len());
+    for f in frames {
+        let mut seen = std::collections::HashSet::new();
+        let mut v = Vec::with_capacity(f.points.len());
+        for (id, p) in &f.points {
+            let &k = correspondence.get(id).ok_or_else(|| {
+                DeformError::Invalid(format!(
+                    "frame {}: observed landmark `{id}` is not in the correspondence table",
+                    f.frame
+                ))
+            })?;
+            if k >= ct.len() {
+                return Err(DeformError::Invalid(format!(
+                    "frame {}: landmark `{id}` maps to CT landmark {k}, but the CT model has {}",
+                    f.frame,
+                    ct.len()
+                )));
+            }
+            if !seen.insert(k) {
+                return Err(DeformError::Invalid(format!(
+                    "frame {}: CT landmark {k} observed twice (id `{id}`)",
+                    f.frame
+                )));
+            }
+            if p.iter().any(|x| !x.is_finite()) {
+                return Err(DeformError::Invalid(format!(
+                    "frame {}: landmark `{id}` has a non-finite position",
+                    f.frame
+                )));
+            }
+            v.push((k, *p));
+        }
+        resolved.push(v);
+    }
+    let r = frames
+        .iter()
+        .position(|f| f.frame == reference_frame)
+        .ok_or_else(|| {
+            DeformError::Invalid(format!(
+                "reference frame {reference_frame} is not among the frames"
+            ))
+        })?;
+    if resolved[r].len() < 3 {
+        return Err(DeformError::Invalid(format!(
+            "reference frame {reference_frame} has {} usable landmarks, at least 3 are needed",
+            resolved[r].len()
+        )));
+    }
+    let a: Vec<V3> = resolved[r].iter().map(|&(k, _)| ct[k]).collect();
+    let b: Vec<V3> = resolved[r].iter().map(|&(_, p)| p).collect();
+    let transform = kabsch(&a, &b)?;
+    let reference_rms_m = (a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| {
+            let d = dist(transform.apply(*x), *y);
+            d * d
+        })
+        .sum::<f64>()
+        / a.len() as f64)
+        .sqrt();
+    let rt = crate::smallmat::transpose(&transform.rotation);
+    let out = frames
+        .iter()
+        .zip(&resolved)
+        .map(|(f, v)| {
+            if v.len() < 3 {
+                return FrameDisplacement {
+                    frame: f.frame,
+                    landmarks: Vec::new(),
+                    d: Vec::new(),
+                    skipped: Some(format!(
+                        "frame {}: {} usable landmarks, at least 3 are needed",
+                        f.frame,
+                        v.len()
+                    )),
+                };
+            }
+            let mut d = Vec::with_capacity(3 * v.len());
+            for &(k, p) in v {
+                let q = mul_v(&rt, sub(p, transform.translation));
+                d.extend_from_slice(&sub(q, ct[k]));
+            }
+            FrameDisplacement {
+                frame: f.frame,
+                landmarks: v.iter().map(|&(k, _)| k).collect(),
+                d,
+                skipped: None,
+            }
+        })
+        .collect();
+    Ok(Displacements {
+        transform,
+        reference_frame,
+        reference_rms_m,
+        frames: out,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -705,5 +855,60 @@ mod tests {
         for m in &s.matches {
             assert_eq!(perm[m.target], m.source);
         }
+    }
+
+    #[test]
+    fn displacements_per_frame_in_ct_frame() {
+        let ct = horn_points(20, 11);
+        let t0 = known();
+        let ids: Vec<String> = (0..20).map(|i| format!("obs{i}")).collect();
+        let corr: std::collections::HashMap<String, usize> = ids
+            .iter()
+            .cloned()
+            .enumerate()
+            .map(|(i, s)| (s, i))
+            .collect();
+        // Frame 0: rigidly moved CT; frame 1: CT displaced by a known field, then moved.
+        let disp = |x: V3| [1e-4 * x[2] / 0.022, 0.0, -5e-5];
+        let f0 = FrameObservation {
+            frame: 0,
+            points: (0..20).map(|i| (ids[i].clone(), t0.apply(ct[i]))).collect(),
+        };
+        let f1 = FrameObservation {
+            frame: 1,
+            points: (0..15)
+                .map(|i| (ids[i].clone(), t0.apply(add(ct[i], disp(ct[i])))))
+                .collect(),
+        };
+        let f2 = FrameObservation {
+            frame: 2,
+            points: vec![(ids[0].clone(), t0.apply(ct[0]))],
+        };
+        let out = landmark_displacements(&ct, &[f0, f1, f2.clone()], &corr, 0).unwrap();
+        assert!(out.reference_rms_m < 1e-12);
+        let fr = &out.frames[1];
+        assert_eq!(fr.landmarks.len(), 15);
+        for (j, &k) in fr.landmarks.iter().enumerate() {
+            let want = disp(ct[k]);
+            for a in 0..3 {
+                assert!((fr.d[3 * j + a] - want[a]).abs() < 1e-12);
+            }
+        }
+        assert!(out.frames[2]
+            .skipped
+            .as_ref()
+            .unwrap()
+            .contains("at least 3"));
+        // Unknown id: an error naming it.
+        let bad = FrameObservation {
+            frame: 3,
+            points: vec![("nope".into(), [0.0; 3])],
+        };
+        let e = landmark_displacements(&ct, &[bad], &corr, 3)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("nope") && e.contains("correspondence"), "{e}");
+        // Reference frame with < 3 landmarks: an error.
+        assert!(landmark_displacements(&ct, &[f2], &corr, 2).is_err());
     }
 }
