@@ -25,7 +25,10 @@ fn pattern(nf: usize) -> Beampattern {
     let mut dirs = Vec::new();
     for r in 0..ne {
         for c in 0..na {
-            dirs.push([(-180.0 + step * (c as f64 + 0.5)).to_radians(), (-90.0 + step * (r as f64 + 0.5)).to_radians()]);
+            dirs.push([
+                (-180.0 + step * (c as f64 + 0.5)).to_radians(),
+                (-90.0 + step * (r as f64 + 0.5)).to_radians(),
+            ]);
         }
     }
     let unit = |az: f64, el: f64| [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()];
@@ -54,7 +57,11 @@ fn pattern(nf: usize) -> Beampattern {
 
 fn run_json(args: &[&str]) -> serde_json::Value {
     let out = pinna().args(args).output().unwrap();
-    assert!(out.status.success(), "pinna {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "pinna {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
@@ -64,7 +71,13 @@ fn lobes_of_a_synthetic_sofa_pattern() {
     let f = d.join("bp.sofa");
     write_sofa(&f, &pattern(5), &SofaMetadata::default()).unwrap();
     let out = d.join("out");
-    let j = run_json(&["lobes", f.to_str().unwrap(), "--out", out.to_str().unwrap(), "--json"]);
+    let j = run_json(&[
+        "lobes",
+        f.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
     assert_eq!(j["grid"], "azel 180x90");
     let fr = j["frequencies"].as_array().unwrap();
     assert_eq!(fr.len(), 5);
@@ -86,8 +99,58 @@ fn lobes_of_a_synthetic_sofa_pattern() {
     // The plain HDF5 file gives the same answer.
     let h = d.join("bp.h5");
     write_hdf5(&h, &pattern(5)).unwrap();
-    let j2 = run_json(&["lobes", h.to_str().unwrap(), "--out", d.join("out2").to_str().unwrap(), "--json"]);
+    let j2 = run_json(&[
+        "lobes",
+        h.to_str().unwrap(),
+        "--out",
+        d.join("out2").to_str().unwrap(),
+        "--json",
+    ]);
     assert_eq!(j2["frequencies"], j["frequencies"]);
+}
+
+#[test]
+fn lobes_of_a_healpix_pattern() {
+    use lobes::grid::SphericalGrid;
+    let g = lobes::HealpixGrid::new(32).unwrap();
+    let mu = lobes::Direction::from_degrees(-60.0, 40.0).to_unit();
+    let t3 = 10f64.powf(-0.15);
+    let kappa = -t3.ln() / (1.0 - 20f64.to_radians().cos());
+    let dirs: Vec<[f64; 2]> = (0..g.len())
+        .map(|i| [g.centre(i).az, g.centre(i).el])
+        .collect();
+    let mut values = Vec::new();
+    for _ in 0..2 {
+        for i in 0..g.len() {
+            let u = g.centre(i).to_unit();
+            let c = mu[0] * u[0] + mu[1] * u[1] + mu[2] * u[2];
+            values.push(Complex64::new((kappa * (c - 1.0)).exp(), 0.0));
+        }
+    }
+    let bp = Beampattern {
+        frequencies_hz: vec![60e3, 65e3],
+        directions_rad: dirs,
+        values,
+        source_m: [0.0; 3],
+    };
+    let d = tmp("healpix");
+    let f = d.join("hp.sofa");
+    write_sofa(&f, &bp, &SofaMetadata::default()).unwrap();
+    let j = run_json(&[
+        "lobes",
+        f.to_str().unwrap(),
+        "--out",
+        d.join("out").to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(j["grid"], "healpix nside 32");
+    let x = &j["frequencies"][0];
+    let cap = 2.0 * std::f64::consts::PI * (1.0 - 20f64.to_radians().cos());
+    let r = x["mainlobe_solid_angle_refined_sr"].as_f64().unwrap();
+    assert!((r / cap - 1.0).abs() < 0.01, "{r} vs {cap}");
+    assert!(x["dominant_sidelobe"].is_null());
+    assert_eq!(j["mainlobe_mean_overlap"].as_f64().unwrap(), 1.0);
+    assert!(j["sidelobe_mean_overlap"].is_null());
 }
 
 #[test]
@@ -96,20 +159,38 @@ fn lobes_bad_input_fails_without_output() {
     let f = d.join("one.sofa");
     write_sofa(&f, &pattern(1), &SofaMetadata::default()).unwrap();
     let out = d.join("out");
-    let o = pinna().args(["lobes", f.to_str().unwrap(), "--out", out.to_str().unwrap()]).output().unwrap();
+    let o = pinna()
+        .args(["lobes", f.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(1));
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(e.contains("at least 2 adjacent frequencies"), "{e}");
     assert!(!out.exists());
     // With --no-overlaps a single frequency works.
-    let j = run_json(&["lobes", f.to_str().unwrap(), "--out", out.to_str().unwrap(), "--json", "--no-overlaps"]);
+    let j = run_json(&[
+        "lobes",
+        f.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+        "--no-overlaps",
+    ]);
     assert!(j["mainlobe_overlaps"].is_null());
     // A NaN gain is named.
     let mut bp = pattern(2);
     bp.values[123] = Complex64::new(f64::NAN, 0.0);
     let f = d.join("nan.sofa");
     write_sofa(&f, &bp, &SofaMetadata::default()).unwrap();
-    let o = pinna().args(["lobes", f.to_str().unwrap(), "--out", d.join("o3").to_str().unwrap()]).output().unwrap();
+    let o = pinna()
+        .args([
+            "lobes",
+            f.to_str().unwrap(),
+            "--out",
+            d.join("o3").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(1));
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(e.contains("direction index") && e.contains("NaN"), "{e}");
@@ -121,7 +202,15 @@ fn lobes_bad_input_fails_without_output() {
     bp.values = bp.values[..2 * (nd - 180)].to_vec();
     let f = d.join("partial.sofa");
     write_sofa(&f, &bp, &SofaMetadata::default()).unwrap();
-    let o = pinna().args(["lobes", f.to_str().unwrap(), "--out", d.join("o4").to_str().unwrap()]).output().unwrap();
+    let o = pinna()
+        .args([
+            "lobes",
+            f.to_str().unwrap(),
+            "--out",
+            d.join("o4").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("not the cell centres"));
 }
@@ -140,14 +229,44 @@ fn write_csv(p: &Path, header: bool, v: &[f64]) {
 #[test]
 fn stats_ks_matches_scipy() {
     // Case 0 of shared/reference/ks_2samp.json (scipy 1.17.1).
-    let a = [0.345584192064786, 0.8216181435011584, 0.33043707618338714, -1.303157231604361, 0.9053558666731177, 0.4463745723640113, -0.5369532353602852, 0.5811181041963531];
-    let b = [0.36457239618607573, 0.294132496655526, 0.02842224131579679, 0.5467129866124469, -0.7364540870016669, -0.16290994799305278, -0.48211931267997826, 0.5988462126346276];
+    let a = [
+        0.345584192064786,
+        0.8216181435011584,
+        0.33043707618338714,
+        -1.303157231604361,
+        0.9053558666731177,
+        0.4463745723640113,
+        -0.5369532353602852,
+        0.5811181041963531,
+    ];
+    let b = [
+        0.36457239618607573,
+        0.294132496655526,
+        0.02842224131579679,
+        0.5467129866124469,
+        -0.7364540870016669,
+        -0.16290994799305278,
+        -0.48211931267997826,
+        0.5988462126346276,
+    ];
     let d = tmp("ks");
     let (pa, pb) = (d.join("a.csv"), d.join("b.csv"));
     write_csv(&pa, true, &a);
     write_csv(&pb, false, &b);
-    for (m, p) in [("exact", 0.6601398601398599), ("asymp", 0.51953125), ("auto", 0.6601398601398599)] {
-        let j = run_json(&["stats", "ks", pa.to_str().unwrap(), pb.to_str().unwrap(), "--method", m, "--json"]);
+    for (m, p) in [
+        ("exact", 0.6601398601398599),
+        ("asymp", 0.51953125),
+        ("auto", 0.6601398601398599),
+    ] {
+        let j = run_json(&[
+            "stats",
+            "ks",
+            pa.to_str().unwrap(),
+            pb.to_str().unwrap(),
+            "--method",
+            m,
+            "--json",
+        ]);
         assert_eq!(j["statistic"].as_f64().unwrap(), 0.375);
         assert!((j["pvalue"].as_f64().unwrap() / p - 1.0).abs() < 1e-12);
         assert_eq!(j["method"], if m == "asymp" { "asymp" } else { "exact" });
@@ -156,7 +275,15 @@ fn stats_ks_matches_scipy() {
     assert_eq!(j["n"], 8);
     // A bad value names file and line.
     std::fs::write(d.join("bad.csv"), "1.0\n2.0\nabc\n").unwrap();
-    let o = pinna().args(["stats", "ks", pa.to_str().unwrap(), d.join("bad.csv").to_str().unwrap()]).output().unwrap();
+    let o = pinna()
+        .args([
+            "stats",
+            "ks",
+            pa.to_str().unwrap(),
+            d.join("bad.csv").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(1));
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(e.contains("bad.csv: line 3") && e.contains("'abc'"), "{e}");

@@ -11,7 +11,8 @@
 //! `DIR/regions.csv` (`frequency_index,cell,azimuth_deg,elevation_deg,region`, region ∈
 //! mainlobe | sidelobe | dominant_sidelobe; a dominant-sidelobe cell is listed twice, as
 //! sidelobe and as dominant_sidelobe), both atomically. A single-frequency pattern needs
-//! `--no-overlaps` (overlaps compare adjacent frequencies).
+//! `--no-overlaps` (overlaps compare adjacent frequencies). The dominant-sidelobe overlaps
+//! are null when two adjacent frequencies both have no sidelobe above the floor.
 
 use crate::output::write_bytes_atomic;
 use anyhow::{bail, Context, Result};
@@ -132,8 +133,13 @@ pub fn run(args: Args) -> Result<()> {
         (None, None, None, None)
     } else {
         let (mo, mm) = an.mainlobe_overlaps(&w)?;
-        let (so, sm) = an.sidelobe_overlaps(&w)?;
-        (Some(mo), Some(mm), Some(so), Some(sm))
+        // Undefined (null) when two adjacent frequencies both lack a sidelobe.
+        let (so, sm) = match an.sidelobe_overlaps(&w) {
+            Ok((so, sm)) => (Some(so), Some(sm)),
+            Err(lobes::LobesError::EmptyRegion { .. }) => (None, None),
+            Err(e) => return Err(e.into()),
+        };
+        (Some(mo), Some(mm), so, sm)
     };
     let mut regions = String::from("frequency_index,cell,azimuth_deg,elevation_deg,region\n");
     let mut freqs = Vec::with_capacity(nf);
@@ -230,8 +236,13 @@ pub fn run(args: Args) -> Result<()> {
             summary.mean_sidelobe_sensitivity_sr,
             summary.strong_sidelobes
         );
-        if let (Some(m), Some(s)) = (summary.mainlobe_mean_overlap, summary.sidelobe_mean_overlap) {
-            println!("mean overlap: mainlobe {m:.4}, dominant sidelobe {s:.4}");
+        if let Some(m) = summary.mainlobe_mean_overlap {
+            match summary.sidelobe_mean_overlap {
+                Some(s) => println!("mean overlap: mainlobe {m:.4}, dominant sidelobe {s:.4}"),
+                None => println!(
+                    "mean overlap: mainlobe {m:.4}, dominant sidelobe undefined (no sidelobes)"
+                ),
+            }
         }
         println!("wrote {}/lobes.json and regions.csv", args.out.display());
     }
