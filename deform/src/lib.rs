@@ -13,6 +13,7 @@ pub mod mesh_boundary;
 pub mod mesh_io;
 pub mod quality;
 pub mod registration;
+pub mod select;
 pub mod smallmat;
 pub mod stereo;
 pub mod surface;
