@@ -14,7 +14,9 @@ fn main() {
     let case = match name {
         "piston" => Case::Piston,
         "sphere-monopole" => Case::SphereMonopole { r0_over_a: param },
-        _ => Case::SphereCap { half_angle_rad: param.to_radians() },
+        _ => Case::SphereCap {
+            half_angle_rad: param.to_radians(),
+        },
     };
     let top = if name == "piston" { 90 } else { 180 };
     let deg: Vec<f64> = (0..=top / 5).map(|i| 5.0 * i as f64).collect();
@@ -29,13 +31,26 @@ fn main() {
         .collect();
     let ga = gain_db(&ana);
     for ppw in ppws {
-        let mut s = CaseSettings { ppw, resolve_standoff: std::env::var("STANDOFF").is_ok(), ..Default::default() };
-        if let Ok(m) = std::env::var("MARGIN") { s.margin_wavelengths = m.parse().unwrap(); }
-        if let Ok(m) = std::env::var("PMLW") { s.pml.min_wavelengths = m.parse().unwrap(); }
+        let mut s = CaseSettings {
+            ppw,
+            resolve_standoff: std::env::var("STANDOFF").is_ok(),
+            ..Default::default()
+        };
+        if let Ok(m) = std::env::var("MARGIN") {
+            s.margin_wavelengths = m.parse().unwrap();
+        }
+        if let Ok(m) = std::env::var("PMLW") {
+            s.pml.min_wavelengths = m.parse().unwrap();
+        }
         let r = run_case(case, ka, &rad, &s, &mut |_, _| {}).unwrap();
         let gf = gain_db(&r.far_field.iter().map(|v| v.norm()).collect::<Vec<_>>());
         let rms = rms_db_error(&ga, &gf, -20.0);
-        let maxe = ga.iter().zip(&gf).filter(|(a, _)| **a > -20.0).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let maxe = ga
+            .iter()
+            .zip(&gf)
+            .filter(|(a, _)| **a > -20.0)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
         let ml = mainlobe_direction(&deg, &gf) - mainlobe_direction(&deg, &ga);
         println!(
             "{name} ka {ka} param {param} ppw {ppw} cells {:?} unknowns {} iters {} levels {:?} setup {:.1}s solve {:.1}s total {:.1}s | rms {:.3} dB max {:.3} dB mainlobe {:.2} deg",

@@ -9,7 +9,10 @@ use num_complex::Complex64;
 use std::f64::consts::PI;
 
 fn main() {
-    let args: Vec<f64> = std::env::args().skip(1).map(|a| a.parse().unwrap()).collect();
+    let args: Vec<f64> = std::env::args()
+        .skip(1)
+        .map(|a| a.parse().unwrap())
+        .collect();
     let ppw = args.first().copied().unwrap_or(12.0);
     let half = args.get(1).copied().unwrap_or(1.0); // object half-size in wavelengths
     let refl = args.get(2).copied().unwrap_or(1e-4);
@@ -24,10 +27,16 @@ fn main() {
     spec.pml.reflection = refl;
     spec.pml.degree = deg;
     let grid = Grid::new(&spec).unwrap();
-    let off = std::env::var("OFFSET").ok().map(|v| v.parse::<f64>().unwrap()).unwrap_or(0.0) * lambda;
+    let off = std::env::var("OFFSET")
+        .ok()
+        .map(|v| v.parse::<f64>().unwrap())
+        .unwrap_or(0.0)
+        * lambda;
     let x0 = [0.1 * h, 0.2 * h, 0.3 * h + off];
     let mut params = SolverParams::default();
-    if let Ok(b) = std::env::var("BLEND") { params.blend = b.parse().unwrap(); }
+    if let Ok(b) = std::env::var("BLEND") {
+        params.blend = b.parse().unwrap();
+    }
     let sol = solve(&grid, k, &Source::Monopole(x0), &params, &mut |_, _| {}).unwrap();
     // near field error for |x − x0| > λ/2 in the physical region
     let (lo, hi) = grid.physical_box();
@@ -40,7 +49,8 @@ fn main() {
                 if (0..3).any(|a| p[a] < lo[a] || p[a] > hi[a]) {
                     continue;
                 }
-                let r = ((p[0] - x0[0]).powi(2) + (p[1] - x0[1]).powi(2) + (p[2] - x0[2]).powi(2)).sqrt();
+                let r = ((p[0] - x0[0]).powi(2) + (p[1] - x0[1]).powi(2) + (p[2] - x0[2]).powi(2))
+                    .sqrt();
                 if r < 0.5 * lambda {
                     continue;
                 }
@@ -58,7 +68,10 @@ fn main() {
     for t in 0..=12 {
         let th = PI * t as f64 / 12.0;
         let d = [th.sin(), 0.0, th.cos()];
-        let ex = Complex64::from_polar(1.0 / (4.0 * PI), -k * (d[0] * x0[0] + d[1] * x0[1] + d[2] * x0[2]));
+        let ex = Complex64::from_polar(
+            1.0 / (4.0 * PI),
+            -k * (d[0] * x0[0] + d[1] * x0[1] + d[2] * x0[2]),
+        );
         let v = ff.eval(d);
         fe = fe.max((v - ex).norm() / ex.norm());
         fdb = fdb.max((20.0 * (v.norm() / ex.norm()).log10()).abs());

@@ -85,7 +85,11 @@ impl Scene {
         fill_hex_mesh(&mut grid, nodes, elements)?;
         check_monopole(&grid, source_m)?;
         let cutoff = Cutoff::for_grid(&grid, lo, hi, h)?;
-        Ok(Self { grid, cutoff, source_m })
+        Ok(Self {
+            grid,
+            cutoff,
+            source_m,
+        })
     }
 
     /// Solves at each frequency and evaluates u∞ on `directions_rad` ([azimuth, elevation]).
@@ -97,7 +101,10 @@ impl Scene {
         progress: SweepProgress,
     ) -> Result<(Beampattern, Vec<SolveInfo>)> {
         freq_range(frequencies_hz)?;
-        let dirs: Vec<[f64; 3]> = directions_rad.iter().map(|d| direction(d[0], d[1])).collect();
+        let dirs: Vec<[f64; 3]> = directions_rad
+            .iter()
+            .map(|d| direction(d[0], d[1]))
+            .collect();
         let mut values = Vec::with_capacity(frequencies_hz.len() * dirs.len());
         let mut infos = Vec::new();
         for (fi, &f) in frequencies_hz.iter().enumerate() {

@@ -88,9 +88,12 @@ pub struct CaseResult {
     pub seconds: f64,
 }
 
-/// Builds the grid of a case (without solving). Returns grid, source-region box, k, a.
-pub fn case_grid(case: Case, ka: f64, settings: &CaseSettings) -> Result<(Grid, [f64; 3], [f64; 3], f64, f64)> {
-    if !(ka > 0.0 && ka.is_finite()) || !(settings.ppw >= 3.0) {
+/// A case's grid, object box (min, max), wavenumber k and radius a.
+pub type CaseGrid = (Grid, [f64; 3], [f64; 3], f64, f64);
+
+/// Builds the grid of a case (without solving).
+pub fn case_grid(case: Case, ka: f64, settings: &CaseSettings) -> Result<CaseGrid> {
+    if !(ka > 0.0 && ka.is_finite() && settings.ppw >= 3.0) {
         return Err(AcousticsError::InvalidParameter {
             name: "ka/ppw",
             value: format!("{ka}/{}", settings.ppw),
@@ -123,7 +126,11 @@ pub fn case_grid(case: Case, ka: f64, settings: &CaseSettings) -> Result<(Grid, 
                     expected: "r0/a > 1 (the source must be in air)",
                 });
             }
-            ([-a, -a, -a], [a, a, a * r0_over_a.max(1.0)], [[Face::Pml; 2]; 3])
+            (
+                [-a, -a, -a],
+                [a, a, a * r0_over_a.max(1.0)],
+                [[Face::Pml; 2]; 3],
+            )
         }
         Case::SphereCap { half_angle_rad } => {
             if !(half_angle_rad > 0.0 && half_angle_rad <= PI) {
@@ -227,10 +234,11 @@ pub fn rms_db_error(reference_db: &[f64], test_db: &[f64], floor_db: f64) -> f64
 /// Direction of the maximum of a sampled gain curve, refined by a parabola through the
 /// maximum sample and its neighbours (same units as `angles`).
 pub fn mainlobe_direction(angles: &[f64], gain_db: &[f64]) -> f64 {
-    let (i, _) = gain_db
-        .iter()
-        .enumerate()
-        .fold((0, f64::NEG_INFINITY), |b, (i, &g)| if g > b.1 { (i, g) } else { b });
+    let (i, _) =
+        gain_db.iter().enumerate().fold(
+            (0, f64::NEG_INFINITY),
+            |b, (i, &g)| if g > b.1 { (i, g) } else { b },
+        );
     if i == 0 || i + 1 >= angles.len() {
         return angles[i];
     }

@@ -66,7 +66,12 @@ fn step(t: f64) -> (f64, f64) {
 impl Cutoff {
     /// A cutoff for `grid` that is 1 on the object box grown by `gap` and 0 one cell
     /// before the PML. Fails if the transition layer is thinner than 2 cells.
-    pub fn for_grid(grid: &Grid, object_min: [f64; 3], object_max: [f64; 3], gap: f64) -> Result<Self> {
+    pub fn for_grid(
+        grid: &Grid,
+        object_min: [f64; 3],
+        object_max: [f64; 3],
+        gap: f64,
+    ) -> Result<Self> {
         let (plo, phi) = grid.physical_box();
         let mut c = Cutoff {
             inner_min: [0.0; 3],
@@ -90,7 +95,8 @@ impl Cutoff {
                 return Err(AcousticsError::InvalidParameter {
                     name: "margin",
                     value: format!("{:.3e} m (axis {a})", c.inner_min[a] - c.outer_min[a]),
-                    expected: "a far-field transition layer of at least 2 cells between object and PML",
+                    expected:
+                        "a far-field transition layer of at least 2 cells between object and PML",
                 });
             }
         }
@@ -122,10 +128,14 @@ impl Cutoff {
     /// Whether y is where χ = 1 (strictly inside the inner box, or on a flat side).
     pub fn is_one(&self, y: [f64; 3]) -> bool {
         (0..3).all(|a| {
-            (y[a] >= self.inner_min[a] || self.flat[a][0]) && (y[a] <= self.inner_max[a] || self.flat[a][1])
+            (y[a] >= self.inner_min[a] || self.flat[a][0])
+                && (y[a] <= self.inner_max[a] || self.flat[a][1])
         })
     }
 }
+
+/// One quadrature point: position, weight·∇χ, u, weight·∇u·∇χ.
+type QuadPoint = ([f64; 3], [f64; 3], Complex64, Complex64);
 
 /// What the far-field integral keeps from one solve.
 #[derive(Clone, Debug)]
@@ -158,7 +168,12 @@ impl FarField {
                             expected: "at most one rigid (baffle) face for the far field",
                         });
                     }
-                    let p = grid.origin[a] + if s == 0 { 0.0 } else { grid.h * grid.n[a] as f64 };
+                    let p = grid.origin[a]
+                        + if s == 0 {
+                            0.0
+                        } else {
+                            grid.h * grid.n[a] as f64
+                        };
                     mirror = Some((a, p));
                 }
             }
@@ -169,7 +184,7 @@ impl FarField {
         let gp = [0.5 - g, 0.5 + g];
         let wq = h * h * h / 8.0;
         let cells: Vec<usize> = (0..n[0] * n[1] * n[2]).collect();
-        let per: Vec<Vec<([f64; 3], [f64; 3], Complex64, Complex64)>> = cells
+        let per: Vec<Vec<QuadPoint>> = cells
             .par_chunks(4096)
             .map(|chunk| {
                 let mut out = Vec::new();
@@ -290,5 +305,9 @@ impl FarField {
 
 /// Unit vector of SOFA (azimuth, elevation) in radians.
 pub fn direction(azimuth: f64, elevation: f64) -> [f64; 3] {
-    [elevation.cos() * azimuth.cos(), elevation.cos() * azimuth.sin(), elevation.sin()]
+    [
+        elevation.cos() * azimuth.cos(),
+        elevation.cos() * azimuth.sin(),
+        elevation.sin(),
+    ]
 }

@@ -117,7 +117,13 @@ pub const SPEED_OF_SOUND: f64 = 343.0;
 
 impl GridSpec {
     /// A spec with PML on all faces and default PML parameters.
-    pub fn new(object_min: [f64; 3], object_max: [f64; 3], h: f64, margin: f64, f_min: f64) -> Self {
+    pub fn new(
+        object_min: [f64; 3],
+        object_max: [f64; 3],
+        h: f64,
+        margin: f64,
+        f_min: f64,
+    ) -> Self {
         Self {
             object_min,
             object_max,
@@ -168,11 +174,23 @@ impl Grid {
         for a in 0..3 {
             let ext = (spec.object_max[a] - spec.object_min[a]).max(0.0);
             let obj_n = (ext / h).ceil() as usize;
-            let lo_m = if spec.faces[a][0] == Face::Rigid { 0 } else { margin_n };
-            let hi_m = if spec.faces[a][1] == Face::Rigid { 0 } else { margin_n };
+            let lo_m = if spec.faces[a][0] == Face::Rigid {
+                0
+            } else {
+                margin_n
+            };
+            let hi_m = if spec.faces[a][1] == Face::Rigid {
+                0
+            } else {
+                margin_n
+            };
             phys[a] = obj_n + lo_m + hi_m;
             for s in 0..2 {
-                pml_cells[a][s] = if spec.faces[a][s] == Face::Pml { pml_n } else { 0 };
+                pml_cells[a][s] = if spec.faces[a][s] == Face::Pml {
+                    pml_n
+                } else {
+                    0
+                };
             }
             n[a] = phys[a] + pml_cells[a][0] + pml_cells[a][1];
         }
@@ -199,7 +217,11 @@ impl Grid {
             };
             let ext = (spec.object_max[a] - spec.object_min[a]).max(0.0);
             let obj_n = (ext / h).ceil() as usize;
-            let lo_m = if spec.faces[a][0] == Face::Rigid { 0 } else { margin_n };
+            let lo_m = if spec.faces[a][0] == Face::Rigid {
+                0
+            } else {
+                margin_n
+            };
             // Centre the object in its cells.
             let centre = 0.5 * (spec.object_min[a] + spec.object_max[a]);
             let lo_cells = pml_cells[a][0] + lo_m + lo_extra;
@@ -330,7 +352,8 @@ impl Grid {
             return 0.0;
         };
         let d = self.pml_cells[a][s] as f64;
-        let mean = ((xi1 / d).powf(m + 1.0) - (xi0 / d).powf(m + 1.0)) / ((m + 1.0) * (xi1 - xi0) / d);
+        let mean =
+            ((xi1 / d).powf(m + 1.0) - (xi0 / d).powf(m + 1.0)) / ((m + 1.0) * (xi1 - xi0) / d);
         self.sigma0(a, s) * mean
     }
 

@@ -81,7 +81,13 @@ pub struct Solution {
 pub type Progress<'a> = &'a mut dyn FnMut(usize, f64);
 
 /// Solves the Helmholtz problem on `grid` at wavenumber `k` iteratively.
-pub fn solve(grid: &Grid, k: f64, source: &Source, params: &SolverParams, progress: Progress) -> Result<Solution> {
+pub fn solve(
+    grid: &Grid,
+    k: f64,
+    source: &Source,
+    params: &SolverParams,
+    progress: Progress,
+) -> Result<Solution> {
     grid.check_memory(params.memory_limit_bytes)?;
     if !(k > 0.0 && k.is_finite()) {
         return Err(AcousticsError::InvalidParameter {
@@ -93,8 +99,20 @@ pub fn solve(grid: &Grid, k: f64, source: &Source, params: &SolverParams, progre
     let t0 = Instant::now();
     let active = grid.active_nodes();
     let b = rhs(grid, source, &active)?;
-    let a = Stencil::assemble_with_active(grid, k, Complex64::new(1.0, 0.0), active.clone(), params.blend);
-    let ashift = Stencil::assemble_with_active(grid, k, Complex64::new(1.0, params.shift), active, params.blend);
+    let a = Stencil::assemble_with_active(
+        grid,
+        k,
+        Complex64::new(1.0, 0.0),
+        active.clone(),
+        params.blend,
+    );
+    let ashift = Stencil::assemble_with_active(
+        grid,
+        k,
+        Complex64::new(1.0, params.shift),
+        active,
+        params.blend,
+    );
     let mut mg = Multigrid::new(ashift, params.mg.clone())?;
     let setup = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
@@ -135,10 +153,15 @@ pub fn solve_direct(grid: &Grid, k: f64, source: &Source, blend: f64) -> Result<
     let a = Stencil::assemble_with_active(grid, k, Complex64::new(1.0, 0.0), active, blend);
     let (map, trip) = a.triplets();
     let n = a.unknowns();
-    let t: Vec<Triplet<usize, usize, Complex64>> = trip.iter().map(|&(r, c, v)| Triplet::new(r, c, v)).collect();
+    let t: Vec<Triplet<usize, usize, Complex64>> = trip
+        .iter()
+        .map(|&(r, c, v)| Triplet::new(r, c, v))
+        .collect();
     let mat = SparseColMat::<usize, Complex64>::try_new_from_triplets(n, n, &t)
         .map_err(|e| AcousticsError::Direct(format!("{e:?}")))?;
-    let lu = mat.sp_lu().map_err(|e| AcousticsError::Direct(format!("{e:?}")))?;
+    let lu = mat
+        .sp_lu()
+        .map_err(|e| AcousticsError::Direct(format!("{e:?}")))?;
     let mut x = vec![Complex64::new(0.0, 0.0); n];
     for (node, &m) in map.iter().enumerate() {
         if m != usize::MAX {

@@ -76,7 +76,9 @@ pub fn norm(x: &[Complex64]) -> f64 {
 
 /// y += a x.
 fn axpy(a: Complex64, x: &[Complex64], y: &mut [Complex64]) {
-    y.par_iter_mut().zip(x.par_iter()).for_each(|(y, x)| *y += a * x);
+    y.par_iter_mut()
+        .zip(x.par_iter())
+        .for_each(|(y, x)| *y += a * x);
 }
 
 /// Solves A x = b (x holds the initial guess) with right preconditioner M.
@@ -101,7 +103,9 @@ where
     let n = b.len();
     let mut r = vec![Complex64::new(0.0, 0.0); n];
     op(x, &mut r);
-    r.par_iter_mut().zip(b.par_iter()).for_each(|(r, b)| *r = b - *r);
+    r.par_iter_mut()
+        .zip(b.par_iter())
+        .for_each(|(r, b)| *r = b - *r);
     let bn = norm(b).max(f64::MIN_POSITIVE);
     let res = norm(&r) / bn;
     let mut info = info;
@@ -135,14 +139,20 @@ fn bicgstab(
     }
     let mut r = vec![z0; n];
     op(x, &mut r);
-    r.par_iter_mut().zip(b.par_iter()).for_each(|(r, b)| *r = b - *r);
+    r.par_iter_mut()
+        .zip(b.par_iter())
+        .for_each(|(r, b)| *r = b - *r);
     let r0 = r.clone();
     let mut p = vec![z0; n];
     let mut v = vec![z0; n];
     let mut phat = vec![z0; n];
     let mut shat = vec![z0; n];
     let mut t = vec![z0; n];
-    let (mut rho, mut alpha, mut omega) = (Complex64::new(1.0, 0.0), Complex64::new(1.0, 0.0), Complex64::new(1.0, 0.0));
+    let (mut rho, mut alpha, mut omega) = (
+        Complex64::new(1.0, 0.0),
+        Complex64::new(1.0, 0.0),
+        Complex64::new(1.0, 0.0),
+    );
     for it in 1..=params.max_iter {
         let rho_new = dot(&r0, &r);
         if rho_new.norm() == 0.0 {
@@ -170,7 +180,11 @@ fn bicgstab(
         pre(&r, &mut shat);
         op(&shat, &mut t);
         let tt = dot(&t, &t);
-        omega = if tt.norm() == 0.0 { Complex64::new(0.0, 0.0) } else { dot(&t, &r) / tt };
+        omega = if tt.norm() == 0.0 {
+            Complex64::new(0.0, 0.0)
+        } else {
+            dot(&t, &r) / tt
+        };
         axpy(omega, &shat, x);
         axpy(-omega, &t, &mut r);
         let rn = norm(&r) / bn;
@@ -206,7 +220,9 @@ fn fgmres(
     let mut r = vec![z0; n];
     'outer: loop {
         op(x, &mut r);
-        r.par_iter_mut().zip(b.par_iter()).for_each(|(r, b)| *r = b - *r);
+        r.par_iter_mut()
+            .zip(b.par_iter())
+            .for_each(|(r, b)| *r = b - *r);
         let beta = norm(&r);
         if beta / bn <= params.tol || total >= params.max_iter {
             break;

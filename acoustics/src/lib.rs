@@ -7,6 +7,9 @@
 //! (volume Kirchhoff–Helmholtz integral) → [`beampattern`].
 //! Time convention e^{−iωt} throughout (see [`grid`]).
 
+// `!(x > 0.0)` is deliberate: it also rejects NaN. Index loops mirror the formulas.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
 pub mod beampattern;
 pub mod cases;
 pub mod error;

@@ -82,12 +82,20 @@ impl CoarseSolver {
         if n == 0 {
             return Ok(Self { map, n, lu: None });
         }
-        let t: Vec<Triplet<usize, usize, Complex64>> =
-            trip.iter().map(|&(r, c, v)| Triplet::new(r, c, v)).collect();
+        let t: Vec<Triplet<usize, usize, Complex64>> = trip
+            .iter()
+            .map(|&(r, c, v)| Triplet::new(r, c, v))
+            .collect();
         let mat = SparseColMat::<usize, Complex64>::try_new_from_triplets(n, n, &t)
             .map_err(|e| AcousticsError::Direct(format!("{e:?}")))?;
-        let lu = mat.sp_lu().map_err(|e| AcousticsError::Direct(format!("{e:?}")))?;
-        Ok(Self { map, n, lu: Some(lu) })
+        let lu = mat
+            .sp_lu()
+            .map_err(|e| AcousticsError::Direct(format!("{e:?}")))?;
+        Ok(Self {
+            map,
+            n,
+            lu: Some(lu),
+        })
     }
 
     fn solve(&self, b: &[Complex64], x: &mut [Complex64]) {
@@ -98,9 +106,15 @@ impl CoarseSolver {
                 rhs[k] = b[node];
             }
         }
-        lu.solve_in_place(faer::MatMut::from_column_major_slice_mut(&mut rhs, self.n, 1));
+        lu.solve_in_place(faer::MatMut::from_column_major_slice_mut(
+            &mut rhs, self.n, 1,
+        ));
         for (node, &k) in self.map.iter().enumerate() {
-            x[node] = if k != usize::MAX { rhs[k] } else { Complex64::new(0.0, 0.0) };
+            x[node] = if k != usize::MAX {
+                rhs[k]
+            } else {
+                Complex64::new(0.0, 0.0)
+            };
         }
     }
 }
@@ -108,10 +122,10 @@ impl CoarseSolver {
 /// 1-D prolongation weights: coarse nodes (and weights) interpolating fine index l.
 #[inline]
 fn coarse_of(l: usize) -> ([usize; 2], [f64; 2], usize) {
-    if l % 2 == 0 {
+    if l.is_multiple_of(2) {
         ([l / 2, 0], [1.0, 0.0], 1)
     } else {
-        ([(l - 1) / 2, (l + 1) / 2], [0.5, 0.5], 2)
+        ([(l - 1) / 2, l.div_ceil(2)], [0.5, 0.5], 2)
     }
 }
 
@@ -146,94 +160,121 @@ fn coarse_active(fine: &Stencil, mc: [usize; 3]) -> Vec<bool> {
         }
     }
     let mut act = vec![false; mc[0] * mc[1] * mc[2]];
-    act.par_chunks_mut(mc[0] * mc[1]).enumerate().for_each(|(kc, pl)| {
-        for jc in 0..mc[1] {
-            for ic in 0..mc[0] {
-                let cidx = [ic, jc, kc];
-                if (0..3).any(|a| (cidx[a] == 0 && dir[a][0]) || (cidx[a] == mc[a] - 1 && dir[a][1])) {
-                    continue;
-                }
-                let mut any = false;
-                'o: for dz in -1isize..=1 {
-                    for dy in -1isize..=1 {
-                        for dx in -1isize..=1 {
-                            let f = [2 * ic as isize + dx, 2 * jc as isize + dy, 2 * kc as isize + dz];
-                            if (0..3).any(|a| f[a] < 0 || f[a] >= mf[a] as isize) {
-                                continue;
-                            }
-                            if fine.active[f[0] as usize + mf[0] * (f[1] as usize + mf[1] * f[2] as usize)] {
-                                any = true;
-                                break 'o;
+    act.par_chunks_mut(mc[0] * mc[1])
+        .enumerate()
+        .for_each(|(kc, pl)| {
+            for jc in 0..mc[1] {
+                for ic in 0..mc[0] {
+                    let cidx = [ic, jc, kc];
+                    if (0..3)
+                        .any(|a| (cidx[a] == 0 && dir[a][0]) || (cidx[a] == mc[a] - 1 && dir[a][1]))
+                    {
+                        continue;
+                    }
+                    let mut any = false;
+                    'o: for dz in -1isize..=1 {
+                        for dy in -1isize..=1 {
+                            for dx in -1isize..=1 {
+                                let f = [
+                                    2 * ic as isize + dx,
+                                    2 * jc as isize + dy,
+                                    2 * kc as isize + dz,
+                                ];
+                                if (0..3).any(|a| f[a] < 0 || f[a] >= mf[a] as isize) {
+                                    continue;
+                                }
+                                if fine.active[f[0] as usize
+                                    + mf[0] * (f[1] as usize + mf[1] * f[2] as usize)]
+                                {
+                                    any = true;
+                                    break 'o;
+                                }
                             }
                         }
                     }
+                    pl[ic + mc[0] * jc] = any;
                 }
-                pl[ic + mc[0] * jc] = any;
             }
-        }
-    });
+        });
     act
 }
 
 /// Galerkin coarse operator Pᵀ A P as a 27-point stencil.
 pub fn galerkin(fine: &Stencil) -> Stencil {
     let mf = fine.m;
-    let mc = [(mf[0] - 1) / 2 + 1, (mf[1] - 1) / 2 + 1, (mf[2] - 1) / 2 + 1];
+    let mc = [
+        (mf[0] - 1) / 2 + 1,
+        (mf[1] - 1) / 2 + 1,
+        (mf[2] - 1) / 2 + 1,
+    ];
     let cact = coarse_active(fine, mc);
     let mut st = vec![Complex64::new(0.0, 0.0); 27 * mc[0] * mc[1] * mc[2]];
     let cplane = mc[0] * mc[1];
-    st.par_chunks_mut(27 * cplane).enumerate().for_each(|(kc, chunk)| {
-        for jc in 0..mc[1] {
-            for ic in 0..mc[0] {
-                let cn = ic + mc[0] * (jc + mc[1] * kc);
-                if !cact[cn] {
-                    continue;
-                }
-                let row = &mut chunk[27 * (ic + mc[0] * jc)..27 * (ic + mc[0] * jc + 1)];
-                let cj = [ic as isize, jc as isize, kc as isize];
-                for fs in 0..27 {
-                    let d = slot_offset(fs);
-                    let f = [2 * cj[0] + d[0], 2 * cj[1] + d[1], 2 * cj[2] + d[2]];
-                    if (0..3).any(|a| f[a] < 0 || f[a] >= mf[a] as isize) {
+    st.par_chunks_mut(27 * cplane)
+        .enumerate()
+        .for_each(|(kc, chunk)| {
+            for jc in 0..mc[1] {
+                for ic in 0..mc[0] {
+                    let cn = ic + mc[0] * (jc + mc[1] * kc);
+                    if !cact[cn] {
                         continue;
                     }
-                    let fi = f[0] as usize + mf[0] * (f[1] as usize + mf[1] * f[2] as usize);
-                    if !fine.active[fi] {
-                        continue;
-                    }
-                    let pw = (0..3).map(|a| if d[a] == 0 { 1.0 } else { 0.5 }).product::<f64>();
-                    let frow = &fine.st[27 * fi..27 * fi + 27];
-                    for (s, &a) in frow.iter().enumerate() {
-                        if a == Complex64::new(0.0, 0.0) {
+                    let row = &mut chunk[27 * (ic + mc[0] * jc)..27 * (ic + mc[0] * jc + 1)];
+                    let cj = [ic as isize, jc as isize, kc as isize];
+                    for fs in 0..27 {
+                        let d = slot_offset(fs);
+                        let f = [2 * cj[0] + d[0], 2 * cj[1] + d[1], 2 * cj[2] + d[2]];
+                        if (0..3).any(|a| f[a] < 0 || f[a] >= mf[a] as isize) {
                             continue;
                         }
-                        let o = slot_offset(s);
-                        let l = [(f[0] + o[0]) as usize, (f[1] + o[1]) as usize, (f[2] + o[2]) as usize];
-                        let (kx, wx, nx) = coarse_of(l[0]);
-                        let (ky, wy, ny) = coarse_of(l[1]);
-                        let (kz, wz, nz) = coarse_of(l[2]);
-                        let pa = a * pw;
-                        for az in 0..nz {
-                            for ay in 0..ny {
-                                for ax in 0..nx {
-                                    let kn = kx[ax] + mc[0] * (ky[ay] + mc[1] * kz[az]);
-                                    if !cact[kn] {
-                                        continue;
+                        let fi = f[0] as usize + mf[0] * (f[1] as usize + mf[1] * f[2] as usize);
+                        if !fine.active[fi] {
+                            continue;
+                        }
+                        let pw = (0..3)
+                            .map(|a| if d[a] == 0 { 1.0 } else { 0.5 })
+                            .product::<f64>();
+                        let frow = &fine.st[27 * fi..27 * fi + 27];
+                        for (s, &a) in frow.iter().enumerate() {
+                            if a == Complex64::new(0.0, 0.0) {
+                                continue;
+                            }
+                            let o = slot_offset(s);
+                            let l = [
+                                (f[0] + o[0]) as usize,
+                                (f[1] + o[1]) as usize,
+                                (f[2] + o[2]) as usize,
+                            ];
+                            let (kx, wx, nx) = coarse_of(l[0]);
+                            let (ky, wy, ny) = coarse_of(l[1]);
+                            let (kz, wz, nz) = coarse_of(l[2]);
+                            let pa = a * pw;
+                            for az in 0..nz {
+                                for ay in 0..ny {
+                                    for ax in 0..nx {
+                                        let kn = kx[ax] + mc[0] * (ky[ay] + mc[1] * kz[az]);
+                                        if !cact[kn] {
+                                            continue;
+                                        }
+                                        let ox = kx[ax] as isize - cj[0];
+                                        let oy = ky[ay] as isize - cj[1];
+                                        let oz = kz[az] as isize - cj[2];
+                                        let slot =
+                                            ((ox + 1) + 3 * (oy + 1) + 9 * (oz + 1)) as usize;
+                                        row[slot] += pa * (wx[ax] * wy[ay] * wz[az]);
                                     }
-                                    let ox = kx[ax] as isize - cj[0];
-                                    let oy = ky[ay] as isize - cj[1];
-                                    let oz = kz[az] as isize - cj[2];
-                                    let slot = ((ox + 1) + 3 * (oy + 1) + 9 * (oz + 1)) as usize;
-                                    row[slot] += pa * (wx[ax] * wy[ay] * wz[az]);
                                 }
                             }
                         }
                     }
                 }
             }
-        }
-    });
-    let mut out = Stencil { m: mc, st, active: cact };
+        });
+    let mut out = Stencil {
+        m: mc,
+        st,
+        active: cact,
+    };
     // Guard: a coarse node whose Galerkin diagonal vanishes carries no information.
     for n in 0..out.len() {
         if out.active[n] && out.st[27 * n + 13].norm() == 0.0 {
@@ -257,7 +298,11 @@ pub fn restrict(fine: &Stencil, coarse: &Stencil, rf: &[Complex64], rc: &mut [Co
                 if coarse.active[cn] {
                     for fs in 0..27 {
                         let d = slot_offset(fs);
-                        let f = [2 * ic as isize + d[0], 2 * jc as isize + d[1], 2 * kc as isize + d[2]];
+                        let f = [
+                            2 * ic as isize + d[0],
+                            2 * jc as isize + d[1],
+                            2 * kc as isize + d[2],
+                        ];
                         if (0..3).any(|a| f[a] < 0 || f[a] >= mf[a] as isize) {
                             continue;
                         }
@@ -265,7 +310,9 @@ pub fn restrict(fine: &Stencil, coarse: &Stencil, rf: &[Complex64], rc: &mut [Co
                         if !fine.active[fi] {
                             continue;
                         }
-                        let pw = (0..3).map(|a| if d[a] == 0 { 1.0 } else { 0.5 }).product::<f64>();
+                        let pw = (0..3)
+                            .map(|a| if d[a] == 0 { 1.0 } else { 0.5 })
+                            .product::<f64>();
                         acc += rf[fi] * pw;
                     }
                 }
@@ -334,7 +381,11 @@ impl Multigrid {
                 }
             })
             .collect();
-        Ok(Self { levels, coarse, params })
+        Ok(Self {
+            levels,
+            coarse,
+            params,
+        })
     }
 
     /// Number of levels (the coarsest solved directly).

@@ -51,7 +51,11 @@ pub struct Stencil {
 /// Offset of stencil slot s as (ox, oy, oz) in −1..=1.
 #[inline]
 pub fn slot_offset(s: usize) -> [isize; 3] {
-    [(s % 3) as isize - 1, ((s / 3) % 3) as isize - 1, (s / 9) as isize - 1]
+    [
+        (s % 3) as isize - 1,
+        ((s / 3) % 3) as isize - 1,
+        (s / 9) as isize - 1,
+    ]
 }
 
 /// Per-cell coefficients (Λ_x, Λ_y, Λ_z, k²S) of the stretched operator.
@@ -113,7 +117,13 @@ impl Stencil {
     }
 
     /// As [`Stencil::assemble`] with a precomputed active-node mask.
-    pub fn assemble_with_active(grid: &Grid, k: f64, shift: Complex64, active: Vec<bool>, blend: f64) -> Self {
+    pub fn assemble_with_active(
+        grid: &Grid,
+        k: f64,
+        shift: Complex64,
+        active: Vec<bool>,
+        blend: f64,
+    ) -> Self {
         let t = templates(blend);
         let h = grid.h;
         let n = grid.n;
@@ -134,47 +144,49 @@ impl Stencil {
                 }
             })
             .collect();
-        st.par_chunks_mut(27 * plane).enumerate().for_each(|(kz, chunk)| {
-            for jy in 0..m[1] {
-                for ix in 0..m[0] {
-                    let node = ix + m[0] * jy + plane * kz;
-                    if !active[node] {
-                        continue;
-                    }
-                    let row = &mut chunk[27 * (ix + m[0] * jy)..27 * (ix + m[0] * jy + 1)];
-                    // the 8 cells around the node
-                    for cd in 0..8 {
-                        let (cx, cy, cz) = (cd & 1, (cd >> 1) & 1, cd >> 2);
-                        // cell index = node index − 1 + c
-                        if (ix + cx == 0 || ix + cx > n[0])
-                            || (jy + cy == 0 || jy + cy > n[1])
-                            || (kz + cz == 0 || kz + cz > n[2])
-                        {
+        st.par_chunks_mut(27 * plane)
+            .enumerate()
+            .for_each(|(kz, chunk)| {
+                for jy in 0..m[1] {
+                    for ix in 0..m[0] {
+                        let node = ix + m[0] * jy + plane * kz;
+                        if !active[node] {
                             continue;
                         }
-                        let (ci, cj, ck) = (ix + cx - 1, jy + cy - 1, kz + cz - 1);
-                        let Some(cc) = coeffs[ci + n[0] * (cj + n[1] * ck)] else {
-                            continue;
-                        };
-                        // local index of this node in the cell
-                        let p = (1 - cx) + 2 * (1 - cy) + 4 * (1 - cz);
-                        for q in 0..8 {
-                            let (qx, qy, qz) = (q & 1, (q >> 1) & 1, q >> 2);
-                            // neighbour offset = (cell corner q) − (node)
-                            let ox = (ci + qx) as isize - ix as isize;
-                            let oy = (cj + qy) as isize - jy as isize;
-                            let oz = (ck + qz) as isize - kz as isize;
-                            let s = ((ox + 1) + 3 * (oy + 1) + 9 * (oz + 1)) as usize;
-                            let v = cc.lambda[0] * (h * t[0][p][q])
-                                + cc.lambda[1] * (h * t[1][p][q])
-                                + cc.lambda[2] * (h * t[2][p][q])
-                                - cc.mass * (h * h * h * t[3][p][q]);
-                            row[s] += v;
+                        let row = &mut chunk[27 * (ix + m[0] * jy)..27 * (ix + m[0] * jy + 1)];
+                        // the 8 cells around the node
+                        for cd in 0..8 {
+                            let (cx, cy, cz) = (cd & 1, (cd >> 1) & 1, cd >> 2);
+                            // cell index = node index − 1 + c
+                            if (ix + cx == 0 || ix + cx > n[0])
+                                || (jy + cy == 0 || jy + cy > n[1])
+                                || (kz + cz == 0 || kz + cz > n[2])
+                            {
+                                continue;
+                            }
+                            let (ci, cj, ck) = (ix + cx - 1, jy + cy - 1, kz + cz - 1);
+                            let Some(cc) = coeffs[ci + n[0] * (cj + n[1] * ck)] else {
+                                continue;
+                            };
+                            // local index of this node in the cell
+                            let p = (1 - cx) + 2 * (1 - cy) + 4 * (1 - cz);
+                            for q in 0..8 {
+                                let (qx, qy, qz) = (q & 1, (q >> 1) & 1, q >> 2);
+                                // neighbour offset = (cell corner q) − (node)
+                                let ox = (ci + qx) as isize - ix as isize;
+                                let oy = (cj + qy) as isize - jy as isize;
+                                let oz = (ck + qz) as isize - kz as isize;
+                                let s = ((ox + 1) + 3 * (oy + 1) + 9 * (oz + 1)) as usize;
+                                let v = cc.lambda[0] * (h * t[0][p][q])
+                                    + cc.lambda[1] * (h * t[1][p][q])
+                                    + cc.lambda[2] * (h * t[2][p][q])
+                                    - cc.mass * (h * h * h * t[3][p][q]);
+                                row[s] += v;
+                            }
                         }
                     }
                 }
-            }
-        });
+            });
         let mut out = Self { m, st, active };
         out.zero_inactive_columns();
         out
@@ -185,29 +197,35 @@ impl Stencil {
         let m = self.m;
         let plane = m[0] * m[1];
         let active = &self.active;
-        self.st.par_chunks_mut(27 * plane).enumerate().for_each(|(kz, chunk)| {
-            for jy in 0..m[1] {
-                for ix in 0..m[0] {
-                    let row = &mut chunk[27 * (ix + m[0] * jy)..27 * (ix + m[0] * jy + 1)];
-                    for (s, v) in row.iter_mut().enumerate() {
-                        if *v == Complex64::new(0.0, 0.0) {
-                            continue;
-                        }
-                        let o = slot_offset(s);
-                        let (x, y, z) = (ix as isize + o[0], jy as isize + o[1], kz as isize + o[2]);
-                        let inside = x >= 0
-                            && y >= 0
-                            && z >= 0
-                            && (x as usize) < m[0]
-                            && (y as usize) < m[1]
-                            && (z as usize) < m[2];
-                        if !inside || !active[x as usize + m[0] * (y as usize + m[1] * z as usize)] {
-                            *v = Complex64::new(0.0, 0.0);
+        self.st
+            .par_chunks_mut(27 * plane)
+            .enumerate()
+            .for_each(|(kz, chunk)| {
+                for jy in 0..m[1] {
+                    for ix in 0..m[0] {
+                        let row = &mut chunk[27 * (ix + m[0] * jy)..27 * (ix + m[0] * jy + 1)];
+                        for (s, v) in row.iter_mut().enumerate() {
+                            if *v == Complex64::new(0.0, 0.0) {
+                                continue;
+                            }
+                            let o = slot_offset(s);
+                            let (x, y, z) =
+                                (ix as isize + o[0], jy as isize + o[1], kz as isize + o[2]);
+                            let inside = x >= 0
+                                && y >= 0
+                                && z >= 0
+                                && (x as usize) < m[0]
+                                && (y as usize) < m[1]
+                                && (z as usize) < m[2];
+                            if !inside
+                                || !active[x as usize + m[0] * (y as usize + m[1] * z as usize)]
+                            {
+                                *v = Complex64::new(0.0, 0.0);
+                            }
                         }
                     }
                 }
-            }
-        });
+            });
     }
 
     /// Total number of nodes.

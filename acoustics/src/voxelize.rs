@@ -78,7 +78,11 @@ fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
 
 /// Conservative voxelisation of a hex mesh (VTK node order), then [`close_pinches`].
 /// Returns the number of cells marked.
-pub fn fill_hex_mesh(grid: &mut Grid, nodes: &[[f64; 3]], elements: &[[usize; 8]]) -> Result<usize> {
+pub fn fill_hex_mesh(
+    grid: &mut Grid,
+    nodes: &[[f64; 3]],
+    elements: &[[usize; 8]],
+) -> Result<usize> {
     let h = grid.h;
     for (e, el) in elements.iter().enumerate() {
         let mut x = [[0.0; 3]; 8];
@@ -90,14 +94,31 @@ pub fn fill_hex_mesh(grid: &mut Grid, nodes: &[[f64; 3]], elements: &[[usize; 8]
                 )));
             };
             if p.iter().any(|v| !v.is_finite()) {
-                return Err(AcousticsError::Mesh(format!("node {id} has a non-finite coordinate")));
+                return Err(AcousticsError::Mesh(format!(
+                    "node {id} has a non-finite coordinate"
+                )));
             }
             x[q] = *p;
         }
         // edges along r: 0-1, 3-2, 4-5, 7-6; s: 0-3, 1-2, 4-7, 5-6; t: 0-4, 1-5, 2-6, 3-7
-        let lr = [dist(x[0], x[1]), dist(x[3], x[2]), dist(x[4], x[5]), dist(x[7], x[6])];
-        let ls = [dist(x[0], x[3]), dist(x[1], x[2]), dist(x[4], x[7]), dist(x[5], x[6])];
-        let lt = [dist(x[0], x[4]), dist(x[1], x[5]), dist(x[2], x[6]), dist(x[3], x[7])];
+        let lr = [
+            dist(x[0], x[1]),
+            dist(x[3], x[2]),
+            dist(x[4], x[5]),
+            dist(x[7], x[6]),
+        ];
+        let ls = [
+            dist(x[0], x[3]),
+            dist(x[1], x[2]),
+            dist(x[4], x[7]),
+            dist(x[5], x[6]),
+        ];
+        let lt = [
+            dist(x[0], x[4]),
+            dist(x[1], x[5]),
+            dist(x[2], x[6]),
+            dist(x[3], x[7]),
+        ];
         let cnt = |l: [f64; 4]| -> usize {
             let m = l.iter().cloned().fold(0.0, f64::max);
             ((3.0 * m / h).ceil() as usize).clamp(1, 10_000) + 1
@@ -135,7 +156,8 @@ pub fn close_pinches(grid: &mut Grid) -> usize {
                     // cells around node (i, j, k): (i−1+dx, j−1+dy, k−1+dz)
                     let nn = grid.n;
                     let idx = |d: usize| {
-                        (i - 1 + (d & 1)) + nn[0] * ((j - 1 + ((d >> 1) & 1)) + nn[1] * (k - 1 + (d >> 2)))
+                        (i - 1 + (d & 1))
+                            + nn[0] * ((j - 1 + ((d >> 1) & 1)) + nn[1] * (k - 1 + (d >> 2)))
                     };
                     let mut air = [false; 8];
                     for (d, a) in air.iter_mut().enumerate() {
@@ -171,7 +193,9 @@ pub fn close_pinches(grid: &mut Grid) -> usize {
                     if sizes.len() < 2 {
                         continue;
                     }
-                    let keep = (0..sizes.len()).max_by_key(|&c| (sizes[c], usize::MAX - c)).unwrap();
+                    let keep = (0..sizes.len())
+                        .max_by_key(|&c| (sizes[c], usize::MAX - c))
+                        .unwrap();
                     for d in 0..8 {
                         if air[d] && comp[d] != keep {
                             let ci = idx(d);
@@ -235,4 +259,109 @@ pub fn air_components(grid: &Grid) -> (Vec<usize>, usize) {
         count += 1;
     }
     (comp, count)
+}
+
+/// Reads a binary STL file: triangles with vertices scaled by `scale` (e.g. 1e-3 for mm).
+pub fn read_binary_stl(path: &std::path::Path, scale: f64) -> Result<Vec<[[f64; 3]; 3]>> {
+    let bytes = std::fs::read(path)
+        .map_err(|e| AcousticsError::Mesh(format!("{}: {e}", path.display())))?;
+    if bytes.len() < 84 {
+        return Err(AcousticsError::Mesh(format!(
+            "{}: too short for a binary STL",
+            path.display()
+        )));
+    }
+    let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as usize;
+    if bytes.len() < 84 + 50 * n {
+        return Err(AcousticsError::Mesh(format!(
+            "{}: header says {n} triangles but the file holds {} bytes (expected {})",
+            path.display(),
+            bytes.len(),
+            84 + 50 * n
+        )));
+    }
+    let f = |o: usize| {
+        f32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]) as f64 * scale
+    };
+    Ok((0..n)
+        .map(|t| {
+            let b = 84 + 50 * t + 12;
+            let mut tri = [[0.0; 3]; 3];
+            for (v, p) in tri.iter_mut().enumerate() {
+                for (a, c) in p.iter_mut().enumerate() {
+                    *c = f(b + 12 * v + 4 * a);
+                }
+            }
+            tri
+        })
+        .collect())
+}
+
+/// Marks cells whose centre is inside a closed triangle surface by ray parity along +z
+/// (one ray per cell column; the ray is shifted by 1e-7 h to miss edges and vertices),
+/// then [`close_pinches`]. Returns the number of tissue cells.
+pub fn fill_triangles_parity(grid: &mut Grid, triangles: &[[[f64; 3]; 3]]) -> usize {
+    let n = grid.n;
+    let h = grid.h;
+    let mut hits: Vec<Vec<f64>> = vec![Vec::new(); n[0] * n[1]];
+    let (ex, ey) = (1.234567e-7 * h, 2.345678e-7 * h);
+    for t in triangles {
+        let (x0, x1) = (
+            t.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min),
+            t.iter().map(|p| p[0]).fold(f64::NEG_INFINITY, f64::max),
+        );
+        let (y0, y1) = (
+            t.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min),
+            t.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max),
+        );
+        let i0 = (((x0 - grid.origin[0]) / h - 0.5).ceil().max(0.0)) as usize;
+        let i1 = (((x1 - grid.origin[0]) / h - 0.5).floor()).min(n[0] as f64 - 1.0);
+        let j0 = (((y0 - grid.origin[1]) / h - 0.5).ceil().max(0.0)) as usize;
+        let j1 = (((y1 - grid.origin[1]) / h - 0.5).floor()).min(n[1] as f64 - 1.0);
+        if i1 < 0.0 || j1 < 0.0 {
+            continue;
+        }
+        for j in j0..=(j1 as usize) {
+            for i in i0..=(i1 as usize) {
+                let px = grid.origin[0] + h * (i as f64 + 0.5) + ex;
+                let py = grid.origin[1] + h * (j as f64 + 0.5) + ey;
+                // barycentric coordinates in the xy projection
+                let (a, b, c) = (t[0], t[1], t[2]);
+                let d = (b[1] - c[1]) * (a[0] - c[0]) + (c[0] - b[0]) * (a[1] - c[1]);
+                if d.abs() < 1e-300 {
+                    continue;
+                }
+                let l1 = ((b[1] - c[1]) * (px - c[0]) + (c[0] - b[0]) * (py - c[1])) / d;
+                let l2 = ((c[1] - a[1]) * (px - c[0]) + (a[0] - c[0]) * (py - c[1])) / d;
+                let l3 = 1.0 - l1 - l2;
+                if l1 < 0.0 || l2 < 0.0 || l3 < 0.0 {
+                    continue;
+                }
+                hits[i + n[0] * j].push(l1 * a[2] + l2 * b[2] + l3 * c[2]);
+            }
+        }
+    }
+    for j in 0..n[1] {
+        for i in 0..n[0] {
+            let zs = &mut hits[i + n[0] * j];
+            if zs.len() < 2 {
+                continue;
+            }
+            zs.sort_by(|a, b| a.total_cmp(b));
+            for pair in zs.chunks(2) {
+                if pair.len() < 2 {
+                    break;
+                }
+                for k in 0..n[2] {
+                    let z = grid.origin[2] + h * (k as f64 + 0.5);
+                    if z > pair[0] && z < pair[1] {
+                        let c = grid.cell_index(i, j, k);
+                        grid.tissue[c] = true;
+                    }
+                }
+            }
+        }
+    }
+    close_pinches(grid);
+    grid.tissue.iter().filter(|&&t| t).count()
 }

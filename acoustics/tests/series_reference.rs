@@ -24,13 +24,20 @@ mod serde_json_lite {
         &rest[j + 1..]
     }
     fn num(s: &str) -> Option<f64> {
-        let t: String = s.trim_start().chars().take_while(|c| !matches!(c, ',' | '}' | '\n')).collect();
+        let t: String = s
+            .trim_start()
+            .chars()
+            .take_while(|c| !matches!(c, ',' | '}' | '\n'))
+            .collect();
         t.trim().parse().ok()
     }
     fn arr(s: &str) -> Vec<f64> {
         let a = s.find('[').unwrap();
         let b = s.find(']').unwrap();
-        s[a + 1..b].split(',').map(|v| v.trim().parse().unwrap()).collect()
+        s[a + 1..b]
+            .split(',')
+            .map(|v| v.trim().parse().unwrap())
+            .collect()
     }
 
     pub fn load(rel: &str) -> Option<Cases> {
@@ -77,7 +84,11 @@ fn series_match_scipy_reference() {
             })
             .collect();
         let g = gain_db(&mags);
-        let err = g.iter().zip(&c.gain_db).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let err = g
+            .iter()
+            .zip(&c.gain_db)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
         // the reference is printed to 1e-6 dB
         assert!(err < 2e-6, "{} ka={} err {err} dB", c.case, c.ka);
     }

@@ -19,7 +19,9 @@ use num_complex::Complex64;
 const C: f64 = 343.0;
 
 fn lcg(seed: &mut u64) -> f64 {
-    *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    *seed = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
     ((*seed >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
 }
 
@@ -36,11 +38,17 @@ fn free_grid(f: f64, ppw: f64, half: f64) -> (Grid, f64, f64) {
 fn interp(grid: &Grid, u: &[Complex64], x: [f64; 3]) -> Complex64 {
     let c = grid.cell_of(x).unwrap();
     let p0 = grid.node_position(c[0], c[1], c[2]);
-    let t = [(x[0] - p0[0]) / grid.h, (x[1] - p0[1]) / grid.h, (x[2] - p0[2]) / grid.h];
+    let t = [
+        (x[0] - p0[0]) / grid.h,
+        (x[1] - p0[1]) / grid.h,
+        (x[2] - p0[2]) / grid.h,
+    ];
     let mut v = Complex64::new(0.0, 0.0);
     for d in 0..8 {
         let b = [d & 1, (d >> 1) & 1, d >> 2];
-        let w: f64 = (0..3).map(|a| if b[a] == 1 { t[a] } else { 1.0 - t[a] }).product();
+        let w: f64 = (0..3)
+            .map(|a| if b[a] == 1 { t[a] } else { 1.0 - t[a] })
+            .product();
         v += u[grid.node_index(c[0] + b[0], c[1] + b[1], c[2] + b[2])] * w;
     }
     v
@@ -62,7 +70,10 @@ fn stiffness_annihilates_constants_and_operator_is_symmetric() {
             for i in 1..m[0] - 1 {
                 let p = grid.node_position(i, j, k);
                 if (0..3).all(|ax| p[ax] > lo[ax] + grid.h && p[ax] < hi[ax] - grid.h) {
-                    assert!(y[grid.node_index(i, j, k)].norm() < 1e-12 * grid.h, "row sum at {i},{j},{k}");
+                    assert!(
+                        y[grid.node_index(i, j, k)].norm() < 1e-12 * grid.h,
+                        "row sum at {i},{j},{k}"
+                    );
                 }
             }
         }
@@ -76,7 +87,10 @@ fn stiffness_annihilates_constants_and_operator_is_symmetric() {
     }
     for (&(r, c), v) in &map {
         let w = map.get(&(c, r)).copied().unwrap_or_default();
-        assert!((v - w).norm() <= 1e-13 * v.norm().max(1e-30), "asymmetry at {r},{c}");
+        assert!(
+            (v - w).norm() <= 1e-13 * v.norm().max(1e-30),
+            "asymmetry at {r},{c}"
+        );
     }
 }
 
@@ -104,7 +118,12 @@ fn galerkin_operator_equals_pt_a_p() {
     restrict(&a, &c, &af, &mut lhs);
     let mut rhs = vec![Complex64::new(0.0, 0.0); c.len()];
     c.apply(&xc, &mut rhs);
-    let num: f64 = lhs.iter().zip(&rhs).map(|(a, b)| (a - b).norm_sqr()).sum::<f64>().sqrt();
+    let num: f64 = lhs
+        .iter()
+        .zip(&rhs)
+        .map(|(a, b)| (a - b).norm_sqr())
+        .sum::<f64>()
+        .sqrt();
     let den: f64 = lhs.iter().map(|a| a.norm_sqr()).sum::<f64>().sqrt();
     assert!(num <= 1e-12 * den, "PᵀAP mismatch {num} / {den}");
 }
@@ -120,10 +139,23 @@ fn iterative_matches_direct_on_small_sphere() {
         params.krylov.method = method;
         let it = solve(&grid, k, &src, &params, &mut |_, _| {}).unwrap();
         let di = solve_direct(&grid, k, &src, params.blend).unwrap();
-        assert!(di.info.residual < 1e-10, "direct residual {}", di.info.residual);
-        let num: f64 = it.u.iter().zip(&di.u).map(|(a, b)| (a - b).norm_sqr()).sum::<f64>().sqrt();
+        assert!(
+            di.info.residual < 1e-10,
+            "direct residual {}",
+            di.info.residual
+        );
+        let num: f64 =
+            it.u.iter()
+                .zip(&di.u)
+                .map(|(a, b)| (a - b).norm_sqr())
+                .sum::<f64>()
+                .sqrt();
         let den: f64 = di.u.iter().map(|a| a.norm_sqr()).sum::<f64>().sqrt();
-        assert!(num / den < 1e-8, "{method:?}: iterative vs direct {}", num / den);
+        assert!(
+            num / den < 1e-8,
+            "{method:?}: iterative vs direct {}",
+            num / den
+        );
         assert!(it.info.iterations > 0 && it.info.history.len() == it.info.iterations);
     }
 }
@@ -136,19 +168,30 @@ fn free_space_monopole_converges_to_exact() {
     for ppw in [6.0, 12.0] {
         let (grid, k, l) = free_grid(40e3, ppw, 0.35);
         let x0 = [0.013 * l, -0.021 * l, 0.3 * l];
-        let sol = solve(&grid, k, &Source::Monopole(x0), &SolverParams::default(), &mut |_, _| {}).unwrap();
+        let sol = solve(
+            &grid,
+            k,
+            &Source::Monopole(x0),
+            &SolverParams::default(),
+            &mut |_, _| {},
+        )
+        .unwrap();
         let cut = Cutoff::for_grid(&grid, [-l; 3], [l; 3], 0.0).unwrap();
         let ff = FarField::new(&grid, &sol.u, k, &cut).unwrap();
         let mut e: f64 = 0.0;
         for t in 0..=8 {
             let th = PI * t as f64 / 8.0;
             let d = [th.sin() * 0.6f64.cos(), th.sin() * 0.6f64.sin(), th.cos()];
-            let ex = Complex64::from_polar(1.0 / (4.0 * PI), -k * (d[0] * x0[0] + d[1] * x0[1] + d[2] * x0[2]));
+            let ex = Complex64::from_polar(
+                1.0 / (4.0 * PI),
+                -k * (d[0] * x0[0] + d[1] * x0[1] + d[2] * x0[2]),
+            );
             e = e.max((ff.eval(d) - ex).norm() / ex.norm());
         }
         // near field at a point half a wavelength away, inside the physical region
         let xr = [-0.8 * l, 0.5 * l, -0.6 * l];
-        let r = ((xr[0] - x0[0]).powi(2) + (xr[1] - x0[1]).powi(2) + (xr[2] - x0[2]).powi(2)).sqrt();
+        let r =
+            ((xr[0] - x0[0]).powi(2) + (xr[1] - x0[1]).powi(2) + (xr[2] - x0[2]).powi(2)).sqrt();
         let exact = Complex64::from_polar(1.0 / (4.0 * PI * r), k * r);
         let near = (interp(&grid, &sol.u, xr) - exact).norm() / exact.norm();
         errs.push((e, near));
@@ -158,7 +201,11 @@ fn free_space_monopole_converges_to_exact() {
     // A complex relative error e bounds the gain error by 20·log10(1 + e) dB; the 0.5 dB
     // accuracy bar of issue 5 is e ≤ 0.059.
     assert!(errs[1].0 < 0.059, "far-field error at 12 ppw {}", errs[1].0);
-    assert!(errs[1].1 < 0.059, "near-field error at 12 ppw {}", errs[1].1);
+    assert!(
+        errs[1].1 < 0.059,
+        "near-field error at 12 ppw {}",
+        errs[1].1
+    );
     assert!(rate > 1.5, "observed far-field rate {rate} ({errs:?})");
 }
 
@@ -184,13 +231,19 @@ fn results_do_not_depend_on_thread_count() {
     fill_sphere(&mut grid, [0.0; 3], 0.5 * l);
     let src = Source::Monopole([0.0, 0.0, 0.8 * l]);
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
         pool.install(|| solve(&grid, k, &src, &SolverParams::default(), &mut |_, _| {}).unwrap())
     };
     let a = run(1);
     let b = run(3);
     assert_eq!(a.info.iterations, b.info.iterations);
-    assert!(a.u.iter().zip(&b.u).all(|(x, y)| x == y), "not bit-identical");
+    assert!(
+        a.u.iter().zip(&b.u).all(|(x, y)| x == y),
+        "not bit-identical"
+    );
 }
 
 #[test]
@@ -201,9 +254,32 @@ fn bad_sources_and_sizes_are_refused() {
     let e = solve(&grid, k, &Source::Monopole([0.0; 3]), &p, &mut |_, _| {}).unwrap_err();
     assert!(matches!(e, AcousticsError::SourceInTissue { .. }), "{e}");
     let (lo, _) = grid.physical_box();
-    let e = solve(&grid, k, &Source::Monopole([lo[0] - 2.0 * grid.h, 0.0, 0.0]), &p, &mut |_, _| {}).unwrap_err();
-    assert!(matches!(e, AcousticsError::SourceOutsideAir { region: "in the PML", .. }), "{e}");
-    let e = solve(&grid, k, &Source::Monopole([1.0, 0.0, 0.0]), &p, &mut |_, _| {}).unwrap_err();
+    let e = solve(
+        &grid,
+        k,
+        &Source::Monopole([lo[0] - 2.0 * grid.h, 0.0, 0.0]),
+        &p,
+        &mut |_, _| {},
+    )
+    .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            AcousticsError::SourceOutsideAir {
+                region: "in the PML",
+                ..
+            }
+        ),
+        "{e}"
+    );
+    let e = solve(
+        &grid,
+        k,
+        &Source::Monopole([1.0, 0.0, 0.0]),
+        &p,
+        &mut |_, _| {},
+    )
+    .unwrap_err();
     assert!(matches!(e, AcousticsError::SourceOutsideAir { .. }), "{e}");
     // memory: estimate first, refuse with the estimate, before allocating
     let spec = GridSpec {
@@ -212,7 +288,11 @@ fn bad_sources_and_sizes_are_refused() {
     };
     let e = Grid::new(&spec).unwrap_err();
     match e {
-        AcousticsError::TooLarge { estimate_bytes, limit_bytes, .. } => {
+        AcousticsError::TooLarge {
+            estimate_bytes,
+            limit_bytes,
+            ..
+        } => {
             assert!(estimate_bytes > limit_bytes && estimate_bytes > 8_000_000_000u64 * 100)
         }
         other => panic!("{other}"),
@@ -220,9 +300,21 @@ fn bad_sources_and_sizes_are_refused() {
     // non-convergence is an error carrying the residual
     let mut p2 = SolverParams::default();
     p2.krylov.max_iter = 2;
-    let e = solve(&grid, k, &Source::Monopole([0.0, 0.0, 0.8 * l]), &p2, &mut |_, _| {}).unwrap_err();
+    let e = solve(
+        &grid,
+        k,
+        &Source::Monopole([0.0, 0.0, 0.8 * l]),
+        &p2,
+        &mut |_, _| {},
+    )
+    .unwrap_err();
     match e {
-        AcousticsError::NotConverged { residual, history, iterations, .. } => {
+        AcousticsError::NotConverged {
+            residual,
+            history,
+            iterations,
+            ..
+        } => {
             assert!(residual > 1e-6 && iterations == 2 && history.len() == 2)
         }
         other => panic!("{other}"),

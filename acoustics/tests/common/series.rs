@@ -93,7 +93,11 @@ pub fn sphere_cap(ka: f64, alpha: f64, theta: f64) -> Complex64 {
     let mi = Complex64::new(0.0, -1.0);
     let mut s = Complex64::new(0.0, 0.0);
     for n in 0..=nmax {
-        let cn = if n == 0 { 1.0 - alpha.cos() } else { (pa[n - 1] - pa[n + 1]) / (2 * n + 1) as f64 };
+        let cn = if n == 0 {
+            1.0 - alpha.cos()
+        } else {
+            (pa[n - 1] - pa[n + 1]) / (2 * n + 1) as f64
+        };
         let gn = (2 * n + 1) as f64 / 2.0 * cn;
         s += mi.powu(n as u32) * gn / dha[n] * p[n];
     }
