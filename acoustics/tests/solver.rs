@@ -130,7 +130,7 @@ fn galerkin_operator_equals_pt_a_p() {
 
 #[test]
 fn iterative_matches_direct_on_small_sphere() {
-    let (mut grid, k, l) = free_grid(40e3, 6.0, 0.4);
+    let (mut grid, k, l) = free_grid(40e3, 6.0, 0.3);
     fill_sphere(&mut grid, [0.0; 3], 0.6 * l);
     let src = Source::Monopole([0.05 * l, 0.1 * l, 0.9 * l]);
     let mut params = SolverParams::default();
@@ -161,11 +161,12 @@ fn iterative_matches_direct_on_small_sphere() {
 }
 
 /// Far field of a free-space monopole vs e^{−ik x̂·x₀}/(4π), and near field vs exact
-/// (this bounds PML reflection + dispersion); error must fall with h at ≥ 1.5 order.
+/// (this bounds PML reflection + dispersion); error must fall with h at ≥ 1.5 order
+/// from 5 to 10 nodes per wavelength.
 #[test]
 fn free_space_monopole_converges_to_exact() {
     let mut errs = Vec::new();
-    for ppw in [6.0, 12.0] {
+    for ppw in [5.0, 10.0] {
         let (grid, k, l) = free_grid(40e3, ppw, 0.35);
         let x0 = [0.013 * l, -0.021 * l, 0.3 * l];
         let sol = solve(
@@ -188,22 +189,40 @@ fn free_space_monopole_converges_to_exact() {
             );
             e = e.max((ff.eval(d) - ex).norm() / ex.norm());
         }
-        // near field at a point half a wavelength away, inside the physical region
-        let xr = [-0.8 * l, 0.5 * l, -0.6 * l];
-        let r =
-            ((xr[0] - x0[0]).powi(2) + (xr[1] - x0[1]).powi(2) + (xr[2] - x0[2]).powi(2)).sqrt();
-        let exact = Complex64::from_polar(1.0 / (4.0 * PI * r), k * r);
-        let near = (interp(&grid, &sol.u, xr) - exact).norm() / exact.norm();
+        // near field: nodal relative L2 error over the physical region, |x − x₀| > λ/2
+        let (lo, hi) = grid.physical_box();
+        let m = grid.nodes();
+        let (mut e2, mut n2) = (0.0, 0.0);
+        for kk in 0..m[2] {
+            for j in 0..m[1] {
+                for i in 0..m[0] {
+                    let p = grid.node_position(i, j, kk);
+                    if (0..3).any(|a| p[a] < lo[a] || p[a] > hi[a]) {
+                        continue;
+                    }
+                    let r =
+                        ((p[0] - x0[0]).powi(2) + (p[1] - x0[1]).powi(2) + (p[2] - x0[2]).powi(2))
+                            .sqrt();
+                    if r < PI / k {
+                        continue;
+                    }
+                    let exact = Complex64::from_polar(1.0 / (4.0 * PI * r), k * r);
+                    e2 += (sol.u[grid.node_index(i, j, kk)] - exact).norm_sqr();
+                    n2 += exact.norm_sqr();
+                }
+            }
+        }
+        let near = (e2 / n2).sqrt();
         errs.push((e, near));
     }
     let rate = (errs[0].0 / errs[1].0).log2();
-    eprintln!("free-space monopole errors (far, near) at 6, 12 ppw: {errs:?}, rate {rate:.2}");
+    eprintln!("free-space monopole errors (far, near) at 5, 10 ppw: {errs:?}, rate {rate:.2}");
     // A complex relative error e bounds the gain error by 20·log10(1 + e) dB; the 0.5 dB
     // accuracy bar of issue 5 is e ≤ 0.059.
-    assert!(errs[1].0 < 0.059, "far-field error at 12 ppw {}", errs[1].0);
+    assert!(errs[1].0 < 0.059, "far-field error at 10 ppw {}", errs[1].0);
     assert!(
         errs[1].1 < 0.059,
-        "near-field error at 12 ppw {}",
+        "near-field error at 10 ppw {}",
         errs[1].1
     );
     assert!(rate > 1.5, "observed far-field rate {rate} ({errs:?})");
