@@ -17,7 +17,9 @@ use std::time::Instant;
 
 /// Fit each ground-truth instant of a phantom from its true landmark displacements.
 #[derive(clap::Args)]
-#[command(after_help = "Example:\n  pinna fit-truth --phantom phantom --theta 1 --theta 100 --json")]
+#[command(
+    after_help = "Example:\n  pinna fit-truth --phantom phantom --theta 1 --theta 100 --json"
+)]
 pub struct Args {
     /// Phantom folder written by `pinna phantom`.
     #[arg(long)]
@@ -40,7 +42,8 @@ struct Frame {
 }
 
 fn read_landmark_elements(path: &Path) -> Result<(Vec<usize>, Vec<[f64; 3]>)> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut lines = text.lines();
     let header = lines.next().unwrap_or_default();
     let cols: Vec<&str> = header.split(',').collect();
@@ -54,9 +57,18 @@ fn read_landmark_elements(path: &Path) -> Result<(Vec<usize>, Vec<[f64; 3]>)> {
     let mut pos = Vec::new();
     for (i, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
         let f: Vec<&str> = line.split(',').collect();
-        let get = |c: usize| f.get(c).map(|s| s.trim()).with_context(|| format!("{}: line {}: missing column", path.display(), i + 2));
-        elems.push(get(ce)?.parse::<usize>().with_context(|| format!("{}: line {}: `element`", path.display(), i + 2))?);
-        let p = [cx, cy, cz].map(|c| get(c).and_then(|s| s.parse::<f64>().map_err(anyhow::Error::from)));
+        let get = |c: usize| {
+            f.get(c)
+                .map(|s| s.trim())
+                .with_context(|| format!("{}: line {}: missing column", path.display(), i + 2))
+        };
+        elems.push(
+            get(ce)?
+                .parse::<usize>()
+                .with_context(|| format!("{}: line {}: `element`", path.display(), i + 2))?,
+        );
+        let p = [cx, cy, cz]
+            .map(|c| get(c).and_then(|s| s.parse::<f64>().map_err(anyhow::Error::from)));
         let [a, b, c] = p;
         pos.push([
             a.with_context(|| format!("{}: line {}: x_m", path.display(), i + 2))?,
@@ -68,12 +80,19 @@ fn read_landmark_elements(path: &Path) -> Result<(Vec<usize>, Vec<[f64; 3]>)> {
 }
 
 fn read_t_n_3(file: &hdf5::File, path: &Path, name: &str, n: usize) -> Result<(usize, Vec<f64>)> {
-    let ds = file.dataset(name).with_context(|| format!("{}: dataset /{name} missing", path.display()))?;
+    let ds = file
+        .dataset(name)
+        .with_context(|| format!("{}: dataset /{name} missing", path.display()))?;
     let shape = ds.shape();
     if shape.len() != 3 || shape[1] != n || shape[2] != 3 {
-        bail!("{}: /{name} has shape {shape:?}, expected [T, {n}, 3]", path.display());
+        bail!(
+            "{}: /{name} has shape {shape:?}, expected [T, {n}, 3]",
+            path.display()
+        );
     }
-    let data: Vec<f64> = ds.read_raw().with_context(|| format!("{}: reading /{name}", path.display()))?;
+    let data: Vec<f64> = ds
+        .read_raw()
+        .with_context(|| format!("{}: reading /{name}", path.display()))?;
     Ok((shape[0], data))
 }
 
@@ -85,17 +104,22 @@ pub fn run(args: Args) -> Result<()> {
     }
     let dir = &args.phantom;
     let ct = dir.join("ct.h5");
-    let volume = deform::volume_io::hdf5_volume::read(&ct, None).with_context(|| format!("reading {}", ct.display()))?;
+    let volume = deform::volume_io::hdf5_volume::read(&ct, None)
+        .with_context(|| format!("reading {}", ct.display()))?;
     let mesh = HexMesh::from_volume(&volume)?;
     let (elements, ct_pos) = read_landmark_elements(&dir.join("ct_landmarks.csv"))?;
     let truth_path = dir.join("truth.h5");
-    let truth = hdf5::File::open(&truth_path).with_context(|| format!("opening {}", truth_path.display()))?;
+    let truth = hdf5::File::open(&truth_path)
+        .with_context(|| format!("opening {}", truth_path.display()))?;
     let n = mesh.node_count();
     let l = elements.len();
     let (t_nodes, nodes_m) = read_t_n_3(&truth, &truth_path, "nodes_m", n)?;
     let (t_lm, landmarks_m) = read_t_n_3(&truth, &truth_path, "landmarks_m", l)?;
     if t_nodes != t_lm {
-        bail!("{}: /nodes_m has {t_nodes} instants but /landmarks_m {t_lm}", truth_path.display());
+        bail!(
+            "{}: /nodes_m has {t_nodes} instants but /landmarks_m {t_lm}",
+            truth_path.display()
+        );
     }
 
     let t0 = Instant::now();
@@ -119,7 +143,9 @@ pub fn run(args: Args) -> Result<()> {
             let (mut sq, mut mx) = (0.0f64, 0.0f64);
             for p in 0..n {
                 let e2: f64 = (0..3)
-                    .map(|c| (mesh.nodes[p][c] + u[3 * p + c] - nodes_m[(t * n + p) * 3 + c]).powi(2))
+                    .map(|c| {
+                        (mesh.nodes[p][c] + u[3 * p + c] - nodes_m[(t * n + p) * 3 + c]).powi(2)
+                    })
                     .sum();
                 sq += e2;
                 mx = mx.max(e2.sqrt());
@@ -153,7 +179,10 @@ pub fn run(args: Args) -> Result<()> {
             build_s,
             ls.theta_scale()
         );
-        println!("{:>5} {:>10} {:>16} {:>14} {:>14}", "frame", "theta", "rms_landmarks_m", "truth_rms_m", "truth_max_m");
+        println!(
+            "{:>5} {:>10} {:>16} {:>14} {:>14}",
+            "frame", "theta", "rms_landmarks_m", "truth_rms_m", "truth_max_m"
+        );
         for f in &frames {
             println!(
                 "{:>5} {:>10.3e} {:>16.4e} {:>14.4e} {:>14.4e}",
