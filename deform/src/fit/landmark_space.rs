@@ -431,9 +431,8 @@ impl LandmarkSpace {
     pub fn condition_number(&self, theta: f64, s: &Weights) -> Result<f64> {
         let m = 3 * self.l;
         let mut ws = Workspace::default();
-        let d = vec![0.0; m];
         // Rebuild the matrix the way solve_into does, then take its singular values.
-        self.solve_into_matrix(theta, s, &d, &mut ws)?;
+        self.solve_into_matrix(theta, s, &mut ws)?;
         let a = Mat::<f64>::from_fn(m, m, |i, j| ws.a[i * m + j]);
         let sv = a
             .singular_values()
@@ -443,13 +442,7 @@ impl LandmarkSpace {
         Ok(max / min)
     }
 
-    fn solve_into_matrix(
-        &self,
-        theta: f64,
-        s: &Weights,
-        d: &[f64],
-        ws: &mut Workspace,
-    ) -> Result<()> {
+    fn solve_into_matrix(&self, theta: f64, s: &Weights, ws: &mut Workspace) -> Result<()> {
         // Same assembly as solve_into, without the factorisation.
         check_theta(theta)?;
         s.check(self.l)?;
@@ -470,7 +463,6 @@ impl LandmarkSpace {
                 }
             }
         }
-        let _ = d;
         Ok(())
     }
 }
