@@ -12,9 +12,23 @@ fn reference_path() -> std::path::PathBuf {
     if let Ok(d) = std::env::var("PINNA_SHARED_DIR") {
         return Path::new(&d).join(rel);
     }
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .ancestors()
-        .map(|a| a.join("shared").join(rel))
+    // The run-time manifest dir first: a shared target dir may hold a binary compiled
+    // from a copy of the workspace elsewhere, whose compile-time path has no `shared/`.
+    let roots: Vec<std::path::PathBuf> = [
+        std::env::var("CARGO_MANIFEST_DIR").ok().map(Into::into),
+        Some(env!("CARGO_MANIFEST_DIR").into()),
+        std::env::current_dir().ok(),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    roots
+        .iter()
+        .flat_map(|r| {
+            r.ancestors()
+                .map(|a| a.join("shared").join(rel))
+                .collect::<Vec<_>>()
+        })
         .find(|p| p.exists())
         .expect("shared/reference/stereo_opencv.json beside the workspace")
 }
