@@ -216,7 +216,9 @@ fn node_elements(mesh: &HexMesh) -> (Vec<usize>, Vec<usize>) {
 fn check_mesh(mesh: &HexMesh) -> Result<()> {
     let n = mesh.node_count();
     if mesh.elements.is_empty() {
-        return Err(DeformError::Invalid("stiffness: mesh has no elements".into()));
+        return Err(DeformError::Invalid(
+            "stiffness: mesh has no elements".into(),
+        ));
     }
     for (ei, e) in mesh.elements.iter().enumerate() {
         if e.iter().any(|&p| p >= n) {
@@ -361,9 +363,8 @@ pub fn assemble_stiffness_general(mesh: &HexMesh, material: Material) -> Result<
         .enumerate()
         .map(|(ei, e)| {
             let x: [[f64; 3]; 8] = std::array::from_fn(|a| mesh.nodes[e[a]]);
-            hex8_stiffness(&x, lame).map_err(|err| {
-                DeformError::Invalid(format!("element {ei}: {err}"))
-            })
+            hex8_stiffness(&x, lame)
+                .map_err(|err| DeformError::Invalid(format!("element {ei}: {err}")))
         })
         .collect::<Result<_>>()?;
     Ok(assemble_with(mesh, |e| &kes[e]))

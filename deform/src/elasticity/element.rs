@@ -48,10 +48,7 @@ pub fn shape_values(xi: [f64; 3]) -> [f64; 8] {
     let r = reference_vertices();
     let mut n = [0.0; 8];
     for a in 0..8 {
-        n[a] = 0.125
-            * (1.0 + r[a][0] * xi[0])
-            * (1.0 + r[a][1] * xi[1])
-            * (1.0 + r[a][2] * xi[2]);
+        n[a] = 0.125 * (1.0 + r[a][0] * xi[0]) * (1.0 + r[a][1] * xi[1]) * (1.0 + r[a][2] * xi[2]);
     }
     n
 }
