@@ -9,6 +9,7 @@
 use clap::{Parser, Subcommand};
 
 mod cmd;
+mod figures;
 mod output;
 
 /// Bat-biosonar pinna analysis: elastic shape fitting, Helmholtz beampatterns, lobes.
@@ -22,6 +23,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run the whole pipeline on the built-in synthetic phantom.
+    Demo(cmd::demo::Args),
     /// Generate the synthetic pinna phantom with its ground truth.
     Phantom(cmd::phantom::Args),
     /// Print what a volume, mesh or result file holds.
@@ -38,12 +41,15 @@ enum Command {
     Validate(cmd::validate::Args),
     /// Receiver beampattern of a hex-mesh shape by Helmholtz FEM (issue 5).
     Beampattern(cmd::beampattern::Args),
+    /// Render one figure (PNG + SVG) or the report from a JSON data file (issue 7).
+    Figure(cmd::figure::Args),
     // New subcommands: one line here, one arm in `main`, one module in `cmd/`.
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Demo(args) => cmd::demo::run(args),
         Command::Phantom(args) => cmd::phantom::run(args),
         Command::FitTruth(args) => cmd::fit_truth::run(args),
         Command::Inspect(args) => cmd::inspect::run(args),
@@ -52,6 +58,7 @@ fn main() {
         Command::Stereo(args) => cmd::stereo::run(args),
         Command::Validate(args) => cmd::validate::run(args),
         Command::Beampattern(args) => cmd::beampattern::run(args),
+        Command::Figure(args) => cmd::figure::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");
