@@ -1,0 +1,109 @@
+//! `pinna figure KIND --data FILE.json --out PREFIX`: one figure from a JSON file of the
+//! matching data struct (`figures::data`), written as `PREFIX.png` and `PREFIX.svg`.
+//!
+//! Kinds and their data: `theta` (ThetaSelectionData), `curvature` (CurvatureData),
+//! `beampattern` (BeampatternMapData), `contours` (ContourPanelsData), `sensitivity`
+//! (SensitivityData), `overlap` (OverlapData), `shapes` (ShapesData). `report` takes
+//! `{"summary": Summary, "figures": [{"path", "caption"}]}` and writes `PREFIX.html`
+//! and `PREFIX.json` (the summary).
+
+use crate::figures::{self, FigureFiles, FigureRef, Summary};
+use anyhow::{Context, Result};
+use clap::{Parser, ValueEnum};
+use serde::de::DeserializeOwned;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum Kind {
+    /// θ selection: RMS and normalised smoothness vs θ (thesis Fig. 4.3).
+    Theta,
+    /// Curvature histogram and surface coloured by curvature (Fig. 4.2).
+    Curvature,
+    /// Beampattern map with −3 dB mainlobe and sidelobe contours (Fig. 6.1).
+    Beampattern,
+    /// −6 dB contours of all frequencies, one panel per instant (Fig. 6.8).
+    Contours,
+    /// Total sensitivity of mainlobe and sidelobes over the cycle (Fig. 6.6).
+    Sensitivity,
+    /// Mainlobe vs sidelobe mean-overlap histograms with the KS result (Fig. 6.7).
+    Overlap,
+    /// Fitted shapes over the cycle (Fig. 4.4).
+    Shapes,
+    /// Self-contained HTML report + summary JSON.
+    Report,
+}
+
+/// Arguments of `pinna figure`.
+#[derive(Parser)]
+#[command(
+    after_help = "Example:\n  pinna figure beampattern --data map70k.json --out out/map70k\n  \
+                        (writes out/map70k.png and out/map70k.svg)"
+)]
+pub struct Args {
+    /// Which figure.
+    #[arg(value_enum)]
+    kind: Kind,
+    /// JSON file holding the figure's data struct.
+    #[arg(long)]
+    data: PathBuf,
+    /// Output prefix: PREFIX.png and PREFIX.svg (PREFIX.html and PREFIX.json for `report`).
+    #[arg(long)]
+    out: PathBuf,
+    /// Print the written paths as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Deserialize)]
+struct ReportInput {
+    summary: Summary,
+    #[serde(default)]
+    figures: Vec<FigureRef>,
+}
+
+fn read<T: DeserializeOwned>(path: &Path, what: &str) -> Result<T> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text)
+        .with_context(|| format!("{}: expected the JSON of {what}", path.display()))
+}
+
+/// Runs `pinna figure`.
+pub fn run(args: Args) -> Result<()> {
+    let p = &args.out;
+    let d = &args.data;
+    let files: Vec<PathBuf> = match args.kind {
+        Kind::Report => {
+            let input: ReportInput = read(d, "{summary, figures}")?;
+            let html = figures::with_ext(p, "html");
+            let json = figures::with_ext(p, "json");
+            figures::write_report(&input.summary, &input.figures, &html)?;
+            figures::write_summary(&input.summary, &json)?;
+            vec![html, json]
+        }
+        kind => {
+            let FigureFiles { png, svg } = match kind {
+                Kind::Theta => figures::theta_selection(&read(d, "ThetaSelectionData")?, p),
+                Kind::Curvature => figures::curvature_figure(&read(d, "CurvatureData")?, p),
+                Kind::Beampattern => figures::beampattern_map(&read(d, "BeampatternMapData")?, p),
+                Kind::Contours => figures::contour_panels(&read(d, "ContourPanelsData")?, p),
+                Kind::Sensitivity => figures::sensitivity_cycle(&read(d, "SensitivityData")?, p),
+                Kind::Overlap => figures::overlap_histograms(&read(d, "OverlapData")?, p),
+                Kind::Shapes => figures::shapes_cycle(&read(d, "ShapesData")?, p),
+                Kind::Report => unreachable!("handled above"),
+            }
+            .with_context(|| format!("drawing {kind:?} from {}", d.display()))?;
+            vec![png, svg]
+        }
+    };
+    if args.json {
+        let list: Vec<String> = files.iter().map(|f| f.display().to_string()).collect();
+        println!("{}", serde_json::json!({ "files": list }));
+    } else {
+        for f in &files {
+            println!("{}", f.display());
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,389 @@
+//! Line and histogram figures: θ selection (Fig. 4.3), total sensitivity over the cycle
+//! (Fig. 6.6), mainlobe vs sidelobe overlap histograms with the KS result (Fig. 6.7).
+
+use super::colour::blue_red_index;
+use super::data::{OverlapData, SensitivityData, ThetaSelectionData};
+use super::{check_len, label_font, render, title_font, Figure, FigureFiles};
+use anyhow::{anyhow, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::Path;
+
+fn finite_range(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    for v in values.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    (lo <= hi).then_some((lo, hi))
+}
+
+/// Pads a range by 5 % each side (and opens a degenerate one).
+fn pad(lo: f64, hi: f64) -> (f64, f64) {
+    let span = hi - lo;
+    if span <= 0.0 {
+        let d = if lo == 0.0 { 1.0 } else { lo.abs() * 0.1 };
+        (lo - d, hi + d)
+    } else {
+        (lo - 0.05 * span, hi + 0.05 * span)
+    }
+}
+
+impl Figure for ThetaSelectionData {
+    fn size(&self) -> (u32, u32) {
+        (900, 560)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, _vector: bool) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        let n = self.theta.len();
+        check_len("rms_m", &self.rms_m, n)?;
+        check_len("smoothness", &self.smoothness, n)?;
+        check_len("fitted", &self.fitted, n)?;
+        if n == 0 || self.theta.iter().any(|t| !(*t > 0.0)) {
+            return Err(anyhow!("theta: expected at least one value, all > 0"));
+        }
+        let (tlo, thi) = finite_range(self.theta.iter().copied()).unwrap_or((1.0, 10.0));
+        let (tlo, thi) = if tlo == thi {
+            (tlo / 2.0, thi * 2.0)
+        } else {
+            (tlo / 1.3, thi * 1.3)
+        };
+        let rms_mm: Vec<f64> = self.rms_m.iter().map(|r| r * 1e3).collect();
+        let (rlo, rhi) = finite_range(rms_mm.iter().copied()).unwrap_or((0.0, 1.0));
+        let (rlo, rhi) = pad(rlo.min(0.0), rhi);
+        let (slo, shi) = finite_range(
+            self.smoothness
+                .iter()
+                .chain(self.fitted.iter())
+                .copied()
+                .chain([self.threshold, 0.0, 1.0]),
+        )
+        .unwrap_or((0.0, 1.0));
+        let (slo, shi) = pad(slo, shi);
+
+        let title = self
+            .title
+            .clone()
+            .unwrap_or_else(|| format!("θ selection: chosen θ = {:.3e}", self.chosen_theta));
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, title_font())
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(70)
+            .right_y_label_area_size(70)
+            .build_cartesian_2d((tlo..thi).log_scale(), rlo..rhi)?
+            .set_secondary_coord((tlo..thi).log_scale(), slo..shi);
+        chart
+            .configure_mesh()
+            .x_desc("θ (log scale)")
+            .y_desc("landmark RMS (mm)")
+            .x_label_formatter(&|v| format!("{v:.0e}"))
+            .label_style(label_font(14))
+            .axis_desc_style(label_font(16))
+            .draw()?;
+        chart
+            .configure_secondary_axes()
+            .y_desc("normalised smoothness")
+            .label_style(label_font(14))
+            .axis_desc_style(label_font(16))
+            .draw()?;
+
+        let blue = RGBColor(30, 70, 200);
+        chart
+            .draw_series(
+                self.theta
+                    .iter()
+                    .zip(&rms_mm)
+                    .filter(|(_, r)| r.is_finite())
+                    .map(|(&t, &r)| {
+                        EmptyElement::at((t, r))
+                            + Rectangle::new([(-4, -4), (4, 4)], blue.stroke_width(2))
+                    }),
+            )?
+            .label("RMS (squares)")
+            .legend(move |(x, y)| Rectangle::new([(x + 6, y - 4), (x + 14, y + 4)], blue));
+        chart
+            .draw_secondary_series(
+                self.theta
+                    .iter()
+                    .zip(&self.smoothness)
+                    .filter(|(_, s)| s.is_finite())
+                    .map(|(&t, &s)| Cross::new((t, s), 5, BLACK.stroke_width(2))),
+            )?
+            .label("smoothness (crosses)")
+            .legend(|(x, y)| Cross::new((x + 10, y), 5, BLACK.stroke_width(2)));
+        chart
+            .draw_secondary_series(LineSeries::new(
+                self.theta.iter().copied().zip(self.fitted.iter().copied()),
+                RED.stroke_width(2),
+            ))?
+            .label("polynomial fit")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
+        chart
+            .draw_secondary_series(DashedLineSeries::new(
+                [(tlo, self.threshold), (thi, self.threshold)],
+                8,
+                5,
+                RGBColor(90, 90, 90).stroke_width(2).into(),
+            ))?
+            .label(format!("threshold {:.2}", self.threshold))
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(90, 90, 90)));
+        let green = RGBColor(0, 150, 60);
+        chart
+            .draw_secondary_series(DashedLineSeries::new(
+                [(self.chosen_theta, slo), (self.chosen_theta, shi)],
+                4,
+                4,
+                green.stroke_width(2).into(),
+            ))?
+            .label(format!("chosen θ = {:.3e}", self.chosen_theta))
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], green.stroke_width(2))
+            });
+        chart.draw_secondary_series(std::iter::once(Circle::new(
+            (self.chosen_theta, self.threshold),
+            7,
+            green.filled(),
+        )))?;
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .label_font(label_font(14))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()?;
+        Ok(())
+    }
+}
+
+/// θ selection figure (thesis Fig. 4.3) → `PREFIX.png`, `PREFIX.svg`.
+pub fn theta_selection(data: &ThetaSelectionData, prefix: &Path) -> Result<FigureFiles> {
+    render(data, prefix)
+}
+
+impl Figure for SensitivityData {
+    fn size(&self) -> (u32, u32) {
+        (900, 560)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, _vector: bool) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        let n = self.instants.len();
+        if n == 0 {
+            return Err(anyhow!("instants: expected at least one instant"));
+        }
+        for s in &self.series {
+            check_len(&format!("series '{}' mainlobe", s.label), &s.mainlobe, n)?;
+            check_len(&format!("series '{}' sidelobe", s.label), &s.sidelobe, n)?;
+        }
+        let (xlo, xhi) = finite_range(self.instants.iter().copied()).unwrap_or((0.0, 1.0));
+        let (xlo, xhi) = pad(xlo, xhi);
+        let (ylo, yhi) = finite_range(
+            self.series
+                .iter()
+                .flat_map(|s| s.mainlobe.iter().chain(&s.sidelobe))
+                .filter_map(|v| *v),
+        )
+        .unwrap_or((0.0, 1.0));
+        let (ylo, yhi) = pad(ylo.min(0.0), yhi);
+        let title = self
+            .title
+            .clone()
+            .unwrap_or_else(|| "Total sensitivity of mainlobe and sidelobes over the cycle".into());
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, title_font())
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(70)
+            .build_cartesian_2d(xlo..xhi, ylo..yhi)?;
+        chart
+            .configure_mesh()
+            .x_desc("instant")
+            .y_desc(
+                self.unit
+                    .clone()
+                    .unwrap_or_else(|| "total sensitivity".into()),
+            )
+            .label_style(label_font(14))
+            .axis_desc_style(label_font(16))
+            .draw()?;
+        let ns = self.series.len();
+        for (k, s) in self.series.iter().enumerate() {
+            let colour = if s.label.eq_ignore_ascii_case("mean") {
+                BLACK
+            } else {
+                blue_red_index(k, ns)
+            };
+            let main: Vec<(f64, f64)> = self
+                .instants
+                .iter()
+                .zip(&s.mainlobe)
+                .filter_map(|(&x, y)| y.map(|y| (x, y)))
+                .collect();
+            let side: Vec<(f64, f64)> = self
+                .instants
+                .iter()
+                .zip(&s.sidelobe)
+                .filter_map(|(&x, y)| y.map(|y| (x, y)))
+                .collect();
+            chart
+                .draw_series(LineSeries::new(main.clone(), colour.stroke_width(2)))?
+                .label(format!("{} mainlobe", s.label))
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                });
+            chart.draw_series(main.iter().map(|&p| Circle::new(p, 4, colour.filled())))?;
+            chart
+                .draw_series(DashedLineSeries::new(
+                    side.clone(),
+                    6,
+                    4,
+                    colour.stroke_width(2).into(),
+                ))?
+                .label(format!("{} sidelobes", s.label))
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 8, y)], colour.stroke_width(2))
+                });
+            chart.draw_series(
+                side.iter()
+                    .map(|&p| TriangleMarker::new(p, 5, colour.filled())),
+            )?;
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .label_font(label_font(13))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()?;
+        Ok(())
+    }
+}
+
+/// Total sensitivity over the cycle (thesis Fig. 6.6) → `PREFIX.png`, `PREFIX.svg`.
+pub fn sensitivity_cycle(data: &SensitivityData, prefix: &Path) -> Result<FigureFiles> {
+    render(data, prefix)
+}
+
+/// Counts of `values` in `bins` equal bins over [lo, hi] (the top edge is closed).
+pub(crate) fn histogram(values: &[f64], lo: f64, hi: f64, bins: usize) -> Vec<usize> {
+    let mut counts = vec![0usize; bins.max(1)];
+    let w = (hi - lo) / counts.len() as f64;
+    for &v in values.iter().filter(|v| v.is_finite()) {
+        if v < lo || v > hi || w <= 0.0 {
+            continue;
+        }
+        let i = (((v - lo) / w) as usize).min(counts.len() - 1);
+        counts[i] += 1;
+    }
+    counts
+}
+
+/// Draws histogram bars (counts over equal bins of [lo, hi]) in a chart.
+pub(crate) fn draw_bars<DB: DrawingBackend>(
+    chart: &mut ChartContext<
+        '_,
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    counts: &[usize],
+    lo: f64,
+    hi: f64,
+    colour: RGBColor,
+    label: &str,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let w = (hi - lo) / counts.len().max(1) as f64;
+    chart
+        .draw_series(counts.iter().enumerate().map(|(i, &c)| {
+            let x0 = lo + i as f64 * w;
+            Rectangle::new([(x0, 0.0), (x0 + w, c as f64)], colour.mix(0.5).filled())
+        }))?
+        .label(label.to_string())
+        .legend(move |(x, y)| {
+            Rectangle::new([(x + 4, y - 5), (x + 16, y + 5)], colour.mix(0.5).filled())
+        });
+    chart.draw_series(
+        counts
+            .iter()
+            .enumerate()
+            .filter(|(_, &c)| c > 0)
+            .map(|(i, &c)| {
+                let x0 = lo + i as f64 * w;
+                Rectangle::new([(x0, 0.0), (x0 + w, c as f64)], colour.stroke_width(1))
+            }),
+    )?;
+    Ok(())
+}
+
+impl Figure for OverlapData {
+    fn size(&self) -> (u32, u32) {
+        (900, 560)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, _vector: bool) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        let bins = self.bins.unwrap_or(20).max(1);
+        let main = histogram(&self.mainlobe, 0.0, 1.0, bins);
+        let side = histogram(&self.sidelobe, 0.0, 1.0, bins);
+        let ymax = main.iter().chain(&side).copied().max().unwrap_or(0).max(1) as f64 * 1.15;
+        let title = self.title.clone().unwrap_or_else(|| {
+            format!(
+                "Mean overlap, mainlobe vs sidelobes: KS D = {:.3}, p = {:.3e}",
+                self.ks.statistic, self.ks.pvalue
+            )
+        });
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, title_font())
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..1.0, 0.0..ymax)?;
+        chart
+            .configure_mesh()
+            .x_desc("mean beam overlap of adjacent frequencies")
+            .y_desc("count")
+            .label_style(label_font(14))
+            .axis_desc_style(label_font(16))
+            .draw()?;
+        draw_bars(
+            &mut chart,
+            &main,
+            0.0,
+            1.0,
+            RGBColor(30, 70, 220),
+            &format!("mainlobe (n = {})", self.mainlobe.len()),
+        )?;
+        draw_bars(
+            &mut chart,
+            &side,
+            0.0,
+            1.0,
+            RGBColor(220, 30, 30),
+            &format!("sidelobes (n = {})", self.sidelobe.len()),
+        )?;
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .label_font(label_font(14))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()?;
+        Ok(())
+    }
+}
+
+/// Overlap histograms with the KS result in the title (thesis Fig. 6.7).
+pub fn overlap_histograms(data: &OverlapData, prefix: &Path) -> Result<FigureFiles> {
+    render(data, prefix)
+}

@@ -1,0 +1,208 @@
+//! Figures of issue 7 (plotters; PNG and SVG) and the HTML report.
+//!
+//! Each figure is a function over a plain data struct of [`data`] that writes
+//! `PREFIX.png` and `PREFIX.svg` atomically (temporary file + rename) and returns both
+//! paths. Text uses DejaVu Sans, compiled into the binary (`cli/assets/DejaVuSans.ttf`,
+//! Bitstream Vera licence, see `cli/assets/DejaVuSans-LICENSE.txt`) and registered with
+//! plotters' `ab_glyph` font table, so labels render without any system font.
+//!
+//! PNG rasters (beampattern maps, surfaces) are drawn per pixel (inverse projection,
+//! z-buffer); the SVG variants of the same panels use polygons (one per grid cell,
+//! painter's algorithm for triangles), so both files show the same picture.
+
+#![allow(dead_code)] // the demo pipeline calls only some figures so far
+
+pub mod charts;
+pub mod colour;
+pub mod data;
+pub mod map;
+pub mod raster;
+pub mod report;
+#[cfg(test)]
+mod tests;
+
+use anyhow::{anyhow, Context, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+
+#[allow(unused_imports)]
+pub use charts::{overlap_histograms, sensitivity_cycle, theta_selection};
+#[allow(unused_imports)]
+pub use data::*;
+#[allow(unused_imports)]
+pub use map::{beampattern_map, contour_panels, hammer, hammer_inverse};
+#[allow(unused_imports)]
+pub use raster::{curvature_figure, shapes_cycle};
+#[allow(unused_imports)]
+pub use report::{write_report, write_summary, FigureRef, InstantRow, Summary};
+
+static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+
+/// Registers the bundled font under every family name plotters asks for.
+pub fn ensure_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        for family in ["sans-serif", "serif", "monospace"] {
+            for style in [FontStyle::Normal, FontStyle::Bold] {
+                // The font is compiled in and known to parse; a failure here is a build error.
+                let _ = plotters::style::register_font(family, style, FONT);
+            }
+        }
+    });
+}
+
+/// The two files a figure writes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FigureFiles {
+    pub png: PathBuf,
+    pub svg: PathBuf,
+}
+
+/// A figure drawable on any plotters backend. `vector` is true for SVG (polygons instead
+/// of per-pixel rasters).
+pub(crate) trait Figure {
+    fn size(&self) -> (u32, u32);
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, vector: bool) -> Result<()>
+    where
+        DB::ErrorType: 'static;
+}
+
+/// `PREFIX` + `.ext` (the prefix's own dots are kept: `out/map.60kHz` → `out/map.60kHz.png`).
+pub fn with_ext(prefix: &Path, ext: &str) -> PathBuf {
+    let mut s = prefix.as_os_str().to_owned();
+    s.push(".");
+    s.push(ext);
+    PathBuf::from(s)
+}
+
+/// Renders `fig` to `PREFIX.png` and `PREFIX.svg`, each atomically.
+pub(crate) fn render<F: Figure>(fig: &F, prefix: &Path) -> Result<FigureFiles> {
+    ensure_font();
+    let (w, h) = fig.size();
+    let png_path = with_ext(prefix, "png");
+    let svg_path = with_ext(prefix, "svg");
+
+    let mut rgb = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
+        root.fill(&WHITE)?;
+        fig.draw(&root, false)?;
+        root.present()?;
+    }
+    let png_bytes = encode_png(&rgb, w, h)?;
+    crate::output::write_bytes_atomic(&png_path, &png_bytes)?;
+
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
+        root.fill(&WHITE)?;
+        fig.draw(&root, true)?;
+        root.present()?;
+    }
+    crate::output::write_bytes_atomic(&svg_path, svg.as_bytes())?;
+    Ok(FigureFiles {
+        png: png_path,
+        svg: svg_path,
+    })
+}
+
+/// 8-bit RGB PNG.
+pub fn encode_png(rgb: &[u8], w: u32, h: u32) -> Result<Vec<u8>> {
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, w, h);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut writer = enc.write_header().context("PNG header")?;
+        writer.write_image_data(rgb).context("PNG data")?;
+    }
+    Ok(out)
+}
+
+/// Title font.
+pub(crate) fn title_font() -> TextStyle<'static> {
+    ("sans-serif", 22).into_font().into()
+}
+
+/// Label font of a given size.
+pub(crate) fn label_font(size: u32) -> TextStyle<'static> {
+    ("sans-serif", size).into_font().into()
+}
+
+/// Checks that `values` has `n` entries; `what` names the field.
+pub(crate) fn check_len<T>(what: &str, values: &[T], n: usize) -> Result<()> {
+    if values.len() != n {
+        return Err(anyhow!("{what}: {} values, expected {n}", values.len()));
+    }
+    Ok(())
+}
+
+/// Draws a vertical colour bar in `area` for values lo..hi with `ticks` labels.
+pub(crate) fn colour_bar<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    lo: f64,
+    hi: f64,
+    label: &str,
+    cmap: fn(f64) -> RGBColor,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let (w, h) = area.dim_in_pixel();
+    let (w, h) = (w as i32, h as i32);
+    let top = 30;
+    let bottom = h - 30;
+    let x0 = 8;
+    let x1 = (x0 + 18).min(w);
+    let steps = 64;
+    for i in 0..steps {
+        let t0 = i as f64 / steps as f64;
+        let t1 = (i + 1) as f64 / steps as f64;
+        let y0 = bottom - ((bottom - top) as f64 * t1).round() as i32;
+        let y1 = bottom - ((bottom - top) as f64 * t0).round() as i32;
+        area.draw(&Rectangle::new(
+            [(x0, y0), (x1, y1)],
+            cmap((t0 + t1) / 2.0).filled(),
+        ))?;
+    }
+    area.draw(&Rectangle::new(
+        [(x0, top), (x1, bottom)],
+        BLACK.stroke_width(1),
+    ))?;
+    let font = label_font(14);
+    for k in 0..=4 {
+        let t = k as f64 / 4.0;
+        let v = lo + (hi - lo) * t;
+        let y = bottom - ((bottom - top) as f64 * t).round() as i32;
+        area.draw(&PathElement::new(vec![(x1, y), (x1 + 4, y)], BLACK))?;
+        area.draw(&Text::new(
+            format_tick(v),
+            (x1 + 6, y),
+            font.pos(plotters::style::text_anchor::Pos::new(
+                plotters::style::text_anchor::HPos::Left,
+                plotters::style::text_anchor::VPos::Center,
+            )),
+        ))?;
+    }
+    area.draw(&Text::new(
+        label.to_string(),
+        (x0, top - 18),
+        label_font(14),
+    ))?;
+    Ok(())
+}
+
+/// Short tick text: 3 significant digits, scientific outside 1e-2..1e4.
+pub(crate) fn format_tick(v: f64) -> String {
+    let a = v.abs();
+    if a != 0.0 && !(1e-2..1e4).contains(&a) {
+        format!("{v:.2e}")
+    } else if a >= 100.0 {
+        format!("{v:.0}")
+    } else if a >= 10.0 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.2}")
+    }
+}

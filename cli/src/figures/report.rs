@@ -1,0 +1,224 @@
+//! `summary.json` and the self-contained `report.html` (issue 7, item 4).
+//!
+//! The summary's field names are a stable interface for scripts: `instants` = list of
+//! `{instant, theta, rms_landmarks_m, mainlobe_sensitivity, sidelobe_sensitivity,
+//! mainlobe_overlap, sidelobe_overlap}` (plus the optional `smoothness`), and
+//! `ks` = `{statistic, pvalue}`. The report embeds every figure (PNG as base64 data URI,
+//! SVG inline), so it opens offline with no external resource and no JavaScript.
+
+use super::data::Ks;
+use anyhow::{anyhow, Context, Result};
+use base64::Engine;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// One instant of the cycle. Sensitivities and overlaps are means over the frequencies;
+/// `None` (JSON `null`) where there is no value (e.g. no sidelobe).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InstantRow {
+    pub instant: usize,
+    pub theta: f64,
+    pub rms_landmarks_m: f64,
+    pub mainlobe_sensitivity: Option<f64>,
+    pub sidelobe_sensitivity: Option<f64>,
+    pub mainlobe_overlap: Option<f64>,
+    pub sidelobe_overlap: Option<f64>,
+    /// Normalised smoothness at the chosen θ.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub smoothness: Option<f64>,
+}
+
+/// Everything `summary.json` holds and `report.html` shows.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub instants: Vec<InstantRow>,
+    /// Two-sample KS test of mainlobe vs sidelobe mean overlaps.
+    pub ks: Ks,
+    /// Further named statistics (e.g. mean overlaps, sample sizes), shown in the report.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub statistics: BTreeMap<String, f64>,
+    /// Report title.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub title: Option<String>,
+}
+
+/// A figure file to embed, with its caption.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FigureRef {
+    pub path: PathBuf,
+    pub caption: String,
+}
+
+/// Writes `summary` as pretty JSON to `path`, atomically. Deterministic bytes for equal input.
+pub fn write_summary(summary: &Summary, path: &Path) -> Result<()> {
+    let mut text = serde_json::to_string_pretty(summary).context("serialising summary")?;
+    text.push('\n');
+    crate::output::write_bytes_atomic(path, text.as_bytes())
+}
+
+/// Reads a `summary.json`.
+pub fn read_summary(path: &Path) -> Result<Summary> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{}: not a summary", path.display()))
+}
+
+fn escape(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&#39;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+fn num(v: Option<f64>, digits: usize) -> String {
+    match v {
+        Some(x) if x.is_finite() => {
+            let a = x.abs();
+            if a != 0.0 && !(1e-3..1e4).contains(&a) {
+                format!("{x:.digits$e}")
+            } else {
+                format!("{x:.digits$}")
+            }
+        }
+        _ => "—".into(),
+    }
+}
+
+/// The report page as a string.
+pub fn report_html(summary: &Summary, figures: &[FigureRef]) -> Result<String> {
+    let title = summary
+        .title
+        .clone()
+        .unwrap_or_else(|| "pinna cycle analysis".into());
+    let mut h = String::new();
+    let _ = write!(
+        h,
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n\
+         <meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n\
+         <title>{t}</title>\n<style>\n\
+         body {{ font-family: sans-serif; margin: 2em auto; max-width: 1250px; color: #222; }}\n\
+         table {{ border-collapse: collapse; margin: 1em 0; }}\n\
+         th, td {{ border: 1px solid #bbb; padding: 0.3em 0.7em; text-align: right; }}\n\
+         th {{ background: #eee; }}\n\
+         figure {{ margin: 1.5em 0; }}\n\
+         figure img, figure svg {{ max-width: 100%; height: auto; border: 1px solid #ddd; }}\n\
+         figcaption {{ font-size: 0.95em; color: #444; margin-top: 0.3em; }}\n\
+         </style>\n</head>\n<body>\n<h1>{t}</h1>\n",
+        t = escape(&title)
+    );
+
+    h.push_str("<h2>Per instant</h2>\n<table id=\"instants\">\n<thead><tr>");
+    for col in [
+        "instant",
+        "θ",
+        "landmark RMS (mm)",
+        "smoothness",
+        "mainlobe sensitivity",
+        "sidelobe sensitivity",
+        "mainlobe overlap",
+        "sidelobe overlap",
+    ] {
+        let _ = write!(h, "<th>{}</th>", escape(col));
+    }
+    h.push_str("</tr></thead>\n<tbody>\n");
+    for r in &summary.instants {
+        let _ = writeln!(
+            h,
+            "<tr id=\"instant-{i}\"><td>{i}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            num(Some(r.theta), 3),
+            num(Some(r.rms_landmarks_m * 1e3), 4),
+            num(r.smoothness, 3),
+            num(r.mainlobe_sensitivity, 4),
+            num(r.sidelobe_sensitivity, 4),
+            num(r.mainlobe_overlap, 3),
+            num(r.sidelobe_overlap, 3),
+            i = r.instant,
+        );
+    }
+    h.push_str("</tbody>\n</table>\n");
+
+    h.push_str("<h2>Statistics</h2>\n<table id=\"statistics\">\n<tbody>\n");
+    let _ = writeln!(
+        h,
+        "<tr><th>KS statistic D (mainlobe vs sidelobe overlap)</th><td>{}</td></tr>",
+        num(Some(summary.ks.statistic), 4)
+    );
+    let _ = writeln!(
+        h,
+        "<tr><th>KS p-value</th><td>{}</td></tr>",
+        num(Some(summary.ks.pvalue), 4)
+    );
+    for (k, v) in &summary.statistics {
+        let _ = writeln!(
+            h,
+            "<tr><th>{}</th><td>{}</td></tr>",
+            escape(k),
+            num(Some(*v), 4)
+        );
+    }
+    h.push_str("</tbody>\n</table>\n");
+
+    if !figures.is_empty() {
+        h.push_str("<h2>Figures</h2>\n");
+    }
+    for (k, f) in figures.iter().enumerate() {
+        let ext = f
+            .path
+            .extension()
+            .and_then(|e| e.to_str())
+            .unwrap_or("")
+            .to_ascii_lowercase();
+        let _ = writeln!(h, "<figure id=\"figure-{}\">", k + 1);
+        match ext.as_str() {
+            "png" => {
+                let bytes = std::fs::read(&f.path)
+                    .with_context(|| format!("reading figure {}", f.path.display()))?;
+                let b64 = base64::engine::general_purpose::STANDARD.encode(bytes);
+                let _ = writeln!(
+                    h,
+                    "<img alt=\"{}\" src=\"data:image/png;base64,{b64}\">",
+                    escape(&f.caption)
+                );
+            }
+            "svg" => {
+                let text = std::fs::read_to_string(&f.path)
+                    .with_context(|| format!("reading figure {}", f.path.display()))?;
+                let start = text
+                    .find("<svg")
+                    .ok_or_else(|| anyhow!("figure {}: no <svg> element", f.path.display()))?;
+                h.push_str(&text[start..]);
+                h.push('\n');
+            }
+            other => {
+                return Err(anyhow!(
+                    "figure {}: extension '{other}', expected png or svg",
+                    f.path.display()
+                ))
+            }
+        }
+        let _ = writeln!(
+            h,
+            "<figcaption>Figure {}. {}</figcaption>\n</figure>",
+            k + 1,
+            escape(&f.caption)
+        );
+    }
+    h.push_str("</body>\n</html>\n");
+    Ok(h)
+}
+
+/// Writes the self-contained report page to `path`, atomically.
+pub fn write_report(summary: &Summary, figures: &[FigureRef], path: &Path) -> Result<()> {
+    let html = report_html(summary, figures)?;
+    crate::output::write_bytes_atomic(path, html.as_bytes())
+}
