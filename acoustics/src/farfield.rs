@@ -135,7 +135,7 @@ impl Cutoff {
 }
 
 /// One quadrature point: position, weight·∇χ, u, weight·∇u·∇χ.
-type QuadPoint = ([f64; 3], [f64; 3], Complex64, Complex64);
+type QuadPoint = ([f64; 3], [f64; 3], Complex64, Complex64, [u32; 3]);
 
 /// What the far-field integral keeps from one solve.
 #[derive(Clone, Debug)]
@@ -152,6 +152,10 @@ pub struct FarField {
     pub wgrad_u_chi: Vec<Complex64>,
     /// Mirror plane (axis, coordinate) of a rigid baffle, if any.
     pub mirror: Option<(usize, f64)>,
+    /// Lattice index of each point per axis: 2·cell + Gauss point (0/1); coordinate
+    /// `origin + h (cell + g₀|g₁)`. Lets [`FarField::eval`] factor w = Π_a e^{−ik x̂_a y_a}.
+    pub lattice: Vec<[u32; 3]>,
+    lattice_coords: [Vec<f64>; 3],
 }
 
 impl FarField {
@@ -234,7 +238,12 @@ impl FarField {
                         }
                         let wg = [gc[0] * wq, gc[1] * wq, gc[2] * wq];
                         let gd = du[0] * wg[0] + du[1] * wg[1] + du[2] * wg[2];
-                        out.push((y, wg, uq, gd));
+                        let li = [
+                            (2 * i + (d & 1)) as u32,
+                            (2 * j + ((d >> 1) & 1)) as u32,
+                            (2 * kk + (d >> 2)) as u32,
+                        ];
+                        out.push((y, wg, uq, gd, li));
                     }
                 }
                 out
@@ -247,12 +256,19 @@ impl FarField {
             u: Vec::new(),
             wgrad_u_chi: Vec::new(),
             mirror,
+            lattice: Vec::new(),
+            lattice_coords: [0, 1, 2].map(|a| {
+                (0..2 * n[a])
+                    .map(|l| grid.origin[a] + h * ((l / 2) as f64 + gp[l % 2]))
+                    .collect()
+            }),
         };
         for v in per.into_iter().flatten() {
             ff.points.push(v.0);
             ff.wgrad_chi.push(v.1);
             ff.u.push(v.2);
             ff.wgrad_u_chi.push(v.3);
+            ff.lattice.push(v.4);
         }
         Ok(ff)
     }
@@ -272,18 +288,24 @@ impl FarField {
         }
         let mut total = Complex64::new(0.0, 0.0);
         for (d, sh) in &dirs {
-            let phase0 = sh[0] + sh[1] + sh[2];
+            let phase0 = Complex64::from_polar(1.0, -k * (sh[0] + sh[1] + sh[2]));
+            // separable plane wave: e^{−ik x̂·y} = Π_a e^{−ik x̂_a y_a} on the lattice
+            let tables: [Vec<Complex64>; 3] = [0, 1, 2].map(|a| {
+                self.lattice_coords[a]
+                    .iter()
+                    .map(|&y| Complex64::from_polar(1.0, -k * d[a] * y))
+                    .collect()
+            });
             let parts: Vec<Complex64> = self
-                .points
+                .lattice
                 .par_chunks(8192)
                 .enumerate()
-                .map(|(ci, pts)| {
+                .map(|(ci, idx)| {
                     let base = ci * 8192;
                     let mut acc = Complex64::new(0.0, 0.0);
-                    for (l, y) in pts.iter().enumerate() {
+                    for (l, li) in idx.iter().enumerate() {
                         let q = base + l;
-                        let ph = -k * (d[0] * y[0] + d[1] * y[1] + d[2] * y[2] + phase0);
-                        let w = Complex64::from_polar(1.0, ph);
+                        let w = tables[0][li[0] as usize] * tables[1][li[1] as usize] * tables[2][li[2] as usize];
                         let gc = self.wgrad_chi[q];
                         let dg = d[0] * gc[0] + d[1] * gc[1] + d[2] * gc[2];
                         // (u ∇w − w ∇u)·∇χ = w (−ik u x̂·∇χ − ∇u·∇χ)
@@ -292,7 +314,7 @@ impl FarField {
                     acc
                 })
                 .collect();
-            total += parts.iter().sum::<Complex64>();
+            total += phase0 * parts.iter().sum::<Complex64>();
         }
         -total / (4.0 * std::f64::consts::PI)
     }
@@ -300,6 +322,28 @@ impl FarField {
     /// u∞ for many directions.
     pub fn eval_many(&self, dirs: &[[f64; 3]]) -> Vec<Complex64> {
         dirs.iter().map(|&d| self.eval(d)).collect()
+    }
+
+    /// u∞ by direct evaluation of e^{−ik x̂·y} at every point (reference for `eval`).
+    pub fn eval_direct(&self, xhat: [f64; 3]) -> Complex64 {
+        let k = self.k;
+        let ik = Complex64::new(0.0, k);
+        let mut dirs = vec![(xhat, 0.0)];
+        if let Some((a, p)) = self.mirror {
+            let mut r = xhat;
+            r[a] = -r[a];
+            dirs.push((r, 2.0 * p * xhat[a]));
+        }
+        let mut total = Complex64::new(0.0, 0.0);
+        for (d, ph0) in &dirs {
+            for (q, y) in self.points.iter().enumerate() {
+                let w = Complex64::from_polar(1.0, -k * (d[0] * y[0] + d[1] * y[1] + d[2] * y[2] + ph0));
+                let gc = self.wgrad_chi[q];
+                let dg = d[0] * gc[0] + d[1] * gc[1] + d[2] * gc[2];
+                total += w * (-ik * self.u[q] * dg - self.wgrad_u_chi[q]);
+            }
+        }
+        -total / (4.0 * std::f64::consts::PI)
     }
 }
 

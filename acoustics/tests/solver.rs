@@ -187,7 +187,10 @@ fn free_space_monopole_converges_to_exact() {
                 1.0 / (4.0 * PI),
                 -k * (d[0] * x0[0] + d[1] * x0[1] + d[2] * x0[2]),
             );
-            e = e.max((ff.eval(d) - ex).norm() / ex.norm());
+            let v = ff.eval(d);
+            let vd = ff.eval_direct(d);
+            assert!((v - vd).norm() <= 1e-9 * vd.norm(), "separable vs direct far field");
+            e = e.max((v - ex).norm() / ex.norm());
         }
         // near field: nodal relative L2 error over the physical region, |x − x₀| > λ/2
         let (lo, hi) = grid.physical_box();
