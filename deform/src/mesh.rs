@@ -119,8 +119,8 @@ impl HexMesh {
     pub fn element_centre(&self, e: usize) -> [f64; 3] {
         let mut c = [0.0; 3];
         for &n in &self.elements[e] {
-            for d in 0..3 {
-                c[d] += self.nodes[n][d] / 8.0;
+            for (cd, xd) in c.iter_mut().zip(self.nodes[n]) {
+                *cd += xd / 8.0;
             }
         }
         c
