@@ -65,10 +65,12 @@ impl Figure for ThetaSelectionData {
         .unwrap_or((0.0, 1.0));
         let (slo, shi) = pad(slo, shi);
 
-        let title = self
-            .title
-            .clone()
-            .unwrap_or_else(|| format!("θ selection: chosen θ = {:.3e}", self.chosen_theta));
+        let title = self.title.clone().unwrap_or_else(|| {
+            format!(
+                "θ selection: chosen θ = {}",
+                super::format_tick(self.chosen_theta)
+            )
+        });
         let mut chart = ChartBuilder::on(root)
             .caption(title, title_font())
             .margin(15)
@@ -140,7 +142,10 @@ impl Figure for ThetaSelectionData {
                 4,
                 green.stroke_width(2).into(),
             ))?
-            .label(format!("chosen θ = {:.3e}", self.chosen_theta))
+            .label(format!(
+                "chosen θ = {}",
+                super::format_tick(self.chosen_theta)
+            ))
             .legend(move |(x, y)| {
                 PathElement::new(vec![(x, y), (x + 20, y)], green.stroke_width(2))
             });
@@ -151,7 +156,7 @@ impl Figure for ThetaSelectionData {
         )))?;
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
+            .position(SeriesLabelPosition::MiddleLeft)
             .label_font(label_font(14))
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
@@ -196,14 +201,25 @@ impl Figure for SensitivityData {
             .title
             .clone()
             .unwrap_or_else(|| "Total sensitivity of mainlobe and sidelobes over the cycle".into());
-        let mut chart = ChartBuilder::on(root)
-            .caption(title, title_font())
+        let root = root.titled(&title, title_font())?;
+        let (w, _) = root.dim_in_pixel();
+        let (plot_area, legend_area) = root.split_horizontally(w as i32 - 200);
+        let integer_x = self.instants.iter().all(|x| x.fract() == 0.0);
+        let mut chart = ChartBuilder::on(&plot_area)
             .margin(15)
             .x_label_area_size(45)
             .y_label_area_size(70)
             .build_cartesian_2d(xlo..xhi, ylo..yhi)?;
         chart
             .configure_mesh()
+            .x_labels(if integer_x { n.min(12) + 1 } else { 10 })
+            .x_label_formatter(&|v| {
+                if integer_x {
+                    format!("{v:.0}")
+                } else {
+                    format!("{v:.2}")
+                }
+            })
             .x_desc("instant")
             .y_desc(
                 self.unit
@@ -232,36 +248,44 @@ impl Figure for SensitivityData {
                 .zip(&s.sidelobe)
                 .filter_map(|(&x, y)| y.map(|y| (x, y)))
                 .collect();
-            chart
-                .draw_series(LineSeries::new(main.clone(), colour.stroke_width(2)))?
-                .label(format!("{} mainlobe", s.label))
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
-                });
+            chart.draw_series(LineSeries::new(main.clone(), colour.stroke_width(2)))?;
+            let ly = 40 + 40 * k as i32;
+            legend_area.draw(&PathElement::new(
+                vec![(5, ly), (35, ly)],
+                colour.stroke_width(2),
+            ))?;
+            legend_area.draw(&Circle::new((20, ly), 4, colour.filled()))?;
+            legend_area.draw(&Text::new(
+                format!("{} mainlobe", s.label),
+                (42, ly - 7),
+                label_font(13),
+            ))?;
+            legend_area.draw(&PathElement::new(
+                vec![(5, ly + 17), (14, ly + 17)],
+                colour.stroke_width(2),
+            ))?;
+            legend_area.draw(&PathElement::new(
+                vec![(26, ly + 17), (35, ly + 17)],
+                colour.stroke_width(2),
+            ))?;
+            legend_area.draw(&TriangleMarker::new((20, ly + 17), 5, colour.filled()))?;
+            legend_area.draw(&Text::new(
+                format!("{} sidelobes", s.label),
+                (42, ly + 10),
+                label_font(13),
+            ))?;
             chart.draw_series(main.iter().map(|&p| Circle::new(p, 4, colour.filled())))?;
-            chart
-                .draw_series(DashedLineSeries::new(
-                    side.clone(),
-                    6,
-                    4,
-                    colour.stroke_width(2).into(),
-                ))?
-                .label(format!("{} sidelobes", s.label))
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 8, y)], colour.stroke_width(2))
-                });
+            chart.draw_series(DashedLineSeries::new(
+                side.clone(),
+                6,
+                4,
+                colour.stroke_width(2).into(),
+            ))?;
             chart.draw_series(
                 side.iter()
                     .map(|&p| TriangleMarker::new(p, 5, colour.filled())),
             )?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font(label_font(13))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()?;
         Ok(())
     }
 }
@@ -353,6 +377,7 @@ impl Figure for OverlapData {
             .configure_mesh()
             .x_desc("mean beam overlap of adjacent frequencies")
             .y_desc("count")
+            .y_label_formatter(&|v| format!("{v:.0}"))
             .label_style(label_font(14))
             .axis_desc_style(label_font(16))
             .draw()?;

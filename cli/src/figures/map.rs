@@ -201,8 +201,8 @@ where
             let (x, y) = proj.to_px(k as f64, 0.0);
             area.draw(&Text::new(
                 format!("{k}°"),
-                (x, y + 3),
-                font.pos(Pos::new(HPos::Center, VPos::Top)),
+                (x, y + 10),
+                font.pos(Pos::new(HPos::Center, VPos::Center)),
             ))?;
         }
         for k in [-60, -30, 30, 60] {

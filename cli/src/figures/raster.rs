@@ -289,6 +289,7 @@ impl Figure for CurvatureData {
             .configure_mesh()
             .x_desc("maximum principal curvature (1/mm)")
             .y_desc("vertices")
+            .y_label_formatter(&|v| format!("{v:.0}"))
             .label_style(label_font(14))
             .axis_desc_style(label_font(16))
             .draw()?;
