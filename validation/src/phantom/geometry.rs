@@ -83,7 +83,7 @@ impl Default for EarShape {
             ridge_width_m: 0.35e-3,
             base_thickness_m: 0.8e-3,
             base_margin_m: 3e-3,
-            canal_height_m: 1e-3,
+            canal_height_m: 2e-3,
         }
     }
 }
