@@ -43,7 +43,7 @@ impl Figure for ThetaSelectionData {
         check_len("rms_m", &self.rms_m, n)?;
         check_len("smoothness", &self.smoothness, n)?;
         check_len("fitted", &self.fitted, n)?;
-        if n == 0 || self.theta.iter().any(|t| !(*t > 0.0)) {
+        if n == 0 || self.theta.iter().any(|t| t.is_nan() || *t <= 0.0) {
             return Err(anyhow!("theta: expected at least one value, all > 0"));
         }
         let (tlo, thi) = finite_range(self.theta.iter().copied()).unwrap_or((1.0, 10.0));
@@ -130,7 +130,7 @@ impl Figure for ThetaSelectionData {
                 [(tlo, self.threshold), (thi, self.threshold)],
                 8,
                 5,
-                RGBColor(90, 90, 90).stroke_width(2).into(),
+                RGBColor(90, 90, 90).stroke_width(2),
             ))?
             .label(format!("threshold {:.2}", self.threshold))
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(90, 90, 90)));
@@ -140,7 +140,7 @@ impl Figure for ThetaSelectionData {
                 [(self.chosen_theta, slo), (self.chosen_theta, shi)],
                 4,
                 4,
-                green.stroke_width(2).into(),
+                green.stroke_width(2),
             ))?
             .label(format!(
                 "chosen θ = {}",
@@ -279,7 +279,7 @@ impl Figure for SensitivityData {
                 side.clone(),
                 6,
                 4,
-                colour.stroke_width(2).into(),
+                colour.stroke_width(2),
             ))?;
             chart.draw_series(
                 side.iter()

@@ -74,14 +74,14 @@ impl MapProj {
             s: s.max(1.0),
         }
     }
-    fn to_px(&self, az: f64, el: f64) -> (i32, i32) {
+    fn project(&self, az: f64, el: f64) -> (i32, i32) {
         let (x, y) = hammer(wrap(az), el);
         (
             (self.cx - self.s * x).round() as i32,
             (self.cy - self.s * y).round() as i32,
         )
     }
-    fn from_px(&self, px: f64, py: f64) -> Option<(f64, f64)> {
+    fn unproject(&self, px: f64, py: f64) -> Option<(f64, f64)> {
         hammer_inverse((self.cx - px) / self.s, (self.cy - py) / self.s)
     }
 }
@@ -159,7 +159,7 @@ where
             continue;
         }
         area.draw(&PathElement::new(
-            vec![proj.to_px(a0, e0), proj.to_px(a1, e1)],
+            vec![proj.project(a0, e0), proj.project(a1, e1)],
             style,
         ))?;
     }
@@ -179,26 +179,26 @@ where
     for k in -2..=2 {
         let el = 30.0 * k as f64;
         let pts: Vec<(i32, i32)> = (0..=72)
-            .map(|i| proj.to_px(-179.999 + i as f64 * 359.998 / 72.0, el))
+            .map(|i| proj.project(-179.999 + i as f64 * 359.998 / 72.0, el))
             .collect();
         area.draw(&PathElement::new(pts, grey))?;
     }
     for k in -5..=5 {
         let az = 30.0 * k as f64;
         let pts: Vec<(i32, i32)> = (0..=60)
-            .map(|i| proj.to_px(az, -90.0 + i as f64 * 3.0))
+            .map(|i| proj.project(az, -90.0 + i as f64 * 3.0))
             .collect();
         area.draw(&PathElement::new(pts, grey))?;
     }
     let outline: Vec<(i32, i32)> = (0..=120)
-        .map(|i| proj.to_px(179.999, -90.0 + i as f64 * 1.5))
-        .chain((0..=120).map(|i| proj.to_px(-179.999, 90.0 - i as f64 * 1.5)))
+        .map(|i| proj.project(179.999, -90.0 + i as f64 * 1.5))
+        .chain((0..=120).map(|i| proj.project(-179.999, 90.0 - i as f64 * 1.5)))
         .collect();
     area.draw(&PathElement::new(outline, BLACK.stroke_width(1)))?;
     if labels {
         let font = label_font(13);
         for k in [-150, -90, -30, 0, 30, 90, 150] {
-            let (x, y) = proj.to_px(k as f64, 0.0);
+            let (x, y) = proj.project(k as f64, 0.0);
             area.draw(&Text::new(
                 format!("{k}°"),
                 (x, y + 10),
@@ -206,14 +206,14 @@ where
             ))?;
         }
         for k in [-60, -30, 30, 60] {
-            let (x, y) = proj.to_px(179.999, k as f64);
+            let (x, y) = proj.project(179.999, k as f64);
             area.draw(&Text::new(
                 format!("{k}°"),
                 (x - 4, y),
                 font.pos(Pos::new(HPos::Right, VPos::Center)),
             ))?;
         }
-        let (x, y) = proj.to_px(0.0, 90.0);
+        let (x, y) = proj.project(0.0, 90.0);
         area.draw(&Text::new(
             "elevation ↑, azimuth ← (CCW from +x)",
             (x, y - 6),
@@ -242,7 +242,7 @@ where
         let y1 = ((proj.cy + proj.s * SQRT_2).ceil() as i32).min(h as i32 - 1);
         for py in y0..=y1 {
             for px in x0..=x1 {
-                if let Some((az, el)) = proj.from_px(px as f64 + 0.5, py as f64 + 0.5) {
+                if let Some((az, el)) = proj.unproject(px as f64 + 0.5, py as f64 + 0.5) {
                     area.draw_pixel((px, py), &colour_of(grid.cell_of(az, el)))?;
                 }
             }
@@ -267,16 +267,16 @@ where
             for (p0, p1) in pieces {
                 let mut pts = Vec::new();
                 for i in 0..=n_sub_az {
-                    pts.push(proj.to_px(p0 + (p1 - p0) * i as f64 / n_sub_az as f64, e0));
+                    pts.push(proj.project(p0 + (p1 - p0) * i as f64 / n_sub_az as f64, e0));
                 }
                 for i in 0..=n_sub_el {
-                    pts.push(proj.to_px(p1, e0 + (e1 - e0) * i as f64 / n_sub_el as f64));
+                    pts.push(proj.project(p1, e0 + (e1 - e0) * i as f64 / n_sub_el as f64));
                 }
                 for i in 0..=n_sub_az {
-                    pts.push(proj.to_px(p1 - (p1 - p0) * i as f64 / n_sub_az as f64, e1));
+                    pts.push(proj.project(p1 - (p1 - p0) * i as f64 / n_sub_az as f64, e1));
                 }
                 for i in 0..=n_sub_el {
-                    pts.push(proj.to_px(p0, e1 - (e1 - e0) * i as f64 / n_sub_el as f64));
+                    pts.push(proj.project(p0, e1 - (e1 - e0) * i as f64 / n_sub_el as f64));
                 }
                 area.draw(&Polygon::new(pts, colour.filled()))?;
             }
@@ -352,7 +352,7 @@ impl Figure for BeampatternMapData {
 
         let (r, c) = (imax / self.grid.n_az, imax % self.grid.n_az);
         let (az, el) = self.grid.centre(r, c);
-        let (x, y) = proj.to_px(az, el);
+        let (x, y) = proj.project(az, el);
         map_area.draw(&Cross::new((x, y), 8, BLACK.stroke_width(3)))?;
         map_area.draw(&Cross::new((x, y), 7, WHITE.stroke_width(1)))?;
 

@@ -100,11 +100,36 @@ pub(crate) fn render<F: Figure>(fig: &F, prefix: &Path) -> Result<FigureFiles> {
         fig.draw(&root, true)?;
         root.present()?;
     }
+    let svg = seal_polygons(&svg);
     crate::output::write_bytes_atomic(&svg_path, svg.as_bytes())?;
     Ok(FigureFiles {
         png: png_path,
         svg: svg_path,
     })
+}
+
+/// Gives every opaque filled polygon a 1-pixel stroke of its own colour, so adjacent
+/// cells and triangles (integer pixel coordinates) show no anti-aliasing seams.
+fn seal_polygons(svg: &str) -> String {
+    const HEAD: &str = "<polygon opacity=\"1\" fill=\"";
+    let mut out = String::with_capacity(svg.len() + svg.len() / 4);
+    let mut rest = svg;
+    while let Some(i) = rest.find(HEAD) {
+        let after = &rest[i + HEAD.len()..];
+        match after.find('"') {
+            Some(j) => {
+                let colour = &after[..j];
+                out.push_str(&rest[..i + HEAD.len() + j + 1]);
+                out.push_str(&format!(
+                    " stroke=\"{colour}\" stroke-width=\"1\" stroke-linejoin=\"round\""
+                ));
+                rest = &after[j + 1..];
+            }
+            None => break,
+        }
+    }
+    out.push_str(rest);
+    out
 }
 
 /// 8-bit RGB PNG.
