@@ -76,6 +76,24 @@ fn main() {
         fe = fe.max((v - ex).norm() / ex.norm());
         fdb = fdb.max((20.0 * (v.norm() / ex.norm()).log10()).abs());
     }
+    let dirs: Vec<[f64; 3]> = (0..=18)
+        .flat_map(|e| {
+            (0..36).map(move |a| {
+                acoustics::farfield::direction(
+                    (a as f64 * 10.0 - 180.0).to_radians(),
+                    (e as f64 * 10.0 - 90.0).to_radians(),
+                )
+            })
+        })
+        .collect();
+    let tf = std::time::Instant::now();
+    let _ = ff.eval_many(&dirs);
+    eprintln!(
+        "far field: {} directions x {} points in {:.2} s",
+        dirs.len(),
+        ff.points.len(),
+        tf.elapsed().as_secs_f64()
+    );
     println!(
         "ppw {ppw} cells {:?} pml {} R {refl:e} m {deg} unknowns {} iters {} setup {:.2}s solve {:.2}s | near-field rel L2 err {:.3e} | far-field max rel err {:.3e} max |dB| {:.3} ({} pts)",
         grid.n, grid.pml_cells[0][0], sol.info.unknowns, sol.info.iterations, sol.info.setup_seconds, sol.info.solve_seconds,

@@ -305,7 +305,9 @@ impl FarField {
                     let mut acc = Complex64::new(0.0, 0.0);
                     for (l, li) in idx.iter().enumerate() {
                         let q = base + l;
-                        let w = tables[0][li[0] as usize] * tables[1][li[1] as usize] * tables[2][li[2] as usize];
+                        let w = tables[0][li[0] as usize]
+                            * tables[1][li[1] as usize]
+                            * tables[2][li[2] as usize];
                         let gc = self.wgrad_chi[q];
                         let dg = d[0] * gc[0] + d[1] * gc[1] + d[2] * gc[2];
                         // (u ∇w − w ∇u)·∇χ = w (−ik u x̂·∇χ − ∇u·∇χ)
@@ -337,7 +339,10 @@ impl FarField {
         let mut total = Complex64::new(0.0, 0.0);
         for (d, ph0) in &dirs {
             for (q, y) in self.points.iter().enumerate() {
-                let w = Complex64::from_polar(1.0, -k * (d[0] * y[0] + d[1] * y[1] + d[2] * y[2] + ph0));
+                let w = Complex64::from_polar(
+                    1.0,
+                    -k * (d[0] * y[0] + d[1] * y[1] + d[2] * y[2] + ph0),
+                );
                 let gc = self.wgrad_chi[q];
                 let dg = d[0] * gc[0] + d[1] * gc[1] + d[2] * gc[2];
                 total += w * (-ik * self.u[q] * dg - self.wgrad_u_chi[q]);

@@ -189,7 +189,10 @@ fn free_space_monopole_converges_to_exact() {
             );
             let v = ff.eval(d);
             let vd = ff.eval_direct(d);
-            assert!((v - vd).norm() <= 1e-9 * vd.norm(), "separable vs direct far field");
+            assert!(
+                (v - vd).norm() <= 1e-9 * vd.norm(),
+                "separable vs direct far field"
+            );
             e = e.max((v - ex).norm() / ex.norm());
         }
         // near field: nodal relative L2 error over the physical region, |x − x₀| > λ/2
