@@ -46,7 +46,11 @@ pub fn read_any(path: &Path, options: &ReadOptions) -> Result<Volume> {
         "nrrd" => nrrd::read(path, options.thresholds),
         "stl" | "ply" => {
             let h = options.voxel_size_m.ok_or_else(|| {
-                DeformError::bad_file(path, "voxel size", "a surface mesh needs a voxel size (e.g. --voxel-mm 0.1)")
+                DeformError::bad_file(
+                    path,
+                    "voxel size",
+                    "a surface mesh needs a voxel size (e.g. --voxel-mm 0.1)",
+                )
             })?;
             let mesh = triangles::read_mesh(path, options.mesh_unit_m.unwrap_or(1e-3))?;
             voxelize::voxelize(&mesh, h).map_err(|e| match e {
