@@ -140,7 +140,9 @@ impl GridSpec {
 }
 
 /// Bytes per grid node used by the solver (stencils of the operator and its shifted
-/// copy, coarse levels, Krylov vectors), used by [`Grid::memory_estimate`].
+/// copy, coarse levels, BiCGStab and multigrid vectors), used by
+/// [`Grid::memory_estimate`]: 1219 B; measured peaks 1135–1240 B per node
+/// (BENCHMARKS.md).
 pub const BYTES_PER_NODE: u64 = 2 * 27 * 16 * 8 / 7 + 2 * 16 * 8 / 7 + 12 * 16 + 4;
 
 impl Grid {

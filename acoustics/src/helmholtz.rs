@@ -88,7 +88,20 @@ pub fn solve(
     params: &SolverParams,
     progress: Progress,
 ) -> Result<Solution> {
-    grid.check_memory(params.memory_limit_bytes)?;
+    // FGMRES(m) keeps 2m + 1 extra vectors beyond the estimate's BiCGStab workspace.
+    let extra = match params.krylov.method {
+        Method::Fgmres(m) => (2 * m as u64 + 1) * 16 * grid.node_count() as u64,
+        Method::BiCgStab => 0,
+    };
+    let est = grid.memory_estimate() + extra;
+    if est > params.memory_limit_bytes {
+        return Err(AcousticsError::TooLarge {
+            cells: grid.n,
+            nodes: grid.node_count(),
+            estimate_bytes: est,
+            limit_bytes: params.memory_limit_bytes,
+        });
+    }
     if !(k > 0.0 && k.is_finite()) {
         return Err(AcousticsError::InvalidParameter {
             name: "k",
