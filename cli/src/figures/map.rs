@@ -234,8 +234,9 @@ fn fill_map<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    if !vector {
+    if !vector || grid.len() > super::SVG_POLYGON_LIMIT {
         let (w, h) = area.dim_in_pixel();
+        let mut img: Vec<Option<RGBColor>> = vec![None; (w * h) as usize];
         let x0 = (proj.cx - proj.s * 2.0 * SQRT_2).floor().max(0.0) as i32;
         let x1 = ((proj.cx + proj.s * 2.0 * SQRT_2).ceil() as i32).min(w as i32 - 1);
         let y0 = (proj.cy - proj.s * SQRT_2).floor().max(0.0) as i32;
@@ -243,8 +244,17 @@ where
         for py in y0..=y1 {
             for px in x0..=x1 {
                 if let Some((az, el)) = proj.unproject(px as f64 + 0.5, py as f64 + 0.5) {
-                    area.draw_pixel((px, py), &colour_of(grid.cell_of(az, el)))?;
+                    img[(py as u32 * w + px as u32) as usize] =
+                        Some(colour_of(grid.cell_of(az, el)));
                 }
+            }
+        }
+        if vector {
+            return super::embed_raster(area, &img);
+        }
+        for (k, c) in img.iter().enumerate() {
+            if let Some(c) = c {
+                area.draw_pixel(((k as u32 % w) as i32, (k as u32 / w) as i32), c)?;
             }
         }
         return Ok(());
@@ -386,7 +396,12 @@ impl Figure for BeampatternMapData {
         let lx3 = lx2 + 130;
         map_area.draw(&Cross::new((lx3 + 8, ly), 6, BLACK.stroke_width(3)))?;
         map_area.draw(&Text::new(
-            format!("maximum ({az:.0}°, {el:.0}°), {gmax:.1} dB"),
+            format!(
+                "maximum ({:.0}°, {:.0}°), {:.1} dB",
+                az + 0.0,
+                el + 0.0,
+                gmax + 0.0
+            ),
             (lx3 + 22, ly),
             font.pos(Pos::new(HPos::Left, VPos::Center)),
         ))?;

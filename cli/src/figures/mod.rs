@@ -93,6 +93,7 @@ pub(crate) fn render<F: Figure>(fig: &F, prefix: &Path) -> Result<FigureFiles> {
     let png_bytes = encode_png(&rgb, w, h)?;
     crate::output::write_bytes_atomic(&png_path, &png_bytes)?;
 
+    RASTERS.with(|r| r.borrow_mut().clear());
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
@@ -100,12 +101,95 @@ pub(crate) fn render<F: Figure>(fig: &F, prefix: &Path) -> Result<FigureFiles> {
         fig.draw(&root, true)?;
         root.present()?;
     }
-    let svg = seal_polygons(&svg);
+    let svg = insert_rasters(&seal_polygons(&svg))?;
     crate::output::write_bytes_atomic(&svg_path, svg.as_bytes())?;
     Ok(FigureFiles {
         png: png_path,
         svg: svg_path,
     })
+}
+
+/// Above this many polygons (map cells, triangles) an SVG panel embeds its raster as a
+/// PNG `<image>` instead, so SVG files stay small for fine grids and dense meshes.
+pub(crate) const SVG_POLYGON_LIMIT: usize = 20_000;
+
+/// One raster waiting to be put into the SVG: absolute position, size, PNG bytes.
+struct PendingRaster {
+    x: i32,
+    y: i32,
+    w: u32,
+    h: u32,
+    png: Vec<u8>,
+}
+
+thread_local! {
+    static RASTERS: std::cell::RefCell<Vec<PendingRaster>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+const RASTER_TOKEN: &str = "@@pinna-raster-";
+
+/// Places an RGBA raster (`None` = transparent) of the size of `area` at its top left.
+/// On the SVG backend it becomes an embedded PNG `<image>` (via a placeholder text
+/// element replaced after drawing); call it only in vector mode.
+pub(crate) fn embed_raster<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    img: &[Option<RGBColor>],
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let (w, h) = area.dim_in_pixel();
+    let (x, y) = area.get_base_pixel();
+    let mut rgba = Vec::with_capacity(img.len() * 4);
+    for c in img {
+        match c {
+            Some(c) => rgba.extend_from_slice(&[c.0, c.1, c.2, 255]),
+            None => rgba.extend_from_slice(&[255, 255, 255, 0]),
+        }
+    }
+    let png = encode_png_with(&rgba, w, h, png::ColorType::Rgba)?;
+    let k = RASTERS.with(|r| {
+        let mut r = r.borrow_mut();
+        r.push(PendingRaster { x, y, w, h, png });
+        r.len() - 1
+    });
+    area.draw(&Text::new(
+        format!("{RASTER_TOKEN}{k}@@"),
+        (0, 0),
+        label_font(10),
+    ))?;
+    Ok(())
+}
+
+/// Replaces each placeholder `<text …>@@pinna-raster-K@@</text>` by its `<image>`.
+fn insert_rasters(svg: &str) -> Result<String> {
+    use base64::Engine;
+    let rasters = RASTERS.with(|r| std::mem::take(&mut *r.borrow_mut()));
+    if rasters.is_empty() {
+        return Ok(svg.to_string());
+    }
+    let mut out = svg.to_string();
+    for (k, r) in rasters.iter().enumerate() {
+        let token = format!("{RASTER_TOKEN}{k}@@");
+        let at = out
+            .find(&token)
+            .ok_or_else(|| anyhow!("SVG raster placeholder {k} missing"))?;
+        let start = out[..at]
+            .rfind("<text")
+            .ok_or_else(|| anyhow!("SVG raster placeholder {k} outside <text>"))?;
+        let end = at
+            + out[at..]
+                .find("</text>")
+                .ok_or_else(|| anyhow!("SVG raster placeholder {k} unterminated"))?
+            + "</text>".len();
+        let b64 = base64::engine::general_purpose::STANDARD.encode(&r.png);
+        let image = format!(
+            "<image x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" href=\"data:image/png;base64,{b64}\"/>",
+            r.x, r.y, r.w, r.h
+        );
+        out.replace_range(start..end, &image);
+    }
+    Ok(out)
 }
 
 /// Gives every opaque filled polygon a 1-pixel stroke of its own colour, so adjacent
@@ -134,13 +218,17 @@ fn seal_polygons(svg: &str) -> String {
 
 /// 8-bit RGB PNG.
 pub fn encode_png(rgb: &[u8], w: u32, h: u32) -> Result<Vec<u8>> {
+    encode_png_with(rgb, w, h, png::ColorType::Rgb)
+}
+
+fn encode_png_with(data: &[u8], w: u32, h: u32, colour: png::ColorType) -> Result<Vec<u8>> {
     let mut out = Vec::new();
     {
         let mut enc = png::Encoder::new(&mut out, w, h);
-        enc.set_color(png::ColorType::Rgb);
+        enc.set_color(colour);
         enc.set_depth(png::BitDepth::Eight);
         let mut writer = enc.write_header().context("PNG header")?;
-        writer.write_image_data(rgb).context("PNG data")?;
+        writer.write_image_data(data).context("PNG data")?;
     }
     Ok(out)
 }
@@ -202,7 +290,7 @@ where
         let y = bottom - ((bottom - top) as f64 * t).round() as i32;
         area.draw(&PathElement::new(vec![(x1, y), (x1 + 4, y)], BLACK))?;
         area.draw(&Text::new(
-            format_tick(v),
+            format_tick_in(v, lo.abs().max(hi.abs())),
             (x1 + 6, y),
             font.pos(plotters::style::text_anchor::Pos::new(
                 plotters::style::text_anchor::HPos::Left,
@@ -216,6 +304,24 @@ where
         label_font(14),
     ))?;
     Ok(())
+}
+
+/// Tick text for `v` on an axis whose largest magnitude is `scale`: one notation for all
+/// ticks of the axis (scientific when `scale` is outside 1e-2..1e4).
+pub(crate) fn format_tick_in(v: f64, scale: f64) -> String {
+    if scale != 0.0 && !(1e-2..1e4).contains(&scale) {
+        return format!("{v:.2e}");
+    }
+    let v = v + 0.0; // no "-0.00"
+    if scale >= 100.0 {
+        format!("{v:.0}")
+    } else if scale >= 10.0 {
+        format!("{v:.1}")
+    } else if scale >= 0.1 {
+        format!("{v:.2}")
+    } else {
+        format!("{v:.3}")
+    }
 }
 
 /// Short tick text: 3 significant digits, scientific outside 1e-2..1e4.

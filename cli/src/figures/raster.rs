@@ -162,7 +162,7 @@ where
             0.35
         }
     };
-    if vector {
+    if vector && triangles.len() <= super::SVG_POLYGON_LIMIT {
         let mut order: Vec<(f64, usize)> = triangles
             .iter()
             .enumerate()
@@ -229,6 +229,9 @@ where
                 }
             }
         }
+    }
+    if vector {
+        return super::embed_raster(area, &img);
     }
     for (k, c) in img.iter().enumerate() {
         if let Some(c) = c {

@@ -434,3 +434,45 @@ fn figures_report_has_rows_figures_and_statistics() {
         std::fs::read_to_string(d.join("summary2.json")).unwrap()
     );
 }
+
+#[test]
+fn figures_fine_grid_and_dense_mesh_embed_a_raster_in_the_svg() {
+    let d = out_dir("fine");
+    let grid = AzElGridSpec {
+        n_az: 360,
+        n_el: 180,
+        az_start_deg: -180.0,
+    };
+    let gain = sample_gain(&grid, 20.0, 10.0, 20.0);
+    let gmax = gain.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    let mainlobe: Vec<bool> = gain.iter().map(|g| *g >= gmax - 3.0).collect();
+    let m = BeampatternMapData {
+        grid,
+        gain_db: gain,
+        mainlobe,
+        sidelobe: vec![false; grid.len()],
+        frequency_hz: 80e3,
+        floor_db: Some(-40.0),
+        title: None,
+    };
+    let f = beampattern_map(&m, &d.join("fine-map")).unwrap();
+    check_files(&f, "Beampattern 80.0 kHz");
+    let svg = std::fs::read_to_string(&f.svg).unwrap();
+    assert!(svg.contains("<image x=") && svg.contains("data:image/png;base64,"));
+    assert!(!svg.contains("@@pinna-raster"));
+    assert!(svg.len() < 3_000_000, "{} bytes", svg.len());
+    let surface = demo_surface(120, 0.3);
+    assert!(surface.triangles.len() > SVG_POLYGON_LIMIT);
+    let curvature = surface.vertices.iter().map(|p| 1000.0 * p[2]).collect();
+    let c = CurvatureData {
+        surface,
+        curvature,
+        bins: None,
+        view: None,
+        title: None,
+    };
+    let f = curvature_figure(&c, &d.join("dense")).unwrap();
+    check_files(&f, "Curvature distribution");
+    let svg = std::fs::read_to_string(&f.svg).unwrap();
+    assert!(svg.contains("<image x=") && !svg.contains("@@pinna-raster"));
+}
