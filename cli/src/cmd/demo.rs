@@ -24,12 +24,17 @@ use serde::Serialize;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use validation::phantom::{self, PhantomParams};
+use crate::figures::data::{
+    AzElGridSpec, BeampatternMapData, ContourPanel, ContourPanelsData, CurvatureData, FrequencyMap, Ks, OverlapData,
+    SensitivityData, SensitivitySeries, ShapeInstant, ShapesData, SurfaceMesh, ThetaSelectionData,
+};
+use crate::figures::report::{FigureRef, InstantRow, Summary};
+use validation::phantom::{self, Phantom, PhantomParams};
 
 /// Run the whole pipeline on the synthetic phantom: phantom → fitted shapes →
 /// beampatterns → lobes → statistics → summary.
 #[derive(clap::Args)]
-#[command(after_help = "Examples:\n  pinna demo                      # default: 0.3 mm phantom, 5 nodes/λ acoustics (< 10 min)\n  pinna demo --out demo-out --full  # 0.1 mm phantom, 12 nodes/λ\n  pinna demo --voxel-mm 0.4 --ppw 4 --instants 3 --dir-step 15   # seconds, for a smoke test")]
+#[command(after_help = "Examples:\n  pinna demo                      # default: 0.3 mm phantom, 4 nodes/λ acoustics (< 10 min)\n  pinna demo --out demo-out --full  # 0.1 mm phantom, 12 nodes/λ\n  pinna demo --voxel-mm 0.4 --ppw 4 --instants 3 --dir-step 15   # seconds, for a smoke test")]
 pub struct Args {
     /// Output folder.
     #[arg(long, default_value = "demo-out")]
@@ -40,7 +45,7 @@ pub struct Args {
     /// Phantom voxel edge, mm (default 0.3; 0.1 with --full).
     #[arg(long)]
     pub voxel_mm: Option<f64>,
-    /// Acoustic grid nodes per wavelength at 80 kHz (default 5; 12 with --full).
+    /// Acoustic grid nodes per wavelength at 80 kHz (default 4; 12 with --full).
     #[arg(long)]
     pub ppw: Option<f64>,
     /// Number of instants of the cycle (default 9).
@@ -165,7 +170,7 @@ fn fit_frame(
 pub fn run(args: Args) -> Result<()> {
     let t_start = Instant::now();
     let voxel_mm = args.voxel_mm.unwrap_or(if args.full { 0.1 } else { 0.3 });
-    let ppw = args.ppw.unwrap_or(if args.full { 12.0 } else { 5.0 });
+    let ppw = args.ppw.unwrap_or(if args.full { 12.0 } else { 4.0 });
     let freqs: Vec<f64> = args
         .freqs
         .split(',')
@@ -261,6 +266,7 @@ pub fn run(args: Args) -> Result<()> {
         .min_by(|&a, &b| dist2(mesh.nodes[a], canal).total_cmp(&dist2(mesh.nodes[b], canal)))
         .expect("mesh has nodes");
     let mut analyses = Vec::new();
+    let mut bp_gains: Vec<Vec<f64>> = Vec::new();
     let mut total_iterations = 0usize;
     for (frame, f, nodes) in &fitted {
         // The source moves with the shape: the ear-canal point plus the fitted
@@ -280,6 +286,7 @@ pub fn run(args: Args) -> Result<()> {
         let analysis = lobes::lobe::analyse(&grid, &gains, freqs.len(), &lobes::lobe::LobeParams::default())?;
         progress(args.quiet, format!("  frame {frame}: {} unknowns, {} iterations", infos.first().map_or(0, |i| i.unknowns), infos.iter().map(|i| i.iterations).sum::<usize>()));
         analyses.push(analysis);
+        bp_gains.push(gains);
     }
     let bp_seconds = t_bp.elapsed().as_secs_f64();
 
@@ -339,6 +346,37 @@ pub fn run(args: Args) -> Result<()> {
         "krylov_iterations": total_iterations,
     });
     write_json(&out.join("summary.json"), &summary)?;
+
+    // 5. Figures and the report.
+    let fig_dir = out.join("figures");
+    std::fs::create_dir_all(&fig_dir)?;
+    let figures = demo_figures(&fig_dir, &ph, &curves, &fitted, &analyses, &bp_gains, n_az, n_el, &freqs, &rows, &ml_overlaps, &sl_overlaps, ks.as_ref())?;
+    let report_rows: Vec<InstantRow> = rows
+        .iter()
+        .map(|r| InstantRow {
+            instant: r.instant,
+            theta: r.theta,
+            rms_landmarks_m: r.rms_landmarks_m,
+            mainlobe_sensitivity: Some(r.mainlobe_sensitivity),
+            sidelobe_sensitivity: Some(r.sidelobe_sensitivity),
+            mainlobe_overlap: Some(r.mainlobe_overlap),
+            sidelobe_overlap: r.sidelobe_overlap.is_finite().then_some(r.sidelobe_overlap),
+            smoothness: Some(r.smoothness),
+        })
+        .collect();
+    let mut statistics = std::collections::BTreeMap::new();
+    statistics.insert("mean mainlobe overlap".to_string(), mean(&ml_overlaps));
+    statistics.insert("mean sidelobe overlap".to_string(), mean(&sl_overlaps));
+    statistics.insert("truth RMS, mean over instants (mm)".to_string(), 1e3 * mean(&rows.iter().map(|r| r.truth_rms_m).collect::<Vec<_>>()));
+    statistics.insert("voxel size (mm)".to_string(), voxel_mm);
+    statistics.insert("acoustic nodes per wavelength".to_string(), ppw);
+    let report = Summary {
+        instants: report_rows,
+        ks: ks.as_ref().map_or(Ks { statistic: f64::NAN, pvalue: f64::NAN }, |k| Ks { statistic: k.statistic, pvalue: k.pvalue }),
+        statistics,
+        title: Some("pinna demo: synthetic phantom cycle".into()),
+    };
+    crate::figures::report::write_report(&report, &figures, &out.join("report.html"))?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
@@ -360,4 +398,127 @@ pub fn run(args: Args) -> Result<()> {
 
 fn dist2(a: [f64; 3], b: [f64; 3]) -> f64 {
     (0..3).map(|k| (a[k] - b[k]).powi(2)).sum()
+}
+
+fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}
+
+/// Normalised gain in dB (0 dB at the maximum of one frequency), floored at −60 dB.
+fn gain_db(linear: &[f64]) -> Vec<f64> {
+    let max = linear.iter().cloned().fold(0.0, f64::max).max(f64::MIN_POSITIVE);
+    linear.iter().map(|g| (20.0 * (g / max).log10()).max(-60.0)).collect()
+}
+
+/// Renders every demo figure; returns them with captions for the report.
+#[allow(clippy::too_many_arguments)]
+fn demo_figures(
+    dir: &Path,
+    ph: &Phantom,
+    curves: &[ThetaCurve],
+    fitted: &[(usize, Fitted, Vec<[f64; 3]>)],
+    analyses: &[lobes::lobe::LobeAnalysis],
+    gains: &[Vec<f64>],
+    n_az: usize,
+    n_el: usize,
+    freqs: &[f64],
+    rows: &[InstantSummary],
+    ml: &[f64],
+    sl: &[f64],
+    ks: Option<&lobes::ks::KsResult>,
+) -> Result<Vec<FigureRef>> {
+    let mut figs = Vec::new();
+    let mid = fitted.len() / 2;
+    let n = n_az * n_el;
+    let grid = AzElGridSpec { n_az, n_el, az_start_deg: -180.0 };
+    // θ selection of the most bent instant (thesis Fig. 4.3).
+    let c = &curves[mid];
+    let f = crate::figures::charts::theta_selection(
+        &ThetaSelectionData {
+            theta: c.thetas.clone(),
+            rms_m: c.rms_landmarks_m.clone(),
+            smoothness: c.normalised.clone(),
+            fitted: c.fitted.clone(),
+            threshold: c.threshold,
+            chosen_theta: c.theta,
+            title: Some(format!("θ selection, instant {} (surface energy, 25 % rule)", c.instant)),
+        },
+        &dir.join("theta_selection"),
+    )?;
+    figs.push(FigureRef { path: f.png, caption: format!("θ selection at instant {}: RMS landmark mismatch and normalised surface energy against θ, the degree-5 fit, the 25 % threshold and the chosen θ (thesis Fig. 4.3).", c.instant) });
+    // Curvature on the undeformed surface (Fig. 4.2).
+    let surface = deform::surface::marching_surface(&ph.volume, &deform::surface::MarchingParams::default())?;
+    let curvature = deform::quality::curvature(&surface, deform::quality::Neighbourhood::Rings(3))?;
+    let f = crate::figures::raster::curvature_figure(
+        &CurvatureData {
+            surface: SurfaceMesh { vertices: surface.vertices.clone(), triangles: surface.triangles.clone() },
+            curvature: curvature.k_max.clone(),
+            bins: None,
+            view: None,
+            title: Some("Maximum principal curvature, undeformed phantom (3-ring cubic fit)".into()),
+        },
+        &dir.join("curvature"),
+    )?;
+    figs.push(FigureRef { path: f.png, caption: "Maximum principal curvature on the undeformed phantom surface: histogram and the surface coloured by curvature (thesis Fig. 4.2).".into() });
+    // Beampattern maps of the most bent instant (Fig. 6.1).
+    for (fi, &freq) in freqs.iter().enumerate() {
+        let l = &analyses[mid].per_frequency[fi];
+        let f = crate::figures::map::beampattern_map(
+            &BeampatternMapData {
+                grid,
+                gain_db: gain_db(&gains[mid][fi * n..(fi + 1) * n]),
+                mainlobe: (0..n).map(|i| l.mainlobe.contains(i)).collect(),
+                sidelobe: (0..n).map(|i| l.sidelobes.contains(i)).collect(),
+                frequency_hz: freq,
+                floor_db: Some(-30.0),
+                title: Some(format!("Beampattern, instant {}, {:.0} kHz", fitted[mid].0, freq / 1e3)),
+            },
+            &dir.join(format!("beampattern_{:.0}kHz", freq / 1e3)),
+        )?;
+        figs.push(FigureRef { path: f.png, caption: format!("Beampattern of instant {} at {:.0} kHz (Hammer projection) with the −3 dB mainlobe and the sidelobe region (−15 dB floor) outlined and the maximum marked (thesis Fig. 6.1).", fitted[mid].0, freq / 1e3) });
+    }
+    // −6 dB contours per instant (Fig. 6.8).
+    let panels = fitted
+        .iter()
+        .zip(gains)
+        .map(|((frame, _, _), g)| ContourPanel {
+            label: format!("instant {frame}"),
+            maps: freqs.iter().enumerate().map(|(fi, &fr)| FrequencyMap { frequency_hz: fr, gain_db: gain_db(&g[fi * n..(fi + 1) * n]) }).collect(),
+        })
+        .collect();
+    let f = crate::figures::map::contour_panels(&ContourPanelsData { grid, level_db: Some(-6.0), panels, title: Some("−6 dB contours, 60 (blue) to 80 kHz (red)".into()) }, &dir.join("contours"))?;
+    figs.push(FigureRef { path: f.png, caption: "−6 dB contours of all frequencies, blue (low) to red (high), one panel per instant (thesis Fig. 6.8).".into() });
+    // Sensitivities over the cycle (Fig. 6.6).
+    let series = vec![SensitivitySeries {
+        label: "mean over frequency".into(),
+        mainlobe: rows.iter().map(|r| Some(r.mainlobe_sensitivity)).collect(),
+        sidelobe: rows.iter().map(|r| Some(r.sidelobe_sensitivity)).collect(),
+    }];
+    let f = crate::figures::charts::sensitivity_cycle(
+        &SensitivityData { instants: rows.iter().map(|r| r.instant as f64).collect(), series, unit: Some("sr (linear gain × solid angle)".into()), title: Some("Total sensitivity over the cycle".into()) },
+        &dir.join("sensitivity"),
+    )?;
+    figs.push(FigureRef { path: f.png, caption: "Total sensitivity of the mainlobe and the sidelobes over the cycle, mean over frequency (thesis Fig. 6.6).".into() });
+    // Overlap histograms with the KS result (Fig. 6.7).
+    if let Some(k) = ks {
+        let f = crate::figures::charts::overlap_histograms(
+            &OverlapData { mainlobe: ml.to_vec(), sidelobe: sl.to_vec(), ks: Ks { statistic: k.statistic, pvalue: k.pvalue }, bins: None, title: Some("Mean beam overlap: mainlobe vs dominant sidelobe".into()) },
+            &dir.join("overlaps"),
+        )?;
+        figs.push(FigureRef { path: f.png, caption: "Histograms of the mean adjacent-frequency overlap of the mainlobe and of the dominant sidelobe, with the two-sample KS test (thesis Fig. 6.7).".into() });
+    }
+    // Fitted shapes over the cycle (Fig. 4.4): the boundary of the hex mesh.
+    let mesh = &ph.mesh;
+    let quads = deform::surface::boundary_triangles(mesh, |_| true);
+    let instants = fitted
+        .iter()
+        .map(|(frame, _, nodes)| ShapeInstant { label: format!("instant {frame}"), vertices: quads.nodes.iter().map(|&v| nodes[v]).collect() })
+        .collect();
+    let f = crate::figures::raster::shapes_cycle(&ShapesData { triangles: quads.surface.triangles.clone(), instants, view: None, columns: None, title: Some("Fitted shapes over the cycle".into()) }, &dir.join("shapes"))?;
+    figs.push(FigureRef { path: f.png, caption: "The fitted ear shape at every instant of the cycle (thesis Fig. 4.4).".into() });
+    Ok(figs)
 }
