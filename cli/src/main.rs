@@ -6,6 +6,9 @@
 //!
 //! Exit codes: 0 success, 1 error (bad input, failed solve, I/O), 2 usage error (clap).
 
+// `!(x > 0.0)` is the deliberate way to reject NaN together with out-of-range values.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use clap::{Parser, Subcommand};
 
 mod cmd;

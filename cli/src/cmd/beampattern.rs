@@ -162,7 +162,7 @@ pub fn run(a: Args) -> Result<()> {
         ..Default::default()
     };
     let mut progress = |fi: usize, it: usize, r: f64| {
-        if it % 10 == 0 || it == 1 {
+        if it.is_multiple_of(10) || it == 1 {
             eprintln!("  {:.0} Hz  iteration {it:4}  residual {r:.3e}", freqs[fi]);
         }
     };

@@ -162,7 +162,7 @@ fn baffle(a: BaffleArgs) -> Result<()> {
         };
         let quiet = a.json;
         let mut progress = |it: usize, r: f64| {
-            if !quiet && it % 10 == 0 {
+            if !quiet && it.is_multiple_of(10) {
                 eprintln!("  iteration {it:4}  residual {r:.3e}");
             }
         };
