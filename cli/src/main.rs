@@ -18,7 +18,9 @@ mod output;
 /// Bat-biosonar pinna analysis: elastic shape fitting, Helmholtz beampatterns, lobes.
 #[derive(Parser)]
 #[command(name = "pinna", version, about, long_about = None)]
-#[command(after_help = "Example:\n  pinna phantom --out phantom --voxel-mm 0.25\n  pinna inspect phantom/ct.h5")]
+#[command(
+    after_help = "Example:\n  pinna phantom --out phantom --voxel-mm 0.25\n  pinna inspect phantom/ct.h5"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

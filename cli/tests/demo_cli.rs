@@ -5,8 +5,16 @@ use std::path::Path;
 use std::process::Command;
 
 fn python_has(modules: &[&str]) -> bool {
-    let code = modules.iter().map(|m| format!("import {m}")).collect::<Vec<_>>().join("; ");
-    Command::new("python3").args(["-c", &code]).output().map(|o| o.status.success()).unwrap_or(false)
+    let code = modules
+        .iter()
+        .map(|m| format!("import {m}"))
+        .collect::<Vec<_>>()
+        .join("; ");
+    Command::new("python3")
+        .args(["-c", &code])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false)
 }
 
 #[test]
@@ -16,17 +24,42 @@ fn tiny_demo_runs_end_to_end() {
     let o = Command::new(env!("CARGO_BIN_EXE_pinna"))
         .args(["demo", "--quiet", "--json", "--out"])
         .arg(&out)
-        .args(["--voxel-mm", "0.4", "--ppw", "3", "--instants", "3", "--dir-step", "30", "--freqs", "60000,70000,80000"])
+        .args([
+            "--voxel-mm",
+            "0.4",
+            "--ppw",
+            "3",
+            "--instants",
+            "3",
+            "--dir-step",
+            "30",
+            "--freqs",
+            "60000,70000,80000",
+        ])
         .output()
         .unwrap();
-    assert!(o.status.success(), "demo failed: {}", String::from_utf8_lossy(&o.stderr));
-    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).expect("summary JSON on stdout");
-    let on_disk: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert!(
+        o.status.success(),
+        "demo failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&o.stdout).expect("summary JSON on stdout");
+    let on_disk: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary, on_disk);
     let rows = summary["instants"].as_array().unwrap();
     assert_eq!(rows.len(), 3);
     for r in rows {
-        for key in ["instant", "theta", "rms_landmarks_m", "mainlobe_sensitivity", "sidelobe_sensitivity", "mainlobe_overlap", "sidelobe_overlap"] {
+        for key in [
+            "instant",
+            "theta",
+            "rms_landmarks_m",
+            "mainlobe_sensitivity",
+            "sidelobe_sensitivity",
+            "mainlobe_overlap",
+            "sidelobe_overlap",
+        ] {
             assert!(r.get(key).is_some(), "instants[].{key} missing");
         }
         assert!(r["theta"].as_f64().unwrap() > 0.0);
@@ -34,11 +67,22 @@ fn tiny_demo_runs_end_to_end() {
         assert!((0.0..=1.0).contains(&o_ml));
     }
     assert!(summary["ks"]["statistic"].is_number() && summary["ks"]["pvalue"].is_number());
-    for f in ["phantom/ct.h5", "phantom/truth.h5", "phantom/calibration.json", "phantom/observations.csv", "theta_selection.json", "summary.json"] {
+    for f in [
+        "phantom/ct.h5",
+        "phantom/truth.h5",
+        "phantom/calibration.json",
+        "phantom/observations.csv",
+        "theta_selection.json",
+        "summary.json",
+    ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
     for i in 0..3 {
-        for f in [format!("shapes/frame_{i:02}.h5"), format!("shapes/frame_{i:02}.vtk"), format!("beampatterns/frame_{i:02}.sofa")] {
+        for f in [
+            format!("shapes/frame_{i:02}.h5"),
+            format!("shapes/frame_{i:02}.vtk"),
+            format!("beampatterns/frame_{i:02}.sofa"),
+        ] {
             assert!(out.join(&f).is_file(), "{f} missing");
         }
     }
@@ -55,8 +99,16 @@ with warnings.catch_warnings():
     s = sofar.read_sofa(d + "/beampatterns/frame_01.sofa", verify=True)
 print(s.GLOBAL_SOFAConventions, s.Data_Real.shape)
 "#;
-        let p = Command::new("python3").args(["-c", script]).arg(&out).output().unwrap();
-        assert!(p.status.success(), "python checks: {}", String::from_utf8_lossy(&p.stderr));
+        let p = Command::new("python3")
+            .args(["-c", script])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            p.status.success(),
+            "python checks: {}",
+            String::from_utf8_lossy(&p.stderr)
+        );
     } else {
         eprintln!("skipping h5py/meshio/sofar checks: python modules missing (scripts/setup.sh installs them)");
     }

@@ -16,30 +16,61 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 fn python_has(modules: &[&str]) -> bool {
-    let code = modules.iter().map(|m| format!("import {m}")).collect::<Vec<_>>().join("; ");
-    Command::new("python3").args(["-c", &code]).output().map(|o| o.status.success()).unwrap_or(false)
+    let code = modules
+        .iter()
+        .map(|m| format!("import {m}"))
+        .collect::<Vec<_>>()
+        .join("; ");
+    Command::new("python3")
+        .args(["-c", &code])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false)
 }
 
 #[test]
 fn phantom_json_interface_and_files() {
     let out = scratch("phantom");
-    let o = pinna().args(["phantom", "--out"]).arg(&out).args(["--voxel-mm", "0.4", "--json"]).output().unwrap();
+    let o = pinna()
+        .args(["phantom", "--out"])
+        .arg(&out)
+        .args(["--voxel-mm", "0.4", "--json"])
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let j: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object on stdout");
+    let j: serde_json::Value =
+        serde_json::from_slice(&o.stdout).expect("one JSON object on stdout");
     assert!(j["landmarks"].as_u64().unwrap() >= 55);
     assert!(j["tissue_voxels"].as_u64().unwrap() > 1000);
     assert!((j["voxel_size_m"].as_f64().unwrap() - 4e-4).abs() < 1e-12);
     assert_eq!(j["instants"].as_u64(), Some(9));
-    for key in ["ct", "calibration", "observations", "correspondence", "truth", "mesh"] {
-        let p = j["files"][key].as_str().unwrap_or_else(|| panic!("files.{key}"));
+    for key in [
+        "ct",
+        "calibration",
+        "observations",
+        "correspondence",
+        "truth",
+        "mesh",
+    ] {
+        let p = j["files"][key]
+            .as_str()
+            .unwrap_or_else(|| panic!("files.{key}"));
         assert!(Path::new(p).is_file(), "{key}: {p}");
     }
     // `pinna inspect` describes the CT volume.
-    let o = pinna().arg("inspect").arg(out.join("ct.h5")).arg("--json").output().unwrap();
+    let o = pinna()
+        .arg("inspect")
+        .arg(out.join("ct.h5"))
+        .arg("--json")
+        .output()
+        .unwrap();
     assert!(o.status.success());
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["kind"], "volume");
-    assert_eq!(v["tissue_voxels"].as_u64().unwrap() + v["landmark_voxels"].as_u64().unwrap(), j["tissue_voxels"].as_u64().unwrap());
+    assert_eq!(
+        v["tissue_voxels"].as_u64().unwrap() + v["landmark_voxels"].as_u64().unwrap(),
+        j["tissue_voxels"].as_u64().unwrap()
+    );
 
     // The files open in the tools users have: meshio (VTK), h5py (HDF5).
     if !python_has(&["meshio", "h5py", "numpy"]) {
@@ -64,8 +95,16 @@ print(json.dumps({"hexes": len(hexes), "points": len(m.points), "solid": solid,
                   "edge_max_err": float(np.abs(np.linalg.norm(e, axis=1) - h).max()),
                   "truth_nodes": list(nodes), "truth_landmarks": list(lm)}))
 "#;
-    let o = Command::new("python3").args(["-c", script]).arg(&out).output().unwrap();
-    assert!(o.status.success(), "python: {}", String::from_utf8_lossy(&o.stderr));
+    let o = Command::new("python3")
+        .args(["-c", script])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "python: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(r["hexes"], r["solid"]);
     assert_eq!(r["hexes"], j["elements"]);
@@ -85,7 +124,11 @@ fn assert_refused(args: &[&std::ffi::OsStr], needles: &[&str], out: Option<&Path
         assert!(err.contains(n), "stderr `{err}` should mention `{n}`");
     }
     if let Some(out) = out {
-        assert!(!out.exists() || std::fs::read_dir(out).unwrap().next().is_none(), "nothing may be written to {}", out.display());
+        assert!(
+            !out.exists() || std::fs::read_dir(out).unwrap().next().is_none(),
+            "nothing may be written to {}",
+            out.display()
+        );
     }
 }
 
@@ -96,20 +139,51 @@ fn bad_input_is_refused_with_the_file_and_the_problem() {
     // HDF5 file without /volume.
     let no_volume = d.join("novolume.h5");
     std::fs::write(&no_volume, b"not hdf5 at all").unwrap();
-    assert_refused(&["inspect".as_ref(), no_volume.as_os_str()], &["novolume.h5"], None);
+    assert_refused(
+        &["inspect".as_ref(), no_volume.as_os_str()],
+        &["novolume.h5"],
+        None,
+    );
     // Missing file.
     let missing = d.join("missing.nrrd");
-    assert_refused(&["inspect".as_ref(), missing.as_os_str()], &["missing.nrrd", "no such file"], None);
+    assert_refused(
+        &["inspect".as_ref(), missing.as_os_str()],
+        &["missing.nrrd", "no such file"],
+        None,
+    );
     // Truncated NRRD.
     let nrrd = d.join("cut.nrrd");
     std::fs::write(&nrrd, b"NRRD0004\ntype: uchar\ndimension: 3\nsizes: 4 4 4\nspacings: 0.1 0.1 0.1\nencoding: raw\n\n\x01\x01").unwrap();
-    assert_refused(&["inspect".as_ref(), nrrd.as_os_str()], &["cut.nrrd", "truncated"], None);
+    assert_refused(
+        &["inspect".as_ref(), nrrd.as_os_str()],
+        &["cut.nrrd", "truncated"],
+        None,
+    );
     // Open STL.
     let stl = d.join("open.stl");
     std::fs::write(&stl, "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\nendloop\nendfacet\nendsolid t\n").unwrap();
-    assert_refused(&["inspect".as_ref(), stl.as_os_str(), "--voxel-mm".as_ref(), "0.1".as_ref()], &["open.stl", "open"], None);
+    assert_refused(
+        &[
+            "inspect".as_ref(),
+            stl.as_os_str(),
+            "--voxel-mm".as_ref(),
+            "0.1".as_ref(),
+        ],
+        &["open.stl", "open"],
+        None,
+    );
     // Bad phantom parameter: nothing written.
     let out = d.join("phantom-out");
-    assert_refused(&["phantom".as_ref(), "--out".as_ref(), out.as_os_str(), "--voxel-mm".as_ref(), "0".as_ref()], &["--voxel-mm"], Some(&out));
+    assert_refused(
+        &[
+            "phantom".as_ref(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            "--voxel-mm".as_ref(),
+            "0".as_ref(),
+        ],
+        &["--voxel-mm"],
+        Some(&out),
+    );
     let _ = std::fs::remove_dir_all(&d);
 }

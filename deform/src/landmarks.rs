@@ -73,7 +73,13 @@ pub fn extract_landmarks(volume: &Volume) -> Result<Vec<CtLandmark>> {
                 for dj in -1i64..=1 {
                     for di in -1i64..=1 {
                         let (a, b, c) = (i as i64 + di, j as i64 + dj, k as i64 + dk);
-                        if a < 0 || b < 0 || c < 0 || a >= nx as i64 || b >= ny as i64 || c >= nz as i64 {
+                        if a < 0
+                            || b < 0
+                            || c < 0
+                            || a >= nx as i64
+                            || b >= ny as i64
+                            || c >= nz as i64
+                        {
                             continue;
                         }
                         let w = volume.index(a as usize, b as usize, c as usize);
@@ -87,7 +93,9 @@ pub fn extract_landmarks(volume: &Volume) -> Result<Vec<CtLandmark>> {
         }
         let centroid = sum.map(|s| s / count as f64);
         let (voxel, in_air) = carrying_voxel(volume, centroid, bbox).ok_or_else(|| {
-            DeformError::Invalid(format!("landmark {id}: no solid voxel found near {centroid:?}"))
+            DeformError::Invalid(format!(
+                "landmark {id}: no solid voxel found near {centroid:?}"
+            ))
         })?;
         out.push(CtLandmark {
             id,
@@ -105,7 +113,11 @@ pub fn extract_landmarks(volume: &Volume) -> Result<Vec<CtLandmark>> {
 /// The solid voxel containing `p`, or else the nearest solid voxel searched in growing
 /// shells around `p` (the component's own voxels are solid, so a search over its bounding
 /// box plus one voxel always succeeds).
-fn carrying_voxel(volume: &Volume, p: [f64; 3], bbox: ([usize; 3], [usize; 3])) -> Option<(usize, bool)> {
+fn carrying_voxel(
+    volume: &Volume,
+    p: [f64; 3],
+    bbox: ([usize; 3], [usize; 3]),
+) -> Option<(usize, bool)> {
     let h = volume.voxel_size_m;
     let cell: Vec<i64> = (0..3)
         .map(|d| ((p[d] - volume.origin_m[d]) / h).floor() as i64)

@@ -199,13 +199,19 @@ impl Volume {
     /// The origin is unchanged (it is the corner of voxel 0 at both resolutions).
     pub fn downsample(&self, factor: usize) -> Result<Volume> {
         if factor == 0 {
-            return Err(DeformError::Invalid("downsampling factor must be ≥ 1".into()));
+            return Err(DeformError::Invalid(
+                "downsampling factor must be ≥ 1".into(),
+            ));
         }
         if factor == 1 {
             return Ok(self.clone());
         }
         let [nx, ny, nz] = self.dims;
-        let coarse = [nx.div_ceil(factor), ny.div_ceil(factor), nz.div_ceil(factor)];
+        let coarse = [
+            nx.div_ceil(factor),
+            ny.div_ceil(factor),
+            nz.div_ceil(factor),
+        ];
         let mut out = Volume::new(coarse, self.voxel_size_m * factor as f64, self.origin_m)?;
         for ck in 0..coarse[2] {
             for cj in 0..coarse[1] {

@@ -301,21 +301,57 @@ fn hdf5_gray_values_with_threshold_attributes() {
     {
         let f = hdf5::File::create(&p).unwrap();
         let [nx, ny, nz] = v.dims;
-        let gray: Vec<u16> = v.labels.iter().map(|&l| [500u16, 20_000, 41_000][l as usize]).collect();
+        let gray: Vec<u16> = v
+            .labels
+            .iter()
+            .map(|&l| [500u16, 20_000, 41_000][l as usize])
+            .collect();
         let arr = ndarray::Array3::from_shape_vec((nz, ny, nx), gray).unwrap();
-        let ds = f.new_dataset_builder().with_data(&arr).create("volume").unwrap();
-        ds.new_attr::<f64>().create("voxel_size_m").unwrap().write_scalar(&v.voxel_size_m).unwrap();
-        ds.new_attr::<f64>().shape(3).create("origin_m").unwrap().write_raw(&v.origin_m).unwrap();
-        ds.new_attr::<f64>().create("tissue_threshold").unwrap().write_scalar(&10_000.0).unwrap();
-        ds.new_attr::<f64>().create("landmark_threshold").unwrap().write_scalar(&40_000.0).unwrap();
+        let ds = f
+            .new_dataset_builder()
+            .with_data(&arr)
+            .create("volume")
+            .unwrap();
+        ds.new_attr::<f64>()
+            .create("voxel_size_m")
+            .unwrap()
+            .write_scalar(&v.voxel_size_m)
+            .unwrap();
+        ds.new_attr::<f64>()
+            .shape(3)
+            .create("origin_m")
+            .unwrap()
+            .write_raw(&v.origin_m)
+            .unwrap();
+        ds.new_attr::<f64>()
+            .create("tissue_threshold")
+            .unwrap()
+            .write_scalar(&10_000.0)
+            .unwrap();
+        ds.new_attr::<f64>()
+            .create("landmark_threshold")
+            .unwrap()
+            .write_scalar(&40_000.0)
+            .unwrap();
     }
     assert_eq!(hdf5_volume::read(&p, None).unwrap(), v);
     // Without thresholds, 16-bit gray values are refused with the attribute named.
     let q = d.join("gray-nothresholds.h5");
     {
         let f = hdf5::File::create(&q).unwrap();
-        let ds = f.new_dataset::<u16>().shape((2, 2, 2)).create("volume").unwrap();
-        ds.new_attr::<f64>().create("voxel_size_m").unwrap().write_scalar(&1e-4).unwrap();
+        let ds = f
+            .new_dataset::<u16>()
+            .shape((2, 2, 2))
+            .create("volume")
+            .unwrap();
+        ds.new_attr::<f64>()
+            .create("voxel_size_m")
+            .unwrap()
+            .write_scalar(&1e-4)
+            .unwrap();
     }
-    expect_err(hdf5_volume::read(&q, None), &["gray-nothresholds.h5", "tissue_threshold"]);
+    expect_err(
+        hdf5_volume::read(&q, None),
+        &["gray-nothresholds.h5", "tissue_threshold"],
+    );
 }

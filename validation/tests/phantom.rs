@@ -1,11 +1,18 @@
 //! The phantom meets its specification (issue 2, "Must show").
 
+// Index loops over instants and nodes read closer to the formulas here.
+#![allow(clippy::needless_range_loop)]
+
 use deform::volume::Volume;
 use std::sync::OnceLock;
 use validation::phantom::{self, Phantom, PhantomParams};
 
 fn phantom_at(h_mm: f64) -> Phantom {
-    phantom::generate(&PhantomParams { voxel_size_m: h_mm * 1e-3, ..Default::default() }).expect("phantom")
+    phantom::generate(&PhantomParams {
+        voxel_size_m: h_mm * 1e-3,
+        ..Default::default()
+    })
+    .expect("phantom")
 }
 
 fn coarse() -> &'static Phantom {
@@ -38,7 +45,13 @@ fn solid_components(v: &Volume) -> usize {
                 for dj in -1i64..=1 {
                     for di in -1i64..=1 {
                         let (a, b, cc) = (i as i64 + di, j as i64 + dj, k as i64 + dk);
-                        if a < 0 || b < 0 || cc < 0 || a >= nx as i64 || b >= ny as i64 || cc >= nz as i64 {
+                        if a < 0
+                            || b < 0
+                            || cc < 0
+                            || a >= nx as i64
+                            || b >= ny as i64
+                            || cc >= nz as i64
+                        {
                             continue;
                         }
                         let w = v.index(a as usize, b as usize, cc as usize);
@@ -90,7 +103,10 @@ fn default_size_and_voxel_count_match_the_spec() {
         }
     }
     let length = zmax; // base of the ear at z = 0
-    assert!((21e-3..26e-3).contains(&(length + 0.05e-3)), "ear length {length}");
+    assert!(
+        (21e-3..26e-3).contains(&(length + 0.05e-3)),
+        "ear length {length}"
+    );
     assert!(zmin < 0.0, "the base plate lies below z = 0");
 }
 
@@ -120,7 +136,8 @@ fn wall_thickness_is_within_spec() {
             let c = [r * phi.cos(), r * phi.sin(), z];
             let n = [phi.cos() / nrm, phi.sin() / nrm, -slope / nrm];
             let step = h / 20.0;
-            let inside = |t: f64| is_solid_at(v, [c[0] + t * n[0], c[1] + t * n[1], c[2] + t * n[2]]);
+            let inside =
+                |t: f64| is_solid_at(v, [c[0] + t * n[0], c[1] + t * n[1], c[2] + t * n[2]]);
             if !inside(0.0) {
                 continue;
             }
@@ -140,7 +157,12 @@ fn wall_thickness_is_within_spec() {
     assert!(n > 300, "only {n} samples");
     let median = thickness[n / 2];
     let (p05, p95) = (thickness[n / 20], thickness[n - 1 - n / 20]);
-    eprintln!("wall thickness at 0.1 mm voxels: median {:.3} mm, 5–95 % {:.3}–{:.3} mm, {n} samples", median * 1e3, p05 * 1e3, p95 * 1e3);
+    eprintln!(
+        "wall thickness at 0.1 mm voxels: median {:.3} mm, 5–95 % {:.3}–{:.3} mm, {n} samples",
+        median * 1e3,
+        p05 * 1e3,
+        p95 * 1e3
+    );
     assert!((0.4e-3..=0.6e-3).contains(&median), "median {median}");
     // Staircase sampling changes a run by at most one voxel either way.
     assert!(p05 >= 0.4e-3 - h && p95 <= 0.6e-3 + h, "{p05} {p95}");
@@ -183,12 +205,26 @@ fn plane_sweep_from_the_tip_meets_two_pieces_at_the_antitragus_height() {
     for p in [coarse(), fine()] {
         let v = &p.volume;
         let h = v.voxel_size_m;
-        let top = (0..v.dims[2]).rev().find(|&k| slice_components(v, k) > 0).unwrap();
-        let first_two = (0..=top).rev().find(|&k| slice_components(v, k) >= 2).expect("two pieces somewhere");
+        let top = (0..v.dims[2])
+            .rev()
+            .find(|&k| slice_components(v, k) > 0)
+            .unwrap();
+        let first_two = (0..=top)
+            .rev()
+            .find(|&k| slice_components(v, k) >= 2)
+            .expect("two pieces somewhere");
         let z = v.voxel_centre([0, 0, first_two])[2];
         let expected = p.params.shape.antitragus_top_m;
-        eprintln!("h = {:.2} mm: first two-piece slice at z = {:.3} mm (antitragus top {:.3} mm)", h * 1e3, z * 1e3, expected * 1e3);
-        assert!(z <= expected && z > expected - 2.0 * h, "z = {z}, expected just below {expected}");
+        eprintln!(
+            "h = {:.2} mm: first two-piece slice at z = {:.3} mm (antitragus top {:.3} mm)",
+            h * 1e3,
+            z * 1e3,
+            expected * 1e3
+        );
+        assert!(
+            z <= expected && z > expected - 2.0 * h,
+            "z = {z}, expected just below {expected}"
+        );
         // Above it, every slice is one piece (the sweep really meets two pieces first there).
         for k in first_two + 1..=top {
             assert_eq!(slice_components(v, k), 1, "slice {k}");
@@ -201,16 +237,33 @@ fn landmarks_are_found_again_within_one_voxel() {
     let p04 = phantom_at(0.4);
     for p in [coarse(), &p04, fine()] {
         let h = p.volume.voxel_size_m;
-        assert!(p.ct_landmarks.len() >= 55, "{} landmarks", p.ct_landmarks.len());
+        assert!(
+            p.ct_landmarks.len() >= 55,
+            "{} landmarks",
+            p.ct_landmarks.len()
+        );
         let mut worst: f64 = 0.0;
         for dot in &p.dots {
             let lm = &p.ct_landmarks[dot.ct_id];
-            let d = (0..3).map(|k| (lm.centroid_m[k] - dot.position_m[k]).powi(2)).sum::<f64>().sqrt();
+            let d = (0..3)
+                .map(|k| (lm.centroid_m[k] - dot.position_m[k]).powi(2))
+                .sum::<f64>()
+                .sqrt();
             worst = worst.max(d);
-            assert!(d <= h, "dot at {:?}: CT landmark {} is {:.3} voxels away", dot.position_m, lm.id, d / h);
+            assert!(
+                d <= h,
+                "dot at {:?}: CT landmark {} is {:.3} voxels away",
+                dot.position_m,
+                lm.id,
+                d / h
+            );
             assert!((0.3e-3..=1.0e-3).contains(&dot.diameter_m));
         }
-        eprintln!("h = {:.2} mm: worst landmark position error {:.2} voxels", h * 1e3, worst / h);
+        eprintln!(
+            "h = {:.2} mm: worst landmark position error {:.2} voxels",
+            h * 1e3,
+            worst / h
+        );
     }
 }
 
@@ -232,7 +285,20 @@ fn ground_truth_cycle_is_smooth_nearly_isometric_and_large() {
         assert!(dist(nodes[3][i], nodes[5][i]) < 1e-12);
     }
     // Edge lengths recomputed here from the stored positions: < 5 % change.
-    let edges = [(0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4), (1, 5), (2, 6), (3, 7)];
+    let edges = [
+        (0, 1),
+        (1, 2),
+        (2, 3),
+        (3, 0),
+        (4, 5),
+        (5, 6),
+        (6, 7),
+        (7, 4),
+        (0, 4),
+        (1, 5),
+        (2, 6),
+        (3, 7),
+    ];
     let mut worst: f64 = 0.0;
     for t in 0..t_count {
         for e in &m.elements {
@@ -243,10 +309,15 @@ fn ground_truth_cycle_is_smooth_nearly_isometric_and_large() {
             }
         }
     }
-    eprintln!("largest edge-length change over the cycle: {:.2} %", worst * 100.0);
+    eprintln!(
+        "largest edge-length change over the cycle: {:.2} %",
+        worst * 100.0
+    );
     assert!(worst < 0.05, "{worst}");
     // The tip moves by more than a wavelength at 80 kHz (4.3 mm): ≥ 5 mm.
-    let max_disp = (0..m.node_count()).map(|i| dist(nodes[4][i], m.nodes[i])).fold(0.0, f64::max);
+    let max_disp = (0..m.node_count())
+        .map(|i| dist(nodes[4][i], m.nodes[i]))
+        .fold(0.0, f64::max);
     assert!(max_disp >= 5e-3, "{max_disp}");
     // Smooth in time: no step between instants exceeds half the total motion, and
     // the discrete acceleration stays below the speed (no kinks).
@@ -257,7 +328,10 @@ fn ground_truth_cycle_is_smooth_nearly_isometric_and_large() {
             max_step = max_step.max(dist(nodes[t][i], nodes[t - 1][i]));
         }
         for t in 1..t_count - 1 {
-            let a = (0..3).map(|k| (nodes[t + 1][i][k] - 2.0 * nodes[t][i][k] + nodes[t - 1][i][k]).powi(2)).sum::<f64>().sqrt();
+            let a = (0..3)
+                .map(|k| (nodes[t + 1][i][k] - 2.0 * nodes[t][i][k] + nodes[t - 1][i][k]).powi(2))
+                .sum::<f64>()
+                .sqrt();
             max_accel = max_accel.max(a);
         }
     }
@@ -269,18 +343,31 @@ fn ground_truth_cycle_is_smooth_nearly_isometric_and_large() {
 fn observations_reproject_the_truth_with_the_stated_noise() {
     // Noise-free: each observation is exactly the projection of the true landmark
     // through the head motion and the rig.
-    let params = PhantomParams { voxel_size_m: 0.3e-3, noise_px: 0.0, ..Default::default() };
+    let params = PhantomParams {
+        voxel_size_m: 0.3e-3,
+        noise_px: 0.0,
+        ..Default::default()
+    };
     let clean = phantom::generate(&params).unwrap();
-    let noisy = phantom::generate(&PhantomParams { noise_px: 1.0, ..params.clone() }).unwrap();
+    let noisy = phantom::generate(&PhantomParams {
+        noise_px: 1.0,
+        ..params.clone()
+    })
+    .unwrap();
     let target = [0.0, 0.0, 0.5 * params.shape.length_m];
-    let ct_of_observed: std::collections::HashMap<usize, usize> =
-        clean.observed_id.iter().enumerate().map(|(ct, &o)| (o, ct)).collect();
+    let ct_of_observed: std::collections::HashMap<usize, usize> = clean
+        .observed_id
+        .iter()
+        .enumerate()
+        .map(|(ct, &o)| (o, ct))
+        .collect();
     let project = |ph: &Phantom, o: &phantom::Observation| {
         let ct = ct_of_observed[&o.observed_id];
         let p = ph.truth.landmarks_m[o.frame][ct];
         let r = &ph.truth.head_rotation[o.frame];
         let t = ph.truth.head_translation_m[o.frame];
-        let q: [f64; 3] = [0, 1, 2].map(|i| (0..3).map(|j| r[i][j] * (p[j] - target[j])).sum::<f64>() + target[i] + t[i]);
+        let q: [f64; 3] = [0, 1, 2]
+            .map(|i| (0..3).map(|j| r[i][j] * (p[j] - target[j])).sum::<f64>() + target[i] + t[i]);
         ph.rig.project(q).unwrap()
     };
     for o in &clean.observations {
@@ -294,14 +381,24 @@ fn observations_reproject_the_truth_with_the_stated_noise() {
     let mut sq = 0.0;
     for o in &noisy.observations {
         let (l, r) = project(&noisy, o);
-        sq += (l[0] - o.left_px[0]).powi(2) + (l[1] - o.left_px[1]).powi(2) + (r[0] - o.right_px[0]).powi(2) + (r[1] - o.right_px[1]).powi(2);
+        sq += (l[0] - o.left_px[0]).powi(2)
+            + (l[1] - o.left_px[1]).powi(2)
+            + (r[0] - o.right_px[0]).powi(2)
+            + (r[1] - o.right_px[1]).powi(2);
     }
     let sigma = (sq / (4 * noisy.observations.len()) as f64).sqrt();
-    assert!((sigma - 1.0).abs() < 0.1, "σ = {sigma} px from {} observations", noisy.observations.len());
+    assert!(
+        (sigma - 1.0).abs() < 0.1,
+        "σ = {sigma} px from {} observations",
+        noisy.observations.len()
+    );
     // Every frame sees enough landmarks for a fit, and some are hidden.
     for f in 0..params.instants {
         let n = clean.observations.iter().filter(|o| o.frame == f).count();
-        assert!(n >= 20 && n < clean.ct_landmarks.len(), "frame {f}: {n} observations");
+        assert!(
+            n >= 20 && n < clean.ct_landmarks.len(),
+            "frame {f}: {n} observations"
+        );
     }
 }
 
@@ -311,7 +408,12 @@ fn generation_is_deterministic_in_the_seed() {
     let b = phantom_at(0.4);
     assert_eq!(a.volume, b.volume);
     assert_eq!(a.observations, b.observations);
-    let c = phantom::generate(&PhantomParams { voxel_size_m: 0.4e-3, seed: 2, ..Default::default() }).unwrap();
+    let c = phantom::generate(&PhantomParams {
+        voxel_size_m: 0.4e-3,
+        seed: 2,
+        ..Default::default()
+    })
+    .unwrap();
     assert_ne!(a.observations, c.observations);
 }
 
@@ -330,6 +432,10 @@ fn files_round_trip() {
     assert_eq!(obs.lines().next(), Some("frame,id,xl,yl,xr,yr"));
     assert_eq!(obs.lines().count(), p.observations.len() + 1);
     // No staging folder left behind.
-    assert!(std::fs::read_dir(&dir).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().starts_with(".staging")));
+    assert!(std::fs::read_dir(&dir).unwrap().all(|e| !e
+        .unwrap()
+        .file_name()
+        .to_string_lossy()
+        .starts_with(".staging")));
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -12,6 +12,12 @@
 //!
 //! Glue only: every number comes from the library crates.
 
+use crate::figures::data::{
+    AzElGridSpec, BeampatternMapData, ContourPanel, ContourPanelsData, CurvatureData, FrequencyMap,
+    Ks, OverlapData, SensitivityData, SensitivitySeries, ShapeInstant, ShapesData, SurfaceMesh,
+    ThetaSelectionData,
+};
+use crate::figures::report::{FigureRef, InstantRow, Summary};
 use anyhow::{bail, Context, Result};
 use deform::elasticity::{assemble_stiffness, Material};
 use deform::fit::{LandmarkSpace, LandmarkSpaceParams, Workspace};
@@ -24,17 +30,14 @@ use serde::Serialize;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use crate::figures::data::{
-    AzElGridSpec, BeampatternMapData, ContourPanel, ContourPanelsData, CurvatureData, FrequencyMap, Ks, OverlapData,
-    SensitivityData, SensitivitySeries, ShapeInstant, ShapesData, SurfaceMesh, ThetaSelectionData,
-};
-use crate::figures::report::{FigureRef, InstantRow, Summary};
 use validation::phantom::{self, Phantom, PhantomParams};
 
 /// Run the whole pipeline on the synthetic phantom: phantom → fitted shapes →
 /// beampatterns → lobes → statistics → summary.
 #[derive(clap::Args)]
-#[command(after_help = "Examples:\n  pinna demo                      # default: 0.3 mm phantom, 4 nodes/λ acoustics (< 10 min)\n  pinna demo --out demo-out --full  # 0.1 mm phantom, 12 nodes/λ\n  pinna demo --voxel-mm 0.4 --ppw 4 --instants 3 --dir-step 15   # seconds, for a smoke test")]
+#[command(
+    after_help = "Examples:\n  pinna demo                      # default: 0.3 mm phantom, 4 nodes/λ acoustics (< 10 min)\n  pinna demo --out demo-out --full  # 0.1 mm phantom, 12 nodes/λ\n  pinna demo --voxel-mm 0.4 --ppw 4 --instants 3 --dir-step 15   # seconds, for a smoke test"
+)]
 pub struct Args {
     /// Output folder.
     #[arg(long, default_value = "demo-out")]
@@ -178,7 +181,9 @@ pub fn run(args: Args) -> Result<()> {
         .collect::<std::result::Result<_, _>>()
         .context("--freqs: expected a comma list of frequencies in Hz")?;
     if freqs.len() < 2 || freqs.iter().any(|f| !(*f > 0.0)) {
-        bail!("--freqs: need at least two positive frequencies (overlaps are between adjacent ones)");
+        bail!(
+            "--freqs: need at least two positive frequencies (overlaps are between adjacent ones)"
+        );
     }
     if !(voxel_mm > 0.0 && voxel_mm <= 1.0) {
         bail!("--voxel-mm: expected (0, 1] mm, got {voxel_mm}");
@@ -190,7 +195,10 @@ pub fn run(args: Args) -> Result<()> {
         bail!("--instants: expected at least 2, got {}", args.instants);
     }
     if !(args.dir_step > 0.0 && 180.0 % args.dir_step < 1e-9 && 360.0 % args.dir_step < 1e-9) {
-        bail!("--dir-step: expected a divisor of 180 degrees, got {}", args.dir_step);
+        bail!(
+            "--dir-step: expected a divisor of 180 degrees, got {}",
+            args.dir_step
+        );
     }
     let out = &args.out;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
@@ -208,25 +216,42 @@ pub fn run(args: Args) -> Result<()> {
     let mesh = &ph.mesh;
 
     // 2. Fit every frame from the stereo observations.
-    progress(args.quiet, format!("[2/4] fitting {} instants ({} nodes)", args.instants, mesh.node_count()));
+    progress(
+        args.quiet,
+        format!(
+            "[2/4] fitting {} instants ({} nodes)",
+            args.instants,
+            mesh.node_count()
+        ),
+    );
     let t_fit = Instant::now();
     let rig = StereoRig::new(ph.rig.calibration.clone())?;
     let pc = PixelCovariance::default();
     let mut frames: Vec<FrameObservation> = (0..args.instants)
-        .map(|f| FrameObservation { frame: f, points: Vec::new() })
+        .map(|f| FrameObservation {
+            frame: f,
+            points: Vec::new(),
+        })
         .collect();
     for o in &ph.observations {
         let p = rig.triangulate(o.left_px, o.right_px, &pc)?;
-        frames[o.frame].points.push((o.observed_id.to_string(), p.xyz));
+        frames[o.frame]
+            .points
+            .push((o.observed_id.to_string(), p.xyz));
     }
-    let correspondence: HashMap<String, usize> =
-        ph.observed_id.iter().enumerate().map(|(ct, o)| (o.to_string(), ct)).collect();
+    let correspondence: HashMap<String, usize> = ph
+        .observed_id
+        .iter()
+        .enumerate()
+        .map(|(ct, o)| (o.to_string(), ct))
+        .collect();
     let ct_points: Vec<[f64; 3]> = ph.ct_landmarks.iter().map(|l| l.centroid_m).collect();
     let ct_elements: Vec<usize> = ph.ct_landmarks.iter().map(|l| l.element).collect();
     let disp = landmark_displacements(&ct_points, &frames, &correspondence, 0)?;
     let stiffness = assemble_stiffness(mesh, Material::default())?;
     let above = params.shape.antitragus_top_m;
-    let quads = deform::surface::boundary_triangles(mesh, |q| q.iter().all(|&n| mesh.nodes[n][2] > above));
+    let quads =
+        deform::surface::boundary_triangles(mesh, |q| q.iter().all(|&n| mesh.nodes[n][2] > above));
     let k_srf = deform::quality::surface_stiffness_of(&quads, mesh.node_count())?.to_sym_csc()?;
     let thetas = log_sweep(1e-3, 1e6, 64)?;
     let shapes_dir = out.join("shapes");
@@ -237,14 +262,43 @@ pub fn run(args: Args) -> Result<()> {
         if let Some(why) = &fd.skipped {
             bail!("frame {} cannot be fitted: {why}", fd.frame);
         }
-        let f = fit_frame(mesh, &stiffness, &k_srf, &ct_elements, fd, &thetas, fd.frame)?;
+        let f = fit_frame(
+            mesh,
+            &stiffness,
+            &k_srf,
+            &ct_elements,
+            fd,
+            &thetas,
+            fd.frame,
+        )?;
         let nodes: Vec<[f64; 3]> = (0..mesh.node_count())
             .map(|n| [0, 1, 2].map(|d| mesh.nodes[n][d] + f.u[3 * n + d]))
             .collect();
-        let u3: Vec<[f64; 3]> = (0..mesh.node_count()).map(|n| [f.u[3 * n], f.u[3 * n + 1], f.u[3 * n + 2]]).collect();
-        deform::mesh_io::write_mesh_hdf5(&shapes_dir.join(format!("frame_{:02}.h5", fd.frame)), &nodes, &mesh.elements, Some(&u3))?;
-        deform::mesh_io::write_mesh_vtk(&shapes_dir.join(format!("frame_{:02}.vtk", fd.frame)), &nodes, &mesh.elements, Some(&u3))?;
-        progress(args.quiet, format!("  frame {}: {} landmarks, θ = {:.3e}, RMS {:.3} mm", fd.frame, f.seen, f.theta, f.rms * 1e3));
+        let u3: Vec<[f64; 3]> = (0..mesh.node_count())
+            .map(|n| [f.u[3 * n], f.u[3 * n + 1], f.u[3 * n + 2]])
+            .collect();
+        deform::mesh_io::write_mesh_hdf5(
+            &shapes_dir.join(format!("frame_{:02}.h5", fd.frame)),
+            &nodes,
+            &mesh.elements,
+            Some(&u3),
+        )?;
+        deform::mesh_io::write_mesh_vtk(
+            &shapes_dir.join(format!("frame_{:02}.vtk", fd.frame)),
+            &nodes,
+            &mesh.elements,
+            Some(&u3),
+        )?;
+        progress(
+            args.quiet,
+            format!(
+                "  frame {}: {} landmarks, θ = {:.3e}, RMS {:.3} mm",
+                fd.frame,
+                f.seen,
+                f.theta,
+                f.rms * 1e3
+            ),
+        );
         curves.push(f.curve.clone());
         fitted.push((fd.frame, f, nodes));
     }
@@ -259,7 +313,14 @@ pub fn run(args: Args) -> Result<()> {
     let solid = grid.solid_angles();
     let bp_dir = out.join("beampatterns");
     std::fs::create_dir_all(&bp_dir)?;
-    progress(args.quiet, format!("[3/4] beampatterns: {} instants × {} frequencies at {ppw} nodes/λ", fitted.len(), freqs.len()));
+    progress(
+        args.quiet,
+        format!(
+            "[3/4] beampatterns: {} instants × {} frequencies at {ppw} nodes/λ",
+            fitted.len(),
+            freqs.len()
+        ),
+    );
     let t_bp = Instant::now();
     let canal = params.shape.ear_canal();
     let nearest_node = (0..mesh.node_count())
@@ -272,19 +333,46 @@ pub fn run(args: Args) -> Result<()> {
         // The source moves with the shape: the ear-canal point plus the fitted
         // displacement of its nearest mesh node.
         let source = [0, 1, 2].map(|d| canal[d] + f.u[3 * nearest_node + d]);
-        let scene = acoustics::beampattern::Scene::from_hex_mesh(nodes, &mesh.elements, source, &freqs, ppw, 2e-3, 16 << 30)?;
+        let scene = acoustics::beampattern::Scene::from_hex_mesh(
+            nodes,
+            &mesh.elements,
+            source,
+            &freqs,
+            ppw,
+            2e-3,
+            16 << 30,
+        )?;
         let solver = acoustics::helmholtz::SolverParams::default();
         let quiet = args.quiet;
         let (bp, infos) = scene.beampattern(&freqs, &directions, &solver, &mut |fi, it, r| {
             if !quiet && it % 50 == 0 && it > 0 {
-                eprintln!("    frame {frame} {:.0} kHz: iteration {it}, residual {r:.2e}", freqs[fi] / 1e3);
+                eprintln!(
+                    "    frame {frame} {:.0} kHz: iteration {it}, residual {r:.2e}",
+                    freqs[fi] / 1e3
+                );
             }
         })?;
         total_iterations += infos.iter().map(|i| i.iterations).sum::<usize>();
-        acoustics::sofa::write_sofa(&bp_dir.join(format!("frame_{frame:02}.sofa")), &bp, &acoustics::sofa::SofaMetadata::default())?;
+        acoustics::sofa::write_sofa(
+            &bp_dir.join(format!("frame_{frame:02}.sofa")),
+            &bp,
+            &acoustics::sofa::SofaMetadata::default(),
+        )?;
         let gains: Vec<f64> = bp.values.iter().map(|v| v.norm()).collect();
-        let analysis = lobes::lobe::analyse(&grid, &gains, freqs.len(), &lobes::lobe::LobeParams::default())?;
-        progress(args.quiet, format!("  frame {frame}: {} unknowns, {} iterations", infos.first().map_or(0, |i| i.unknowns), infos.iter().map(|i| i.iterations).sum::<usize>()));
+        let analysis = lobes::lobe::analyse(
+            &grid,
+            &gains,
+            freqs.len(),
+            &lobes::lobe::LobeParams::default(),
+        )?;
+        progress(
+            args.quiet,
+            format!(
+                "  frame {frame}: {} unknowns, {} iterations",
+                infos.first().map_or(0, |i| i.unknowns),
+                infos.iter().map(|i| i.iterations).sum::<usize>()
+            ),
+        );
         analyses.push(analysis);
         bp_gains.push(gains);
     }
@@ -297,7 +385,9 @@ pub fn run(args: Args) -> Result<()> {
     let mut sl_overlaps = Vec::new();
     for ((frame, f, nodes), analysis) in fitted.iter().zip(&analyses) {
         let (_, ml) = analysis.mainlobe_overlaps(&solid)?;
-        let (_, sl) = analysis.sidelobe_overlaps(&solid).unwrap_or((Vec::new(), f64::NAN));
+        let (_, sl) = analysis
+            .sidelobe_overlaps(&solid)
+            .unwrap_or((Vec::new(), f64::NAN));
         ml_overlaps.push(ml);
         if sl.is_finite() {
             sl_overlaps.push(sl);
@@ -335,7 +425,11 @@ pub fn run(args: Args) -> Result<()> {
     let ks = if sl_overlaps.is_empty() {
         None
     } else {
-        Some(lobes::ks::ks_2samp(&ml_overlaps, &sl_overlaps, lobes::ks::KsMethod::Auto)?)
+        Some(lobes::ks::ks_2samp(
+            &ml_overlaps,
+            &sl_overlaps,
+            lobes::ks::KsMethod::Auto,
+        )?)
     };
     let summary = serde_json::json!({
         "instants": rows,
@@ -350,7 +444,21 @@ pub fn run(args: Args) -> Result<()> {
     // 5. Figures and the report.
     let fig_dir = out.join("figures");
     std::fs::create_dir_all(&fig_dir)?;
-    let figures = demo_figures(&fig_dir, &ph, &curves, &fitted, &analyses, &bp_gains, n_az, n_el, &freqs, &rows, &ml_overlaps, &sl_overlaps, ks.as_ref())?;
+    let figures = demo_figures(
+        &fig_dir,
+        &ph,
+        &curves,
+        &fitted,
+        &analyses,
+        &bp_gains,
+        n_az,
+        n_el,
+        &freqs,
+        &rows,
+        &ml_overlaps,
+        &sl_overlaps,
+        ks.as_ref(),
+    )?;
     let report_rows: Vec<InstantRow> = rows
         .iter()
         .map(|r| InstantRow {
@@ -367,12 +475,24 @@ pub fn run(args: Args) -> Result<()> {
     let mut statistics = std::collections::BTreeMap::new();
     statistics.insert("mean mainlobe overlap".to_string(), mean(&ml_overlaps));
     statistics.insert("mean sidelobe overlap".to_string(), mean(&sl_overlaps));
-    statistics.insert("truth RMS, mean over instants (mm)".to_string(), 1e3 * mean(&rows.iter().map(|r| r.truth_rms_m).collect::<Vec<_>>()));
+    statistics.insert(
+        "truth RMS, mean over instants (mm)".to_string(),
+        1e3 * mean(&rows.iter().map(|r| r.truth_rms_m).collect::<Vec<_>>()),
+    );
     statistics.insert("voxel size (mm)".to_string(), voxel_mm);
     statistics.insert("acoustic nodes per wavelength".to_string(), ppw);
     let report = Summary {
         instants: report_rows,
-        ks: ks.as_ref().map_or(Ks { statistic: f64::NAN, pvalue: f64::NAN }, |k| Ks { statistic: k.statistic, pvalue: k.pvalue }),
+        ks: ks.as_ref().map_or(
+            Ks {
+                statistic: f64::NAN,
+                pvalue: f64::NAN,
+            },
+            |k| Ks {
+                statistic: k.statistic,
+                pvalue: k.pvalue,
+            },
+        ),
         statistics,
         title: Some("pinna demo: synthetic phantom cycle".into()),
     };
@@ -385,13 +505,26 @@ pub fn run(args: Args) -> Result<()> {
         for r in &rows {
             println!(
                 "  {:>7}  {:<9.3e}  {:>6.3}  {:>8.3}  {:<8.4}  {:<8.4}  {:.3}  {:.3}",
-                r.instant, r.theta, r.rms_landmarks_m * 1e3, r.truth_rms_m * 1e3, r.mainlobe_sensitivity, r.sidelobe_sensitivity, r.mainlobe_overlap, r.sidelobe_overlap
+                r.instant,
+                r.theta,
+                r.rms_landmarks_m * 1e3,
+                r.truth_rms_m * 1e3,
+                r.mainlobe_sensitivity,
+                r.sidelobe_sensitivity,
+                r.mainlobe_overlap,
+                r.sidelobe_overlap
             );
         }
         if let Some(k) = &ks {
-            println!("  KS mainlobe vs sidelobe overlap: D = {:.3}, p = {:.3e}", k.statistic, k.pvalue);
+            println!(
+                "  KS mainlobe vs sidelobe overlap: D = {:.3}, p = {:.3e}",
+                k.statistic, k.pvalue
+            );
         }
-        println!("  time: fit {fit_seconds:.1} s, beampatterns {bp_seconds:.1} s, total {:.1} s", t_start.elapsed().as_secs_f64());
+        println!(
+            "  time: fit {fit_seconds:.1} s, beampatterns {bp_seconds:.1} s, total {:.1} s",
+            t_start.elapsed().as_secs_f64()
+        );
     }
     Ok(())
 }
@@ -410,8 +543,15 @@ fn mean(v: &[f64]) -> f64 {
 
 /// Normalised gain in dB (0 dB at the maximum of one frequency), floored at −60 dB.
 fn gain_db(linear: &[f64]) -> Vec<f64> {
-    let max = linear.iter().cloned().fold(0.0, f64::max).max(f64::MIN_POSITIVE);
-    linear.iter().map(|g| (20.0 * (g / max).log10()).max(-60.0)).collect()
+    let max = linear
+        .iter()
+        .cloned()
+        .fold(0.0, f64::max)
+        .max(f64::MIN_POSITIVE);
+    linear
+        .iter()
+        .map(|g| (20.0 * (g / max).log10()).max(-60.0))
+        .collect()
 }
 
 /// Renders every demo figure; returns them with captions for the report.
@@ -434,7 +574,11 @@ fn demo_figures(
     let mut figs = Vec::new();
     let mid = fitted.len() / 2;
     let n = n_az * n_el;
-    let grid = AzElGridSpec { n_az, n_el, az_start_deg: -180.0 };
+    let grid = AzElGridSpec {
+        n_az,
+        n_el,
+        az_start_deg: -180.0,
+    };
     // θ selection of the most bent instant (thesis Fig. 4.3).
     let c = &curves[mid];
     let f = crate::figures::charts::theta_selection(
@@ -445,21 +589,30 @@ fn demo_figures(
             fitted: c.fitted.clone(),
             threshold: c.threshold,
             chosen_theta: c.theta,
-            title: Some(format!("θ selection, instant {} (surface energy, 25 % rule)", c.instant)),
+            title: Some(format!(
+                "θ selection, instant {} (surface energy, 25 % rule)",
+                c.instant
+            )),
         },
         &dir.join("theta_selection"),
     )?;
     figs.push(FigureRef { path: f.png, caption: format!("θ selection at instant {}: RMS landmark mismatch and normalised surface energy against θ, the degree-5 fit, the 25 % threshold and the chosen θ (thesis Fig. 4.3).", c.instant) });
     // Curvature on the undeformed surface (Fig. 4.2).
-    let surface = deform::surface::marching_surface(&ph.volume, &deform::surface::MarchingParams::default())?;
+    let surface =
+        deform::surface::marching_surface(&ph.volume, &deform::surface::MarchingParams::default())?;
     let curvature = deform::quality::curvature(&surface, deform::quality::Neighbourhood::Rings(3))?;
     let f = crate::figures::raster::curvature_figure(
         &CurvatureData {
-            surface: SurfaceMesh { vertices: surface.vertices.clone(), triangles: surface.triangles.clone() },
+            surface: SurfaceMesh {
+                vertices: surface.vertices.clone(),
+                triangles: surface.triangles.clone(),
+            },
             curvature: curvature.k_max.clone(),
             bins: None,
             view: None,
-            title: Some("Maximum principal curvature, undeformed phantom (3-ring cubic fit)".into()),
+            title: Some(
+                "Maximum principal curvature, undeformed phantom (3-ring cubic fit)".into(),
+            ),
         },
         &dir.join("curvature"),
     )?;
@@ -475,7 +628,11 @@ fn demo_figures(
                 sidelobe: (0..n).map(|i| l.sidelobes.contains(i)).collect(),
                 frequency_hz: freq,
                 floor_db: Some(-30.0),
-                title: Some(format!("Beampattern, instant {}, {:.0} kHz", fitted[mid].0, freq / 1e3)),
+                title: Some(format!(
+                    "Beampattern, instant {}, {:.0} kHz",
+                    fitted[mid].0,
+                    freq / 1e3
+                )),
             },
             &dir.join(format!("beampattern_{:.0}kHz", freq / 1e3)),
         )?;
@@ -487,10 +644,25 @@ fn demo_figures(
         .zip(gains)
         .map(|((frame, _, _), g)| ContourPanel {
             label: format!("instant {frame}"),
-            maps: freqs.iter().enumerate().map(|(fi, &fr)| FrequencyMap { frequency_hz: fr, gain_db: gain_db(&g[fi * n..(fi + 1) * n]) }).collect(),
+            maps: freqs
+                .iter()
+                .enumerate()
+                .map(|(fi, &fr)| FrequencyMap {
+                    frequency_hz: fr,
+                    gain_db: gain_db(&g[fi * n..(fi + 1) * n]),
+                })
+                .collect(),
         })
         .collect();
-    let f = crate::figures::map::contour_panels(&ContourPanelsData { grid, level_db: Some(-6.0), panels, title: Some("−6 dB contours, 60 (blue) to 80 kHz (red)".into()) }, &dir.join("contours"))?;
+    let f = crate::figures::map::contour_panels(
+        &ContourPanelsData {
+            grid,
+            level_db: Some(-6.0),
+            panels,
+            title: Some("−6 dB contours, 60 (blue) to 80 kHz (red)".into()),
+        },
+        &dir.join("contours"),
+    )?;
     figs.push(FigureRef { path: f.png, caption: "−6 dB contours of all frequencies, blue (low) to red (high), one panel per instant (thesis Fig. 6.8).".into() });
     // Sensitivities over the cycle (Fig. 6.6).
     let series = vec![SensitivitySeries {
@@ -499,14 +671,28 @@ fn demo_figures(
         sidelobe: rows.iter().map(|r| Some(r.sidelobe_sensitivity)).collect(),
     }];
     let f = crate::figures::charts::sensitivity_cycle(
-        &SensitivityData { instants: rows.iter().map(|r| r.instant as f64).collect(), series, unit: Some("sr (linear gain × solid angle)".into()), title: Some("Total sensitivity over the cycle".into()) },
+        &SensitivityData {
+            instants: rows.iter().map(|r| r.instant as f64).collect(),
+            series,
+            unit: Some("sr (linear gain × solid angle)".into()),
+            title: Some("Total sensitivity over the cycle".into()),
+        },
         &dir.join("sensitivity"),
     )?;
     figs.push(FigureRef { path: f.png, caption: "Total sensitivity of the mainlobe and the sidelobes over the cycle, mean over frequency (thesis Fig. 6.6).".into() });
     // Overlap histograms with the KS result (Fig. 6.7).
     if let Some(k) = ks {
         let f = crate::figures::charts::overlap_histograms(
-            &OverlapData { mainlobe: ml.to_vec(), sidelobe: sl.to_vec(), ks: Ks { statistic: k.statistic, pvalue: k.pvalue }, bins: None, title: Some("Mean beam overlap: mainlobe vs dominant sidelobe".into()) },
+            &OverlapData {
+                mainlobe: ml.to_vec(),
+                sidelobe: sl.to_vec(),
+                ks: Ks {
+                    statistic: k.statistic,
+                    pvalue: k.pvalue,
+                },
+                bins: None,
+                title: Some("Mean beam overlap: mainlobe vs dominant sidelobe".into()),
+            },
             &dir.join("overlaps"),
         )?;
         figs.push(FigureRef { path: f.png, caption: "Histograms of the mean adjacent-frequency overlap of the mainlobe and of the dominant sidelobe, with the two-sample KS test (thesis Fig. 6.7).".into() });
@@ -516,9 +702,24 @@ fn demo_figures(
     let quads = deform::surface::boundary_triangles(mesh, |_| true);
     let instants = fitted
         .iter()
-        .map(|(frame, _, nodes)| ShapeInstant { label: format!("instant {frame}"), vertices: quads.nodes.iter().map(|&v| nodes[v]).collect() })
+        .map(|(frame, _, nodes)| ShapeInstant {
+            label: format!("instant {frame}"),
+            vertices: quads.nodes.iter().map(|&v| nodes[v]).collect(),
+        })
         .collect();
-    let f = crate::figures::raster::shapes_cycle(&ShapesData { triangles: quads.surface.triangles.clone(), instants, view: None, columns: None, title: Some("Fitted shapes over the cycle".into()) }, &dir.join("shapes"))?;
-    figs.push(FigureRef { path: f.png, caption: "The fitted ear shape at every instant of the cycle (thesis Fig. 4.4).".into() });
+    let f = crate::figures::raster::shapes_cycle(
+        &ShapesData {
+            triangles: quads.surface.triangles.clone(),
+            instants,
+            view: None,
+            columns: None,
+            title: Some("Fitted shapes over the cycle".into()),
+        },
+        &dir.join("shapes"),
+    )?;
+    figs.push(FigureRef {
+        path: f.png,
+        caption: "The fitted ear shape at every instant of the cycle (thesis Fig. 4.4).".into(),
+    });
     Ok(figs)
 }

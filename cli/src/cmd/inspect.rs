@@ -8,7 +8,9 @@ use std::path::{Path, PathBuf};
 /// hex meshes (HDF5 `/nodes` + `/elements`), phantom ground truth, SOFA beampatterns,
 /// or any other HDF5 file's datasets.
 #[derive(clap::Args)]
-#[command(after_help = "Examples:\n  pinna inspect phantom/ct.h5\n  pinna inspect scans/slices/ --json\n  pinna inspect head.stl --voxel-mm 0.2")]
+#[command(
+    after_help = "Examples:\n  pinna inspect phantom/ct.h5\n  pinna inspect scans/slices/ --json\n  pinna inspect head.stl --voxel-mm 0.2"
+)]
 pub struct Args {
     /// File or slice folder to describe.
     pub file: PathBuf,
@@ -32,16 +34,26 @@ fn describe_volume(path: &Path, v: &deform::Volume, json: bool) -> Result<()> {
         );
     } else {
         println!("{}: CT volume", path.display());
-        println!("  dims        {} × {} × {} voxels (x, y, z)", v.dims[0], v.dims[1], v.dims[2]);
+        println!(
+            "  dims        {} × {} × {} voxels (x, y, z)",
+            v.dims[0], v.dims[1], v.dims[2]
+        );
         println!("  voxel       {:.4} mm, origin {:?} m", h * 1e3, v.origin_m);
-        println!("  labels      air {}, tissue {}, landmark {}", c[0], c[1], c[2]);
-        println!("  solid       {:.2} mm³", (c[1] + c[2]) as f64 * h.powi(3) * 1e9);
+        println!(
+            "  labels      air {}, tissue {}, landmark {}",
+            c[0], c[1], c[2]
+        );
+        println!(
+            "  solid       {:.2} mm³",
+            (c[1] + c[2]) as f64 * h.powi(3) * 1e9
+        );
     }
     Ok(())
 }
 
 fn describe_hdf5(path: &Path, json: bool) -> Result<()> {
-    let file = hdf5::File::open(path).with_context(|| format!("{}: not a readable HDF5 file", path.display()))?;
+    let file = hdf5::File::open(path)
+        .with_context(|| format!("{}: not a readable HDF5 file", path.display()))?;
     let names = file.member_names().unwrap_or_default();
     if names.iter().any(|n| n == "volume") {
         let v = volume_io::hdf5_volume::read(path, None)?;
@@ -51,7 +63,12 @@ fn describe_hdf5(path: &Path, json: bool) -> Result<()> {
         "phantom ground truth"
     } else if names.iter().any(|n| n == "nodes") && names.iter().any(|n| n == "elements") {
         "hex mesh"
-    } else if file.attr_names().unwrap_or_default().iter().any(|a| a == "SOFAConventions") {
+    } else if file
+        .attr_names()
+        .unwrap_or_default()
+        .iter()
+        .any(|a| a == "SOFAConventions")
+    {
         "SOFA file"
     } else {
         "HDF5 file"
@@ -63,8 +80,14 @@ fn describe_hdf5(path: &Path, json: bool) -> Result<()> {
         }
     }
     if json {
-        let list: Vec<_> = datasets.iter().map(|(n, s)| serde_json::json!({"name": n, "shape": s})).collect();
-        println!("{}", serde_json::json!({"kind": kind, "path": path, "datasets": list}));
+        let list: Vec<_> = datasets
+            .iter()
+            .map(|(n, s)| serde_json::json!({"name": n, "shape": s}))
+            .collect();
+        println!(
+            "{}",
+            serde_json::json!({"kind": kind, "path": path, "datasets": list})
+        );
     } else {
         println!("{}: {kind}", path.display());
         for (n, s) in &datasets {
@@ -79,22 +102,32 @@ pub fn run(args: Args) -> Result<()> {
     if !path.exists() {
         anyhow::bail!("{}: no such file or folder", path.display());
     }
-    let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
     match ext.as_str() {
         "h5" | "hdf5" | "hdf" | "sofa" => describe_hdf5(path, args.json),
         "vtk" => {
-            let head = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+            let head =
+                std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
             let text = String::from_utf8_lossy(&head[..head.len().min(512)]).into_owned();
             let lines: Vec<&str> = text.lines().take(5).collect();
             if args.json {
-                println!("{}", serde_json::json!({"kind": "vtk", "path": path, "header": lines}));
+                println!(
+                    "{}",
+                    serde_json::json!({"kind": "vtk", "path": path, "header": lines})
+                );
             } else {
                 println!("{}: legacy VTK\n  {}", path.display(), lines.join("\n  "));
             }
             Ok(())
         }
         _ => {
-            let options = ReadOptions { voxel_size_m: args.voxel_mm.map(|v| v * 1e-3), ..Default::default() };
+            let options = ReadOptions {
+                voxel_size_m: args.voxel_mm.map(|v| v * 1e-3),
+                ..Default::default()
+            };
             let v = volume_io::read_any(path, &options)?;
             describe_volume(path, &v, args.json)
         }

@@ -1,9 +1,9 @@
 //! One module per subcommand.
 
 pub mod beampattern;
+pub mod demo;
 pub mod figure;
 pub mod fit_truth;
-pub mod demo;
 pub mod inspect;
 pub mod lobes;
 pub mod phantom;

@@ -29,7 +29,10 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     if !(args.voxel_mm.is_finite() && args.voxel_mm > 0.0 && args.voxel_mm <= 1.0) {
-        anyhow::bail!("--voxel-mm: expected a voxel edge in (0, 1] mm, got {}", args.voxel_mm);
+        anyhow::bail!(
+            "--voxel-mm: expected a voxel edge in (0, 1] mm, got {}",
+            args.voxel_mm
+        );
     }
     let params = PhantomParams {
         voxel_size_m: args.voxel_mm * 1e-3,
@@ -46,7 +49,12 @@ pub fn run(args: Args) -> Result<()> {
     let t_write = t1.elapsed().as_secs_f64();
     let counts = ph.volume.label_counts();
     let max_strain = ph.truth.max_edge_strain.iter().cloned().fold(0.0, f64::max);
-    let max_tip = ph.truth.tip_displacement_m.iter().cloned().fold(0.0, f64::max);
+    let max_tip = ph
+        .truth
+        .tip_displacement_m
+        .iter()
+        .cloned()
+        .fold(0.0, f64::max);
     if args.json {
         let out = serde_json::json!({
             "landmarks": ph.ct_landmarks.len(),
@@ -72,16 +80,39 @@ pub fn run(args: Args) -> Result<()> {
         println!("pinna phantom → {}", args.out.display());
         println!(
             "  volume     {} × {} × {} voxels of {:.3} mm ({:.1} × {:.1} × {:.1} mm)",
-            d[0], d[1], d[2], h * 1e3, d[0] as f64 * h * 1e3, d[1] as f64 * h * 1e3, d[2] as f64 * h * 1e3
+            d[0],
+            d[1],
+            d[2],
+            h * 1e3,
+            d[0] as f64 * h * 1e3,
+            d[1] as f64 * h * 1e3,
+            d[2] as f64 * h * 1e3
         );
-        println!("  tissue     {} voxels ({} landmark), {:.1} mm³", counts[1] + counts[2], counts[2], (counts[1] + counts[2]) as f64 * h.powi(3) * 1e9);
-        println!("  mesh       {} nodes, {} hex elements", ph.mesh.node_count(), ph.mesh.element_count());
-        println!("  landmarks  {} painted, {} found in the CT", ph.dots.len(), ph.ct_landmarks.len());
+        println!(
+            "  tissue     {} voxels ({} landmark), {:.1} mm³",
+            counts[1] + counts[2],
+            counts[2],
+            (counts[1] + counts[2]) as f64 * h.powi(3) * 1e9
+        );
+        println!(
+            "  mesh       {} nodes, {} hex elements",
+            ph.mesh.node_count(),
+            ph.mesh.element_count()
+        );
+        println!(
+            "  landmarks  {} painted, {} found in the CT",
+            ph.dots.len(),
+            ph.ct_landmarks.len()
+        );
         let per_frame: Vec<usize> = (0..ph.truth.amplitude.len())
             .map(|f| ph.observations.iter().filter(|o| o.frame == f).count())
             .collect();
         println!("  cycle      {} instants, tip displacement up to {:.2} mm, edge-length change ≤ {:.2} %", per_frame.len(), max_tip * 1e3, max_strain * 100.0);
-        println!("  observed   {} rows; per frame {:?}", ph.observations.len(), per_frame);
+        println!(
+            "  observed   {} rows; per frame {:?}",
+            ph.observations.len(),
+            per_frame
+        );
         println!("  time       generate {t_gen:.2} s, write {t_write:.2} s");
         println!("  files      ct.h5 mesh.vtk calibration.json observations.csv correspondence.csv ct_landmarks.csv truth.h5 phantom.json");
     }

@@ -96,14 +96,18 @@ fn run_summary(args: SummaryArgs) -> Result<()> {
     if args.json {
         println!("{}", serde_json::to_string(&s)?);
     } else {
-        println!("n {}\nmean {}\nstd_dev {}\nmedian {}\nmin {}\nmax {}", s.n, s.mean, s.std_dev, s.median, s.min, s.max);
+        println!(
+            "n {}\nmean {}\nstd_dev {}\nmedian {}\nmin {}\nmax {}",
+            s.n, s.mean, s.std_dev, s.median, s.min, s.max
+        );
     }
     Ok(())
 }
 
 /// Reads a sample (see the module doc for the format).
 pub fn read_sample(path: &Path) -> Result<Vec<f64>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut out = Vec::new();
     let mut first = true;
     for (ln, line) in text.lines().enumerate() {
@@ -129,7 +133,10 @@ pub fn read_sample(path: &Path) -> Result<Vec<f64>> {
         first = false;
     }
     if out.is_empty() {
-        bail!("{}: no values; expected at least one number", path.display());
+        bail!(
+            "{}: no values; expected at least one number",
+            path.display()
+        );
     }
     Ok(out)
 }

@@ -29,44 +29,79 @@ pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
     }
     let file = hdf5::File::open(path).map_err(|e| h5err(path, "file", e))?;
     let ds = file.dataset("volume").map_err(|_| {
-        DeformError::bad_file(path, "/volume", "dataset not found (expected a 3-D uint8/uint16 dataset)")
+        DeformError::bad_file(
+            path,
+            "/volume",
+            "dataset not found (expected a 3-D uint8/uint16 dataset)",
+        )
     })?;
     let shape = ds.shape();
     if shape.len() != 3 {
-        return Err(DeformError::bad_file(path, "/volume", format!("expected 3 dimensions [nz, ny, nx], got shape {shape:?}")));
+        return Err(DeformError::bad_file(
+            path,
+            "/volume",
+            format!("expected 3 dimensions [nz, ny, nx], got shape {shape:?}"),
+        ));
     }
     let dims = [shape[2], shape[1], shape[0]];
     let attr_f64s = |name: &str| -> Result<Option<Vec<f64>>> {
-        if !ds.attr_names().map_err(|e| h5err(path, name, e))?.iter().any(|n| n == name) {
+        if !ds
+            .attr_names()
+            .map_err(|e| h5err(path, name, e))?
+            .iter()
+            .any(|n| n == name)
+        {
             return Ok(None);
         }
         let a = ds.attr(name).map_err(|e| h5err(path, name, e))?;
         let v: Vec<f64> = a.read_raw().map_err(|e| h5err(path, name, e))?;
         Ok(Some(v))
     };
-    let voxel = attr_f64s("voxel_size_m")?
-        .ok_or_else(|| DeformError::bad_file(path, "/volume@voxel_size_m", "attribute missing (voxel edge in metres)"))?;
-    let h = match voxel.as_slice() {
-        [h] => *h,
-        [a, b, c] if a == b && b == c => *a,
-        other => {
-            return Err(DeformError::bad_file(
+    let voxel = attr_f64s("voxel_size_m")?.ok_or_else(|| {
+        DeformError::bad_file(
+            path,
+            "/volume@voxel_size_m",
+            "attribute missing (voxel edge in metres)",
+        )
+    })?;
+    let h =
+        match voxel.as_slice() {
+            [h] => *h,
+            [a, b, c] if a == b && b == c => *a,
+            other => return Err(DeformError::bad_file(
                 path,
                 "/volume@voxel_size_m",
-                format!("expected one value or three equal values (isotropic voxels), got {other:?}"),
-            ))
-        }
-    };
+                format!(
+                    "expected one value or three equal values (isotropic voxels), got {other:?}"
+                ),
+            )),
+        };
     if !(h.is_finite() && h > 0.0) {
-        return Err(DeformError::bad_file(path, "/volume@voxel_size_m", format!("expected a positive length in metres, got {h}")));
+        return Err(DeformError::bad_file(
+            path,
+            "/volume@voxel_size_m",
+            format!("expected a positive length in metres, got {h}"),
+        ));
     }
     let origin = match attr_f64s("origin_m")? {
         None => [0.0; 3],
         Some(v) if v.len() == 3 && v.iter().all(|x| x.is_finite()) => [v[0], v[1], v[2]],
-        Some(v) => return Err(DeformError::bad_file(path, "/volume@origin_m", format!("expected 3 finite numbers, got {v:?}"))),
+        Some(v) => {
+            return Err(DeformError::bad_file(
+                path,
+                "/volume@origin_m",
+                format!("expected 3 finite numbers, got {v:?}"),
+            ))
+        }
     };
-    let stored = match (attr_f64s("tissue_threshold")?, attr_f64s("landmark_threshold")?) {
-        (Some(t), Some(l)) if t.len() == 1 && l.len() == 1 => Some(GrayThresholds { tissue_min: t[0], landmark_min: l[0] }),
+    let stored = match (
+        attr_f64s("tissue_threshold")?,
+        attr_f64s("landmark_threshold")?,
+    ) {
+        (Some(t), Some(l)) if t.len() == 1 && l.len() == 1 => Some(GrayThresholds {
+            tissue_min: t[0],
+            landmark_min: l[0],
+        }),
         (None, None) => None,
         _ => {
             return Err(DeformError::bad_file(
@@ -77,7 +112,10 @@ pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
         }
     };
     let thresholds = thresholds.or(stored);
-    let dtype = ds.dtype().and_then(|t| t.to_descriptor()).map_err(|e| h5err(path, "/volume", e))?;
+    let dtype = ds
+        .dtype()
+        .and_then(|t| t.to_descriptor())
+        .map_err(|e| h5err(path, "/volume", e))?;
     let labels = match dtype {
         TypeDescriptor::Unsigned(IntSize::U1) => {
             let v: Vec<u8> = ds.read_raw().map_err(|e| h5err(path, "/volume", e))?;
@@ -95,7 +133,11 @@ pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
             super::labels_from_values(path, "/volume", &v, thresholds)?
         }
         other => {
-            return Err(DeformError::bad_file(path, "/volume", format!("expected uint8 or uint16 values, got {other:?}")));
+            return Err(DeformError::bad_file(
+                path,
+                "/volume",
+                format!("expected uint8 or uint16 values, got {other:?}"),
+            ));
         }
     };
     let mut volume = Volume::new(dims, h, origin)?;
@@ -119,7 +161,16 @@ pub fn write(path: &Path, volume: &Volume) -> Result<()> {
         .with_data(view)
         .create("volume")
         .map_err(err)?;
-    ds.new_attr::<f64>().create("voxel_size_m").map_err(err)?.write_scalar(&volume.voxel_size_m).map_err(err)?;
-    ds.new_attr::<f64>().shape(3).create("origin_m").map_err(err)?.write_raw(&volume.origin_m).map_err(err)?;
+    ds.new_attr::<f64>()
+        .create("voxel_size_m")
+        .map_err(err)?
+        .write_scalar(&volume.voxel_size_m)
+        .map_err(err)?;
+    ds.new_attr::<f64>()
+        .shape(3)
+        .create("origin_m")
+        .map_err(err)?
+        .write_raw(&volume.origin_m)
+        .map_err(err)?;
     Ok(())
 }

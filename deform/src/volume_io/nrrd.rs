@@ -24,7 +24,8 @@ fn parse_vector(s: &str) -> Option<Vec<f64>> {
 /// Reads an NRRD volume.
 pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
     let bytes = std::fs::read(path).map_err(|e| DeformError::io(path, e))?;
-    let bad = |field: &str, problem: String| DeformError::bad_file(path, field.to_string(), problem);
+    let bad =
+        |field: &str, problem: String| DeformError::bad_file(path, field.to_string(), problem);
     if !bytes.starts_with(b"NRRD000") {
         return Err(bad("magic", "file does not start with NRRD000x".into()));
     }
@@ -35,8 +36,14 @@ pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
     let mut first = true;
     let mut ended = false;
     while pos < bytes.len() {
-        let end = bytes[pos..].iter().position(|&b| b == b'\n').map(|e| pos + e).unwrap_or(bytes.len());
-        let line = String::from_utf8_lossy(&bytes[pos..end]).trim_end_matches('\r').to_string();
+        let end = bytes[pos..]
+            .iter()
+            .position(|&b| b == b'\n')
+            .map(|e| pos + e)
+            .unwrap_or(bytes.len());
+        let line = String::from_utf8_lossy(&bytes[pos..end])
+            .trim_end_matches('\r')
+            .to_string();
         pos = end + 1;
         if first {
             first = false;
@@ -67,30 +74,55 @@ pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
         .collect::<std::result::Result<_, _>>()
         .map_err(|_| bad("sizes", "expected three positive integers".into()))?;
     if sizes.len() != 3 || sizes.contains(&0) {
-        return Err(bad("sizes", format!("expected three positive integers, got {sizes:?}")));
+        return Err(bad(
+            "sizes",
+            format!("expected three positive integers, got {sizes:?}"),
+        ));
     }
-    let ty = field("type").ok_or_else(|| bad("type", "missing".into()))?.to_ascii_lowercase();
+    let ty = field("type")
+        .ok_or_else(|| bad("type", "missing".into()))?
+        .to_ascii_lowercase();
     let width = match ty.as_str() {
         "uchar" | "unsigned char" | "uint8" | "uint8_t" => 1,
         "ushort" | "unsigned short" | "uint16" | "uint16_t" | "unsigned short int" => 2,
-        other => return Err(bad("type", format!("expected uchar or ushort, got `{other}`"))),
+        other => {
+            return Err(bad(
+                "type",
+                format!("expected uchar or ushort, got `{other}`"),
+            ))
+        }
     };
-    let encoding = field("encoding").ok_or_else(|| bad("encoding", "missing".into()))?.to_ascii_lowercase();
+    let encoding = field("encoding")
+        .ok_or_else(|| bad("encoding", "missing".into()))?
+        .to_ascii_lowercase();
     let big = matches!(field("endian"), Some(e) if e.eq_ignore_ascii_case("big"));
     let unit = match field("space units") {
         None => 1e-3,
         Some(u) => {
-            let first = u.split_whitespace().next().unwrap_or("").trim_matches('"').to_ascii_lowercase();
+            let first = u
+                .split_whitespace()
+                .next()
+                .unwrap_or("")
+                .trim_matches('"')
+                .to_ascii_lowercase();
             match first.as_str() {
                 "mm" => 1e-3,
                 "m" => 1.0,
                 "um" | "µm" | "micron" => 1e-6,
-                other => return Err(bad("space units", format!("expected mm, m or um, got `{other}`"))),
+                other => {
+                    return Err(bad(
+                        "space units",
+                        format!("expected mm, m or um, got `{other}`"),
+                    ))
+                }
             }
         }
     };
     let spacing: Vec<f64> = if let Some(s) = field("spacings") {
-        s.split_whitespace().map(|t| t.parse::<f64>().ok()).collect::<Option<_>>().ok_or_else(|| bad("spacings", "expected three numbers".into()))?
+        s.split_whitespace()
+            .map(|t| t.parse::<f64>().ok())
+            .collect::<Option<_>>()
+            .ok_or_else(|| bad("spacings", "expected three numbers".into()))?
     } else if let Some(d) = field("space directions") {
         let vecs: Vec<Vec<f64>> = d
             .split(')')
@@ -104,26 +136,46 @@ pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
         for (i, v) in vecs.iter().enumerate() {
             for (j, x) in v.iter().enumerate() {
                 if i != j && *x != 0.0 {
-                    return Err(bad("space directions", "only axis-aligned (diagonal) directions are supported".into()));
+                    return Err(bad(
+                        "space directions",
+                        "only axis-aligned (diagonal) directions are supported".into(),
+                    ));
                 }
             }
         }
         (0..3).map(|i| vecs[i][i].abs()).collect()
     } else {
-        return Err(bad("spacings", "missing (give `spacings` or `space directions`)".into()));
+        return Err(bad(
+            "spacings",
+            "missing (give `spacings` or `space directions`)".into(),
+        ));
     };
     if spacing.len() != 3 || spacing.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
-        return Err(bad("spacings", format!("expected three positive numbers, got {spacing:?}")));
+        return Err(bad(
+            "spacings",
+            format!("expected three positive numbers, got {spacing:?}"),
+        ));
     }
-    if (spacing[0] - spacing[1]).abs() > 1e-9 * spacing[0] || (spacing[0] - spacing[2]).abs() > 1e-9 * spacing[0] {
-        return Err(bad("spacings", format!("only isotropic voxels are supported, got {spacing:?}")));
+    if (spacing[0] - spacing[1]).abs() > 1e-9 * spacing[0]
+        || (spacing[0] - spacing[2]).abs() > 1e-9 * spacing[0]
+    {
+        return Err(bad(
+            "spacings",
+            format!("only isotropic voxels are supported, got {spacing:?}"),
+        ));
     }
     let h = spacing[0] * unit;
     let origin = match field("space origin") {
         None => [0.0; 3],
         Some(o) => {
-            let v = parse_vector(o).filter(|v| v.len() == 3).ok_or_else(|| bad("space origin", "expected (x,y,z)".into()))?;
-            [v[0] * unit - 0.5 * h, v[1] * unit - 0.5 * h, v[2] * unit - 0.5 * h]
+            let v = parse_vector(o)
+                .filter(|v| v.len() == 3)
+                .ok_or_else(|| bad("space origin", "expected (x,y,z)".into()))?;
+            [
+                v[0] * unit - 0.5 * h,
+                v[1] * unit - 0.5 * h,
+                v[2] * unit - 0.5 * h,
+            ]
         }
     };
     // Data: inline or detached.
@@ -134,7 +186,10 @@ pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
         }
         None => {
             if !ended {
-                return Err(bad("header", "no blank line ends the header (truncated?)".into()));
+                return Err(bad(
+                    "header",
+                    "no blank line ends the header (truncated?)".into(),
+                ));
             }
             bytes[pos.min(bytes.len())..].to_vec()
         }
@@ -149,24 +204,48 @@ pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
                 .map_err(|e| bad("data", format!("gzip stream is corrupt or truncated: {e}")))?;
             out
         }
-        other => return Err(bad("encoding", format!("expected raw or gzip, got `{other}`"))),
+        other => {
+            return Err(bad(
+                "encoding",
+                format!("expected raw or gzip, got `{other}`"),
+            ))
+        }
     };
     if data.len() < n * width {
-        return Err(bad("data", format!("expected {} bytes for sizes {sizes:?}, found {} (truncated?)", n * width, data.len())));
+        return Err(bad(
+            "data",
+            format!(
+                "expected {} bytes for sizes {sizes:?}, found {} (truncated?)",
+                n * width,
+                data.len()
+            ),
+        ));
     }
-    let thresholds = thresholds.or(match (keys.get("tissue_threshold"), keys.get("landmark_threshold")) {
-        (Some(t), Some(l)) => Some(GrayThresholds {
-            tissue_min: t.parse().map_err(|_| bad("tissue_threshold", "not a number".into()))?,
-            landmark_min: l.parse().map_err(|_| bad("landmark_threshold", "not a number".into()))?,
-        }),
-        _ => None,
-    });
+    let thresholds = thresholds.or(
+        match (keys.get("tissue_threshold"), keys.get("landmark_threshold")) {
+            (Some(t), Some(l)) => Some(GrayThresholds {
+                tissue_min: t
+                    .parse()
+                    .map_err(|_| bad("tissue_threshold", "not a number".into()))?,
+                landmark_min: l
+                    .parse()
+                    .map_err(|_| bad("landmark_threshold", "not a number".into()))?,
+            }),
+            _ => None,
+        },
+    );
     let labels = if width == 1 {
         super::labels_from_values(path, "data", &data[..n], thresholds)?
     } else {
         let vals: Vec<u16> = data[..2 * n]
             .chunks_exact(2)
-            .map(|c| if big { u16::from_be_bytes([c[0], c[1]]) } else { u16::from_le_bytes([c[0], c[1]]) })
+            .map(|c| {
+                if big {
+                    u16::from_be_bytes([c[0], c[1]])
+                } else {
+                    u16::from_le_bytes([c[0], c[1]])
+                }
+            })
             .collect();
         if thresholds.is_none() {
             return Err(bad("tissue_threshold", "16-bit gray values need thresholds (key/value tissue_threshold:=, landmark_threshold:=)".into()));
@@ -191,7 +270,8 @@ pub fn write(path: &Path, volume: &Volume, gzip: bool) -> Result<()> {
     .into_bytes();
     if gzip {
         let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::new(4));
-        enc.write_all(&volume.labels).map_err(|e| DeformError::io(path, e))?;
+        enc.write_all(&volume.labels)
+            .map_err(|e| DeformError::io(path, e))?;
         out.extend(enc.finish().map_err(|e| DeformError::io(path, e))?);
     } else {
         out.extend_from_slice(&volume.labels);

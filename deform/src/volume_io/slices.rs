@@ -68,7 +68,10 @@ pub fn slice_files(dir: &Path) -> Result<Vec<PathBuf>> {
         .map_err(|e| DeformError::io(dir, e))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| {
-            let ext = p.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+            let ext = p
+                .extension()
+                .map(|e| e.to_string_lossy().to_ascii_lowercase())
+                .unwrap_or_default();
             matches!(ext.as_str(), "png" | "tif" | "tiff" | "bmp")
         })
         .collect();
@@ -99,16 +102,35 @@ fn decode(path: &Path) -> Result<(u32, u32, Slice)> {
 pub fn read(dir: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
     let sidecar_path = dir.join(SIDECAR);
     let text = std::fs::read_to_string(&sidecar_path).map_err(|e| {
-        DeformError::bad_file(&sidecar_path, "sidecar", format!("{e} (a slice folder needs {SIDECAR} with voxel_size_m and thresholds)"))
+        DeformError::bad_file(
+            &sidecar_path,
+            "sidecar",
+            format!("{e} (a slice folder needs {SIDECAR} with voxel_size_m and thresholds)"),
+        )
     })?;
     let sidecar: Sidecar = serde_json::from_str(&text)
         .map_err(|e| DeformError::bad_file(&sidecar_path, "sidecar", format!("{e} (expected voxel_size_m, origin_m, tissue_threshold, landmark_threshold or labels)")))?;
     if !(sidecar.voxel_size_m.is_finite() && sidecar.voxel_size_m > 0.0) {
-        return Err(DeformError::bad_file(&sidecar_path, "voxel_size_m", format!("expected a positive length in metres, got {}", sidecar.voxel_size_m)));
+        return Err(DeformError::bad_file(
+            &sidecar_path,
+            "voxel_size_m",
+            format!(
+                "expected a positive length in metres, got {}",
+                sidecar.voxel_size_m
+            ),
+        ));
     }
-    let thresholds = match (thresholds, sidecar.tissue_threshold, sidecar.landmark_threshold, sidecar.labels) {
+    let thresholds = match (
+        thresholds,
+        sidecar.tissue_threshold,
+        sidecar.landmark_threshold,
+        sidecar.labels,
+    ) {
         (Some(t), _, _, _) => Some(t),
-        (None, Some(t), Some(l), false) => Some(GrayThresholds { tissue_min: t, landmark_min: l }),
+        (None, Some(t), Some(l), false) => Some(GrayThresholds {
+            tissue_min: t,
+            landmark_min: l,
+        }),
         (None, None, None, true) => None,
         _ => {
             return Err(DeformError::bad_file(
@@ -120,13 +142,25 @@ pub fn read(dir: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
     };
     let files = slice_files(dir)?;
     if files.is_empty() {
-        return Err(DeformError::bad_file(dir, "slices", "no .png/.tif/.tiff/.bmp files in the folder"));
+        return Err(DeformError::bad_file(
+            dir,
+            "slices",
+            "no .png/.tif/.tiff/.bmp files in the folder",
+        ));
     }
-    let decoded: Vec<(u32, u32, Slice)> = files.par_iter().map(|f| decode(f)).collect::<Result<_>>()?;
+    let decoded: Vec<(u32, u32, Slice)> =
+        files.par_iter().map(|f| decode(f)).collect::<Result<_>>()?;
     let (w, h) = (decoded[0].0, decoded[0].1);
     for (f, (wi, hi, _)) in files.iter().zip(&decoded) {
         if (*wi, *hi) != (w, h) {
-            return Err(DeformError::bad_file(f, "size", format!("{wi} × {hi} px, but {} is {w} × {h} px: all slices must have one size", files[0].display())));
+            return Err(DeformError::bad_file(
+                f,
+                "size",
+                format!(
+                    "{wi} × {hi} px, but {} is {w} × {h} px: all slices must have one size",
+                    files[0].display()
+                ),
+            ));
         }
     }
     let mut labels = Vec::with_capacity(w as usize * h as usize * files.len());
@@ -137,7 +171,11 @@ pub fn read(dir: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
         };
         labels.extend(l);
     }
-    let mut volume = Volume::new([w as usize, h as usize, files.len()], sidecar.voxel_size_m, sidecar.origin_m)?;
+    let mut volume = Volume::new(
+        [w as usize, h as usize, files.len()],
+        sidecar.voxel_size_m,
+        sidecar.origin_m,
+    )?;
     volume.labels = labels;
     volume.validate(&dir.display().to_string())?;
     Ok(volume)
@@ -152,11 +190,19 @@ pub fn write_labels(dir: &Path, volume: &Volume) -> Result<()> {
         let slab = volume.labels[k * nx * ny..(k + 1) * nx * ny].to_vec();
         let img = image::GrayImage::from_raw(nx as u32, ny as u32, slab).expect("slab size");
         let p = dir.join(format!("slice_{k:05}.png"));
-        img.save(&p).map_err(|e| DeformError::bad_file(&p, "write", e.to_string()))
+        img.save(&p)
+            .map_err(|e| DeformError::bad_file(&p, "write", e.to_string()))
     })?;
-    let sidecar = Sidecar { voxel_size_m: volume.voxel_size_m, origin_m: volume.origin_m, tissue_threshold: None, landmark_threshold: None, labels: true };
+    let sidecar = Sidecar {
+        voxel_size_m: volume.voxel_size_m,
+        origin_m: volume.origin_m,
+        tissue_threshold: None,
+        landmark_threshold: None,
+        labels: true,
+    };
     let p = dir.join(SIDECAR);
-    std::fs::write(&p, serde_json::to_string_pretty(&sidecar).expect("sidecar")).map_err(|e| DeformError::io(&p, e))
+    std::fs::write(&p, serde_json::to_string_pretty(&sidecar).expect("sidecar"))
+        .map_err(|e| DeformError::io(&p, e))
 }
 
 #[cfg(test)]

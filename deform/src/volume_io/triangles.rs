@@ -40,7 +40,11 @@ impl TriangleMesh {
                 *count.entry([a.min(b), a.max(b)]).or_default() += 1;
             }
         }
-        let mut odd: Vec<[usize; 2]> = count.into_iter().filter(|(_, c)| c % 2 == 1).map(|(e, _)| e).collect();
+        let mut odd: Vec<[usize; 2]> = count
+            .into_iter()
+            .filter(|(_, c)| c % 2 == 1)
+            .map(|(e, _)| e)
+            .collect();
         odd.sort_unstable();
         odd
     }
@@ -67,7 +71,11 @@ fn from_soup(path: &Path, soup: Vec<[[f64; 3]; 3]>, unit: f64) -> Result<Triangl
         let mut ids = [0usize; 3];
         for (k, v) in tri.iter().enumerate() {
             if v.iter().any(|c| !c.is_finite()) {
-                return Err(DeformError::bad_file(path, format!("triangle {t}"), "non-finite vertex coordinate"));
+                return Err(DeformError::bad_file(
+                    path,
+                    format!("triangle {t}"),
+                    "non-finite vertex coordinate",
+                ));
             }
             let key = v.map(|c| (c + 0.0).to_bits());
             ids[k] = *index.entry(key).or_insert_with(|| {
@@ -85,14 +93,27 @@ fn from_soup(path: &Path, soup: Vec<[[f64; 3]; 3]>, unit: f64) -> Result<Triangl
 /// Reads an STL or PLY file (by extension).
 pub fn read_mesh(path: &Path, unit_m: f64) -> Result<TriangleMesh> {
     let bytes = std::fs::read(path).map_err(|e| DeformError::io(path, e))?;
-    let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
     let mesh = match ext.as_str() {
         "stl" => read_stl(path, &bytes, unit_m)?,
         "ply" => read_ply(path, &bytes, unit_m)?,
-        _ => return Err(DeformError::bad_file(path, "extension", "expected .stl or .ply")),
+        _ => {
+            return Err(DeformError::bad_file(
+                path,
+                "extension",
+                "expected .stl or .ply",
+            ))
+        }
     };
     if mesh.triangles.is_empty() {
-        return Err(DeformError::bad_file(path, "triangles", "the surface has no (non-degenerate) triangles"));
+        return Err(DeformError::bad_file(
+            path,
+            "triangles",
+            "the surface has no (non-degenerate) triangles",
+        ));
     }
     Ok(mesh)
 }
@@ -114,7 +135,11 @@ fn read_stl(path: &Path, bytes: &[u8], unit: f64) -> Result<TriangleMesh> {
         }
     }
     let text = std::str::from_utf8(bytes).map_err(|_| {
-        DeformError::bad_file(path, "STL", "neither a complete binary STL (size ≠ 84 + 50·count) nor ASCII text")
+        DeformError::bad_file(
+            path,
+            "STL",
+            "neither a complete binary STL (size ≠ 84 + 50·count) nor ASCII text",
+        )
     })?;
     if !text.trim_start().starts_with("solid") {
         return Err(DeformError::bad_file(path, "STL", "ASCII STL must start with `solid`; binary STL size does not match its triangle count (truncated?)"));
@@ -125,17 +150,32 @@ fn read_stl(path: &Path, bytes: &[u8], unit: f64) -> Result<TriangleMesh> {
         let mut words = line.split_whitespace();
         match words.next() {
             Some("vertex") => {
-                let c: Vec<f64> = words.map(|w| w.parse::<f64>()).collect::<std::result::Result<_, _>>().map_err(|_| {
-                    DeformError::bad_file(path, format!("line {}", line_no + 1), "vertex needs three numbers")
-                })?;
+                let c: Vec<f64> = words
+                    .map(|w| w.parse::<f64>())
+                    .collect::<std::result::Result<_, _>>()
+                    .map_err(|_| {
+                        DeformError::bad_file(
+                            path,
+                            format!("line {}", line_no + 1),
+                            "vertex needs three numbers",
+                        )
+                    })?;
                 if c.len() != 3 {
-                    return Err(DeformError::bad_file(path, format!("line {}", line_no + 1), "vertex needs three numbers"));
+                    return Err(DeformError::bad_file(
+                        path,
+                        format!("line {}", line_no + 1),
+                        "vertex needs three numbers",
+                    ));
                 }
                 corner.push([c[0], c[1], c[2]]);
             }
             Some("endfacet") => {
                 if corner.len() != 3 {
-                    return Err(DeformError::bad_file(path, format!("line {}", line_no + 1), format!("facet has {} vertices, expected 3", corner.len())));
+                    return Err(DeformError::bad_file(
+                        path,
+                        format!("line {}", line_no + 1),
+                        format!("facet has {} vertices, expected 3", corner.len()),
+                    ));
                 }
                 soup.push([corner[0], corner[1], corner[2]]);
                 corner.clear();
@@ -217,12 +257,14 @@ struct Element {
 }
 
 fn read_ply(path: &Path, bytes: &[u8], unit: f64) -> Result<TriangleMesh> {
-    let bad = |field: &str, problem: String| DeformError::bad_file(path, field.to_string(), problem);
+    let bad =
+        |field: &str, problem: String| DeformError::bad_file(path, field.to_string(), problem);
     let end = bytes
         .windows(10)
         .position(|w| w == b"end_header")
         .ok_or_else(|| bad("header", "no `end_header` line".into()))?;
-    let header = std::str::from_utf8(&bytes[..end]).map_err(|_| bad("header", "not ASCII".into()))?;
+    let header =
+        std::str::from_utf8(&bytes[..end]).map_err(|_| bad("header", "not ASCII".into()))?;
     let mut body = end + 10;
     while body < bytes.len() && (bytes[body] == b'\r' || bytes[body] == b'\n') {
         body += 1;
@@ -242,12 +284,16 @@ fn read_ply(path: &Path, bytes: &[u8], unit: f64) -> Result<TriangleMesh> {
             ["format", f, _] => format = Some(f.to_string()),
             ["element", name, count] => elements.push(Element {
                 name: name.to_string(),
-                count: count.parse().map_err(|_| bad("element", format!("bad count `{count}`")))?,
+                count: count
+                    .parse()
+                    .map_err(|_| bad("element", format!("bad count `{count}`")))?,
                 properties: Vec::new(),
             }),
             ["property", "list", c, i, name] => {
                 let (c, i) = (Scalar::parse(c), Scalar::parse(i));
-                let e = elements.last_mut().ok_or_else(|| bad("property", "property before element".into()))?;
+                let e = elements
+                    .last_mut()
+                    .ok_or_else(|| bad("property", "property before element".into()))?;
                 e.properties.push(Property::List(
                     name.to_string(),
                     c.ok_or_else(|| bad("property", "unknown list count type".into()))?,
@@ -255,8 +301,11 @@ fn read_ply(path: &Path, bytes: &[u8], unit: f64) -> Result<TriangleMesh> {
                 ));
             }
             ["property", t, name] => {
-                let t = Scalar::parse(t).ok_or_else(|| bad("property", format!("unknown type `{t}`")))?;
-                let e = elements.last_mut().ok_or_else(|| bad("property", "property before element".into()))?;
+                let t = Scalar::parse(t)
+                    .ok_or_else(|| bad("property", format!("unknown type `{t}`")))?;
+                let e = elements
+                    .last_mut()
+                    .ok_or_else(|| bad("property", "property before element".into()))?;
                 e.properties.push(Property::Scalar(name.to_string(), t));
             }
             _ => {}
@@ -267,7 +316,8 @@ fn read_ply(path: &Path, bytes: &[u8], unit: f64) -> Result<TriangleMesh> {
     let mut faces: Vec<Vec<usize>> = Vec::new();
     match format.as_str() {
         "ascii" => {
-            let text = std::str::from_utf8(&bytes[body..]).map_err(|_| bad("body", "not ASCII".into()))?;
+            let text =
+                std::str::from_utf8(&bytes[body..]).map_err(|_| bad("body", "not ASCII".into()))?;
             let mut tokens = text.split_whitespace();
             let mut next = |what: &str| -> Result<f64> {
                 tokens
@@ -290,7 +340,9 @@ fn read_ply(path: &Path, bytes: &[u8], unit: f64) -> Result<TriangleMesh> {
                             }
                             Property::List(n, _, _) => {
                                 let c = next(&e.name)? as usize;
-                                let items: Vec<usize> = (0..c).map(|_| next(&e.name).map(|v| v as usize)).collect::<Result<_>>()?;
+                                let items: Vec<usize> = (0..c)
+                                    .map(|_| next(&e.name).map(|v| v as usize))
+                                    .collect::<Result<_>>()?;
                                 if n == "vertex_indices" || n == "vertex_index" {
                                     list = items;
                                 }
@@ -310,7 +362,10 @@ fn read_ply(path: &Path, bytes: &[u8], unit: f64) -> Result<TriangleMesh> {
             let mut at = body;
             let mut take = |n: usize, what: &str| -> Result<&[u8]> {
                 if at + n > bytes.len() {
-                    return Err(bad(what, format!("file ends early at byte {} (truncated?)", bytes.len())));
+                    return Err(bad(
+                        what,
+                        format!("file ends early at byte {} (truncated?)", bytes.len()),
+                    ));
                 }
                 at += n;
                 Ok(&bytes[at - n..at])
@@ -352,7 +407,13 @@ fn read_ply(path: &Path, bytes: &[u8], unit: f64) -> Result<TriangleMesh> {
     let mut soup = Vec::new();
     for (f, face) in faces.iter().enumerate() {
         if face.len() < 3 || face.iter().any(|&i| i >= vertices.len()) {
-            return Err(bad("face", format!("face {f} has fewer than 3 vertices or an index ≥ {}", vertices.len())));
+            return Err(bad(
+                "face",
+                format!(
+                    "face {f} has fewer than 3 vertices or an index ≥ {}",
+                    vertices.len()
+                ),
+            ));
         }
         for k in 1..face.len() - 1 {
             soup.push([vertices[face[0]], vertices[face[k]], vertices[face[k + 1]]]);

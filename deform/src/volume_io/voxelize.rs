@@ -50,7 +50,9 @@ fn edge_sign(verts: &[[f64; 3]], a: usize, b: usize, p: [f64; 2]) -> f64 {
 /// voxel of air on every side.
 pub fn voxelize(mesh: &TriangleMesh, h: f64) -> Result<Volume> {
     if !(h.is_finite() && h > 0.0) {
-        return Err(DeformError::Invalid(format!("voxel size must be positive, got {h}")));
+        return Err(DeformError::Invalid(format!(
+            "voxel size must be positive, got {h}"
+        )));
     }
     let odd = mesh.odd_edges();
     if !odd.is_empty() {
@@ -66,17 +68,25 @@ pub fn voxelize(mesh: &TriangleMesh, h: f64) -> Result<Volume> {
     let dims = [0, 1, 2].map(|d| ((hi[d] - lo[d]) / h).ceil() as usize + 2);
     let voxels: f64 = dims.iter().map(|&n| n as f64).product();
     if voxels > 4e9 {
-        return Err(DeformError::Invalid(format!("voxel grid {dims:?} too large ({voxels:.3e} voxels)")));
+        return Err(DeformError::Invalid(format!(
+            "voxel grid {dims:?} too large ({voxels:.3e} voxels)"
+        )));
     }
     let origin = [0, 1, 2].map(|d| lo[d] - h);
     let mut volume = Volume::new(dims, h, origin)?;
     let [nx, ny, nz] = dims;
     let v = &mesh.vertices;
     // Bin triangles by the columns (j, k) their projection's bounding box covers.
-    let col_of = |y: f64, z: f64| -> (f64, f64) { ((y - origin[1]) / h - 0.5, (z - origin[2]) / h - 0.5) };
+    let col_of =
+        |y: f64, z: f64| -> (f64, f64) { ((y - origin[1]) / h - 0.5, (z - origin[2]) / h - 0.5) };
     let mut bins: Vec<Vec<u32>> = vec![Vec::new(); ny * nz];
     for (t, tri) in mesh.triangles.iter().enumerate() {
-        let (mut jy0, mut jy1, mut kz0, mut kz1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        let (mut jy0, mut jy1, mut kz0, mut kz1) = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
         for &i in tri {
             let (cy, cz) = col_of(v[i][1], v[i][2]);
             jy0 = jy0.min(cy);
@@ -84,8 +94,14 @@ pub fn voxelize(mesh: &TriangleMesh, h: f64) -> Result<Volume> {
             kz0 = kz0.min(cz);
             kz1 = kz1.max(cz);
         }
-        let (j0, j1) = (jy0.ceil().max(0.0) as usize, (jy1.floor().min(ny as f64 - 1.0)) as i64);
-        let (k0, k1) = (kz0.ceil().max(0.0) as usize, (kz1.floor().min(nz as f64 - 1.0)) as i64);
+        let (j0, j1) = (
+            jy0.ceil().max(0.0) as usize,
+            (jy1.floor().min(ny as f64 - 1.0)) as i64,
+        );
+        let (k0, k1) = (
+            kz0.ceil().max(0.0) as usize,
+            (kz1.floor().min(nz as f64 - 1.0)) as i64,
+        );
         for k in k0 as i64..=k1 {
             for j in j0 as i64..=j1 {
                 bins[j as usize + ny * k as usize].push(t as u32);
@@ -99,7 +115,10 @@ pub fn voxelize(mesh: &TriangleMesh, h: f64) -> Result<Volume> {
             let mut crossings: Vec<(f64, i32)> = Vec::new();
             let mut slab = vec![0u8; nx * ny];
             for j in 0..ny {
-                let p = [origin[1] + (j as f64 + 0.5) * h, origin[2] + (k as f64 + 0.5) * h];
+                let p = [
+                    origin[1] + (j as f64 + 0.5) * h,
+                    origin[2] + (k as f64 + 0.5) * h,
+                ];
                 crossings.clear();
                 for &t in &bins[j + ny * k] {
                     let [a, b, c] = mesh.triangles[t as usize];
@@ -163,9 +182,22 @@ mod tests {
                 }
             }
         }
-        let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
-        let triangles = quads.iter().flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]).collect();
-        TriangleMesh { vertices, triangles }
+        let quads = [
+            [0, 2, 3, 1],
+            [4, 5, 7, 6],
+            [0, 1, 5, 4],
+            [2, 6, 7, 3],
+            [0, 4, 6, 2],
+            [1, 3, 7, 5],
+        ];
+        let triangles = quads
+            .iter()
+            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+            .collect();
+        TriangleMesh {
+            vertices,
+            triangles,
+        }
     }
 
     #[test]
@@ -193,7 +225,15 @@ mod tests {
         for idx in 0..v.len() {
             if v.labels[idx] != 0 {
                 let c = v.voxel_centre(v.ijk(idx));
-                assert!(c[0] > 0.0 && c[0] < 1.0 && c[1] > 0.0 && c[1] < 0.5 && c[2] > 0.0 && c[2] < 0.7, "{c:?}");
+                assert!(
+                    c[0] > 0.0
+                        && c[0] < 1.0
+                        && c[1] > 0.0
+                        && c[1] < 0.5
+                        && c[2] > 0.0
+                        && c[2] < 0.7,
+                    "{c:?}"
+                );
             }
         }
     }

@@ -96,7 +96,8 @@ impl InstantMap {
         let length = (params.ear_length_m - params.hinge_height_m).max(0.0) + 5e-3;
         let n = 8192;
         let step = length / n as f64;
-        let kappa = |s: f64| amplitude * params.bend_curvature_per_m * smoothstep(s / params.bend_ramp_m);
+        let kappa =
+            |s: f64| amplitude * params.bend_curvature_per_m * smoothstep(s / params.bend_ramp_m);
         let mut table = Vec::with_capacity(n + 1);
         let (mut theta, mut cx, mut cz) = (0.0f64, 0.0f64, 0.0f64);
         table.push([0.0, 0.0, 0.0]);
@@ -109,7 +110,12 @@ impl InstantMap {
             theta = theta1;
             table.push([theta, cx, cz]);
         }
-        InstantMap { params: params.clone(), amplitude, step, table }
+        InstantMap {
+            params: params.clone(),
+            amplitude,
+            step,
+            table,
+        }
     }
 
     fn curve(&self, s: f64) -> [f64; 3] {
@@ -126,7 +132,9 @@ impl InstantMap {
         let a = self.amplitude;
         let [mut x, mut y, mut z] = p;
         // 1. twist
-        let tau = a * c.twist_rad * smoothstep((z - c.twist_start_m) / (c.ear_length_m - c.twist_start_m));
+        let tau = a
+            * c.twist_rad
+            * smoothstep((z - c.twist_start_m) / (c.ear_length_m - c.twist_start_m));
         let (st, ct) = tau.sin_cos();
         (x, y) = (ct * x - st * y, st * x + ct * y);
         // 2. bend above the hinge
@@ -177,7 +185,9 @@ mod tests {
         for i in 1..=n {
             let z = 10e-3 + 10e-3 * i as f64 / n as f64;
             let q = m.apply([c.hinge_depth_m, 0.0, z]);
-            length += ((q[0] - prev[0]).powi(2) + (q[1] - prev[1]).powi(2) + (q[2] - prev[2]).powi(2)).sqrt();
+            length +=
+                ((q[0] - prev[0]).powi(2) + (q[1] - prev[1]).powi(2) + (q[2] - prev[2]).powi(2))
+                    .sqrt();
             prev = q;
         }
         assert!((length - 10e-3).abs() < 1e-8, "length {length}");

@@ -134,7 +134,8 @@ impl EarShape {
             // Flat-topped lobe (a superellipse of exponent 4).
             let q = from_front / self.antitragus_half_angle_rad;
             self.notch_height_m
-                + (self.antitragus_top_m - self.notch_height_m) * (1.0 - q.powi(4)).max(0.0).powf(0.25)
+                + (self.antitragus_top_m - self.notch_height_m)
+                    * (1.0 - q.powi(4)).max(0.0).powf(0.25)
         } else if from_front <= self.notch_half_angle_rad {
             self.notch_height_m
         } else {

@@ -93,7 +93,10 @@ impl Default for PhantomParams {
 pub enum PhantomError {
     /// A parameter out of range.
     #[error("phantom parameter `{field}`: {problem}")]
-    Param { field: &'static str, problem: String },
+    Param {
+        field: &'static str,
+        problem: String,
+    },
     /// Something in the generated data failed a consistency check.
     #[error("phantom: {0}")]
     Inconsistent(String),
@@ -102,7 +105,10 @@ pub enum PhantomError {
     Deform(#[from] deform::DeformError),
     /// Writing files.
     #[error("{path}: {message}")]
-    Write { path: std::path::PathBuf, message: String },
+    Write {
+        path: std::path::PathBuf,
+        message: String,
+    },
 }
 
 /// One painted landmark dot.
@@ -190,19 +196,34 @@ pub struct Phantom {
 fn check_params(p: &PhantomParams) -> Result<(), PhantomError> {
     let bad = |field, problem: String| Err(PhantomError::Param { field, problem });
     if !(p.voxel_size_m > 0.0 && p.voxel_size_m <= 1e-3) {
-        return bad("voxel_size_m", format!("expected 0 < h ≤ 1 mm, got {} m", p.voxel_size_m));
+        return bad(
+            "voxel_size_m",
+            format!("expected 0 < h ≤ 1 mm, got {} m", p.voxel_size_m),
+        );
     }
     if !(0.4e-3..=0.6e-3).contains(&p.shape.wall_m) {
-        return bad("wall_m", format!("expected 0.4–0.6 mm, got {} m", p.shape.wall_m));
+        return bad(
+            "wall_m",
+            format!("expected 0.4–0.6 mm, got {} m", p.shape.wall_m),
+        );
     }
     if !(21e-3..=26e-3).contains(&p.shape.length_m) {
-        return bad("length_m", format!("expected 21–26 mm, got {} m", p.shape.length_m));
+        return bad(
+            "length_m",
+            format!("expected 21–26 mm, got {} m", p.shape.length_m),
+        );
     }
     if p.landmark_count < 3 {
-        return bad("landmark_count", format!("at least 3 landmarks needed, got {}", p.landmark_count));
+        return bad(
+            "landmark_count",
+            format!("at least 3 landmarks needed, got {}", p.landmark_count),
+        );
     }
     if p.instants < 2 {
-        return bad("instants", format!("at least 2 instants needed, got {}", p.instants));
+        return bad(
+            "instants",
+            format!("at least 2 instants needed, got {}", p.instants),
+        );
     }
     if !(p.noise_px >= 0.0 && p.noise_px.is_finite()) {
         return bad("noise_px", format!("expected ≥ 0, got {}", p.noise_px));
@@ -297,9 +318,14 @@ fn paint_dot(volume: &mut Volume, shape: &EarShape, dot: &mut Dot) {
     let h = volume.voxel_size_m;
     let reach = 0.5 * dot.diameter_m + dot.depth_m + 2.0 * h;
     let slope = (1.0 + shape.cone_slope * shape.cone_slope).sqrt();
-    let lo = [0, 1, 2].map(|d| (((dot.surface_m[d] - reach - volume.origin_m[d]) / h).floor().max(0.0)) as usize);
+    let lo = [0, 1, 2].map(|d| {
+        (((dot.surface_m[d] - reach - volume.origin_m[d]) / h)
+            .floor()
+            .max(0.0)) as usize
+    });
     let hi = [0, 1, 2].map(|d| {
-        ((((dot.surface_m[d] + reach - volume.origin_m[d]) / h).ceil()) as usize).min(volume.dims[d] - 1)
+        ((((dot.surface_m[d] + reach - volume.origin_m[d]) / h).ceil()) as usize)
+            .min(volume.dims[d] - 1)
     });
     let r_c = shape.inner_radius(dot.z_m);
     let mut painted = 0;
@@ -322,7 +348,8 @@ fn paint_dot(volume: &mut Volume, shape: &EarShape, dot: &mut Dot) {
                     continue;
                 }
                 let mut dphi = q[1].atan2(q[0]) - dot.phi_rad;
-                dphi = (dphi + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+                dphi = (dphi + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI)
+                    - std::f64::consts::PI;
                 let tangential = ((r_c * dphi).powi(2) + ((q[2] - dot.z_m) * slope).powi(2)).sqrt();
                 if tangential <= 0.5 * dot.diameter_m {
                     volume.labels[idx] = LANDMARK;
@@ -344,15 +371,29 @@ fn paint_dot(volume: &mut Volume, shape: &EarShape, dot: &mut Dot) {
 fn random_rotation(rng: &mut ChaCha8Rng, sigma: f64) -> [[f64; 3]; 3] {
     let normal = Normal::new(0.0, 1.0).expect("unit normal");
     let axis: [f64; 3] = [normal.sample(rng), normal.sample(rng), normal.sample(rng)];
-    let n = (axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]).sqrt().max(1e-300);
+    let n = (axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2])
+        .sqrt()
+        .max(1e-300);
     let k = axis.map(|a| a / n);
     let angle = sigma * normal.sample(rng);
     let (s, c) = angle.sin_cos();
     let v = 1.0 - c;
     [
-        [c + k[0] * k[0] * v, k[0] * k[1] * v - k[2] * s, k[0] * k[2] * v + k[1] * s],
-        [k[1] * k[0] * v + k[2] * s, c + k[1] * k[1] * v, k[1] * k[2] * v - k[0] * s],
-        [k[2] * k[0] * v - k[1] * s, k[2] * k[1] * v + k[0] * s, c + k[2] * k[2] * v],
+        [
+            c + k[0] * k[0] * v,
+            k[0] * k[1] * v - k[2] * s,
+            k[0] * k[2] * v + k[1] * s,
+        ],
+        [
+            k[1] * k[0] * v + k[2] * s,
+            c + k[1] * k[1] * v,
+            k[1] * k[2] * v - k[0] * s,
+        ],
+        [
+            k[2] * k[0] * v - k[1] * s,
+            k[2] * k[1] * v + k[0] * s,
+            c + k[2] * k[2] * v,
+        ],
     ]
 }
 
@@ -376,7 +417,12 @@ impl Occupancy {
         }
         let origin = lo.map(|v| v - 2.0 * h);
         let dims = [0, 1, 2].map(|d| ((hi[d] - origin[d]) / h).ceil() as usize + 3);
-        let mut occ = Occupancy { origin, h, dims, bits: vec![false; dims[0] * dims[1] * dims[2]] };
+        let mut occ = Occupancy {
+            origin,
+            h,
+            dims,
+            bits: vec![false; dims[0] * dims[1] * dims[2]],
+        };
         for p in points {
             if let Some(i) = occ.cell(*p) {
                 occ.bits[i] = true;
@@ -438,7 +484,10 @@ pub fn generate(params: &PhantomParams) -> Result<Phantom, PhantomError> {
             .iter()
             .enumerate()
             .map(|(i, dot)| (i, dist(dot.position_m, lm.centroid_m)))
-            .fold((usize::MAX, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
+            .fold(
+                (usize::MAX, f64::INFINITY),
+                |a, b| if b.1 < a.1 { b } else { a },
+            );
         if dots[best].ct_id != usize::MAX || d > 0.5 * params.dot_spacing_m {
             return Err(PhantomError::Inconsistent(format!(
                 "CT landmark {} does not match a dot (nearest at {:.3} mm)",
@@ -455,7 +504,11 @@ pub fn generate(params: &PhantomParams) -> Result<Phantom, PhantomError> {
     let mut cycle = CycleParams::for_ear(shape.length_m, hinge_radius);
     cycle.instants = params.instants;
     let tip_node = (0..mesh.node_count())
-        .max_by(|&a, &b| mesh.nodes[a][2].total_cmp(&mesh.nodes[b][2]).then(b.cmp(&a)))
+        .max_by(|&a, &b| {
+            mesh.nodes[a][2]
+                .total_cmp(&mesh.nodes[b][2])
+                .then(b.cmp(&a))
+        })
         .expect("mesh has nodes");
     let mut truth = GroundTruth {
         amplitude: Vec::new(),
@@ -479,31 +532,55 @@ pub fn generate(params: &PhantomParams) -> Result<Phantom, PhantomError> {
         for d in &dots {
             v[d.ct_id] = Some(d);
         }
-        v.into_iter().map(|d| d.expect("every CT landmark has a dot")).collect()
+        v.into_iter()
+            .map(|d| d.expect("every CT landmark has a dot"))
+            .collect()
     };
-    let voxel_centres: Vec<[f64; 3]> = mesh.element_voxel.iter().map(|&v| volume.voxel_centre(volume.ijk(v))).collect();
+    let voxel_centres: Vec<[f64; 3]> = mesh
+        .element_voxel
+        .iter()
+        .map(|&v| volume.voxel_centre(volume.ijk(v)))
+        .collect();
 
     for t in 0..params.instants {
         let a = cycle.amplitude(t);
         let map = InstantMap::new(&cycle, a);
         let nodes: Vec<[f64; 3]> = mesh.nodes.par_iter().map(|&p| map.apply(p)).collect();
-        let landmarks: Vec<[f64; 3]> = ct_landmarks.iter().map(|l| map.apply(l.centroid_m)).collect();
+        let landmarks: Vec<[f64; 3]> = ct_landmarks
+            .iter()
+            .map(|l| map.apply(l.centroid_m))
+            .collect();
         let strain = mesh
             .elements
             .par_iter()
             .map(|e| max_edge_strain(&mesh.nodes, &nodes, e))
             .reduce(|| 0.0, f64::max);
-        truth.tip_displacement_m.push(dist(nodes[tip_node], mesh.nodes[tip_node]));
+        truth
+            .tip_displacement_m
+            .push(dist(nodes[tip_node], mesh.nodes[tip_node]));
         truth.max_edge_strain.push(strain);
         truth.ear_canal_m.push(map.apply(shape.ear_canal()));
         truth.amplitude.push(a);
 
         // Head motion about the rig target: world = R (p − target) + target + t.
         let rot = random_rotation(&mut rng, params.head_rotation_sigma_rad);
-        let tr = [0; 3].map(|_| params.head_translation_sigma_m * Normal::new(0.0, 1.0).expect("unit").sample(&mut rng));
+        let tr = [0; 3].map(|_| {
+            params.head_translation_sigma_m * Normal::new(0.0, 1.0).expect("unit").sample(&mut rng)
+        });
         let to_world = |p: [f64; 3]| {
-            let q = rig::mat_vec(&rot, [p[0] - rig_target[0], p[1] - rig_target[1], p[2] - rig_target[2]]);
-            [q[0] + rig_target[0] + tr[0], q[1] + rig_target[1] + tr[1], q[2] + rig_target[2] + tr[2]]
+            let q = rig::mat_vec(
+                &rot,
+                [
+                    p[0] - rig_target[0],
+                    p[1] - rig_target[1],
+                    p[2] - rig_target[2],
+                ],
+            );
+            [
+                q[0] + rig_target[0] + tr[0],
+                q[1] + rig_target[1] + tr[1],
+                q[2] + rig_target[2] + tr[2],
+            ]
         };
         let world_tissue: Vec<[f64; 3]> = nodes
             .par_iter()
@@ -519,7 +596,8 @@ pub fn generate(params: &PhantomParams) -> Result<Phantom, PhantomError> {
             let drop = rng.random_bool(params.drop_probability.clamp(0.0, 1.0));
             let noise = [0; 4].map(|_| normal_noise.sample(&mut rng));
             let surface = to_world(map.apply(dot.surface_m));
-            let ahead = to_world(map.apply([0, 1, 2].map(|d| dot.surface_m[d] + 1e-5 * dot.normal[d])));
+            let ahead =
+                to_world(map.apply([0, 1, 2].map(|d| dot.surface_m[d] + 1e-5 * dot.normal[d])));
             let n = normalised([0, 1, 2].map(|d| ahead[d] - surface[d]));
             let visible_from = |centre: [f64; 3]| {
                 let to_cam = normalised([0, 1, 2].map(|d| centre[d] - surface[d]));
@@ -530,7 +608,9 @@ pub fn generate(params: &PhantomParams) -> Result<Phantom, PhantomError> {
             if drop || !visible_from(rig.left.centre) || !visible_from(rig.right.centre) {
                 continue;
             }
-            let Some((l, r)) = rig.project(to_world(landmarks[ct_id])) else { continue };
+            let Some((l, r)) = rig.project(to_world(landmarks[ct_id])) else {
+                continue;
+            };
             observations.push(Observation {
                 frame: t,
                 observed_id: observed_id[ct_id],
@@ -544,7 +624,18 @@ pub fn generate(params: &PhantomParams) -> Result<Phantom, PhantomError> {
         truth.head_translation_m.push(tr);
     }
     observations.sort_by_key(|o| (o.frame, o.observed_id));
-    Ok(Phantom { params: params.clone(), volume, mesh, dots, ct_landmarks, observed_id, rig, observations, truth, cycle })
+    Ok(Phantom {
+        params: params.clone(),
+        volume,
+        mesh,
+        dots,
+        ct_landmarks,
+        observed_id,
+        rig,
+        observations,
+        truth,
+        cycle,
+    })
 }
 
 fn normalised(a: [f64; 3]) -> [f64; 3] {
@@ -554,8 +645,20 @@ fn normalised(a: [f64; 3]) -> [f64; 3] {
 
 /// Largest relative change of the 12 edge lengths of one hex.
 fn max_edge_strain(before: &[[f64; 3]], after: &[[f64; 3]], e: &[usize; 8]) -> f64 {
-    const EDGES: [(usize, usize); 12] =
-        [(0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4), (1, 5), (2, 6), (3, 7)];
+    const EDGES: [(usize, usize); 12] = [
+        (0, 1),
+        (1, 2),
+        (2, 3),
+        (3, 0),
+        (4, 5),
+        (5, 6),
+        (6, 7),
+        (7, 4),
+        (0, 4),
+        (1, 5),
+        (2, 6),
+        (3, 7),
+    ];
     EDGES
         .iter()
         .map(|&(a, b)| {

@@ -48,7 +48,10 @@ pub struct PhantomFiles {
 }
 
 fn werr(path: &Path, e: impl std::fmt::Display) -> PhantomError {
-    PhantomError::Write { path: path.to_path_buf(), message: e.to_string() }
+    PhantomError::Write {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
 }
 
 /// Metadata written to `phantom.json`.
@@ -104,7 +107,12 @@ pub fn write(phantom: &Phantom, dir: &Path) -> Result<PhantomFiles, PhantomError
 
 fn write_into(ph: &Phantom, dir: &Path) -> Result<Vec<&'static str>, PhantomError> {
     hdf5_volume::write(&dir.join("ct.h5"), &ph.volume)?;
-    deform::mesh_io::write_mesh_vtk(&dir.join("mesh.vtk"), &ph.mesh.nodes, &ph.mesh.elements, None)?;
+    deform::mesh_io::write_mesh_vtk(
+        &dir.join("mesh.vtk"),
+        &ph.mesh.nodes,
+        &ph.mesh.elements,
+        None,
+    )?;
     let cal = dir.join("calibration.json");
     std::fs::write(&cal, ph.rig.calibration.to_json()).map_err(|e| werr(&cal, e))?;
 
@@ -129,7 +137,11 @@ fn write_into(ph: &Phantom, dir: &Path) -> Result<Vec<&'static str>, PhantomErro
     let mut lms = String::from("ct_id,x_m,y_m,z_m,element,voxels\n");
     for l in &ph.ct_landmarks {
         let c = l.centroid_m;
-        let _ = writeln!(lms, "{},{:.9e},{:.9e},{:.9e},{},{}", l.id, c[0], c[1], c[2], l.element, l.voxel_count);
+        let _ = writeln!(
+            lms,
+            "{},{:.9e},{:.9e},{:.9e},{},{}",
+            l.id, c[0], c[1], c[2], l.element, l.voxel_count
+        );
     }
     let p = dir.join("ct_landmarks.csv");
     std::fs::write(&p, lms).map_err(|e| werr(&p, e))?;
@@ -153,7 +165,12 @@ fn write_into(ph: &Phantom, dir: &Path) -> Result<Vec<&'static str>, PhantomErro
         rig_target_m: [0.0, 0.0, 0.5 * ph.params.shape.length_m],
         observations: ph.observations.len(),
         max_edge_strain: ph.truth.max_edge_strain.iter().cloned().fold(0.0, f64::max),
-        max_tip_displacement_m: ph.truth.tip_displacement_m.iter().cloned().fold(0.0, f64::max),
+        max_tip_displacement_m: ph
+            .truth
+            .tip_displacement_m
+            .iter()
+            .cloned()
+            .fold(0.0, f64::max),
     };
     let p = dir.join("phantom.json");
     let json = serde_json::to_string_pretty(&meta).map_err(|e| werr(&p, e))?;
@@ -174,10 +191,14 @@ fn write_truth(ph: &Phantom, path: &Path) -> Result<(), PhantomError> {
     let e = |err: hdf5::Error| werr(path, err);
     let file = hdf5::File::create(path).map_err(e)?;
     let t = ph.truth.amplitude.len();
-    let flat3 = |rows: &[Vec<[f64; 3]>]| -> Vec<f64> { rows.iter().flatten().flatten().copied().collect() };
+    let flat3 =
+        |rows: &[Vec<[f64; 3]>]| -> Vec<f64> { rows.iter().flatten().flatten().copied().collect() };
     let put = |name: &str, shape: Vec<usize>, data: Vec<f64>| -> Result<(), PhantomError> {
         let arr = ndarray::ArrayD::from_shape_vec(shape, data).map_err(|x| werr(path, x))?;
-        file.new_dataset_builder().with_data(&arr).create(name).map_err(e)?;
+        file.new_dataset_builder()
+            .with_data(&arr)
+            .create(name)
+            .map_err(e)?;
         Ok(())
     };
     let n = ph.mesh.node_count();
@@ -185,17 +206,45 @@ fn write_truth(ph: &Phantom, path: &Path) -> Result<(), PhantomError> {
     put("amplitude", vec![t], ph.truth.amplitude.clone())?;
     put("nodes_m", vec![t, n, 3], flat3(&ph.truth.nodes_m))?;
     put("landmarks_m", vec![t, l, 3], flat3(&ph.truth.landmarks_m))?;
-    put("ear_canal_m", vec![t, 3], ph.truth.ear_canal_m.iter().flatten().copied().collect())?;
+    put(
+        "ear_canal_m",
+        vec![t, 3],
+        ph.truth.ear_canal_m.iter().flatten().copied().collect(),
+    )?;
     put(
         "head_rotation",
         vec![t, 3, 3],
-        ph.truth.head_rotation.iter().flatten().flatten().copied().collect(),
+        ph.truth
+            .head_rotation
+            .iter()
+            .flatten()
+            .flatten()
+            .copied()
+            .collect(),
     )?;
-    put("head_translation_m", vec![t, 3], ph.truth.head_translation_m.iter().flatten().copied().collect())?;
+    put(
+        "head_translation_m",
+        vec![t, 3],
+        ph.truth
+            .head_translation_m
+            .iter()
+            .flatten()
+            .copied()
+            .collect(),
+    )?;
     put("max_edge_strain", vec![t], ph.truth.max_edge_strain.clone())?;
-    put("tip_displacement_m", vec![t], ph.truth.tip_displacement_m.clone())?;
-    let elements = ndarray::Array2::from_shape_fn((ph.mesh.element_count(), 8), |(i, a)| ph.mesh.elements[i][a] as u64);
-    file.new_dataset_builder().with_data(&elements).create("elements").map_err(e)?;
+    put(
+        "tip_displacement_m",
+        vec![t],
+        ph.truth.tip_displacement_m.clone(),
+    )?;
+    let elements = ndarray::Array2::from_shape_fn((ph.mesh.element_count(), 8), |(i, a)| {
+        ph.mesh.elements[i][a] as u64
+    });
+    file.new_dataset_builder()
+        .with_data(&elements)
+        .create("elements")
+        .map_err(e)?;
     file.new_attr::<f64>()
         .shape(3)
         .create("rig_target_m")
@@ -208,10 +257,15 @@ fn write_truth(ph: &Phantom, path: &Path) -> Result<(), PhantomError> {
 pub fn read_truth_nodes(path: &Path, instant: usize) -> Result<Vec<[f64; 3]>, PhantomError> {
     let e = |err: hdf5::Error| werr(path, err);
     let file = hdf5::File::open(path).map_err(e)?;
-    let ds = file.dataset("nodes_m").map_err(|_| werr(path, "dataset /nodes_m missing"))?;
+    let ds = file
+        .dataset("nodes_m")
+        .map_err(|_| werr(path, "dataset /nodes_m missing"))?;
     let shape = ds.shape();
     if shape.len() != 3 || shape[2] != 3 || instant >= shape[0] {
-        return Err(werr(path, format!("/nodes_m has shape {shape:?}; instant {instant} requested")));
+        return Err(werr(
+            path,
+            format!("/nodes_m has shape {shape:?}; instant {instant} requested"),
+        ));
     }
     let all: Vec<f64> = ds.read_raw().map_err(e)?;
     let n = shape[1];

@@ -21,7 +21,11 @@ fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 fn normalise(a: [f64; 3]) -> [f64; 3] {
     let n = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
@@ -57,7 +61,10 @@ impl Pose {
         let down = [0.0, 0.0, -1.0];
         let x_c = normalise(cross(down, z_c));
         let y_c = cross(z_c, x_c);
-        Pose { rotation: [x_c, y_c, z_c], centre }
+        Pose {
+            rotation: [x_c, y_c, z_c],
+            centre,
+        }
     }
 
     /// World point in this camera's frame.
@@ -81,8 +88,22 @@ impl Rig {
     /// The default rig, looking at `target` (world) from distance `distance_m` along
     /// +x with baseline `baseline_m` along y.
     pub fn new(target: [f64; 3], distance_m: f64, baseline_m: f64) -> Rig {
-        let left = Pose::look_at([target[0] + distance_m, target[1] - 0.5 * baseline_m, target[2]], target);
-        let right = Pose::look_at([target[0] + distance_m, target[1] + 0.5 * baseline_m, target[2]], target);
+        let left = Pose::look_at(
+            [
+                target[0] + distance_m,
+                target[1] - 0.5 * baseline_m,
+                target[2],
+            ],
+            target,
+        );
+        let right = Pose::look_at(
+            [
+                target[0] + distance_m,
+                target[1] + 0.5 * baseline_m,
+                target[2],
+            ],
+            target,
+        );
         // x_right = R_r (x_w − C_r) = R_r R_lᵀ x_left + R_r (C_l − C_r)
         let r = mat_mul(&right.rotation, &transpose(&left.rotation));
         let t = mat_vec(&right.rotation, sub(left.centre, right.centre));
@@ -99,7 +120,11 @@ impl Rig {
             r,
             t,
         };
-        Rig { calibration, left, right }
+        Rig {
+            calibration,
+            left,
+            right,
+        }
     }
 
     /// Pixels of a world point in both cameras, if it is in front of both and inside
@@ -107,7 +132,8 @@ impl Rig {
     pub fn project(&self, p: [f64; 3]) -> Option<([f64; 2], [f64; 2])> {
         let (l, r) = self.calibration.project_pair(self.left.to_camera(p))?;
         let [w, h] = self.calibration.image_size;
-        let inside = |q: [f64; 2]| q[0] >= 0.0 && q[1] >= 0.0 && q[0] <= w as f64 && q[1] <= h as f64;
+        let inside =
+            |q: [f64; 2]| q[0] >= 0.0 && q[1] >= 0.0 && q[0] <= w as f64 && q[1] <= h as f64;
         (inside(l) && inside(r)).then_some((l, r))
     }
 }
