@@ -19,7 +19,7 @@ mod output;
 #[derive(Parser)]
 #[command(name = "pinna", version, about, long_about = None)]
 #[command(
-    after_help = "Example:\n  pinna phantom --out phantom --voxel-mm 0.25\n  pinna inspect phantom/ct.h5"
+    after_help = "Examples:\n  pinna demo --out demo-out\n  pinna phantom --out phantom --voxel-mm 0.25\n  pinna inspect phantom/ct.h5"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -40,13 +40,13 @@ enum Command {
     Lobes(cmd::lobes::Args),
     /// Statistics over shapes or individuals (two-sample KS test, summaries).
     Stats(cmd::stats::Args),
-    /// Fit each phantom instant from its true landmark displacements (issue 3).
+    /// Fit each phantom instant from its true landmark displacements.
     FitTruth(cmd::fit_truth::Args),
-    /// Validate the Helmholtz FEM against analytic cases (issue 5).
+    /// Validate the Helmholtz FEM against analytic cases.
     Validate(cmd::validate::Args),
-    /// Receiver beampattern of a hex-mesh shape by Helmholtz FEM (issue 5).
+    /// Receiver beampattern of a hex-mesh shape by Helmholtz FEM.
     Beampattern(cmd::beampattern::Args),
-    /// Render one figure (PNG + SVG) or the report from a JSON data file (issue 7).
+    /// Render one figure (PNG + SVG) or the report from a JSON data file.
     Figure(cmd::figure::Args),
     // New subcommands: one line here, one arm in `main`, one module in `cmd/`.
 }
