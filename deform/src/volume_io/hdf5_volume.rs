@@ -64,18 +64,19 @@ pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
             "attribute missing (voxel edge in metres)",
         )
     })?;
-    let h =
-        match voxel.as_slice() {
-            [h] => *h,
-            [a, b, c] if a == b && b == c => *a,
-            other => return Err(DeformError::bad_file(
+    let h = match voxel.as_slice() {
+        [h] => *h,
+        [a, b, c] if a == b && b == c => *a,
+        other => {
+            return Err(DeformError::bad_file(
                 path,
                 "/volume@voxel_size_m",
                 format!(
                     "expected one value or three equal values (isotropic voxels), got {other:?}"
                 ),
-            )),
-        };
+            ))
+        }
+    };
     if !(h.is_finite() && h > 0.0) {
         return Err(DeformError::bad_file(
             path,
