@@ -10,42 +10,11 @@
 
 use super::TriSurface;
 use crate::mesh::HexMesh;
-use std::collections::HashMap;
 
-/// Local faces of the hex8 vertex order of [`crate::mesh`], counter-clockwise seen
-/// from outside: `x−, x+, y−, y+, z−, z+`.
-pub const HEX_FACES: [[usize; 4]; 6] = [
-    [0, 4, 7, 3],
-    [1, 2, 6, 5],
-    [0, 1, 5, 4],
-    [3, 7, 6, 2],
-    [0, 3, 2, 1],
-    [4, 5, 6, 7],
-];
-
-/// Boundary quads of a hex mesh, outward orientation, ordered by (element, local face).
+/// Boundary quads of a hex mesh, outward orientation, ordered by (element, local face):
+/// the node quadruples of [`HexMesh::boundary_faces`].
 pub fn boundary_quads(mesh: &HexMesh) -> Vec<[usize; 4]> {
-    let key = |q: [usize; 4]| {
-        let mut k = q;
-        k.sort_unstable();
-        k
-    };
-    let mut count: HashMap<[usize; 4], u32> = HashMap::with_capacity(mesh.elements.len() * 3);
-    for e in &mesh.elements {
-        for f in &HEX_FACES {
-            *count.entry(key(f.map(|a| e[a]))).or_insert(0) += 1;
-        }
-    }
-    let mut out = Vec::new();
-    for e in &mesh.elements {
-        for f in &HEX_FACES {
-            let q = f.map(|a| e[a]);
-            if count[&key(q)] == 1 {
-                out.push(q);
-            }
-        }
-    }
-    out
+    mesh.boundary_faces().into_iter().map(|f| f.nodes).collect()
 }
 
 /// A triangulated boundary of a hex mesh whose vertices are mesh nodes.
