@@ -25,6 +25,7 @@ pub mod output;
 pub mod rig;
 
 use deform::landmarks::{extract_landmarks, CtLandmark};
+use deform::smallmat::{dist, mul_v, norm, rodrigues, scale, sub};
 use deform::volume::{Volume, LANDMARK, TISSUE};
 use deform::HexMesh;
 use rand::seq::SliceRandom;
@@ -35,6 +36,7 @@ use rayon::prelude::*;
 
 pub use deformation::{CycleParams, InstantMap};
 pub use geometry::EarShape;
+use rig::unit;
 pub use rig::Rig;
 
 /// Everything that configures the phantom. `Default` is the documented default.
@@ -306,10 +308,6 @@ fn place_dots(p: &PhantomParams, rng: &mut ChaCha8Rng) -> Vec<Dot> {
     dots
 }
 
-fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-}
-
 /// Paints one dot into the volume: solid voxels whose centre lies within the dot's
 /// disc (tangential distance ≤ d/2 on the inner face) and within `depth` of the inner
 /// surface. Where that catches no voxel (coarse grids), the solid voxel nearest to the
@@ -371,30 +369,8 @@ fn paint_dot(volume: &mut Volume, shape: &EarShape, dot: &mut Dot) {
 fn random_rotation(rng: &mut ChaCha8Rng, sigma: f64) -> [[f64; 3]; 3] {
     let normal = Normal::new(0.0, 1.0).expect("unit normal");
     let axis: [f64; 3] = [normal.sample(rng), normal.sample(rng), normal.sample(rng)];
-    let n = (axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2])
-        .sqrt()
-        .max(1e-300);
-    let k = axis.map(|a| a / n);
     let angle = sigma * normal.sample(rng);
-    let (s, c) = angle.sin_cos();
-    let v = 1.0 - c;
-    [
-        [
-            c + k[0] * k[0] * v,
-            k[0] * k[1] * v - k[2] * s,
-            k[0] * k[2] * v + k[1] * s,
-        ],
-        [
-            k[1] * k[0] * v + k[2] * s,
-            c + k[1] * k[1] * v,
-            k[1] * k[2] * v - k[0] * s,
-        ],
-        [
-            k[2] * k[0] * v - k[1] * s,
-            k[2] * k[1] * v + k[0] * s,
-            c + k[2] * k[2] * v,
-        ],
-    ]
+    rodrigues(scale(axis, angle / norm(axis).max(1e-300)))
 }
 
 /// Occupancy bitmap of deformed tissue on a grid of cell `h` (for occlusion tests).
@@ -568,7 +544,7 @@ pub fn generate(params: &PhantomParams) -> Result<Phantom, PhantomError> {
             params.head_translation_sigma_m * Normal::new(0.0, 1.0).expect("unit").sample(&mut rng)
         });
         let to_world = |p: [f64; 3]| {
-            let q = rig::mat_vec(
+            let q = mul_v(
                 &rot,
                 [
                     p[0] - rig_target[0],
@@ -598,9 +574,9 @@ pub fn generate(params: &PhantomParams) -> Result<Phantom, PhantomError> {
             let surface = to_world(map.apply(dot.surface_m));
             let ahead =
                 to_world(map.apply([0, 1, 2].map(|d| dot.surface_m[d] + 1e-5 * dot.normal[d])));
-            let n = normalised([0, 1, 2].map(|d| ahead[d] - surface[d]));
+            let n = unit(sub(ahead, surface));
             let visible_from = |centre: [f64; 3]| {
-                let to_cam = normalised([0, 1, 2].map(|d| centre[d] - surface[d]));
+                let to_cam = unit(sub(centre, surface));
                 let facing = (0..3).map(|d| n[d] * to_cam[d]).sum::<f64>() > cos_limit;
                 let start = [0, 1, 2].map(|d| surface[d] + 2.0 * h * to_cam[d]);
                 facing && !occupancy.blocked(start, to_cam, 40e-3)
@@ -636,11 +612,6 @@ pub fn generate(params: &PhantomParams) -> Result<Phantom, PhantomError> {
         truth,
         cycle,
     })
-}
-
-fn normalised(a: [f64; 3]) -> [f64; 3] {
-    let n = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
-    a.map(|v| v / n)
 }
 
 /// Largest relative change of the 12 edge lengths of one hex.

@@ -6,7 +6,13 @@
 //! World frame = CT frame of the phantom, metres. A camera maps a world point to its
 //! own frame by x_c = R_c (x_w − C) (OpenCV: z forward, x right, y down).
 
+use deform::smallmat::{cross, mul, mul_v, norm, scale, sub, transpose};
 use deform::stereo::{Calibration, Camera};
+
+/// The unit vector along `a`.
+pub(super) fn unit(a: [f64; 3]) -> [f64; 3] {
+    scale(a, 1.0 / norm(a))
+}
 
 /// A camera's pose in the world: rotation world → camera and centre.
 #[derive(Clone, Debug)]
@@ -17,49 +23,12 @@ pub struct Pose {
     pub centre: [f64; 3],
 }
 
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-fn normalise(a: [f64; 3]) -> [f64; 3] {
-    let n = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
-    [a[0] / n, a[1] / n, a[2] / n]
-}
-/// Matrix–vector product.
-pub fn mat_vec(m: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
-    [0, 1, 2].map(|i| m[i][0] * v[0] + m[i][1] * v[1] + m[i][2] * v[2])
-}
-fn mat_mul(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
-    let mut c = [[0.0; 3]; 3];
-    for i in 0..3 {
-        for j in 0..3 {
-            c[i][j] = (0..3).map(|k| a[i][k] * b[k][j]).sum();
-        }
-    }
-    c
-}
-fn transpose(a: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
-    let mut t = [[0.0; 3]; 3];
-    for i in 0..3 {
-        for j in 0..3 {
-            t[i][j] = a[j][i];
-        }
-    }
-    t
-}
-
 impl Pose {
     /// A camera at `centre` looking at `target`, with image "up" (−y_c) along world +z.
     pub fn look_at(centre: [f64; 3], target: [f64; 3]) -> Pose {
-        let z_c = normalise(sub(target, centre));
+        let z_c = unit(sub(target, centre));
         let down = [0.0, 0.0, -1.0];
-        let x_c = normalise(cross(down, z_c));
+        let x_c = unit(cross(down, z_c));
         let y_c = cross(z_c, x_c);
         Pose {
             rotation: [x_c, y_c, z_c],
@@ -69,7 +38,7 @@ impl Pose {
 
     /// World point in this camera's frame.
     pub fn to_camera(&self, p: [f64; 3]) -> [f64; 3] {
-        mat_vec(&self.rotation, sub(p, self.centre))
+        mul_v(&self.rotation, sub(p, self.centre))
     }
 }
 
@@ -105,8 +74,8 @@ impl Rig {
             target,
         );
         // x_right = R_r (x_w − C_r) = R_r R_lᵀ x_left + R_r (C_l − C_r)
-        let r = mat_mul(&right.rotation, &transpose(&left.rotation));
-        let t = mat_vec(&right.rotation, sub(left.centre, right.centre));
+        let r = mul(&right.rotation, &transpose(&left.rotation));
+        let t = mul_v(&right.rotation, sub(left.centre, right.centre));
         let calibration = Calibration {
             image_size: [1280, 1024],
             left: Camera {
