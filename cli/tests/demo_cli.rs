@@ -1,21 +1,11 @@
 //! `pinna demo` at a tiny resolution runs end to end and writes every file the README
 //! lists; the outputs open in h5py (shapes), sofar (beampatterns) and meshio (VTK).
 
+mod common;
+use common::python_has;
+
 use std::path::Path;
 use std::process::Command;
-
-fn python_has(modules: &[&str]) -> bool {
-    let code = modules
-        .iter()
-        .map(|m| format!("import {m}"))
-        .collect::<Vec<_>>()
-        .join("; ");
-    Command::new("python3")
-        .args(["-c", &code])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false)
-}
 
 #[test]
 fn tiny_demo_runs_end_to_end() {

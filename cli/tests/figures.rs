@@ -1,13 +1,12 @@
 //! `pinna figure` over JSON files: each kind writes PREFIX.png and PREFIX.svg; bad JSON is
 //! refused naming the file; the report page loads in headless Chromium when it exists.
 
+mod common;
+use common::pinna;
+
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-fn pinna() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_pinna"))
-}
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("pinna-figure-cli-{}-{name}", std::process::id()));

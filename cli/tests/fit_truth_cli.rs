@@ -1,11 +1,8 @@
 //! End-to-end check of `pinna fit-truth` (issue 3) over the built binary, on a coarse
 //! (0.25 mm; 0.5 mm merges landmark dots) phantom.
 
-use std::process::Command;
-
-fn pinna() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_pinna"))
-}
+mod common;
+use common::pinna;
 
 #[test]
 fn fit_truth_json_frames_and_monotone_landmark_rms() {

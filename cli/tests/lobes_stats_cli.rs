@@ -1,14 +1,12 @@
 //! End-to-end checks of `pinna lobes` and `pinna stats` over the built binary.
 
+mod common;
+use common::pinna;
+
 use acoustics::sofa::{write_hdf5, write_sofa, SofaMetadata};
 use acoustics::Beampattern;
 use num_complex::Complex64;
 use std::path::{Path, PathBuf};
-use std::process::Command;
-
-fn pinna() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_pinna"))
-}
 
 fn tmp(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("pinna-cli-{tag}-{}", std::process::id()));

@@ -2,30 +2,16 @@
 //! open in meshio/h5py, and bad input refused with a clear message, exit ≠ 0 and
 //! nothing written.
 
+mod common;
+use common::{pinna, python_has};
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-fn pinna() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_pinna"))
-}
 
 fn scratch(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("pinna-cli-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     d
-}
-
-fn python_has(modules: &[&str]) -> bool {
-    let code = modules
-        .iter()
-        .map(|m| format!("import {m}"))
-        .collect::<Vec<_>>()
-        .join("; ");
-    Command::new("python3")
-        .args(["-c", &code])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false)
 }
 
 #[test]
