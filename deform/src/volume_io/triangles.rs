@@ -256,6 +256,48 @@ struct Element {
     properties: Vec<Property>,
 }
 
+/// Walks the PLY elements in file order, reading each scalar with `next(type, element
+/// name)`; returns the vertex positions (`x`, `y`, `z`) and the face index lists
+/// (`vertex_indices` or `vertex_index`). Other elements and properties are skipped.
+fn read_ply_elements(
+    elements: &[Element],
+    next: &mut dyn FnMut(Scalar, &str) -> Result<f64>,
+) -> Result<(Vec<[f64; 3]>, Vec<Vec<usize>>)> {
+    let mut vertices = Vec::new();
+    let mut faces = Vec::new();
+    for e in elements {
+        for _ in 0..e.count {
+            let mut xyz = [0.0; 3];
+            let mut list = Vec::new();
+            for p in &e.properties {
+                match p {
+                    Property::Scalar(n, t) => {
+                        let v = next(*t, &e.name)?;
+                        if let Some(d) = ["x", "y", "z"].iter().position(|c| c == n) {
+                            xyz[d] = v;
+                        }
+                    }
+                    Property::List(n, ct, it) => {
+                        let c = next(*ct, &e.name)? as usize;
+                        let items = (0..c)
+                            .map(|_| next(*it, &e.name).map(|v| v as usize))
+                            .collect::<Result<Vec<_>>>()?;
+                        if n == "vertex_indices" || n == "vertex_index" {
+                            list = items;
+                        }
+                    }
+                }
+            }
+            if e.name == "vertex" {
+                vertices.push(xyz);
+            } else if e.name == "face" {
+                faces.push(list);
+            }
+        }
+    }
+    Ok((vertices, faces))
+}
+
 fn read_ply(path: &Path, bytes: &[u8], unit: f64) -> Result<TriangleMesh> {
     let bad =
         |field: &str, problem: String| DeformError::bad_file(path, field.to_string(), problem);
@@ -312,55 +354,25 @@ fn read_ply(path: &Path, bytes: &[u8], unit: f64) -> Result<TriangleMesh> {
         }
     }
     let format = format.ok_or_else(|| bad("format", "missing `format` line".into()))?;
-    let mut vertices: Vec<[f64; 3]> = Vec::new();
-    let mut faces: Vec<Vec<usize>> = Vec::new();
-    match format.as_str() {
+    // One walk over the elements for every encoding; only reading a scalar differs.
+    let (vertices, faces) = match format.as_str() {
         "ascii" => {
             let text =
                 std::str::from_utf8(&bytes[body..]).map_err(|_| bad("body", "not ASCII".into()))?;
             let mut tokens = text.split_whitespace();
-            let mut next = |what: &str| -> Result<f64> {
+            read_ply_elements(&elements, &mut |_, what| {
                 tokens
                     .next()
                     .ok_or_else(|| bad(what, "file ends early (truncated?)".into()))?
                     .parse::<f64>()
                     .map_err(|_| bad(what, "not a number".into()))
-            };
-            for e in &elements {
-                for _ in 0..e.count {
-                    let mut xyz = [0.0; 3];
-                    let mut list = Vec::new();
-                    for p in &e.properties {
-                        match p {
-                            Property::Scalar(n, _) => {
-                                let v = next(&e.name)?;
-                                if let Some(d) = ["x", "y", "z"].iter().position(|c| c == n) {
-                                    xyz[d] = v;
-                                }
-                            }
-                            Property::List(n, _, _) => {
-                                let c = next(&e.name)? as usize;
-                                let items: Vec<usize> = (0..c)
-                                    .map(|_| next(&e.name).map(|v| v as usize))
-                                    .collect::<Result<_>>()?;
-                                if n == "vertex_indices" || n == "vertex_index" {
-                                    list = items;
-                                }
-                            }
-                        }
-                    }
-                    if e.name == "vertex" {
-                        vertices.push(xyz);
-                    } else if e.name == "face" {
-                        faces.push(list);
-                    }
-                }
-            }
+            })?
         }
         "binary_little_endian" | "binary_big_endian" => {
             let big = format == "binary_big_endian";
             let mut at = body;
-            let mut take = |n: usize, what: &str| -> Result<&[u8]> {
+            read_ply_elements(&elements, &mut |t, what| {
+                let n = t.size();
                 if at + n > bytes.len() {
                     return Err(bad(
                         what,
@@ -368,42 +380,11 @@ fn read_ply(path: &Path, bytes: &[u8], unit: f64) -> Result<TriangleMesh> {
                     ));
                 }
                 at += n;
-                Ok(&bytes[at - n..at])
-            };
-            for e in &elements {
-                for _ in 0..e.count {
-                    let mut xyz = [0.0; 3];
-                    let mut list = Vec::new();
-                    for p in &e.properties {
-                        match p {
-                            Property::Scalar(n, t) => {
-                                let v = t.read(take(t.size(), &e.name)?, big);
-                                if let Some(d) = ["x", "y", "z"].iter().position(|c| c == n) {
-                                    xyz[d] = v;
-                                }
-                            }
-                            Property::List(n, ct, it) => {
-                                let c = ct.read(take(ct.size(), &e.name)?, big) as usize;
-                                let mut items = Vec::with_capacity(c);
-                                for _ in 0..c {
-                                    items.push(it.read(take(it.size(), &e.name)?, big) as usize);
-                                }
-                                if n == "vertex_indices" || n == "vertex_index" {
-                                    list = items;
-                                }
-                            }
-                        }
-                    }
-                    if e.name == "vertex" {
-                        vertices.push(xyz);
-                    } else if e.name == "face" {
-                        faces.push(list);
-                    }
-                }
-            }
+                Ok(t.read(&bytes[at - n..at], big))
+            })?
         }
         other => return Err(bad("format", format!("unsupported PLY format `{other}`"))),
-    }
+    };
     let mut soup = Vec::new();
     for (f, face) in faces.iter().enumerate() {
         if face.len() < 3 || face.iter().any(|&i| i >= vertices.len()) {
