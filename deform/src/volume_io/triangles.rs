@@ -256,13 +256,16 @@ struct Element {
     properties: Vec<Property>,
 }
 
+/// Vertex positions and face index lists read from a PLY body.
+type PlyGeometry = (Vec<[f64; 3]>, Vec<Vec<usize>>);
+
 /// Walks the PLY elements in file order, reading each scalar with `next(type, element
 /// name)`; returns the vertex positions (`x`, `y`, `z`) and the face index lists
 /// (`vertex_indices` or `vertex_index`). Other elements and properties are skipped.
 fn read_ply_elements(
     elements: &[Element],
     next: &mut dyn FnMut(Scalar, &str) -> Result<f64>,
-) -> Result<(Vec<[f64; 3]>, Vec<Vec<usize>>)> {
+) -> Result<PlyGeometry> {
     let mut vertices = Vec::new();
     let mut faces = Vec::new();
     for e in elements {
