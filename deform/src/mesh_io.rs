@@ -90,6 +90,74 @@ pub fn write_mesh_hdf5(
     std::fs::rename(&tmp, path).map_err(|e| DeformError::io(path, e))
 }
 
+/// A hex mesh read back from [`write_mesh_hdf5`]'s layout.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MeshFile {
+    /// `/nodes`, metres.
+    pub nodes: Vec<[f64; 3]>,
+    /// `/elements`, VTK hexahedron order.
+    pub elements: Vec<[usize; 8]>,
+    /// `/displacement`, metres, when present.
+    pub displacement: Option<Vec<[f64; 3]>>,
+}
+
+/// Reads `/nodes`, `/elements` and (if present) `/displacement` of a mesh HDF5 file.
+pub fn read_mesh_hdf5(path: &Path) -> Result<MeshFile> {
+    let h5 = |what: &str| {
+        let what = what.to_string();
+        move |e: hdf5::Error| DeformError::bad_file(path, what.clone(), e.to_string())
+    };
+    let file = hdf5::File::open(path).map_err(h5("file"))?;
+    let rows3 = |name: &str| -> Result<Vec<[f64; 3]>> {
+        let a = file
+            .dataset(name)
+            .and_then(|d| d.read_2d::<f64>())
+            .map_err(h5(name))?;
+        if a.ncols() != 3 {
+            return Err(DeformError::bad_file(
+                path,
+                name,
+                format!("expected n × 3, found {:?}", a.shape()),
+            ));
+        }
+        Ok(a.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect())
+    };
+    let nodes = rows3("nodes")?;
+    let e = file
+        .dataset("elements")
+        .and_then(|d| d.read_2d::<u64>())
+        .map_err(h5("elements"))?;
+    if e.ncols() != 8 {
+        return Err(DeformError::bad_file(
+            path,
+            "elements",
+            format!("expected m × 8, found {:?}", e.shape()),
+        ));
+    }
+    let elements: Vec<[usize; 8]> = e
+        .rows()
+        .into_iter()
+        .map(|r| std::array::from_fn(|a| r[a] as usize))
+        .collect();
+    let displacement = if file.link_exists("displacement") {
+        Some(rows3("displacement")?)
+    } else {
+        None
+    };
+    if let Some(bad) = elements.iter().position(|e| e.iter().any(|&p| p >= nodes.len())) {
+        return Err(DeformError::bad_file(
+            path,
+            "elements",
+            format!("element {bad} refers to a node ≥ {}", nodes.len()),
+        ));
+    }
+    Ok(MeshFile {
+        nodes,
+        elements,
+        displacement,
+    })
+}
+
 /// Writes a legacy binary VTK unstructured grid of hexahedra, with point data
 /// `displacement` when given.
 pub fn write_mesh_vtk(
@@ -195,4 +263,31 @@ pub fn write_deformed(
         write_mesh_vtk(p, &pos, &mesh.elements, disp.as_deref())?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hdf5_round_trip_and_bad_layout() {
+        let dir = std::env::temp_dir().join(format!("pinna-meshio-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let nodes: Vec<[f64; 3]> = (0..8)
+            .map(|i| [(i & 1) as f64, ((i >> 1) & 1) as f64 * 0.5, (i >> 2) as f64 * 1e-3])
+            .collect();
+        let elements = vec![[0, 1, 3, 2, 4, 5, 7, 6]];
+        let disp: Vec<[f64; 3]> = nodes.iter().map(|p| [p[2], -p[0], 0.25]).collect();
+        let p = dir.join("m.h5");
+        write_mesh_hdf5(&p, &nodes, &elements, Some(&disp)).unwrap();
+        let back = read_mesh_hdf5(&p).unwrap();
+        assert_eq!(back.nodes, nodes);
+        assert_eq!(back.elements, elements);
+        assert_eq!(back.displacement.as_deref(), Some(&disp[..]));
+        write_mesh_hdf5(&p, &nodes, &elements, None).unwrap();
+        assert!(read_mesh_hdf5(&p).unwrap().displacement.is_none());
+        let e = read_mesh_hdf5(&dir.join("missing.h5")).unwrap_err().to_string();
+        assert!(e.contains("missing.h5"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }

@@ -16,7 +16,10 @@ pub mod triangulate;
 mod tests;
 
 pub use calibration::{Calibration, Camera};
-pub use pixels::{parse_pixel_pairs, read_pixel_pairs, triangulate_pairs, PixelPair};
+pub use pixels::{
+    parse_frame_pixel_pairs, parse_pixel_pairs, read_frame_pixel_pairs, read_pixel_pairs,
+    triangulate_pairs, FramePixelPair, PixelPair,
+};
 pub use rectify::{stereo_rectify, Rectification};
 pub use triangulate::{
     monte_carlo_covariance, propagate, FrontalParallel, PixelCovariance, StereoRig,

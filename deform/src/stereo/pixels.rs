@@ -18,12 +18,50 @@ pub struct PixelPair {
 
 /// Parses pixel pairs from CSV text; `path` only names the source in errors.
 pub fn parse_pixel_pairs(text: &str, path: &Path) -> Result<Vec<PixelPair>> {
+    Ok(parse_rows(text, path, false)?
+        .into_iter()
+        .map(|(_, p)| p)
+        .collect())
+}
+
+/// One row of an observations file: a landmark seen in both images of one frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FramePixelPair {
+    /// Video frame (instant of the cycle).
+    pub frame: usize,
+    /// The landmark's pixels in that frame.
+    pub pair: PixelPair,
+}
+
+/// Parses an observations file, `frame,id,xl,yl,xr,yr` (any column order): an id may
+/// appear once per frame. Rows are returned in file order.
+pub fn parse_frame_pixel_pairs(text: &str, path: &Path) -> Result<Vec<FramePixelPair>> {
+    Ok(parse_rows(text, path, true)?
+        .into_iter()
+        .map(|(frame, pair)| FramePixelPair { frame, pair })
+        .collect())
+}
+
+/// Reads an observations file (see [`parse_frame_pixel_pairs`]).
+pub fn read_frame_pixel_pairs(path: &Path) -> Result<Vec<FramePixelPair>> {
+    let text = std::fs::read_to_string(path).map_err(|e| DeformError::io(path, e))?;
+    parse_frame_pixel_pairs(&text, path)
+}
+
+/// The shared CSV walk: header lookup, numeric checks, unique ids (per frame when the
+/// file has a `frame` column, which is then required).
+fn parse_rows(text: &str, path: &Path, with_frame: bool) -> Result<Vec<(usize, PixelPair)>> {
+    let expected = if with_frame {
+        "frame,id,xl,yl,xr,yr"
+    } else {
+        "id,xl,yl,xr,yr"
+    };
     let mut lines = text
         .lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
     let (_, header) = lines.next().ok_or_else(|| {
-        DeformError::bad_file(path, "header", "empty file, expected id,xl,yl,xr,yr")
+        DeformError::bad_file(path, "header", format!("empty file, expected {expected}"))
     })?;
     let names: Vec<String> = header.split(',').map(|s| s.trim().to_lowercase()).collect();
     let col = |name: &str| {
@@ -31,11 +69,12 @@ pub fn parse_pixel_pairs(text: &str, path: &Path) -> Result<Vec<PixelPair>> {
             DeformError::bad_file(
                 path,
                 name,
-                format!("missing column `{name}` in header `{header}` (expected id,xl,yl,xr,yr)"),
+                format!("missing column `{name}` in header `{header}` (expected {expected})"),
             )
         })
     };
     let cols = [col("id")?, col("xl")?, col("yl")?, col("xr")?, col("yr")?];
+    let frame_col = if with_frame { Some(col("frame")?) } else { None };
     let mut out = Vec::new();
     let mut seen = std::collections::HashSet::new();
     for (lineno, line) in lines {
@@ -50,6 +89,19 @@ pub fn parse_pixel_pairs(text: &str, path: &Path) -> Result<Vec<PixelPair>> {
             })
         };
         let id = get(cols[0], "id")?.to_string();
+        let frame = match frame_col {
+            None => 0,
+            Some(c) => {
+                let s = get(c, "frame")?;
+                s.parse::<usize>().map_err(|_| {
+                    DeformError::bad_file(
+                        path,
+                        format!("line {}: frame", lineno + 1),
+                        format!("`{s}` is not a frame number (a non-negative integer)"),
+                    )
+                })?
+            }
+        };
         let mut v = [0.0; 4];
         for (k, name) in ["xl", "yl", "xr", "yr"].iter().enumerate() {
             let s = get(cols[k + 1], name)?;
@@ -69,18 +121,26 @@ pub fn parse_pixel_pairs(text: &str, path: &Path) -> Result<Vec<PixelPair>> {
             }
             v[k] = x;
         }
-        if !seen.insert(id.clone()) {
+        if !seen.insert((frame, id.clone())) {
+            let place = if with_frame {
+                format!(" in frame {frame}")
+            } else {
+                String::new()
+            };
             return Err(DeformError::bad_file(
                 path,
                 format!("line {}: id", lineno + 1),
-                format!("landmark id `{id}` appears twice"),
+                format!("landmark id `{id}` appears twice{place}"),
             ));
         }
-        out.push(PixelPair {
-            id,
-            left: [v[0], v[1]],
-            right: [v[2], v[3]],
-        });
+        out.push((
+            frame,
+            PixelPair {
+                id,
+                left: [v[0], v[1]],
+                right: [v[2], v[3]],
+            },
+        ));
     }
     Ok(out)
 }

@@ -278,3 +278,24 @@ fn missing_calibration_field_is_named() {
     assert!(e.contains("cal.json") && e.contains("dist"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn observations_file_allows_an_id_once_per_frame() {
+    let text = "frame,id,xl,yl,xr,yr\n0,a,1,2,3,4\n1,a,1,2,3,4\n1,b,5,6,7,8\n";
+    let rows = parse_frame_pixel_pairs(text, Path::new("obs.csv")).unwrap();
+    assert_eq!(rows.len(), 3);
+    assert_eq!((rows[2].frame, rows[2].pair.id.as_str()), (1, "b"));
+    assert_eq!(rows[2].pair.right, [7.0, 8.0]);
+    let e = parse_frame_pixel_pairs("frame,id,xl,yl,xr,yr\n1,a,1,2,3,4\n1,a,1,2,3,4\n", Path::new("obs.csv"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("appears twice in frame 1") && e.contains("line 3"), "{e}");
+    let e = parse_frame_pixel_pairs("id,xl,yl,xr,yr\n", Path::new("obs.csv"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("frame"), "{e}");
+    let e = parse_frame_pixel_pairs("frame,id,xl,yl,xr,yr\n-1,a,1,2,3,4\n", Path::new("obs.csv"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("frame number"), "{e}");
+}
