@@ -595,3 +595,40 @@ fn disconnected_part_without_landmarks_fails_factorisation() {
         FitError::Factorization(_)
     ));
 }
+
+#[test]
+fn reference_distance_matches_the_formed_displacement() {
+    let (_, mesh, k, sel) = model();
+    let l = sel.len();
+    let ls = LandmarkSpace::build(&mesh, &k, &sel, LandmarkSpaceParams::default()).unwrap();
+    let mut rng = Rng(11);
+    let u_ref: Vec<f64> = (0..3 * mesh.node_count())
+        .map(|_| 1e-4 * rng.next())
+        .collect();
+    let dist = deform::fit::ReferenceDistance::new(&ls, &u_ref).unwrap();
+    let mut u = vec![0.0; 3 * mesh.node_count()];
+    for theta in [1e-2, 1.0, 1e3] {
+        let d = random_d(&mut rng, l);
+        let fit = ls.solve(theta, &Weights::Identity, &d).unwrap();
+        ls.displacement(&fit.g, &mut u);
+        let direct = (u
+            .chunks(3)
+            .zip(u_ref.chunks(3))
+            .map(|(a, b)| (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>())
+            .sum::<f64>()
+            / mesh.node_count() as f64)
+            .sqrt();
+        let via_gram = dist.rms(&fit.g);
+        assert!(
+            (via_gram - direct).abs() <= 1e-9 * direct,
+            "θ = {theta}: {via_gram} vs {direct}"
+        );
+    }
+    // The reference itself (u_ref = Φg) is at distance zero.
+    let g: Vec<f64> = (0..3 * l).map(|_| 1e-4 * rng.next()).collect();
+    ls.displacement(&g, &mut u);
+    let self_dist = deform::fit::ReferenceDistance::new(&ls, &u).unwrap();
+    let scale = (u.iter().map(|x| x * x).sum::<f64>() / mesh.node_count() as f64).sqrt();
+    assert!(self_dist.rms(&g) <= 1e-7 * scale);
+    assert!(deform::fit::ReferenceDistance::new(&ls, &u[1..]).is_err());
+}

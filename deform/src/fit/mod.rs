@@ -36,8 +36,10 @@ pub mod cholesky;
 pub mod landmark_space;
 pub mod ordering;
 pub mod penalty;
+pub mod reference_distance;
 
 pub use landmark_space::{LandmarkFit, LandmarkSpace, LandmarkSpaceParams, Workspace};
+pub use reference_distance::ReferenceDistance;
 pub use penalty::solve_full;
 
 use crate::elasticity::SymCsc;
