@@ -14,12 +14,13 @@ use clap::{Parser, Subcommand};
 mod cmd;
 mod figures;
 mod output;
+mod pipeline;
 
 /// Bat-biosonar pinna analysis: elastic shape fitting, Helmholtz beampatterns, lobes.
 #[derive(Parser)]
 #[command(name = "pinna", version, about, long_about = None)]
 #[command(
-    after_help = "Examples:\n  pinna demo --out demo-out\n  pinna phantom --out phantom --voxel-mm 0.25\n  pinna inspect phantom/ct.h5"
+    after_help = "Examples:\n  pinna demo --out demo-out\n  pinna cycle --config demo-out/cycle.toml --dry-run\n  pinna phantom --out phantom --voxel-mm 0.25\n  pinna inspect phantom/ct.h5"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -30,6 +31,12 @@ struct Cli {
 enum Command {
     /// Run the whole pipeline on the built-in synthetic phantom.
     Demo(cmd::demo::Args),
+    /// End-to-end analysis of one recorded cycle from a TOML config (resumable).
+    Cycle(cmd::cycle::Args),
+    /// Fit the CT ear to the stereo landmarks of every frame (θ rule, ground truth).
+    Fit(cmd::fit::Args),
+    /// Batch over individuals: plan, run shards, collect statistics, Slurm script.
+    Batch(cmd::batch::Args),
     /// Generate the synthetic pinna phantom with its ground truth.
     Phantom(cmd::phantom::Args),
     /// Print what a volume, mesh or result file holds.
@@ -55,6 +62,9 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Demo(args) => cmd::demo::run(args),
+        Command::Cycle(args) => cmd::cycle::run(args),
+        Command::Fit(args) => cmd::fit::run(args),
+        Command::Batch(args) => cmd::batch::run(args),
         Command::Phantom(args) => cmd::phantom::run(args),
         Command::FitTruth(args) => cmd::fit_truth::run(args),
         Command::Inspect(args) => cmd::inspect::run(args),

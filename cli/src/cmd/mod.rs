@@ -1,8 +1,11 @@
 //! One module per subcommand.
 
+pub mod batch;
 pub mod beampattern;
+pub mod cycle;
 pub mod demo;
 pub mod figure;
+pub mod fit;
 pub mod fit_truth;
 pub mod inspect;
 pub mod lobes;

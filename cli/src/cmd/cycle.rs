@@ -1,0 +1,125 @@
+//! `pinna cycle --config cycle.toml`: the whole pipeline on one recorded cycle, resumable.
+
+use crate::pipeline::config::Job;
+use crate::pipeline::progress::Progress;
+use crate::pipeline::{collect, config, engine, estimate, inputs};
+use anyhow::Result;
+use std::path::PathBuf;
+
+/// End-to-end cycle analysis of one recorded ear movement (see `pinna demo` for a
+/// complete example config in DIR/cycle.toml).
+#[derive(clap::Args)]
+#[command(
+    after_help = "Examples:\n  pinna cycle --config cycle.toml --dry-run   # plan, estimated time and memory\n  pinna cycle --config cycle.toml            # run; rerun after a kill to resume\n\nThe config's keys, units and defaults: see README.md (\"pinna cycle\").\nExit codes: 0 done, 1 bad input or a failed step (nothing half-written is kept), 2 usage."
+)]
+pub struct Args {
+    /// The cycle's TOML config (paths in it are relative to its folder).
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Print the plan (tasks, what is already done) and the estimated time and memory.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// Skip the figures and report.html.
+    #[arg(long)]
+    pub no_figures: bool,
+    /// No progress on stderr.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Print summary.json (or, with --dry-run, the estimate) on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Checks every cycle's CT model and ear-canal point before any long computation.
+pub fn preflight(job: &Job) -> Result<()> {
+    for c in &job.cycles {
+        let model = inputs::load_model(&c.ct)?;
+        inputs::check_ear_canal(&model, c)?;
+        inputs::read_correspondence(&c.correspondence, model.landmarks.len())?;
+        deform::stereo::Calibration::read(&c.calibration)?;
+    }
+    Ok(())
+}
+
+/// Runs a single-cycle job to the end and collects it (shared with `pinna demo`).
+pub fn run_job(
+    job: &Job,
+    title: Option<&str>,
+    progress: &Progress,
+) -> Result<collect::CycleResult> {
+    let plan = engine::plan(job)?;
+    let report = engine::run(job, &plan, engine::Shard::all(), progress)?;
+    progress.line(format!(
+        "tasks: {} fits run, {} reused; {} solves run, {} reused",
+        report.fits_run, report.fits_reused, report.solves_run, report.solves_reused
+    ));
+    progress.line("collecting: lobes, statistics, figures");
+    collect::collect_cycle(job, &plan, 0, title)
+}
+
+/// Prints the per-instant table of a collected cycle.
+pub fn print_table(result: &collect::CycleResult) {
+    println!("  instant  θ          RMS mm  T_ML      T_SL      O_ML   O_SL   truth mm");
+    for r in &result.rows {
+        println!(
+            "  {:>7}  {:<9.3e}  {:>6.3}  {:<8.4}  {:<8.4}  {:.3}  {:.3}  {}",
+            r.instant,
+            r.theta,
+            r.rms_landmarks_m * 1e3,
+            r.mainlobe_sensitivity,
+            r.sidelobe_sensitivity,
+            r.mainlobe_overlap,
+            r.sidelobe_overlap,
+            r.truth_rms_m
+                .map_or("-".to_string(), |t| format!("{:.3}", t * 1e3))
+        );
+    }
+    for (f, why) in &result.skipped {
+        println!("  frame {f} skipped: {why}");
+    }
+    if let Some(k) = &result.ks {
+        println!(
+            "  KS mainlobe vs sidelobe overlap: D = {:.3}, p = {:.3e}",
+            k.statistic, k.pvalue
+        );
+    }
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let job = config::load_cycle(&args.config)?;
+    let progress = Progress::new(args.quiet);
+    preflight(&job)?;
+    if args.dry_run {
+        let plan = engine::plan(&job)?;
+        let est = estimate::estimate(&job, &plan)?;
+        if args.json {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&serde_json::json!({"plan": plan, "estimate": est}))?
+            );
+        } else {
+            println!(
+                "plan: {} tasks ({} shapes × (1 fit + {} frequencies)) → {}",
+                plan.tasks.len(),
+                plan.shapes,
+                job.acoustics.frequencies_hz.len(),
+                job.out.display()
+            );
+            println!("{}", estimate::describe(&est));
+        }
+        return Ok(());
+    }
+    let title = format!("pinna cycle: {}", args.config.display());
+    let result = run_job(
+        &job,
+        (!args.no_figures).then_some(title.as_str()),
+        &progress,
+    )?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&result.summary)?);
+    } else {
+        println!("pinna cycle → {}", job.out.display());
+        print_table(&result);
+    }
+    Ok(())
+}

@@ -1,0 +1,195 @@
+//! `pinna fit`: the elastic fit of every observed frame (thesis ch. 3–4), resumable,
+//! with the per-frame θ, RMS and smoothness, and with `--truth` the distance to the true
+//! shape at the chosen θ and at the sweep's best θ.
+
+use crate::pipeline::config::{
+    check_acoustics, check_fit, AcousticsSection, Antitragus, Cycle, FitSection, Job, Measure,
+    ThetaRule, Weighting,
+};
+use crate::pipeline::engine::{self, fit_id, CycleKeys, TaskKind};
+use crate::pipeline::fitting::FitRecord;
+use crate::pipeline::progress::Progress;
+use crate::pipeline::store::{Digests, TaskStore};
+use anyhow::{bail, Context, Result};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// Fit the CT ear to the stereo landmarks of every frame.
+#[derive(clap::Args)]
+#[command(
+    after_help = "Example (on a phantom from `pinna phantom --out ph`):\n  pinna fit --ct ph/ct.h5 --observations ph/observations.csv --calibration ph/calibration.json \\\n      --correspondence ph/correspondence.csv --truth ph/truth.h5 --out fit-out --json\n\nWrites DIR/shapes/frame_NN.h5 (/nodes, /elements, /displacement) and .vtk per frame.\nA rerun reuses finished frames (content hash of inputs and settings)."
+)]
+pub struct Args {
+    /// Labelled CT volume (tissue 1, landmark dots 2): HDF5, NRRD or a slice folder.
+    #[arg(long)]
+    pub ct: PathBuf,
+    /// Landmark pixels per frame: CSV `frame,id,xl,yl,xr,yr`.
+    #[arg(long)]
+    pub observations: PathBuf,
+    /// Stereo calibration JSON.
+    #[arg(long)]
+    pub calibration: PathBuf,
+    /// `ct_id,observed_id` CSV.
+    #[arg(long)]
+    pub correspondence: PathBuf,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Smoothness measure of the θ rule.
+    #[arg(long, value_enum, default_value = "energy")]
+    pub measure: Measure,
+    /// Landmark weights: identity, or the stereo covariances (eq. 3.51).
+    #[arg(long, value_enum, default_value = "identity")]
+    pub weighting: Weighting,
+    /// `auto` (the threshold rule of thesis ch. 4) or a value of θ.
+    #[arg(long, default_value = "auto")]
+    pub theta: ThetaRule,
+    /// Threshold of the normalised smoothness that picks θ.
+    #[arg(long, default_value_t = 0.25)]
+    pub threshold: f64,
+    /// Top of the antitragus: `auto` (plane sweep, A.3.3) or a CT-frame height in mm.
+    #[arg(long, default_value = "auto")]
+    pub antitragus_top_mm: String,
+    /// Reference (most upright) frame.
+    #[arg(long, default_value_t = 0)]
+    pub reference_frame: usize,
+    /// Stereo pixel noise, standard deviation in pixels.
+    #[arg(long, default_value_t = 1.0)]
+    pub pixel_sigma_px: f64,
+    /// Ground truth (`/nodes_m [T, n, 3]`) to score the fits.
+    #[arg(long)]
+    pub truth: Option<PathBuf>,
+    /// No progress on stderr.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Print `{"frames": [...]}` on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Serialize)]
+struct FrameRow {
+    frame: usize,
+    skipped: Option<String>,
+    theta: f64,
+    rms_landmarks_m: f64,
+    smoothness: f64,
+    landmarks_seen: usize,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    truth_rms_m: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    truth_max_m: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    best_theta: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    best_truth_rms_m: Option<f64>,
+}
+
+fn existing(flag: &str, p: &Path) -> Result<PathBuf> {
+    if !p.exists() {
+        bail!("{flag} {}: no such file", p.display());
+    }
+    Ok(p.to_path_buf())
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let antitragus = match a.antitragus_top_mm.as_str() {
+        "auto" => Antitragus::Auto,
+        s => Antitragus::HeightMm(s.parse().with_context(|| {
+            format!("--antitragus-top-mm `{s}`: expected `auto` or a height in mm")
+        })?),
+    };
+    let flags = Path::new("command line");
+    let fit = check_fit(
+        &FitSection {
+            theta: a.theta,
+            measure: a.measure,
+            weighting: a.weighting,
+            threshold: a.threshold,
+            reference_frame: a.reference_frame,
+            pixel_sigma_px: a.pixel_sigma_px,
+            antitragus_top_mm: antitragus,
+            ..FitSection::default()
+        },
+        flags,
+    )?;
+    let cycle = Cycle {
+        individual: String::new(),
+        name: String::new(),
+        ct: existing("--ct", &a.ct)?,
+        calibration: existing("--calibration", &a.calibration)?,
+        observations: existing("--observations", &a.observations)?,
+        correspondence: existing("--correspondence", &a.correspondence)?,
+        truth: a
+            .truth
+            .as_deref()
+            .map(|t| existing("--truth", t))
+            .transpose()?,
+        // Only the beampattern stage uses the source; the fit records it moved.
+        ear_canal_m: [0.0; 3],
+        out: a.out.clone(),
+    };
+    let job = Job {
+        fit,
+        acoustics: check_acoustics(&AcousticsSection::default(), flags)?,
+        cycles: vec![cycle],
+        out: a.out.clone(),
+    };
+    let mut plan = engine::plan(&job)?;
+    plan.tasks.retain(|t| t.kind == TaskKind::Fit);
+    let progress = Progress::new(a.quiet);
+    engine::run(&job, &plan, engine::Shard::all(), &progress)?;
+
+    let cycle = &job.cycles[0];
+    let store = TaskStore::open(&cycle.out)?;
+    let keys = CycleKeys::new(&job, cycle, &mut Digests::default())?;
+    let mut rows = Vec::new();
+    for t in &plan.tasks {
+        let r: FitRecord = store
+            .done(&fit_id(t.frame), &keys.fit(t.frame))
+            .context("fit record missing after the run")?;
+        rows.push(FrameRow {
+            frame: r.frame,
+            skipped: r.skipped,
+            theta: r.theta,
+            rms_landmarks_m: r.rms_landmarks_m,
+            smoothness: r.smoothness,
+            landmarks_seen: r.landmarks_seen,
+            truth_rms_m: r.truth_rms_m,
+            truth_max_m: r.truth_max_m,
+            best_theta: r.best_theta,
+            best_truth_rms_m: r.best_truth_rms_m,
+        });
+    }
+    let table = serde_json::json!({ "frames": rows });
+    crate::output::write_bytes_atomic(
+        &a.out.join("fit.json"),
+        serde_json::to_string_pretty(&table)?.as_bytes(),
+    )?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&table)?);
+        return Ok(());
+    }
+    println!("pinna fit → {}", a.out.display());
+    println!("  frame  landmarks  θ          RMS mm  smoothness  truth RMS mm  truth max mm  best θ     best RMS mm");
+    let mm = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{:.3}", x * 1e3));
+    for r in &rows {
+        if let Some(why) = &r.skipped {
+            println!("  {:>5}  skipped: {why}", r.frame);
+            continue;
+        }
+        println!(
+            "  {:>5}  {:>9}  {:<9.3e}  {:>6.3}  {:<10.4e}  {:>12}  {:>12}  {:<9}  {:>11}",
+            r.frame,
+            r.landmarks_seen,
+            r.theta,
+            r.rms_landmarks_m * 1e3,
+            r.smoothness,
+            mm(r.truth_rms_m),
+            mm(r.truth_max_m),
+            r.best_theta.map_or("-".to_string(), |t| format!("{t:.3e}")),
+            mm(r.best_truth_rms_m)
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,515 @@
+//! From finished task records to results: one SOFA file per instant, lobes, sensitivities
+//! and adjacent-frequency overlaps (thesis 6.1), the KS test of mainlobe vs sidelobe mean
+//! overlaps (6.3), `summary.json`, and optionally every figure and `report.html`.
+//!
+//! `summary.json` holds only numbers that are functions of the inputs and settings (no
+//! timings, no paths of temporary folders), so a resumed or sharded run writes the same
+//! bytes as an uninterrupted one; timings go to `timings.json`.
+
+use super::acoustic::{direction_grid, SolveRecord};
+use super::config::{Cycle, Job};
+use super::engine::{bp_id, bp_part_path, fit_id, shape_path, CycleKeys, Plan, TaskKind};
+use super::fitting::FitRecord;
+use super::store::{Digests, TaskStore};
+use crate::figures::data::{
+    AzElGridSpec, BeampatternMapData, ContourPanel, ContourPanelsData, CurvatureData, FrequencyMap,
+    Ks, OverlapData, SensitivityData, SensitivitySeries, ShapeInstant, ShapesData, SurfaceMesh,
+    ThetaSelectionData,
+};
+use crate::figures::report::{FigureRef, InstantRow, Summary};
+use anyhow::{Context, Result};
+use lobes::grid::{AzElGrid, SphericalGrid};
+use serde::Serialize;
+use std::path::Path;
+
+/// One row of `summary.json` (stable interface, issue 7).
+#[derive(Serialize, Clone, Debug, PartialEq)]
+pub struct InstantSummary {
+    pub instant: usize,
+    pub theta: f64,
+    pub rms_landmarks_m: f64,
+    pub smoothness: f64,
+    pub landmarks_seen: usize,
+    pub mainlobe_sensitivity: f64,
+    pub sidelobe_sensitivity: f64,
+    pub mainlobe_overlap: f64,
+    /// NaN (JSON null) when no frequency has a sidelobe.
+    pub sidelobe_overlap: f64,
+    /// Peak direction per frequency, [azimuth, elevation] degrees.
+    pub mainlobe_direction_deg: Vec<[f64; 2]>,
+    pub strong_sidelobes: bool,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub truth_rms_m: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub truth_max_m: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub best_theta: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub best_truth_rms_m: Option<f64>,
+}
+
+/// Everything collected for one cycle.
+pub struct CycleResult {
+    pub rows: Vec<InstantSummary>,
+    pub skipped: Vec<(usize, String)>,
+    pub ks: Option<lobes::ks::KsResult>,
+    /// The `summary.json` value.
+    pub summary: serde_json::Value,
+}
+
+fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
+    let text = serde_json::to_string_pretty(value)?;
+    crate::output::write_bytes_atomic(path, text.as_bytes())
+}
+
+/// KS of mainlobe vs sidelobe overlaps (None without sidelobes).
+pub fn ks_of(ml: &[f64], sl: &[f64]) -> Result<Option<lobes::ks::KsResult>> {
+    if ml.is_empty() || sl.is_empty() {
+        return Ok(None);
+    }
+    Ok(Some(lobes::ks::ks_2samp(
+        ml,
+        sl,
+        lobes::ks::KsMethod::Auto,
+    )?))
+}
+
+pub fn ks_json(ks: Option<&lobes::ks::KsResult>) -> serde_json::Value {
+    ks.map_or(
+        serde_json::Value::Null,
+        |k| serde_json::json!({"statistic": k.statistic, "pvalue": k.pvalue}),
+    )
+}
+
+/// Collects cycle `ci` of `job`: writes `beampatterns/frame_NN.sofa`,
+/// `theta_selection.json`, `summary.json`, `timings.json`, and with `figures` the
+/// figures and `report.html`.
+pub fn collect_cycle(
+    job: &Job,
+    plan: &Plan,
+    ci: usize,
+    figures: Option<&str>,
+) -> Result<CycleResult> {
+    let cycle = &job.cycles[ci];
+    let store = TaskStore::open(&cycle.out)?;
+    let keys = CycleKeys::new(job, cycle, &mut Digests::default())?;
+    let grid = direction_grid(&job.acoustics)?;
+    let directions: Vec<[f64; 2]> = grid.centres().iter().map(|d| [d.az, d.el]).collect();
+    let solid = grid.solid_angles();
+    let freqs = &job.acoustics.frequencies_hz;
+    let bp_dir = cycle.out.join("beampatterns");
+    std::fs::create_dir_all(&bp_dir)?;
+
+    let frames: Vec<usize> = plan
+        .tasks
+        .iter()
+        .filter(|t| t.cycle == ci && t.kind == TaskKind::Fit)
+        .map(|t| t.frame)
+        .collect();
+    let mut fitted: Vec<(FitRecord, Vec<f64>, lobes::lobe::LobeAnalysis)> = Vec::new();
+    let mut skipped = Vec::new();
+    let mut timings = Vec::new();
+    for &frame in &frames {
+        let record: FitRecord =
+            store
+                .done(&fit_id(frame), &keys.fit(frame))
+                .with_context(|| {
+                    format!(
+                        "{}: frame {frame} has not been fitted yet; run the tasks first",
+                        cycle.out.display()
+                    )
+                })?;
+        if let Some(why) = &record.skipped {
+            skipped.push((frame, why.clone()));
+            continue;
+        }
+        let mut values = Vec::with_capacity(freqs.len() * directions.len());
+        for &f in freqs {
+            let solve: Option<SolveRecord> = store
+                .done(&bp_id(frame, f), &keys.beampattern(job, frame, f))
+                .with_context(|| {
+                    format!(
+                        "{}: frame {frame} at {:.1} kHz has not been solved yet; run the tasks first",
+                        cycle.out.display(),
+                        f / 1e3
+                    )
+                })?;
+            if let Some(s) = solve {
+                timings.push(serde_json::json!({"task": bp_id(frame, f), "seconds": s.seconds, "iterations": s.iterations, "unknowns": s.unknowns}));
+            }
+            let part = acoustics::sofa::read_hdf5(&bp_part_path(cycle, frame, f))?;
+            values.extend_from_slice(&part.values);
+        }
+        let bp = acoustics::beampattern::Beampattern {
+            frequencies_hz: freqs.clone(),
+            directions_rad: directions.clone(),
+            values,
+            source_m: record.source_m,
+        };
+        acoustics::sofa::write_sofa(
+            &bp_dir.join(format!("frame_{frame:02}.sofa")),
+            &bp,
+            &acoustics::sofa::SofaMetadata::default(),
+        )?;
+        let gains: Vec<f64> = bp.values.iter().map(|v| v.norm()).collect();
+        let analysis = lobes::lobe::analyse(
+            &grid,
+            &gains,
+            freqs.len(),
+            &lobes::lobe::LobeParams::default(),
+        )?;
+        fitted.push((record, gains, analysis));
+    }
+
+    let mut rows = Vec::new();
+    let (mut ml_all, mut sl_all) = (Vec::new(), Vec::new());
+    for (f, _, analysis) in &fitted {
+        let (_, ml) = analysis.mainlobe_overlaps(&solid)?;
+        let (_, sl) = analysis
+            .sidelobe_overlaps(&solid)
+            .unwrap_or((Vec::new(), f64::NAN));
+        ml_all.push(ml);
+        if sl.is_finite() {
+            sl_all.push(sl);
+        }
+        rows.push(InstantSummary {
+            instant: f.frame,
+            theta: f.theta,
+            rms_landmarks_m: f.rms_landmarks_m,
+            smoothness: f.smoothness,
+            landmarks_seen: f.landmarks_seen,
+            mainlobe_sensitivity: analysis.mean_mainlobe_sensitivity,
+            sidelobe_sensitivity: analysis.mean_sidelobe_sensitivity,
+            mainlobe_overlap: ml,
+            sidelobe_overlap: sl,
+            mainlobe_direction_deg: analysis
+                .per_frequency
+                .iter()
+                .map(|l| {
+                    let d = lobes::lobe::peak_direction(&grid, l);
+                    [d.az.to_degrees(), d.el.to_degrees()]
+                })
+                .collect(),
+            strong_sidelobes: analysis.strong_sidelobes,
+            truth_rms_m: f.truth_rms_m,
+            truth_max_m: f.truth_max_m,
+            best_theta: f.best_theta,
+            best_truth_rms_m: f.best_truth_rms_m,
+        });
+    }
+    let ks = ks_of(&ml_all, &sl_all)?;
+    let curves: Vec<serde_json::Value> = fitted
+        .iter()
+        .map(
+            |(f, _, _)| serde_json::json!({"instant": f.frame, "theta": f.theta, "curve": f.curve}),
+        )
+        .collect();
+    write_json(&cycle.out.join("theta_selection.json"), &curves)?;
+    let summary = serde_json::json!({
+        "instants": rows,
+        "ks": ks_json(ks.as_ref()),
+        "skipped_frames": skipped.iter().map(|(f, why)| serde_json::json!({"frame": f, "reason": why})).collect::<Vec<_>>(),
+        "frequencies_hz": freqs,
+        "settings": {"fit": job.fit, "acoustics": job.acoustics},
+    });
+    write_json(&cycle.out.join("summary.json"), &summary)?;
+    write_json(&cycle.out.join("timings.json"), &timings)?;
+    if let Some(title) = figures {
+        let fig_dir = cycle.out.join("figures");
+        std::fs::create_dir_all(&fig_dir)?;
+        let model = super::inputs::load_model(&cycle.ct)?;
+        let shapes: Vec<(usize, Vec<[f64; 3]>)> = fitted
+            .iter()
+            .map(|(f, _, _)| {
+                let (h5, _) = shape_path(cycle, f.frame);
+                Ok((f.frame, deform::mesh_io::read_mesh_hdf5(&h5)?.nodes))
+            })
+            .collect::<Result<_>>()?;
+        let gains: Vec<Vec<f64>> = fitted.iter().map(|(_, g, _)| g.clone()).collect();
+        let analyses: Vec<&lobes::lobe::LobeAnalysis> = fitted.iter().map(|(_, _, a)| a).collect();
+        let records: Vec<&FitRecord> = fitted.iter().map(|(f, _, _)| f).collect();
+        let figs = render_figures(
+            &fig_dir,
+            &model,
+            &records,
+            &shapes,
+            &analyses,
+            &gains,
+            &grid,
+            freqs,
+            &rows,
+            &ml_all,
+            &sl_all,
+            ks.as_ref(),
+        )?;
+        write_report(
+            cycle,
+            job,
+            &rows,
+            ks.as_ref(),
+            &ml_all,
+            &sl_all,
+            &figs,
+            title,
+        )?;
+    }
+    Ok(CycleResult {
+        rows,
+        skipped,
+        ks,
+        summary,
+    })
+}
+
+fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_report(
+    cycle: &Cycle,
+    job: &Job,
+    rows: &[InstantSummary],
+    ks: Option<&lobes::ks::KsResult>,
+    ml: &[f64],
+    sl: &[f64],
+    figs: &[FigureRef],
+    title: &str,
+) -> Result<()> {
+    let report_rows: Vec<InstantRow> = rows
+        .iter()
+        .map(|r| InstantRow {
+            instant: r.instant,
+            theta: r.theta,
+            rms_landmarks_m: r.rms_landmarks_m,
+            mainlobe_sensitivity: Some(r.mainlobe_sensitivity),
+            sidelobe_sensitivity: Some(r.sidelobe_sensitivity),
+            mainlobe_overlap: Some(r.mainlobe_overlap),
+            sidelobe_overlap: r.sidelobe_overlap.is_finite().then_some(r.sidelobe_overlap),
+            smoothness: Some(r.smoothness),
+        })
+        .collect();
+    let mut statistics = std::collections::BTreeMap::new();
+    statistics.insert("mean mainlobe overlap".to_string(), mean(ml));
+    statistics.insert("mean sidelobe overlap".to_string(), mean(sl));
+    let truth: Vec<f64> = rows.iter().filter_map(|r| r.truth_rms_m).collect();
+    if !truth.is_empty() {
+        statistics.insert(
+            "truth RMS, mean over instants (mm)".to_string(),
+            1e3 * mean(&truth),
+        );
+    }
+    statistics.insert(
+        "acoustic grid spacing (mm)".to_string(),
+        job.acoustics.grid_m * 1e3,
+    );
+    let report = Summary {
+        instants: report_rows,
+        ks: ks.map_or(
+            Ks {
+                statistic: f64::NAN,
+                pvalue: f64::NAN,
+            },
+            |k| Ks {
+                statistic: k.statistic,
+                pvalue: k.pvalue,
+            },
+        ),
+        statistics,
+        title: Some(title.to_string()),
+    };
+    crate::figures::report::write_report(&report, figs, &cycle.out.join("report.html"))
+}
+
+/// Normalised gain in dB (0 dB at the maximum of one frequency), floored at −60 dB.
+fn gain_db(linear: &[f64]) -> Vec<f64> {
+    let max = linear
+        .iter()
+        .cloned()
+        .fold(0.0, f64::max)
+        .max(f64::MIN_POSITIVE);
+    linear
+        .iter()
+        .map(|g| (20.0 * (g / max).log10()).max(-60.0))
+        .collect()
+}
+
+/// Renders every figure of a cycle; returns them with captions for the report.
+#[allow(clippy::too_many_arguments)]
+fn render_figures(
+    dir: &Path,
+    model: &super::inputs::Model,
+    records: &[&FitRecord],
+    shapes: &[(usize, Vec<[f64; 3]>)],
+    analyses: &[&lobes::lobe::LobeAnalysis],
+    gains: &[Vec<f64>],
+    azel: &AzElGrid,
+    freqs: &[f64],
+    rows: &[InstantSummary],
+    ml: &[f64],
+    sl: &[f64],
+    ks: Option<&lobes::ks::KsResult>,
+) -> Result<Vec<FigureRef>> {
+    let mut figs = Vec::new();
+    if records.is_empty() {
+        return Ok(figs);
+    }
+    let mid = records.len() / 2;
+    let n = azel.len();
+    let grid = AzElGridSpec {
+        n_az: azel.n_az(),
+        n_el: azel.n_el(),
+        az_start_deg: -180.0,
+    };
+    // θ selection of the middle instant (thesis Fig. 4.3).
+    if let Some(c) = records[mid]
+        .curve
+        .as_ref()
+        .filter(|c| !c.normalised.is_empty())
+    {
+        let r = records[mid];
+        let f = crate::figures::charts::theta_selection(
+            &ThetaSelectionData {
+                theta: c.thetas.clone(),
+                rms_m: c.rms_landmarks_m.clone(),
+                smoothness: c.normalised.clone(),
+                fitted: c.fitted.clone(),
+                threshold: c.threshold,
+                chosen_theta: r.theta,
+                title: Some(format!(
+                    "θ selection, instant {} ({:.0} % rule)",
+                    r.frame,
+                    100.0 * c.threshold
+                )),
+            },
+            &dir.join("theta_selection"),
+        )?;
+        figs.push(FigureRef { path: f.png, caption: format!("θ selection at instant {}: RMS landmark mismatch and normalised smoothness against θ, the degree-5 fit, the threshold and the chosen θ (thesis Fig. 4.3).", r.frame) });
+    }
+    // Curvature on the undeformed surface (Fig. 4.2).
+    let surface = deform::surface::marching_surface(
+        &model.volume,
+        &deform::surface::MarchingParams::default(),
+    )?;
+    let curvature = deform::quality::curvature(&surface, deform::quality::Neighbourhood::Rings(3))?;
+    let f = crate::figures::raster::curvature_figure(
+        &CurvatureData {
+            surface: SurfaceMesh {
+                vertices: surface.vertices.clone(),
+                triangles: surface.triangles.clone(),
+            },
+            curvature: curvature.k_max.clone(),
+            bins: None,
+            view: None,
+            title: Some("Maximum principal curvature, undeformed ear (3-ring cubic fit)".into()),
+        },
+        &dir.join("curvature"),
+    )?;
+    figs.push(FigureRef { path: f.png, caption: "Maximum principal curvature on the undeformed surface: histogram and the surface coloured by curvature (thesis Fig. 4.2).".into() });
+    // Beampattern maps of the middle instant (Fig. 6.1).
+    for (fi, &freq) in freqs.iter().enumerate() {
+        let l = &analyses[mid].per_frequency[fi];
+        let f = crate::figures::map::beampattern_map(
+            &BeampatternMapData {
+                grid,
+                gain_db: gain_db(&gains[mid][fi * n..(fi + 1) * n]),
+                mainlobe: (0..n).map(|i| l.mainlobe.contains(i)).collect(),
+                sidelobe: (0..n).map(|i| l.sidelobes.contains(i)).collect(),
+                frequency_hz: freq,
+                floor_db: Some(-30.0),
+                title: Some(format!(
+                    "Beampattern, instant {}, {:.0} kHz",
+                    records[mid].frame,
+                    freq / 1e3
+                )),
+            },
+            &dir.join(format!("beampattern_{:.0}kHz", freq / 1e3)),
+        )?;
+        figs.push(FigureRef { path: f.png, caption: format!("Beampattern of instant {} at {:.0} kHz (Hammer projection) with the −3 dB mainlobe and the sidelobe region (−15 dB floor) outlined and the maximum marked (thesis Fig. 6.1).", records[mid].frame, freq / 1e3) });
+    }
+    // −6 dB contours per instant (Fig. 6.8).
+    let panels = records
+        .iter()
+        .zip(gains)
+        .map(|(r, g)| ContourPanel {
+            label: format!("instant {}", r.frame),
+            maps: freqs
+                .iter()
+                .enumerate()
+                .map(|(fi, &fr)| FrequencyMap {
+                    frequency_hz: fr,
+                    gain_db: gain_db(&g[fi * n..(fi + 1) * n]),
+                })
+                .collect(),
+        })
+        .collect();
+    let f = crate::figures::map::contour_panels(
+        &ContourPanelsData {
+            grid,
+            level_db: Some(-6.0),
+            panels,
+            title: Some("−6 dB contours, lowest (blue) to highest frequency (red)".into()),
+        },
+        &dir.join("contours"),
+    )?;
+    figs.push(FigureRef { path: f.png, caption: "−6 dB contours of all frequencies, blue (low) to red (high), one panel per instant (thesis Fig. 6.8).".into() });
+    // Sensitivities over the cycle (Fig. 6.6).
+    let f = crate::figures::charts::sensitivity_cycle(
+        &SensitivityData {
+            instants: rows.iter().map(|r| r.instant as f64).collect(),
+            series: vec![SensitivitySeries {
+                label: "mean over frequency".into(),
+                mainlobe: rows.iter().map(|r| Some(r.mainlobe_sensitivity)).collect(),
+                sidelobe: rows.iter().map(|r| Some(r.sidelobe_sensitivity)).collect(),
+            }],
+            unit: Some("sr (linear gain × solid angle)".into()),
+            title: Some("Total sensitivity over the cycle".into()),
+        },
+        &dir.join("sensitivity"),
+    )?;
+    figs.push(FigureRef { path: f.png, caption: "Total sensitivity of the mainlobe and the sidelobes over the cycle, mean over frequency (thesis Fig. 6.6).".into() });
+    // Overlap histograms with the KS result (Fig. 6.7).
+    if let Some(k) = ks {
+        let f = crate::figures::charts::overlap_histograms(
+            &OverlapData {
+                mainlobe: ml.to_vec(),
+                sidelobe: sl.to_vec(),
+                ks: Ks {
+                    statistic: k.statistic,
+                    pvalue: k.pvalue,
+                },
+                bins: None,
+                title: Some("Mean beam overlap: mainlobe vs dominant sidelobe".into()),
+            },
+            &dir.join("overlaps"),
+        )?;
+        figs.push(FigureRef { path: f.png, caption: "Histograms of the mean adjacent-frequency overlap of the mainlobe and of the dominant sidelobe, with the two-sample KS test (thesis Fig. 6.7).".into() });
+    }
+    // Fitted shapes over the cycle (Fig. 4.4): the boundary of the hex mesh.
+    let quads = deform::surface::boundary_triangles(&model.mesh, |_| true);
+    let f = crate::figures::raster::shapes_cycle(
+        &ShapesData {
+            triangles: quads.surface.triangles.clone(),
+            instants: shapes
+                .iter()
+                .map(|(frame, nodes)| ShapeInstant {
+                    label: format!("instant {frame}"),
+                    vertices: quads.nodes.iter().map(|&v| nodes[v]).collect(),
+                })
+                .collect(),
+            view: None,
+            columns: None,
+            title: Some("Fitted shapes over the cycle".into()),
+        },
+        &dir.join("shapes"),
+    )?;
+    figs.push(FigureRef {
+        path: f.png,
+        caption: "The fitted ear shape at every instant of the cycle (thesis Fig. 4.4).".into(),
+    });
+    Ok(figs)
+}

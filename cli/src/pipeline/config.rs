@@ -1,0 +1,628 @@
+//! The `cycle.toml` and `batch.toml` files: what they hold, their units, and every
+//! check made before any long computation starts.
+//!
+//! Units are part of the key names (`_mm`, `_khz`, `_deg`, `_gb`, `_px`); a value that
+//! looks like it was given in another unit (Hz for `_khz`, metres for `_mm`) is an error
+//! that names the key and the fix. Unknown keys are errors (a typo must not silently
+//! become a default). Paths are relative to the folder of the config file.
+//!
+//! ```toml
+//! [input]
+//! ct = "phantom/ct.h5"                     # labelled volume: HDF5, NRRD or a slice folder
+//! calibration = "phantom/calibration.json" # stereo rig (OpenCV model)
+//! observations = "phantom/observations.csv" # frame,id,xl,yl,xr,yr (pixels)
+//! correspondence = "phantom/correspondence.csv" # ct_id,observed_id
+//! ear_canal_mm = [0.0, 0.0, 2.0]           # CT frame, millimetres
+//! truth = "phantom/truth.h5"               # optional: ground truth, scores the fits
+//!
+//! [fit]
+//! theta = "auto"          # or a number: the scaled penalty weight θ (eq. 3.26)
+//! measure = "energy"      # energy | curvature: the smoothness the 25 % rule uses
+//! weighting = "identity"  # identity | covariance (stereo error model, eq. 3.51)
+//!
+//! [acoustics]
+//! frequencies_khz = [60, 65, 70, 75, 80]
+//! nodes_per_wavelength = 4
+//!
+//! [output]
+//! dir = "cycle-out"
+//! ```
+
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Speed of sound used to turn frequencies into wavelengths, m/s (as the solver).
+const SPEED_OF_SOUND: f64 = acoustics::grid::SPEED_OF_SOUND;
+
+/// Fewest acoustic grid nodes per wavelength the solver accepts at the highest frequency.
+pub const MIN_NODES_PER_WAVELENGTH: f64 = 3.0;
+
+/// `[input]`: the data of one recorded cycle.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct InputSection {
+    /// Labelled CT volume (tissue 1, landmark dots 2).
+    pub ct: PathBuf,
+    /// Stereo calibration JSON.
+    pub calibration: PathBuf,
+    /// Landmark pixels per frame: `frame,id,xl,yl,xr,yr`.
+    pub observations: PathBuf,
+    /// `ct_id,observed_id`.
+    pub correspondence: PathBuf,
+    /// Ear-canal entrance (the receiver point, by reciprocity the source), CT frame, mm.
+    pub ear_canal_mm: [f64; 3],
+    /// Optional ground truth (`/nodes_m [T, n, 3]`, as `pinna phantom` writes).
+    #[serde(default)]
+    pub truth: Option<PathBuf>,
+}
+
+/// θ rule: `"auto"` (the 25 % rule of thesis ch. 4) or a fixed value.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub enum ThetaRule {
+    Auto,
+    Fixed(f64),
+}
+
+impl<'de> Deserialize<'de> for ThetaRule {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Number(f64),
+            Text(String),
+        }
+        match Raw::deserialize(d)? {
+            Raw::Number(v) => Ok(ThetaRule::Fixed(v)),
+            Raw::Text(s) if s == "auto" => Ok(ThetaRule::Auto),
+            Raw::Text(s) => s.parse::<f64>().map(ThetaRule::Fixed).map_err(|_| {
+                serde::de::Error::custom(format!(
+                    "theta = \"{s}\": expected \"auto\" or a positive number"
+                ))
+            }),
+        }
+    }
+}
+
+impl std::str::FromStr for ThetaRule {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        if s == "auto" {
+            return Ok(ThetaRule::Auto);
+        }
+        s.parse::<f64>()
+            .map(ThetaRule::Fixed)
+            .map_err(|_| format!("`{s}`: expected `auto` or a positive number"))
+    }
+}
+
+/// Smoothness measure of the θ rule.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Measure {
+    /// Surface stretching energy above the antitragus (eq. 3.30–3.45).
+    Energy,
+    /// Mean maximum principal curvature above the antitragus (A.3.4).
+    Curvature,
+}
+
+/// Landmark weights S.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Weighting {
+    /// S = I.
+    Identity,
+    /// S_r = Σ_r⁻¹ from the stereo error model, normalised to mean trace 3.
+    Covariance,
+}
+
+/// Where the smoothness is measured: above the antitragus.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub enum Antitragus {
+    /// Thesis A.3.3: PCA alignment and the plane sweep.
+    Auto,
+    /// Height along the CT z axis, mm.
+    HeightMm(f64),
+}
+
+impl<'de> Deserialize<'de> for Antitragus {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Number(f64),
+            Text(String),
+        }
+        match Raw::deserialize(d)? {
+            Raw::Number(v) => Ok(Antitragus::HeightMm(v)),
+            Raw::Text(s) if s == "auto" => Ok(Antitragus::Auto),
+            Raw::Text(s) => Err(serde::de::Error::custom(format!(
+                "antitragus_top_mm = \"{s}\": expected \"auto\" or a height in mm"
+            ))),
+        }
+    }
+}
+
+/// `[fit]`: the elastic fit and the θ rule.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct FitSection {
+    pub theta: ThetaRule,
+    pub measure: Measure,
+    pub weighting: Weighting,
+    /// Normalised-smoothness level that picks θ (thesis: 0.25).
+    pub threshold: f64,
+    /// Sweep range of θ, `[low, high]`.
+    pub theta_range: [f64; 2],
+    /// Number of log-spaced θ values.
+    pub theta_count: usize,
+    /// The reference (most upright) frame the CT landmarks are registered to.
+    pub reference_frame: usize,
+    /// Stereo pixel noise, standard deviation in pixels (isotropic).
+    pub pixel_sigma_px: f64,
+    /// Top of the antitragus: `"auto"` or a CT-frame height in mm.
+    pub antitragus_top_mm: Antitragus,
+    /// Poisson ratio ν of the elastic model (E = 1: θ is scaled by trace K).
+    pub poisson_ratio: f64,
+}
+
+impl Default for FitSection {
+    fn default() -> Self {
+        Self {
+            theta: ThetaRule::Auto,
+            measure: Measure::Energy,
+            weighting: Weighting::Identity,
+            threshold: 0.25,
+            theta_range: [1e-3, 1e6],
+            theta_count: 64,
+            reference_frame: 0,
+            pixel_sigma_px: 1.0,
+            antitragus_top_mm: Antitragus::Auto,
+            poisson_ratio: 0.3,
+        }
+    }
+}
+
+/// `[acoustics]`: the Helmholtz solves and the direction grid.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct AcousticsSection {
+    /// Frequencies, kHz, increasing (overlaps are between neighbours).
+    pub frequencies_khz: Vec<f64>,
+    /// Grid nodes per wavelength at the highest frequency (sets the spacing).
+    pub nodes_per_wavelength: Option<f64>,
+    /// Or the grid spacing itself, mm (then every frequency must be resolved by it).
+    pub grid_mm: Option<f64>,
+    /// Air between the shape's box and the PML, mm.
+    pub margin_mm: f64,
+    /// Step of the azimuth/elevation direction grid, degrees (a divisor of 180).
+    pub direction_step_deg: f64,
+    /// Memory for concurrent solves, GB (default: 80 % of what is available).
+    pub memory_gb: Option<f64>,
+}
+
+impl Default for AcousticsSection {
+    fn default() -> Self {
+        Self {
+            frequencies_khz: vec![60.0, 65.0, 70.0, 75.0, 80.0],
+            nodes_per_wavelength: None,
+            grid_mm: None,
+            margin_mm: 2.0,
+            direction_step_deg: 5.0,
+            memory_gb: None,
+        }
+    }
+}
+
+/// `[output]`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSection {
+    /// Output folder (created).
+    pub dir: PathBuf,
+}
+
+/// A `cycle.toml`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CycleFile {
+    pub input: InputSection,
+    #[serde(default)]
+    pub fit: FitSection,
+    #[serde(default)]
+    pub acoustics: AcousticsSection,
+    pub output: OutputSection,
+}
+
+/// One `[[cycle]]` of a `batch.toml`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BatchCycle {
+    /// Individual (bat) the cycle belongs to: statistics are per individual and pooled.
+    pub individual: String,
+    /// Name of the cycle, unique within the individual.
+    pub name: String,
+    pub input: InputSection,
+}
+
+/// A `batch.toml`: shared fit and acoustics settings, a list of cycles.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BatchFile {
+    #[serde(default)]
+    pub fit: FitSection,
+    #[serde(default)]
+    pub acoustics: AcousticsSection,
+    pub output: OutputSection,
+    pub cycle: Vec<BatchCycle>,
+}
+
+/// Acoustic settings after validation, in SI units.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Acoustics {
+    pub frequencies_hz: Vec<f64>,
+    /// Grid spacing h, m.
+    pub grid_m: f64,
+    pub margin_m: f64,
+    pub direction_step_deg: f64,
+    /// Memory budget for concurrent solves, bytes.
+    #[serde(skip)]
+    pub memory_bytes: u64,
+}
+
+/// One cycle after validation: absolute paths, SI units.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Cycle {
+    pub individual: String,
+    pub name: String,
+    pub ct: PathBuf,
+    pub calibration: PathBuf,
+    pub observations: PathBuf,
+    pub correspondence: PathBuf,
+    pub truth: Option<PathBuf>,
+    pub ear_canal_m: [f64; 3],
+    /// Output folder of this cycle.
+    pub out: PathBuf,
+}
+
+/// A validated job: one or more cycles with shared settings.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Job {
+    pub fit: FitSection,
+    pub acoustics: Acoustics,
+    pub cycles: Vec<Cycle>,
+    /// Top output folder.
+    pub out: PathBuf,
+}
+
+fn read_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read the config file", path.display()))?;
+    toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+}
+
+/// Reads and validates a `cycle.toml`.
+pub fn load_cycle(path: &Path) -> Result<Job> {
+    let file: CycleFile = read_toml(path)?;
+    let base = base_dir(path);
+    let out = base.join(&file.output.dir);
+    let cycle = resolve_input(
+        &file.input,
+        &base,
+        path,
+        "input",
+        String::new(),
+        String::new(),
+        out.clone(),
+    )?;
+    Ok(Job {
+        fit: check_fit(&file.fit, path)?,
+        acoustics: check_acoustics(&file.acoustics, path)?,
+        cycles: vec![cycle],
+        out,
+    })
+}
+
+/// Reads and validates a `batch.toml`; each cycle's results go to `DIR/<individual>/<name>`.
+pub fn load_batch(path: &Path) -> Result<Job> {
+    let file: BatchFile = read_toml(path)?;
+    let base = base_dir(path);
+    let out = base.join(&file.output.dir);
+    if file.cycle.is_empty() {
+        bail!("{}: no [[cycle]] entries", path.display());
+    }
+    let mut seen = std::collections::HashSet::new();
+    let mut cycles = Vec::new();
+    for (i, c) in file.cycle.iter().enumerate() {
+        for (key, v) in [("individual", &c.individual), ("name", &c.name)] {
+            if v.is_empty()
+                || !v
+                    .chars()
+                    .all(|ch| ch.is_ascii_alphanumeric() || "-_.".contains(ch))
+                || v.starts_with('.')
+            {
+                bail!(
+                    "{}: cycle[{i}].{key} = \"{v}\": expected a non-empty name of letters, digits, - _ . (it names a folder)",
+                    path.display()
+                );
+            }
+        }
+        if !seen.insert((c.individual.clone(), c.name.clone())) {
+            bail!(
+                "{}: cycle[{i}]: individual \"{}\" has two cycles named \"{}\"",
+                path.display(),
+                c.individual,
+                c.name
+            );
+        }
+        cycles.push(resolve_input(
+            &c.input,
+            &base,
+            path,
+            &format!("cycle[{i}].input"),
+            c.individual.clone(),
+            c.name.clone(),
+            out.join(&c.individual).join(&c.name),
+        )?);
+    }
+    Ok(Job {
+        fit: check_fit(&file.fit, path)?,
+        acoustics: check_acoustics(&file.acoustics, path)?,
+        cycles,
+        out,
+    })
+}
+
+fn base_dir(path: &Path) -> PathBuf {
+    let parent = path.parent().unwrap_or(Path::new("."));
+    if parent.as_os_str().is_empty() {
+        PathBuf::from(".")
+    } else {
+        parent.to_path_buf()
+    }
+}
+
+fn resolve_input(
+    input: &InputSection,
+    base: &Path,
+    config: &Path,
+    section: &str,
+    individual: String,
+    name: String,
+    out: PathBuf,
+) -> Result<Cycle> {
+    let file = |key: &str, rel: &Path| -> Result<PathBuf> {
+        let p = base.join(rel);
+        if !p.exists() {
+            bail!(
+                "{}: {section}.{key} = \"{}\": no such file (paths are relative to {}); give the path of the existing file",
+                config.display(),
+                rel.display(),
+                base.display()
+            );
+        }
+        Ok(p)
+    };
+    let canal = input.ear_canal_mm;
+    if canal.iter().any(|v| !v.is_finite()) {
+        bail!(
+            "{}: {section}.ear_canal_mm = {canal:?}: expected three finite numbers (mm)",
+            config.display()
+        );
+    }
+    Ok(Cycle {
+        individual,
+        name,
+        ct: file("ct", &input.ct)?,
+        calibration: file("calibration", &input.calibration)?,
+        observations: file("observations", &input.observations)?,
+        correspondence: file("correspondence", &input.correspondence)?,
+        truth: input.truth.as_ref().map(|t| file("truth", t)).transpose()?,
+        ear_canal_m: canal.map(|v| v * 1e-3),
+        out,
+    })
+}
+
+/// Checks `[fit]`.
+pub fn check_fit(fit: &FitSection, config: &Path) -> Result<FitSection> {
+    let c = config.display();
+    if let ThetaRule::Fixed(t) = fit.theta {
+        if !(t > 0.0 && t.is_finite()) {
+            bail!("{c}: fit.theta = {t}: expected \"auto\" or a positive number");
+        }
+    }
+    if !(fit.threshold > 0.0 && fit.threshold < 1.0) {
+        bail!(
+            "{c}: fit.threshold = {}: expected a fraction in (0, 1), e.g. 0.25 (not a percentage)",
+            fit.threshold
+        );
+    }
+    let [lo, hi] = fit.theta_range;
+    if !(lo > 0.0 && hi > lo && hi.is_finite()) {
+        bail!("{c}: fit.theta_range = [{lo}, {hi}]: expected 0 < low < high");
+    }
+    if fit.theta_count < 8 {
+        bail!(
+            "{c}: fit.theta_count = {}: expected at least 8 (the degree-5 fit needs points)",
+            fit.theta_count
+        );
+    }
+    if !(fit.pixel_sigma_px > 0.0 && fit.pixel_sigma_px < 100.0) {
+        bail!(
+            "{c}: fit.pixel_sigma_px = {}: expected a pixel standard deviation in (0, 100)",
+            fit.pixel_sigma_px
+        );
+    }
+    if let Antitragus::HeightMm(h) = fit.antitragus_top_mm {
+        if !h.is_finite() {
+            bail!("{c}: fit.antitragus_top_mm = {h}: expected \"auto\" or a height in mm");
+        }
+    }
+    if !(fit.poisson_ratio > -1.0 && fit.poisson_ratio < 0.5) {
+        bail!(
+            "{c}: fit.poisson_ratio = {}: expected a value in (−1, 0.5)",
+            fit.poisson_ratio
+        );
+    }
+    Ok(fit.clone())
+}
+
+/// Available memory from `/proc/meminfo` (bytes), if readable.
+pub fn available_memory_bytes() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Checks `[acoustics]` and turns it into SI units.
+pub fn check_acoustics(a: &AcousticsSection, config: &Path) -> Result<Acoustics> {
+    let c = config.display();
+    let f = &a.frequencies_khz;
+    if f.len() < 2 {
+        bail!(
+            "{c}: acoustics.frequencies_khz = {f:?}: give at least two frequencies (overlaps are between neighbours)"
+        );
+    }
+    for &v in f {
+        if v > 1000.0 {
+            bail!(
+                "{c}: acoustics.frequencies_khz contains {v}: that looks like Hz; frequencies are in kHz (write {} for {v} Hz)",
+                v / 1e3
+            );
+        }
+        if !(1.0..=500.0).contains(&v) {
+            bail!("{c}: acoustics.frequencies_khz contains {v}: expected 1–500 kHz");
+        }
+    }
+    if f.windows(2).any(|w| w[1] <= w[0]) {
+        bail!("{c}: acoustics.frequencies_khz = {f:?}: expected strictly increasing values");
+    }
+    let f_max = f[f.len() - 1] * 1e3;
+    let grid_m = match (a.nodes_per_wavelength, a.grid_mm) {
+        (Some(_), Some(_)) => {
+            bail!("{c}: acoustics: give nodes_per_wavelength or grid_mm, not both")
+        }
+        (None, Some(h)) => {
+            if h < 0.01 && h > 0.0 {
+                bail!("{c}: acoustics.grid_mm = {h}: that looks like metres; the spacing is in mm (write {})", h * 1e3);
+            }
+            if !(h > 0.0 && h <= 10.0) {
+                bail!("{c}: acoustics.grid_mm = {h}: expected a spacing in (0, 10] mm");
+            }
+            let h_m = h * 1e-3;
+            let ppw = SPEED_OF_SOUND / f_max / h_m;
+            if ppw < MIN_NODES_PER_WAVELENGTH {
+                let f_ok = SPEED_OF_SOUND / (MIN_NODES_PER_WAVELENGTH * h_m) / 1e3;
+                let h_ok = SPEED_OF_SOUND / (MIN_NODES_PER_WAVELENGTH * f_max) * 1e3;
+                bail!(
+                    "{c}: acoustics.frequencies_khz: {} kHz is not resolved by grid_mm = {h} ({ppw:.2} nodes per wavelength, at least {MIN_NODES_PER_WAVELENGTH} needed); keep frequencies ≤ {f_ok:.1} kHz or set grid_mm ≤ {h_ok:.3}",
+                    f_max / 1e3
+                );
+            }
+            h_m
+        }
+        (ppw, None) => {
+            let ppw = ppw.unwrap_or(4.0);
+            if !(MIN_NODES_PER_WAVELENGTH..=100.0).contains(&ppw) {
+                bail!(
+                    "{c}: acoustics.nodes_per_wavelength = {ppw}: expected {MIN_NODES_PER_WAVELENGTH}–100 (15 for < 0.5 dB, see BENCHMARKS.md)"
+                );
+            }
+            SPEED_OF_SOUND / f_max / ppw
+        }
+    };
+    if a.margin_mm > 0.0 && a.margin_mm < 0.05 {
+        bail!(
+            "{c}: acoustics.margin_mm = {}: that looks like metres; the margin is in mm (write {})",
+            a.margin_mm,
+            a.margin_mm * 1e3
+        );
+    }
+    if !(a.margin_mm > 0.0 && a.margin_mm <= 100.0) {
+        bail!(
+            "{c}: acoustics.margin_mm = {}: expected (0, 100] mm",
+            a.margin_mm
+        );
+    }
+    let s = a.direction_step_deg;
+    if !(s > 0.0 && s <= 90.0 && (180.0 / s - (180.0 / s).round()).abs() < 1e-9) {
+        bail!(
+            "{c}: acoustics.direction_step_deg = {s}: expected a divisor of 180 degrees (e.g. 1, 2, 5, 10)"
+        );
+    }
+    let memory_bytes = match a.memory_gb {
+        Some(g) if g > 0.0 && g.is_finite() => (g * 1e9) as u64,
+        Some(g) => bail!("{c}: acoustics.memory_gb = {g}: expected a positive number of GB"),
+        None => available_memory_bytes().map_or(8_000_000_000, |b| b / 10 * 8),
+    };
+    Ok(Acoustics {
+        frequencies_hz: f.iter().map(|v| v * 1e3).collect(),
+        grid_m,
+        margin_m: a.margin_mm * 1e-3,
+        direction_step_deg: s,
+        memory_bytes,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn acoustics(text: &str) -> Result<Acoustics> {
+        let a: AcousticsSection = toml::from_str(text)?;
+        check_acoustics(&a, Path::new("c.toml"))
+    }
+
+    #[test]
+    fn hertz_in_a_khz_key_is_named() {
+        let e = acoustics("frequencies_khz = [60000, 80000]").unwrap_err();
+        let msg = format!("{e:#}");
+        assert!(
+            msg.contains("frequencies_khz") && msg.contains("looks like Hz"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn unresolved_frequency_names_the_fix() {
+        // 1 mm spacing: 343/(80e3·1e-3) = 4.3 ppw is fine; at 150 kHz it is 2.3.
+        assert!(acoustics("frequencies_khz = [60, 80]\ngrid_mm = 1.0").is_ok());
+        let msg = format!(
+            "{:#}",
+            acoustics("frequencies_khz = [60, 150]\ngrid_mm = 1.0").unwrap_err()
+        );
+        assert!(
+            msg.contains("not resolved") && msg.contains("grid_mm ≤"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn spacing_from_nodes_per_wavelength() {
+        let a = acoustics("frequencies_khz = [60, 80]\nnodes_per_wavelength = 10").unwrap();
+        assert!((a.grid_m - 343.0 / 80e3 / 10.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn unknown_key_and_wrong_type_are_named() {
+        let e = toml::from_str::<AcousticsSection>("frequency_khz = [60]").unwrap_err();
+        assert!(e.to_string().contains("frequency_khz"), "{e}");
+        let e = toml::from_str::<AcousticsSection>("frequencies_khz = \"60 kHz\"").unwrap_err();
+        assert!(e.to_string().contains("frequencies_khz"), "{e}");
+    }
+
+    #[test]
+    fn theta_rule_parses() {
+        let f: FitSection = toml::from_str("theta = \"auto\"").unwrap();
+        assert_eq!(f.theta, ThetaRule::Auto);
+        let f: FitSection = toml::from_str("theta = 12.5").unwrap();
+        assert_eq!(f.theta, ThetaRule::Fixed(12.5));
+        assert!(toml::from_str::<FitSection>("theta = \"soon\"").is_err());
+        let bad = FitSection {
+            theta: ThetaRule::Fixed(-1.0),
+            ..FitSection::default()
+        };
+        assert!(check_fit(&bad, Path::new("c.toml")).is_err());
+    }
+}

@@ -1,0 +1,123 @@
+//! `--dry-run`: the plan with what is already done, and rough time and memory.
+//!
+//! The estimates are scalings of rates measured on the 2-core reference machine
+//! (BENCHMARKS.md), not promises:
+//! * fit, per frame: landmark-space build ≈ 4.7 s at 132 k dofs (0.3 mm phantom demo:
+//!   31 s for 9 frames) growing as dofs^1.5 (136 s at 1.24 M dofs); its memory ≈ 9 GB at
+//!   1.08 M dofs growing as dofs^(4/3) (nested-dissection Cholesky);
+//! * beampattern, per solve: ≈ 8.7 s at 77 k unknowns (demo default), growing as
+//!   unknowns^1.2; memory from the solver's own per-node estimate.
+
+use super::config::Job;
+use super::engine::{CycleKeys, Plan, TaskKind};
+use super::fitting::FitRecord;
+use super::store::{Digests, TaskStore};
+use anyhow::Result;
+use serde::Serialize;
+
+/// Estimate for one cycle.
+#[derive(Serialize, Clone, Debug)]
+pub struct CycleEstimate {
+    pub individual: String,
+    pub cycle: String,
+    pub frames: usize,
+    pub fits_pending: usize,
+    pub solves: usize,
+    pub solves_pending: usize,
+    pub mesh_nodes: usize,
+    pub solve_unknowns: u64,
+    pub solve_memory_bytes: u64,
+    pub fit_memory_bytes: u64,
+    pub concurrent_solves: usize,
+    pub seconds: f64,
+}
+
+/// Estimates every cycle of `plan` (reads each CT volume and builds its mesh).
+pub fn estimate(job: &Job, plan: &Plan) -> Result<Vec<CycleEstimate>> {
+    let mut out = Vec::new();
+    let mut digests = Digests::default();
+    for (ci, cycle) in job.cycles.iter().enumerate() {
+        let keys = CycleKeys::new(job, cycle, &mut digests)?;
+        let store = TaskStore::open(&cycle.out)?;
+        let tasks: Vec<_> = plan.tasks.iter().filter(|t| t.cycle == ci).collect();
+        let fits = tasks.iter().filter(|t| t.kind == TaskKind::Fit).count();
+        let fits_pending = tasks
+            .iter()
+            .filter(|t| {
+                t.kind == TaskKind::Fit
+                    && store.done::<FitRecord>(&t.id, &keys.fit(t.frame)).is_none()
+            })
+            .count();
+        let solves = tasks.len() - fits;
+        let solves_pending = tasks
+            .iter()
+            .filter(|t| {
+                t.kind == TaskKind::Beampattern
+                    && store
+                        .done::<Option<super::acoustic::SolveRecord>>(
+                            &t.id,
+                            &keys.beampattern(job, t.frame, t.frequency_hz.unwrap_or(0.0)),
+                        )
+                        .is_none()
+            })
+            .count();
+        let model = super::inputs::load_model(&cycle.ct)?;
+        let bytes = super::acoustic::memory_estimate(
+            &model.mesh.nodes,
+            &model.mesh.elements,
+            cycle.ear_canal_m,
+            &job.acoustics,
+        )?;
+        let unknowns = bytes / acoustics::grid::BYTES_PER_NODE;
+        let dofs = 3.0 * model.mesh.node_count() as f64;
+        let fit_s = 4.7 * (dofs / 132e3).powf(1.5);
+        let fit_bytes = (9e9 * (dofs / 1.08e6).powf(4.0 / 3.0)) as u64;
+        let solve_s = 8.7 * (unknowns as f64 / 77e3).powf(1.2);
+        let concurrent = (rayon::current_num_threads() as u64)
+            .min(job.acoustics.memory_bytes / bytes.max(1))
+            .max(1) as usize;
+        out.push(CycleEstimate {
+            individual: cycle.individual.clone(),
+            cycle: cycle.name.clone(),
+            frames: fits,
+            fits_pending,
+            solves,
+            solves_pending,
+            mesh_nodes: model.mesh.node_count(),
+            solve_unknowns: unknowns,
+            solve_memory_bytes: bytes,
+            fit_memory_bytes: fit_bytes,
+            concurrent_solves: concurrent,
+            seconds: fits_pending as f64 * fit_s + solves_pending as f64 * solve_s,
+        });
+    }
+    Ok(out)
+}
+
+/// The estimate as lines for a terminal.
+pub fn describe(e: &[CycleEstimate]) -> String {
+    let mut s = String::new();
+    for c in e {
+        let name = if c.cycle.is_empty() {
+            "cycle".to_string()
+        } else {
+            format!("{}/{}", c.individual, c.cycle)
+        };
+        s.push_str(&format!(
+            "{name}: {} frames ({} to fit), {} solves ({} to run, {} at a time)\n  mesh {} nodes; fit ≈ {:.1} GB peak; one solve ≈ {} unknowns, {:.2} GB\n  estimated time ≈ {:.0} s\n",
+            c.frames,
+            c.fits_pending,
+            c.solves,
+            c.solves_pending,
+            c.concurrent_solves,
+            c.mesh_nodes,
+            c.fit_memory_bytes as f64 / 1e9,
+            c.solve_unknowns,
+            c.solve_memory_bytes as f64 / 1e9,
+            c.seconds
+        ));
+    }
+    let total: f64 = e.iter().map(|c| c.seconds).sum();
+    s.push_str(&format!("total ≈ {total:.0} s on this machine's cores"));
+    s
+}

@@ -1,0 +1,439 @@
+//! The fit of one frame (thesis 3.2, 4.1–4.3): landmark space on the landmarks seen in
+//! that frame, a log-spaced θ sweep, a smoothness measure above the antitragus, θ by the
+//! threshold rule, the fitted shape; with ground truth, the distance of every θ's shape
+//! to the true one.
+//!
+//! Choices written down here (the thesis is silent or vague):
+//! * **One landmark set per frame.** A frame's landmark-space operator is built on the
+//!   landmarks it sees (Θ's `l` is that count), not on all CT landmarks with zero
+//!   weights, because a zero block makes S singular and `(I + (ΘS − cI)F)` then depends
+//!   on c; one Cholesky per frame is the price.
+//! * **Covariance weighting** (eq. 3.51): `S_r = Σ_r⁻¹` with Σ_r the stereo covariance
+//!   rotated into the CT frame (`Rᵀ Σ R`, R the CT → camera rotation of the
+//!   registration), scaled by one factor so that the mean of `trace(S_r)/3` is 1. The
+//!   relative weights are the error model's; the overall scale stays that of S = I, so
+//!   θ means the same under both weightings.
+//! * **Smoothness above the antitragus**: `"auto"` aligns the marching-cubes surface by
+//!   PCA and sweeps a plane down (A.3.1, A.3.3); a number is a CT-frame z height.
+//!   Energy = `gᵀ(ΦᵀK_srfΦ)g` on the boundary quads above it (eq. 3.30–3.45; the quads
+//!   move exactly with U). Curvature = mean maximum principal curvature (A.3.4) of the
+//!   marching-cubes vertices above it, embedded in their hex elements (trilinear), so it
+//!   needs U formed at every θ.
+
+use super::config::{Antitragus, Cycle, FitSection, Measure, ThetaRule, Weighting};
+use super::inputs::{Model, Observations};
+use anyhow::{bail, Context, Result};
+use deform::elasticity::{assemble_stiffness, Material, SymCsc};
+use deform::fit::landmark_space::quadratic_form;
+use deform::fit::{LandmarkSpace, LandmarkSpaceParams, ReferenceDistance, Workspace};
+use deform::landmark_selection::{LandmarkSelection, Weights};
+use deform::quality::{CurvatureStencil, Neighbourhood};
+use deform::registration::{landmark_displacements, Displacements};
+use deform::select::{log_sweep, select_theta, SelectParams};
+use deform::smallmat::{M3, V3};
+use deform::surface::{
+    align_principal, boundary_triangles, marching_surface, plane_sweep, AlignParams, Embedding,
+    MarchingParams, SweepParams, TriSurface,
+};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The θ sweep of one frame (for the θ-selection figure).
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct ThetaCurve {
+    pub thetas: Vec<f64>,
+    pub rms_landmarks_m: Vec<f64>,
+    /// Smoothness per θ (energy, or mean k_max in 1/m).
+    pub smoothness: Vec<f64>,
+    /// Normalised smoothness and its degree-5 fit (empty for a fixed θ).
+    pub normalised: Vec<f64>,
+    pub fitted: Vec<f64>,
+    pub threshold: f64,
+    /// RMS distance to the true nodes per θ (with ground truth).
+    pub truth_rms_m: Option<Vec<f64>>,
+}
+
+/// What the fit of one frame gave (stored as the fit task's record).
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct FitRecord {
+    pub frame: usize,
+    /// Why the frame was not fitted (fewer than 3 usable landmarks).
+    pub skipped: Option<String>,
+    pub theta: f64,
+    pub rms_landmarks_m: f64,
+    pub smoothness: f64,
+    pub landmarks_seen: usize,
+    /// Ear-canal point moved with the fitted shape (the acoustic source), m.
+    pub source_m: [f64; 3],
+    pub truth_rms_m: Option<f64>,
+    pub truth_max_m: Option<f64>,
+    /// The sweep's θ with the least RMS distance to the truth, and that distance.
+    pub best_theta: Option<f64>,
+    pub best_truth_rms_m: Option<f64>,
+    pub curve: Option<ThetaCurve>,
+}
+
+enum SmoothnessMeasure {
+    Energy {
+        k_srf: SymCsc,
+    },
+    Curvature {
+        stencil: CurvatureStencil,
+        embedding: Embedding,
+        undeformed: f64,
+    },
+}
+
+/// Everything the frames of one cycle share.
+pub struct FitContext<'a> {
+    model: &'a Model,
+    cycle: &'a Cycle,
+    fit: &'a FitSection,
+    stiffness: SymCsc,
+    measure: SmoothnessMeasure,
+    displacements: Displacements,
+    /// Covariances in the CT frame, aligned with `displacements.frames[i].landmarks`.
+    covariances_ct: Vec<Vec<M3>>,
+    thetas: Vec<f64>,
+    canal_node: usize,
+}
+
+/// The part of the ear above the antitragus, as a predicate on CT-frame points.
+fn above_antitragus(model: &Model, rule: Antitragus) -> Result<Box<dyn Fn(V3) -> bool + Sync>> {
+    match rule {
+        Antitragus::HeightMm(h) => {
+            let z = h * 1e-3;
+            Ok(Box::new(move |p: V3| p[2] > z))
+        }
+        Antitragus::Auto => {
+            let s = marching_surface(&model.volume, &MarchingParams::default())?;
+            let al = align_principal(&s.vertices, &AlignParams::default())?;
+            let aligned = TriSurface {
+                vertices: s.vertices.iter().map(|p| al.apply(*p)).collect(),
+                triangles: s.triangles.clone(),
+            };
+            let sweep = plane_sweep(&aligned, &SweepParams::default()).context(
+                "fit.antitragus_top_mm = \"auto\": the plane sweep found no antitragus; give its height in mm",
+            )?;
+            Ok(Box::new(move |p: V3| al.apply(p)[2] > sweep.z_cut_m))
+        }
+    }
+}
+
+impl<'a> FitContext<'a> {
+    /// Stiffness, smoothness operator and the registered displacements of every frame.
+    pub fn new(
+        model: &'a Model,
+        cycle: &'a Cycle,
+        fit: &'a FitSection,
+        observations: &Observations,
+        correspondence: &std::collections::HashMap<String, usize>,
+    ) -> Result<Self> {
+        let mesh = &model.mesh;
+        let stiffness = assemble_stiffness(
+            mesh,
+            Material {
+                poisson_ratio: fit.poisson_ratio,
+                ..Material::default()
+            },
+        )?;
+        let above = above_antitragus(model, fit.antitragus_top_mm)?;
+        let measure = match fit.measure {
+            Measure::Energy => {
+                let quads = boundary_triangles(mesh, |q| q.iter().all(|&n| above(mesh.nodes[n])));
+                if quads.surface.triangles.is_empty() {
+                    bail!("fit.antitragus_top_mm: no surface of the ear lies above the antitragus; lower it");
+                }
+                let k_srf = deform::quality::surface_stiffness_of(&quads, mesh.node_count())?
+                    .to_sym_csc()?;
+                SmoothnessMeasure::Energy { k_srf }
+            }
+            Measure::Curvature => {
+                let s = marching_surface(&model.volume, &MarchingParams::default())?;
+                let (top, _) = s.subset(|t| s.triangles[t].iter().all(|&v| above(s.vertices[v])));
+                if top.triangles.is_empty() {
+                    bail!("fit.antitragus_top_mm: no surface of the ear lies above the antitragus; lower it");
+                }
+                let stencil = CurvatureStencil::new(&top, Neighbourhood::default())?;
+                let embedding = Embedding::new(&top.vertices, &model.volume, mesh)?;
+                let undeformed = stencil.evaluate(&top.vertices)?.mean_k_max;
+                SmoothnessMeasure::Curvature {
+                    stencil,
+                    embedding,
+                    undeformed,
+                }
+            }
+        };
+        let ct_points: Vec<V3> = model.landmarks.iter().map(|l| l.centroid_m).collect();
+        let displacements = landmark_displacements(
+            &ct_points,
+            &observations.frames,
+            correspondence,
+            fit.reference_frame,
+        )
+        .with_context(|| {
+            format!(
+                "{} with {}",
+                cycle.observations.display(),
+                cycle.correspondence.display()
+            )
+        })?;
+        let r = displacements.transform.rotation;
+        let covariances_ct = observations
+            .covariances
+            .iter()
+            .map(|covs| covs.iter().map(|c| rotate_to_ct(&r, c)).collect())
+            .collect();
+        let thetas = log_sweep(fit.theta_range[0], fit.theta_range[1], fit.theta_count)?;
+        let canal = cycle.ear_canal_m;
+        let canal_node = (0..mesh.node_count())
+            .min_by(|&a, &b| dist2(mesh.nodes[a], canal).total_cmp(&dist2(mesh.nodes[b], canal)))
+            .context("the mesh has no nodes")?;
+        Ok(Self {
+            model,
+            cycle,
+            fit,
+            stiffness,
+            measure,
+            displacements,
+            covariances_ct,
+            thetas,
+            canal_node,
+        })
+    }
+
+    fn smoothness(
+        &self,
+        q: Option<&[f64]>,
+        ls: &LandmarkSpace,
+        g: &[f64],
+        u: &mut [f64],
+        moved: &mut Vec<V3>,
+    ) -> Result<f64> {
+        match &self.measure {
+            SmoothnessMeasure::Energy { .. } => Ok(quadratic_form(q.expect("projected"), g)),
+            SmoothnessMeasure::Curvature {
+                stencil, embedding, ..
+            } => {
+                ls.displacement(g, u);
+                moved.resize(embedding.len(), [0.0; 3]);
+                embedding.deformed_into(&self.model.mesh, u, moved);
+                Ok(stencil.evaluate(moved)?.mean_k_max)
+            }
+        }
+    }
+
+    /// Fits frame `frame`; returns the record and the displacement U (3n, metres;
+    /// empty for a skipped frame).
+    pub fn fit_frame(&self, frame: usize) -> Result<(FitRecord, Vec<f64>)> {
+        let (index, fd) = self
+            .displacements
+            .frames
+            .iter()
+            .enumerate()
+            .find(|(_, f)| f.frame == frame)
+            .with_context(|| format!("frame {frame} is not among the observations"))?;
+        if let Some(why) = &fd.skipped {
+            let record = FitRecord {
+                frame,
+                skipped: Some(why.clone()),
+                theta: f64::NAN,
+                rms_landmarks_m: f64::NAN,
+                smoothness: f64::NAN,
+                landmarks_seen: fd.landmarks.len(),
+                source_m: self.cycle.ear_canal_m,
+                truth_rms_m: None,
+                truth_max_m: None,
+                best_theta: None,
+                best_truth_rms_m: None,
+                curve: None,
+            };
+            return Ok((record, Vec::new()));
+        }
+        let mesh = &self.model.mesh;
+        let elements: Vec<usize> = fd
+            .landmarks
+            .iter()
+            .map(|&r| self.model.landmarks[r].element)
+            .collect();
+        let selection = LandmarkSelection::from_elements(mesh, &elements)?;
+        let ls = LandmarkSpace::build(
+            mesh,
+            &self.stiffness,
+            &selection,
+            LandmarkSpaceParams::default(),
+        )
+        .with_context(|| format!("frame {frame}: landmark-space operator"))?;
+        let weights = match self.fit.weighting {
+            Weighting::Identity => Weights::Identity,
+            Weighting::Covariance => normalised_inverse_covariances(&self.covariances_ct[index])?,
+        };
+        let sweep = ls.prepare_weights(&weights)?;
+        let q = match &self.measure {
+            SmoothnessMeasure::Energy { k_srf } => Some(ls.project(k_srf)?),
+            SmoothnessMeasure::Curvature { .. } => None,
+        };
+        let truth = match &self.cycle.truth {
+            Some(path) => Some(self.truth_displacement(path, frame)?),
+            None => None,
+        };
+        let distance = truth
+            .as_ref()
+            .map(|t| ReferenceDistance::new(&ls, t))
+            .transpose()?;
+        let mut ws = Workspace::default();
+        let mut u = vec![0.0; 3 * mesh.node_count()];
+        let mut moved = Vec::new();
+        let (mut rms, mut smooth, mut truth_rms) = (Vec::new(), Vec::new(), Vec::new());
+        for &t in &self.thetas {
+            let ev = ls.evaluate_sweep(t, &sweep, &fd.d, &mut ws)?;
+            rms.push(ev.rms_landmarks_m);
+            smooth.push(self.smoothness(q.as_deref(), &ls, &ws.g, &mut u, &mut moved)?);
+            if let Some(d) = &distance {
+                truth_rms.push(d.rms(&ws.g));
+            }
+        }
+        let undeformed = match &self.measure {
+            SmoothnessMeasure::Energy { .. } => 0.0,
+            SmoothnessMeasure::Curvature { undeformed, .. } => *undeformed,
+        };
+        let (theta, normalised, fitted) = match self.fit.theta {
+            ThetaRule::Fixed(t) => (t, Vec::new(), Vec::new()),
+            ThetaRule::Auto => {
+                let params = SelectParams {
+                    threshold: self.fit.threshold,
+                    ..SelectParams::default()
+                };
+                let s = select_theta(&self.thetas, &smooth, undeformed, &params)
+                    .with_context(|| format!("frame {frame}: θ selection"))?;
+                (s.theta, s.normalised, s.fitted)
+            }
+        };
+        let ev = ls.evaluate_sweep(theta, &sweep, &fd.d, &mut ws)?;
+        let smoothness = self.smoothness(q.as_deref(), &ls, &ws.g, &mut u, &mut moved)?;
+        ls.displacement(&ws.g, &mut u);
+        let (truth_rms_m, truth_max_m) = match &truth {
+            Some(t) => {
+                let (r, m) = rms_and_max(&u, t);
+                (Some(r), Some(m))
+            }
+            None => (None, None),
+        };
+        let best = (!truth_rms.is_empty()).then(|| {
+            let i = (0..truth_rms.len())
+                .min_by(|&a, &b| truth_rms[a].total_cmp(&truth_rms[b]))
+                .expect("non-empty");
+            (self.thetas[i], truth_rms[i])
+        });
+        let c = self.canal_node;
+        let record = FitRecord {
+            frame,
+            skipped: None,
+            theta,
+            rms_landmarks_m: ev.rms_landmarks_m,
+            smoothness,
+            landmarks_seen: elements.len(),
+            source_m: [0, 1, 2].map(|d| self.cycle.ear_canal_m[d] + u[3 * c + d]),
+            truth_rms_m,
+            truth_max_m,
+            best_theta: best.map(|b| b.0),
+            best_truth_rms_m: best.map(|b| b.1),
+            curve: Some(ThetaCurve {
+                thetas: self.thetas.clone(),
+                rms_landmarks_m: rms,
+                smoothness: smooth,
+                normalised,
+                fitted,
+                threshold: self.fit.threshold,
+                truth_rms_m: distance.is_some().then_some(truth_rms),
+            }),
+        };
+        Ok((record, u))
+    }
+
+    fn truth_displacement(&self, path: &Path, frame: usize) -> Result<Vec<f64>> {
+        let mesh = &self.model.mesh;
+        let nodes = validation::phantom::output::read_truth_nodes(path, frame)?;
+        if nodes.len() != mesh.node_count() {
+            bail!(
+                "{}: /nodes_m has {} nodes per instant, the mesh of {} has {}",
+                path.display(),
+                nodes.len(),
+                self.cycle.ct.display(),
+                mesh.node_count()
+            );
+        }
+        Ok(nodes
+            .iter()
+            .zip(&mesh.nodes)
+            .flat_map(|(t, x)| [t[0] - x[0], t[1] - x[1], t[2] - x[2]])
+            .collect())
+    }
+}
+
+/// `Rᵀ Σ R`: a camera-frame covariance in the CT frame (x_ct = Rᵀ(x_cam − t)).
+fn rotate_to_ct(r: &M3, cov: &M3) -> M3 {
+    std::array::from_fn(|i| {
+        std::array::from_fn(|j| {
+            (0..3)
+                .map(|a| (0..3).map(|b| r[a][i] * cov[a][b] * r[b][j]).sum::<f64>())
+                .sum()
+        })
+    })
+}
+
+/// `S_r = s·Σ_r⁻¹` with s such that the mean of `trace(S_r)/3` is 1 (module doc).
+fn normalised_inverse_covariances(cov: &[M3]) -> Result<Weights> {
+    let Weights::Blocks(mut blocks) = Weights::from_covariances(cov)? else {
+        unreachable!("from_covariances gives blocks")
+    };
+    let mean_trace: f64 = blocks
+        .iter()
+        .map(|b| (b[0][0] + b[1][1] + b[2][2]) / 3.0)
+        .sum::<f64>()
+        / blocks.len() as f64;
+    for b in &mut blocks {
+        for row in b.iter_mut() {
+            for v in row.iter_mut() {
+                *v /= mean_trace;
+            }
+        }
+    }
+    Ok(Weights::Blocks(blocks))
+}
+
+fn dist2(a: V3, b: V3) -> f64 {
+    (0..3).map(|k| (a[k] - b[k]).powi(2)).sum()
+}
+
+/// RMS and maximum over nodes of |u − t| (both 3n).
+pub fn rms_and_max(u: &[f64], t: &[f64]) -> (f64, f64) {
+    let (mut sq, mut mx) = (0.0f64, 0.0f64);
+    for (a, b) in u.chunks(3).zip(t.chunks(3)) {
+        let d2: f64 = (0..3).map(|k| (a[k] - b[k]).powi(2)).sum();
+        sq += d2;
+        mx = mx.max(d2.sqrt());
+    }
+    ((sq / (u.len() / 3).max(1) as f64).sqrt(), mx)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn covariance_rotates_like_a_tensor_and_weights_average_to_one() {
+        // Rotation by 90° about z: camera x = CT y. A covariance long along camera z
+        // stays along z; one long along camera x becomes long along CT y.
+        let r = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]];
+        let cov = [[4.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 9.0]];
+        let c = rotate_to_ct(&r, &cov);
+        assert_eq!(c, [[1.0, 0.0, 0.0], [0.0, 4.0, 0.0], [0.0, 0.0, 9.0]]);
+        let w = normalised_inverse_covariances(&[cov, c]).unwrap();
+        let Weights::Blocks(b) = w else { panic!() };
+        let mean: f64 = b.iter().map(|m| m[0][0] + m[1][1] + m[2][2]).sum::<f64>() / 6.0;
+        assert!((mean - 1.0).abs() < 1e-14);
+        // Relative weights are the inverse variances: 1/4 : 1 : 1/9 along x, y, z.
+        assert!((b[0][0][0] / b[0][1][1] - 0.25).abs() < 1e-14);
+    }
+}
