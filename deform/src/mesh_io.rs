@@ -144,7 +144,10 @@ pub fn read_mesh_hdf5(path: &Path) -> Result<MeshFile> {
     } else {
         None
     };
-    if let Some(bad) = elements.iter().position(|e| e.iter().any(|&p| p >= nodes.len())) {
+    if let Some(bad) = elements
+        .iter()
+        .position(|e| e.iter().any(|&p| p >= nodes.len()))
+    {
         return Err(DeformError::bad_file(
             path,
             "elements",
@@ -274,7 +277,13 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("pinna-meshio-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let nodes: Vec<[f64; 3]> = (0..8)
-            .map(|i| [(i & 1) as f64, ((i >> 1) & 1) as f64 * 0.5, (i >> 2) as f64 * 1e-3])
+            .map(|i| {
+                [
+                    (i & 1) as f64,
+                    ((i >> 1) & 1) as f64 * 0.5,
+                    (i >> 2) as f64 * 1e-3,
+                ]
+            })
             .collect();
         let elements = vec![[0, 1, 3, 2, 4, 5, 7, 6]];
         let disp: Vec<[f64; 3]> = nodes.iter().map(|p| [p[2], -p[0], 0.25]).collect();
@@ -286,7 +295,9 @@ mod tests {
         assert_eq!(back.displacement.as_deref(), Some(&disp[..]));
         write_mesh_hdf5(&p, &nodes, &elements, None).unwrap();
         assert!(read_mesh_hdf5(&p).unwrap().displacement.is_none());
-        let e = read_mesh_hdf5(&dir.join("missing.h5")).unwrap_err().to_string();
+        let e = read_mesh_hdf5(&dir.join("missing.h5"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("missing.h5"), "{e}");
         std::fs::remove_dir_all(&dir).ok();
     }

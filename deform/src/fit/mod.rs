@@ -39,8 +39,8 @@ pub mod penalty;
 pub mod reference_distance;
 
 pub use landmark_space::{LandmarkFit, LandmarkSpace, LandmarkSpaceParams, Workspace};
-pub use reference_distance::ReferenceDistance;
 pub use penalty::solve_full;
+pub use reference_distance::ReferenceDistance;
 
 use crate::elasticity::SymCsc;
 

@@ -74,7 +74,11 @@ fn parse_rows(text: &str, path: &Path, with_frame: bool) -> Result<Vec<(usize, P
         })
     };
     let cols = [col("id")?, col("xl")?, col("yl")?, col("xr")?, col("yr")?];
-    let frame_col = if with_frame { Some(col("frame")?) } else { None };
+    let frame_col = if with_frame {
+        Some(col("frame")?)
+    } else {
+        None
+    };
     let mut out = Vec::new();
     let mut seen = std::collections::HashSet::new();
     for (lineno, line) in lines {

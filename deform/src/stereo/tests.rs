@@ -286,10 +286,16 @@ fn observations_file_allows_an_id_once_per_frame() {
     assert_eq!(rows.len(), 3);
     assert_eq!((rows[2].frame, rows[2].pair.id.as_str()), (1, "b"));
     assert_eq!(rows[2].pair.right, [7.0, 8.0]);
-    let e = parse_frame_pixel_pairs("frame,id,xl,yl,xr,yr\n1,a,1,2,3,4\n1,a,1,2,3,4\n", Path::new("obs.csv"))
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("appears twice in frame 1") && e.contains("line 3"), "{e}");
+    let e = parse_frame_pixel_pairs(
+        "frame,id,xl,yl,xr,yr\n1,a,1,2,3,4\n1,a,1,2,3,4\n",
+        Path::new("obs.csv"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("appears twice in frame 1") && e.contains("line 3"),
+        "{e}"
+    );
     let e = parse_frame_pixel_pairs("id,xl,yl,xr,yr\n", Path::new("obs.csv"))
         .unwrap_err()
         .to_string();
