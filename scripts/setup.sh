@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Installs what the build and the tests need beyond the Rust toolchain, only where it
 # is missing. Safe to run repeatedly. Debian packages: the HDF5 C library (1.10, with
-# its high-level library for SOFA dimension scales) and pkg-config. Python packages for
-# the peer checks (meshio, h5py, scipy, sofar) go into the user site when pip exists.
+# its high-level library for SOFA dimension scales) and pkg-config; Chromium for the
+# headless check of the report page (cli/tests/report_chromium.rs; PINNA_SKIP_CHROMIUM=1
+# skips it, e.g. without apt). Python packages for the peer checks (meshio, h5py, scipy,
+# sofar) go into the user site when pip exists.
 set -euo pipefail
 
 need_apt=()
@@ -14,6 +16,22 @@ if [ ${#need_apt[@]} -gt 0 ]; then
   [ "$(id -u)" -ne 0 ] && command -v sudo >/dev/null 2>&1 && SUDO=sudo
   $SUDO apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need_apt[@]}" >/dev/null
+fi
+
+# Chromium without its recommends (upower, mesa, printing tools, ...): headless needs none.
+if [ "${PINNA_SKIP_CHROMIUM:-0}" != 1 ] &&
+  ! command -v chromium >/dev/null 2>&1 &&
+  ! command -v chromium-browser >/dev/null 2>&1 &&
+  ! command -v google-chrome >/dev/null 2>&1; then
+  if command -v apt-get >/dev/null 2>&1; then
+    echo "setup: installing chromium (apt-get; PINNA_SKIP_CHROMIUM=1 skips)" >&2
+    SUDO=""
+    [ "$(id -u)" -ne 0 ] && command -v sudo >/dev/null 2>&1 && SUDO=sudo
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends chromium >/dev/null
+  else
+    echo "setup: no apt-get; install Chromium yourself or the report's browser check is skipped" >&2
+  fi
 fi
 
 if [ "${PINNA_SKIP_PYTHON:-0}" != 1 ] && command -v python3 >/dev/null 2>&1; then
