@@ -1,5 +1,7 @@
 //! `pinna demo` at a tiny resolution runs end to end and writes every file the README
-//! lists; the outputs open in h5py (shapes), sofar (beampatterns) and meshio (VTK).
+//! lists; the outputs open in h5py (shapes), sofar (beampatterns) and meshio (VTK); a
+//! `pinna cycle` on the same inputs, killed after its first beampattern and rerun, ends
+//! with the same `summary.json`.
 
 mod common;
 use common::python_has;
@@ -102,5 +104,67 @@ print(s.GLOBAL_SOFAConventions, s.Data_Real.shape)
     } else {
         eprintln!("skipping h5py/meshio/sofar checks: python modules missing (scripts/setup.sh installs them)");
     }
+    resume_after_kill_gives_the_same_summary(&out);
     let _ = std::fs::remove_dir_all(Path::new(&out));
+}
+
+/// Issue 7, resume: `pinna cycle` on a copy of the demo's inputs, killed after its first
+/// beampattern, then rerun, ends with the same `summary.json` bytes as the demo's
+/// uninterrupted run, and the rerun repeats no finished fit.
+fn resume_after_kill_gives_the_same_summary(demo: &Path) {
+    use std::io::{BufRead, BufReader};
+    let copy = demo.with_extension("resume");
+    let _ = std::fs::remove_dir_all(&copy);
+    std::fs::create_dir_all(copy.join("phantom")).unwrap();
+    for entry in std::fs::read_dir(demo.join("phantom")).unwrap() {
+        let p = entry.unwrap().path();
+        std::fs::copy(&p, copy.join("phantom").join(p.file_name().unwrap())).unwrap();
+    }
+    std::fs::copy(demo.join("cycle.toml"), copy.join("cycle.toml")).unwrap();
+    let config = copy.join("cycle.toml");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_pinna"))
+        .args(["cycle", "--no-figures", "--config"])
+        .arg(&config)
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let stderr = BufReader::new(child.stderr.take().unwrap());
+    let mut seen = Vec::new();
+    for line in stderr.lines() {
+        let line = line.unwrap();
+        let first_solve = line.contains("beampattern 1/");
+        seen.push(line);
+        if first_solve {
+            child.kill().unwrap();
+            break;
+        }
+    }
+    let status = child.wait().unwrap();
+    assert!(
+        !status.success(),
+        "the run finished before it was killed: {seen:?}"
+    );
+    assert!(!copy.join("summary.json").exists());
+    let o = Command::new(env!("CARGO_BIN_EXE_pinna"))
+        .args(["cycle", "--no-figures", "--config"])
+        .arg(&config)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "resume failed: {err}");
+    assert!(err.contains("0 fits run, 3 reused"), "{err}");
+    let reused: usize = err
+        .split("solves run, ")
+        .nth(1)
+        .and_then(|s| s.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .expect("solve counts in the progress");
+    assert!(reused >= 1, "no finished solve was reused: {err}");
+    assert_eq!(
+        std::fs::read(copy.join("summary.json")).unwrap(),
+        std::fs::read(demo.join("summary.json")).unwrap(),
+        "resumed summary.json differs from the uninterrupted run's"
+    );
+    let _ = std::fs::remove_dir_all(&copy);
 }

@@ -22,6 +22,9 @@ pub struct Args {
     /// Pixel noise standard deviation (px).
     #[arg(long, default_value_t = 1.0)]
     pub noise_px: f64,
+    /// Instants of the ground-truth cycle (frames 0 … N−1).
+    #[arg(long, default_value_t = 9)]
+    pub instants: usize,
     /// Print one JSON object on stdout instead of the summary.
     #[arg(long)]
     pub json: bool,
@@ -34,10 +37,14 @@ pub fn run(args: Args) -> Result<()> {
             args.voxel_mm
         );
     }
+    if args.instants < 2 {
+        anyhow::bail!("--instants: expected at least 2, got {}", args.instants);
+    }
     let params = PhantomParams {
         voxel_size_m: args.voxel_mm * 1e-3,
         seed: args.seed,
         noise_px: args.noise_px,
+        instants: args.instants,
         ..PhantomParams::default()
     };
     let t0 = Instant::now();

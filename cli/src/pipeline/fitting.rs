@@ -38,15 +38,34 @@ use deform::surface::{
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// JSON has no NaN: serde_json writes it as `null`; these read `null` back as NaN, so a
+/// record with an undefined value (a skipped frame, an undefined curvature) round-trips.
+mod nan_as_null {
+    use serde::{Deserialize, Deserializer};
+    pub fn one<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+    pub fn many<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+        Ok(Vec::<Option<f64>>::deserialize(d)?
+            .into_iter()
+            .map(|v| v.unwrap_or(f64::NAN))
+            .collect())
+    }
+}
+
 /// The θ sweep of one frame (for the θ-selection figure).
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct ThetaCurve {
     pub thetas: Vec<f64>,
+    #[serde(deserialize_with = "nan_as_null::many")]
     pub rms_landmarks_m: Vec<f64>,
     /// Smoothness per θ (energy, or mean k_max in 1/m).
+    #[serde(deserialize_with = "nan_as_null::many")]
     pub smoothness: Vec<f64>,
     /// Normalised smoothness and its degree-5 fit (empty for a fixed θ).
+    #[serde(deserialize_with = "nan_as_null::many")]
     pub normalised: Vec<f64>,
+    #[serde(deserialize_with = "nan_as_null::many")]
     pub fitted: Vec<f64>,
     pub threshold: f64,
     /// RMS distance to the true nodes per θ (with ground truth).
@@ -59,8 +78,11 @@ pub struct FitRecord {
     pub frame: usize,
     /// Why the frame was not fitted (fewer than 3 usable landmarks).
     pub skipped: Option<String>,
+    #[serde(deserialize_with = "nan_as_null::one")]
     pub theta: f64,
+    #[serde(deserialize_with = "nan_as_null::one")]
     pub rms_landmarks_m: f64,
+    #[serde(deserialize_with = "nan_as_null::one")]
     pub smoothness: f64,
     pub landmarks_seen: usize,
     /// Ear-canal point moved with the fitted shape (the acoustic source), m.
@@ -96,6 +118,8 @@ pub struct FitContext<'a> {
     covariances_ct: Vec<Vec<M3>>,
     thetas: Vec<f64>,
     canal_node: usize,
+    /// Landmarks observed per frame (also for frames too sparse to fit).
+    observed: Vec<usize>,
 }
 
 /// The part of the ear above the antitragus, as a predicate on CT-frame points.
@@ -199,6 +223,7 @@ impl<'a> FitContext<'a> {
             covariances_ct,
             thetas,
             canal_node,
+            observed: observations.frames.iter().map(|f| f.points.len()).collect(),
         })
     }
 
@@ -240,7 +265,7 @@ impl<'a> FitContext<'a> {
                 theta: f64::NAN,
                 rms_landmarks_m: f64::NAN,
                 smoothness: f64::NAN,
-                landmarks_seen: fd.landmarks.len(),
+                landmarks_seen: self.observed[index],
                 source_m: self.cycle.ear_canal_m,
                 truth_rms_m: None,
                 truth_max_m: None,
@@ -420,6 +445,37 @@ pub fn rms_and_max(u: &[f64], t: &[f64]) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_skipped_record_round_trips_through_json() {
+        let r = FitRecord {
+            frame: 3,
+            skipped: Some("2 usable landmarks".into()),
+            theta: f64::NAN,
+            rms_landmarks_m: f64::NAN,
+            smoothness: f64::NAN,
+            landmarks_seen: 2,
+            source_m: [0.0; 3],
+            truth_rms_m: None,
+            truth_max_m: None,
+            best_theta: None,
+            best_truth_rms_m: None,
+            curve: Some(ThetaCurve {
+                thetas: vec![1.0, 2.0],
+                rms_landmarks_m: vec![f64::NAN, 1.0],
+                smoothness: vec![0.5, f64::NAN],
+                normalised: vec![],
+                fitted: vec![],
+                threshold: 0.25,
+                truth_rms_m: None,
+            }),
+        };
+        let back: FitRecord = serde_json::from_str(&serde_json::to_string(&r).unwrap()).unwrap();
+        assert!(back.theta.is_nan() && back.smoothness.is_nan());
+        let c = back.curve.unwrap();
+        assert!(c.rms_landmarks_m[0].is_nan() && c.rms_landmarks_m[1] == 1.0);
+        assert_eq!(back.skipped, r.skipped);
+    }
 
     #[test]
     fn covariance_rotates_like_a_tensor_and_weights_average_to_one() {

@@ -1,0 +1,232 @@
+//! `pinna cycle` config errors (named key and fix, before any computation) and
+//! `pinna batch`: two shards run separately + collect equal one unsharded run, a rerun
+//! repeats no finished task, and the Slurm script is valid bash.
+
+mod common;
+use common::pinna;
+
+use std::path::{Path, PathBuf};
+
+fn temp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pinna-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A coarse phantom (0.4 mm, `instants` frames) in `dir`.
+fn phantom(dir: &Path, seed: u64, instants: usize) {
+    let o = pinna()
+        .args(["phantom", "--voxel-mm", "0.4", "--json", "--seed"])
+        .arg(seed.to_string())
+        .args(["--instants", &instants.to_string(), "--out"])
+        .arg(dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+const INPUT: &str = r#"
+ct = "ph/ct.h5"
+calibration = "ph/calibration.json"
+observations = "ph/observations.csv"
+correspondence = "ph/correspondence.csv"
+ear_canal_mm = [0.0, 0.0, 2.0]
+"#;
+
+fn cycle_config(dir: &Path, input: &str, rest: &str) -> PathBuf {
+    let p = dir.join("cycle.toml");
+    std::fs::write(
+        &p,
+        format!("[input]\n{input}\n{rest}\n[output]\ndir = \"out\"\n"),
+    )
+    .unwrap();
+    p
+}
+
+#[test]
+fn bad_configs_name_the_key_and_the_fix_before_computing() {
+    let dir = temp("cycle-config");
+    phantom(&dir.join("ph"), 1, 2);
+    let cases: Vec<(String, String, &[&str])> = vec![
+        (
+            INPUT.replace("ph/ct.h5", "ph/missing.h5"),
+            String::new(),
+            &["input.ct", "missing.h5", "no such file"],
+        ),
+        (
+            INPUT.to_string(),
+            "[acoustics]\nfrequency_khz = [60, 80]\n".into(),
+            &["frequency_khz", "unknown field"],
+        ),
+        (
+            INPUT.to_string(),
+            "[acoustics]\nfrequencies_khz = [60000, 80000]\n".into(),
+            &["acoustics.frequencies_khz", "looks like Hz", "write 60"],
+        ),
+        (
+            INPUT.to_string(),
+            "[acoustics]\nfrequencies_khz = [60, 80]\ngrid_mm = 2.0\n".into(),
+            &["acoustics.frequencies_khz", "not resolved", "grid_mm ≤"],
+        ),
+        (
+            INPUT.to_string(),
+            "[acoustics]\nmargin_mm = 0.002\n".into(),
+            &["acoustics.margin_mm", "looks like metres"],
+        ),
+        (
+            INPUT.to_string(),
+            "[fit]\nthreshold = 25\n".into(),
+            &["fit.threshold", "fraction"],
+        ),
+        (
+            INPUT.replace("[0.0, 0.0, 2.0]", "[0.0, 0.0, 200.0]"),
+            String::new(),
+            &["input.ear_canal_mm", "outside the CT volume", "millimetres"],
+        ),
+    ];
+    for (input, rest, expect) in cases {
+        let cfg = cycle_config(&dir, &input, &rest);
+        let o = pinna()
+            .args(["cycle", "--quiet", "--config"])
+            .arg(&cfg)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{rest}: {err}");
+        for e in expect {
+            assert!(err.contains(e), "expected `{e}` in: {err}");
+        }
+        assert!(
+            !dir.join("out").join("tasks").exists(),
+            "{rest}: work started before the config was checked"
+        );
+    }
+    // A valid config: --dry-run plans 2 shapes × (1 fit + 2 frequencies) and estimates.
+    let cfg = cycle_config(
+        &dir,
+        INPUT,
+        "[fit]\nantitragus_top_mm = 5.0\n[acoustics]\nfrequencies_khz = [60, 80]\nnodes_per_wavelength = 3\ndirection_step_deg = 30\n",
+    );
+    let o = pinna()
+        .args(["cycle", "--dry-run", "--json", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["plan"]["tasks"].as_array().unwrap().len(), 6);
+    let e = &v["estimate"][0];
+    assert_eq!(e["fits_pending"], 2);
+    assert!(e["solve_memory_bytes"].as_u64().unwrap() > 0 && e["seconds"].as_f64().unwrap() > 0.0);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn batch_config(dir: &Path, out: &str) -> PathBuf {
+    let mut text = format!(
+        "[fit]\nantitragus_top_mm = 5.0\ntheta_count = 24\n[acoustics]\nfrequencies_khz = [60, 80]\nnodes_per_wavelength = 3\ndirection_step_deg = 30\n[output]\ndir = \"{out}\"\n"
+    );
+    for bat in ["bat1", "bat2"] {
+        text.push_str(&format!(
+            "[[cycle]]\nindividual = \"{bat}\"\nname = \"c1\"\n[cycle.input]\nct = \"{bat}/ct.h5\"\ncalibration = \"{bat}/calibration.json\"\nobservations = \"{bat}/observations.csv\"\ncorrespondence = \"{bat}/correspondence.csv\"\near_canal_mm = [0.0, 0.0, 2.0]\n"
+        ));
+    }
+    let p = dir.join(format!("{out}.toml"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn batch(args: &[&str], config: &Path) -> serde_json::Value {
+    let o = pinna()
+        .arg("batch")
+        .args(args)
+        .args(["--quiet", "--json", "--config"])
+        .arg(config)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "batch {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+#[test]
+fn two_shards_and_collect_equal_one_unsharded_run() {
+    let dir = temp("batch");
+    // One observed frame per cycle keeps the test to 2 shapes × 2 solves per run.
+    for (bat, seed) in [("bat1", 1), ("bat2", 2)] {
+        phantom(&dir.join(bat), seed, 2);
+        let obs = dir.join(bat).join("observations.csv");
+        let text = std::fs::read_to_string(&obs).unwrap();
+        let kept: Vec<&str> = text
+            .lines()
+            .enumerate()
+            .filter(|(i, l)| *i == 0 || l.starts_with("0,"))
+            .map(|(_, l)| l)
+            .collect();
+        std::fs::write(&obs, kept.join("\n") + "\n").unwrap();
+    }
+    let sharded = batch_config(&dir, "sharded");
+    let whole = batch_config(&dir, "whole");
+
+    let plan = batch(&["plan"], &sharded);
+    assert_eq!(plan["tasks"], 6, "2 cycles × 1 frame × (1 fit + 2 solves)");
+    let s0 = batch(&["run", "--shard", "0/2"], &sharded);
+    let s1 = batch(&["run", "--shard", "1/2"], &sharded);
+    for s in [&s0, &s1] {
+        assert_eq!(
+            (s["fits_run"].as_u64(), s["solves_run"].as_u64()),
+            (Some(1), Some(2))
+        );
+    }
+    // A rerun of a finished shard repeats nothing.
+    let again = batch(&["run", "--shard", "1/2"], &sharded);
+    assert_eq!(
+        (again["fits_run"].as_u64(), again["solves_run"].as_u64()),
+        (Some(0), Some(0))
+    );
+    assert_eq!(again["solves_reused"], 2);
+    let a = batch(&["collect"], &sharded);
+
+    let w = batch(&["run"], &whole);
+    assert_eq!(
+        (w["fits_run"].as_u64(), w["solves_run"].as_u64()),
+        (Some(2), Some(4))
+    );
+    let b = batch(&["collect"], &whole);
+    assert_eq!(a, b, "sharded and unsharded batch summaries differ");
+    let bytes = |out: &str| std::fs::read(dir.join(out).join("batch_summary.json")).unwrap();
+    assert_eq!(bytes("sharded"), bytes("whole"));
+    assert_eq!(a["pooled"]["shapes"], 2);
+    for bat in ["bat1", "bat2"] {
+        assert_eq!(a["individuals"][bat]["shapes"], 1);
+        assert!(dir
+            .join(format!("whole/{bat}/c1/beampatterns/frame_00.sofa"))
+            .is_file());
+    }
+
+    // The Slurm script: an array over the shards, valid bash.
+    let script = dir.join("batch.sbatch");
+    let o = pinna()
+        .args(["batch", "slurm", "--shards", "3", "--output"])
+        .arg(&script)
+        .arg("--config")
+        .arg(&sharded)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&script).unwrap();
+    assert!(
+        text.contains("#SBATCH --array=0-2")
+            && text.contains("--shard \"${SLURM_ARRAY_TASK_ID}/3\"")
+    );
+    let syntax = std::process::Command::new("bash")
+        .arg("-n")
+        .arg(&script)
+        .status()
+        .unwrap();
+    assert!(syntax.success());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,0 +1,192 @@
+//! `pinna fit` (issue 4): the per-frame JSON table with ground truth, resume, and bad
+//! input — an id absent from the correspondence table, a non-finite pixel, a missing
+//! calibration field (clear errors), a frame with < 3 landmarks (a reported skip).
+
+mod common;
+use common::pinna;
+
+use std::path::{Path, PathBuf};
+use std::process::Output;
+
+fn fit(ph: &Path, obs: &Path, cal: &Path, out: &Path, extra: &[&str]) -> Output {
+    pinna()
+        .arg("fit")
+        .arg("--ct")
+        .arg(ph.join("ct.h5"))
+        .arg("--observations")
+        .arg(obs)
+        .arg("--calibration")
+        .arg(cal)
+        .arg("--correspondence")
+        .arg(ph.join("correspondence.csv"))
+        .arg("--out")
+        .arg(out)
+        .args(["--antitragus-top-mm", "5", "--json"])
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn fit_reports_frames_scores_truth_and_explains_bad_input() {
+    let dir: PathBuf = std::env::temp_dir().join(format!("pinna-fit-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let ph = dir.join("ph");
+    let o = pinna()
+        .args([
+            "phantom",
+            "--voxel-mm",
+            "0.4",
+            "--instants",
+            "3",
+            "--json",
+            "--out",
+        ])
+        .arg(&ph)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let obs = ph.join("observations.csv");
+    let cal = ph.join("calibration.json");
+    let truth = ph.join("truth.h5");
+
+    let o = fit(
+        &ph,
+        &obs,
+        &cal,
+        &dir.join("out"),
+        &[
+            "--truth",
+            truth.to_str().unwrap(),
+            "--weighting",
+            "covariance",
+        ],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let frames = v["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), 3);
+    for f in frames {
+        for key in [
+            "frame",
+            "theta",
+            "rms_landmarks_m",
+            "smoothness",
+            "truth_rms_m",
+            "truth_max_m",
+            "best_theta",
+            "best_truth_rms_m",
+        ] {
+            assert!(f[key].is_number(), "frames[].{key}: {f}");
+        }
+        // The best θ of the sweep is at least as close to the truth as any other sweep
+        // value; the chosen θ (off the sweep grid) may not be, but stays within 3×.
+        let (chosen, best) = (
+            f["truth_rms_m"].as_f64().unwrap(),
+            f["best_truth_rms_m"].as_f64().unwrap(),
+        );
+        assert!(best <= 3.0 * chosen + 1e-9 && chosen < 2e-3, "{f}");
+        assert!(f["truth_max_m"].as_f64().unwrap() >= chosen);
+    }
+    for n in 0..3 {
+        assert!(dir.join(format!("out/shapes/frame_{n:02}.h5")).is_file());
+        assert!(dir.join(format!("out/shapes/frame_{n:02}.vtk")).is_file());
+    }
+    // Rerun: same numbers, nothing refitted.
+    let again = fit(
+        &ph,
+        &obs,
+        &cal,
+        &dir.join("out"),
+        &[
+            "--truth",
+            truth.to_str().unwrap(),
+            "--weighting",
+            "covariance",
+        ],
+    );
+    assert!(again.status.success());
+    assert_eq!(again.stdout, o.stdout);
+    assert!(!String::from_utf8_lossy(&again.stderr).contains("fitting"));
+
+    let text = std::fs::read_to_string(&obs).unwrap();
+    let edited = |name: &str, f: &dyn Fn(usize, &str) -> Option<String>| {
+        let lines: Vec<String> = text
+            .lines()
+            .enumerate()
+            .filter_map(|(i, l)| if i == 0 { Some(l.to_string()) } else { f(i, l) })
+            .collect();
+        let p = dir.join(name);
+        std::fs::write(&p, lines.join("\n") + "\n").unwrap();
+        p
+    };
+    // An observed id absent from the correspondence table.
+    let unknown = edited("unknown.csv", &|i, l| {
+        let mut c: Vec<String> = l.split(',').map(String::from).collect();
+        if i == 1 {
+            c[1] = "9999".into();
+        }
+        Some(c.join(","))
+    });
+    let o = fit(&ph, &unknown, &cal, &dir.join("o1"), &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        err.contains("`9999`") && err.contains("correspondence"),
+        "{err}"
+    );
+    // A non-finite pixel names the line and the column.
+    let nan = edited("nan.csv", &|i, l| {
+        let mut c: Vec<String> = l.split(',').map(String::from).collect();
+        if i == 4 {
+            c[3] = "NaN".into();
+        }
+        Some(c.join(","))
+    });
+    let o = fit(&ph, &nan, &cal, &dir.join("o2"), &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        err.contains("line 5") && err.contains("yl") && err.contains("not finite"),
+        "{err}"
+    );
+    // Frame 2 with only two landmarks: reported as skipped, the others fitted.
+    let sparse = edited("sparse.csv", &|_, l| {
+        (!l.starts_with("2,")).then(|| l.to_string())
+    });
+    let two: Vec<&str> = text
+        .lines()
+        .filter(|l| l.starts_with("2,"))
+        .take(2)
+        .collect();
+    let mut s = std::fs::read_to_string(&sparse).unwrap();
+    for l in &two {
+        s.push_str(l);
+        s.push('\n');
+    }
+    std::fs::write(&sparse, s).unwrap();
+    let o = fit(&ph, &sparse, &cal, &dir.join("o3"), &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let f2 = &v["frames"][2];
+    assert_eq!(f2["landmarks_seen"], two.len());
+    assert!(
+        f2["skipped"].as_str().unwrap().contains("at least 3"),
+        "{f2}"
+    );
+    assert!(v["frames"][1]["theta"].as_f64().unwrap() > 0.0);
+    // A calibration without the right camera's distortion names the field.
+    let mut c: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&cal).unwrap()).unwrap();
+    c["right"].as_object_mut().unwrap().remove("dist");
+    let bad_cal = dir.join("bad_cal.json");
+    std::fs::write(&bad_cal, c.to_string()).unwrap();
+    let o = fit(&ph, &obs, &bad_cal, &dir.join("o4"), &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        err.contains("dist") && err.contains("bad_cal.json"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
