@@ -4,4 +4,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
+# setup.sh installed Chromium, so the report check must not skip silently (opt out
+# with PINNA_SKIP_CHROMIUM=1 where no browser can be installed).
+if [ "${PINNA_SKIP_CHROMIUM:-0}" != 1 ]; then
+  export PINNA_REQUIRE_CHROMIUM=1
+fi
 cargo test --workspace --locked "$@"
