@@ -36,6 +36,12 @@ pub struct Args {
     /// Output file (`.sofa`: SOFA FreeFieldDirectivityTF; otherwise HDF5).
     #[arg(long)]
     pub out: PathBuf,
+    /// No progress on stderr.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Print the grid and per-frequency solve reports as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
 }
 
 fn parse_freqs(s: &str) -> Result<Vec<f64>> {
@@ -139,13 +145,14 @@ pub fn run(a: Args) -> Result<()> {
         limit,
     )
     .with_context(|| format!("setting up the acoustic grid for {}", a.shape.display()))?;
-    eprintln!(
+    let report = crate::pipeline::progress::Progress::new(a.quiet);
+    report.line(format!(
         "grid {:?} cells, h = {:.3e} m, {} nodes, estimated {:.2} GiB",
         scene.grid.n,
         scene.grid.h,
         scene.grid.node_count(),
         scene.grid.memory_estimate() as f64 / (1u64 << 30) as f64
-    );
+    ));
     let step = a.dir_step;
     let mut dirs = Vec::new();
     let ne = (180.0 / step + 1e-9).floor() as usize;
@@ -161,19 +168,28 @@ pub fn run(a: Args) -> Result<()> {
         memory_limit_bytes: limit,
         ..Default::default()
     };
+    // One bar over the frequencies; its message follows the Krylov iteration.
+    let mut bar = report.bar("frequency", freqs.len());
+    let mut current = 0usize;
     let mut progress = |fi: usize, it: usize, r: f64| {
+        if fi != current {
+            bar.finish_item(format!("{:.0} Hz solved", freqs[current]));
+            current = fi;
+        }
         if it.is_multiple_of(10) || it == 1 {
-            eprintln!("  {:.0} Hz  iteration {it:4}  residual {r:.3e}", freqs[fi]);
+            bar.status(format!("{:.0} Hz: iteration {it}, residual {r:.2e}", freqs[fi]));
         }
     };
     let (bp, infos) = scene
         .beampattern(&freqs, &dirs, &params, &mut progress)
         .context("Helmholtz solve (no output written)")?;
+    bar.finish_item(format!("{:.0} Hz solved", freqs[current]));
+    drop(bar);
     for (f, i) in freqs.iter().zip(&infos) {
-        eprintln!(
+        report.line(format!(
             "{:.0} Hz: {} unknowns, {} iterations, residual {:.2e}, setup {:.1} s, solve {:.1} s",
             f, i.unknowns, i.iterations, i.residual, i.setup_seconds, i.solve_seconds
-        );
+        ));
     }
     // 4. write (atomically, by the writer)
     let is_sofa = a
@@ -188,6 +204,24 @@ pub fn run(a: Args) -> Result<()> {
         acoustics::sofa::write_hdf5(&a.out, &bp)
             .with_context(|| format!("writing {}", a.out.display()))?;
     }
-    eprintln!("wrote {}", a.out.display());
+    if a.json {
+        let solves: Vec<serde_json::Value> = freqs
+            .iter()
+            .zip(&infos)
+            .map(|(f, i)| {
+                serde_json::json!({"frequency_hz": f, "unknowns": i.unknowns, "iterations": i.iterations,
+                    "residual": i.residual, "setup_seconds": i.setup_seconds, "solve_seconds": i.solve_seconds})
+            })
+            .collect();
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "out": a.out, "grid_cells": scene.grid.n, "h_m": scene.grid.h,
+                "memory_estimate_bytes": scene.grid.memory_estimate(), "solves": solves,
+            }))?
+        );
+    } else {
+        report.line(format!("wrote {}", a.out.display()));
+    }
     Ok(())
 }
