@@ -632,3 +632,61 @@ fn reference_distance_matches_the_formed_displacement() {
     assert!(self_dist.rms(&g) <= 1e-7 * scale);
     assert!(deform::fit::ReferenceDistance::new(&ls, &u[1..]).is_err());
 }
+
+/// Determinism (DESIGN.md): the landmark-space operator — nested-dissection Cholesky,
+/// the 3l-column block solve and F — is bit-identical whatever the thread count, on a
+/// model large enough for faer to split the supernodal work (a 40 × 24 × 6 slab,
+/// 7 k nodes, 24 landmarks).
+#[test]
+fn landmark_space_is_bit_identical_across_thread_counts() {
+    let h = 1e-3;
+    let dims = [40, 24, 6];
+    let mut v = Volume::new(dims, h, [0.0; 3]).unwrap();
+    v.labels.iter_mut().for_each(|l| *l = TISSUE);
+    let mut rng = Rng(5);
+    let mut pts = Vec::new();
+    for _ in 0..24 {
+        let ijk = [0, 1, 2].map(|a| ((rng.next() * 0.5 + 0.5) * (dims[a] as f64 - 1.0)) as usize);
+        let idx = v.index(ijk[0], ijk[1], ijk[2]);
+        if v.labels[idx] != LANDMARK {
+            v.labels[idx] = LANDMARK;
+            pts.push(v.voxel_centre(ijk));
+        }
+    }
+    let mesh = HexMesh::from_volume(&v).unwrap();
+    let k = assemble_stiffness(&mesh, Material::default()).unwrap();
+    let sel = LandmarkSelection::from_points(&mesh, &v, &pts).unwrap();
+    let build = |par: Par| {
+        let params = LandmarkSpaceParams {
+            par,
+            ..LandmarkSpaceParams::default()
+        };
+        LandmarkSpace::build(&mesh, &k, &sel, params).unwrap()
+    };
+    let reference = build(Par::Seq);
+    let bits = |ls: &LandmarkSpace| -> Vec<u64> {
+        let phi = ls.phi();
+        let mut b: Vec<u64> = (0..phi.ncols())
+            .flat_map(|j| {
+                phi.col_as_slice(j)
+                    .iter()
+                    .map(|x| x.to_bits())
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        b.extend(ls.f().iter().map(|x| x.to_bits()));
+        b
+    };
+    let want = bits(&reference);
+    for threads in [1, 2, 4] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let got = pool.install(|| bits(&build(Par::rayon(threads))));
+        assert!(
+            got == want,
+            "{threads} threads: Φ or F differs from the sequential build"
+        );
+    }
+}
