@@ -58,7 +58,24 @@ enum Command {
     // New subcommands: one line here, one arm in `main`, one module in `cmd/`.
 }
 
+/// `pinna … | head` must end quietly, not panic in `println!`: restore the default
+/// SIGPIPE action (Rust ignores the signal, so writes fail with EPIPE instead).
+#[cfg(unix)]
+fn default_sigpipe() {
+    extern "C" {
+        fn signal(signum: i32, handler: usize) -> usize;
+    }
+    const SIGPIPE: i32 = 13;
+    const SIG_DFL: usize = 0;
+    // SAFETY: called once at start-up, before any thread exists; SIG_DFL is valid.
+    unsafe {
+        signal(SIGPIPE, SIG_DFL);
+    }
+}
+
 fn main() {
+    #[cfg(unix)]
+    default_sigpipe();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Demo(args) => cmd::demo::run(args),
