@@ -2,7 +2,9 @@
 //! extraction, embedding and K_srf assembly, and a per-vertex accuracy table on voxel
 //! balls. `cargo run --release -p deform --example bench_curvature [runs]`
 use deform::mesh::HexMesh;
-use deform::quality::{curvature, surface_stiffness_of, CurvatureStencil, Neighbourhood};
+use deform::quality::{
+    curvature_with, surface_stiffness_of, CurvatureParams, CurvatureStencil, Neighbourhood, Taubin,
+};
 use deform::surface::{boundary_triangles, marching_surface, Embedding, MarchingParams};
 use deform::volume::{Volume, TISSUE};
 use std::time::Instant;
@@ -64,33 +66,92 @@ fn main() {
         k.val.len(),
         t.elapsed().as_secs_f64()
     );
-    for nb in [Neighbourhood::Rings(3), Neighbourhood::Radius(3e-4)] {
+    let thesis = CurvatureParams::thesis();
+    let wide = |r: f64, degree: usize| CurvatureParams {
+        neighbourhood: Neighbourhood::Radius(r),
+        weight_width: 1.0,
+        degree,
+        ..thesis
+    };
+    let timed: [(&str, CurvatureParams); 4] = [
+        ("3-ring (thesis)", thesis),
+        (
+            "3-ring + Taubin 20",
+            CurvatureParams {
+                taubin: Taubin {
+                    iterations: 20,
+                    ..Taubin::NONE
+                },
+                ..thesis
+            },
+        ),
+        (
+            "radius 3 voxels (thesis weights)",
+            CurvatureParams {
+                neighbourhood: Neighbourhood::Radius(3e-4),
+                ..thesis
+            },
+        ),
+        ("radius 3 voxels, width-ρ weights, quartic", wide(3e-4, 4)),
+    ];
+    for (name, params) in timed {
         let (mut tb, mut te) = (Vec::new(), Vec::new());
         let mut mean = 0.0;
         for _ in 0..runs {
             let t = Instant::now();
-            let st = CurvatureStencil::new(&s, nb).unwrap();
+            let st = CurvatureStencil::with_params(&s, params).unwrap();
             tb.push(t.elapsed().as_secs_f64());
             let t = Instant::now();
             let c = st.evaluate(&s.vertices).unwrap();
             te.push(t.elapsed().as_secs_f64());
             mean = c.mean_k_max;
         }
-        println!("curvature {nb:?}: stencil {:.3} s, evaluation {:.3} s, total {:.3} s (median of {runs}); mean k_max·R = {:.3}",
+        println!("curvature {name}: stencil {:.3} s, evaluation {:.3} s, total {:.3} s (median of {runs}); mean k_max·R = {:.3}",
             median(tb.clone()), median(te.clone()), median(tb.iter().zip(&te).map(|(a, b)| a + b).collect()), mean * 42.0 * h);
     }
-    // Accuracy table on voxel balls (default surface, two neighbourhoods).
-    println!("| R/h | vertices | neighbourhood | mean k_max error | per-vertex RMS of k_max | mean H error |");
-    println!("| --- | --- | --- | --- | --- | --- |");
+    let corrected = MarchingParams {
+        smoothing_sigma_voxels: 2.5,
+        blur_correction: true,
+        ..Default::default()
+    };
+    let t = Instant::now();
+    let sc = marching_surface(&vol, &corrected).unwrap();
+    println!(
+        "marching surface σ = 2.5 blur-corrected: {} vertices, {:.3} s",
+        sc.vertices.len(),
+        t.elapsed().as_secs_f64()
+    );
+    // Accuracy table on voxel balls.
+    println!("| R/h | vertices | surface | measure | mean k_max error | per-vertex RMS of k_max | mean H error |");
+    println!("| --- | --- | --- | --- | --- | --- | --- |");
     for rh in [10.0, 20.0, 40.0] {
         let vol = ball(rh, h);
-        let s = marching_surface(&vol, &MarchingParams::default()).unwrap();
         let r = rh * h;
-        for (name, nb) in [
-            ("3-ring", Neighbourhood::Rings(3)),
-            ("radius 0.3 R", Neighbourhood::Radius(0.3 * r)),
-        ] {
-            let c = curvature(&s, nb).unwrap();
+        let mut rows: Vec<(&str, MarchingParams, &str, CurvatureParams)> = vec![
+            (
+                "σ = 1",
+                MarchingParams::default(),
+                "3-ring (thesis)",
+                thesis,
+            ),
+            (
+                "σ = 2.5 corrected",
+                corrected,
+                "radius 0.3 R, width-ρ, cubic",
+                wide(0.3 * r, 3),
+            ),
+        ];
+        if rh < 30.0 {
+            rows.push((
+                "σ = 2.5 corrected",
+                corrected,
+                "radius 0.5 R, width-ρ, quartic",
+                wide(0.5 * r, 4),
+            ));
+        }
+        for (sname, mp, name, params) in rows {
+            let s = marching_surface(&vol, &mp).unwrap();
+            let c = curvature_with(&s, params).unwrap();
             let ok: Vec<(f64, f64)> = c
                 .k_max
                 .iter()
@@ -103,7 +164,7 @@ fn main() {
                 .sqrt();
             let mh = ok.iter().map(|(a, b)| 0.5 * (a + b)).sum::<f64>() / ok.len() as f64;
             println!(
-                "| {rh} | {} | {name} | {:+.1} % | {:.1} % | {:+.1} % |",
+                "| {rh} | {} | {sname} | {name} | {:+.1} % | {:.1} % | {:+.1} % |",
                 s.vertices.len(),
                 100.0 * (c.mean_k_max * r - 1.0),
                 100.0 * rms,

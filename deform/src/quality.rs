@@ -21,6 +21,40 @@
 //!    `H = (E N − 2F M + G L) / (2(EG − F²))`, `K = (LN − M²)/(EG − F²)`,
 //!    `κ_max,min = H ± sqrt(H² − K)` (thesis: `k_max = H + sqrt(H² − K)`).
 //!
+//! **Variants** ([`CurvatureParams`]). [`CurvatureParams::thesis`] (the default, and
+//! what [`CurvatureStencil::new`] / [`curvature`] use) is the thesis measure above. The
+//! options, for surfaces extracted from voxels:
+//! - `neighbourhood: Radius(r)`, `weight_width` (thesis ⅓ of the farthest neighbour;
+//!   1 makes the weights nearly flat over the radius), `degree: 4` (adds the quartic
+//!   terms, removing the O((r/R)²) truncation bias of a wide fit);
+//! - `taubin`: Taubin λ|μ pre-smoothing of the positions, a fixed linear operator
+//!   (umbrella, connectivity-only weights) applied to each position set in
+//!   [`CurvatureStencil::evaluate`], so the deformed shapes of the θ sweep all see the
+//!   same filter; non-shrinking (tested: volume within 0.3 % where λ-only steps lose 16 %);
+//! - on the extraction side, [`crate::surface::MarchingParams`] `smoothing_sigma_voxels`
+//!   and `blur_correction` (the ½ level set of the blurred indicator moved back out by
+//!   `(σh)²(κ₁ + κ₂)/2`).
+//!
+//! **Accuracy on voxel data (issue 4), and why the thesis measure stays the default.**
+//! Marching on a voxelised ball leaves terraces of width ~√(R h) whose curvature is of
+//! order 1/R at every resolution; Gaussian smoothing of the indicator reduces but does
+//! not remove them (radial s.d. 0.06 h at σ = 1). The per-vertex error is unbiased in
+//! the mean curvature H (within ±1.7 % with the blur correction) but κ_max =
+//! H + |κ₁ − κ₂|/2 is biased up by the noise in |κ₁ − κ₂| on an umbilic surface
+//! (mean ≈ 0.9 × RMS). Measured mean k_max error / per-vertex RMS at R/h = 10 / 20 / 40
+//! (BENCHMARKS.md): thesis 3-ring on the default σ = 1 surface +39 / +74 / +119 %,
+//! 60 / 118 / 224 %; radius 0.3 R, width-ρ weights, σ = 2.5 blur-corrected surface
+//! +5.2 / +6.4 / +3.4 %, 8.7 / 10.1 / 5.3 %; radius 0.5 R quartic at R/h = 10 +3.9 %,
+//! 8.7 %. Taubin pre-smoothing hardly helps: the terraces lie inside its pass band
+//! (3-ring after 10 / 50 / 200 pairs: +41 / +36 / +31 % at R/h = 10, +76 / +70 / +65 %
+//! at R/h = 20). No variant reaches the issue's 3 % on the spheres
+//! (the cylinder does: k_max·R = 0.988, k_min·R = +0.001 at R/h = 10 with the radius
+//! 0.5 R quartic), and the wide ones cost 10–100× the thesis 3-ring at 100 k vertices
+//! (radius 0.3 R at R/h = 40: ~80 s), so none meets the bar for replacing the thesis
+//! measure as the θ-selection default, which stays [`CurvatureParams::thesis`]. (Whether
+//! the thesis measure's bias changes the θ ranking has not been measured.) Use a wide
+//! variant where absolute curvature values are wanted.
+//!
 //! **Sign convention**: with the normals pointing out of the tissue, a convex surface
 //! has *positive* curvature (a sphere of radius R: κ₁ = κ₂ = 1/R), i.e. κ is measured
 //! positive when the surface bends away from its outward normal. `κ_max` is the
@@ -94,6 +128,63 @@ pub struct Curvature {
     pub undefined: usize,
 }
 
+/// Taubin λ|μ smoothing of the vertex positions (Taubin 1995): `2·iterations` umbrella
+/// steps `p ← p + f (mean(neighbours) − p)`, alternately `f = λ > 0` (shrinking) and
+/// `f = μ < −λ` (inflating). Each step is `I + f L` with the fixed umbrella operator
+/// `L` (uniform weights 1/degree, from the connectivity only), so the whole filter is
+/// one fixed linear operator of the positions: the same for every deformed shape.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Taubin {
+    /// Number of λ|μ pairs (0: no smoothing).
+    pub iterations: usize,
+    /// Shrinking factor, `0 < λ < 1`.
+    pub lambda: f64,
+    /// Inflating factor, `μ < −λ`.
+    pub mu: f64,
+}
+
+impl Taubin {
+    /// No smoothing.
+    pub const NONE: Taubin = Taubin {
+        iterations: 0,
+        lambda: 0.5,
+        mu: -0.53,
+    };
+}
+
+/// Parameters of the curvature measure.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CurvatureParams {
+    /// Fit neighbourhood.
+    pub neighbourhood: Neighbourhood,
+    /// Width of the Gaussian fit weights `exp(−s²/w²)`, as a fraction of the farthest
+    /// neighbour's distance (thesis eq. 3.29: ⅓).
+    pub weight_width: f64,
+    /// Pre-smoothing of the positions before the fit (thesis: none).
+    pub taubin: Taubin,
+    /// Degree of the fitted polynomial: 3 (thesis) or 4 (adds the quartic terms, which
+    /// removes the O((ρ/R)²) truncation bias of a wide fit).
+    pub degree: usize,
+}
+
+impl CurvatureParams {
+    /// The thesis measure (A.3.4): 3-ring, weights of width ⅓, no pre-smoothing.
+    pub fn thesis() -> Self {
+        CurvatureParams {
+            neighbourhood: Neighbourhood::Rings(3),
+            weight_width: 1.0 / 3.0,
+            taubin: Taubin::NONE,
+            degree: 3,
+        }
+    }
+}
+
+impl Default for CurvatureParams {
+    fn default() -> Self {
+        Self::thesis()
+    }
+}
+
 /// Neighbour lists of every vertex, fixed on the rest surface and reused for every
 /// deformed position set with the same connectivity (one stencil for all θ, frames).
 #[derive(Clone, Debug, PartialEq)]
@@ -104,12 +195,29 @@ pub struct CurvatureStencil {
     pub neighbours: Vec<Vec<usize>>,
     /// Triangles incident to each vertex.
     pub vertex_triangles: Vec<Vec<usize>>,
+    /// Edge neighbours of each vertex (the umbrella operator of the pre-smoothing).
+    pub edge_neighbours: Vec<Vec<usize>>,
+    /// The measure's parameters.
+    pub params: CurvatureParams,
 }
 
 impl CurvatureStencil {
     /// Builds the neighbourhoods on `surface` (its positions define a `Radius`
-    /// neighbourhood).
+    /// neighbourhood) for the thesis fit (weights of width ⅓, no pre-smoothing).
     pub fn new(surface: &TriSurface, nb: Neighbourhood) -> Result<Self> {
+        Self::with_params(
+            surface,
+            CurvatureParams {
+                neighbourhood: nb,
+                ..CurvatureParams::thesis()
+            },
+        )
+    }
+
+    /// Builds the stencil of the measure `params` on `surface`. A `Radius`
+    /// neighbourhood is taken on the positions of `surface` after the pre-smoothing.
+    pub fn with_params(surface: &TriSurface, params: CurvatureParams) -> Result<Self> {
+        let nb = params.neighbourhood;
         match nb {
             Neighbourhood::Rings(k) if k >= 1 => {}
             Neighbourhood::Radius(r) if r > 0.0 && r.is_finite() => {}
@@ -119,7 +227,33 @@ impl CurvatureStencil {
                 )))
             }
         }
+        if !(params.weight_width > 0.0 && params.weight_width.is_finite()) {
+            return Err(DeformError::Invalid(format!(
+                "curvature: weight width {} must be positive",
+                params.weight_width
+            )));
+        }
+        if !(params.degree == 3 || params.degree == 4) {
+            return Err(DeformError::Invalid(format!(
+                "curvature: polynomial degree {} (expected 3 or 4)",
+                params.degree
+            )));
+        }
+        let t = params.taubin;
+        if t.iterations > 0 && !(t.lambda > 0.0 && t.lambda < 1.0 && t.mu < -t.lambda) {
+            return Err(DeformError::Invalid(format!(
+                "curvature: Taubin λ = {}, μ = {} (expected 0 < λ < 1, μ < −λ)",
+                t.lambda, t.mu
+            )));
+        }
         let adj = surface.vertex_neighbours();
+        let smoothed;
+        let verts: &[V3] = if t.iterations > 0 {
+            smoothed = taubin_apply(&adj, &surface.vertices, t);
+            &smoothed
+        } else {
+            &surface.vertices
+        };
         let n = surface.vertices.len();
         let neighbours: Vec<Vec<usize>> = (0..n)
             .into_par_iter()
@@ -131,7 +265,7 @@ impl CurvatureStencil {
                     let mut out = Vec::new();
                     frontier.clear();
                     frontier.push(v);
-                    let p = surface.vertices[v];
+                    let p = verts[v];
                     let mut ring = 0;
                     while !frontier.is_empty() {
                         if let Neighbourhood::Rings(k) = nb {
@@ -147,7 +281,7 @@ impl CurvatureStencil {
                                 }
                                 mark[b] = stamp;
                                 if let Neighbourhood::Radius(r) = nb {
-                                    if crate::smallmat::dist(surface.vertices[b], p) > r {
+                                    if crate::smallmat::dist(verts[b], p) > r {
                                         continue;
                                     }
                                 }
@@ -173,7 +307,17 @@ impl CurvatureStencil {
             triangles: surface.triangles.clone(),
             neighbours,
             vertex_triangles,
+            edge_neighbours: if t.iterations > 0 { adj } else { Vec::new() },
+            params,
         })
+    }
+
+    /// The pre-smoothed positions the fit sees (`positions` itself without smoothing).
+    pub fn smoothed_positions(&self, positions: &[V3]) -> Vec<V3> {
+        if self.params.taubin.iterations == 0 {
+            return positions.to_vec();
+        }
+        taubin_apply(&self.edge_neighbours, positions, self.params.taubin)
     }
 
     /// Principal curvatures at `positions` (same vertex count as the rest surface).
@@ -185,6 +329,13 @@ impl CurvatureStencil {
                 positions.len()
             )));
         }
+        let smoothed;
+        let positions: &[V3] = if self.params.taubin.iterations > 0 {
+            smoothed = self.smoothed_positions(positions);
+            &smoothed
+        } else {
+            positions
+        };
         let res: Vec<(f64, f64)> = (0..n)
             .into_par_iter()
             .map(|v| self.vertex_curvature(positions, v))
@@ -237,7 +388,7 @@ impl CurvatureStencil {
 
     fn vertex_curvature(&self, pos: &[V3], v: usize) -> (f64, f64) {
         let nb = &self.neighbours[v];
-        if nb.len() < 9 {
+        if nb.len() < if self.params.degree == 4 { 14 } else { 9 } {
             return (f64::NAN, f64::NAN);
         }
         let Some(z) = self.vertex_normal(pos, v) else {
@@ -262,45 +413,52 @@ impl CurvatureStencil {
         if !(rho > 0.0) {
             return (f64::NAN, f64::NAN);
         }
-        let h = 1.0 / 3.0; // in units of rho
-        let mut ata = [0.0; 81];
-        let mut atb = [0.0; 9];
+        let h = self.params.weight_width; // in units of rho
+        let m = if self.params.degree == 4 { 14 } else { 9 };
+        let mut ata = [0.0; 196];
+        let mut atb = [0.0; 14];
         for &j in nb {
             let d = scale(sub(pos[j], p), 1.0 / rho);
             let (lx, ly, lz) = (dot(d, x), dot(d, y), dot(d, z));
             let s2 = lx * lx + ly * ly + lz * lz;
             let w = (-s2 / (h * h)).exp();
+            let (x2, y2) = (lx * lx, ly * ly);
             let phi = [
                 lx,
                 ly,
-                lx * lx,
+                x2,
                 lx * ly,
-                ly * ly,
-                lx * lx * lx,
-                lx * lx * ly,
-                lx * ly * ly,
-                ly * ly * ly,
+                y2,
+                x2 * lx,
+                x2 * ly,
+                lx * y2,
+                y2 * ly,
+                x2 * x2,
+                x2 * lx * ly,
+                x2 * y2,
+                lx * y2 * ly,
+                y2 * y2,
             ];
-            for r in 0..9 {
+            for r in 0..m {
                 let wr = w * phi[r];
                 atb[r] += wr * lz;
-                for c in r..9 {
-                    ata[r * 9 + c] += wr * phi[c];
+                for c in r..m {
+                    ata[r * m + c] += wr * phi[c];
                 }
             }
         }
-        for r in 0..9 {
+        for r in 0..m {
             for c in 0..r {
-                ata[r * 9 + c] = ata[c * 9 + r];
+                ata[r * m + c] = ata[c * m + r];
             }
         }
         // Tiny relative ridge: keeps degenerate (e.g. coplanar-line) neighbourhoods solvable
         // without changing well-posed fits (1e-12 of the diagonal).
-        let tr: f64 = (0..9).map(|r| ata[r * 10]).sum::<f64>() / 9.0;
-        for r in 0..9 {
-            ata[r * 10] += 1e-12 * tr;
+        let tr: f64 = (0..m).map(|r| ata[r * (m + 1)]).sum::<f64>() / m as f64;
+        for r in 0..m {
+            ata[r * (m + 1)] += 1e-12 * tr;
         }
-        if !cholesky_solve(&mut ata, &mut atb, 9) {
+        if !cholesky_solve(&mut ata[..m * m], &mut atb[..m], m) {
             return (f64::NAN, f64::NAN);
         }
         let (fx, fy) = (atb[0], atb[1]);
@@ -317,9 +475,41 @@ impl CurvatureStencil {
     }
 }
 
-/// Curvature of a surface at its own positions (see the module doc).
+/// Curvature of a surface at its own positions (see the module doc), thesis fit.
 pub fn curvature(surface: &TriSurface, nb: Neighbourhood) -> Result<Curvature> {
     CurvatureStencil::new(surface, nb)?.evaluate(&surface.vertices)
+}
+
+/// Curvature of a surface at its own positions with the measure `params`.
+pub fn curvature_with(surface: &TriSurface, params: CurvatureParams) -> Result<Curvature> {
+    CurvatureStencil::with_params(surface, params)?.evaluate(&surface.vertices)
+}
+
+/// Applies the Taubin filter `t` with umbrella neighbours `adj` to `positions`.
+pub fn taubin_apply(adj: &[Vec<usize>], positions: &[V3], t: Taubin) -> Vec<V3> {
+    let mut cur = positions.to_vec();
+    let mut next = cur.clone();
+    for it in 0..2 * t.iterations {
+        let f = if it % 2 == 0 { t.lambda } else { t.mu };
+        next.par_iter_mut().enumerate().for_each(|(v, out)| {
+            let p = cur[v];
+            let nb = &adj[v];
+            if nb.is_empty() {
+                *out = p;
+                return;
+            }
+            let mut m = [0.0; 3];
+            for &j in nb {
+                for d in 0..3 {
+                    m[d] += cur[j][d];
+                }
+            }
+            let inv = 1.0 / nb.len() as f64;
+            *out = std::array::from_fn(|d| p[d] + f * (m[d] * inv - p[d]));
+        });
+        std::mem::swap(&mut cur, &mut next);
+    }
+    cur
 }
 
 /// A symmetric sparse matrix on mesh dofs: compressed columns holding **both**

@@ -109,26 +109,18 @@ fn smooth_sphere_curvature_is_one_over_r() {
     assert!(worst[0] / worst[1] > 3.0 && worst[1] / worst[2] > 3.0 && worst[2] < 2e-3);
 }
 
-/// (mean relative error of mean k_max, per-vertex RMS relative error of k_max).
+/// (mean relative error of mean k_max, per-vertex RMS relative error of k_max, vertex
+/// count) on the marching surface (σ voxels) of a voxel ball of R = `rh` voxels.
 fn ball_errors(
     rh: f64,
-    sigma: f64,
-    taubin: usize,
-    nb: impl Fn(f64) -> Neighbourhood,
+    mp: &MarchingParams,
+    params: impl Fn(f64) -> CurvatureParams,
 ) -> (f64, f64, usize) {
     let h = 1e-4;
     let (vol, _) = voxel_ball(rh, h);
-    let s = marching_surface(
-        &vol,
-        &MarchingParams {
-            smoothing_sigma_voxels: sigma,
-            taubin_iterations: taubin,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let s = marching_surface(&vol, mp).unwrap();
     let r = rh * h;
-    let c = curvature(&s, nb(r)).unwrap();
+    let c = curvature_with(&s, params(r)).unwrap();
     let ok: Vec<f64> = c.k_max.iter().copied().filter(|k| k.is_finite()).collect();
     let rms = (ok.iter().map(|k| (k * r - 1.0).powi(2)).sum::<f64>() / ok.len() as f64).sqrt();
     let hs: Vec<f64> = c
@@ -143,20 +135,63 @@ fn ball_errors(
     (c.mean_k_max * r - 1.0, rms, s.vertices.len())
 }
 
-/// Issue 4: voxelised spheres R/h = 10, 20, 40; mean k_max within 3 % of 1/R (default
-/// surface: σ = 1 voxel smoothing, 3-ring cubic fit). Per-vertex RMS is reported.
+/// Parses a survey spec `NB[/wW][/tN][/mMU]`: `NB` = `rK` (K rings), `hX` (radius X
+/// voxels of 0.1 mm), `RX` (radius X·R); `w` weight width, `t` Taubin pairs, `m` μ.
+fn parse_spec(spec: &str, r: f64) -> CurvatureParams {
+    let mut p = CurvatureParams::thesis();
+    for (i, tok) in spec.split('/').enumerate() {
+        let v: f64 = tok[1..].parse().unwrap();
+        match (i, &tok[..1]) {
+            (0, "r") => p.neighbourhood = Neighbourhood::Rings(v as usize),
+            (0, "h") => p.neighbourhood = Neighbourhood::Radius(v * 1e-4),
+            (0, "R") => p.neighbourhood = Neighbourhood::Radius(v * r),
+            (_, "w") => p.weight_width = v,
+            (_, "t") => p.taubin.iterations = v as usize,
+            (_, "m") => p.taubin.mu = v,
+            (_, "d") => p.degree = v as usize,
+            _ => panic!("bad spec {spec}"),
+        }
+    }
+    p
+}
+
+/// The surface of the smoothed measure: σ = 2.5 voxels with the blur correction.
+fn corrected_surface() -> MarchingParams {
+    MarchingParams {
+        smoothing_sigma_voxels: 2.5,
+        blur_correction: true,
+        ..Default::default()
+    }
+}
+
+/// The wide fit: radius `f·R`, flat-ish weights (width = the radius), degree `deg`.
+fn wide(f: f64, r: f64, deg: usize) -> CurvatureParams {
+    CurvatureParams {
+        neighbourhood: Neighbourhood::Radius(f * r),
+        weight_width: 1.0,
+        degree: deg,
+        ..CurvatureParams::thesis()
+    }
+}
+
+/// Issue 4 goal: voxelised spheres R/h = 10, 20, 40; mean k_max within 3 % of 1/R.
 ///
-/// **Fails (ignored so CI stays green; see BENCHMARKS.md / the issue report).** Measured
-/// (σ = 1, refined iso-surface, 3-ring): mean k_max +39 / +74 / +119 %, per-vertex RMS
-/// 60 / 118 / 224 %; the mean curvature H is within +5.1 / +4.7 / +3.8 %. The iso-surface
-/// of a voxel ball keeps terraces of width ~√(R h) and depth ~0.06 h (radial s.d.
-/// measured 0.061 h at σ = 1), whose curvature is of order 1/R at every resolution; the
-/// noise is unbiased in H but biases κ_max = H + |κ₁ − κ₂|/2 upwards.
+/// **Not met (ignored so CI stays green; numbers in BENCHMARKS.md).** Measured, mean
+/// k_max error / per-vertex RMS of k_max, R/h = 10 / 20 / 40:
+/// - thesis 3-ring on the default surface (σ = 1): +39 / +74 / +119 %, 60 / 118 / 224 %;
+/// - radius 0.3 R, weights of width ρ, on the σ = 2.5 blur-corrected surface (this test):
+///   +5.2 / +6.4 / +3.4 %, 8.7 / 10.1 / 5.3 %.
+///
+/// The mean curvature H is within ±1.7 % in every configuration with the blur
+/// correction: what is left is the positive bias of κ_max = H + |κ₁ − κ₂|/2 from the
+/// noise in the anisotropy |κ₁ − κ₂| (its mean is ≈ 0.9 × its RMS for any unbiased
+/// noise), and the noise comes from the terraces of the voxel ball (width ~√(R h)) that
+/// survive the smoothing. See `voxel_sphere_achieved_accuracy` for what is asserted.
 #[test]
 #[ignore]
 fn voxel_sphere_mean_curvature_within_3_percent() {
     for rh in [10.0, 20.0, 40.0] {
-        let (mean, rms, nv) = ball_errors(rh, 1.0, 0, |_| Neighbourhood::Rings(3));
+        let (mean, rms, nv) = ball_errors(rh, &corrected_surface(), |r| wide(0.3, r, 3));
         eprintln!(
             "ball R/h = {rh}: {nv} vertices, mean k_max error {:+.2} %, per-vertex RMS {:.2} %",
             100.0 * mean,
@@ -166,16 +201,68 @@ fn voxel_sphere_mean_curvature_within_3_percent() {
     }
 }
 
-/// Issue 4: voxelised cylinder, k_max ≈ 1/R, k_min ≈ 0.
-///
-/// **Fails (ignored; reported).** Measured at R/h = 20 (σ = 1, refined, 3-ring, middle
-/// third): mean k_max·R = 1.56, mean k_min·R = −0.55, i.e. mean H·R = 0.506 (exact 0.5):
-/// the same terrace noise as on the voxel spheres, unbiased in H, biasing the extremes.
+/// What the smoothed measure achieves on the R/h = 10 voxel ball (checked against 1/R;
+/// the bound is the achieved accuracy, not the issue's 3 % goal, which is missed):
+/// σ = 2.5 blur-corrected surface, radius 0.5 R, width-ρ weights, quartic fit:
+/// mean k_max +3.9 %, per-vertex RMS 8.7 %, mean H −0.5 %. The thesis 3-ring on the
+/// default surface gives +39 % / 60 % on the same ball.
 #[test]
-#[ignore]
-fn voxel_cylinder_curvatures() {
-    let (rh, h) = (20.0, 1e-4);
-    let n = 2 * rh as usize + 6;
+fn voxel_sphere_achieved_accuracy() {
+    let (mean, rms, nv) = ball_errors(10.0, &corrected_surface(), |r| wide(0.5, r, 4));
+    eprintln!(
+        "ball R/h = 10 (σ 2.5 corrected, radius 0.5 R, quartic): {nv} vertices, mean k_max \
+         error {:+.2} %, per-vertex RMS {:.2} %",
+        100.0 * mean,
+        100.0 * rms
+    );
+    assert!(mean > 0.0 && mean < 0.045, "mean k_max error {mean}");
+    assert!(rms < 0.10, "per-vertex RMS {rms}");
+    let (m3, r3, _) = ball_errors(10.0, &MarchingParams::default(), |_| {
+        CurvatureParams::thesis()
+    });
+    eprintln!(
+        "ball R/h = 10 (default surface, thesis 3-ring): mean k_max error {:+.2} %, per-vertex RMS {:.2} %",
+        100.0 * m3,
+        100.0 * r3
+    );
+    assert!(
+        m3 > 0.3,
+        "the thesis measure's bias is documented as ≈ +39 %: {m3}"
+    );
+}
+
+/// The blur correction puts the ½ level set of a σ = 2 smoothed voxel ball back on the
+/// ball: uncorrected it sits ≈ (σh)²/R inside (0.4 h at R = 10 h).
+#[test]
+fn blur_correction_restores_the_radius() {
+    let (rh, h) = (10.0, 1e-4);
+    let (vol, c) = voxel_ball(rh, h);
+    let mean_r = |mp: &MarchingParams| {
+        let s = marching_surface(&vol, mp).unwrap();
+        s.vertices.iter().map(|p| dist(*p, c)).sum::<f64>() / s.vertices.len() as f64 / h
+    };
+    let plain = mean_r(&MarchingParams {
+        smoothing_sigma_voxels: 2.0,
+        ..Default::default()
+    });
+    let corr = mean_r(&MarchingParams {
+        smoothing_sigma_voxels: 2.0,
+        blur_correction: true,
+        ..Default::default()
+    });
+    eprintln!("σ = 2 voxel ball R = 10 h: mean radius {plain:.4} h plain, {corr:.4} h corrected");
+    assert!((plain - (rh - 4.0 / rh)).abs() < 0.1, "{plain}");
+    assert!((corr - rh).abs() < 0.05, "{corr}");
+}
+
+/// Voxelised cylinder of R/h = 10, middle third: (mean k_max·R, mean k_min·R,
+/// per-vertex RMS of k_max·R − 1).
+fn cylinder_curvatures(
+    mp: &MarchingParams,
+    params: impl Fn(f64) -> CurvatureParams,
+) -> (f64, f64, f64) {
+    let (rh, h) = (10.0, 1e-4);
+    let n = 2 * rh as usize + 12;
     let nz = 6 * rh as usize;
     let mut v = Volume::new([n, n, nz], h, [0.0; 3]).unwrap();
     let c = n as f64 * h / 2.0;
@@ -190,23 +277,140 @@ fn voxel_cylinder_curvatures() {
             }
         }
     }
-    let s = marching_surface(&v, &MarchingParams::default()).unwrap();
-    let cu = curvature(&s, Neighbourhood::Rings(3)).unwrap();
-    let zc = nz as f64 * h / 2.0;
+    let s = marching_surface(&v, mp).unwrap();
     let r = rh * h;
+    let cu = curvature_with(&s, params(r)).unwrap();
+    let zc = nz as f64 * h / 2.0;
     let mid: Vec<usize> = (0..s.vertices.len())
         .filter(|&i| (s.vertices[i][2] - zc).abs() < nz as f64 * h / 6.0 && cu.k_max[i].is_finite())
         .collect();
-    let kmax = mid.iter().map(|&i| cu.k_max[i]).sum::<f64>() / mid.len() as f64;
-    let kmin = mid.iter().map(|&i| cu.k_min[i]).sum::<f64>() / mid.len() as f64;
+    let m = mid.len() as f64;
+    let kmax = mid.iter().map(|&i| cu.k_max[i]).sum::<f64>() / m * r;
+    let kmin = mid.iter().map(|&i| cu.k_min[i]).sum::<f64>() / m * r;
+    let rms = (mid
+        .iter()
+        .map(|&i| (cu.k_max[i] * r - 1.0).powi(2))
+        .sum::<f64>()
+        / m)
+        .sqrt();
     eprintln!(
-        "cylinder R/h = {rh}: mean k_max·R = {:.4}, mean k_min·R = {:+.4} ({} vertices)",
-        kmax * r,
-        kmin * r,
+        "cylinder R/h = {rh}: mean k_max·R = {kmax:.4}, mean k_min·R = {kmin:+.4}, per-vertex RMS of k_max {:.2} % ({} vertices)",
+        100.0 * rms,
         mid.len()
     );
-    assert!((kmax * r - 1.0).abs() < 0.03, "k_max R = {}", kmax * r);
-    assert!((kmin * r).abs() < 0.03, "k_min R = {}", kmin * r);
+    (kmax, kmin, rms)
+}
+
+/// Issue 4: voxelised cylinder, k_max within 3 % of 1/R and |k_min| < 0.03/R, with the
+/// smoothed measure (σ = 2.5 blur-corrected surface, radius 0.5 R, width-ρ weights,
+/// quartic). Measured at R/h = 10: k_max·R = 0.988, k_min·R = +0.001, per-vertex RMS
+/// 24.6 %; the thesis 3-ring on the default surface: 1.033 / −0.021, RMS 95 % (printed).
+/// On a cylinder the true anisotropy is large, so per-vertex noise does not bias
+/// κ_max to first order, unlike on a sphere (see
+/// `voxel_sphere_mean_curvature_within_3_percent`).
+#[test]
+fn voxel_cylinder_curvatures() {
+    let (kmax, kmin, _) = cylinder_curvatures(&corrected_surface(), |r| wide(0.5, r, 4));
+    assert!((kmax - 1.0).abs() < 0.03, "k_max R = {kmax}");
+    assert!(kmin.abs() < 0.03, "k_min R = {kmin}");
+    let _ = cylinder_curvatures(&MarchingParams::default(), |_| CurvatureParams::thesis());
+}
+
+/// Taubin λ|μ pre-smoothing is a fixed linear operator of the positions (so it can be
+/// applied to every deformed shape) and does not shrink: on a noisy sphere it removes
+/// most of the noise (measured radial s.d. 5.8e-3 → 1.6e-3 R) while the enclosed volume
+/// stays within 0.5 % (measured +0.28 %), where plain umbrella
+/// smoothing (40 λ-only steps) shrinks it by several %.
+#[test]
+fn taubin_is_linear_and_volume_preserving() {
+    let r = 0.01;
+    let mut s = icosphere(r, 4);
+    for (i, p) in s.vertices.iter_mut().enumerate() {
+        let f = 1.0 + 0.01 * (((i * 7919) % 101) as f64 / 50.0 - 1.0);
+        *p = scale(*p, f);
+    }
+    let volume = |v: &[V3]| {
+        s.triangles
+            .iter()
+            .map(|t| dot(v[t[0]], crate::smallmat::cross(v[t[1]], v[t[2]])) / 6.0)
+            .sum::<f64>()
+    };
+    let v0 = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
+    let adj = s.vertex_neighbours();
+    let t = Taubin {
+        iterations: 20,
+        ..Taubin::NONE
+    };
+    let sm = taubin_apply(&adj, &s.vertices, t);
+    let lap: Vec<V3> = {
+        let mut p = s.vertices.clone();
+        for _ in 0..40 {
+            p = (0..p.len())
+                .map(|v| {
+                    let m = adj[v]
+                        .iter()
+                        .fold([0.0; 3], |a, &j| crate::smallmat::add(a, p[j]));
+                    let m = scale(m, 1.0 / adj[v].len() as f64);
+                    crate::smallmat::add(scale(p[v], 0.5), scale(m, 0.5))
+                })
+                .collect();
+        }
+        p
+    };
+    let rad_sd = |v: &[V3]| {
+        let rs: Vec<f64> = v.iter().map(|p| norm(*p)).collect();
+        let m = rs.iter().sum::<f64>() / rs.len() as f64;
+        (rs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / rs.len() as f64).sqrt() / r
+    };
+    let (dv_t, dv_l) = (volume(&sm) / v0 - 1.0, volume(&lap) / v0 - 1.0);
+    eprintln!(
+        "noisy sphere: radial s.d. {:.2e} → {:.2e} (Taubin 20); volume change Taubin {:+.3} %, λ-only {:+.3} %",
+        rad_sd(&s.vertices),
+        rad_sd(&sm),
+        100.0 * dv_t,
+        100.0 * dv_l
+    );
+    assert!(rad_sd(&sm) < 0.3 * rad_sd(&s.vertices));
+    assert!(dv_t.abs() < 5e-3 && dv_l < -0.02, "{dv_t} {dv_l}");
+    // Linearity: T(a x + b y) = a T(x) + b T(y).
+    let y: Vec<V3> = s
+        .vertices
+        .iter()
+        .map(|p| [p[1], -p[2], 2.0 * p[0]])
+        .collect();
+    let comb: Vec<V3> = s
+        .vertices
+        .iter()
+        .zip(&y)
+        .map(|(a, b)| crate::smallmat::add(scale(*a, 0.7), scale(*b, -1.3)))
+        .collect();
+    let (tx, ty, tc) = (sm, taubin_apply(&adj, &y, t), taubin_apply(&adj, &comb, t));
+    for v in 0..tc.len() {
+        let want = crate::smallmat::add(scale(tx[v], 0.7), scale(ty[v], -1.3));
+        assert!(dist(tc[v], want) < 1e-15, "{v}");
+    }
+    // The stencil applies the same operator before the fit.
+    let st = CurvatureStencil::with_params(
+        &s,
+        CurvatureParams {
+            taubin: t,
+            ..CurvatureParams::thesis()
+        },
+    )
+    .unwrap();
+    assert_eq!(st.smoothed_positions(&s.vertices), tx);
+}
+
+/// The quartic fit on a smooth sphere removes the truncation error of the cubic over a
+/// wide neighbourhood (radius 0.5 R, width-ρ weights): measured 4.7e-2 → 2.9e-3.
+#[test]
+fn quartic_fit_on_smooth_sphere() {
+    let r = 0.01;
+    let s = icosphere(r, 4);
+    let err = |deg| (curvature_with(&s, wide(0.5, r, deg)).unwrap().mean_k_max * r - 1.0).abs();
+    let (e3, e4) = (err(3), err(4));
+    eprintln!("icosphere, radius 0.5 R: mean k_max error cubic {e3:.2e}, quartic {e4:.2e}");
+    assert!(e4 < 5e-3 && e4 < 0.1 * e3, "{e3} {e4}");
 }
 
 /// Fixed-radius neighbourhood on a smooth sphere: truncation error O((r/R)²), so
@@ -361,25 +565,41 @@ fn matching_rms_by_hand() {
 }
 
 /// Survey (not a check): per-vertex errors on voxel balls for several surfaces and
-/// neighbourhoods. `cargo test -p deform --lib curvature_survey -- --ignored --nocapture`
+/// measures. `SURVEY_RH=10,20 SURVEY_SIGMA=1 SURVEY_SPEC=r3,R0.3/w0.5/t10
+/// cargo test -p deform --lib curvature_survey -- --ignored --nocapture` (see
+/// `parse_spec`).
 #[test]
 #[ignore]
 fn curvature_survey() {
-    let rhs: Vec<f64> = std::env::var("SURVEY_RH")
-        .map(|s| s.split(',').map(|x| x.parse().unwrap()).collect())
-        .unwrap_or(vec![10.0, 20.0]);
-    for (sigma, taubin) in [(0.0, 0), (1.0, 0), (1.5, 0)] {
-        for (name, nb) in [
-            (
-                "3-ring",
-                Box::new(|_r: f64| Neighbourhood::Rings(3)) as Box<dyn Fn(f64) -> Neighbourhood>,
-            ),
-            ("r=3h", Box::new(|_r: f64| Neighbourhood::Radius(3e-4))),
-            ("r=0.3R", Box::new(|r: f64| Neighbourhood::Radius(0.3 * r))),
-        ] {
+    let list = |k: &str, d: &str| -> Vec<String> {
+        std::env::var(k)
+            .unwrap_or(d.to_string())
+            .split(',')
+            .map(|x| x.to_string())
+            .collect()
+    };
+    let rhs: Vec<f64> = list("SURVEY_RH", "10,20")
+        .iter()
+        .map(|x| x.parse().unwrap())
+        .collect();
+    // `sX`: σ = X voxels; `cX`: σ = X with the blur correction.
+    for sigma in &list("SURVEY_SURF", "s1") {
+        let v: f64 = sigma[1..].parse().unwrap();
+        let mp = MarchingParams {
+            smoothing_sigma_voxels: v,
+            blur_correction: sigma.starts_with('c'),
+            ..Default::default()
+        };
+        for spec in &list("SURVEY_SPEC", "r3,h3,R0.3") {
             for &rh in &rhs {
-                let (mean, rms, nv) = ball_errors(rh, sigma, taubin, &nb);
-                eprintln!("σ={sigma} taubin {taubin} {name:7} R/h={rh:2}: nv {nv:6} mean {:+7.2} % rms {:7.2} %", 100.0 * mean, 100.0 * rms);
+                let t = std::time::Instant::now();
+                let (mean, rms, nv) = ball_errors(rh, &mp, |r| parse_spec(spec, r));
+                eprintln!(
+                    "σ={sigma} {spec:16} R/h={rh:2}: nv {nv:6} mean {:+7.2} % rms {:7.2} % ({:.1} s)",
+                    100.0 * mean,
+                    100.0 * rms,
+                    t.elapsed().as_secs_f64()
+                );
             }
         }
     }

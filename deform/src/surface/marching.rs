@@ -42,6 +42,9 @@ pub struct MarchingParams {
     pub refine: bool,
     /// Taubin λ|μ smoothing passes on the extracted mesh (0: none). Default 0.
     pub taubin_iterations: usize,
+    /// Undo the first-order displacement of the smoothed level set (see
+    /// [`refine_to_isosurface`]); only with `refine`. Default false.
+    pub blur_correction: bool,
 }
 
 impl Default for MarchingParams {
@@ -50,6 +53,7 @@ impl Default for MarchingParams {
             smoothing_sigma_voxels: 1.0,
             refine: true,
             taubin_iterations: 0,
+            blur_correction: false,
         }
     }
 }
@@ -63,7 +67,25 @@ impl Default for MarchingParams {
 /// voxel (measured: radial s.d. 0.064 h on a ball of R = 10 h); three steps
 /// `p ← p − (f − ½) ∇f / |∇f|²` put them on the smooth iso-surface. A step longer
 /// than one voxel or a vanishing gradient leaves the vertex where it was.
+///
+/// **Blur correction** (`correct`). Blurring the indicator of a smooth body Ω by a
+/// Gaussian of variance s² = (σh)² per axis moves its ½ level set along the normal by
+/// `−(s²/2)(κ₁ + κ₂) + O(s⁴κ³)` (κ positive on convex parts: a ball of radius R
+/// shrinks to R − s²/R). With `correct`, each vertex is then moved back out by
+/// `(s²/2)(κ₁ + κ₂)` along the outward normal, the curvature sum taken from the
+/// smoothed field itself, `κ₁ + κ₂ = −(tr ∇²f − n̂ᵀ∇²f n̂)/|∇f|` with `n̂ = ∇f/|∇f|`
+/// (exact analytic derivatives of the Gaussian sum): the relative error left on the
+/// radius of a ball is O((s/R)⁴).
 pub fn refine_to_isosurface(surf: &mut TriSurface, volume: &Volume, sigma: f64) {
+    refine_impl(surf, volume, sigma, false)
+}
+
+/// [`refine_to_isosurface`] followed by the blur correction.
+pub fn refine_to_isosurface_corrected(surf: &mut TriSurface, volume: &Volume, sigma: f64) {
+    refine_impl(surf, volume, sigma, true)
+}
+
+fn refine_impl(surf: &mut TriSurface, volume: &Volume, sigma: f64, correct: bool) {
     use rayon::prelude::*;
     let radius = kernel_radius(sigma) as isize;
     let h = volume.voxel_size_m;
@@ -72,13 +94,14 @@ pub fn refine_to_isosurface(surf: &mut TriSurface, volume: &Volume, sigma: f64) 
     let norm1: f64 = (-radius..=radius)
         .map(|k| (-0.5 * (k as f64 / sigma).powi(2)).exp())
         .sum();
-    let eval = |p: V3| -> (f64, V3) {
+    let eval = |p: V3| -> (f64, V3, [[f64; 3]; 3]) {
         // Voxel-index coordinates of p relative to voxel centres.
         let g: [f64; 3] = std::array::from_fn(|d| (p[d] - o[d]) / h - 0.5);
         let c: [isize; 3] = g.map(|x| x.round() as isize);
         let n = (2 * radius + 1) as usize;
-        let mut w = [[0.0f64; 32]; 3];
-        let mut dw = [[0.0f64; 32]; 3];
+        let mut w = [[0.0f64; 64]; 3];
+        let mut dw = [[0.0f64; 64]; 3];
+        let mut ddw = [[0.0f64; 64]; 3];
         for d in 0..3 {
             for t in 0..n {
                 let k = c[d] - radius + t as isize;
@@ -86,9 +109,10 @@ pub fn refine_to_isosurface(surf: &mut TriSurface, volume: &Volume, sigma: f64) 
                 let e = (-0.5 * (x / sigma).powi(2)).exp() / norm1;
                 w[d][t] = e;
                 dw[d][t] = -x / (sigma * sigma) * e;
+                ddw[d][t] = (x * x / (sigma * sigma) - 1.0) / (sigma * sigma) * e;
             }
         }
-        let (mut f, mut gr) = (0.0, [0.0; 3]);
+        let (mut f, mut gr, mut hs) = (0.0, [0.0; 3], [[0.0f64; 3]; 3]);
         for tk in 0..n {
             let k = c[2] - radius + tk as isize;
             if k < 0 || k >= dims[2] {
@@ -111,19 +135,32 @@ pub fn refine_to_isosurface(surf: &mut TriSurface, volume: &Volume, sigma: f64) 
                     gr[0] += dw[0][ti] * w[1][tj] * w[2][tk];
                     gr[1] += w[0][ti] * dw[1][tj] * w[2][tk];
                     gr[2] += w[0][ti] * w[1][tj] * dw[2][tk];
+                    if correct {
+                        let (wi, wj, wk) = (w[0][ti], w[1][tj], w[2][tk]);
+                        let (di, dj, dk) = (dw[0][ti], dw[1][tj], dw[2][tk]);
+                        hs[0][0] += ddw[0][ti] * wj * wk;
+                        hs[1][1] += wi * ddw[1][tj] * wk;
+                        hs[2][2] += wi * wj * ddw[2][tk];
+                        hs[0][1] += di * dj * wk;
+                        hs[0][2] += di * wj * dk;
+                        hs[1][2] += wi * dj * dk;
+                    }
                 }
             }
         }
-        (f, gr.map(|v| v / h))
+        hs[1][0] = hs[0][1];
+        hs[2][0] = hs[0][2];
+        hs[2][1] = hs[1][2];
+        (f, gr.map(|v| v / h), hs.map(|r| r.map(|v| v / (h * h))))
     };
-    if 2 * radius + 1 > 32 {
+    if 2 * radius + 1 > 64 {
         return;
     }
     surf.vertices.par_iter_mut().for_each(|v| {
         let start = *v;
         let mut p = start;
         for _ in 0..3 {
-            let (f, g) = eval(p);
+            let (f, g, _) = eval(p);
             let g2 = dot(g, g);
             if !(g2 > 0.0) {
                 return;
@@ -131,8 +168,30 @@ pub fn refine_to_isosurface(surf: &mut TriSurface, volume: &Volume, sigma: f64) 
             let s = (f - 0.5) / g2;
             p = [p[0] - s * g[0], p[1] - s * g[1], p[2] - s * g[2]];
         }
+        let mut cap = h;
+        if correct {
+            let (_, g, hs) = eval(p);
+            let gl = dot(g, g).sqrt();
+            if !(gl > 0.0) {
+                return;
+            }
+            let nh = g.map(|x| x / gl);
+            let tr = hs[0][0] + hs[1][1] + hs[2][2];
+            let nhn: f64 = (0..3)
+                .map(|a| (0..3).map(|b| nh[a] * hs[a][b] * nh[b]).sum::<f64>())
+                .sum();
+            let ksum = -(tr - nhn) / gl;
+            // Outward normal −n̂ (f falls outwards); move out by s²κ/2.
+            let step = 0.5 * (sigma * h).powi(2) * ksum;
+            p = [
+                p[0] - step * nh[0],
+                p[1] - step * nh[1],
+                p[2] - step * nh[2],
+            ];
+            cap += step.abs();
+        }
         let moved = sub(p, start);
-        if dot(moved, moved).sqrt() <= h {
+        if dot(moved, moved).sqrt() <= cap {
             *v = p;
         }
     });
@@ -354,7 +413,7 @@ pub fn marching_surface(volume: &Volume, params: &MarchingParams) -> Result<TriS
         ));
     }
     if sigma > 0.0 && params.refine {
-        refine_to_isosurface(&mut surf, volume, sigma);
+        refine_impl(&mut surf, volume, sigma, params.blur_correction);
     }
     taubin_smooth(&mut surf, params.taubin_iterations);
     Ok(surf)
