@@ -44,6 +44,12 @@ pub struct Args {
     /// `auto` (the threshold rule of thesis ch. 4) or a value of θ.
     #[arg(long, default_value = "auto")]
     pub theta: ThetaRule,
+    /// θ sweep `LOW,HIGH` (log-spaced).
+    #[arg(long, default_value = "1e-3,1e6")]
+    pub theta_range: String,
+    /// Number of θ values in the sweep.
+    #[arg(long, default_value_t = 64)]
+    pub theta_count: usize,
     /// Threshold of the normalised smoothness that picks θ.
     #[arg(long, default_value_t = 0.25)]
     pub threshold: f64,
@@ -99,6 +105,14 @@ pub fn run(a: Args) -> Result<()> {
             format!("--antitragus-top-mm `{s}`: expected `auto` or a height in mm")
         })?),
     };
+    let range: Vec<f64> = a
+        .theta_range
+        .split(',')
+        .map(|v| v.trim().parse::<f64>())
+        .collect::<std::result::Result<_, _>>()
+        .ok()
+        .filter(|v: &Vec<f64>| v.len() == 2)
+        .with_context(|| format!("--theta-range `{}`: expected LOW,HIGH", a.theta_range))?;
     let flags = Path::new("command line");
     let fit = check_fit(
         &FitSection {
@@ -109,6 +123,8 @@ pub fn run(a: Args) -> Result<()> {
             reference_frame: a.reference_frame,
             pixel_sigma_px: a.pixel_sigma_px,
             antitragus_top_mm: antitragus,
+            theta_range: [range[0], range[1]],
+            theta_count: a.theta_count,
             ..FitSection::default()
         },
         flags,

@@ -10,9 +10,12 @@
 //!   on c; one Cholesky per frame is the price.
 //! * **Covariance weighting** (eq. 3.51): `S_r = Σ_r⁻¹` with Σ_r the stereo covariance
 //!   rotated into the CT frame (`Rᵀ Σ R`, R the CT → camera rotation of the
-//!   registration), scaled by one factor so that the mean of `trace(S_r)/3` is 1. The
-//!   relative weights are the error model's; the overall scale stays that of S = I, so
-//!   θ means the same under both weightings.
+//!   registration), scaled by one factor so that the mean over landmarks of the
+//!   *smallest* eigenvalue of S_r is 1: the least-trusted direction (the viewing axis,
+//!   ~10× the lateral standard deviation) is weighted as with S = I and the better-seen
+//!   directions more. The relative weights are the error model's. (Normalising the mean
+//!   trace instead puts the viewing axis at ~1 % weight, so its match saturates only at
+//!   θ ~100× larger and the default sweep 10⁻³…10⁶ no longer reaches saturation.)
 //! * **Smoothness above the antitragus**: `"auto"` aligns the marching-cubes surface by
 //!   PCA and sweeps a plane down (A.3.1, A.3.3); a number is a CT-frame z height.
 //!   Energy = `gᵀ(ΦᵀK_srfΦ)g` on the boundary quads above it (eq. 3.30–3.45; the quads
@@ -330,7 +333,9 @@ impl<'a> FitContext<'a> {
                     ..SelectParams::default()
                 };
                 let s = select_theta(&self.thetas, &smooth, undeformed, &params)
-                    .with_context(|| format!("frame {frame}: θ selection"))?;
+                    .with_context(|| {
+                        format!("frame {frame}: θ selection (the sweep is set by fit.theta_range, `pinna fit --theta-range`)")
+                    })?;
                 (s.theta, s.normalised, s.fitted)
             }
         };
@@ -407,20 +412,20 @@ fn rotate_to_ct(r: &M3, cov: &M3) -> M3 {
     })
 }
 
-/// `S_r = s·Σ_r⁻¹` with s such that the mean of `trace(S_r)/3` is 1 (module doc).
+/// `S_r = s·Σ_r⁻¹` with s such that the mean smallest eigenvalue of S_r is 1 (module doc).
 fn normalised_inverse_covariances(cov: &[M3]) -> Result<Weights> {
     let Weights::Blocks(mut blocks) = Weights::from_covariances(cov)? else {
         unreachable!("from_covariances gives blocks")
     };
-    let mean_trace: f64 = blocks
+    let mean_smallest: f64 = blocks
         .iter()
-        .map(|b| (b[0][0] + b[1][1] + b[2][2]) / 3.0)
+        .map(|b| deform::smallmat::sym_eigen3(b).0[0])
         .sum::<f64>()
         / blocks.len() as f64;
     for b in &mut blocks {
         for row in b.iter_mut() {
             for v in row.iter_mut() {
-                *v /= mean_trace;
+                *v /= mean_smallest;
             }
         }
     }
@@ -478,18 +483,18 @@ mod tests {
     }
 
     #[test]
-    fn covariance_rotates_like_a_tensor_and_weights_average_to_one() {
+    fn covariance_rotates_like_a_tensor_and_the_least_trusted_direction_has_unit_weight() {
         // Rotation by 90° about z: camera x = CT y. A covariance long along camera z
         // stays along z; one long along camera x becomes long along CT y.
         let r = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]];
         let cov = [[4.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 9.0]];
         let c = rotate_to_ct(&r, &cov);
         assert_eq!(c, [[1.0, 0.0, 0.0], [0.0, 4.0, 0.0], [0.0, 0.0, 9.0]]);
+        // Both have smallest inverse variance 1/9 (along z): scaled to 1.
         let w = normalised_inverse_covariances(&[cov, c]).unwrap();
         let Weights::Blocks(b) = w else { panic!() };
-        let mean: f64 = b.iter().map(|m| m[0][0] + m[1][1] + m[2][2]).sum::<f64>() / 6.0;
-        assert!((mean - 1.0).abs() < 1e-14);
+        assert!((b[0][2][2] - 1.0).abs() < 1e-12 && (b[1][2][2] - 1.0).abs() < 1e-12);
         // Relative weights are the inverse variances: 1/4 : 1 : 1/9 along x, y, z.
-        assert!((b[0][0][0] / b[0][1][1] - 0.25).abs() < 1e-14);
+        assert!((b[0][0][0] - 9.0 / 4.0).abs() < 1e-12 && (b[0][1][1] - 9.0).abs() < 1e-12);
     }
 }
