@@ -177,7 +177,10 @@ pub fn run(a: Args) -> Result<()> {
             current = fi;
         }
         if it.is_multiple_of(10) || it == 1 {
-            bar.status(format!("{:.0} Hz: iteration {it}, residual {r:.2e}", freqs[fi]));
+            bar.status(format!(
+                "{:.0} Hz: iteration {it}, residual {r:.2e}",
+                freqs[fi]
+            ));
         }
     };
     let (bp, infos) = scene
