@@ -39,10 +39,12 @@ for m in ["energy", "curvature"]:
             print(f"| {m} | {w} | {f['frame']} | {f['theta']:.3g} | {1e3*f['rms_landmarks_m']:.3f} | {1e3*f['truth_rms_m']:.3f} | {1e3*f['truth_max_m']:.3f} | {f['best_theta']:.3g} | {1e3*f['best_truth_rms_m']:.3f} | {r:.2f} |")
         chosen = [f["truth_rms_m"] for f in frames]
         best = [f["best_truth_rms_m"] for f in frames]
+        build = sum(f.get("build_seconds", float("nan")) for f in frames)
+        select = sum(f.get("selection_seconds", float("nan")) for f in frames)
         summary.append((m, w, 1e3*sum(chosen)/len(chosen), 1e3*max(chosen), 1e3*sum(best)/len(best),
-                        sum(1 for r in ratios if r <= 1.5), len(ratios), float(t), int(mem)/1024))
-print("\n| measure | weighting | mean chosen truth RMS mm | worst chosen mm | mean best mm | frames within 1.5× of best | wall s | peak MB |")
-print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+                        sum(1 for r in ratios if r <= 1.5), len(ratios), float(t), int(mem)/1024, build, select))
+print("\n| measure | weighting | mean chosen truth RMS mm | worst chosen mm | mean best mm | frames within 1.5× of best | wall s | landmark-space builds s (9 frames) | θ sweeps + selection s (9 frames) | peak MB |")
+print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
 for s in summary:
-    print(f"| {s[0]} | {s[1]} | {s[2]:.3f} | {s[3]:.3f} | {s[4]:.3f} | {s[5]}/{s[6]} | {s[7]:.1f} | {s[8]:.0f} |")
+    print(f"| {s[0]} | {s[1]} | {s[2]:.3f} | {s[3]:.3f} | {s[4]:.3f} | {s[5]}/{s[6]} | {s[7]:.1f} | {s[9]:.1f} | {s[10]:.1f} | {s[8]:.0f} |")
 PY

@@ -89,6 +89,8 @@ struct FrameRow {
     best_theta: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     best_truth_rms_m: Option<f64>,
+    build_seconds: f64,
+    selection_seconds: f64,
 }
 
 fn existing(flag: &str, p: &Path) -> Result<PathBuf> {
@@ -175,6 +177,8 @@ pub fn run(a: Args) -> Result<()> {
             truth_max_m: r.truth_max_m,
             best_theta: r.best_theta,
             best_truth_rms_m: r.best_truth_rms_m,
+            build_seconds: r.build_seconds,
+            selection_seconds: r.selection_seconds,
         });
     }
     let table = serde_json::json!({ "frames": rows });

@@ -96,6 +96,12 @@ pub struct FitRecord {
     pub best_theta: Option<f64>,
     pub best_truth_rms_m: Option<f64>,
     pub curve: Option<ThetaCurve>,
+    /// Seconds: landmark-space build (Cholesky, block solve, projections), then the θ
+    /// sweep, the selection and the chosen shape (timings, not results).
+    #[serde(default)]
+    pub build_seconds: f64,
+    #[serde(default)]
+    pub selection_seconds: f64,
 }
 
 enum SmoothnessMeasure {
@@ -275,9 +281,12 @@ impl<'a> FitContext<'a> {
                 best_theta: None,
                 best_truth_rms_m: None,
                 curve: None,
+                build_seconds: 0.0,
+                selection_seconds: 0.0,
             };
             return Ok((record, Vec::new()));
         }
+        let t_build = std::time::Instant::now();
         let mesh = &self.model.mesh;
         let elements: Vec<usize> = fd
             .landmarks
@@ -309,6 +318,8 @@ impl<'a> FitContext<'a> {
             .as_ref()
             .map(|t| ReferenceDistance::new(&ls, t))
             .transpose()?;
+        let build_seconds = t_build.elapsed().as_secs_f64();
+        let t_select = std::time::Instant::now();
         let mut ws = Workspace::default();
         let mut u = vec![0.0; 3 * mesh.node_count()];
         let mut moved = Vec::new();
@@ -377,6 +388,8 @@ impl<'a> FitContext<'a> {
                 threshold: self.fit.threshold,
                 truth_rms_m: distance.is_some().then_some(truth_rms),
             }),
+            build_seconds,
+            selection_seconds: t_select.elapsed().as_secs_f64(),
         };
         Ok((record, u))
     }
@@ -474,6 +487,8 @@ mod tests {
                 threshold: 0.25,
                 truth_rms_m: None,
             }),
+            build_seconds: 1.0,
+            selection_seconds: 2.0,
         };
         let back: FitRecord = serde_json::from_str(&serde_json::to_string(&r).unwrap()).unwrap();
         assert!(back.theta.is_nan() && back.smoothness.is_nan());
