@@ -59,6 +59,9 @@ pub struct BaffleArgs {
     /// Print only the analytic pattern (no FEM solve).
     #[arg(long)]
     pub analytic_only: bool,
+    /// No progress on stderr (also implied by --json).
+    #[arg(long)]
+    pub quiet: bool,
     /// Polar step, degrees (0:D:180, piston 0:D:90).
     #[arg(long, default_value_t = 5.0)]
     pub polar_step: f64,
@@ -160,7 +163,7 @@ fn baffle(a: BaffleArgs) -> Result<()> {
             resolve_standoff: a.ppw.is_none(),
             ..Default::default()
         };
-        let quiet = a.json;
+        let quiet = a.json || a.quiet;
         let mut progress = |it: usize, r: f64| {
             if !quiet && it.is_multiple_of(10) {
                 eprintln!("  iteration {it:4}  residual {r:.3e}");
