@@ -145,6 +145,7 @@ def main():
     from netgen.occ import Sphere, Pnt, Glue, OCCGeometry
     from netgen.meshing import MeshingParameters
     ngs.SetNumThreads(args.threads)
+    t_import = time.perf_counter()
 
     a = 1.0
     ka, r0 = args.ka, args.param * a
@@ -174,12 +175,14 @@ def main():
     layer = s3 - s2
     layer.mat("pml")
     geo = OCCGeometry(Glue([air, cut, layer]))
-    mp = MeshingParameters(maxh=maxh)
+    mp = MeshingParameters(maxh=maxh, parallel_meshing=False)
     if pole_h < maxh:
         mp.RestrictH(x=0, y=0, z=a, h=pole_h)
-    with TaskManager():
-        mesh = Mesh(geo.GenerateMesh(mp=mp))
+    # serial meshing outside the TaskManager: netgen's parallel meshing busy-waits and took 14x
+    # longer (6.6 s vs 0.5 s) on 2 threads while another process held a core
+    mesh = Mesh(geo.GenerateMesh(mp=mp))
     mesh.Curve(args.order)
+    t_mesh = time.perf_counter()
     r = sqrt(x * x + y * y + z * z)
     if args.pml_profile == "constant":
         mesh.SetPML(pml.Radial(origin=(0, 0, 0), rad=R_pml, alpha=1j * args.pml_alpha), "pml")
@@ -254,7 +257,8 @@ def main():
         "elements": mesh.ne, "dofs": int(sum(fes.FreeDofs())), "inverse": args.inverse,
         "threads": args.threads,
         "rms_db_error": rms, "max_db_error": mx,
-        "setup_s": t1 - t0, "solve_s": t2 - t1, "farfield_s": t3 - t2, "total_s": t3 - t0,
+        "setup_s": t1 - t0, "import_s": t_import - t0, "mesh_s": t_mesh - t_import,
+        "assemble_s": t1 - t_mesh, "solve_s": t2 - t1, "farfield_s": t3 - t2, "total_s": t3 - t0,
     }
     if args.near:
         for name, rr in (("near_err_surface", 0.5 * (a + r0)), ("near_err_R1", R1)):
