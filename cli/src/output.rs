@@ -36,6 +36,11 @@ where
     }
 }
 
+/// Writes a value as pretty JSON, atomically.
+pub fn write_json_atomic(target: &Path, value: &impl serde::Serialize) -> Result<()> {
+    write_bytes_atomic(target, serde_json::to_string_pretty(value)?.as_bytes())
+}
+
 /// Writes bytes atomically.
 pub fn write_bytes_atomic(target: &Path, bytes: &[u8]) -> Result<()> {
     write_atomic(target, |tmp| {

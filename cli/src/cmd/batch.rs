@@ -139,7 +139,7 @@ fn plan(common: &Common) -> Result<()> {
     super::cycle::preflight(&job)?;
     std::fs::create_dir_all(&job.out)?;
     let path = job.out.join("plan.json");
-    crate::output::write_bytes_atomic(&path, serde_json::to_string_pretty(&plan)?.as_bytes())?;
+    crate::output::write_json_atomic(&path, &plan)?;
     let est = estimate::estimate(&job, &plan)?;
     if common.json {
         println!(
@@ -177,13 +177,7 @@ fn group_stats(rows: &[(String, &collect::InstantSummary)]) -> Result<GroupStats
         .map(|(_, r)| r.sidelobe_overlap)
         .filter(|v| v.is_finite())
         .collect();
-    let mean = |v: &[f64]| {
-        if v.is_empty() {
-            f64::NAN
-        } else {
-            v.iter().sum::<f64>() / v.len() as f64
-        }
-    };
+    let mean = collect::mean;
     Ok(GroupStats {
         shapes: rows.len(),
         mean_mainlobe_overlap: mean(&ml),
@@ -240,7 +234,7 @@ fn collect_all(common: &Common, figures: bool) -> Result<()> {
         })).collect::<Vec<_>>(),
     });
     let path = job.out.join("batch_summary.json");
-    crate::output::write_bytes_atomic(&path, serde_json::to_string_pretty(&summary)?.as_bytes())?;
+    crate::output::write_json_atomic(&path, &summary)?;
     if common.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {

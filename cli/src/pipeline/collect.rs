@@ -17,6 +17,7 @@ use crate::figures::data::{
     ThetaSelectionData,
 };
 use crate::figures::report::{FigureRef, InstantRow, Summary};
+use crate::output::write_json_atomic as write_json;
 use anyhow::{Context, Result};
 use lobes::grid::{AzElGrid, SphericalGrid};
 use serde::Serialize;
@@ -55,11 +56,6 @@ pub struct CycleResult {
     pub ks: Option<lobes::ks::KsResult>,
     /// The `summary.json` value.
     pub summary: serde_json::Value,
-}
-
-fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
-    let text = serde_json::to_string_pretty(value)?;
-    crate::output::write_bytes_atomic(path, text.as_bytes())
 }
 
 /// KS of mainlobe vs sidelobe overlaps (None without sidelobes).
@@ -261,7 +257,8 @@ pub fn collect_cycle(
     })
 }
 
-fn mean(v: &[f64]) -> f64 {
+/// Mean of `v` (NaN for none).
+pub fn mean(v: &[f64]) -> f64 {
     if v.is_empty() {
         f64::NAN
     } else {

@@ -33,7 +33,7 @@ use deform::landmark_selection::{LandmarkSelection, Weights};
 use deform::quality::{CurvatureStencil, Neighbourhood};
 use deform::registration::{landmark_displacements, Displacements};
 use deform::select::{log_sweep, select_theta, SelectParams};
-use deform::smallmat::{M3, V3};
+use deform::smallmat::{dist, mul, transpose, M3, V3};
 use deform::surface::{
     align_principal, boundary_triangles, marching_surface, plane_sweep, AlignParams, Embedding,
     MarchingParams, SweepParams, TriSurface,
@@ -220,7 +220,7 @@ impl<'a> FitContext<'a> {
         let thetas = log_sweep(fit.theta_range[0], fit.theta_range[1], fit.theta_count)?;
         let canal = cycle.ear_canal_m;
         let canal_node = (0..mesh.node_count())
-            .min_by(|&a, &b| dist2(mesh.nodes[a], canal).total_cmp(&dist2(mesh.nodes[b], canal)))
+            .min_by(|&a, &b| dist(mesh.nodes[a], canal).total_cmp(&dist(mesh.nodes[b], canal)))
             .context("the mesh has no nodes")?;
         Ok(Self {
             model,
@@ -416,13 +416,7 @@ impl<'a> FitContext<'a> {
 
 /// `Rᵀ Σ R`: a camera-frame covariance in the CT frame (x_ct = Rᵀ(x_cam − t)).
 fn rotate_to_ct(r: &M3, cov: &M3) -> M3 {
-    std::array::from_fn(|i| {
-        std::array::from_fn(|j| {
-            (0..3)
-                .map(|a| (0..3).map(|b| r[a][i] * cov[a][b] * r[b][j]).sum::<f64>())
-                .sum()
-        })
-    })
+    mul(&transpose(r), &mul(cov, r))
 }
 
 /// `S_r = s·Σ_r⁻¹` with s such that the mean smallest eigenvalue of S_r is 1 (module doc).
@@ -443,10 +437,6 @@ fn normalised_inverse_covariances(cov: &[M3]) -> Result<Weights> {
         }
     }
     Ok(Weights::Blocks(blocks))
-}
-
-fn dist2(a: V3, b: V3) -> f64 {
-    (0..3).map(|k| (a[k] - b[k]).powi(2)).sum()
 }
 
 /// RMS and maximum over nodes of |u − t| (both 3n).
