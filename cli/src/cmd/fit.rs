@@ -55,7 +55,7 @@ pub struct Args {
     pub threshold: f64,
     /// Top of the antitragus: `auto` (plane sweep, A.3.3) or a CT-frame height in mm.
     #[arg(long, default_value = "auto")]
-    pub antitragus_top_mm: String,
+    pub antitragus_top_mm: Antitragus,
     /// Reference (most upright) frame.
     #[arg(long, default_value_t = 0)]
     pub reference_frame: usize,
@@ -101,12 +101,6 @@ fn existing(flag: &str, p: &Path) -> Result<PathBuf> {
 }
 
 pub fn run(a: Args) -> Result<()> {
-    let antitragus = match a.antitragus_top_mm.as_str() {
-        "auto" => Antitragus::Auto,
-        s => Antitragus::HeightMm(s.parse().with_context(|| {
-            format!("--antitragus-top-mm `{s}`: expected `auto` or a height in mm")
-        })?),
-    };
     let range: Vec<f64> = a
         .theta_range
         .split(',')
@@ -124,7 +118,7 @@ pub fn run(a: Args) -> Result<()> {
             threshold: a.threshold,
             reference_frame: a.reference_frame,
             pixel_sigma_px: a.pixel_sigma_px,
-            antitragus_top_mm: antitragus,
+            antitragus_top_mm: a.antitragus_top_mm,
             theta_range: [range[0], range[1]],
             theta_count: a.theta_count,
             ..FitSection::default()
@@ -182,10 +176,7 @@ pub fn run(a: Args) -> Result<()> {
         });
     }
     let table = serde_json::json!({ "frames": rows });
-    crate::output::write_bytes_atomic(
-        &a.out.join("fit.json"),
-        serde_json::to_string_pretty(&table)?.as_bytes(),
-    )?;
+    crate::output::write_json_atomic(&a.out.join("fit.json"), &table)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&table)?);
         return Ok(());

@@ -57,6 +57,30 @@ pub struct InputSection {
     pub truth: Option<PathBuf>,
 }
 
+/// `"auto"` or a number, as TOML gives it (`theta = "auto"`, `theta = 12.5`, and a
+/// number written as a string); `None` is `"auto"`. `what` names the expected number.
+fn auto_or_number(
+    raw: AutoOrNumber,
+    key: &str,
+    what: &str,
+) -> std::result::Result<Option<f64>, String> {
+    match raw {
+        AutoOrNumber::Number(v) => Ok(Some(v)),
+        AutoOrNumber::Text(s) if s == "auto" => Ok(None),
+        AutoOrNumber::Text(s) => s
+            .parse::<f64>()
+            .map(Some)
+            .map_err(|_| format!("{key} = \"{s}\": expected \"auto\" or {what}")),
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum AutoOrNumber {
+    Number(f64),
+    Text(String),
+}
+
 /// θ rule: `"auto"` (the 25 % rule of thesis ch. 4) or a fixed value.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub enum ThetaRule {
@@ -66,33 +90,17 @@ pub enum ThetaRule {
 
 impl<'de> Deserialize<'de> for ThetaRule {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
-        #[derive(Deserialize)]
-        #[serde(untagged)]
-        enum Raw {
-            Number(f64),
-            Text(String),
-        }
-        match Raw::deserialize(d)? {
-            Raw::Number(v) => Ok(ThetaRule::Fixed(v)),
-            Raw::Text(s) if s == "auto" => Ok(ThetaRule::Auto),
-            Raw::Text(s) => s.parse::<f64>().map(ThetaRule::Fixed).map_err(|_| {
-                serde::de::Error::custom(format!(
-                    "theta = \"{s}\": expected \"auto\" or a positive number"
-                ))
-            }),
-        }
+        auto_or_number(AutoOrNumber::deserialize(d)?, "theta", "a positive number")
+            .map(|v| v.map_or(ThetaRule::Auto, ThetaRule::Fixed))
+            .map_err(serde::de::Error::custom)
     }
 }
 
 impl std::str::FromStr for ThetaRule {
     type Err = String;
     fn from_str(s: &str) -> std::result::Result<Self, String> {
-        if s == "auto" {
-            return Ok(ThetaRule::Auto);
-        }
-        s.parse::<f64>()
-            .map(ThetaRule::Fixed)
-            .map_err(|_| format!("`{s}`: expected `auto` or a positive number"))
+        auto_or_number(AutoOrNumber::Text(s.into()), "--theta", "a positive number")
+            .map(|v| v.map_or(ThetaRule::Auto, ThetaRule::Fixed))
     }
 }
 
@@ -127,19 +135,25 @@ pub enum Antitragus {
 
 impl<'de> Deserialize<'de> for Antitragus {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
-        #[derive(Deserialize)]
-        #[serde(untagged)]
-        enum Raw {
-            Number(f64),
-            Text(String),
-        }
-        match Raw::deserialize(d)? {
-            Raw::Number(v) => Ok(Antitragus::HeightMm(v)),
-            Raw::Text(s) if s == "auto" => Ok(Antitragus::Auto),
-            Raw::Text(s) => Err(serde::de::Error::custom(format!(
-                "antitragus_top_mm = \"{s}\": expected \"auto\" or a height in mm"
-            ))),
-        }
+        auto_or_number(
+            AutoOrNumber::deserialize(d)?,
+            "antitragus_top_mm",
+            "a height in mm",
+        )
+        .map(|v| v.map_or(Antitragus::Auto, Antitragus::HeightMm))
+        .map_err(serde::de::Error::custom)
+    }
+}
+
+impl std::str::FromStr for Antitragus {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        auto_or_number(
+            AutoOrNumber::Text(s.into()),
+            "--antitragus-top-mm",
+            "a height in mm",
+        )
+        .map(|v| v.map_or(Antitragus::Auto, Antitragus::HeightMm))
     }
 }
 
