@@ -213,196 +213,199 @@ pub fn run(job: &Job, plan: &Plan, shard: Shard, progress: &Progress) -> Result<
         } else {
             format!("{}/{}: ", cycle.individual, cycle.name)
         };
-        run_fits(
+        let run = CycleRun {
             job,
             cycle,
-            &keys,
-            &store,
-            &mine,
-            &label,
+            keys: &keys,
+            store: &store,
+            label: &label,
             progress,
-            &mut report,
-        )?;
-        run_solves(
-            job,
-            cycle,
-            &keys,
-            &store,
-            &mine,
-            &label,
-            progress,
-            &mut report,
-        )?;
+        };
+        run.fits(&mine, &mut report)?;
+        run.solves(&mine, &mut report)?;
     }
     Ok(report)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn run_fits(
-    job: &Job,
-    cycle: &Cycle,
-    keys: &CycleKeys,
-    store: &TaskStore,
-    tasks: &[&Task],
-    label: &str,
-    progress: &Progress,
-    report: &mut RunReport,
-) -> Result<()> {
-    let fits: Vec<&Task> = tasks
-        .iter()
-        .copied()
-        .filter(|t| t.kind == TaskKind::Fit)
-        .collect();
-    let pending: Vec<&Task> = fits
-        .iter()
-        .copied()
-        .filter(|t| store.done::<FitRecord>(&t.id, &keys.fit(t.frame)).is_none())
-        .collect();
-    report.fits_reused += fits.len() - pending.len();
-    if pending.is_empty() {
-        return Ok(());
-    }
-    progress.line(format!(
-        "{label}fitting {} frames ({} already done)",
-        pending.len(),
-        fits.len() - pending.len()
-    ));
-    let model = inputs::load_model(&cycle.ct)?;
-    let correspondence = inputs::read_correspondence(&cycle.correspondence, model.landmarks.len())?;
-    let observations = inputs::triangulate_observations(cycle, job.fit.pixel_sigma_px)?;
-    let ctx = FitContext::new(&model, cycle, &job.fit, &observations, &correspondence)?;
-    let mut bar = progress.bar("fit", pending.len());
-    for t in pending {
-        bar.status(format!("frame {}", t.frame));
-        let (record, u) = ctx.fit_frame(t.frame)?;
-        if record.skipped.is_none() {
-            let (h5, vtk) = shape_path(cycle, t.frame);
-            std::fs::create_dir_all(h5.parent().expect("shapes folder"))?;
-            deform::mesh_io::write_deformed(&model.mesh, Some(&u), Some(&h5), Some(&vtk))?;
-        }
-        store.finish(&t.id, &keys.fit(t.frame), &record)?;
-        report.fits_run += 1;
-        bar.finish_item(match &record.skipped {
-            Some(why) => format!("frame {} skipped: {why}", t.frame),
-            None => format!(
-                "frame {}: {} landmarks, θ = {:.3e}, RMS {:.3} mm{}",
-                t.frame,
-                record.landmarks_seen,
-                record.theta,
-                record.rms_landmarks_m * 1e3,
-                record
-                    .truth_rms_m
-                    .map(|r| format!(", truth RMS {:.3} mm", r * 1e3))
-                    .unwrap_or_default()
-            ),
-        });
-    }
-    Ok(())
+/// One cycle's share of a run: what both task kinds need.
+#[derive(Clone, Copy)]
+struct CycleRun<'a> {
+    job: &'a Job,
+    cycle: &'a Cycle,
+    keys: &'a CycleKeys,
+    store: &'a TaskStore,
+    /// Prefix of progress lines (`individual/cycle: `, empty for a single cycle).
+    label: &'a str,
+    progress: &'a Progress,
 }
 
-#[allow(clippy::too_many_arguments)]
-fn run_solves(
-    job: &Job,
-    cycle: &Cycle,
-    keys: &CycleKeys,
-    store: &TaskStore,
-    tasks: &[&Task],
-    label: &str,
-    progress: &Progress,
-    report: &mut RunReport,
-) -> Result<()> {
-    let solves: Vec<&Task> = tasks
-        .iter()
-        .copied()
-        .filter(|t| t.kind == TaskKind::Beampattern)
-        .collect();
-    let mut pending = Vec::new();
-    for t in &solves {
-        let f = t.frequency_hz.expect("beampattern task has a frequency");
-        let key = keys.beampattern(job, t.frame, f);
-        if store.done::<Option<SolveRecord>>(&t.id, &key).is_some() {
-            report.solves_reused += 1;
-            continue;
+impl CycleRun<'_> {
+    /// The pending fit tasks among `tasks`: fit, write the shape, then the record.
+    fn fits(&self, tasks: &[&Task], report: &mut RunReport) -> Result<()> {
+        let CycleRun {
+            job,
+            cycle,
+            keys,
+            store,
+            label,
+            progress,
+        } = *self;
+        let fits: Vec<&Task> = tasks
+            .iter()
+            .copied()
+            .filter(|t| t.kind == TaskKind::Fit)
+            .collect();
+        let pending: Vec<&Task> = fits
+            .iter()
+            .copied()
+            .filter(|t| store.done::<FitRecord>(&t.id, &keys.fit(t.frame)).is_none())
+            .collect();
+        report.fits_reused += fits.len() - pending.len();
+        if pending.is_empty() {
+            return Ok(());
         }
-        let fit: FitRecord = store
-            .done(&fit_id(t.frame), &keys.fit(t.frame))
-            .with_context(|| {
-                format!(
-                    "frame {}: the fit task has not run (it is in the same shard; rerun)",
-                    t.frame
-                )
-            })?;
-        if fit.skipped.is_some() {
-            // No shape, no beampattern: recorded as done so collect knows.
-            store.finish(&t.id, &key, &None::<SolveRecord>)?;
-            continue;
+        progress.line(format!(
+            "{label}fitting {} frames ({} already done)",
+            pending.len(),
+            fits.len() - pending.len()
+        ));
+        let model = inputs::load_model(&cycle.ct)?;
+        let correspondence =
+            inputs::read_correspondence(&cycle.correspondence, model.landmarks.len())?;
+        let observations = inputs::triangulate_observations(cycle, job.fit.pixel_sigma_px)?;
+        let ctx = FitContext::new(&model, cycle, &job.fit, &observations, &correspondence)?;
+        let mut bar = progress.bar("fit", pending.len());
+        for t in pending {
+            bar.status(format!("frame {}", t.frame));
+            let (record, u) = ctx.fit_frame(t.frame)?;
+            if record.skipped.is_none() {
+                let (h5, vtk) = shape_path(cycle, t.frame);
+                std::fs::create_dir_all(h5.parent().expect("shapes folder"))?;
+                deform::mesh_io::write_deformed(&model.mesh, Some(&u), Some(&h5), Some(&vtk))?;
+            }
+            store.finish(&t.id, &keys.fit(t.frame), &record)?;
+            report.fits_run += 1;
+            bar.finish_item(match &record.skipped {
+                Some(why) => format!("frame {} skipped: {why}", t.frame),
+                None => format!(
+                    "frame {}: {} landmarks, θ = {:.3e}, RMS {:.3} mm{}",
+                    t.frame,
+                    record.landmarks_seen,
+                    record.theta,
+                    record.rms_landmarks_m * 1e3,
+                    record
+                        .truth_rms_m
+                        .map(|r| format!(", truth RMS {:.3} mm", r * 1e3))
+                        .unwrap_or_default()
+                ),
+            });
         }
-        pending.push((*t, f, key, fit.source_m));
+        Ok(())
     }
-    if pending.is_empty() {
-        return Ok(());
-    }
-    let (h5, _) = shape_path(cycle, pending[0].0.frame);
-    let shape = deform::mesh_io::read_mesh_hdf5(&h5)?;
-    let one =
-        acoustic::memory_estimate(&shape.nodes, &shape.elements, pending[0].3, &job.acoustics)?;
-    if one > job.acoustics.memory_bytes {
-        bail!(
+
+    /// The pending beampattern tasks among `tasks`, as many at a time as memory allows.
+    fn solves(&self, tasks: &[&Task], report: &mut RunReport) -> Result<()> {
+        let CycleRun {
+            job,
+            cycle,
+            keys,
+            store,
+            label,
+            progress,
+        } = *self;
+        let solves: Vec<&Task> = tasks
+            .iter()
+            .copied()
+            .filter(|t| t.kind == TaskKind::Beampattern)
+            .collect();
+        let mut pending = Vec::new();
+        for t in &solves {
+            let f = t.frequency_hz.expect("beampattern task has a frequency");
+            let key = keys.beampattern(job, t.frame, f);
+            if store.done::<Option<SolveRecord>>(&t.id, &key).is_some() {
+                report.solves_reused += 1;
+                continue;
+            }
+            let fit: FitRecord = store
+                .done(&fit_id(t.frame), &keys.fit(t.frame))
+                .with_context(|| {
+                    format!(
+                        "frame {}: the fit task has not run (it is in the same shard; rerun)",
+                        t.frame
+                    )
+                })?;
+            if fit.skipped.is_some() {
+                // No shape, no beampattern: recorded as done so collect knows.
+                store.finish(&t.id, &key, &None::<SolveRecord>)?;
+                continue;
+            }
+            pending.push((*t, f, key, fit.source_m));
+        }
+        if pending.is_empty() {
+            return Ok(());
+        }
+        let (h5, _) = shape_path(cycle, pending[0].0.frame);
+        let shape = deform::mesh_io::read_mesh_hdf5(&h5)?;
+        let one =
+            acoustic::memory_estimate(&shape.nodes, &shape.elements, pending[0].3, &job.acoustics)?;
+        if one > job.acoustics.memory_bytes {
+            bail!(
             "acoustics.memory_gb: one solve needs ≈ {:.1} GB, the budget is {:.1} GB; raise memory_gb or lower nodes_per_wavelength",
             one as f64 / 1e9,
             job.acoustics.memory_bytes as f64 / 1e9
         );
-    }
-    let concurrent = (rayon::current_num_threads() as u64)
-        .min(job.acoustics.memory_bytes / one.max(1))
-        .max(1) as usize;
-    progress.line(format!(
-        "{label}{} beampattern solves ({} already done), {} at a time, ≈ {:.2} GB each",
-        pending.len(),
-        solves.len() - pending.len(),
-        concurrent,
-        one as f64 / 1e9
-    ));
-    let bar = std::sync::Mutex::new(progress.bar("beampattern", pending.len()));
-    for chunk in pending.chunks(concurrent) {
-        let results: Vec<Result<SolveRecord>> = chunk
-            .par_iter()
-            .map(|(t, f, key, source)| {
-                let (h5, _) = shape_path(cycle, t.frame);
-                let target = bp_part_path(cycle, t.frame, *f);
-                let rec = acoustic::solve_task(
-                    &h5,
-                    t.frame,
-                    *source,
-                    *f,
-                    &job.acoustics,
-                    &target,
-                    &mut |it, r| {
-                        if it % 25 == 0 {
-                            bar.lock().expect("bar").status(format!(
-                                "frame {} {:.0} kHz: iteration {it}, residual {r:.1e}",
-                                t.frame,
-                                f / 1e3
-                            ));
-                        }
-                    },
-                )?;
-                store.finish(&t.id, key, &Some(rec.clone()))?;
-                bar.lock().expect("bar").finish_item(format!(
-                    "frame {} at {:.1} kHz: {} unknowns, {} iterations, {:.1} s",
-                    t.frame,
-                    f / 1e3,
-                    rec.unknowns,
-                    rec.iterations,
-                    rec.seconds
-                ));
-                Ok(rec)
-            })
-            .collect();
-        for r in results {
-            r?;
-            report.solves_run += 1;
         }
+        let concurrent = (rayon::current_num_threads() as u64)
+            .min(job.acoustics.memory_bytes / one.max(1))
+            .max(1) as usize;
+        progress.line(format!(
+            "{label}{} beampattern solves ({} already done), {} at a time, ≈ {:.2} GB each",
+            pending.len(),
+            solves.len() - pending.len(),
+            concurrent,
+            one as f64 / 1e9
+        ));
+        let bar = std::sync::Mutex::new(progress.bar("beampattern", pending.len()));
+        for chunk in pending.chunks(concurrent) {
+            let results: Vec<Result<SolveRecord>> = chunk
+                .par_iter()
+                .map(|(t, f, key, source)| {
+                    let (h5, _) = shape_path(cycle, t.frame);
+                    let target = bp_part_path(cycle, t.frame, *f);
+                    let rec = acoustic::solve_task(
+                        &h5,
+                        t.frame,
+                        *source,
+                        *f,
+                        &job.acoustics,
+                        &target,
+                        &mut |it, r| {
+                            if it % 25 == 0 {
+                                bar.lock().expect("bar").status(format!(
+                                    "frame {} {:.0} kHz: iteration {it}, residual {r:.1e}",
+                                    t.frame,
+                                    f / 1e3
+                                ));
+                            }
+                        },
+                    )?;
+                    store.finish(&t.id, key, &Some(rec.clone()))?;
+                    bar.lock().expect("bar").finish_item(format!(
+                        "frame {} at {:.1} kHz: {} unknowns, {} iterations, {:.1} s",
+                        t.frame,
+                        f / 1e3,
+                        rec.unknowns,
+                        rec.iterations,
+                        rec.seconds
+                    ));
+                    Ok(rec)
+                })
+                .collect();
+            for r in results {
+                r?;
+                report.solves_run += 1;
+            }
+        }
+        Ok(())
     }
-    Ok(())
 }
