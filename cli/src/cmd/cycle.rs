@@ -33,9 +33,10 @@ pub struct Args {
 /// Checks every cycle's CT model and ear-canal point before any long computation.
 pub fn preflight(job: &Job) -> Result<()> {
     for c in &job.cycles {
-        let model = inputs::load_model(&c.ct)?;
-        inputs::check_ear_canal(&model, c)?;
-        inputs::read_correspondence(&c.correspondence, model.landmarks.len())?;
+        // Volume and dots only: the mesh is built when a fit runs.
+        let (volume, landmarks) = inputs::read_ct(&c.ct)?;
+        inputs::check_ear_canal(&volume, c)?;
+        inputs::read_correspondence(&c.correspondence, landmarks.len())?;
         deform::stereo::Calibration::read(&c.calibration)?;
     }
     Ok(())

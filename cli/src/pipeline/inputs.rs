@@ -22,8 +22,8 @@ pub struct Model {
     pub landmarks: Vec<CtLandmark>,
 }
 
-/// Reads the labelled CT volume, builds the mesh and extracts the landmark dots.
-pub fn load_model(ct: &Path) -> Result<Model> {
+/// Reads the labelled CT volume and extracts its landmark dots (at least 3).
+pub fn read_ct(ct: &Path) -> Result<(Volume, Vec<CtLandmark>)> {
     let volume = deform::volume_io::read_any(ct, &Default::default())
         .with_context(|| format!("reading the CT volume {}", ct.display()))?;
     let landmarks = extract_landmarks(&volume)?;
@@ -34,6 +34,12 @@ pub fn load_model(ct: &Path) -> Result<Model> {
             landmarks.len()
         );
     }
+    Ok((volume, landmarks))
+}
+
+/// Reads the labelled CT volume, extracts the landmark dots and builds the mesh.
+pub fn load_model(ct: &Path) -> Result<Model> {
+    let (volume, landmarks) = read_ct(ct)?;
     let mesh = HexMesh::from_volume(&volume)
         .with_context(|| format!("{}: building the hex mesh", ct.display()))?;
     Ok(Model {
@@ -159,8 +165,7 @@ pub fn observed_frames(path: &Path) -> Result<Vec<usize>> {
 
 /// The ear-canal point must lie in the CT volume's box and in air (a source inside
 /// tissue has no acoustic field to radiate into); checked before any long computation.
-pub fn check_ear_canal(model: &Model, cycle: &Cycle) -> Result<()> {
-    let v = &model.volume;
+pub fn check_ear_canal(v: &Volume, cycle: &Cycle) -> Result<()> {
     let p = cycle.ear_canal_m;
     let mm = p.map(|x| x * 1e3);
     let lo = v.origin_m;
