@@ -109,39 +109,7 @@ impl LandmarkSelection {
     }
 
     fn check_geometry(&self) -> Result<()> {
-        let l = self.len();
-        if l < 3 {
-            return Err(FitError::TooFewLandmarks { count: l }.into());
-        }
-        let c = &self.centres;
-        let sub = |a: [f64; 3], b: [f64; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
-        let norm2 = |a: [f64; 3]| a[0] * a[0] + a[1] * a[1] + a[2] * a[2];
-        let far = (1..l)
-            .max_by(|&i, &j| norm2(sub(c[i], c[0])).total_cmp(&norm2(sub(c[j], c[0]))))
-            .expect("l ≥ 3");
-        let axis = sub(c[far], c[0]);
-        let len2 = norm2(axis);
-        let mut best = 0.0f64;
-        for p in c {
-            let v = sub(*p, c[0]);
-            let cr = [
-                v[1] * axis[2] - v[2] * axis[1],
-                v[2] * axis[0] - v[0] * axis[2],
-                v[0] * axis[1] - v[1] * axis[0],
-            ];
-            // distance of p from the line, relative to the line's length
-            if len2 > 0.0 {
-                best = best.max(norm2(cr).sqrt() / len2);
-            }
-        }
-        if best.is_nan() || best <= 1e-9 {
-            return Err(FitError::CollinearLandmarks {
-                count: l,
-                relative_spread: best,
-            }
-            .into());
-        }
-        Ok(())
+        check_landmark_geometry(&self.centres)
     }
 
     /// Number of landmarks `l`.
@@ -248,6 +216,43 @@ impl Weights {
             Weights::Blocks(b) => b[r],
         }
     }
+}
+
+/// At least 3 landmark positions, not all on one line (else `K + cHᵀH` keeps the
+/// rotation about that line as a null vector).
+pub fn check_landmark_geometry(c: &[[f64; 3]]) -> Result<()> {
+    let l = c.len();
+    if l < 3 {
+        return Err(FitError::TooFewLandmarks { count: l }.into());
+    }
+    let sub = |a: [f64; 3], b: [f64; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    let norm2 = |a: [f64; 3]| a[0] * a[0] + a[1] * a[1] + a[2] * a[2];
+    let far = (1..l)
+        .max_by(|&i, &j| norm2(sub(c[i], c[0])).total_cmp(&norm2(sub(c[j], c[0]))))
+        .expect("l ≥ 3");
+    let axis = sub(c[far], c[0]);
+    let len2 = norm2(axis);
+    let mut best = 0.0f64;
+    for p in c {
+        let v = sub(*p, c[0]);
+        let cr = [
+            v[1] * axis[2] - v[2] * axis[1],
+            v[2] * axis[0] - v[0] * axis[2],
+            v[0] * axis[1] - v[1] * axis[0],
+        ];
+        // distance of p from the line, relative to the line's length
+        if len2 > 0.0 {
+            best = best.max(norm2(cr).sqrt() / len2);
+        }
+    }
+    if best.is_nan() || best <= 1e-9 {
+        return Err(FitError::CollinearLandmarks {
+            count: l,
+            relative_spread: best,
+        }
+        .into());
+    }
+    Ok(())
 }
 
 fn check_spd(m: &[[f64; 3]; 3], r: usize, what: &str) -> Result<()> {

@@ -417,33 +417,45 @@ impl CurvatureStencil {
         let m = if self.params.degree == 4 { 14 } else { 9 };
         let mut ata = [0.0; 196];
         let mut atb = [0.0; 14];
-        for &j in nb {
-            let d = scale(sub(pos[j], p), 1.0 / rho);
-            let (lx, ly, lz) = (dot(d, x), dot(d, y), dot(d, z));
-            let s2 = lx * lx + ly * ly + lz * lz;
-            let w = (-s2 / (h * h)).exp();
-            let (x2, y2) = (lx * lx, ly * ly);
-            let phi = [
-                lx,
-                ly,
-                x2,
-                lx * ly,
-                y2,
-                x2 * lx,
-                x2 * ly,
-                lx * y2,
-                y2 * ly,
-                x2 * x2,
-                x2 * lx * ly,
-                x2 * y2,
-                lx * y2 * ly,
-                y2 * y2,
-            ];
-            for r in 0..m {
-                let wr = w * phi[r];
-                atb[r] += wr * lz;
-                for c in r..m {
-                    ata[r * m + c] += wr * phi[c];
+        // Neighbours in batches: local coordinates first, then the Gaussian weights in
+        // one vectorised exp, then the normal equations.
+        const BATCH: usize = 32;
+        let (mut lx, mut ly, mut lz, mut w) =
+            ([0.0; BATCH], [0.0; BATCH], [0.0; BATCH], [0.0; BATCH]);
+        let inv_h2 = 1.0 / (h * h);
+        for chunk in nb.chunks(BATCH) {
+            let len = chunk.len();
+            for (q, &j) in chunk.iter().enumerate() {
+                let d = scale(sub(pos[j], p), 1.0 / rho);
+                (lx[q], ly[q], lz[q]) = (dot(d, x), dot(d, y), dot(d, z));
+                w[q] = -(lx[q] * lx[q] + ly[q] * ly[q] + lz[q] * lz[q]) * inv_h2;
+            }
+            crate::smallmat::exp_nonpositive_in_place(&mut w[..len]);
+            for q in 0..len {
+                let (lx, ly, lz, w) = (lx[q], ly[q], lz[q], w[q]);
+                let (x2, y2) = (lx * lx, ly * ly);
+                let phi = [
+                    lx,
+                    ly,
+                    x2,
+                    lx * ly,
+                    y2,
+                    x2 * lx,
+                    x2 * ly,
+                    lx * y2,
+                    y2 * ly,
+                    x2 * x2,
+                    x2 * lx * ly,
+                    x2 * y2,
+                    lx * y2 * ly,
+                    y2 * y2,
+                ];
+                for r in 0..m {
+                    let wr = w * phi[r];
+                    atb[r] += wr * lz;
+                    for c in r..m {
+                        ata[r * m + c] += wr * phi[c];
+                    }
                 }
             }
         }

@@ -262,6 +262,56 @@ pub fn cholesky_solve(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
     true
 }
 
+/// `e^x` in place for a batch of exponents `x ≤ 0` (Gaussian weights), written so the
+/// loop vectorises: Cody–Waite reduction `x = k ln 2 + r`, |r| ≤ ln2/2, the degree-13
+/// Taylor polynomial of `e^r` (truncation < 2e-16 relative), and `2^k` from the exponent
+/// bits. Agrees with `f64::exp` to a few ulp on [−708, 0]; below −708 (where `e^x` is
+/// subnormal, < 3e-308) it returns 0. Any NaN or positive input gives NaN, so misuse
+/// cannot pass silently.
+pub fn exp_nonpositive_in_place(x: &mut [f64]) {
+    // ln 2 split as in fdlibm: the high part has 32 trailing zero bits, so k·LN2_HI is
+    // exact for |k| < 2²⁰.
+    const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
+    const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
+    const INV_LN2: f64 = std::f64::consts::LOG2_E;
+    // 1/n! for n = 13 … 1
+    const C: [f64; 13] = [
+        1.0 / 6_227_020_800.0,
+        1.0 / 479_001_600.0,
+        1.0 / 39_916_800.0,
+        1.0 / 3_628_800.0,
+        1.0 / 362_880.0,
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+    ];
+    for v in x.iter_mut() {
+        let xv = *v;
+        let in_range = (-708.0..=0.0).contains(&xv);
+        let xc = if in_range { xv } else { 0.0 };
+        let k = (xc * INV_LN2).round();
+        let r = (xc - k * LN2_HI) - k * LN2_LO;
+        let mut p = C[0];
+        for c in &C[1..] {
+            p = p * r + c;
+        }
+        let e = p * r + 1.0;
+        let two_k = f64::from_bits((((k as i64) + 1023) as u64) << 52);
+        *v = if in_range {
+            e * two_k
+        } else if xv < -708.0 {
+            0.0
+        } else {
+            f64::NAN
+        };
+    }
+}
+
 /// Inverse of a 2×2 matrix (`None` when singular).
 pub fn inv2(m: [[f64; 2]; 2]) -> Option<[[f64; 2]; 2]> {
     let d = m[0][0] * m[1][1] - m[0][1] * m[1][0];
@@ -273,6 +323,27 @@ pub fn inv2(m: [[f64; 2]; 2]) -> Option<[[f64; 2]; 2]> {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn batched_exp_matches_libm_to_a_few_ulp() {
+        let mut xs: Vec<f64> = (0..200_001)
+            .map(|i| -708.0 * i as f64 / 200_000.0)
+            .collect();
+        xs.extend([0.0, -1e-300, -0.5 * std::f64::consts::LN_2, -1e-8]);
+        let mut e = xs.clone();
+        exp_nonpositive_in_place(&mut e);
+        let worst = xs
+            .iter()
+            .zip(&e)
+            .map(|(x, y)| (y / x.exp() - 1.0).abs())
+            .fold(0.0f64, f64::max);
+        assert!(worst < 1e-15, "max relative error {worst:e}");
+        let mut odd = [-800.0, 1.0, f64::NAN];
+        exp_nonpositive_in_place(&mut odd);
+        assert_eq!(odd[0], 0.0);
+        assert!(odd[1].is_nan() && odd[2].is_nan());
+    }
+
     use super::*;
 
     #[test]

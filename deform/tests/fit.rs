@@ -93,6 +93,85 @@ fn rel_max(a: &[f64], b: &[f64]) -> f64 {
     d / b.iter().fold(0.0f64, |m, x| m.max(x.abs()))
 }
 
+/// A fit to a subset of the landmarks, prepared from the operator built on all of them
+/// (Schur complement, `deform::fit::sweep`), equals the full solve with the subset's
+/// own H and Θ = θ·trace(K)/(n·l_s); its RMS, strain energy and HU are those of that U.
+#[test]
+fn landmark_subset_equals_full_solve_on_the_subset() {
+    let (_, mesh, k, sel) = model();
+    let ls = LandmarkSpace::build(&mesh, &k, &sel, LandmarkSpaceParams::default()).unwrap();
+    let order = nested_dissection_dofs(&mesh);
+    let mut rng = Rng(11);
+    for seen in [
+        vec![0, 2, 3, 5, 7],
+        vec![1, 4, 6],
+        (0..sel.len()).collect::<Vec<_>>(),
+    ] {
+        let elements: Vec<usize> = seen.iter().map(|&r| sel.elements[r]).collect();
+        let sub = LandmarkSelection::from_elements(&mesh, &elements).unwrap();
+        let d = random_d(&mut rng, seen.len());
+        for (name, s) in [
+            ("S = I", Weights::Identity),
+            ("random SPD", random_spd(&mut rng, seen.len())),
+        ] {
+            let sw = ls.prepare_subset(&seen, &s).unwrap();
+            for (theta, tol) in [(1e-3, 1e-8), (1.0, 1e-8), (1e3, 1e-8), (1e5, 1e-6)] {
+                let full = solve_full(&k, &sub, &s, &d, theta, Some(&order), Par::Seq).unwrap();
+                let mut ws = Workspace::default();
+                let ev = ls.evaluate_sweep(theta, &sw, &d, &mut ws).unwrap();
+                let mut u = vec![0.0; k.n];
+                ls.displacement(&ws.g, &mut u);
+                let err = rel_max(&u, &full);
+                eprintln!("subset {seen:?} {name} θ = {theta:e}: rel. max error {err:.2e}");
+                assert!(err <= tol, "subset {seen:?} {name} θ = {theta}: {err:e}");
+                // HU at every landmark (seen and unseen) is H applied to U.
+                let mut hu = vec![0.0; 3 * sel.len()];
+                sel.apply(&full, &mut hu);
+                assert!(rel_max(&ws.hu, &hu) <= tol);
+                // RMS over the seen landmarks and ½UᵀKU, computed from the full U.
+                let mut hs = vec![0.0; 3 * seen.len()];
+                sub.apply(&full, &mut hs);
+                let rms = (hs.iter().zip(&d).map(|(a, b)| (a - b).powi(2)).sum::<f64>()
+                    / seen.len() as f64)
+                    .sqrt();
+                assert!((ev.rms_landmarks_m - rms).abs() <= 1e-6 * rms.max(1e-12));
+                // ½UᵀKU of a nearly rigid U (small θ) carries the rounding of its rigid
+                // part, ~ε·max|K|·|U|²: allow that on top of a relative 1e-7.
+                let energy = 0.5 * k.quadratic_form(&full);
+                let kmax = k.val.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let u2: f64 = full.iter().map(|v| v * v).sum();
+                assert!(
+                    (ev.strain_energy - energy).abs() <= 1e-7 * energy + 1e-13 * kmax * u2,
+                    "energy {} vs {energy}",
+                    ev.strain_energy
+                );
+            }
+        }
+    }
+}
+
+/// A subset must itself fix the rigid motions, and its indices must be valid.
+#[test]
+fn degenerate_landmark_subsets_are_refused() {
+    let (_, mesh, k, sel) = model();
+    let ls = LandmarkSpace::build(&mesh, &k, &sel, LandmarkSpaceParams::default()).unwrap();
+    let too_few = ls.prepare_subset(&[0, 3], &Weights::Identity).unwrap_err();
+    assert!(matches!(
+        too_few,
+        DeformError::Fit(FitError::TooFewLandmarks { count: 2 })
+    ));
+    // Landmarks 0, 3 and 6 lie at (1,1,0), (2,5,2), (0,3,1) mm: not collinear, fine;
+    // unsorted or out-of-range indices are not.
+    assert!(ls.prepare_subset(&[0, 3, 6], &Weights::Identity).is_ok());
+    assert!(ls.prepare_subset(&[3, 0, 6], &Weights::Identity).is_err());
+    assert!(ls.prepare_subset(&[0, 3, 99], &Weights::Identity).is_err());
+    // Wrong number of weight blocks for the subset.
+    let mut rng = Rng(5);
+    assert!(ls
+        .prepare_subset(&[0, 3, 6], &random_spd(&mut rng, 4))
+        .is_err());
+}
+
 #[test]
 fn landmark_space_equals_full_solve() {
     let (_, mesh, k, sel) = model();

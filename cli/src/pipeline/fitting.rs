@@ -4,10 +4,12 @@
 //! to the true one.
 //!
 //! Choices written down here (the thesis is silent or vague):
-//! * **One landmark set per frame.** A frame's landmark-space operator is built on the
-//!   landmarks it sees (Θ's `l` is that count), not on all CT landmarks with zero
-//!   weights, because a zero block makes S singular and `(I + (ΘS − cI)F)` then depends
-//!   on c; one Cholesky per frame is the price.
+//! * **One landmark-space operator per cycle.** It is built once, on every CT landmark
+//!   that some frame of the cycle sees, and each frame's fit uses the subset it sees
+//!   (Schur complement, `deform::fit::sweep`): exact, not an approximation, and Θ's `l`
+//!   is that frame's count. The operator is built when the first frame needs it, so a
+//!   resumed run with every fit done builds nothing; a frame's result does not depend
+//!   on which frames share a run or a shard (the landmark set is the whole cycle's).
 //! * **Covariance weighting** (eq. 3.51): `S_r = Σ_r⁻¹` with Σ_r the stereo covariance
 //!   rotated into the CT frame (`Rᵀ Σ R`, R the CT → camera rotation of the
 //!   registration), scaled by one factor so that the mean over landmarks of the
@@ -28,15 +30,17 @@ use super::inputs::{Model, Observations};
 use anyhow::{bail, Context, Result};
 use deform::elasticity::{assemble_stiffness, Material, SymCsc};
 use deform::fit::landmark_space::quadratic_form;
-use deform::fit::{LandmarkSpace, LandmarkSpaceParams, ReferenceDistance, Workspace};
+use deform::fit::{
+    LandmarkSpace, LandmarkSpaceParams, PhiGram, ReferenceDistance, SweepWeights, Workspace,
+};
 use deform::landmark_selection::{LandmarkSelection, Weights};
 use deform::quality::{CurvatureStencil, Neighbourhood};
 use deform::registration::{landmark_displacements, Displacements};
 use deform::select::{log_sweep, select_theta, SelectParams};
 use deform::smallmat::{dist, mul, transpose, M3, V3};
 use deform::surface::{
-    align_principal, boundary_triangles, marching_surface, plane_sweep, AlignParams, Embedding,
-    MarchingParams, SweepParams, TriSurface,
+    align_principal, boundary_triangles, marching_surface, plane_sweep, AlignParams, EmbeddedBasis,
+    Embedding, MarchingParams, SweepParams, TriSurface,
 };
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -96,8 +100,9 @@ pub struct FitRecord {
     pub best_theta: Option<f64>,
     pub best_truth_rms_m: Option<f64>,
     pub curve: Option<ThetaCurve>,
-    /// Seconds: landmark-space build (Cholesky, block solve, projections), then the θ
-    /// sweep, the selection and the chosen shape (timings, not results).
+    /// Seconds: the cycle's landmark-space build (Cholesky, block solve, projections;
+    /// non-zero only on the frame whose fit triggered it), then this frame's subset,
+    /// θ sweep, selection and chosen shape (timings, not results).
     #[serde(default)]
     pub build_seconds: f64,
     #[serde(default)]
@@ -129,6 +134,22 @@ pub struct FitContext<'a> {
     canal_node: usize,
     /// Landmarks observed per frame (also for frames too sparse to fit).
     observed: Vec<usize>,
+    /// The cycle's landmark space, built when the first frame needs it.
+    shared: std::sync::OnceLock<SharedSpace>,
+}
+
+/// The landmark-space operator of a cycle and what every frame's fit reads from it.
+struct SharedSpace {
+    /// CT landmark index of each landmark of the space (increasing).
+    landmarks: Vec<usize>,
+    space: LandmarkSpace,
+    /// ΦᵀK_srfΦ (energy measure).
+    projected: Option<Vec<f64>>,
+    /// ΦᵀΦ (with ground truth).
+    gram: Option<PhiGram>,
+    /// The curvature surface's vertices as `p + Bg` (curvature measure).
+    embedded: Option<EmbeddedBasis>,
+    seconds: f64,
 }
 
 /// The part of the ear above the antitragus, as a predicate on CT-frame points.
@@ -233,25 +254,124 @@ impl<'a> FitContext<'a> {
             thetas,
             canal_node,
             observed: observations.frames.iter().map(|f| f.points.len()).collect(),
+            shared: std::sync::OnceLock::new(),
         })
     }
 
-    fn smoothness(
+    /// Builds the cycle's landmark space on every landmark some fitted frame sees.
+    fn build_shared(&self) -> Result<SharedSpace> {
+        let t = std::time::Instant::now();
+        let mut landmarks: Vec<usize> = self
+            .displacements
+            .frames
+            .iter()
+            .filter(|f| f.skipped.is_none())
+            .flat_map(|f| f.landmarks.iter().copied())
+            .collect();
+        landmarks.sort_unstable();
+        landmarks.dedup();
+        let mesh = &self.model.mesh;
+        let elements: Vec<usize> = landmarks
+            .iter()
+            .map(|&r| self.model.landmarks[r].element)
+            .collect();
+        let selection = LandmarkSelection::from_elements(mesh, &elements)?;
+        let space = LandmarkSpace::build(
+            mesh,
+            &self.stiffness,
+            &selection,
+            LandmarkSpaceParams::default(),
+        )
+        .context("landmark-space operator of the cycle")?;
+        let projected = match &self.measure {
+            SmoothnessMeasure::Energy { k_srf } => Some(space.project(k_srf)?),
+            SmoothnessMeasure::Curvature { .. } => None,
+        };
+        let gram = self.cycle.truth.is_some().then(|| PhiGram::new(&space));
+        let embedded = match &self.measure {
+            SmoothnessMeasure::Curvature { embedding, .. } => {
+                Some(embedding.basis(mesh, space.phi().as_ref())?)
+            }
+            SmoothnessMeasure::Energy { .. } => None,
+        };
+        Ok(SharedSpace {
+            landmarks,
+            space,
+            projected,
+            gram,
+            embedded,
+            seconds: t.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// The shared space, building it on first use; the build's seconds when this call
+    /// built it, else 0.
+    fn shared(&self) -> Result<(&SharedSpace, f64)> {
+        if let Some(s) = self.shared.get() {
+            return Ok((s, 0.0));
+        }
+        let built = self.build_shared()?;
+        let seconds = built.seconds;
+        // Fits run one at a time, so nobody else can have set it meanwhile.
+        Ok((self.shared.get_or_init(|| built), seconds))
+    }
+
+    /// This frame's landmarks as positions in the shared space (increasing), with its
+    /// displacements and weights in that order.
+    fn frame_subset(
         &self,
-        q: Option<&[f64]>,
-        ls: &LandmarkSpace,
-        g: &[f64],
-        u: &mut [f64],
-        moved: &mut Vec<V3>,
-    ) -> Result<f64> {
+        shared: &SharedSpace,
+        index: usize,
+    ) -> Result<(SweepWeights, Vec<f64>, Vec<usize>)> {
+        let fd = &self.displacements.frames[index];
+        let mut rows: Vec<(usize, usize)> = fd
+            .landmarks
+            .iter()
+            .enumerate()
+            .map(|(i, r)| {
+                let pos = shared
+                    .landmarks
+                    .binary_search(r)
+                    .expect("the shared space holds every seen landmark");
+                (pos, i)
+            })
+            .collect();
+        rows.sort_unstable();
+        let seen: Vec<usize> = rows.iter().map(|&(pos, _)| pos).collect();
+        let d: Vec<f64> = rows
+            .iter()
+            .flat_map(|&(_, i)| fd.d[3 * i..3 * i + 3].to_vec())
+            .collect();
+        let weights = match self.fit.weighting {
+            Weighting::Identity => Weights::Identity,
+            Weighting::Covariance => {
+                let covs: Vec<M3> = rows
+                    .iter()
+                    .map(|&(_, i)| self.covariances_ct[index][i])
+                    .collect();
+                normalised_inverse_covariances(&covs)?
+            }
+        };
+        let sweep = shared.space.prepare_subset(&seen, &weights)?;
+        let elements = rows
+            .iter()
+            .map(|&(_, i)| self.model.landmarks[fd.landmarks[i]].element)
+            .collect();
+        Ok((sweep, d, elements))
+    }
+
+    /// Smoothness of the fit `U = Φg`: the energy `gᵀ(ΦᵀK_srfΦ)g`, or the mean k_max
+    /// of the embedded surface moved to `p + Bg` (U itself is not formed).
+    fn smoothness(&self, shared: &SharedSpace, g: &[f64], moved: &mut Vec<V3>) -> Result<f64> {
         match &self.measure {
-            SmoothnessMeasure::Energy { .. } => Ok(quadratic_form(q.expect("projected"), g)),
-            SmoothnessMeasure::Curvature {
-                stencil, embedding, ..
-            } => {
-                ls.displacement(g, u);
-                moved.resize(embedding.len(), [0.0; 3]);
-                embedding.deformed_into(&self.model.mesh, u, moved);
+            SmoothnessMeasure::Energy { .. } => Ok(quadratic_form(
+                shared.projected.as_deref().expect("projected"),
+                g,
+            )),
+            SmoothnessMeasure::Curvature { stencil, .. } => {
+                let basis = shared.embedded.as_ref().expect("embedded basis");
+                moved.resize(basis.len(), [0.0; 3]);
+                basis.positions_into(g, moved);
                 Ok(stencil.evaluate(moved)?.mean_k_max)
             }
         }
@@ -286,48 +406,30 @@ impl<'a> FitContext<'a> {
             };
             return Ok((record, Vec::new()));
         }
-        let t_build = std::time::Instant::now();
         let mesh = &self.model.mesh;
-        let elements: Vec<usize> = fd
-            .landmarks
-            .iter()
-            .map(|&r| self.model.landmarks[r].element)
-            .collect();
-        let selection = LandmarkSelection::from_elements(mesh, &elements)?;
-        let ls = LandmarkSpace::build(
-            mesh,
-            &self.stiffness,
-            &selection,
-            LandmarkSpaceParams::default(),
-        )
-        .with_context(|| format!("frame {frame}: landmark-space operator"))?;
-        let weights = match self.fit.weighting {
-            Weighting::Identity => Weights::Identity,
-            Weighting::Covariance => normalised_inverse_covariances(&self.covariances_ct[index])?,
-        };
-        let sweep = ls.prepare_weights(&weights)?;
-        let q = match &self.measure {
-            SmoothnessMeasure::Energy { k_srf } => Some(ls.project(k_srf)?),
-            SmoothnessMeasure::Curvature { .. } => None,
-        };
+        let (shared, build_seconds) = self.shared()?;
+        let t_select = std::time::Instant::now();
+        let ls = &shared.space;
+        let (sweep, d, elements) = self
+            .frame_subset(shared, index)
+            .with_context(|| format!("frame {frame}: its landmarks"))?;
         let truth = match &self.cycle.truth {
             Some(path) => Some(self.truth_displacement(path, frame)?),
             None => None,
         };
         let distance = truth
             .as_ref()
-            .map(|t| ReferenceDistance::new(&ls, t))
+            .zip(shared.gram.as_ref())
+            .map(|(t, gram)| ReferenceDistance::with_gram(ls, gram.clone(), t))
             .transpose()?;
-        let build_seconds = t_build.elapsed().as_secs_f64();
-        let t_select = std::time::Instant::now();
         let mut ws = Workspace::default();
         let mut u = vec![0.0; 3 * mesh.node_count()];
         let mut moved = Vec::new();
         let (mut rms, mut smooth, mut truth_rms) = (Vec::new(), Vec::new(), Vec::new());
         for &t in &self.thetas {
-            let ev = ls.evaluate_sweep(t, &sweep, &fd.d, &mut ws)?;
+            let ev = ls.evaluate_sweep(t, &sweep, &d, &mut ws)?;
             rms.push(ev.rms_landmarks_m);
-            smooth.push(self.smoothness(q.as_deref(), &ls, &ws.g, &mut u, &mut moved)?);
+            smooth.push(self.smoothness(shared, &ws.g, &mut moved)?);
             if let Some(d) = &distance {
                 truth_rms.push(d.rms(&ws.g));
             }
@@ -350,8 +452,8 @@ impl<'a> FitContext<'a> {
                 (s.theta, s.normalised, s.fitted)
             }
         };
-        let ev = ls.evaluate_sweep(theta, &sweep, &fd.d, &mut ws)?;
-        let smoothness = self.smoothness(q.as_deref(), &ls, &ws.g, &mut u, &mut moved)?;
+        let ev = ls.evaluate_sweep(theta, &sweep, &d, &mut ws)?;
+        let smoothness = self.smoothness(shared, &ws.g, &mut moved)?;
         ls.displacement(&ws.g, &mut u);
         let (truth_rms_m, truth_max_m) = match &truth {
             Some(t) => {

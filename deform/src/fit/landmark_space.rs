@@ -100,10 +100,12 @@ pub struct LandmarkSpace {
     /// F − cF², row-major.
     energy: Vec<f64>,
     /// G = F⁻¹ − cI (landmark-space stiffness, PSD, null space = HR), row-major.
-    g_mat: Vec<f64>,
-    c: f64,
-    scale: f64,
-    l: usize,
+    pub(super) g_mat: Vec<f64>,
+    pub(super) c: f64,
+    pub(super) scale: f64,
+    pub(super) l: usize,
+    /// Landmark element centres, metres (for the geometry check of landmark subsets).
+    pub(super) centres: Vec<[f64; 3]>,
     info: BuildInfo,
 }
 
@@ -128,18 +130,19 @@ pub struct Evaluation {
 /// Scratch reused across θ values and frames (no allocation per evaluation).
 #[derive(Clone, Debug, Default)]
 pub struct Workspace {
-    a: Vec<f64>,
+    pub(super) a: Vec<f64>,
     piv: Vec<usize>,
-    sd: Vec<f64>,
+    pub(super) sd: Vec<f64>,
     /// g of the last solve.
     pub g: Vec<f64>,
     /// HU of the last solve.
     pub hu: Vec<f64>,
-    tmp: Vec<f64>,
+    pub(super) tmp: Vec<f64>,
+    pub(super) local: Vec<f64>,
 }
 
 impl Workspace {
-    fn ensure(&mut self, m: usize) {
+    pub(super) fn ensure(&mut self, m: usize) {
         if self.g.len() != m {
             self.a = vec![0.0; m * m];
             self.piv = vec![0; m];
@@ -147,6 +150,7 @@ impl Workspace {
             self.g = vec![0.0; m];
             self.hu = vec![0.0; m];
             self.tmp = vec![0.0; m];
+            self.local = vec![0.0; m];
         }
     }
 }
@@ -239,6 +243,7 @@ impl LandmarkSpace {
             c,
             scale,
             l,
+            centres: h.centres.clone(),
             info: BuildInfo {
                 dofs: k.n,
                 landmarks: l,
@@ -678,176 +683,4 @@ fn lu_solve_in_place(a: &mut [f64], m: usize, piv: &mut [usize], b: &mut [f64]) 
         b[i] = s / a[i * m + i];
     }
     Ok(())
-}
-
-/// The weights of one frame, prepared for a fast θ sweep (see
-/// [`LandmarkSpace::prepare_weights`]).
-///
-/// With `HU = y`, eliminating `g` from `U = Φg` gives the symmetric landmark-space
-/// system `(G + ΘS) y = ΘSD`, `G = F⁻¹ − cI` (positive semi-definite, null space =
-/// the rigid modes at the landmarks), and then `g = ΘS(D − y) + c y`. With the block
-/// Cholesky `S = LLᵀ` and the eigen-decomposition `L⁻¹GL⁻ᵀ = V diag(μ) Vᵀ`:
-///
-/// ```text
-/// z = Θ (diag(μ) + ΘI)⁻¹ Vᵀ Lᵀ D,   y = L⁻ᵀ V z,   ½UᵀKU = ½ yᵀGy = ½ Σ_k μ_k z_k²
-/// ```
-///
-/// so one (θ, frame) evaluation costs two 3l × 3l mat-vecs. The 6 smallest μ are the
-/// rigid modes and are set to exactly 0 (they are 0 in exact arithmetic).
-#[derive(Clone, Debug)]
-pub struct SweepWeights {
-    /// Lower Cholesky factor L_r of each block S_r.
-    l_blocks: Vec<[[f64; 3]; 3]>,
-    /// V, row-major m×m.
-    v: Vec<f64>,
-    /// μ (rigid ones 0).
-    mu: Vec<f64>,
-}
-
-impl LandmarkSpace {
-    /// G = F⁻¹ − cI, row-major 3l × 3l.
-    pub fn landmark_stiffness(&self) -> &[f64] {
-        &self.g_mat
-    }
-
-    /// Prepares `S` for [`LandmarkSpace::evaluate_sweep`] (one 3l × 3l eigen-decomposition).
-    pub fn prepare_weights(&self, s: &Weights) -> Result<SweepWeights> {
-        s.check(self.l)?;
-        let m = 3 * self.l;
-        let l_blocks: Vec<[[f64; 3]; 3]> = (0..self.l).map(|r| chol3(&s.block(r))).collect();
-        // A = L⁻¹ G L⁻ᵀ: X = L⁻¹G (block rows), A = L⁻¹Xᵀ (G symmetric).
-        let apply_linv = |x: &mut [f64]| {
-            // x: row-major m×m, solve L X' = X block-row-wise for every column
-            for (r, lb) in l_blocks.iter().enumerate() {
-                for j in 0..m {
-                    let b = [
-                        x[(3 * r) * m + j],
-                        x[(3 * r + 1) * m + j],
-                        x[(3 * r + 2) * m + j],
-                    ];
-                    let y0 = b[0] / lb[0][0];
-                    let y1 = (b[1] - lb[1][0] * y0) / lb[1][1];
-                    let y2 = (b[2] - lb[2][0] * y0 - lb[2][1] * y1) / lb[2][2];
-                    x[(3 * r) * m + j] = y0;
-                    x[(3 * r + 1) * m + j] = y1;
-                    x[(3 * r + 2) * m + j] = y2;
-                }
-            }
-        };
-        let mut x = self.g_mat.clone();
-        apply_linv(&mut x);
-        let mut xt = vec![0.0; m * m];
-        for i in 0..m {
-            for j in 0..m {
-                xt[i * m + j] = x[j * m + i];
-            }
-        }
-        apply_linv(&mut xt);
-        let a = Mat::<f64>::from_fn(m, m, |i, j| 0.5 * (xt[i * m + j] + xt[j * m + i]));
-        let eig = a
-            .self_adjoint_eigen(faer::Side::Lower)
-            .map_err(|e| FitError::Factorization(format!("eigen-decomposition: {e:?}")))?;
-        let (vv, lam) = (eig.U(), eig.S().column_vector());
-        let mut order: Vec<usize> = (0..m).collect();
-        order.sort_by(|&p, &q| lam[p].total_cmp(&lam[q]));
-        let mut v = vec![0.0; m * m];
-        let mut mu = vec![0.0; m];
-        for (kk, &k) in order.iter().enumerate() {
-            mu[kk] = if kk < 6 { 0.0 } else { lam[k].max(0.0) };
-            for i in 0..m {
-                v[i * m + kk] = vv[(i, k)];
-            }
-        }
-        Ok(SweepWeights { l_blocks, v, mu })
-    }
-
-    /// Fast (θ, frame) evaluation with prepared weights: fills `ws.hu` (= HU), `ws.g`
-    /// and returns RMS and strain energy. Same result as [`LandmarkSpace::evaluate`].
-    pub fn evaluate_sweep(
-        &self,
-        theta: f64,
-        sw: &SweepWeights,
-        d: &[f64],
-        ws: &mut Workspace,
-    ) -> Result<Evaluation> {
-        check_theta(theta)?;
-        check_displacements(d, self.l)?;
-        let m = 3 * self.l;
-        if sw.mu.len() != m {
-            return Err(FitError::DimensionMismatch {
-                what: "prepared weights".into(),
-                expected: m,
-                got: sw.mu.len(),
-            }
-            .into());
-        }
-        ws.ensure(m);
-        let big = theta * self.scale;
-        // t = Lᵀ D
-        for (r, lb) in sw.l_blocks.iter().enumerate() {
-            for a in 0..3 {
-                ws.sd[3 * r + a] = (a..3).map(|b| lb[b][a] * d[3 * r + b]).sum();
-            }
-        }
-        // z = Θ (μ + Θ)⁻¹ Vᵀ t
-        ws.tmp.iter_mut().for_each(|v| *v = 0.0);
-        for i in 0..m {
-            let ti = ws.sd[i];
-            let row = &sw.v[i * m..(i + 1) * m];
-            for (zk, vik) in ws.tmp.iter_mut().zip(row) {
-                *zk += vik * ti;
-            }
-        }
-        // w = Vᵀt is in ws.tmp; z = Θw/(μ+Θ) and the residual part w − z = μw/(μ+Θ)
-        // (no cancellation at large Θ).
-        let mut energy = 0.0;
-        for k in 0..m {
-            let w = ws.tmp[k];
-            let z = w * (big / (sw.mu[k] + big));
-            ws.a[k] = w * (sw.mu[k] / (sw.mu[k] + big));
-            ws.tmp[k] = z;
-            energy += sw.mu[k] * z * z;
-        }
-        // Lᵀy = Vz and Lᵀ(D − y) = V(w − z)
-        for i in 0..m {
-            let row = &sw.v[i * m..(i + 1) * m];
-            ws.hu[i] = row.iter().zip(&ws.tmp).map(|(a, b)| a * b).sum();
-            ws.sd[i] = row.iter().zip(&ws.a[..m]).map(|(a, b)| a * b).sum();
-        }
-        // g = ΘS(D − y) + c y = Θ L (Lᵀ(D − y)) + c y; then y = L⁻ᵀ(Lᵀy), D − y = L⁻ᵀ(…)
-        let mut sq = 0.0;
-        for (r, lb) in sw.l_blocks.iter().enumerate() {
-            let t = [ws.sd[3 * r], ws.sd[3 * r + 1], ws.sd[3 * r + 2]];
-            let b = [ws.hu[3 * r], ws.hu[3 * r + 1], ws.hu[3 * r + 2]];
-            let back = |b: [f64; 3]| {
-                let y2 = b[2] / lb[2][2];
-                let y1 = (b[1] - lb[2][1] * y2) / lb[1][1];
-                let y0 = (b[0] - lb[1][0] * y1 - lb[2][0] * y2) / lb[0][0];
-                [y0, y1, y2]
-            };
-            let y = back(b);
-            let res = back(t);
-            for a in 0..3 {
-                sq += res[a] * res[a];
-                let lt: f64 = (0..=a).map(|q| lb[a][q] * t[q]).sum();
-                ws.hu[3 * r + a] = y[a];
-                ws.g[3 * r + a] = big * lt + self.c * y[a];
-            }
-        }
-        Ok(Evaluation {
-            rms_landmarks_m: (sq / self.l as f64).sqrt(),
-            strain_energy: 0.5 * energy,
-        })
-    }
-}
-
-/// Lower Cholesky factor of an SPD 3×3 block.
-fn chol3(s: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
-    let l00 = s[0][0].sqrt();
-    let l10 = s[1][0] / l00;
-    let l20 = s[2][0] / l00;
-    let l11 = (s[1][1] - l10 * l10).sqrt();
-    let l21 = (s[2][1] - l20 * l10) / l11;
-    let l22 = (s[2][2] - l20 * l20 - l21 * l21).sqrt();
-    [[l00, 0.0, 0.0], [l10, l11, 0.0], [l20, l21, l22]]
 }

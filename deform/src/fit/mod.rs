@@ -37,10 +37,12 @@ pub mod landmark_space;
 pub mod ordering;
 pub mod penalty;
 pub mod reference_distance;
+pub mod sweep;
 
 pub use landmark_space::{LandmarkFit, LandmarkSpace, LandmarkSpaceParams, Workspace};
 pub use penalty::solve_full;
-pub use reference_distance::ReferenceDistance;
+pub use reference_distance::{PhiGram, ReferenceDistance};
+pub use sweep::SweepWeights;
 
 use crate::elasticity::SymCsc;
 

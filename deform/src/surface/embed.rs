@@ -23,6 +23,8 @@ use crate::error::{DeformError, Result};
 use crate::mesh::{HexMesh, HEX_CORNERS};
 use crate::smallmat::V3;
 use crate::volume::Volume;
+use faer::MatRef;
+use rayon::prelude::*;
 
 /// Element and trilinear weights of every embedded vertex.
 #[derive(Clone, Debug, PartialEq)]
@@ -183,5 +185,97 @@ impl Embedding {
             }
             *o = p;
         }
+    }
+}
+
+/// Embedded positions as an affine function of the coefficients `g` of a displacement
+/// basis `U = Φg` (Φ: 3n × m, e.g. the landmark-space Φ):
+///
+/// ```text
+/// p_i(g) = p_i + B_i g,    B_i = Σ_a w_a Φ[node(e_i, a), :]   (3 × m per vertex)
+/// ```
+///
+/// `B` (3·vertices × m) is formed once; each `g` then costs one mat-vec whose size does
+/// not depend on the mesh, instead of forming U on every node and interpolating it.
+#[derive(Clone, Debug)]
+pub struct EmbeddedBasis {
+    rest: Vec<V3>,
+    m: usize,
+    /// B column-major: column k is `b[k·3v .. (k+1)·3v]`, row `3i + d`.
+    b: Vec<f64>,
+}
+
+impl Embedding {
+    /// `B = WΦ` for the basis `phi` (rows: mesh dofs `3·node + d`).
+    pub fn basis(&self, mesh: &HexMesh, phi: MatRef<'_, f64>) -> Result<EmbeddedBasis> {
+        if phi.nrows() != 3 * mesh.nodes.len() {
+            return Err(DeformError::Invalid(format!(
+                "embedded basis: Φ has {} rows, the mesh {} dofs",
+                phi.nrows(),
+                3 * mesh.nodes.len()
+            )));
+        }
+        let (rows, m) = (3 * self.rest.len(), phi.ncols());
+        let mut b = vec![0.0; rows * m];
+        b.par_chunks_mut(rows.max(1))
+            .enumerate()
+            .for_each(|(k, col)| {
+                let phik = phi.col(k);
+                for (i, &e) in self.element.iter().enumerate() {
+                    let nodes = &mesh.elements[e];
+                    for d in 0..3 {
+                        col[3 * i + d] = nodes
+                            .iter()
+                            .zip(&self.weights[i])
+                            .map(|(&n, w)| w * phik[3 * n + d])
+                            .sum();
+                    }
+                }
+            });
+        Ok(EmbeddedBasis {
+            rest: self.rest.clone(),
+            m,
+            b,
+        })
+    }
+}
+
+impl EmbeddedBasis {
+    /// Number of embedded vertices.
+    pub fn len(&self) -> usize {
+        self.rest.len()
+    }
+
+    /// True when no vertex is embedded.
+    pub fn is_empty(&self) -> bool {
+        self.rest.is_empty()
+    }
+
+    /// `out[i] = p_i + B_i g` (`g`: m coefficients; `out`: one per vertex). Parallel
+    /// over vertex blocks, each summed in a fixed order (thread-count independent).
+    pub fn positions_into(&self, g: &[f64], out: &mut [V3]) {
+        assert_eq!(g.len(), self.m);
+        assert_eq!(out.len(), self.rest.len());
+        let rows = 3 * self.rest.len();
+        const BLOCK: usize = 1024;
+        out.par_chunks_mut(BLOCK)
+            .enumerate()
+            .for_each(|(blk, chunk)| {
+                let first = blk * BLOCK;
+                for (j, o) in chunk.iter_mut().enumerate() {
+                    *o = self.rest[first + j];
+                }
+                for (k, &gk) in g.iter().enumerate() {
+                    if gk == 0.0 {
+                        continue;
+                    }
+                    let col = &self.b[k * rows + 3 * first..k * rows + 3 * (first + chunk.len())];
+                    for (o, c) in chunk.iter_mut().zip(col.chunks_exact(3)) {
+                        o[0] += gk * c[0];
+                        o[1] += gk * c[1];
+                        o[2] += gk * c[2];
+                    }
+                }
+            });
     }
 }

@@ -113,6 +113,33 @@ fn embedding_moves_vertices_with_affine_fields_exactly() {
     }
 }
 
+/// `p + B g` equals interpolating the formed field `U = Φg` (an independent path:
+/// [`Embedding::deformed`]), for a random Φ with more vertices than one block.
+#[test]
+fn embedded_basis_equals_interpolating_the_formed_field() {
+    let (vol, _) = voxel_ball(8.0, 1e-4);
+    let mesh = HexMesh::from_volume(&vol).unwrap();
+    let s = marching_surface(&vol, &MarchingParams::default()).unwrap();
+    assert!(s.vertices.len() > 1024, "{} vertices", s.vertices.len());
+    let emb = Embedding::new(&s.vertices, &vol, &mesh).unwrap();
+    let (n, m) = (3 * mesh.nodes.len(), 7);
+    let hash =
+        |i: usize, j: usize| (((i * 7919 + j * 104_729) % 1000) as f64 / 1000.0 - 0.5) * 1e-4;
+    let phi = faer::Mat::<f64>::from_fn(n, m, hash);
+    let g = [0.3, -1.2, 0.0, 2.5, 0.7, -0.4, 1.1];
+    let u: Vec<f64> = (0..n)
+        .map(|i| (0..m).map(|k| phi[(i, k)] * g[k]).sum())
+        .collect();
+    let want = emb.deformed(&mesh, &u).unwrap();
+    let basis = emb.basis(&mesh, phi.as_ref()).unwrap();
+    let mut got = vec![[0.0; 3]; basis.len()];
+    basis.positions_into(&g, &mut got);
+    for (a, b) in got.iter().zip(&want) {
+        assert!(dist(*a, *b) < 1e-15, "{a:?} vs {b:?}");
+    }
+    assert!(emb.basis(&mesh, phi.as_ref().subrows(0, n - 3)).is_err());
+}
+
 /// A horn-like shell in its canonical frame (front +x, up +z), wider at the base so
 /// the centre of mass is low, opening towards +x.
 fn shell_points() -> Vec<V3> {
