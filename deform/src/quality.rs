@@ -450,18 +450,11 @@ impl CurvatureStencil {
                     lx * y2 * ly,
                     y2 * y2,
                 ];
-                for r in 0..m {
-                    let wr = w * phi[r];
-                    atb[r] += wr * lz;
-                    for c in r..m {
-                        ata[r * m + c] += wr * phi[c];
-                    }
+                if m == 9 {
+                    accumulate_normal_equations::<9>(&mut ata, &mut atb, &phi, w, lz);
+                } else {
+                    accumulate_normal_equations::<14>(&mut ata, &mut atb, &phi, w, lz);
                 }
-            }
-        }
-        for r in 0..m {
-            for c in 0..r {
-                ata[r * m + c] = ata[c * m + r];
             }
         }
         // Tiny relative ridge: keeps degenerate (e.g. coplanar-line) neighbourhoods solvable
@@ -725,3 +718,24 @@ pub fn surface_energy(k_srf: &SparseSym, u: &[f64]) -> Result<f64> {
 #[cfg(test)]
 #[path = "quality_tests.rs"]
 mod tests;
+
+/// `AᵀA += w φφᵀ`, `Aᵀb += w φ z` for the first `M` basis functions: the full square
+/// (both triangles, fixed size so the rows vectorise) rather than the upper triangle.
+#[inline(always)]
+fn accumulate_normal_equations<const M: usize>(
+    ata: &mut [f64; 196],
+    atb: &mut [f64; 14],
+    phi: &[f64; 14],
+    w: f64,
+    z: f64,
+) {
+    for r in 0..M {
+        let wr = w * phi[r];
+        atb[r] += wr * z;
+        let row: &mut [f64; M] = (&mut ata[r * M..r * M + M]).try_into().expect("M columns");
+        for c in 0..M {
+            row[c] += wr * phi[c];
+        }
+    }
+}
+
