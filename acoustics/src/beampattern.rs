@@ -65,31 +65,39 @@ impl Scene {
         margin_m: f64,
         memory_limit_bytes: u64,
     ) -> Result<Self> {
-        let (f_min, f_max) = freq_range(frequencies_hz)?;
-        let c = crate::grid::SPEED_OF_SOUND;
-        let h = c / f_max / ppw;
-        let mut lo = source_m;
-        let mut hi = source_m;
-        for e in elements {
-            for &id in e {
-                if let Some(p) = nodes.get(id) {
-                    for a in 0..3 {
-                        lo[a] = lo[a].min(p[a]);
-                        hi[a] = hi[a].max(p[a]);
-                    }
-                }
-            }
-        }
-        let spec = GridSpec::new(lo, hi, h, margin_m.max(6.0 * h), f_min);
+        let (spec, lo, hi) =
+            hex_mesh_spec(nodes, elements, source_m, frequencies_hz, ppw, margin_m)?;
         let mut grid = Grid::new_checked(&spec, memory_limit_bytes)?;
         fill_hex_mesh(&mut grid, nodes, elements)?;
         check_monopole(&grid, source_m)?;
-        let cutoff = Cutoff::for_grid(&grid, lo, hi, h)?;
+        let cutoff = Cutoff::for_grid(&grid, lo, hi, spec.h)?;
         Ok(Self {
             grid,
             cutoff,
             source_m,
         })
+    }
+
+    /// The solver-memory estimate of [`Scene::from_hex_mesh`]'s grid, bytes, without
+    /// allocating it.
+    pub fn estimate_hex_mesh(
+        nodes: &[[f64; 3]],
+        elements: &[[usize; 8]],
+        source_m: [f64; 3],
+        frequencies_hz: &[f64],
+        ppw: f64,
+        margin_m: f64,
+    ) -> Result<u64> {
+        let (spec, _, _) = hex_mesh_spec(nodes, elements, source_m, frequencies_hz, ppw, margin_m)?;
+        // A 1-byte limit makes the grid refuse itself, with its estimate, before
+        // allocating anything.
+        match Grid::new_checked(&spec, 1) {
+            Err(crate::error::AcousticsError::TooLarge { estimate_bytes, .. }) => {
+                Ok(estimate_bytes)
+            }
+            Err(e) => Err(e),
+            Ok(grid) => Ok(grid.memory_estimate()),
+        }
     }
 
     /// Solves at each frequency and evaluates u∞ on `directions_rad` ([azimuth, elevation]).
@@ -116,9 +124,12 @@ impl Scene {
                 params,
                 &mut |it, r| progress(fi, it, r),
             )?;
+            let t_ff = std::time::Instant::now();
             let ff = FarField::new(&self.grid, &sol.u, k, &self.cutoff)?;
             values.extend(ff.eval_many(&dirs));
-            infos.push(sol.info);
+            let mut info = sol.info;
+            info.farfield_seconds = t_ff.elapsed().as_secs_f64();
+            infos.push(info);
         }
         Ok((
             Beampattern {
@@ -143,4 +154,145 @@ fn freq_range(f: &[f64]) -> Result<(f64, f64)> {
     let lo = f.iter().cloned().fold(f64::INFINITY, f64::min);
     let hi = f.iter().cloned().fold(0.0, f64::max);
     Ok((lo, hi))
+}
+
+/// Grid spec of [`Scene::from_hex_mesh`]: spacing λ_max/ppw, PML for λ_min, margin at
+/// least 6 cells, around the mesh's box and the source; also that box.
+fn hex_mesh_spec(
+    nodes: &[[f64; 3]],
+    elements: &[[usize; 8]],
+    source_m: [f64; 3],
+    frequencies_hz: &[f64],
+    ppw: f64,
+    margin_m: f64,
+) -> Result<(GridSpec, [f64; 3], [f64; 3])> {
+    let (f_min, f_max) = freq_range(frequencies_hz)?;
+    let h = crate::grid::SPEED_OF_SOUND / f_max / ppw;
+    let mut lo = source_m;
+    let mut hi = source_m;
+    for e in elements {
+        for &id in e {
+            if let Some(p) = nodes.get(id) {
+                for a in 0..3 {
+                    lo[a] = lo[a].min(p[a]);
+                    hi[a] = hi[a].max(p[a]);
+                }
+            }
+        }
+    }
+    Ok((
+        GridSpec::new(lo, hi, h, margin_m.max(6.0 * h), f_min),
+        lo,
+        hi,
+    ))
+}
+
+/// A hex-mesh shape (nodes in metres, VTK-ordered 8-node elements) and its source.
+#[derive(Clone, Copy, Debug)]
+pub struct HexShape<'a> {
+    pub nodes: &'a [[f64; 3]],
+    pub elements: &'a [[usize; 8]],
+    /// Monopole (ear-canal point), m.
+    pub source_m: [f64; 3],
+}
+
+/// Grid resolution of a sweep and the memory allowed for one grid.
+#[derive(Clone, Copy, Debug)]
+pub struct SweepGrids {
+    /// Nodes per wavelength **of each frequency**: frequency f is solved on its own grid
+    /// of spacing λ_f/ppw with a PML sized for λ_f, so every frequency meets the same
+    /// accuracy bar (the convergence tables are per nodes per wavelength) and the lower
+    /// frequencies get coarser, smaller grids.
+    pub ppw: f64,
+    /// Air margin around the shape's box, m.
+    pub margin_m: f64,
+    /// Largest allowed solver-memory estimate of one grid, bytes.
+    pub memory_limit_bytes: u64,
+}
+
+/// What [`sweep_hex_mesh`] reports per frequency, besides the solve.
+#[derive(Clone, Debug)]
+pub struct GridReport {
+    pub frequency_hz: f64,
+    pub cells: [usize; 3],
+    pub h_m: f64,
+    pub memory_estimate_bytes: u64,
+    /// Seconds building the grid and voxelising the shape.
+    pub voxelise_seconds: f64,
+}
+
+/// The beampattern of a hex-mesh shape at each frequency, one grid per frequency
+/// ([`SweepGrids`]). Every grid's memory estimate is checked against the limit before
+/// the first solve, so an oversized sweep is refused without computing anything.
+/// `on_grid` is called when a frequency's grid is ready (for progress reports).
+pub fn sweep_hex_mesh(
+    shape: HexShape<'_>,
+    frequencies_hz: &[f64],
+    grids: SweepGrids,
+    directions_rad: &[[f64; 2]],
+    params: &SolverParams,
+    on_grid: &mut dyn FnMut(&GridReport),
+    progress: SweepProgress,
+) -> Result<(Beampattern, Vec<SolveInfo>, Vec<GridReport>)> {
+    freq_range(frequencies_hz)?;
+    let HexShape {
+        nodes,
+        elements,
+        source_m,
+    } = shape;
+    for &f in frequencies_hz {
+        let est =
+            Scene::estimate_hex_mesh(nodes, elements, source_m, &[f], grids.ppw, grids.margin_m)?;
+        if est > grids.memory_limit_bytes {
+            // Let the grid itself produce the typed refusal with its sizes.
+            Scene::from_hex_mesh(
+                nodes,
+                elements,
+                source_m,
+                &[f],
+                grids.ppw,
+                grids.margin_m,
+                grids.memory_limit_bytes,
+            )?;
+        }
+    }
+    let mut values = Vec::new();
+    let mut infos = Vec::new();
+    let mut reports = Vec::new();
+    for (fi, &f) in frequencies_hz.iter().enumerate() {
+        let t = std::time::Instant::now();
+        let scene = Scene::from_hex_mesh(
+            nodes,
+            elements,
+            source_m,
+            &[f],
+            grids.ppw,
+            grids.margin_m,
+            grids.memory_limit_bytes,
+        )?;
+        let report = GridReport {
+            frequency_hz: f,
+            cells: scene.grid.n,
+            h_m: scene.grid.h,
+            memory_estimate_bytes: scene.grid.memory_estimate(),
+            voxelise_seconds: t.elapsed().as_secs_f64(),
+        };
+        on_grid(&report);
+        let (bp, mut info) = scene.beampattern(&[f], directions_rad, params, &mut |_, it, r| {
+            progress(fi, it, r)
+        })?;
+        values.extend(bp.values);
+        infos.append(&mut info);
+        reports.push(report);
+    }
+    Ok((
+        Beampattern {
+            frequencies_hz: frequencies_hz.to_vec(),
+            directions_rad: directions_rad.to_vec(),
+            values,
+            source_m,
+        },
+        infos,
+        reports,
+    ))
 }

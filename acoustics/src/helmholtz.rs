@@ -64,6 +64,8 @@ pub struct SolveInfo {
     pub setup_seconds: f64,
     /// Seconds in the Krylov iteration.
     pub solve_seconds: f64,
+    /// Seconds evaluating the far field (set by [`crate::beampattern::Scene::beampattern`]).
+    pub farfield_seconds: f64,
 }
 
 /// Nodal solution on the full grid (zero at inactive nodes).
@@ -146,6 +148,7 @@ pub fn solve(
         level_unknowns: mg.level_unknowns(),
         setup_seconds: setup,
         solve_seconds: t1.elapsed().as_secs_f64(),
+        farfield_seconds: 0.0,
     };
     Ok(Solution { k, u, info })
 }

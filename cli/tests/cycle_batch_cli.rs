@@ -106,7 +106,7 @@ fn bad_configs_name_the_key_and_the_fix_before_computing() {
     let cfg = cycle_config(
         &dir,
         INPUT,
-        "[fit]\nantitragus_top_mm = 5.0\n[acoustics]\nfrequencies_khz = [60, 80]\nnodes_per_wavelength = 3\ndirection_step_deg = 30\n",
+        "[fit]\nantitragus_top_mm = 5.0\n[acoustics]\nfrequencies_khz = [60, 80]\nnodes_per_wavelength = 4\ndirection_step_deg = 30\n",
     );
     let o = pinna()
         .args(["cycle", "--dry-run", "--json", "--config"])
@@ -124,7 +124,7 @@ fn bad_configs_name_the_key_and_the_fix_before_computing() {
 
 fn batch_config(dir: &Path, out: &str) -> PathBuf {
     let mut text = format!(
-        "[fit]\nantitragus_top_mm = 5.0\ntheta_count = 24\n[acoustics]\nfrequencies_khz = [60, 80]\nnodes_per_wavelength = 3\ndirection_step_deg = 30\n[output]\ndir = \"{out}\"\n"
+        "[fit]\nantitragus_top_mm = 5.0\ntheta_count = 24\n[acoustics]\nfrequencies_khz = [60, 80]\nnodes_per_wavelength = 4\ndirection_step_deg = 30\n[output]\ndir = \"{out}\"\n"
     );
     for bat in ["bat1", "bat2"] {
         text.push_str(&format!(

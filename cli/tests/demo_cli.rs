@@ -20,7 +20,7 @@ fn tiny_demo_runs_end_to_end() {
             "--voxel-mm",
             "0.4",
             "--ppw",
-            "3",
+            "4",
             "--instants",
             "3",
             "--dir-step",

@@ -738,4 +738,3 @@ fn accumulate_normal_equations<const M: usize>(
         }
     }
 }
-

@@ -1,12 +1,13 @@
 //! `pinna beampattern`: receiver beampattern of one shape (a hex mesh in HDF5) at a list
 //! of frequencies, by Helmholtz FEM with a monopole at the ear-canal point (reciprocity).
-//! Glue only: parse and validate, read the mesh, `acoustics::beampattern::Scene`, write
+//! Glue only: parse and validate, read the mesh, `acoustics::beampattern::sweep_hex_mesh`
+//! (one grid per frequency), write
 //! with `acoustics::sofa` (SOFA if the output ends in `.sofa`, else plain HDF5).
 
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 
-use acoustics::beampattern::Scene;
+use acoustics::beampattern::{sweep_hex_mesh, GridReport, HexShape, SweepGrids};
 use acoustics::helmholtz::SolverParams;
 
 /// Compute the receiver beampattern of a shape.
@@ -24,7 +25,8 @@ pub struct Args {
     /// Frequencies `start:step:stop` or a comma list, Hz.
     #[arg(long, default_value = "60e3:5e3:80e3")]
     pub freqs: String,
-    /// Grid nodes per wavelength at the highest frequency.
+    /// Grid nodes per wavelength of each frequency: every frequency is solved on its own
+    /// grid of spacing λ_f/ppw (15 for < 0.5 dB on the validation cases).
     #[arg(long, default_value_t = 12.0)]
     pub ppw: f64,
     /// Direction grid step, degrees (azimuth −180..180, elevation −90..90).
@@ -135,24 +137,7 @@ pub fn run(a: Args) -> Result<()> {
     let f_max = freqs.iter().cloned().fold(0.0, f64::max);
     let margin = 0.3 * acoustics::grid::SPEED_OF_SOUND / f_max;
     let limit = (a.max_memory_gib * (1u64 << 30) as f64) as u64;
-    let scene = Scene::from_hex_mesh(
-        &nodes,
-        &elements,
-        [src[0], src[1], src[2]],
-        &freqs,
-        a.ppw,
-        margin,
-        limit,
-    )
-    .with_context(|| format!("setting up the acoustic grid for {}", a.shape.display()))?;
     let report = crate::pipeline::progress::Progress::new(a.quiet);
-    report.line(format!(
-        "grid {:?} cells, h = {:.3e} m, {} nodes, estimated {:.2} GiB",
-        scene.grid.n,
-        scene.grid.h,
-        scene.grid.node_count(),
-        scene.grid.memory_estimate() as f64 / (1u64 << 30) as f64
-    ));
     let step = a.dir_step;
     let mut dirs = Vec::new();
     let ne = (180.0 / step + 1e-9).floor() as usize;
@@ -168,10 +153,22 @@ pub fn run(a: Args) -> Result<()> {
         memory_limit_bytes: limit,
         ..Default::default()
     };
-    // One bar over the frequencies; its message follows the Krylov iteration.
-    let mut bar = report.bar("frequency", freqs.len());
+    // One bar over the frequencies; its message follows the Krylov iteration. Each
+    // frequency has its own grid (λ_f / ppw), announced when it is built.
+    let bar = std::cell::RefCell::new(report.bar("frequency", freqs.len()));
     let mut current = 0usize;
+    let mut on_grid = |g: &GridReport| {
+        bar.borrow_mut().line(format!(
+            "{:.0} Hz: grid {:?} cells, h = {:.3e} m, estimated {:.2} GiB, voxelised in {:.1} s",
+            g.frequency_hz,
+            g.cells,
+            g.h_m,
+            g.memory_estimate_bytes as f64 / (1u64 << 30) as f64,
+            g.voxelise_seconds
+        ));
+    };
     let mut progress = |fi: usize, it: usize, r: f64| {
+        let mut bar = bar.borrow_mut();
         if fi != current {
             bar.finish_item(format!("{:.0} Hz solved", freqs[current]));
             current = fi;
@@ -183,15 +180,38 @@ pub fn run(a: Args) -> Result<()> {
             ));
         }
     };
-    let (bp, infos) = scene
-        .beampattern(&freqs, &dirs, &params, &mut progress)
-        .context("Helmholtz solve (no output written)")?;
+    let shape = HexShape {
+        nodes: &nodes,
+        elements: &elements,
+        source_m: [src[0], src[1], src[2]],
+    };
+    let grids = SweepGrids {
+        ppw: a.ppw,
+        margin_m: margin,
+        memory_limit_bytes: limit,
+    };
+    let (bp, infos, grid_reports) = sweep_hex_mesh(
+        shape,
+        &freqs,
+        grids,
+        &dirs,
+        &params,
+        &mut on_grid,
+        &mut progress,
+    )
+    .with_context(|| {
+        format!(
+            "{}: acoustic grid or Helmholtz solve (no output written)",
+            a.shape.display()
+        )
+    })?;
+    let mut bar = bar.into_inner();
     bar.finish_item(format!("{:.0} Hz solved", freqs[current]));
     drop(bar);
     for (f, i) in freqs.iter().zip(&infos) {
         report.line(format!(
-            "{:.0} Hz: {} unknowns, {} iterations, residual {:.2e}, setup {:.1} s, solve {:.1} s",
-            f, i.unknowns, i.iterations, i.residual, i.setup_seconds, i.solve_seconds
+            "{:.0} Hz: {} unknowns, {} iterations, residual {:.2e}, setup {:.1} s, solve {:.1} s, far field {:.1} s",
+            f, i.unknowns, i.iterations, i.residual, i.setup_seconds, i.solve_seconds, i.farfield_seconds
         ));
     }
     // 4. write (atomically, by the writer)
@@ -208,20 +228,20 @@ pub fn run(a: Args) -> Result<()> {
             .with_context(|| format!("writing {}", a.out.display()))?;
     }
     if a.json {
-        let solves: Vec<serde_json::Value> = freqs
+        let solves: Vec<serde_json::Value> = infos
             .iter()
-            .zip(&infos)
-            .map(|(f, i)| {
-                serde_json::json!({"frequency_hz": f, "unknowns": i.unknowns, "iterations": i.iterations,
-                    "residual": i.residual, "setup_seconds": i.setup_seconds, "solve_seconds": i.solve_seconds})
+            .zip(&grid_reports)
+            .map(|(i, g)| {
+                serde_json::json!({"frequency_hz": g.frequency_hz, "grid_cells": g.cells, "h_m": g.h_m,
+                    "memory_estimate_bytes": g.memory_estimate_bytes, "unknowns": i.unknowns,
+                    "iterations": i.iterations, "residual": i.residual,
+                    "voxelise_seconds": g.voxelise_seconds, "setup_seconds": i.setup_seconds,
+                    "solve_seconds": i.solve_seconds, "farfield_seconds": i.farfield_seconds})
             })
             .collect();
         println!(
             "{}",
-            serde_json::to_string_pretty(&serde_json::json!({
-                "out": a.out, "grid_cells": scene.grid.n, "h_m": scene.grid.h,
-                "memory_estimate_bytes": scene.grid.memory_estimate(), "solves": solves,
-            }))?
+            serde_json::to_string_pretty(&serde_json::json!({"out": a.out, "solves": solves}))?
         );
     } else {
         report.line(format!("wrote {}", a.out.display()));

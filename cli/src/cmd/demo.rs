@@ -36,7 +36,7 @@ pub struct Args {
     /// Phantom voxel edge, mm (default 0.3; 0.1 with --full).
     #[arg(long)]
     pub voxel_mm: Option<f64>,
-    /// Acoustic grid nodes per wavelength at 80 kHz (default 4; 12 with --full).
+    /// Acoustic grid nodes per wavelength of each frequency (default 4; 12 with --full).
     #[arg(long)]
     pub ppw: Option<f64>,
     /// Number of instants of the cycle (default 9).

@@ -1,12 +1,13 @@
 //! One beampattern task: a fitted shape at one frequency (Helmholtz FEM, monopole at the
 //! moved ear-canal point; by reciprocity the receiver beampattern).
 //!
-//! The acoustic grid is sized from the **highest frequency of the job** (spacing
-//! `grid_m`) and the PML from the lowest, whichever frequency a task solves, so every
-//! frequency of a shape is computed on the same grid whether the tasks run together,
-//! in shards, or after a resume.
+//! The grid of a task depends only on the shape, its frequency and the job's
+//! resolution ([`GridResolution`]), so a task gives the same result whether the tasks
+//! run together, in shards, or after a resume: with `nodes_per_wavelength` each
+//! frequency has its own grid (spacing λ_f/ppw, PML for λ_f); with `grid_mm` every
+//! frequency shares one grid (that spacing, PML for the lowest frequency).
 
-use super::config::Acoustics;
+use super::config::{Acoustics, GridResolution};
 use anyhow::{Context, Result};
 use lobes::grid::{AzElGrid, SphericalGrid};
 use serde::{Deserialize, Serialize};
@@ -30,34 +31,38 @@ pub fn direction_grid(a: &Acoustics) -> Result<AzElGrid> {
     Ok(AzElGrid::new(n_az, n_el)?)
 }
 
-/// Nodes per wavelength at the highest frequency for the job's spacing.
-fn nodes_per_wavelength(a: &Acoustics) -> f64 {
-    let f_max = a.frequencies_hz.iter().cloned().fold(0.0, f64::max);
-    acoustics::grid::SPEED_OF_SOUND / f_max / a.grid_m
+/// The frequencies the grid of a task at `frequency_hz` is sized for, and its nodes
+/// per wavelength at the highest of them (the arguments of `Scene::from_hex_mesh`).
+fn grid_for(a: &Acoustics, frequency_hz: f64) -> (Vec<f64>, f64) {
+    match a.resolution {
+        GridResolution::NodesPerWavelength(ppw) => (vec![frequency_hz], ppw),
+        GridResolution::Spacing(h) => {
+            let f_max = a.frequencies_hz.iter().cloned().fold(0.0, f64::max);
+            (
+                a.frequencies_hz.clone(),
+                acoustics::grid::SPEED_OF_SOUND / f_max / h,
+            )
+        }
+    }
 }
 
-/// Estimated solver memory of one shape's grid, bytes (before allocating it).
+/// Estimated solver memory of the largest of one shape's grids, bytes (before
+/// allocating any).
 pub fn memory_estimate(
     nodes: &[[f64; 3]],
     elements: &[[usize; 8]],
     source: [f64; 3],
     a: &Acoustics,
 ) -> Result<u64> {
-    match acoustics::beampattern::Scene::from_hex_mesh(
-        nodes,
-        elements,
-        source,
-        &a.frequencies_hz,
-        nodes_per_wavelength(a),
-        a.margin_m,
-        1,
-    ) {
-        Err(acoustics::error::AcousticsError::TooLarge { estimate_bytes, .. }) => {
-            Ok(estimate_bytes)
-        }
-        Err(e) => Err(e.into()),
-        Ok(scene) => Ok(scene.grid.memory_estimate()),
+    let mut largest = 0;
+    for &f in &a.frequencies_hz {
+        let (sized_for, ppw) = grid_for(a, f);
+        let bytes = acoustics::beampattern::Scene::estimate_hex_mesh(
+            nodes, elements, source, &sized_for, ppw, a.margin_m,
+        )?;
+        largest = largest.max(bytes);
     }
+    Ok(largest)
 }
 
 /// Solves the shape in `shape_h5` (deformed nodes) at `frequency_hz` and writes the
@@ -73,12 +78,13 @@ pub fn solve_task(
 ) -> Result<SolveRecord> {
     let t = std::time::Instant::now();
     let shape = deform::mesh_io::read_mesh_hdf5(shape_h5)?;
+    let (sized_for, ppw) = grid_for(a, frequency_hz);
     let scene = acoustics::beampattern::Scene::from_hex_mesh(
         &shape.nodes,
         &shape.elements,
         source_m,
-        &a.frequencies_hz,
-        nodes_per_wavelength(a),
+        &sized_for,
+        ppw,
         a.margin_m,
         a.memory_bytes,
     )

@@ -300,10 +300,14 @@ fn write_report(
             1e3 * mean(&truth),
         );
     }
-    statistics.insert(
-        "acoustic grid spacing (mm)".to_string(),
-        job.acoustics.grid_m * 1e3,
-    );
+    match job.acoustics.resolution {
+        super::config::GridResolution::NodesPerWavelength(ppw) => {
+            statistics.insert("acoustic grid nodes per wavelength".to_string(), ppw)
+        }
+        super::config::GridResolution::Spacing(h) => {
+            statistics.insert("acoustic grid spacing (mm)".to_string(), h * 1e3)
+        }
+    };
     let report = Summary {
         instants: report_rows,
         ks: ks.map_or(

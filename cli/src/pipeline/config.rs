@@ -22,7 +22,7 @@
 //!
 //! [acoustics]
 //! frequencies_khz = [60, 65, 70, 75, 80]
-//! nodes_per_wavelength = 4
+//! nodes_per_wavelength = 4   # of each frequency (own grid per frequency); or grid_mm
 //!
 //! [output]
 //! dir = "cycle-out"
@@ -203,9 +203,9 @@ impl Default for FitSection {
 pub struct AcousticsSection {
     /// Frequencies, kHz, increasing (overlaps are between neighbours).
     pub frequencies_khz: Vec<f64>,
-    /// Grid nodes per wavelength at the highest frequency (sets the spacing).
+    /// Grid nodes per wavelength of each frequency (each frequency has its own grid).
     pub nodes_per_wavelength: Option<f64>,
-    /// Or the grid spacing itself, mm (then every frequency must be resolved by it).
+    /// Or one grid spacing for all frequencies, mm (every frequency must be resolved by it).
     pub grid_mm: Option<f64>,
     /// Air between the shape's box and the PML, mm.
     pub margin_mm: f64,
@@ -271,12 +271,23 @@ pub struct BatchFile {
     pub cycle: Vec<BatchCycle>,
 }
 
+/// How the acoustic grid of a solve is chosen.
+#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+pub enum GridResolution {
+    /// `nodes_per_wavelength`: each frequency is solved on its own grid of spacing
+    /// λ_f/ppw with a PML sized for λ_f, so every frequency meets the same accuracy bar
+    /// and the lower ones get coarser, smaller grids.
+    NodesPerWavelength(f64),
+    /// `grid_mm` (here in m): one grid for all frequencies of the job, this spacing, the
+    /// PML sized for the lowest frequency.
+    Spacing(f64),
+}
+
 /// Acoustic settings after validation, in SI units.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct Acoustics {
     pub frequencies_hz: Vec<f64>,
-    /// Grid spacing h, m.
-    pub grid_m: f64,
+    pub resolution: GridResolution,
     pub margin_m: f64,
     pub direction_step_deg: f64,
     /// Memory budget for concurrent solves, bytes.
@@ -513,7 +524,7 @@ pub fn check_acoustics(a: &AcousticsSection, config: &Path) -> Result<Acoustics>
         bail!("{c}: acoustics.frequencies_khz = {f:?}: expected strictly increasing values");
     }
     let f_max = f[f.len() - 1] * 1e3;
-    let grid_m = match (a.nodes_per_wavelength, a.grid_mm) {
+    let resolution = match (a.nodes_per_wavelength, a.grid_mm) {
         (Some(_), Some(_)) => {
             bail!("{c}: acoustics: give nodes_per_wavelength or grid_mm, not both")
         }
@@ -534,7 +545,7 @@ pub fn check_acoustics(a: &AcousticsSection, config: &Path) -> Result<Acoustics>
                     f_max / 1e3
                 );
             }
-            h_m
+            GridResolution::Spacing(h_m)
         }
         (ppw, None) => {
             let ppw = ppw.unwrap_or(4.0);
@@ -543,7 +554,7 @@ pub fn check_acoustics(a: &AcousticsSection, config: &Path) -> Result<Acoustics>
                     "{c}: acoustics.nodes_per_wavelength = {ppw}: expected {MIN_NODES_PER_WAVELENGTH}–100 (15 for < 0.5 dB, see BENCHMARKS.md)"
                 );
             }
-            SPEED_OF_SOUND / f_max / ppw
+            GridResolution::NodesPerWavelength(ppw)
         }
     };
     if a.margin_mm > 0.0 && a.margin_mm < 0.05 {
@@ -572,7 +583,7 @@ pub fn check_acoustics(a: &AcousticsSection, config: &Path) -> Result<Acoustics>
     };
     Ok(Acoustics {
         frequencies_hz: f.iter().map(|v| v * 1e3).collect(),
-        grid_m,
+        resolution,
         margin_m: a.margin_mm * 1e-3,
         direction_step_deg: s,
         memory_bytes,
@@ -615,7 +626,7 @@ mod tests {
     #[test]
     fn spacing_from_nodes_per_wavelength() {
         let a = acoustics("frequencies_khz = [60, 80]\nnodes_per_wavelength = 10").unwrap();
-        assert!((a.grid_m - 343.0 / 80e3 / 10.0).abs() < 1e-15);
+        assert_eq!(a.resolution, GridResolution::NodesPerWavelength(10.0));
     }
 
     #[test]

@@ -71,6 +71,15 @@ impl Bar {
         }
     }
 
+    /// A line about the current item, printed above the bar (or as a line).
+    pub fn line(&self, msg: impl AsRef<str>) {
+        match &self.bar {
+            Some(b) => b.println(format!("  {}", msg.as_ref())),
+            None if !self.quiet => eprintln!("  {}", msg.as_ref()),
+            None => {}
+        }
+    }
+
     /// One item finished, with a line saying what it gave.
     pub fn finish_item(&mut self, msg: impl AsRef<str>) {
         self.done += 1;

@@ -1,0 +1,135 @@
+//! The per-frequency sweep of a hex-mesh shape (`beampattern::sweep_hex_mesh`): each
+//! frequency on its own grid of λ_f/ppw, the same values as solving that frequency
+//! alone, and an oversized sweep refused before anything is solved.
+
+use acoustics::beampattern::{sweep_hex_mesh, GridReport, HexShape, Scene, SweepGrids};
+use acoustics::error::AcousticsError;
+use acoustics::helmholtz::SolverParams;
+
+/// A 3 × 3 × 3 block of 1 mm hex elements (VTK vertex order), nodes in metres.
+fn block() -> (Vec<[f64; 3]>, Vec<[usize; 8]>) {
+    let n = 4;
+    let id = |i: usize, j: usize, k: usize| i + n * (j + n * k);
+    let mut nodes = Vec::new();
+    for k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                nodes.push([i as f64 * 1e-3, j as f64 * 1e-3, k as f64 * 1e-3]);
+            }
+        }
+    }
+    let mut elements = Vec::new();
+    for k in 0..n - 1 {
+        for j in 0..n - 1 {
+            for i in 0..n - 1 {
+                elements.push([
+                    id(i, j, k),
+                    id(i + 1, j, k),
+                    id(i + 1, j + 1, k),
+                    id(i, j + 1, k),
+                    id(i, j, k + 1),
+                    id(i + 1, j, k + 1),
+                    id(i + 1, j + 1, k + 1),
+                    id(i, j + 1, k + 1),
+                ]);
+            }
+        }
+    }
+    (nodes, elements)
+}
+
+#[test]
+fn each_frequency_is_solved_on_its_own_grid_and_equals_solving_it_alone() {
+    let (nodes, elements) = block();
+    let shape = HexShape {
+        nodes: &nodes,
+        elements: &elements,
+        source_m: [1.5e-3, 1.5e-3, 6e-3],
+    };
+    let freqs = [40e3, 80e3];
+    let grids = SweepGrids {
+        ppw: 6.0,
+        margin_m: 10e-3,
+        memory_limit_bytes: 1 << 30,
+    };
+    let dirs = [[0.0, 0.0], [1.0, 0.5], [-2.0, -1.2]];
+    let params = SolverParams::default();
+    let mut seen = Vec::new();
+    let (bp, infos, reports) = sweep_hex_mesh(
+        shape,
+        &freqs,
+        grids,
+        &dirs,
+        &params,
+        &mut |r: &GridReport| seen.push(r.h_m),
+        &mut |_, _, _| {},
+    )
+    .unwrap();
+    assert_eq!(infos.len(), 2);
+    assert_eq!(seen.len(), 2);
+    for (fi, &f) in freqs.iter().enumerate() {
+        let h = 343.0 / f / 6.0;
+        assert!(
+            (reports[fi].h_m - h).abs() < 1e-15,
+            "{} vs {h}",
+            reports[fi].h_m
+        );
+        let scene = Scene::from_hex_mesh(
+            &nodes,
+            &elements,
+            shape.source_m,
+            &[f],
+            grids.ppw,
+            grids.margin_m,
+            grids.memory_limit_bytes,
+        )
+        .unwrap();
+        let (alone, _) = scene
+            .beampattern(&[f], &dirs, &params, &mut |_, _, _| {})
+            .unwrap();
+        assert_eq!(bp.at_frequency(fi), &alone.values[..], "{f} Hz");
+        assert!(bp.at_frequency(fi).iter().all(|v| v.norm() > 0.0));
+    }
+    // The lower frequency's grid is coarser and has fewer unknowns.
+    assert!(reports[0].h_m > reports[1].h_m);
+    assert!(infos[0].unknowns < infos[1].unknowns);
+}
+
+#[test]
+fn an_oversized_sweep_is_refused_before_any_solve() {
+    let (nodes, elements) = block();
+    let shape = HexShape {
+        nodes: &nodes,
+        elements: &elements,
+        source_m: [1.5e-3, 1.5e-3, 6e-3],
+    };
+    let est = |f: f64| {
+        Scene::estimate_hex_mesh(&nodes, &elements, shape.source_m, &[f], 6.0, 10e-3).unwrap()
+    };
+    let (small, large) = (est(40e3), est(80e3));
+    assert!(small < large);
+    let grids = SweepGrids {
+        ppw: 6.0,
+        margin_m: 10e-3,
+        memory_limit_bytes: large - 1,
+    };
+    let mut grids_built = 0;
+    let err = sweep_hex_mesh(
+        shape,
+        &[40e3, 80e3],
+        grids,
+        &[[0.0, 0.0]],
+        &SolverParams::default(),
+        &mut |_| grids_built += 1,
+        &mut |_, _, _| {},
+    )
+    .unwrap_err();
+    assert!(
+        matches!(err, AcousticsError::TooLarge { estimate_bytes, .. } if estimate_bytes == large),
+        "{err:?}"
+    );
+    assert_eq!(
+        grids_built, 0,
+        "the 40 kHz grid was built before the refusal"
+    );
+}
