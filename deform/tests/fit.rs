@@ -274,6 +274,35 @@ fn nested_dissection_is_a_permutation_with_less_fill_than_natural_order() {
     assert!(f_nd < f_nat);
 }
 
+/// On a thin curved wall (a half cylinder of radius 40 voxels, wall 3 voxels, 24 high:
+/// the shape class of an ear) the geometric nested dissection gives less fill than
+/// faer's AMD, an independent ordering (symbolic analysis only). (At a tenth of this
+/// size AMD wins, as minimum degree does on small, nearly 2-D problems.)
+#[test]
+fn nested_dissection_beats_amd_on_a_thin_curved_wall() {
+    let (r, n, height) = (40.0, 84, 24);
+    let mut v = Volume::new([n, n / 2 + 2, height], 1e-3, [0.0; 3]).unwrap();
+    for k in 0..height {
+        for j in 0..n / 2 + 2 {
+            for i in 0..n {
+                let (x, y) = (i as f64 + 0.5 - n as f64 / 2.0, j as f64 + 0.5);
+                let rho = (x * x + y * y).sqrt();
+                if rho <= r && rho > r - 3.0 {
+                    let idx = v.index(i, j, k);
+                    v.labels[idx] = TISSUE;
+                }
+            }
+        }
+    }
+    let mesh = HexMesh::from_volume(&v).unwrap();
+    let k = assemble_stiffness(&mesh, Material::default()).unwrap();
+    let nd = nested_dissection_dofs(&mesh);
+    let f_nd = deform::fit::cholesky::symbolic_factor_len(&k, Some(&nd)).unwrap();
+    let f_amd = deform::fit::cholesky::symbolic_factor_len(&k, None).unwrap();
+    eprintln!("fill (values of L), half-cylinder wall, {} dofs: ND {f_nd}, AMD {f_amd}", k.n);
+    assert!(f_nd < f_amd, "ND {f_nd} vs AMD {f_amd}");
+}
+
 /// The six null-space modes of K evaluated at the nodes.
 fn rigid_mode(mode: usize, x: [f64; 3]) -> [f64; 3] {
     let c = [6e-3, 3e-3, 1.5e-3];

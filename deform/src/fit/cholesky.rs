@@ -43,34 +43,7 @@ impl SparseCholesky {
     ) -> Result<Self> {
         let (cp, ri, va) = upper;
         let sym = SymbolicSparseColMatRef::new_checked(n, n, &cp, None, &ri);
-        let inverse: Vec<usize>;
-        let ord = match order {
-            Some(fwd) => {
-                if fwd.len() != n {
-                    return Err(FitError::Factorization(format!(
-                        "ordering has {} entries for a matrix of dimension {n}",
-                        fwd.len()
-                    ))
-                    .into());
-                }
-                let mut inv = vec![usize::MAX; n];
-                for (k, &d) in fwd.iter().enumerate() {
-                    if d >= n || inv[d] != usize::MAX {
-                        return Err(FitError::Factorization(
-                            "ordering is not a permutation".into(),
-                        )
-                        .into());
-                    }
-                    inv[d] = k;
-                }
-                inverse = inv;
-                SymmetricOrdering::Custom(PermRef::new_checked(fwd, &inverse, n))
-            }
-            None => SymmetricOrdering::Amd,
-        };
-        let symbolic =
-            factorize_symbolic_cholesky(sym, Side::Upper, ord, CholeskySymbolicParams::default())
-                .map_err(|e| FitError::Factorization(format!("symbolic analysis: {e:?}")))?;
+        let symbolic = symbolic_analysis(sym, order)?;
         let mut values = vec![0.0f64; symbolic.len_val()];
         let mut mem = MemBuffer::try_new(
             symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
@@ -127,4 +100,47 @@ impl SparseCholesky {
         let m = faer::MatMut::from_column_major_slice_mut(b, n, 1);
         self.solve_in_place(m, par);
     }
+}
+
+/// faer's symbolic Cholesky of the upper-triangle pattern `sym` under `order`
+/// (`order[k]` = dof eliminated k-th; `None`: AMD).
+fn symbolic_analysis(
+    sym: SymbolicSparseColMatRef<'_, usize>,
+    order: Option<&[usize]>,
+) -> Result<SymbolicCholesky<usize>> {
+    let n = sym.nrows();
+    let inverse: Vec<usize>;
+    let ord = match order {
+        Some(fwd) => {
+            if fwd.len() != n {
+                return Err(FitError::Factorization(format!(
+                    "ordering has {} entries for a matrix of dimension {n}",
+                    fwd.len()
+                ))
+                .into());
+            }
+            let mut inv = vec![usize::MAX; n];
+            for (k, &d) in fwd.iter().enumerate() {
+                if d >= n || inv[d] != usize::MAX {
+                    return Err(
+                        FitError::Factorization("ordering is not a permutation".into()).into(),
+                    );
+                }
+                inv[d] = k;
+            }
+            inverse = inv;
+            SymmetricOrdering::Custom(PermRef::new_checked(fwd, &inverse, n))
+        }
+        None => SymmetricOrdering::Amd,
+    };
+    factorize_symbolic_cholesky(sym, Side::Upper, ord, CholeskySymbolicParams::default())
+        .map_err(|e| FitError::Factorization(format!("symbolic analysis: {e:?}")).into())
+}
+
+/// Stored values of the Cholesky factor of `a` under `order` (symbolic analysis only:
+/// compares orderings without factorising).
+pub fn symbolic_factor_len(a: &SymCsc, order: Option<&[usize]>) -> Result<usize> {
+    let (cp, ri, _) = a.upper_triangle();
+    let sym = SymbolicSparseColMatRef::new_checked(a.n, a.n, &cp, None, &ri);
+    Ok(symbolic_analysis(sym, order)?.len_val())
 }
