@@ -14,6 +14,7 @@ pub mod beampattern;
 pub mod cases;
 pub mod error;
 pub mod farfield;
+pub mod gain_map;
 pub mod grid;
 pub mod helmholtz;
 pub mod krylov;

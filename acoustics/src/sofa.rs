@@ -59,7 +59,7 @@ pub enum SofaError {
     },
 }
 
-type Result<T> = std::result::Result<T, SofaError>;
+pub(crate) type Result<T> = std::result::Result<T, SofaError>;
 
 /// Free-text metadata of a SOFA file (all mandatory in FreeFieldDirectivityTF; empty
 /// values are replaced by "unknown").
@@ -215,7 +215,7 @@ fn temp_beside(target: &Path) -> PathBuf {
     target.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
 }
 
-fn atomically(target: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+pub(crate) fn atomically(target: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     let tmp = temp_beside(target);
     match write(&tmp) {
         Ok(()) => std::fs::rename(&tmp, target).map_err(|source| SofaError::Io {

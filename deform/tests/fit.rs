@@ -299,7 +299,10 @@ fn nested_dissection_beats_amd_on_a_thin_curved_wall() {
     let nd = nested_dissection_dofs(&mesh);
     let f_nd = deform::fit::cholesky::symbolic_factor_len(&k, Some(&nd)).unwrap();
     let f_amd = deform::fit::cholesky::symbolic_factor_len(&k, None).unwrap();
-    eprintln!("fill (values of L), half-cylinder wall, {} dofs: ND {f_nd}, AMD {f_amd}", k.n);
+    eprintln!(
+        "fill (values of L), half-cylinder wall, {} dofs: ND {f_nd}, AMD {f_amd}",
+        k.n
+    );
     assert!(f_nd < f_amd, "ND {f_nd} vs AMD {f_amd}");
 }
 

@@ -38,6 +38,10 @@ pub struct Args {
     /// Output file (`.sofa`: SOFA FreeFieldDirectivityTF; otherwise HDF5).
     #[arg(long)]
     pub out: PathBuf,
+    /// Also write one equirectangular OpenEXR gain map per frequency into this folder
+    /// (`<out stem>_<Hz>Hz.exr`; channels `Y` = |u∞|/max, `gain_db`; up at the top).
+    #[arg(long)]
+    pub exr_dir: Option<PathBuf>,
     /// No progress on stderr.
     #[arg(long)]
     pub quiet: bool,
@@ -227,6 +231,17 @@ pub fn run(a: Args) -> Result<()> {
         acoustics::sofa::write_hdf5(&a.out, &bp)
             .with_context(|| format!("writing {}", a.out.display()))?;
     }
+    let gain_maps = match &a.exr_dir {
+        Some(dir) => {
+            let stem = a
+                .out
+                .file_stem()
+                .map_or("beampattern".into(), |s| s.to_string_lossy().into_owned());
+            acoustics::gain_map::write_gain_maps(dir, &stem, &bp)
+                .with_context(|| format!("writing gain maps into {}", dir.display()))?
+        }
+        None => Vec::new(),
+    };
     if a.json {
         let solves: Vec<serde_json::Value> = infos
             .iter()
@@ -241,10 +256,15 @@ pub fn run(a: Args) -> Result<()> {
             .collect();
         println!(
             "{}",
-            serde_json::to_string_pretty(&serde_json::json!({"out": a.out, "solves": solves}))?
+            serde_json::to_string_pretty(
+                &serde_json::json!({"out": a.out, "gain_maps": gain_maps, "solves": solves})
+            )?
         );
     } else {
         report.line(format!("wrote {}", a.out.display()));
+        for p in &gain_maps {
+            report.line(format!("wrote {}", p.display()));
+        }
     }
     Ok(())
 }
