@@ -151,7 +151,7 @@ mod tests {
                 .channel_data
                 .list
                 .iter()
-                .find(|c| c.name == name)
+                .find(|c| c.name == *name)
                 .unwrap_or_else(|| panic!("channel {name}"))
                 .sample_data
                 .values_as_f32()
