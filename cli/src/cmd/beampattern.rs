@@ -26,8 +26,9 @@ pub struct Args {
     #[arg(long, default_value = "60e3:5e3:80e3")]
     pub freqs: String,
     /// Grid nodes per wavelength of each frequency: every frequency is solved on its own
-    /// grid of spacing λ_f/ppw (15 for < 0.5 dB on the validation cases).
-    #[arg(long, default_value_t = 12.0)]
+    /// grid of spacing λ_f/ppw. The default, 15, is the coarsest that meets the 0.5 dB
+    /// bar on the validation cases (BENCHMARKS.md).
+    #[arg(long, default_value_t = 15.0)]
     pub ppw: f64,
     /// Direction grid step, degrees (azimuth −180..180, elevation −90..90).
     #[arg(long, default_value_t = 10.0)]
