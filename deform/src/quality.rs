@@ -360,6 +360,42 @@ impl CurvatureStencil {
         })
     }
 
+    /// Mean maximum principal curvature over the vertices `sample` only (indices into
+    /// the stencil's surface; every vertex keeps its full neighbourhood), 1/m: the same
+    /// per-vertex fit as [`CurvatureStencil::evaluate`], for a mean estimated on a
+    /// subset of a large surface. Vertices whose fit is undefined are skipped.
+    pub fn mean_k_max_at(&self, positions: &[V3], sample: &[usize]) -> Result<f64> {
+        let n = self.neighbours.len();
+        if positions.len() != n || sample.iter().any(|&v| v >= n) {
+            return Err(DeformError::Invalid(format!(
+                "curvature: {} positions / sample indices for a stencil of {n} vertices",
+                positions.len()
+            )));
+        }
+        let smoothed;
+        let positions: &[V3] = if self.params.taubin.iterations > 0 {
+            smoothed = self.smoothed_positions(positions);
+            &smoothed
+        } else {
+            positions
+        };
+        // Per-vertex values in parallel, summed in sample order (thread-count independent).
+        let k: Vec<f64> = sample
+            .par_iter()
+            .map(|&v| self.vertex_curvature(positions, v).0)
+            .collect();
+        let (sum, cnt) = k
+            .iter()
+            .filter(|k| k.is_finite())
+            .fold((0.0, 0usize), |a, k| (a.0 + k, a.1 + 1));
+        if cnt == 0 {
+            return Err(DeformError::Invalid(
+                "curvature: the fit failed at every sampled vertex".into(),
+            ));
+        }
+        Ok(sum / cnt as f64)
+    }
+
     fn vertex_normal(&self, pos: &[V3], v: usize) -> Option<V3> {
         let p = pos[v];
         let mut nsum = [0.0; 3];

@@ -109,6 +109,27 @@ fn smooth_sphere_curvature_is_one_over_r() {
     assert!(worst[0] / worst[1] > 3.0 && worst[1] / worst[2] > 3.0 && worst[2] < 2e-3);
 }
 
+/// The sampled mean k_max over every vertex is the full mean bit for bit, and over every
+/// 4th vertex of a voxel ball's surface it stays within 2 % of it (the estimate the
+/// fit's curvature measure uses on large surfaces).
+#[test]
+fn sampled_mean_curvature_matches_the_full_mean() {
+    let (vol, _) = voxel_ball(20.0, 1e-4);
+    let s = marching_surface(&vol, &MarchingParams::default()).unwrap();
+    let stencil = CurvatureStencil::new(&s, Neighbourhood::default()).unwrap();
+    let full = stencil.evaluate(&s.vertices).unwrap().mean_k_max;
+    let all: Vec<usize> = (0..s.vertices.len()).collect();
+    assert_eq!(stencil.mean_k_max_at(&s.vertices, &all).unwrap(), full);
+    let every_4th: Vec<usize> = (0..s.vertices.len()).step_by(4).collect();
+    let sampled = stencil.mean_k_max_at(&s.vertices, &every_4th).unwrap();
+    eprintln!(
+        "mean k_max: all {} vertices {full:.4}, every 4th {sampled:.4}",
+        all.len()
+    );
+    assert!((sampled / full - 1.0).abs() < 0.02, "{sampled} vs {full}");
+    assert!(stencil.mean_k_max_at(&s.vertices, &[all.len()]).is_err());
+}
+
 /// (mean relative error of mean k_max, per-vertex RMS relative error of k_max, vertex
 /// count) on the marching surface (σ voxels) of a voxel ball of R = `rh` voxels.
 fn ball_errors(

@@ -56,6 +56,10 @@ pub struct Args {
     /// Top of the antitragus: `auto` (plane sweep, A.3.3) or a CT-frame height in mm.
     #[arg(long, default_value = "auto")]
     pub antitragus_top_mm: Antitragus,
+    /// Curvature measure: mean k_max over at most this many vertices (every k-th);
+    /// 0 = all.
+    #[arg(long, default_value_t = 50_000)]
+    pub curvature_max_vertices: usize,
     /// Reference (most upright) frame.
     #[arg(long, default_value_t = 0)]
     pub reference_frame: usize,
@@ -121,6 +125,7 @@ pub fn run(a: Args) -> Result<()> {
             antitragus_top_mm: a.antitragus_top_mm,
             theta_range: [range[0], range[1]],
             theta_count: a.theta_count,
+            curvature_max_vertices: a.curvature_max_vertices,
             ..FitSection::default()
         },
         flags,

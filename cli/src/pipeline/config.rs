@@ -178,6 +178,10 @@ pub struct FitSection {
     pub antitragus_top_mm: Antitragus,
     /// Poisson ratio ν of the elastic model (E = 1: θ is scaled by trace K).
     pub poisson_ratio: f64,
+    /// Curvature measure: the mean k_max is taken over at most this many surface
+    /// vertices (every k-th, k = ⌈vertices / this⌉; each keeps its full neighbourhood);
+    /// 0 = all vertices.
+    pub curvature_max_vertices: usize,
 }
 
 impl Default for FitSection {
@@ -193,6 +197,7 @@ impl Default for FitSection {
             pixel_sigma_px: 1.0,
             antitragus_top_mm: Antitragus::Auto,
             poisson_ratio: 0.3,
+            curvature_max_vertices: 50_000,
         }
     }
 }

@@ -22,8 +22,12 @@
 //!   PCA and sweeps a plane down (A.3.1, A.3.3); a number is a CT-frame z height.
 //!   Energy = `gᵀ(ΦᵀK_srfΦ)g` on the boundary quads above it (eq. 3.30–3.45; the quads
 //!   move exactly with U). Curvature = mean maximum principal curvature (A.3.4) of the
-//!   marching-cubes vertices above it, embedded in their hex elements (trilinear), so it
-//!   needs U formed at every θ.
+//!   marching-cubes vertices above it, embedded in their hex elements (trilinear) and
+//!   moved as `p + Bg` at every θ. On a large surface the mean is taken over every k-th
+//!   vertex, at most `fit.curvature_max_vertices` (default 50 000; each keeps its full
+//!   neighbourhood): the mean of 50 000 per-vertex values estimates the full mean far
+//!   below the variation the 25 % rule reads, and the same vertices serve every θ, so
+//!   the curve stays smooth (BENCHMARKS.md compares the chosen θ with all vertices).
 
 use super::config::{Antitragus, Cycle, FitSection, Measure, ThetaRule, Weighting};
 use super::inputs::{Model, Observations};
@@ -116,6 +120,8 @@ enum SmoothnessMeasure {
     Curvature {
         stencil: CurvatureStencil,
         embedding: Embedding,
+        /// The vertices the mean k_max is taken over (`fit.curvature_max_vertices`).
+        sample: Vec<usize>,
         undeformed: f64,
     },
 }
@@ -210,10 +216,17 @@ impl<'a> FitContext<'a> {
                 }
                 let stencil = CurvatureStencil::new(&top, Neighbourhood::default())?;
                 let embedding = Embedding::new(&top.vertices, &model.volume, mesh)?;
-                let undeformed = stencil.evaluate(&top.vertices)?.mean_k_max;
+                let n = top.vertices.len();
+                let stride = match fit.curvature_max_vertices {
+                    0 => 1,
+                    m => n.div_ceil(m).max(1),
+                };
+                let sample: Vec<usize> = (0..n).step_by(stride).collect();
+                let undeformed = stencil.mean_k_max_at(&top.vertices, &sample)?;
                 SmoothnessMeasure::Curvature {
                     stencil,
                     embedding,
+                    sample,
                     undeformed,
                 }
             }
@@ -368,11 +381,13 @@ impl<'a> FitContext<'a> {
                 shared.projected.as_deref().expect("projected"),
                 g,
             )),
-            SmoothnessMeasure::Curvature { stencil, .. } => {
+            SmoothnessMeasure::Curvature {
+                stencil, sample, ..
+            } => {
                 let basis = shared.embedded.as_ref().expect("embedded basis");
                 moved.resize(basis.len(), [0.0; 3]);
                 basis.positions_into(g, moved);
-                Ok(stencil.evaluate(moved)?.mean_k_max)
+                Ok(stencil.mean_k_max_at(moved, sample)?)
             }
         }
     }
