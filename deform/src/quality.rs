@@ -422,6 +422,7 @@ impl CurvatureStencil {
         (l > 0.0).then(|| scale(nsum, 1.0 / l))
     }
 
+    #[inline]
     fn vertex_curvature(&self, pos: &[V3], v: usize) -> (f64, f64) {
         let nb = &self.neighbours[v];
         if nb.len() < if self.params.degree == 4 { 14 } else { 9 } {

@@ -290,18 +290,23 @@ pub fn exp_nonpositive_in_place(x: &mut [f64]) {
         0.5,
         1.0,
     ];
+    // Round to nearest by the 1.5·2⁵² trick (no libm call, so the loop vectorises on
+    // baseline x86-64): the integer k then sits in the low mantissa bits of `shifted`.
+    const SHIFT: f64 = 6_755_399_441_055_744.0; // 1.5 · 2^52
     for v in x.iter_mut() {
         let xv = *v;
         let in_range = (-708.0..=0.0).contains(&xv);
         let xc = if in_range { xv } else { 0.0 };
-        let k = (xc * INV_LN2).round();
+        let shifted = xc * INV_LN2 + SHIFT;
+        let k = shifted - SHIFT;
         let r = (xc - k * LN2_HI) - k * LN2_LO;
         let mut p = C[0];
         for c in &C[1..] {
             p = p * r + c;
         }
         let e = p * r + 1.0;
-        let two_k = f64::from_bits((((k as i64) + 1023) as u64) << 52);
+        let k_int = shifted.to_bits().wrapping_sub(SHIFT.to_bits()) as i64;
+        let two_k = f64::from_bits(((k_int + 1023) as u64) << 52);
         *v = if in_range {
             e * two_k
         } else if xv < -708.0 {
