@@ -2,9 +2,10 @@
 //!
 //! The estimates are scalings of rates measured on the 2-core reference machine
 //! (BENCHMARKS.md), not promises:
-//! * fit, per frame: landmark-space build ≈ 4.7 s at 132 k dofs (0.3 mm phantom demo:
-//!   31 s for 9 frames) growing as dofs^1.5 (136 s at 1.24 M dofs); its memory ≈ 9 GB at
-//!   1.08 M dofs growing as dofs^(4/3) (nested-dissection Cholesky);
+//! * fit: one landmark-space build per cycle, ≈ 80 s at 869 k dofs (0.1 mm phantom,
+//!   incl. the projections) growing as dofs^1.5, then ≈ 0.5 s per frame (energy; the
+//!   curvature measure ≈ 10 s per frame at 0.1 mm); memory ≈ 8.4 GB at 869 k dofs
+//!   growing as dofs^(4/3) (nested-dissection Cholesky);
 //! * beampattern, per solve: ≈ 8.7 s at 77 k unknowns (demo default), growing as
 //!   unknowns^1.2; memory from the solver's own per-node estimate.
 
@@ -70,8 +71,17 @@ pub fn estimate(job: &Job, plan: &Plan) -> Result<Vec<CycleEstimate>> {
         )?;
         let unknowns = bytes / acoustics::grid::BYTES_PER_NODE;
         let dofs = 3.0 * model.mesh.node_count() as f64;
-        let fit_s = 4.7 * (dofs / 132e3).powf(1.5);
-        let fit_bytes = (9e9 * (dofs / 1.08e6).powf(4.0 / 3.0)) as u64;
+        let build_s = 80.0 * (dofs / 869e3).powf(1.5);
+        let per_frame_s = match job.fit.measure {
+            super::config::Measure::Energy => 0.5,
+            super::config::Measure::Curvature => 10.0 * (dofs / 869e3),
+        };
+        let fit_s = if fits_pending > 0 {
+            build_s + fits_pending as f64 * per_frame_s
+        } else {
+            0.0
+        };
+        let fit_bytes = (8.4e9 * (dofs / 869e3).powf(4.0 / 3.0)) as u64;
         let solve_s = 8.7 * (unknowns as f64 / 77e3).powf(1.2);
         let concurrent = (rayon::current_num_threads() as u64)
             .min(job.acoustics.memory_bytes / bytes.max(1))
@@ -88,7 +98,7 @@ pub fn estimate(job: &Job, plan: &Plan) -> Result<Vec<CycleEstimate>> {
             solve_memory_bytes: bytes,
             fit_memory_bytes: fit_bytes,
             concurrent_solves: concurrent,
-            seconds: fits_pending as f64 * fit_s + solves_pending as f64 * solve_s,
+            seconds: fit_s + solves_pending as f64 * solve_s,
         });
     }
     Ok(out)
