@@ -241,20 +241,11 @@ pub fn sweep_hex_mesh(
         source_m,
     } = shape;
     for &f in frequencies_hz {
-        let est =
-            Scene::estimate_hex_mesh(nodes, elements, source_m, &[f], grids.ppw, grids.margin_m)?;
-        if est > grids.memory_limit_bytes {
-            // Let the grid itself produce the typed refusal with its sizes.
-            Scene::from_hex_mesh(
-                nodes,
-                elements,
-                source_m,
-                &[f],
-                grids.ppw,
-                grids.margin_m,
-                grids.memory_limit_bytes,
-            )?;
-        }
+        // The grid refuses itself (typed, with its sizes) before allocating anything
+        // but its cell flags; no voxelisation happens here.
+        let (spec, _, _) =
+            hex_mesh_spec(nodes, elements, source_m, &[f], grids.ppw, grids.margin_m)?;
+        Grid::new_checked(&spec, grids.memory_limit_bytes)?;
     }
     let mut values = Vec::new();
     let mut infos = Vec::new();
