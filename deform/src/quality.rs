@@ -329,24 +329,12 @@ impl CurvatureStencil {
                 positions.len()
             )));
         }
-        let smoothed;
-        let positions: &[V3] = if self.params.taubin.iterations > 0 {
-            smoothed = self.smoothed_positions(positions);
-            &smoothed
-        } else {
-            positions
-        };
+        let positions = self.fit_positions(positions);
         let res: Vec<(f64, f64)> = (0..n)
             .into_par_iter()
-            .map(|v| self.vertex_curvature(positions, v))
+            .map(|v| self.vertex_curvature(&positions, v))
             .collect();
-        let (mut sum, mut cnt) = (0.0, 0usize);
-        for r in &res {
-            if r.0.is_finite() {
-                sum += r.0;
-                cnt += 1;
-            }
-        }
+        let (sum, cnt) = finite_sum(res.iter().map(|r| r.0));
         if cnt == 0 {
             return Err(DeformError::Invalid(
                 "curvature: the fit failed at every vertex (surface too small?)".into(),
@@ -372,28 +360,29 @@ impl CurvatureStencil {
                 positions.len()
             )));
         }
-        let smoothed;
-        let positions: &[V3] = if self.params.taubin.iterations > 0 {
-            smoothed = self.smoothed_positions(positions);
-            &smoothed
-        } else {
-            positions
-        };
+        let positions = self.fit_positions(positions);
         // Per-vertex values in parallel, summed in sample order (thread-count independent).
         let k: Vec<f64> = sample
             .par_iter()
-            .map(|&v| self.vertex_curvature(positions, v).0)
+            .map(|&v| self.vertex_curvature(&positions, v).0)
             .collect();
-        let (sum, cnt) = k
-            .iter()
-            .filter(|k| k.is_finite())
-            .fold((0.0, 0usize), |a, k| (a.0 + k, a.1 + 1));
+        let (sum, cnt) = finite_sum(k.into_iter());
         if cnt == 0 {
             return Err(DeformError::Invalid(
                 "curvature: the fit failed at every sampled vertex".into(),
             ));
         }
         Ok(sum / cnt as f64)
+    }
+
+    /// The positions the per-vertex fits read: Taubin-smoothed when the parameters ask
+    /// for it, else the input itself.
+    fn fit_positions<'a>(&self, positions: &'a [V3]) -> std::borrow::Cow<'a, [V3]> {
+        if self.params.taubin.iterations > 0 {
+            std::borrow::Cow::Owned(self.smoothed_positions(positions))
+        } else {
+            std::borrow::Cow::Borrowed(positions)
+        }
     }
 
     fn vertex_normal(&self, pos: &[V3], v: usize) -> Option<V3> {
@@ -774,4 +763,11 @@ fn accumulate_normal_equations<const M: usize>(
             row[c] += wr * phi[c];
         }
     }
+}
+
+/// Sum and count of the finite values, in iteration order.
+fn finite_sum(values: impl Iterator<Item = f64>) -> (f64, usize) {
+    values
+        .filter(|k| k.is_finite())
+        .fold((0.0, 0), |(s, c), k| (s + k, c + 1))
 }
