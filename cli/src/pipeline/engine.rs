@@ -239,6 +239,11 @@ struct CycleRun<'a> {
     progress: &'a Progress,
 }
 
+/// The tasks of one kind, in plan order.
+fn of_kind<'t>(tasks: &[&'t Task], kind: TaskKind) -> Vec<&'t Task> {
+    tasks.iter().copied().filter(|t| t.kind == kind).collect()
+}
+
 impl CycleRun<'_> {
     /// The pending fit tasks among `tasks`: fit, write the shape, then the record.
     fn fits(&self, tasks: &[&Task], report: &mut RunReport) -> Result<()> {
@@ -250,11 +255,7 @@ impl CycleRun<'_> {
             label,
             progress,
         } = *self;
-        let fits: Vec<&Task> = tasks
-            .iter()
-            .copied()
-            .filter(|t| t.kind == TaskKind::Fit)
-            .collect();
+        let fits = of_kind(tasks, TaskKind::Fit);
         let pending: Vec<&Task> = fits
             .iter()
             .copied()
@@ -313,11 +314,7 @@ impl CycleRun<'_> {
             label,
             progress,
         } = *self;
-        let solves: Vec<&Task> = tasks
-            .iter()
-            .copied()
-            .filter(|t| t.kind == TaskKind::Beampattern)
-            .collect();
+        let solves = of_kind(tasks, TaskKind::Beampattern);
         let mut pending = Vec::new();
         for t in &solves {
             let f = t.frequency_hz.expect("beampattern task has a frequency");
