@@ -329,13 +329,9 @@ impl<'a> FitContext<'a> {
         Ok((self.shared.get_or_init(|| built), seconds))
     }
 
-    /// This frame's landmarks as positions in the shared space (increasing), with its
-    /// displacements and weights in that order.
-    fn frame_subset(
-        &self,
-        shared: &SharedSpace,
-        index: usize,
-    ) -> Result<(SweepWeights, Vec<f64>, Vec<usize>)> {
+    /// This frame's landmarks as positions in the shared space (increasing), prepared
+    /// with its weights, and its displacements in that order.
+    fn frame_subset(&self, shared: &SharedSpace, index: usize) -> Result<(SweepWeights, Vec<f64>)> {
         let fd = &self.displacements.frames[index];
         let mut rows: Vec<(usize, usize)> = fd
             .landmarks
@@ -366,11 +362,7 @@ impl<'a> FitContext<'a> {
             }
         };
         let sweep = shared.space.prepare_subset(&seen, &weights)?;
-        let elements = rows
-            .iter()
-            .map(|&(_, i)| self.model.landmarks[fd.landmarks[i]].element)
-            .collect();
-        Ok((sweep, d, elements))
+        Ok((sweep, d))
     }
 
     /// Smoothness of the fit `U = Φg`: the energy `gᵀ(ΦᵀK_srfΦ)g`, or the mean k_max
@@ -425,7 +417,7 @@ impl<'a> FitContext<'a> {
         let (shared, build_seconds) = self.shared()?;
         let t_select = std::time::Instant::now();
         let ls = &shared.space;
-        let (sweep, d, elements) = self
+        let (sweep, d) = self
             .frame_subset(shared, index)
             .with_context(|| format!("frame {frame}: its landmarks"))?;
         let truth = match &self.cycle.truth {
@@ -490,7 +482,7 @@ impl<'a> FitContext<'a> {
             theta,
             rms_landmarks_m: ev.rms_landmarks_m,
             smoothness,
-            landmarks_seen: elements.len(),
+            landmarks_seen: sweep.seen().len(),
             source_m: [0, 1, 2].map(|d| self.cycle.ear_canal_m[d] + u[3 * c + d]),
             truth_rms_m,
             truth_max_m,
