@@ -586,14 +586,9 @@ fn deflate_rigid(
 /// are dropped: `G = Σ_{k ≥ 6} (1/λ_k − c) w_k w_kᵀ`.
 fn landmark_stiffness(pfp: &[f64], m: usize, c: f64) -> Result<Vec<f64>> {
     let a = Mat::<f64>::from_fn(m, m, |i, j| pfp[i * m + j]);
-    let eig = a
-        .self_adjoint_eigen(faer::Side::Lower)
-        .map_err(|e| FitError::Factorization(format!("eigen-decomposition of F: {e:?}")))?;
-    let (w, lam) = (eig.U(), eig.S().column_vector());
-    let mut order: Vec<usize> = (0..m).collect();
-    order.sort_by(|&x, &y| lam[x].total_cmp(&lam[y]));
+    let (lam, w) = ascending_eigen(a, "F")?;
     let mut g = vec![0.0; m * m];
-    for &k in &order[6..] {
+    for k in 6..m {
         if lam[k].is_nan() || lam[k] <= 0.0 {
             return Err(FitError::Factorization(format!(
                 "F is not positive definite off the rigid modes (eigenvalue {:e})",
@@ -603,13 +598,34 @@ fn landmark_stiffness(pfp: &[f64], m: usize, c: f64) -> Result<Vec<f64>> {
         }
         let gk = (1.0 / lam[k] - c).max(0.0);
         for i in 0..m {
-            let wi = gk * w[(i, k)];
+            let wi = gk * w[i * m + k];
             for j in 0..m {
-                g[i * m + j] += wi * w[(j, k)];
+                g[i * m + j] += wi * w[j * m + k];
             }
         }
     }
     Ok(g)
+}
+
+/// Eigen-decomposition of the symmetric `a` (lower triangle read) with the eigenvalues
+/// in ascending order and the eigenvectors as the columns of a row-major matrix in
+/// that order. `what` names the matrix in the error.
+pub(super) fn ascending_eigen(a: Mat<f64>, what: &str) -> Result<(Vec<f64>, Vec<f64>)> {
+    let m = a.nrows();
+    let eig = a
+        .self_adjoint_eigen(faer::Side::Lower)
+        .map_err(|e| FitError::Factorization(format!("eigen-decomposition of {what}: {e:?}")))?;
+    let (u, lam) = (eig.U(), eig.S().column_vector());
+    let mut order: Vec<usize> = (0..m).collect();
+    order.sort_by(|&p, &q| lam[p].total_cmp(&lam[q]));
+    let values = order.iter().map(|&k| lam[k]).collect();
+    let mut vectors = vec![0.0; m * m];
+    for (kk, &k) in order.iter().enumerate() {
+        for i in 0..m {
+            vectors[i * m + kk] = u[(i, k)];
+        }
+    }
+    Ok((values, vectors))
 }
 
 /// `gᵀ Q g` for a row-major m×m `Q` (from [`LandmarkSpace::project`]).

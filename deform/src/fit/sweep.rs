@@ -38,7 +38,7 @@
 //! is `I − cF`, whose conditioning depends on c; the Schur complement has neither
 //! problem.)
 
-use super::landmark_space::{LandmarkSpace, Workspace};
+use super::landmark_space::{ascending_eigen, LandmarkSpace, Workspace};
 use super::{check_displacements, check_theta, FitError};
 use crate::error::Result;
 use crate::landmark_selection::{check_landmark_geometry, Weights};
@@ -174,20 +174,13 @@ impl LandmarkSpace {
         }
         apply_linv(&mut xt);
         let a = Mat::<f64>::from_fn(ms, ms, |i, j| 0.5 * (xt[i * ms + j] + xt[j * ms + i]));
-        let eig = a
-            .self_adjoint_eigen(faer::Side::Lower)
-            .map_err(|e| FitError::Factorization(format!("eigen-decomposition: {e:?}")))?;
-        let (vv, lam) = (eig.U(), eig.S().column_vector());
-        let mut order: Vec<usize> = (0..ms).collect();
-        order.sort_by(|&p, &q| lam[p].total_cmp(&lam[q]));
-        let mut v = vec![0.0; ms * ms];
-        let mut mu = vec![0.0; ms];
-        for (kk, &k) in order.iter().enumerate() {
-            mu[kk] = if kk < 6 { 0.0 } else { lam[k].max(0.0) };
-            for i in 0..ms {
-                v[i * ms + kk] = vv[(i, k)];
-            }
-        }
+        let (lam, v) = ascending_eigen(a, "L⁻¹G̃L⁻ᵀ")?;
+        // The 6 smallest are the rigid modes (0 in exact arithmetic).
+        let mu: Vec<f64> = lam
+            .iter()
+            .enumerate()
+            .map(|(k, &l)| if k < 6 { 0.0 } else { l.max(0.0) })
+            .collect();
         Ok(SweepWeights {
             seen: seen.to_vec(),
             unseen,
