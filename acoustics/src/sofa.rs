@@ -254,7 +254,7 @@ pub fn write_sofa(target: &Path, bp: &Beampattern, meta: &SofaMetadata) -> Resul
 
 fn write_sofa_now(path: &Path, bp: &Beampattern, meta: &SofaMetadata) -> Result<()> {
     let (nf, nd) = (bp.frequencies_hz.len(), bp.directions_rad.len());
-    let f = hdf5::File::create(path).map_err(|e| h5err(path, "creating the file", e))?;
+    let f = create_for_writing(path)?;
     let root = f.id();
     let now = utc_now();
     for (k, v) in [
@@ -381,6 +381,15 @@ fn open_for_reading(path: &Path) -> Result<hdf5::File> {
         .map_err(|e| h5err(path, "opening", e))
 }
 
+/// Creates without the advisory lock, for the reason given at [`open_for_reading`]: the
+/// lock of a file being written would otherwise pass to any child started meanwhile.
+fn create_for_writing(path: &Path) -> Result<hdf5::File> {
+    hdf5::File::with_options()
+        .with_fapl(|p| p.file_locking(false))
+        .create(path)
+        .map_err(|e| h5err(path, "creating the file", e))
+}
+
 fn read_f64(path: &Path, f: &hdf5::File, name: &str) -> Result<(Vec<f64>, Vec<usize>)> {
     let ds = f.dataset(name).map_err(|_| SofaError::Format {
         path: path.to_path_buf(),
@@ -502,7 +511,7 @@ pub fn write_hdf5(target: &Path, bp: &Beampattern) -> Result<()> {
     check(bp)?;
     atomically(target, |path| {
         let (nf, nd) = (bp.frequencies_hz.len(), bp.directions_rad.len());
-        let f = hdf5::File::create(path).map_err(|e| h5err(path, "creating the file", e))?;
+        let f = create_for_writing(path)?;
         for (k, v) in [
             ("format", "pinna-beampattern-1"),
             ("time_convention", "exp(-i omega t)"),

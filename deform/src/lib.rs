@@ -6,6 +6,7 @@
 pub mod elasticity;
 pub mod error;
 pub mod fit;
+pub mod hdf5_file;
 pub mod landmark_selection;
 pub mod landmarks;
 pub mod mesh;

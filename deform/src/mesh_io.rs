@@ -63,7 +63,7 @@ pub fn write_mesh_hdf5(
     let tmp = tmp_path(path);
     let h5 = |e: hdf5::Error| DeformError::bad_file(path, "hdf5", e.to_string());
     {
-        let file = hdf5::File::create(&tmp).map_err(h5)?;
+        let file = crate::hdf5_file::create(&tmp).map_err(h5)?;
         let n = ndarray::Array2::from_shape_fn((nodes.len(), 3), |(i, d)| nodes[i][d]);
         file.new_dataset_builder()
             .with_data(&n)
@@ -107,7 +107,7 @@ pub fn read_mesh_hdf5(path: &Path) -> Result<MeshFile> {
         let what = what.to_string();
         move |e: hdf5::Error| DeformError::bad_file(path, what.clone(), e.to_string())
     };
-    let file = hdf5::File::open(path).map_err(h5("file"))?;
+    let file = crate::hdf5_file::open(path).map_err(h5("file"))?;
     let rows3 = |name: &str| -> Result<Vec<[f64; 3]>> {
         let a = file
             .dataset(name)

@@ -62,7 +62,7 @@ fn hdf5_round_trip() {
     std::fs::create_dir_all(&dir).unwrap();
     let p = dir.join("deformed.h5");
     write_deformed(&m, Some(&u), Some(&p), None).unwrap();
-    let f = hdf5::File::open(&p).unwrap();
+    let f = deform::hdf5_file::open(&p).unwrap();
     let nodes: ndarray::Array2<f64> = f.dataset("nodes").unwrap().read_2d().unwrap();
     let elems: ndarray::Array2<u64> = f.dataset("elements").unwrap().read_2d().unwrap();
     let disp: ndarray::Array2<f64> = f.dataset("displacement").unwrap().read_2d().unwrap();
@@ -145,5 +145,51 @@ fn vtk_and_hdf5_read_by_meshio_and_h5py() {
         "python check failed: {}",
         String::from_utf8_lossy(&out.stderr)
     );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Writes `path` with `create`, starts a child while the file is open, closes the file and
+/// reopens it with `open` while the child still runs: the reopen's result.
+fn reopen_while_a_child_holds_the_descriptor(
+    path: &std::path::Path,
+    create: fn(&std::path::Path) -> hdf5::Result<hdf5::File>,
+    open: fn(&std::path::Path) -> hdf5::Result<hdf5::File>,
+) -> hdf5::Result<Vec<f64>> {
+    let mut child = {
+        let f = create(path).unwrap();
+        f.new_dataset_builder()
+            .with_data(&[1.0f64, 2.0])
+            .create("x")
+            .unwrap();
+        Command::new("sleep").arg("5").spawn().unwrap()
+    };
+    let reread = open(path).and_then(|f| f.dataset("x")?.read_raw());
+    child.kill().ok();
+    child.wait().ok();
+    reread
+}
+
+/// The CI failure this guards against: a child process started while an HDF5 file is open
+/// inherits its descriptor (HDF5 does not open with O_CLOEXEC), and with HDF5's default
+/// advisory lock a later open of the file fails with EAGAIN for as long as the child runs.
+#[test]
+fn a_child_started_while_a_file_is_open_does_not_block_reopening_it() {
+    let dir = std::env::temp_dir().join(format!("pinna-h5lock-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // HDF5's defaults: the hazard is real on this machine.
+    let locked = reopen_while_a_child_holds_the_descriptor(
+        &dir.join("locked.h5"),
+        |p| hdf5::File::create(p),
+        |p| hdf5::File::open(p),
+    );
+    let error = locked.expect_err("HDF5's locking open should fail while a child holds the lock");
+    assert!(error.to_string().contains("lock"), "{error}");
+    // pinna's open and create: the reopen succeeds.
+    let unlocked = reopen_while_a_child_holds_the_descriptor(
+        &dir.join("unlocked.h5"),
+        deform::hdf5_file::create,
+        deform::hdf5_file::open,
+    );
+    assert_eq!(unlocked.unwrap(), [1.0, 2.0]);
     std::fs::remove_dir_all(&dir).ok();
 }

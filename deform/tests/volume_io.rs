@@ -138,7 +138,7 @@ fn bad_inputs_name_the_file_and_the_problem() {
     // HDF5 without /volume.
     let h = d.join("novol.h5");
     {
-        let f = hdf5::File::create(&h).unwrap();
+        let f = deform::hdf5_file::create(&h).unwrap();
         f.new_dataset::<u8>().shape(3).create("other").unwrap();
     }
     expect_err(hdf5_volume::read(&h, None), &["novol.h5", "/volume"]);
@@ -299,7 +299,7 @@ fn hdf5_gray_values_with_threshold_attributes() {
     let v = sample_volume();
     let p = d.join("gray.h5");
     {
-        let f = hdf5::File::create(&p).unwrap();
+        let f = deform::hdf5_file::create(&p).unwrap();
         let [nx, ny, nz] = v.dims;
         let gray: Vec<u16> = v
             .labels
@@ -338,7 +338,7 @@ fn hdf5_gray_values_with_threshold_attributes() {
     // Without thresholds, 16-bit gray values are refused with the attribute named.
     let q = d.join("gray-nothresholds.h5");
     {
-        let f = hdf5::File::create(&q).unwrap();
+        let f = deform::hdf5_file::create(&q).unwrap();
         let ds = f
             .new_dataset::<u16>()
             .shape((2, 2, 2))

@@ -99,7 +99,7 @@ pub fn run(a: Args) -> Result<()> {
         bail!("--dir-step {}: expected 0 < D ≤ 90 degrees", a.dir_step);
     }
     // 2. read the mesh
-    let file = hdf5::File::open(&a.shape)
+    let file = deform::hdf5_file::open(&a.shape)
         .with_context(|| format!("{}: not a readable HDF5 file", a.shape.display()))?;
     let nds = file
         .dataset("nodes")

@@ -109,7 +109,7 @@ pub fn run(args: Args) -> Result<()> {
     let mesh = HexMesh::from_volume(&volume)?;
     let (elements, ct_pos) = read_landmark_elements(&dir.join("ct_landmarks.csv"))?;
     let truth_path = dir.join("truth.h5");
-    let truth = hdf5::File::open(&truth_path)
+    let truth = deform::hdf5_file::open(&truth_path)
         .with_context(|| format!("opening {}", truth_path.display()))?;
     let n = mesh.node_count();
     let l = elements.len();

@@ -52,7 +52,7 @@ fn describe_volume(path: &Path, v: &deform::Volume, json: bool) -> Result<()> {
 }
 
 fn describe_hdf5(path: &Path, json: bool) -> Result<()> {
-    let file = hdf5::File::open(path)
+    let file = deform::hdf5_file::open(path)
         .with_context(|| format!("{}: not a readable HDF5 file", path.display()))?;
     let names = file.member_names().unwrap_or_default();
     if names.iter().any(|n| n == "volume") {

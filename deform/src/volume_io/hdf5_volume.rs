@@ -27,7 +27,7 @@ pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
             std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
         ));
     }
-    let file = hdf5::File::open(path).map_err(|e| h5err(path, "file", e))?;
+    let file = crate::hdf5_file::open(path).map_err(|e| h5err(path, "file", e))?;
     let ds = file.dataset("volume").map_err(|_| {
         DeformError::bad_file(
             path,
@@ -151,7 +151,7 @@ pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
 /// `path`: callers that need atomicity write to a temporary path and rename.
 pub fn write(path: &Path, volume: &Volume) -> Result<()> {
     let err = |e: hdf5::Error| h5err(path, "write", e);
-    let file = hdf5::File::create(path).map_err(err)?;
+    let file = crate::hdf5_file::create(path).map_err(err)?;
     let [nx, ny, nz] = volume.dims;
     let view = ndarray::ArrayView3::from_shape((nz, ny, nx), &volume.labels)
         .map_err(|e| DeformError::Invalid(format!("volume shape: {e}")))?;

@@ -189,7 +189,7 @@ fn write_into(ph: &Phantom, dir: &Path) -> Result<Vec<&'static str>, PhantomErro
 
 fn write_truth(ph: &Phantom, path: &Path) -> Result<(), PhantomError> {
     let e = |err: hdf5::Error| werr(path, err);
-    let file = hdf5::File::create(path).map_err(e)?;
+    let file = deform::hdf5_file::create(path).map_err(e)?;
     let t = ph.truth.amplitude.len();
     let flat3 =
         |rows: &[Vec<[f64; 3]>]| -> Vec<f64> { rows.iter().flatten().flatten().copied().collect() };
@@ -256,7 +256,7 @@ fn write_truth(ph: &Phantom, path: &Path) -> Result<(), PhantomError> {
 /// Reads the true node positions of one instant from `truth.h5` (`[n][3]`, metres).
 pub fn read_truth_nodes(path: &Path, instant: usize) -> Result<Vec<[f64; 3]>, PhantomError> {
     let e = |err: hdf5::Error| werr(path, err);
-    let file = hdf5::File::open(path).map_err(e)?;
+    let file = deform::hdf5_file::open(path).map_err(e)?;
     let ds = file
         .dataset("nodes_m")
         .map_err(|_| werr(path, "dataset /nodes_m missing"))?;
