@@ -31,7 +31,7 @@ use crate::error::Result;
 use crate::farfield::{direction, Cutoff, FarField};
 use crate::grid::{Grid, GridSpec};
 use crate::helmholtz::{solve, SolveInfo, SolverParams};
-use crate::source::{check_monopole, Source};
+use crate::source::{Excitation, PatchFlux};
 use crate::voxelize::fill_hex_mesh;
 
 /// Default frequencies of a beampattern sweep, Hz (60, 65, 70, 75, 80 kHz).
@@ -44,8 +44,13 @@ pub struct Scene {
     pub grid: Grid,
     /// Far-field cutoff χ.
     pub cutoff: Cutoff,
-    /// Monopole source (ear-canal point), m.
+    /// Reference point of the excitation, m: the monopole (ear-canal point) or the
+    /// patch centre.
     pub source_m: [f64; 3],
+    /// How the scene is excited.
+    pub excitation: Excitation,
+    /// For a patch, the faces and volume flux it selects on this grid.
+    pub patch: Option<PatchFlux>,
 }
 
 /// Progress of a sweep: frequency index, Krylov iteration, relative residual.
@@ -56,6 +61,7 @@ impl Scene {
     /// (nodes in metres, VTK-ordered 8-node elements) and the source, with an air margin
     /// of `margin_m`, PML on all faces; the mesh is voxelised conservatively. Refuses grids
     /// over `memory_limit_bytes` before allocating them, and a source in tissue/PML.
+    /// A unit monopole at `source_m`; [`Scene::from_hex_shape`] takes any excitation.
     pub fn from_hex_mesh(
         nodes: &[[f64; 3]],
         elements: &[[usize; 8]],
@@ -65,16 +71,45 @@ impl Scene {
         margin_m: f64,
         memory_limit_bytes: u64,
     ) -> Result<Self> {
+        let shape = HexShape {
+            nodes,
+            elements,
+            source_m,
+            excitation: Excitation::Monopole,
+        };
+        Self::from_hex_shape(shape, frequencies_hz, ppw, margin_m, memory_limit_bytes)
+    }
+
+    /// As [`Scene::from_hex_mesh`] for a shape with its excitation: the grid's box holds
+    /// the mesh and the reference point (monopole or patch centre); a monopole must lie
+    /// in air, a patch must select at least one boundary face
+    /// ([`Excitation::check`]).
+    pub fn from_hex_shape(
+        shape: HexShape<'_>,
+        frequencies_hz: &[f64],
+        ppw: f64,
+        margin_m: f64,
+        memory_limit_bytes: u64,
+    ) -> Result<Self> {
+        let HexShape {
+            nodes,
+            elements,
+            source_m,
+            excitation,
+        } = shape;
+        excitation.validate(source_m)?;
         let (spec, lo, hi) =
             hex_mesh_spec(nodes, elements, source_m, frequencies_hz, ppw, margin_m)?;
         let mut grid = Grid::new_checked(&spec, memory_limit_bytes)?;
         fill_hex_mesh(&mut grid, nodes, elements)?;
-        check_monopole(&grid, source_m)?;
+        let patch = excitation.check(&grid, source_m)?;
         let cutoff = Cutoff::for_grid(&grid, lo, hi, spec.h)?;
         Ok(Self {
             grid,
             cutoff,
             source_m,
+            excitation,
+            patch,
         })
     }
 
@@ -117,13 +152,11 @@ impl Scene {
         let mut infos = Vec::new();
         for (fi, &f) in frequencies_hz.iter().enumerate() {
             let k = 2.0 * std::f64::consts::PI * f / self.grid.c;
-            let sol = solve(
-                &self.grid,
-                k,
-                &Source::Monopole(self.source_m),
-                params,
-                &mut |it, r| progress(fi, it, r),
-            )?;
+            let sol = self.excitation.with_source(self.source_m, |source| {
+                solve(&self.grid, k, source, params, &mut |it, r| {
+                    progress(fi, it, r)
+                })
+            })?;
             let t_ff = std::time::Instant::now();
             let ff = FarField::new(&self.grid, &sol.u, k, &self.cutoff)?;
             values.extend(ff.eval_many(&dirs));
@@ -192,8 +225,11 @@ fn hex_mesh_spec(
 pub struct HexShape<'a> {
     pub nodes: &'a [[f64; 3]],
     pub elements: &'a [[usize; 8]],
-    /// Monopole (ear-canal point), m.
+    /// Reference point of the excitation, m: the monopole (ear-canal point) or the
+    /// patch centre.
     pub source_m: [f64; 3],
+    /// How the shape is excited ([`Excitation::Monopole`] for a receiver beampattern).
+    pub excitation: Excitation,
 }
 
 /// Grid resolution of a sweep and the memory allowed for one grid.
@@ -219,6 +255,10 @@ pub struct GridReport {
     pub memory_estimate_bytes: u64,
     /// Seconds building the grid and voxelising the shape.
     pub voxelise_seconds: f64,
+    /// Position of the grid's node (0, 0, 0), m.
+    pub origin_m: [f64; 3],
+    /// For a patch, the faces and volume flux it selects on this grid.
+    pub patch: Option<PatchFlux>,
 }
 
 /// The beampattern of a hex-mesh shape at each frequency, one grid per frequency
@@ -235,10 +275,12 @@ pub fn sweep_hex_mesh(
     progress: SweepProgress,
 ) -> Result<(Beampattern, Vec<SolveInfo>, Vec<GridReport>)> {
     freq_range(frequencies_hz)?;
+    shape.excitation.validate(shape.source_m)?;
     let HexShape {
         nodes,
         elements,
         source_m,
+        ..
     } = shape;
     for &f in frequencies_hz {
         // The grid refuses itself (typed, with its sizes) before allocating anything
@@ -252,10 +294,8 @@ pub fn sweep_hex_mesh(
     let mut reports = Vec::new();
     for (fi, &f) in frequencies_hz.iter().enumerate() {
         let t = std::time::Instant::now();
-        let scene = Scene::from_hex_mesh(
-            nodes,
-            elements,
-            source_m,
+        let scene = Scene::from_hex_shape(
+            shape,
             &[f],
             grids.ppw,
             grids.margin_m,
@@ -267,6 +307,8 @@ pub fn sweep_hex_mesh(
             h_m: scene.grid.h,
             memory_estimate_bytes: scene.grid.memory_estimate(),
             voxelise_seconds: t.elapsed().as_secs_f64(),
+            origin_m: scene.grid.origin,
+            patch: scene.patch,
         };
         on_grid(&report);
         let (bp, mut info) = scene.beampattern(&[f], directions_rad, params, &mut |_, it, r| {

@@ -29,9 +29,10 @@ pub enum AcousticsError {
         z: f64,
         region: &'static str,
     },
-    /// A velocity patch selected no scatterer or baffle face.
-    #[error("velocity patch selects no boundary face of the air domain")]
-    EmptyPatch,
+    /// A velocity patch selected no scatterer or baffle face with a non-zero normal
+    /// velocity; `patch` describes it (centre, radius).
+    #[error("velocity patch {patch} selects no boundary face of the air domain with a non-zero normal velocity")]
+    EmptyPatch { patch: String },
     /// The grid would need more memory than allowed.
     #[error(
         "grid of {cells:?} cells ({nodes} nodes) needs an estimated {estimate_bytes} bytes \

@@ -7,7 +7,9 @@
 //! convention: azimuth counter-clockwise from +x, elevation from the horizontal plane);
 //! `N` [N] frequencies in hertz; `Data.Real`, `Data.Imag` [M×R×N] the far-field amplitude
 //! u∞ (u(r x̂) ≈ u∞(x̂) e^{ikr}/r, time convention e^{−iωt}: tools assuming e^{+jωt} must
-//! conjugate); `EmitterPosition` [E×C] the source (ear-canal) point in metres, cartesian.
+//! conjugate); `EmitterPosition` [E×C] the source (ear-canal) point in metres, cartesian,
+//! or the centre of a velocity patch (the global `SourceType` says which:
+//! [`SofaMetadata::for_excitation`]).
 //! Source, listener and their views are the identity frame at the origin.
 //! The netCDF dimensions are HDF5 dimension scales: the HDF5 high-level library's
 //! `H5DSset_scale`/`H5DSattach_scale` (Debian `libhdf5_hl`, called through `extern "C"`
@@ -87,6 +89,23 @@ impl Default for SofaMetadata {
             source_manufacturer: "pinna acoustics".into(),
             comment: "Data is the far-field amplitude u_inf with u(r x) ~ u_inf(x) exp(ikr)/r, time convention exp(-i omega t).".into(),
         }
+    }
+}
+
+impl SofaMetadata {
+    /// The default metadata with `SourceType` describing `excitation`: a point source at
+    /// the ear-canal entrance (EmitterPosition; the receiver beampattern by reciprocity),
+    /// or a rigid velocity patch around EmitterPosition (its radius and velocity; the
+    /// radiated far field).
+    pub fn for_excitation(excitation: &crate::source::Excitation) -> Self {
+        let mut meta = Self::default();
+        if let crate::source::Excitation::RigidPatch { radius_m, velocity } = *excitation {
+            meta.source_type = format!(
+                "Helmholtz FEM, rigid velocity patch: the air-boundary faces within {radius_m} m of EmitterPosition move with velocity ({}, {}, {}) (radiated far field)",
+                velocity[0], velocity[1], velocity[2]
+            );
+        }
+        meta
     }
 }
 

@@ -5,6 +5,7 @@
 use acoustics::beampattern::{sweep_hex_mesh, GridReport, HexShape, Scene, SweepGrids};
 use acoustics::error::AcousticsError;
 use acoustics::helmholtz::SolverParams;
+use acoustics::source::Excitation;
 
 /// A 3 × 3 × 3 block of 1 mm hex elements (VTK vertex order), nodes in metres.
 fn block() -> (Vec<[f64; 3]>, Vec<[usize; 8]>) {
@@ -45,6 +46,7 @@ fn each_frequency_is_solved_on_its_own_grid_and_equals_solving_it_alone() {
         nodes: &nodes,
         elements: &elements,
         source_m: [1.5e-3, 1.5e-3, 6e-3],
+        excitation: Excitation::Monopole,
     };
     let freqs = [40e3, 80e3];
     let grids = SweepGrids {
@@ -102,6 +104,7 @@ fn an_oversized_sweep_is_refused_before_any_solve() {
         nodes: &nodes,
         elements: &elements,
         source_m: [1.5e-3, 1.5e-3, 6e-3],
+        excitation: Excitation::Monopole,
     };
     let est = |f: f64| {
         Scene::estimate_hex_mesh(&nodes, &elements, shape.source_m, &[f], 6.0, 10e-3).unwrap()
@@ -132,4 +135,59 @@ fn an_oversized_sweep_is_refused_before_any_solve() {
         grids_built, 0,
         "the 40 kHz grid was built before the refusal"
     );
+}
+
+/// A rigid patch is checked with its scene: bad numbers before any grid, a ball that
+/// selects no boundary face (or only faces parallel to its velocity) by name; a patch
+/// on the block's top face applies its volume flux, V_z times the selected area.
+#[test]
+fn a_rigid_patch_is_checked_and_carries_its_flux() {
+    let (nodes, elements) = block();
+    let scene = |centre: [f64; 3], radius_m: f64, velocity: [f64; 3]| {
+        let shape = HexShape {
+            nodes: &nodes,
+            elements: &elements,
+            source_m: centre,
+            excitation: Excitation::RigidPatch { radius_m, velocity },
+        };
+        Scene::from_hex_shape(shape, &[40e3], 6.0, 10e-3, 1 << 30)
+    };
+    for (r, v) in [
+        (0.0, [0.0, 0.0, 1.0]),
+        (f64::NAN, [0.0, 0.0, 1.0]),
+        (1e-3, [0.0; 3]),
+    ] {
+        let err = scene([1.5e-3, 1.5e-3, 3e-3], r, v).unwrap_err();
+        assert!(
+            matches!(err, AcousticsError::InvalidParameter { .. }),
+            "{err}"
+        );
+    }
+    let err = scene([1.5e-3, 1.5e-3, 8e-3], 5e-4, [0.0, 0.0, 1.0]).unwrap_err();
+    assert!(matches!(err, AcousticsError::EmptyPatch { .. }), "{err:?}");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("radius 5.000e-4 m around (1.500000e-3, 1.500000e-3, 8.000000e-3) m"),
+        "{msg}"
+    );
+    // The top face's faces all have normal +z: a velocity along x moves none of them.
+    let err = scene([1.5e-3, 1.5e-3, 3e-3], 1.5e-3, [1.0, 0.0, 0.0]).unwrap_err();
+    assert!(matches!(err, AcousticsError::EmptyPatch { .. }), "{err:?}");
+    let s = scene([1.5e-3, 1.5e-3, 3e-3], 2.5e-3, [0.0, 0.0, 2.0]).unwrap();
+    let p = s.patch.expect("a patch reports its flux");
+    assert!(p.faces > 0);
+    assert!(p.flux > 0.0 && p.flux <= 2.0 * p.faces as f64 * s.grid.h * s.grid.h * (1.0 + 1e-12));
+    assert_eq!(s.excitation.kind(), "patch");
+    // The monopole path is unchanged: its scene has no patch.
+    let m = Scene::from_hex_mesh(
+        &nodes,
+        &elements,
+        [1.5e-3, 1.5e-3, 6e-3],
+        &[40e3],
+        6.0,
+        10e-3,
+        1 << 30,
+    )
+    .unwrap();
+    assert!(m.patch.is_none() && m.excitation == Excitation::Monopole);
 }

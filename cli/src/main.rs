@@ -51,7 +51,8 @@ enum Command {
     FitTruth(cmd::fit_truth::Args),
     /// Validate the Helmholtz FEM against analytic cases.
     Validate(cmd::validate::Args),
-    /// Receiver beampattern of a hex-mesh shape by Helmholtz FEM.
+    /// Receiver beampattern of a hex-mesh shape by Helmholtz FEM (or the far field of a
+    /// rigid velocity patch on it).
     Beampattern(cmd::beampattern::Args),
     /// Render one figure (PNG + SVG) or the report from a JSON data file.
     Figure(cmd::figure::Args),

@@ -3,6 +3,8 @@
 
 mod common;
 use common::{pinna, python_has};
+use num_complex::Complex64;
+use std::path::Path;
 
 /// A 3 × 3 × 3 block of 1 mm hex elements (VTK order) written as a shape file.
 fn block_shape(path: &std::path::Path) {
@@ -153,4 +155,295 @@ print("OpenEXR vs SOFA: %d maps %dx%d, max relative Y error %.2e, max gain_db er
         String::from_utf8_lossy(&p.stderr)
     );
     eprintln!("{}", String::from_utf8_lossy(&p.stdout).trim());
+}
+
+/// A temporary folder with the block shape, removed by the caller.
+fn block_dir(name: &str) -> (std::path::PathBuf, std::path::PathBuf) {
+    let dir = std::env::temp_dir().join(format!("pinna-bp-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let shape = dir.join("block.h5");
+    block_shape(&shape);
+    (dir, shape)
+}
+
+/// `pinna beampattern` on `shape` with the direction step 30° and `args`, into `out`.
+fn beampattern(shape: &Path, out: &Path, args: &[&str]) -> std::process::Output {
+    pinna()
+        .args(["beampattern", "--shape"])
+        .arg(shape)
+        .args(["--dir-step", "30", "--quiet", "--json", "--out"])
+        .arg(out)
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// As [`beampattern`], which must succeed; its JSON report.
+fn solved(shape: &Path, out: &Path, args: &[&str]) -> serde_json::Value {
+    let o = beampattern(shape, out, args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+/// The numbers of a JSON array.
+fn numbers(v: &serde_json::Value) -> Vec<f64> {
+    let a = v
+        .as_array()
+        .unwrap_or_else(|| panic!("{v} is not an array"));
+    a.iter().map(|c| c.as_f64().unwrap()).collect()
+}
+
+/// The far field of a run: directions `[azimuth °, elevation °]` and u∞ at frequency 0.
+fn far_field(sofa: &Path) -> (Vec<[f64; 2]>, Vec<Complex64>) {
+    let bp = acoustics::sofa::read_sofa(sofa).unwrap();
+    let dirs = bp
+        .directions_rad
+        .iter()
+        .map(|d| [d[0].to_degrees(), d[1].to_degrees()])
+        .collect();
+    (dirs, bp.at_frequency(0).to_vec())
+}
+
+/// Index of the direction (azimuth, elevation) in degrees, azimuth taken modulo 360°.
+fn find(dirs: &[[f64; 2]], az: f64, el: f64) -> usize {
+    let wrap = |a: f64| (a + 540.0).rem_euclid(360.0) - 180.0;
+    dirs.iter()
+        .position(|d| (wrap(d[0]) - wrap(az)).abs() < 1e-6 && (d[1] - el).abs() < 1e-6)
+        .unwrap_or_else(|| panic!("direction ({az}, {el}) missing"))
+}
+
+/// A rigid patch over the whole top face of the block (centre (1.5, 1.5, 3) mm, velocity
+/// +z): the far field is loudest upwards, symmetric under x → 3 mm − x and y → 3 mm − y,
+/// and the staircase flux is V times the staircase top's area.
+#[test]
+fn a_patch_on_the_top_face_radiates_upwards_and_symmetrically() {
+    let (dir, shape) = block_dir("patch-top");
+    let out = dir.join("top.sofa");
+    let v = solved(
+        &shape,
+        &out,
+        &[
+            "--patch-centre=0.0015,0.0015,0.003",
+            "--patch-radius=0.0028",
+            "--patch-velocity=0,0,1",
+            "--freqs=40e3",
+            "--ppw=10",
+        ],
+    );
+    assert_eq!(v["source"]["kind"], "patch");
+    assert_eq!(v["source"]["radius_m"], 0.0028);
+    assert_eq!(numbers(&v["source"]["velocity"]), [0.0, 0.0, 1.0]);
+    let s = &v["solves"][0];
+    let h = s["h_m"].as_f64().unwrap();
+    let (n, o3) = (numbers(&s["grid_cells"]), numbers(&s["grid_origin_m"]));
+    // The grid (h = λ/10 = 0.8575 mm, the block 3.5 cells wide, padded to an even count)
+    // is mirror-symmetric about the block's centre in x and y, so the discrete problem is
+    // too: what remains is rounding, which the Krylov solve (relative residual ≤ 1e-6)
+    // cannot amplify beyond its tolerance. 1e-6 of the peak is allowed (measured ~2e-9).
+    for a in 0..2 {
+        let centre = o3[a] + h * n[a] / 2.0;
+        assert!(
+            (centre - 1.5e-3).abs() < 1e-12,
+            "axis {a}: grid centre {centre}"
+        );
+    }
+    // The conservative voxelisation makes every cell the block touches tissue: the
+    // staircase spans cells floor((0 − o)/h) ..= floor((3 mm − o)/h) on each axis. The
+    // ball of 2.8 mm reaches all 4 × 4 quadrature points of every top face and no point
+    // of the bottom face (side faces carry no flux: V ⊥ their normals), so the flux is
+    // V_z times the staircase top's area.
+    let cells = |a: usize| {
+        let lo = ((0.0 - o3[a]) / h).floor();
+        (lo, ((3e-3 - o3[a]) / h).floor() + 1.0 - lo)
+    };
+    let (z_bottom, z_top) = (
+        o3[2] + cells(2).0 * h,
+        o3[2] + (cells(2).0 + cells(2).1) * h,
+    );
+    let half = cells(0).1 * h / 2.0 - h / 8.0; // farthest quadrature point from the axis
+    assert!((2.0 * half * half + (z_top - 3e-3).powi(2)).sqrt() < 2.8e-3);
+    assert!(3e-3 - z_bottom > 2.8e-3);
+    let area = cells(0).1 * cells(1).1 * h * h;
+    assert_eq!(s["patch_faces"].as_f64(), Some(cells(0).1 * cells(1).1));
+    let flux = s["patch_flux"].as_f64().unwrap();
+    assert!(
+        (flux - area).abs() < 1e-12 * area,
+        "flux {flux} vs staircase top {area} m²"
+    );
+
+    // The SOFA file says what radiated (EmitterPosition is the patch centre).
+    let sofa = deform::hdf5_file::open(&out).unwrap();
+    let source_type = sofa.attr("SourceType").unwrap();
+    let source_type = source_type
+        .read_scalar::<hdf5::types::FixedAscii<1024>>()
+        .unwrap();
+    assert!(
+        source_type.as_str().contains("rigid velocity patch")
+            && source_type
+                .as_str()
+                .contains("within 0.0028 m of EmitterPosition"),
+        "{}",
+        source_type.as_str()
+    );
+    drop(sofa);
+    let (dirs, u) = far_field(&out);
+    let peak = u.iter().map(|v| v.norm()).fold(0.0, f64::max);
+    let loudest = (0..u.len()).max_by(|&a, &b| u[a].norm().total_cmp(&u[b].norm()));
+    let loudest = dirs[loudest.unwrap()];
+    assert!(loudest[1] > 0.0, "loudest direction {loudest:?}");
+    let (up, down) = (
+        u[find(&dirs, 0.0, 90.0)].norm(),
+        u[find(&dirs, 0.0, -90.0)].norm(),
+    );
+    assert!(up > 1.2 * down, "up {up} vs down {down}");
+    // Mirror x → 2c − x maps direction (az, el) to (180° − az, el); y → 2c − y to (−az,
+    // el). With the far field's origin at 0, not at the centre c = 1.5 mm, a mirrored
+    // field satisfies u∞(mirrored x̂) = e^{2ik c x̂_a} u∞(x̂) (e^{−ik x̂·y} kernel).
+    let k = 2.0 * std::f64::consts::PI * 40e3 / 343.0;
+    let mut worst: f64 = 0.0;
+    for (i, d) in dirs.iter().enumerate() {
+        let (az, el) = (d[0].to_radians(), d[1].to_radians());
+        let xh = [el.cos() * az.cos(), el.cos() * az.sin()];
+        for (a, mirrored) in [(0, 180.0 - d[0]), (1, -d[0])] {
+            let j = find(&dirs, mirrored, d[1]);
+            let phase = Complex64::from_polar(1.0, 2.0 * k * 1.5e-3 * xh[a]);
+            worst = worst.max((u[j] - phase * u[i]).norm() / peak);
+        }
+    }
+    assert!(worst < 1e-6, "mirror asymmetry {worst:.2e} of the peak");
+    eprintln!(
+        "top patch: flux {flux:.4e} m² (= staircase top), up/down {:.3}, mirror asymmetry {worst:.1e}",
+        up / down
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Physics of the patch source against the monopole. With ν the normal into the air, the
+/// patch's weak form adds −∮ g φ ds (g = ∂u/∂ν = V·ν), the monopole's +φ(x₀): a patch is
+/// the surface source −g δ_S, so u_patch(x) = −∮ g(y) G(x, y) ds(y), G the field of a
+/// unit monopole at y beside the rigid block. A patch small against λ is therefore a
+/// monopole of strength −Q, Q = ∮ g ds its volume flux: u∞_patch ≈ −Q u∞_monopole.
+/// Here at 20 kHz (λ = 17 mm, h = λ/12 = 1.43 mm) a ball of 1.2 mm around P = (1.5, 1.5,
+/// 4.5) mm in the air above the block selects part of the top face (k·size ≲ 0.5), and
+/// the monopole sits at P itself, about one cell above the face (same reference point,
+/// so the same grid). The neglected terms are O((k·size)²) in amplitude and, for the
+/// monopole's height d above the face, a phase below k·d ≈ 17° (the face's image
+/// cancels its first order): allowed 5 % and 10° (measured ≈ 2 % and 7°).
+#[test]
+fn a_small_patch_radiates_as_a_monopole_of_minus_its_flux() {
+    let (dir, shape) = block_dir("patch-monopole");
+    let (patch_out, mono_out) = (dir.join("patch.sofa"), dir.join("monopole.sofa"));
+    let p = "0.0015,0.0015,0.0045";
+    let vp = solved(
+        &shape,
+        &patch_out,
+        &[
+            &format!("--patch-centre={p}"),
+            "--patch-radius=0.0012",
+            "--patch-velocity=0,0,1",
+            "--freqs=20e3",
+            "--ppw=12",
+        ],
+    );
+    let vm = solved(
+        &shape,
+        &mono_out,
+        &[&format!("--source={p}"), "--freqs=20e3", "--ppw=12"],
+    );
+    assert_eq!(vm["source"]["kind"], "monopole");
+    assert_eq!(
+        numbers(&vm["source"]["position_m"]),
+        [0.0015, 0.0015, 0.0045]
+    );
+    let (sp, sm) = (&vp["solves"][0], &vm["solves"][0]);
+    assert_eq!(sp["grid_origin_m"], sm["grid_origin_m"]);
+    assert_eq!(sp["grid_cells"], sm["grid_cells"]);
+    let q = sp["patch_flux"].as_f64().unwrap();
+    let h = sp["h_m"].as_f64().unwrap();
+    // Velocity +z on upward faces only: 0 < Q ≤ (faces) h².
+    let faces = sp["patch_faces"].as_f64().unwrap();
+    assert!(q > 0.0 && q <= faces * h * h * (1.0 + 1e-12), "flux {q}");
+    let (dirs, up) = far_field(&patch_out);
+    let (_, um) = far_field(&mono_out);
+    let (mut worst_amp, mut worst_phase): (f64, f64) = (0.0, 0.0);
+    for (d, (a, b)) in dirs.iter().zip(up.iter().zip(&um)) {
+        let r = a / (-q * b);
+        worst_amp = worst_amp.max((r.norm() - 1.0).abs());
+        worst_phase = worst_phase.max(r.arg().to_degrees().abs());
+        assert!(
+            (r.norm() - 1.0).abs() < 0.05 && r.arg().to_degrees().abs() < 10.0,
+            "direction {d:?}: u∞ patch / (−Q u∞ monopole) = {r}"
+        );
+    }
+    eprintln!(
+        "small patch vs monopole: Q = {q:.4e} m², |ratio − 1| ≤ {worst_amp:.3}, |phase| ≤ {worst_phase:.1}°"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A patch ball that touches no surface, or a source given twice or badly: exit ≠ 0, a
+/// message naming the cause, no output file.
+#[test]
+fn bad_patches_are_refused_without_output() {
+    let (dir, shape) = block_dir("patch-bad");
+    let out = dir.join("bad.sofa");
+    let refused = |args: &[&str], code: Option<i32>, says: &str| {
+        let mut all = args.to_vec();
+        all.extend(["--freqs=40e3", "--ppw=6"]);
+        let o = beampattern(&shape, &out, &all);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(says), "{args:?}: {err}");
+        if code.is_some() {
+            assert_eq!(o.status.code(), code, "{args:?}: {err}");
+        }
+        assert!(!out.exists());
+    };
+    // In the air 5 mm above the block: nothing within 0.5 mm.
+    refused(
+        &[
+            "--patch-centre=0.0015,0.0015,0.008",
+            "--patch-radius=0.0005",
+            "--patch-velocity=0,0,1",
+        ],
+        Some(1),
+        "velocity patch of radius 5.000e-4 m around (1.500000e-3, 1.500000e-3, 8.000000e-3) m",
+    );
+    // Both kinds of source, neither, a patch without its radius: usage errors (exit 2).
+    let patch = [
+        "--patch-centre=0.0015,0.0015,0.003",
+        "--patch-radius=0.002",
+        "--patch-velocity=0,0,1",
+    ];
+    let both = ["--source=0.0015,0.0015,0.006", patch[0], patch[1], patch[2]];
+    refused(&both, Some(2), "cannot be used with");
+    refused(&[], Some(2), "required arguments were not provided");
+    refused(&[patch[0], patch[2]], Some(2), "--patch-radius");
+    // Bad numbers, each named.
+    for (option, value, says) in [
+        ("--patch-radius", "0", "--patch-radius 0:"),
+        ("--patch-radius", "-1e-3", "--patch-radius -0.001:"),
+        ("--patch-radius", "NaN", "--patch-radius NaN:"),
+        ("--patch-velocity", "0,0,0", "--patch-velocity 0,0,0:"),
+        ("--patch-velocity", "0,inf,1", "--patch-velocity 0,inf,1:"),
+        (
+            "--patch-centre",
+            "0.0015,nan,0.003",
+            "--patch-centre 0.0015,nan,0.003:",
+        ),
+    ] {
+        let args: Vec<String> = patch
+            .iter()
+            .map(|a| match a.split_once('=') {
+                Some((o, _)) if o == option => format!("{o}={value}"),
+                _ => a.to_string(),
+            })
+            .collect();
+        refused(
+            &args.iter().map(|a| a.as_str()).collect::<Vec<_>>(),
+            Some(1),
+            says,
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,5 +1,6 @@
 //! `pinna beampattern`: receiver beampattern of one shape (a hex mesh in HDF5) at a list
-//! of frequencies, by Helmholtz FEM with a monopole at the ear-canal point (reciprocity).
+//! of frequencies, by Helmholtz FEM with a monopole at the ear-canal point (reciprocity),
+//! or the radiated far field of a rigid velocity patch on the shape's surface.
 //! Glue only: parse and validate, read the mesh, `acoustics::beampattern::sweep_hex_mesh`
 //! (one grid per frequency), write
 //! with `acoustics::sofa` (SOFA if the output ends in `.sofa`, else plain HDF5).
@@ -9,19 +10,40 @@ use std::path::PathBuf;
 
 use acoustics::beampattern::{sweep_hex_mesh, GridReport, HexShape, SweepGrids};
 use acoustics::helmholtz::SolverParams;
+use acoustics::source::Excitation;
 
-/// Compute the receiver beampattern of a shape.
+/// Compute the receiver beampattern of a shape (monopole source), or the far field of a
+/// rigid velocity patch on it.
 #[derive(clap::Args)]
 #[command(
-    after_help = "Example:\n  pinna beampattern --shape fit/frame012.h5 --source 0.001,0.002,-0.003 --freqs 60e3:5e3:80e3 --out frame012.sofa"
+    group(clap::ArgGroup::new("excitation").required(true).args(["source", "patch_centre"])),
+    after_help = "Examples:\n  pinna beampattern --shape fit/frame012.h5 --source 0.001,0.002,-0.003 --freqs 60e3:5e3:80e3 --out frame012.sofa\n  pinna beampattern --shape block.h5 --patch-centre 0.0015,0.0015,0.003 --patch-radius 0.001 --patch-velocity 0,0,1 --out piston.sofa"
 )]
 pub struct Args {
     /// HDF5 file with `/nodes` (n×3 f64, metres) and `/elements` (m×8 u64, VTK hex order).
     #[arg(long)]
     pub shape: PathBuf,
-    /// Source (ear-canal entrance) `x,y,z`, metres, in the mesh's frame.
+    /// Monopole source (ear-canal entrance) `x,y,z`, metres, in the mesh's frame; it must
+    /// lie in air. Exactly one of `--source` and `--patch-centre` is given.
     #[arg(long)]
-    pub source: String,
+    pub source: Option<String>,
+    /// Centre `x,y,z` of a rigid velocity patch, metres, in the mesh's frame (instead of
+    /// `--source`): every air-boundary face of the voxelised shape whose points lie
+    /// within `--patch-radius` of it moves with the constant velocity `--patch-velocity`.
+    /// On each staircase face the normal derivative into the air is V·ν of the face's
+    /// axis normal ν, so the volume flux through the staircase equals that through the
+    /// true surface it replaces (its steps add none). The staircase lies up to one cell
+    /// outside the mesh surface: a radius of at least one cell (λ/ppw) reaches it from a
+    /// centre on the surface. `--json` reports each grid's patch faces and flux.
+    #[arg(long, requires_all = ["patch_radius", "patch_velocity"])]
+    pub patch_centre: Option<String>,
+    /// Radius of the patch's ball around `--patch-centre`, metres (> 0).
+    #[arg(long, requires = "patch_centre")]
+    pub patch_radius: Option<f64>,
+    /// Velocity vector `vx,vy,vz` of the patch (non-zero; the far field is linear in it:
+    /// it is used as the normal derivative of u into the air, the constant iωρ left out).
+    #[arg(long, requires = "patch_centre")]
+    pub patch_velocity: Option<String>,
     /// Frequencies `start:step:stop` or a comma list, Hz.
     #[arg(long, default_value = "60e3:5e3:80e3")]
     pub freqs: String,
@@ -76,22 +98,62 @@ fn parse_freqs(s: &str) -> Result<Vec<f64>> {
     Ok(v)
 }
 
+/// Three finite numbers `x,y,z` of option `--{name}` (`what` names their unit).
+fn parse_vector(name: &str, s: &str, what: &str) -> Result<[f64; 3]> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<std::result::Result<_, _>>()
+        .with_context(|| format!("--{name} {s}: expected x,y,z ({what})"))?;
+    match v[..] {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([x, y, z]),
+        _ => bail!("--{name} {s}: expected three finite numbers x,y,z ({what})"),
+    }
+}
+
+/// The excitation and its reference point (monopole position or patch centre), metres,
+/// from `--source` or the `--patch-*` options (clap lets exactly one kind through).
+fn parse_excitation(a: &Args) -> Result<(Excitation, [f64; 3])> {
+    if let Some(s) = &a.source {
+        return Ok((Excitation::Monopole, parse_vector("source", s, "metres")?));
+    }
+    let (Some(c), Some(r), Some(v)) = (&a.patch_centre, a.patch_radius, &a.patch_velocity) else {
+        bail!("expected --source x,y,z or --patch-centre with --patch-radius and --patch-velocity");
+    };
+    let centre = parse_vector("patch-centre", c, "metres")?;
+    if !(r > 0.0 && r.is_finite()) {
+        bail!("--patch-radius {r}: expected a finite radius > 0 (metres)");
+    }
+    let velocity = parse_vector("patch-velocity", v, "velocity vector")?;
+    if velocity.iter().all(|&x| x == 0.0) {
+        bail!("--patch-velocity {v}: expected a non-zero velocity vector");
+    }
+    let excitation = Excitation::RigidPatch {
+        radius_m: r,
+        velocity,
+    };
+    Ok((excitation, centre))
+}
+
+/// The JSON record of the excitation: `{"kind": "monopole", "position_m"}` or
+/// `{"kind": "patch", "centre_m", "radius_m", "velocity"}`.
+fn excitation_json(excitation: &Excitation, reference_m: [f64; 3]) -> serde_json::Value {
+    match *excitation {
+        Excitation::Monopole => {
+            serde_json::json!({"kind": excitation.kind(), "position_m": reference_m})
+        }
+        Excitation::RigidPatch { radius_m, velocity } => serde_json::json!({
+            "kind": excitation.kind(), "centre_m": reference_m, "radius_m": radius_m,
+            "velocity": velocity
+        }),
+    }
+}
+
 /// Runs the subcommand.
 pub fn run(a: Args) -> Result<()> {
     // 1. parse and validate
     let freqs = parse_freqs(&a.freqs)?;
-    let src: Vec<f64> = a
-        .source
-        .split(',')
-        .map(|x| x.trim().parse::<f64>())
-        .collect::<std::result::Result<_, _>>()
-        .with_context(|| format!("--source {}: expected x,y,z in metres", a.source))?;
-    if src.len() != 3 || src.iter().any(|v| !v.is_finite()) {
-        bail!(
-            "--source {}: expected three finite numbers x,y,z (metres)",
-            a.source
-        );
-    }
+    let (excitation, reference_m) = parse_excitation(&a)?;
     if !(a.ppw >= 4.0) {
         bail!("--ppw {}: expected at least 4 nodes per wavelength", a.ppw);
     }
@@ -163,8 +225,11 @@ pub fn run(a: Args) -> Result<()> {
     let bar = std::cell::RefCell::new(report.bar("frequency", freqs.len()));
     let mut current = 0usize;
     let mut on_grid = |g: &GridReport| {
+        let patch = g.patch.map_or(String::new(), |p| {
+            format!("; patch of {} faces, flux {:.3e} m² × V", p.faces, p.flux)
+        });
         bar.borrow_mut().line(format!(
-            "{:.0} Hz: grid {:?} cells, h = {:.3e} m, estimated {:.2} GiB, voxelised in {:.1} s",
+            "{:.0} Hz: grid {:?} cells, h = {:.3e} m, estimated {:.2} GiB, voxelised in {:.1} s{patch}",
             g.frequency_hz,
             g.cells,
             g.h_m,
@@ -188,7 +253,8 @@ pub fn run(a: Args) -> Result<()> {
     let shape = HexShape {
         nodes: &nodes,
         elements: &elements,
-        source_m: [src[0], src[1], src[2]],
+        source_m: reference_m,
+        excitation,
     };
     let grids = SweepGrids {
         ppw: a.ppw,
@@ -226,7 +292,8 @@ pub fn run(a: Args) -> Result<()> {
         .map(|e| e.eq_ignore_ascii_case("sofa"))
         .unwrap_or(false);
     if is_sofa {
-        acoustics::sofa::write_sofa(&a.out, &bp, &Default::default())
+        let meta = acoustics::sofa::SofaMetadata::for_excitation(&excitation);
+        acoustics::sofa::write_sofa(&a.out, &bp, &meta)
             .with_context(|| format!("writing {}", a.out.display()))?;
     } else {
         acoustics::sofa::write_hdf5(&a.out, &bp)
@@ -248,17 +315,24 @@ pub fn run(a: Args) -> Result<()> {
             .iter()
             .zip(&grid_reports)
             .map(|(i, g)| {
-                serde_json::json!({"frequency_hz": g.frequency_hz, "grid_cells": g.cells, "h_m": g.h_m,
+                let mut s = serde_json::json!({"frequency_hz": g.frequency_hz, "grid_cells": g.cells,
+                    "h_m": g.h_m, "grid_origin_m": g.origin_m,
                     "memory_estimate_bytes": g.memory_estimate_bytes, "unknowns": i.unknowns,
                     "iterations": i.iterations, "residual": i.residual,
                     "voxelise_seconds": g.voxelise_seconds, "setup_seconds": i.setup_seconds,
-                    "solve_seconds": i.solve_seconds, "farfield_seconds": i.farfield_seconds})
+                    "solve_seconds": i.solve_seconds, "farfield_seconds": i.farfield_seconds});
+                if let Some(p) = g.patch {
+                    s["patch_faces"] = p.faces.into();
+                    s["patch_flux"] = p.flux.into();
+                }
+                s
             })
             .collect();
         println!(
             "{}",
             serde_json::to_string_pretty(
-                &serde_json::json!({"out": a.out, "gain_maps": gain_maps, "solves": solves})
+                &serde_json::json!({"out": a.out, "source": excitation_json(&excitation, reference_m),
+                    "gain_maps": gain_maps, "solves": solves})
             )?
         );
     } else {
