@@ -384,6 +384,43 @@ impl<'a> FitContext<'a> {
         }
     }
 
+    /// [`Self::smoothness`] for `count` coefficient vectors (column t is
+    /// `coefficients[t·m .. (t + 1)·m]`). The curvature measure moves the embedded
+    /// surface for a block of θ values at once ([`deform::surface::EmbeddedBasis::positions_many`]),
+    /// reading the 3v × m basis once per block instead of once per θ: at 0.1 mm that
+    /// pass was half of the curvature sweep's time.
+    fn smoothness_sweep(
+        &self,
+        shared: &SharedSpace,
+        coefficients: &[f64],
+        count: usize,
+    ) -> Result<Vec<f64>> {
+        let m = coefficients.len() / count.max(1);
+        match &self.measure {
+            SmoothnessMeasure::Energy { .. } => coefficients
+                .chunks_exact(m.max(1))
+                .map(|g| self.smoothness(shared, g, &mut Vec::new()))
+                .collect(),
+            SmoothnessMeasure::Curvature {
+                stencil, sample, ..
+            } => {
+                let basis = shared.embedded.as_ref().expect("embedded basis");
+                // 16 θ per pass: 16 position sets of the surface (75 MB at 0.1 mm).
+                const THETAS_PER_PASS: usize = 16;
+                let mut moved = Vec::new();
+                let mut out = Vec::with_capacity(count);
+                for block in coefficients.chunks(THETAS_PER_PASS * m.max(1)) {
+                    let positions = basis.positions_many(block, block.len() / m.max(1))?;
+                    for t in 0..positions.count() {
+                        positions.positions_into(t, &mut moved);
+                        out.push(stencil.mean_k_max_at(&moved, sample)?);
+                    }
+                }
+                Ok(out)
+            }
+        }
+    }
+
     /// Fits frame `frame`; returns the record and the displacement U (3n, metres;
     /// empty for a skipped frame).
     pub fn fit_frame(&self, frame: usize) -> Result<(FitRecord, Vec<f64>)> {
@@ -432,15 +469,18 @@ impl<'a> FitContext<'a> {
         let mut ws = Workspace::default();
         let mut u = vec![0.0; 3 * mesh.node_count()];
         let mut moved = Vec::new();
-        let (mut rms, mut smooth, mut truth_rms) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut rms, mut truth_rms) = (Vec::new(), Vec::new());
+        // The coefficients g(θ) of every θ, column by column, for one smoothness pass.
+        let mut coefficients = Vec::with_capacity(self.thetas.len() * ls.landmark_count() * 3);
         for &t in &self.thetas {
             let ev = ls.evaluate_sweep(t, &sweep, &d, &mut ws)?;
             rms.push(ev.rms_landmarks_m);
-            smooth.push(self.smoothness(shared, &ws.g, &mut moved)?);
+            coefficients.extend_from_slice(&ws.g);
             if let Some(d) = &distance {
                 truth_rms.push(d.rms(&ws.g));
             }
         }
+        let smooth = self.smoothness_sweep(shared, &coefficients, self.thetas.len())?;
         let undeformed = match &self.measure {
             SmoothnessMeasure::Energy { .. } => 0.0,
             SmoothnessMeasure::Curvature { undeformed, .. } => *undeformed,

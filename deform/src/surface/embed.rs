@@ -278,4 +278,84 @@ impl EmbeddedBasis {
                 }
             });
     }
+
+    /// The positions `p_i + B_i g_t` for every column `g_t` of `g` (m × T, column-major:
+    /// column t is `g[t·m .. (t + 1)·m]`), e.g. the coefficients of all θ of a sweep.
+    ///
+    /// Why not T calls of [`EmbeddedBasis::positions_into`]: B is 3v × m (at 0.1 mm,
+    /// 197 k vertices × 180 columns = 850 MB), so one call is bound by reading B from
+    /// memory; here B is read once for all T columns, as a matrix product B·G per block
+    /// of vertices. Each block is one sequential product (faer, `Par::Seq`) with blocks
+    /// shared out among threads, so the result does not depend on the thread count.
+    pub fn positions_many(&self, g: &[f64], count: usize) -> Result<PositionSweep> {
+        if g.len() != self.m * count {
+            return Err(DeformError::Invalid(format!(
+                "embedded basis: {} coefficients for {count} columns of {}",
+                g.len(),
+                self.m
+            )));
+        }
+        let (v, m) = (self.rest.len(), self.m);
+        let rows = 3 * v;
+        let g_mat = MatRef::from_column_major_slice(g, m, count);
+        let mut per_vertex = vec![[0.0; 3]; v * count];
+        const BLOCK: usize = 512;
+        per_vertex
+            .par_chunks_mut(BLOCK * count.max(1))
+            .enumerate()
+            .for_each(|(blk, out)| {
+                let first = blk * BLOCK;
+                let len = out.len() / count.max(1);
+                let mut product = faer::Mat::<f64>::zeros(3 * len, count);
+                if m > 0 {
+                    let b_blk = MatRef::from_column_major_slice_with_stride(
+                        &self.b[3 * first..(m - 1) * rows + 3 * (first + len)],
+                        3 * len,
+                        m,
+                        rows,
+                    );
+                    faer::linalg::matmul::matmul(
+                        product.as_mut(),
+                        faer::Accum::Replace,
+                        b_blk,
+                        g_mat,
+                        1.0,
+                        faer::Par::Seq,
+                    );
+                }
+                for j in 0..len {
+                    let p = self.rest[first + j];
+                    for t in 0..count {
+                        out[j * count + t] = [
+                            p[0] + product[(3 * j, t)],
+                            p[1] + product[(3 * j + 1, t)],
+                            p[2] + product[(3 * j + 2, t)],
+                        ];
+                    }
+                }
+            });
+        Ok(PositionSweep { count, per_vertex })
+    }
+}
+
+/// Embedded-vertex positions for T coefficient vectors ([`EmbeddedBasis::positions_many`]),
+/// stored vertex-major so that each block of vertices was written contiguously.
+#[derive(Clone, Debug)]
+pub struct PositionSweep {
+    count: usize,
+    per_vertex: Vec<V3>,
+}
+
+impl PositionSweep {
+    /// Number of coefficient vectors T.
+    pub fn count(&self) -> usize {
+        self.count
+    }
+
+    /// The positions for coefficient vector `t` (one per vertex) into `out`.
+    pub fn positions_into(&self, t: usize, out: &mut Vec<V3>) {
+        assert!(t < self.count);
+        out.clear();
+        out.extend(self.per_vertex.iter().skip(t).step_by(self.count).copied());
+    }
 }

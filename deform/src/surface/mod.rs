@@ -31,7 +31,7 @@ pub mod sweep;
 pub(crate) mod tests;
 
 pub use align::{align_principal, AlignParams, Alignment};
-pub use embed::{EmbeddedBasis, Embedding};
+pub use embed::{EmbeddedBasis, Embedding, PositionSweep};
 pub use marching::{marching_surface, MarchingParams};
 pub use quads::{boundary_quads, boundary_triangles, QuadSurface};
 pub use sweep::{plane_sweep, SweepParams, SweepResult};

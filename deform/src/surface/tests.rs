@@ -140,6 +140,50 @@ fn embedded_basis_equals_interpolating_the_formed_field() {
     assert!(emb.basis(&mesh, phi.as_ref().subrows(0, n - 3)).is_err());
 }
 
+/// `positions_many` for several coefficient vectors at once equals interpolating each
+/// formed field `U = Φg_t` (independent path), and does not depend on the thread count.
+#[test]
+fn position_sweep_equals_interpolating_each_formed_field_for_any_thread_count() {
+    let (vol, _) = voxel_ball(8.0, 1e-4);
+    let mesh = HexMesh::from_volume(&vol).unwrap();
+    let s = marching_surface(&vol, &MarchingParams::default()).unwrap();
+    assert!(s.vertices.len() > 2 * 512, "{} vertices", s.vertices.len());
+    let emb = Embedding::new(&s.vertices, &vol, &mesh).unwrap();
+    let (n, m, count) = (3 * mesh.nodes.len(), 7, 5);
+    let hash =
+        |i: usize, j: usize| (((i * 7919 + j * 104_729) % 1000) as f64 / 1000.0 - 0.5) * 1e-4;
+    let phi = faer::Mat::<f64>::from_fn(n, m, hash);
+    let g: Vec<f64> = (0..m * count)
+        .map(|i| ((i * 37 % 11) as f64 - 5.0) * 0.3)
+        .collect();
+    let basis = emb.basis(&mesh, phi.as_ref()).unwrap();
+    let in_pool = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| basis.positions_many(&g, count).unwrap())
+    };
+    let (one, two) = (in_pool(1), in_pool(2));
+    assert_eq!(one.count(), count);
+    let (mut got, mut got2) = (Vec::new(), Vec::new());
+    for t in 0..count {
+        let gt = &g[t * m..(t + 1) * m];
+        let u: Vec<f64> = (0..n)
+            .map(|i| (0..m).map(|k| phi[(i, k)] * gt[k]).sum())
+            .collect();
+        let want = emb.deformed(&mesh, &u).unwrap();
+        one.positions_into(t, &mut got);
+        two.positions_into(t, &mut got2);
+        assert_eq!(got, got2, "thread count changed column {t}");
+        assert_eq!(got.len(), want.len());
+        for (a, b) in got.iter().zip(&want) {
+            assert!(dist(*a, *b) < 1e-15, "{a:?} vs {b:?}");
+        }
+    }
+    assert!(basis.positions_many(&g[1..], count).is_err());
+}
+
 /// A horn-like shell in its canonical frame (front +x, up +z), wider at the base so
 /// the centre of mass is low, opening towards +x.
 fn shell_points() -> Vec<V3> {
