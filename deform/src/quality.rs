@@ -330,10 +330,7 @@ impl CurvatureStencil {
             )));
         }
         let positions = self.fit_positions(positions);
-        let res: Vec<(f64, f64)> = (0..n)
-            .into_par_iter()
-            .map(|v| self.vertex_curvature(&positions, v))
-            .collect();
+        let res = self.curvatures_at(&positions, (0..n).into_par_iter());
         let (sum, cnt) = finite_sum(res.iter().map(|r| r.0));
         if cnt == 0 {
             return Err(DeformError::Invalid(
@@ -362,17 +359,49 @@ impl CurvatureStencil {
         }
         let positions = self.fit_positions(positions);
         // Per-vertex values in parallel, summed in sample order (thread-count independent).
-        let k: Vec<f64> = sample
-            .par_iter()
-            .map(|&v| self.vertex_curvature(&positions, v).0)
-            .collect();
-        let (sum, cnt) = finite_sum(k.into_iter());
+        let k = self.curvatures_at(&positions, sample.par_iter().copied());
+        let (sum, cnt) = finite_sum(k.into_iter().map(|k| k.0));
         if cnt == 0 {
             return Err(DeformError::Invalid(
                 "curvature: the fit failed at every sampled vertex".into(),
             ));
         }
         Ok(sum / cnt as f64)
+    }
+
+    /// `(k_max, k_min)` at each of `vertices`, in parallel, in their order.
+    ///
+    /// On an x86-64 CPU with AVX2 and FMA the per-vertex fit runs as a second copy compiled
+    /// for those features ([`Self::vertex_curvature_avx2`], chosen at run time; the
+    /// portable build targets SSE2 only). It performs the same operations in the same
+    /// order — Rust never contracts `a·b + c` into a fused multiply-add and never
+    /// reorders a floating-point sum — so its values are bit-identical to the portable
+    /// copy's (test `avx2_curvature_is_bit_identical_to_the_portable_fit`); only the
+    /// vectors are wider.
+    fn curvatures_at<I>(&self, positions: &[V3], vertices: I) -> Vec<(f64, f64)>
+    where
+        I: IndexedParallelIterator<Item = usize>,
+    {
+        #[cfg(target_arch = "x86_64")]
+        if has_avx2_fma() {
+            // SAFETY: the CPU has the features the function is compiled for (just checked).
+            return vertices
+                .map(|v| unsafe { self.vertex_curvature_avx2(positions, v) })
+                .collect();
+        }
+        vertices
+            .map(|v| self.vertex_curvature(positions, v))
+            .collect()
+    }
+
+    /// [`Self::vertex_curvature`] compiled for AVX2 + FMA.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and FMA ([`has_avx2_fma`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn vertex_curvature_avx2(&self, pos: &[V3], v: usize) -> (f64, f64) {
+        self.vertex_curvature(pos, v)
     }
 
     /// The positions the per-vertex fits read: Taubin-smoothed when the parameters ask
@@ -385,6 +414,7 @@ impl CurvatureStencil {
         }
     }
 
+    #[inline(always)]
     fn vertex_normal(&self, pos: &[V3], v: usize) -> Option<V3> {
         let p = pos[v];
         let mut nsum = [0.0; 3];
@@ -411,7 +441,8 @@ impl CurvatureStencil {
         (l > 0.0).then(|| scale(nsum, 1.0 / l))
     }
 
-    #[inline]
+    // Always inlined, so that the AVX2 copy compiles the whole fit for its features.
+    #[inline(always)]
     fn vertex_curvature(&self, pos: &[V3], v: usize) -> (f64, f64) {
         let nb = &self.neighbours[v];
         if nb.len() < if self.params.degree == 4 { 14 } else { 9 } {
@@ -763,6 +794,12 @@ fn accumulate_normal_equations<const M: usize>(
             row[c] += wr * phi[c];
         }
     }
+}
+
+/// Whether this CPU runs the AVX2 + FMA copy of the curvature fit.
+#[cfg(target_arch = "x86_64")]
+fn has_avx2_fma() -> bool {
+    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
 }
 
 /// Sum and count of the finite values, in iteration order.

@@ -112,6 +112,42 @@ fn smooth_sphere_curvature_is_one_over_r() {
 /// The sampled mean k_max over every vertex is the full mean bit for bit, and over every
 /// 4th vertex of a voxel ball's surface it stays within 2 % of it (the estimate the
 /// fit's curvature measure uses on large surfaces).
+/// The AVX2 + FMA copy of the per-vertex fit returns the very same bits as the
+/// portable one (same operations, same order), on a voxel ball with a wavy deformation
+/// and for both polynomial degrees.
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn avx2_curvature_is_bit_identical_to_the_portable_fit() {
+    if !has_avx2_fma() {
+        eprintln!("SKIPPED: this CPU has no AVX2 + FMA");
+        return;
+    }
+    let (vol, _) = voxel_ball(10.0, 1e-4);
+    let s = marching_surface(&vol, &MarchingParams::default()).unwrap();
+    let moved: Vec<V3> = s
+        .vertices
+        .iter()
+        .map(|p| [p[0] + 2e-5 * (3e3 * p[1]).sin(), p[1], p[2] * 1.1])
+        .collect();
+    for degree in [3, 4] {
+        let params = CurvatureParams {
+            degree,
+            ..CurvatureParams::default()
+        };
+        let stencil = CurvatureStencil::with_params(&s, params).unwrap();
+        let mut defined = 0;
+        for v in 0..moved.len() {
+            let portable = stencil.vertex_curvature(&moved, v);
+            // SAFETY: AVX2 and FMA checked above.
+            let wide = unsafe { stencil.vertex_curvature_avx2(&moved, v) };
+            assert_eq!(portable.0.to_bits(), wide.0.to_bits(), "vertex {v}");
+            assert_eq!(portable.1.to_bits(), wide.1.to_bits(), "vertex {v}");
+            defined += portable.0.is_finite() as usize;
+        }
+        assert!(defined > moved.len() / 2, "{defined} of {}", moved.len());
+    }
+}
+
 #[test]
 fn sampled_mean_curvature_matches_the_full_mean() {
     let (vol, _) = voxel_ball(20.0, 1e-4);

@@ -226,6 +226,7 @@ pub fn sym_eigen3(a: &M3) -> (V3, M3) {
 /// Solves `a x = b` in place for a small symmetric positive definite `a` (`n×n`, row
 /// major; overwritten by its Cholesky factor). Returns `false` when `a` is not
 /// numerically positive definite.
+#[inline(always)]
 pub fn cholesky_solve(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
     for j in 0..n {
         let mut d = a[j * n + j];
@@ -268,6 +269,7 @@ pub fn cholesky_solve(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
 /// bits. Agrees with `f64::exp` to a few ulp on [−708, 0]; below −708 (where `e^x` is
 /// subnormal, < 3e-308) it returns 0. Any NaN or positive input gives NaN, so misuse
 /// cannot pass silently.
+#[inline(always)]
 pub fn exp_nonpositive_in_place(x: &mut [f64]) {
     // ln 2 split as in fdlibm: the high part has 32 trailing zero bits, so k·LN2_HI is
     // exact for |k| < 2²⁰.
