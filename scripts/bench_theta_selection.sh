@@ -1,18 +1,21 @@
 #!/usr/bin/env bash
 # Issue 4 benchmark: θ selection on the phantom, all instants, both measures and both
 # weightings, scored against the ground truth with `pinna fit --truth`.
-# Usage: scripts/bench_theta_selection.sh [VOXEL_MM=0.25] [OUT=/tmp/pinna-theta]
+# Usage: scripts/bench_theta_selection.sh [VOXEL_MM=0.25] [OUT=/tmp/pinna-theta] [NOISE_PX=1]
+# MEASURES (default "energy curvature") picks the smoothness measures to run.
 # Prints a markdown table (chosen θ, RMS to landmarks, truth RMS/max, best θ and its
 # truth RMS, per frame) and the wall time and peak memory of each fit.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VOXEL=${1:-0.25}
 OUT=${2:-/tmp/pinna-theta}
+NOISE=${3:-1}
+MEASURES=${MEASURES:-energy curvature}
 cargo build --release -p pinna >&2
 PINNA=target/release/pinna
 rm -rf "$OUT"; mkdir -p "$OUT"
-$PINNA phantom --voxel-mm "$VOXEL" --out "$OUT/ph" --json > "$OUT/phantom.json"
-for measure in energy curvature; do
+$PINNA phantom --voxel-mm "$VOXEL" --noise-px "$NOISE" --out "$OUT/ph" --json > "$OUT/phantom.json"
+for measure in $MEASURES; do
   for weighting in identity covariance; do
     /usr/bin/time -f "%e %M" -o "$OUT/time-$measure-$weighting.txt" \
       $PINNA fit --ct "$OUT/ph/ct.h5" --observations "$OUT/ph/observations.csv" \
@@ -21,14 +24,14 @@ for measure in energy curvature; do
         --out "$OUT/fit-$measure-$weighting" --quiet --json > "$OUT/fit-$measure-$weighting.json"
   done
 done
-python3 - "$OUT" "$VOXEL" <<'PY'
+python3 - "$OUT" "$VOXEL" "$NOISE" "$MEASURES" <<'PY'
 import json, sys
-out, voxel = sys.argv[1], sys.argv[2]
-print(f"θ selection on the {voxel} mm phantom (σ = 1 px), chosen vs best θ of the sweep:\n")
+out, voxel, noise, measures = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4].split()
+print(f"θ selection on the {voxel} mm phantom (σ = {noise} px), chosen vs best θ of the sweep:\n")
 print("| measure | weighting | frame | chosen θ | RMS to landmarks mm | truth RMS mm | truth max mm | best θ | best truth RMS mm | chosen / best |")
 print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
 summary = []
-for m in ["energy", "curvature"]:
+for m in measures:
     for w in ["identity", "covariance"]:
         frames = json.load(open(f"{out}/fit-{m}-{w}.json"))["frames"]
         t, mem = open(f"{out}/time-{m}-{w}.txt").read().split()

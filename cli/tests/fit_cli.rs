@@ -92,6 +92,38 @@ fn fit_reports_frames_scores_truth_and_explains_bad_input() {
         assert!(dir.join(format!("out/shapes/frame_{n:02}.h5")).is_file());
         assert!(dir.join(format!("out/shapes/frame_{n:02}.vtk")).is_file());
     }
+    // With each frame's rigid motion taken out first: the same table, every frame still
+    // close to the truth (the rigid part is now exact, not linearised).
+    let o_rigid = fit(
+        &ph,
+        &obs,
+        &cal,
+        &dir.join("out-rigid"),
+        &[
+            "--truth",
+            truth.to_str().unwrap(),
+            "--weighting",
+            "covariance",
+            "--separate-rigid-motion",
+            "true",
+        ],
+    );
+    assert!(
+        o_rigid.status.success(),
+        "{}",
+        String::from_utf8_lossy(&o_rigid.stderr)
+    );
+    let v_rigid: serde_json::Value = serde_json::from_slice(&o_rigid.stdout).unwrap();
+    let rigid = v_rigid["frames"].as_array().unwrap();
+    assert_eq!(rigid.len(), 3);
+    for (a, b) in rigid.iter().zip(frames) {
+        let (chosen, best) = (
+            a["truth_rms_m"].as_f64().unwrap(),
+            a["best_truth_rms_m"].as_f64().unwrap(),
+        );
+        assert!(best <= 3.0 * chosen && chosen < 2e-3, "{a}");
+        assert_eq!(a["landmarks_seen"], b["landmarks_seen"]);
+    }
     // Rerun: same numbers, nothing refitted.
     let again = fit(
         &ph,

@@ -674,10 +674,37 @@ pub fn landmark_displacements(
     })
 }
 
+/// Separates the rigid part of landmark displacements: the proper rigid motion
+/// `Q(x) = R x + t` that best maps `points` onto `points + d` ([`kabsch`]), and the
+/// residual displacements in the moving frame, `Rᵀ(x + d − t) − x`, written over `d`
+/// (3 per point). A shape fitted to the residuals as `X + U` is then placed as
+/// `Q(X + U)`; distances and rotation-invariant measures are the same in either frame.
+/// Errors as [`kabsch`] (fewer than 3 points, collinear points, non-finite input).
+pub fn separate_rigid_motion(points: &[V3], d: &mut [f64]) -> Result<RigidTransform> {
+    if d.len() != 3 * points.len() {
+        return Err(DeformError::Invalid(format!(
+            "rigid motion: {} displacement values for {} points",
+            d.len(),
+            points.len()
+        )));
+    }
+    let moved: Vec<V3> = points
+        .iter()
+        .zip(d.chunks_exact(3))
+        .map(|(x, u)| add(*x, [u[0], u[1], u[2]]))
+        .collect();
+    let q = kabsch(points, &moved)?;
+    let rt = crate::smallmat::transpose(&q.rotation);
+    for ((x, y), u) in points.iter().zip(&moved).zip(d.chunks_exact_mut(3)) {
+        u.copy_from_slice(&sub(mul_v(&rt, sub(*y, q.translation)), *x));
+    }
+    Ok(q)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::smallmat::rodrigues;
+    use crate::smallmat::{norm, rodrigues, transpose};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
@@ -693,6 +720,52 @@ mod tests {
                 [r * phi.cos() + 0.002 * z / 0.022, 0.8 * r * phi.sin(), z]
             })
             .collect()
+    }
+
+    /// A finite rigid motion plus a small non-rigid field: the motion is recovered, the
+    /// residual is the non-rigid field seen in the moving frame, and Q(x + residual)
+    /// gives back the moved points exactly.
+    #[test]
+    fn separate_rigid_motion_recovers_a_finite_rotation() {
+        let x = horn_points(40, 3);
+        let q = RigidTransform {
+            rotation: rodrigues([0.1, 0.4, -0.2]), // 0.46 rad = 26°
+            translation: [1e-3, -2e-3, 0.5e-3],
+            scale: 1.0,
+        };
+        let wobble = |p: V3| {
+            [
+                2e-6 * (900.0 * p[2]).sin(),
+                0.0,
+                1e-6 * (700.0 * p[0]).cos(),
+            ]
+        };
+        let moved: Vec<V3> = x.iter().map(|p| q.apply(add(*p, wobble(*p)))).collect();
+        let mut d: Vec<f64> = x
+            .iter()
+            .zip(&moved)
+            .flat_map(|(a, b)| sub(*b, *a))
+            .collect();
+        let got = separate_rigid_motion(&x, &mut d).unwrap();
+        let angle_error = {
+            let r = mul(&transpose(&got.rotation), &q.rotation);
+            ((r[0][0] + r[1][1] + r[2][2] - 1.0) / 2.0)
+                .clamp(-1.0, 1.0)
+                .acos()
+        };
+        // The wobble (≤ 2 µm on a 20 mm horn) tilts the best fit by at most ~1e-4 rad.
+        assert!(angle_error < 2e-4, "{angle_error}");
+        for ((p, u), m) in x.iter().zip(d.chunks_exact(3)).zip(&moved) {
+            let back = got.apply(add(*p, [u[0], u[1], u[2]]));
+            assert!(dist(back, *m) < 1e-15, "{back:?} vs {m:?}");
+            // the residual is the small field, not the 26° rotation (up to 10 mm)
+            assert!(norm([u[0], u[1], u[2]]) < 2e-5, "{u:?}");
+        }
+        // A pure rigid motion leaves no residual.
+        let mut d: Vec<f64> = x.iter().flat_map(|p| sub(q.apply(*p), *p)).collect();
+        separate_rigid_motion(&x, &mut d).unwrap();
+        assert!(d.iter().all(|v| v.abs() < 1e-15), "{d:?}");
+        assert!(separate_rigid_motion(&x, &mut d[..5].to_vec()).is_err());
     }
 
     fn known() -> RigidTransform {

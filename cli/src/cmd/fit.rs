@@ -63,6 +63,11 @@ pub struct Args {
     /// Reference (most upright) frame.
     #[arg(long, default_value_t = 0)]
     pub reference_frame: usize,
+    /// Take each frame's rigid motion out (Kabsch) before the elastic fit, and fit only
+    /// the residual; `false` (default) fits the whole displacement linearly, as the
+    /// thesis does.
+    #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
+    pub separate_rigid_motion: bool,
     /// Stereo pixel noise, standard deviation in pixels.
     #[arg(long, default_value_t = 1.0)]
     pub pixel_sigma_px: f64,
@@ -126,6 +131,7 @@ pub fn run(a: Args) -> Result<()> {
             theta_range: [range[0], range[1]],
             theta_count: a.theta_count,
             curvature_max_vertices: a.curvature_max_vertices,
+            separate_rigid_motion: a.separate_rigid_motion,
             ..FitSection::default()
         },
         flags,

@@ -182,6 +182,11 @@ pub struct FitSection {
     /// vertices (every k-th, k = ⌈vertices / this⌉; each keeps its full neighbourhood);
     /// 0 = all vertices.
     pub curvature_max_vertices: usize,
+    /// Take each frame's rigid motion out before the elastic fit (a Kabsch fit of the
+    /// CT landmarks to the frame's, then the fit of the residual in that moving frame;
+    /// `pipeline::fitting` module doc). `false` (default) is the thesis: one
+    /// registration, the whole displacement fitted by linear elasticity.
+    pub separate_rigid_motion: bool,
 }
 
 impl Default for FitSection {
@@ -198,6 +203,7 @@ impl Default for FitSection {
             antitragus_top_mm: Antitragus::Auto,
             poisson_ratio: 0.3,
             curvature_max_vertices: 50_000,
+            separate_rigid_motion: false,
         }
     }
 }

@@ -28,6 +28,23 @@
 //!   neighbourhood): the mean of 50 000 per-vertex values estimates the full mean far
 //!   below the variation the 25 % rule reads, and the same vertices serve every θ, so
 //!   the curve stays smooth (BENCHMARKS.md compares the chosen θ with all vertices).
+//! * **Optionally, each frame's rigid motion is taken out first**
+//!   (`fit.separate_rigid_motion`, `pinna fit --separate-rigid-motion true`; off by
+//!   default, as in the thesis). Linear elasticity represents a rotation by ψ only
+//!   to first order: the linearised rotation moves a point at distance r off its circle
+//!   by r(1 − cos ψ) ≈ rψ²/2 (0.44 mm at r = 20 mm for the phantom's 12° tilt), and the
+//!   fit can remove that only by straining the ear. So for each frame the proper rigid
+//!   motion Q(x) = R x + t that best maps the CT landmarks onto the frame's (Kabsch, in
+//!   the CT frame of the registration) is fitted first; the elastic fit then matches the
+//!   residual displacements `Rᵀ(q − t) − x` in the moving frame (covariances `RᵀΣR`),
+//!   and the fitted shape is `Q(X + U)`. Smoothness (energy, curvature) is invariant
+//!   under Q, the landmark RMS too; the truth is compared in the moving frame, where
+//!   the distance is the same (`Rᵀ(x_true − t) − X` against U). The θ → 0 limit is then
+//!   the exact rigid fit instead of a linearised one. Measured on the phantom (σ = 1 px,
+//!   energy measure, BENCHMARKS.md): the least truth error of the sweep drops by 10 %
+//!   at 0.25 mm and 0–4 % at 0.1 mm, the chosen θ's by 3–4 % and < 1 %: the stereo
+//!   noise, not the linearised rotation, limits these fits, so the thesis's form stays
+//!   the default.
 
 use super::config::{Antitragus, Cycle, FitSection, Measure, ThetaRule, Weighting};
 use super::inputs::{Model, Observations};
@@ -39,9 +56,11 @@ use deform::fit::{
 };
 use deform::landmark_selection::{LandmarkSelection, Weights};
 use deform::quality::{CurvatureStencil, Neighbourhood};
-use deform::registration::{landmark_displacements, Displacements};
+use deform::registration::{
+    landmark_displacements, separate_rigid_motion, Displacements, RigidTransform,
+};
 use deform::select::{log_sweep, select_theta, SelectParams};
-use deform::smallmat::{dist, mul, transpose, M3, V3};
+use deform::smallmat::{add, dist, mul, mul_v, sub, transpose, M3, V3};
 use deform::surface::{
     align_principal, boundary_triangles, marching_surface, plane_sweep, AlignParams, EmbeddedBasis,
     Embedding, MarchingParams, SweepParams, TriSurface,
@@ -134,6 +153,8 @@ pub struct FitContext<'a> {
     stiffness: SymCsc,
     measure: SmoothnessMeasure,
     displacements: Displacements,
+    /// CT landmark positions the displacements refer to (centroids), metres.
+    ct_points: Vec<V3>,
     /// Covariances in the CT frame, aligned with `displacements.frames[i].landmarks`.
     covariances_ct: Vec<Vec<M3>>,
     thetas: Vec<f64>,
@@ -263,6 +284,7 @@ impl<'a> FitContext<'a> {
             stiffness,
             measure,
             displacements,
+            ct_points,
             covariances_ct,
             thetas,
             canal_node,
@@ -330,8 +352,14 @@ impl<'a> FitContext<'a> {
     }
 
     /// This frame's landmarks as positions in the shared space (increasing), prepared
-    /// with its weights, and its displacements in that order.
-    fn frame_subset(&self, shared: &SharedSpace, index: usize) -> Result<(SweepWeights, Vec<f64>)> {
+    /// with its weights, its displacements in that order, and the frame's rigid motion
+    /// (identity unless `fit.separate_rigid_motion`; then the displacements are the
+    /// residuals in the moving frame, module doc).
+    fn frame_subset(
+        &self,
+        shared: &SharedSpace,
+        index: usize,
+    ) -> Result<(SweepWeights, Vec<f64>, RigidTransform)> {
         let fd = &self.displacements.frames[index];
         let mut rows: Vec<(usize, usize)> = fd
             .landmarks
@@ -347,22 +375,31 @@ impl<'a> FitContext<'a> {
             .collect();
         rows.sort_unstable();
         let seen: Vec<usize> = rows.iter().map(|&(pos, _)| pos).collect();
-        let d: Vec<f64> = rows
+        let mut d: Vec<f64> = rows
             .iter()
             .flat_map(|&(_, i)| fd.d[3 * i..3 * i + 3].to_vec())
             .collect();
+        let motion = if self.fit.separate_rigid_motion {
+            let ct: Vec<V3> = rows
+                .iter()
+                .map(|&(_, i)| self.ct_points[fd.landmarks[i]])
+                .collect();
+            separate_rigid_motion(&ct, &mut d).context("the frame's rigid motion (Kabsch)")?
+        } else {
+            RigidTransform::identity()
+        };
         let weights = match self.fit.weighting {
             Weighting::Identity => Weights::Identity,
             Weighting::Covariance => {
                 let covs: Vec<M3> = rows
                     .iter()
-                    .map(|&(_, i)| self.covariances_ct[index][i])
+                    .map(|&(_, i)| rotate_to_ct(&motion.rotation, &self.covariances_ct[index][i]))
                     .collect();
                 normalised_inverse_covariances(&covs)?
             }
         };
         let sweep = shared.space.prepare_subset(&seen, &weights)?;
-        Ok((sweep, d))
+        Ok((sweep, d, motion))
     }
 
     /// Smoothness of the fit `U = Φg`: the energy `gᵀ(ΦᵀK_srfΦ)g`, or the mean k_max
@@ -454,14 +491,29 @@ impl<'a> FitContext<'a> {
         let (shared, build_seconds) = self.shared()?;
         let t_select = std::time::Instant::now();
         let ls = &shared.space;
-        let (sweep, d) = self
+        let (sweep, d, motion) = self
             .frame_subset(shared, index)
             .with_context(|| format!("frame {frame}: its landmarks"))?;
         let truth = match &self.cycle.truth {
             Some(path) => Some(self.truth_displacement(path, frame)?),
             None => None,
         };
-        let distance = truth
+        // The truth as a displacement in the frame's moving frame: Rᵀ(x_true − t) − X,
+        // at the same distance from X + U as x_true from Q(X + U).
+        let truth_moving = truth.as_ref().map(|t| {
+            let rt = transpose(&motion.rotation);
+            let mut out = vec![0.0; t.len()];
+            for ((o, u), x) in out
+                .chunks_exact_mut(3)
+                .zip(t.chunks_exact(3))
+                .zip(&mesh.nodes)
+            {
+                let true_position = add(*x, [u[0], u[1], u[2]]);
+                o.copy_from_slice(&sub(mul_v(&rt, sub(true_position, motion.translation)), *x));
+            }
+            out
+        });
+        let distance = truth_moving
             .as_ref()
             .zip(shared.gram.as_ref())
             .map(|(t, gram)| ReferenceDistance::with_gram(ls, gram.clone(), t))
@@ -502,6 +554,15 @@ impl<'a> FitContext<'a> {
         let ev = ls.evaluate_sweep(theta, &sweep, &d, &mut ws)?;
         let smoothness = self.smoothness(shared, &ws.g, &mut moved)?;
         ls.displacement(&ws.g, &mut u);
+        let canal_moving = add(
+            self.cycle.ear_canal_m,
+            [0, 1, 2].map(|d| u[3 * self.canal_node + d]),
+        );
+        // The fitted shape Q(X + U), written as a displacement from X.
+        for (w, x) in u.chunks_exact_mut(3).zip(&mesh.nodes) {
+            let fitted = motion.apply(add(*x, [w[0], w[1], w[2]]));
+            w.copy_from_slice(&sub(fitted, *x));
+        }
         let (truth_rms_m, truth_max_m) = match &truth {
             Some(t) => {
                 let (r, m) = rms_and_max(&u, t);
@@ -515,7 +576,6 @@ impl<'a> FitContext<'a> {
                 .expect("non-empty");
             (self.thetas[i], truth_rms[i])
         });
-        let c = self.canal_node;
         let record = FitRecord {
             frame,
             skipped: None,
@@ -523,7 +583,7 @@ impl<'a> FitContext<'a> {
             rms_landmarks_m: ev.rms_landmarks_m,
             smoothness,
             landmarks_seen: sweep.seen().len(),
-            source_m: [0, 1, 2].map(|d| self.cycle.ear_canal_m[d] + u[3 * c + d]),
+            source_m: motion.apply(canal_moving),
             truth_rms_m,
             truth_max_m,
             best_theta: best.map(|b| b.0),

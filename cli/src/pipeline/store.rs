@@ -16,7 +16,7 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 
 /// Bump when a change of the code changes results, so old records are not reused.
-pub const PIPELINE_VERSION: &str = "pinna-pipeline-2";
+pub const PIPELINE_VERSION: &str = "pinna-pipeline-3";
 
 /// Incremental SHA-256 over labelled parts.
 pub struct KeyHasher(Sha256);
