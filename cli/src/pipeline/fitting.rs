@@ -500,7 +500,8 @@ impl<'a> FitContext<'a> {
         };
         // The truth as a displacement in the frame's moving frame: Rᵀ(x_true − t) − X,
         // at the same distance from X + U as x_true from Q(X + U).
-        let truth_moving = truth.as_ref().map(|t| {
+        let separate = self.fit.separate_rigid_motion;
+        let truth_moving = truth.as_ref().filter(|_| separate).map(|t| {
             let rt = transpose(&motion.rotation);
             let mut out = vec![0.0; t.len()];
             for ((o, u), x) in out
@@ -515,6 +516,7 @@ impl<'a> FitContext<'a> {
         });
         let distance = truth_moving
             .as_ref()
+            .or(truth.as_ref())
             .zip(shared.gram.as_ref())
             .map(|(t, gram)| ReferenceDistance::with_gram(ls, gram.clone(), t))
             .transpose()?;
@@ -558,10 +560,13 @@ impl<'a> FitContext<'a> {
             self.cycle.ear_canal_m,
             [0, 1, 2].map(|d| u[3 * self.canal_node + d]),
         );
-        // The fitted shape Q(X + U), written as a displacement from X.
-        for (w, x) in u.chunks_exact_mut(3).zip(&mesh.nodes) {
-            let fitted = motion.apply(add(*x, [w[0], w[1], w[2]]));
-            w.copy_from_slice(&sub(fitted, *x));
+        // The fitted shape Q(X + U), written as a displacement from X (untouched when Q
+        // is the identity, so the thesis form keeps its exact U).
+        if separate {
+            for (w, x) in u.chunks_exact_mut(3).zip(&mesh.nodes) {
+                let fitted = motion.apply(add(*x, [w[0], w[1], w[2]]));
+                w.copy_from_slice(&sub(fitted, *x));
+            }
         }
         let (truth_rms_m, truth_max_m) = match &truth {
             Some(t) => {
