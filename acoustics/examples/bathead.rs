@@ -1,7 +1,8 @@
 //! Benchmark: the SonoTraceLab bat-head STL (../shared/data, read in place) at one
 //! frequency. Source: 1 mm above the top of the head's bounding box (in air; not an ear
 //! canal — this measures time and memory).
-//! `cargo run --release -p acoustics --example bathead -- [freq_hz] [ppw]`
+//! `cargo run --release -p acoustics --example bathead -- [freq_hz] [ppw] [restart]`
+//! (a third number m solves with FGMRES(m) instead of the default BiCGStab).
 use acoustics::farfield::{Cutoff, FarField};
 use acoustics::grid::{Grid, GridSpec};
 use acoustics::helmholtz::{solve, SolverParams};
@@ -16,6 +17,10 @@ fn main() {
         .collect();
     let f = args.first().copied().unwrap_or(80e3);
     let ppw = args.get(1).copied().unwrap_or(12.0);
+    let mut params = SolverParams::default();
+    if let Some(&m) = args.get(2) {
+        params.krylov.method = acoustics::krylov::Method::Fgmres(m as usize);
+    }
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../shared/data/bat-head-sonotracelab.stl");
     if !path.exists() {
@@ -45,18 +50,12 @@ fn main() {
     let t_vox = t0.elapsed().as_secs_f64();
     let k = 2.0 * std::f64::consts::PI / lambda;
     let mut last = 0;
-    let sol = solve(
-        &grid,
-        k,
-        &Source::Monopole(src),
-        &SolverParams::default(),
-        &mut |it, r| {
-            if it >= last + 20 {
-                last = it;
-                eprintln!("  iteration {it} residual {r:.2e}");
-            }
-        },
-    )
+    let sol = solve(&grid, k, &Source::Monopole(src), &params, &mut |it, r| {
+        if it >= last + 20 {
+            last = it;
+            eprintln!("  iteration {it} residual {r:.2e}");
+        }
+    })
     .unwrap();
     let t1 = Instant::now();
     let cut = Cutoff::for_grid(&grid, lo, omax, h).unwrap();
