@@ -49,19 +49,15 @@ fn fit_reports_frames_scores_truth_and_explains_bad_input() {
     let obs = ph.join("observations.csv");
     let cal = ph.join("calibration.json");
     let truth = ph.join("truth.h5");
+    // Scored against the truth, covariance weights: the runs below all use these.
+    let scored = [
+        "--truth",
+        truth.to_str().unwrap(),
+        "--weighting",
+        "covariance",
+    ];
 
-    let o = fit(
-        &ph,
-        &obs,
-        &cal,
-        &dir.join("out"),
-        &[
-            "--truth",
-            truth.to_str().unwrap(),
-            "--weighting",
-            "covariance",
-        ],
-    );
+    let o = fit(&ph, &obs, &cal, &dir.join("out"), &scored);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let frames = v["frames"].as_array().unwrap();
@@ -99,14 +95,7 @@ fn fit_reports_frames_scores_truth_and_explains_bad_input() {
         &obs,
         &cal,
         &dir.join("out-rigid"),
-        &[
-            "--truth",
-            truth.to_str().unwrap(),
-            "--weighting",
-            "covariance",
-            "--separate-rigid-motion",
-            "true",
-        ],
+        &[&scored[..], &["--separate-rigid-motion", "true"]].concat(),
     );
     assert!(
         o_rigid.status.success(),
@@ -125,18 +114,7 @@ fn fit_reports_frames_scores_truth_and_explains_bad_input() {
         assert_eq!(a["landmarks_seen"], b["landmarks_seen"]);
     }
     // Rerun: same numbers, nothing refitted.
-    let again = fit(
-        &ph,
-        &obs,
-        &cal,
-        &dir.join("out"),
-        &[
-            "--truth",
-            truth.to_str().unwrap(),
-            "--weighting",
-            "covariance",
-        ],
-    );
+    let again = fit(&ph, &obs, &cal, &dir.join("out"), &scored);
     assert!(again.status.success());
     assert_eq!(again.stdout, o.stdout);
     assert!(!String::from_utf8_lossy(&again.stderr).contains("fitting"));

@@ -432,10 +432,11 @@ impl<'a> FitContext<'a> {
         coefficients: &[f64],
         count: usize,
     ) -> Result<Vec<f64>> {
-        let m = coefficients.len() / count.max(1);
+        // Coefficients per θ (at least 1, so that the chunk sizes below are valid).
+        let m = (coefficients.len() / count.max(1)).max(1);
         match &self.measure {
             SmoothnessMeasure::Energy { .. } => coefficients
-                .chunks_exact(m.max(1))
+                .chunks_exact(m)
                 .map(|g| self.smoothness(shared, g, &mut Vec::new()))
                 .collect(),
             SmoothnessMeasure::Curvature {
@@ -446,8 +447,8 @@ impl<'a> FitContext<'a> {
                 const THETAS_PER_PASS: usize = 16;
                 let mut moved = Vec::new();
                 let mut out = Vec::with_capacity(count);
-                for block in coefficients.chunks(THETAS_PER_PASS * m.max(1)) {
-                    let positions = basis.positions_many(block, block.len() / m.max(1))?;
+                for block in coefficients.chunks(THETAS_PER_PASS * m) {
+                    let positions = basis.positions_many(block, block.len() / m)?;
                     for t in 0..positions.count() {
                         positions.positions_into(t, &mut moved);
                         out.push(stencil.mean_k_max_at(&moved, sample)?);
