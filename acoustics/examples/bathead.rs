@@ -74,8 +74,9 @@ fn main() {
     let t_ff = t1.elapsed().as_secs_f64();
     let mx = v.iter().map(|z| z.norm()).fold(0.0, f64::max);
     println!(
-        "bat head {} triangles, f {f} Hz, ppw {ppw}, h {:.3} mm, cells {:?}, tissue cells {tissue}, unknowns {}, iterations {}, residual {:.1e}, voxelise {:.1}s, setup {:.1}s, solve {:.1}s, far field ({} dirs, {} pts) {:.1}s, max|u∞| {mx:.3e}, estimate {:.2} GiB",
+        "bat head {} triangles, f {f} Hz, ppw {ppw}, h {:.3} mm, cells {:?}, tissue cells {tissue}, unknowns {}, iterations {}, residual {:.1e}, voxelise {:.1}s, setup {:.1}s, solve {:.1}s, far field ({} dirs, {} pts) {:.1}s, max|u∞| {mx:.3e}, estimate {:.2} GiB, stencil classes (operator, levels) {:?}",
         tris.len(), h * 1e3, grid.n, sol.info.unknowns, sol.info.iterations, sol.info.residual, t_vox, sol.info.setup_seconds, sol.info.solve_seconds, dirs.len(), ff.points.len(), t_ff,
-        grid.memory_estimate() as f64 / (1u64 << 30) as f64
+        grid.memory_estimate() as f64 / (1u64 << 30) as f64,
+        sol.info.stencil_classes
     );
 }

@@ -19,6 +19,7 @@ use crate::krylov::{self, KrylovParams, Method};
 use crate::multigrid::{MgParams, Multigrid};
 use crate::source::{rhs, Source};
 use crate::stencil::Stencil;
+use crate::stencil_classes::ClassStencil;
 
 /// Parameters of the iterative solve.
 #[derive(Clone, Debug)]
@@ -60,6 +61,9 @@ pub struct SolveInfo {
     pub residual: f64,
     /// Active nodes per multigrid level.
     pub level_unknowns: Vec<usize>,
+    /// Distinct stencil rows of the operator, then of each multigrid level
+    /// ([`crate::stencil_classes`]).
+    pub stencil_classes: Vec<usize>,
     /// Seconds for assembly and multigrid setup.
     pub setup_seconds: f64,
     /// Seconds in the Krylov iteration.
@@ -114,13 +118,14 @@ pub fn solve(
     let t0 = Instant::now();
     let active = grid.active_nodes();
     let b = rhs(grid, source, &active)?;
-    let a = Stencil::assemble_with_active(
+    // The operator is applied once per iteration: class-compressed, the dense copy dropped.
+    let a = ClassStencil::from_stencil(&Stencil::assemble_with_active(
         grid,
         k,
         Complex64::new(1.0, 0.0),
         active.clone(),
         params.blend,
-    );
+    ));
     let ashift = Stencil::assemble_with_active(
         grid,
         k,
@@ -146,6 +151,9 @@ pub fn solve(
         history: res.history,
         residual: res.residual,
         level_unknowns: mg.level_unknowns(),
+        stencil_classes: std::iter::once(a.classes())
+            .chain(mg.level_classes())
+            .collect(),
         setup_seconds: setup,
         solve_seconds: t1.elapsed().as_secs_f64(),
         farfield_seconds: 0.0,

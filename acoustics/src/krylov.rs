@@ -198,6 +198,71 @@ fn bicgstab(
     info
 }
 
+/// Classical Gram–Schmidt of `w` against the orthonormal columns `basis`, fused: one pass
+/// over the vectors for all inner products, one for the update (with ‖w‖ on the way).
+/// Modified Gram–Schmidt would pass over w twice per basis vector; with a restart of 40
+/// that traffic was a fifth of an iteration. Classical GS loses orthogonality when w
+/// nearly lies in the span, so a second sweep runs when ‖w‖ fell below 1/√2 of its
+/// previous value (the DGKS criterion: Daniel, Gragg, Kaufman & Stewart 1976).
+/// Returns the coefficients h = basisᴴ w (both sweeps summed) and the final ‖w‖.
+/// Chunked sums in fixed order: bit-identical whatever the thread count.
+fn orthogonalize(basis: &[Vec<Complex64>], w: &mut [Complex64]) -> (Vec<Complex64>, f64) {
+    let j = basis.len();
+    let z0 = Complex64::new(0.0, 0.0);
+    let mut h = vec![z0; j];
+    let mut previous = norm(w);
+    for _sweep in 0..2 {
+        // pass 1: c_i = ⟨v_i, w⟩ for every i, chunk by chunk
+        let partial: Vec<Vec<Complex64>> = w
+            .par_chunks(CHUNK)
+            .enumerate()
+            .map(|(c, wc)| {
+                let lo = c * CHUNK;
+                basis
+                    .iter()
+                    .map(|v| {
+                        v[lo..lo + wc.len()]
+                            .iter()
+                            .zip(wc)
+                            .map(|(a, b)| a.conj() * b)
+                            .sum()
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut coeff = vec![z0; j];
+        for part in &partial {
+            for (ci, pi) in coeff.iter_mut().zip(part) {
+                *ci += pi;
+            }
+        }
+        // pass 2: w −= Σ c_i v_i, and ‖w‖² per chunk
+        let squares: Vec<f64> = w
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .map(|(c, wc)| {
+                let (lo, len) = (c * CHUNK, wc.len());
+                for (v, ci) in basis.iter().zip(&coeff) {
+                    for (wv, vv) in wc.iter_mut().zip(&v[lo..lo + len]) {
+                        *wv -= ci * vv;
+                    }
+                }
+                wc.iter().map(|v| v.norm_sqr()).sum()
+            })
+            .collect();
+        for (hi, ci) in h.iter_mut().zip(&coeff) {
+            *hi += ci;
+        }
+        let now = squares.iter().sum::<f64>().sqrt();
+        let enough = now >= std::f64::consts::FRAC_1_SQRT_2 * previous;
+        previous = now;
+        if enough {
+            break;
+        }
+    }
+    (h, previous)
+}
+
 #[allow(clippy::too_many_arguments)]
 fn fgmres(
     op: &mut dyn FnMut(&[Complex64], &mut [Complex64]),
@@ -218,6 +283,9 @@ fn fgmres(
     }
     let mut total = 0;
     let mut r = vec![z0; n];
+    // Arnoldi basis V and preconditioned directions Z, allocated once for all restarts.
+    let mut vs: Vec<Vec<Complex64>> = Vec::with_capacity(m + 1);
+    let mut zs: Vec<Vec<Complex64>> = (0..m).map(|_| vec![z0; n]).collect();
     'outer: loop {
         op(x, &mut r);
         r.par_iter_mut()
@@ -227,9 +295,13 @@ fn fgmres(
         if beta / bn <= params.tol || total >= params.max_iter {
             break;
         }
-        let mut vs: Vec<Vec<Complex64>> = Vec::with_capacity(m + 1);
-        let mut zs: Vec<Vec<Complex64>> = Vec::with_capacity(m);
-        vs.push(r.iter().map(|v| v / beta).collect());
+        let mut spare: Vec<Vec<Complex64>> = vs.drain(..).collect();
+        let fresh = |spare: &mut Vec<Vec<Complex64>>| spare.pop().unwrap_or_else(|| vec![z0; n]);
+        let mut v0 = fresh(&mut spare);
+        v0.par_iter_mut()
+            .zip(r.par_iter())
+            .for_each(|(v, r)| *v = r / beta);
+        vs.push(v0);
         let mut hmat = vec![vec![z0; m]; m + 1];
         let mut cs = vec![0.0f64; m];
         let mut sn = vec![z0; m];
@@ -237,18 +309,13 @@ fn fgmres(
         g[0] = Complex64::new(beta, 0.0);
         let mut kdone = 0;
         for j in 0..m {
-            let mut z = vec![z0; n];
-            pre(&vs[j], &mut z);
-            let mut w = vec![z0; n];
-            op(&z, &mut w);
-            zs.push(z);
-            // modified Gram–Schmidt
-            for i in 0..=j {
-                let hij = dot(&vs[i], &w);
-                hmat[i][j] = hij;
-                axpy(-hij, &vs[i], &mut w);
+            pre(&vs[j], &mut zs[j]);
+            let mut w = fresh(&mut spare);
+            op(&zs[j], &mut w);
+            let (h, hn) = orthogonalize(&vs, &mut w);
+            for (i, hi) in h.into_iter().enumerate() {
+                hmat[i][j] = hi;
             }
-            let hn = norm(&w);
             hmat[j + 1][j] = Complex64::new(hn, 0.0);
             // apply previous Givens rotations
             for i in 0..j {
@@ -284,7 +351,8 @@ fn fgmres(
                 break;
             }
             if hn > 0.0 {
-                vs.push(w.iter().map(|v| v / hn).collect());
+                w.par_iter_mut().for_each(|v| *v /= hn);
+                vs.push(w);
             } else {
                 break;
             }

@@ -2,7 +2,7 @@
 //! (DESIGN.md, "Acoustics"). Takes plain arrays; does not depend on `deform`.
 //!
 //! Pipeline: [`grid`] (structured grid, PML, rigid faces) → [`voxelize`] (tissue cells) →
-//! [`source`] (right-hand side) → [`stencil`] (Q1 assembly) → [`helmholtz`] (Krylov +
+//! [`source`] (right-hand side) → [`stencil`] (Q1 assembly; [`stencil_classes`] its compressed storage) → [`helmholtz`] (Krylov +
 //! [`multigrid`] complex-shifted-Laplacian preconditioner, or direct LU) → [`farfield`]
 //! (volume Kirchhoff–Helmholtz integral) → [`beampattern`].
 //! Time convention e^{−iωt} throughout (see [`grid`]).
@@ -22,6 +22,7 @@ pub mod multigrid;
 pub mod sofa;
 pub mod source;
 pub mod stencil;
+pub mod stencil_classes;
 pub mod voxelize;
 
 pub use beampattern::Beampattern;

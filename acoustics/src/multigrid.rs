@@ -23,7 +23,8 @@ use num_complex::Complex64;
 use rayon::prelude::*;
 
 use crate::error::{AcousticsError, Result};
-use crate::stencil::{slot_offset, Stencil};
+use crate::stencil::{slot_offset, NodeMask, Stencil};
+use crate::stencil_classes::ClassStencil;
 
 /// Multigrid parameters.
 #[derive(Clone, Debug)]
@@ -53,7 +54,8 @@ impl Default for MgParams {
 }
 
 struct Level {
-    a: Stencil,
+    /// The level's operator, class-compressed once its coarser level is built.
+    a: ClassStencil,
     inv_diag: Vec<Complex64>,
     /// Dirichlet flags of faces [axis][low/high] are implied by `active` on boundaries.
     x: Vec<Complex64>,
@@ -286,16 +288,21 @@ pub fn galerkin(fine: &Stencil) -> Stencil {
 }
 
 /// Restriction r_c = Pᵀ r_f.
-pub fn restrict(fine: &Stencil, coarse: &Stencil, rf: &[Complex64], rc: &mut [Complex64]) {
-    let mf = fine.m;
-    let mc = coarse.m;
+pub fn restrict(
+    fine: &impl NodeMask,
+    coarse: &impl NodeMask,
+    rf: &[Complex64],
+    rc: &mut [Complex64],
+) {
+    let (mf, mc) = (fine.nodes(), coarse.nodes());
+    let (fine_active, coarse_active) = (fine.active(), coarse.active());
     let cplane = mc[0] * mc[1];
     rc.par_chunks_mut(cplane).enumerate().for_each(|(kc, pl)| {
         for jc in 0..mc[1] {
             for ic in 0..mc[0] {
                 let cn = ic + mc[0] * (jc + mc[1] * kc);
                 let mut acc = Complex64::new(0.0, 0.0);
-                if coarse.active[cn] {
+                if coarse_active[cn] {
                     for fs in 0..27 {
                         let d = slot_offset(fs);
                         let f = [
@@ -307,7 +314,7 @@ pub fn restrict(fine: &Stencil, coarse: &Stencil, rf: &[Complex64], rc: &mut [Co
                             continue;
                         }
                         let fi = f[0] as usize + mf[0] * (f[1] as usize + mf[1] * f[2] as usize);
-                        if !fine.active[fi] {
+                        if !fine_active[fi] {
                             continue;
                         }
                         let pw = (0..3)
@@ -323,9 +330,14 @@ pub fn restrict(fine: &Stencil, coarse: &Stencil, rf: &[Complex64], rc: &mut [Co
 }
 
 /// x_f += P e_c.
-pub fn prolong_add(fine: &Stencil, coarse: &Stencil, ec: &[Complex64], xf: &mut [Complex64]) {
-    let mf = fine.m;
-    let mc = coarse.m;
+pub fn prolong_add(
+    fine: &impl NodeMask,
+    coarse: &impl NodeMask,
+    ec: &[Complex64],
+    xf: &mut [Complex64],
+) {
+    let (mf, mc) = (fine.nodes(), coarse.nodes());
+    let (fine_active, coarse_active) = (fine.active(), coarse.active());
     let fplane = mf[0] * mf[1];
     xf.par_chunks_mut(fplane).enumerate().for_each(|(kf, pl)| {
         let (kz, wz, nz) = coarse_of(kf);
@@ -333,7 +345,7 @@ pub fn prolong_add(fine: &Stencil, coarse: &Stencil, ec: &[Complex64], xf: &mut 
             let (ky, wy, ny) = coarse_of(jf);
             for i_f in 0..mf[0] {
                 let fi = i_f + mf[0] * (jf + mf[1] * kf);
-                if !fine.active[fi] {
+                if !fine_active[fi] {
                     continue;
                 }
                 let (kx, wx, nx) = coarse_of(i_f);
@@ -342,7 +354,7 @@ pub fn prolong_add(fine: &Stencil, coarse: &Stencil, ec: &[Complex64], xf: &mut 
                     for ay in 0..ny {
                         for ax in 0..nx {
                             let kn = kx[ax] + mc[0] * (ky[ay] + mc[1] * kz[az]);
-                            if coarse.active[kn] {
+                            if coarse_active[kn] {
                                 acc += ec[kn] * (wx[ax] * wy[ay] * wz[az]);
                             }
                         }
@@ -355,22 +367,30 @@ pub fn prolong_add(fine: &Stencil, coarse: &Stencil, ec: &[Complex64], xf: &mut 
 }
 
 impl Multigrid {
-    /// Builds the hierarchy from the finest shifted operator (taken by value).
+    /// Builds the hierarchy from the finest shifted operator (taken by value). Each level
+    /// is class-compressed ([`ClassStencil`]) as soon as its Galerkin coarse operator
+    /// exists, so at most two dense levels are held at once.
     pub fn new(fine: Stencil, params: MgParams) -> Result<Self> {
-        let mut ops = vec![fine];
-        while ops.len() < params.max_levels {
-            let last = ops.last().unwrap();
-            if last.unknowns() <= params.coarsest_max || !coarsenable(last.m) {
+        let mut compressed = Vec::new();
+        let mut dense = fine;
+        loop {
+            let done = compressed.len() + 1 >= params.max_levels
+                || dense.unknowns() <= params.coarsest_max
+                || !coarsenable(dense.m);
+            if done {
                 break;
             }
-            let c = galerkin(last);
-            ops.push(c);
+            let coarser = galerkin(&dense);
+            compressed.push(ClassStencil::from_stencil(&dense));
+            dense = coarser;
         }
-        let coarse = CoarseSolver::new(ops.last().unwrap())?;
-        let levels = ops
+        let coarse = CoarseSolver::new(&dense)?;
+        compressed.push(ClassStencil::from_stencil(&dense));
+        drop(dense);
+        let levels = compressed
             .into_iter()
             .map(|a| {
-                let n = a.len();
+                let n = a.nodes().iter().product();
                 let inv_diag = a.diagonal().iter().map(|d| 1.0 / d).collect();
                 Level {
                     a,
@@ -398,9 +418,9 @@ impl Multigrid {
         self.levels.iter().map(|l| l.a.unknowns()).collect()
     }
 
-    /// The finest (shifted) operator.
-    pub fn fine(&self) -> &Stencil {
-        &self.levels[0].a
+    /// Distinct stencil rows per level (see [`ClassStencil`]).
+    pub fn level_classes(&self) -> Vec<usize> {
+        self.levels.iter().map(|l| l.a.classes()).collect()
     }
 
     /// z ≈ M_β⁻¹ r by one V-cycle from a zero initial guess.

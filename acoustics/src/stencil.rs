@@ -48,6 +48,24 @@ pub struct Stencil {
     pub active: Vec<bool>,
 }
 
+/// The node grid and active mask an operator lives on (what restriction and
+/// prolongation need of it).
+pub trait NodeMask {
+    /// Nodes per axis.
+    fn nodes(&self) -> [usize; 3];
+    /// Active flag of every node.
+    fn active(&self) -> &[bool];
+}
+
+impl NodeMask for Stencil {
+    fn nodes(&self) -> [usize; 3] {
+        self.m
+    }
+    fn active(&self) -> &[bool] {
+        &self.active
+    }
+}
+
 /// Offset of stencil slot s as (ox, oy, oz) in −1..=1.
 #[inline]
 pub fn slot_offset(s: usize) -> [isize; 3] {

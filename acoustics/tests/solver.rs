@@ -13,6 +13,7 @@ use acoustics::krylov::Method;
 use acoustics::multigrid::{galerkin, prolong_add, restrict};
 use acoustics::source::Source;
 use acoustics::stencil::Stencil;
+use acoustics::stencil_classes::ClassStencil;
 use acoustics::voxelize::fill_sphere;
 use num_complex::Complex64;
 
@@ -344,4 +345,73 @@ fn bad_sources_and_sizes_are_refused() {
         }
         other => panic!("{other}"),
     }
+}
+
+/// The class-compressed operator is the dense one: on a grid with PML on every face and
+/// a spherical hole (so runs of every length and boundary rows occur), both application
+/// paths agree with the dense stencil to rounding, relative to Σ|a_ij||x_j| per row; the
+/// class table is far smaller than the node count; and the residual form is b − A x.
+#[test]
+fn class_compressed_stencil_applies_the_dense_operator() {
+    let (mut grid, k, l) = free_grid(40e3, 10.0, 0.5);
+    fill_sphere(&mut grid, [0.1 * l, 0.0, -0.05 * l], 0.45 * l);
+    let dense = Stencil::assemble(&grid, k, Complex64::new(1.0, 0.5), 0.5);
+    let classes = ClassStencil::from_stencil(&dense);
+    assert_eq!(classes.unknowns(), dense.unknowns());
+    assert!(
+        classes.classes() * 5 < dense.unknowns(),
+        "{} classes for {} unknowns",
+        classes.classes(),
+        dense.unknowns()
+    );
+    let n = dense.len();
+    let mut seed = 7;
+    let x: Vec<Complex64> = (0..n)
+        .map(|i| {
+            if dense.active[i] {
+                Complex64::new(lcg(&mut seed), lcg(&mut seed))
+            } else {
+                Complex64::new(0.0, 0.0)
+            }
+        })
+        .collect();
+    let b: Vec<Complex64> = (0..n).map(|i| Complex64::new(i as f64, 1.0)).collect();
+    let mut reference = vec![Complex64::new(0.0, 0.0); n];
+    dense.apply(&x, &mut reference);
+    // |A| |x| per row, the scale of the rounding
+    let abs_x: Vec<Complex64> = x.iter().map(|v| Complex64::new(v.norm(), 0.0)).collect();
+    let abs_dense = Stencil {
+        m: dense.m,
+        st: dense.st.iter().map(|v| Complex64::new(v.norm(), 0.0)).collect(),
+        active: dense.active.clone(),
+    };
+    let mut scale = vec![Complex64::new(0.0, 0.0); n];
+    abs_dense.apply(&abs_x, &mut scale);
+    let mut fast = vec![Complex64::new(0.0, 0.0); n];
+    let mut portable = vec![Complex64::new(0.0, 0.0); n];
+    let mut residual = vec![Complex64::new(0.0, 0.0); n];
+    classes.apply(&x, &mut fast);
+    classes.apply_portable(&x, &mut portable);
+    classes.residual(&x, &b, &mut residual);
+    let mut worst = [0.0f64; 3];
+    for i in 0..n {
+        if !dense.active[i] {
+            assert_eq!(fast[i], Complex64::new(0.0, 0.0));
+            assert_eq!(portable[i], Complex64::new(0.0, 0.0));
+            continue;
+        }
+        let s = scale[i].re.max(f64::MIN_POSITIVE);
+        worst[0] = worst[0].max((fast[i] - reference[i]).norm() / s);
+        worst[1] = worst[1].max((portable[i] - reference[i]).norm() / s);
+        worst[2] = worst[2].max((residual[i] - (b[i] - fast[i])).norm() / (b[i].norm() + s));
+    }
+    eprintln!(
+        "{} classes for {} unknowns; worst relative difference: fast {:.1e}, portable {:.1e}, residual {:.1e}",
+        classes.classes(),
+        dense.unknowns(),
+        worst[0],
+        worst[1],
+        worst[2]
+    );
+    assert!(worst.iter().all(|&w| w < 1e-14), "{worst:?}");
 }

@@ -1,0 +1,341 @@
+//! Class-compressed storage of a 27-point stencil: each node keeps a 4-byte index into a
+//! table of the distinct stencil rows.
+//!
+//! # Why
+//! The Krylov iteration is memory-bound: a dense [`Stencil`] streams 27 complex values
+//! (432 B) per node per application, and one preconditioned iteration applies the finest
+//! operators about five times. But on a uniform grid almost every row repeats. In the
+//! physical region a node's row depends only on which of its 8 cells are tissue; in the
+//! PML it depends on the node's depth into the layer on each axis (σ is separable), so
+//! the distinct rows number a few thousand (the PML corners) against millions of nodes —
+//! the table stays in cache and the application reads 4 B of index instead of 432 B.
+//! Galerkin coarse levels inherit the repetition.
+//!
+//! # Exactness
+//! Rows are grouped by bit equality of their 54 doubles: nothing is approximated, and a
+//! grid with no repetition costs the dense storage plus 5 B per node.
+//!
+//! # Application
+//! Along each x-line the interior nodes come in runs of one class (long runs in the
+//! physical region), so the row is loaded once per run and the 27 products vectorise
+//! over consecutive nodes (AVX2 + FMA where the CPU has them, detected at run time).
+//! The summation order is fixed per node, so results do not depend on the thread count;
+//! they agree with [`Stencil::apply`] to rounding (tested), not bit for bit.
+
+use std::collections::HashMap;
+
+use num_complex::Complex64;
+use rayon::prelude::*;
+
+use crate::stencil::{slot_offset, NodeMask, Stencil};
+
+/// Class index of an inactive node.
+const INACTIVE: u32 = u32::MAX;
+
+/// A 27-point operator stored as distinct rows plus a class index per node.
+#[derive(Clone, Debug)]
+pub struct ClassStencil {
+    m: [usize; 3],
+    /// Distinct rows, 27 coefficients each (slot order of [`slot_offset`]).
+    rows: Vec<Complex64>,
+    /// Row class of each node; [`INACTIVE`] for inactive nodes.
+    class: Vec<u32>,
+    active: Vec<bool>,
+}
+
+/// The bit pattern of a row, the key that groups equal rows.
+fn row_key(row: &[Complex64]) -> [u64; 54] {
+    let mut key = [0u64; 54];
+    for (s, v) in row.iter().enumerate() {
+        key[2 * s] = v.re.to_bits();
+        key[2 * s + 1] = v.im.to_bits();
+    }
+    key
+}
+
+/// A multiply–rotate hasher for the row keys: SipHash over 432 B per node would cost more
+/// than the compression saves; collisions only cost an equality check.
+#[derive(Default)]
+struct RowHasher(u64);
+
+impl std::hash::Hasher for RowHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for chunk in bytes.chunks(8) {
+            let mut word = [0u8; 8];
+            word[..chunk.len()].copy_from_slice(chunk);
+            self.write_u64(u64::from_le_bytes(word));
+        }
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+}
+
+type RowTable = HashMap<[u64; 54], u32, std::hash::BuildHasherDefault<RowHasher>>;
+
+impl ClassStencil {
+    /// Groups the rows of a dense stencil (sequential scan in node order, so class
+    /// numbers are deterministic).
+    pub fn from_stencil(dense: &Stencil) -> Self {
+        let n = dense.len();
+        let mut table = RowTable::default();
+        let mut rows = Vec::new();
+        let mut class = vec![INACTIVE; n];
+        for (node, c) in class.iter_mut().enumerate() {
+            if !dense.active[node] {
+                continue;
+            }
+            let row = &dense.st[27 * node..27 * node + 27];
+            let next = (rows.len() / 27) as u32;
+            let id = *table.entry(row_key(row)).or_insert_with(|| {
+                rows.extend_from_slice(row);
+                next
+            });
+            *c = id;
+        }
+        Self {
+            m: dense.m,
+            rows,
+            class,
+            active: dense.active.clone(),
+        }
+    }
+
+    /// Number of distinct rows.
+    pub fn classes(&self) -> usize {
+        self.rows.len() / 27
+    }
+
+    /// Bytes held (rows, classes, mask).
+    pub fn memory_bytes(&self) -> usize {
+        self.rows.len() * std::mem::size_of::<Complex64>() + self.class.len() * 5
+    }
+
+    /// Number of active nodes (unknowns).
+    pub fn unknowns(&self) -> usize {
+        self.active.iter().filter(|&&a| a).count()
+    }
+
+    /// Diagonal coefficient of each node (1 for inactive nodes).
+    pub fn diagonal(&self) -> Vec<Complex64> {
+        self.class
+            .iter()
+            .map(|&c| {
+                if c == INACTIVE {
+                    Complex64::new(1.0, 0.0)
+                } else {
+                    self.rows[27 * c as usize + 13]
+                }
+            })
+            .collect()
+    }
+
+    /// y = A x (inactive entries of y set to zero). Parallel over z planes, deterministic;
+    /// equal to [`Stencil::apply`] up to rounding.
+    pub fn apply(&self, x: &[Complex64], y: &mut [Complex64]) {
+        self.apply_impl(x, None, y, has_avx2_fma());
+    }
+
+    /// r = b − A x.
+    pub fn residual(&self, x: &[Complex64], b: &[Complex64], r: &mut [Complex64]) {
+        self.apply_impl(x, Some(b), r, has_avx2_fma());
+    }
+
+    /// [`Self::apply`] on the portable path even where AVX2 + FMA exist (for tests).
+    pub fn apply_portable(&self, x: &[Complex64], y: &mut [Complex64]) {
+        self.apply_impl(x, None, y, false);
+    }
+
+    fn apply_impl(
+        &self,
+        x: &[Complex64],
+        b: Option<&[Complex64]>,
+        y: &mut [Complex64],
+        simd: bool,
+    ) {
+        let m = self.m;
+        let plane = m[0] * m[1];
+        let mut off = [0isize; 27];
+        for (s, o) in off.iter_mut().enumerate() {
+            let d = slot_offset(s);
+            *o = d[0] + (m[0] as isize) * (d[1] + (m[1] as isize) * d[2]);
+        }
+        y.par_chunks_mut(plane).enumerate().for_each(|(kz, yp)| {
+            for jy in 0..m[1] {
+                let first = m[0] * jy + plane * kz;
+                let yrow = &mut yp[m[0] * jy..m[0] * (jy + 1)];
+                let interior_row = jy > 0 && kz > 0 && jy + 1 < m[1] && kz + 1 < m[2];
+                if interior_row && m[0] > 2 {
+                    self.boundary_node(x, first, &off, &mut yrow[0]);
+                    self.interior_runs(x, first, &off, simd, &mut yrow[1..m[0] - 1]);
+                    let last = m[0] - 1;
+                    self.boundary_node(x, first + last, &off, &mut yrow[last]);
+                } else {
+                    for (ix, yv) in yrow.iter_mut().enumerate() {
+                        self.boundary_node(x, first + ix, &off, yv);
+                    }
+                }
+                if let Some(b) = b {
+                    for (yv, bv) in yrow.iter_mut().zip(&b[first..first + m[0]]) {
+                        *yv = bv - *yv;
+                    }
+                }
+            }
+        });
+    }
+
+    /// (A x)_n for a node on the grid's boundary: slots leaving the grid hold zeros
+    /// ([`Stencil::zero_inactive_columns`]) and are skipped.
+    fn boundary_node(&self, x: &[Complex64], n: usize, off: &[isize; 27], y: &mut Complex64) {
+        let c = self.class[n];
+        *y = Complex64::new(0.0, 0.0);
+        if c == INACTIVE {
+            return;
+        }
+        let row = &self.rows[27 * c as usize..27 * c as usize + 27];
+        for s in 0..27 {
+            if row[s] != Complex64::new(0.0, 0.0) {
+                *y += row[s] * x[(n as isize + off[s]) as usize];
+            }
+        }
+    }
+
+    /// (A x) for the interior nodes first+1 … of one x-line, in runs of equal class.
+    fn interior_runs(
+        &self,
+        x: &[Complex64],
+        first: usize,
+        off: &[isize; 27],
+        simd: bool,
+        y: &mut [Complex64],
+    ) {
+        let mut i = 0;
+        while i < y.len() {
+            let c = self.class[first + 1 + i];
+            let mut end = i + 1;
+            while end < y.len() && self.class[first + 1 + end] == c {
+                end += 1;
+            }
+            let out = &mut y[i..end];
+            if c == INACTIVE {
+                out.fill(Complex64::new(0.0, 0.0));
+            } else {
+                let row: &[Complex64; 27] = self.rows[27 * c as usize..27 * c as usize + 27]
+                    .try_into()
+                    .expect("27 slots");
+                let start = first + 1 + i;
+                #[cfg(target_arch = "x86_64")]
+                if simd {
+                    // SAFETY: the CPU has AVX2 and FMA (checked by the caller); every
+                    // index start + j + off[s] is inside x because the run is interior.
+                    unsafe { run_avx2(row, x, start, off, out) };
+                    i = end;
+                    continue;
+                }
+                let _ = simd;
+                run_scalar(row, x, start, off, out);
+            }
+            i = end;
+        }
+    }
+}
+
+/// out[j] = Σ_s row[s] · x[start + j + off[s]] (a run of interior nodes of one class).
+fn run_scalar(
+    row: &[Complex64; 27],
+    x: &[Complex64],
+    start: usize,
+    off: &[isize; 27],
+    out: &mut [Complex64],
+) {
+    for (j, o) in out.iter_mut().enumerate() {
+        let n = (start + j) as isize;
+        let mut acc = Complex64::new(0.0, 0.0);
+        for s in 0..27 {
+            acc += row[s] * x[(n + off[s]) as usize];
+        }
+        *o = acc;
+    }
+}
+
+/// [`run_scalar`] with AVX2 + FMA, two nodes per 256-bit register. The products are
+/// split as Σ re_s·x + Σ im_s·swap(x), combined once per node by an add/subtract, so the
+/// rounding differs from the scalar path (both deterministic).
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA, and start + j + off[s] must index x for every j
+/// in the run and every slot s.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn run_avx2(
+    row: &[Complex64; 27],
+    x: &[Complex64],
+    start: usize,
+    off: &[isize; 27],
+    out: &mut [Complex64],
+) {
+    use std::arch::x86_64::*;
+    let xp = x.as_ptr() as *const f64;
+    let len = out.len();
+    let op = out.as_mut_ptr() as *mut f64;
+    let mut j = 0;
+    // four nodes per step: two registers of two complex values each
+    while j + 4 <= len {
+        let (mut re0, mut im0, mut re1, mut im1) = (
+            _mm256_setzero_pd(),
+            _mm256_setzero_pd(),
+            _mm256_setzero_pd(),
+            _mm256_setzero_pd(),
+        );
+        for s in 0..27 {
+            let cr = _mm256_set1_pd(row[s].re);
+            let ci = _mm256_set1_pd(row[s].im);
+            let base = 2 * ((start + j) as isize + off[s]) as usize;
+            let v0 = _mm256_loadu_pd(xp.add(base));
+            let v1 = _mm256_loadu_pd(xp.add(base + 4));
+            re0 = _mm256_fmadd_pd(cr, v0, re0);
+            im0 = _mm256_fmadd_pd(ci, _mm256_permute_pd(v0, 0b0101), im0);
+            re1 = _mm256_fmadd_pd(cr, v1, re1);
+            im1 = _mm256_fmadd_pd(ci, _mm256_permute_pd(v1, 0b0101), im1);
+        }
+        _mm256_storeu_pd(op.add(2 * j), _mm256_addsub_pd(re0, im0));
+        _mm256_storeu_pd(op.add(2 * j + 4), _mm256_addsub_pd(re1, im1));
+        j += 4;
+    }
+    // the rest one node at a time, same arithmetic in 128-bit registers
+    while j < len {
+        let (mut re, mut im) = (_mm_setzero_pd(), _mm_setzero_pd());
+        for s in 0..27 {
+            let base = 2 * ((start + j) as isize + off[s]) as usize;
+            let v = _mm_loadu_pd(xp.add(base));
+            re = _mm_fmadd_pd(_mm_set1_pd(row[s].re), v, re);
+            im = _mm_fmadd_pd(_mm_set1_pd(row[s].im), _mm_permute_pd(v, 0b01), im);
+        }
+        _mm_storeu_pd(op.add(2 * j), _mm_addsub_pd(re, im));
+        j += 1;
+    }
+}
+
+/// Whether this CPU runs the AVX2 + FMA run kernel.
+fn has_avx2_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+impl NodeMask for ClassStencil {
+    fn nodes(&self) -> [usize; 3] {
+        self.m
+    }
+    fn active(&self) -> &[bool] {
+        &self.active
+    }
+}
