@@ -1,8 +1,10 @@
 //! Benchmark: the SonoTraceLab bat-head STL (../shared/data, read in place) at one
 //! frequency. Source: 1 mm above the top of the head's bounding box (in air; not an ear
 //! canal — this measures time and memory).
-//! `cargo run --release -p acoustics --example bathead -- [freq_hz] [ppw] [restart]`
-//! (a third number m solves with FGMRES(m) instead of the default BiCGStab).
+//! `cargo run --release -p acoustics --example bathead -- [freq_hz] [ppw] [restart] [shift] [omega] [steps]`
+//! (a third number m > 0 solves with FGMRES(m) instead of the default BiCGStab, a fourth
+//! sets the preconditioner's shift β, a fifth the Jacobi damping ω, a sixth the pre- and
+//! post-smoothing steps).
 use acoustics::farfield::{Cutoff, FarField};
 use acoustics::grid::{Grid, GridSpec};
 use acoustics::helmholtz::{solve, SolverParams};
@@ -18,8 +20,17 @@ fn main() {
     let f = args.first().copied().unwrap_or(80e3);
     let ppw = args.get(1).copied().unwrap_or(12.0);
     let mut params = SolverParams::default();
-    if let Some(&m) = args.get(2) {
+    if let Some(&m) = args.get(2).filter(|&&m| m > 0.0) {
         params.krylov.method = acoustics::krylov::Method::Fgmres(m as usize);
+    }
+    if let Some(&beta) = args.get(3) {
+        params.shift = beta;
+    }
+    if let Some(&omega) = args.get(4) {
+        params.mg.omega = omega;
+    }
+    if let Some(&steps) = args.get(5) {
+        (params.mg.pre, params.mg.post) = (steps as usize, steps as usize);
     }
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../shared/data/bat-head-sonotracelab.stl");

@@ -198,69 +198,23 @@ fn bicgstab(
     info
 }
 
-/// Classical Gram–Schmidt of `w` against the orthonormal columns `basis`, fused: one pass
-/// over the vectors for all inner products, one for the update (with ‖w‖ on the way).
-/// Modified Gram–Schmidt would pass over w twice per basis vector; with a restart of 40
-/// that traffic was a fifth of an iteration. Classical GS loses orthogonality when w
-/// nearly lies in the span, so a second sweep runs when ‖w‖ fell below 1/√2 of its
-/// previous value (the DGKS criterion: Daniel, Gragg, Kaufman & Stewart 1976).
-/// Returns the coefficients h = basisᴴ w (both sweeps summed) and the final ‖w‖.
-/// Chunked sums in fixed order: bit-identical whatever the thread count.
+/// Modified Gram–Schmidt of `w` against the orthonormal columns `basis`: returns
+/// h = (⟨v_i, w⟩ as it is reduced) and the final ‖w‖.
+///
+/// Measured against a fused classical Gram–Schmidt (one pass for all inner products, one
+/// for the update, DGKS reorthogonalisation): on the bat head at 15 nodes/λ the fused form
+/// needed its second sweep often enough to take 227 s against 181 s for this one, since
+/// here w (26 MB) stays in the 300 MB L3 between the per-vector passes.
 fn orthogonalize(basis: &[Vec<Complex64>], w: &mut [Complex64]) -> (Vec<Complex64>, f64) {
-    let j = basis.len();
-    let z0 = Complex64::new(0.0, 0.0);
-    let mut h = vec![z0; j];
-    let mut previous = norm(w);
-    for _sweep in 0..2 {
-        // pass 1: c_i = ⟨v_i, w⟩ for every i, chunk by chunk
-        let partial: Vec<Vec<Complex64>> = w
-            .par_chunks(CHUNK)
-            .enumerate()
-            .map(|(c, wc)| {
-                let lo = c * CHUNK;
-                basis
-                    .iter()
-                    .map(|v| {
-                        v[lo..lo + wc.len()]
-                            .iter()
-                            .zip(wc)
-                            .map(|(a, b)| a.conj() * b)
-                            .sum()
-                    })
-                    .collect()
-            })
-            .collect();
-        let mut coeff = vec![z0; j];
-        for part in &partial {
-            for (ci, pi) in coeff.iter_mut().zip(part) {
-                *ci += pi;
-            }
-        }
-        // pass 2: w −= Σ c_i v_i, and ‖w‖² per chunk
-        let squares: Vec<f64> = w
-            .par_chunks_mut(CHUNK)
-            .enumerate()
-            .map(|(c, wc)| {
-                let (lo, len) = (c * CHUNK, wc.len());
-                for (v, ci) in basis.iter().zip(&coeff) {
-                    for (wv, vv) in wc.iter_mut().zip(&v[lo..lo + len]) {
-                        *wv -= ci * vv;
-                    }
-                }
-                wc.iter().map(|v| v.norm_sqr()).sum()
-            })
-            .collect();
-        for (hi, ci) in h.iter_mut().zip(&coeff) {
-            *hi += ci;
-        }
-        let now = squares.iter().sum::<f64>().sqrt();
-        let enough = now >= std::f64::consts::FRAC_1_SQRT_2 * previous;
-        previous = now;
-        if enough {
-            break;
-        }
-    }
-    (h, previous)
+    let h = basis
+        .iter()
+        .map(|v| {
+            let hij = dot(v, w);
+            axpy(-hij, v, w);
+            hij
+        })
+        .collect();
+    (h, norm(w))
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -56,7 +56,6 @@ impl Default for MgParams {
 struct Level {
     /// The level's operator, class-compressed once its coarser level is built.
     a: ClassStencil,
-    inv_diag: Vec<Complex64>,
     /// Dirichlet flags of faces [axis][low/high] are implied by `active` on boundaries.
     x: Vec<Complex64>,
     b: Vec<Complex64>,
@@ -391,10 +390,8 @@ impl Multigrid {
             .into_iter()
             .map(|a| {
                 let n = a.nodes().iter().product();
-                let inv_diag = a.diagonal().iter().map(|d| 1.0 / d).collect();
                 Level {
                     a,
-                    inv_diag,
                     x: vec![Complex64::new(0.0, 0.0); n],
                     b: vec![Complex64::new(0.0, 0.0); n],
                     r: vec![Complex64::new(0.0, 0.0); n],
@@ -430,21 +427,16 @@ impl Multigrid {
         z.copy_from_slice(&self.levels[0].x);
     }
 
+    /// `steps` damped Jacobi sweeps; each writes the next iterate into the residual
+    /// buffer (free between uses) and swaps it in.
     fn smooth(level: &mut Level, steps: usize, omega: f64, zero_start: bool) {
         for it in 0..steps {
             if it == 0 && zero_start {
-                // x = ω D⁻¹ b
-                let (x, b, d) = (&mut level.x, &level.b, &level.inv_diag);
-                x.par_iter_mut()
-                    .zip(b.par_iter().zip(d.par_iter()))
-                    .for_each(|(x, (b, d))| *x = b * d * omega);
+                level.a.jacobi_from_zero(&level.b, omega, &mut level.x);
                 continue;
             }
-            level.a.residual(&level.x, &level.b, &mut level.r);
-            let (x, r, d) = (&mut level.x, &level.r, &level.inv_diag);
-            x.par_iter_mut()
-                .zip(r.par_iter().zip(d.par_iter()))
-                .for_each(|(x, (r, d))| *x += r * d * omega);
+            level.a.jacobi_step(&level.x, &level.b, omega, &mut level.r);
+            std::mem::swap(&mut level.x, &mut level.r);
         }
     }
 

@@ -40,6 +40,8 @@ pub struct ClassStencil {
     rows: Vec<Complex64>,
     /// Row class of each node; [`INACTIVE`] for inactive nodes.
     class: Vec<u32>,
+    /// 1 / diagonal of each class.
+    inv_diag: Vec<Complex64>,
     active: Vec<bool>,
 }
 
@@ -74,6 +76,17 @@ impl std::hash::Hasher for RowHasher {
     }
 }
 
+/// What an application writes, given the product A x of one line.
+#[derive(Clone, Copy)]
+enum Output<'a> {
+    /// A x.
+    Product,
+    /// b − A x.
+    Residual(&'a [Complex64]),
+    /// x + ω D⁻¹ (b − A x).
+    Jacobi { b: &'a [Complex64], omega: f64 },
+}
+
 type RowTable = HashMap<[u64; 54], u32, std::hash::BuildHasherDefault<RowHasher>>;
 
 impl ClassStencil {
@@ -96,10 +109,12 @@ impl ClassStencil {
             });
             *c = id;
         }
+        let inv_diag = rows.chunks(27).map(|row| 1.0 / row[13]).collect();
         Self {
             m: dense.m,
             rows,
             class,
+            inv_diag,
             active: dense.active.clone(),
         }
     }
@@ -136,26 +151,46 @@ impl ClassStencil {
     /// y = A x (inactive entries of y set to zero). Parallel over z planes, deterministic;
     /// equal to [`Stencil::apply`] up to rounding.
     pub fn apply(&self, x: &[Complex64], y: &mut [Complex64]) {
-        self.apply_impl(x, None, y, has_avx2_fma());
+        self.apply_impl(x, Output::Product, y, has_avx2_fma());
     }
 
     /// r = b − A x.
     pub fn residual(&self, x: &[Complex64], b: &[Complex64], r: &mut [Complex64]) {
-        self.apply_impl(x, Some(b), r, has_avx2_fma());
+        self.apply_impl(x, Output::Residual(b), r, has_avx2_fma());
     }
 
     /// [`Self::apply`] on the portable path even where AVX2 + FMA exist (for tests).
     pub fn apply_portable(&self, x: &[Complex64], y: &mut [Complex64]) {
-        self.apply_impl(x, None, y, false);
+        self.apply_impl(x, Output::Product, y, false);
     }
 
-    fn apply_impl(
+    /// One damped Jacobi step x_next = x + ω D⁻¹ (b − A x) in one pass (the residual is
+    /// never stored; D from the class table). Inactive entries of x_next are zero.
+    pub fn jacobi_step(
         &self,
         x: &[Complex64],
-        b: Option<&[Complex64]>,
-        y: &mut [Complex64],
-        simd: bool,
+        b: &[Complex64],
+        omega: f64,
+        x_next: &mut [Complex64],
     ) {
+        self.apply_impl(x, Output::Jacobi { b, omega }, x_next, has_avx2_fma());
+    }
+
+    /// x = ω D⁻¹ b: the first Jacobi step from a zero initial guess.
+    pub fn jacobi_from_zero(&self, b: &[Complex64], omega: f64, x: &mut [Complex64]) {
+        let inv_diag = &self.inv_diag;
+        x.par_iter_mut()
+            .zip(b.par_iter().zip(self.class.par_iter()))
+            .for_each(|(x, (b, &c))| {
+                *x = if c == INACTIVE {
+                    Complex64::new(0.0, 0.0)
+                } else {
+                    b * inv_diag[c as usize] * omega
+                }
+            });
+    }
+
+    fn apply_impl(&self, x: &[Complex64], output: Output, y: &mut [Complex64], simd: bool) {
         let m = self.m;
         let plane = m[0] * m[1];
         let mut off = [0isize; 27];
@@ -178,9 +213,26 @@ impl ClassStencil {
                         self.boundary_node(x, first + ix, &off, yv);
                     }
                 }
-                if let Some(b) = b {
-                    for (yv, bv) in yrow.iter_mut().zip(&b[first..first + m[0]]) {
-                        *yv = bv - *yv;
+                match output {
+                    Output::Product => {}
+                    Output::Residual(b) => {
+                        for (yv, bv) in yrow.iter_mut().zip(&b[first..first + m[0]]) {
+                            *yv = bv - *yv;
+                        }
+                    }
+                    Output::Jacobi { b, omega } => {
+                        let line = first..first + m[0];
+                        for ((yv, bv), (xv, &c)) in yrow
+                            .iter_mut()
+                            .zip(&b[line.clone()])
+                            .zip(x[line.clone()].iter().zip(&self.class[line]))
+                        {
+                            *yv = if c == INACTIVE {
+                                Complex64::new(0.0, 0.0)
+                            } else {
+                                xv + (bv - *yv) * self.inv_diag[c as usize] * omega
+                            };
+                        }
                     }
                 }
             }

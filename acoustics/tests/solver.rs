@@ -350,7 +350,8 @@ fn bad_sources_and_sizes_are_refused() {
 /// The class-compressed operator is the dense one: on a grid with PML on every face and
 /// a spherical hole (so runs of every length and boundary rows occur), both application
 /// paths agree with the dense stencil to rounding, relative to Σ|a_ij||x_j| per row; the
-/// class table is far smaller than the node count; and the residual form is b − A x.
+/// class table is far smaller than the node count; the residual form is b − A x and the
+/// fused Jacobi step is x + ω D⁻¹ (b − A x) with the dense diagonal.
 #[test]
 fn class_compressed_stencil_applies_the_dense_operator() {
     let (mut grid, k, l) = free_grid(40e3, 10.0, 0.5);
@@ -382,7 +383,11 @@ fn class_compressed_stencil_applies_the_dense_operator() {
     let abs_x: Vec<Complex64> = x.iter().map(|v| Complex64::new(v.norm(), 0.0)).collect();
     let abs_dense = Stencil {
         m: dense.m,
-        st: dense.st.iter().map(|v| Complex64::new(v.norm(), 0.0)).collect(),
+        st: dense
+            .st
+            .iter()
+            .map(|v| Complex64::new(v.norm(), 0.0))
+            .collect(),
         active: dense.active.clone(),
     };
     let mut scale = vec![Complex64::new(0.0, 0.0); n];
@@ -393,25 +398,39 @@ fn class_compressed_stencil_applies_the_dense_operator() {
     classes.apply(&x, &mut fast);
     classes.apply_portable(&x, &mut portable);
     classes.residual(&x, &b, &mut residual);
-    let mut worst = [0.0f64; 3];
+    let omega = 0.3;
+    let mut jacobi = vec![Complex64::new(0.0, 0.0); n];
+    let mut from_zero = vec![Complex64::new(0.0, 0.0); n];
+    classes.jacobi_step(&x, &b, omega, &mut jacobi);
+    classes.jacobi_from_zero(&b, omega, &mut from_zero);
+    let mut worst = [0.0f64; 5];
     for i in 0..n {
         if !dense.active[i] {
-            assert_eq!(fast[i], Complex64::new(0.0, 0.0));
-            assert_eq!(portable[i], Complex64::new(0.0, 0.0));
+            for v in [fast[i], portable[i], jacobi[i], from_zero[i]] {
+                assert_eq!(v, Complex64::new(0.0, 0.0));
+            }
             continue;
         }
         let s = scale[i].re.max(f64::MIN_POSITIVE);
+        let d = dense.st[27 * i + 13];
         worst[0] = worst[0].max((fast[i] - reference[i]).norm() / s);
         worst[1] = worst[1].max((portable[i] - reference[i]).norm() / s);
         worst[2] = worst[2].max((residual[i] - (b[i] - fast[i])).norm() / (b[i].norm() + s));
+        let expected = x[i] + omega * (b[i] - reference[i]) / d;
+        let jacobi_scale = x[i].norm() + omega * (b[i].norm() + s) / d.norm();
+        worst[3] = worst[3].max((jacobi[i] - expected).norm() / jacobi_scale);
+        worst[4] =
+            worst[4].max((from_zero[i] - omega * b[i] / d).norm() / (omega * b[i] / d).norm());
     }
     eprintln!(
-        "{} classes for {} unknowns; worst relative difference: fast {:.1e}, portable {:.1e}, residual {:.1e}",
+        "{} classes for {} unknowns; worst relative difference: fast {:.1e}, portable {:.1e}, residual {:.1e}, Jacobi step {:.1e}, Jacobi from zero {:.1e}",
         classes.classes(),
         dense.unknowns(),
         worst[0],
         worst[1],
-        worst[2]
+        worst[2],
+        worst[3],
+        worst[4]
     );
     assert!(worst.iter().all(|&w| w < 1e-14), "{worst:?}");
 }
