@@ -249,7 +249,7 @@ fn fgmres(
         if beta / bn <= params.tol || total >= params.max_iter {
             break;
         }
-        let mut spare: Vec<Vec<Complex64>> = vs.drain(..).collect();
+        let mut spare: Vec<Vec<Complex64>> = std::mem::take(&mut vs);
         let fresh = |spare: &mut Vec<Vec<Complex64>>| spare.pop().unwrap_or_else(|| vec![z0; n]);
         let mut v0 = fresh(&mut spare);
         v0.par_iter_mut()
