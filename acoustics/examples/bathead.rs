@@ -1,10 +1,10 @@
 //! Benchmark: the SonoTraceLab bat-head STL (../shared/data, read in place) at one
 //! frequency. Source: 1 mm above the top of the head's bounding box (in air; not an ear
 //! canal — this measures time and memory).
-//! `cargo run --release -p acoustics --example bathead -- [freq_hz] [ppw] [restart] [shift] [omega] [steps]`
-//! (a third number m > 0 solves with FGMRES(m) instead of the default BiCGStab, a fourth
+//! `cargo run --release -p acoustics --example bathead -- [freq_hz] [ppw] [restart] [shift] [omega] [steps] [bits]`
+//! (a third number m > 0 solves with FGMRES(m), −s with IDR(s), 0 with BiCGStab; a fourth
 //! sets the preconditioner's shift β, a fifth the Jacobi damping ω, a sixth the pre- and
-//! post-smoothing steps).
+//! post-smoothing steps, a seventh 64 runs the V-cycle in f64 instead of f32).
 use acoustics::farfield::{Cutoff, FarField};
 use acoustics::grid::{Grid, GridSpec};
 use acoustics::helmholtz::{solve, SolverParams};
@@ -20,8 +20,10 @@ fn main() {
     let f = args.first().copied().unwrap_or(80e3);
     let ppw = args.get(1).copied().unwrap_or(12.0);
     let mut params = SolverParams::default();
-    if let Some(&m) = args.get(2).filter(|&&m| m > 0.0) {
-        params.krylov.method = acoustics::krylov::Method::Fgmres(m as usize);
+    match args.get(2) {
+        Some(&m) if m > 0.0 => params.krylov.method = acoustics::krylov::Method::Fgmres(m as usize),
+        Some(&s) if s < 0.0 => params.krylov.method = acoustics::krylov::Method::Idrs(-s as usize),
+        _ => {}
     }
     if let Some(&beta) = args.get(3) {
         params.shift = beta;
@@ -31,6 +33,9 @@ fn main() {
     }
     if let Some(&steps) = args.get(5) {
         (params.mg.pre, params.mg.post) = (steps as usize, steps as usize);
+    }
+    if let Some(&bits) = args.get(6) {
+        params.mg.single_precision = bits != 64.0;
     }
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../shared/data/bat-head-sonotracelab.stl");

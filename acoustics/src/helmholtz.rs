@@ -97,6 +97,8 @@ pub fn solve(
     // FGMRES(m) keeps 2m + 1 extra vectors beyond the estimate's BiCGStab workspace.
     let extra = match params.krylov.method {
         Method::Fgmres(m) => (2 * m as u64 + 1) * 16 * grid.node_count() as u64,
+        // P, G, U (3s vectors) and three work vectors beyond BiCGStab's six
+        Method::Idrs(s) => (3 * s as u64) * 16 * grid.node_count() as u64,
         Method::BiCgStab => 0,
     };
     let est = grid.memory_estimate() + extra;
@@ -133,16 +135,36 @@ pub fn solve(
         active,
         params.blend,
     );
-    let mut mg = Multigrid::new(ashift, params.mg.clone())?;
+    let mut info = if params.mg.single_precision {
+        let mg = Multigrid::<f32>::new(ashift, params.mg.clone())?;
+        iterate(&a, mg, &b, &params.krylov, t0, progress)?
+    } else {
+        let mg = Multigrid::<f64>::new(ashift, params.mg.clone())?;
+        iterate(&a, mg, &b, &params.krylov, t0, progress)?
+    };
+    let u = std::mem::take(&mut info.1);
+    Ok(Solution { k, u, info: info.0 })
+}
+
+/// The Krylov iteration on A u = b with the V-cycle of `mg` as right preconditioner;
+/// `t0` marks the start of the setup. Returns the report and u.
+fn iterate<F: crate::stencil_classes::Real>(
+    a: &ClassStencil,
+    mut mg: Multigrid<F>,
+    b: &[Complex64],
+    krylov_params: &KrylovParams,
+    t0: Instant,
+    progress: Progress,
+) -> Result<(SolveInfo, Vec<Complex64>)> {
     let setup = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
     let mut u = vec![Complex64::new(0.0, 0.0); b.len()];
     let res = krylov::solve(
         |x: &[Complex64], y: &mut [Complex64]| a.apply(x, y),
         |r: &[Complex64], z: &mut [Complex64]| mg.apply(r, z),
-        &b,
+        b,
         &mut u,
-        &params.krylov,
+        krylov_params,
         progress,
     )?;
     let info = SolveInfo {
@@ -158,7 +180,7 @@ pub fn solve(
         solve_seconds: t1.elapsed().as_secs_f64(),
         farfield_seconds: 0.0,
     };
-    Ok(Solution { k, u, info })
+    Ok((info, u))
 }
 
 /// Default Krylov method name, for reports.
@@ -166,6 +188,7 @@ pub fn method_name(m: Method) -> String {
     match m {
         Method::BiCgStab => "BiCGStab".into(),
         Method::Fgmres(r) => format!("FGMRES({r})"),
+        Method::Idrs(s) => format!("IDR({s})"),
     }
 }
 

@@ -18,6 +18,10 @@ pub enum Method {
     BiCgStab,
     /// Flexible GMRES with restart length m.
     Fgmres(usize),
+    /// IDR(s) with biorthogonalisation (van Gijzen & Sonneveld 2011, their Algorithm
+    /// 913): short recurrences over 3s + 3 vectors, one preconditioner application
+    /// per matrix–vector product (needs a linear preconditioner, as BiCGStab does).
+    Idrs(usize),
 }
 
 /// Krylov parameters.
@@ -44,8 +48,8 @@ impl Default for KrylovParams {
 /// What a converged solve reports.
 #[derive(Clone, Debug, Default)]
 pub struct KrylovInfo {
-    /// Iterations (BiCGStab: full steps, each with 2 preconditioner applications; FGMRES:
-    /// inner steps).
+    /// Iterations (BiCGStab: full steps, each with 2 preconditioner applications; FGMRES
+    /// and IDR(s): preconditioner applications).
     pub iterations: usize,
     /// Relative residual after each iteration.
     pub history: Vec<f64>,
@@ -98,6 +102,7 @@ where
     let info = match params.method {
         Method::BiCgStab => bicgstab(&mut op, &mut pre, b, x, params, progress),
         Method::Fgmres(m) => fgmres(&mut op, &mut pre, b, x, m.max(1), params, progress),
+        Method::Idrs(shadow) => idrs(&mut op, &mut pre, b, x, shadow.max(1), params, progress),
     };
     // True residual check.
     let n = b.len();
@@ -329,5 +334,183 @@ fn fgmres(
             break 'outer;
         }
     }
+    info
+}
+
+/// ω of IDR(s)'s dimension-reduction step: the residual-minimising ω = ⟨t, r⟩/⟨t, t⟩,
+/// enlarged when the angle between t and r is wide ("maintaining the convergence",
+/// κ = 0.7, Sleijpen & van der Vorst 1995), which keeps IDR(s) from stagnating the way
+/// BiCGStab does on indefinite problems.
+fn idr_omega(t: &[Complex64], r: &[Complex64]) -> Complex64 {
+    const KAPPA: f64 = 0.7;
+    let (nt, nr) = (norm(t), norm(r));
+    if nt == 0.0 || nr == 0.0 {
+        return Complex64::new(0.0, 0.0);
+    }
+    let tr = dot(t, r);
+    let rho = tr.norm() / (nt * nr);
+    let omega = tr / (nt * nt);
+    if rho < KAPPA && rho > 0.0 {
+        omega * (KAPPA / rho)
+    } else {
+        omega
+    }
+}
+
+/// IDR(s), biorthogonal variant (van Gijzen & Sonneveld, ACM TOMS 38(1) 2011, Alg. 913),
+/// right-preconditioned: the preconditioned directions are kept in U, so x is updated
+/// directly. The s shadow vectors P are fixed pseudo-random complex vectors (a seeded
+/// generator: runs repeat exactly), orthonormalised. When the recursive residual
+/// reaches the tolerance the true residual is computed; if it has drifted above, the
+/// iteration restarts from it.
+#[allow(clippy::too_many_arguments)]
+fn idrs(
+    op: &mut dyn FnMut(&[Complex64], &mut [Complex64]),
+    pre: &mut dyn FnMut(&[Complex64], &mut [Complex64]),
+    b: &[Complex64],
+    x: &mut [Complex64],
+    s: usize,
+    params: &KrylovParams,
+    progress: &mut dyn FnMut(usize, f64),
+) -> KrylovInfo {
+    let n = b.len();
+    let z0 = Complex64::new(0.0, 0.0);
+    let bn = norm(b);
+    let mut info = KrylovInfo::default();
+    if bn == 0.0 {
+        x.iter_mut().for_each(|v| *v = z0);
+        return info;
+    }
+    // shadow space: seeded pseudo-random, zero where b's grid has no unknowns is not
+    // needed (inactive entries of r stay zero, so they never contribute)
+    let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+    let mut uniform = move || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
+    };
+    let mut shadow: Vec<Vec<Complex64>> = Vec::with_capacity(s);
+    for _ in 0..s {
+        let mut p: Vec<Complex64> = (0..n)
+            .map(|_| Complex64::new(uniform(), uniform()))
+            .collect();
+        for q in &shadow {
+            let h = dot(q, &p);
+            axpy(-h, q, &mut p);
+        }
+        let pn = norm(&p);
+        p.par_iter_mut().for_each(|v| *v /= pn);
+        shadow.push(p);
+    }
+    let mut r = vec![z0; n];
+    let mut g: Vec<Vec<Complex64>> = (0..s).map(|_| vec![z0; n]).collect();
+    let mut u: Vec<Vec<Complex64>> = (0..s).map(|_| vec![z0; n]).collect();
+    let mut v = vec![z0; n];
+    let mut pv = vec![z0; n];
+    let mut t = vec![z0; n];
+    let mut total = 0;
+    'restart: loop {
+        op(x, &mut r);
+        r.par_iter_mut()
+            .zip(b.par_iter())
+            .for_each(|(r, b)| *r = b - *r);
+        let mut rel = norm(&r) / bn;
+        if rel <= params.tol || total >= params.max_iter {
+            break;
+        }
+        for k in 0..s {
+            g[k].par_iter_mut().for_each(|v| *v = z0);
+            u[k].par_iter_mut().for_each(|v| *v = z0);
+        }
+        // M = Pᴴ G, lower triangular in exact arithmetic; identity to start
+        let mut m = vec![vec![z0; s]; s];
+        for (i, row) in m.iter_mut().enumerate() {
+            row[i] = Complex64::new(1.0, 0.0);
+        }
+        let mut omega = Complex64::new(1.0, 0.0);
+        loop {
+            let mut f: Vec<Complex64> = shadow.iter().map(|p| dot(p, &r)).collect();
+            for k in 0..s {
+                // solve M[k.., k..] c = f[k..] (lower triangular)
+                let mut c = vec![z0; s - k];
+                for i in 0..s - k {
+                    let mut acc = f[k + i];
+                    for l in 0..i {
+                        acc -= m[k + i][k + l] * c[l];
+                    }
+                    c[i] = acc / m[k + i][k + i];
+                }
+                // v = r − G[:, k..] c
+                v.copy_from_slice(&r);
+                for (i, ci) in c.iter().enumerate() {
+                    axpy(-ci, &g[k + i], &mut v);
+                }
+                pre(&v, &mut pv);
+                // U[:, k] = U[:, k..] c + ω M⁻¹ v
+                let mut uk: Vec<Complex64> = pv.par_iter().map(|p| omega * p).collect();
+                for (i, ci) in c.iter().enumerate() {
+                    axpy(*ci, &u[k + i], &mut uk);
+                }
+                let mut gk = vec![z0; n];
+                op(&uk, &mut gk);
+                // biorthogonalise G[:, k] against P[:, ..k]
+                for i in 0..k {
+                    let alpha = dot(&shadow[i], &gk) / m[i][i];
+                    axpy(-alpha, &g[i], &mut gk);
+                    axpy(-alpha, &u[i], &mut uk);
+                }
+                for i in k..s {
+                    m[i][k] = dot(&shadow[i], &gk);
+                }
+                u[k] = uk;
+                g[k] = gk;
+                total += 1;
+                if m[k][k].norm() == 0.0 {
+                    info.iterations = total;
+                    break 'restart;
+                }
+                let beta = f[k] / m[k][k];
+                axpy(-beta, &g[k], &mut r);
+                axpy(beta, &u[k], x);
+                rel = norm(&r) / bn;
+                info.history.push(rel);
+                progress(total, rel);
+                if rel <= params.tol || total >= params.max_iter || !rel.is_finite() {
+                    info.iterations = total;
+                    if rel <= params.tol && total < params.max_iter {
+                        // confirm with the true residual; restart from it if it drifted
+                        continue 'restart;
+                    }
+                    break 'restart;
+                }
+                for i in k + 1..s {
+                    f[i] -= beta * m[i][k];
+                }
+            }
+            // dimension reduction: x += ω M⁻¹ r, r −= ω A M⁻¹ r
+            pre(&r, &mut pv);
+            op(&pv, &mut t);
+            omega = idr_omega(&t, &r);
+            total += 1;
+            if omega.norm() == 0.0 {
+                info.iterations = total;
+                break 'restart;
+            }
+            axpy(omega, &pv, x);
+            axpy(-omega, &t, &mut r);
+            rel = norm(&r) / bn;
+            info.history.push(rel);
+            progress(total, rel);
+            info.iterations = total;
+            if rel <= params.tol || total >= params.max_iter || !rel.is_finite() {
+                if rel <= params.tol && total < params.max_iter {
+                    continue 'restart;
+                }
+                break 'restart;
+            }
+        }
+    }
+    info.iterations = total;
     info
 }

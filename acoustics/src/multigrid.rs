@@ -19,12 +19,12 @@
 
 use faer::linalg::solvers::Solve;
 use faer::sparse::{SparseColMat, Triplet};
-use num_complex::Complex64;
+use num_complex::{Complex, Complex64};
 use rayon::prelude::*;
 
 use crate::error::{AcousticsError, Result};
 use crate::stencil::{slot_offset, NodeMask, Stencil};
-use crate::stencil_classes::ClassStencil;
+use crate::stencil_classes::{convert, ClassStencil, Real};
 
 /// Multigrid parameters.
 #[derive(Clone, Debug)]
@@ -39,6 +39,8 @@ pub struct MgParams {
     pub coarsest_max: usize,
     /// Maximum number of levels.
     pub max_levels: usize,
+    /// Run the cycle in f32 (default; see [`Multigrid`]) rather than f64.
+    pub single_precision: bool,
 }
 
 impl Default for MgParams {
@@ -49,22 +51,25 @@ impl Default for MgParams {
             post: 2,
             coarsest_max: 2000,
             max_levels: 8,
+            single_precision: true,
         }
     }
 }
 
-struct Level {
+struct Level<F: Real> {
     /// The level's operator, class-compressed once its coarser level is built.
-    a: ClassStencil,
+    a: ClassStencil<F>,
     /// Dirichlet flags of faces [axis][low/high] are implied by `active` on boundaries.
-    x: Vec<Complex64>,
-    b: Vec<Complex64>,
-    r: Vec<Complex64>,
+    x: Vec<Complex<F>>,
+    b: Vec<Complex<F>>,
+    r: Vec<Complex<F>>,
 }
 
-/// The multigrid hierarchy for one shifted operator.
-pub struct Multigrid {
-    levels: Vec<Level>,
+/// The multigrid hierarchy for one shifted operator, computing in precision F (the
+/// Galerkin products and the coarsest factorisation are always f64; f32 halves the
+/// memory traffic of the cycle, and the Krylov method around it stays in f64).
+pub struct Multigrid<F: Real = f64> {
+    levels: Vec<Level<F>>,
     coarse: CoarseSolver,
     params: MgParams,
 }
@@ -99,12 +104,12 @@ impl CoarseSolver {
         })
     }
 
-    fn solve(&self, b: &[Complex64], x: &mut [Complex64]) {
+    fn solve<F: Real>(&self, b: &[Complex<F>], x: &mut [Complex<F>]) {
         let Some(lu) = &self.lu else { return };
         let mut rhs = vec![Complex64::new(0.0, 0.0); self.n];
         for (node, &k) in self.map.iter().enumerate() {
             if k != usize::MAX {
-                rhs[k] = b[node];
+                rhs[k] = convert(b[node]);
             }
         }
         lu.solve_in_place(faer::MatMut::from_column_major_slice_mut(
@@ -112,9 +117,9 @@ impl CoarseSolver {
         ));
         for (node, &k) in self.map.iter().enumerate() {
             x[node] = if k != usize::MAX {
-                rhs[k]
+                convert(rhs[k])
             } else {
-                Complex64::new(0.0, 0.0)
+                Complex::new(F::zero(), F::zero())
             };
         }
     }
@@ -287,11 +292,11 @@ pub fn galerkin(fine: &Stencil) -> Stencil {
 }
 
 /// Restriction r_c = Pᵀ r_f.
-pub fn restrict(
+pub fn restrict<F: Real>(
     fine: &impl NodeMask,
     coarse: &impl NodeMask,
-    rf: &[Complex64],
-    rc: &mut [Complex64],
+    rf: &[Complex<F>],
+    rc: &mut [Complex<F>],
 ) {
     let (mf, mc) = (fine.nodes(), coarse.nodes());
     let (fine_active, coarse_active) = (fine.active(), coarse.active());
@@ -300,7 +305,7 @@ pub fn restrict(
         for jc in 0..mc[1] {
             for ic in 0..mc[0] {
                 let cn = ic + mc[0] * (jc + mc[1] * kc);
-                let mut acc = Complex64::new(0.0, 0.0);
+                let mut acc = Complex::new(F::zero(), F::zero());
                 if coarse_active[cn] {
                     for fs in 0..27 {
                         let d = slot_offset(fs);
@@ -319,7 +324,7 @@ pub fn restrict(
                         let pw = (0..3)
                             .map(|a| if d[a] == 0 { 1.0 } else { 0.5 })
                             .product::<f64>();
-                        acc += rf[fi] * pw;
+                        acc = acc + rf[fi] * F::of(pw);
                     }
                 }
                 pl[ic + mc[0] * jc] = acc;
@@ -329,11 +334,11 @@ pub fn restrict(
 }
 
 /// x_f += P e_c.
-pub fn prolong_add(
+pub fn prolong_add<F: Real>(
     fine: &impl NodeMask,
     coarse: &impl NodeMask,
-    ec: &[Complex64],
-    xf: &mut [Complex64],
+    ec: &[Complex<F>],
+    xf: &mut [Complex<F>],
 ) {
     let (mf, mc) = (fine.nodes(), coarse.nodes());
     let (fine_active, coarse_active) = (fine.active(), coarse.active());
@@ -348,24 +353,24 @@ pub fn prolong_add(
                     continue;
                 }
                 let (kx, wx, nx) = coarse_of(i_f);
-                let mut acc = Complex64::new(0.0, 0.0);
+                let mut acc = Complex::new(F::zero(), F::zero());
                 for az in 0..nz {
                     for ay in 0..ny {
                         for ax in 0..nx {
                             let kn = kx[ax] + mc[0] * (ky[ay] + mc[1] * kz[az]);
                             if coarse_active[kn] {
-                                acc += ec[kn] * (wx[ax] * wy[ay] * wz[az]);
+                                acc = acc + ec[kn] * F::of(wx[ax] * wy[ay] * wz[az]);
                             }
                         }
                     }
                 }
-                pl[i_f + mf[0] * jf] += acc;
+                pl[i_f + mf[0] * jf] = pl[i_f + mf[0] * jf] + acc;
             }
         }
     });
 }
 
-impl Multigrid {
+impl<F: Real> Multigrid<F> {
     /// Builds the hierarchy from the finest shifted operator (taken by value). Each level
     /// is class-compressed ([`ClassStencil`]) as soon as its Galerkin coarse operator
     /// exists, so at most two dense levels are held at once.
@@ -392,9 +397,9 @@ impl Multigrid {
                 let n = a.nodes().iter().product();
                 Level {
                     a,
-                    x: vec![Complex64::new(0.0, 0.0); n],
-                    b: vec![Complex64::new(0.0, 0.0); n],
-                    r: vec![Complex64::new(0.0, 0.0); n],
+                    x: vec![Complex::new(F::zero(), F::zero()); n],
+                    b: vec![Complex::new(F::zero(), F::zero()); n],
+                    r: vec![Complex::new(F::zero(), F::zero()); n],
                 }
             })
             .collect();
@@ -422,14 +427,20 @@ impl Multigrid {
 
     /// z ≈ M_β⁻¹ r by one V-cycle from a zero initial guess.
     pub fn apply(&mut self, r: &[Complex64], z: &mut [Complex64]) {
-        self.levels[0].b.copy_from_slice(r);
+        self.levels[0]
+            .b
+            .par_iter_mut()
+            .zip(r.par_iter())
+            .for_each(|(b, r)| *b = convert(*r));
         self.vcycle(0);
-        z.copy_from_slice(&self.levels[0].x);
+        z.par_iter_mut()
+            .zip(self.levels[0].x.par_iter())
+            .for_each(|(z, x)| *z = convert(*x));
     }
 
     /// `steps` damped Jacobi sweeps; each writes the next iterate into the residual
     /// buffer (free between uses) and swaps it in.
-    fn smooth(level: &mut Level, steps: usize, omega: f64, zero_start: bool) {
+    fn smooth(level: &mut Level<F>, steps: usize, omega: f64, zero_start: bool) {
         for it in 0..steps {
             if it == 0 && zero_start {
                 level.a.jacobi_from_zero(&level.b, omega, &mut level.x);
@@ -451,7 +462,7 @@ impl Multigrid {
         {
             let lev = &mut self.levels[l];
             if pre == 0 {
-                lev.x.iter_mut().for_each(|v| *v = Complex64::new(0.0, 0.0));
+                lev.x.iter_mut().for_each(|v| *v = Complex::new(F::zero(), F::zero()));
             }
             Self::smooth(lev, pre, omega, true);
             lev.a.residual(&lev.x, &lev.b, &mut lev.r);

@@ -24,24 +24,104 @@
 
 use std::collections::HashMap;
 
-use num_complex::Complex64;
+use num_complex::{Complex, Complex64};
 use rayon::prelude::*;
 
 use crate::stencil::{slot_offset, NodeMask, Stencil};
 
+/// The real type a compressed operator computes in: f64, or f32 for the multigrid
+/// preconditioner (half the memory traffic, twice the SIMD width; the Krylov iteration
+/// outside it stays in f64).
+pub trait Real: num_traits::Float + Send + Sync + std::fmt::Debug + 'static {
+    /// The nearest value of this type.
+    fn of(v: f64) -> Self;
+    /// Back to f64 (exact).
+    fn wide(self) -> f64;
+    /// out[j] = Σ_s row[s] · x[start + j + off[s]] for a run of interior nodes of one
+    /// class, vectorised where `simd` says the CPU has AVX2 + FMA.
+    fn run(
+        row: &[Complex<Self>; 27],
+        x: &[Complex<Self>],
+        start: usize,
+        off: &[isize; 27],
+        simd: bool,
+        out: &mut [Complex<Self>],
+    );
+}
+
+impl Real for f64 {
+    fn of(v: f64) -> Self {
+        v
+    }
+    fn wide(self) -> f64 {
+        self
+    }
+    fn run(
+        row: &[Complex64; 27],
+        x: &[Complex64],
+        start: usize,
+        off: &[isize; 27],
+        simd: bool,
+        out: &mut [Complex64],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if simd {
+            // SAFETY: the caller checked AVX2 + FMA; the run is interior, so every
+            // start + j + off[s] indexes x.
+            unsafe { run_avx2(row, x, start, off, out) };
+            return;
+        }
+        let _ = simd;
+        run_scalar(row, x, start, off, out);
+    }
+}
+
+impl Real for f32 {
+    fn of(v: f64) -> Self {
+        v as f32
+    }
+    fn wide(self) -> f64 {
+        self as f64
+    }
+    fn run(
+        row: &[Complex<f32>; 27],
+        x: &[Complex<f32>],
+        start: usize,
+        off: &[isize; 27],
+        simd: bool,
+        out: &mut [Complex<f32>],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if simd {
+            // SAFETY: as for f64.
+            unsafe { run_avx2_f32(row, x, start, off, out) };
+            return;
+        }
+        let _ = simd;
+        run_scalar(row, x, start, off, out);
+    }
+}
+
+/// A complex value of another precision.
+#[inline]
+pub fn convert<A: Real, B: Real>(z: Complex<A>) -> Complex<B> {
+    Complex::new(B::of(z.re.wide()), B::of(z.im.wide()))
+}
+
 /// Class index of an inactive node.
 const INACTIVE: u32 = u32::MAX;
 
-/// A 27-point operator stored as distinct rows plus a class index per node.
+/// A 27-point operator stored as distinct rows plus a class index per node, computing
+/// in precision F.
 #[derive(Clone, Debug)]
-pub struct ClassStencil {
+pub struct ClassStencil<F: Real = f64> {
     m: [usize; 3],
     /// Distinct rows, 27 coefficients each (slot order of [`slot_offset`]).
-    rows: Vec<Complex64>,
+    rows: Vec<Complex<F>>,
     /// Row class of each node; [`INACTIVE`] for inactive nodes.
     class: Vec<u32>,
-    /// 1 / diagonal of each class.
-    inv_diag: Vec<Complex64>,
+    /// 1 / diagonal of each class (computed in f64, then rounded).
+    inv_diag: Vec<Complex<F>>,
     active: Vec<bool>,
 }
 
@@ -78,20 +158,20 @@ impl std::hash::Hasher for RowHasher {
 
 /// What an application writes, given the product A x of one line.
 #[derive(Clone, Copy)]
-enum Output<'a> {
+enum Output<'a, F: Real> {
     /// A x.
     Product,
     /// b − A x.
-    Residual(&'a [Complex64]),
+    Residual(&'a [Complex<F>]),
     /// x + ω D⁻¹ (b − A x).
-    Jacobi { b: &'a [Complex64], omega: f64 },
+    Jacobi { b: &'a [Complex<F>], omega: F },
 }
 
 type RowTable = HashMap<[u64; 54], u32, std::hash::BuildHasherDefault<RowHasher>>;
 
-impl ClassStencil {
+impl<F: Real> ClassStencil<F> {
     /// Groups the rows of a dense stencil (sequential scan in node order, so class
-    /// numbers are deterministic).
+    /// numbers are deterministic; grouping uses the f64 bits, then rows are rounded to F).
     pub fn from_stencil(dense: &Stencil) -> Self {
         let n = dense.len();
         let mut table = RowTable::default();
@@ -109,10 +189,10 @@ impl ClassStencil {
             });
             *c = id;
         }
-        let inv_diag = rows.chunks(27).map(|row| 1.0 / row[13]).collect();
+        let inv_diag = rows.chunks(27).map(|row| convert(1.0 / row[13])).collect();
         Self {
             m: dense.m,
-            rows,
+            rows: rows.into_iter().map(convert).collect(),
             class,
             inv_diag,
             active: dense.active.clone(),
@@ -126,7 +206,7 @@ impl ClassStencil {
 
     /// Bytes held (rows, classes, mask).
     pub fn memory_bytes(&self) -> usize {
-        self.rows.len() * std::mem::size_of::<Complex64>() + self.class.len() * 5
+        self.rows.len() * std::mem::size_of::<Complex<F>>() + self.class.len() * 5
     }
 
     /// Number of active nodes (unknowns).
@@ -135,12 +215,12 @@ impl ClassStencil {
     }
 
     /// Diagonal coefficient of each node (1 for inactive nodes).
-    pub fn diagonal(&self) -> Vec<Complex64> {
+    pub fn diagonal(&self) -> Vec<Complex<F>> {
         self.class
             .iter()
             .map(|&c| {
                 if c == INACTIVE {
-                    Complex64::new(1.0, 0.0)
+                    Complex::new(F::one(), F::zero())
                 } else {
                     self.rows[27 * c as usize + 13]
                 }
@@ -150,17 +230,17 @@ impl ClassStencil {
 
     /// y = A x (inactive entries of y set to zero). Parallel over z planes, deterministic;
     /// equal to [`Stencil::apply`] up to rounding.
-    pub fn apply(&self, x: &[Complex64], y: &mut [Complex64]) {
+    pub fn apply(&self, x: &[Complex<F>], y: &mut [Complex<F>]) {
         self.apply_impl(x, Output::Product, y, has_avx2_fma());
     }
 
     /// r = b − A x.
-    pub fn residual(&self, x: &[Complex64], b: &[Complex64], r: &mut [Complex64]) {
+    pub fn residual(&self, x: &[Complex<F>], b: &[Complex<F>], r: &mut [Complex<F>]) {
         self.apply_impl(x, Output::Residual(b), r, has_avx2_fma());
     }
 
     /// [`Self::apply`] on the portable path even where AVX2 + FMA exist (for tests).
-    pub fn apply_portable(&self, x: &[Complex64], y: &mut [Complex64]) {
+    pub fn apply_portable(&self, x: &[Complex<F>], y: &mut [Complex<F>]) {
         self.apply_impl(x, Output::Product, y, false);
     }
 
@@ -168,29 +248,30 @@ impl ClassStencil {
     /// never stored; D from the class table). Inactive entries of x_next are zero.
     pub fn jacobi_step(
         &self,
-        x: &[Complex64],
-        b: &[Complex64],
+        x: &[Complex<F>],
+        b: &[Complex<F>],
         omega: f64,
-        x_next: &mut [Complex64],
+        x_next: &mut [Complex<F>],
     ) {
+        let omega = F::of(omega);
         self.apply_impl(x, Output::Jacobi { b, omega }, x_next, has_avx2_fma());
     }
 
     /// x = ω D⁻¹ b: the first Jacobi step from a zero initial guess.
-    pub fn jacobi_from_zero(&self, b: &[Complex64], omega: f64, x: &mut [Complex64]) {
-        let inv_diag = &self.inv_diag;
+    pub fn jacobi_from_zero(&self, b: &[Complex<F>], omega: f64, x: &mut [Complex<F>]) {
+        let (inv_diag, omega) = (&self.inv_diag, F::of(omega));
         x.par_iter_mut()
             .zip(b.par_iter().zip(self.class.par_iter()))
             .for_each(|(x, (b, &c))| {
                 *x = if c == INACTIVE {
-                    Complex64::new(0.0, 0.0)
+                    Complex::new(F::zero(), F::zero())
                 } else {
-                    b * inv_diag[c as usize] * omega
+                    *b * inv_diag[c as usize] * omega
                 }
             });
     }
 
-    fn apply_impl(&self, x: &[Complex64], output: Output, y: &mut [Complex64], simd: bool) {
+    fn apply_impl(&self, x: &[Complex<F>], output: Output<F>, y: &mut [Complex<F>], simd: bool) {
         let m = self.m;
         let plane = m[0] * m[1];
         let mut off = [0isize; 27];
@@ -217,7 +298,7 @@ impl ClassStencil {
                     Output::Product => {}
                     Output::Residual(b) => {
                         for (yv, bv) in yrow.iter_mut().zip(&b[first..first + m[0]]) {
-                            *yv = bv - *yv;
+                            *yv = *bv - *yv;
                         }
                     }
                     Output::Jacobi { b, omega } => {
@@ -228,9 +309,9 @@ impl ClassStencil {
                             .zip(x[line.clone()].iter().zip(&self.class[line]))
                         {
                             *yv = if c == INACTIVE {
-                                Complex64::new(0.0, 0.0)
+                                Complex::new(F::zero(), F::zero())
                             } else {
-                                xv + (bv - *yv) * self.inv_diag[c as usize] * omega
+                                *xv + (*bv - *yv) * self.inv_diag[c as usize] * omega
                             };
                         }
                     }
@@ -241,16 +322,16 @@ impl ClassStencil {
 
     /// (A x)_n for a node on the grid's boundary: slots leaving the grid hold zeros
     /// ([`Stencil::zero_inactive_columns`]) and are skipped.
-    fn boundary_node(&self, x: &[Complex64], n: usize, off: &[isize; 27], y: &mut Complex64) {
+    fn boundary_node(&self, x: &[Complex<F>], n: usize, off: &[isize; 27], y: &mut Complex<F>) {
         let c = self.class[n];
-        *y = Complex64::new(0.0, 0.0);
+        *y = Complex::new(F::zero(), F::zero());
         if c == INACTIVE {
             return;
         }
         let row = &self.rows[27 * c as usize..27 * c as usize + 27];
         for s in 0..27 {
-            if row[s] != Complex64::new(0.0, 0.0) {
-                *y += row[s] * x[(n as isize + off[s]) as usize];
+            if row[s] != Complex::new(F::zero(), F::zero()) {
+                *y = *y + row[s] * x[(n as isize + off[s]) as usize];
             }
         }
     }
@@ -258,11 +339,11 @@ impl ClassStencil {
     /// (A x) for the interior nodes first+1 … of one x-line, in runs of equal class.
     fn interior_runs(
         &self,
-        x: &[Complex64],
+        x: &[Complex<F>],
         first: usize,
         off: &[isize; 27],
         simd: bool,
-        y: &mut [Complex64],
+        y: &mut [Complex<F>],
     ) {
         let mut i = 0;
         while i < y.len() {
@@ -273,22 +354,12 @@ impl ClassStencil {
             }
             let out = &mut y[i..end];
             if c == INACTIVE {
-                out.fill(Complex64::new(0.0, 0.0));
+                out.fill(Complex::new(F::zero(), F::zero()));
             } else {
-                let row: &[Complex64; 27] = self.rows[27 * c as usize..27 * c as usize + 27]
+                let row: &[Complex<F>; 27] = self.rows[27 * c as usize..27 * c as usize + 27]
                     .try_into()
                     .expect("27 slots");
-                let start = first + 1 + i;
-                #[cfg(target_arch = "x86_64")]
-                if simd {
-                    // SAFETY: the CPU has AVX2 and FMA (checked by the caller); every
-                    // index start + j + off[s] is inside x because the run is interior.
-                    unsafe { run_avx2(row, x, start, off, out) };
-                    i = end;
-                    continue;
-                }
-                let _ = simd;
-                run_scalar(row, x, start, off, out);
+                F::run(row, x, first + 1 + i, off, simd, out);
             }
             i = end;
         }
@@ -296,18 +367,18 @@ impl ClassStencil {
 }
 
 /// out[j] = Σ_s row[s] · x[start + j + off[s]] (a run of interior nodes of one class).
-fn run_scalar(
-    row: &[Complex64; 27],
-    x: &[Complex64],
+fn run_scalar<F: Real>(
+    row: &[Complex<F>; 27],
+    x: &[Complex<F>],
     start: usize,
     off: &[isize; 27],
-    out: &mut [Complex64],
+    out: &mut [Complex<F>],
 ) {
     for (j, o) in out.iter_mut().enumerate() {
         let n = (start + j) as isize;
-        let mut acc = Complex64::new(0.0, 0.0);
+        let mut acc = Complex::new(F::zero(), F::zero());
         for s in 0..27 {
-            acc += row[s] * x[(n + off[s]) as usize];
+            acc = acc + row[s] * x[(n + off[s]) as usize];
         }
         *o = acc;
     }
@@ -371,6 +442,64 @@ unsafe fn run_avx2(
     }
 }
 
+/// [`run_avx2`] in single precision: four nodes per 256-bit register, eight per step.
+///
+/// # Safety
+/// As [`run_avx2`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn run_avx2_f32(
+    row: &[Complex<f32>; 27],
+    x: &[Complex<f32>],
+    start: usize,
+    off: &[isize; 27],
+    out: &mut [Complex<f32>],
+) {
+    use std::arch::x86_64::*;
+    let xp = x.as_ptr() as *const f32;
+    let len = out.len();
+    let op = out.as_mut_ptr() as *mut f32;
+    // (re, im) → (im, re) in every complex pair
+    const SWAP: i32 = 0b10_11_00_01;
+    let mut j = 0;
+    while j + 8 <= len {
+        let (mut re0, mut im0, mut re1, mut im1) = (
+            _mm256_setzero_ps(),
+            _mm256_setzero_ps(),
+            _mm256_setzero_ps(),
+            _mm256_setzero_ps(),
+        );
+        for s in 0..27 {
+            let cr = _mm256_set1_ps(row[s].re);
+            let ci = _mm256_set1_ps(row[s].im);
+            let base = 2 * ((start + j) as isize + off[s]) as usize;
+            let v0 = _mm256_loadu_ps(xp.add(base));
+            let v1 = _mm256_loadu_ps(xp.add(base + 8));
+            re0 = _mm256_fmadd_ps(cr, v0, re0);
+            im0 = _mm256_fmadd_ps(ci, _mm256_permute_ps(v0, SWAP), im0);
+            re1 = _mm256_fmadd_ps(cr, v1, re1);
+            im1 = _mm256_fmadd_ps(ci, _mm256_permute_ps(v1, SWAP), im1);
+        }
+        _mm256_storeu_ps(op.add(2 * j), _mm256_addsub_ps(re0, im0));
+        _mm256_storeu_ps(op.add(2 * j + 8), _mm256_addsub_ps(re1, im1));
+        j += 8;
+    }
+    while j + 2 <= len {
+        let (mut re, mut im) = (_mm_setzero_ps(), _mm_setzero_ps());
+        for s in 0..27 {
+            let base = 2 * ((start + j) as isize + off[s]) as usize;
+            let v = _mm_loadu_ps(xp.add(base));
+            re = _mm_fmadd_ps(_mm_set1_ps(row[s].re), v, re);
+            im = _mm_fmadd_ps(_mm_set1_ps(row[s].im), _mm_permute_ps(v, SWAP), im);
+        }
+        _mm_storeu_ps(op.add(2 * j), _mm_addsub_ps(re, im));
+        j += 2;
+    }
+    if j < len {
+        run_scalar(row, x, start + j, off, &mut out[j..]);
+    }
+}
+
 /// Whether this CPU runs the AVX2 + FMA run kernel.
 fn has_avx2_fma() -> bool {
     #[cfg(target_arch = "x86_64")]
@@ -383,7 +512,7 @@ fn has_avx2_fma() -> bool {
     }
 }
 
-impl NodeMask for ClassStencil {
+impl<F: Real> NodeMask for ClassStencil<F> {
     fn nodes(&self) -> [usize; 3] {
         self.m
     }
