@@ -1,9 +1,10 @@
 //! One Helmholtz solve: setup (assembly of the operator and the shifted preconditioner,
 //! multigrid hierarchy), Krylov iteration, and the direct reference path.
 //!
-//! Iterative path: right-preconditioned BiCGStab (default) or FGMRES on `A u = b`, A from
-//! [`crate::stencil`], preconditioner one V-cycle ([`crate::multigrid`]) of the shifted
-//! operator with mass term k²(1 + iβ)S, β = 0.5.
+//! Iterative path: right-preconditioned IDR(4) (default), BiCGStab or FGMRES on `A u = b`
+//! in f64, A from [`crate::stencil`] stored class-compressed ([`crate::stencil_classes`]),
+//! preconditioner one f32 V-cycle ([`crate::multigrid`]) of the shifted operator with mass
+//! term k²(1 + iβ)S, β = 0.5.
 //! Direct path ([`solve_direct`]): faer 0.24 sparse LU of the same matrix over the active
 //! nodes — for small validation cases only (its fill grows fast in 3-D).
 
@@ -94,14 +95,16 @@ pub fn solve(
     params: &SolverParams,
     progress: Progress,
 ) -> Result<Solution> {
-    // FGMRES(m) keeps 2m + 1 extra vectors beyond the estimate's BiCGStab workspace.
-    let extra = match params.krylov.method {
-        Method::Fgmres(m) => (2 * m as u64 + 1) * 16 * grid.node_count() as u64,
-        // P, G, U (3s vectors) and three work vectors beyond BiCGStab's six
-        Method::Idrs(s) => (3 * s as u64) * 16 * grid.node_count() as u64,
-        Method::BiCgStab => 0,
+    // The iteration's f64 vectors (u, b and the true-residual check included) plus the
+    // f32 multigrid vectors and class indices; the estimate is the larger of this and
+    // the setup peak of `memory_estimate`.
+    let vectors = match params.krylov.method {
+        Method::BiCgStab => 10,
+        Method::Fgmres(m) => 2 * m as u64 + 4,
+        Method::Idrs(s) => 3 * s as u64 + 9,
     };
-    let est = grid.memory_estimate() + extra;
+    let iteration = grid.node_count() as u64 * (16 * vectors + 40) + grid.tissue.len() as u64;
+    let est = grid.memory_estimate().max(iteration);
     if est > params.memory_limit_bytes {
         return Err(AcousticsError::TooLarge {
             cells: grid.n,

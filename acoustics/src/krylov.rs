@@ -1,7 +1,14 @@
-//! Krylov solvers for `A x = b` with a right preconditioner: BiCGStab and restarted
-//! FGMRES(m). Vectors live on the full node grid; inactive entries stay zero.
+//! Krylov solvers for `A x = b` with a right preconditioner: IDR(s) (the default, s = 4),
+//! BiCGStab and restarted FGMRES(m). Vectors live on the full node grid; inactive entries
+//! stay zero.
 //!
-//! Both stop when ‖b − A x‖₂ ≤ tol ‖b‖₂ (true residual checked at the end) and return
+//! Why IDR(4) by default (BENCHMARKS.md, bat head at 80 kHz and 15 nodes/λ, 1.52 M
+//! unknowns): BiCGStab stagnated near 1e-5; FGMRES(40) converged in 606 preconditioner
+//! applications but its Gram–Schmidt over up to 40 basis vectors of 26 MB cost as much as
+//! the V-cycle; IDR(4) converged in 617 applications with short recurrences (3s + 9
+//! vectors) in about half FGMRES's time.
+//!
+//! All stop when ‖b − A x‖₂ ≤ tol ‖b‖₂ (true residual checked at the end) and return
 //! `Err(NotConverged)` with the residual history otherwise. Inner products are the
 //! Hermitian ⟨x, y⟩ = Σ x̄ᵢ yᵢ, summed in fixed-size chunks in a fixed order, so results are
 //! bit-identical whatever the number of threads.
@@ -38,9 +45,9 @@ pub struct KrylovParams {
 impl Default for KrylovParams {
     fn default() -> Self {
         Self {
-            method: Method::BiCgStab,
+            method: Method::Idrs(4),
             tol: 1e-6,
-            max_iter: 1000,
+            max_iter: 2000,
         }
     }
 }

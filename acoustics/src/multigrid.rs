@@ -11,8 +11,12 @@
 //!   support is, and it is not on a Dirichlet face); restriction Pᵀ;
 //! * Galerkin coarse operators A_c = Pᵀ A P (again 27-point stencils; they see the hole);
 //! * damped Jacobi smoothing `x ← x + ω D⁻¹(b − Ax)`, ω = 0.3 (a linear preconditioner,
-//!   so BiCGStab may use it), ν₁ + ν₂ steps;
-//! * sparse LU (faer) on the coarsest level.
+//!   so IDR(s) and BiCGStab may use it), ν₁ + ν₂ steps, one fused pass each;
+//! * sparse LU (faer) on the coarsest level;
+//! * every level's operator class-compressed ([`ClassStencil`]) and, by default, the whole
+//!   cycle in f32: a preconditioner needs no more, the Krylov method around it works in
+//!   f64 and reaches the same tolerance (tests: iterative vs direct to 1e-8 with both
+//!   precisions; bat head: identical iteration counts with f32 and f64 cycles).
 //!
 //! All loops are parallel over z planes with per-node ownership: results do not depend on
 //! the thread count.

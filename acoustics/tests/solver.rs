@@ -136,8 +136,13 @@ fn iterative_matches_direct_on_small_sphere() {
     let src = Source::Monopole([0.05 * l, 0.1 * l, 0.9 * l]);
     let mut params = SolverParams::default();
     params.krylov.tol = 1e-10;
-    for method in [Method::BiCgStab, Method::Fgmres(30)] {
+    let methods = [Method::BiCgStab, Method::Fgmres(30), Method::Idrs(4)];
+    for (method, single_precision) in methods
+        .iter()
+        .flat_map(|&m| [(m, true), (m, false)])
+    {
         params.krylov.method = method;
+        params.mg.single_precision = single_precision;
         let it = solve(&grid, k, &src, &params, &mut |_, _| {}).unwrap();
         let di = solve_direct(&grid, k, &src, params.blend).unwrap();
         assert!(
@@ -154,7 +159,7 @@ fn iterative_matches_direct_on_small_sphere() {
         let den: f64 = di.u.iter().map(|a| a.norm_sqr()).sum::<f64>().sqrt();
         assert!(
             num / den < 1e-8,
-            "{method:?}: iterative vs direct {}",
+            "{method:?} (f32 V-cycle: {single_precision}): iterative vs direct {}",
             num / den
         );
         assert!(it.info.iterations > 0 && it.info.history.len() == it.info.iterations);
@@ -256,20 +261,24 @@ fn results_do_not_depend_on_thread_count() {
     let (mut grid, k, l) = free_grid(40e3, 6.0, 0.4);
     fill_sphere(&mut grid, [0.0; 3], 0.5 * l);
     let src = Source::Monopole([0.0, 0.0, 0.8 * l]);
-    let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| solve(&grid, k, &src, &SolverParams::default(), &mut |_, _| {}).unwrap())
-    };
-    let a = run(1);
-    let b = run(3);
-    assert_eq!(a.info.iterations, b.info.iterations);
-    assert!(
-        a.u.iter().zip(&b.u).all(|(x, y)| x == y),
-        "not bit-identical"
-    );
+    for method in [Method::BiCgStab, Method::Fgmres(30), Method::Idrs(4)] {
+        let mut params = SolverParams::default();
+        params.krylov.method = method;
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| solve(&grid, k, &src, &params, &mut |_, _| {}).unwrap())
+        };
+        let a = run(1);
+        let b = run(3);
+        assert_eq!(a.info.iterations, b.info.iterations, "{method:?}");
+        assert!(
+            a.u.iter().zip(&b.u).all(|(x, y)| x == y),
+            "{method:?}: not bit-identical"
+        );
+    }
 }
 
 #[test]
