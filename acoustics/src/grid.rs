@@ -139,15 +139,16 @@ impl GridSpec {
     }
 }
 
-/// Bytes per grid node at the solver's peak, used by [`Grid::memory_estimate`]: 550 B.
+/// Bytes per grid node at the solver's peak, used by [`Grid::memory_estimate`]: 614 B.
 /// The peak is the setup, when one dense 27-point stencil (432 B) and the next coarser
 /// level's (54 B) exist before their rows are class-compressed
-/// ([`crate::stencil_classes`]), plus four vectors (solution, right-hand side, masks).
+/// ([`crate::stencil_classes`]), plus eight vectors' worth (solution, right-hand side,
+/// masks, allocator slack).
 /// The default iteration needs less (IDR(4): 21 f64 vectors + f32 multigrid vectors +
 /// 5 B of class index per node and level); longer-memory methods add their vectors
-/// (see [`crate::helmholtz::solve`]). Measured: the bat head at 80 kHz peaked at 518 B per
-/// node (BENCHMARKS.md).
-pub const BYTES_PER_NODE: u64 = 27 * 16 * 9 / 8 + 4 * 16;
+/// (see [`crate::helmholtz::solve`]). Measured peaks of whole processes: 518 B per node
+/// (bat head, 1.65 M nodes) to 586 B (free-space box, 0.53 M nodes) (BENCHMARKS.md).
+pub const BYTES_PER_NODE: u64 = 27 * 16 * 9 / 8 + 8 * 16;
 
 impl Grid {
     /// Builds the grid of a spec (all cells air). Fails on non-positive sizes.

@@ -466,7 +466,9 @@ impl<F: Real> Multigrid<F> {
         {
             let lev = &mut self.levels[l];
             if pre == 0 {
-                lev.x.iter_mut().for_each(|v| *v = Complex::new(F::zero(), F::zero()));
+                lev.x
+                    .iter_mut()
+                    .for_each(|v| *v = Complex::new(F::zero(), F::zero()));
             }
             Self::smooth(lev, pre, omega, true);
             lev.a.residual(&lev.x, &lev.b, &mut lev.r);

@@ -137,10 +137,7 @@ fn iterative_matches_direct_on_small_sphere() {
     let mut params = SolverParams::default();
     params.krylov.tol = 1e-10;
     let methods = [Method::BiCgStab, Method::Fgmres(30), Method::Idrs(4)];
-    for (method, single_precision) in methods
-        .iter()
-        .flat_map(|&m| [(m, true), (m, false)])
-    {
+    for (method, single_precision) in methods.iter().flat_map(|&m| [(m, true), (m, false)]) {
         params.krylov.method = method;
         params.mg.single_precision = single_precision;
         let it = solve(&grid, k, &src, &params, &mut |_, _| {}).unwrap();
