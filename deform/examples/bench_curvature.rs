@@ -141,13 +141,15 @@ fn main() {
                 wide(0.3 * r, 3),
             ),
         ];
-        if rh < 30.0 {
-            rows.push((
-                "σ = 2.5 corrected",
-                corrected,
-                "radius 0.5 R, width-ρ, quartic",
-                wide(0.5 * r, 4),
-            ));
+        // One family of wide quartic fits at every R/h; at R/h = 40 the 0.7 R neighbour
+        // lists hold ≈ 1.2 G entries (≈ 9 GB).
+        let quartic: &[(&str, f64)] = &[
+            ("radius 0.3 R, width-ρ, quartic", 0.3),
+            ("radius 0.5 R, width-ρ, quartic", 0.5),
+            ("radius 0.7 R, width-ρ, quartic", 0.7),
+        ];
+        for &(name, fraction) in quartic {
+            rows.push(("σ = 2.5 corrected", corrected, name, wide(fraction * r, 4)));
         }
         for (sname, mp, name, params) in rows {
             let s = marching_surface(&vol, &mp).unwrap();

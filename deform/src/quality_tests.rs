@@ -233,22 +233,26 @@ fn wide(f: f64, r: f64, deg: usize) -> CurvatureParams {
 
 /// Issue 4 goal: voxelised spheres R/h = 10, 20, 40; mean k_max within 3 % of 1/R.
 ///
-/// **Not met (ignored so CI stays green; numbers in BENCHMARKS.md).** Measured, mean
-/// k_max error / per-vertex RMS of k_max, R/h = 10 / 20 / 40:
-/// - thesis 3-ring on the default surface (σ = 1): +39 / +74 / +119 %, 60 / 118 / 224 %;
-/// - radius 0.3 R, weights of width ρ, on the σ = 2.5 blur-corrected surface (this test):
-///   +5.2 / +6.4 / +3.4 %, 8.7 / 10.1 / 5.3 %.
+/// Met by one measure of fixed physical radius ρ = 0.7 R: the σ = 2.5 blur-corrected
+/// surface, weights of width ρ, quartic fit. Refining the voxels at fixed R and ρ is the
+/// same as these balls at fixed h (the geometry scales). Measured (BENCHMARKS.md), mean
+/// k_max error / per-vertex RMS of k_max / mean H error, R/h = 10 / 20 / 40:
+/// +2.4 / +2.2 / −0.5 %, 7.0 / 5.8 / 2.2 %, −2.0 / −1.4 / −1.3 %. Narrower fits miss:
+/// radius 0.5 R quartic +3.9 / +4.9 / +1.5 %; radius 0.3 R cubic +5.2 / +6.4 / +3.4 %;
+/// the thesis 3-ring on the default surface +39 / +74 / +119 %. The bias that the wider
+/// fit averages away is that of κ_max = H + |κ₁ − κ₂|/2 from the noise in the anisotropy
+/// |κ₁ − κ₂| (its mean is ≈ 0.9 × its RMS for unbiased noise), the noise coming from
+/// the voxel terraces (width ~√(R h)) that survive the smoothing.
 ///
-/// The mean curvature H is within ±1.7 % in every configuration with the blur
-/// correction: what is left is the positive bias of κ_max = H + |κ₁ − κ₂|/2 from the
-/// noise in the anisotropy |κ₁ − κ₂| (its mean is ≈ 0.9 × its RMS for any unbiased
-/// noise), and the noise comes from the terraces of the voxel ball (width ~√(R h)) that
-/// survive the smoothing. See `voxel_sphere_achieved_accuracy` for what is asserted.
+/// Ignored in CI: at R/h = 40 the 0.7 R neighbour lists hold ≈ 1.2 G entries (9.2 GB,
+/// 211 s for the whole `bench_curvature` example in release). Run with
+/// `cargo test --release -p deform --lib voxel_sphere_mean_curvature_within_3_percent
+/// -- --ignored`; `voxel_sphere_achieved_accuracy` asserts R/h = 10 in CI.
 #[test]
 #[ignore]
 fn voxel_sphere_mean_curvature_within_3_percent() {
     for rh in [10.0, 20.0, 40.0] {
-        let (mean, rms, nv) = ball_errors(rh, &corrected_surface(), |r| wide(0.3, r, 3));
+        let (mean, rms, nv) = ball_errors(rh, &corrected_surface(), |r| wide(0.7, r, 4));
         eprintln!(
             "ball R/h = {rh}: {nv} vertices, mean k_max error {:+.2} %, per-vertex RMS {:.2} %",
             100.0 * mean,
@@ -258,22 +262,27 @@ fn voxel_sphere_mean_curvature_within_3_percent() {
     }
 }
 
-/// What the smoothed measure achieves on the R/h = 10 voxel ball (checked against 1/R;
-/// the bound is the achieved accuracy, not the issue's 3 % goal, which is missed):
-/// σ = 2.5 blur-corrected surface, radius 0.5 R, width-ρ weights, quartic fit:
-/// mean k_max +3.9 %, per-vertex RMS 8.7 %, mean H −0.5 %. The thesis 3-ring on the
-/// default surface gives +39 % / 60 % on the same ball.
+/// The measure of `voxel_sphere_mean_curvature_within_3_percent` (σ = 2.5 blur-corrected
+/// surface, radius 0.7 R, width-ρ weights, quartic) on the R/h = 10 voxel ball, checked
+/// against 1/R: measured mean k_max +2.4 %, per-vertex RMS 7.0 %. The narrower 0.5 R fit
+/// gives +3.9 % / 8.7 % (also asserted, as the reason for the wider radius), and the
+/// thesis 3-ring on the default surface +39 % / 60 %.
 #[test]
 fn voxel_sphere_achieved_accuracy() {
-    let (mean, rms, nv) = ball_errors(10.0, &corrected_surface(), |r| wide(0.5, r, 4));
+    let (mean, rms, nv) = ball_errors(10.0, &corrected_surface(), |r| wide(0.7, r, 4));
     eprintln!(
-        "ball R/h = 10 (σ 2.5 corrected, radius 0.5 R, quartic): {nv} vertices, mean k_max \
+        "ball R/h = 10 (σ 2.5 corrected, radius 0.7 R, quartic): {nv} vertices, mean k_max \
          error {:+.2} %, per-vertex RMS {:.2} %",
         100.0 * mean,
         100.0 * rms
     );
-    assert!(mean > 0.0 && mean < 0.045, "mean k_max error {mean}");
-    assert!(rms < 0.10, "per-vertex RMS {rms}");
+    assert!(mean.abs() < 0.03, "mean k_max error {mean}");
+    assert!(rms < 0.08, "per-vertex RMS {rms}");
+    let (m5, _, _) = ball_errors(10.0, &corrected_surface(), |r| wide(0.5, r, 4));
+    assert!(
+        m5 > 0.03,
+        "the 0.5 R fit's bias is documented as ≈ +3.9 %: {m5}"
+    );
     let (m3, r3, _) = ball_errors(10.0, &MarchingParams::default(), |_| {
         CurvatureParams::thesis()
     });
@@ -359,17 +368,23 @@ fn cylinder_curvatures(
 }
 
 /// Issue 4: voxelised cylinder, k_max within 3 % of 1/R and |k_min| < 0.03/R, with the
-/// smoothed measure (σ = 2.5 blur-corrected surface, radius 0.5 R, width-ρ weights,
-/// quartic). Measured at R/h = 10: k_max·R = 0.988, k_min·R = +0.001, per-vertex RMS
-/// 24.6 %; the thesis 3-ring on the default surface: 1.033 / −0.021, RMS 95 % (printed).
+/// smoothed measure (σ = 2.5 blur-corrected surface, width-ρ weights, quartic) at
+/// radius 0.5 R and at the 0.7 R of the sphere goal. Measured at R/h = 10, radius 0.5 R:
+/// k_max·R = 0.988, k_min·R = +0.001, per-vertex RMS 24.6 %; the thesis 3-ring on the
+/// default surface: 1.033 / −0.021, RMS 95 % (printed).
 /// On a cylinder the true anisotropy is large, so per-vertex noise does not bias
 /// κ_max to first order, unlike on a sphere (see
 /// `voxel_sphere_mean_curvature_within_3_percent`).
 #[test]
 fn voxel_cylinder_curvatures() {
-    let (kmax, kmin, _) = cylinder_curvatures(&corrected_surface(), |r| wide(0.5, r, 4));
-    assert!((kmax - 1.0).abs() < 0.03, "k_max R = {kmax}");
-    assert!(kmin.abs() < 0.03, "k_min R = {kmin}");
+    for fraction in [0.5, 0.7] {
+        let (kmax, kmin, _) = cylinder_curvatures(&corrected_surface(), |r| wide(fraction, r, 4));
+        assert!(
+            (kmax - 1.0).abs() < 0.03,
+            "radius {fraction} R: k_max R = {kmax}"
+        );
+        assert!(kmin.abs() < 0.03, "radius {fraction} R: k_min R = {kmin}");
+    }
     let _ = cylinder_curvatures(&MarchingParams::default(), |_| CurvatureParams::thesis());
 }
 
