@@ -447,3 +447,56 @@ fn bad_patches_are_refused_without_output() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `--krylov` picks the method: IDR(4) (default), BiCGStab and FGMRES(20) solve the same
+/// discrete problem to the same tolerance (1e-6), so their far fields agree to far below
+/// the discretisation error (max relative difference < 1e-4 over the directions); the
+/// report names the method; an unknown or zero-sized method is refused by the parser
+/// (exit 2) with no output.
+#[test]
+fn the_krylov_method_is_chosen_and_reported() {
+    let (dir, shape) = block_dir("krylov");
+    let source = "--source=0.0015,0.0015,0.0045";
+    let run = |name: &str, krylov: Option<&str>| {
+        let out = dir.join(format!("{name}.sofa"));
+        let mut args = vec![source, "--freqs=40e3", "--ppw=8"];
+        let option = krylov.map(|k| format!("--krylov={k}"));
+        if let Some(o) = &option {
+            args.push(o);
+        }
+        let report = solved(&shape, &out, &args);
+        (report, far_field(&out).1)
+    };
+    let (default, reference) = run("default", None);
+    assert_eq!(default["krylov"], "IDR(4)");
+    for (krylov, name) in [("bicgstab", "BiCGStab"), ("fgmres20", "FGMRES(20)")] {
+        let (report, field) = run(krylov, Some(krylov));
+        assert_eq!(report["krylov"], name);
+        let scale = reference.iter().map(|z| z.norm()).fold(0.0, f64::max);
+        let worst = field
+            .iter()
+            .zip(&reference)
+            .map(|(a, b)| (a - b).norm() / scale)
+            .fold(0.0, f64::max);
+        eprintln!("{name} vs IDR(4): max relative far-field difference {worst:.1e}");
+        assert!(worst < 1e-4, "{name}: {worst}");
+    }
+    let out = dir.join("refused.sofa");
+    for bad in ["idr0", "gmres", "fgmres", "bicgstab2"] {
+        let o = beampattern(
+            &shape,
+            &out,
+            &[
+                source,
+                "--freqs=40e3",
+                "--ppw=8",
+                &format!("--krylov={bad}"),
+            ],
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{bad}: {err}");
+        assert!(err.contains("expected idrS"), "{bad}: {err}");
+        assert!(!out.exists());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

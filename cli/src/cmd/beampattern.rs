@@ -9,7 +9,8 @@ use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 
 use acoustics::beampattern::{sweep_hex_mesh, GridReport, HexShape, SweepGrids};
-use acoustics::helmholtz::SolverParams;
+use acoustics::helmholtz::{method_name, SolverParams};
+use acoustics::krylov::Method;
 use acoustics::source::Excitation;
 
 /// Compute the receiver beampattern of a shape (monopole source), or the far field of a
@@ -55,6 +56,11 @@ pub struct Args {
     /// Direction grid step, degrees (azimuth −180..180, elevation −90..90).
     #[arg(long, default_value_t = 10.0)]
     pub dir_step: f64,
+    /// Krylov method around the shifted-Laplacian V-cycle: `idr4` (IDR(s) for any s ≥ 1
+    /// as `idrS`; the default, measured fastest), `bicgstab`, or `fgmresM` (FGMRES
+    /// restarted every M ≥ 1 steps; 2M + 4 vectors of memory). Tolerance 1e-6 for all.
+    #[arg(long, default_value = "idr4", value_parser = parse_krylov)]
+    pub krylov: Method,
     /// Refuse grids whose estimated memory exceeds this, GiB.
     #[arg(long, default_value_t = 16.0)]
     pub max_memory_gib: f64,
@@ -71,6 +77,25 @@ pub struct Args {
     /// Print the grid and per-frequency solve reports as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `idrS`, `bicgstab` or `fgmresM` (S, M ≥ 1) as a Krylov method.
+fn parse_krylov(s: &str) -> std::result::Result<Method, String> {
+    let expected = || format!("{s}: expected idrS (S ≥ 1, e.g. idr4), bicgstab or fgmresM (M ≥ 1)");
+    let count = |digits: &str| match digits.parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err(expected()),
+    };
+    let lower = s.trim().to_ascii_lowercase();
+    if lower == "bicgstab" {
+        Ok(Method::BiCgStab)
+    } else if let Some(d) = lower.strip_prefix("idr") {
+        count(d).map(Method::Idrs)
+    } else if let Some(d) = lower.strip_prefix("fgmres") {
+        count(d).map(Method::Fgmres)
+    } else {
+        Err(expected())
+    }
 }
 
 fn parse_freqs(s: &str) -> Result<Vec<f64>> {
@@ -216,10 +241,11 @@ pub fn run(a: Args) -> Result<()> {
             dirs.push([az.to_radians(), el.to_radians()]);
         }
     }
-    let params = SolverParams {
+    let mut params = SolverParams {
         memory_limit_bytes: limit,
         ..Default::default()
     };
+    params.krylov.method = a.krylov;
     // One bar over the frequencies; its message follows the Krylov iteration. Each
     // frequency has its own grid (λ_f / ppw), announced when it is built.
     let bar = std::cell::RefCell::new(report.bar("frequency", freqs.len()));
@@ -332,7 +358,7 @@ pub fn run(a: Args) -> Result<()> {
             "{}",
             serde_json::to_string_pretty(
                 &serde_json::json!({"out": a.out, "source": excitation_json(&excitation, reference_m),
-                    "gain_maps": gain_maps, "solves": solves})
+                    "krylov": method_name(a.krylov), "gain_maps": gain_maps, "solves": solves})
             )?
         );
     } else {
