@@ -106,20 +106,20 @@ where
     A: FnMut(&[Complex64], &mut [Complex64]),
     P: FnMut(&[Complex64], &mut [Complex64]),
 {
+    if norm(b) == 0.0 {
+        // A x = 0 is solved by x = 0 exactly: no iteration, residual 0.
+        x.par_iter_mut().for_each(|v| *v = Complex64::new(0.0, 0.0));
+        return Ok(KrylovInfo::default());
+    }
     let info = match params.method {
         Method::BiCgStab => bicgstab(&mut op, &mut pre, b, x, params, progress),
         Method::Fgmres(m) => fgmres(&mut op, &mut pre, b, x, m.max(1), params, progress),
         Method::Idrs(shadow) => idrs(&mut op, &mut pre, b, x, shadow.max(1), params, progress),
     };
     // True residual check.
-    let n = b.len();
-    let mut r = vec![Complex64::new(0.0, 0.0); n];
-    op(x, &mut r);
-    r.par_iter_mut()
-        .zip(b.par_iter())
-        .for_each(|(r, b)| *r = b - *r);
-    let bn = norm(b).max(f64::MIN_POSITIVE);
-    let res = norm(&r) / bn;
+    let mut r = vec![Complex64::new(0.0, 0.0); b.len()];
+    residual_into(&mut op, b, x, &mut r);
+    let res = norm(&r) / norm(b);
     let mut info = info;
     info.residual = res;
     if !(res <= params.tol * 1.0001) {
@@ -133,6 +133,20 @@ where
     Ok(info)
 }
 
+/// r = b − A x.
+fn residual_into(
+    op: &mut dyn FnMut(&[Complex64], &mut [Complex64]),
+    b: &[Complex64],
+    x: &[Complex64],
+    r: &mut [Complex64],
+) {
+    op(x, r);
+    r.par_iter_mut()
+        .zip(b.par_iter())
+        .for_each(|(r, b)| *r = b - *r);
+}
+
+/// BiCGStab (`solve` has excluded b = 0, as for the other methods).
 fn bicgstab(
     op: &mut dyn FnMut(&[Complex64], &mut [Complex64]),
     pre: &mut dyn FnMut(&[Complex64], &mut [Complex64]),
@@ -145,15 +159,8 @@ fn bicgstab(
     let z0 = Complex64::new(0.0, 0.0);
     let bn = norm(b);
     let mut info = KrylovInfo::default();
-    if bn == 0.0 {
-        x.iter_mut().for_each(|v| *v = z0);
-        return info;
-    }
     let mut r = vec![z0; n];
-    op(x, &mut r);
-    r.par_iter_mut()
-        .zip(b.par_iter())
-        .for_each(|(r, b)| *r = b - *r);
+    residual_into(op, b, x, &mut r);
     let r0 = r.clone();
     let mut p = vec![z0; n];
     let mut v = vec![z0; n];
@@ -243,20 +250,13 @@ fn fgmres(
     let z0 = Complex64::new(0.0, 0.0);
     let bn = norm(b);
     let mut info = KrylovInfo::default();
-    if bn == 0.0 {
-        x.iter_mut().for_each(|v| *v = z0);
-        return info;
-    }
     let mut total = 0;
     let mut r = vec![z0; n];
     // Arnoldi basis V and preconditioned directions Z, allocated once for all restarts.
     let mut vs: Vec<Vec<Complex64>> = Vec::with_capacity(m + 1);
     let mut zs: Vec<Vec<Complex64>> = (0..m).map(|_| vec![z0; n]).collect();
     'outer: loop {
-        op(x, &mut r);
-        r.par_iter_mut()
-            .zip(b.par_iter())
-            .for_each(|(r, b)| *r = b - *r);
+        residual_into(op, b, x, &mut r);
         let beta = norm(&r);
         if beta / bn <= params.tol || total >= params.max_iter {
             break;
@@ -384,12 +384,8 @@ fn idrs(
     let z0 = Complex64::new(0.0, 0.0);
     let bn = norm(b);
     let mut info = KrylovInfo::default();
-    if bn == 0.0 {
-        x.iter_mut().for_each(|v| *v = z0);
-        return info;
-    }
-    // shadow space: seeded pseudo-random, zero where b's grid has no unknowns is not
-    // needed (inactive entries of r stay zero, so they never contribute)
+    // Shadow space: seeded pseudo-random, orthonormalised. It may be non-zero at inactive
+    // nodes: r is zero there, so those entries never contribute.
     let mut seed = 0x9e37_79b9_7f4a_7c15u64;
     let mut uniform = move || {
         seed = seed
@@ -402,11 +398,7 @@ fn idrs(
         let mut p: Vec<Complex64> = (0..n)
             .map(|_| Complex64::new(uniform(), uniform()))
             .collect();
-        for q in &shadow {
-            let h = dot(q, &p);
-            axpy(-h, q, &mut p);
-        }
-        let pn = norm(&p);
+        let (_, pn) = orthogonalize(&shadow, &mut p);
         p.par_iter_mut().for_each(|v| *v /= pn);
         shadow.push(p);
     }
@@ -416,12 +408,10 @@ fn idrs(
     let mut v = vec![z0; n];
     let mut pv = vec![z0; n];
     let mut t = vec![z0; n];
+    let (mut spare_u, mut spare_g) = (vec![z0; n], vec![z0; n]);
     let mut total = 0;
     'restart: loop {
-        op(x, &mut r);
-        r.par_iter_mut()
-            .zip(b.par_iter())
-            .for_each(|(r, b)| *r = b - *r);
+        residual_into(op, b, x, &mut r);
         let mut rel = norm(&r) / bn;
         if rel <= params.tol || total >= params.max_iter {
             break;
@@ -455,23 +445,26 @@ fn idrs(
                 }
                 pre(&v, &mut pv);
                 // U[:, k] = U[:, k..] c + ω M⁻¹ v
-                let mut uk: Vec<Complex64> = pv.par_iter().map(|p| omega * p).collect();
+                // built in the spare buffers, then swapped in (the old U[:, k] is an input)
+                let (uk, gk) = (&mut spare_u, &mut spare_g);
+                uk.par_iter_mut()
+                    .zip(pv.par_iter())
+                    .for_each(|(u, p)| *u = omega * p);
                 for (i, ci) in c.iter().enumerate() {
-                    axpy(*ci, &u[k + i], &mut uk);
+                    axpy(*ci, &u[k + i], uk);
                 }
-                let mut gk = vec![z0; n];
-                op(&uk, &mut gk);
+                op(uk, gk);
                 // biorthogonalise G[:, k] against P[:, ..k]
                 for i in 0..k {
-                    let alpha = dot(&shadow[i], &gk) / m[i][i];
-                    axpy(-alpha, &g[i], &mut gk);
-                    axpy(-alpha, &u[i], &mut uk);
+                    let alpha = dot(&shadow[i], gk) / m[i][i];
+                    axpy(-alpha, &g[i], gk);
+                    axpy(-alpha, &u[i], uk);
                 }
                 for i in k..s {
-                    m[i][k] = dot(&shadow[i], &gk);
+                    m[i][k] = dot(&shadow[i], gk);
                 }
-                u[k] = uk;
-                g[k] = gk;
+                std::mem::swap(&mut u[k], uk);
+                std::mem::swap(&mut g[k], gk);
                 total += 1;
                 if m[k][k].norm() == 0.0 {
                     info.iterations = total;
