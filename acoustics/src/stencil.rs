@@ -261,19 +261,6 @@ impl Stencil {
         self.active.iter().filter(|&&a| a).count()
     }
 
-    /// Diagonal coefficient of each node (1 for inactive nodes).
-    pub fn diagonal(&self) -> Vec<Complex64> {
-        (0..self.len())
-            .map(|n| {
-                if self.active[n] {
-                    self.st[27 * n + 13]
-                } else {
-                    Complex64::new(1.0, 0.0)
-                }
-            })
-            .collect()
-    }
-
     /// y = A x (inactive entries of y set to zero). Parallel over z planes, deterministic.
     pub fn apply(&self, x: &[Complex64], y: &mut [Complex64]) {
         self.apply_impl(x, None, y);

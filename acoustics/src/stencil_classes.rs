@@ -204,28 +204,9 @@ impl<F: Real> ClassStencil<F> {
         self.rows.len() / 27
     }
 
-    /// Bytes held (rows, classes, mask).
-    pub fn memory_bytes(&self) -> usize {
-        self.rows.len() * std::mem::size_of::<Complex<F>>() + self.class.len() * 5
-    }
-
     /// Number of active nodes (unknowns).
     pub fn unknowns(&self) -> usize {
         self.active.iter().filter(|&&a| a).count()
-    }
-
-    /// Diagonal coefficient of each node (1 for inactive nodes).
-    pub fn diagonal(&self) -> Vec<Complex<F>> {
-        self.class
-            .iter()
-            .map(|&c| {
-                if c == INACTIVE {
-                    Complex::new(F::one(), F::zero())
-                } else {
-                    self.rows[27 * c as usize + 13]
-                }
-            })
-            .collect()
     }
 
     /// y = A x (inactive entries of y set to zero). Parallel over z planes, deterministic;
