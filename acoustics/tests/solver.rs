@@ -26,6 +26,20 @@ fn lcg(seed: &mut u64) -> f64 {
     ((*seed >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
 }
 
+/// A pseudo-random complex vector on the active nodes (zero elsewhere), from `seed`.
+fn random_on_active(active: &[bool], mut seed: u64) -> Vec<Complex64> {
+    active
+        .iter()
+        .map(|&a| {
+            if a {
+                Complex64::new(lcg(&mut seed), lcg(&mut seed))
+            } else {
+                Complex64::new(0.0, 0.0)
+            }
+        })
+        .collect()
+}
+
 /// Free-space grid of half-size `half` wavelengths at `ppw`, frequency f.
 fn free_grid(f: f64, ppw: f64, half: f64) -> (Grid, f64, f64) {
     let lambda = C / f;
@@ -101,16 +115,7 @@ fn galerkin_operator_equals_pt_a_p() {
     fill_sphere(&mut grid, [0.1 * l, 0.0, 0.0], 0.45 * l);
     let a = Stencil::assemble(&grid, k, Complex64::new(1.0, 0.5), 0.5);
     let c = galerkin(&a);
-    let mut seed = 7;
-    let xc: Vec<Complex64> = (0..c.len())
-        .map(|n| {
-            if c.active[n] {
-                Complex64::new(lcg(&mut seed), lcg(&mut seed))
-            } else {
-                Complex64::new(0.0, 0.0)
-            }
-        })
-        .collect();
+    let xc = random_on_active(&c.active, 7);
     let mut xf = vec![Complex64::new(0.0, 0.0); a.len()];
     prolong_add(&a, &c, &xc, &mut xf);
     let mut af = vec![Complex64::new(0.0, 0.0); a.len()];
@@ -372,16 +377,7 @@ fn class_compressed_stencil_applies_the_dense_operator() {
         dense.unknowns()
     );
     let n = dense.len();
-    let mut seed = 7;
-    let x: Vec<Complex64> = (0..n)
-        .map(|i| {
-            if dense.active[i] {
-                Complex64::new(lcg(&mut seed), lcg(&mut seed))
-            } else {
-                Complex64::new(0.0, 0.0)
-            }
-        })
-        .collect();
+    let x = random_on_active(&dense.active, 7);
     let b: Vec<Complex64> = (0..n).map(|i| Complex64::new(i as f64, 1.0)).collect();
     let mut reference = vec![Complex64::new(0.0, 0.0); n];
     dense.apply(&x, &mut reference);
