@@ -138,27 +138,26 @@ pub fn solve(
         active,
         params.blend,
     );
-    let mut info = if params.mg.single_precision {
-        let mg = Multigrid::<f32>::new(ashift, params.mg.clone())?;
-        iterate(&a, mg, &b, &params.krylov, t0, progress)?
+    let (info, u) = if params.mg.single_precision {
+        iterate::<f32>(&a, ashift, &b, params, t0, progress)?
     } else {
-        let mg = Multigrid::<f64>::new(ashift, params.mg.clone())?;
-        iterate(&a, mg, &b, &params.krylov, t0, progress)?
+        iterate::<f64>(&a, ashift, &b, params, t0, progress)?
     };
-    let u = std::mem::take(&mut info.1);
-    Ok(Solution { k, u, info: info.0 })
+    Ok(Solution { k, u, info })
 }
 
-/// The Krylov iteration on A u = b with the V-cycle of `mg` as right preconditioner;
-/// `t0` marks the start of the setup. Returns the report and u.
+/// Builds the multigrid hierarchy of `ashift` in precision F, then runs the Krylov
+/// iteration on A u = b with its V-cycle as right preconditioner; `t0` marks the start
+/// of the setup. Returns the report and u.
 fn iterate<F: crate::stencil_classes::Real>(
     a: &ClassStencil,
-    mut mg: Multigrid<F>,
+    ashift: Stencil,
     b: &[Complex64],
-    krylov_params: &KrylovParams,
+    params: &SolverParams,
     t0: Instant,
     progress: Progress,
 ) -> Result<(SolveInfo, Vec<Complex64>)> {
+    let mut mg = Multigrid::<F>::new(ashift, params.mg.clone())?;
     let setup = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
     let mut u = vec![Complex64::new(0.0, 0.0); b.len()];
@@ -167,7 +166,7 @@ fn iterate<F: crate::stencil_classes::Real>(
         |r: &[Complex64], z: &mut [Complex64]| mg.apply(r, z),
         b,
         &mut u,
-        krylov_params,
+        &params.krylov,
         progress,
     )?;
     let info = SolveInfo {
