@@ -76,6 +76,14 @@ pub fn slot_offset(s: usize) -> [isize; 3] {
     ]
 }
 
+/// Index offset of each stencil slot on a node grid of `m` nodes per axis (x fastest).
+pub fn slot_strides(m: [usize; 3]) -> [isize; 27] {
+    std::array::from_fn(|s| {
+        let d = slot_offset(s);
+        d[0] + (m[0] as isize) * (d[1] + (m[1] as isize) * d[2])
+    })
+}
+
 /// Per-cell coefficients (Λ_x, Λ_y, Λ_z, k²S) of the stretched operator.
 #[derive(Clone, Copy, Debug)]
 pub struct CellCoeffs {
@@ -274,11 +282,7 @@ impl Stencil {
     fn apply_impl(&self, x: &[Complex64], b: Option<&[Complex64]>, y: &mut [Complex64]) {
         let m = self.m;
         let plane = m[0] * m[1];
-        let mut off = [0isize; 27];
-        for (s, o) in off.iter_mut().enumerate() {
-            let d = slot_offset(s);
-            *o = d[0] + (m[0] as isize) * (d[1] + (m[1] as isize) * d[2]);
-        }
+        let off = slot_strides(m);
         let st = &self.st;
         let active = &self.active;
         y.par_chunks_mut(plane).enumerate().for_each(|(kz, yp)| {

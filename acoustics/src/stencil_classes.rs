@@ -27,7 +27,7 @@ use std::collections::HashMap;
 use num_complex::{Complex, Complex64};
 use rayon::prelude::*;
 
-use crate::stencil::{slot_offset, NodeMask, Stencil};
+use crate::stencil::{slot_strides, NodeMask, Stencil};
 
 /// The real type a compressed operator computes in: f64, or f32 for the multigrid
 /// preconditioner (half the memory traffic, twice the SIMD width; the Krylov iteration
@@ -116,7 +116,7 @@ const INACTIVE: u32 = u32::MAX;
 #[derive(Clone, Debug)]
 pub struct ClassStencil<F: Real = f64> {
     m: [usize; 3],
-    /// Distinct rows, 27 coefficients each (slot order of [`slot_offset`]).
+    /// Distinct rows, 27 coefficients each (slot order of [`crate::stencil::slot_offset`]).
     rows: Vec<Complex<F>>,
     /// Row class of each node; [`INACTIVE`] for inactive nodes.
     class: Vec<u32>,
@@ -255,11 +255,7 @@ impl<F: Real> ClassStencil<F> {
     fn apply_impl(&self, x: &[Complex<F>], output: Output<F>, y: &mut [Complex<F>], simd: bool) {
         let m = self.m;
         let plane = m[0] * m[1];
-        let mut off = [0isize; 27];
-        for (s, o) in off.iter_mut().enumerate() {
-            let d = slot_offset(s);
-            *o = d[0] + (m[0] as isize) * (d[1] + (m[1] as isize) * d[2]);
-        }
+        let off = slot_strides(m);
         y.par_chunks_mut(plane).enumerate().for_each(|(kz, yp)| {
             for jy in 0..m[1] {
                 let first = m[0] * jy + plane * kz;
