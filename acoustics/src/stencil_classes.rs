@@ -37,7 +37,7 @@ pub trait Real: num_traits::Float + Send + Sync + std::fmt::Debug + 'static {
     fn of(v: f64) -> Self;
     /// Back to f64 (exact).
     fn wide(self) -> f64;
-    /// out[j] = Σ_s row[s] · x[start + j + off[s]] for a run of interior nodes of one
+    /// `out[j] = Σ_s row[s] · x[start + j + off[s]]` for a run of interior nodes of one
     /// class, vectorised where `simd` says the CPU has AVX2 + FMA.
     fn run(
         row: &[Complex<Self>; 27],
@@ -343,7 +343,7 @@ impl<F: Real> ClassStencil<F> {
     }
 }
 
-/// out[j] = Σ_s row[s] · x[start + j + off[s]] (a run of interior nodes of one class).
+/// `out[j] = Σ_s row[s] · x[start + j + off[s]]` (a run of interior nodes of one class).
 fn run_scalar<F: Real>(
     row: &[Complex<F>; 27],
     x: &[Complex<F>],
