@@ -2,7 +2,8 @@
 //! frequency. Source: 1 mm above the top of the head's bounding box (in air; not an ear
 //! canal — this measures time and memory).
 //! `cargo run --release -p acoustics --example bathead -- [freq_hz] [ppw] [restart] [shift] [omega] [steps] [bits]`
-//! (a third number m > 0 solves with FGMRES(m), −s with IDR(s), 0 with BiCGStab; a fourth
+//! (a third number m > 0 solves with FGMRES(m), −s with IDR(s), 0 with BiCGStab, none
+//! with the default IDR(4); a fourth
 //! sets the preconditioner's shift β, a fifth the Jacobi damping ω, a sixth the pre- and
 //! post-smoothing steps, a seventh 64 runs the V-cycle in f64 instead of f32).
 use acoustics::farfield::{Cutoff, FarField};
@@ -23,7 +24,8 @@ fn main() {
     match args.get(2) {
         Some(&m) if m > 0.0 => params.krylov.method = acoustics::krylov::Method::Fgmres(m as usize),
         Some(&s) if s < 0.0 => params.krylov.method = acoustics::krylov::Method::Idrs(-s as usize),
-        _ => {}
+        Some(_) => params.krylov.method = acoustics::krylov::Method::BiCgStab,
+        None => {}
     }
     if let Some(&beta) = args.get(3) {
         params.shift = beta;
