@@ -16,6 +16,40 @@
 //!    all `(x_i, n_i)`: it keeps noisy cusps from moving the choice (thesis 4.1).
 //! 4. **Crossing.** θ is the smallest `x` at which the polynomial reaches the threshold
 //!    (default 0.25), found on a 4096-point grid over the sweep and refined by bisection.
+//!
+//! # Two rules from the noise model (alternatives to the thesis's rule)
+//!
+//! The 25 % rule reads only the smoothness curve, so it deforms every frame by the same
+//! fraction of its saturation, however well the undeformed model already explains the
+//! landmarks: scored against the phantom's ground truth it loses most on frames near the
+//! rest shape (BENCHMARKS.md). The stereo error model says how closely the landmarks
+//! *can* be matched. With `D = H U_true + e`, `e` of covariance `Σ = diag(Σᵢ)`, and the
+//! fit's landmark displacements `y(θ) = A(θ) D` (A the influence matrix), the residual
+//! `r = D − y` of the true shape is the noise, `E‖e‖² = tr Σ`.
+//!
+//! * **Discrepancy principle** (Morozov; [`discrepancy_theta`]): the *smallest* θ (the
+//!   most regularised, least deformed fit) whose misfit is down to the noise,
+//!   `‖r(θ)‖² ≤ τ·tr Σ` (τ = 1 by default; τ > 1 deforms less). The first θ of the
+//!   sweep that meets the bound is refined by bisection in log θ against its
+//!   predecessor, evaluating the misfit exactly. When even the sweep's lowest θ meets
+//!   it, that θ is returned and flagged (the frame is consistent with the undeformed
+//!   model); when no θ meets it the landmarks cannot be matched within their error
+//!   model (model error, or σ set too small): an error.
+//! * **Unbiased predictive risk** (Mallows' C_L; [`min_risk_theta`]): the θ minimising
+//!   `‖r(θ)‖² + 2 tr(A(θ)Σ) − tr Σ`, an unbiased estimate of the landmark prediction
+//!   error `E‖y(θ) − H U_true‖²`: the θ that would put the fitted landmarks closest to
+//!   the true ones. `tr(AΣ)` is exact and cheap in landmark space
+//!   (`fit::SweepWeights::influence_trace`).
+//!
+//! Both take the misfit in the Euclidean norm (metres), not as `χ² = Σ rᵢᵀΣᵢ⁻¹rᵢ`
+//! against its expectation 3m. The weighted form gives the lateral directions, whose
+//! stereo σ is ~10× below the viewing axis's, 100× the weight, and there the errors the
+//! stereo model leaves out (the head's own motion, which the ear's landmarks cannot
+//! separate, 0.07–0.18 mm on the phantom; CT centroid quantisation) are as large as σ
+//! itself, so its expectation 3m is wrong and the rule over- or under-fits with the
+//! weighting (measured on the phantom: 4/9 and 5/9 frames within 1.5× of the best θ,
+//! against 9/9 for the Euclidean form; BENCHMARKS.md). The Euclidean misfit is dominated
+//! by the viewing-axis noise, beside which those errors are small.
 
 // `!(x > 0.0)` is deliberate: it rejects NaN as well.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -206,6 +240,160 @@ pub fn select_theta(
     })
 }
 
+/// Result of [`discrepancy_theta`] and [`min_risk_theta`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NoiseRuleChoice {
+    /// Chosen θ.
+    pub theta: f64,
+    /// The misfit (discrepancy) or the risk estimate (predictive risk) at θ.
+    pub value: f64,
+    /// True when θ is the sweep's lowest (the least deformed fit of the sweep).
+    pub at_lower_end: bool,
+    /// True when θ is the sweep's highest (the risk still fell there).
+    pub at_upper_end: bool,
+}
+
+fn check_sweep(rule: &str, thetas: &[f64], values: &[f64], what: &str) -> Result<()> {
+    let n = thetas.len();
+    if n < 3 || values.len() != n {
+        return Err(DeformError::Invalid(format!(
+            "{rule}: {n} θ values and {} {what} values (need equal, ≥ 3)",
+            values.len()
+        )));
+    }
+    if thetas.windows(2).any(|w| !(w[1] > w[0])) || !(thetas[0] > 0.0) {
+        return Err(DeformError::Invalid(format!(
+            "{rule}: θ values must be positive and increasing"
+        )));
+    }
+    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+        return Err(DeformError::Invalid(format!(
+            "{rule}: the {what} at θ = {:e} is not finite",
+            thetas[i]
+        )));
+    }
+    Ok(())
+}
+
+/// Morozov's discrepancy principle (module doc): the smallest θ with
+/// `misfit(θ) ≤ bound`. `thetas` increasing and positive, `misfit` its value at each
+/// (`‖r‖²`, m²), `misfit_at` evaluates it at any θ of the sweep's range (bisection).
+pub fn discrepancy_theta(
+    thetas: &[f64],
+    misfit: &[f64],
+    bound: f64,
+    mut misfit_at: impl FnMut(f64) -> Result<f64>,
+) -> Result<NoiseRuleChoice> {
+    let (chi2, target, chi2_at) = (misfit, bound, &mut misfit_at);
+    check_sweep("discrepancy rule", thetas, chi2, "misfit")?;
+    let n = thetas.len();
+    if !(target > 0.0 && target.is_finite()) {
+        return Err(DeformError::Invalid(format!(
+            "discrepancy rule: the bound must be positive and finite, got {target}"
+        )));
+    }
+    if chi2[0] <= target {
+        return Ok(NoiseRuleChoice {
+            theta: thetas[0],
+            value: chi2[0],
+            at_lower_end: true,
+            at_upper_end: false,
+        });
+    }
+    let Some(i) = chi2.iter().position(|&c| c <= target) else {
+        let least = chi2.iter().copied().fold(f64::INFINITY, f64::min);
+        return Err(DeformError::Invalid(format!(
+            "discrepancy rule: no θ up to {:e} brings the landmark misfit down to its noise \
+             bound {target:.4e} (least misfit of the sweep {least:.4e}); the landmarks cannot \
+             be matched within their error model: check the pixel noise σ, or use another rule",
+            thetas[n - 1]
+        )));
+    };
+    // Bisection in log θ: χ²(lo) > target ≥ χ²(hi).
+    let (mut lo, mut hi, mut chi2_hi) = (thetas[i - 1].ln(), thetas[i].ln(), chi2[i]);
+    while hi - lo > 1e-9 {
+        let mid = 0.5 * (lo + hi);
+        let c = chi2_at(mid.exp())?;
+        if !c.is_finite() {
+            return Err(DeformError::Invalid(format!(
+                "discrepancy rule: the misfit at θ = {:e} is not finite",
+                mid.exp()
+            )));
+        }
+        if c <= target {
+            (hi, chi2_hi) = (mid, c);
+        } else {
+            lo = mid;
+        }
+    }
+    Ok(NoiseRuleChoice {
+        theta: hi.exp(),
+        value: chi2_hi,
+        at_lower_end: false,
+        at_upper_end: false,
+    })
+}
+
+/// The θ minimising the predictive risk estimate (module doc): the least value of the
+/// sweep, refined by golden-section search in log θ between its two neighbours
+/// (`risk_at` evaluates the estimate at any θ of the sweep's range). At an end of the
+/// sweep that end is returned and flagged.
+pub fn min_risk_theta(
+    thetas: &[f64],
+    risk: &[f64],
+    mut risk_at: impl FnMut(f64) -> Result<f64>,
+) -> Result<NoiseRuleChoice> {
+    check_sweep("predictive-risk rule", thetas, risk, "risk estimate")?;
+    let n = thetas.len();
+    let i = (0..n)
+        .min_by(|&a, &b| risk[a].total_cmp(&risk[b]))
+        .expect("n ≥ 3");
+    if i == 0 || i == n - 1 {
+        return Ok(NoiseRuleChoice {
+            theta: thetas[i],
+            value: risk[i],
+            at_lower_end: i == 0,
+            at_upper_end: i == n - 1,
+        });
+    }
+    // Golden section on [ln θ_{i−1}, ln θ_{i+1}], which brackets a minimum.
+    let golden = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut a, mut b) = (thetas[i - 1].ln(), thetas[i + 1].ln());
+    let mut eval = |x: f64| -> Result<f64> {
+        let v = risk_at(x.exp())?;
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(DeformError::Invalid(format!(
+                "predictive-risk rule: the estimate at θ = {:e} is not finite",
+                x.exp()
+            )))
+        }
+    };
+    let (mut c, mut d) = (b - golden * (b - a), a + golden * (b - a));
+    let (mut fc, mut fd) = (eval(c)?, eval(d)?);
+    while b - a > 1e-6 {
+        if fc <= fd {
+            (b, d, fd) = (d, c, fc);
+            c = b - golden * (b - a);
+            fc = eval(c)?;
+        } else {
+            (a, c, fc) = (c, d, fd);
+            d = a + golden * (b - a);
+            fd = eval(d)?;
+        }
+    }
+    // The sweep's own least value stays the answer if the search found nothing lower.
+    let (x, v) = if fc <= fd { (c, fc) } else { (d, fd) };
+    let (theta, value) = if v <= risk[i] { (x.exp(), v) } else { (thetas[i], risk[i]) };
+    Ok(NoiseRuleChoice {
+        theta,
+        value,
+        at_lower_end: false,
+        at_upper_end: false,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -243,6 +431,59 @@ mod tests {
                 (sel.theta / exact).log10().abs()
             );
         }
+    }
+
+    /// The risk (ln θ − ln θc)² + 3 has its minimum at θc exactly; monotone risks end
+    /// at the sweep's ends, flagged.
+    #[test]
+    fn predictive_risk_minimum_is_found_between_sweep_points() {
+        let thetas = log_sweep(1e-3, 1e6, 64).unwrap();
+        for tc in [0.0173, 2.5, 4.4e4] {
+            let risk = |t: f64| (t.ln() - f64::ln(tc)).powi(2) + 3.0;
+            let sampled: Vec<f64> = thetas.iter().map(|&t| risk(t)).collect();
+            let c = min_risk_theta(&thetas, &sampled, |t| Ok(risk(t))).unwrap();
+            assert!((c.theta / tc - 1.0).abs() < 1e-5, "{} vs {tc}", c.theta);
+            assert!(!c.at_lower_end && !c.at_upper_end && (c.value - 3.0).abs() < 1e-9);
+        }
+        let rising: Vec<f64> = thetas.iter().map(|t| t.ln()).collect();
+        let c = min_risk_theta(&thetas, &rising, |_| unreachable!()).unwrap();
+        assert!(c.at_lower_end && c.theta == thetas[0]);
+        let falling: Vec<f64> = rising.iter().map(|v| -v).collect();
+        let c = min_risk_theta(&thetas, &falling, |_| unreachable!()).unwrap();
+        assert!(c.at_upper_end && c.theta == thetas[63]);
+        let mut bad = rising.clone();
+        bad[3] = f64::INFINITY;
+        assert!(min_risk_theta(&thetas, &bad, |t| Ok(t)).is_err());
+    }
+
+    /// A misfit a/(1 + θ/θc) + b crosses the bound T at θc·(a/(T − b) − 1) exactly.
+    #[test]
+    fn discrepancy_finds_the_analytic_crossing() {
+        let thetas = log_sweep(1e-3, 1e6, 64).unwrap();
+        let (a, b, tc) = (120.0, 20.0, 3.0);
+        let chi2 = |t: f64| a / (1.0 + t / tc) + b;
+        let sampled: Vec<f64> = thetas.iter().map(|&t| chi2(t)).collect();
+        for target in [30.0, 60.0, 130.0] {
+            let d = discrepancy_theta(&thetas, &sampled, target, |t| Ok(chi2(t))).unwrap();
+            let exact = tc * (a / (target - b) - 1.0);
+            assert!(!d.at_lower_end);
+            assert!((d.theta / exact - 1.0).abs() < 1e-8, "{} vs {exact}", d.theta);
+            assert!(d.value <= target && (d.value - target).abs() < 1e-6 * target);
+        }
+        // Already consistent at the lowest θ: returned as is, flagged.
+        let d = discrepancy_theta(&thetas, &sampled, 150.0, |_| unreachable!()).unwrap();
+        assert!(d.at_lower_end && d.theta == thetas[0]);
+        // Never consistent: an error that says why.
+        let e = discrepancy_theta(&thetas, &sampled, 19.0, |t| Ok(chi2(t)))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("cannot be matched") && e.contains("σ"), "{e}");
+        // Bad input.
+        assert!(discrepancy_theta(&thetas, &sampled[1..], 30.0, |t| Ok(chi2(t))).is_err());
+        assert!(discrepancy_theta(&thetas, &sampled, f64::NAN, |t| Ok(chi2(t))).is_err());
+        let mut bad = sampled.clone();
+        bad[5] = f64::NAN;
+        assert!(discrepancy_theta(&thetas, &bad, 30.0, |t| Ok(chi2(t))).is_err());
     }
 
     #[test]

@@ -801,3 +801,62 @@ fn landmark_space_is_bit_identical_across_thread_counts() {
         );
     }
 }
+
+/// `tr(A(θ)Σ)` from the prepared sweep equals the trace formed from the dense influence
+/// matrix `A` (column j = H_s U for the unit displacement e_j, each by the reference full
+/// solve), for identity and random SPD weights and a random SPD Σ.
+#[test]
+fn influence_trace_matches_the_dense_influence_matrix() {
+    let (_, mesh, k, sel) = model();
+    let ls = LandmarkSpace::build(&mesh, &k, &sel, LandmarkSpaceParams::default()).unwrap();
+    let order = nested_dissection_dofs(&mesh);
+    let mut rng = Rng(23);
+    let seen = vec![0, 2, 3, 5, 7];
+    let elements: Vec<usize> = seen.iter().map(|&r| sel.elements[r]).collect();
+    let sub = LandmarkSelection::from_elements(&mesh, &elements).unwrap();
+    let ms = 3 * seen.len();
+    let Weights::Blocks(sigma) = random_spd(&mut rng, seen.len()) else {
+        unreachable!()
+    };
+    for (name, s) in [
+        ("S = I", Weights::Identity),
+        ("random SPD", random_spd(&mut rng, seen.len())),
+    ] {
+        let sw = ls.prepare_subset(&seen, &s).unwrap();
+        let p = sw.noise_projections(&sigma).unwrap();
+        for theta in [1e-3, 1.0, 1e3] {
+            // A[i][j] = (H_s U(e_j))_i.
+            let mut a = vec![vec![0.0; ms]; ms];
+            for j in 0..ms {
+                let mut e = vec![0.0; ms];
+                e[j] = 1.0;
+                let u = solve_full(&k, &sub, &s, &e, theta, Some(&order), Par::Seq).unwrap();
+                let mut hs = vec![0.0; ms];
+                sub.apply(&u, &mut hs);
+                for i in 0..ms {
+                    a[i][j] = hs[i];
+                }
+            }
+            // tr(AΣ) = Σ_i Σ_j A[i][j] Σ[j][i], Σ block diagonal.
+            let mut dense = 0.0;
+            for i in 0..ms {
+                for j in 0..ms {
+                    if i / 3 == j / 3 {
+                        dense += a[i][j] * sigma[j / 3][j % 3][i % 3];
+                    }
+                }
+            }
+            let fast = sw.influence_trace(theta, &p);
+            eprintln!("{name} θ = {theta:e}: tr(AΣ) {fast:.10} vs dense {dense:.10}");
+            assert!(
+                (fast - dense).abs() <= 1e-8 * dense.abs(),
+                "{name} θ = {theta}: {fast} vs {dense}"
+            );
+        }
+    }
+    assert!(ls
+        .prepare_subset(&seen, &Weights::Identity)
+        .unwrap()
+        .noise_projections(&sigma[1..])
+        .is_err());
+}

@@ -41,9 +41,14 @@ pub struct Args {
     /// Landmark weights: identity, or the stereo covariances (eq. 3.51).
     #[arg(long, value_enum, default_value = "identity")]
     pub weighting: Weighting,
-    /// `auto` (the threshold rule of thesis ch. 4) or a value of θ.
+    /// `auto` (the threshold rule of thesis ch. 4), `discrepancy` (the smallest θ whose
+    /// landmark misfit is down to the stereo noise), `upre` (the θ of least estimated
+    /// landmark prediction error) or a value of θ.
     #[arg(long, default_value = "auto")]
     pub theta: ThetaRule,
+    /// Discrepancy rule: the misfit Σ‖rᵢ‖² must fall to τ·Σ tr Σᵢ (stereo covariances).
+    #[arg(long, default_value_t = 1.0)]
+    pub discrepancy_tau: f64,
     /// θ sweep `LOW,HIGH` (log-spaced).
     #[arg(long, default_value = "1e-3,1e6")]
     pub theta_range: String,
@@ -89,6 +94,8 @@ struct FrameRow {
     theta: f64,
     rms_landmarks_m: f64,
     smoothness: f64,
+    /// √(tr Σ / m): the RMS to the landmarks the true shape would have (stereo noise).
+    noise_rms_m: f64,
     landmarks_seen: usize,
     #[serde(skip_serializing_if = "Option::is_none")]
     truth_rms_m: Option<f64>,
@@ -125,6 +132,7 @@ pub fn run(a: Args) -> Result<()> {
             measure: a.measure,
             weighting: a.weighting,
             threshold: a.threshold,
+            discrepancy_tau: a.discrepancy_tau,
             reference_frame: a.reference_frame,
             pixel_sigma_px: a.pixel_sigma_px,
             antitragus_top_mm: a.antitragus_top_mm,
@@ -177,6 +185,7 @@ pub fn run(a: Args) -> Result<()> {
             theta: r.theta,
             rms_landmarks_m: r.rms_landmarks_m,
             smoothness: r.smoothness,
+            noise_rms_m: r.noise_rms_m,
             landmarks_seen: r.landmarks_seen,
             truth_rms_m: r.truth_rms_m,
             truth_max_m: r.truth_max_m,
@@ -193,7 +202,7 @@ pub fn run(a: Args) -> Result<()> {
         return Ok(());
     }
     println!("pinna fit → {}", a.out.display());
-    println!("  frame  landmarks  θ          RMS mm  smoothness  truth RMS mm  truth max mm  best θ     best RMS mm");
+    println!("  frame  landmarks  θ          RMS mm  noise mm  smoothness  truth RMS mm  truth max mm  best θ     best RMS mm");
     let mm = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{:.3}", x * 1e3));
     for r in &rows {
         if let Some(why) = &r.skipped {
@@ -201,11 +210,12 @@ pub fn run(a: Args) -> Result<()> {
             continue;
         }
         println!(
-            "  {:>5}  {:>9}  {:<9.3e}  {:>6.3}  {:<10.4e}  {:>12}  {:>12}  {:<9}  {:>11}",
+            "  {:>5}  {:>9}  {:<9.3e}  {:>6.3}  {:>8.3}  {:<10.4e}  {:>12}  {:>12}  {:<9}  {:>11}",
             r.frame,
             r.landmarks_seen,
             r.theta,
             r.rms_landmarks_m * 1e3,
+            r.noise_rms_m * 1e3,
             r.smoothness,
             mm(r.truth_rms_m),
             mm(r.truth_max_m),

@@ -81,26 +81,38 @@ enum AutoOrNumber {
     Text(String),
 }
 
-/// θ rule: `"auto"` (the 25 % rule of thesis ch. 4) or a fixed value.
+/// θ rule: `"auto"` (the 25 % rule of thesis ch. 4), `"discrepancy"` (Morozov's
+/// discrepancy principle on the stereo error model), `"upre"` (least unbiased
+/// predictive risk; both in `deform::select`) or a fixed value.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub enum ThetaRule {
     Auto,
+    Discrepancy,
+    Upre,
     Fixed(f64),
+}
+
+impl ThetaRule {
+    fn parse(raw: AutoOrNumber, key: &str) -> std::result::Result<Self, String> {
+        match raw {
+            AutoOrNumber::Text(s) if s == "discrepancy" => Ok(ThetaRule::Discrepancy),
+            AutoOrNumber::Text(s) if s == "upre" => Ok(ThetaRule::Upre),
+            other => auto_or_number(other, key, "\"discrepancy\", \"upre\" or a positive number")
+                .map(|v| v.map_or(ThetaRule::Auto, ThetaRule::Fixed)),
+        }
+    }
 }
 
 impl<'de> Deserialize<'de> for ThetaRule {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
-        auto_or_number(AutoOrNumber::deserialize(d)?, "theta", "a positive number")
-            .map(|v| v.map_or(ThetaRule::Auto, ThetaRule::Fixed))
-            .map_err(serde::de::Error::custom)
+        ThetaRule::parse(AutoOrNumber::deserialize(d)?, "theta").map_err(serde::de::Error::custom)
     }
 }
 
 impl std::str::FromStr for ThetaRule {
     type Err = String;
     fn from_str(s: &str) -> std::result::Result<Self, String> {
-        auto_or_number(AutoOrNumber::Text(s.into()), "--theta", "a positive number")
-            .map(|v| v.map_or(ThetaRule::Auto, ThetaRule::Fixed))
+        ThetaRule::parse(AutoOrNumber::Text(s.into()), "--theta")
     }
 }
 
@@ -166,6 +178,8 @@ pub struct FitSection {
     pub weighting: Weighting,
     /// Normalised-smoothness level that picks θ (thesis: 0.25).
     pub threshold: f64,
+    /// Discrepancy rule: θ is the smallest with Σ‖rᵢ‖² ≤ τ·Σ tr Σᵢ (default τ = 1).
+    pub discrepancy_tau: f64,
     /// Sweep range of θ, `[low, high]`.
     pub theta_range: [f64; 2],
     /// Number of log-spaced θ values.
@@ -196,6 +210,7 @@ impl Default for FitSection {
             measure: Measure::Energy,
             weighting: Weighting::Identity,
             threshold: 0.25,
+            discrepancy_tau: 1.0,
             theta_range: [1e-3, 1e6],
             theta_count: 64,
             reference_frame: 0,
@@ -464,13 +479,19 @@ pub fn check_fit(fit: &FitSection, config: &Path) -> Result<FitSection> {
     let c = config.display();
     if let ThetaRule::Fixed(t) = fit.theta {
         if !(t > 0.0 && t.is_finite()) {
-            bail!("{c}: fit.theta = {t}: expected \"auto\" or a positive number");
+            bail!("{c}: fit.theta = {t}: expected \"auto\", \"discrepancy\", \"upre\" or a positive number");
         }
     }
     if !(fit.threshold > 0.0 && fit.threshold < 1.0) {
         bail!(
             "{c}: fit.threshold = {}: expected a fraction in (0, 1), e.g. 0.25 (not a percentage)",
             fit.threshold
+        );
+    }
+    if !(fit.discrepancy_tau > 0.0 && fit.discrepancy_tau.is_finite()) {
+        bail!(
+            "{c}: fit.discrepancy_tau = {}: expected a positive factor on the noise bound Σ tr Σᵢ (default 1)",
+            fit.discrepancy_tau
         );
     }
     let [lo, hi] = fit.theta_range;
@@ -654,11 +675,24 @@ mod tests {
         assert_eq!(f.theta, ThetaRule::Auto);
         let f: FitSection = toml::from_str("theta = 12.5").unwrap();
         assert_eq!(f.theta, ThetaRule::Fixed(12.5));
-        assert!(toml::from_str::<FitSection>("theta = \"soon\"").is_err());
+        let f: FitSection = toml::from_str("theta = \"discrepancy\"").unwrap();
+        assert_eq!(f.theta, ThetaRule::Discrepancy);
+        assert_eq!("discrepancy".parse::<ThetaRule>(), Ok(ThetaRule::Discrepancy));
+        assert_eq!("upre".parse::<ThetaRule>(), Ok(ThetaRule::Upre));
+        let e = toml::from_str::<FitSection>("theta = \"soon\"")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("discrepancy"), "{e}");
         let bad = FitSection {
             theta: ThetaRule::Fixed(-1.0),
             ..FitSection::default()
         };
         assert!(check_fit(&bad, Path::new("c.toml")).is_err());
+        let bad = FitSection {
+            discrepancy_tau: 0.0,
+            ..FitSection::default()
+        };
+        let e = check_fit(&bad, Path::new("c.toml")).unwrap_err().to_string();
+        assert!(e.contains("fit.discrepancy_tau"), "{e}");
     }
 }

@@ -28,6 +28,15 @@
 //!   neighbourhood): the mean of 50 000 per-vertex values estimates the full mean far
 //!   below the variation the 25 % rule reads, and the same vertices serve every θ, so
 //!   the curve stays smooth (BENCHMARKS.md compares the chosen θ with all vertices).
+//! * **Two rules from the stereo error model** beside the thesis's 25 % rule (`"auto"`,
+//!   the default; `deform::select` module doc): `fit.theta = "discrepancy"`, the
+//!   smallest θ (refined by bisection) whose landmark misfit `Σ‖rᵢ‖²` is at most
+//!   `τ·Σ tr Σᵢ`, and `"upre"`, the θ minimising the unbiased estimate
+//!   `Σ‖rᵢ‖² + 2 tr(AΣ) − tr Σ` of the landmark prediction error. Σᵢ is the stereo
+//!   covariance in the CT frame (`fit.pixel_sigma_px`, not normalised), whatever the
+//!   fit's weighting. Neither reads the smoothness measure (still computed and
+//!   reported); the record holds `noise_rms_m = √(tr Σ / m)`, the RMS to the landmarks
+//!   that the true shape would have, and the curve the risk estimate at every θ.
 //! * **Optionally, each frame's rigid motion is taken out first**
 //!   (`fit.separate_rigid_motion`, `pinna fit --separate-rigid-motion true`; off by
 //!   default, as in the thesis). Linear elasticity represents a rotation by ψ only
@@ -59,7 +68,7 @@ use deform::quality::{CurvatureStencil, Neighbourhood};
 use deform::registration::{
     landmark_displacements, separate_rigid_motion, Displacements, RigidTransform,
 };
-use deform::select::{log_sweep, select_theta, SelectParams};
+use deform::select::{discrepancy_theta, log_sweep, min_risk_theta, select_theta, SelectParams};
 use deform::smallmat::{add, dist, mul, mul_v, sub, transpose, M3, V3};
 use deform::surface::{
     align_principal, boundary_triangles, marching_surface, plane_sweep, AlignParams, EmbeddedBasis,
@@ -100,6 +109,9 @@ pub struct ThetaCurve {
     pub threshold: f64,
     /// RMS distance to the true nodes per θ (with ground truth).
     pub truth_rms_m: Option<Vec<f64>>,
+    /// Unbiased estimate of the landmark prediction error Σ‖yᵢ − (HU_true)ᵢ‖² per θ, m².
+    #[serde(default, deserialize_with = "nan_as_null::many")]
+    pub predictive_risk_m2: Vec<f64>,
 }
 
 /// What the fit of one frame gave (stored as the fit task's record).
@@ -114,6 +126,9 @@ pub struct FitRecord {
     pub rms_landmarks_m: f64,
     #[serde(deserialize_with = "nan_as_null::one")]
     pub smoothness: f64,
+    /// √(tr Σ / m): the RMS to the landmarks expected of the true shape (stereo noise).
+    #[serde(default = "nan", deserialize_with = "nan_as_null::one")]
+    pub noise_rms_m: f64,
     pub landmarks_seen: usize,
     /// Ear-canal point moved with the fitted shape (the acoustic source), m.
     pub source_m: [f64; 3],
@@ -130,6 +145,10 @@ pub struct FitRecord {
     pub build_seconds: f64,
     #[serde(default)]
     pub selection_seconds: f64,
+}
+
+fn nan() -> f64 {
+    f64::NAN
 }
 
 enum SmoothnessMeasure {
@@ -177,6 +196,32 @@ struct SharedSpace {
     /// The curvature surface's vertices as `p + Bg` (curvature measure).
     embedded: Option<EmbeddedBasis>,
     seconds: f64,
+}
+
+/// One frame's fit, prepared: its weights on the seen landmarks, their displacements
+/// (in the shared space's order), the frame's rigid motion, and the noise model.
+struct FrameSubset {
+    sweep: SweepWeights,
+    d: Vec<f64>,
+    motion: RigidTransform,
+    /// `p_k` of `SweepWeights::influence_trace` for those covariances, and tr Σ (m²).
+    noise_projections: Vec<f64>,
+    trace_covariance: f64,
+}
+
+impl FrameSubset {
+    /// The misfit `Σ‖rᵢ‖²` (m²) of an evaluation with this RMS.
+    fn misfit(&self, rms_landmarks_m: f64) -> f64 {
+        self.sweep.seen().len() as f64 * rms_landmarks_m.powi(2)
+    }
+
+    /// The unbiased estimate of the landmark prediction error `E‖y_s(θ) − H_sU_true‖²`
+    /// (m²): `‖r‖² + 2 tr(A(θ)Σ) − tr Σ`, from the RMS of the last evaluation at θ.
+    fn predictive_risk(&self, theta: f64, rms_landmarks_m: f64) -> f64 {
+        self.misfit(rms_landmarks_m)
+            + 2.0 * self.sweep.influence_trace(theta, &self.noise_projections)
+            - self.trace_covariance
+    }
 }
 
 /// The part of the ear above the antitragus, as a predicate on CT-frame points.
@@ -355,11 +400,7 @@ impl<'a> FitContext<'a> {
     /// with its weights, its displacements in that order, and the frame's rigid motion
     /// (identity unless `fit.separate_rigid_motion`; then the displacements are the
     /// residuals in the moving frame, module doc).
-    fn frame_subset(
-        &self,
-        shared: &SharedSpace,
-        index: usize,
-    ) -> Result<(SweepWeights, Vec<f64>, RigidTransform)> {
+    fn frame_subset(&self, shared: &SharedSpace, index: usize) -> Result<FrameSubset> {
         let fd = &self.displacements.frames[index];
         let mut rows: Vec<(usize, usize)> = fd
             .landmarks
@@ -388,18 +429,23 @@ impl<'a> FitContext<'a> {
         } else {
             RigidTransform::identity()
         };
+        let covariances: Vec<M3> = rows
+            .iter()
+            .map(|&(_, i)| rotate_to_ct(&motion.rotation, &self.covariances_ct[index][i]))
+            .collect();
         let weights = match self.fit.weighting {
             Weighting::Identity => Weights::Identity,
-            Weighting::Covariance => {
-                let covs: Vec<M3> = rows
-                    .iter()
-                    .map(|&(_, i)| rotate_to_ct(&motion.rotation, &self.covariances_ct[index][i]))
-                    .collect();
-                normalised_inverse_covariances(&covs)?
-            }
+            Weighting::Covariance => normalised_inverse_covariances(&covariances)?,
         };
         let sweep = shared.space.prepare_subset(&seen, &weights)?;
-        Ok((sweep, d, motion))
+        let noise_projections = sweep.noise_projections(&covariances)?;
+        Ok(FrameSubset {
+            sweep,
+            d,
+            motion,
+            noise_projections,
+            trace_covariance: covariances.iter().map(|c| c[0][0] + c[1][1] + c[2][2]).sum(),
+        })
     }
 
     /// Smoothness of the fit `U = Φg`: the energy `gᵀ(ΦᵀK_srfΦ)g`, or the mean k_max
@@ -476,6 +522,7 @@ impl<'a> FitContext<'a> {
                 theta: f64::NAN,
                 rms_landmarks_m: f64::NAN,
                 smoothness: f64::NAN,
+                noise_rms_m: f64::NAN,
                 landmarks_seen: self.observed[index],
                 source_m: self.cycle.ear_canal_m,
                 truth_rms_m: None,
@@ -492,9 +539,10 @@ impl<'a> FitContext<'a> {
         let (shared, build_seconds) = self.shared()?;
         let t_select = std::time::Instant::now();
         let ls = &shared.space;
-        let (sweep, d, motion) = self
+        let subset = self
             .frame_subset(shared, index)
             .with_context(|| format!("frame {frame}: its landmarks"))?;
+        let (sweep, d, motion) = (&subset.sweep, &subset.d, &subset.motion);
         let truth = match &self.cycle.truth {
             Some(path) => Some(self.truth_displacement(path, frame)?),
             None => None,
@@ -524,12 +572,13 @@ impl<'a> FitContext<'a> {
         let mut ws = Workspace::default();
         let mut u = vec![0.0; 3 * mesh.node_count()];
         let mut moved = Vec::new();
-        let (mut rms, mut truth_rms) = (Vec::new(), Vec::new());
+        let (mut rms, mut truth_rms, mut risk) = (Vec::new(), Vec::new(), Vec::new());
         // The coefficients g(θ) of every θ, column by column, for one smoothness pass.
         let mut coefficients = Vec::with_capacity(self.thetas.len() * ls.landmark_count() * 3);
         for &t in &self.thetas {
-            let ev = ls.evaluate_sweep(t, &sweep, &d, &mut ws)?;
+            let ev = ls.evaluate_sweep(t, sweep, d, &mut ws)?;
             rms.push(ev.rms_landmarks_m);
+            risk.push(subset.predictive_risk(t, ev.rms_landmarks_m));
             coefficients.extend_from_slice(&ws.g);
             if let Some(d) = &distance {
                 truth_rms.push(d.rms(&ws.g));
@@ -553,8 +602,27 @@ impl<'a> FitContext<'a> {
                     })?;
                 (s.theta, s.normalised, s.fitted)
             }
+            ThetaRule::Discrepancy => {
+                let misfit: Vec<f64> = rms.iter().map(|&r| subset.misfit(r)).collect();
+                let bound = self.fit.discrepancy_tau * subset.trace_covariance;
+                let c = discrepancy_theta(&self.thetas, &misfit, bound, |t| {
+                    Ok(subset.misfit(ls.evaluate_sweep(t, sweep, d, &mut ws)?.rms_landmarks_m))
+                })
+                .with_context(|| {
+                    format!("frame {frame}: θ by the discrepancy rule (fit.discrepancy_tau, `pinna fit --discrepancy-tau`)")
+                })?;
+                (c.theta, Vec::new(), Vec::new())
+            }
+            ThetaRule::Upre => {
+                let c = min_risk_theta(&self.thetas, &risk, |t| {
+                    let ev = ls.evaluate_sweep(t, sweep, d, &mut ws)?;
+                    Ok(subset.predictive_risk(t, ev.rms_landmarks_m))
+                })
+                .with_context(|| format!("frame {frame}: θ by the predictive-risk rule"))?;
+                (c.theta, Vec::new(), Vec::new())
+            }
         };
-        let ev = ls.evaluate_sweep(theta, &sweep, &d, &mut ws)?;
+        let ev = ls.evaluate_sweep(theta, sweep, d, &mut ws)?;
         let smoothness = self.smoothness(shared, &ws.g, &mut moved)?;
         ls.displacement(&ws.g, &mut u);
         let canal_moving = add(
@@ -588,6 +656,7 @@ impl<'a> FitContext<'a> {
             theta,
             rms_landmarks_m: ev.rms_landmarks_m,
             smoothness,
+            noise_rms_m: (subset.trace_covariance / sweep.seen().len() as f64).sqrt(),
             landmarks_seen: sweep.seen().len(),
             source_m: motion.apply(canal_moving),
             truth_rms_m,
@@ -602,6 +671,7 @@ impl<'a> FitContext<'a> {
                 fitted,
                 threshold: self.fit.threshold,
                 truth_rms_m: distance.is_some().then_some(truth_rms),
+                predictive_risk_m2: risk,
             }),
             build_seconds,
             selection_seconds: t_select.elapsed().as_secs_f64(),
@@ -677,6 +747,7 @@ mod tests {
             theta: f64::NAN,
             rms_landmarks_m: f64::NAN,
             smoothness: f64::NAN,
+            noise_rms_m: f64::NAN,
             landmarks_seen: 2,
             source_m: [0.0; 3],
             truth_rms_m: None,
@@ -691,6 +762,7 @@ mod tests {
                 fitted: vec![],
                 threshold: 0.25,
                 truth_rms_m: None,
+                predictive_risk_m2: vec![],
             }),
             build_seconds: 1.0,
             selection_seconds: 2.0,

@@ -73,6 +73,67 @@ impl SweepWeights {
     pub fn theta_scale(&self) -> f64 {
         self.scale
     }
+
+    /// The noise projections `p_k` of [`SweepWeights::influence_trace`] for the
+    /// data covariances `cov` (one 3×3 block per seen landmark, m²).
+    ///
+    /// The fit maps the seen displacements to `y_s = A(Θ) D` with the influence matrix
+    /// `A = L⁻ᵀ V Λ Vᵀ Lᵀ`, `Λ = diag(Θ/(μ_k + Θ))` (module doc), so
+    /// `tr(AΣ) = Σ_k Λ_k p_k` with `p_k = [Vᵀ (LᵀΣL⁻ᵀ) V]_kk`; `LᵀΣL⁻ᵀ` is block
+    /// diagonal, so each `p_k` costs 3 l_s block products.
+    pub fn noise_projections(&self, cov: &[[[f64; 3]; 3]]) -> Result<Vec<f64>> {
+        let ls = self.seen.len();
+        if cov.len() != ls {
+            return Err(FitError::DimensionMismatch {
+                what: "covariance blocks".into(),
+                expected: ls,
+                got: cov.len(),
+            }
+            .into());
+        }
+        let ms = 3 * ls;
+        // B_r = L_rᵀ Σ_r L_r⁻ᵀ.
+        let blocks: Vec<[[f64; 3]; 3]> = self
+            .l_blocks
+            .iter()
+            .zip(cov)
+            .map(|(l, c)| {
+                let linv = crate::landmark_selection::inverse3(l);
+                let mut b = [[0.0; 3]; 3];
+                for i in 0..3 {
+                    for j in 0..3 {
+                        b[i][j] = (0..3)
+                            .flat_map(|p| (0..3).map(move |q| (p, q)))
+                            .map(|(p, q)| l[p][i] * c[p][q] * linv[j][q])
+                            .sum();
+                    }
+                }
+                b
+            })
+            .collect();
+        let mut p = vec![0.0; ms];
+        for (r, b) in blocks.iter().enumerate() {
+            for (k, pk) in p.iter_mut().enumerate() {
+                let v = [0, 1, 2].map(|a| self.v[(3 * r + a) * ms + k]);
+                *pk += (0..3)
+                    .map(|i| v[i] * (0..3).map(|j| b[i][j] * v[j]).sum::<f64>())
+                    .sum::<f64>();
+            }
+        }
+        Ok(p)
+    }
+
+    /// `tr(A(θ)Σ) = Σ_k Θ/(μ_k + Θ) p_k` for projections from
+    /// [`SweepWeights::noise_projections`]: the degrees of freedom the fit spends on
+    /// the noise (the rigid modes, μ = 0, count in full).
+    pub fn influence_trace(&self, theta: f64, projections: &[f64]) -> f64 {
+        let big = theta * self.scale;
+        self.mu
+            .iter()
+            .zip(projections)
+            .map(|(&mu, &p)| big / (mu + big) * p)
+            .sum()
+    }
 }
 
 /// The dofs (3r, 3r+1, 3r+2) of landmarks `r`.
