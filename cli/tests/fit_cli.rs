@@ -200,3 +200,117 @@ fn fit_reports_frames_scores_truth_and_explains_bad_input() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `--theta discrepancy` and `--theta upre` (θ from the stereo error model): each
+/// frame's noise RMS √(tr Σ / m) equals the one computed here from `pinna stereo
+/// triangulate` on that frame's pixels; the discrepancy θ puts the landmark RMS on it
+/// (or is the sweep's lowest θ, already below it); τ large gives the lowest θ
+/// everywhere, τ tiny cannot be met and is refused; the predictive-risk θ is at the
+/// least risk of its sweep.
+#[test]
+fn noise_model_rules_choose_theta_from_the_landmark_misfit() {
+    let dir: PathBuf = std::env::temp_dir().join(format!("pinna-fit-noise-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let ph = dir.join("ph");
+    let o = pinna()
+        .args(["phantom", "--voxel-mm", "0.4", "--instants", "3", "--out"])
+        .arg(&ph)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (obs, cal) = (ph.join("observations.csv"), ph.join("calibration.json"));
+    let truth = ph.join("truth.h5");
+    let run = |out: &str, extra: &[&str]| {
+        let args = [&["--truth", truth.to_str().unwrap()][..], extra].concat();
+        fit(&ph, &obs, &cal, &dir.join(out), &args)
+    };
+    let frames_of = |o: &Output| -> Vec<serde_json::Value> {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        v["frames"].as_array().unwrap().clone()
+    };
+    // √(mean tr Σᵢ) per frame from the triangulated covariances (rotation invariant).
+    let text = std::fs::read_to_string(&obs).unwrap();
+    let seen_ids: std::collections::HashSet<String> =
+        std::fs::read_to_string(ph.join("correspondence.csv"))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(1).unwrap().trim().to_string())
+            .collect();
+    let noise_of = |frame: usize| -> f64 {
+        let rows: Vec<&str> = text
+            .lines()
+            .skip(1)
+            .filter(|l| l.split(',').next().unwrap().parse::<usize>().unwrap() == frame)
+            .filter(|l| seen_ids.contains(l.split(',').nth(1).unwrap()))
+            .collect();
+        let px = dir.join(format!("px{frame}.csv"));
+        let body: Vec<String> = rows
+            .iter()
+            .map(|l| l.splitn(2, ',').nth(1).unwrap().to_string())
+            .collect();
+        std::fs::write(&px, format!("id,xl,yl,xr,yr\n{}\n", body.join("\n"))).unwrap();
+        let o = pinna()
+            .args(["stereo", "triangulate", "--json", "--calibration"])
+            .arg(&cal)
+            .arg("--pixels")
+            .arg(&px)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let pts = v["points"].as_array().unwrap();
+        let trace: f64 = pts
+            .iter()
+            .map(|p| (0..3).map(|a| p["cov"][a][a].as_f64().unwrap()).sum::<f64>())
+            .sum();
+        (trace / pts.len() as f64).sqrt()
+    };
+
+    let disc = frames_of(&run("disc", &["--theta", "discrepancy"]));
+    assert_eq!(disc.len(), 3);
+    for f in &disc {
+        let noise = f["noise_rms_m"].as_f64().unwrap();
+        let expected = noise_of(f["frame"].as_u64().unwrap() as usize);
+        assert!((noise / expected - 1.0).abs() < 1e-9, "{noise} vs {expected}: {f}");
+        let (theta, rms) = (f["theta"].as_f64().unwrap(), f["rms_landmarks_m"].as_f64().unwrap());
+        if theta > 1.0001e-3 {
+            assert!(rms <= noise && rms > noise * (1.0 - 1e-6), "{f}");
+        } else {
+            assert!(rms <= noise, "{f}");
+        }
+    }
+    for f in frames_of(&run("disc-loose", &["--theta", "discrepancy", "--discrepancy-tau", "1e6"])) {
+        assert_eq!(f["theta"].as_f64().unwrap(), 1e-3, "{f}");
+    }
+    // Up to θ = 10⁻² the fit is nearly rigid: its misfit stays near tr Σ, far above
+    // 10⁻³ tr Σ.
+    let o = run(
+        "disc-tight",
+        &["--theta", "discrepancy", "--discrepancy-tau", "1e-3", "--theta-range", "1e-3,1e-2"],
+    );
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("discrepancy rule") && e.contains("cannot be matched"), "{e}");
+    assert!(!dir.join("disc-tight/fit.json").exists());
+    let o = run("disc-bad", &["--theta", "discrepancy", "--discrepancy-tau=0"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("discrepancy_tau"));
+
+    for f in frames_of(&run("upre", &["--theta", "upre"])) {
+        let n = f["frame"].as_u64().unwrap();
+        let task: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join(format!("upre/tasks/fit_f{n:03}.json"))).unwrap(),
+        )
+        .unwrap();
+        let curve = &task["record"]["curve"];
+        let thetas: Vec<f64> = serde_json::from_value(curve["thetas"].clone()).unwrap();
+        let risk: Vec<f64> = serde_json::from_value(curve["predictive_risk_m2"].clone()).unwrap();
+        let i = (0..risk.len()).min_by(|&a, &b| risk[a].total_cmp(&risk[b])).unwrap();
+        let theta = f["theta"].as_f64().unwrap();
+        let (lo, hi) = (thetas[i.saturating_sub(1)], thetas[(i + 1).min(thetas.len() - 1)]);
+        assert!(theta >= lo && theta <= hi, "θ {theta} outside [{lo}, {hi}]");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

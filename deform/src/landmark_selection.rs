@@ -7,7 +7,19 @@
 //! `3r + d` (landmark `r`, axis `d`), the value `1/8` in the columns `3·node + d` of the
 //! 8 nodes of landmark element `r` (eq. 3.17). `H` is never stored as a matrix: it is
 //! applied by gather ([`LandmarkSelection::apply`]) and scatter
-//! ([`LandmarkSelection::apply_transpose`]).
+//! ([`LandmarkSelection::apply_transpose_add`]).
+//!
+//! **Footprints** ([`LandmarkSelection::from_element_sets`]): a landmark may instead be
+//! the *mean* displacement of the centres of a set of elements, e.g. all voxels of its
+//! dot of contrast agent. Then row r holds `1/(8·N_r)` per node-and-element incidence
+//! (a node shared by several of the N_r elements counts that many times). Why: a point
+//! value is not a bounded functional on H¹ in 2-D or 3-D, so as the voxels shrink, a
+//! one-element H loads an ever smaller patch, and matching it costs ever less strain
+//! energy (the capacity of a point is zero): the fit can follow a landmark by a local
+//! dimple instead of moving the ear. Averaging over the dot keeps the loaded patch at
+//! the dot's physical size at every resolution, and it is what the camera sees: the
+//! dot's centre. The weights of a row sum to 1, so a rigid motion is reproduced at the
+//! row's weighted node centroid ([`LandmarkSelection::centres`]).
 //!
 //! Weights: `S = I` (eq. 3.24), or block-diagonal with the inverse 3×3 covariance
 //! `Σ_r⁻¹` of each stereo-triangulated landmark (eq. 3.51).
@@ -27,21 +39,38 @@ use crate::volume::Volume;
 /// Landmarks as mesh elements: the rows of `H`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LandmarkSelection {
-    /// Landmark element of each landmark.
+    /// Carrying element of each landmark (the first of its footprint).
     pub elements: Vec<usize>,
-    /// The 8 nodes of each landmark element (copied from the mesh).
-    pub nodes: Vec<[usize; 8]>,
-    /// Centre of each landmark element, metres (where `HU` is evaluated).
+    /// Row r of `H` per axis: (node, weight) pairs, nodes increasing, weights summing
+    /// to 1 (1/8 on the 8 nodes of one element).
+    pub rows: Vec<Vec<(usize, f64)>>,
+    /// Weighted node centroid of each row, metres (the element centre for one
+    /// element): where a rigid motion is evaluated.
     pub centres: Vec<[f64; 3]>,
     /// Number of mesh nodes `n` (H has `3n` columns).
     pub node_count: usize,
 }
 
 impl LandmarkSelection {
-    /// Landmarks given directly as element indices of `mesh`.
+    /// Landmarks given directly as element indices of `mesh` (eq. 3.17).
     pub fn from_elements(mesh: &HexMesh, elements: &[usize]) -> Result<Self> {
-        for (r, &e) in elements.iter().enumerate() {
-            if e >= mesh.element_count() {
+        let sets: Vec<Vec<usize>> = elements.iter().map(|&e| vec![e]).collect();
+        Self::from_element_sets(mesh, &sets)
+    }
+
+    /// Landmarks as footprints (module doc): row r is the mean displacement of the
+    /// centres of the elements `sets[r]` (non-empty; its first element is the carrying
+    /// one reported in [`LandmarkSelection::elements`]).
+    pub fn from_element_sets(mesh: &HexMesh, sets: &[Vec<usize>]) -> Result<Self> {
+        let mut rows = Vec::with_capacity(sets.len());
+        let mut centres = Vec::with_capacity(sets.len());
+        for (r, set) in sets.iter().enumerate() {
+            if set.is_empty() {
+                return Err(DeformError::Invalid(format!(
+                    "landmark {r}: its footprint has no elements"
+                )));
+            }
+            if let Some(&e) = set.iter().find(|&&e| e >= mesh.element_count()) {
                 return Err(FitError::LandmarkOutsideMesh {
                     landmark: r,
                     position: [f64::NAN; 3],
@@ -49,11 +78,32 @@ impl LandmarkSelection {
                 }
                 .into());
             }
+            let w = 1.0 / (8 * set.len()) as f64;
+            let mut row: Vec<(usize, f64)> = set
+                .iter()
+                .flat_map(|&e| mesh.elements[e].map(|p| (p, w)))
+                .collect();
+            row.sort_unstable_by_key(|&(p, _)| p);
+            row.dedup_by(|b, a| {
+                let same = a.0 == b.0;
+                if same {
+                    a.1 += b.1;
+                }
+                same
+            });
+            let mut c = [0.0; 3];
+            for &(p, w) in &row {
+                for d in 0..3 {
+                    c[d] += w * mesh.nodes[p][d];
+                }
+            }
+            rows.push(row);
+            centres.push(c);
         }
         let sel = LandmarkSelection {
-            elements: elements.to_vec(),
-            nodes: elements.iter().map(|&e| mesh.elements[e]).collect(),
-            centres: elements.iter().map(|&e| mesh.element_centre(e)).collect(),
+            elements: sets.iter().map(|s| s[0]).collect(),
+            rows,
+            centres,
             node_count: mesh.node_count(),
         };
         sel.check_geometry()?;
@@ -126,13 +176,9 @@ impl LandmarkSelection {
     pub fn apply(&self, u: &[f64], out: &mut [f64]) {
         assert_eq!(u.len(), 3 * self.node_count);
         assert_eq!(out.len(), 3 * self.len());
-        for (r, nodes) in self.nodes.iter().enumerate() {
+        for (r, row) in self.rows.iter().enumerate() {
             for d in 0..3 {
-                let mut s = 0.0;
-                for &p in nodes {
-                    s += u[3 * p + d];
-                }
-                out[3 * r + d] = 0.125 * s;
+                out[3 * r + d] = row.iter().map(|&(p, w)| w * u[3 * p + d]).sum();
             }
         }
     }
@@ -141,10 +187,10 @@ impl LandmarkSelection {
     pub fn apply_transpose_add(&self, y: &[f64], out: &mut [f64]) {
         assert_eq!(y.len(), 3 * self.len());
         assert_eq!(out.len(), 3 * self.node_count);
-        for (r, nodes) in self.nodes.iter().enumerate() {
-            for &p in nodes {
+        for (r, row) in self.rows.iter().enumerate() {
+            for &(p, w) in row {
                 for d in 0..3 {
-                    out[3 * p + d] += 0.125 * y[3 * r + d];
+                    out[3 * p + d] += w * y[3 * r + d];
                 }
             }
         }

@@ -32,6 +32,10 @@ pub struct CtLandmark {
     pub element_centre_m: [f64; 3],
     /// True when the centroid fell in air and the nearest solid voxel was taken.
     pub centroid_in_air: bool,
+    /// Elements of all the dot's voxels, increasing (its footprint,
+    /// `LandmarkSelection::from_element_sets`). Not serialised.
+    #[serde(skip)]
+    pub dot_elements: Vec<usize>,
 }
 
 /// The 26-connected components of landmark voxels, with centroids and elements.
@@ -58,6 +62,7 @@ pub fn extract_landmarks(volume: &Volume) -> Result<Vec<CtLandmark>> {
         stack.push(start);
         let mut sum = [0.0f64; 3];
         let mut count = 0usize;
+        let mut dot_elements = Vec::new();
         let mut bbox = ([usize::MAX; 3], [0usize; 3]);
         while let Some(v) = stack.pop() {
             let ijk = volume.ijk(v);
@@ -68,6 +73,7 @@ pub fn extract_landmarks(volume: &Volume) -> Result<Vec<CtLandmark>> {
                 bbox.1[d] = bbox.1[d].max(ijk[d]);
             }
             count += 1;
+            dot_elements.push(element_of[v]);
             let [i, j, k] = ijk;
             for dk in -1i64..=1 {
                 for dj in -1i64..=1 {
@@ -105,6 +111,10 @@ pub fn extract_landmarks(volume: &Volume) -> Result<Vec<CtLandmark>> {
             element: element_of[voxel],
             element_centre_m: volume.voxel_centre(volume.ijk(voxel)),
             centroid_in_air: in_air,
+            dot_elements: {
+                dot_elements.sort_unstable();
+                dot_elements
+            },
         });
     }
     Ok(out)
@@ -166,6 +176,7 @@ mod tests {
         let lm = extract_landmarks(&v).unwrap();
         assert_eq!(lm.len(), 2);
         assert_eq!(lm[0].voxel_count, 2);
+        assert_eq!(lm[0].dot_elements, vec![a, b]); // all voxels solid: element = voxel
         assert_eq!(lm[0].centroid_m, [2.0, 2.0, 2.0]); // mean of centres 1.5 and 2.5
         assert!(!lm[0].centroid_in_air);
         assert_eq!(lm[1].centroid_m, [5.5, 5.5, 5.5]);

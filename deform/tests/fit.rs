@@ -860,3 +860,101 @@ fn influence_trace_matches_the_dense_influence_matrix() {
         .noise_projections(&sigma[1..])
         .is_err());
 }
+
+/// Footprint landmarks (each the mean over its element and the solid voxels beside it
+/// along x and y): `upper_with_hts_h` equals the dense `K + αHᵀSH` (H formed column by
+/// column from `apply`), the landmark space equals the full solve, and a rigid motion of
+/// the landmarks is reproduced exactly.
+#[test]
+fn footprint_landmarks_widen_the_pattern_and_fit_exactly() {
+    let (v, mesh, k, _) = model();
+    let element_of = |ijk: [i64; 3]| -> Option<usize> {
+        if ijk.iter().zip(v.dims).any(|(&c, n)| c < 0 || c >= n as i64) {
+            return None;
+        }
+        let idx = v.index(ijk[0] as usize, ijk[1] as usize, ijk[2] as usize);
+        mesh.element_voxel.binary_search(&idx).ok()
+    };
+    let sets: Vec<Vec<usize>> = LANDMARK_VOXELS
+        .iter()
+        .map(|l| {
+            let l = l.map(|c| c as i64);
+            [[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]]
+                .iter()
+                .filter_map(|o| element_of([l[0] + o[0], l[1] + o[1], l[2] + o[2]]))
+                .collect()
+        })
+        .collect();
+    assert!(sets.iter().all(|s| s.len() >= 3));
+    let sel = LandmarkSelection::from_element_sets(&mesh, &sets).unwrap();
+    for row in &sel.rows {
+        assert!((row.iter().map(|r| r.1).sum::<f64>() - 1.0).abs() < 1e-14);
+    }
+    let (n, l) = (k.n, sel.len());
+    let mut rng = Rng(5);
+    let s = random_spd(&mut rng, l);
+    // Dense H (3l × n) and K + αHᵀSH.
+    let mut h = vec![vec![0.0; n]; 3 * l];
+    for j in 0..n {
+        let mut e = vec![0.0; n];
+        e[j] = 1.0;
+        let mut col = vec![0.0; 3 * l];
+        sel.apply(&e, &mut col);
+        for i in 0..3 * l {
+            h[i][j] = col[i];
+        }
+    }
+    let alpha = 0.37 * k.val.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let (cp, ri, va) = deform::fit::penalty::upper_with_hts_h(&k, &sel, &s, alpha);
+    let mut got = vec![vec![0.0; n]; n];
+    for c in 0..n {
+        assert!(ri[cp[c]..cp[c + 1]].windows(2).all(|w| w[0] < w[1]));
+        for p in cp[c]..cp[c + 1] {
+            got[ri[p]][c] = va[p];
+        }
+    }
+    let mut unit = vec![0.0; n];
+    let mut worst = 0.0f64;
+    for c in 0..n {
+        unit.iter_mut().for_each(|x| *x = 0.0);
+        unit[c] = 1.0;
+        let mut kc = vec![0.0; n];
+        k.mul_vec(&unit, &mut kc);
+        for r in 0..=c {
+            let mut hsh = 0.0;
+            for a in 0..l {
+                let blk = s.block(a);
+                for i in 0..3 {
+                    for j in 0..3 {
+                        hsh += h[3 * a + i][r] * blk[i][j] * h[3 * a + j][c];
+                    }
+                }
+            }
+            worst = worst.max((got[r][c] - (kc[r] + alpha * hsh)).abs());
+        }
+    }
+    assert!(worst <= 1e-12 * alpha, "upper_with_hts_h vs dense: {worst:e}");
+    assert!(ri.len() > k.upper_triangle().1.len(), "the footprints widen K's pattern");
+
+    let ls = LandmarkSpace::build(&mesh, &k, &sel, LandmarkSpaceParams::default()).unwrap();
+    let order = nested_dissection_dofs(&mesh);
+    let d = random_d(&mut rng, l);
+    for theta in [1e-3, 1.0, 1e3] {
+        let full = solve_full(&k, &sel, &s, &d, theta, Some(&order), Par::Seq).unwrap();
+        let fit = ls.solve(theta, &s, &d).unwrap();
+        let mut u = vec![0.0; n];
+        ls.displacement(&fit.g, &mut u);
+        let err = rel_max(&u, &full);
+        assert!(err <= 1e-8, "θ = {theta}: landmark space vs full solve {err:e}");
+    }
+    for mode in 0..6 {
+        let r: Vec<f64> = mesh.nodes.iter().flat_map(|&x| rigid_mode(mode, x)).collect();
+        let mut dr = vec![0.0; 3 * l];
+        sel.apply(&r, &mut dr);
+        let fit = ls.solve(1.0, &s, &dr).unwrap();
+        let mut u = vec![0.0; n];
+        ls.displacement(&fit.g, &mut u);
+        assert!(rel_max(&u, &r) < 1e-9, "mode {mode}: {:e}", rel_max(&u, &r));
+    }
+    assert!(LandmarkSelection::from_element_sets(&mesh, &[vec![0], vec![], vec![5]]).is_err());
+}

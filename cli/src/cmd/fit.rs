@@ -3,8 +3,8 @@
 //! shape at the chosen θ and at the sweep's best θ.
 
 use crate::pipeline::config::{
-    check_acoustics, check_fit, AcousticsSection, Antitragus, Cycle, FitSection, Job, Measure,
-    ThetaRule, Weighting,
+    check_acoustics, check_fit, AcousticsSection, Antitragus, Cycle, FitSection, Footprint, Job,
+    Measure, ThetaRule, Weighting,
 };
 use crate::pipeline::engine::{self, fit_id, CycleKeys, TaskKind};
 use crate::pipeline::fitting::FitRecord;
@@ -73,6 +73,10 @@ pub struct Args {
     /// thesis does.
     #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
     pub separate_rigid_motion: bool,
+    /// A landmark's model displacement: `element` (the element carrying the dot's
+    /// centroid, thesis eq. 3.17) or `dot` (the mean over all the dot's voxels).
+    #[arg(long, value_enum, default_value = "element")]
+    pub landmark_footprint: Footprint,
     /// Stereo pixel noise, standard deviation in pixels.
     #[arg(long, default_value_t = 1.0)]
     pub pixel_sigma_px: f64,
@@ -140,6 +144,7 @@ pub fn run(a: Args) -> Result<()> {
             theta_count: a.theta_count,
             curvature_max_vertices: a.curvature_max_vertices,
             separate_rigid_motion: a.separate_rigid_motion,
+            landmark_footprint: a.landmark_footprint,
             ..FitSection::default()
         },
         flags,

@@ -136,6 +136,16 @@ pub enum Weighting {
     Covariance,
 }
 
+/// What a landmark's model displacement `(HU)_r` is (`deform::landmark_selection`).
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Footprint {
+    /// The centre of the one element carrying the dot's centroid (thesis eq. 3.17).
+    Element,
+    /// The mean over the centres of all the dot's voxels.
+    Dot,
+}
+
 /// Where the smoothness is measured: above the antitragus.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub enum Antitragus {
@@ -201,6 +211,9 @@ pub struct FitSection {
     /// `pipeline::fitting` module doc). `false` (default) is the thesis: one
     /// registration, the whole displacement fitted by linear elasticity.
     pub separate_rigid_motion: bool,
+    /// Landmark model displacement: one element (thesis eq. 3.17, default) or the mean
+    /// over the dot's voxels.
+    pub landmark_footprint: Footprint,
 }
 
 impl Default for FitSection {
@@ -219,6 +232,7 @@ impl Default for FitSection {
             poisson_ratio: 0.3,
             curvature_max_vertices: 50_000,
             separate_rigid_motion: false,
+            landmark_footprint: Footprint::Element,
         }
     }
 }

@@ -37,6 +37,12 @@
 //!   fit's weighting. Neither reads the smoothness measure (still computed and
 //!   reported); the record holds `noise_rms_m = √(tr Σ / m)`, the RMS to the landmarks
 //!   that the true shape would have, and the curve the risk estimate at every θ.
+//! * **Landmark footprint** (`fit.landmark_footprint`, `pinna fit --landmark-footprint`):
+//!   `"element"` (default, thesis eq. 3.17) takes a landmark's model displacement at the
+//!   centre of the element carrying its dot's centroid; `"dot"` averages it over the
+//!   centres of all the dot's voxels, so the loaded patch keeps the dot's physical size
+//!   as the voxels shrink (`deform::landmark_selection` module doc). The footprints'
+//!   `HᵀH` couples all nodes of a dot, so `K₀` gets a wider pattern (more fill).
 //! * **Optionally, each frame's rigid motion is taken out first**
 //!   (`fit.separate_rigid_motion`, `pinna fit --separate-rigid-motion true`; off by
 //!   default, as in the thesis). Linear elasticity represents a rotation by ψ only
@@ -55,7 +61,7 @@
 //!   noise, not the linearised rotation, limits these fits, so the thesis's form stays
 //!   the default.
 
-use super::config::{Antitragus, Cycle, FitSection, Measure, ThetaRule, Weighting};
+use super::config::{Antitragus, Cycle, FitSection, Footprint, Measure, ThetaRule, Weighting};
 use super::inputs::{Model, Observations};
 use anyhow::{bail, Context, Result};
 use deform::elasticity::{assemble_stiffness, Material, SymCsc};
@@ -351,11 +357,22 @@ impl<'a> FitContext<'a> {
         landmarks.sort_unstable();
         landmarks.dedup();
         let mesh = &self.model.mesh;
-        let elements: Vec<usize> = landmarks
-            .iter()
-            .map(|&r| self.model.landmarks[r].element)
-            .collect();
-        let selection = LandmarkSelection::from_elements(mesh, &elements)?;
+        let selection = match self.fit.landmark_footprint {
+            Footprint::Element => {
+                let elements: Vec<usize> = landmarks
+                    .iter()
+                    .map(|&r| self.model.landmarks[r].element)
+                    .collect();
+                LandmarkSelection::from_elements(mesh, &elements)?
+            }
+            Footprint::Dot => {
+                let sets: Vec<Vec<usize>> = landmarks
+                    .iter()
+                    .map(|&r| self.model.landmarks[r].dot_elements.clone())
+                    .collect();
+                LandmarkSelection::from_element_sets(mesh, &sets)?
+            }
+        };
         let space = LandmarkSpace::build(
             mesh,
             &self.stiffness,

@@ -194,10 +194,10 @@ impl LandmarkSpace {
         let t1 = std::time::Instant::now();
         let m = 3 * l;
         let mut phi = Mat::<f64>::zeros(k.n, m);
-        for (r, nodes) in h.nodes.iter().enumerate() {
+        for (r, row) in h.rows.iter().enumerate() {
             for d in 0..3 {
-                for &p in nodes {
-                    phi[(3 * p + d, 3 * r + d)] += 0.125;
+                for &(p, w) in row {
+                    phi[(3 * p + d, 3 * r + d)] += w;
                 }
             }
         }
@@ -208,10 +208,9 @@ impl LandmarkSpace {
         let mut f = vec![0.0; m * m];
         for col in 0..m {
             let phic = phi.col_as_slice(col);
-            for (r, nodes) in h.nodes.iter().enumerate() {
+            for (r, row) in h.rows.iter().enumerate() {
                 for d in 0..3 {
-                    let s: f64 = nodes.iter().map(|&p| phic[3 * p + d]).sum();
-                    f[(3 * r + d) * m + col] = 0.125 * s;
+                    f[(3 * r + d) * m + col] = row.iter().map(|&(p, w)| w * phic[3 * p + d]).sum();
                 }
             }
         }
@@ -500,7 +499,8 @@ fn deflate_rigid(
         }
     }
     let ext = if ext > 0.0 { ext } else { 1.0 };
-    // HR: the rigid modes evaluated at the landmark centres (exact for trilinear H).
+    // HR: the rigid modes evaluated at the rows' weighted node centroids (exact: the
+    // modes are affine and each row's weights sum to 1).
     let mut q = vec![vec![0.0; m]; 6];
     for (r, x) in h.centres.iter().enumerate() {
         let y = [

@@ -1,8 +1,9 @@
 //! Reference solver of the penalty fit: one sparse Cholesky of
 //! `K + Θ HᵀSH` and the solve `U = (K + ΘHᵀSH)⁻¹ Θ HᵀS D` (thesis eq. 3.27).
 //!
-//! `HᵀSH` couples only the 8 nodes of each landmark element, which `K` already couples,
-//! so the sum keeps `K`'s pattern ([`add_hts_h`]).
+//! For one-element rows `HᵀSH` couples only the 8 nodes of each landmark element, which
+//! `K` already couples, so the sum keeps `K`'s pattern ([`add_hts_h`]); a footprint of
+//! several elements couples all its nodes, and [`upper_with_hts_h`] widens the pattern.
 
 use super::cholesky::SparseCholesky;
 use super::{check_displacements, check_theta, theta_scale};
@@ -11,19 +12,21 @@ use crate::error::Result;
 use crate::landmark_selection::{LandmarkSelection, Weights};
 use faer::Par;
 
-/// `a += α HᵀSH` in place (pattern of a stiffness matrix of the same mesh).
+/// `a += α HᵀSH` in place. Needs `HᵀSH` inside `a`'s pattern, as for one-element rows
+/// on a stiffness matrix of the same mesh; footprints spanning several elements need
+/// [`upper_with_hts_h`], which widens the pattern.
 pub fn add_hts_h(a: &mut SymCsc, h: &LandmarkSelection, s: &Weights, alpha: f64) {
-    for (r, nodes) in h.nodes.iter().enumerate() {
+    for (r, row) in h.rows.iter().enumerate() {
         let blk = s.block(r);
-        for &p in nodes {
-            for &q in nodes {
+        for &(p, wp) in row {
+            for &(q, wq) in row {
                 for i in 0..3 {
                     for j in 0..3 {
-                        let pos = a
-                            .position(3 * q + j, 3 * p + i)
-                            .expect("landmark element nodes are coupled in K");
-                        // (HᵀSH)[3q+j, 3p+i] = Σ_r (1/8)(1/8) S_r[j][i]
-                        a.val[pos] += alpha * blk[j][i] / 64.0;
+                        let pos = a.position(3 * q + j, 3 * p + i).expect(
+                            "HᵀSH outside the pattern: a multi-element footprint needs upper_with_hts_h",
+                        );
+                        // (HᵀSH)[3q+j, 3p+i] = Σ_r w_q w_p S_r[j][i]
+                        a.val[pos] += alpha * wq * wp * blk[j][i];
                     }
                 }
             }
@@ -31,7 +34,9 @@ pub fn add_hts_h(a: &mut SymCsc, h: &LandmarkSelection, s: &Weights, alpha: f64)
     }
 }
 
-/// The upper triangle of `k + α HᵀSH` as CSC arrays (no full copy of `k`).
+/// The upper triangle of `k + α HᵀSH` as CSC arrays (no full copy of `k`). Entries of
+/// `HᵀSH` outside `k`'s pattern (footprints of several elements couple all their
+/// nodes) are merged in, columns kept sorted.
 pub fn upper_with_hts_h(
     k: &SymCsc,
     h: &LandmarkSelection,
@@ -39,27 +44,75 @@ pub fn upper_with_hts_h(
     alpha: f64,
 ) -> (Vec<usize>, Vec<usize>, Vec<f64>) {
     let (cp, ri, mut va) = k.upper_triangle();
-    for (r, nodes) in h.nodes.iter().enumerate() {
+    // (column, row, value) of the entries K does not have.
+    let mut extra: Vec<(usize, usize, f64)> = Vec::new();
+    for (r, row) in h.rows.iter().enumerate() {
         let blk = s.block(r);
-        for &p in nodes {
-            for &q in nodes {
+        for &(p, wp) in row {
+            for &(q, wq) in row {
                 for i in 0..3 {
                     for j in 0..3 {
-                        let (row, col) = (3 * q + j, 3 * p + i);
-                        if row > col {
+                        let (rw, col) = (3 * q + j, 3 * p + i);
+                        if rw > col {
                             continue;
                         }
+                        let v = alpha * wq * wp * blk[j][i];
                         let (a, b) = (cp[col], cp[col + 1]);
-                        let pos = a + ri[a..b]
-                            .binary_search(&row)
-                            .expect("landmark element nodes are coupled in K");
-                        va[pos] += alpha * blk[j][i] / 64.0;
+                        match ri[a..b].binary_search(&rw) {
+                            Ok(pos) => va[a + pos] += v,
+                            Err(_) => extra.push((col, rw, v)),
+                        }
                     }
                 }
             }
         }
     }
-    (cp, ri, va)
+    if extra.is_empty() {
+        return (cp, ri, va);
+    }
+    // Stable sort: duplicates are summed in the order they were generated.
+    extra.sort_by_key(|&(c, r, _)| (c, r));
+    let n = cp.len() - 1;
+    let mut out_cp = Vec::with_capacity(n + 1);
+    let mut out_ri = Vec::with_capacity(ri.len() + extra.len());
+    let mut out_va = Vec::with_capacity(ri.len() + extra.len());
+    out_cp.push(0);
+    let mut e = 0;
+    for col in 0..n {
+        let (mut a, b) = (cp[col], cp[col + 1]);
+        loop {
+            let next_k = (a < b).then(|| ri[a]);
+            let next_e = (e < extra.len() && extra[e].0 == col).then(|| extra[e].1);
+            match (next_k, next_e) {
+                (None, None) => break,
+                (Some(rk), Some(re)) if re < rk => {
+                    let mut v = 0.0;
+                    while e < extra.len() && extra[e].0 == col && extra[e].1 == re {
+                        v += extra[e].2;
+                        e += 1;
+                    }
+                    out_ri.push(re);
+                    out_va.push(v);
+                }
+                (Some(rk), _) => {
+                    out_ri.push(rk);
+                    out_va.push(va[a]);
+                    a += 1;
+                }
+                (None, Some(re)) => {
+                    let mut v = 0.0;
+                    while e < extra.len() && extra[e].0 == col && extra[e].1 == re {
+                        v += extra[e].2;
+                        e += 1;
+                    }
+                    out_ri.push(re);
+                    out_va.push(v);
+                }
+            }
+        }
+        out_cp.push(out_ri.len());
+    }
+    (out_cp, out_ri, out_va)
 }
 
 /// Solves eq. 3.27 directly: `U` (length 3n) for scaled weight θ
