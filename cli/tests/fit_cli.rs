@@ -248,7 +248,7 @@ fn noise_model_rules_choose_theta_from_the_landmark_misfit() {
         let px = dir.join(format!("px{frame}.csv"));
         let body: Vec<String> = rows
             .iter()
-            .map(|l| l.splitn(2, ',').nth(1).unwrap().to_string())
+            .map(|l| l.split_once(',').unwrap().1.to_string())
             .collect();
         std::fs::write(&px, format!("id,xl,yl,xr,yr\n{}\n", body.join("\n"))).unwrap();
         let o = pinna()
@@ -263,7 +263,11 @@ fn noise_model_rules_choose_theta_from_the_landmark_misfit() {
         let pts = v["points"].as_array().unwrap();
         let trace: f64 = pts
             .iter()
-            .map(|p| (0..3).map(|a| p["cov"][a][a].as_f64().unwrap()).sum::<f64>())
+            .map(|p| {
+                (0..3)
+                    .map(|a| p["cov"][a][a].as_f64().unwrap())
+                    .sum::<f64>()
+            })
             .sum();
         (trace / pts.len() as f64).sqrt()
     };
@@ -273,28 +277,50 @@ fn noise_model_rules_choose_theta_from_the_landmark_misfit() {
     for f in &disc {
         let noise = f["noise_rms_m"].as_f64().unwrap();
         let expected = noise_of(f["frame"].as_u64().unwrap() as usize);
-        assert!((noise / expected - 1.0).abs() < 1e-9, "{noise} vs {expected}: {f}");
-        let (theta, rms) = (f["theta"].as_f64().unwrap(), f["rms_landmarks_m"].as_f64().unwrap());
+        assert!(
+            (noise / expected - 1.0).abs() < 1e-9,
+            "{noise} vs {expected}: {f}"
+        );
+        let (theta, rms) = (
+            f["theta"].as_f64().unwrap(),
+            f["rms_landmarks_m"].as_f64().unwrap(),
+        );
         if theta > 1.0001e-3 {
             assert!(rms <= noise && rms > noise * (1.0 - 1e-6), "{f}");
         } else {
             assert!(rms <= noise, "{f}");
         }
     }
-    for f in frames_of(&run("disc-loose", &["--theta", "discrepancy", "--discrepancy-tau", "1e6"])) {
+    for f in frames_of(&run(
+        "disc-loose",
+        &["--theta", "discrepancy", "--discrepancy-tau", "1e6"],
+    )) {
         assert_eq!(f["theta"].as_f64().unwrap(), 1e-3, "{f}");
     }
     // Up to θ = 10⁻² the fit is nearly rigid: its misfit stays near tr Σ, far above
     // 10⁻³ tr Σ.
     let o = run(
         "disc-tight",
-        &["--theta", "discrepancy", "--discrepancy-tau", "1e-3", "--theta-range", "1e-3,1e-2"],
+        &[
+            "--theta",
+            "discrepancy",
+            "--discrepancy-tau",
+            "1e-3",
+            "--theta-range",
+            "1e-3,1e-2",
+        ],
     );
     assert!(!o.status.success());
     let e = String::from_utf8_lossy(&o.stderr);
-    assert!(e.contains("discrepancy rule") && e.contains("cannot be matched"), "{e}");
+    assert!(
+        e.contains("discrepancy rule") && e.contains("cannot be matched"),
+        "{e}"
+    );
     assert!(!dir.join("disc-tight/fit.json").exists());
-    let o = run("disc-bad", &["--theta", "discrepancy", "--discrepancy-tau=0"]);
+    let o = run(
+        "disc-bad",
+        &["--theta", "discrepancy", "--discrepancy-tau=0"],
+    );
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("discrepancy_tau"));
 
@@ -307,9 +333,14 @@ fn noise_model_rules_choose_theta_from_the_landmark_misfit() {
         let curve = &task["record"]["curve"];
         let thetas: Vec<f64> = serde_json::from_value(curve["thetas"].clone()).unwrap();
         let risk: Vec<f64> = serde_json::from_value(curve["predictive_risk_m2"].clone()).unwrap();
-        let i = (0..risk.len()).min_by(|&a, &b| risk[a].total_cmp(&risk[b])).unwrap();
+        let i = (0..risk.len())
+            .min_by(|&a, &b| risk[a].total_cmp(&risk[b]))
+            .unwrap();
         let theta = f["theta"].as_f64().unwrap();
-        let (lo, hi) = (thetas[i.saturating_sub(1)], thetas[(i + 1).min(thetas.len() - 1)]);
+        let (lo, hi) = (
+            thetas[i.saturating_sub(1)],
+            thetas[(i + 1).min(thetas.len() - 1)],
+        );
         assert!(theta >= lo && theta <= hi, "θ {theta} outside [{lo}, {hi}]");
     }
     let _ = std::fs::remove_dir_all(&dir);

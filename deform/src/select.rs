@@ -47,9 +47,10 @@
 //! stereo model leaves out (the head's own motion, which the ear's landmarks cannot
 //! separate, 0.07–0.18 mm on the phantom; CT centroid quantisation) are as large as σ
 //! itself, so its expectation 3m is wrong and the rule over- or under-fits with the
-//! weighting (measured on the phantom: 4/9 and 5/9 frames within 1.5× of the best θ,
-//! against 9/9 for the Euclidean form; BENCHMARKS.md). The Euclidean misfit is dominated
-//! by the viewing-axis noise, beside which those errors are small.
+//! weighting (measured on the 0.25 mm phantom, discrepancy rule: 7/9 frames within 1.5×
+//! of the best θ with identity fit weights, 6/9 with covariance weights, against 9/9 and
+//! 9/9 for the Euclidean form; BENCHMARKS.md). The Euclidean misfit is dominated by the
+//! viewing-axis noise, beside which those errors are small.
 
 // `!(x > 0.0)` is deliberate: it rejects NaN as well.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -385,7 +386,11 @@ pub fn min_risk_theta(
     }
     // The sweep's own least value stays the answer if the search found nothing lower.
     let (x, v) = if fc <= fd { (c, fc) } else { (d, fd) };
-    let (theta, value) = if v <= risk[i] { (x.exp(), v) } else { (thetas[i], risk[i]) };
+    let (theta, value) = if v <= risk[i] {
+        (x.exp(), v)
+    } else {
+        (thetas[i], risk[i])
+    };
     Ok(NoiseRuleChoice {
         theta,
         value,
@@ -453,7 +458,7 @@ mod tests {
         assert!(c.at_upper_end && c.theta == thetas[63]);
         let mut bad = rising.clone();
         bad[3] = f64::INFINITY;
-        assert!(min_risk_theta(&thetas, &bad, |t| Ok(t)).is_err());
+        assert!(min_risk_theta(&thetas, &bad, Ok).is_err());
     }
 
     /// A misfit a/(1 + θ/θc) + b crosses the bound T at θc·(a/(T − b) − 1) exactly.
@@ -467,7 +472,11 @@ mod tests {
             let d = discrepancy_theta(&thetas, &sampled, target, |t| Ok(chi2(t))).unwrap();
             let exact = tc * (a / (target - b) - 1.0);
             assert!(!d.at_lower_end);
-            assert!((d.theta / exact - 1.0).abs() < 1e-8, "{} vs {exact}", d.theta);
+            assert!(
+                (d.theta / exact - 1.0).abs() < 1e-8,
+                "{} vs {exact}",
+                d.theta
+            );
             assert!(d.value <= target && (d.value - target).abs() < 1e-6 * target);
         }
         // Already consistent at the lowest θ: returned as is, flagged.

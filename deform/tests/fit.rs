@@ -933,8 +933,14 @@ fn footprint_landmarks_widen_the_pattern_and_fit_exactly() {
             worst = worst.max((got[r][c] - (kc[r] + alpha * hsh)).abs());
         }
     }
-    assert!(worst <= 1e-12 * alpha, "upper_with_hts_h vs dense: {worst:e}");
-    assert!(ri.len() > k.upper_triangle().1.len(), "the footprints widen K's pattern");
+    assert!(
+        worst <= 1e-12 * alpha,
+        "upper_with_hts_h vs dense: {worst:e}"
+    );
+    assert!(
+        ri.len() > k.upper_triangle().1.len(),
+        "the footprints widen K's pattern"
+    );
 
     let ls = LandmarkSpace::build(&mesh, &k, &sel, LandmarkSpaceParams::default()).unwrap();
     let order = nested_dissection_dofs(&mesh);
@@ -945,10 +951,17 @@ fn footprint_landmarks_widen_the_pattern_and_fit_exactly() {
         let mut u = vec![0.0; n];
         ls.displacement(&fit.g, &mut u);
         let err = rel_max(&u, &full);
-        assert!(err <= 1e-8, "θ = {theta}: landmark space vs full solve {err:e}");
+        assert!(
+            err <= 1e-8,
+            "θ = {theta}: landmark space vs full solve {err:e}"
+        );
     }
     for mode in 0..6 {
-        let r: Vec<f64> = mesh.nodes.iter().flat_map(|&x| rigid_mode(mode, x)).collect();
+        let r: Vec<f64> = mesh
+            .nodes
+            .iter()
+            .flat_map(|&x| rigid_mode(mode, x))
+            .collect();
         let mut dr = vec![0.0; 3 * l];
         sel.apply(&r, &mut dr);
         let fit = ls.solve(1.0, &s, &dr).unwrap();

@@ -691,7 +691,10 @@ mod tests {
         assert_eq!(f.theta, ThetaRule::Fixed(12.5));
         let f: FitSection = toml::from_str("theta = \"discrepancy\"").unwrap();
         assert_eq!(f.theta, ThetaRule::Discrepancy);
-        assert_eq!("discrepancy".parse::<ThetaRule>(), Ok(ThetaRule::Discrepancy));
+        assert_eq!(
+            "discrepancy".parse::<ThetaRule>(),
+            Ok(ThetaRule::Discrepancy)
+        );
         assert_eq!("upre".parse::<ThetaRule>(), Ok(ThetaRule::Upre));
         let e = toml::from_str::<FitSection>("theta = \"soon\"")
             .unwrap_err()
@@ -706,7 +709,9 @@ mod tests {
             discrepancy_tau: 0.0,
             ..FitSection::default()
         };
-        let e = check_fit(&bad, Path::new("c.toml")).unwrap_err().to_string();
+        let e = check_fit(&bad, Path::new("c.toml"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("fit.discrepancy_tau"), "{e}");
     }
 }

@@ -461,7 +461,10 @@ impl<'a> FitContext<'a> {
             d,
             motion,
             noise_projections,
-            trace_covariance: covariances.iter().map(|c| c[0][0] + c[1][1] + c[2][2]).sum(),
+            trace_covariance: covariances
+                .iter()
+                .map(|c| c[0][0] + c[1][1] + c[2][2])
+                .sum(),
         })
     }
 
