@@ -285,10 +285,16 @@ fn noise_model_rules_choose_theta_from_the_landmark_misfit() {
             f["theta"].as_f64().unwrap(),
             f["rms_landmarks_m"].as_f64().unwrap(),
         );
-        if theta > 1.0001e-3 {
-            assert!(rms <= noise && rms > noise * (1.0 - 1e-6), "{f}");
+        // (1e-12: the two sides went through different square roots.)
+        let at_end = f["theta_at_sweep_end"].as_bool().unwrap();
+        assert_eq!(at_end, theta == 1e-3, "{f}");
+        if at_end {
+            assert!(rms <= noise * (1.0 + 1e-12), "{f}");
         } else {
-            assert!(rms <= noise, "{f}");
+            assert!(
+                rms <= noise * (1.0 + 1e-12) && rms > noise * (1.0 - 1e-6),
+                "{f}"
+            );
         }
     }
     for f in frames_of(&run(
@@ -333,6 +339,26 @@ fn noise_model_rules_choose_theta_from_the_landmark_misfit() {
         let curve = &task["record"]["curve"];
         let thetas: Vec<f64> = serde_json::from_value(curve["thetas"].clone()).unwrap();
         let risk: Vec<f64> = serde_json::from_value(curve["predictive_risk_m2"].clone()).unwrap();
+        // risk − misfit = 2 tr(A(θ)Σ) − tr Σ: the fit's degrees of freedom spent on the
+        // noise grow with θ, from the rigid modes' share (tr(AΣ) > 0) towards
+        // interpolation (A → I, so → +tr Σ), with tr Σ = m·noise_rms².
+        let rms: Vec<f64> = serde_json::from_value(curve["rms_landmarks_m"].clone()).unwrap();
+        let m = f["landmarks_seen"].as_f64().unwrap();
+        let trace = m * f["noise_rms_m"].as_f64().unwrap().powi(2);
+        let dof: Vec<f64> = risk.iter().zip(&rms).map(|(r, e)| r - m * e * e).collect();
+        assert!(
+            dof.windows(2).all(|w| w[1] >= w[0] - 1e-12 * trace),
+            "{dof:?}"
+        );
+        assert!(
+            dof[0] > -trace && dof[0] < 0.0,
+            "{} vs tr Σ {trace}",
+            dof[0]
+        );
+        assert!(
+            *dof.last().unwrap() > 0.9 * trace,
+            "{dof:?} vs tr Σ {trace}"
+        );
         let i = (0..risk.len())
             .min_by(|&a, &b| risk[a].total_cmp(&risk[b]))
             .unwrap();

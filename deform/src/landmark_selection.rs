@@ -39,7 +39,8 @@ use crate::volume::Volume;
 /// Landmarks as mesh elements: the rows of `H`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LandmarkSelection {
-    /// Carrying element of each landmark (the first of its footprint).
+    /// First element of each landmark's footprint (for one-element rows, the element
+    /// carrying the landmark; for a dot, its lowest-numbered voxel's element).
     pub elements: Vec<usize>,
     /// Row r of `H` per axis: (node, weight) pairs, nodes increasing, weights summing
     /// to 1 (1/8 on the 8 nodes of one element).

@@ -34,7 +34,12 @@
 //!   predecessor, evaluating the misfit exactly. When even the sweep's lowest θ meets
 //!   it, that θ is returned and flagged (the frame is consistent with the undeformed
 //!   model); when no θ meets it the landmarks cannot be matched within their error
-//!   model (model error, or σ set too small): an error.
+//!   model (model error, or σ set too small): an error. This is the classical form,
+//!   and it leans towards less deformation: the fit spends degrees of freedom on the
+//!   noise (at least the 6 rigid modes, which every θ fits in full), so the true
+//!   shape's expected misfit is `tr Σ − 2 tr(AΣ) + tr(AΣAᵀ)`, below `tr Σ` (by about
+//!   6/(3m) of it as θ → 0 for isotropic noise, ≈ 5 % at m = 40 landmarks). The
+//!   effective-degrees-of-freedom bound was not measured.
 //! * **Unbiased predictive risk** (Mallows' C_L; [`min_risk_theta`]): the θ minimising
 //!   `‖r(θ)‖² + 2 tr(A(θ)Σ) − tr Σ`, an unbiased estimate of the landmark prediction
 //!   error `E‖y(θ) − H U_true‖²`: the θ that would put the fitted landmarks closest to
@@ -285,51 +290,50 @@ pub fn discrepancy_theta(
     bound: f64,
     mut misfit_at: impl FnMut(f64) -> Result<f64>,
 ) -> Result<NoiseRuleChoice> {
-    let (chi2, target, chi2_at) = (misfit, bound, &mut misfit_at);
-    check_sweep("discrepancy rule", thetas, chi2, "misfit")?;
+    check_sweep("discrepancy rule", thetas, misfit, "misfit")?;
     let n = thetas.len();
-    if !(target > 0.0 && target.is_finite()) {
+    if !(bound > 0.0 && bound.is_finite()) {
         return Err(DeformError::Invalid(format!(
-            "discrepancy rule: the bound must be positive and finite, got {target}"
+            "discrepancy rule: the bound must be positive and finite, got {bound}"
         )));
     }
-    if chi2[0] <= target {
+    if misfit[0] <= bound {
         return Ok(NoiseRuleChoice {
             theta: thetas[0],
-            value: chi2[0],
+            value: misfit[0],
             at_lower_end: true,
             at_upper_end: false,
         });
     }
-    let Some(i) = chi2.iter().position(|&c| c <= target) else {
-        let least = chi2.iter().copied().fold(f64::INFINITY, f64::min);
+    let Some(i) = misfit.iter().position(|&c| c <= bound) else {
+        let least = misfit.iter().copied().fold(f64::INFINITY, f64::min);
         return Err(DeformError::Invalid(format!(
             "discrepancy rule: no θ up to {:e} brings the landmark misfit down to its noise \
-             bound {target:.4e} (least misfit of the sweep {least:.4e}); the landmarks cannot \
+             bound {bound:.4e} (least misfit of the sweep {least:.4e}); the landmarks cannot \
              be matched within their error model: check the pixel noise σ, or use another rule",
             thetas[n - 1]
         )));
     };
-    // Bisection in log θ: χ²(lo) > target ≥ χ²(hi).
-    let (mut lo, mut hi, mut chi2_hi) = (thetas[i - 1].ln(), thetas[i].ln(), chi2[i]);
+    // Bisection in log θ: χ²(lo) > bound ≥ χ²(hi).
+    let (mut lo, mut hi, mut misfit_hi) = (thetas[i - 1].ln(), thetas[i].ln(), misfit[i]);
     while hi - lo > 1e-9 {
         let mid = 0.5 * (lo + hi);
-        let c = chi2_at(mid.exp())?;
+        let c = misfit_at(mid.exp())?;
         if !c.is_finite() {
             return Err(DeformError::Invalid(format!(
                 "discrepancy rule: the misfit at θ = {:e} is not finite",
                 mid.exp()
             )));
         }
-        if c <= target {
-            (hi, chi2_hi) = (mid, c);
+        if c <= bound {
+            (hi, misfit_hi) = (mid, c);
         } else {
             lo = mid;
         }
     }
     Ok(NoiseRuleChoice {
         theta: hi.exp(),
-        value: chi2_hi,
+        value: misfit_hi,
         at_lower_end: false,
         at_upper_end: false,
     })

@@ -100,6 +100,8 @@ struct FrameRow {
     smoothness: f64,
     /// √(tr Σ / m): the RMS to the landmarks the true shape would have (stereo noise).
     noise_rms_m: f64,
+    /// A noise rule's θ is an end of the sweep (`--theta-range`).
+    theta_at_sweep_end: bool,
     landmarks_seen: usize,
     #[serde(skip_serializing_if = "Option::is_none")]
     truth_rms_m: Option<f64>,
@@ -191,6 +193,7 @@ pub fn run(a: Args) -> Result<()> {
             rms_landmarks_m: r.rms_landmarks_m,
             smoothness: r.smoothness,
             noise_rms_m: r.noise_rms_m,
+            theta_at_sweep_end: r.theta_at_sweep_end,
             landmarks_seen: r.landmarks_seen,
             truth_rms_m: r.truth_rms_m,
             truth_max_m: r.truth_max_m,
@@ -215,10 +218,14 @@ pub fn run(a: Args) -> Result<()> {
             continue;
         }
         println!(
-            "  {:>5}  {:>9}  {:<9.3e}  {:>6.3}  {:>8.3}  {:<10.4e}  {:>12}  {:>12}  {:<9}  {:>11}",
+            "  {:>5}  {:>9}  {:<9}  {:>6.3}  {:>8.3}  {:<10.4e}  {:>12}  {:>12}  {:<9}  {:>11}",
             r.frame,
             r.landmarks_seen,
-            r.theta,
+            format!(
+                "{:.3e}{}",
+                r.theta,
+                if r.theta_at_sweep_end { "*" } else { "" }
+            ),
             r.rms_landmarks_m * 1e3,
             r.noise_rms_m * 1e3,
             r.smoothness,
@@ -226,6 +233,11 @@ pub fn run(a: Args) -> Result<()> {
             mm(r.truth_max_m),
             r.best_theta.map_or("-".to_string(), |t| format!("{t:.3e}")),
             mm(r.best_truth_rms_m)
+        );
+    }
+    if rows.iter().any(|r| r.theta_at_sweep_end) {
+        println!(
+            "  * θ at an end of the sweep: the range (--theta-range), not the landmarks, set it"
         );
     }
     Ok(())

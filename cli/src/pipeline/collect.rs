@@ -367,6 +367,8 @@ fn render_figures(
         az_start_deg: -180.0,
     };
     // θ selection of the middle instant (thesis Fig. 4.3).
+    // Only the threshold rule has a normalised curve to show; a fixed θ and the noise
+    // rules (whose misfit and risk curves stay in the fit records) get no figure.
     if let Some(c) = records[mid]
         .curve
         .as_ref()

@@ -71,7 +71,13 @@ pub fn estimate(job: &Job, plan: &Plan) -> Result<Vec<CycleEstimate>> {
         )?;
         let unknowns = bytes / acoustics::grid::BYTES_PER_NODE;
         let dofs = 3.0 * model.mesh.node_count() as f64;
-        let build_s = 80.0 * (dofs / 869e3).powf(1.5);
+        // Dot footprints fill the factor more: measured at 0.1 mm, 415 s and 15.0 GB
+        // against 80 s and 8.4 GB (BENCHMARKS.md, "Landmark footprint").
+        let (footprint_time, footprint_memory) = match job.fit.landmark_footprint {
+            super::config::Footprint::Element => (1.0, 1.0),
+            super::config::Footprint::Dot => (5.2, 1.8),
+        };
+        let build_s = footprint_time * 80.0 * (dofs / 869e3).powf(1.5);
         let per_frame_s = match job.fit.measure {
             super::config::Measure::Energy => 0.5,
             super::config::Measure::Curvature => 10.0 * (dofs / 869e3),
@@ -81,7 +87,7 @@ pub fn estimate(job: &Job, plan: &Plan) -> Result<Vec<CycleEstimate>> {
         } else {
             0.0
         };
-        let fit_bytes = (8.4e9 * (dofs / 869e3).powf(4.0 / 3.0)) as u64;
+        let fit_bytes = (footprint_memory * 8.4e9 * (dofs / 869e3).powf(4.0 / 3.0)) as u64;
         let solve_s = 8.7 * (unknowns as f64 / 77e3).powf(1.2);
         let concurrent = (rayon::current_num_threads() as u64)
             .min(job.acoustics.memory_bytes / bytes.max(1))

@@ -135,6 +135,11 @@ pub struct FitRecord {
     /// √(tr Σ / m): the RMS to the landmarks expected of the true shape (stereo noise).
     #[serde(default = "nan", deserialize_with = "nan_as_null::one")]
     pub noise_rms_m: f64,
+    /// True when a noise rule's θ is an end of the sweep (`fit.theta_range`): the
+    /// discrepancy bound already met at the lowest θ, or the risk still falling at the
+    /// highest.
+    #[serde(default)]
+    pub theta_at_sweep_end: bool,
     pub landmarks_seen: usize,
     /// Ear-canal point moved with the fitted shape (the acoustic source), m.
     pub source_m: [f64; 3],
@@ -543,6 +548,7 @@ impl<'a> FitContext<'a> {
                 rms_landmarks_m: f64::NAN,
                 smoothness: f64::NAN,
                 noise_rms_m: f64::NAN,
+                theta_at_sweep_end: false,
                 landmarks_seen: self.observed[index],
                 source_m: self.cycle.ear_canal_m,
                 truth_rms_m: None,
@@ -609,8 +615,10 @@ impl<'a> FitContext<'a> {
             SmoothnessMeasure::Energy { .. } => 0.0,
             SmoothnessMeasure::Curvature { undeformed, .. } => *undeformed,
         };
-        let (theta, normalised, fitted) = match self.fit.theta {
-            ThetaRule::Fixed(t) => (t, Vec::new(), Vec::new()),
+        // The rule's θ, its curves for the figure, and whether a noise rule stopped at
+        // an end of the sweep (then the sweep's range, not the data, set θ).
+        let (theta, normalised, fitted, at_sweep_end) = match self.fit.theta {
+            ThetaRule::Fixed(t) => (t, Vec::new(), Vec::new(), false),
             ThetaRule::Auto => {
                 let params = SelectParams {
                     threshold: self.fit.threshold,
@@ -620,7 +628,7 @@ impl<'a> FitContext<'a> {
                     .with_context(|| {
                         format!("frame {frame}: θ selection (the sweep is set by fit.theta_range, `pinna fit --theta-range`)")
                     })?;
-                (s.theta, s.normalised, s.fitted)
+                (s.theta, s.normalised, s.fitted, false)
             }
             ThetaRule::Discrepancy => {
                 let misfit: Vec<f64> = rms.iter().map(|&r| subset.misfit(r)).collect();
@@ -631,7 +639,12 @@ impl<'a> FitContext<'a> {
                 .with_context(|| {
                     format!("frame {frame}: θ by the discrepancy rule (fit.discrepancy_tau, `pinna fit --discrepancy-tau`)")
                 })?;
-                (c.theta, Vec::new(), Vec::new())
+                (
+                    c.theta,
+                    Vec::new(),
+                    Vec::new(),
+                    c.at_lower_end || c.at_upper_end,
+                )
             }
             ThetaRule::Upre => {
                 let c = min_risk_theta(&self.thetas, &risk, |t| {
@@ -639,7 +652,12 @@ impl<'a> FitContext<'a> {
                     Ok(subset.predictive_risk(t, ev.rms_landmarks_m))
                 })
                 .with_context(|| format!("frame {frame}: θ by the predictive-risk rule"))?;
-                (c.theta, Vec::new(), Vec::new())
+                (
+                    c.theta,
+                    Vec::new(),
+                    Vec::new(),
+                    c.at_lower_end || c.at_upper_end,
+                )
             }
         };
         let ev = ls.evaluate_sweep(theta, sweep, d, &mut ws)?;
@@ -677,6 +695,7 @@ impl<'a> FitContext<'a> {
             rms_landmarks_m: ev.rms_landmarks_m,
             smoothness,
             noise_rms_m: (subset.trace_covariance / sweep.seen().len() as f64).sqrt(),
+            theta_at_sweep_end: at_sweep_end,
             landmarks_seen: sweep.seen().len(),
             source_m: motion.apply(canal_moving),
             truth_rms_m,
@@ -768,6 +787,7 @@ mod tests {
             rms_landmarks_m: f64::NAN,
             smoothness: f64::NAN,
             noise_rms_m: f64::NAN,
+            theta_at_sweep_end: false,
             landmarks_seen: 2,
             source_m: [0.0; 3],
             truth_rms_m: None,

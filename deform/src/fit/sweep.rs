@@ -127,6 +127,11 @@ impl SweepWeights {
     /// [`SweepWeights::noise_projections`]: the degrees of freedom the fit spends on
     /// the noise (the rigid modes, μ = 0, count in full).
     pub fn influence_trace(&self, theta: f64, projections: &[f64]) -> f64 {
+        assert_eq!(
+            projections.len(),
+            self.mu.len(),
+            "noise projections of another fit"
+        );
         let big = theta * self.scale;
         self.mu
             .iter()
