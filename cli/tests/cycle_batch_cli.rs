@@ -230,3 +230,42 @@ fn two_shards_and_collect_equal_one_unsharded_run() {
     assert!(syntax.success());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A cycle whose θ comes from the predictive-risk rule draws that rule's θ figure
+/// (landmark RMS against the stereo noise, estimated prediction RMS) into the report.
+#[test]
+fn noise_rule_cycle_draws_its_theta_figure() {
+    let dir = temp("cycle-upre");
+    phantom(&dir.join("ph"), 3, 2);
+    let cfg = cycle_config(
+        &dir,
+        INPUT,
+        "[fit]\ntheta = \"upre\"\nantitragus_top_mm = 5.0\ntheta_count = 24\n[acoustics]\nfrequencies_khz = [60, 80]\nnodes_per_wavelength = 4\ndirection_step_deg = 30\n",
+    );
+    let o = pinna()
+        .args(["cycle", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let svg = walk(&dir.join("out"))
+        .into_iter()
+        .find(|p| p.file_name().is_some_and(|n| n == "theta_selection.svg"))
+        .expect("a θ figure");
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(text.contains("upre rule"), "{}", svg.display());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
+}

@@ -1,7 +1,8 @@
 //! `pinna figure KIND --data FILE.json --out PREFIX`: one figure from a JSON file of the
 //! matching data struct (`figures::data`), written as `PREFIX.png` and `PREFIX.svg`.
 //!
-//! Kinds and their data: `theta` (ThetaSelectionData), `curvature` (CurvatureData),
+//! Kinds and their data: `theta` (ThetaSelectionData), `theta-noise` (NoiseRuleData),
+//! `curvature` (CurvatureData),
 //! `beampattern` (BeampatternMapData), `contours` (ContourPanelsData), `sensitivity`
 //! (SensitivityData), `overlap` (OverlapData), `shapes` (ShapesData). `report` takes
 //! `{"summary": Summary, "figures": [{"path", "caption"}]}` and writes `PREFIX.html`
@@ -18,6 +19,8 @@ use std::path::{Path, PathBuf};
 pub enum Kind {
     /// θ selection: RMS and normalised smoothness vs θ (thesis Fig. 4.3).
     Theta,
+    /// θ by a noise-model rule: landmark RMS vs θ against the stereo noise level.
+    ThetaNoise,
     /// Curvature histogram and surface coloured by curvature (Fig. 4.2).
     Curvature,
     /// Beampattern map with −3 dB mainlobe and sidelobe contours (Fig. 6.1).
@@ -85,6 +88,7 @@ pub fn run(args: Args) -> Result<()> {
         kind => {
             let FigureFiles { png, svg } = match kind {
                 Kind::Theta => figures::theta_selection(&read(d, "ThetaSelectionData")?, p),
+                Kind::ThetaNoise => figures::noise_rule(&read(d, "NoiseRuleData")?, p),
                 Kind::Curvature => figures::curvature_figure(&read(d, "CurvatureData")?, p),
                 Kind::Beampattern => figures::beampattern_map(&read(d, "BeampatternMapData")?, p),
                 Kind::Contours => figures::contour_panels(&read(d, "ContourPanelsData")?, p),

@@ -2,7 +2,7 @@
 //! (Fig. 6.6), mainlobe vs sidelobe overlap histograms with the KS result (Fig. 6.7).
 
 use super::colour::blue_red_index;
-use super::data::{OverlapData, SensitivityData, ThetaSelectionData};
+use super::data::{NoiseRuleData, OverlapData, SensitivityData, ThetaSelectionData};
 use super::{check_len, label_font, render, title_font, Figure, FigureFiles};
 use anyhow::{anyhow, Result};
 use plotters::coord::Shift;
@@ -163,6 +163,126 @@ impl Figure for ThetaSelectionData {
             .draw()?;
         Ok(())
     }
+}
+
+impl Figure for NoiseRuleData {
+    fn size(&self) -> (u32, u32) {
+        (900, 560)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, _vector: bool) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        let n = self.theta.len();
+        check_len("rms_m", &self.rms_m, n)?;
+        if !self.predicted_rms_m.is_empty() {
+            check_len("predicted_rms_m", &self.predicted_rms_m, n)?;
+        }
+        if n == 0 || self.theta.iter().any(|t| t.is_nan() || *t <= 0.0) {
+            return Err(anyhow!("theta: expected at least one value, all > 0"));
+        }
+        if !(self.noise_rms_m.is_finite() && self.noise_rms_m > 0.0) {
+            return Err(anyhow!(
+                "noise_rms_m: expected a positive noise RMS in metres, got {}",
+                self.noise_rms_m
+            ));
+        }
+        let (tlo, thi) = finite_range(self.theta.iter().copied()).unwrap_or((1.0, 10.0));
+        let (tlo, thi) = if tlo == thi {
+            (tlo / 2.0, thi * 2.0)
+        } else {
+            (tlo / 1.3, thi * 1.3)
+        };
+        let mm = |v: &[f64]| -> Vec<f64> { v.iter().map(|r| r * 1e3).collect() };
+        let (rms_mm, predicted_mm) = (mm(&self.rms_m), mm(&self.predicted_rms_m));
+        let noise_mm = self.noise_rms_m * 1e3;
+        let (_, hi) =
+            finite_range(rms_mm.iter().chain(&predicted_mm).copied()).unwrap_or((0.0, noise_mm));
+        let (lo, hi) = pad(0.0, hi.max(noise_mm));
+        let title = self.title.clone().unwrap_or_else(|| {
+            format!(
+                "θ by the {} rule: chosen θ = {}",
+                self.rule,
+                super::format_tick(self.chosen_theta)
+            )
+        });
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, title_font())
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(70)
+            .build_cartesian_2d((tlo..thi).log_scale(), lo..hi)?;
+        chart
+            .configure_mesh()
+            .x_desc("θ (log scale)")
+            .y_desc("RMS (mm)")
+            .x_label_formatter(&|v| format!("{v:.0e}"))
+            .label_style(label_font(14))
+            .axis_desc_style(label_font(16))
+            .draw()?;
+        let blue = RGBColor(30, 70, 200);
+        chart
+            .draw_series(
+                self.theta
+                    .iter()
+                    .zip(&rms_mm)
+                    .filter(|(_, r)| r.is_finite())
+                    .map(|(&t, &r)| {
+                        EmptyElement::at((t, r))
+                            + Rectangle::new([(-4, -4), (4, 4)], blue.stroke_width(2))
+                    }),
+            )?
+            .label("RMS to the landmarks (squares)")
+            .legend(move |(x, y)| Rectangle::new([(x + 6, y - 4), (x + 14, y + 4)], blue));
+        let grey = RGBColor(90, 90, 90);
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(tlo, noise_mm), (thi, noise_mm)],
+                8,
+                5,
+                grey.stroke_width(2),
+            ))?
+            .label(format!("stereo noise RMS {noise_mm:.3} mm"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
+        if !predicted_mm.is_empty() {
+            chart
+                .draw_series(LineSeries::new(
+                    self.theta.iter().copied().zip(predicted_mm.iter().copied()),
+                    RED.stroke_width(2),
+                ))?
+                .label("estimated landmark prediction RMS")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
+        }
+        let green = RGBColor(0, 150, 60);
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(self.chosen_theta, lo), (self.chosen_theta, hi)],
+                4,
+                4,
+                green.stroke_width(2),
+            ))?
+            .label(format!(
+                "chosen θ = {}",
+                super::format_tick(self.chosen_theta)
+            ))
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], green.stroke_width(2))
+            });
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .label_font(label_font(14))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()?;
+        Ok(())
+    }
+}
+
+/// Figure of a noise-model θ rule → `PREFIX.png`, `PREFIX.svg`.
+pub fn noise_rule(data: &NoiseRuleData, prefix: &Path) -> Result<FigureFiles> {
+    render(data, prefix)
 }
 
 /// θ selection figure (thesis Fig. 4.3) → `PREFIX.png`, `PREFIX.svg`.

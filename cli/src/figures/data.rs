@@ -24,6 +24,30 @@ pub struct ThetaSelectionData {
     pub title: Option<String>,
 }
 
+/// θ from the stereo error model (`deform::select`, rules `discrepancy` and `upre`):
+/// landmark RMS over the sweep against the noise level, and for `upre` the estimated
+/// landmark prediction error.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct NoiseRuleData {
+    /// θ of the sweep (> 0; drawn on a log axis).
+    pub theta: Vec<f64>,
+    /// Landmark matching RMS per θ, metres.
+    pub rms_m: Vec<f64>,
+    /// √(tr Σ / m): the RMS to the landmarks the true shape would have, metres.
+    pub noise_rms_m: f64,
+    /// √(max(risk, 0)/m) per θ: the estimated RMS of the fitted landmarks to the true
+    /// ones, metres; empty to leave it out.
+    #[serde(default)]
+    pub predicted_rms_m: Vec<f64>,
+    /// The rule's name, for the legend (e.g. "discrepancy", "upre").
+    pub rule: String,
+    /// The chosen θ.
+    pub chosen_theta: f64,
+    /// Optional title; a default is used when absent.
+    #[serde(default)]
+    pub title: Option<String>,
+}
+
 /// A triangle surface: vertex positions (metres) and 0-based vertex indices.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct SurfaceMesh {

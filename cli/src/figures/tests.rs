@@ -263,6 +263,29 @@ pub(crate) fn sample_shapes() -> ShapesData {
 }
 
 #[test]
+fn figures_noise_rule_renders_and_refuses_a_missing_noise_level() {
+    let d = out_dir("theta-noise");
+    let t = sample_theta();
+    let mut data = NoiseRuleData {
+        theta: t.theta.clone(),
+        rms_m: t.rms_m.clone(),
+        noise_rms_m: 0.5e-3,
+        predicted_rms_m: t.rms_m.iter().map(|r| 0.3e-3 + 0.2 * r).collect(),
+        rule: "upre".into(),
+        chosen_theta: 1.0,
+        title: None,
+    };
+    let f = noise_rule(&data, &d.join("upre")).unwrap();
+    check_files(&f, "θ by the upre rule");
+    data.noise_rms_m = f64::NAN;
+    let e = noise_rule(&data, &d.join("bad")).unwrap_err();
+    assert!(format!("{e:#}").contains("noise_rms_m"), "{e:#}");
+    data.noise_rms_m = 0.5e-3;
+    data.predicted_rms_m.pop();
+    assert!(noise_rule(&data, &d.join("bad")).is_err());
+}
+
+#[test]
 fn figures_theta_selection_renders() {
     let d = out_dir("theta");
     let f = theta_selection(&sample_theta(), &d.join("theta")).unwrap();

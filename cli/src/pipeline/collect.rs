@@ -237,6 +237,7 @@ pub fn collect_cycle(
             &ml_all,
             &sl_all,
             ks.as_ref(),
+            job.fit.theta,
         )?;
         write_report(
             cycle,
@@ -354,6 +355,7 @@ fn render_figures(
     ml: &[f64],
     sl: &[f64],
     ks: Option<&lobes::ks::KsResult>,
+    rule: super::config::ThetaRule,
 ) -> Result<Vec<FigureRef>> {
     let mut figs = Vec::new();
     if records.is_empty() {
@@ -367,8 +369,38 @@ fn render_figures(
         az_start_deg: -180.0,
     };
     // θ selection of the middle instant (thesis Fig. 4.3).
-    // Only the threshold rule has a normalised curve to show; a fixed θ and the noise
-    // rules (whose misfit and risk curves stay in the fit records) get no figure.
+    // The threshold rule shows its normalised curve; the noise rules their misfit
+    // against the noise level (below); a fixed θ has no rule to show.
+    let noise_rule = match rule {
+        super::config::ThetaRule::Discrepancy => Some("discrepancy"),
+        super::config::ThetaRule::Upre => Some("upre"),
+        _ => None,
+    };
+    if let (Some(name), Some(c)) = (noise_rule, records[mid].curve.as_ref()) {
+        let r = records[mid];
+        let m = r.landmarks_seen as f64;
+        let predicted_rms_m = if name == "upre" {
+            c.predictive_risk_m2
+                .iter()
+                .map(|v| (v.max(0.0) / m).sqrt())
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let f = crate::figures::noise_rule(
+            &crate::figures::NoiseRuleData {
+                theta: c.thetas.clone(),
+                rms_m: c.rms_landmarks_m.clone(),
+                noise_rms_m: r.noise_rms_m,
+                predicted_rms_m,
+                rule: name.into(),
+                chosen_theta: r.theta,
+                title: Some(format!("θ by the {name} rule, instant {}", r.frame)),
+            },
+            &dir.join("theta_selection"),
+        )?;
+        figs.push(FigureRef { path: f.png, caption: format!("θ selection at instant {} by the {name} rule: RMS to the landmarks against θ, the stereo noise RMS it is held to{}, and the chosen θ.", r.frame, if name == "upre" { ", the estimated RMS of the fitted landmarks to the true ones (minimised)" } else { "" }) });
+    }
     if let Some(c) = records[mid]
         .curve
         .as_ref()
