@@ -83,31 +83,26 @@ pub fn upper_with_hts_h(
         loop {
             let next_k = (a < b).then(|| ri[a]);
             let next_e = (e < extra.len() && extra[e].0 == col).then(|| extra[e].1);
-            match (next_k, next_e) {
+            // The extra rows are never K's rows, so the two never tie.
+            let take_extra = match (next_k, next_e) {
                 (None, None) => break,
-                (Some(rk), Some(re)) if re < rk => {
-                    let mut v = 0.0;
-                    while e < extra.len() && extra[e].0 == col && extra[e].1 == re {
-                        v += extra[e].2;
-                        e += 1;
-                    }
-                    out_ri.push(re);
-                    out_va.push(v);
+                (Some(rk), Some(re)) => re < rk,
+                (None, Some(_)) => true,
+                (Some(_), None) => false,
+            };
+            if take_extra {
+                let re = extra[e].1;
+                let mut v = 0.0;
+                while e < extra.len() && extra[e].0 == col && extra[e].1 == re {
+                    v += extra[e].2;
+                    e += 1;
                 }
-                (Some(rk), _) => {
-                    out_ri.push(rk);
-                    out_va.push(va[a]);
-                    a += 1;
-                }
-                (None, Some(re)) => {
-                    let mut v = 0.0;
-                    while e < extra.len() && extra[e].0 == col && extra[e].1 == re {
-                        v += extra[e].2;
-                        e += 1;
-                    }
-                    out_ri.push(re);
-                    out_va.push(v);
-                }
+                out_ri.push(re);
+                out_va.push(v);
+            } else {
+                out_ri.push(ri[a]);
+                out_va.push(va[a]);
+                a += 1;
             }
         }
         out_cp.push(out_ri.len());
