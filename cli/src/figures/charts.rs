@@ -30,6 +30,51 @@ fn pad(lo: f64, hi: f64) -> (f64, f64) {
     }
 }
 
+/// The θ axis of the θ-sweep figures: validates the sweep (non-empty, all > 0) and
+/// returns its range widened by a factor 1.3 each side on the log axis (2 for one value).
+fn theta_axis(theta: &[f64]) -> Result<(f64, f64)> {
+    if theta.is_empty() || theta.iter().any(|t| t.is_nan() || *t <= 0.0) {
+        return Err(anyhow!("theta: expected at least one value, all > 0"));
+    }
+    let (lo, hi) = finite_range(theta.iter().copied()).unwrap_or((1.0, 10.0));
+    Ok(if lo == hi {
+        (lo / 2.0, hi * 2.0)
+    } else {
+        (lo / 1.3, hi * 1.3)
+    })
+}
+
+/// The landmark RMS (mm) of a θ sweep as blue squares, with its legend entry.
+fn rms_squares<'a, DB: DrawingBackend + 'a>(
+    chart: &mut ChartContext<
+        'a,
+        DB,
+        Cartesian2d<LogCoord<f64>, plotters::coord::types::RangedCoordf64>,
+    >,
+    theta: &[f64],
+    rms_mm: &[f64],
+    label: &str,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let blue = RGBColor(30, 70, 200);
+    chart
+        .draw_series(
+            theta
+                .iter()
+                .zip(rms_mm)
+                .filter(|(_, r)| r.is_finite())
+                .map(|(&t, &r)| {
+                    EmptyElement::at((t, r))
+                        + Rectangle::new([(-4, -4), (4, 4)], blue.stroke_width(2))
+                }),
+        )?
+        .label(label)
+        .legend(move |(x, y)| Rectangle::new([(x + 6, y - 4), (x + 14, y + 4)], blue));
+    Ok(())
+}
+
 impl Figure for ThetaSelectionData {
     fn size(&self) -> (u32, u32) {
         (900, 560)
@@ -43,15 +88,7 @@ impl Figure for ThetaSelectionData {
         check_len("rms_m", &self.rms_m, n)?;
         check_len("smoothness", &self.smoothness, n)?;
         check_len("fitted", &self.fitted, n)?;
-        if n == 0 || self.theta.iter().any(|t| t.is_nan() || *t <= 0.0) {
-            return Err(anyhow!("theta: expected at least one value, all > 0"));
-        }
-        let (tlo, thi) = finite_range(self.theta.iter().copied()).unwrap_or((1.0, 10.0));
-        let (tlo, thi) = if tlo == thi {
-            (tlo / 2.0, thi * 2.0)
-        } else {
-            (tlo / 1.3, thi * 1.3)
-        };
+        let (tlo, thi) = theta_axis(&self.theta)?;
         let rms_mm: Vec<f64> = self.rms_m.iter().map(|r| r * 1e3).collect();
         let (rlo, rhi) = finite_range(rms_mm.iter().copied()).unwrap_or((0.0, 1.0));
         let (rlo, rhi) = pad(rlo.min(0.0), rhi);
@@ -94,20 +131,7 @@ impl Figure for ThetaSelectionData {
             .axis_desc_style(label_font(16))
             .draw()?;
 
-        let blue = RGBColor(30, 70, 200);
-        chart
-            .draw_series(
-                self.theta
-                    .iter()
-                    .zip(&rms_mm)
-                    .filter(|(_, r)| r.is_finite())
-                    .map(|(&t, &r)| {
-                        EmptyElement::at((t, r))
-                            + Rectangle::new([(-4, -4), (4, 4)], blue.stroke_width(2))
-                    }),
-            )?
-            .label("RMS (squares)")
-            .legend(move |(x, y)| Rectangle::new([(x + 6, y - 4), (x + 14, y + 4)], blue));
+        rms_squares(&mut chart, &self.theta, &rms_mm, "RMS (squares)")?;
         chart
             .draw_secondary_series(
                 self.theta
@@ -179,21 +203,13 @@ impl Figure for NoiseRuleData {
         if !self.predicted_rms_m.is_empty() {
             check_len("predicted_rms_m", &self.predicted_rms_m, n)?;
         }
-        if n == 0 || self.theta.iter().any(|t| t.is_nan() || *t <= 0.0) {
-            return Err(anyhow!("theta: expected at least one value, all > 0"));
-        }
         if !(self.noise_rms_m.is_finite() && self.noise_rms_m > 0.0) {
             return Err(anyhow!(
                 "noise_rms_m: expected a positive noise RMS in metres, got {}",
                 self.noise_rms_m
             ));
         }
-        let (tlo, thi) = finite_range(self.theta.iter().copied()).unwrap_or((1.0, 10.0));
-        let (tlo, thi) = if tlo == thi {
-            (tlo / 2.0, thi * 2.0)
-        } else {
-            (tlo / 1.3, thi * 1.3)
-        };
+        let (tlo, thi) = theta_axis(&self.theta)?;
         let mm = |v: &[f64]| -> Vec<f64> { v.iter().map(|r| r * 1e3).collect() };
         let (rms_mm, predicted_mm) = (mm(&self.rms_m), mm(&self.predicted_rms_m));
         let noise_mm = self.noise_rms_m * 1e3;
@@ -221,20 +237,12 @@ impl Figure for NoiseRuleData {
             .label_style(label_font(14))
             .axis_desc_style(label_font(16))
             .draw()?;
-        let blue = RGBColor(30, 70, 200);
-        chart
-            .draw_series(
-                self.theta
-                    .iter()
-                    .zip(&rms_mm)
-                    .filter(|(_, r)| r.is_finite())
-                    .map(|(&t, &r)| {
-                        EmptyElement::at((t, r))
-                            + Rectangle::new([(-4, -4), (4, 4)], blue.stroke_width(2))
-                    }),
-            )?
-            .label("RMS to the landmarks (squares)")
-            .legend(move |(x, y)| Rectangle::new([(x + 6, y - 4), (x + 14, y + 4)], blue));
+        rms_squares(
+            &mut chart,
+            &self.theta,
+            &rms_mm,
+            "RMS to the landmarks (squares)",
+        )?;
         let grey = RGBColor(90, 90, 90);
         chart
             .draw_series(DashedLineSeries::new(
