@@ -138,17 +138,7 @@ pub fn select_theta(
             params.degree + 1
         )));
     }
-    if thetas.windows(2).any(|w| !(w[1] > w[0])) || !(thetas[0] > 0.0) {
-        return Err(DeformError::Invalid(
-            "θ selection: θ values must be positive and increasing".into(),
-        ));
-    }
-    if let Some(i) = smoothness.iter().position(|v| !v.is_finite()) {
-        return Err(DeformError::Invalid(format!(
-            "θ selection: smoothness at θ = {:e} is not finite",
-            thetas[i]
-        )));
-    }
+    check_increasing_and_finite("θ selection", thetas, smoothness, "smoothness")?;
     if !(0.0..1.0).contains(&params.threshold) || params.threshold == 0.0 {
         return Err(DeformError::Invalid(format!(
             "θ selection: threshold {} must be in (0, 1)",
@@ -267,6 +257,16 @@ fn check_sweep(rule: &str, thetas: &[f64], values: &[f64], what: &str) -> Result
             values.len()
         )));
     }
+    check_increasing_and_finite(rule, thetas, values, &format!("the {what}"))
+}
+
+/// θ positive and increasing, every value finite (`what` names the values in the error).
+fn check_increasing_and_finite(
+    rule: &str,
+    thetas: &[f64],
+    values: &[f64],
+    what: &str,
+) -> Result<()> {
     if thetas.windows(2).any(|w| !(w[1] > w[0])) || !(thetas[0] > 0.0) {
         return Err(DeformError::Invalid(format!(
             "{rule}: θ values must be positive and increasing"
@@ -274,7 +274,7 @@ fn check_sweep(rule: &str, thetas: &[f64], values: &[f64], what: &str) -> Result
     }
     if let Some(i) = values.iter().position(|v| !v.is_finite()) {
         return Err(DeformError::Invalid(format!(
-            "{rule}: the {what} at θ = {:e} is not finite",
+            "{rule}: {what} at θ = {:e} is not finite",
             thetas[i]
         )));
     }
