@@ -248,24 +248,8 @@ fn noise_rule_cycle_draws_its_theta_figure() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let svg = walk(&dir.join("out"))
-        .into_iter()
-        .find(|p| p.file_name().is_some_and(|n| n == "theta_selection.svg"))
-        .expect("a θ figure");
-    let text = std::fs::read_to_string(&svg).unwrap();
+    let svg = dir.join("out/figures/theta_selection.svg");
+    let text = std::fs::read_to_string(&svg).expect("a θ figure");
     assert!(text.contains("upre rule"), "{}", svg.display());
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-fn walk(dir: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir(dir).unwrap().flatten() {
-        let p = e.path();
-        if p.is_dir() {
-            out.extend(walk(&p));
-        } else {
-            out.push(p);
-        }
-    }
-    out
 }
