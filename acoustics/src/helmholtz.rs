@@ -95,31 +95,7 @@ pub fn solve(
     params: &SolverParams,
     progress: Progress,
 ) -> Result<Solution> {
-    // The iteration's f64 vectors (u, b and the true-residual check included) plus the
-    // f32 multigrid vectors and class indices; the estimate is the larger of this and
-    // the setup peak of `memory_estimate`.
-    let vectors = match params.krylov.method {
-        Method::BiCgStab => 10,
-        Method::Fgmres(m) => 2 * m as u64 + 4,
-        Method::Idrs(s) => 3 * s as u64 + 9,
-    };
-    let iteration = grid.node_count() as u64 * (16 * vectors + 40) + grid.tissue.len() as u64;
-    let est = grid.memory_estimate().max(iteration);
-    if est > params.memory_limit_bytes {
-        return Err(AcousticsError::TooLarge {
-            cells: grid.n,
-            nodes: grid.node_count(),
-            estimate_bytes: est,
-            limit_bytes: params.memory_limit_bytes,
-        });
-    }
-    if !(k > 0.0 && k.is_finite()) {
-        return Err(AcousticsError::InvalidParameter {
-            name: "k",
-            value: format!("{k}"),
-            expected: "a positive finite wavenumber",
-        });
-    }
+    check_solve(grid, k, params)?;
     let t0 = Instant::now();
     let active = grid.active_nodes();
     let b = rhs(grid, source, &active)?;
@@ -144,6 +120,36 @@ pub fn solve(
         iterate::<f64>(&a, ashift, &b, params, t0, progress)?
     };
     Ok(Solution { k, u, info })
+}
+
+/// Refuses a solve whose estimated memory exceeds the limit, or a bad wavenumber. The
+/// estimate is the larger of the setup peak ([`Grid::memory_estimate`]) and the
+/// iteration's f64 vectors (u, b and the true-residual check included) plus the f32
+/// multigrid vectors and class indices.
+pub fn check_solve(grid: &Grid, k: f64, params: &SolverParams) -> Result<()> {
+    let vectors = match params.krylov.method {
+        Method::BiCgStab => 10,
+        Method::Fgmres(m) => 2 * m as u64 + 4,
+        Method::Idrs(s) => 3 * s as u64 + 9,
+    };
+    let iteration = grid.node_count() as u64 * (16 * vectors + 40) + grid.tissue.len() as u64;
+    let est = grid.memory_estimate().max(iteration);
+    if est > params.memory_limit_bytes {
+        return Err(AcousticsError::TooLarge {
+            cells: grid.n,
+            nodes: grid.node_count(),
+            estimate_bytes: est,
+            limit_bytes: params.memory_limit_bytes,
+        });
+    }
+    if !(k > 0.0 && k.is_finite()) {
+        return Err(AcousticsError::InvalidParameter {
+            name: "k",
+            value: format!("{k}"),
+            expected: "a positive finite wavenumber",
+        });
+    }
+    Ok(())
 }
 
 /// Builds the multigrid hierarchy of `ashift` in precision F, then runs the Krylov

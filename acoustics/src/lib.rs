@@ -12,6 +12,7 @@
 
 pub mod beampattern;
 pub mod cases;
+pub mod cutcell;
 pub mod error;
 pub mod farfield;
 pub mod gain_map;

@@ -429,6 +429,18 @@ impl<F: Real> Multigrid<F> {
         self.levels.iter().map(|l| l.a.classes()).collect()
     }
 
+    /// The finest level's operator (its node grid and active mask).
+    pub fn finest(&self) -> &ClassStencil<F> {
+        &self.levels[0].a
+    }
+
+    /// As [`Multigrid::apply`] on vectors of the cycle's own precision.
+    pub fn apply_native(&mut self, r: &[Complex<F>], z: &mut [Complex<F>]) {
+        self.levels[0].b.copy_from_slice(r);
+        self.vcycle(0);
+        z.copy_from_slice(&self.levels[0].x);
+    }
+
     /// z ≈ M_β⁻¹ r by one V-cycle from a zero initial guess.
     pub fn apply(&mut self, r: &[Complex64], z: &mut [Complex64]) {
         self.levels[0]

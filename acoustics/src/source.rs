@@ -274,6 +274,21 @@ pub fn patch_flux(grid: &Grid, v: &(dyn Fn([f64; 3]) -> Option<[f64; 3]> + Sync)
 
 /// Checks that a monopole position is usable: inside the physical region, in an air cell.
 pub fn check_monopole(grid: &Grid, x: [f64; 3]) -> Result<[usize; 3]> {
+    let c = check_monopole_cell(grid, x)?;
+    if grid.tissue[grid.cell_index(c[0], c[1], c[2])] {
+        return Err(AcousticsError::SourceInTissue {
+            x: x[0],
+            y: x[1],
+            z: x[2],
+            cell: c,
+        });
+    }
+    Ok(c)
+}
+
+/// The cell of a monopole position inside the physical region (not outside the grid,
+/// not in the PML), whatever the cell holds.
+pub fn check_monopole_cell(grid: &Grid, x: [f64; 3]) -> Result<[usize; 3]> {
     let Some(c) = grid.cell_of(x) else {
         return Err(AcousticsError::SourceOutsideAir {
             x: x[0],
@@ -288,14 +303,6 @@ pub fn check_monopole(grid: &Grid, x: [f64; 3]) -> Result<[usize; 3]> {
             y: x[1],
             z: x[2],
             region: "in the PML",
-        });
-    }
-    if grid.tissue[grid.cell_index(c[0], c[1], c[2])] {
-        return Err(AcousticsError::SourceInTissue {
-            x: x[0],
-            y: x[1],
-            z: x[2],
-            cell: c,
         });
     }
     Ok(c)

@@ -113,6 +113,13 @@ fn templates(alpha: f64) -> [[[f64; 8]; 8]; 4] {
     t
 }
 
+/// The mass-blending correction `M_α − M₀` of a unit cell (blended minus consistent
+/// mass), which a cut piece adds scaled by its air fraction ([`crate::cutcell`]).
+pub fn mass_blend_correction(alpha: f64) -> [[f64; 8]; 8] {
+    let (b, c) = (templates(alpha), templates(0.0));
+    std::array::from_fn(|p| std::array::from_fn(|q| b[3][p][q] - c[3][p][q]))
+}
+
 /// Stretching factors s_j = 1 + iσ_j/ω of cell (i, j, k).
 pub fn cell_stretch(grid: &Grid, idx: [usize; 3], omega: f64) -> [Complex64; 3] {
     let mut s = [Complex64::new(1.0, 0.0); 3];

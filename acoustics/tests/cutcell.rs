@@ -1,0 +1,233 @@
+//! The cut-cell boundary (`acoustics::cutcell`) against the analytic sphere series, a
+//! closed thin shell that must not leak, and the observed order of convergence on a
+//! thin-walled open cavity with the source inside.
+
+mod common;
+
+use std::f64::consts::PI;
+
+use acoustics::cutcell::{self, CutGeometry, CutParams};
+use acoustics::farfield::{Cutoff, FarField};
+use acoustics::grid::{Grid, GridSpec, SPEED_OF_SOUND};
+use acoustics::helmholtz::SolverParams;
+use num_complex::Complex64;
+
+/// A closed icosphere (outward triangles) of radius r about c, `level` subdivisions.
+fn icosphere(c: [f64; 3], r: f64, level: usize, inward: bool) -> Vec<[[f64; 3]; 3]> {
+    let t = (1.0 + 5f64.sqrt()) / 2.0;
+    let mut v: Vec<[f64; 3]> = vec![
+        [-1.0, t, 0.0],
+        [1.0, t, 0.0],
+        [-1.0, -t, 0.0],
+        [1.0, -t, 0.0],
+        [0.0, -1.0, t],
+        [0.0, 1.0, t],
+        [0.0, -1.0, -t],
+        [0.0, 1.0, -t],
+        [t, 0.0, -1.0],
+        [t, 0.0, 1.0],
+        [-t, 0.0, -1.0],
+        [-t, 0.0, 1.0],
+    ];
+    let mut f: Vec<[usize; 3]> = vec![
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
+    ];
+    let norm = |p: [f64; 3]| {
+        let l = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        [p[0] / l, p[1] / l, p[2] / l]
+    };
+    v = v.into_iter().map(norm).collect();
+    for _ in 0..level {
+        let mut cache = std::collections::HashMap::new();
+        let mut mid = |a: usize, b: usize, v: &mut Vec<[f64; 3]>| {
+            *cache.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                let m = norm([
+                    (v[a][0] + v[b][0]) / 2.0,
+                    (v[a][1] + v[b][1]) / 2.0,
+                    (v[a][2] + v[b][2]) / 2.0,
+                ]);
+                v.push(m);
+                v.len() - 1
+            })
+        };
+        let mut nf = Vec::new();
+        for [a, b, cc] in f {
+            let (ab, bc, ca) = (mid(a, b, &mut v), mid(b, cc, &mut v), mid(cc, a, &mut v));
+            nf.extend([[a, ab, ca], [b, bc, ab], [cc, ca, bc], [ab, bc, ca]]);
+        }
+        f = nf;
+    }
+    f.into_iter()
+        .map(|[a, b, cc]| {
+            let p = |i: usize| [c[0] + r * v[i][0], c[1] + r * v[i][1], c[2] + r * v[i][2]];
+            if inward {
+                [p(a), p(cc), p(b)]
+            } else {
+                [p(a), p(b), p(cc)]
+            }
+        })
+        .collect()
+}
+
+/// Grid of spacing h around the box [lo, hi] (PML for frequency f).
+fn grid_around(lo: [f64; 3], hi: [f64; 3], h: f64, f: f64) -> Grid {
+    let lambda = SPEED_OF_SOUND / f;
+    let spec = GridSpec::new(lo, hi, h, (0.3 * lambda).max(6.0 * h), f);
+    Grid::new(&spec).unwrap()
+}
+
+/// Cut-cell far field on `dirs` of a monopole at `x0` next to `surface`.
+fn cut_far_field(
+    surface: &[[[f64; 3]; 3]],
+    lo: [f64; 3],
+    hi: [f64; 3],
+    x0: [f64; 3],
+    h: f64,
+    f: f64,
+    params: CutParams,
+    dirs: &[[f64; 3]],
+) -> (Vec<Complex64>, CutGeometry, Grid, Vec<Complex64>) {
+    let lo2 = [lo[0].min(x0[0]), lo[1].min(x0[1]), lo[2].min(x0[2])];
+    let hi2 = [hi[0].max(x0[0]), hi[1].max(x0[1]), hi[2].max(x0[2])];
+    let mut grid = grid_around(lo2, hi2, h, f);
+    let geo = CutGeometry::new(&grid, surface, params).unwrap();
+    grid.tissue.copy_from_slice(&geo.solid);
+    let k = 2.0 * PI * f / grid.c;
+    let sol = cutcell::solve(&grid, &geo, k, x0, &SolverParams::default(), &mut |_, _| {}).unwrap();
+    let cut = Cutoff::for_grid(&grid, lo2, hi2, h).unwrap();
+    let ff = FarField::new(&grid, &sol.u, k, &cut).unwrap();
+    (ff.eval_many(dirs), geo, grid, sol.u)
+}
+
+fn polar_dirs(n: usize) -> (Vec<f64>, Vec<[f64; 3]>) {
+    let th: Vec<f64> = (0..n).map(|i| PI * i as f64 / (n - 1) as f64).collect();
+    let d = th.iter().map(|t| [t.sin(), 0.0, t.cos()]).collect();
+    (th, d)
+}
+
+fn rel_l2(a: &[Complex64], b: &[Complex64]) -> f64 {
+    let num: f64 = a.iter().zip(b).map(|(x, y)| (x - y).norm_sqr()).sum();
+    let den: f64 = b.iter().map(|y| y.norm_sqr()).sum();
+    (num / den).sqrt()
+}
+
+/// Rigid sphere, monopole at r₀ = 1.5 a, ka = 3: the cut-cell far field converges to the
+/// series at second order (the staircase of the same grids is first order), and meets
+/// 0.5 dB at 8 nodes per wavelength.
+#[test]
+fn sphere_monopole_converges_at_second_order_to_the_series() {
+    let f = 40e3;
+    let k = 2.0 * PI * f / SPEED_OF_SOUND;
+    let a = 3.0 / k;
+    let surface = icosphere([0.0; 3], a, 5, false);
+    let (th, dirs) = polar_dirs(37);
+    let exact: Vec<Complex64> = th
+        .iter()
+        .map(|&t| common::series::sphere_monopole(3.0, 1.5, t))
+        .collect();
+    let lambda = SPEED_OF_SOUND / f;
+    let mut errs = Vec::new();
+    for ppw in [6.0, 8.0, 12.0] {
+        let (u, geo, _, _) = cut_far_field(
+            &surface,
+            [-a; 3],
+            [a; 3],
+            [0.0, 0.0, 1.5 * a],
+            lambda / ppw,
+            f,
+            CutParams::default(),
+            &dirs,
+        );
+        assert!(geo.cut_cells > 0);
+        let e = rel_l2(&u, &exact);
+        let db = common::series::rms_db(
+            &exact.iter().map(|v| v.norm()).collect::<Vec<_>>(),
+            &u.iter().map(|v| v.norm()).collect::<Vec<_>>(),
+        );
+        eprintln!(
+            "ppw {ppw}: relative L2 {e:.3e}, RMS {db:.3} dB, cut cells {}",
+            geo.cut_cells
+        );
+        errs.push((ppw, e, db));
+    }
+    let order = (errs[0].1 / errs[2].1).ln() / (errs[2].0 / errs[0].0).ln();
+    eprintln!("observed order 6 → 12 nodes/λ: {order:.2}");
+    assert!(order >= 1.5, "observed order {order:.2}");
+    assert!(errs[1].2 < 0.5, "RMS {} dB at 8 nodes/λ", errs[1].2);
+}
+
+/// A closed spherical shell of wall thickness 0.6 h with the source outside: with node
+/// doubling the cavity inside stays silent (to the solver tolerance); without it the
+/// two sides share unknowns and sound leaks in.
+#[test]
+fn thin_closed_shell_does_not_leak() {
+    let f = 40e3;
+    let lambda = SPEED_OF_SOUND / f;
+    let h = lambda / 8.0;
+    let (ro, ri) = (1.6 * lambda / 2.0, 1.6 * lambda / 2.0 - 0.6 * h);
+    let mut surface = icosphere([0.0; 3], ro, 4, false);
+    surface.extend(icosphere([0.0; 3], ri, 4, true));
+    let x0 = [0.0, 0.0, ro + 2.0 * h];
+    let (_, dirs) = polar_dirs(5);
+    let mut interior = Vec::new();
+    for double in [true, false] {
+        let params = CutParams {
+            double_nodes: double,
+            ..CutParams::default()
+        };
+        let (_, geo, grid, u) = cut_far_field(&surface, [-ro; 3], [ro; 3], x0, h, f, params, &dirs);
+        let m = grid.nodes();
+        let (mut inside, mut outside) = (0f64, 0f64);
+        for kk in 0..m[2] {
+            for j in 0..m[1] {
+                for i in 0..m[0] {
+                    let p = grid.node_position(i, j, kk);
+                    let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+                    let v = u[grid.node_index(i, j, kk)].norm();
+                    if r < ri - 1.5 * h {
+                        inside = inside.max(v);
+                    } else if r > ro + 1.5 * h && grid.in_physical(p) {
+                        outside = outside.max(v);
+                    }
+                }
+            }
+        }
+        eprintln!(
+            "double {double}: extra copies {}, max |u| inside {inside:.3e}, outside {outside:.3e}",
+            geo.extra()
+        );
+        if double {
+            assert!(geo.extra() > 0, "a wall of 0.6 h must double nodes");
+        }
+        interior.push(inside / outside);
+    }
+    assert!(
+        interior[0] < 1e-4,
+        "doubled: interior/exterior {:.3e}",
+        interior[0]
+    );
+    assert!(
+        interior[1] > 1e-2,
+        "without doubling the wall should leak: {:.3e}",
+        interior[1]
+    );
+}
