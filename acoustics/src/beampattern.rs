@@ -27,7 +27,8 @@ impl Beampattern {
     }
 }
 
-use crate::error::Result;
+use crate::cutcell::{CutGeometry, CutParams};
+use crate::error::{AcousticsError, Result};
 use crate::farfield::{direction, Cutoff, FarField};
 use crate::grid::{Grid, GridSpec};
 use crate::helmholtz::{solve, SolveInfo, SolverParams};
@@ -51,6 +52,34 @@ pub struct Scene {
     pub excitation: Excitation,
     /// For a patch, the faces and volume flux it selects on this grid.
     pub patch: Option<PatchFlux>,
+    /// With [`Boundary::CutCell`], the cut cells and node copies of the surface.
+    pub cut: Option<CutGeometry>,
+}
+
+/// How the sound-hard boundary of a shape enters the grid.
+#[derive(Clone, Copy, Debug)]
+pub enum Boundary<'a> {
+    /// Conservative voxelisation of the hex mesh (every touched cell solid): a
+    /// first-order staircase ([`crate::voxelize::fill_hex_mesh`]).
+    Staircase,
+    /// Cut cells against a closed triangle surface (metres, solid inside), second order
+    /// ([`crate::cutcell`]); monopole sources only.
+    CutCell {
+        /// The surface, e.g. the shape's smooth embedded surface.
+        surface: &'a [[[f64; 3]; 3]],
+        /// Level-set resolution and fictitious-domain weight.
+        params: CutParams,
+    },
+}
+
+impl Boundary<'_> {
+    /// `"staircase"` or `"cut-cell"` (the name used in reports).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Boundary::Staircase => "staircase",
+            Boundary::CutCell { .. } => "cut-cell",
+        }
+    }
 }
 
 /// Progress of a sweep: frequency index, Krylov iteration, relative residual.
@@ -76,6 +105,7 @@ impl Scene {
             elements,
             source_m,
             excitation: Excitation::Monopole,
+            boundary: Boundary::Staircase,
         };
         Self::from_hex_shape(shape, frequencies_hz, ppw, margin_m, memory_limit_bytes)
     }
@@ -92,17 +122,34 @@ impl Scene {
         memory_limit_bytes: u64,
     ) -> Result<Self> {
         let HexShape {
-            nodes,
-            elements,
             source_m,
             excitation,
+            boundary,
+            ..
         } = shape;
         excitation.validate(source_m)?;
-        let (spec, lo, hi) =
-            hex_mesh_spec(nodes, elements, source_m, frequencies_hz, ppw, margin_m)?;
+        let (spec, lo, hi) = shape_spec(&shape, frequencies_hz, ppw, margin_m)?;
         let mut grid = Grid::new_checked(&spec, memory_limit_bytes)?;
-        fill_hex_mesh(&mut grid, nodes, elements)?;
-        let patch = excitation.check(&grid, source_m)?;
+        let (patch, cut) = match boundary {
+            Boundary::Staircase => {
+                fill_hex_mesh(&mut grid, shape.nodes, shape.elements)?;
+                (excitation.check(&grid, source_m)?, None)
+            }
+            Boundary::CutCell { surface, params } => {
+                if excitation != Excitation::Monopole {
+                    return Err(AcousticsError::InvalidParameter {
+                        name: "boundary",
+                        value: "cut-cell".into(),
+                        expected:
+                            "a monopole source (velocity patches need the staircase boundary)",
+                    });
+                }
+                let geo = CutGeometry::new(&grid, surface, params)?;
+                grid.tissue.copy_from_slice(&geo.solid);
+                geo.locate(&grid, source_m)?;
+                (None, Some(geo))
+            }
+        };
         let cutoff = Cutoff::for_grid(&grid, lo, hi, spec.h)?;
         Ok(Self {
             grid,
@@ -110,6 +157,7 @@ impl Scene {
             source_m,
             excitation,
             patch,
+            cut,
         })
     }
 
@@ -123,7 +171,14 @@ impl Scene {
         ppw: f64,
         margin_m: f64,
     ) -> Result<u64> {
-        let (spec, _, _) = hex_mesh_spec(nodes, elements, source_m, frequencies_hz, ppw, margin_m)?;
+        let shape = HexShape {
+            nodes,
+            elements,
+            source_m,
+            excitation: Excitation::Monopole,
+            boundary: Boundary::Staircase,
+        };
+        let (spec, _, _) = shape_spec(&shape, frequencies_hz, ppw, margin_m)?;
         // A 1-byte limit makes the grid refuse itself, with its estimate, before
         // allocating anything.
         match Grid::new_checked(&spec, 1) {
@@ -152,11 +207,21 @@ impl Scene {
         let mut infos = Vec::new();
         for (fi, &f) in frequencies_hz.iter().enumerate() {
             let k = 2.0 * std::f64::consts::PI * f / self.grid.c;
-            let sol = self.excitation.with_source(self.source_m, |source| {
-                solve(&self.grid, k, source, params, &mut |it, r| {
-                    progress(fi, it, r)
-                })
-            })?;
+            let sol = match &self.cut {
+                Some(geo) => crate::cutcell::solve(
+                    &self.grid,
+                    geo,
+                    k,
+                    self.source_m,
+                    params,
+                    &mut |it, r| progress(fi, it, r),
+                )?,
+                None => self.excitation.with_source(self.source_m, |source| {
+                    solve(&self.grid, k, source, params, &mut |it, r| {
+                        progress(fi, it, r)
+                    })
+                })?,
+            };
             let t_ff = std::time::Instant::now();
             let ff = FarField::new(&self.grid, &sol.u, k, &self.cutoff)?;
             values.extend(ff.eval_many(&dirs));
@@ -189,29 +254,33 @@ fn freq_range(f: &[f64]) -> Result<(f64, f64)> {
     Ok((lo, hi))
 }
 
-/// Grid spec of [`Scene::from_hex_mesh`]: spacing λ_max/ppw, PML for λ_min, margin at
-/// least 6 cells, around the mesh's box and the source; also that box.
-fn hex_mesh_spec(
-    nodes: &[[f64; 3]],
-    elements: &[[usize; 8]],
-    source_m: [f64; 3],
+/// Grid spec of a shape: spacing λ_max/ppw, PML for λ_min, margin at least 6 cells,
+/// around the box of the mesh, the cut-cell surface (if any) and the source; also that box.
+fn shape_spec(
+    shape: &HexShape<'_>,
     frequencies_hz: &[f64],
     ppw: f64,
     margin_m: f64,
 ) -> Result<(GridSpec, [f64; 3], [f64; 3])> {
     let (f_min, f_max) = freq_range(frequencies_hz)?;
     let h = crate::grid::SPEED_OF_SOUND / f_max / ppw;
-    let mut lo = source_m;
-    let mut hi = source_m;
-    for e in elements {
+    let mut lo = shape.source_m;
+    let mut hi = shape.source_m;
+    let mut grow = |p: &[f64; 3]| {
+        for a in 0..3 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    };
+    for e in shape.elements {
         for &id in e {
-            if let Some(p) = nodes.get(id) {
-                for a in 0..3 {
-                    lo[a] = lo[a].min(p[a]);
-                    hi[a] = hi[a].max(p[a]);
-                }
+            if let Some(p) = shape.nodes.get(id) {
+                grow(p);
             }
         }
+    }
+    if let Boundary::CutCell { surface, .. } = shape.boundary {
+        surface.iter().flatten().for_each(&mut grow);
     }
     Ok((
         GridSpec::new(lo, hi, h, margin_m.max(6.0 * h), f_min),
@@ -230,6 +299,8 @@ pub struct HexShape<'a> {
     pub source_m: [f64; 3],
     /// How the shape is excited ([`Excitation::Monopole`] for a receiver beampattern).
     pub excitation: Excitation,
+    /// How its sound-hard boundary enters the grid.
+    pub boundary: Boundary<'a>,
 }
 
 /// Grid resolution of a sweep and the memory allowed for one grid.
@@ -259,6 +330,10 @@ pub struct GridReport {
     pub origin_m: [f64; 3],
     /// For a patch, the faces and volume flux it selects on this grid.
     pub patch: Option<PatchFlux>,
+    /// Cut cells of a cut-cell boundary (0 for the staircase).
+    pub cut_cells: usize,
+    /// Extra unknowns of doubled nodes (0 for the staircase).
+    pub extra_unknowns: usize,
 }
 
 /// The beampattern of a hex-mesh shape at each frequency, one grid per frequency
@@ -276,17 +351,11 @@ pub fn sweep_hex_mesh(
 ) -> Result<(Beampattern, Vec<SolveInfo>, Vec<GridReport>)> {
     freq_range(frequencies_hz)?;
     shape.excitation.validate(shape.source_m)?;
-    let HexShape {
-        nodes,
-        elements,
-        source_m,
-        ..
-    } = shape;
+    let source_m = shape.source_m;
     for &f in frequencies_hz {
         // The grid refuses itself (typed, with its sizes) before allocating anything
         // but its cell flags; no voxelisation happens here.
-        let (spec, _, _) =
-            hex_mesh_spec(nodes, elements, source_m, &[f], grids.ppw, grids.margin_m)?;
+        let (spec, _, _) = shape_spec(&shape, &[f], grids.ppw, grids.margin_m)?;
         Grid::new_checked(&spec, grids.memory_limit_bytes)?;
     }
     let mut values = Vec::new();
@@ -309,6 +378,8 @@ pub fn sweep_hex_mesh(
             voxelise_seconds: t.elapsed().as_secs_f64(),
             origin_m: scene.grid.origin,
             patch: scene.patch,
+            cut_cells: scene.cut.as_ref().map_or(0, |g| g.cut_cells),
+            extra_unknowns: scene.cut.as_ref().map_or(0, |g| g.extra()),
         };
         on_grid(&report);
         let (bp, mut info) = scene.beampattern(&[f], directions_rad, params, &mut |_, it, r| {

@@ -2,7 +2,7 @@
 //! frequency on its own grid of λ_f/ppw, the same values as solving that frequency
 //! alone, and an oversized sweep refused before anything is solved.
 
-use acoustics::beampattern::{sweep_hex_mesh, GridReport, HexShape, Scene, SweepGrids};
+use acoustics::beampattern::{sweep_hex_mesh, Boundary, GridReport, HexShape, Scene, SweepGrids};
 use acoustics::error::AcousticsError;
 use acoustics::helmholtz::SolverParams;
 use acoustics::source::Excitation;
@@ -47,6 +47,7 @@ fn each_frequency_is_solved_on_its_own_grid_and_equals_solving_it_alone() {
         elements: &elements,
         source_m: [1.5e-3, 1.5e-3, 6e-3],
         excitation: Excitation::Monopole,
+        boundary: Boundary::Staircase,
     };
     let freqs = [40e3, 80e3];
     let grids = SweepGrids {
@@ -105,6 +106,7 @@ fn an_oversized_sweep_is_refused_before_any_solve() {
         elements: &elements,
         source_m: [1.5e-3, 1.5e-3, 6e-3],
         excitation: Excitation::Monopole,
+        boundary: Boundary::Staircase,
     };
     let est = |f: f64| {
         Scene::estimate_hex_mesh(&nodes, &elements, shape.source_m, &[f], 6.0, 10e-3).unwrap()
@@ -149,6 +151,7 @@ fn a_rigid_patch_is_checked_and_carries_its_flux() {
             elements: &elements,
             source_m: centre,
             excitation: Excitation::RigidPatch { radius_m, velocity },
+            boundary: Boundary::Staircase,
         };
         Scene::from_hex_shape(shape, &[40e3], 6.0, 10e-3, 1 << 30)
     };

@@ -77,21 +77,32 @@ pub fn solve(
     let (lat, trip) = assemble(grid, geo, k, one, params.blend, false)?;
     let mut a = CutSystem::<f64>::new(&lat, trip, geo.extra());
     drop(lat);
-    let sh = Complex64::new(1.0, params.shift);
-    let (slat, strip) = assemble(grid, geo, k, sh, params.blend, false)?;
-    let (folded, _) = assemble(grid, geo, k, sh, params.blend, true)?;
     let (info, x) = if params.mg.single_precision {
-        let pre = CutPreconditioner::<f32>::new(&slat, strip, folded, geo, params.mg.clone())?;
-        drop(slat);
+        let pre = preconditioner::<f32>(grid, geo, k, params)?;
         iterate(&mut a, pre, &b, params, t0, progress)?
     } else {
-        let pre = CutPreconditioner::<f64>::new(&slat, strip, folded, geo, params.mg.clone())?;
-        drop(slat);
+        let pre = preconditioner::<f64>(grid, geo, k, params)?;
         iterate(&mut a, pre, &b, params, t0, progress)?
     };
     let mut u = x;
     u.truncate(grid.node_count());
     Ok(Solution { k, u, info })
+}
+
+/// The shifted system (compressed before the folded one is assembled, to bound the
+/// setup's peak memory) and its two-level preconditioner.
+fn preconditioner<F: crate::stencil_classes::Real>(
+    grid: &Grid,
+    geo: &CutGeometry,
+    k: f64,
+    params: &SolverParams,
+) -> Result<CutPreconditioner<F>> {
+    let sh = Complex64::new(1.0, params.shift);
+    let (slat, strip) = assemble(grid, geo, k, sh, params.blend, false)?;
+    let fine = CutSystem::<F>::new(&slat, strip, geo.extra());
+    drop(slat);
+    let (folded, _) = assemble(grid, geo, k, sh, params.blend, true)?;
+    CutPreconditioner::new(fine, folded, geo, params.mg.clone())
 }
 
 fn iterate<F: crate::stencil_classes::Real>(

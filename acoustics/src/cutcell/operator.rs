@@ -324,16 +324,13 @@ pub struct CutPreconditioner<F: Real> {
 }
 
 impl<F: Real> CutPreconditioner<F> {
-    /// From the shifted system's parts: its lattice stencil and extra triplets, and the
-    /// folded shifted stencil.
+    /// From the shifted system with its copies and the folded shifted stencil.
     pub fn new(
-        lattice: &Stencil,
-        trip: Vec<(usize, usize, Complex64)>,
+        fine: CutSystem<F>,
         folded: Stencil,
         geo: &CutGeometry,
         mg: crate::multigrid::MgParams,
     ) -> Result<Self> {
-        let fine = CutSystem::<F>::new(lattice, trip, geo.extra());
         let mask = Mask {
             m: folded.m,
             active: folded.active.clone(),

@@ -8,7 +8,8 @@
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 
-use acoustics::beampattern::{sweep_hex_mesh, GridReport, HexShape, SweepGrids};
+use acoustics::beampattern::{sweep_hex_mesh, Boundary, GridReport, HexShape, SweepGrids};
+use acoustics::cutcell::CutParams;
 use acoustics::helmholtz::{method_name, SolverParams};
 use acoustics::krylov::Method;
 use acoustics::source::Excitation;
@@ -18,12 +19,31 @@ use acoustics::source::Excitation;
 #[derive(clap::Args)]
 #[command(
     group(clap::ArgGroup::new("excitation").required(true).args(["source", "patch_centre"])),
+    group(clap::ArgGroup::new("geometry").required(true).args(["shape", "surface"])),
     after_help = "Examples:\n  pinna beampattern --shape fit/frame012.h5 --source 0.001,0.002,-0.003 --freqs 60e3:5e3:80e3 --out frame012.sofa\n  pinna beampattern --shape block.h5 --patch-centre 0.0015,0.0015,0.003 --patch-radius 0.001 --patch-velocity 0,0,1 --out piston.sofa"
 )]
 pub struct Args {
-    /// HDF5 file with `/nodes` (n×3 f64, metres) and `/elements` (m×8 u64, VTK hex order).
+    /// HDF5 file with `/nodes` (n×3 f64, metres) and `/elements` (m×8 u64, VTK hex order)
+    /// of a voxel mesh, and optionally `/displacement` (n×3, metres: the fit's U, so that
+    /// `/nodes − /displacement` is the voxel lattice). With `--boundary cut` its smooth
+    /// surface (the voxel model's marching surface moved with U) is the sound-hard wall.
     #[arg(long)]
-    pub shape: PathBuf,
+    pub shape: Option<PathBuf>,
+    /// A closed triangle surface (binary STL) as the sound-hard wall instead of `--shape`
+    /// (solid inside; cut-cell boundary only).
+    #[arg(long)]
+    pub surface: Option<PathBuf>,
+    /// Length unit of the `--surface` STL: `mm` (default) or `m`.
+    #[arg(long, default_value = "mm", value_parser = ["mm", "m"])]
+    pub surface_unit: String,
+    /// Sound-hard boundary: `cut` (default: cut cells against the smooth surface,
+    /// second order in h, thin walls kept by node doubling) or `staircase` (the
+    /// conservative voxelisation of the hex mesh, first order; needed for patches).
+    #[arg(long, default_value = "cut", value_parser = ["cut", "staircase"])]
+    pub boundary: String,
+    /// Level-set sub-cells per grid cell and axis for `--boundary cut` (even, 2–8).
+    #[arg(long, default_value_t = 4)]
+    pub subdivisions: usize,
     /// Monopole source (ear-canal entrance) `x,y,z`, metres, in the mesh's frame; it must
     /// lie in air. Exactly one of `--source` and `--patch-centre` is given.
     #[arg(long)]
@@ -175,46 +195,40 @@ fn excitation_json(excitation: &Excitation, reference_m: [f64; 3]) -> serde_json
 }
 
 /// Runs the subcommand.
-pub fn run(a: Args) -> Result<()> {
-    // 1. parse and validate
-    let freqs = parse_freqs(&a.freqs)?;
-    let (excitation, reference_m) = parse_excitation(&a)?;
-    if !(a.ppw >= 4.0) {
-        bail!("--ppw {}: expected at least 4 nodes per wavelength", a.ppw);
-    }
-    if !(a.dir_step > 0.0 && a.dir_step <= 90.0) {
-        bail!("--dir-step {}: expected 0 < D ≤ 90 degrees", a.dir_step);
-    }
-    // 2. read the mesh
-    let file = deform::hdf5_file::open(&a.shape)
-        .with_context(|| format!("{}: not a readable HDF5 file", a.shape.display()))?;
+/// `/nodes`, `/elements` and, if present, `/displacement` of a shape file.
+#[allow(clippy::type_complexity)]
+fn read_shape(
+    path: &std::path::Path,
+) -> Result<(Vec<[f64; 3]>, Vec<[usize; 8]>, Option<Vec<[f64; 3]>>)> {
+    let file = deform::hdf5_file::open(path)
+        .with_context(|| format!("{}: not a readable HDF5 file", path.display()))?;
     let nds = file
         .dataset("nodes")
-        .with_context(|| format!("{}: no dataset /nodes", a.shape.display()))?;
+        .with_context(|| format!("{}: no dataset /nodes", path.display()))?;
     let shape = nds.shape();
     if shape.len() != 2 || shape[1] != 3 {
         bail!(
             "{}: /nodes has shape {shape:?}; expected [n, 3] (metres)",
-            a.shape.display()
+            path.display()
         );
     }
     let raw: Vec<f64> = nds
         .read_raw()
-        .with_context(|| format!("{}: reading /nodes as f64", a.shape.display()))?;
+        .with_context(|| format!("{}: reading /nodes as f64", path.display()))?;
     let nodes: Vec<[f64; 3]> = raw.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
     let eds = file
         .dataset("elements")
-        .with_context(|| format!("{}: no dataset /elements", a.shape.display()))?;
+        .with_context(|| format!("{}: no dataset /elements", path.display()))?;
     let eshape = eds.shape();
     if eshape.len() != 2 || eshape[1] != 8 {
         bail!(
             "{}: /elements has shape {eshape:?}; expected [m, 8] (VTK hex order)",
-            a.shape.display()
+            path.display()
         );
     }
     let eraw: Vec<u64> = eds
         .read_raw()
-        .with_context(|| format!("{}: reading /elements as u64", a.shape.display()))?;
+        .with_context(|| format!("{}: reading /elements as u64", path.display()))?;
     let elements: Vec<[usize; 8]> = eraw
         .chunks(8)
         .map(|c| {
@@ -225,6 +239,111 @@ pub fn run(a: Args) -> Result<()> {
             e
         })
         .collect();
+    let displacement = if file.link_exists("displacement") {
+        let d = file
+            .dataset("displacement")
+            .with_context(|| format!("{}: reading /displacement", path.display()))?;
+        if d.shape() != [nodes.len(), 3] {
+            bail!(
+                "{}: /displacement has shape {:?}; expected [{}, 3] like /nodes (metres)",
+                path.display(),
+                d.shape(),
+                nodes.len()
+            );
+        }
+        let raw: Vec<f64> = d
+            .read_raw()
+            .with_context(|| format!("{}: reading /displacement as f64", path.display()))?;
+        Some(raw.chunks(3).map(|c| [c[0], c[1], c[2]]).collect())
+    } else {
+        None
+    };
+    Ok((nodes, elements, displacement))
+}
+
+/// Refuses a surface whose size says its unit is wrong (an ear or a head is 1 mm–0.5 m).
+fn check_surface_extent(tris: &[[[f64; 3]; 3]], path: &std::path::Path, unit: &str) -> Result<()> {
+    if tris.is_empty() {
+        bail!("{}: the STL holds no triangles", path.display());
+    }
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in tris.iter().flatten() {
+        for a in 0..3 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    }
+    let size = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
+    if !(size.is_finite() && (1e-3..=0.5).contains(&size)) {
+        bail!(
+            "{}: the surface is {size:.3e} m across with --surface-unit {unit}; expected 1 mm to 0.5 m \
+             (is the unit wrong? the other choice would make it {:.3e} m)",
+            path.display(),
+            if unit == "mm" { size * 1e3 } else { size * 1e-3 }
+        );
+    }
+    Ok(())
+}
+
+pub fn run(a: Args) -> Result<()> {
+    // 1. parse and validate
+    let freqs = parse_freqs(&a.freqs)?;
+    let (excitation, reference_m) = parse_excitation(&a)?;
+    if !(a.ppw >= 4.0) {
+        bail!("--ppw {}: expected at least 4 nodes per wavelength", a.ppw);
+    }
+    if !(a.dir_step > 0.0 && a.dir_step <= 90.0) {
+        bail!("--dir-step {}: expected 0 < D ≤ 90 degrees", a.dir_step);
+    }
+    let cut = a.boundary == "cut";
+    if excitation != Excitation::Monopole && cut {
+        bail!("--boundary cut takes a monopole (--source); a velocity patch needs --boundary staircase");
+    }
+    if a.surface.is_some() && !cut {
+        bail!("--surface gives a triangle surface, which only --boundary cut uses");
+    }
+    if !(2..=8).contains(&a.subdivisions) || a.subdivisions % 2 != 0 {
+        bail!(
+            "--subdivisions {}: expected an even number from 2 to 8",
+            a.subdivisions
+        );
+    }
+    // 2. read the geometry
+    let (nodes, elements, surface, geometry) = match (&a.shape, &a.surface) {
+        (Some(path), _) => {
+            let (nodes, elements, displacement) = read_shape(path)?;
+            let surface = if cut {
+                crate::pipeline::acoustic::shape_triangles(
+                    &nodes,
+                    &elements,
+                    displacement.as_deref(),
+                )
+                .with_context(|| format!("{}: smooth surface of the shape", path.display()))?
+            } else {
+                Vec::new()
+            };
+            (nodes, elements, surface, path.clone())
+        }
+        (None, Some(path)) => {
+            let scale = if a.surface_unit == "mm" { 1e-3 } else { 1.0 };
+            let tris = acoustics::voxelize::read_binary_stl(path, scale)?;
+            check_surface_extent(&tris, path, &a.surface_unit)?;
+            (Vec::new(), Vec::new(), tris, path.clone())
+        }
+        (None, None) => bail!("expected --shape or --surface"),
+    };
+    let boundary = if cut {
+        Boundary::CutCell {
+            surface: &surface,
+            params: CutParams {
+                subdivisions: a.subdivisions,
+                ..CutParams::default()
+            },
+        }
+    } else {
+        Boundary::Staircase
+    };
     // 3. grid (memory estimated and refused before allocation), voxelisation, sweep
     let f_max = freqs.iter().cloned().fold(0.0, f64::max);
     let margin = 0.3 * acoustics::grid::SPEED_OF_SOUND / f_max;
@@ -281,6 +400,7 @@ pub fn run(a: Args) -> Result<()> {
         elements: &elements,
         source_m: reference_m,
         excitation,
+        boundary,
     };
     let grids = SweepGrids {
         ppw: a.ppw,
@@ -299,7 +419,7 @@ pub fn run(a: Args) -> Result<()> {
     .with_context(|| {
         format!(
             "{}: acoustic grid or Helmholtz solve (no output written)",
-            a.shape.display()
+            geometry.display()
         )
     })?;
     let mut bar = bar.into_inner();
@@ -347,6 +467,10 @@ pub fn run(a: Args) -> Result<()> {
                     "iterations": i.iterations, "residual": i.residual,
                     "voxelise_seconds": g.voxelise_seconds, "setup_seconds": i.setup_seconds,
                     "solve_seconds": i.solve_seconds, "farfield_seconds": i.farfield_seconds});
+                if cut {
+                    s["cut_cells"] = g.cut_cells.into();
+                    s["extra_unknowns"] = g.extra_unknowns.into();
+                }
                 if let Some(p) = g.patch {
                     s["patch_faces"] = p.faces.into();
                     s["patch_flux"] = p.flux.into();
@@ -358,7 +482,9 @@ pub fn run(a: Args) -> Result<()> {
             "{}",
             serde_json::to_string_pretty(
                 &serde_json::json!({"out": a.out, "source": excitation_json(&excitation, reference_m),
-                    "krylov": method_name(a.krylov), "gain_maps": gain_maps, "solves": solves})
+                    "krylov": method_name(a.krylov), "boundary": a.boundary,
+                    "subdivisions": cut.then_some(a.subdivisions),
+                    "surface_triangles": surface.len(), "gain_maps": gain_maps, "solves": solves})
             )?
         );
     } else {

@@ -8,6 +8,8 @@
 //! frequency shares one grid (that spacing, PML for the lowest frequency).
 
 use super::config::{Acoustics, GridResolution};
+use acoustics::beampattern::{Boundary, HexShape};
+use acoustics::cutcell::CutParams;
 use anyhow::{Context, Result};
 use lobes::grid::{AzElGrid, SphericalGrid};
 use serde::{Deserialize, Serialize};
@@ -79,10 +81,28 @@ pub fn solve_task(
     let t = std::time::Instant::now();
     let shape = deform::mesh_io::read_mesh_hdf5(shape_h5)?;
     let (sized_for, ppw) = grid_for(a, frequency_hz);
-    let scene = acoustics::beampattern::Scene::from_hex_mesh(
-        &shape.nodes,
-        &shape.elements,
-        source_m,
+    let surface = if a.boundary == "cut" {
+        shape_triangles(&shape.nodes, &shape.elements, shape.displacement.as_deref())
+            .with_context(|| format!("frame {frame}: smooth surface of {}", shape_h5.display()))?
+    } else {
+        Vec::new()
+    };
+    let boundary = if a.boundary == "cut" {
+        Boundary::CutCell {
+            surface: &surface,
+            params: CutParams::default(),
+        }
+    } else {
+        Boundary::Staircase
+    };
+    let scene = acoustics::beampattern::Scene::from_hex_shape(
+        HexShape {
+            nodes: &shape.nodes,
+            elements: &shape.elements,
+            source_m,
+            excitation: acoustics::source::Excitation::Monopole,
+            boundary,
+        },
         &sized_for,
         ppw,
         a.margin_m,
@@ -110,4 +130,29 @@ pub fn solve_task(
         residual: info.residual,
         seconds: t.elapsed().as_secs_f64(),
     })
+}
+
+/// The smooth surface of a voxel shape — deform's marching surface of the voxel model
+/// (its defaults: σ = 1 voxel, vertices refined onto the smoothed field's iso-surface,
+/// the surface the curvature measure uses), moved with the fit's displacement U through its
+/// embedding — as triangles for the cut-cell boundary. `nodes` are the deformed nodes,
+/// `displacement` U (none: the rest shape).
+pub fn shape_triangles(
+    nodes: &[[f64; 3]],
+    elements: &[[usize; 8]],
+    displacement: Option<&[[f64; 3]]>,
+) -> Result<Vec<[[f64; 3]; 3]>> {
+    let zero = vec![[0.0; 3]; nodes.len()];
+    let u = displacement.unwrap_or(&zero);
+    let rest: Vec<[f64; 3]> = nodes
+        .iter()
+        .zip(u)
+        .map(|(x, u)| [x[0] - u[0], x[1] - u[1], x[2] - u[2]])
+        .collect();
+    let surf = deform::surface::shape_surface(&rest, elements, u, &Default::default())?;
+    Ok(surf
+        .triangles
+        .iter()
+        .map(|t| t.map(|v| surf.vertices[v]))
+        .collect())
 }

@@ -253,6 +253,14 @@ pub struct AcousticsSection {
     pub direction_step_deg: f64,
     /// Memory for concurrent solves, GB (default: 80 % of what is available).
     pub memory_gb: Option<f64>,
+    /// Sound-hard boundary: `"cut"` (cut cells against the shape's smooth surface,
+    /// second order; the default) or `"staircase"` (conservative voxelisation).
+    #[serde(default = "default_boundary")]
+    pub boundary: String,
+}
+
+fn default_boundary() -> String {
+    "cut".into()
 }
 
 impl Default for AcousticsSection {
@@ -264,6 +272,7 @@ impl Default for AcousticsSection {
             margin_mm: 2.0,
             direction_step_deg: 5.0,
             memory_gb: None,
+            boundary: default_boundary(),
         }
     }
 }
@@ -330,6 +339,8 @@ pub struct Acoustics {
     pub resolution: GridResolution,
     pub margin_m: f64,
     pub direction_step_deg: f64,
+    /// `"cut"` or `"staircase"` ([`AcousticsSection::boundary`]).
+    pub boundary: String,
     /// Memory budget for concurrent solves, bytes.
     #[serde(skip)]
     pub memory_bytes: u64,
@@ -603,6 +614,12 @@ pub fn check_acoustics(a: &AcousticsSection, config: &Path) -> Result<Acoustics>
             GridResolution::NodesPerWavelength(ppw)
         }
     };
+    if a.boundary != "cut" && a.boundary != "staircase" {
+        bail!(
+            "{c}: acoustics.boundary = {:?}: expected \"cut\" or \"staircase\"",
+            a.boundary
+        );
+    }
     if a.margin_mm > 0.0 && a.margin_mm < 0.05 {
         bail!(
             "{c}: acoustics.margin_mm = {}: that looks like metres; the margin is in mm (write {})",
@@ -632,6 +649,7 @@ pub fn check_acoustics(a: &AcousticsSection, config: &Path) -> Result<Acoustics>
         resolution,
         margin_m: a.margin_mm * 1e-3,
         direction_step_deg: s,
+        boundary: a.boundary.clone(),
         memory_bytes,
     })
 }

@@ -25,6 +25,7 @@ pub mod align;
 pub mod embed;
 pub mod marching;
 pub mod quads;
+pub mod shape_surface;
 pub mod sweep;
 
 #[cfg(test)]
@@ -34,6 +35,7 @@ pub use align::{align_principal, AlignParams, Alignment};
 pub use embed::{EmbeddedBasis, Embedding, PositionSweep};
 pub use marching::{marching_surface, MarchingParams};
 pub use quads::{boundary_quads, boundary_triangles, QuadSurface};
+pub use shape_surface::shape_surface;
 pub use sweep::{plane_sweep, SweepParams, SweepResult};
 
 use crate::smallmat::{cross, norm, sub, V3};
