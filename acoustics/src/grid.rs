@@ -270,6 +270,29 @@ impl Grid {
         Self::new(&s)
     }
 
+    /// The grid of spacing 2h over the same box (cells per axis halved, PML cells
+    /// rounded up), all cells air; `None` if a cell count is odd or below 4.
+    pub fn coarsened(&self) -> Option<Self> {
+        if self.n.iter().any(|&n| n % 2 != 0 || n < 8) {
+            return None;
+        }
+        let n = [self.n[0] / 2, self.n[1] / 2, self.n[2] / 2];
+        let mut pml_cells = self.pml_cells;
+        for p in pml_cells.iter_mut().flatten() {
+            *p = p.div_ceil(2);
+        }
+        Some(Self {
+            h: 2.0 * self.h,
+            origin: self.origin,
+            n,
+            pml_cells,
+            faces: self.faces,
+            pml: self.pml,
+            c: self.c,
+            tissue: vec![false; n[0] * n[1] * n[2]],
+        })
+    }
+
     /// Nodes per axis.
     pub fn nodes(&self) -> [usize; 3] {
         [self.n[0] + 1, self.n[1] + 1, self.n[2] + 1]

@@ -297,6 +297,38 @@ pub fn read_binary_stl(path: &std::path::Path, scale: f64) -> Result<Vec<[[f64; 
         .collect())
 }
 
+/// Writes triangles (metres) as a binary STL with vertices divided by `scale` (1e-3 for
+/// millimetres, as [`read_binary_stl`] reads them back), atomically.
+pub fn write_binary_stl(path: &std::path::Path, triangles: &[[[f64; 3]; 3]], scale: f64) -> Result<()> {
+    let io = |e: std::io::Error| AcousticsError::Mesh(format!("{}: {e}", path.display()));
+    let mut bytes = Vec::with_capacity(84 + 50 * triangles.len());
+    let mut header = [0u8; 80];
+    let text = b"pinna surface (binary STL)";
+    header[..text.len()].copy_from_slice(text);
+    bytes.extend_from_slice(&header);
+    bytes.extend_from_slice(&(triangles.len() as u32).to_le_bytes());
+    for t in triangles {
+        let (u, v) = (
+            [t[1][0] - t[0][0], t[1][1] - t[0][1], t[1][2] - t[0][2]],
+            [t[2][0] - t[0][0], t[2][1] - t[0][1], t[2][2] - t[0][2]],
+        );
+        let n = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
+        let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt().max(f64::MIN_POSITIVE);
+        for c in n {
+            bytes.extend_from_slice(&((c / l) as f32).to_le_bytes());
+        }
+        for p in t {
+            for c in p {
+                bytes.extend_from_slice(&((c / scale) as f32).to_le_bytes());
+            }
+        }
+        bytes.extend_from_slice(&[0, 0]);
+    }
+    let tmp = path.with_extension("stl.tmp");
+    std::fs::write(&tmp, &bytes).map_err(io)?;
+    std::fs::rename(&tmp, path).map_err(io)
+}
+
 /// Marks cells whose centre is inside a closed triangle surface by ray parity along +z
 /// (one ray per cell column; the ray is shifted by 1e-7 h to miss edges and vertices),
 /// then [`close_pinches`]. Returns the number of tissue cells.

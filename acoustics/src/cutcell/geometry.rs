@@ -64,6 +64,8 @@ pub struct Piece {
     pub moments: Moments,
     /// Air volume fraction of the cell in this piece.
     pub air_fraction: f64,
+    /// A point of the piece's air (the positive sub-node nearest its centroid), metres.
+    pub point: [f64; 3],
     /// Unknown of each of the cell's 8 corners (local `dx + 2dy + 4dz`): a lattice node
     /// index (the primary copy) or `node_count + e` for extra copy e.
     pub dofs: [usize; 8],
@@ -96,13 +98,25 @@ pub struct CutGeometry {
     pub active: Vec<bool>,
     /// Cut cells (at least one sub-node on each side).
     pub cut_cells: usize,
+    /// Whether each extra copy is an unknown (false: in a closed air pocket).
+    pub extra_active: Vec<bool>,
+    /// Unknowns removed because their air is closed off from the outer air (a sealed
+    /// rigid pocket with no source holds no sound; kept, it would only add undamped
+    /// resonances to the system).
+    pub closed_air_unknowns: usize,
     /// Sub-node labels of every cut cell: 255 inside, else the piece index.
     labels: Vec<(usize, Vec<u8>)>,
     /// Level set at the sub-nodes of every cut cell (same order as `labels`).
     phi: Vec<Vec<f64>>,
+    /// The surface (the coarse levels of the preconditioner cut their grids by it too).
+    pub surface: std::sync::Arc<Vec<[[f64; 3]; 3]>>,
 }
 
 const SOLID: u8 = 255;
+
+/// Most sub-cells per cell and axis (the coarse levels of the preconditioner; a user
+/// gives 2–8).
+const MAX_SUBDIVISIONS: usize = 16;
 
 /// What one cell is, before node copies are known.
 enum CellKind {
@@ -111,7 +125,7 @@ enum CellKind {
     Cut {
         labels: Vec<u8>,
         phi: Vec<f64>,
-        pieces: Vec<(Moments, f64)>,
+        pieces: Vec<(Moments, f64, [f64; 3])>,
     },
 }
 
@@ -142,12 +156,21 @@ impl CutGeometry {
     /// Cuts `grid` by the closed surface `triangles` (metres; solid inside).
     /// The surface must lie in the physical region, one cell away from the PML.
     pub fn new(grid: &Grid, triangles: &[[[f64; 3]; 3]], params: CutParams) -> Result<Self> {
+        Self::build(grid, std::sync::Arc::new(triangles.to_vec()), params)
+    }
+
+    fn build(
+        grid: &Grid,
+        surface: std::sync::Arc<Vec<[[f64; 3]; 3]>>,
+        params: CutParams,
+    ) -> Result<Self> {
+        let triangles: &[[[f64; 3]; 3]] = &surface;
         let s = params.subdivisions;
-        if s < 2 || s > 8 || s % 2 != 0 {
+        if s < 2 || s > MAX_SUBDIVISIONS || s % 2 != 0 {
             return Err(AcousticsError::InvalidParameter {
                 name: "subdivisions",
                 value: s.to_string(),
-                expected: "an even number of sub-cells per cell between 2 and 8",
+                expected: "an even number of sub-cells per cell between 2 and 16",
             });
         }
         if !(params.fictitious >= 0.0 && params.fictitious < 1.0) {
@@ -255,11 +278,81 @@ impl CutGeometry {
             extra_node: Vec::new(),
             active: Vec::new(),
             cut_cells,
+            extra_active: Vec::new(),
+            closed_air_unknowns: 0,
             labels,
             phi: phis,
+            surface: surface.clone(),
         };
         geo.number_copies(grid, &cut_index, cut_pieces);
+        geo.remove_closed_air(grid);
         Ok(geo)
+    }
+
+    /// The same surface cut on another grid (a coarse level of the preconditioner),
+    /// with the same parameters.
+    /// On a grid of twice the spacing the sub-cells double too (up to 16 per cell), so
+    /// that both levels share one sub-lattice and so one discrete surface.
+    pub fn recut(&self, grid: &Grid) -> Result<Self> {
+        let mut params = self.params;
+        params.subdivisions = (2 * params.subdivisions).min(MAX_SUBDIVISIONS);
+        Self::build(grid, self.surface.clone(), params)
+    }
+
+    /// Whether unknown d (a lattice node, or `node_count + e` for extra copy e) is active.
+    pub fn dof_active(&self, nl: usize, d: usize) -> bool {
+        if d < nl {
+            self.active[d]
+        } else {
+            self.extra_active[d - nl]
+        }
+    }
+
+    /// Deactivates every unknown whose air is not connected to the outer air (the
+    /// component of the lowest active node, next to the grid's boundary).
+    fn remove_closed_air(&mut self, grid: &Grid) {
+        let nl = grid.node_count();
+        let ne = self.extra_node.len();
+        self.extra_active = vec![true; ne];
+        let n = grid.n;
+        let m = grid.nodes();
+        let mut uf = UnionFind::new(nl + ne);
+        for k in 0..n[2] {
+            for j in 0..n[1] {
+                for i in 0..n[0] {
+                    let c = i + n[0] * (j + n[1] * k);
+                    if self.solid[c] || self.special_of[c] != u32::MAX {
+                        continue;
+                    }
+                    let first = i + m[0] * (j + m[1] * k);
+                    for d in 1..8 {
+                        let (dx, dy, dz) = (d & 1, (d >> 1) & 1, d >> 2);
+                        uf.union(first, (i + dx) + m[0] * ((j + dy) + m[1] * (k + dz)));
+                    }
+                }
+            }
+        }
+        for sc in &self.specials {
+            for p in &sc.pieces {
+                for d in 1..8 {
+                    uf.union(p.dofs[0], p.dofs[d]);
+                }
+            }
+        }
+        let Some(outer) = self.active.iter().position(|&a| a) else { return };
+        let outer = uf.find(outer);
+        let mut removed = 0;
+        for d in 0..nl + ne {
+            if self.dof_active(nl, d) && uf.find(d) != outer {
+                removed += 1;
+                if d < nl {
+                    self.active[d] = false;
+                } else {
+                    self.extra_active[d - nl] = false;
+                }
+            }
+        }
+        self.closed_air_unknowns = removed;
     }
 
     /// Number of extra (doubled) unknowns.
@@ -272,6 +365,11 @@ impl CutGeometry {
     /// lies in the solid.
     pub fn locate(&self, grid: &Grid, x: [f64; 3]) -> Result<Option<(usize, usize)>> {
         let c = crate::source::check_monopole_cell(grid, x)?;
+        self.locate_in_cell(grid, x, c)
+    }
+
+    /// As [`CutGeometry::locate`] with the cell given (x in or on it).
+    pub fn locate_in_cell(&self, grid: &Grid, x: [f64; 3], c: [usize; 3]) -> Result<Option<(usize, usize)>> {
         let ci = grid.cell_index(c[0], c[1], c[2]);
         let in_solid = || AcousticsError::SourceInTissue {
             x: x[0],
@@ -286,7 +384,7 @@ impl CutGeometry {
         if sp == u32::MAX {
             return Ok(None);
         }
-        let Some(li) = self.labels.iter().position(|(cc, _)| *cc == ci) else {
+        let Ok(li) = self.labels.binary_search_by(|(cc, _)| cc.cmp(&ci)) else {
             return Ok(Some((sp as usize, 0)));
         };
         // the sub-cube and Kuhn tetrahedron that hold x
@@ -304,12 +402,7 @@ impl CutGeometry {
         order.sort_by(|&a, &b| t[b].total_cmp(&t[a]));
         let bit = [1usize, 2, 4];
         let verts = [0, bit[order[0]], bit[order[0]] + bit[order[1]], 7];
-        let bary = [
-            1.0 - t[order[0]],
-            t[order[0]] - t[order[1]],
-            t[order[1]] - t[order[2]],
-            t[order[2]],
-        ];
+        let bary = [1.0 - t[order[0]], t[order[0]] - t[order[1]], t[order[1]] - t[order[2]], t[order[2]]];
         let (labels, phi) = (&self.labels[li].1, &self.phi[li]);
         let value: f64 = (0..4).map(|v| bary[v] * phi[sub(verts[v])]).sum();
         if value <= 0.0 {
@@ -328,7 +421,7 @@ impl CutGeometry {
         &mut self,
         grid: &Grid,
         cut_index: &[u32],
-        cut_pieces: Vec<Vec<(Moments, f64)>>,
+        cut_pieces: Vec<Vec<(Moments, f64, [f64; 3])>>,
     ) {
         let s = self.params.subdivisions;
         let double = self.params.double_nodes;
@@ -506,19 +599,22 @@ impl CutGeometry {
         self.specials = special_cells
             .iter()
             .map(|&cell| {
-                let pieces: Vec<(Moments, f64)> = if cut_index[cell] != u32::MAX {
+                let idx = [cell % n[0], (cell / n[0]) % n[1], cell / (n[0] * n[1])];
+                let p0 = grid.node_position(idx[0], idx[1], idx[2]);
+                let pieces: Vec<(Moments, f64, [f64; 3])> = if cut_index[cell] != u32::MAX {
                     cut_pieces[cut_index[cell] as usize].clone()
                 } else {
-                    vec![(full, 1.0)]
+                    vec![(full, 1.0, [0.5; 3])]
                 };
                 SpecialCell {
                     cell,
                     pieces: pieces
                         .into_iter()
                         .enumerate()
-                        .map(|(p, (moments, air_fraction))| Piece {
+                        .map(|(p, (moments, air_fraction, r))| Piece {
                             moments,
                             air_fraction,
+                            point: std::array::from_fn(|a| p0[a] + grid.h * r[a]),
                             dofs: std::array::from_fn(|d| dof(cell, p, d)),
                         })
                         .collect(),
@@ -699,14 +795,35 @@ fn classify(
             solid[i] -= m[i];
         }
     }
+    // a representative air point of each piece: its positive sub-node nearest the centroid
+    let reps: Vec<[f64; 3]> = moments
+        .iter()
+        .enumerate()
+        .map(|(piece, m)| {
+            let cen = [m[1] / m[0], m[3] / m[0], m[9] / m[0]];
+            let mut best = (f64::INFINITY, [0.5; 3]);
+            for v in 0..phi.len() {
+                if labels[v] as usize != piece {
+                    continue;
+                }
+                let q = [(v % s1) as f64 * inv, ((v / s1) % s1) as f64 * inv, (v / (s1 * s1)) as f64 * inv];
+                let d = (0..3).map(|a| (q[a] - cen[a]).powi(2)).sum::<f64>();
+                if d < best.0 {
+                    best = (d, q);
+                }
+            }
+            best.1
+        })
+        .collect();
     let pieces = moments
         .into_iter()
-        .map(|mut m| {
+        .zip(reps)
+        .map(|(mut m, r)| {
             let vol = m[0];
             for i in 0..MOMENTS {
                 m[i] += alpha * solid[i];
             }
-            (m, vol)
+            (m, vol, r)
         })
         .collect();
     CellKind::Cut {

@@ -89,8 +89,7 @@ pub fn solve(
     Ok(Solution { k, u, info })
 }
 
-/// The shifted system (compressed before the folded one is assembled, to bound the
-/// setup's peak memory) and its two-level preconditioner.
+/// The two-level-and-more preconditioner of the shifted operator.
 fn preconditioner<F: crate::stencil_classes::Real>(
     grid: &Grid,
     geo: &CutGeometry,
@@ -98,11 +97,7 @@ fn preconditioner<F: crate::stencil_classes::Real>(
     params: &SolverParams,
 ) -> Result<CutPreconditioner<F>> {
     let sh = Complex64::new(1.0, params.shift);
-    let (slat, strip) = assemble(grid, geo, k, sh, params.blend, false)?;
-    let fine = CutSystem::<F>::new(&slat, strip, geo.extra());
-    drop(slat);
-    let (folded, _) = assemble(grid, geo, k, sh, params.blend, true)?;
-    CutPreconditioner::new(fine, folded, geo, params.mg.clone())
+    CutPreconditioner::new(grid, geo, k, sh, params.blend, params.mg.clone())
 }
 
 fn iterate<F: crate::stencil_classes::Real>(

@@ -44,6 +44,10 @@ pub struct Args {
     /// Level-set sub-cells per grid cell and axis for `--boundary cut` (even, 2–8).
     #[arg(long, default_value_t = 4)]
     pub subdivisions: usize,
+    /// Also write the sound-hard surface the cut cells use as a binary STL (millimetres),
+    /// e.g. for a boundary-element peer on the same geometry.
+    #[arg(long)]
+    pub write_surface: Option<PathBuf>,
     /// Monopole source (ear-canal entrance) `x,y,z`, metres, in the mesh's frame; it must
     /// lie in air. Exactly one of `--source` and `--patch-centre` is given.
     #[arg(long)]
@@ -333,6 +337,13 @@ pub fn run(a: Args) -> Result<()> {
         }
         (None, None) => bail!("expected --shape or --surface"),
     };
+    if let Some(p) = &a.write_surface {
+        if !cut {
+            bail!("--write-surface: only --boundary cut has a surface");
+        }
+        acoustics::voxelize::write_binary_stl(p, &surface, 1e-3)
+            .with_context(|| format!("--write-surface {}", p.display()))?;
+    }
     let boundary = if cut {
         Boundary::CutCell {
             surface: &surface,

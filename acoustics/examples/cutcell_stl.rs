@@ -1,0 +1,44 @@
+//! Cut-cell solve of a closed STL surface (millimetres) with a monopole, for studies of
+//! the boundary and its preconditioner.
+//! Usage: cutcell_stl SURFACE.stl X,Y,Z(mm) FREQ_HZ PPW [double=1] [alpha=1e-3] [s=4]
+use acoustics::cutcell::{self, CutGeometry, CutParams};
+use acoustics::grid::{Grid, GridSpec, SPEED_OF_SOUND};
+use acoustics::helmholtz::SolverParams;
+
+fn main() {
+    let a: Vec<String> = std::env::args().collect();
+    let tris = acoustics::voxelize::read_binary_stl(std::path::Path::new(&a[1]), 1e-3).unwrap();
+    let x0: Vec<f64> = a[2].split(',').map(|v| v.parse::<f64>().unwrap() * 1e-3).collect();
+    let f: f64 = a[3].parse().unwrap();
+    let ppw: f64 = a[4].parse().unwrap();
+    let double = a.get(5).is_none_or(|v| v != "0");
+    let alpha: f64 = a.get(6).map_or(1e-3, |v| v.parse().unwrap());
+    let s: usize = a.get(7).map_or(4, |v| v.parse().unwrap());
+    let mut lo = [x0[0], x0[1], x0[2]];
+    let mut hi = lo;
+    for p in tris.iter().flatten() {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let lambda = SPEED_OF_SOUND / f;
+    let h = lambda / ppw;
+    let mut grid = Grid::new(&GridSpec::new(lo, hi, h, (0.3 * lambda).max(6.0 * h), f)).unwrap();
+    let t = std::time::Instant::now();
+    let params = CutParams { subdivisions: s, fictitious: alpha, double_nodes: double };
+    let geo = CutGeometry::new(&grid, &tris, params).unwrap();
+    grid.tissue.copy_from_slice(&geo.solid);
+    eprintln!("grid {:?}, cut cells {}, extra {}, closed-air unknowns {}, geometry {:.1} s", grid.n, geo.cut_cells, geo.extra(), geo.closed_air_unknowns, t.elapsed().as_secs_f64());
+    let k = 2.0 * std::f64::consts::PI * f / SPEED_OF_SOUND;
+    let sol = cutcell::solve(&grid, &geo, k, [x0[0], x0[1], x0[2]], &SolverParams::default(), &mut |it, r| {
+        if it % 100 == 0 {
+            eprintln!("  {it}: {r:.2e}");
+        }
+    })
+    .unwrap();
+    eprintln!(
+        "{} unknowns, {} iterations, levels {:?}, setup {:.1} s, solve {:.1} s",
+        sol.info.unknowns, sol.info.iterations, sol.info.level_unknowns, sol.info.setup_seconds, sol.info.solve_seconds
+    );
+}
