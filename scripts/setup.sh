@@ -45,4 +45,5 @@ PY
     echo "setup: pip install $missing" >&2
     python3 -m pip install -q $missing >&2 || echo "setup: pip install failed; Python peer checks will be skipped" >&2
   fi
+  bash "$(dirname "$0")/../validation/peers/bempp/setup.sh" >&2 || echo "setup: bempp-cl peer install failed (validation/tests/bem_peer.rs fails under CI=true)" >&2
 fi
