@@ -26,10 +26,11 @@ fn main() {
     let h = lambda / ppw;
     let mut grid = Grid::new(&GridSpec::new(lo, hi, h, (0.3 * lambda).max(6.0 * h), f)).unwrap();
     let t = std::time::Instant::now();
-    let params = CutParams { subdivisions: s, fictitious: alpha, double_nodes: double };
+    let eta: f64 = a.get(8).map_or(0.1, |v| v.parse().unwrap());
+    let params = CutParams { subdivisions: s, fictitious: alpha, double_nodes: double, small_piece: eta };
     let geo = CutGeometry::new(&grid, &tris, params).unwrap();
     grid.tissue.copy_from_slice(&geo.solid);
-    eprintln!("grid {:?}, cut cells {}, extra {}, closed-air unknowns {}, geometry {:.1} s", grid.n, geo.cut_cells, geo.extra(), geo.closed_air_unknowns, t.elapsed().as_secs_f64());
+    eprintln!("grid {:?}, cut cells {}, extra {}, closed-air unknowns {}, constrained {}, geometry {:.1} s", grid.n, geo.cut_cells, geo.extra(), geo.closed_air_unknowns, geo.constraints.len(), t.elapsed().as_secs_f64());
     let k = 2.0 * std::f64::consts::PI * f / SPEED_OF_SOUND;
     let sol = cutcell::solve(&grid, &geo, k, [x0[0], x0[1], x0[2]], &SolverParams::default(), &mut |it, r| {
         if it % 100 == 0 {

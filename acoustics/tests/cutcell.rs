@@ -109,10 +109,25 @@ fn cut_far_field(
     let lo2 = [lo[0].min(x0[0]), lo[1].min(x0[1]), lo[2].min(x0[2])];
     let hi2 = [hi[0].max(x0[0]), hi[1].max(x0[1]), hi[2].max(x0[2])];
     let mut grid = grid_around(lo2, hi2, h, f);
+    let mut params = params;
+    if let Ok(a) = std::env::var("CUT_ALPHA") {
+        params.fictitious = a.parse().unwrap();
+    }
+    if let Ok(a) = std::env::var("CUT_ETA") {
+        params.small_piece = a.parse().unwrap();
+    }
     let geo = CutGeometry::new(&grid, surface, params).unwrap();
     grid.tissue.copy_from_slice(&geo.solid);
     let k = 2.0 * PI * f / grid.c;
     let sol = cutcell::solve(&grid, &geo, k, x0, &SolverParams::default(), &mut |_, _| {}).unwrap();
+    eprintln!(
+        "  h {:.3e}: {} unknowns ({} extra), {} iterations, levels {:?}",
+        h,
+        sol.info.unknowns,
+        geo.extra(),
+        sol.info.iterations,
+        sol.info.level_unknowns
+    );
     let cut = Cutoff::for_grid(&grid, lo2, hi2, h).unwrap();
     let ff = FarField::new(&grid, &sol.u, k, &cut).unwrap();
     (ff.eval_many(dirs), geo, grid, sol.u)
@@ -217,6 +232,10 @@ fn thin_closed_shell_does_not_leak() {
         );
         if double {
             assert!(geo.extra() > 0, "a wall of 0.6 h must double nodes");
+            // the doubled wall seals the cavity: its air is its own component, removed
+            assert!(geo.closed_air_unknowns > 0, "the sealed cavity was not recognised");
+        } else {
+            assert_eq!(geo.closed_air_unknowns, 0);
         }
         interior.push(inside / outside);
     }
@@ -230,4 +249,81 @@ fn thin_closed_shell_does_not_leak() {
         "without doubling the wall should leak: {:.3e}",
         interior[1]
     );
+}
+
+/// A closed surface of revolution about the x axis: the closed profile `(x, ρ)` turned
+/// through `n_phi` steps (bands on the axis collapse to fans; zero-area triangles dropped).
+fn revolve(profile: &[[f64; 2]], n_phi: usize) -> Vec<[[f64; 3]; 3]> {
+    let at = |p: [f64; 2], j: usize| {
+        let phi = 2.0 * PI * j as f64 / n_phi as f64;
+        [p[0], p[1] * phi.cos(), p[1] * phi.sin()]
+    };
+    let area2 = |t: &[[f64; 3]; 3]| {
+        let (u, v) = (
+            [t[1][0] - t[0][0], t[1][1] - t[0][1], t[1][2] - t[0][2]],
+            [t[2][0] - t[0][0], t[2][1] - t[0][1], t[2][2] - t[0][2]],
+        );
+        let c = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
+        (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt()
+    };
+    let mut out = Vec::new();
+    for i in 0..profile.len() {
+        let (p, q) = (profile[i], profile[(i + 1) % profile.len()]);
+        for j in 0..n_phi {
+            for t in [[at(p, j), at(q, j), at(q, j + 1)], [at(p, j), at(q, j + 1), at(p, j + 1)]] {
+                if area2(&t) > 1e-18 {
+                    out.push(t);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// An open spherical shell (outer radius ro, inner ri) whose polar cap of half-angle
+/// `open` around +x is cut away: a rigid cup, as a closed surface.
+fn open_shell(ro: f64, ri: f64, open: f64, n_theta: usize, n_phi: usize) -> Vec<[[f64; 3]; 3]> {
+    let mut prof = Vec::new();
+    for i in 0..=n_theta {
+        let th = open + (PI - open) * i as f64 / n_theta as f64;
+        prof.push([ro * th.cos(), ro * th.sin()]);
+    }
+    for i in (0..=n_theta).rev() {
+        let th = open + (PI - open) * i as f64 / n_theta as f64;
+        prof.push([ri * th.cos(), ri * th.sin()]);
+    }
+    revolve(&prof, n_phi)
+}
+
+/// The thin-walled cavity with the source inside (issue 14): a rigid cup of 4 mm outer
+/// radius, 0.5 mm wall, open over 60° around +x, the monopole 1 mm off its centre, at
+/// 40 kHz. On three grids of ratio √2 (wall 1.25 to 2.5 cells) the successive far-field
+/// differences fall at an observed order ≥ 1.5; the near-ear source is inside a cavity
+/// whose wall is doubled where it is thinner than two cells.
+#[test]
+fn source_in_thin_walled_cavity_converges_at_order_above_1_5() {
+    let f = 40e3;
+    let (ro, ri) = (4e-3, 3.5e-3);
+    let surface = open_shell(ro, ri, PI / 3.0, 48, 96);
+    let x0 = [-1e-3, 0.3e-3, 0.0];
+    let (_, dirs) = polar_dirs(19);
+    // the x–z plane and the x–y plane
+    let mut dirs2 = dirs.clone();
+    dirs2.extend(dirs.iter().map(|d| [d[2], d[0], 0.0]));
+    let mut far = Vec::new();
+    for h in [0.4e-3, 0.4e-3 / 2f64.sqrt(), 0.2e-3] {
+        let (u, geo, grid, _) = cut_far_field(&surface, [-ro; 3], [ro; 3], x0, h, f, CutParams::default(), &dirs2);
+        eprintln!("h {:.3} mm: cells {:?}, cut cells {}, extra copies {}", h * 1e3, grid.n, geo.cut_cells, geo.extra());
+        far.push(u);
+    }
+    let (d1, d2) = (rel_l2(&far[0], &far[1]), rel_l2(&far[1], &far[2]));
+    let order = (d1 / d2).ln() / 2f64.sqrt().ln();
+    eprintln!("successive differences {d1:.3e}, {d2:.3e}: observed order {order:.2}");
+    assert!(order >= 1.5, "observed order {order:.2}");
+    // the cup radiates mostly through its opening (+x)
+    let gain = |d: [f64; 3]| {
+        let i = dirs2.iter().position(|q| (q[0] - d[0]).abs() + (q[1] - d[1]).abs() + (q[2] - d[2]).abs() < 1e-9).unwrap();
+        far[2][i].norm()
+    };
+    assert!(gain([1.0, 0.0, 0.0]) > 1.5 * gain([-1.0, 0.0, 0.0]));
 }

@@ -48,14 +48,17 @@ pub fn monopole_rhs(grid: &Grid, geo: &CutGeometry, x: [f64; 3]) -> Result<Vec<C
             None => grid.node_index(c[0] + bits[0], c[1] + bits[1], c[2] + bits[2]),
             Some((sp, piece)) => geo.specials[sp].pieces[piece].dofs[d],
         };
-        let node = if dof < nl {
-            dof
-        } else {
-            geo.extra_node[dof - nl]
-        };
-        if geo.active[node] {
-            b[dof] += w;
+        for (d, c) in operator::expand(geo, nl, dof) {
+            b[d] += w * c;
         }
+    }
+    if b.iter().all(|v| v.norm() == 0.0) {
+        return Err(crate::error::AcousticsError::SourceOutsideAir {
+            x: x[0],
+            y: x[1],
+            z: x[2],
+            region: "in an air pocket sealed off from the outer air by the surface",
+        });
     }
     Ok(b)
 }
@@ -85,6 +88,12 @@ pub fn solve(
         iterate(&mut a, pre, &b, params, t0, progress)?
     };
     let mut u = x;
+    // constrained primaries take their extrapolated values
+    for (d, c) in &geo.constraints {
+        if *d < grid.node_count() {
+            u[*d] = c.iter().map(|&(r, w)| u[r] * w).sum();
+        }
+    }
     u.truncate(grid.node_count());
     Ok(Solution { k, u, info })
 }

@@ -126,6 +126,18 @@ fn node_of(geo: &CutGeometry, nl: usize, d: usize) -> usize {
     }
 }
 
+/// The active unknowns that unknown d stands for, with weights: itself, the two of its
+/// constraint ([`CutGeometry::constraints`]), or none (inactive).
+pub fn expand(geo: &CutGeometry, nl: usize, d: usize) -> Vec<(usize, f64)> {
+    if let Some(c) = geo.constraint(d) {
+        c.to_vec()
+    } else if geo.dof_active(nl, d) && geo.active[node_of(geo, nl, d)] {
+        vec![(d, 1.0)]
+    } else {
+        Vec::new()
+    }
+}
+
 /// Assembles the system at wavenumber k with the mass term × `shift`: the lattice stencil
 /// and the triplets that involve extra copies; with `fold`, every copy is its node
 /// (the folded operator of the coarse levels) and there are no triplets.
@@ -163,29 +175,31 @@ pub fn assemble(
         let cc = cell_coeffs(grid, idx, k, shift);
         for piece in &sc.pieces {
             let t = piece_matrices(&piece.moments);
+            let terms: [Vec<(usize, f64)>; 8] = std::array::from_fn(|p| expand(geo, nl, piece.dofs[p]));
             for p in 0..8 {
-                let (dp, np) = (piece.dofs[p], node_of(geo, nl, piece.dofs[p]));
-                if !geo.dof_active(nl, dp) || !geo.active[np] {
-                    continue;
-                }
                 for q in 0..8 {
-                    let (dq, nq) = (piece.dofs[q], node_of(geo, nl, piece.dofs[q]));
-                    if !geo.dof_active(nl, dq) || !geo.active[nq] {
-                        continue;
-                    }
                     let a = cc.lambda[0] * (h * t[0][p][q])
                         + cc.lambda[1] * (h * t[1][p][q])
                         + cc.lambda[2] * (h * t[2][p][q])
                         - cc.mass * (h * h * h * (t[3][p][q] + piece.air_fraction * corr[p][q]));
-                    if fold || (dp < nl && dq < nl) {
-                        let pi = [np % m[0], (np / m[0]) % m[1], np / (m[0] * m[1])];
-                        let qi = [nq % m[0], (nq / m[0]) % m[1], nq / (m[0] * m[1])];
-                        let o: [isize; 3] =
-                            std::array::from_fn(|a| qi[a] as isize - pi[a] as isize);
-                        let slot = ((o[0] + 1) + 3 * (o[1] + 1) + 9 * (o[2] + 1)) as usize;
-                        st.st[27 * np + slot] += a;
-                    } else {
-                        trip.push((dp, dq, a));
+                    for &(dp, wp) in &terms[p] {
+                        let np = node_of(geo, nl, dp);
+                        for &(dq, wq) in &terms[q] {
+                            let nq = node_of(geo, nl, dq);
+                            let v = a * (wp * wq);
+                            let pi = [np % m[0], (np / m[0]) % m[1], np / (m[0] * m[1])];
+                            let qi = [nq % m[0], (nq / m[0]) % m[1], nq / (m[0] * m[1])];
+                            let o: [isize; 3] = std::array::from_fn(|a| qi[a] as isize - pi[a] as isize);
+                            let near = o.iter().all(|v| v.abs() <= 1);
+                            if near && (fold || (dp < nl && dq < nl)) {
+                                let slot = ((o[0] + 1) + 3 * (o[1] + 1) + 9 * (o[2] + 1)) as usize;
+                                st.st[27 * np + slot] += v;
+                            } else if !fold {
+                                trip.push((dp, dq, v));
+                            }
+                            // folded: couplings beyond the 27-point stencil (from a
+                            // constraint's extrapolation) are left out of the coarse levels
+                        }
                     }
                 }
             }
