@@ -22,6 +22,14 @@
 //! ∇χ ≠ 0, u and ∇u from the trilinear interpolant. The points, weights·∇χ, u and ∇u·∇χ
 //! are kept ([`FarField`]), so new directions cost no solve.
 //!
+//! Evaluation. The points lie on a lattice (cell corner + Gauss offset per axis), so the
+//! plane wave factors, `w(y) = Π_a e^{−ik x̂_a y_a}`: [`FarField::eval`] takes the three
+//! factors from per-axis tables (one pass over the points per direction),
+//! [`FarField::eval_many`] also shares the sum along one axis between the directions
+//! with the same component along it (the rows of an azimuth/elevation grid share
+//! sin(elevation)) and sums the remaining plane for a chunk of directions as one matrix
+//! product (see `Lines`). Both reorder the sum of [`FarField::eval_direct`], nothing else.
+//!
 //! For a rigid plane (infinite baffle) y_a = p the domain is a half-space; with the image
 //! `w = e^{−ik x̂·y} + e^{−ik x̂·y*}` (y* the mirror of y) ∂w/∂n = 0 on the plane, as is
 //! ∂u/∂n, so the plane contributes nothing and χ need not fall off towards it.
@@ -273,57 +281,94 @@ impl FarField {
         Ok(ff)
     }
 
-    /// u∞ in direction x̂ (unit vector).
-    pub fn eval(&self, xhat: [f64; 3]) -> Complex64 {
-        let k = self.k;
-        let ik = Complex64::new(0.0, k);
-        let mut dirs = vec![(xhat, [0.0f64; 3])];
+    /// The plane waves of direction x̂ to sum: x̂ itself and, with a baffle, its image
+    /// R x̂ with the phase shift of `w₂` (`(direction, k·shift)` pairs).
+    fn waves(&self, xhat: [f64; 3]) -> ([([f64; 3], f64); 2], usize) {
+        let mut w = [(xhat, 0.0), (xhat, 0.0)];
+        let mut n = 1;
         if let Some((a, p)) = self.mirror {
             // w₂(y) = e^{−ik x̂·y*}, y* = y − 2(y_a − p)e_a ⇒ x̂·y* = (Rx̂)·y + 2 p x̂_a
             let mut r = xhat;
             r[a] = -r[a];
-            let mut shift = [0.0; 3];
-            shift[a] = 2.0 * p * xhat[a];
-            dirs.push((r, shift));
+            w[1] = (r, self.k * (2.0 * p * xhat[a]));
+            n = 2;
         }
+        (w, n)
+    }
+
+    /// `Σ_q e^{−ik d·y_q} (−ik u_q d·∇χ_q − ∇u_q·∇χ_q) w_q`, times `e^{−i shift}`, with
+    /// the plane wave factored per axis on the lattice.
+    fn wave_sum(&self, d: [f64; 3], shift: f64) -> Complex64 {
+        let k = self.k;
+        let ik = Complex64::new(0.0, k);
+        let phase0 = Complex64::from_polar(1.0, -shift);
+        // separable plane wave: e^{−ik x̂·y} = Π_a e^{−ik x̂_a y_a} on the lattice
+        let tables: [Vec<Complex64>; 3] = [0, 1, 2].map(|a| {
+            self.lattice_coords[a]
+                .iter()
+                .map(|&y| Complex64::from_polar(1.0, -k * d[a] * y))
+                .collect()
+        });
+        let parts: Vec<Complex64> = self
+            .lattice
+            .par_chunks(8192)
+            .enumerate()
+            .map(|(ci, idx)| {
+                let base = ci * 8192;
+                let mut acc = Complex64::new(0.0, 0.0);
+                for (l, li) in idx.iter().enumerate() {
+                    let q = base + l;
+                    let w = tables[0][li[0] as usize]
+                        * tables[1][li[1] as usize]
+                        * tables[2][li[2] as usize];
+                    let gc = self.wgrad_chi[q];
+                    let dg = d[0] * gc[0] + d[1] * gc[1] + d[2] * gc[2];
+                    // (u ∇w − w ∇u)·∇χ = w (−ik u x̂·∇χ − ∇u·∇χ)
+                    acc += w * (-ik * self.u[q] * dg - self.wgrad_u_chi[q]);
+                }
+                acc
+            })
+            .collect();
+        phase0 * parts.iter().sum::<Complex64>()
+    }
+
+    /// u∞ in direction x̂ (unit vector): one pass over the points, the plane wave from
+    /// per-axis tables. For many directions [`FarField::eval_many`] is faster.
+    pub fn eval(&self, xhat: [f64; 3]) -> Complex64 {
+        let (waves, n) = self.waves(xhat);
         let mut total = Complex64::new(0.0, 0.0);
-        for (d, sh) in &dirs {
-            let phase0 = Complex64::from_polar(1.0, -k * (sh[0] + sh[1] + sh[2]));
-            // separable plane wave: e^{−ik x̂·y} = Π_a e^{−ik x̂_a y_a} on the lattice
-            let tables: [Vec<Complex64>; 3] = [0, 1, 2].map(|a| {
-                self.lattice_coords[a]
-                    .iter()
-                    .map(|&y| Complex64::from_polar(1.0, -k * d[a] * y))
-                    .collect()
-            });
-            let parts: Vec<Complex64> = self
-                .lattice
-                .par_chunks(8192)
-                .enumerate()
-                .map(|(ci, idx)| {
-                    let base = ci * 8192;
-                    let mut acc = Complex64::new(0.0, 0.0);
-                    for (l, li) in idx.iter().enumerate() {
-                        let q = base + l;
-                        let w = tables[0][li[0] as usize]
-                            * tables[1][li[1] as usize]
-                            * tables[2][li[2] as usize];
-                        let gc = self.wgrad_chi[q];
-                        let dg = d[0] * gc[0] + d[1] * gc[1] + d[2] * gc[2];
-                        // (u ∇w − w ∇u)·∇χ = w (−ik u x̂·∇χ − ∇u·∇χ)
-                        acc += w * (-ik * self.u[q] * dg - self.wgrad_u_chi[q]);
-                    }
-                    acc
-                })
-                .collect();
-            total += phase0 * parts.iter().sum::<Complex64>();
+        for &(d, shift) in &waves[..n] {
+            total += self.wave_sum(d, shift);
         }
         -total / (4.0 * std::f64::consts::PI)
     }
 
-    /// u∞ for many directions.
+    /// u∞ for many directions (unit vectors), the same values as [`FarField::eval`] up to
+    /// rounding. Directions that share a component (an azimuth/elevation grid shares
+    /// sin(elevation) along each row) are evaluated together by the separable sum of
+    /// [`Lines`]; a list without such sharing falls back to one [`FarField::eval`] each.
+    /// The result does not depend on the number of threads.
     pub fn eval_many(&self, dirs: &[[f64; 3]]) -> Vec<Complex64> {
-        dirs.iter().map(|&d| self.eval(d)).collect()
+        let mut waves = Vec::with_capacity(2 * dirs.len());
+        let mut per_dir = 1;
+        for &d in dirs {
+            let (w, n) = self.waves(d);
+            waves.extend_from_slice(&w[..n]);
+            per_dir = n;
+        }
+        let sums = match Lines::plan(self, &waves) {
+            Some(lines) => lines.wave_sums(self, &waves),
+            None => waves.iter().map(|&(d, s)| self.wave_sum(d, s)).collect(),
+        };
+        sums.chunks(per_dir.max(1))
+            .map(|s| {
+                let mut total = Complex64::new(0.0, 0.0);
+                for v in s {
+                    total += v;
+                }
+                -total / (4.0 * std::f64::consts::PI)
+            })
+            .collect()
     }
 
     /// u∞ by direct evaluation of e^{−ik x̂·y} at every point (reference for `eval`).
@@ -349,6 +394,219 @@ impl FarField {
             }
         }
         -total / (4.0 * std::f64::consts::PI)
+    }
+}
+
+/// Directions evaluated together per [`GEMM_CHUNK`] in one matrix product; fixed, so that
+/// the sums do not depend on how rayon splits the work.
+const GEMM_CHUNK: usize = 32;
+
+/// The quadrature data regrouped along the lattice lines of one axis `g`, for the
+/// separable evaluation of many directions (eq. S below).
+///
+/// With the lattice coordinates `y_a(l)` of axis a and `E_a(d, l) = e^{−ik d_a y_a(l)}`, the
+/// sum of one plane wave d over the points is
+///
+/// ```text
+///   S(d) = Σ_q E_p(d,l_p) E_q(d,l_q) E_g(d,l_g) (−ik Σ_a d_a A_a,q − B_q),
+///   A_a = u · w∂_aχ,   B = w ∇u·∇χ,
+/// ```
+///
+/// (p, q the two other axes). For directions with the same `d_g` = v the sum over `l_g`
+/// is shared: per line (l_p, l_q) the plane values
+///
+/// ```text
+///   P_p = Σ_{l_g} E_g A_p,   P_q = Σ_{l_g} E_g A_q,   P_c = Σ_{l_g} E_g (−ik v A_g − B),
+/// ```
+///
+/// cost one pass over the points per distinct v, and then
+/// `S(d) = Σ_{l_p} E_p Σ_{l_q} E_q (−ik (d_p P_p + d_q P_q) + P_c)`, the inner sum for a
+/// chunk of directions one matrix product `[P_p; P_q; P_c] · [E_q(d₁) … E_q(d_J)]`.
+/// Per direction this costs the plane's `L_p·L_q` lattice lines instead of all points:
+/// the points fill a box shell `≈ 2t` lattice points thick, so the saving is about
+/// `2t(L_p L_q + L_p L_g + L_q L_g)/(L_p L_q)`. Only the order of the sums changes.
+struct Lines {
+    /// Axis along which the lines run (the shared direction component).
+    g: usize,
+    /// The two plane axes, `q` the fast one.
+    p: usize,
+    q: usize,
+    /// Lowest lattice index per axis over the points, and the index range's length.
+    lo: [usize; 3],
+    len: [usize; 3],
+    /// Points of line `c = (l_p − lo_p) len_q + (l_q − lo_q)` are `start[c]..start[c + 1]`.
+    start: Vec<usize>,
+    /// `l_g − lo_g` per point, in line order.
+    lg: Vec<u32>,
+    /// `[A_p, A_q, A_g, B]` per point, in line order.
+    data: Vec<[Complex64; 4]>,
+    /// Groups of waves sharing `d_g`, in increasing order of its bits.
+    groups: Vec<Vec<usize>>,
+}
+
+impl Lines {
+    /// Lines along the axis with the cheapest separable sum for these waves, or `None`
+    /// where one pass over the points per wave is cheaper (few waves, none sharing).
+    fn plan(ff: &FarField, waves: &[([f64; 3], f64)]) -> Option<Self> {
+        let n = ff.lattice.len();
+        if n == 0 || waves.len() < 2 {
+            return None;
+        }
+        let mut lo = [u32::MAX; 3];
+        let mut hi = [0u32; 3];
+        for l in &ff.lattice {
+            for a in 0..3 {
+                lo[a] = lo[a].min(l[a]);
+                hi[a] = hi[a].max(l[a]);
+            }
+        }
+        let len = [0, 1, 2].map(|a| (hi[a] - lo[a]) as usize + 1);
+        // cost in complex multiply-adds: one pass per wave (three per point: the table
+        // product and the integrand) against 4 per point per group plus 3 per line per wave
+        let direct = 3.0 * n as f64 * waves.len() as f64;
+        let mut best: Option<(f64, usize, Vec<Vec<usize>>)> = None;
+        for g in 0..3 {
+            let mut groups: std::collections::BTreeMap<u64, Vec<usize>> = Default::default();
+            for (w, (d, _)) in waves.iter().enumerate() {
+                groups.entry(d[g].to_bits()).or_default().push(w);
+            }
+            let area = (len[0] * len[1] * len[2] / len[g]) as f64;
+            let cost = 4.0 * n as f64 * groups.len() as f64
+                + 3.0 * area * waves.len() as f64
+                + 4.0 * n as f64;
+            if cost < direct && best.as_ref().is_none_or(|b| cost < b.0) {
+                best = Some((cost, g, groups.into_values().collect()));
+            }
+        }
+        let (_, g, groups) = best?;
+        let (p, q) = match g {
+            0 => (1, 2),
+            1 => (0, 2),
+            _ => (0, 1),
+        };
+        let lo = lo.map(|v| v as usize);
+        let line = |l: &[u32; 3]| (l[p] as usize - lo[p]) * len[q] + (l[q] as usize - lo[q]);
+        // counting sort by line, stable (points keep their order within a line)
+        let mut start = vec![0usize; len[p] * len[q] + 1];
+        for l in &ff.lattice {
+            start[line(l) + 1] += 1;
+        }
+        for c in 0..len[p] * len[q] {
+            start[c + 1] += start[c];
+        }
+        let mut next = start.clone();
+        let zero = Complex64::new(0.0, 0.0);
+        let mut lg = vec![0u32; n];
+        let mut data = vec![[zero; 4]; n];
+        for (i, l) in ff.lattice.iter().enumerate() {
+            let c = line(l);
+            let at = next[c];
+            next[c] += 1;
+            let (u, wc) = (ff.u[i], ff.wgrad_chi[i]);
+            lg[at] = l[g] - lo[g] as u32;
+            data[at] = [u * wc[p], u * wc[q], u * wc[g], ff.wgrad_u_chi[i]];
+        }
+        Some(Self {
+            g,
+            p,
+            q,
+            lo,
+            len,
+            start,
+            lg,
+            data,
+            groups,
+        })
+    }
+
+    /// The plane `[P_p; P_q; P_c]` of `d_g = v`, row-major `3 len_p × len_q`.
+    fn plane(&self, ff: &FarField, v: f64) -> Vec<Complex64> {
+        let (g, lp, lq) = (self.g, self.len[self.p], self.len[self.q]);
+        let ik = Complex64::new(0.0, ff.k);
+        let eg: Vec<Complex64> = ff.lattice_coords[g][self.lo[g]..self.lo[g] + self.len[g]]
+            .iter()
+            .map(|&y| Complex64::from_polar(1.0, -ff.k * v * y))
+            .collect();
+        let zero = Complex64::new(0.0, 0.0);
+        let mut out = vec![zero; 3 * lp * lq];
+        for c in 0..lp * lq {
+            let mut s = [zero; 4];
+            for i in self.start[c]..self.start[c + 1] {
+                let e = eg[self.lg[i] as usize];
+                let x = &self.data[i];
+                for m in 0..4 {
+                    s[m] += e * x[m];
+                }
+            }
+            out[c] = s[0];
+            out[lp * lq + c] = s[1];
+            out[2 * lp * lq + c] = -ik * v * s[2] - s[3];
+        }
+        out
+    }
+
+    /// The sums S of [`FarField::wave_sum`] for all waves.
+    fn wave_sums(&self, ff: &FarField, waves: &[([f64; 3], f64)]) -> Vec<Complex64> {
+        let (p, q) = (self.p, self.q);
+        let (lp, lq) = (self.len[p], self.len[q]);
+        let k = ff.k;
+        let ik = Complex64::new(0.0, k);
+        let yp = &ff.lattice_coords[p][self.lo[p]..self.lo[p] + lp];
+        let yq = &ff.lattice_coords[q][self.lo[q]..self.lo[q] + lq];
+        let one = Complex64::new(1.0, 0.0);
+        let zero = Complex64::new(0.0, 0.0);
+        let per_group: Vec<Vec<(usize, Complex64)>> = self
+            .groups
+            .par_iter()
+            .map(|members| {
+                let v = waves[members[0]].0[self.g];
+                let plane = self.plane(ff, v);
+                let lhs = faer::MatRef::from_row_major_slice(&plane, 3 * lp, lq);
+                members
+                    .par_chunks(GEMM_CHUNK)
+                    .flat_map_iter(|chunk| {
+                        let nj = chunk.len();
+                        // columns E_q(d_j, ·)
+                        let mut eq = Vec::with_capacity(lq * nj);
+                        for &w in chunk {
+                            let dq = waves[w].0[q];
+                            eq.extend(yq.iter().map(|&y| Complex64::from_polar(1.0, -k * dq * y)));
+                        }
+                        let rhs = faer::MatRef::from_column_major_slice(&eq, lq, nj);
+                        let mut r = faer::Mat::<Complex64>::zeros(3 * lp, nj);
+                        faer::linalg::matmul::matmul(
+                            r.as_mut(),
+                            faer::Accum::Replace,
+                            lhs,
+                            rhs,
+                            one,
+                            faer::Par::Seq,
+                        );
+                        chunk
+                            .iter()
+                            .enumerate()
+                            .map(|(j, &w)| {
+                                let (d, shift) = waves[w];
+                                let mut t = [zero; 3];
+                                for (ip, &y) in yp.iter().enumerate() {
+                                    let e = Complex64::from_polar(1.0, -k * d[p] * y);
+                                    for (m, tm) in t.iter_mut().enumerate() {
+                                        *tm += e * r[(m * lp + ip, j)];
+                                    }
+                                }
+                                let s = -ik * (d[p] * t[0] + d[q] * t[1]) + t[2];
+                                (w, Complex64::from_polar(1.0, -shift) * s)
+                            })
+                            .collect::<Vec<_>>()
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut out = vec![zero; waves.len()];
+        for (w, s) in per_group.into_iter().flatten() {
+            out[w] = s;
+        }
+        out
     }
 }
 

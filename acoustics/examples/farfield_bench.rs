@@ -1,0 +1,130 @@
+//! Far-field evaluation cost: the per-direction sum ([`FarField::eval`] per direction,
+//! what `eval_many` did before the separable sum) against [`FarField::eval_many`] on the
+//! 5° azimuth/elevation cell centres the beampattern code uses, on a free-space grid
+//! with the ear's layout (margin 6 cells, cutoff 1 cell outside the object box).
+//! The nodal field is the exact monopole e^{ikr}/(4πr) unless `SOLVE=1`, which solves
+//! (and reports the solve time).
+//! `cargo run --release -p acoustics --example farfield_bench -- [ppw] [half-size/λ] [reps]`
+use acoustics::farfield::{direction, Cutoff, FarField};
+use acoustics::grid::{Grid, GridSpec};
+use acoustics::helmholtz::{solve, SolverParams};
+use acoustics::source::Source;
+use num_complex::Complex64;
+use std::f64::consts::PI;
+use std::time::Instant;
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    v[v.len() / 2]
+}
+
+fn main() {
+    let args: Vec<f64> = std::env::args()
+        .skip(1)
+        .map(|a| a.parse().unwrap())
+        .collect();
+    let ppw = args.first().copied().unwrap_or(15.0);
+    let half = args.get(1).copied().unwrap_or(1.5);
+    let reps = args.get(2).copied().unwrap_or(3.0) as usize;
+    let f = 80e3;
+    let c = 343.0;
+    let lambda = c / f;
+    let k = 2.0 * PI / lambda;
+    let h = lambda / ppw;
+    let l = half * lambda;
+    let spec = GridSpec::new([-l; 3], [l; 3], h, 6.0 * h, f);
+    let grid = Grid::new(&spec).unwrap();
+    let x0 = [0.1 * h, 0.2 * h, 0.3 * h + 0.25 * l];
+    let m = grid.nodes();
+    let (u, solve_s) = if std::env::var("SOLVE").is_ok_and(|v| v == "1") {
+        let t = Instant::now();
+        let sol = solve(
+            &grid,
+            k,
+            &Source::Monopole(x0),
+            &SolverParams::default(),
+            &mut |_, _| {},
+        )
+        .unwrap();
+        (sol.u, Some(t.elapsed().as_secs_f64()))
+    } else {
+        let mut u = vec![Complex64::new(0.0, 0.0); m[0] * m[1] * m[2]];
+        for kk in 0..m[2] {
+            for j in 0..m[1] {
+                for i in 0..m[0] {
+                    let p = grid.node_position(i, j, kk);
+                    let r = ((p[0] - x0[0]).powi(2) + (p[1] - x0[1]).powi(2) + (p[2] - x0[2]).powi(2))
+                        .sqrt();
+                    u[grid.node_index(i, j, kk)] = Complex64::from_polar(1.0 / (4.0 * PI * r), k * r);
+                }
+            }
+        }
+        (u, None)
+    };
+    let cut = Cutoff::for_grid(&grid, [-l; 3], [l; 3], h).unwrap();
+    // 5° cells, centres as lobes::AzElGrid::with_step_degrees(5.0)
+    let (n_az, n_el) = (72, 36);
+    let dirs: Vec<[f64; 3]> = (0..n_el)
+        .flat_map(|row| {
+            (0..n_az).map(move |col| {
+                direction(
+                    -PI + (col as f64 + 0.5) * 2.0 * PI / n_az as f64,
+                    -PI / 2.0 + (row as f64 + 0.5) * PI / n_el as f64,
+                )
+            })
+        })
+        .collect();
+    let (mut t_new, mut t_old, mut t_fast) = (vec![], vec![], vec![]);
+    let mut ff = None;
+    let (mut old, mut fast) = (vec![], vec![]);
+    for _ in 0..reps {
+        let t = Instant::now();
+        ff = Some(FarField::new(&grid, &u, k, &cut).unwrap());
+        t_new.push(t.elapsed().as_secs_f64());
+        let ff = ff.as_ref().unwrap();
+        let t = Instant::now();
+        old = dirs.iter().map(|&d| ff.eval(d)).collect::<Vec<_>>();
+        t_old.push(t.elapsed().as_secs_f64());
+        let t = Instant::now();
+        fast = ff.eval_many(&dirs);
+        t_fast.push(t.elapsed().as_secs_f64());
+    }
+    let ff = ff.unwrap();
+    let vmax = old.iter().map(|v| v.norm()).fold(0.0, f64::max);
+    let diff = old
+        .iter()
+        .zip(&fast)
+        .map(|(a, b)| (a - b).norm())
+        .fold(0.0, f64::max)
+        / vmax;
+    // direct sum (one sin/cos per point) on every 97th direction
+    let mut diff_direct: f64 = 0.0;
+    for i in (0..dirs.len()).step_by(97) {
+        let vd = ff.eval_direct(dirs[i]);
+        diff_direct = diff_direct.max((fast[i] - vd).norm() / vmax);
+    }
+    let mut err: f64 = 0.0;
+    for (d, v) in dirs.iter().zip(&fast) {
+        let ex = Complex64::from_polar(
+            1.0 / (4.0 * PI),
+            -k * (d[0] * x0[0] + d[1] * x0[1] + d[2] * x0[2]),
+        );
+        err = err.max((v - ex).norm() / ex.norm());
+    }
+    println!(
+        "ppw {ppw} cells {:?} nodes {} points {} directions {} threads {} | new {:.3} s | per-direction eval {:.3} s | eval_many {:.3} s (x{:.0}) | max diff vs eval {:.2e} vs direct {:.2e} (of max |u∞|) | vs exact monopole {:.2e}{}",
+        grid.n,
+        m[0] * m[1] * m[2],
+        ff.points.len(),
+        dirs.len(),
+        rayon::current_num_threads(),
+        median(t_new),
+        median(t_old.clone()),
+        median(t_fast.clone()),
+        median(t_old) / median(t_fast),
+        diff,
+        diff_direct,
+        err,
+        solve_s.map(|s| format!(" | solve {s:.1} s")).unwrap_or_default()
+    );
+}
