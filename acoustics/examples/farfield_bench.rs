@@ -53,9 +53,11 @@ fn main() {
             for j in 0..m[1] {
                 for i in 0..m[0] {
                     let p = grid.node_position(i, j, kk);
-                    let r = ((p[0] - x0[0]).powi(2) + (p[1] - x0[1]).powi(2) + (p[2] - x0[2]).powi(2))
-                        .sqrt();
-                    u[grid.node_index(i, j, kk)] = Complex64::from_polar(1.0 / (4.0 * PI * r), k * r);
+                    let r =
+                        ((p[0] - x0[0]).powi(2) + (p[1] - x0[1]).powi(2) + (p[2] - x0[2]).powi(2))
+                            .sqrt();
+                    u[grid.node_index(i, j, kk)] =
+                        Complex64::from_polar(1.0 / (4.0 * PI * r), k * r);
                 }
             }
         }
@@ -74,6 +76,10 @@ fn main() {
             })
         })
         .collect();
+    // SKIP_OLD=1: the per-direction sum only once (for the comparison), not timed per rep
+    // SKIP_OLD=2: not at all (profiling eval_many)
+    let skip_old = std::env::var("SKIP_OLD").is_ok_and(|v| v == "1" || v == "2");
+    let no_old = std::env::var("SKIP_OLD").is_ok_and(|v| v == "2");
     let (mut t_new, mut t_old, mut t_fast) = (vec![], vec![], vec![]);
     let mut ff = None;
     let (mut old, mut fast) = (vec![], vec![]);
@@ -82,14 +88,20 @@ fn main() {
         ff = Some(FarField::new(&grid, &u, k, &cut).unwrap());
         t_new.push(t.elapsed().as_secs_f64());
         let ff = ff.as_ref().unwrap();
-        let t = Instant::now();
-        old = dirs.iter().map(|&d| ff.eval(d)).collect::<Vec<_>>();
-        t_old.push(t.elapsed().as_secs_f64());
+        if !skip_old || (old.is_empty() && !no_old) {
+            let t = Instant::now();
+            old = dirs.iter().map(|&d| ff.eval(d)).collect::<Vec<_>>();
+            t_old.push(t.elapsed().as_secs_f64());
+        }
         let t = Instant::now();
         fast = ff.eval_many(&dirs);
         t_fast.push(t.elapsed().as_secs_f64());
     }
     let ff = ff.unwrap();
+    if old.is_empty() {
+        old = fast.clone();
+        t_old.push(f64::NAN);
+    }
     let vmax = old.iter().map(|v| v.norm()).fold(0.0, f64::max);
     let diff = old
         .iter()

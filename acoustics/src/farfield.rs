@@ -111,26 +111,25 @@ impl Cutoff {
         Ok(c)
     }
 
+    /// The factor η_a and its derivative at coordinate `y_a` of axis `a`.
+    fn axis(&self, a: usize, ya: f64) -> (f64, f64) {
+        if ya > self.inner_max[a] && !self.flat[a][1] {
+            let w = self.outer_max[a] - self.inner_max[a];
+            let (s, ds) = step((ya - self.inner_max[a]) / w);
+            (s, ds / w)
+        } else if ya < self.inner_min[a] && !self.flat[a][0] {
+            let w = self.inner_min[a] - self.outer_min[a];
+            let (s, ds) = step((self.inner_min[a] - ya) / w);
+            (s, -ds / w)
+        } else {
+            (1.0, 0.0)
+        }
+    }
+
     /// χ and ∇χ at y.
     pub fn eval(&self, y: [f64; 3]) -> (f64, [f64; 3]) {
-        let mut v = [1.0; 3];
-        let mut d = [0.0; 3];
-        for a in 0..3 {
-            if y[a] > self.inner_max[a] && !self.flat[a][1] {
-                let w = self.outer_max[a] - self.inner_max[a];
-                let (s, ds) = step((y[a] - self.inner_max[a]) / w);
-                v[a] = s;
-                d[a] = ds / w;
-            } else if y[a] < self.inner_min[a] && !self.flat[a][0] {
-                let w = self.inner_min[a] - self.outer_min[a];
-                let (s, ds) = step((self.inner_min[a] - y[a]) / w);
-                v[a] = s;
-                d[a] = -ds / w;
-            }
-        }
-        let chi = v[0] * v[1] * v[2];
-        let g = [d[0] * v[1] * v[2], v[0] * d[1] * v[2], v[0] * v[1] * d[2]];
-        (chi, g)
+        let [(v0, d0), (v1, d1), (v2, d2)] = [0, 1, 2].map(|a| self.axis(a, y[a]));
+        (v0 * v1 * v2, [d0 * v1 * v2, v0 * d1 * v2, v0 * v1 * d2])
     }
 
     /// Whether y is where χ = 1 (strictly inside the inner box, or on a flat side).
@@ -195,44 +194,50 @@ impl FarField {
         let g = 0.5 / 3f64.sqrt();
         let gp = [0.5 - g, 0.5 + g];
         let wq = h * h * h / 8.0;
-        let cells: Vec<usize> = (0..n[0] * n[1] * n[2]).collect();
-        let per: Vec<Vec<QuadPoint>> = cells
-            .par_chunks(4096)
-            .map(|chunk| {
+        // η_a and η_a' at each lattice coordinate (cell i, Gauss point g at 2i + g), the
+        // coordinate formed as for the points, so ∇χ is Cutoff::eval's to the bit
+        let eta: [Vec<(f64, f64)>; 3] = [0, 1, 2].map(|a| {
+            (0..2 * n[a])
+                .map(|l| {
+                    let y = (grid.origin[a] + h * (l / 2) as f64) + h * gp[l % 2];
+                    cutoff.axis(a, y)
+                })
+                .collect()
+        });
+        let grad_chi = |l: [usize; 3]| {
+            let [(v0, d0), (v1, d1), (v2, d2)] = [0, 1, 2].map(|a| eta[a][l[a]]);
+            [d0 * v1 * v2, v0 * d1 * v2, v0 * v1 * d2]
+        };
+        let n_cells = n[0] * n[1] * n[2];
+        const CHUNK: usize = 4096;
+        let per: Vec<Vec<QuadPoint>> = (0..n_cells.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|ci| {
                 let mut out = Vec::new();
-                for &c in chunk {
+                for c in ci * CHUNK..((ci + 1) * CHUNK).min(n_cells) {
                     if grid.tissue[c] {
                         continue;
                     }
                     let i = c % n[0];
                     let j = (c / n[0]) % n[1];
                     let kk = c / (n[0] * n[1]);
-                    let p0 = grid.node_position(i, j, kk);
-                    // quick reject: cell centre test on ∇χ at its corners' extent
-                    let mut any = false;
-                    for d in 0..8 {
-                        let t = [gp[d & 1], gp[(d >> 1) & 1], gp[d >> 2]];
-                        let y = [p0[0] + h * t[0], p0[1] + h * t[1], p0[2] + h * t[2]];
-                        let (_, gc) = cutoff.eval(y);
-                        if gc.iter().any(|&v| v != 0.0) {
-                            any = true;
-                            break;
-                        }
-                    }
-                    if !any {
+                    let lat =
+                        |d: usize| [2 * i + (d & 1), 2 * j + ((d >> 1) & 1), 2 * kk + (d >> 2)];
+                    if (0..8).all(|d| grad_chi(lat(d)).iter().all(|&v| v == 0.0)) {
                         continue;
                     }
+                    let p0 = grid.node_position(i, j, kk);
                     let mut un = [Complex64::new(0.0, 0.0); 8];
                     for (d, v) in un.iter_mut().enumerate() {
                         *v = u[grid.node_index(i + (d & 1), j + ((d >> 1) & 1), kk + (d >> 2))];
                     }
                     for d in 0..8 {
-                        let t = [gp[d & 1], gp[(d >> 1) & 1], gp[d >> 2]];
-                        let y = [p0[0] + h * t[0], p0[1] + h * t[1], p0[2] + h * t[2]];
-                        let (_, gc) = cutoff.eval(y);
+                        let gc = grad_chi(lat(d));
                         if gc.iter().all(|&v| v == 0.0) {
                             continue;
                         }
+                        let t = [gp[d & 1], gp[(d >> 1) & 1], gp[d >> 2]];
+                        let y = [p0[0] + h * t[0], p0[1] + h * t[1], p0[2] + h * t[2]];
                         let mut uq = Complex64::new(0.0, 0.0);
                         let mut du = [Complex64::new(0.0, 0.0); 3];
                         for (q, &uv) in un.iter().enumerate() {
@@ -246,25 +251,21 @@ impl FarField {
                         }
                         let wg = [gc[0] * wq, gc[1] * wq, gc[2] * wq];
                         let gd = du[0] * wg[0] + du[1] * wg[1] + du[2] * wg[2];
-                        let li = [
-                            (2 * i + (d & 1)) as u32,
-                            (2 * j + ((d >> 1) & 1)) as u32,
-                            (2 * kk + (d >> 2)) as u32,
-                        ];
-                        out.push((y, wg, uq, gd, li));
+                        out.push((y, wg, uq, gd, lat(d).map(|v| v as u32)));
                     }
                 }
                 out
             })
             .collect();
+        let total: usize = per.iter().map(|v| v.len()).sum();
         let mut ff = FarField {
             k,
-            points: Vec::new(),
-            wgrad_chi: Vec::new(),
-            u: Vec::new(),
-            wgrad_u_chi: Vec::new(),
+            points: Vec::with_capacity(total),
+            wgrad_chi: Vec::with_capacity(total),
+            u: Vec::with_capacity(total),
+            wgrad_u_chi: Vec::with_capacity(total),
             mirror,
-            lattice: Vec::new(),
+            lattice: Vec::with_capacity(total),
             lattice_coords: [0, 1, 2].map(|a| {
                 (0..2 * n[a])
                     .map(|l| grid.origin[a] + h * ((l / 2) as f64 + gp[l % 2]))
@@ -400,6 +401,11 @@ impl FarField {
 /// Directions evaluated together per [`GEMM_CHUNK`] in one matrix product; fixed, so that
 /// the sums do not depend on how rayon splits the work.
 const GEMM_CHUNK: usize = 32;
+/// Groups of directions whose line sums one pass over the points computes (bounds their
+/// memory: 48 B per lattice line and group).
+const GROUP_BATCH: usize = 48;
+/// Lattice lines per parallel task of that pass.
+const LINE_CHUNK: usize = 256;
 
 /// The quadrature data regrouped along the lattice lines of one axis `g`, for the
 /// separable evaluation of many directions (eq. S below).
@@ -519,29 +525,57 @@ impl Lines {
         })
     }
 
-    /// The plane `[P_p; P_q; P_c]` of `d_g = v`, row-major `3 len_p × len_q`.
-    fn plane(&self, ff: &FarField, v: f64) -> Vec<Complex64> {
-        let (g, lp, lq) = (self.g, self.len[self.p], self.len[self.q]);
+    /// The line sums `[P_p, P_q, P_c]` of all lines for the shared components `vs`,
+    /// `out[(c·vs.len() + j)·3 + m]` for line c and `d_g = vs[j]`: one pass over the
+    /// points for all of `vs`, the groups innermost (contiguous, vectorisable).
+    fn line_sums(&self, ff: &FarField, vs: &[f64]) -> Vec<Complex64> {
+        let g = self.g;
+        let nv = vs.len();
+        let area = self.len[self.p] * self.len[self.q];
         let ik = Complex64::new(0.0, ff.k);
-        let eg: Vec<Complex64> = ff.lattice_coords[g][self.lo[g]..self.lo[g] + self.len[g]]
-            .iter()
-            .map(|&y| Complex64::from_polar(1.0, -ff.k * v * y))
-            .collect();
-        let zero = Complex64::new(0.0, 0.0);
-        let mut out = vec![zero; 3 * lp * lq];
-        for c in 0..lp * lq {
-            let mut s = [zero; 4];
-            for i in self.start[c]..self.start[c + 1] {
-                let e = eg[self.lg[i] as usize];
-                let x = &self.data[i];
-                for m in 0..4 {
-                    s[m] += e * x[m];
-                }
+        // E_g(v_j, l) split into real and imaginary parts, j fastest
+        let ys = &ff.lattice_coords[g][self.lo[g]..self.lo[g] + self.len[g]];
+        let mut er = vec![0.0; ys.len() * nv];
+        let mut ei = vec![0.0; ys.len() * nv];
+        for (l, &y) in ys.iter().enumerate() {
+            for (j, &v) in vs.iter().enumerate() {
+                let e = Complex64::from_polar(1.0, -ff.k * v * y);
+                er[l * nv + j] = e.re;
+                ei[l * nv + j] = e.im;
             }
-            out[c] = s[0];
-            out[lp * lq + c] = s[1];
-            out[2 * lp * lq + c] = -ik * v * s[2] - s[3];
         }
+        let zero = Complex64::new(0.0, 0.0);
+        let mut out = vec![zero; area * nv * 3];
+        out.par_chunks_mut(LINE_CHUNK * nv * 3)
+            .enumerate()
+            .for_each(|(ci, out)| {
+                let mut sr = vec![0.0; 4 * nv];
+                let mut si = vec![0.0; 4 * nv];
+                for (cl, o) in out.chunks_mut(nv * 3).enumerate() {
+                    let c = ci * LINE_CHUNK + cl;
+                    sr.fill(0.0);
+                    si.fill(0.0);
+                    for i in self.start[c]..self.start[c + 1] {
+                        let l = self.lg[i] as usize;
+                        let (a, b) = (&er[l * nv..(l + 1) * nv], &ei[l * nv..(l + 1) * nv]);
+                        for (m, x) in self.data[i].iter().enumerate() {
+                            let (xr, xi) = (x.re, x.im);
+                            let r = &mut sr[m * nv..(m + 1) * nv];
+                            let im = &mut si[m * nv..(m + 1) * nv];
+                            for j in 0..nv {
+                                r[j] += a[j] * xr - b[j] * xi;
+                                im[j] += a[j] * xi + b[j] * xr;
+                            }
+                        }
+                    }
+                    for (j, o) in o.chunks_exact_mut(3).enumerate() {
+                        let s = |m: usize| Complex64::new(sr[m * nv + j], si[m * nv + j]);
+                        o[0] = s(0);
+                        o[1] = s(1);
+                        o[2] = -ik * vs[j] * s(2) - s(3);
+                    }
+                }
+            });
         out
     }
 
@@ -555,56 +589,69 @@ impl Lines {
         let yq = &ff.lattice_coords[q][self.lo[q]..self.lo[q] + lq];
         let one = Complex64::new(1.0, 0.0);
         let zero = Complex64::new(0.0, 0.0);
-        let per_group: Vec<Vec<(usize, Complex64)>> = self
-            .groups
-            .par_iter()
-            .map(|members| {
-                let v = waves[members[0]].0[self.g];
-                let plane = self.plane(ff, v);
-                let lhs = faer::MatRef::from_row_major_slice(&plane, 3 * lp, lq);
-                members
-                    .par_chunks(GEMM_CHUNK)
-                    .flat_map_iter(|chunk| {
-                        let nj = chunk.len();
-                        // columns E_q(d_j, ·)
-                        let mut eq = Vec::with_capacity(lq * nj);
-                        for &w in chunk {
-                            let dq = waves[w].0[q];
-                            eq.extend(yq.iter().map(|&y| Complex64::from_polar(1.0, -k * dq * y)));
-                        }
-                        let rhs = faer::MatRef::from_column_major_slice(&eq, lq, nj);
-                        let mut r = faer::Mat::<Complex64>::zeros(3 * lp, nj);
-                        faer::linalg::matmul::matmul(
-                            r.as_mut(),
-                            faer::Accum::Replace,
-                            lhs,
-                            rhs,
-                            one,
-                            faer::Par::Seq,
-                        );
-                        chunk
-                            .iter()
-                            .enumerate()
-                            .map(|(j, &w)| {
-                                let (d, shift) = waves[w];
-                                let mut t = [zero; 3];
-                                for (ip, &y) in yp.iter().enumerate() {
-                                    let e = Complex64::from_polar(1.0, -k * d[p] * y);
-                                    for (m, tm) in t.iter_mut().enumerate() {
-                                        *tm += e * r[(m * lp + ip, j)];
-                                    }
-                                }
-                                let s = -ik * (d[p] * t[0] + d[q] * t[1]) + t[2];
-                                (w, Complex64::from_polar(1.0, -shift) * s)
-                            })
-                            .collect::<Vec<_>>()
-                    })
-                    .collect()
-            })
-            .collect();
+        let area = lp * lq;
         let mut out = vec![zero; waves.len()];
-        for (w, s) in per_group.into_iter().flatten() {
-            out[w] = s;
+        for batch in self.groups.chunks(GROUP_BATCH) {
+            let vs: Vec<f64> = batch.iter().map(|m| waves[m[0]].0[self.g]).collect();
+            let sums = self.line_sums(ff, &vs);
+            let nv = vs.len();
+            let per_group: Vec<Vec<(usize, Complex64)>> = batch
+                .par_iter()
+                .enumerate()
+                .map(|(jg, members)| {
+                    // [P_p; P_q; P_c] of this group, row-major 3 len_p × len_q
+                    let mut plane = vec![zero; 3 * area];
+                    for c in 0..area {
+                        for m in 0..3 {
+                            plane[m * area + c] = sums[(c * nv + jg) * 3 + m];
+                        }
+                    }
+                    let lhs = faer::MatRef::from_row_major_slice(&plane, 3 * lp, lq);
+                    members
+                        .par_chunks(GEMM_CHUNK)
+                        .flat_map_iter(|chunk| {
+                            let nj = chunk.len();
+                            // columns E_q(d_j, ·)
+                            let mut eq = Vec::with_capacity(lq * nj);
+                            for &w in chunk {
+                                let dq = waves[w].0[q];
+                                eq.extend(
+                                    yq.iter().map(|&y| Complex64::from_polar(1.0, -k * dq * y)),
+                                );
+                            }
+                            let rhs = faer::MatRef::from_column_major_slice(&eq, lq, nj);
+                            let mut r = faer::Mat::<Complex64>::zeros(3 * lp, nj);
+                            faer::linalg::matmul::matmul(
+                                r.as_mut(),
+                                faer::Accum::Replace,
+                                lhs,
+                                rhs,
+                                one,
+                                faer::Par::Seq,
+                            );
+                            chunk
+                                .iter()
+                                .enumerate()
+                                .map(|(j, &w)| {
+                                    let (d, shift) = waves[w];
+                                    let mut t = [zero; 3];
+                                    for (ip, &y) in yp.iter().enumerate() {
+                                        let e = Complex64::from_polar(1.0, -k * d[p] * y);
+                                        for (m, tm) in t.iter_mut().enumerate() {
+                                            *tm += e * r[(m * lp + ip, j)];
+                                        }
+                                    }
+                                    let s = -ik * (d[p] * t[0] + d[q] * t[1]) + t[2];
+                                    (w, Complex64::from_polar(1.0, -shift) * s)
+                                })
+                                .collect::<Vec<_>>()
+                        })
+                        .collect()
+                })
+                .collect();
+            for (w, s) in per_group.into_iter().flatten() {
+                out[w] = s;
+            }
         }
         out
     }

@@ -82,7 +82,10 @@ fn check_against_direct(ff: &FarField, dirs: &[[f64; 3]], what: &str) {
     let fast = ff.eval_many(dirs);
     let direct: Vec<Complex64> = dirs.iter().map(|&d| ff.eval_direct(d)).collect();
     let e = rel_diff(&fast, &direct);
-    eprintln!("{what}: {} directions, eval_many vs direct {e:.2e}", dirs.len());
+    eprintln!(
+        "{what}: {} directions, eval_many vs direct {e:.2e}",
+        dirs.len()
+    );
     assert!(e < 1e-11, "{what}: eval_many vs eval_direct {e:.3e}");
 }
 
@@ -134,8 +137,9 @@ fn exact_monopole_far_field_on_a_5_degree_grid() {
             for j in 0..m[1] {
                 for i in 0..m[0] {
                     let p = grid.node_position(i, j, kk);
-                    let r = ((p[0] - x0[0]).powi(2) + (p[1] - x0[1]).powi(2) + (p[2] - x0[2]).powi(2))
-                        .sqrt();
+                    let r =
+                        ((p[0] - x0[0]).powi(2) + (p[1] - x0[1]).powi(2) + (p[2] - x0[2]).powi(2))
+                            .sqrt();
                     u[grid.node_index(i, j, kk)] =
                         Complex64::from_polar(1.0 / (4.0 * PI * r), k * r);
                 }
@@ -191,5 +195,39 @@ fn eval_many_is_independent_of_the_thread_count() {
                 .all(|(a, b)| a.re.to_bits() == b.re.to_bits() && a.im.to_bits() == b.im.to_bits()),
             "{threads} threads differ from 1"
         );
+    }
+}
+
+/// The quadrature points are the Gauss points of the air cells where ∇χ ≠ 0, with
+/// weight·∇χ equal to the bit to `Cutoff::eval` at the point (the per-axis tables of
+/// `FarField::new` change nothing).
+#[test]
+fn quadrature_points_carry_the_cutoff_gradient() {
+    for rigid in [false, true] {
+        let (grid, cut, k, _) = scene(6.0, 0.6, rigid);
+        let ff = FarField::new(&grid, &random_field(&grid, 17), k, &cut).unwrap();
+        let wq = grid.h.powi(3) / 8.0;
+        for (y, wg) in ff.points.iter().zip(&ff.wgrad_chi) {
+            let (_, g) = cut.eval(*y);
+            assert_eq!(*wg, [g[0] * wq, g[1] * wq, g[2] * wq], "at {y:?}");
+        }
+        let gs = 0.5 / 3f64.sqrt();
+        let gp = [0.5 - gs, 0.5 + gs];
+        let n = grid.n;
+        let mut count = 0;
+        for c in 0..n[0] * n[1] * n[2] {
+            if grid.tissue[c] {
+                continue;
+            }
+            let p0 = grid.node_position(c % n[0], (c / n[0]) % n[1], c / (n[0] * n[1]));
+            for d in 0..8 {
+                let t = [gp[d & 1], gp[(d >> 1) & 1], gp[d >> 2]];
+                let y = [0, 1, 2].map(|a| p0[a] + grid.h * t[a]);
+                if cut.eval(y).1.iter().any(|&v| v != 0.0) {
+                    count += 1;
+                }
+            }
+        }
+        assert_eq!(ff.points.len(), count, "rigid face: {rigid}");
     }
 }
