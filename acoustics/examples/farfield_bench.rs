@@ -13,6 +13,18 @@ use num_complex::Complex64;
 use std::f64::consts::PI;
 use std::time::Instant;
 
+/// CPU seconds (user + system, all threads) of this process so far, from /proc/self/stat
+/// (10 ms ticks); wall times on a shared machine are upper bounds, this is the work.
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let fields: Vec<&str> = stat
+        .rsplit_once(')')
+        .map(|(_, r)| r.split_whitespace().collect())
+        .unwrap_or_default();
+    let tick = |i: usize| fields.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.partial_cmp(b).unwrap());
     v[v.len() / 2]
@@ -81,26 +93,31 @@ fn main() {
     let skip_old = std::env::var("SKIP_OLD").is_ok_and(|v| v == "1" || v == "2");
     let no_old = std::env::var("SKIP_OLD").is_ok_and(|v| v == "2");
     let (mut t_new, mut t_old, mut t_fast) = (vec![], vec![], vec![]);
+    let (mut c_new, mut c_old, mut c_fast) = (vec![], vec![], vec![]);
     let mut ff = None;
     let (mut old, mut fast) = (vec![], vec![]);
     for _ in 0..reps {
-        let t = Instant::now();
+        let (t, c) = (Instant::now(), cpu_seconds());
         ff = Some(FarField::new(&grid, &u, k, &cut).unwrap());
         t_new.push(t.elapsed().as_secs_f64());
+        c_new.push(cpu_seconds() - c);
         let ff = ff.as_ref().unwrap();
         if !skip_old || (old.is_empty() && !no_old) {
-            let t = Instant::now();
+            let (t, c) = (Instant::now(), cpu_seconds());
             old = dirs.iter().map(|&d| ff.eval(d)).collect::<Vec<_>>();
             t_old.push(t.elapsed().as_secs_f64());
+            c_old.push(cpu_seconds() - c);
         }
-        let t = Instant::now();
+        let (t, c) = (Instant::now(), cpu_seconds());
         fast = ff.eval_many(&dirs);
         t_fast.push(t.elapsed().as_secs_f64());
+        c_fast.push(cpu_seconds() - c);
     }
     let ff = ff.unwrap();
     if old.is_empty() {
         old = fast.clone();
         t_old.push(f64::NAN);
+        c_old.push(f64::NAN);
     }
     let vmax = old.iter().map(|v| v.norm()).fold(0.0, f64::max);
     let diff = old
@@ -124,15 +141,18 @@ fn main() {
         err = err.max((v - ex).norm() / ex.norm());
     }
     println!(
-        "ppw {ppw} cells {:?} nodes {} points {} directions {} threads {} | new {:.3} s | per-direction eval {:.3} s | eval_many {:.3} s (x{:.0}) | max diff vs eval {:.2e} vs direct {:.2e} (of max |u∞|) | vs exact monopole {:.2e}{}",
+        "ppw {ppw} cells {:?} nodes {} points {} directions {} threads {} | wall (cpu) s: new {:.3} ({:.2}) | per-direction eval {:.3} ({:.2}) | eval_many {:.3} ({:.2}) | x{:.0} | max diff vs eval {:.2e} vs direct {:.2e} (of max |u∞|) | vs exact monopole {:.2e}{}",
         grid.n,
         m[0] * m[1] * m[2],
         ff.points.len(),
         dirs.len(),
         rayon::current_num_threads(),
         median(t_new),
+        median(c_new),
         median(t_old.clone()),
+        median(c_old),
         median(t_fast.clone()),
+        median(c_fast),
         median(t_old) / median(t_fast),
         diff,
         diff_direct,

@@ -455,7 +455,7 @@ impl Lines {
     /// where one pass over the points per wave is cheaper (few waves, none sharing).
     fn plan(ff: &FarField, waves: &[([f64; 3], f64)]) -> Option<Self> {
         let n = ff.lattice.len();
-        if n == 0 || waves.len() < 2 {
+        if n == 0 || waves.len() < 2 || n > u32::MAX as usize {
             return None;
         }
         let mut lo = [u32::MAX; 3];
@@ -501,17 +501,24 @@ impl Lines {
             start[c + 1] += start[c];
         }
         let mut next = start.clone();
-        let zero = Complex64::new(0.0, 0.0);
-        let mut lg = vec![0u32; n];
-        let mut data = vec![[zero; 4]; n];
+        let mut order = vec![0u32; n];
         for (i, l) in ff.lattice.iter().enumerate() {
             let c = line(l);
-            let at = next[c];
+            order[next[c]] = i as u32;
             next[c] += 1;
-            let (u, wc) = (ff.u[i], ff.wgrad_chi[i]);
-            lg[at] = l[g] - lo[g] as u32;
-            data[at] = [u * wc[p], u * wc[q], u * wc[g], ff.wgrad_u_chi[i]];
         }
+        let lg = order
+            .par_iter()
+            .map(|&i| ff.lattice[i as usize][g] - lo[g] as u32)
+            .collect();
+        let data = order
+            .par_iter()
+            .map(|&i| {
+                let i = i as usize;
+                let (u, wc) = (ff.u[i], ff.wgrad_chi[i]);
+                [u * wc[p], u * wc[q], u * wc[g], ff.wgrad_u_chi[i]]
+            })
+            .collect();
         Some(Self {
             g,
             p,
