@@ -411,21 +411,22 @@ const LINE_CHUNK: usize = 256;
 /// separable evaluation of many directions (eq. S below).
 ///
 /// With the lattice coordinates `y_a(l)` of axis a and `E_a(d, l) = e^{−ik d_a y_a(l)}`, the
-/// sum of one plane wave d over the points is
+/// sum of one plane wave d over the points i is
 ///
 /// ```text
-///   S(d) = Σ_q E_p(d,l_p) E_q(d,l_q) E_g(d,l_g) (−ik Σ_a d_a A_a,q − B_q),
+///   S(d) = Σ_i E_p(d, l_p(i)) E_q(d, l_q(i)) E_g(d, l_g(i)) (−ik Σ_a d_a A_a(i) − B(i)),
 ///   A_a = u · w∂_aχ,   B = w ∇u·∇χ,
 /// ```
 ///
-/// (p, q the two other axes). For directions with the same `d_g` = v the sum over `l_g`
-/// is shared: per line (l_p, l_q) the plane values
+/// (p, q the two other axes). For directions with the same `d_g` = v the sum along each
+/// lattice line (l_p, l_q) is shared:
 ///
 /// ```text
 ///   P_p = Σ_{l_g} E_g A_p,   P_q = Σ_{l_g} E_g A_q,   P_c = Σ_{l_g} E_g (−ik v A_g − B),
 /// ```
 ///
-/// cost one pass over the points per distinct v, and then
+/// four multiply-adds per point and distinct v (one pass over the points serves
+/// [`GROUP_BATCH`] of them), and then
 /// `S(d) = Σ_{l_p} E_p Σ_{l_q} E_q (−ik (d_p P_p + d_q P_q) + P_c)`, the inner sum for a
 /// chunk of directions one matrix product `[P_p; P_q; P_c] · [E_q(d₁) … E_q(d_J)]`.
 /// Per direction this costs the plane's `L_p·L_q` lattice lines instead of all points:
