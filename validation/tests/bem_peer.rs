@@ -14,7 +14,7 @@
 //!
 //! Skips with a message when python3 or bempp-cl is missing, except under CI=true, where it
 //! fails (scripts/setup.sh runs `bash validation/peers/bempp/setup.sh`). NUMBA_OPT=1 halves
-//! the numba JIT time, which is most of this test's ≈ 50 s.
+//! the numba JIT time, which is most of this test: 50 s CPU (93 s wall at load average 9).
 
 use std::process::Command;
 
@@ -60,13 +60,23 @@ fn bempp_peer_meets_the_sphere_series() {
             .unwrap_or_else(|| panic!("field {k} missing in {line}"))
     };
     assert_eq!(num("triangles"), 320.0, "{line}");
-    assert_eq!(v["gmres_info"].as_i64(), Some(0), "GMRES did not converge: {line}");
+    assert_eq!(
+        v["gmres_info"].as_i64(),
+        Some(0),
+        "GMRES did not converge: {line}"
+    );
     assert!(num("gmres_residual") < 1e-7, "{line}");
     assert!(num("series_incident_check") < 1e-10, "{line}");
     let rms = num("rms_db_map");
     assert!(rms < 0.1, "RMS {rms} dB ≥ 0.1 dB (measured 0.056): {line}");
     let peak = num("peak_level_ratio");
-    assert!((peak - 1.0).abs() < 0.003, "peak level ratio {peak} (measured 0.9986): {line}");
+    assert!(
+        (peak - 1.0).abs() < 0.003,
+        "peak level ratio {peak} (measured 0.9986): {line}"
+    );
     let l2 = num("rel_l2_error_complex");
-    assert!(l2 < 0.02, "complex relative L2 error {l2} (measured 0.012): {line}");
+    assert!(
+        l2 < 0.02,
+        "complex relative L2 error {l2} (measured 0.012): {line}"
+    );
 }

@@ -24,7 +24,7 @@ Burton–Miller adds them with coupling β = i/k:  (1/2 - K + β W) u = u_inc + 
 Any β with Im β ≠ 0 has a trivial null space (the interior Robin problem ∂_n v = v/β has no
 real eigenvalue), so the equation is free of spurious resonances. Galerkin with continuous
 P1 on flat triangles; both sides are weak forms against P1 test functions:
-A = ½M − K + βW (bempp dense assembly, numba backend), b = ⟨u_inc, φ_i⟩ + β⟨∂_n u_inc, φ_i⟩
+A = ½M − K + βW (K, W: bempp dense assembly, numba backend; the P1 mass matrix M here), b = ⟨u_inc, φ_i⟩ + β⟨∂_n u_inc, φ_i⟩
 computed here with a quadrature that is refined on triangles close to x0.
 
 Far field of u = u_inc + D u (∂_n(y) e^{-ik x̂·y} = -ik x̂·n(y) e^{-ik x̂·y}):
@@ -462,6 +462,17 @@ def far_field(verts, tris, u, k, x0, xhat, chunk_dirs=64):
 # -------------------------------------------------------------------------- solver
 
 
+def mass_matrix(verts, tris):
+    """Dense P1 mass matrix on flat triangles, vertex order."""
+    _, _, _, _, area = triangle_geometry(verts, tris)
+    m = np.zeros((len(verts), len(verts)))
+    loc = np.array([[2.0, 1, 1], [1, 2, 1], [1, 1, 2]]) / 12.0
+    for i in range(3):
+        for j in range(3):
+            np.add.at(m, (tris[:, i], tris[:, j]), area * loc[i, j])
+    return m
+
+
 def import_bempp():
     """bempp-cl's API module, or a clear exit (code 3) naming the install script."""
     os.environ.setdefault("NUMBA_NUM_THREADS", "2")
@@ -508,7 +519,13 @@ def solve_many(verts, tris, k, sources, coupling="bm", tol=1e-8, quad_regular=No
     hl = bempp.operators.boundary.helmholtz
     A = hl.double_layer(space, space, space, k).weak_form().to_dense()
     A *= -1.0
-    A += 0.5 * bempp.operators.boundary.sparse.identity(space, space, space).weak_form().to_dense()
+    # P1 mass matrix ∫ φ_i φ_j ds (exact: area/12 · [[2,1,1],[1,2,1],[1,1,2]] per triangle),
+    # computed here instead of bempp's sparse identity, which costs ≈ 7 s of numba JIT
+    mv = mass_matrix(verts, tris)
+    vertex_of_dof = np.empty(len(verts), int)
+    vertex_of_dof[dof_of_vertex] = np.arange(len(verts))
+    A += 0.5 * mv[np.ix_(vertex_of_dof, vertex_of_dof)]
+    del mv
     if log:
         log(f"double layer assembled, {time.time() - t0:.1f} s")
     if coupling == "bm":

@@ -17,7 +17,7 @@ R = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
 
 def sphere():
     rows = []
-    for p in sorted(glob.glob(os.path.join(R, "sphere_*.jsonl"))):
+    for p in sorted(glob.glob(os.path.join(R, "sphere_nu*.jsonl"))):
         for line in open(p):
             if line.strip():
                 rows.append(json.loads(line))
