@@ -1,6 +1,9 @@
 //! Cut-cell solve of a closed STL surface (millimetres) with a monopole, for studies of
 //! the boundary and its preconditioner.
-//! Usage: cutcell_stl SURFACE.stl X,Y,Z(mm) FREQ_HZ PPW [double=1] [alpha=1e-3] [s=4]
+//! Usage: cutcell_stl SURFACE.stl X,Y,Z(mm) FREQ_HZ PPW [double=1] [alpha=1e-3] [s=4] [eta=0.5]
+//! With OUT=file.json, writes the far field on the 5° cell-centre az/el grid
+//! (`lobes::AzElGrid::with_step_degrees(5)`) as `{directions_deg, re, im, ...}`, the
+//! layout of the bempp peer (validation/peers/bempp), for `compare.py`.
 use acoustics::cutcell::{self, CutGeometry, CutParams};
 use acoustics::grid::{Grid, GridSpec, SPEED_OF_SOUND};
 use acoustics::helmholtz::SolverParams;
@@ -26,7 +29,7 @@ fn main() {
     let h = lambda / ppw;
     let mut grid = Grid::new(&GridSpec::new(lo, hi, h, (0.3 * lambda).max(6.0 * h), f)).unwrap();
     let t = std::time::Instant::now();
-    let eta: f64 = a.get(8).map_or(0.1, |v| v.parse().unwrap());
+    let eta: f64 = a.get(8).map_or(0.5, |v| v.parse().unwrap());
     let params = CutParams { subdivisions: s, fictitious: alpha, double_nodes: double, small_piece: eta };
     let geo = CutGeometry::new(&grid, &tris, params).unwrap();
     grid.tissue.copy_from_slice(&geo.solid);
@@ -42,4 +45,35 @@ fn main() {
         "{} unknowns, {} iterations, levels {:?}, setup {:.1} s, solve {:.1} s",
         sol.info.unknowns, sol.info.iterations, sol.info.level_unknowns, sol.info.setup_seconds, sol.info.solve_seconds
     );
+    if let Ok(out) = std::env::var("OUT") {
+        let step = 5.0f64;
+        let (naz, nel) = ((360.0 / step) as usize, (180.0 / step) as usize);
+        let mut dd = Vec::new();
+        for row in 0..nel {
+            for col in 0..naz {
+                dd.push([-180.0 + (col as f64 + 0.5) * step, -90.0 + (row as f64 + 0.5) * step]);
+            }
+        }
+        let dirs: Vec<[f64; 3]> = dd
+            .iter()
+            .map(|d| acoustics::farfield::direction(d[0].to_radians(), d[1].to_radians()))
+            .collect();
+        let cut = acoustics::farfield::Cutoff::for_grid(&grid, lo, hi, h).unwrap();
+        let ff = acoustics::farfield::FarField::new(&grid, &sol.u, k, &cut).unwrap();
+        let u = ff.eval_many(&dirs);
+        let j = format!(
+            "{{\"frequency_hz\": {f}, \"ppw\": {ppw}, \"h_m\": {h}, \"unknowns\": {}, \"iterations\": {}, \"extra\": {}, \"cut_cells\": {}, \"setup_s\": {}, \"solve_s\": {}, \"directions_deg\": {:?}, \"re\": {:?}, \"im\": {:?}}}",
+            sol.info.unknowns,
+            sol.info.iterations,
+            geo.extra(),
+            geo.cut_cells,
+            sol.info.setup_seconds,
+            sol.info.solve_seconds,
+            dd,
+            u.iter().map(|v| v.re).collect::<Vec<_>>(),
+            u.iter().map(|v| v.im).collect::<Vec<_>>()
+        );
+        std::fs::write(out, j).unwrap();
+    }
 }
+

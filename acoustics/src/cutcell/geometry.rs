@@ -124,7 +124,7 @@ const SOLID: u8 = 255;
 
 /// Most sub-cells per cell and axis (the coarse levels of the preconditioner; a user
 /// gives 2–8).
-const MAX_SUBDIVISIONS: usize = 16;
+const MAX_SUBDIVISIONS: usize = 8;
 
 /// What one cell is, before node copies are known.
 enum CellKind {
@@ -828,6 +828,22 @@ fn classify(
 ) -> CellKind {
     let s1 = s + 1;
     let delta = grid.h / s as f64;
+    // signs first (parity, cheap): a cell on one side needs no distances
+    let mut inside = vec![false; s1 * s1 * s1];
+    for c in 0..s1 {
+        for b in 0..s1 {
+            for a in 0..s1 {
+                inside[a + s1 * (b + s1 * c)] = crossings.inside(s * idx[0] + a, s * idx[1] + b, s * idx[2] + c);
+            }
+        }
+    }
+    let n_in = inside.iter().filter(|&&v| v).count();
+    if n_in == 0 {
+        return CellKind::Air;
+    }
+    if n_in == inside.len() {
+        return CellKind::Solid;
+    }
     let mut phi = vec![0.0; s1 * s1 * s1];
     for c in 0..s1 {
         for b in 0..s1 {
@@ -843,16 +859,10 @@ fn classify(
                     .map(|&t| point_triangle_dist2(p, &triangles[t as usize]))
                     .fold(band * band, f64::min);
                 let d = d2.sqrt().max(1e-12 * delta);
-                phi[a + s1 * (b + s1 * c)] = if crossings.inside(i, j, k) { -d } else { d };
+                let v = a + s1 * (b + s1 * c);
+                phi[v] = if inside[v] { -d } else { d };
             }
         }
-    }
-    let npos = phi.iter().filter(|&&v| v > 0.0).count();
-    if npos == phi.len() {
-        return CellKind::Air;
-    }
-    if npos == 0 {
-        return CellKind::Solid;
     }
     // components of the positive sub-nodes along Kuhn tetrahedron edges
     let sub = |a: usize, b: usize, c: usize| a + s1 * (b + s1 * c);
