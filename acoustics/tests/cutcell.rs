@@ -88,10 +88,13 @@ fn icosphere(c: [f64; 3], r: f64, level: usize, inward: bool) -> Vec<[[f64; 3]; 
         .collect()
 }
 
-/// Grid of spacing h around the box [lo, hi] (PML for frequency f).
+/// Grid of spacing h around the box [lo, hi] (PML for frequency f): an air margin of
+/// max(6h, 0.15 λ), a PML of max(8 cells, λ/4) — thinner than the defaults, to keep the
+/// tests small; the far-field comparisons here are between grids of the same layout.
 fn grid_around(lo: [f64; 3], hi: [f64; 3], h: f64, f: f64) -> Grid {
     let lambda = SPEED_OF_SOUND / f;
-    let spec = GridSpec::new(lo, hi, h, (0.3 * lambda).max(6.0 * h), f);
+    let mut spec = GridSpec::new(lo, hi, h, (0.15 * lambda).max(6.0 * h), f);
+    spec.pml.min_wavelengths = 0.25;
     Grid::new(&spec).unwrap()
 }
 
@@ -109,13 +112,6 @@ fn cut_far_field(
     let lo2 = [lo[0].min(x0[0]), lo[1].min(x0[1]), lo[2].min(x0[2])];
     let hi2 = [hi[0].max(x0[0]), hi[1].max(x0[1]), hi[2].max(x0[2])];
     let mut grid = grid_around(lo2, hi2, h, f);
-    let mut params = params;
-    if let Ok(a) = std::env::var("CUT_ALPHA") {
-        params.fictitious = a.parse().unwrap();
-    }
-    if let Ok(a) = std::env::var("CUT_ETA") {
-        params.small_piece = a.parse().unwrap();
-    }
     let geo = CutGeometry::new(&grid, surface, params).unwrap();
     grid.tissue.copy_from_slice(&geo.solid);
     let k = 2.0 * PI * f / grid.c;
@@ -233,7 +229,10 @@ fn thin_closed_shell_does_not_leak() {
         if double {
             assert!(geo.extra() > 0, "a wall of 0.6 h must double nodes");
             // the doubled wall seals the cavity: its air is its own component, removed
-            assert!(geo.closed_air_unknowns > 0, "the sealed cavity was not recognised");
+            assert!(
+                geo.closed_air_unknowns > 0,
+                "the sealed cavity was not recognised"
+            );
         } else {
             assert_eq!(geo.closed_air_unknowns, 0);
         }
@@ -263,14 +262,21 @@ fn revolve(profile: &[[f64; 2]], n_phi: usize) -> Vec<[[f64; 3]; 3]> {
             [t[1][0] - t[0][0], t[1][1] - t[0][1], t[1][2] - t[0][2]],
             [t[2][0] - t[0][0], t[2][1] - t[0][1], t[2][2] - t[0][2]],
         );
-        let c = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
+        let c = [
+            u[1] * v[2] - u[2] * v[1],
+            u[2] * v[0] - u[0] * v[2],
+            u[0] * v[1] - u[1] * v[0],
+        ];
         (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt()
     };
     let mut out = Vec::new();
     for i in 0..profile.len() {
         let (p, q) = (profile[i], profile[(i + 1) % profile.len()]);
         for j in 0..n_phi {
-            for t in [[at(p, j), at(q, j), at(q, j + 1)], [at(p, j), at(q, j + 1), at(p, j + 1)]] {
+            for t in [
+                [at(p, j), at(q, j), at(q, j + 1)],
+                [at(p, j), at(q, j + 1), at(p, j + 1)],
+            ] {
                 if area2(&t) > 1e-18 {
                     out.push(t);
                 }
@@ -312,8 +318,23 @@ fn source_in_thin_walled_cavity_converges_at_order_above_1_5() {
     dirs2.extend(dirs.iter().map(|d| [d[2], d[0], 0.0]));
     let mut far = Vec::new();
     for h in [0.4e-3, 0.4e-3 / 2f64.sqrt(), 0.2e-3] {
-        let (u, geo, grid, _) = cut_far_field(&surface, [-ro; 3], [ro; 3], x0, h, f, CutParams::default(), &dirs2);
-        eprintln!("h {:.3} mm: cells {:?}, cut cells {}, extra copies {}", h * 1e3, grid.n, geo.cut_cells, geo.extra());
+        let (u, geo, grid, _) = cut_far_field(
+            &surface,
+            [-ro; 3],
+            [ro; 3],
+            x0,
+            h,
+            f,
+            CutParams::default(),
+            &dirs2,
+        );
+        eprintln!(
+            "h {:.3} mm: cells {:?}, cut cells {}, extra copies {}",
+            h * 1e3,
+            grid.n,
+            geo.cut_cells,
+            geo.extra()
+        );
         far.push(u);
     }
     let (d1, d2) = (rel_l2(&far[0], &far[1]), rel_l2(&far[1], &far[2]));
@@ -322,7 +343,10 @@ fn source_in_thin_walled_cavity_converges_at_order_above_1_5() {
     assert!(order >= 1.5, "observed order {order:.2}");
     // the cup radiates mostly through its opening (+x)
     let gain = |d: [f64; 3]| {
-        let i = dirs2.iter().position(|q| (q[0] - d[0]).abs() + (q[1] - d[1]).abs() + (q[2] - d[2]).abs() < 1e-9).unwrap();
+        let i = dirs2
+            .iter()
+            .position(|q| (q[0] - d[0]).abs() + (q[1] - d[1]).abs() + (q[2] - d[2]).abs() < 1e-9)
+            .unwrap();
         far[2][i].norm()
     };
     assert!(gain([1.0, 0.0, 0.0]) > 1.5 * gain([-1.0, 0.0, 0.0]));

@@ -73,9 +73,12 @@ pub struct Args {
     #[arg(long, default_value = "60e3:5e3:80e3")]
     pub freqs: String,
     /// Grid nodes per wavelength of each frequency: every frequency is solved on its own
-    /// grid of spacing λ_f/ppw. The default, 15, is the coarsest that meets the 0.5 dB
-    /// bar on the validation cases (BENCHMARKS.md).
-    #[arg(long, default_value_t = 15.0)]
+    /// grid of spacing λ_f/ppw. The default, 12, is the coarsest at which the cut-cell
+    /// boundary meets the BEM peer within 1 dB RMS (worst 0.46 dB) on the thin-walled
+    /// cavity and 0.5 dB on the spheres; on the phantom pinna the beampattern still moves
+    /// by 1.3–1.6 dB between 12, 16 and 20 (BENCHMARKS.md). Below 12, or with
+    /// `--boundary staircase`, the JSON and stderr say it is not validated.
+    #[arg(long, default_value_t = 12.0)]
     pub ppw: f64,
     /// Direction grid step, degrees (azimuth −180..180, elevation −90..90).
     #[arg(long, default_value_t = 10.0)]
@@ -301,6 +304,9 @@ pub fn run(a: Args) -> Result<()> {
         bail!("--dir-step {}: expected 0 < D ≤ 90 degrees", a.dir_step);
     }
     let cut = a.boundary == "cut";
+    if let Some(w) = crate::pipeline::acoustic::resolution_warning(a.ppw, &a.boundary) {
+        eprintln!("{w}");
+    }
     if excitation != Excitation::Monopole && cut {
         bail!("--boundary cut takes a monopole (--source); a velocity patch needs --boundary staircase");
     }
@@ -494,6 +500,7 @@ pub fn run(a: Args) -> Result<()> {
             serde_json::to_string_pretty(
                 &serde_json::json!({"out": a.out, "source": excitation_json(&excitation, reference_m),
                     "krylov": method_name(a.krylov), "boundary": a.boundary,
+                    "resolution": crate::pipeline::acoustic::resolution_check(a.ppw, &a.boundary),
                     "subdivisions": cut.then_some(a.subdivisions),
                     "surface_triangles": surface.len(), "gain_maps": gain_maps, "solves": solves})
             )?

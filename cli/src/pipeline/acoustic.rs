@@ -156,3 +156,58 @@ pub fn shape_triangles(
         .map(|t| t.map(|v| surf.vertices[v]))
         .collect())
 }
+
+/// The resolution at and above which the cut-cell boundary is validated: the coarsest
+/// that meets issue 14's BEM bar (≤ 1 dB RMS, −3 dB mainlobe IoU ≥ 0.85) on the
+/// thin-walled cavity at 60 and 80 kHz, both sources (BENCHMARKS.md, "Cut-cell boundary").
+pub const VALIDATED_PPW: f64 = 12.0;
+
+/// Worst RMS dB against the BEM peer on the thin-walled cavity, per nodes per
+/// wavelength (BENCHMARKS.md, `scripts/bench_shell_fem_bem.sh`).
+const CAVITY_RMS_DB: [(f64, f64); 4] = [(8.0, 1.38), (12.0, 0.46), (16.0, 0.24), (20.0, 0.17)];
+
+/// Whether a resolution is validated, and the error the convergence tables predict for
+/// it: `{nodes_per_wavelength, boundary, validated, validated_nodes_per_wavelength,
+/// predicted_rms_db_thin_cavity, note}` (a null prediction below the measured range).
+pub fn resolution_check(ppw: f64, boundary: &str) -> serde_json::Value {
+    let cut = boundary == "cut";
+    let predicted = if cut {
+        // the error measured at the nearest resolution not above ppw (conservative)
+        CAVITY_RMS_DB
+            .iter()
+            .rev()
+            .find(|(p, _)| *p <= ppw + 1e-9)
+            .map(|(_, e)| *e)
+    } else {
+        None
+    };
+    let validated = cut && ppw >= VALIDATED_PPW - 1e-9;
+    let note = if !cut {
+        "the staircase boundary is first order: validated on spheres only, several dB on ear geometry"
+    } else if validated {
+        "meets the BEM bar on the thin-walled cavity; on the phantom pinna the self-convergence goal is not reached (BENCHMARKS.md)"
+    } else {
+        "below the validated resolution"
+    };
+    serde_json::json!({
+        "nodes_per_wavelength": ppw, "boundary": boundary, "validated": validated,
+        "validated_nodes_per_wavelength": VALIDATED_PPW,
+        "predicted_rms_db_thin_cavity": predicted, "note": note,
+    })
+}
+
+/// The stderr warning for a resolution that is not validated (None if it is).
+pub fn resolution_warning(ppw: f64, boundary: &str) -> Option<String> {
+    let c = resolution_check(ppw, boundary);
+    if c["validated"].as_bool() == Some(true) {
+        return None;
+    }
+    let predicted = c["predicted_rms_db_thin_cavity"].as_f64().map_or(
+        "more than 1.4 dB (not measured below 8 nodes/λ)".to_string(),
+        |e| format!("≈ {e:.2} dB RMS"),
+    );
+    Some(format!(
+        "warning: {ppw} nodes/λ with the {boundary} boundary is not validated ({}; validated: cut boundary at ≥ {VALIDATED_PPW} nodes/λ); predicted error against the BEM peer on the thin-walled cavity: {predicted}",
+        c["note"].as_str().unwrap_or("")
+    ))
+}

@@ -207,6 +207,10 @@ pub fn collect_cycle(
         "skipped_frames": skipped.iter().map(|(f, why)| serde_json::json!({"frame": f, "reason": why})).collect::<Vec<_>>(),
         "frequencies_hz": freqs,
         "settings": {"fit": job.fit, "acoustics": job.acoustics},
+        "acoustic_resolution": super::acoustic::resolution_check(
+            job.acoustics.nodes_per_wavelength(),
+            &job.acoustics.boundary,
+        ),
     });
     write_json(&cycle.out.join("summary.json"), &summary)?;
     write_json(&cycle.out.join("timings.json"), &timings)?;

@@ -346,6 +346,18 @@ pub struct Acoustics {
     pub memory_bytes: u64,
 }
 
+impl Acoustics {
+    /// Nodes per wavelength at the highest frequency (what the resolution check reads).
+    pub fn nodes_per_wavelength(&self) -> f64 {
+        match self.resolution {
+            GridResolution::NodesPerWavelength(p) => p,
+            GridResolution::Spacing(h) => {
+                SPEED_OF_SOUND / self.frequencies_hz.iter().cloned().fold(0.0, f64::max) / h
+            }
+        }
+    }
+}
+
 /// One cycle after validation: absolute paths, SI units.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct Cycle {

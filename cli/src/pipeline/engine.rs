@@ -196,6 +196,10 @@ pub struct RunReport {
 /// Runs the tasks of `plan` in `shard`, skipping finished ones.
 pub fn run(job: &Job, plan: &Plan, shard: Shard, progress: &Progress) -> Result<RunReport> {
     let mut report = RunReport::default();
+    let ppw = job.acoustics.nodes_per_wavelength();
+    if let Some(w) = super::acoustic::resolution_warning(ppw, &job.acoustics.boundary) {
+        eprintln!("{w}");
+    }
     let mut digests = Digests::default();
     for (ci, cycle) in job.cycles.iter().enumerate() {
         let mine: Vec<&Task> = plan
