@@ -349,7 +349,13 @@ fn a_small_patch_radiates_as_a_monopole_of_minus_its_flux() {
     let vm = solved(
         &shape,
         &mono_out,
-        &[&format!("--source={p}"), "--freqs=20e3", "--ppw=12"],
+        // the same (staircase) boundary as the patch, so the same grid and geometry
+        &[
+            &format!("--source={p}"),
+            "--freqs=20e3",
+            "--ppw=12",
+            "--boundary=staircase",
+        ],
     );
     assert_eq!(vm["source"]["kind"], "monopole");
     assert_eq!(

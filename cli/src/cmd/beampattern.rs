@@ -36,10 +36,11 @@ pub struct Args {
     /// Length unit of the `--surface` STL: `mm` (default) or `m`.
     #[arg(long, default_value = "mm", value_parser = ["mm", "m"])]
     pub surface_unit: String,
-    /// Sound-hard boundary: `cut` (default: cut cells against the smooth surface,
-    /// second order in h, thin walls kept by node doubling) or `staircase` (the
-    /// conservative voxelisation of the hex mesh, first order; needed for patches).
-    #[arg(long, default_value = "cut", value_parser = ["cut", "staircase"])]
+    /// Sound-hard boundary: `cut` (cut cells against the smooth surface, second order
+    /// in h, thin walls kept by node doubling), `staircase` (the conservative
+    /// voxelisation of the hex mesh, first order; the only one for velocity patches), or
+    /// `auto` (the default: `cut` for a monopole, `staircase` for a patch).
+    #[arg(long, default_value = "auto", value_parser = ["auto", "cut", "staircase"])]
     pub boundary: String,
     /// Level-set sub-cells per grid cell and axis for `--boundary cut` (even, 2–8).
     #[arg(long, default_value_t = 4)]
@@ -303,8 +304,13 @@ pub fn run(a: Args) -> Result<()> {
     if !(a.dir_step > 0.0 && a.dir_step <= 90.0) {
         bail!("--dir-step {}: expected 0 < D ≤ 90 degrees", a.dir_step);
     }
-    let cut = a.boundary == "cut";
-    if let Some(w) = crate::pipeline::acoustic::resolution_warning(a.ppw, &a.boundary) {
+    let boundary_name = match (a.boundary.as_str(), excitation) {
+        ("auto", Excitation::Monopole) => "cut",
+        ("auto", _) => "staircase",
+        (b, _) => b,
+    };
+    let cut = boundary_name == "cut";
+    if let Some(w) = crate::pipeline::acoustic::resolution_warning(a.ppw, boundary_name) {
         eprintln!("{w}");
     }
     if excitation != Excitation::Monopole && cut {
@@ -499,8 +505,8 @@ pub fn run(a: Args) -> Result<()> {
             "{}",
             serde_json::to_string_pretty(
                 &serde_json::json!({"out": a.out, "source": excitation_json(&excitation, reference_m),
-                    "krylov": method_name(a.krylov), "boundary": a.boundary,
-                    "resolution": crate::pipeline::acoustic::resolution_check(a.ppw, &a.boundary),
+                    "krylov": method_name(a.krylov), "boundary": boundary_name,
+                    "resolution": crate::pipeline::acoustic::resolution_check(a.ppw, boundary_name),
                     "subdivisions": cut.then_some(a.subdivisions),
                     "surface_triangles": surface.len(), "gain_maps": gain_maps, "solves": solves})
             )?
