@@ -1,6 +1,8 @@
 //! Cut-cell solve of a closed STL surface (millimetres) with a monopole, for studies of
 //! the boundary and its preconditioner.
 //! Usage: cutcell_stl SURFACE.stl X,Y,Z(mm) FREQ_HZ PPW [double=1] [alpha=1e-3] [s=4] [eta=0.5]
+//! With STAIRCASE=1 the same surface is an unbiased cell-centre staircase
+//! (`voxelize::fill_triangles_parity`) instead, for the prototype comparison.
 //! With OUT=file.json, writes the far field on the 5° cell-centre az/el grid
 //! (`lobes::AzElGrid::with_step_degrees(5)`) as `{directions_deg, re, im, ...}`, the
 //! layout of the bempp peer (validation/peers/bempp), for `compare.py`.
@@ -11,7 +13,10 @@ use acoustics::helmholtz::SolverParams;
 fn main() {
     let a: Vec<String> = std::env::args().collect();
     let tris = acoustics::voxelize::read_binary_stl(std::path::Path::new(&a[1]), 1e-3).unwrap();
-    let x0: Vec<f64> = a[2].split(',').map(|v| v.parse::<f64>().unwrap() * 1e-3).collect();
+    let x0: Vec<f64> = a[2]
+        .split(',')
+        .map(|v| v.parse::<f64>().unwrap() * 1e-3)
+        .collect();
     let f: f64 = a[3].parse().unwrap();
     let ppw: f64 = a[4].parse().unwrap();
     let double = a.get(5).is_none_or(|v| v != "0");
@@ -28,45 +33,89 @@ fn main() {
     let lambda = SPEED_OF_SOUND / f;
     let h = lambda / ppw;
     let mut grid = Grid::new(&GridSpec::new(lo, hi, h, (0.3 * lambda).max(6.0 * h), f)).unwrap();
+    let k = 2.0 * std::f64::consts::PI * f / SPEED_OF_SOUND;
+    if std::env::var("STAIRCASE").is_ok_and(|v| v == "1") {
+        acoustics::voxelize::fill_triangles_parity(&mut grid, &tris);
+        let src = acoustics::source::Source::Monopole([x0[0], x0[1], x0[2]]);
+        let sol = acoustics::helmholtz::solve(&grid, k, &src, &SolverParams::default(), &mut |_, _| {}).unwrap();
+        eprintln!("staircase: {} unknowns, {} iterations", sol.info.unknowns, sol.info.iterations);
+        write_far_field(&grid, &sol, lo, hi, h, f, ppw, k, 0, 0);
+        return;
+    }
     let t = std::time::Instant::now();
     let eta: f64 = a.get(8).map_or(0.5, |v| v.parse().unwrap());
-    let params = CutParams { subdivisions: s, fictitious: alpha, double_nodes: double, small_piece: eta };
+    let params = CutParams {
+        subdivisions: s,
+        fictitious: alpha,
+        double_nodes: double,
+        small_piece: eta,
+    };
     let geo = CutGeometry::new(&grid, &tris, params).unwrap();
     grid.tissue.copy_from_slice(&geo.solid);
     eprintln!("grid {:?}, cut cells {}, extra {}, closed-air unknowns {}, constrained {}, geometry {:.1} s", grid.n, geo.cut_cells, geo.extra(), geo.closed_air_unknowns, geo.constraints.len(), t.elapsed().as_secs_f64());
-    let k = 2.0 * std::f64::consts::PI * f / SPEED_OF_SOUND;
-    let sol = cutcell::solve(&grid, &geo, k, [x0[0], x0[1], x0[2]], &SolverParams::default(), &mut |it, r| {
-        if it % 100 == 0 {
-            eprintln!("  {it}: {r:.2e}");
-        }
-    })
+    let sol = cutcell::solve(
+        &grid,
+        &geo,
+        k,
+        [x0[0], x0[1], x0[2]],
+        &SolverParams::default(),
+        &mut |it, r| {
+            if it % 100 == 0 {
+                eprintln!("  {it}: {r:.2e}");
+            }
+        },
+    )
     .unwrap();
     eprintln!(
         "{} unknowns, {} iterations, levels {:?}, setup {:.1} s, solve {:.1} s",
-        sol.info.unknowns, sol.info.iterations, sol.info.level_unknowns, sol.info.setup_seconds, sol.info.solve_seconds
+        sol.info.unknowns,
+        sol.info.iterations,
+        sol.info.level_unknowns,
+        sol.info.setup_seconds,
+        sol.info.solve_seconds
     );
+    write_far_field(&grid, &sol, lo, hi, h, f, ppw, k, geo.extra(), geo.cut_cells);
+}
+
+/// With OUT=file.json, the far field on the 5° cell-centre grid and the solve report.
+#[allow(clippy::too_many_arguments)]
+fn write_far_field(
+    grid: &Grid,
+    sol: &acoustics::helmholtz::Solution,
+    lo: [f64; 3],
+    hi: [f64; 3],
+    h: f64,
+    f: f64,
+    ppw: f64,
+    k: f64,
+    extra: usize,
+    cut_cells: usize,
+) {
     if let Ok(out) = std::env::var("OUT") {
         let step = 5.0f64;
         let (naz, nel) = ((360.0 / step) as usize, (180.0 / step) as usize);
         let mut dd = Vec::new();
         for row in 0..nel {
             for col in 0..naz {
-                dd.push([-180.0 + (col as f64 + 0.5) * step, -90.0 + (row as f64 + 0.5) * step]);
+                dd.push([
+                    -180.0 + (col as f64 + 0.5) * step,
+                    -90.0 + (row as f64 + 0.5) * step,
+                ]);
             }
         }
         let dirs: Vec<[f64; 3]> = dd
             .iter()
             .map(|d| acoustics::farfield::direction(d[0].to_radians(), d[1].to_radians()))
             .collect();
-        let cut = acoustics::farfield::Cutoff::for_grid(&grid, lo, hi, h).unwrap();
-        let ff = acoustics::farfield::FarField::new(&grid, &sol.u, k, &cut).unwrap();
+        let cut = acoustics::farfield::Cutoff::for_grid(grid, lo, hi, h).unwrap();
+        let ff = acoustics::farfield::FarField::new(grid, &sol.u, k, &cut).unwrap();
         let u = ff.eval_many(&dirs);
         let j = format!(
             "{{\"frequency_hz\": {f}, \"ppw\": {ppw}, \"h_m\": {h}, \"unknowns\": {}, \"iterations\": {}, \"extra\": {}, \"cut_cells\": {}, \"setup_s\": {}, \"solve_s\": {}, \"directions_deg\": {:?}, \"re\": {:?}, \"im\": {:?}}}",
             sol.info.unknowns,
             sol.info.iterations,
-            geo.extra(),
-            geo.cut_cells,
+            extra,
+            cut_cells,
             sol.info.setup_seconds,
             sol.info.solve_seconds,
             dd,
@@ -76,4 +125,3 @@ fn main() {
         std::fs::write(out, j).unwrap();
     }
 }
-
