@@ -439,3 +439,59 @@ fn files_round_trip() {
         .starts_with(".staging")));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Issue 15: dots that would merge are moved, so every seed gives one landmark
+/// component per dot. The painting routine alone (no mesh, no cycle) over 50 seeds at
+/// each voxel size; the components are counted by `deform::landmarks` (independent of
+/// the painter's own check).
+#[test]
+fn every_seed_paints_one_landmark_component_per_dot() {
+    use rand::SeedableRng;
+    for h_mm in [0.25, 0.3, 0.4] {
+        let params = PhantomParams {
+            voxel_size_m: h_mm * 1e-3,
+            ..Default::default()
+        };
+        let base = phantom::voxelise_shape(&params.shape, params.voxel_size_m).unwrap();
+        let mut moved_total = 0;
+        for seed in 1..=50u64 {
+            let p = PhantomParams {
+                seed,
+                ..params.clone()
+            };
+            let mut volume = base.clone();
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let (dots, moved) = phantom::paint_dots(&p, &mut volume, &mut rng).unwrap();
+            moved_total += moved;
+            assert_eq!(dots.len(), p.landmark_count);
+            let found = deform::landmarks::extract_landmarks(&volume).unwrap();
+            assert_eq!(
+                found.len(),
+                dots.len(),
+                "h = {h_mm} mm, seed {seed}: {} components for {} dots",
+                found.len(),
+                dots.len()
+            );
+            let painted: usize = dots.iter().map(|d| d.voxels).sum();
+            let counted: usize = found.iter().map(|l| l.voxel_count).sum();
+            assert_eq!(painted, counted, "h = {h_mm} mm, seed {seed}");
+        }
+        eprintln!("h = {h_mm} mm: {moved_total} dots moved over 50 seeds");
+    }
+}
+
+/// Issue 15: the seeds that failed at 0.25 mm ("60 dots painted but 59 landmark
+/// components found") build, with a CT landmark for every dot.
+#[test]
+fn seeds_that_merged_dots_build() {
+    for seed in [5, 9, 10] {
+        let p = phantom::generate(&PhantomParams {
+            voxel_size_m: 0.25e-3,
+            seed,
+            ..Default::default()
+        })
+        .unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+        assert_eq!(p.ct_landmarks.len(), p.params.landmark_count);
+        assert!(p.dots.iter().all(|d| d.ct_id < p.ct_landmarks.len()));
+    }
+}
