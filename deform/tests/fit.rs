@@ -971,3 +971,42 @@ fn footprint_landmarks_widen_the_pattern_and_fit_exactly() {
     }
     assert!(LandmarkSelection::from_element_sets(&mesh, &[vec![0], vec![], vec![5]]).is_err());
 }
+
+/// Issue 15: the rigid limit θ → 0 evaluated directly (`evaluate_rigid`) is the
+/// S-weighted least-squares rigid fit of the seen landmarks (6×6 normal equations,
+/// independent), has zero strain energy, and its influence matrix is a projector onto
+/// the 6 rigid motions (trace 6).
+#[test]
+fn rigid_limit_is_the_weighted_rigid_fit() {
+    let (_, mesh, k, sel) = model();
+    let ls = LandmarkSpace::build(&mesh, &k, &sel, LandmarkSpaceParams::default()).unwrap();
+    let mut rng = Rng(31);
+    let d = random_d(&mut rng, sel.len());
+    let s = random_spd(&mut rng, sel.len());
+    let all: Vec<usize> = (0..sel.len()).collect();
+    let sw = ls.prepare_subset(&all, &s).unwrap();
+    let mut ws = Workspace::default();
+    let ev = ls.evaluate_rigid(&sw, &d, &mut ws).unwrap();
+    assert!(
+        ev.strain_energy.abs() < 1e-12,
+        "energy {:e}",
+        ev.strain_energy
+    );
+    let mut u = vec![0.0; k.n];
+    ls.displacement(&ws.g, &mut u);
+    let rigid = rigid_fit(&mesh, &sel, &s, &d);
+    let err = rel_max(&u, &rigid);
+    assert!(
+        err < 1e-8,
+        "rigid limit differs from the rigid fit by {err:e}"
+    );
+    // The limit of the sweep: θ = 1e-9 agrees to about θ's size.
+    let mut ws2 = Workspace::default();
+    let small = ls.evaluate_sweep(1e-9, &sw, &d, &mut ws2).unwrap();
+    assert!((small.rms_landmarks_m - ev.rms_landmarks_m).abs() < 1e-6 * ev.rms_landmarks_m);
+    // The rigid fit is an (S-oblique) projector of rank 6: tr(AΣ) with Σ = I is tr A = 6.
+    let identity = vec![[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]; sel.len()];
+    let p = sw.noise_projections(&identity).unwrap();
+    let tr = sw.influence_trace_rigid(&p);
+    assert!((tr - 6.0).abs() < 1e-9, "tr(AΣ) of the rigid fit {tr}");
+}

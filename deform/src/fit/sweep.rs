@@ -136,8 +136,32 @@ impl SweepWeights {
         self.mu
             .iter()
             .zip(projections)
-            .map(|(&mu, &p)| big / (mu + big) * p)
+            .map(|(&mu, &p)| split_fraction(mu, big).0 * p)
             .sum()
+    }
+
+    /// `tr(AΣ)` of the rigid fit (θ → 0): the noise projections of the rigid modes.
+    pub fn influence_trace_rigid(&self, projections: &[f64]) -> f64 {
+        assert_eq!(
+            projections.len(),
+            self.mu.len(),
+            "noise projections of another fit"
+        );
+        self.mu
+            .iter()
+            .zip(projections)
+            .map(|(&mu, &p)| split_fraction(mu, 0.0).0 * p)
+            .sum()
+    }
+}
+
+/// `(Θ/(μ + Θ), μ/(μ + Θ))`: the fraction of mode k the fit keeps and the fraction
+/// left in the residual; at Θ = 0 a rigid mode (μ = 0) is kept whole (the limit).
+fn split_fraction(mu: f64, big: f64) -> (f64, f64) {
+    if mu == 0.0 {
+        (1.0, 0.0)
+    } else {
+        (big / (mu + big), mu / (mu + big))
     }
 }
 
@@ -270,6 +294,31 @@ impl LandmarkSpace {
         ws: &mut Workspace,
     ) -> Result<super::landmark_space::Evaluation> {
         check_theta(theta)?;
+        self.evaluate_sweep_scaled(theta * sw.scale, sw, d, ws)
+    }
+
+    /// The limit θ → 0 of [`LandmarkSpace::evaluate_sweep`]: the rigid fit, the
+    /// `S`-weighted least-squares rigid motion of the seen landmarks (only the rigid
+    /// modes μ = 0 keep their component, `z_k = w_k`), zero strain energy,
+    /// `g = c·y` (`U = Φg` is that rigid motion at every node). The same outputs as
+    /// `evaluate_sweep`.
+    pub fn evaluate_rigid(
+        &self,
+        sw: &SweepWeights,
+        d: &[f64],
+        ws: &mut Workspace,
+    ) -> Result<super::landmark_space::Evaluation> {
+        self.evaluate_sweep_scaled(0.0, sw, d, ws)
+    }
+
+    /// `evaluate_sweep` at Θ = `big` ≥ 0 (Θ = 0: the rigid limit).
+    fn evaluate_sweep_scaled(
+        &self,
+        big: f64,
+        sw: &SweepWeights,
+        d: &[f64],
+        ws: &mut Workspace,
+    ) -> Result<super::landmark_space::Evaluation> {
         let ls = sw.seen.len();
         check_displacements(d, ls)?;
         let (m, ms) = (3 * self.l, 3 * ls);
@@ -282,7 +331,6 @@ impl LandmarkSpace {
             .into());
         }
         ws.ensure(m);
-        let big = theta * sw.scale;
         // t = Lᵀ D
         for (r, lb) in sw.l_blocks.iter().enumerate() {
             for a in 0..3 {
@@ -303,8 +351,9 @@ impl LandmarkSpace {
         let mut energy = 0.0;
         for k in 0..ms {
             let w = ws.tmp[k];
-            let z = w * (big / (sw.mu[k] + big));
-            ws.a[k] = w * (sw.mu[k] / (sw.mu[k] + big));
+            let (kept, left) = split_fraction(sw.mu[k], big);
+            let z = w * kept;
+            ws.a[k] = w * left;
             ws.tmp[k] = z;
             energy += sw.mu[k] * z * z;
         }
