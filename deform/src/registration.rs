@@ -115,6 +115,105 @@ pub fn kabsch(source: &[V3], target: &[V3]) -> Result<RigidTransform> {
     umeyama(source, target, false)
 }
 
+/// Rigid transform with known correspondences and a 3×3 weight per pair: the proper
+/// `(R, t)` minimising `Σ_i (R a_i + t − b_i)ᵀ W_i (R a_i + t − b_i)` (`W_i` symmetric
+/// positive semi-definite, e.g. the inverse stereo covariance of `b_i`). With
+/// anisotropic weights there is no closed form: Gauss–Newton from [`kabsch`], updating
+/// `R ← exp([ω]×) R`, `t ← t + δt` with the 6×6 normal equations of the linearised
+/// residual `ω × (R a_i) + δt`, until the step moves no point by more than 10⁻¹² of the
+/// points' extent (at most 100 steps; the cost never rises: a step that would raise
+/// it is halved). Errors as [`kabsch`], and for a weight count that differs from the
+/// points'.
+pub fn kabsch_weighted(source: &[V3], target: &[V3], weights: &[M3]) -> Result<RigidTransform> {
+    if weights.len() != source.len() {
+        return Err(DeformError::Invalid(format!(
+            "weighted rigid registration: {} weights for {} points",
+            weights.len(),
+            source.len()
+        )));
+    }
+    let mut tr = kabsch(source, target)?;
+    let extent = source
+        .iter()
+        .map(|a| dist(*a, centroid(source)))
+        .fold(0.0f64, f64::max)
+        .max(1e-300);
+    let cost = |tr: &RigidTransform| -> f64 {
+        source
+            .iter()
+            .zip(target)
+            .zip(weights)
+            .map(|((a, b), w)| {
+                let r = sub(add(mul_v(&tr.rotation, *a), tr.translation), *b);
+                dot(r, mul_v(w, r))
+            })
+            .sum()
+    };
+    let mut current = cost(&tr);
+    for _ in 0..100 {
+        let mut n = [[0.0f64; 6]; 6];
+        let mut rhs = [0.0f64; 6];
+        for ((a, b), w) in source.iter().zip(target).zip(weights) {
+            let q = mul_v(&tr.rotation, *a);
+            let r = sub(add(q, tr.translation), *b);
+            // J = [−[q]× | I]: column k of −[q]× is e_k × q.
+            let mut j = [[0.0f64; 6]; 3];
+            for k in 0..3 {
+                let mut e = [0.0; 3];
+                e[k] = 1.0;
+                let c = crate::smallmat::cross(e, q);
+                for row in 0..3 {
+                    j[row][k] = c[row];
+                }
+                j[k][3 + k] = 1.0;
+            }
+            let wr = mul_v(w, r);
+            for p in 0..6 {
+                let wj: V3 = [0, 1, 2].map(|row| (0..3).map(|c| w[row][c] * j[c][p]).sum());
+                for q2 in 0..6 {
+                    n[p][q2] += (0..3).map(|row| j[row][q2] * wj[row]).sum::<f64>();
+                }
+                rhs[p] -= (0..3).map(|row| j[row][p] * wr[row]).sum::<f64>();
+            }
+        }
+        let nm = faer::Mat::<f64>::from_fn(6, 6, |i, k| n[i][k]);
+        let bm = faer::Mat::<f64>::from_fn(6, 1, |i, _| rhs[i]);
+        let x = {
+            use faer::linalg::solvers::Solve;
+            nm.partial_piv_lu().solve(&bm)
+        };
+        let mut step: [f64; 6] = std::array::from_fn(|i| x[(i, 0)]);
+        if step.iter().any(|v| !v.is_finite()) {
+            return Err(DeformError::Invalid(
+                "weighted rigid registration: the weights do not fix the rigid motion".into(),
+            ));
+        }
+        let mut accepted = false;
+        for _ in 0..30 {
+            let w = [step[0], step[1], step[2]];
+            let cand = RigidTransform {
+                rotation: mul(&crate::smallmat::rodrigues(w), &tr.rotation),
+                translation: add(tr.translation, [step[3], step[4], step[5]]),
+                scale: 1.0,
+            };
+            let c = cost(&cand);
+            if c <= current {
+                tr = cand;
+                current = c;
+                accepted = true;
+                break;
+            }
+            step.iter_mut().for_each(|v| *v *= 0.5);
+        }
+        let moved = (step[0].powi(2) + step[1].powi(2) + step[2].powi(2)).sqrt() * extent
+            + (step[3].powi(2) + step[4].powi(2) + step[5].powi(2)).sqrt();
+        if !accepted || moved <= 1e-12 * extent {
+            break;
+        }
+    }
+    Ok(tr)
+}
+
 /// Similarity (`with_scale`) or rigid transform with known correspondences (see the
 /// module doc). Errors for fewer than 3 pairs, mismatched lengths, non-finite input or
 /// collinear points.
@@ -575,6 +674,20 @@ pub fn landmark_displacements(
     correspondence: &std::collections::HashMap<String, usize>,
     reference_frame: usize,
 ) -> Result<Displacements> {
+    landmark_displacements_weighted(ct, frames, correspondence, reference_frame, None)
+}
+
+/// [`landmark_displacements`] with the registration weighted: `reference_weights` holds
+/// one 3×3 weight per observed point of the reference frame (in its `points` order,
+/// e.g. the inverse stereo covariances in the camera frame) and the registration is
+/// [`kabsch_weighted`] instead of [`kabsch`]; `None` is [`landmark_displacements`].
+pub fn landmark_displacements_weighted(
+    ct: &[V3],
+    frames: &[FrameObservation],
+    correspondence: &std::collections::HashMap<String, usize>,
+    reference_frame: usize,
+    reference_weights: Option<&[M3]>,
+) -> Result<Displacements> {
     let mut resolved: Vec<Vec<(usize, V3)>> = Vec::with_capacity(frames.len());
     for f in frames {
         let mut seen = std::collections::HashSet::new();
@@ -625,7 +738,19 @@ pub fn landmark_displacements(
     }
     let a: Vec<V3> = resolved[r].iter().map(|&(k, _)| ct[k]).collect();
     let b: Vec<V3> = resolved[r].iter().map(|&(_, p)| p).collect();
-    let transform = kabsch(&a, &b)?;
+    let transform = match reference_weights {
+        None => kabsch(&a, &b)?,
+        Some(w) => {
+            if w.len() != frames[r].points.len() {
+                return Err(DeformError::Invalid(format!(
+                    "reference frame {reference_frame}: {} registration weights for {} points",
+                    w.len(),
+                    frames[r].points.len()
+                )));
+            }
+            kabsch_weighted(&a, &b, w)?
+        }
+    };
     let reference_rms_m = (a
         .iter()
         .zip(&b)
@@ -799,6 +924,92 @@ mod tests {
             "scale {} angle {ang2:e}",
             t2.scale
         );
+    }
+
+    /// Issue 15: the weighted registration. Isotropic equal weights give Kabsch; with
+    /// strongly anisotropic weights (σ 10× larger along one axis, as the stereo depth)
+    /// and noise drawn from those covariances, it is optimal (no nearby rotation or
+    /// translation has a lower weighted cost, checked by perturbation) and recovers the
+    /// known transform better than Kabsch does.
+    #[test]
+    fn weighted_registration_is_optimal_and_beats_kabsch_on_anisotropic_noise() {
+        let src = horn_points(60, 4);
+        let t0 = known();
+        let tgt: Vec<V3> = src.iter().map(|x| t0.apply(*x)).collect();
+        let iso = vec![[[2.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 2.0]]; src.len()];
+        let a = kabsch_weighted(&src, &tgt, &iso).unwrap();
+        assert!(a.rotation_angle_to(&t0) < 1e-9 && dist(a.translation, t0.translation) < 1e-9);
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let (lateral, depth) = (0.1e-3, 1.0e-3);
+        let weights = vec![
+            [
+                [1.0 / (lateral * lateral), 0.0, 0.0],
+                [0.0, 1.0 / (lateral * lateral), 0.0],
+                [0.0, 0.0, 1.0 / (depth * depth)]
+            ];
+            src.len()
+        ];
+        let (mut err_w, mut err_k) = (0.0, 0.0);
+        for trial in 0..10 {
+            let noisy: Vec<V3> = tgt
+                .iter()
+                .map(|p| {
+                    let g = |s: f64, rng: &mut ChaCha8Rng| {
+                        // sum of 12 uniforms: near-normal, unit variance
+                        s * ((0..12).map(|_| rng.random_range(0.0..1.0)).sum::<f64>() - 6.0)
+                    };
+                    [
+                        p[0] + g(lateral, &mut rng),
+                        p[1] + g(lateral, &mut rng),
+                        p[2] + g(depth, &mut rng),
+                    ]
+                })
+                .collect();
+            let w = kabsch_weighted(&src, &noisy, &weights).unwrap();
+            let k = kabsch(&src, &noisy).unwrap();
+            let rms = |t: &RigidTransform| {
+                (src.iter()
+                    .map(|x| dist(t.apply(*x), t0.apply(*x)).powi(2))
+                    .sum::<f64>()
+                    / src.len() as f64)
+                    .sqrt()
+            };
+            err_w += rms(&w);
+            err_k += rms(&k);
+            if trial == 0 {
+                let cost = |t: &RigidTransform| -> f64 {
+                    src.iter()
+                        .zip(&noisy)
+                        .zip(&weights)
+                        .map(|((a, b), wm)| {
+                            let r = sub(t.apply(*a), *b);
+                            dot(r, mul_v(wm, r))
+                        })
+                        .sum()
+                };
+                let c0 = cost(&w);
+                for k in 0..6 {
+                    for sgn in [-1.0, 1.0] {
+                        let mut v = [0.0; 3];
+                        let mut p = w;
+                        if k < 3 {
+                            v[k] = sgn * 1e-5;
+                            p.rotation = mul(&rodrigues(v), &w.rotation);
+                        } else {
+                            p.translation[k - 3] += sgn * 1e-7;
+                        }
+                        assert!(cost(&p) >= c0, "perturbation {k} {sgn} lowers the cost");
+                    }
+                }
+            }
+        }
+        eprintln!(
+            "mean point error: weighted {:.4e} m, Kabsch {:.4e} m",
+            err_w / 10.0,
+            err_k / 10.0
+        );
+        assert!(err_w < err_k, "weighted {err_w:e} vs Kabsch {err_k:e}");
+        assert!(kabsch_weighted(&src, &tgt, &iso[1..]).is_err());
     }
 
     #[test]
