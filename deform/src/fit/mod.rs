@@ -33,6 +33,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod cholesky;
+pub mod joint;
 pub mod landmark_space;
 pub mod ordering;
 pub mod penalty;
