@@ -75,9 +75,24 @@ pub fn log_sweep(lo: f64, hi: f64, n: usize) -> Result<Vec<f64>> {
         .collect())
 }
 
+/// What the threshold is a fraction of: the span from the undeformed model's measure
+/// `s₀` to `s_sat`, which the thesis words two ways.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Span {
+    /// `s_sat` = the mean of the upper plateau (steps 1–2 of the module doc; thesis 4.1
+    /// and 4.2, "the upper saturation values"). Default.
+    #[default]
+    Saturation,
+    /// `s_sat` = the value farthest from `s₀` observed over the sweep (thesis Fig. 4.3
+    /// caption, "the maximum curvature value observed"); no plateau is required.
+    MaximumObserved,
+}
+
 /// Parameters of [`select_theta`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SelectParams {
+    /// The span the threshold is a fraction of (default [`Span::Saturation`]).
+    pub span: Span,
     /// Threshold on the normalised smoothness (default 0.25, thesis 4.1).
     pub threshold: f64,
     /// Degree of the least-squares polynomial in log₁₀ θ (default 5).
@@ -91,6 +106,7 @@ pub struct SelectParams {
 impl Default for SelectParams {
     fn default() -> Self {
         SelectParams {
+            span: Span::Saturation,
             threshold: 0.25,
             degree: 5,
             saturation_rel_tol: 0.02,
@@ -157,6 +173,14 @@ pub fn select_theta(
         start -= 1;
     }
     let plateau = n - start;
+    if params.span == Span::MaximumObserved {
+        let extreme = smoothness
+            .iter()
+            .copied()
+            .max_by(|a, b| (a - undeformed).abs().total_cmp(&(b - undeformed).abs()))
+            .expect("n ≥ degree + 2");
+        return fit_and_cross(thetas, smoothness, undeformed, extreme, start, params);
+    }
     if plateau < params.saturation_min_points {
         return Err(DeformError::Invalid(format!(
             "θ selection: no upper saturation within the sweep (only {plateau} trailing values \
@@ -166,6 +190,20 @@ pub fn select_theta(
         )));
     }
     let saturation = smoothness[start..].iter().sum::<f64>() / plateau as f64;
+    fit_and_cross(thetas, smoothness, undeformed, saturation, start, params)
+}
+
+/// Steps 2–4 of the module doc with the span's end `saturation` (and the plateau's
+/// first index `start`, for the report).
+fn fit_and_cross(
+    thetas: &[f64],
+    smoothness: &[f64],
+    undeformed: f64,
+    saturation: f64,
+    start: usize,
+    params: &SelectParams,
+) -> Result<Selection> {
+    let n = thetas.len();
     let normalised: Vec<f64> = smoothness
         .iter()
         .map(|s| (s - undeformed) / (saturation - undeformed))
@@ -507,5 +545,39 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("saturation"), "{e}");
+    }
+    /// The thesis's caption form (span to the maximum observed): on a curve that
+    /// overshoots its plateau the threshold sits higher, so θ is larger than with the
+    /// plateau's span; the normalisation is exactly (s − s₀)/(max − s₀) and the fitted
+    /// polynomial meets the threshold at the chosen θ; a curve still rising at the end
+    /// (no plateau) is refused by the saturation form and accepted by this one.
+    #[test]
+    fn span_to_the_maximum_observed_is_the_caption_form() {
+        let thetas = log_sweep(1e-3, 1e6, 64).unwrap();
+        let overshoot: Vec<f64> = thetas
+            .iter()
+            .map(|&t| {
+                let x = t.log10();
+                1.0 / (1.0 + (10.0 / t)) + 0.5 * (-(x - 2.0) * (x - 2.0)).exp()
+            })
+            .collect();
+        let sat = select_theta(&thetas, &overshoot, 0.0, &SelectParams::default()).unwrap();
+        let params = SelectParams {
+            span: Span::MaximumObserved,
+            ..SelectParams::default()
+        };
+        let max = select_theta(&thetas, &overshoot, 0.0, &params).unwrap();
+        let peak = overshoot.iter().copied().fold(f64::MIN, f64::max);
+        assert_eq!(max.saturation, peak);
+        for (n, s) in max.normalised.iter().zip(&overshoot) {
+            assert!((n - s / peak).abs() < 1e-15);
+        }
+        let x = (max.theta.log10() - max.scaling.0) / max.scaling.1;
+        assert!((poly(&max.coefficients, x) - 0.25).abs() < 1e-9);
+        assert!(max.theta > sat.theta, "{} vs {}", max.theta, sat.theta);
+        // Still rising at 10⁶: no plateau.
+        let rising: Vec<f64> = thetas.iter().map(|&t| 1.0 / (1.0 + 1e5 / t)).collect();
+        assert!(select_theta(&thetas, &rising, 0.0, &SelectParams::default()).is_err());
+        assert!(select_theta(&thetas, &rising, 0.0, &params).is_ok());
     }
 }

@@ -4,7 +4,7 @@
 
 use crate::pipeline::config::{
     check_acoustics, check_fit, AcousticsSection, Antitragus, Cycle, FitSection, Footprint, Job,
-    Measure, ThetaRule, Weighting,
+    Measure, Registration, ThetaRule, ThresholdSpan, Weighting,
 };
 use crate::pipeline::engine::{self, fit_id, CycleKeys, TaskKind};
 use crate::pipeline::fitting::FitRecord;
@@ -43,7 +43,9 @@ pub struct Args {
     pub weighting: Weighting,
     /// `auto` (the threshold rule of thesis ch. 4), `discrepancy` (the smallest θ whose
     /// landmark misfit is down to the stereo noise), `upre` (the θ of least estimated
-    /// landmark prediction error) or a value of θ.
+    /// landmark prediction error), `joint` (all frames at once: stereo covariances,
+    /// temporal smoothness, regularisation by the evidence) or a value of θ. The noise
+    /// rules and `joint` may choose the rigid fit (θ = 0, marked R).
     #[arg(long, default_value = "auto")]
     pub theta: ThetaRule,
     /// Discrepancy rule: the misfit Σ‖rᵢ‖² must fall to τ·Σ tr Σᵢ (stereo covariances).
@@ -77,6 +79,14 @@ pub struct Args {
     /// centroid, thesis eq. 3.17) or `dot` (the mean over all the dot's voxels).
     #[arg(long, value_enum, default_value = "element")]
     pub landmark_footprint: Footprint,
+    /// Registration of the CT landmarks to the reference frame: `kabsch` (thesis) or
+    /// `weighted` by the inverse stereo covariances.
+    #[arg(long, value_enum, default_value = "kabsch")]
+    pub registration: Registration,
+    /// The 25 % rule's span: to the upper plateau (`saturation`, thesis 4.1–4.2) or to
+    /// the largest value over the sweep (`maximum`, thesis Fig. 4.3 caption).
+    #[arg(long, value_enum, default_value = "saturation")]
+    pub threshold_span: ThresholdSpan,
     /// Stereo pixel noise, standard deviation in pixels.
     #[arg(long, default_value_t = 1.0)]
     pub pixel_sigma_px: f64,
@@ -111,6 +121,12 @@ struct FrameRow {
     best_theta: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     best_truth_rms_m: Option<f64>,
+    /// The rule chose the rigid fit (θ → 0).
+    rigid: bool,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    rigid_truth_rms_m: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    joint: Option<crate::pipeline::fitting::JointSummary>,
     build_seconds: f64,
     selection_seconds: f64,
 }
@@ -147,6 +163,8 @@ pub fn run(a: Args) -> Result<()> {
             curvature_max_vertices: a.curvature_max_vertices,
             separate_rigid_motion: a.separate_rigid_motion,
             landmark_footprint: a.landmark_footprint,
+            registration: a.registration,
+            threshold_span: a.threshold_span,
             ..FitSection::default()
         },
         flags,
@@ -199,6 +217,9 @@ pub fn run(a: Args) -> Result<()> {
             truth_max_m: r.truth_max_m,
             best_theta: r.best_theta,
             best_truth_rms_m: r.best_truth_rms_m,
+            rigid: r.rigid,
+            rigid_truth_rms_m: r.rigid_truth_rms_m,
+            joint: r.joint,
             build_seconds: r.build_seconds,
             selection_seconds: r.selection_seconds,
         });
@@ -210,7 +231,7 @@ pub fn run(a: Args) -> Result<()> {
         return Ok(());
     }
     println!("pinna fit → {}", a.out.display());
-    println!("  frame  landmarks  θ          RMS mm  noise mm  smoothness  truth RMS mm  truth max mm  best θ     best RMS mm");
+    println!("  frame  landmarks  θ          RMS mm  noise mm  smoothness  truth RMS mm  truth max mm  best θ     best RMS mm  rigid RMS mm");
     let mm = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{:.3}", x * 1e3));
     for r in &rows {
         if let Some(why) = &r.skipped {
@@ -218,26 +239,50 @@ pub fn run(a: Args) -> Result<()> {
             continue;
         }
         println!(
-            "  {:>5}  {:>9}  {:<9}  {:>6.3}  {:>8.3}  {:<10.4e}  {:>12}  {:>12}  {:<9}  {:>11}",
+            "  {:>5}  {:>9}  {:<9}  {:>6.3}  {:>8.3}  {:<10.4e}  {:>12}  {:>12}  {:<9}  {:>11}  {:>12}",
             r.frame,
             r.landmarks_seen,
-            format!(
-                "{:.3e}{}",
-                r.theta,
-                if r.theta_at_sweep_end { "*" } else { "" }
-            ),
+            if r.rigid {
+                "0 R".to_string()
+            } else {
+                format!(
+                    "{:.3e}{}",
+                    r.theta,
+                    if r.theta_at_sweep_end { "*" } else { "" }
+                )
+            },
             r.rms_landmarks_m * 1e3,
             r.noise_rms_m * 1e3,
             r.smoothness,
             mm(r.truth_rms_m),
             mm(r.truth_max_m),
             r.best_theta.map_or("-".to_string(), |t| format!("{t:.3e}")),
-            mm(r.best_truth_rms_m)
+            mm(r.best_truth_rms_m),
+            mm(r.rigid_truth_rms_m)
+        );
+    }
+    if rows.iter().any(|r| r.rigid) {
+        println!(
+            "  R the rule chose the rigid fit (θ → 0): the landmarks do not support a deformation"
+        );
+    }
+    if let Some(j) = rows.iter().find_map(|r| r.joint.as_ref()) {
+        println!(
+            "  joint fit of {} frames: α = {:.3e}, β = {:.3e}, η = {:.3e} (α₀ = {:.3e}), log evidence {:.2}, {} evaluations, {:.2} s{}",
+            j.instants,
+            j.alpha,
+            j.beta,
+            j.eta,
+            j.alpha0,
+            j.log_evidence,
+            j.evaluations,
+            j.seconds,
+            if j.rigid { " — rigid" } else { "" }
         );
     }
     if rows.iter().any(|r| r.theta_at_sweep_end) {
         println!(
-            "  * θ at an end of the sweep: the range (--theta-range), not the landmarks, set it"
+            "  * θ at an end of the sweep (the joint fit: of its α, β search range): the range, not the landmarks, set it"
         );
     }
     Ok(())

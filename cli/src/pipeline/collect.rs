@@ -394,7 +394,8 @@ fn render_figures(
                 noise_rms_m: r.noise_rms_m,
                 predicted_rms_m,
                 rule: name.into(),
-                chosen_theta: r.theta,
+                // The rigid fit (θ = 0) is the sweep's left limit on the log axis.
+                chosen_theta: if r.rigid { c.thetas[0] } else { r.theta },
                 title: Some(format!("θ by the {name} rule, instant {}", r.frame)),
             },
             &dir.join("theta_selection"),

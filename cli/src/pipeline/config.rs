@@ -83,12 +83,16 @@ enum AutoOrNumber {
 
 /// θ rule: `"auto"` (the 25 % rule of thesis ch. 4), `"discrepancy"` (Morozov's
 /// discrepancy principle on the stereo error model), `"upre"` (least unbiased
-/// predictive risk; both in `deform::select`) or a fixed value.
+/// predictive risk; both in `deform::select`; both may choose the rigid fit),
+/// `"joint"` (the whole cycle at once, `deform::fit::joint`) or a fixed value.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub enum ThetaRule {
     Auto,
     Discrepancy,
     Upre,
+    /// The joint fit of the whole cycle (`deform::fit::joint`): stereo covariances,
+    /// temporal smoothness, regularisation by the evidence.
+    Joint,
     Fixed(f64),
 }
 
@@ -97,8 +101,13 @@ impl ThetaRule {
         match raw {
             AutoOrNumber::Text(s) if s == "discrepancy" => Ok(ThetaRule::Discrepancy),
             AutoOrNumber::Text(s) if s == "upre" => Ok(ThetaRule::Upre),
-            other => auto_or_number(other, key, "\"discrepancy\", \"upre\" or a positive number")
-                .map(|v| v.map_or(ThetaRule::Auto, ThetaRule::Fixed)),
+            AutoOrNumber::Text(s) if s == "joint" => Ok(ThetaRule::Joint),
+            other => auto_or_number(
+                other,
+                key,
+                "\"discrepancy\", \"upre\", \"joint\" or a positive number",
+            )
+            .map(|v| v.map_or(ThetaRule::Auto, ThetaRule::Fixed)),
         }
     }
 }
@@ -214,6 +223,34 @@ pub struct FitSection {
     /// Landmark model displacement: one element (thesis eq. 3.17, default) or the mean
     /// over the dot's voxels.
     pub landmark_footprint: Footprint,
+    /// Registration of the CT landmarks to the reference frame: `kabsch` (thesis
+    /// 3.1.3, default) or `weighted` (by the inverse stereo covariances).
+    pub registration: Registration,
+    /// The 25 % rule's span: from the undeformed measure to the upper plateau
+    /// (`saturation`, default; thesis 4.1–4.2) or to the largest value observed over the
+    /// sweep (`maximum`; thesis Fig. 4.3 caption).
+    pub threshold_span: ThresholdSpan,
+}
+
+/// The span of the 25 % rule (`deform::select::Span`).
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum ThresholdSpan {
+    /// To the mean of the upper plateau (thesis 4.1–4.2, "upper saturation values").
+    Saturation,
+    /// To the largest value over the sweep (thesis Fig. 4.3, "maximum … observed").
+    Maximum,
+}
+
+/// How the CT landmarks are registered to the reference frame (`deform::registration`).
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Registration {
+    /// Kabsch: least squares in the Euclidean norm (thesis 3.1.3).
+    Kabsch,
+    /// Least squares weighted by the inverse stereo covariances (`kabsch_weighted`):
+    /// the depth, ~10× less precise than the image plane, weighs ~100× less.
+    Weighted,
 }
 
 impl Default for FitSection {
@@ -233,6 +270,8 @@ impl Default for FitSection {
             curvature_max_vertices: 50_000,
             separate_rigid_motion: false,
             landmark_footprint: Footprint::Element,
+            registration: Registration::Kabsch,
+            threshold_span: ThresholdSpan::Saturation,
         }
     }
 }
@@ -696,6 +735,7 @@ mod tests {
             Ok(ThetaRule::Discrepancy)
         );
         assert_eq!("upre".parse::<ThetaRule>(), Ok(ThetaRule::Upre));
+        assert_eq!("joint".parse::<ThetaRule>(), Ok(ThetaRule::Joint));
         let e = toml::from_str::<FitSection>("theta = \"soon\"")
             .unwrap_err()
             .to_string();

@@ -19,7 +19,13 @@
 //!   trace instead puts the viewing axis at ~1 % weight, so its match saturates only at
 //!   θ ~100× larger and the default sweep 10⁻³…10⁶ no longer reaches saturation.)
 //! * **Smoothness above the antitragus**: `"auto"` aligns the marching-cubes surface by
-//!   PCA and sweeps a plane down (A.3.1, A.3.3); a number is a CT-frame z height.
+//!   PCA and sweeps a plane down (A.3.1, A.3.3); a number is a CT-frame z height. Where
+//!   the sweep fails on the marching-cubes surface, it is repeated on the voxel faces of
+//!   the mesh: a wall only 1–2 voxels thick (0.5 mm at 0.3–0.4 mm voxels) touches itself
+//!   only at voxel edges and corners, where marching cubes leaves the surface in
+//!   fragments (0.3 mm: two pieces already at the start plane; 0.4 mm: the largest
+//!   piece, which is aligned, is a fragment), while the voxel faces share the mesh
+//!   nodes there and stay one piece.
 //!   Energy = `gᵀ(ΦᵀK_srfΦ)g` on the boundary quads above it (eq. 3.30–3.45; the quads
 //!   move exactly with U). Curvature = mean maximum principal curvature (A.3.4) of the
 //!   marching-cubes vertices above it, embedded in their hex elements (trilinear) and
@@ -37,6 +43,31 @@
 //!   fit's weighting. Neither reads the smoothness measure (still computed and
 //!   reported); the record holds `noise_rms_m = √(tr Σ / m)`, the RMS to the landmarks
 //!   that the true shape would have, and the curve the risk estimate at every θ.
+//! * **The rigid fit as a choice** (issue 15). The noise rules may choose θ → 0, the
+//!   rigid fit (`LandmarkSpace::evaluate_rigid`: the S-weighted least-squares rigid
+//!   motion of the seen landmarks, no deformation): `discrepancy` when the rigid fit's
+//!   misfit already meets the bound (the least deformed fit that does), `upre` when the
+//!   rigid fit's estimated risk (with `tr(AΣ)` of the rigid projector) is at most that
+//!   of the θ the sweep gave. The record then has `rigid = true` and `theta = 0`, and
+//!   `pinna fit` marks the frame `R`. Every record holds `rigid_truth_rms_m` (with
+//!   ground truth), the rigid fit's distance to the truth. The 25 % rule is the
+//!   thesis's and never chooses it.
+//! * **The joint fit** (`fit.theta = "joint"`, `pinna fit --theta joint`;
+//!   `deform::fit::joint`): every fitted frame of the cycle at once, in frame order,
+//!   weighted by the absolute stereo covariances Σ (pixel σ = `fit.pixel_sigma_px`,
+//!   whatever `fit.weighting` says), each frame's strain energy weighted by α, each
+//!   step's strain energy by β and squared landmark motion by η, the three chosen by the
+//!   evidence (marginal likelihood) of the Gaussian model. Made once, when the first
+//!   frame needs it; every frame's record carries the choice (`joint`), and its `theta`
+//!   is the θ of eq. 3.26 whose Θ equals 1/α (0 when the evidence chose the rigid end:
+//!   `rigid`). A frame skipped for too few landmarks is left out of the chain (its
+//!   neighbours become adjacent). The curve, best θ and rigid fit in the record are the
+//!   per-frame sweep's, for comparison.
+//! * **Registration** (`fit.registration`, `pinna fit --registration`): `kabsch`
+//!   (default, thesis 3.1.3) or `weighted` by the inverse stereo covariances of the
+//!   reference frame (`deform::registration::kabsch_weighted`). The registration's error
+//!   is a rigid motion common to every frame; every frame but the reference carries it
+//!   into its distance to the truth (BENCHMARKS.md, issue 15).
 //! * **Landmark footprint** (`fit.landmark_footprint`, `pinna fit --landmark-footprint`):
 //!   `"element"` (default, thesis eq. 3.17) takes a landmark's model displacement at the
 //!   centre of the element carrying its dot's centroid; `"dot"` averages it over the
@@ -61,7 +92,10 @@
 //!   noise, not the linearised rotation, limits these fits, so the thesis's form stays
 //!   the default.
 
-use super::config::{Antitragus, Cycle, FitSection, Footprint, Measure, ThetaRule, Weighting};
+use super::config::{
+    Antitragus, Cycle, FitSection, Footprint, Measure, Registration, ThetaRule, ThresholdSpan,
+    Weighting,
+};
 use super::inputs::{Model, Observations};
 use anyhow::{bail, Context, Result};
 use deform::elasticity::{assemble_stiffness, Material, SymCsc};
@@ -72,13 +106,13 @@ use deform::fit::{
 use deform::landmark_selection::{LandmarkSelection, Weights};
 use deform::quality::{CurvatureStencil, Neighbourhood};
 use deform::registration::{
-    landmark_displacements, separate_rigid_motion, Displacements, RigidTransform,
+    landmark_displacements_weighted, separate_rigid_motion, Displacements, RigidTransform,
 };
 use deform::select::{discrepancy_theta, log_sweep, min_risk_theta, select_theta, SelectParams};
 use deform::smallmat::{add, dist, mul, mul_v, sub, transpose, M3, V3};
 use deform::surface::{
-    align_principal, boundary_triangles, marching_surface, plane_sweep, AlignParams, EmbeddedBasis,
-    Embedding, MarchingParams, SweepParams, TriSurface,
+    align_principal, boundary_triangles, marching_surface, plane_sweep, AlignParams, Alignment,
+    EmbeddedBasis, Embedding, MarchingParams, SweepParams, TriSurface,
 };
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -148,6 +182,16 @@ pub struct FitRecord {
     /// The sweep's θ with the least RMS distance to the truth, and that distance.
     pub best_theta: Option<f64>,
     pub best_truth_rms_m: Option<f64>,
+    /// The rule chose the rigid fit (θ → 0): the landmarks do not support a deformation
+    /// (`theta` is then 0).
+    #[serde(default)]
+    pub rigid: bool,
+    /// RMS distance of the rigid fit (θ → 0) to the truth (with ground truth).
+    #[serde(default)]
+    pub rigid_truth_rms_m: Option<f64>,
+    /// The joint fit's choice (`fit.theta = "joint"`).
+    #[serde(default)]
+    pub joint: Option<JointSummary>,
     pub curve: Option<ThetaCurve>,
     /// Seconds: the cycle's landmark-space build (Cholesky, block solve, projections;
     /// non-zero only on the frame whose fit triggered it), then this frame's subset,
@@ -160,6 +204,29 @@ pub struct FitRecord {
 
 fn nan() -> f64 {
     f64::NAN
+}
+
+/// What the joint fit of the cycle chose (`deform::fit::joint`), the same in every
+/// frame's record of the cycle.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct JointSummary {
+    /// Weight of each instant's strain energy α and of each step's β (J1), and the
+    /// search scale α₀.
+    pub alpha: f64,
+    pub beta: f64,
+    /// Weight of each step's squared landmark motion η (J1, m⁻²).
+    pub eta: f64,
+    pub alpha0: f64,
+    pub log_evidence: f64,
+    /// α at the rigid end of its range: the cycle was fitted rigidly.
+    pub rigid: bool,
+    /// α or β at an end of the search range.
+    pub at_range_end: bool,
+    /// Instants fitted jointly, evidence evaluations, and seconds of the joint fit
+    /// (after the landmark-space build; timings, not results).
+    pub instants: usize,
+    pub evaluations: usize,
+    pub seconds: f64,
 }
 
 enum SmoothnessMeasure {
@@ -193,6 +260,17 @@ pub struct FitContext<'a> {
     observed: Vec<usize>,
     /// The cycle's landmark space, built when the first frame needs it.
     shared: std::sync::OnceLock<SharedSpace>,
+    /// The joint fit of the cycle (`fit.theta = "joint"`), made when the first frame
+    /// needs it.
+    joint: std::sync::OnceLock<JointCycle>,
+}
+
+/// The joint fit of every fitted frame of the cycle.
+struct JointCycle {
+    /// Index into `displacements.frames` of each instant of the fit (time order).
+    frames: Vec<usize>,
+    fit: deform::fit::joint::JointFit,
+    seconds: f64,
 }
 
 /// The landmark-space operator of a cycle and what every frame's fit reads from it.
@@ -218,6 +296,8 @@ struct FrameSubset {
     /// `p_k` of `SweepWeights::influence_trace` for those covariances, and tr Σ (m²).
     noise_projections: Vec<f64>,
     trace_covariance: f64,
+    /// Σ of each seen landmark in the fit's frame (m²).
+    covariances: Vec<M3>,
 }
 
 impl FrameSubset {
@@ -233,6 +313,24 @@ impl FrameSubset {
             + 2.0 * self.sweep.influence_trace(theta, &self.noise_projections)
             - self.trace_covariance
     }
+
+    /// The same estimate for the rigid fit (θ → 0).
+    fn predictive_risk_rigid(&self, rms_landmarks_m: f64) -> f64 {
+        self.misfit(rms_landmarks_m)
+            + 2.0 * self.sweep.influence_trace_rigid(&self.noise_projections)
+            - self.trace_covariance
+    }
+}
+
+/// The fit a rule chose for one frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Choice {
+    /// The sweep's fit at this θ.
+    Theta(f64),
+    /// The rigid fit (θ → 0).
+    Rigid,
+    /// Instant `t` of the joint fit of the cycle.
+    Joint(usize),
 }
 
 /// The part of the ear above the antitragus, as a predicate on CT-frame points.
@@ -243,16 +341,33 @@ fn above_antitragus(model: &Model, rule: Antitragus) -> Result<Box<dyn Fn(V3) ->
             Ok(Box::new(move |p: V3| p[2] > z))
         }
         Antitragus::Auto => {
-            let s = marching_surface(&model.volume, &MarchingParams::default())?;
-            let al = align_principal(&s.vertices, &AlignParams::default())?;
-            let aligned = TriSurface {
-                vertices: s.vertices.iter().map(|p| al.apply(*p)).collect(),
-                triangles: s.triangles.clone(),
+            // Thesis A.3.3 on the marching-cubes surface; where that fails, on the voxel
+            // faces of the mesh (module doc).
+            let sweep_on = |s: &TriSurface| -> deform::Result<(Alignment, f64)> {
+                let al = align_principal(&s.vertices, &AlignParams::default())?;
+                let aligned = TriSurface {
+                    vertices: s.vertices.iter().map(|p| al.apply(*p)).collect(),
+                    triangles: s.triangles.clone(),
+                };
+                let sweep = plane_sweep(&aligned, &SweepParams::default())?;
+                Ok((al, sweep.z_cut_m))
             };
-            let sweep = plane_sweep(&aligned, &SweepParams::default()).context(
-                "fit.antitragus_top_mm = \"auto\": the plane sweep found no antitragus; give its height in mm",
-            )?;
-            Ok(Box::new(move |p: V3| al.apply(p)[2] > sweep.z_cut_m))
+            let marching = marching_surface(&model.volume, &MarchingParams::default())?;
+            let (al, z_cut) = match sweep_on(&marching) {
+                Ok(found) => found,
+                Err(on_marching) => {
+                    let faces = boundary_triangles(&model.mesh, |_| true).surface;
+                    sweep_on(&faces).map_err(|on_faces| {
+                        anyhow::anyhow!(
+                            "fit.antitragus_top_mm = \"auto\": the plane sweep found no antitragus \
+                             (on the marching-cubes surface: {on_marching}; on the voxel faces: \
+                             {on_faces}); give its height in mm (fit.antitragus_top_mm in the \
+                             config, `pinna fit --antitragus-top-mm`)"
+                        )
+                    })?
+                }
+            };
+            Ok(Box::new(move |p: V3| al.apply(p)[2] > z_cut))
         }
     }
 }
@@ -309,11 +424,33 @@ impl<'a> FitContext<'a> {
             }
         };
         let ct_points: Vec<V3> = model.landmarks.iter().map(|l| l.centroid_m).collect();
-        let displacements = landmark_displacements(
+        let reference_weights = match fit.registration {
+            Registration::Kabsch => None,
+            Registration::Weighted => {
+                let r = observations
+                    .frames
+                    .iter()
+                    .position(|f| f.frame == fit.reference_frame)
+                    .with_context(|| {
+                        format!(
+                            "fit.reference_frame {} is not among the observed frames",
+                            fit.reference_frame
+                        )
+                    })?;
+                Some(
+                    observations.covariances[r]
+                        .iter()
+                        .map(deform::landmark_selection::inverse3)
+                        .collect::<Vec<M3>>(),
+                )
+            }
+        };
+        let displacements = landmark_displacements_weighted(
             &ct_points,
             &observations.frames,
             correspondence,
             fit.reference_frame,
+            reference_weights.as_deref(),
         )
         .with_context(|| {
             format!(
@@ -346,6 +483,7 @@ impl<'a> FitContext<'a> {
             canal_node,
             observed: observations.frames.iter().map(|f| f.points.len()).collect(),
             shared: std::sync::OnceLock::new(),
+            joint: std::sync::OnceLock::new(),
         })
     }
 
@@ -418,6 +556,46 @@ impl<'a> FitContext<'a> {
         Ok((self.shared.get_or_init(|| built), seconds))
     }
 
+    /// The joint fit of the cycle, made on first use; its seconds when this call made
+    /// it, else 0.
+    fn joint(&self, shared: &SharedSpace) -> Result<(&JointCycle, f64)> {
+        if let Some(j) = self.joint.get() {
+            return Ok((j, 0.0));
+        }
+        let t0 = std::time::Instant::now();
+        let mut frames = Vec::new();
+        let mut input = Vec::new();
+        for (index, fd) in self.displacements.frames.iter().enumerate() {
+            if fd.skipped.is_some() {
+                continue;
+            }
+            let subset = self
+                .frame_subset(shared, index)
+                .with_context(|| format!("frame {}: its landmarks", fd.frame))?;
+            input.push(deform::fit::joint::JointFrame {
+                seen: subset.sweep.seen().to_vec(),
+                d: subset.d,
+                covariances: subset.covariances,
+            });
+            frames.push(index);
+        }
+        let fit = deform::fit::joint::fit_cycle(
+            shared.space.landmark_stiffness(),
+            shared.space.c(),
+            &input,
+            &deform::fit::joint::JointParams::default(),
+        )
+        .context("the joint fit of the cycle (fit.theta = \"joint\")")?;
+        let seconds = t0.elapsed().as_secs_f64();
+        // Fits run one at a time, so nobody else can have set it meanwhile.
+        let j = self.joint.get_or_init(|| JointCycle {
+            frames,
+            fit,
+            seconds,
+        });
+        Ok((j, seconds))
+    }
+
     /// This frame's landmarks as positions in the shared space (increasing), prepared
     /// with its weights, its displacements in that order, and the frame's rigid motion
     /// (identity unless `fit.separate_rigid_motion`; then the displacements are the
@@ -470,6 +648,7 @@ impl<'a> FitContext<'a> {
                 .iter()
                 .map(|c| c[0][0] + c[1][1] + c[2][2])
                 .sum(),
+            covariances,
         })
     }
 
@@ -555,6 +734,9 @@ impl<'a> FitContext<'a> {
                 truth_max_m: None,
                 best_theta: None,
                 best_truth_rms_m: None,
+                rigid: false,
+                rigid_truth_rms_m: None,
+                joint: None,
                 curve: None,
                 build_seconds: 0.0,
                 selection_seconds: 0.0,
@@ -615,36 +797,50 @@ impl<'a> FitContext<'a> {
             SmoothnessMeasure::Energy { .. } => 0.0,
             SmoothnessMeasure::Curvature { undeformed, .. } => *undeformed,
         };
+        // The rigid fit (θ → 0): what a rule may fall back to, and the benchmark's
+        // "no deformation" reference.
+        let ev_rigid = ls.evaluate_rigid(sweep, d, &mut ws)?;
+        let rigid_truth_rms_m = distance.as_ref().map(|dd| dd.rms(&ws.g));
         // The rule's θ, its curves for the figure, and whether a noise rule stopped at
-        // an end of the sweep (then the sweep's range, not the data, set θ).
-        let (theta, normalised, fitted, at_sweep_end) = match self.fit.theta {
-            ThetaRule::Fixed(t) => (t, Vec::new(), Vec::new(), false),
+        // an end of the sweep (then the sweep's range, not the data, set θ). A noise
+        // rule takes the rigid fit when it meets the rule's criterion at least as well
+        // as the θ the sweep gave (module doc).
+        let (choice, normalised, fitted, at_sweep_end) = match self.fit.theta {
+            ThetaRule::Fixed(t) => (Choice::Theta(t), Vec::new(), Vec::new(), false),
             ThetaRule::Auto => {
                 let params = SelectParams {
                     threshold: self.fit.threshold,
+                    span: match self.fit.threshold_span {
+                        ThresholdSpan::Saturation => deform::select::Span::Saturation,
+                        ThresholdSpan::Maximum => deform::select::Span::MaximumObserved,
+                    },
                     ..SelectParams::default()
                 };
                 let s = select_theta(&self.thetas, &smooth, undeformed, &params)
                     .with_context(|| {
                         format!("frame {frame}: θ selection (the sweep is set by fit.theta_range, `pinna fit --theta-range`)")
                     })?;
-                (s.theta, s.normalised, s.fitted, false)
+                (Choice::Theta(s.theta), s.normalised, s.fitted, false)
             }
             ThetaRule::Discrepancy => {
-                let misfit: Vec<f64> = rms.iter().map(|&r| subset.misfit(r)).collect();
                 let bound = self.fit.discrepancy_tau * subset.trace_covariance;
-                let c = discrepancy_theta(&self.thetas, &misfit, bound, |t| {
-                    Ok(subset.misfit(ls.evaluate_sweep(t, sweep, d, &mut ws)?.rms_landmarks_m))
-                })
-                .with_context(|| {
-                    format!("frame {frame}: θ by the discrepancy rule (fit.discrepancy_tau, `pinna fit --discrepancy-tau`)")
-                })?;
-                (
-                    c.theta,
-                    Vec::new(),
-                    Vec::new(),
-                    c.at_lower_end || c.at_upper_end,
-                )
+                if subset.misfit(ev_rigid.rms_landmarks_m) <= bound {
+                    (Choice::Rigid, Vec::new(), Vec::new(), false)
+                } else {
+                    let misfit: Vec<f64> = rms.iter().map(|&r| subset.misfit(r)).collect();
+                    let c = discrepancy_theta(&self.thetas, &misfit, bound, |t| {
+                        Ok(subset.misfit(ls.evaluate_sweep(t, sweep, d, &mut ws)?.rms_landmarks_m))
+                    })
+                    .with_context(|| {
+                        format!("frame {frame}: θ by the discrepancy rule (fit.discrepancy_tau, `pinna fit --discrepancy-tau`)")
+                    })?;
+                    (
+                        Choice::Theta(c.theta),
+                        Vec::new(),
+                        Vec::new(),
+                        c.at_lower_end || c.at_upper_end,
+                    )
+                }
             }
             ThetaRule::Upre => {
                 let c = min_risk_theta(&self.thetas, &risk, |t| {
@@ -652,15 +848,53 @@ impl<'a> FitContext<'a> {
                     Ok(subset.predictive_risk(t, ev.rms_landmarks_m))
                 })
                 .with_context(|| format!("frame {frame}: θ by the predictive-risk rule"))?;
+                if subset.predictive_risk_rigid(ev_rigid.rms_landmarks_m) <= c.value {
+                    (Choice::Rigid, Vec::new(), Vec::new(), false)
+                } else {
+                    (
+                        Choice::Theta(c.theta),
+                        Vec::new(),
+                        Vec::new(),
+                        c.at_lower_end || c.at_upper_end,
+                    )
+                }
+            }
+            ThetaRule::Joint => {
+                let (joint, _) = self.joint(shared)?;
+                let t = joint
+                    .frames
+                    .iter()
+                    .position(|&i| i == index)
+                    .context("the joint fit holds every fitted frame")?;
                 (
-                    c.theta,
+                    Choice::Joint(t),
                     Vec::new(),
                     Vec::new(),
-                    c.at_lower_end || c.at_upper_end,
+                    joint.fit.at_range_end,
                 )
             }
         };
-        let ev = ls.evaluate_sweep(theta, sweep, d, &mut ws)?;
+        let ev_rms = match choice {
+            Choice::Theta(theta) => ls.evaluate_sweep(theta, sweep, d, &mut ws)?.rms_landmarks_m,
+            Choice::Rigid => ls.evaluate_rigid(sweep, d, &mut ws)?.rms_landmarks_m,
+            Choice::Joint(t) => {
+                let (joint, _) = self.joint(shared)?;
+                ws.g.clear();
+                ws.g.extend_from_slice(&joint.fit.g[t]);
+                let y = &joint.fit.y[t];
+                let seen = sweep.seen();
+                let sq: f64 = seen
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &r)| {
+                        (0..3)
+                            .map(|a| (y[3 * r + a] - d[3 * k + a]).powi(2))
+                            .sum::<f64>()
+                    })
+                    .sum();
+                (sq / seen.len() as f64).sqrt()
+            }
+        };
         let smoothness = self.smoothness(shared, &ws.g, &mut moved)?;
         ls.displacement(&ws.g, &mut u);
         let canal_moving = add(
@@ -688,11 +922,43 @@ impl<'a> FitContext<'a> {
                 .expect("non-empty");
             (self.thetas[i], truth_rms[i])
         });
+        let joint_summary = match choice {
+            Choice::Joint(_) => {
+                let (j, _) = self.joint(shared)?;
+                Some(JointSummary {
+                    alpha: j.fit.alpha,
+                    beta: j.fit.beta,
+                    eta: j.fit.eta,
+                    alpha0: j.fit.alpha0,
+                    log_evidence: j.fit.log_evidence,
+                    rigid: j.fit.rigid,
+                    at_range_end: j.fit.at_range_end,
+                    instants: j.frames.len(),
+                    evaluations: j.fit.evaluations,
+                    seconds: j.seconds,
+                })
+            }
+            Choice::Theta(_) | Choice::Rigid => None,
+        };
+        let rigid = match (choice, &joint_summary) {
+            (Choice::Rigid, _) => true,
+            (Choice::Joint(_), Some(j)) => j.rigid,
+            _ => false,
+        };
+        let theta = match (choice, &joint_summary) {
+            (_, _) if rigid => 0.0,
+            (Choice::Theta(t), _) => t,
+            (Choice::Rigid, _) => 0.0,
+            // The θ of eq. 3.26 whose Θ is 1/α (the weight of Σ⁻¹ against the strain
+            // energy; comparable with a swept θ only for S = Σ⁻¹).
+            (Choice::Joint(_), Some(j)) => 1.0 / (j.alpha * sweep.theta_scale()),
+            (Choice::Joint(_), None) => unreachable!("a joint choice has its summary"),
+        };
         let record = FitRecord {
             frame,
             skipped: None,
             theta,
-            rms_landmarks_m: ev.rms_landmarks_m,
+            rms_landmarks_m: ev_rms,
             smoothness,
             noise_rms_m: (subset.trace_covariance / sweep.seen().len() as f64).sqrt(),
             theta_at_sweep_end: at_sweep_end,
@@ -702,6 +968,9 @@ impl<'a> FitContext<'a> {
             truth_max_m,
             best_theta: best.map(|b| b.0),
             best_truth_rms_m: best.map(|b| b.1),
+            rigid,
+            rigid_truth_rms_m,
+            joint: joint_summary,
             curve: Some(ThetaCurve {
                 thetas: self.thetas.clone(),
                 rms_landmarks_m: rms,
@@ -794,6 +1063,9 @@ mod tests {
             truth_max_m: None,
             best_theta: None,
             best_truth_rms_m: None,
+            rigid: false,
+            rigid_truth_rms_m: None,
+            joint: None,
             curve: Some(ThetaCurve {
                 thetas: vec![1.0, 2.0],
                 rms_landmarks_m: vec![f64::NAN, 1.0],
