@@ -495,3 +495,47 @@ fn seeds_that_merged_dots_build() {
         assert!(p.dots.iter().all(|d| d.ct_id < p.ct_landmarks.len()));
     }
 }
+
+/// Issue 15: the plane sweep of thesis A.3.3 on the voxel faces of the mesh finds the
+/// antitragus on the coarse phantoms, where the marching-cubes surface of the 0.5 mm
+/// wall falls into fragments. Upright in the CT frame, the first plane that meets two
+/// pieces lies just below the antitragus top; after the PCA alignment the sweep still
+/// finds two pieces (what `pinna fit --antitragus-top-mm auto` uses).
+#[test]
+fn plane_sweep_on_voxel_faces_finds_the_antitragus_at_coarse_voxels() {
+    use deform::surface::{
+        align_principal, boundary_triangles, plane_sweep, AlignParams, SweepParams, TriSurface,
+    };
+    for h_mm in [0.25, 0.3, 0.4] {
+        let p = phantom::generate(&PhantomParams {
+            voxel_size_m: h_mm * 1e-3,
+            instants: 2,
+            ..Default::default()
+        })
+        .unwrap();
+        let faces = boundary_triangles(&p.mesh, |_| true).surface;
+        let h = h_mm * 1e-3;
+        let top = p.params.shape.antitragus_top_m;
+        let ct = plane_sweep(&faces, &SweepParams::default()).unwrap();
+        eprintln!(
+            "h = {h_mm} mm: CT-frame sweep on voxel faces: two pieces at z = {:.3} mm (antitragus top {:.3} mm)",
+            ct.z_two_pieces_m * 1e3,
+            top * 1e3
+        );
+        assert!(
+            ct.z_two_pieces_m < top + h && ct.z_two_pieces_m > top - 3.0 * h,
+            "h = {h_mm} mm: {ct:?}"
+        );
+        let al = align_principal(&faces.vertices, &AlignParams::default()).unwrap();
+        let aligned = TriSurface {
+            vertices: faces.vertices.iter().map(|q| al.apply(*q)).collect(),
+            triangles: faces.triangles.clone(),
+        };
+        let sw = plane_sweep(&aligned, &SweepParams::default())
+            .unwrap_or_else(|e| panic!("h = {h_mm} mm, aligned: {e}"));
+        eprintln!(
+            "  aligned: cut {:.2} mm below the top",
+            (sw.z_top_m - sw.z_cut_m) * 1e3
+        );
+    }
+}
