@@ -287,8 +287,14 @@ fn noise_model_rules_choose_theta_from_the_landmark_misfit() {
         );
         // (1e-12: the two sides went through different square roots.)
         let at_end = f["theta_at_sweep_end"].as_bool().unwrap();
+        let rigid = f["rigid"].as_bool().unwrap();
+        assert!(f["rigid_truth_rms_m"].as_f64().unwrap() > 0.0, "{f}");
         assert_eq!(at_end, theta == 1e-3, "{f}");
-        if at_end {
+        if rigid {
+            // Issue 15: the rigid fit already meets the bound: θ → 0 is chosen.
+            assert_eq!(theta, 0.0, "{f}");
+            assert!(rms <= noise * (1.0 + 1e-12), "{f}");
+        } else if at_end {
             assert!(rms <= noise * (1.0 + 1e-12), "{f}");
         } else {
             assert!(
@@ -301,7 +307,9 @@ fn noise_model_rules_choose_theta_from_the_landmark_misfit() {
         "disc-loose",
         &["--theta", "discrepancy", "--discrepancy-tau", "1e6"],
     )) {
-        assert_eq!(f["theta"].as_f64().unwrap(), 1e-3, "{f}");
+        // Any misfit meets a bound of 10⁶ tr Σ: the least deformed fit, the rigid one.
+        assert_eq!(f["theta"].as_f64().unwrap(), 0.0, "{f}");
+        assert!(f["rigid"].as_bool().unwrap(), "{f}");
     }
     // Up to θ = 10⁻² the fit is nearly rigid: its misfit stays near tr Σ, far above
     // 10⁻³ tr Σ.
@@ -363,11 +371,146 @@ fn noise_model_rules_choose_theta_from_the_landmark_misfit() {
             .min_by(|&a, &b| risk[a].total_cmp(&risk[b]))
             .unwrap();
         let theta = f["theta"].as_f64().unwrap();
+        if f["rigid"].as_bool().unwrap() {
+            // The rigid fit's estimated risk is at most the sweep's least.
+            assert_eq!(theta, 0.0, "{f}");
+            continue;
+        }
         let (lo, hi) = (
             thetas[i.saturating_sub(1)],
             thetas[(i + 1).min(thetas.len() - 1)],
         );
         assert!(theta >= lo && theta <= hi, "θ {theta} outside [{lo}, {hi}]");
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Issue 15: the joint fit of a cycle (`--theta joint`). On a 0.4 mm phantom of 9
+/// instants it is closer to the true shapes, on the mean over the cycle, than the
+/// per-frame predictive-risk fit with the same registration; and on a phantom whose
+/// cycle has no deformation (head motion and stereo noise only) the evidence weights
+/// the strain energy over 100× more than on the deformed cycle, so every frame is
+/// fitted nearly rigidly: its strain energy above the antitragus is below 1 % of the
+/// deformed cycle's mean, and the cycle is closer to the truth than the rigid fits.
+/// (The exact rigid end of the α range was not chosen there: α/α₀ ≈ 10³, not 10⁸.)
+#[test]
+fn joint_fit_beats_the_per_frame_fit_and_fits_an_undeformed_cycle_nearly_rigidly() {
+    let dir: PathBuf = std::env::temp_dir().join(format!("pinna-fit-joint-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let frames_of = |o: &Output| -> Vec<serde_json::Value> {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        v["frames"].as_array().unwrap().clone()
+    };
+    let mean = |f: &[serde_json::Value], key: &str| {
+        f.iter().map(|r| r[key].as_f64().unwrap()).sum::<f64>() / f.len() as f64
+    };
+    let mut deformed: Option<(f64, f64)> = None; // (α, mean strain energy)
+    for (name, scale) in [("deformed", 1.0), ("undeformed", 0.0)] {
+        let ph = dir.join(name);
+        let p = validation::phantom::generate(&validation::phantom::PhantomParams {
+            voxel_size_m: 0.4e-3,
+            seed: 3,
+            deformation_scale: scale,
+            ..Default::default()
+        })
+        .unwrap();
+        validation::phantom::output::write(&p, &ph).unwrap();
+        let (obs, cal) = (ph.join("observations.csv"), ph.join("calibration.json"));
+        let truth = ph.join("truth.h5");
+        let run = |out: &str, theta: &str| {
+            let args = [
+                "--truth",
+                truth.to_str().unwrap(),
+                "--registration",
+                "weighted",
+                "--theta",
+                theta,
+            ];
+            frames_of(&fit(
+                &ph,
+                &obs,
+                &cal,
+                &dir.join(format!("{name}-{out}")),
+                &args,
+            ))
+        };
+        let joint = run("joint", "joint");
+        assert_eq!(joint.len(), 9);
+        let summary = &joint[0]["joint"];
+        assert!(summary["seconds"].as_f64().unwrap() >= 0.0, "{summary}");
+        let per_frame = run("upre", "upre");
+        let (j, u) = (mean(&joint, "truth_rms_m"), mean(&per_frame, "truth_rms_m"));
+        eprintln!(
+            "{name}: mean truth RMS joint {:.3} mm, upre {:.3} mm, rigid {:.3} mm; joint {summary}",
+            j * 1e3,
+            u * 1e3,
+            mean(&per_frame, "rigid_truth_rms_m") * 1e3
+        );
+        let alpha = summary["alpha"].as_f64().unwrap();
+        if scale > 0.0 {
+            assert!(j < u, "joint {j} vs per-frame {u}");
+            deformed = Some((alpha, mean(&joint, "smoothness")));
+        } else {
+            let (alpha_deformed, energy_deformed) = deformed.unwrap();
+            assert!(
+                alpha > 100.0 * alpha_deformed,
+                "α {alpha} vs {alpha_deformed}"
+            );
+            for f in &joint {
+                let e = f["smoothness"].as_f64().unwrap();
+                assert!(e < 0.01 * energy_deformed, "{e} vs {energy_deformed}: {f}");
+            }
+            assert!(j < mean(&per_frame, "rigid_truth_rms_m"), "{j}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Issue 15: `--antitragus-top-mm auto` (the plane sweep) works on 0.3 mm phantoms,
+/// where the marching-cubes surface of the wall falls into fragments (the sweep then
+/// runs on the mesh's voxel faces), and a bad height is refused naming the flag.
+#[test]
+fn fit_finds_the_antitragus_on_a_coarse_phantom() {
+    let dir: PathBuf =
+        std::env::temp_dir().join(format!("pinna-fit-antitragus-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let ph = dir.join("ph");
+    let o = pinna()
+        .args(["phantom", "--voxel-mm", "0.3", "--instants", "2", "--out"])
+        .arg(&ph)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let run = |height: &str| {
+        pinna()
+            .arg("fit")
+            .arg("--ct")
+            .arg(ph.join("ct.h5"))
+            .arg("--observations")
+            .arg(ph.join("observations.csv"))
+            .arg("--calibration")
+            .arg(ph.join("calibration.json"))
+            .arg("--correspondence")
+            .arg(ph.join("correspondence.csv"))
+            .arg("--out")
+            .arg(dir.join(format!("out-{height}")))
+            .args(["--antitragus-top-mm", height, "--json"])
+            .output()
+            .unwrap()
+    };
+    let o = run("auto");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for f in v["frames"].as_array().unwrap() {
+        assert!(f["smoothness"].as_f64().unwrap().is_finite(), "{f}");
+    }
+    let o = run("high");
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("--antitragus-top-mm"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
