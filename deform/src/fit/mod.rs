@@ -26,6 +26,9 @@
 //!   landmark set, then every (θ, D, S) costs a dense `3l × 3l` solve (DESIGN.md,
 //!   "The θ sweep is almost free").
 //!
+//! [`joint`] fits all instants of a cycle at once in landmark space (stereo covariances,
+//! temporal smoothness, regularisation by the evidence; issue 15).
+//!
 //! [`ordering`] computes the geometric nested-dissection ordering of a voxel mesh that
 //! both Cholesky factorisations use ([`cholesky::SparseCholesky`]).
 
