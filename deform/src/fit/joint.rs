@@ -310,7 +310,7 @@ pub fn fit_cycle(
     params: &JointParams,
 ) -> Result<JointFit> {
     let m = (g_mat.len() as f64).sqrt() as usize;
-    if m * m != g_mat.len() || m % 3 != 0 || m == 0 {
+    if m * m != g_mat.len() || !m.is_multiple_of(3) || m == 0 {
         return Err(FitError::DimensionMismatch {
             what: "joint fit: landmark stiffness G (3l × 3l)".into(),
             expected: m * m,
@@ -325,9 +325,13 @@ pub fn fit_cycle(
         ));
     }
     let [lo, hi] = params.log10_range;
-    if !(lo.is_finite() && hi.is_finite() && hi > lo)
-        || !(params.grid_step > 0.0 && params.tolerance > 0.0)
-        || params.null_dim >= m
+    let valid = lo.is_finite()
+        && hi.is_finite()
+        && hi > lo
+        && params.grid_step > 0.0
+        && params.tolerance > 0.0
+        && params.null_dim < m;
+    if !valid
     {
         return Err(DeformError::Invalid(format!(
             "joint fit: need a range lo < hi (got {lo}, {hi}), grid step and tolerance > 0 \
