@@ -331,8 +331,7 @@ pub fn fit_cycle(
         && params.grid_step > 0.0
         && params.tolerance > 0.0
         && params.null_dim < m;
-    if !valid
-    {
+    if !valid {
         return Err(DeformError::Invalid(format!(
             "joint fit: need a range lo < hi (got {lo}, {hi}), grid step and tolerance > 0 \
              (got {}, {}) and a null space smaller than {m} (got {})",
