@@ -37,8 +37,13 @@ fn main() {
     if std::env::var("STAIRCASE").is_ok_and(|v| v == "1") {
         acoustics::voxelize::fill_triangles_parity(&mut grid, &tris);
         let src = acoustics::source::Source::Monopole([x0[0], x0[1], x0[2]]);
-        let sol = acoustics::helmholtz::solve(&grid, k, &src, &SolverParams::default(), &mut |_, _| {}).unwrap();
-        eprintln!("staircase: {} unknowns, {} iterations", sol.info.unknowns, sol.info.iterations);
+        let sol =
+            acoustics::helmholtz::solve(&grid, k, &src, &SolverParams::default(), &mut |_, _| {})
+                .unwrap();
+        eprintln!(
+            "staircase: {} unknowns, {} iterations",
+            sol.info.unknowns, sol.info.iterations
+        );
         write_far_field(&grid, &sol, lo, hi, h, f, ppw, k, 0, 0);
         return;
     }
@@ -74,7 +79,18 @@ fn main() {
         sol.info.setup_seconds,
         sol.info.solve_seconds
     );
-    write_far_field(&grid, &sol, lo, hi, h, f, ppw, k, geo.extra(), geo.cut_cells);
+    write_far_field(
+        &grid,
+        &sol,
+        lo,
+        hi,
+        h,
+        f,
+        ppw,
+        k,
+        geo.extra(),
+        geo.cut_cells,
+    );
 }
 
 /// With OUT=file.json, the far field on the 5° cell-centre grid and the solve report.

@@ -299,7 +299,11 @@ pub fn read_binary_stl(path: &std::path::Path, scale: f64) -> Result<Vec<[[f64; 
 
 /// Writes triangles (metres) as a binary STL with vertices divided by `scale` (1e-3 for
 /// millimetres, as [`read_binary_stl`] reads them back), atomically.
-pub fn write_binary_stl(path: &std::path::Path, triangles: &[[[f64; 3]; 3]], scale: f64) -> Result<()> {
+pub fn write_binary_stl(
+    path: &std::path::Path,
+    triangles: &[[[f64; 3]; 3]],
+    scale: f64,
+) -> Result<()> {
     let io = |e: std::io::Error| AcousticsError::Mesh(format!("{}: {e}", path.display()));
     let mut bytes = Vec::with_capacity(84 + 50 * triangles.len());
     let mut header = [0u8; 80];
@@ -312,8 +316,14 @@ pub fn write_binary_stl(path: &std::path::Path, triangles: &[[[f64; 3]; 3]], sca
             [t[1][0] - t[0][0], t[1][1] - t[0][1], t[1][2] - t[0][2]],
             [t[2][0] - t[0][0], t[2][1] - t[0][1], t[2][2] - t[0][2]],
         );
-        let n = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
-        let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt().max(f64::MIN_POSITIVE);
+        let n = [
+            u[1] * v[2] - u[2] * v[1],
+            u[2] * v[0] - u[0] * v[2],
+            u[0] * v[1] - u[1] * v[0],
+        ];
+        let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+            .sqrt()
+            .max(f64::MIN_POSITIVE);
         for c in n {
             bytes.extend_from_slice(&((c / l) as f32).to_le_bytes());
         }

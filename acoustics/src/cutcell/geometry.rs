@@ -349,7 +349,9 @@ impl CutGeometry {
                 }
             }
         }
-        let Some(outer) = self.active.iter().position(|&a| a) else { return };
+        let Some(outer) = self.active.iter().position(|&a| a) else {
+            return;
+        };
         let outer = uf.find(outer);
         let mut removed = 0;
         for d in 0..nl + ne {
@@ -387,7 +389,8 @@ impl CutGeometry {
         let nl = grid.node_count();
         let n = grid.n;
         let m = grid.nodes();
-        let mut best: std::collections::HashMap<usize, (f64, usize, usize)> = std::collections::HashMap::new();
+        let mut best: std::collections::HashMap<usize, (f64, usize, usize)> =
+            std::collections::HashMap::new();
         for (si, sc) in self.specials.iter().enumerate() {
             for (pi, p) in sc.pieces.iter().enumerate() {
                 for &d in &p.dofs {
@@ -414,11 +417,18 @@ impl CutGeometry {
             match self.special_of[c] {
                 u32::MAX => {
                     let ci = cell_ijk(c);
-                    vec![(1.0, std::array::from_fn(|d| {
-                        node_idx([ci[0] + (d & 1), ci[1] + ((d >> 1) & 1), ci[2] + (d >> 2)])
-                    }))]
+                    vec![(
+                        1.0,
+                        std::array::from_fn(|d| {
+                            node_idx([ci[0] + (d & 1), ci[1] + ((d >> 1) & 1), ci[2] + (d >> 2)])
+                        }),
+                    )]
                 }
-                sp => self.specials[sp as usize].pieces.iter().map(|p| (p.air_fraction, p.dofs)).collect(),
+                sp => self.specials[sp as usize]
+                    .pieces
+                    .iter()
+                    .map(|p| (p.air_fraction, p.dofs))
+                    .collect(),
             }
         };
         let mut out = Vec::new();
@@ -429,7 +439,8 @@ impl CutGeometry {
                 let ni = [node % m[0], (node / m[0]) % m[1], node / (m[0] * m[1])];
                 let mut template = false;
                 for c in 0..8 {
-                    let ci: [i64; 3] = std::array::from_fn(|a| ni[a] as i64 - 1 + ((c >> a) & 1) as i64);
+                    let ci: [i64; 3] =
+                        std::array::from_fn(|a| ni[a] as i64 - 1 + ((c >> a) & 1) as i64);
                     if (0..3).any(|a| ci[a] < 0 || ci[a] >= n[a] as i64) {
                         continue;
                     }
@@ -444,7 +455,9 @@ impl CutGeometry {
             }
             let cell = self.specials[si].cell;
             let piece = &self.specials[si].pieces[pi];
-            let Some(corner) = piece.dofs.iter().position(|&x| x == d) else { continue };
+            let Some(corner) = piece.dofs.iter().position(|&x| x == d) else {
+                continue;
+            };
             let ci = cell_ijk(cell);
             let mut choice: Option<(f64, [(usize, f64); 2])> = None;
             for a in 0..3 {
@@ -509,7 +522,12 @@ impl CutGeometry {
     }
 
     /// As [`CutGeometry::locate`] with the cell given (x in or on it).
-    pub fn locate_in_cell(&self, grid: &Grid, x: [f64; 3], c: [usize; 3]) -> Result<Option<(usize, usize)>> {
+    pub fn locate_in_cell(
+        &self,
+        grid: &Grid,
+        x: [f64; 3],
+        c: [usize; 3],
+    ) -> Result<Option<(usize, usize)>> {
         let ci = grid.cell_index(c[0], c[1], c[2]);
         let in_solid = || AcousticsError::SourceInTissue {
             x: x[0],
@@ -542,7 +560,12 @@ impl CutGeometry {
         order.sort_by(|&a, &b| t[b].total_cmp(&t[a]));
         let bit = [1usize, 2, 4];
         let verts = [0, bit[order[0]], bit[order[0]] + bit[order[1]], 7];
-        let bary = [1.0 - t[order[0]], t[order[0]] - t[order[1]], t[order[1]] - t[order[2]], t[order[2]]];
+        let bary = [
+            1.0 - t[order[0]],
+            t[order[0]] - t[order[1]],
+            t[order[1]] - t[order[2]],
+            t[order[2]],
+        ];
         let (labels, phi) = (&self.labels[li].1, &self.phi[li]);
         let value: f64 = (0..4).map(|v| bary[v] * phi[sub(verts[v])]).sum();
         if value <= 0.0 {
@@ -833,7 +856,8 @@ fn classify(
     for c in 0..s1 {
         for b in 0..s1 {
             for a in 0..s1 {
-                inside[a + s1 * (b + s1 * c)] = crossings.inside(s * idx[0] + a, s * idx[1] + b, s * idx[2] + c);
+                inside[a + s1 * (b + s1 * c)] =
+                    crossings.inside(s * idx[0] + a, s * idx[1] + b, s * idx[2] + c);
             }
         }
     }
@@ -956,7 +980,11 @@ fn classify(
                 if labels[v] as usize != piece {
                     continue;
                 }
-                let q = [(v % s1) as f64 * inv, ((v / s1) % s1) as f64 * inv, (v / (s1 * s1)) as f64 * inv];
+                let q = [
+                    (v % s1) as f64 * inv,
+                    ((v / s1) % s1) as f64 * inv,
+                    (v / (s1 * s1)) as f64 * inv,
+                ];
                 let d = (0..3).map(|a| (q[a] - cen[a]).powi(2)).sum::<f64>();
                 if d < best.0 {
                     best = (d, q);

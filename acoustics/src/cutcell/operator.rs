@@ -175,7 +175,8 @@ pub fn assemble(
         let cc = cell_coeffs(grid, idx, k, shift);
         for piece in &sc.pieces {
             let t = piece_matrices(&piece.moments);
-            let terms: [Vec<(usize, f64)>; 8] = std::array::from_fn(|p| expand(geo, nl, piece.dofs[p]));
+            let terms: [Vec<(usize, f64)>; 8] =
+                std::array::from_fn(|p| expand(geo, nl, piece.dofs[p]));
             for p in 0..8 {
                 for q in 0..8 {
                     let a = cc.lambda[0] * (h * t[0][p][q])
@@ -189,7 +190,8 @@ pub fn assemble(
                             let v = a * (wp * wq);
                             let pi = [np % m[0], (np / m[0]) % m[1], np / (m[0] * m[1])];
                             let qi = [nq % m[0], (nq / m[0]) % m[1], nq / (m[0] * m[1])];
-                            let o: [isize; 3] = std::array::from_fn(|a| qi[a] as isize - pi[a] as isize);
+                            let o: [isize; 3] =
+                                std::array::from_fn(|a| qi[a] as isize - pi[a] as isize);
                             let near = o.iter().all(|v| v.abs() <= 1);
                             if near && (fold || (dp < nl && dq < nl)) {
                                 let slot = ((o[0] + 1) + 3 * (o[1] + 1) + 9 * (o[2] + 1)) as usize;
@@ -354,7 +356,8 @@ impl Transfer {
         let (nlf, nlc) = (fine_grid.node_count(), coarse_grid.node_count());
         let (mf, mc) = (fine_grid.nodes(), coarse_grid.nodes());
         // a representative air point of every unknown of a special piece
-        let mut point: std::collections::HashMap<usize, [f64; 3]> = std::collections::HashMap::new();
+        let mut point: std::collections::HashMap<usize, [f64; 3]> =
+            std::collections::HashMap::new();
         for sc in &fine.specials {
             for piece in &sc.pieces {
                 for &d in &piece.dofs {
@@ -369,9 +372,15 @@ impl Transfer {
             for dz in -1i64..=1 {
                 for dy in -1i64..=1 {
                     for dx in -1i64..=1 {
-                        let f = [2 * c[0] as i64 + dx, 2 * c[1] as i64 + dy, 2 * c[2] as i64 + dz];
+                        let f = [
+                            2 * c[0] as i64 + dx,
+                            2 * c[1] as i64 + dy,
+                            2 * c[2] as i64 + dz,
+                        ];
                         if (0..3).all(|a| f[a] >= 0 && f[a] < mf[a] as i64) {
-                            cand.push(f[0] as usize + mf[0] * (f[1] as usize + mf[1] * f[2] as usize));
+                            cand.push(
+                                f[0] as usize + mf[0] * (f[1] as usize + mf[1] * f[2] as usize),
+                            );
                         }
                     }
                 }
@@ -388,7 +397,10 @@ impl Transfer {
                     return out;
                 }
                 let ni = [node % mf[0], (node / mf[0]) % mf[1], node / (mf[0] * mf[1])];
-                let x = point.get(&f).copied().unwrap_or_else(|| fine_grid.node_position(ni[0], ni[1], ni[2]));
+                let x = point
+                    .get(&f)
+                    .copied()
+                    .unwrap_or_else(|| fine_grid.node_position(ni[0], ni[1], ni[2]));
                 let (kx, wx, nx) = coarse_of(ni[0]);
                 let (ky, wy, ny) = coarse_of(ni[1]);
                 let (kz, wz, nz) = coarse_of(ni[2]);
@@ -403,18 +415,26 @@ impl Transfer {
                             let w = wx[ax] * wy[ay] * wz[az];
                             // the coarse cell with corner N that holds x
                             let cell: [usize; 3] = std::array::from_fn(|a| {
-                                let t = ((x[a] - coarse_grid.origin[a]) / coarse_grid.h).floor() as i64;
+                                let t =
+                                    ((x[a] - coarse_grid.origin[a]) / coarse_grid.h).floor() as i64;
                                 t.clamp(cn[a] as i64 - 1, cn[a] as i64)
-                                    .clamp(0, coarse_grid.n[a] as i64 - 1) as usize
+                                    .clamp(0, coarse_grid.n[a] as i64 - 1)
+                                    as usize
                             });
                             let corner = (0..3).map(|a| (cn[a] - cell[a]) << a).sum::<usize>();
                             let matched = match coarse.locate_in_cell(coarse_grid, x, cell) {
-                                Ok(Some((sp, piece))) if (0..3).all(|a| cn[a] >= cell[a] && cn[a] <= cell[a] + 1) => {
+                                Ok(Some((sp, piece)))
+                                    if (0..3).all(|a| cn[a] >= cell[a] && cn[a] <= cell[a] + 1) =>
+                                {
                                     coarse.specials[sp].pieces[piece].dofs[corner]
                                 }
                                 _ => nc,
                             };
-                            let matched = if coarse.dof_active(nlc, matched) { matched } else { nc };
+                            let matched = if coarse.dof_active(nlc, matched) {
+                                matched
+                            } else {
+                                nc
+                            };
                             let default = (f < nlf).then_some(nc);
                             if Some(matched) != default {
                                 if let Some(d) = default {
@@ -433,7 +453,12 @@ impl Transfer {
 
     fn restrict<F: Real>(&self, fine: &CutLevel<F>, coarse: &mut CutLevel<F>) {
         let (nlf, nlc) = (fine.mask.active.len(), coarse.mask.active.len());
-        restrict(&fine.mask, &coarse.mask, &fine.r[..nlf], &mut coarse.b[..nlc]);
+        restrict(
+            &fine.mask,
+            &coarse.mask,
+            &fine.r[..nlf],
+            &mut coarse.b[..nlc],
+        );
         let zero = Complex::new(F::zero(), F::zero());
         coarse.b[nlc..].iter_mut().for_each(|v| *v = zero);
         for &(f, c, w) in &self.corrections {
@@ -443,7 +468,12 @@ impl Transfer {
 
     fn prolong_add<F: Real>(&self, coarse: &CutLevel<F>, fine: &mut CutLevel<F>) {
         let (nlf, nlc) = (fine.mask.active.len(), coarse.mask.active.len());
-        prolong_add(&fine.mask, &coarse.mask, &coarse.x[..nlc], &mut fine.x[..nlf]);
+        prolong_add(
+            &fine.mask,
+            &coarse.mask,
+            &coarse.x[..nlc],
+            &mut fine.x[..nlf],
+        );
         for &(f, c, w) in &self.corrections {
             fine.x[f] = fine.x[f] + coarse.x[c] * F::of(w);
         }
@@ -562,7 +592,9 @@ impl<F: Real> CutPreconditioner<F> {
 
     fn smooth(level: &mut CutLevel<F>, steps: usize, omega: f64) {
         for _ in 0..steps {
-            level.sys.jacobi_step(&level.x, &level.b, omega, &mut level.r);
+            level
+                .sys
+                .jacobi_step(&level.x, &level.b, omega, &mut level.r);
             std::mem::swap(&mut level.x, &mut level.r);
         }
     }
