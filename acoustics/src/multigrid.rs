@@ -131,7 +131,7 @@ impl CoarseSolver {
 
 /// 1-D prolongation weights: coarse nodes (and weights) interpolating fine index l.
 #[inline]
-fn coarse_of(l: usize) -> ([usize; 2], [f64; 2], usize) {
+pub(crate) fn coarse_of(l: usize) -> ([usize; 2], [f64; 2], usize) {
     if l.is_multiple_of(2) {
         ([l / 2, 0], [1.0, 0.0], 1)
     } else {

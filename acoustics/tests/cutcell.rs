@@ -99,6 +99,7 @@ fn grid_around(lo: [f64; 3], hi: [f64; 3], h: f64, f: f64) -> Grid {
 }
 
 /// Cut-cell far field on `dirs` of a monopole at `x0` next to `surface`.
+#[allow(clippy::too_many_arguments)]
 fn cut_far_field(
     surface: &[[[f64; 3]; 3]],
     lo: [f64; 3],

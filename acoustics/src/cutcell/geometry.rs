@@ -174,7 +174,7 @@ impl CutGeometry {
     ) -> Result<Self> {
         let triangles: &[[[f64; 3]; 3]] = &surface;
         let s = params.subdivisions;
-        if s < 2 || s > MAX_SUBDIVISIONS || s % 2 != 0 {
+        if !(2..=MAX_SUBDIVISIONS).contains(&s) || !s.is_multiple_of(2) {
             return Err(AcousticsError::InvalidParameter {
                 name: "subdivisions",
                 value: s.to_string(),

@@ -31,9 +31,12 @@ use super::geometry::CutGeometry;
 use super::quadrature::piece_matrices;
 use crate::error::{AcousticsError, Result};
 use crate::grid::Grid;
-use crate::multigrid::{galerkin, prolong_add, restrict, Multigrid};
+use crate::multigrid::{coarse_of, galerkin, prolong_add, restrict, Multigrid};
 use crate::stencil::{cell_coeffs, mass_blend_correction, NodeMask, Stencil};
 use crate::stencil_classes::{convert, ClassStencil, Real};
+
+/// Matrix entries (row, column, value) outside the lattice stencil.
+pub type Triplets = Vec<(usize, usize, Complex64)>;
 
 /// Sparse rows of the entries that involve an extra copy.
 #[derive(Clone, Debug)]
@@ -148,7 +151,7 @@ pub fn assemble(
     shift: Complex64,
     blend: f64,
     fold: bool,
-) -> Result<(Stencil, Vec<(usize, usize, Complex64)>)> {
+) -> Result<(Stencil, Triplets)> {
     let nl = grid.node_count();
     let mut template = grid.clone();
     for c in 0..template.tissue.len() {
@@ -340,15 +343,6 @@ struct CutLevel<F: Real> {
 /// copies of the same side, so the coarse levels can correct a jump across the wall.
 struct Transfer {
     corrections: Vec<(usize, usize, f64)>,
-}
-
-/// 1-D trilinear weights of fine index l (as [`crate::multigrid`]).
-fn coarse_of(l: usize) -> ([usize; 2], [f64; 2], usize) {
-    if l % 2 == 0 {
-        ([l / 2, 0], [1.0, 0.0], 1)
-    } else {
-        ([(l - 1) / 2, l.div_ceil(2)], [0.5, 0.5], 2)
-    }
 }
 
 impl Transfer {

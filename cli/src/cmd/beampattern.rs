@@ -319,7 +319,7 @@ pub fn run(a: Args) -> Result<()> {
     if a.surface.is_some() && !cut {
         bail!("--surface gives a triangle surface, which only --boundary cut uses");
     }
-    if !(2..=8).contains(&a.subdivisions) || a.subdivisions % 2 != 0 {
+    if !(2..=8).contains(&a.subdivisions) || !a.subdivisions.is_multiple_of(2) {
         bail!(
             "--subdivisions {}: expected an even number from 2 to 8",
             a.subdivisions
