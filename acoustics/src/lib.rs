@@ -1,7 +1,8 @@
 //! `acoustics`: frequency-domain Helmholtz FEM beampatterns of sound-hard scatterers
 //! (DESIGN.md, "Acoustics"). Takes plain arrays; does not depend on `deform`.
 //!
-//! Pipeline: [`grid`] (structured grid, PML, rigid faces) → [`voxelize`] (tissue cells) →
+//! Pipeline: [`grid`] (structured grid, PML, rigid faces) → [`voxelize`] (tissue cells;
+//! or [`cutcell`]: cut cells against a closed surface, second order, with its own solve) →
 //! [`source`] (right-hand side) → [`stencil`] (Q1 assembly; [`stencil_classes`] its compressed storage) → [`helmholtz`] (Krylov +
 //! [`multigrid`] complex-shifted-Laplacian preconditioner, or direct LU) → [`farfield`]
 //! (volume Kirchhoff–Helmholtz integral) → [`beampattern`].

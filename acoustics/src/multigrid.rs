@@ -28,7 +28,7 @@ use rayon::prelude::*;
 
 use crate::error::{AcousticsError, Result};
 use crate::stencil::{slot_offset, NodeMask, Stencil};
-use crate::stencil_classes::{convert, ClassStencil, Real};
+use crate::stencil_classes::{convert, convert_into, ClassStencil, Real};
 
 /// Multigrid parameters.
 #[derive(Clone, Debug)]
@@ -443,15 +443,9 @@ impl<F: Real> Multigrid<F> {
 
     /// z ≈ M_β⁻¹ r by one V-cycle from a zero initial guess.
     pub fn apply(&mut self, r: &[Complex64], z: &mut [Complex64]) {
-        self.levels[0]
-            .b
-            .par_iter_mut()
-            .zip(r.par_iter())
-            .for_each(|(b, r)| *b = convert(*r));
+        convert_into(r, &mut self.levels[0].b);
         self.vcycle(0);
-        z.par_iter_mut()
-            .zip(self.levels[0].x.par_iter())
-            .for_each(|(z, x)| *z = convert(*x));
+        convert_into(&self.levels[0].x, z);
     }
 
     /// `steps` damped Jacobi sweeps; each writes the next iterate into the residual

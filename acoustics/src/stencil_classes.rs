@@ -108,6 +108,15 @@ pub fn convert<A: Real, B: Real>(z: Complex<A>) -> Complex<B> {
     Complex::new(B::of(z.re.wide()), B::of(z.im.wide()))
 }
 
+/// `dst[i] = src[i]` in the precision of `dst` (parallel; what a preconditioner in one
+/// precision does at its entry and exit).
+pub fn convert_into<A: Real, B: Real>(src: &[Complex<A>], dst: &mut [Complex<B>]) {
+    use rayon::prelude::*;
+    dst.par_iter_mut()
+        .zip(src.par_iter())
+        .for_each(|(d, s)| *d = convert(*s));
+}
+
 /// Class index of an inactive node.
 const INACTIVE: u32 = u32::MAX;
 

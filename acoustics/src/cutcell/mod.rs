@@ -36,7 +36,7 @@ pub fn monopole_rhs(grid: &Grid, geo: &CutGeometry, x: [f64; 3]) -> Result<Vec<C
     let nl = grid.node_count();
     let mut b = vec![Complex64::new(0.0, 0.0); nl + geo.extra()];
     let c = crate::source::check_monopole_cell(grid, x)?;
-    let where_ = geo.locate(grid, x)?;
+    let where_ = geo.locate_in_cell(grid, x, c)?;
     let p0 = grid.node_position(c[0], c[1], c[2]);
     let t: [f64; 3] = std::array::from_fn(|a| (x[a] - p0[a]) / grid.h);
     for d in 0..8 {

@@ -33,7 +33,7 @@ use crate::error::{AcousticsError, Result};
 use crate::grid::Grid;
 use crate::multigrid::{coarse_of, galerkin, prolong_add, restrict, Multigrid};
 use crate::stencil::{cell_coeffs, mass_blend_correction, NodeMask, Stencil};
-use crate::stencil_classes::{convert, ClassStencil, Real};
+use crate::stencil_classes::{convert, convert_into, ClassStencil, Real};
 
 /// Matrix entries (row, column, value) outside the lattice stencil.
 pub type Triplets = Vec<(usize, usize, Complex64)>;
@@ -240,9 +240,15 @@ impl<F: Real> CutSystem<F> {
         }
     }
 
-    /// Unknowns (active lattice nodes and extra copies).
+    /// Unknowns (active lattice nodes and active extra copies: an inactive copy has no
+    /// diagonal).
     pub fn unknowns(&self) -> usize {
-        self.lattice.unknowns() + (self.n - self.nl)
+        let extra = self
+            .inv_diag_extra
+            .iter()
+            .filter(|d| d.norm_sqr() > F::zero())
+            .count();
+        self.lattice.unknowns() + extra
     }
 
     /// Length of a vector of this system.
@@ -573,15 +579,9 @@ impl<F: Real> CutPreconditioner<F> {
 
     /// z ≈ M_β⁻¹ r.
     pub fn apply(&mut self, r: &[Complex64], z: &mut [Complex64]) {
-        self.levels[0]
-            .b
-            .par_iter_mut()
-            .zip(r.par_iter())
-            .for_each(|(b, r)| *b = convert(*r));
+        convert_into(r, &mut self.levels[0].b);
         self.vcycle(0);
-        z.par_iter_mut()
-            .zip(self.levels[0].x.par_iter())
-            .for_each(|(z, x)| *z = convert(*x));
+        convert_into(&self.levels[0].x, z);
     }
 
     fn smooth(level: &mut CutLevel<F>, steps: usize, omega: f64) {
