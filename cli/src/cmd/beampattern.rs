@@ -78,7 +78,8 @@ pub struct Args {
     /// boundary meets the BEM peer within 1 dB RMS (worst 0.46 dB) on the thin-walled
     /// cavity and 0.5 dB on the spheres; on the phantom pinna the beampattern still moves
     /// by 1.3–1.6 dB between 12, 16 and 20 (BENCHMARKS.md). Below 12, or with
-    /// `--boundary staircase`, the JSON and stderr say it is not validated.
+    /// `--boundary staircase`, the JSON and stderr warn; no resolution is validated on ear
+    /// geometry yet, and the JSON (`resolution`) and stderr say so.
     #[arg(long, default_value_t = 12.0)]
     pub ppw: f64,
     /// Direction grid step, degrees (azimuth −180..180, elevation −90..90).

@@ -157,18 +157,20 @@ pub fn shape_triangles(
         .collect())
 }
 
-/// The resolution at and above which the cut-cell boundary is validated: the coarsest
-/// that meets issue 14's BEM bar (≤ 1 dB RMS, −3 dB mainlobe IoU ≥ 0.85) on the
-/// thin-walled cavity at 60 and 80 kHz, both sources (BENCHMARKS.md, "Cut-cell boundary").
-pub const VALIDATED_PPW: f64 = 12.0;
+/// The coarsest resolution at which the cut-cell boundary meets issue 14's BEM bar
+/// (≤ 1 dB RMS, −3 dB mainlobe IoU ≥ 0.85) on the thin-walled cavity at 60 and 80 kHz,
+/// both sources (BENCHMARKS.md, "Cut-cell boundary"). It is *not* a validation on ear
+/// geometry: on the phantom pinna no resolution has been shown converged.
+pub const BEM_BAR_PPW: f64 = 12.0;
 
 /// Worst RMS dB against the BEM peer on the thin-walled cavity, per nodes per
 /// wavelength (BENCHMARKS.md, `scripts/bench_shell_fem_bem.sh`).
 const CAVITY_RMS_DB: [(f64, f64); 4] = [(8.0, 1.38), (12.0, 0.46), (16.0, 0.24), (20.0, 0.17)];
 
-/// Whether a resolution is validated, and the error the convergence tables predict for
-/// it: `{nodes_per_wavelength, boundary, validated, validated_nodes_per_wavelength,
-/// predicted_rms_db_thin_cavity, note}` (a null prediction below the measured range).
+/// What the convergence tables say of a resolution: `{nodes_per_wavelength, boundary,
+/// validated_on_ear_geometry (false: no resolution is, yet), meets_bem_bar_on_thin_cavity,
+/// bem_bar_nodes_per_wavelength, predicted_rms_db_thin_cavity, note}` (a null prediction
+/// below the measured range).
 pub fn resolution_check(ppw: f64, boundary: &str) -> serde_json::Value {
     let cut = boundary == "cut";
     let predicted = if cut {
@@ -181,33 +183,36 @@ pub fn resolution_check(ppw: f64, boundary: &str) -> serde_json::Value {
     } else {
         None
     };
-    let validated = cut && ppw >= VALIDATED_PPW - 1e-9;
+    let meets = cut && ppw >= BEM_BAR_PPW - 1e-9;
     let note = if !cut {
-        "the staircase boundary is first order: validated on spheres only, several dB on ear geometry"
-    } else if validated {
-        "meets the BEM bar on the thin-walled cavity; on the phantom pinna the self-convergence goal is not reached (BENCHMARKS.md)"
+        "the staircase boundary is first order: accurate on spheres only, several dB off on ear geometry"
+    } else if meets {
+        "meets the BEM bar on the thin-walled cavity; not validated on ear geometry: the phantom pinna's pattern still moves 1.3–1.6 dB between 12, 16 and 20 nodes/λ (BENCHMARKS.md)"
     } else {
-        "below the validated resolution"
+        "below the resolution that meets the BEM bar on the thin-walled cavity, and not validated on ear geometry"
     };
     serde_json::json!({
-        "nodes_per_wavelength": ppw, "boundary": boundary, "validated": validated,
-        "validated_nodes_per_wavelength": VALIDATED_PPW,
+        "nodes_per_wavelength": ppw, "boundary": boundary,
+        "validated_on_ear_geometry": false,
+        "meets_bem_bar_on_thin_cavity": meets,
+        "bem_bar_nodes_per_wavelength": BEM_BAR_PPW,
         "predicted_rms_db_thin_cavity": predicted, "note": note,
     })
 }
 
-/// The stderr warning for a resolution that is not validated (None if it is).
+/// The stderr line for a resolution: a warning below the BEM bar or with the staircase,
+/// else a note that ear geometry is not validated yet.
 pub fn resolution_warning(ppw: f64, boundary: &str) -> Option<String> {
     let c = resolution_check(ppw, boundary);
-    if c["validated"].as_bool() == Some(true) {
-        return None;
+    let note = c["note"].as_str().unwrap_or("");
+    if c["meets_bem_bar_on_thin_cavity"].as_bool() == Some(true) {
+        return Some(format!("note: {ppw} nodes/λ, cut boundary: {note}"));
     }
     let predicted = c["predicted_rms_db_thin_cavity"].as_f64().map_or(
         "more than 1.4 dB (not measured below 8 nodes/λ)".to_string(),
         |e| format!("≈ {e:.2} dB RMS"),
     );
     Some(format!(
-        "warning: {ppw} nodes/λ with the {boundary} boundary is not validated ({}; validated: cut boundary at ≥ {VALIDATED_PPW} nodes/λ); predicted error against the BEM peer on the thin-walled cavity: {predicted}",
-        c["note"].as_str().unwrap_or("")
+        "warning: {ppw} nodes/λ with the {boundary} boundary is not validated ({note}; the BEM bar is met by the cut boundary at ≥ {BEM_BAR_PPW} nodes/λ); predicted error against the BEM peer on the thin-walled cavity: {predicted}"
     ))
 }
