@@ -3,6 +3,8 @@
 //! Usage: cutcell_stl SURFACE.stl X,Y,Z(mm) FREQ_HZ PPW [double=1] [alpha=1e-3] [s=4] [eta=0.5]
 //! With STAIRCASE=1 the same surface is an unbiased cell-centre staircase
 //! (`voxelize::fill_triangles_parity`) instead, for the prototype comparison.
+//! With GEOMETRY_ONLY=1 it stops after the cut (printing the solid volume).
+//! With SHIFT=a,b,c the lattice is moved by (a, b, c)·h (a shift-invariance check).
 //! With OUT=file.json, writes the far field on the 5° cell-centre az/el grid
 //! (`lobes::AzElGrid::with_step_degrees(5)`) as `{directions_deg, re, im, ...}`, the
 //! layout of the bempp peer (validation/peers/bempp), for `compare.py`.
@@ -32,6 +34,13 @@ fn main() {
     }
     let lambda = SPEED_OF_SOUND / f;
     let h = lambda / ppw;
+    // SHIFT=a,b,c moves the lattice by (a,b,c)·h: a second-order boundary is nearly
+    // invariant under it, a geometry the lattice does not resolve is not.
+    if let Ok(v) = std::env::var("SHIFT") {
+        for (k, s) in v.split(',').enumerate().take(3) {
+            lo[k] -= s.parse::<f64>().unwrap() * h;
+        }
+    }
     let mut grid = Grid::new(&GridSpec::new(lo, hi, h, (0.3 * lambda).max(6.0 * h), f)).unwrap();
     let k = 2.0 * std::f64::consts::PI * f / SPEED_OF_SOUND;
     if std::env::var("STAIRCASE").is_ok_and(|v| v == "1") {
@@ -58,6 +67,17 @@ fn main() {
     let geo = CutGeometry::new(&grid, &tris, params).unwrap();
     grid.tissue.copy_from_slice(&geo.solid);
     eprintln!("grid {:?}, cut cells {}, extra {}, closed-air unknowns {}, constrained {}, geometry {:.1} s", grid.n, geo.cut_cells, geo.extra(), geo.closed_air_unknowns, geo.constraints.len(), t.elapsed().as_secs_f64());
+    let h3 = h * h * h;
+    let solid_volume = geo.solid.iter().filter(|&&v| v).count() as f64 * h3
+        + geo
+            .specials
+            .iter()
+            .map(|c| (1.0 - c.pieces.iter().map(|p| p.air_fraction).sum::<f64>()) * h3)
+            .sum::<f64>();
+    eprintln!("solid volume {:.4} mm³", solid_volume * 1e9);
+    if std::env::var("GEOMETRY_ONLY").is_ok_and(|v| v == "1") {
+        return;
+    }
     let sol = cutcell::solve(
         &grid,
         &geo,

@@ -335,6 +335,7 @@ pub fn run(a: Args) -> Result<()> {
                     &nodes,
                     &elements,
                     displacement.as_deref(),
+                    &path.display().to_string(),
                 )
                 .with_context(|| format!("{}: smooth surface of the shape", path.display()))?
             } else {

@@ -82,8 +82,13 @@ pub fn solve_task(
     let shape = deform::mesh_io::read_mesh_hdf5(shape_h5)?;
     let (sized_for, ppw) = grid_for(a, frequency_hz);
     let surface = if a.boundary == "cut" {
-        shape_triangles(&shape.nodes, &shape.elements, shape.displacement.as_deref())
-            .with_context(|| format!("frame {frame}: smooth surface of {}", shape_h5.display()))?
+        shape_triangles(
+            &shape.nodes,
+            &shape.elements,
+            shape.displacement.as_deref(),
+            &shape_h5.display().to_string(),
+        )
+        .with_context(|| format!("frame {frame}: smooth surface of {}", shape_h5.display()))?
     } else {
         Vec::new()
     };
@@ -133,14 +138,17 @@ pub fn solve_task(
 }
 
 /// The smooth surface of a voxel shape — deform's marching surface of the voxel model
-/// (its defaults: σ = 1 voxel, vertices refined onto the smoothed field's iso-surface,
-/// the surface the curvature measure uses), moved with the fit's displacement U through its
-/// embedding — as triangles for the cut-cell boundary. `nodes` are the deformed nodes,
-/// `displacement` U (none: the rest shape).
+/// with the widest smoothing that keeps the model's topology
+/// ([`deform::surface::acoustic_shape_surface`]: σ = ½ voxel unless a wall would open),
+/// moved with the fit's displacement U through its embedding — as triangles for the
+/// cut-cell boundary. `nodes` are the deformed nodes, `displacement` U (none: the rest
+/// shape). A surface whose topology still differs from the voxel model's is used, with a
+/// warning on stderr naming `what`.
 pub fn shape_triangles(
     nodes: &[[f64; 3]],
     elements: &[[usize; 8]],
     displacement: Option<&[[f64; 3]]>,
+    what: &str,
 ) -> Result<Vec<[[f64; 3]; 3]>> {
     let zero = vec![[0.0; 3]; nodes.len()];
     let u = displacement.unwrap_or(&zero);
@@ -149,7 +157,16 @@ pub fn shape_triangles(
         .zip(u)
         .map(|(x, u)| [x[0] - u[0], x[1] - u[1], x[2] - u[2]])
         .collect();
-    let surf = deform::surface::shape_surface(&rest, elements, u, &Default::default())?;
+    let found = deform::surface::acoustic_shape_surface(&rest, elements, u)?;
+    if !found.topology_matches() {
+        eprintln!(
+            "warning: {what}: the smooth surface (σ = {} voxel) has Euler characteristic {} but \
+             the voxel model's boundary has {} at every smoothing tried: thin walls or gaps \
+             differ from the voxels; the beampattern may depend on the grid",
+            found.sigma_voxels, found.euler, found.voxel_euler
+        );
+    }
+    let surf = found.surface;
     Ok(surf
         .triangles
         .iter()

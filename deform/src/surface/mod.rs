@@ -27,6 +27,7 @@ pub mod marching;
 pub mod quads;
 pub mod shape_surface;
 pub mod sweep;
+pub mod topology;
 
 #[cfg(test)]
 pub(crate) mod tests;
@@ -35,7 +36,7 @@ pub use align::{align_principal, AlignParams, Alignment};
 pub use embed::{EmbeddedBasis, Embedding, PositionSweep};
 pub use marching::{marching_surface, MarchingParams};
 pub use quads::{boundary_quads, boundary_triangles, QuadSurface};
-pub use shape_surface::shape_surface;
+pub use shape_surface::{acoustic_shape_surface, shape_surface, AcousticSurface};
 pub use sweep::{plane_sweep, SweepParams, SweepResult};
 
 use crate::smallmat::{cross, norm, sub, V3};

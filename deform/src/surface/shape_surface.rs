@@ -25,6 +25,82 @@ pub fn shape_surface(
     displacement: &[V3],
     params: &MarchingParams,
 ) -> Result<TriSurface> {
+    let (volume, mesh, u) = voxel_model(rest, elements, displacement)?;
+    let mut surf = marching_surface(&volume, params)?;
+    let embedding = Embedding::new(&surf.vertices, &volume, &mesh)?;
+    surf.vertices = embedding.deformed(&mesh, &u)?;
+    Ok(surf)
+}
+
+/// Smoothing widths tried for the acoustic surface, widest first (voxels): the widest
+/// whose surface keeps the voxel model's topology is taken ([`super::topology`]).
+pub const ACOUSTIC_SIGMAS_VOXELS: [f64; 3] = [0.5, 0.35, 0.25];
+
+/// The surface of a shape for the acoustic boundary, with what its topology check found.
+#[derive(Clone, Debug)]
+pub struct AcousticSurface {
+    /// The surface, moved with the displacement.
+    pub surface: TriSurface,
+    /// Gaussian smoothing it was extracted with, voxels.
+    pub sigma_voxels: f64,
+    /// Its Euler characteristic V − E + F.
+    pub euler: i64,
+    /// Euler characteristic of the voxel model's boundary (what it should be).
+    pub voxel_euler: i64,
+}
+
+impl AcousticSurface {
+    /// Whether the surface has the voxel model's topology (no wall opened, no gap closed).
+    pub fn topology_matches(&self) -> bool {
+        self.euler == self.voxel_euler
+    }
+}
+
+/// [`shape_surface`] for the acoustic boundary: the widest smoothing of
+/// [`ACOUSTIC_SIGMAS_VOXELS`] whose rest surface has the Euler characteristic of the
+/// voxel model, so that no thin wall opens into holes (σ = 1 opened 75 on the 0.3 mm
+/// phantom). Where none matches (e.g. voxels touching only along an edge, which the
+/// iso-surface may separate), the first is returned with `topology_matches() == false`
+/// for the caller to report.
+pub fn acoustic_shape_surface(
+    rest: &[V3],
+    elements: &[[usize; 8]],
+    displacement: &[V3],
+) -> Result<AcousticSurface> {
+    let (volume, mesh, u) = voxel_model(rest, elements, displacement)?;
+    let voxel_euler = super::topology::voxel_boundary_euler(&volume);
+    let mut first = None;
+    for &sigma in &ACOUSTIC_SIGMAS_VOXELS {
+        let params = MarchingParams {
+            smoothing_sigma_voxels: sigma,
+            ..MarchingParams::default()
+        };
+        let surf = marching_surface(&volume, &params)?;
+        let euler = super::topology::surface_euler(&surf);
+        let found = (surf, sigma, euler);
+        if euler == voxel_euler {
+            first = Some(found);
+            break;
+        }
+        first.get_or_insert(found);
+    }
+    let (mut surface, sigma_voxels, euler) = first.expect("at least one σ is tried");
+    let embedding = Embedding::new(&surface.vertices, &volume, &mesh)?;
+    surface.vertices = embedding.deformed(&mesh, &u)?;
+    Ok(AcousticSurface {
+        surface,
+        sigma_voxels,
+        euler,
+        voxel_euler,
+    })
+}
+
+/// The voxel volume, hex mesh and nodal displacement (the mesh's node order) of a shape.
+fn voxel_model(
+    rest: &[V3],
+    elements: &[[usize; 8]],
+    displacement: &[V3],
+) -> Result<(Volume, HexMesh, Vec<f64>)> {
     let bad = |what: String| DeformError::Invalid(format!("shape surface: {what}"));
     if elements.is_empty() {
         return Err(bad("the mesh has no elements".into()));
@@ -106,10 +182,7 @@ pub fn shape_surface(
             u[3 * i + a] = displacement[j][a];
         }
     }
-    let mut surf = marching_surface(&volume, params)?;
-    let embedding = Embedding::new(&surf.vertices, &volume, &mesh)?;
-    surf.vertices = embedding.deformed(&mesh, &u)?;
-    Ok(surf)
+    Ok((volume, mesh, u))
 }
 
 #[cfg(test)]
@@ -172,5 +245,29 @@ mod tests {
         let mut skew = mesh.nodes.clone();
         skew[mesh.elements[0][1]][0] += 0.3 * h;
         assert!(shape_surface(&skew, &mesh.elements, &zero, &params).is_err());
+    }
+
+    /// The acoustic surface of a shape with one-voxel walls keeps them: the widest σ
+    /// tried (½) already has the voxel model's topology, and a rigid translation of the
+    /// shape moves the surface with it.
+    #[test]
+    fn acoustic_surface_keeps_thin_walls() {
+        let vol = crate::surface::topology::tests::panel_cube(1e-4);
+        let mesh = HexMesh::from_volume(&vol).unwrap();
+        let shift = [1e-5, -2e-5, 3e-5];
+        let u = vec![shift; mesh.nodes.len()];
+        let rest =
+            acoustic_shape_surface(&mesh.nodes, &mesh.elements, &vec![[0.0; 3]; u.len()]).unwrap();
+        let moved = acoustic_shape_surface(&mesh.nodes, &mesh.elements, &u).unwrap();
+        assert!(moved.topology_matches());
+        assert_eq!(
+            (moved.sigma_voxels, moved.euler, moved.voxel_euler),
+            (0.5, 4, 4)
+        );
+        for (p, q) in rest.surface.vertices.iter().zip(&moved.surface.vertices) {
+            for a in 0..3 {
+                assert!((q[a] - p[a] - shift[a]).abs() < 1e-12);
+            }
+        }
     }
 }
