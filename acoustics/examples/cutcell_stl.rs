@@ -4,6 +4,7 @@
 //! With STAIRCASE=1 the same surface is an unbiased cell-centre staircase
 //! (`voxelize::fill_triangles_parity`) instead, for the prototype comparison.
 //! With GEOMETRY_ONLY=1 it stops after the cut (printing the solid volume).
+//! PML_R and PML_WAVELENGTHS set the layer's nominal reflection and least thickness.
 //! With SHIFT=a,b,c the lattice is moved by (a, b, c)·h (a shift-invariance check).
 //! With OUT=file.json, writes the far field on the 5° cell-centre az/el grid
 //! (`lobes::AzElGrid::with_step_degrees(5)`) as `{directions_deg, re, im, ...}`, the
@@ -41,7 +42,15 @@ fn main() {
             lo[k] -= s.parse::<f64>().unwrap() * h;
         }
     }
-    let mut grid = Grid::new(&GridSpec::new(lo, hi, h, (0.3 * lambda).max(6.0 * h), f)).unwrap();
+    let mut spec = GridSpec::new(lo, hi, h, (0.3 * lambda).max(6.0 * h), f);
+    // PML_R=R and PML_WAVELENGTHS=W change the layer (nominal reflection, thickness).
+    if let Ok(v) = std::env::var("PML_R") {
+        spec.pml.reflection = v.parse().unwrap();
+    }
+    if let Ok(v) = std::env::var("PML_WAVELENGTHS") {
+        spec.pml.min_wavelengths = v.parse().unwrap();
+    }
+    let mut grid = Grid::new(&spec).unwrap();
     let k = 2.0 * std::f64::consts::PI * f / SPEED_OF_SOUND;
     if std::env::var("STAIRCASE").is_ok_and(|v| v == "1") {
         acoustics::voxelize::fill_triangles_parity(&mut grid, &tris);

@@ -76,8 +76,9 @@ pub struct Args {
     /// Grid nodes per wavelength of each frequency: every frequency is solved on its own
     /// grid of spacing λ_f/ppw. The default, 12, is the coarsest at which the cut-cell
     /// boundary meets the BEM peer within 1 dB RMS (worst 0.46 dB) on the thin-walled
-    /// cavity and 0.5 dB on the spheres; on the phantom pinna the beampattern still moves
-    /// by 1.3–1.6 dB between 12, 16 and 20 (BENCHMARKS.md). Below 12, or with
+    /// cavity and 0.5 dB on the spheres; on the 0.3 mm phantom pinna the beampattern
+    /// moves up to 0.88 dB against 18 nodes/λ (60–80 kHz; 18 against 24: 0.14 dB at
+    /// 70 kHz; BENCHMARKS.md). Below 12, or with
     /// `--boundary staircase`, the JSON and stderr warn; no resolution is validated on ear
     /// geometry yet, and the JSON (`resolution`) and stderr say so.
     #[arg(long, default_value_t = 12.0)]

@@ -177,8 +177,13 @@ pub fn shape_triangles(
 /// The coarsest resolution at which the cut-cell boundary meets issue 14's BEM bar
 /// (≤ 1 dB RMS, −3 dB mainlobe IoU ≥ 0.85) on the thin-walled cavity at 60 and 80 kHz,
 /// both sources (BENCHMARKS.md, "Cut-cell boundary"). It is *not* a validation on ear
-/// geometry: on the phantom pinna no resolution has been shown converged.
+/// geometry: on the phantom pinna 12 nodes/λ moves up to 0.88 dB against 1.5× finer.
 pub const BEM_BAR_PPW: f64 = 12.0;
+
+/// Worst RMS dB of the 0.3 mm phantom pinna's pattern (instant 4, its source) against a
+/// finer grid, per nodes per wavelength: 8 vs 12 (70 kHz), 12 vs 18 (60, 70, 80 kHz),
+/// 16 vs 24 and 18 vs 24 (70 kHz) (BENCHMARKS.md, `scripts/bench_phantom_cutcell.sh`).
+const PHANTOM_RMS_DB: [(f64, f64); 4] = [(8.0, 1.02), (12.0, 0.88), (16.0, 0.56), (18.0, 0.14)];
 
 /// Worst RMS dB against the BEM peer on the thin-walled cavity, per nodes per
 /// wavelength (BENCHMARKS.md, `scripts/bench_shell_fem_bem.sh`).
@@ -186,25 +191,25 @@ const CAVITY_RMS_DB: [(f64, f64); 4] = [(8.0, 1.38), (12.0, 0.46), (16.0, 0.24),
 
 /// What the convergence tables say of a resolution: `{nodes_per_wavelength, boundary,
 /// validated_on_ear_geometry (false: no resolution is, yet), meets_bem_bar_on_thin_cavity,
-/// bem_bar_nodes_per_wavelength, predicted_rms_db_thin_cavity, note}` (a null prediction
+/// bem_bar_nodes_per_wavelength, predicted_rms_db_thin_cavity,
+/// measured_rms_db_phantom_vs_finer, note}` (a null prediction
 /// below the measured range).
 pub fn resolution_check(ppw: f64, boundary: &str) -> serde_json::Value {
     let cut = boundary == "cut";
-    let predicted = if cut {
-        // the error measured at the nearest resolution not above ppw (conservative)
-        CAVITY_RMS_DB
+    // the error measured at the nearest resolution not above ppw (conservative)
+    let measured = |table: &[(f64, f64)]| {
+        table
             .iter()
             .rev()
             .find(|(p, _)| *p <= ppw + 1e-9)
             .map(|(_, e)| *e)
-    } else {
-        None
+            .filter(|_| cut)
     };
     let meets = cut && ppw >= BEM_BAR_PPW - 1e-9;
     let note = if !cut {
         "the staircase boundary is first order: accurate on spheres only, several dB off on ear geometry"
     } else if meets {
-        "meets the BEM bar on the thin-walled cavity; not validated on ear geometry: the phantom pinna's pattern still moves 1.3–1.6 dB between 12, 16 and 20 nodes/λ (BENCHMARKS.md)"
+        "meets the BEM bar on the thin-walled cavity; not validated on ear geometry: on the 0.3 mm phantom pinna the pattern moves up to 0.88 dB at 12, 0.56 dB at 16 and 0.14 dB at 18 nodes/λ against 1.5× finer (18 and 16: 70 kHz only; BENCHMARKS.md)"
     } else {
         "below the resolution that meets the BEM bar on the thin-walled cavity, and not validated on ear geometry"
     };
@@ -213,7 +218,9 @@ pub fn resolution_check(ppw: f64, boundary: &str) -> serde_json::Value {
         "validated_on_ear_geometry": false,
         "meets_bem_bar_on_thin_cavity": meets,
         "bem_bar_nodes_per_wavelength": BEM_BAR_PPW,
-        "predicted_rms_db_thin_cavity": predicted, "note": note,
+        "predicted_rms_db_thin_cavity": measured(&CAVITY_RMS_DB),
+        "measured_rms_db_phantom_vs_finer": measured(&PHANTOM_RMS_DB),
+        "note": note,
     })
 }
 
