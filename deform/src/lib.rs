@@ -3,6 +3,7 @@
 //!
 //! Units are SI throughout (metres). See `../shared/DESIGN.md` for the data flow.
 
+pub mod dense;
 pub mod elasticity;
 pub mod error;
 pub mod fit;

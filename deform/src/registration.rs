@@ -178,10 +178,7 @@ pub fn kabsch_weighted(source: &[V3], target: &[V3], weights: &[M3]) -> Result<R
         }
         let nm = faer::Mat::<f64>::from_fn(6, 6, |i, k| n[i][k]);
         let bm = faer::Mat::<f64>::from_fn(6, 1, |i, _| rhs[i]);
-        let x = {
-            use faer::linalg::solvers::Solve;
-            nm.partial_piv_lu().solve(&bm)
-        };
+        let x = crate::dense::lu_solve(nm.as_ref(), bm.as_ref());
         let mut step: [f64; 6] = std::array::from_fn(|i| x[(i, 0)]);
         if step.iter().any(|v| !v.is_finite()) {
             return Err(DeformError::Invalid(

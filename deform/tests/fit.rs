@@ -745,9 +745,11 @@ fn reference_distance_matches_the_formed_displacement() {
 }
 
 /// Determinism (DESIGN.md): the landmark-space operator — nested-dissection Cholesky,
-/// the 3l-column block solve and F — is bit-identical whatever the thread count, on a
-/// model large enough for faer to split the supernodal work (a 40 × 24 × 6 slab,
-/// 7 k nodes, 24 landmarks).
+/// the 3l-column block solve and F — is bit-identical whatever the thread count: the
+/// default parameters (sequential factorisation, column blocks over the pool) in pools
+/// of 1, 2, 3 and 4 threads, and `Par::rayon(t)` on this small model (a 40 × 24 × 6
+/// slab, 7 k nodes, 24 landmarks), where faer's kernels do not split yet. (On the
+/// phantom `Par::rayon(t)` does depend on t: issue 19.)
 #[test]
 fn landmark_space_is_bit_identical_across_thread_counts() {
     let h = 1e-3;
@@ -789,7 +791,7 @@ fn landmark_space_is_bit_identical_across_thread_counts() {
         b
     };
     let want = bits(&reference);
-    for threads in [1, 2, 4] {
+    for threads in [1, 2, 3, 4] {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
@@ -798,6 +800,13 @@ fn landmark_space_is_bit_identical_across_thread_counts() {
         assert!(
             got == want,
             "{threads} threads: Φ or F differs from the sequential build"
+        );
+        let default = pool.install(|| {
+            bits(&LandmarkSpace::build(&mesh, &k, &sel, LandmarkSpaceParams::default()).unwrap())
+        });
+        assert!(
+            default == want,
+            "{threads} threads: the default build differs from the sequential one"
         );
     }
 }

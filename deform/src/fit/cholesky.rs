@@ -3,6 +3,12 @@
 //! `SymmetricOrdering::Custom`, or faer's AMD), one numeric factorisation, block solves.
 //!
 //! Only the upper triangle is handed to faer (`Side::Upper`).
+//!
+//! **Thread count.** faer's parallel dense kernels (`Par::Rayon(t)`, e.g. the matrix–
+//! vector products inside the supernodal factorisation and solve) split inner sums into
+//! `t` partial sums, so their last bits depend on `t`. Callers that must give the same
+//! bits for any thread count (DESIGN.md, determinism) factorise with `Par::Seq`; the
+//! solve with `Par::Seq` is still parallel, over fixed blocks of columns.
 
 use super::FitError;
 use crate::elasticity::SymCsc;
@@ -17,6 +23,9 @@ use faer::sparse::linalg::cholesky::{
 };
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
+
+/// Columns per block of [`SparseCholesky::solve_in_place`].
+pub const SOLVE_BLOCK: usize = 32;
 
 /// A numeric sparse Cholesky factor that owns its symbolic structure.
 #[derive(Debug)]
@@ -75,11 +84,28 @@ impl SparseCholesky {
         self.values.len()
     }
 
-    /// Solves `A X = B` in place for all columns of `rhs`, in blocks of at most 32
-    /// columns (bounds the solver's n × block scratch).
+    /// Solves `A X = B` in place for all columns of `rhs`, in blocks of at most
+    /// [`SOLVE_BLOCK`] columns (bounds the solver's n × block scratch).
+    ///
+    /// With `Par::Seq` the blocks are spread over the current rayon pool, each solved
+    /// sequentially: every column's result depends only on its block (fixed positions),
+    /// never on the thread count. With `Par::Rayon(t)` the blocks run one after another
+    /// through faer's parallel kernels, which split inner sums into `t` parts, so the
+    /// last bits depend on `t`.
     pub fn solve_in_place(&self, mut rhs: MatMut<'_, f64>, par: Par) {
-        const BLOCK: usize = 32;
+        const BLOCK: usize = SOLVE_BLOCK;
         let llt = LltRef::new(&self.symbolic, &self.values);
+        if let Par::Seq = par {
+            use rayon::prelude::*;
+            rhs.par_col_chunks_mut(BLOCK).for_each(|block| {
+                let mut mem = MemBuffer::new(
+                    self.symbolic
+                        .solve_in_place_scratch::<f64>(block.ncols(), Par::Seq),
+                );
+                llt.solve_in_place_with_conj(Conj::No, block, Par::Seq, MemStack::new(&mut mem));
+            });
+            return;
+        }
         let k = rhs.ncols();
         let mut mem = MemBuffer::new(
             self.symbolic

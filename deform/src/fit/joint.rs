@@ -58,7 +58,7 @@
 use super::FitError;
 use crate::error::{DeformError, Result};
 use crate::smallmat::M3;
-use faer::{Mat, Par, Side};
+use faer::{Mat, Par};
 
 /// One instant of the cycle, as the joint fit sees it.
 #[derive(Clone, Debug)]
@@ -174,13 +174,12 @@ impl Problem<'_> {
                     self.par,
                 );
             }
-            let llt = s.llt(Side::Lower).map_err(|e| {
+            let l = crate::dense::llt_lower(s.as_ref()).map_err(|e| {
                 FitError::Factorization(format!(
                     "joint fit: block {t} of the cycle matrix is not positive definite \
                      (α = {alpha:e}, β = {beta:e}, η = {eta:e}): {e:?}"
                 ))
             })?;
-            let l = llt.L().to_owned();
             for i in 0..m {
                 log_det += 2.0 * l[(i, i)].ln();
             }
@@ -552,6 +551,7 @@ pub fn solve_cycle(
 mod tests {
     use super::*;
     use faer::linalg::solvers::DenseSolveCore;
+    use faer::Side;
 
     /// A small PSD "stiffness" with a known null space (dimension `null`), SPD
     /// covariances, random data: the block solve against a dense solve of (J2), and the

@@ -61,8 +61,11 @@ pub struct LandmarkSpaceParams {
     pub c_factor: f64,
     /// Ordering of the sparse Cholesky (default nested dissection).
     pub ordering: Ordering,
-    /// Parallelism of the factorisation and block solve (default: rayon, all threads
-    /// of the current pool).
+    /// Parallelism of the factorisation and block solve. The default, `Par::Seq`,
+    /// factorises sequentially and solves the 3l columns in fixed blocks spread over
+    /// the current rayon pool, so Φ and F are bit-identical for any thread count;
+    /// `Par::rayon(t)` uses faer's parallel kernels, whose sums split into `t` parts
+    /// (faster factorisation, last bits depend on `t`).
     pub par: Par,
 }
 
@@ -71,7 +74,7 @@ impl Default for LandmarkSpaceParams {
         LandmarkSpaceParams {
             c_factor: 1.0,
             ordering: Ordering::NestedDissection,
-            par: Par::rayon(0),
+            par: Par::Seq,
         }
     }
 }
@@ -438,8 +441,7 @@ impl LandmarkSpace {
         // Rebuild the matrix the way solve_into does, then take its singular values.
         self.solve_into_matrix(theta, s, &mut ws)?;
         let a = Mat::<f64>::from_fn(m, m, |i, j| ws.a[i * m + j]);
-        let sv = a
-            .singular_values()
+        let sv = crate::dense::singular_values(a.as_ref())
             .map_err(|e| FitError::Factorization(format!("SVD: {e:?}")))?;
         let max = sv.iter().cloned().fold(0.0f64, f64::max);
         let min = sv.iter().cloned().fold(f64::INFINITY, f64::min);
@@ -612,10 +614,8 @@ fn landmark_stiffness(pfp: &[f64], m: usize, c: f64) -> Result<Vec<f64>> {
 /// that order. `what` names the matrix in the error.
 pub(super) fn ascending_eigen(a: Mat<f64>, what: &str) -> Result<(Vec<f64>, Vec<f64>)> {
     let m = a.nrows();
-    let eig = a
-        .self_adjoint_eigen(faer::Side::Lower)
+    let (lam, u) = crate::dense::self_adjoint_eigen(a.as_ref())
         .map_err(|e| FitError::Factorization(format!("eigen-decomposition of {what}: {e:?}")))?;
-    let (u, lam) = (eig.U(), eig.S().column_vector());
     let mut order: Vec<usize> = (0..m).collect();
     order.sort_by(|&p, &q| lam[p].total_cmp(&lam[q]));
     let values = order.iter().map(|&k| lam[k]).collect();

@@ -42,7 +42,6 @@ use super::landmark_space::{ascending_eigen, LandmarkSpace, Workspace};
 use super::{check_displacements, check_theta, FitError};
 use crate::error::Result;
 use crate::landmark_selection::{check_landmark_geometry, Weights};
-use faer::linalg::solvers::Solve;
 use faer::Mat;
 
 /// The weights of one frame on its landmarks, prepared for a fast θ sweep (module doc).
@@ -214,7 +213,7 @@ impl LandmarkSpace {
         if mu_len > 0 {
             let guu = Mat::<f64>::from_fn(mu_len, mu_len, |i, j| g(ud[i], ud[j]));
             let gus = Mat::<f64>::from_fn(mu_len, ms, |i, j| g(ud[i], sd[j]));
-            let x = guu.partial_piv_lu().solve(&gus);
+            let x = crate::dense::lu_solve(guu.as_ref(), gus.as_ref());
             extension = vec![0.0; mu_len * ms];
             for k in 0..mu_len {
                 for j in 0..ms {
