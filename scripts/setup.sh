@@ -34,6 +34,14 @@ if [ "${PINNA_SKIP_CHROMIUM:-0}" != 1 ] &&
   fi
 fi
 
+# Slurm (slurmctld, slurmd, slurm-client, munge) for the end-to-end test of `pinna batch
+# slurm` (cli/tests/slurm_cli.rs), which starts its own single-node cluster with
+# scripts/slurm_local.sh. PINNA_SKIP_SLURM=1 skips the install and the test.
+if [ "${PINNA_SKIP_SLURM:-0}" != 1 ]; then
+  bash "$(dirname "$0")/slurm_local.sh" install ||
+    echo "setup: Slurm install failed (cli/tests/slurm_cli.rs fails; PINNA_SKIP_SLURM=1 skips it)" >&2
+fi
+
 if [ "${PINNA_SKIP_PYTHON:-0}" != 1 ] && command -v python3 >/dev/null 2>&1; then
   missing=$(python3 - <<'PY'
 import importlib.util

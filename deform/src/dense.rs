@@ -23,8 +23,9 @@ pub fn lu_solve(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Mat<f64> {
     let mut lu = a.to_owned();
     let (mut fwd, mut bwd) = (vec![0usize; n], vec![0usize; n]);
     let mut mem = MemBuffer::new(
-        lu_factor::lu_in_place_scratch::<usize, f64>(n, n, Par::Seq, Default::default())
-            .or(lu_solve_imp::solve_in_place_scratch::<usize, f64>(n, b.ncols(), Par::Seq)),
+        lu_factor::lu_in_place_scratch::<usize, f64>(n, n, Par::Seq, Default::default()).or(
+            lu_solve_imp::solve_in_place_scratch::<usize, f64>(n, b.ncols(), Par::Seq),
+        ),
     );
     let (_, perm) = lu_factor::lu_in_place(
         lu.as_mut(),
@@ -206,10 +207,20 @@ mod tests {
             v.extend(lam.iter().map(|x| x.to_bits()));
             v.extend(bits(u.as_ref()));
             v.extend(bits(llt_lower(a.as_ref()).unwrap().as_ref()));
-            v.extend(singular_values(a.as_ref()).unwrap().iter().map(|x| x.to_bits()));
+            v.extend(
+                singular_values(a.as_ref())
+                    .unwrap()
+                    .iter()
+                    .map(|x| x.to_bits()),
+            );
             v
         };
-        let pool = |t| rayon::ThreadPoolBuilder::new().num_threads(t).build().unwrap();
+        let pool = |t| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(t)
+                .build()
+                .unwrap()
+        };
         let want = pool(1).install(run);
         for t in [2, 3] {
             assert!(pool(t).install(run) == want, "{t} threads differ from 1");

@@ -49,21 +49,35 @@ pub enum Command {
         figures: bool,
     },
     /// Write an sbatch script: a job array over shards, then collect.
+    ///
+    /// The script names the config and the logs relative to the batch folder (the
+    /// config's folder) and finds `pinna` on PATH or in $PINNA, so it moves with the
+    /// data: submit it from the batch folder (`cd BATCH && sbatch batch.sbatch`, or
+    /// `sbatch --chdir BATCH`). Time and memory per array task come from the dry-run
+    /// estimates unless given.
     Slurm {
         #[command(flatten)]
         common: Common,
         /// Number of shards (array tasks).
         #[arg(long)]
         shards: usize,
-        /// Wall-time limit per array task, HH:MM:SS.
-        #[arg(long, default_value = "04:00:00")]
-        time: String,
-        /// CPUs per array task.
+        /// Wall-time limit per array task, HH:MM:SS (default: 3 × the slowest shard's
+        /// estimate + 10 min).
+        #[arg(long)]
+        time: Option<String>,
+        /// CPUs per array task (the shard's threads).
         #[arg(long, default_value_t = 8)]
         cpus: usize,
-        /// Memory per array task, GB (90 % of it is the shard's solve budget).
-        #[arg(long, default_value_t = 32)]
-        mem_gb: usize,
+        /// Memory per array task, GB (default: 1.5 × the estimated peak + 1 GB); 90 %
+        /// of it is the shard's solve budget.
+        #[arg(long)]
+        mem_gb: Option<f64>,
+        /// Slurm partition (#SBATCH --partition).
+        #[arg(long)]
+        partition: Option<String>,
+        /// Slurm account (#SBATCH --account).
+        #[arg(long)]
+        account: Option<String>,
         /// Write the script here instead of stdout.
         #[arg(long)]
         output: Option<PathBuf>,
@@ -129,8 +143,21 @@ pub fn run(args: Args) -> Result<()> {
             time,
             cpus,
             mem_gb,
+            partition,
+            account,
             output,
-        } => slurm(&common, shards, &time, cpus, mem_gb, output.as_deref()),
+        } => slurm(
+            &common,
+            &SlurmOptions {
+                shards,
+                time,
+                cpus,
+                mem_gb,
+                partition,
+                account,
+            },
+            output.as_deref(),
+        ),
     }
 }
 
@@ -252,57 +279,164 @@ fn collect_all(common: &Common, figures: bool) -> Result<()> {
     Ok(())
 }
 
-fn slurm(
-    common: &Common,
+/// What `pinna batch slurm` was asked for.
+struct SlurmOptions {
     shards: usize,
-    time: &str,
+    time: Option<String>,
     cpus: usize,
-    mem_gb: usize,
-    output: Option<&Path>,
-) -> Result<()> {
+    mem_gb: Option<f64>,
+    partition: Option<String>,
+    account: Option<String>,
+}
+
+/// Seconds and bytes one array task asks for: from the dry-run estimate, the slowest
+/// shard (each shard builds the landmark space of every cycle it fits a frame of) at
+/// the reference rates scaled to `cpus` (measured on 2 cores), × 3 + 10 min; memory
+/// the larger of the fit's peak and `min(cpus, …)` concurrent solves, × 1.5 + 1 GB.
+fn shard_requests(
+    est: &[estimate::CycleEstimate],
+    plan: &Plan,
+    shards: usize,
+    cpus: usize,
+) -> (u64, u64) {
+    let slowdown = (2.0 / cpus.max(1) as f64).max(1.0);
+    let mut worst = 0.0f64;
+    for s in 0..shards {
+        let mut t = 0.0;
+        for (ci, e) in est.iter().enumerate() {
+            let mine = |k: engine::TaskKind| {
+                plan.tasks
+                    .iter()
+                    .filter(|t| t.cycle == ci && t.kind == k && t.shape % shards == s)
+                    .count() as f64
+            };
+            let (fits, solves) = (
+                mine(engine::TaskKind::Fit),
+                mine(engine::TaskKind::Beampattern),
+            );
+            if fits > 0.0 {
+                t += e.fit_build_seconds + fits * e.fit_frame_seconds;
+            }
+            t += solves * e.solve_seconds;
+        }
+        worst = worst.max(t * slowdown);
+    }
+    let bytes = est
+        .iter()
+        .map(|e| {
+            let solves = e.solve_memory_bytes * cpus.max(1).min(e.solves.max(1)) as u64;
+            e.fit_memory_bytes.max(solves)
+        })
+        .max()
+        .unwrap_or(0);
+    (
+        (3.0 * worst + 600.0).ceil() as u64,
+        (1.5 * bytes as f64 + 1e9) as u64,
+    )
+}
+
+fn hms(seconds: u64) -> String {
+    format!(
+        "{:02}:{:02}:{:02}",
+        seconds / 3600,
+        seconds / 60 % 60,
+        seconds % 60
+    )
+}
+
+fn slurm(common: &Common, o: &SlurmOptions, output: Option<&Path>) -> Result<()> {
+    let shards = o.shards;
     if shards == 0 {
         bail!("--shards: expected at least 1");
     }
-    let parts: Vec<&str> = time.split(':').collect();
-    if parts.len() != 3 || parts.iter().any(|p| p.parse::<u32>().is_err()) {
-        bail!("--time `{time}`: expected HH:MM:SS");
+    if o.cpus == 0 {
+        bail!("--cpus: expected at least 1");
     }
-    let (job, _) = load(common)?;
-    let config = std::fs::canonicalize(&common.config)
-        .with_context(|| format!("{}", common.config.display()))?;
-    let exe = std::env::current_exe().context("locating the pinna binary")?;
-    let logs = job.out.join("slurm-logs");
+    if let Some(t) = &o.time {
+        let parts: Vec<&str> = t.split(':').collect();
+        if parts.len() != 3 || parts.iter().any(|p| p.parse::<u32>().is_err()) {
+            bail!("--time `{t}`: expected HH:MM:SS");
+        }
+    }
+    if let Some(g) = o.mem_gb {
+        if !(g > 0.0 && g.is_finite()) {
+            bail!("--mem-gb {g}: expected a positive number of GB");
+        }
+    }
+    for (flag, v) in [("--partition", &o.partition), ("--account", &o.account)] {
+        if let Some(v) = v {
+            if v.is_empty()
+                || !v
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+            {
+                bail!("{flag} `{v}`: expected a Slurm name (letters, digits, - _ .)");
+            }
+        }
+    }
+    let (job, plan) = load(common)?;
+    let est = estimate::estimate(&job, &plan)?;
+    let (est_s, est_bytes) = shard_requests(&est, &plan, shards, o.cpus);
+    let time = o.time.clone().unwrap_or_else(|| hms(est_s));
+    let mem_mb = match o.mem_gb {
+        Some(g) => (g * 1e3).ceil() as u64,
+        None => est_bytes.div_ceil(1_000_000),
+    };
+    let budget_gb = mem_mb as f64 * 0.9 / 1e3;
+    let batch_dir = config::config_dir(&common.config);
+    let config_name = common
+        .config
+        .file_name()
+        .with_context(|| format!("--config {}: expected a file", common.config.display()))?
+        .to_string_lossy()
+        .into_owned();
+    let quote = |s: &str| format!("'{}'", s.replace('\'', r"'\''"));
+    let mut extra = String::new();
+    if let Some(p) = &o.partition {
+        extra.push_str(&format!("#SBATCH --partition={p}\n"));
+    }
+    if let Some(a) = &o.account {
+        extra.push_str(&format!("#SBATCH --account={a}\n"));
+    }
+    let cpus = o.cpus;
+    let last = shards - 1;
+    let config_q = quote(&config_name);
     let script = format!(
         r#"#!/bin/bash
-# Written by `pinna batch slurm`: {shards} shards of {config}, then collect.
-# Submit with: sbatch THIS_FILE   (the collect job waits for every shard: afterok)
+# Written by `pinna batch slurm`: {shards} shards of {config_name}, then `batch collect`.
+# Paths are relative to the batch folder (the config's folder): submit from there,
+#   cd BATCH_FOLDER && sbatch THIS_FILE        (or: sbatch --chdir BATCH_FOLDER THIS_FILE)
+# with `pinna` on PATH or PINNA=/path/to/pinna in the environment. The lowest array task
+# queues the collect job (afterok on the array, cancelled if a shard fails); rerun a
+# failed shard I alone with `sbatch --array=I THIS_FILE`: it queues collect again.
+# Requests per task from the dry-run estimate: {est_time} and {est_mb} MB.
 #SBATCH --job-name=pinna-batch
 #SBATCH --array=0-{last}
 #SBATCH --cpus-per-task={cpus}
-#SBATCH --mem={mem_gb}G
+#SBATCH --mem={mem_mb}M
 #SBATCH --time={time}
-#SBATCH --output={logs}/shard-%a.out
-set -euo pipefail
+#SBATCH --output=slurm-logs/shard-%a-job%A.out
+{extra}set -euo pipefail
+cd "${{PINNA_BATCH_DIR:-${{SLURM_SUBMIT_DIR:-.}}}}"
 export RAYON_NUM_THREADS=${{SLURM_CPUS_PER_TASK:-{cpus}}}
-PINNA={exe}
-CONFIG={config}
-if [ -z "${{PINNA_COLLECT:-}}" ] && [ "${{SLURM_ARRAY_TASK_ID:-0}}" = "0" ] && [ -z "${{PINNA_COLLECT_SUBMITTED:-}}" ]; then
-  # Queue the collect step once, after all array tasks succeed.
-  PINNA_COLLECT_SUBMITTED=1 sbatch --dependency=afterok:${{SLURM_ARRAY_JOB_ID}} --job-name=pinna-collect \
-    --output={logs}/collect.out --export=ALL,PINNA_COLLECT=1 --array=0 "$0" || true
-fi
+PINNA=${{PINNA:-pinna}}
+CONFIG={config_q}
 if [ -n "${{PINNA_COLLECT:-}}" ]; then
   exec "$PINNA" batch collect --config "$CONFIG" --quiet
 fi
-exec "$PINNA" batch run --config "$CONFIG" --shard "${{SLURM_ARRAY_TASK_ID}}/{shards}" --memory-gb {budget} --quiet
+if [ "${{SLURM_ARRAY_TASK_ID}}" = "${{SLURM_ARRAY_TASK_MIN:-0}}" ]; then
+  mkdir -p slurm-logs
+  sbatch --parsable --dependency=afterok:${{SLURM_ARRAY_JOB_ID}} --kill-on-invalid-dep=yes \
+    --job-name=pinna-collect --array=0 --cpus-per-task=1 --output=slurm-logs/collect-job%A.out \
+    --export=ALL,PINNA_COLLECT=1 "$0"
+fi
+exec "$PINNA" batch run --config "$CONFIG" --shard "${{SLURM_ARRAY_TASK_ID}}/{shards}" --memory-gb {budget_gb:.3} --quiet
 "#,
-        last = shards - 1,
-        budget = mem_gb as f64 * 0.9,
-        logs = logs.display(),
-        exe = exe.display(),
-        config = config.display(),
+        est_time = hms(est_s),
+        est_mb = est_bytes.div_ceil(1_000_000),
     );
-    std::fs::create_dir_all(&logs)?;
+    std::fs::create_dir_all(batch_dir.join("slurm-logs"))
+        .with_context(|| format!("{}: creating slurm-logs", batch_dir.display()))?;
     match output {
         Some(p) => crate::output::write_bytes_atomic(p, script.as_bytes())?,
         None => print!("{script}"),

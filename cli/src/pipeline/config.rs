@@ -500,6 +500,11 @@ pub fn load_batch(path: &Path) -> Result<Job> {
     })
 }
 
+/// The folder of a config file (its paths are relative to it): `.` for a bare name.
+pub fn config_dir(path: &Path) -> PathBuf {
+    base_dir(path)
+}
+
 fn base_dir(path: &Path) -> PathBuf {
     let parent = path.parent().unwrap_or(Path::new("."));
     if parent.as_os_str().is_empty() {

@@ -31,6 +31,11 @@ pub struct CycleEstimate {
     pub fit_memory_bytes: u64,
     pub concurrent_solves: usize,
     pub seconds: f64,
+    /// The parts of `seconds`: the landmark-space build (once per cycle and process that
+    /// fits any frame), each frame's fit, each solve (2-core reference rates).
+    pub fit_build_seconds: f64,
+    pub fit_frame_seconds: f64,
+    pub solve_seconds: f64,
 }
 
 /// Estimates every cycle of `plan` (reads each CT volume and builds its mesh).
@@ -105,6 +110,9 @@ pub fn estimate(job: &Job, plan: &Plan) -> Result<Vec<CycleEstimate>> {
             fit_memory_bytes: fit_bytes,
             concurrent_solves: concurrent,
             seconds: fit_s + solves_pending as f64 * solve_s,
+            fit_build_seconds: build_s,
+            fit_frame_seconds: per_frame_s,
+            solve_seconds: solve_s,
         });
     }
     Ok(out)
