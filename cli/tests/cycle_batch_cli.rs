@@ -1,6 +1,7 @@
 //! `pinna cycle` config errors (named key and fix, before any computation) and
-//! `pinna batch`: two shards run separately + collect equal one unsharded run, a rerun
-//! repeats no finished task, and the Slurm script is valid bash.
+//! `pinna batch`: two shards run separately (1 thread) + collect equal one unsharded run
+//! (3 threads), a rerun repeats no finished task, and the Slurm script is valid bash
+//! (cli/tests/slurm_cli.rs runs it on a real scheduler).
 
 mod common;
 use common::pinna;
@@ -137,7 +138,16 @@ fn batch_config(dir: &Path, out: &str) -> PathBuf {
 }
 
 fn batch(args: &[&str], config: &Path) -> serde_json::Value {
-    let o = pinna()
+    batch_on(args, config, None)
+}
+
+/// `pinna batch ARGS` with `RAYON_NUM_THREADS` set when `threads` is given.
+fn batch_on(args: &[&str], config: &Path, threads: Option<usize>) -> serde_json::Value {
+    let mut cmd = pinna();
+    if let Some(t) = threads {
+        cmd.env("RAYON_NUM_THREADS", t.to_string());
+    }
+    let o = cmd
         .arg("batch")
         .args(args)
         .args(["--quiet", "--json", "--config"])
@@ -173,8 +183,10 @@ fn two_shards_and_collect_equal_one_unsharded_run() {
 
     let plan = batch(&["plan"], &sharded);
     assert_eq!(plan["tasks"], 6, "2 cycles × 1 frame × (1 fit + 2 solves)");
-    let s0 = batch(&["run", "--shard", "0/2"], &sharded);
-    let s1 = batch(&["run", "--shard", "1/2"], &sharded);
+    // Shards on 1 thread, the unsharded run on 3: the results may not depend on the
+    // thread count (issue 19: θ differed in the 14th digit, sensitivities in the 7th).
+    let s0 = batch_on(&["run", "--shard", "0/2"], &sharded, Some(1));
+    let s1 = batch_on(&["run", "--shard", "1/2"], &sharded, Some(1));
     for s in [&s0, &s1] {
         assert_eq!(
             (s["fits_run"].as_u64(), s["solves_run"].as_u64()),
@@ -190,7 +202,7 @@ fn two_shards_and_collect_equal_one_unsharded_run() {
     assert_eq!(again["solves_reused"], 2);
     let a = batch(&["collect"], &sharded);
 
-    let w = batch(&["run"], &whole);
+    let w = batch_on(&["run"], &whole, Some(3));
     assert_eq!(
         (w["fits_run"].as_u64(), w["solves_run"].as_u64()),
         (Some(2), Some(4))
