@@ -11,7 +11,7 @@ P=$root/target/release/pinna
 shards=${1:-2}
 cpus=${2:-1}
 work=$(mktemp -d /tmp/pinna-bench-slurm.XXXXXX)
-trap 'scripts/slurm_local.sh stop "$work/cluster" || true; rm -rf "$work"' EXIT
+trap '"$root"/scripts/slurm_local.sh stop "$work/cluster" || true; rm -rf "$work"' EXIT
 mkdir -p "$work/data"
 cd "$work/data"
 {
