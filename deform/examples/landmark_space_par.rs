@@ -50,8 +50,14 @@ fn main() {
         v[v.len() / 2]
     };
     for (name, par) in [
-        ("default (Par::Seq factor, column blocks over the pool)", Par::Seq),
-        ("Par::rayon(0) (all threads, thread-count dependent)", Par::rayon(0)),
+        (
+            "default (Par::Seq factor, column blocks over the pool)",
+            Par::Seq,
+        ),
+        (
+            "Par::rayon(0) (all threads, thread-count dependent)",
+            Par::rayon(0),
+        ),
     ] {
         let (mut f, mut s) = (Vec::new(), Vec::new());
         for _ in 0..runs {
