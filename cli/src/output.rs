@@ -47,3 +47,32 @@ pub fn write_bytes_atomic(target: &Path, bytes: &[u8]) -> Result<()> {
         std::fs::write(tmp, bytes).with_context(|| format!("writing {}", tmp.display()))
     })
 }
+
+/// Checks, before any long computation, that `path` can be written by `flag`: its
+/// folder exists and is a folder, and `path` itself is not a folder.
+pub fn check_writable_target(flag: &str, path: &Path) -> anyhow::Result<()> {
+    let parent = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    match std::fs::metadata(parent) {
+        Ok(m) if m.is_dir() => {}
+        Ok(_) => anyhow::bail!(
+            "{flag} {}: {} is not a folder",
+            path.display(),
+            parent.display()
+        ),
+        Err(e) => anyhow::bail!(
+            "{flag} {}: the folder {} cannot be used ({e}); create it first",
+            path.display(),
+            parent.display()
+        ),
+    }
+    if path.is_dir() {
+        anyhow::bail!(
+            "{flag} {}: is a folder; expected a file name",
+            path.display()
+        );
+    }
+    Ok(())
+}

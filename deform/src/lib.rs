@@ -9,6 +9,7 @@ pub mod fit;
 pub mod hdf5_file;
 pub mod landmark_selection;
 pub mod landmarks;
+pub mod limits;
 pub mod mesh;
 pub mod mesh_boundary;
 pub mod mesh_io;

@@ -105,6 +105,48 @@ impl Volume {
         label == TISSUE || label == LANDMARK
     }
 
+    /// Number of distinct voxel corners of the solid voxels: the node count of
+    /// `HexMesh::from_volume`, without building the mesh.
+    pub fn solid_corner_count(&self) -> usize {
+        let [nx, ny, nz] = self.dims;
+        let (cx, cy) = (nx + 1, ny + 1);
+        let mut used = vec![false; cx * cy * (nz + 1)];
+        for v in 0..self.len() {
+            if Self::is_solid_label(self.labels[v]) {
+                let [i, j, k] = self.ijk(v);
+                for c in 0..8 {
+                    let (a, b, d) = (c & 1, (c >> 1) & 1, c >> 2);
+                    used[(i + a) + cx * ((j + b) + cy * (k + d))] = true;
+                }
+            }
+        }
+        used.iter().filter(|&&u| u).count()
+    }
+
+    /// Axis-aligned box of the solid voxels, metres (`None` without solid voxels).
+    pub fn solid_bounding_box(&self) -> Option<([f64; 3], [f64; 3])> {
+        let mut lo = [usize::MAX; 3];
+        let mut hi = [0usize; 3];
+        let mut any = false;
+        for v in 0..self.len() {
+            if Self::is_solid_label(self.labels[v]) {
+                let ijk = self.ijk(v);
+                for a in 0..3 {
+                    lo[a] = lo[a].min(ijk[a]);
+                    hi[a] = hi[a].max(ijk[a] + 1);
+                }
+                any = true;
+            }
+        }
+        let h = self.voxel_size_m;
+        any.then(|| {
+            (
+                std::array::from_fn(|a| self.origin_m[a] + lo[a] as f64 * h),
+                std::array::from_fn(|a| self.origin_m[a] + hi[a] as f64 * h),
+            )
+        })
+    }
+
     /// Number of voxels carrying each label: `[air, tissue, landmark]`.
     pub fn label_counts(&self) -> [usize; 3] {
         let mut counts = [0usize; 3];

@@ -326,6 +326,7 @@ pub fn run(a: Args) -> Result<()> {
             a.subdivisions
         );
     }
+    crate::output::check_writable_target("--out", &a.out)?;
     // 2. read the geometry
     let (nodes, elements, surface, geometry) = match (&a.shape, &a.surface) {
         (Some(path), _) => {
@@ -350,6 +351,12 @@ pub fn run(a: Args) -> Result<()> {
         }
         (None, None) => bail!("expected --shape or --surface"),
     };
+    let flag = if a.source.is_some() {
+        "--source"
+    } else {
+        "--patch-centre"
+    };
+    crate::pipeline::acoustic::check_source_near(flag, reference_m, &nodes, &surface)?;
     if let Some(p) = &a.write_surface {
         if !cut {
             bail!("--write-surface: only --boundary cut has a surface");

@@ -30,14 +30,25 @@ pub struct Args {
     pub json: bool,
 }
 
-/// Checks every cycle's CT model and ear-canal point before any long computation.
+/// Every check the run makes before its first computation, shared by `--dry-run` and
+/// the run itself (and `pinna batch`, `pinna demo`): CT volume and dots, ear-canal
+/// point, correspondence table, calibration, observations (pixels inside the images),
+/// `[fit]` against the data (reference frame, antitragus height), the ground truth's
+/// shape, and one solve's memory against the budget. A run that passes it fails only
+/// on I/O or numerical grounds.
 pub fn preflight(job: &Job) -> Result<()> {
     for c in &job.cycles {
         // Volume and dots only: the mesh is built when a fit runs.
         let (volume, landmarks) = inputs::read_ct(&c.ct)?;
         inputs::check_ear_canal(&volume, c)?;
-        inputs::read_correspondence(&c.correspondence, landmarks.len())?;
-        deform::stereo::Calibration::read(&c.calibration)?;
+        let correspondence = inputs::read_correspondence(&c.correspondence, landmarks.len())?;
+        let calibration = deform::stereo::Calibration::read(&c.calibration)?;
+        let frames = inputs::check_observations(c, &calibration)?;
+        inputs::check_fit_against_data(&job.fit, c, &volume, &frames, &correspondence)?;
+        if let Some(t) = &c.truth {
+            inputs::check_truth(t, &frames, volume.solid_corner_count())?;
+        }
+        crate::pipeline::acoustic::check_solve_memory(&volume, c, &job.acoustics)?;
     }
     Ok(())
 }

@@ -70,6 +70,19 @@ fn parse_freqs(text: &str) -> Result<Vec<f64>> {
             "--freqs: need at least two positive frequencies (overlaps are between adjacent ones)"
         );
     }
+    for &f in &freqs {
+        if !(1e3..=5e5).contains(&f) {
+            let hint = if (1.0..=500.0).contains(&f) {
+                format!(
+                    ": that looks like kHz; --freqs is in Hz (write {})",
+                    f * 1e3
+                )
+            } else {
+                String::new()
+            };
+            bail!("--freqs {text}: {f} Hz is outside 1–500 kHz{hint}");
+        }
+    }
     Ok(freqs)
 }
 
@@ -125,15 +138,29 @@ pub fn run(args: Args) -> Result<()> {
     let voxel_mm = args.voxel_mm.unwrap_or(if args.full { 0.1 } else { 0.3 });
     let ppw = args.ppw.unwrap_or(if args.full { 12.0 } else { 4.0 });
     let freqs = parse_freqs(&args.freqs)?;
-    if !(voxel_mm > 0.0 && voxel_mm <= 1.0) {
-        bail!("--voxel-mm: expected (0, 1] mm, got {voxel_mm}");
-    }
+    super::phantom::check_voxel_mm("--voxel-mm", voxel_mm)?;
     if !(ppw >= 3.0) {
         bail!("--ppw: expected at least 3 nodes per wavelength, got {ppw}");
     }
     if args.instants < 2 {
         bail!("--instants: expected at least 2, got {}", args.instants);
     }
+    // The [acoustics] the demo will write, checked before anything is written, with
+    // the message naming the flags the user gave (not a key of a file they never wrote).
+    let section = crate::pipeline::config::AcousticsSection {
+        frequencies_khz: freqs.iter().map(|f| f / 1e3).collect(),
+        nodes_per_wavelength: Some(ppw),
+        direction_step_deg: args.dir_step,
+        ..Default::default()
+    };
+    crate::pipeline::config::check_acoustics(&section, std::path::Path::new("pinna demo"))
+        .map_err(|e| {
+            let msg = format!("{e:#}")
+                .replace("acoustics.frequencies_khz", "--freqs (in kHz)")
+                .replace("acoustics.nodes_per_wavelength", "--ppw")
+                .replace("acoustics.direction_step_deg", "--dir-step");
+            anyhow::anyhow!(msg)
+        })?;
     let out = &args.out;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let progress = Progress::new(args.quiet);

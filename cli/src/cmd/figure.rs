@@ -67,7 +67,7 @@ struct ReportInput {
 
 fn read<T: DeserializeOwned>(path: &Path, what: &str) -> Result<T> {
     let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        deform::limits::read_text(path).with_context(|| format!("reading {}", path.display()))?;
     serde_json::from_str(&text)
         .with_context(|| format!("{}: expected the JSON of {what}", path.display()))
 }

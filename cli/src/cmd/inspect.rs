@@ -99,8 +99,11 @@ fn describe_hdf5(path: &Path, json: bool) -> Result<()> {
 
 pub fn run(args: Args) -> Result<()> {
     let path = &args.file;
-    if !path.exists() {
-        anyhow::bail!("{}: no such file or folder", path.display());
+    if let Err(e) = std::fs::metadata(path) {
+        if e.kind() == std::io::ErrorKind::NotFound {
+            anyhow::bail!("{}: no such file or folder", path.display());
+        }
+        anyhow::bail!("{}: cannot open: {e}", path.display());
     }
     let ext = path
         .extension()
@@ -109,8 +112,12 @@ pub fn run(args: Args) -> Result<()> {
     match ext.as_str() {
         "h5" | "hdf5" | "hdf" | "sofa" => describe_hdf5(path, args.json),
         "vtk" => {
-            let head =
-                std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+            use std::io::Read as _;
+            deform::limits::regular_file_len(path)?;
+            let mut head = Vec::new();
+            std::fs::File::open(path)
+                .and_then(|f| f.take(512).read_to_end(&mut head))
+                .with_context(|| format!("reading {}", path.display()))?;
             let text = String::from_utf8_lossy(&head[..head.len().min(512)]).into_owned();
             let lines: Vec<&str> = text.lines().take(5).collect();
             if args.json {
@@ -124,6 +131,14 @@ pub fn run(args: Args) -> Result<()> {
             Ok(())
         }
         _ => {
+            if let Some(v) = args.voxel_mm {
+                if !(v.is_finite() && (0.001..=10.0).contains(&v)) {
+                    let hint = deform::limits::unit_slip(v, 0.001..=10.0, "mm")
+                        .map(|h| format!(": {v} mm: {h}"))
+                        .unwrap_or_default();
+                    anyhow::bail!("--voxel-mm {v}: expected a voxel edge in [0.001, 10] mm{hint}");
+                }
+            }
             let options = ReadOptions {
                 voxel_size_m: args.voxel_mm.map(|v| v * 1e-3),
                 ..Default::default()

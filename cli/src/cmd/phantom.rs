@@ -30,13 +30,23 @@ pub struct Args {
     pub json: bool,
 }
 
-pub fn run(args: Args) -> Result<()> {
-    if !(args.voxel_mm.is_finite() && args.voxel_mm > 0.0 && args.voxel_mm <= 1.0) {
-        anyhow::bail!(
-            "--voxel-mm: expected a voxel edge in (0, 1] mm, got {}",
-            args.voxel_mm
-        );
+/// Finest phantom voxel, mm: 0.05 mm is already ≈ 10⁸ voxels and 8× the 0.1 mm mesh.
+pub const MIN_VOXEL_MM: f64 = 0.05;
+
+/// Checks a phantom voxel edge given in mm by `flag`; a value off by 10³ (metres or
+/// µm) says which value was probably meant.
+pub fn check_voxel_mm(flag: &str, v: f64) -> Result<()> {
+    if !(v.is_finite() && (MIN_VOXEL_MM..=1.0).contains(&v)) {
+        let hint = deform::limits::unit_slip(v, MIN_VOXEL_MM..=1.0, "mm")
+            .map(|h| format!(": {v} mm: {h}"))
+            .unwrap_or_default();
+        anyhow::bail!("{flag} {v}: expected a voxel edge in [{MIN_VOXEL_MM}, 1] mm{hint}");
     }
+    Ok(())
+}
+
+pub fn run(args: Args) -> Result<()> {
+    check_voxel_mm("--voxel-mm", args.voxel_mm)?;
     if args.instants < 2 {
         anyhow::bail!("--instants: expected at least 2, got {}", args.instants);
     }

@@ -107,7 +107,7 @@ fn run_summary(args: SummaryArgs) -> Result<()> {
 /// Reads a sample (see the module doc for the format).
 pub fn read_sample(path: &Path) -> Result<Vec<f64>> {
     let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        deform::limits::read_text(path).with_context(|| format!("reading {}", path.display()))?;
     let mut out = Vec::new();
     let mut first = true;
     for (ln, line) in text.lines().enumerate() {

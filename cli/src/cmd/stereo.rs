@@ -64,6 +64,11 @@ fn triangulate(a: TriangulateArgs) -> Result<()> {
     }
     let cal = Calibration::read(&a.calibration)?;
     let pairs = read_pixel_pairs(&a.pixels)?;
+    deform::stereo::check_pixels_in_image(
+        &a.pixels,
+        &cal,
+        pairs.iter().map(|p| (None, p.clone())),
+    )?;
     let rig =
         StereoRig::new(cal).with_context(|| format!("rectifying {}", a.calibration.display()))?;
     let pc = PixelCovariance::isotropic(a.pixel_sigma);

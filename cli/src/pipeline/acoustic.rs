@@ -67,6 +67,60 @@ pub fn memory_estimate(
     Ok(largest)
 }
 
+/// `pinna beampattern`: the source (or patch centre) must lie near the geometry read,
+/// checked before any grid is built (a metres flag given millimetres is named).
+pub fn check_source_near(
+    flag: &str,
+    point_m: [f64; 3],
+    nodes: &[[f64; 3]],
+    surface: &[[[f64; 3]; 3]],
+) -> Result<()> {
+    let points = nodes
+        .iter()
+        .copied()
+        .chain(surface.iter().flatten().copied());
+    deform::limits::check_point_near(point_m, points)
+        .map_err(|why| anyhow::anyhow!("{flag} (metres): {why}"))
+}
+
+/// One solve of the undeformed CT ear (its solid box, the ear-canal source) against
+/// the memory budget, before any fit: the error names the budget key and the CT's voxel
+/// size and extent (a CT in the wrong unit shows here as an absurd extent).
+pub fn check_solve_memory(
+    volume: &deform::Volume,
+    cycle: &super::config::Cycle,
+    a: &Acoustics,
+) -> Result<()> {
+    let Some((lo, hi)) = volume.solid_bounding_box() else {
+        return Ok(());
+    };
+    let corners: Vec<[f64; 3]> = (0..8)
+        .map(|c| {
+            [
+                if c & 1 == 0 { lo[0] } else { hi[0] },
+                if c & 2 == 0 { lo[1] } else { hi[1] },
+                if c & 4 == 0 { lo[2] } else { hi[2] },
+            ]
+        })
+        .collect();
+    let one = memory_estimate(&corners, &[[0, 1, 3, 2, 4, 5, 7, 6]], cycle.ear_canal_m, a)
+        .with_context(|| format!("{}: estimating one solve's grid", cycle.ct.display()))?;
+    if one > a.memory_bytes {
+        let extent: Vec<String> = (0..3)
+            .map(|d| format!("{:.1}", (hi[d] - lo[d]) * 1e3))
+            .collect();
+        anyhow::bail!(
+            "acoustics.memory_gb: one solve needs ≈ {} for the ear of {} ({} mm across, voxel {} m), the budget is {}; raise memory_gb or lower nodes_per_wavelength (or check the CT's voxel size)",
+            deform::limits::human_bytes(one as f64),
+            cycle.ct.display(),
+            extent.join(" × "),
+            volume.voxel_size_m,
+            deform::limits::human_bytes(a.memory_bytes as f64)
+        );
+    }
+    Ok(())
+}
+
 /// Solves the shape in `shape_h5` (deformed nodes) at `frequency_hz` and writes the
 /// far field on the job's direction grid to `target` (plain HDF5 beampattern).
 pub fn solve_task(

@@ -35,6 +35,9 @@ use std::path::{Path, PathBuf};
 /// Speed of sound used to turn frequencies into wavelengths, m/s (as the solver).
 const SPEED_OF_SOUND: f64 = acoustics::grid::SPEED_OF_SOUND;
 
+/// Finest direction grid accepted, degrees: 721 × 1440 ≈ 1 M directions.
+pub const MIN_DIRECTION_STEP_DEG: f64 = 0.25;
+
 /// Fewest acoustic grid nodes per wavelength the solver accepts at the highest frequency.
 pub const MIN_NODES_PER_WAVELENGTH: f64 = 3.0;
 
@@ -423,7 +426,7 @@ pub struct Job {
 }
 
 fn read_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
-    let text = std::fs::read_to_string(path)
+    let text = deform::limits::read_text(path)
         .with_context(|| format!("{}: cannot read the config file", path.display()))?;
     toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
@@ -520,15 +523,22 @@ fn resolve_input(
 ) -> Result<Cycle> {
     let file = |key: &str, rel: &Path| -> Result<PathBuf> {
         let p = base.join(rel);
-        if !p.exists() {
-            bail!(
+        match std::fs::metadata(&p) {
+            Ok(_) => Ok(p),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => bail!(
                 "{}: {section}.{key} = \"{}\": no such file (paths are relative to {}); give the path of the existing file",
                 config.display(),
                 rel.display(),
                 base.display()
-            );
+            ),
+            // A symlink loop, a permission problem, …: say what it is, not "no such file".
+            Err(e) => bail!(
+                "{}: {section}.{key} = \"{}\": cannot open {}: {e}",
+                config.display(),
+                rel.display(),
+                p.display()
+            ),
         }
-        Ok(p)
     };
     let canal = input.ear_canal_mm;
     if canal.iter().any(|v| !v.is_finite()) {
@@ -685,6 +695,15 @@ pub fn check_acoustics(a: &AcousticsSection, config: &Path) -> Result<Acoustics>
         );
     }
     let s = a.direction_step_deg;
+    if s > 0.0 && s < MIN_DIRECTION_STEP_DEG {
+        let directions = (180.0 / s + 1.0) * (360.0 / s);
+        let hint = deform::limits::unit_slip(s, MIN_DIRECTION_STEP_DEG..=90.0, "degrees")
+            .map(|h| format!(" ({h})"))
+            .unwrap_or_default();
+        bail!(
+            "{c}: acoustics.direction_step_deg = {s}: {directions:.3e} directions per beampattern; expected a step of at least {MIN_DIRECTION_STEP_DEG} degrees (at most ≈ 1 M directions){hint}"
+        );
+    }
     if !(s > 0.0 && s <= 90.0 && (180.0 / s - (180.0 / s).round()).abs() < 1e-9) {
         bail!(
             "{c}: acoustics.direction_step_deg = {s}: expected a divisor of 180 degrees (e.g. 1, 2, 5, 10)"

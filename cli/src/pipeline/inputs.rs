@@ -51,7 +51,7 @@ pub fn load_model(ct: &Path) -> Result<Model> {
 
 /// `ct_id,observed_id` → observed id → CT landmark index.
 pub fn read_correspondence(path: &Path, ct_landmarks: usize) -> Result<HashMap<String, usize>> {
-    let text = std::fs::read_to_string(path)
+    let text = deform::limits::read_text(path)
         .with_context(|| format!("{}: cannot read the correspondence table", path.display()))?;
     let mut rows = text
         .lines()
@@ -71,6 +71,8 @@ pub fn read_correspondence(path: &Path, ct_landmarks: usize) -> Result<HashMap<S
     };
     let (c_ct, c_obs) = (col("ct_id")?, col("observed_id")?);
     let mut map = HashMap::new();
+    // CT id → (observed id, line): one CT dot is one physical landmark.
+    let mut by_ct: HashMap<usize, (String, usize)> = HashMap::new();
     for (i, line) in rows {
         let f: Vec<&str> = line.split(',').map(str::trim).collect();
         let (Some(ct), Some(obs)) = (f.get(c_ct), f.get(c_obs)) else {
@@ -98,6 +100,19 @@ pub fn read_correspondence(path: &Path, ct_landmarks: usize) -> Result<HashMap<S
                 i + 1
             );
         }
+        if let Some((other, line)) = by_ct.insert(ct, (obs.to_string(), i + 1)) {
+            bail!(
+                "{}: line {}: ct_id {ct} is mapped to observed id `{obs}`, but line {line} maps it to `{other}`; expected each CT landmark once",
+                path.display(),
+                i + 1
+            );
+        }
+    }
+    if map.is_empty() {
+        bail!(
+            "{}: no rows under the header; expected one `ct_id,observed_id` row per landmark (at least 3)",
+            path.display()
+        );
     }
     Ok(map)
 }
@@ -120,6 +135,11 @@ pub fn triangulate_observations(cycle: &Cycle, pixel_sigma_px: f64) -> Result<Ob
     if rows.is_empty() {
         bail!("{}: no observations", cycle.observations.display());
     }
+    deform::stereo::check_pixels_in_image(
+        &cycle.observations,
+        &rig.calibration,
+        rows.iter().map(|r| (Some(r.frame), r.pair.clone())),
+    )?;
     let pc = PixelCovariance::isotropic(pixel_sigma_px);
     // Per frame: (observed id, point) and its covariance, in file order.
     type FramePoints = (Vec<(String, [f64; 3])>, Vec<M3>);
@@ -185,6 +205,102 @@ pub fn check_ear_canal(v: &Volume, cycle: &Cycle) -> Result<()> {
         bail!(
             "input.ear_canal_mm = {mm:?} lies inside tissue of {} (voxel {idx:?} has label {label}); move it into the air of the ear canal",
             cycle.ct.display()
+        );
+    }
+    Ok(())
+}
+
+/// The observations checked against the calibration (every pixel inside its image) and
+/// their frame numbers, sorted; no triangulation.
+pub fn check_observations(cycle: &Cycle, calibration: &Calibration) -> Result<Vec<usize>> {
+    let rows = deform::stereo::read_frame_pixel_pairs(&cycle.observations)?;
+    if rows.is_empty() {
+        bail!(
+            "{}: no observations (expected rows frame,id,xl,yl,xr,yr)",
+            cycle.observations.display()
+        );
+    }
+    deform::stereo::check_pixels_in_image(
+        &cycle.observations,
+        calibration,
+        rows.iter().map(|r| (Some(r.frame), r.pair.clone())),
+    )?;
+    let mut frames: Vec<usize> = rows.iter().map(|r| r.frame).collect();
+    frames.sort_unstable();
+    frames.dedup();
+    Ok(frames)
+}
+
+/// `[fit]` against this cycle's data: the reference frame is observed and sees at
+/// least three landmarks of the correspondence table; a given antitragus height lies
+/// within the CT's solid part.
+pub fn check_fit_against_data(
+    fit: &super::config::FitSection,
+    cycle: &Cycle,
+    volume: &Volume,
+    frames: &[usize],
+    correspondence: &HashMap<String, usize>,
+) -> Result<()> {
+    let r = fit.reference_frame;
+    if !frames.contains(&r) {
+        bail!(
+            "fit.reference_frame = {r}: {} has no observations of frame {r}; expected one of its frames {}–{} (the most upright one)",
+            cycle.observations.display(),
+            frames[0],
+            frames[frames.len() - 1]
+        );
+    }
+    let rows = deform::stereo::read_frame_pixel_pairs(&cycle.observations)?;
+    let mapped = rows
+        .iter()
+        .filter(|row| row.frame == r && correspondence.contains_key(&row.pair.id))
+        .count();
+    if mapped < 3 {
+        bail!(
+            "fit.reference_frame = {r}: frame {r} of {} sees {mapped} landmarks listed in {}; the registration needs at least 3",
+            cycle.observations.display(),
+            cycle.correspondence.display()
+        );
+    }
+    if let super::config::Antitragus::HeightMm(h) = fit.antitragus_top_mm {
+        let (lo, hi) = volume
+            .solid_bounding_box()
+            .context("the CT volume has no solid voxels")?;
+        let (z0, z1) = (lo[2] * 1e3, hi[2] * 1e3);
+        if !(h > z0 && h < z1) {
+            let hint = [1e3, 1e-3]
+                .into_iter()
+                .map(|f| h * f)
+                .find(|v| *v > z0 && *v < z1)
+                .map(|v| format!(" (did you mean {} mm?)", deform::limits::short(v)))
+                .unwrap_or_default();
+            bail!(
+                "fit.antitragus_top_mm = {h}: the ear in {} spans z = {z0:.2}–{z1:.2} mm (CT frame); expected a height inside it{hint}",
+                cycle.ct.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// The ground truth opens and matches the cycle: `/nodes_m` of shape [T, n, 3] with a
+/// row for every observed frame and one node per mesh node of the CT.
+pub fn check_truth(path: &Path, frames: &[usize], mesh_nodes: usize) -> Result<()> {
+    let file = deform::hdf5_file::open(path)
+        .map_err(|e| anyhow::anyhow!("{}: not a readable HDF5 file ({e})", path.display()))?;
+    let ds = file.dataset("nodes_m").map_err(|_| {
+        anyhow::anyhow!(
+            "{}: dataset /nodes_m missing (expected [instants, nodes, 3] true node positions, m)",
+            path.display()
+        )
+    })?;
+    let shape = ds.shape();
+    let last = frames.last().copied().unwrap_or(0);
+    if shape.len() != 3 || shape[2] != 3 || shape[0] <= last || shape[1] != mesh_nodes {
+        bail!(
+            "{}: /nodes_m has shape {shape:?}; expected [T ≥ {}, {mesh_nodes}, 3] (every observed frame, one row per mesh node of the CT)",
+            path.display(),
+            last + 1
         );
     }
     Ok(())

@@ -177,7 +177,28 @@ impl Camera {
     }
 }
 
+/// Plausible stereo baselines, metres: 1 mm to 2 m (a rig filming an ear).
+pub const BASELINE_M: std::ops::RangeInclusive<f64> = 1e-3..=2.0;
+
 impl Calibration {
+    /// Pixels outside the image by more than this many pixels are refused
+    /// ([`Calibration::check_pixel`]): a little slack for sub-pixel detectors at the edge.
+    pub const PIXEL_SLACK: f64 = 0.5;
+
+    /// Checks that `px` (of the `left` or `right` view) lies in the image
+    /// `[0, width] × [0, height]` (± [`Self::PIXEL_SLACK`]); the message says where it is.
+    pub fn check_pixel(&self, view: &str, px: [f64; 2]) -> std::result::Result<(), String> {
+        let [w, h] = self.image_size.map(f64::from);
+        let s = Self::PIXEL_SLACK;
+        if px[0] < -s || px[0] > w + s || px[1] < -s || px[1] > h + s {
+            return Err(format!(
+                "{view} pixel ({}, {}) lies outside the {w} × {h} px image of the calibration",
+                px[0], px[1]
+            ));
+        }
+        Ok(())
+    }
+
     /// The point `x_left` expressed in the right camera frame.
     pub fn to_right(&self, x: [f64; 3]) -> [f64; 3] {
         let mut y = self.t;
@@ -196,7 +217,7 @@ impl Calibration {
 
     /// Reads and checks a calibration file; errors name the file and the field.
     pub fn read(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| DeformError::io(path, e))?;
+        let text = crate::limits::read_text(path)?;
         let cal: Calibration = serde_json::from_str(&text).map_err(|e| {
             DeformError::bad_file(
                 path,
@@ -241,6 +262,39 @@ impl Calibration {
                 path,
                 "T",
                 "expected 3 finite numbers",
+            ));
+        }
+        let baseline = self.t.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !BASELINE_M.contains(&baseline) {
+            let hint = crate::limits::unit_slip(baseline, BASELINE_M, "m")
+                .map(|s| {
+                    let unit = if baseline > *BASELINE_M.end() {
+                        "millimetres"
+                    } else {
+                        "kilometres"
+                    };
+                    format!("; that looks like {unit} ({s})")
+                })
+                .unwrap_or_default();
+            return Err(DeformError::bad_file(
+                path,
+                "T",
+                format!(
+                    "stereo baseline |T| = {baseline} m is outside the plausible {} – {} m \
+                     (T is in metres){hint}",
+                    BASELINE_M.start(),
+                    BASELINE_M.end()
+                ),
+            ));
+        }
+        if self.image_size.contains(&0) {
+            return Err(DeformError::bad_file(
+                path,
+                "image_size",
+                format!(
+                    "expected [width, height] in pixels, both positive, got {:?}",
+                    self.image_size
+                ),
             ));
         }
         Ok(())

@@ -17,8 +17,8 @@ mod tests;
 
 pub use calibration::{Calibration, Camera};
 pub use pixels::{
-    parse_frame_pixel_pairs, parse_pixel_pairs, read_frame_pixel_pairs, read_pixel_pairs,
-    triangulate_pairs, FramePixelPair, PixelPair,
+    check_pixels_in_image, parse_frame_pixel_pairs, parse_pixel_pairs, read_frame_pixel_pairs,
+    read_pixel_pairs, triangulate_pairs, FramePixelPair, PixelPair,
 };
 pub use rectify::{stereo_rectify, Rectification};
 pub use triangulate::{

@@ -44,7 +44,7 @@ pub fn parse_frame_pixel_pairs(text: &str, path: &Path) -> Result<Vec<FramePixel
 
 /// Reads an observations file (see [`parse_frame_pixel_pairs`]).
 pub fn read_frame_pixel_pairs(path: &Path) -> Result<Vec<FramePixelPair>> {
-    let text = std::fs::read_to_string(path).map_err(|e| DeformError::io(path, e))?;
+    let text = crate::limits::read_text(path)?;
     parse_frame_pixel_pairs(&text, path)
 }
 
@@ -56,6 +56,7 @@ fn parse_rows(text: &str, path: &Path, with_frame: bool) -> Result<Vec<(usize, P
     } else {
         "id,xl,yl,xr,yr"
     };
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut lines = text
         .lines()
         .enumerate()
@@ -151,8 +152,30 @@ fn parse_rows(text: &str, path: &Path, with_frame: bool) -> Result<Vec<(usize, P
 
 /// Reads a pixel-pair CSV file.
 pub fn read_pixel_pairs(path: &Path) -> Result<Vec<PixelPair>> {
-    let text = std::fs::read_to_string(path).map_err(|e| DeformError::io(path, e))?;
+    let text = crate::limits::read_text(path)?;
     parse_pixel_pairs(&text, path)
+}
+
+/// Checks that every pixel lies in the calibration's images; the error names the file,
+/// the line's landmark (and frame) and where the pixel is.
+pub fn check_pixels_in_image(
+    path: &Path,
+    calibration: &super::Calibration,
+    rows: impl IntoIterator<Item = (Option<usize>, PixelPair)>,
+) -> Result<()> {
+    for (frame, p) in rows {
+        for (view, px) in [("left", p.left), ("right", p.right)] {
+            if let Err(problem) = calibration.check_pixel(view, px) {
+                let place = frame.map_or(String::new(), |f| format!("frame {f}, "));
+                return Err(DeformError::bad_file(
+                    path,
+                    format!("{place}landmark {}", p.id),
+                    format!("{problem} (pixels of the original images expected)"),
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Triangulates every pair; an error names the landmark id.

@@ -11,6 +11,7 @@
 //! The writer stores labels as uint8 with gzip compression (level 4, chunked by slab).
 
 use crate::error::{DeformError, Result};
+use crate::limits::MemoryBudget;
 use crate::volume::{GrayThresholds, Volume};
 use hdf5::types::{IntSize, TypeDescriptor};
 use std::path::Path;
@@ -20,13 +21,19 @@ fn h5err(path: &Path, field: &str, e: hdf5::Error) -> DeformError {
 }
 
 /// Reads `/volume` from an HDF5 file. `thresholds` overrides those stored in the file.
+/// The dataset's shape is checked against the default [`MemoryBudget`] before reading.
 pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
-    if !path.exists() {
-        return Err(DeformError::io(
-            path,
-            std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
-        ));
-    }
+    read_with_budget(path, thresholds, MemoryBudget::default())
+}
+
+/// [`read`] with an explicit memory budget: the raw values and the labels of the shape
+/// `/volume` declares must fit in it, or nothing is read.
+pub fn read_with_budget(
+    path: &Path,
+    thresholds: Option<GrayThresholds>,
+    budget: MemoryBudget,
+) -> Result<Volume> {
+    crate::limits::regular_file_len(path)?;
     let file = crate::hdf5_file::open(path).map_err(|e| h5err(path, "file", e))?;
     let ds = file.dataset("volume").map_err(|_| {
         DeformError::bad_file(
@@ -44,6 +51,13 @@ pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
         ));
     }
     let dims = [shape[2], shape[1], shape[0]];
+    if dims.contains(&0) {
+        return Err(DeformError::bad_file(
+            path,
+            "/volume",
+            format!("shape {shape:?} has an empty dimension"),
+        ));
+    }
     let attr_f64s = |name: &str| -> Result<Option<Vec<f64>>> {
         if !ds
             .attr_names()
@@ -77,13 +91,7 @@ pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
             ))
         }
     };
-    if !(h.is_finite() && h > 0.0) {
-        return Err(DeformError::bad_file(
-            path,
-            "/volume@voxel_size_m",
-            format!("expected a positive length in metres, got {h}"),
-        ));
-    }
+    crate::limits::check_voxel_size(path, "/volume@voxel_size_m", h)?;
     let origin = match attr_f64s("origin_m")? {
         None => [0.0; 3],
         Some(v) if v.len() == 3 && v.iter().all(|x| x.is_finite()) => [v[0], v[1], v[2]],
@@ -117,6 +125,21 @@ pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
         .dtype()
         .and_then(|t| t.to_descriptor())
         .map_err(|e| h5err(path, "/volume", e))?;
+    // Raw values (1 or 2 bytes) plus one label byte per voxel, before any allocation.
+    let width = match dtype {
+        TypeDescriptor::Unsigned(IntSize::U2) => 2,
+        _ => 1,
+    };
+    budget.check(
+        path,
+        "/volume",
+        &format!(
+            "shape {shape:?} ({} voxels)",
+            crate::limits::product(&shape)
+        ),
+        crate::limits::product(&shape),
+        width + 1,
+    )?;
     let labels = match dtype {
         TypeDescriptor::Unsigned(IntSize::U1) => {
             let v: Vec<u8> = ds.read_raw().map_err(|e| h5err(path, "/volume", e))?;

@@ -11,6 +11,7 @@
 //! `landmark_threshold:=…`; without them the values must be labels 0/1/2.
 
 use crate::error::{DeformError, Result};
+use crate::limits::MemoryBudget;
 use crate::volume::{GrayThresholds, Volume};
 use std::collections::HashMap;
 use std::io::Read;
@@ -21,9 +22,20 @@ fn parse_vector(s: &str) -> Option<Vec<f64>> {
     s.split(',').map(|t| t.trim().parse::<f64>().ok()).collect()
 }
 
-/// Reads an NRRD volume.
+/// Reads an NRRD volume (sizes checked against the default [`MemoryBudget`]).
 pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
-    let bytes = std::fs::read(path).map_err(|e| DeformError::io(path, e))?;
+    read_with_budget(path, thresholds, MemoryBudget::default())
+}
+
+/// [`read`] with an explicit memory budget: the header's `sizes` (values and labels),
+/// the file and a detached `data file` (which must be a regular file) must fit in it
+/// before anything is read; a gzip stream is never inflated beyond the declared size.
+pub fn read_with_budget(
+    path: &Path,
+    thresholds: Option<GrayThresholds>,
+    budget: MemoryBudget,
+) -> Result<Volume> {
+    let bytes = crate::limits::read_bytes(path, budget)?;
     let bad =
         |field: &str, problem: String| DeformError::bad_file(path, field.to_string(), problem);
     if !bytes.starts_with(b"NRRD000") {
@@ -165,6 +177,32 @@ pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
         ));
     }
     let h = spacing[0] * unit;
+    crate::limits::check_voxel_size(path, "spacings", h).map_err(|e| match e {
+        DeformError::BadFile {
+            path,
+            field,
+            problem,
+        } => DeformError::BadFile {
+            path,
+            field,
+            problem: format!(
+                "{problem} (spacing {} in `space units` {})",
+                spacing[0],
+                field_unit(unit)
+            ),
+        },
+        other => other,
+    })?;
+    let n = crate::limits::product(&sizes);
+    budget.check(
+        path,
+        "sizes",
+        &format!("sizes {sizes:?} ({n} voxels of {width} byte(s) plus labels)"),
+        n,
+        width as u128 + 1,
+    )?;
+    // Fits in memory, so in usize.
+    let n = n as usize;
     let origin = match field("space origin") {
         None => [0.0; 3],
         Some(o) => {
@@ -182,7 +220,13 @@ pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
     let raw_data: Vec<u8> = match field("data file").or(field("datafile")) {
         Some(name) => {
             let data_path = path.parent().unwrap_or(Path::new(".")).join(name);
-            std::fs::read(&data_path).map_err(|e| DeformError::io(&data_path, e))?
+            crate::limits::read_bytes(&data_path, budget).map_err(|e| match e {
+                DeformError::BadFile { problem, .. } => bad(
+                    "data file",
+                    format!("`{name}` ({}): {problem}", data_path.display()),
+                ),
+                other => other,
+            })?
         }
         None => {
             if !ended {
@@ -194,12 +238,12 @@ pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
             bytes[pos.min(bytes.len())..].to_vec()
         }
     };
-    let n = sizes[0] * sizes[1] * sizes[2];
     let data = match encoding.as_str() {
         "raw" => raw_data,
         "gzip" | "gz" => {
             let mut out = Vec::with_capacity(n * width);
             flate2::read::GzDecoder::new(&raw_data[..])
+                .take((n * width) as u64)
                 .read_to_end(&mut out)
                 .map_err(|e| bad("data", format!("gzip stream is corrupt or truncated: {e}")))?;
             out
@@ -256,6 +300,16 @@ pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
     volume.labels = labels;
     volume.validate(&path.display().to_string())?;
     Ok(volume)
+}
+
+fn field_unit(unit: f64) -> &'static str {
+    if unit == 1.0 {
+        "m"
+    } else if unit == 1e-6 {
+        "um"
+    } else {
+        "mm (the default)"
+    }
 }
 
 /// Writes labels as NRRD (uchar, `space units` mm), raw or gzip-encoded.

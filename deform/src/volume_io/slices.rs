@@ -101,7 +101,7 @@ fn decode(path: &Path) -> Result<(u32, u32, Slice)> {
 /// Reads a slice folder. `thresholds` overrides the sidecar's.
 pub fn read(dir: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
     let sidecar_path = dir.join(SIDECAR);
-    let text = std::fs::read_to_string(&sidecar_path).map_err(|e| {
+    let text = crate::limits::read_text(&sidecar_path).map_err(|e| {
         DeformError::bad_file(
             &sidecar_path,
             "sidecar",
@@ -110,16 +110,7 @@ pub fn read(dir: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
     })?;
     let sidecar: Sidecar = serde_json::from_str(&text)
         .map_err(|e| DeformError::bad_file(&sidecar_path, "sidecar", format!("{e} (expected voxel_size_m, origin_m, tissue_threshold, landmark_threshold or labels)")))?;
-    if !(sidecar.voxel_size_m.is_finite() && sidecar.voxel_size_m > 0.0) {
-        return Err(DeformError::bad_file(
-            &sidecar_path,
-            "voxel_size_m",
-            format!(
-                "expected a positive length in metres, got {}",
-                sidecar.voxel_size_m
-            ),
-        ));
-    }
+    crate::limits::check_voxel_size(&sidecar_path, "voxel_size_m", sidecar.voxel_size_m)?;
     let thresholds = match (
         thresholds,
         sidecar.tissue_threshold,
@@ -148,6 +139,20 @@ pub fn read(dir: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
             "no .png/.tif/.tiff/.bmp files in the folder",
         ));
     }
+    // The whole stack (up to 16-bit values, plus one label byte per voxel) must fit in
+    // the memory budget before any slice is decoded; the first slice's header says its size.
+    let (w0, h0) = image::ImageReader::open(&files[0])
+        .and_then(|r| r.with_guessed_format())
+        .map_err(|e| DeformError::io(&files[0], e))?
+        .into_dimensions()
+        .map_err(|e| DeformError::bad_file(&files[0], "image", e.to_string()))?;
+    crate::limits::MemoryBudget::default().check(
+        dir,
+        "slices",
+        &format!("{} slices of {w0} × {h0} px", files.len()),
+        crate::limits::product(&[w0 as usize, h0 as usize, files.len()]),
+        3,
+    )?;
     let decoded: Vec<(u32, u32, Slice)> =
         files.par_iter().map(|f| decode(f)).collect::<Result<_>>()?;
     let (w, h) = (decoded[0].0, decoded[0].1);

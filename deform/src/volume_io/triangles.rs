@@ -6,7 +6,12 @@
 //! Coordinates are multiplied by `unit_m` (1e-3 for files in millimetres).
 
 use crate::error::{DeformError, Result};
+use crate::limits::MemoryBudget;
 use std::collections::HashMap;
+
+/// Largest coordinate magnitude accepted, metres: an ear or a bat's head is centimetres
+/// across; a vertex beyond this is a corrupt file or a wrong unit.
+pub const MAX_COORDINATE_M: f64 = 10.0;
 use std::path::Path;
 
 /// An indexed triangle surface, metres.
@@ -77,6 +82,23 @@ fn from_soup(path: &Path, soup: Vec<[[f64; 3]; 3]>, unit: f64) -> Result<Triangl
                     "non-finite vertex coordinate",
                 ));
             }
+            if let Some(c) = v.iter().find(|c| (*c * unit).abs() > MAX_COORDINATE_M) {
+                let unit_name = if unit == 1e-3 {
+                    "mm".to_string()
+                } else {
+                    format!("{unit} m")
+                };
+                return Err(DeformError::bad_file(
+                    path,
+                    format!("triangle {t}"),
+                    format!(
+                        "vertex coordinate {c} (unit {unit_name}) is {:.3e} m from the origin, \
+                         beyond the {MAX_COORDINATE_M} m an ear or head surface can reach \
+                         (corrupt file or wrong unit?)",
+                        (c * unit).abs()
+                    ),
+                ));
+            }
             let key = v.map(|c| (c + 0.0).to_bits());
             ids[k] = *index.entry(key).or_insert_with(|| {
                 mesh.vertices.push(v.map(|c| c * unit));
@@ -90,16 +112,23 @@ fn from_soup(path: &Path, soup: Vec<[[f64; 3]; 3]>, unit: f64) -> Result<Triangl
     Ok(mesh)
 }
 
-/// Reads an STL or PLY file (by extension).
+/// Reads an STL or PLY file (by extension). The file must be a regular file within the
+/// default [`MemoryBudget`]; PLY element counts are checked against the file's length.
 pub fn read_mesh(path: &Path, unit_m: f64) -> Result<TriangleMesh> {
-    let bytes = std::fs::read(path).map_err(|e| DeformError::io(path, e))?;
+    let bytes = crate::limits::read_bytes(path, MemoryBudget::default())?;
+    parse_mesh(path, &bytes, unit_m)
+}
+
+/// Parses STL or PLY bytes; `path` names the source in errors and gives the format
+/// by its extension.
+pub fn parse_mesh(path: &Path, bytes: &[u8], unit_m: f64) -> Result<TriangleMesh> {
     let ext = path
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default();
     let mesh = match ext.as_str() {
-        "stl" => read_stl(path, &bytes, unit_m)?,
-        "ply" => read_ply(path, &bytes, unit_m)?,
+        "stl" => read_stl(path, bytes, unit_m)?,
+        "ply" => read_ply(path, bytes, unit_m)?,
         _ => {
             return Err(DeformError::bad_file(
                 path,
@@ -357,6 +386,50 @@ fn read_ply(path: &Path, bytes: &[u8], unit: f64) -> Result<TriangleMesh> {
         }
     }
     let format = format.ok_or_else(|| bad("format", "missing `format` line".into()))?;
+    // Every element costs at least its fixed-size scalars (binary) or one byte per
+    // property (ASCII): counts that the body cannot hold are refused before the walk.
+    let body_len = (bytes.len() - body.min(bytes.len())) as u128;
+    let mut need: u128 = 0;
+    for e in &elements {
+        if e.count > 0 && e.properties.is_empty() {
+            return Err(bad(
+                "element",
+                format!(
+                    "element `{}` has {} items but no properties",
+                    e.name, e.count
+                ),
+            ));
+        }
+        let per: u128 = if format == "ascii" {
+            e.properties.len() as u128
+        } else {
+            e.properties
+                .iter()
+                .map(|p| match p {
+                    Property::Scalar(_, t) => t.size() as u128,
+                    Property::List(_, c, _) => c.size() as u128,
+                })
+                .sum()
+        };
+        need = need.saturating_add(per.saturating_mul(e.count as u128));
+        if need > body_len {
+            return Err(bad(
+                "element",
+                format!(
+                    "element `{}` count {} needs at least {need} bytes, the body has {body_len} (corrupt header?)",
+                    e.name, e.count
+                ),
+            ));
+        }
+        let item = if e.name == "vertex" { 24 } else { 48 };
+        MemoryBudget::default().check(
+            path,
+            &format!("element {}", e.name),
+            &format!("{} items", e.count),
+            e.count as u128,
+            item,
+        )?;
+    }
     // One walk over the elements for every encoding; only reading a scalar differs.
     let (vertices, faces) = match format.as_str() {
         "ascii" => {

@@ -64,14 +64,36 @@ pub fn voxelize(mesh: &TriangleMesh, h: f64) -> Result<Volume> {
             mesh.vertices[b]
         )));
     }
-    let (lo, hi) = mesh.bounding_box();
-    let dims = [0, 1, 2].map(|d| ((hi[d] - lo[d]) / h).ceil() as usize + 2);
-    let voxels: f64 = dims.iter().map(|&n| n as f64).product();
-    if voxels > 4e9 {
+    if !(h.is_finite() && h > 0.0) {
         return Err(DeformError::Invalid(format!(
-            "voxel grid {dims:?} too large ({voxels:.3e} voxels)"
+            "voxel size {h} m: expected a positive length"
         )));
     }
+    let (lo, hi) = mesh.bounding_box();
+    // The grid size in floating point first: a far vertex (or a tiny voxel) must give
+    // an error, never a wrapped usize.
+    let cells = [0, 1, 2].map(|d| ((hi[d] - lo[d]) / h).ceil() + 2.0);
+    let voxels: f64 = cells.iter().product();
+    let budget = crate::limits::MemoryBudget::default();
+    // One label byte per voxel plus a triangle bin (24 bytes) per (y, z) column.
+    let bytes = voxels + 24.0 * cells[1] * cells[2];
+    if !(cells.iter().all(|c| c.is_finite()) && voxels <= 4e9 && bytes <= budget.bytes as f64) {
+        let extent: Vec<f64> = (0..3).map(|d| hi[d] - lo[d]).collect();
+        return Err(DeformError::Invalid(format!(
+            "voxel grid of {:.3e} × {:.3e} × {:.3e} voxels ({voxels:.3e} voxels, {}) for an \
+             extent of {:.3e} × {:.3e} × {:.3e} m at voxel size {h} m: more than 4e9 voxels or \
+             the memory budget of {}; check the voxel size and the mesh unit",
+            cells[0],
+            cells[1],
+            cells[2],
+            crate::limits::human_bytes(bytes),
+            extent[0],
+            extent[1],
+            extent[2],
+            crate::limits::human_bytes(budget.bytes as f64)
+        )));
+    }
+    let dims = cells.map(|c| c as usize);
     let origin = [0, 1, 2].map(|d| lo[d] - h);
     let mut volume = Volume::new(dims, h, origin)?;
     let [nx, ny, nz] = dims;
