@@ -78,6 +78,7 @@ fn main() {
     #[cfg(unix)]
     default_sigpipe();
     let cli = Cli::parse();
+    pipeline::lock::install_interrupt_handler();
     let result = match cli.command {
         Command::Demo(args) => cmd::demo::run(args),
         Command::Cycle(args) => cmd::cycle::run(args),

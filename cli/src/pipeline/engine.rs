@@ -194,7 +194,14 @@ pub struct RunReport {
 }
 
 /// Runs the tasks of `plan` in `shard`, skipping finished ones.
+/// Holds the output folder's lock for the shard (`super::lock`): a second run of the
+/// same cycle or shard refuses, naming the process that holds it.
 pub fn run(job: &Job, plan: &Plan, shard: Shard, progress: &Progress) -> Result<RunReport> {
+    let _lock = super::lock::FolderLock::acquire(
+        &job.out,
+        &super::lock::lock_name(Some((shard.index, shard.count))),
+    )?;
+    let _active = super::lock::Active::new(job.cycles.iter().map(|c| c.out.clone()).collect());
     let mut report = RunReport::default();
     let ppw = job.acoustics.nodes_per_wavelength();
     if let Some(w) = super::acoustic::resolution_warning(ppw, &job.acoustics.boundary) {

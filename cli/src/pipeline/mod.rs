@@ -21,6 +21,9 @@ pub mod config;
 pub mod engine;
 pub mod estimate;
 pub mod fitting;
+#[cfg(test)]
+mod fuzz_tests;
 pub mod inputs;
+pub mod lock;
 pub mod progress;
 pub mod store;

@@ -92,7 +92,7 @@ fn from_soup(path: &Path, soup: Vec<[[f64; 3]; 3]>, unit: f64) -> Result<Triangl
                     path,
                     format!("triangle {t}"),
                     format!(
-                        "vertex coordinate {c} (unit {unit_name}) is {:.3e} m from the origin, \
+                        "vertex coordinate {c:e} (unit {unit_name}) is {:.3e} m from the origin, \
                          beyond the {MAX_COORDINATE_M} m an ear or head surface can reach \
                          (corrupt file or wrong unit?)",
                         (c * unit).abs()

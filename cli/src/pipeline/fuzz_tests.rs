@@ -1,0 +1,129 @@
+//! Property tests of the CLI's own parsers (issue 17): `cycle.toml`/`batch.toml` and
+//! the correspondence CSV. Any input gives a value or an error naming the file — never
+//! a panic. Mutations of valid files plus hostile values; `PINNA_FUZZ_CASES` sets the
+//! number of cases (default 64).
+
+use super::config::{check_acoustics, check_fit, BatchFile, CycleFile};
+use proptest::prelude::*;
+use std::path::Path;
+
+fn config() -> ProptestConfig {
+    ProptestConfig {
+        cases: std::env::var("PINNA_FUZZ_CASES")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(64),
+        max_shrink_iters: 256,
+        ..ProptestConfig::default()
+    }
+}
+
+fn mutate(seed: &[u8], edits: &[(u8, usize, u8)]) -> Vec<u8> {
+    let mut b = seed.to_vec();
+    for &(kind, pos, byte) in edits {
+        let at = if b.is_empty() { 0 } else { pos % (b.len() + 1) };
+        match kind {
+            0 if at < b.len() => b[at] = byte,
+            1 => b.insert(at, byte),
+            2 if at < b.len() => {
+                b.remove(at);
+            }
+            3 => b.truncate(at),
+            _ => {}
+        }
+    }
+    b
+}
+
+fn number_text() -> impl Strategy<Value = String> {
+    prop_oneof![
+        any::<f64>().prop_map(|v| format!("{v:?}")),
+        any::<i64>().prop_map(|v| v.to_string()),
+        Just("1e-6".to_string()),
+        Just("-1e308".to_string()),
+        Just("nan".to_string()),
+        Just("inf".to_string()),
+        Just("\"auto\"".to_string()),
+        Just("[]".to_string()),
+    ]
+}
+
+const SEED: &str = r#"[input]
+ct = "ph/ct.h5"
+calibration = "ph/calibration.json"
+observations = "ph/observations.csv"
+correspondence = "ph/correspondence.csv"
+ear_canal_mm = [0.0, 0.0, 2.0]
+
+[fit]
+theta = "auto"
+reference_frame = 0
+antitragus_top_mm = 5.0
+theta_range = [1e-3, 1e6]
+
+[acoustics]
+frequencies_khz = [60, 80]
+nodes_per_wavelength = 4
+direction_step_deg = 30
+margin_mm = 2.0
+
+[output]
+dir = "out"
+"#;
+
+proptest! {
+    #![proptest_config(config())]
+
+    #[test]
+    fn cycle_toml_gives_a_value_or_an_error(
+        edits in prop::collection::vec((0u8..4, any::<usize>(), any::<u8>()), 0..8),
+        values in prop::collection::vec(number_text(), 6),
+    ) {
+        let text = SEED
+            .replace("= 0\n", &format!("= {}\n", values[0]))
+            .replace("5.0", &values[1])
+            .replace("[60, 80]", &format!("[{}, {}]", values[2], values[3]))
+            .replace("= 30", &format!("= {}", values[4]))
+            .replace("2.0\n", &format!("{}\n", values[5]));
+        let bytes = mutate(text.as_bytes(), &edits);
+        let p = Path::new("cycle.toml");
+        if let Ok(s) = deform::limits::decode_text(&bytes, p) {
+            if let Ok(f) = toml::from_str::<CycleFile>(&s) {
+                let _ = check_fit(&f.fit, p);
+                if let Ok(a) = check_acoustics(&f.acoustics, p) {
+                    prop_assert!(a.direction_step_deg >= super::config::MIN_DIRECTION_STEP_DEG);
+                    prop_assert!(a.frequencies_hz.iter().all(|f| f.is_finite() && *f > 0.0));
+                }
+            }
+            let _ = toml::from_str::<BatchFile>(&s);
+        }
+    }
+
+    #[test]
+    fn correspondence_csv_gives_a_value_or_an_error(
+        edits in prop::collection::vec((0u8..4, any::<usize>(), any::<u8>()), 0..8),
+        ids in prop::collection::vec((number_text(), "[a-z0-9_]{0,4}"), 0..6),
+        bom in any::<bool>(),
+        landmarks in 0usize..8,
+    ) {
+        let mut text = String::from("ct_id,observed_id\n0,a\n1,b\n2,c\n");
+        for (ct, obs) in &ids {
+            text.push_str(&format!("{ct},{obs}\n"));
+        }
+        let mut bytes = if bom { vec![0xEF, 0xBB, 0xBF] } else { Vec::new() };
+        bytes.extend(mutate(text.as_bytes(), &edits));
+        let dir = std::env::temp_dir().join(format!("pinna-fuzz-corr-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("correspondence.csv");
+        std::fs::write(&p, &bytes).unwrap();
+        if let Ok(map) = super::inputs::read_correspondence(&p, landmarks) {
+            prop_assert!(!map.is_empty());
+            prop_assert!(map.values().all(|&ct| ct < landmarks));
+            let mut cts: Vec<usize> = map.values().copied().collect();
+            cts.sort_unstable();
+            let n = cts.len();
+            cts.dedup();
+            prop_assert_eq!(n, cts.len(), "one CT id mapped twice");
+        }
+    }
+}

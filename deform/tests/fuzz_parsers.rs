@@ -1,0 +1,538 @@
+//! Property tests of every file parser of `deform` (issue 17): for any input, a value or
+//! an error naming the file — never a panic, never an allocation beyond the budget.
+//!
+//! Each parser is fed (a) byte-level mutations (flip, insert, delete, truncate,
+//! duplicate) of valid seed files and (b) structure-level variations (header fields,
+//! counts, shapes, attribute values drawn from hostile ranges). Readers run with a
+//! 64 MB budget, so an input that declares more must be refused before allocating.
+//!
+//! Cases per property: `PINNA_FUZZ_CASES` (default 64, so the whole file runs in a few
+//! seconds in CI); a long run: `PINNA_FUZZ_CASES=200000 cargo test -p deform --release
+//! --test fuzz_parsers`. Failures proptest finds are saved under `proptest-regressions/`
+//! and replayed first on every run.
+
+use deform::limits::MemoryBudget;
+use deform::volume_io::{hdf5_volume, nrrd, triangles, voxelize};
+use proptest::prelude::*;
+use std::path::{Path, PathBuf};
+
+const BUDGET: MemoryBudget = MemoryBudget { bytes: 64_000_000 };
+
+fn cases() -> u32 {
+    std::env::var("PINNA_FUZZ_CASES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(64)
+}
+
+fn config() -> ProptestConfig {
+    ProptestConfig {
+        cases: cases(),
+        // Shrinking long byte strings is slow and the failure is saved anyway.
+        max_shrink_iters: 256,
+        ..ProptestConfig::default()
+    }
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pinna-fuzz-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// One byte-level edit: (kind, position, byte).
+fn edits() -> impl Strategy<Value = Vec<(u8, usize, u8)>> {
+    prop::collection::vec((0u8..5, any::<usize>(), any::<u8>()), 0..8)
+}
+
+fn mutate(seed: &[u8], edits: &[(u8, usize, u8)]) -> Vec<u8> {
+    let mut b = seed.to_vec();
+    for &(kind, pos, byte) in edits {
+        let at = if b.is_empty() { 0 } else { pos % (b.len() + 1) };
+        match kind {
+            0 if at < b.len() => b[at] = byte,
+            1 => b.insert(at, byte),
+            2 if at < b.len() => {
+                b.remove(at);
+            }
+            3 => b.truncate(at),
+            4 => {
+                // Duplicate a run: repeated header lines, doubled records.
+                let end = (at + 1 + byte as usize).min(b.len());
+                let run = b[at..end].to_vec();
+                b.splice(at..at, run);
+            }
+            _ => {}
+        }
+    }
+    b
+}
+
+/// Hostile numbers as text.
+fn number_text() -> impl Strategy<Value = String> {
+    prop_oneof![
+        any::<f64>().prop_map(|v| format!("{v}")),
+        any::<i64>().prop_map(|v| format!("{v}")),
+        Just("-1e308".to_string()),
+        Just("1e309".to_string()),
+        Just("nan".to_string()),
+        Just("inf".to_string()),
+        Just("18446744073709551616".to_string()),
+        Just("0".to_string()),
+        Just("".to_string()),
+    ]
+}
+
+// ---------------------------------------------------------------- STL / PLY
+
+fn cube_ply_ascii() -> Vec<u8> {
+    let mut s = String::from(
+        "ply\nformat ascii 1.0\nelement vertex 8\nproperty float x\nproperty float y\nproperty float z\nelement face 12\nproperty list uchar int vertex_indices\nend_header\n",
+    );
+    for k in 0..2 {
+        for j in 0..2 {
+            for i in 0..2 {
+                s.push_str(&format!("{} {} {}\n", i * 2, j * 2, k * 2));
+            }
+        }
+    }
+    for q in [
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+    ] {
+        s.push_str(&format!(
+            "3 {} {} {}\n3 {} {} {}\n",
+            q[0], q[1], q[2], q[0], q[2], q[3]
+        ));
+    }
+    s.into_bytes()
+}
+
+fn cube_mesh() -> triangles::TriangleMesh {
+    triangles::parse_mesh(Path::new("seed.ply"), &cube_ply_ascii(), 1e-3).unwrap()
+}
+
+fn cube_stl_binary() -> Vec<u8> {
+    let d = scratch("seed-stl");
+    let p = d.join("cube.stl");
+    triangles::write_stl(&p, &cube_mesh(), 1e-3).unwrap();
+    std::fs::read(p).unwrap()
+}
+
+fn cube_stl_ascii() -> Vec<u8> {
+    let m = cube_mesh();
+    let mut s = String::from("solid cube\n");
+    for t in &m.triangles {
+        s.push_str(" facet normal 0 0 0\n  outer loop\n");
+        for &i in t {
+            let v = m.vertices[i].map(|c| c * 1e3);
+            s.push_str(&format!("   vertex {} {} {}\n", v[0], v[1], v[2]));
+        }
+        s.push_str("  endloop\n endfacet\n");
+    }
+    s.push_str("endsolid cube\n");
+    s.into_bytes()
+}
+
+/// A parsed mesh must also voxelise without a panic (on a grid of at most ~64³).
+fn voxelise_small(mesh: &triangles::TriangleMesh) {
+    let (lo, hi) = mesh.bounding_box();
+    let size = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
+    let h = if size.is_finite() && size > 0.0 {
+        size / 60.0
+    } else {
+        1e-4
+    };
+    let _ = voxelize::voxelize(mesh, h);
+}
+
+fn check_mesh(name: &str, bytes: &[u8]) {
+    if let Ok(mesh) = triangles::parse_mesh(Path::new(name), bytes, 1e-3) {
+        for v in &mesh.vertices {
+            assert!(v
+                .iter()
+                .all(|c| c.is_finite() && c.abs() <= triangles::MAX_COORDINATE_M));
+        }
+        for t in &mesh.triangles {
+            assert!(t.iter().all(|&i| i < mesh.vertices.len()));
+        }
+        voxelise_small(&mesh);
+    }
+}
+
+proptest! {
+    #![proptest_config(config())]
+
+    #[test]
+    fn ply_mutations_give_a_value_or_an_error(e in edits()) {
+        check_mesh("m.ply", &mutate(&cube_ply_ascii(), &e));
+    }
+
+    #[test]
+    fn ply_hostile_headers_give_a_value_or_an_error(
+        nv in number_text(), nf in number_text(), x in number_text(),
+        binary in any::<bool>(), body in prop::collection::vec(any::<u8>(), 0..300),
+    ) {
+        let fmt = if binary { "binary_little_endian" } else { "ascii" };
+        let mut b = format!(
+            "ply\nformat {fmt} 1.0\nelement vertex {nv}\nproperty double x\nproperty double y\nproperty double z\nelement face {nf}\nproperty list uint uint vertex_indices\nend_header\n"
+        ).into_bytes();
+        if binary {
+            b.extend_from_slice(&body);
+        } else {
+            b.extend_from_slice(format!("{x} 0 0\n0 {x} 0\n0 0 {x}\n3 0 1 2\n").as_bytes());
+        }
+        check_mesh("m.ply", &b);
+    }
+
+    #[test]
+    fn stl_mutations_give_a_value_or_an_error(e in edits(), ascii in any::<bool>()) {
+        let seed = if ascii { cube_stl_ascii() } else { cube_stl_binary() };
+        check_mesh("m.stl", &mutate(&seed, &e));
+    }
+
+    #[test]
+    fn voxelize_takes_any_coordinates(
+        far in prop_oneof![any::<f64>(), Just(-1e308), Just(1e300), Just(f64::MIN_POSITIVE)],
+        h in prop_oneof![any::<f64>(), Just(4e-4), Just(1e-300)],
+    ) {
+        let mut m = cube_mesh();
+        m.vertices[0][0] = far;
+        let _ = voxelize::voxelize(&m, h);
+    }
+}
+
+// ---------------------------------------------------------------- NRRD
+
+fn nrrd_seed() -> Vec<u8> {
+    let mut b = b"NRRD0004\ntype: uchar\ndimension: 3\nsizes: 3 2 2\nspacings: 0.1 0.1 0.1\nencoding: raw\n\n".to_vec();
+    b.extend_from_slice(&[0, 1, 1, 0, 2, 1, 1, 1, 0, 0, 1, 0]);
+    b
+}
+
+fn read_nrrd(dir: &Path, bytes: &[u8]) {
+    let p = dir.join("v.nrrd");
+    std::fs::write(&p, bytes).unwrap();
+    if let Ok(v) = nrrd::read_with_budget(&p, None, BUDGET) {
+        assert_eq!(v.labels.len(), v.dims.iter().product::<usize>());
+    }
+}
+
+proptest! {
+    #![proptest_config(config())]
+
+    #[test]
+    fn nrrd_mutations_give_a_value_or_an_error(e in edits()) {
+        read_nrrd(&scratch("nrrd-m"), &mutate(&nrrd_seed(), &e));
+    }
+
+    #[test]
+    fn nrrd_hostile_headers_give_a_value_or_an_error(
+        sizes in prop::collection::vec(prop_oneof![any::<u64>().prop_map(|v| v.to_string()), number_text()], 0..5),
+        spacing in number_text(),
+        ty in prop::sample::select(vec!["uchar", "ushort", "float", "int"]),
+        enc in prop::sample::select(vec!["raw", "gzip", "ascii"]),
+        data_file in prop::sample::select(vec!["", "/dev/zero", "/dev/urandom", ".", "missing.raw", "/proc/self/mem"]),
+        body in prop::collection::vec(any::<u8>(), 0..200),
+    ) {
+        let mut h = format!(
+            "NRRD0004\ntype: {ty}\ndimension: 3\nsizes: {}\nspacings: {spacing} {spacing} {spacing}\nencoding: {enc}\n",
+            sizes.join(" ")
+        );
+        if !data_file.is_empty() {
+            h.push_str(&format!("data file: {data_file}\n"));
+        }
+        h.push('\n');
+        let mut b = h.into_bytes();
+        b.extend_from_slice(&body);
+        read_nrrd(&scratch("nrrd-h"), &b);
+    }
+}
+
+// ---------------------------------------------------------------- HDF5
+
+fn write_h5(
+    path: &Path,
+    shape: &[usize],
+    u16_values: bool,
+    data: Option<&[u8]>,
+    voxel: &[f64],
+    origin: Option<&[f64]>,
+) -> hdf5::Result<()> {
+    let f = deform::hdf5_file::create(path)?;
+    let n = shape
+        .iter()
+        .try_fold(1usize, |p, &d| p.checked_mul(d))
+        .unwrap_or(usize::MAX);
+    let chunk: Vec<usize> = shape.iter().map(|&n| n.clamp(1, 4)).collect();
+    let ds = if u16_values {
+        let b = f.new_dataset::<u16>().shape(shape.to_vec());
+        if n > 64 {
+            b.chunk(chunk).create("volume")?
+        } else {
+            b.create("volume")?
+        }
+    } else {
+        let b = f.new_dataset::<u8>().shape(shape.to_vec());
+        if n > 64 {
+            b.chunk(chunk).create("volume")?
+        } else {
+            b.create("volume")?
+        }
+    };
+    if let (Some(d), false) = (data, u16_values) {
+        if d.len() == n {
+            ds.write_raw(d)?;
+        }
+    }
+    ds.new_attr::<f64>()
+        .shape(voxel.len())
+        .create("voxel_size_m")?
+        .write_raw(voxel)?;
+    if let Some(o) = origin {
+        ds.new_attr::<f64>()
+            .shape(o.len())
+            .create("origin_m")?
+            .write_raw(o)?;
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(config())]
+
+    /// Shapes up to 2³⁰ per axis (a few bytes on disk, chunked and never written) and
+    /// hostile attributes: refused before reading, or read.
+    #[test]
+    fn hdf5_volume_shapes_and_attributes_give_a_value_or_an_error(
+        shape in prop::collection::vec(prop_oneof![1usize..5, 1usize..(1 << 30)], 0..5),
+        u16_values in any::<bool>(),
+        labels in prop::collection::vec(0u8..4, 0..64),
+        voxel in prop::collection::vec(prop_oneof![any::<f64>(), Just(1e-4), Just(0.3)], 0..4),
+        origin in prop::option::of(prop::collection::vec(any::<f64>(), 0..4)),
+    ) {
+        let d = scratch("h5");
+        let p = d.join("v.h5");
+        let _ = std::fs::remove_file(&p);
+        // The hdf5 crate itself overflows on shapes whose product exceeds 2⁶⁴ when
+        // creating them; such files are not made here.
+        prop_assume!(shape.iter().try_fold(1u64, |a, &d| a.checked_mul(d as u64)).is_some());
+        if write_h5(&p, &shape, u16_values, Some(&labels), &voxel, origin.as_deref()).is_ok() {
+            if let Ok(v) = hdf5_volume::read_with_budget(&p, None, BUDGET) {
+                assert_eq!(v.labels.len(), v.dims.iter().product::<usize>());
+            }
+        }
+    }
+}
+
+// ---------------------------------------------------------------- text: CSV, JSON
+
+fn calibration_seed() -> String {
+    r#"{"image_size": [1280, 1024],
+ "left": {"K": [[1500, 0, 640], [0, 1500, 512], [0, 0, 1]], "dist": [0, 0, 0, 0, 0]},
+ "right": {"K": [[1500, 0, 640], [0, 1500, 512], [0, 0, 1]], "dist": [0, 0, 0, 0, 0]},
+ "R": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "T": [-0.05, 0, 0]}"#
+        .to_string()
+}
+
+proptest! {
+    #![proptest_config(config())]
+
+    #[test]
+    fn observations_csv_gives_a_value_or_an_error(
+        e in edits(), bom in any::<bool>(),
+        cells in prop::collection::vec(number_text(), 6),
+    ) {
+        let mut text = String::from("frame,id,xl,yl,xr,yr\n0,a,1,2,3,4\n");
+        text.push_str(&cells.join(","));
+        text.push('\n');
+        let mut bytes = if bom { vec![0xEF, 0xBB, 0xBF] } else { Vec::new() };
+        bytes.extend(mutate(text.as_bytes(), &e));
+        let p = Path::new("obs.csv");
+        if let Ok(s) = deform::limits::decode_text(&bytes, p) {
+            if let Ok(rows) = deform::stereo::parse_frame_pixel_pairs(&s, p) {
+                for r in rows {
+                    prop_assert!(r.pair.left.iter().chain(&r.pair.right).all(|v| v.is_finite()));
+                }
+            }
+            let _ = deform::stereo::parse_pixel_pairs(&s, p);
+        }
+    }
+
+    #[test]
+    fn calibration_json_gives_a_value_or_an_error(
+        e in edits(), t in number_text(), size in number_text(),
+    ) {
+        let text = calibration_seed()
+            .replace("-0.05", &t)
+            .replace("1280", &size);
+        let bytes = mutate(text.as_bytes(), &e);
+        let p = Path::new("cal.json");
+        if let Ok(s) = deform::limits::decode_text(&bytes, p) {
+            if let Ok(cal) = serde_json::from_str::<deform::stereo::Calibration>(&s) {
+                if cal.check(p).is_ok() {
+                    let _ = cal.check_pixel("left", [640.0, 512.0]);
+                    let _ = deform::stereo::StereoRig::new(cal);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn slice_sidecar_json_gives_a_value_or_an_error(e in edits(), h in number_text()) {
+        let text = format!(r#"{{"voxel_size_m": {h}, "labels": true}}"#);
+        let bytes = mutate(text.as_bytes(), &e);
+        if let Ok(s) = std::str::from_utf8(&bytes) {
+            if let Ok(sc) = serde_json::from_str::<deform::volume_io::slices::Sidecar>(s) {
+                let _ = deform::limits::check_voxel_size(Path::new("volume.json"), "voxel_size_m", sc.voxel_size_m);
+            }
+        }
+    }
+}
+
+/// The hand-made hostile cases of issue 17, replayed as a corpus: each must be refused
+/// with a message naming the file and the field, and quickly.
+#[test]
+fn issue17_corpus_is_refused_with_named_fields() {
+    let d = scratch("corpus");
+    let t0 = std::time::Instant::now();
+    // PLY vertex at −1e308 (the panic in voxelize.rs).
+    let ply =
+        String::from_utf8(cube_ply_ascii())
+            .unwrap()
+            .replacen("\n0 0 0\n", "\n-1e308 0 0\n", 1);
+    let e = triangles::parse_mesh(Path::new("cube.ply"), ply.as_bytes(), 1e-3)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("cube.ply") && e.contains("-1e308"), "{e}");
+    // The same vertex past the reader: voxelize refuses instead of indexing out of bounds.
+    let mut m = cube_mesh();
+    m.vertices[0] = [-1e305, 0.0, 0.0];
+    let e = voxelize::voxelize(&m, 4e-4).unwrap_err().to_string();
+    assert!(e.contains("voxel grid"), "{e}");
+    // PLY declaring 10¹⁸ vertices in a tiny file.
+    let ply = String::from_utf8(cube_ply_ascii())
+        .unwrap()
+        .replace("element vertex 8", "element vertex 1000000000000000000");
+    let e = triangles::parse_mesh(Path::new("big.ply"), ply.as_bytes(), 1e-3)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("big.ply") && e.contains("element"), "{e}");
+    // NRRD with data file /dev/urandom: refused as a device, not read forever.
+    let p = d.join("urandom.nrrd");
+    std::fs::write(
+        &p,
+        "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 4 4 4\nspacings: 0.1 0.1 0.1\nencoding: raw\ndata file: /dev/urandom\n\n",
+    )
+    .unwrap();
+    let e = nrrd::read_with_budget(&p, None, BUDGET)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("data file") && e.contains("character device"),
+        "{e}"
+    );
+    // NRRD declaring 10⁵ × 10⁵ × 10⁵ voxels.
+    let p = d.join("huge.nrrd");
+    std::fs::write(
+        &p,
+        "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 100000 100000 100000\nspacings: 0.1 0.1 0.1\nencoding: gzip\n\n",
+    )
+    .unwrap();
+    let e = nrrd::read_with_budget(&p, None, BUDGET)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("sizes") && e.contains("memory budget"), "{e}");
+    // NRRD spacing in metres-as-millimetres: 300 mm voxels.
+    let p = d.join("mm.nrrd");
+    let mut b = nrrd_seed();
+    let at = b.windows(4).position(|w| w == b"0.1 ").unwrap();
+    b.splice(at..at + 11, b"300 300 300".iter().copied());
+    std::fs::write(&p, &b).unwrap();
+    let e = nrrd::read_with_budget(&p, None, BUDGET)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("spacings") && e.contains("0.3 m"), "{e}");
+    // HDF5 /volume declaring 4096³ in a file of a few kB.
+    let p = d.join("big.h5");
+    write_h5(&p, &[4096, 4096, 4096], false, None, &[1e-4], None).unwrap();
+    assert!(std::fs::metadata(&p).unwrap().len() < 100_000);
+    let e = hdf5_volume::read_with_budget(&p, None, BUDGET)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("big.h5") && e.contains("/volume") && e.contains("[4096, 4096, 4096]"),
+        "{e}"
+    );
+    // HDF5 whose voxel_size_m holds millimetres.
+    let p = d.join("mm.h5");
+    write_h5(&p, &[2, 2, 2], false, Some(&[1; 8]), &[0.3], None).unwrap();
+    let e = hdf5_volume::read_with_budget(&p, None, BUDGET)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("voxel_size_m") && e.contains("millimetres") && e.contains("0.0003 m"),
+        "{e}"
+    );
+    // A FIFO as the volume: refused, not waited on.
+    #[cfg(unix)]
+    {
+        let fifo = d.join("pipe.nrrd");
+        let _ = std::fs::remove_file(&fifo);
+        let made = std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .map(|s| s.success())
+            .unwrap_or(false);
+        assert!(made, "mkfifo is needed for this case");
+        let e = nrrd::read_with_budget(&fifo, None, BUDGET)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("FIFO"), "{e}");
+    }
+    // Calibration with T in millimetres.
+    let text = calibration_seed().replace("-0.05", "-600");
+    let cal: deform::stereo::Calibration = serde_json::from_str(&text).unwrap();
+    let e = cal.check(Path::new("cal.json")).unwrap_err().to_string();
+    assert!(
+        e.contains("cal.json")
+            && e.contains("`T`")
+            && e.contains("millimetres")
+            && e.contains("0.6 m"),
+        "{e}"
+    );
+    // A pixel outside the image.
+    let cal: deform::stereo::Calibration = serde_json::from_str(&calibration_seed()).unwrap();
+    let rows =
+        deform::stereo::parse_pixel_pairs("id,xl,yl,xr,yr\na,5000,10,20,30\n", Path::new("p.csv"))
+            .unwrap();
+    let e = deform::stereo::check_pixels_in_image(
+        Path::new("p.csv"),
+        &cal,
+        rows.into_iter().map(|r| (None, r)),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("p.csv") && e.contains("landmark a") && e.contains("outside"),
+        "{e}"
+    );
+    // A byte-order mark is accepted.
+    let mut bom = vec![0xEF, 0xBB, 0xBF];
+    bom.extend_from_slice(b"frame,id,xl,yl,xr,yr\n0,a,1,2,3,4\n");
+    let text = deform::limits::decode_text(&bom, Path::new("o.csv")).unwrap();
+    assert_eq!(
+        deform::stereo::parse_frame_pixel_pairs(&text, Path::new("o.csv"))
+            .unwrap()
+            .len(),
+        1
+    );
+    assert!(
+        t0.elapsed().as_secs() < 20,
+        "the corpus must be refused quickly"
+    );
+}
