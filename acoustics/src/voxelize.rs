@@ -263,6 +263,15 @@ pub fn air_components(grid: &Grid) -> (Vec<usize>, usize) {
 
 /// Reads a binary STL file: triangles with vertices scaled by `scale` (e.g. 1e-3 for mm).
 pub fn read_binary_stl(path: &std::path::Path, scale: f64) -> Result<Vec<[[f64; 3]; 3]>> {
+    // A FIFO or a device would be read forever: regular files only.
+    let meta = std::fs::metadata(path)
+        .map_err(|e| AcousticsError::Mesh(format!("{}: {e}", path.display())))?;
+    if !meta.is_file() {
+        return Err(AcousticsError::Mesh(format!(
+            "{}: not a regular file (a folder, FIFO or device); expected a binary STL",
+            path.display()
+        )));
+    }
     let bytes = std::fs::read(path)
         .map_err(|e| AcousticsError::Mesh(format!("{}: {e}", path.display())))?;
     if bytes.len() < 84 {

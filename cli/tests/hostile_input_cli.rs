@@ -125,6 +125,7 @@ fn dry_run_refuses_what_the_run_would_refuse() {
     let twice = format!("{first_ct},not_{}", rows.len());
     rows.push(&twice);
     let corr_twice = dir.join("corr_twice.csv");
+    let ct_twice = format!("ct_id {first_ct}");
     std::fs::write(&corr_twice, rows.join("\n")).unwrap();
     // A symlink loop.
     let looped = dir.join("loop.h5");
@@ -185,7 +186,7 @@ fn dry_run_refuses_what_the_run_would_refuse() {
             "CT id mapped twice",
             vec![("correspondence.csv", &corr_twice)],
             ACOUSTICS.into(),
-            vec!["corr_twice.csv", &format!("ct_id {first_ct}"), "maps it to"],
+            vec!["corr_twice.csv", ct_twice.as_str(), "maps it to"],
         ),
     ];
     #[cfg(unix)]

@@ -37,10 +37,21 @@ pub struct Args {
 /// shape, and one solve's memory against the budget. A run that passes it fails only
 /// on I/O or numerical grounds.
 pub fn preflight(job: &Job) -> Result<()> {
+    preflight_checks(job, true)
+}
+
+/// The fit's share of [`preflight`] (`pinna fit`: no ear-canal point, no solves).
+pub fn preflight_fit(job: &Job) -> Result<()> {
+    preflight_checks(job, false)
+}
+
+fn preflight_checks(job: &Job, acoustics: bool) -> Result<()> {
     for c in &job.cycles {
         // Volume and dots only: the mesh is built when a fit runs.
         let (volume, landmarks) = inputs::read_ct(&c.ct)?;
-        inputs::check_ear_canal(&volume, c)?;
+        if acoustics {
+            inputs::check_ear_canal(&volume, c)?;
+        }
         let correspondence = inputs::read_correspondence(&c.correspondence, landmarks.len())?;
         let calibration = deform::stereo::Calibration::read(&c.calibration)?;
         let frames = inputs::check_observations(c, &calibration)?;
@@ -48,7 +59,9 @@ pub fn preflight(job: &Job) -> Result<()> {
         if let Some(t) = &c.truth {
             inputs::check_truth(t, &frames, volume.solid_corner_count())?;
         }
-        crate::pipeline::acoustic::check_solve_memory(&volume, c, &job.acoustics)?;
+        if acoustics {
+            crate::pipeline::acoustic::check_solve_memory(&volume, c, &job.acoustics)?;
+        }
     }
     Ok(())
 }

@@ -191,6 +191,11 @@ pub fn run(a: Args) -> Result<()> {
         cycles: vec![cycle],
         out: a.out.clone(),
     };
+    super::cycle::preflight_fit(&job).map_err(|e| {
+        anyhow::anyhow!(format!("{e:#}")
+            .replace("fit.reference_frame", "--reference-frame")
+            .replace("fit.antitragus_top_mm", "--antitragus-top-mm"))
+    })?;
     let mut plan = engine::plan(&job)?;
     plan.tasks.retain(|t| t.kind == TaskKind::Fit);
     let progress = Progress::new(a.quiet);

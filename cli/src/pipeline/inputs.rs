@@ -86,11 +86,15 @@ pub fn read_correspondence(path: &Path, ct_landmarks: usize) -> Result<HashMap<S
             )
         })?;
         if ct >= ct_landmarks {
+            // Found by the property test: no dots at all must not underflow the message.
+            let ids = match ct_landmarks {
+                0 => "none".to_string(),
+                n => format!("ids 0–{}", n - 1),
+            };
             bail!(
-                "{}: line {}: ct_id {ct}, but the CT volume has {ct_landmarks} landmark dots (ids 0–{})",
+                "{}: line {}: ct_id {ct}, but the CT volume has {ct_landmarks} landmark dots ({ids})",
                 path.display(),
                 i + 1,
-                ct_landmarks - 1
             );
         }
         if map.insert(obs.to_string(), ct).is_some() {
