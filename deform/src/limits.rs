@@ -284,8 +284,8 @@ pub fn check_voxel_size(path: &Path, field: &str, h_m: f64) -> Result<()> {
     Ok(())
 }
 
-/// Checks that `point` (metres) lies within one box size of the axis-aligned box of
-/// `points` (metres): a source or patch centre far outside the geometry it belongs to is
+/// Checks that `point` (metres) lies within twice the box size (at least 5 mm) of the
+/// axis-aligned box of `points` (metres): a source or patch centre far outside the geometry it belongs to is
 /// a wrong unit or a wrong frame. The message says how far, and when `point × 10⁻³`
 /// lies near the box, that millimetres were probably given. `Ok` without points.
 pub fn check_point_near(
@@ -310,12 +310,13 @@ pub fn check_point_near(
             .sum::<f64>()
             .sqrt()
     };
+    let reach = (2.0 * size).max(5e-3);
     let d = distance(point);
-    if d <= size.max(1e-3) {
+    if d <= reach {
         return Ok(());
     }
     let mm = point.map(|v| v * 1e-3);
-    let hint = if distance(mm) <= size.max(1e-3) {
+    let hint = if distance(mm) <= reach {
         format!(
             "; that looks like millimetres: did you mean {},{},{} (metres)?",
             short(mm[0]),
@@ -329,16 +330,7 @@ pub fn check_point_near(
         "({}, {}, {}) m lies {d:.3e} m from the geometry, whose box is \
          ({:.4}, {:.4}, {:.4})–({:.4}, {:.4}, {:.4}) m ({size:.3e} m across); expected a point \
          within {:.3e} m of it{hint}",
-        point[0],
-        point[1],
-        point[2],
-        lo[0],
-        lo[1],
-        lo[2],
-        hi[0],
-        hi[1],
-        hi[2],
-        size.max(1e-3)
+        point[0], point[1], point[2], lo[0], lo[1], lo[2], hi[0], hi[1], hi[2], reach
     ))
 }
 
