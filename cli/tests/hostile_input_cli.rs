@@ -85,6 +85,9 @@ fn expect_refusal(o: &Output, what: &str, needles: &[&str]) {
     }
 }
 
+/// One refusal case: (what, replaced phantom files, config sections, expected words).
+type Case<'a> = (&'a str, Vec<(&'a str, &'a Path)>, String, Vec<&'a str>);
+
 #[test]
 fn dry_run_refuses_what_the_run_would_refuse() {
     let dir = temp("dry");
@@ -133,7 +136,7 @@ fn dry_run_refuses_what_the_run_would_refuse() {
     std::os::unix::fs::symlink(&looped, &looped).unwrap();
 
     #[allow(unused_mut)]
-    let mut cases: Vec<(&str, Vec<(&str, &Path)>, String, Vec<&str>)> = vec![
+    let mut cases: Vec<Case> = vec![
         (
             "direction step 1e-6",
             vec![],
@@ -247,6 +250,7 @@ fn byte_order_marks_are_accepted_everywhere() {
     std::fs::write(&cfg, toml).unwrap();
     let o = dry_run(&cfg);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!dir.join("out").exists(), "--dry-run created the output folder");
     // The stereo command's pixel file too.
     let pixels = dir.join("pixels.csv");
     let text = std::fs::read_to_string(ph.join("observations.csv")).unwrap();

@@ -171,7 +171,7 @@ pub fn decode_text(bytes: &[u8], path: &Path) -> Result<String> {
         return utf8(rest, path, 3);
     }
     let utf16 = |rest: &[u8], big: bool| -> Result<String> {
-        if rest.len() % 2 != 0 {
+        if !rest.len().is_multiple_of(2) {
             return Err(DeformError::bad_file(
                 path,
                 "encoding",

@@ -28,6 +28,8 @@ fn cases() -> u32 {
 fn config() -> ProptestConfig {
     ProptestConfig {
         cases: cases(),
+        // The HDF5 property skips shapes the hdf5 crate cannot create (product ≥ 2⁶⁴).
+        max_global_rejects: cases().saturating_mul(4).saturating_add(1024),
         // Shrinking long byte strings is slow and the failure is saved anyway.
         max_shrink_iters: 256,
         ..ProptestConfig::default()

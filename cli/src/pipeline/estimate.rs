@@ -39,7 +39,8 @@ pub fn estimate(job: &Job, plan: &Plan) -> Result<Vec<CycleEstimate>> {
     let mut digests = Digests::default();
     for (ci, cycle) in job.cycles.iter().enumerate() {
         let keys = CycleKeys::new(job, cycle, &mut digests)?;
-        let store = TaskStore::open(&cycle.out)?;
+        // Read only: a dry run leaves no output folder behind.
+        let store = TaskStore::read_only(&cycle.out);
         let tasks: Vec<_> = plan.tasks.iter().filter(|t| t.cycle == ci).collect();
         let fits = tasks.iter().filter(|t| t.kind == TaskKind::Fit).count();
         let fits_pending = tasks

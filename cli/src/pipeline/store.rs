@@ -118,6 +118,13 @@ pub struct TaskStore {
 
 impl TaskStore {
     /// The store under `out/tasks` (created).
+    /// The store of `out` for reading only (`--dry-run`): nothing is created.
+    pub fn read_only(out: &Path) -> Self {
+        Self {
+            dir: out.join("tasks"),
+        }
+    }
+
     pub fn open(out: &Path) -> Result<Self> {
         let dir = out.join("tasks");
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
