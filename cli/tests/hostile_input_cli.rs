@@ -250,7 +250,10 @@ fn byte_order_marks_are_accepted_everywhere() {
     std::fs::write(&cfg, toml).unwrap();
     let o = dry_run(&cfg);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(!dir.join("out").exists(), "--dry-run created the output folder");
+    assert!(
+        !dir.join("out").exists(),
+        "--dry-run created the output folder"
+    );
     // The stereo command's pixel file too.
     let pixels = dir.join("pixels.csv");
     let text = std::fs::read_to_string(ph.join("observations.csv")).unwrap();
