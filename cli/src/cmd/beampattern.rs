@@ -74,14 +74,14 @@ pub struct Args {
     #[arg(long, default_value = "60e3:5e3:80e3")]
     pub freqs: String,
     /// Grid nodes per wavelength of each frequency: every frequency is solved on its own
-    /// grid of spacing λ_f/ppw. The default, 12, is the coarsest at which the cut-cell
-    /// boundary meets the BEM peer within 1 dB RMS (worst 0.46 dB) on the thin-walled
-    /// cavity and 0.5 dB on the spheres; on the 0.3 mm phantom pinna the beampattern
-    /// moves up to 0.88 dB against 18 nodes/λ (60–80 kHz; 18 against 24: 0.14 dB at
-    /// 70 kHz; BENCHMARKS.md). Below 12, or with
-    /// `--boundary staircase`, the JSON and stderr warn; no resolution is validated on ear
-    /// geometry yet, and the JSON (`resolution`) and stderr say so.
-    #[arg(long, default_value_t = 12.0)]
+    /// grid of spacing λ_f/ppw. The default, 21, is the coarsest that met the
+    /// self-convergence goal (≤ 0.5 dB RMS, mainlobe IoU ≥ 0.9, level within 3 % against a
+    /// finer grid) on the 0.3 mm phantom pinna at 60, 70 and 80 kHz with the cut boundary
+    /// (18 meets it at 70–80 kHz only; 12, which meets the BEM peer within 0.46 dB on the
+    /// thin-walled cavity, moves up to 0.88 dB on the phantom; BENCHMARKS.md). Below 21,
+    /// or with `--boundary staircase`, the JSON (`resolution`) and stderr say it is not
+    /// validated and give the error the convergence tables predict.
+    #[arg(long, default_value_t = 21.0)]
     pub ppw: f64,
     /// Direction grid step, degrees (azimuth −180..180, elevation −90..90).
     #[arg(long, default_value_t = 10.0)]

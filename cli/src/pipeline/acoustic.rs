@@ -234,17 +234,31 @@ pub fn shape_triangles(
 /// geometry: on the phantom pinna 12 nodes/λ moves up to 0.88 dB against 1.5× finer.
 pub const BEM_BAR_PPW: f64 = 12.0;
 
-/// Worst RMS dB of the 0.3 mm phantom pinna's pattern (instant 4, its source) against a
-/// finer grid, per nodes per wavelength: 8 vs 12 (70 kHz), 12 vs 18 (60, 70, 80 kHz),
-/// 16 vs 24 and 18 vs 24 (70 kHz) (BENCHMARKS.md, `scripts/bench_phantom_cutcell.sh`).
-const PHANTOM_RMS_DB: [(f64, f64); 4] = [(8.0, 1.02), (12.0, 0.88), (16.0, 0.56), (18.0, 0.14)];
+/// Worst RMS dB of the 0.3 mm phantom pinna's pattern (instant 4, its source) against
+/// 1.5× finer (or the finest run), per nodes per wavelength: 8 vs 12 (70 kHz), 12 vs 18
+/// (60, 70, 80 kHz), 16 vs 24 (70 kHz), 18 vs 27 (60, 70, 80 kHz), 21 vs 27 (60 kHz)
+/// (BENCHMARKS.md, `scripts/bench_phantom_cutcell.sh`).
+const PHANTOM_RMS_DB: [(f64, f64); 5] = [
+    (8.0, 1.02),
+    (12.0, 0.88),
+    (16.0, 0.56),
+    (18.0, 0.43),
+    (21.0, 0.28),
+];
+
+/// The coarsest resolution that met issue 14's self-convergence goal (≤ 0.5 dB RMS, −3 dB
+/// mainlobe IoU ≥ 0.9, peak level within 3 % against a finer grid) on the 0.3 mm phantom
+/// pinna at 60, 70 and 80 kHz; 18 nodes/λ meets it at 70 and 80 kHz and misses the IoU at
+/// 60 kHz (0.86).
+pub const PHANTOM_VALIDATED_PPW: f64 = 21.0;
 
 /// Worst RMS dB against the BEM peer on the thin-walled cavity, per nodes per
 /// wavelength (BENCHMARKS.md, `scripts/bench_shell_fem_bem.sh`).
 const CAVITY_RMS_DB: [(f64, f64); 4] = [(8.0, 1.38), (12.0, 0.46), (16.0, 0.24), (20.0, 0.17)];
 
 /// What the convergence tables say of a resolution: `{nodes_per_wavelength, boundary,
-/// validated_on_ear_geometry (false: no resolution is, yet), meets_bem_bar_on_thin_cavity,
+/// validated_on_ear_geometry (≥ [`PHANTOM_VALIDATED_PPW`] with the cut boundary),
+/// validated_nodes_per_wavelength, meets_bem_bar_on_thin_cavity,
 /// bem_bar_nodes_per_wavelength, predicted_rms_db_thin_cavity,
 /// measured_rms_db_phantom_vs_finer, note}` (a null prediction
 /// below the measured range).
@@ -260,16 +274,22 @@ pub fn resolution_check(ppw: f64, boundary: &str) -> serde_json::Value {
             .filter(|_| cut)
     };
     let meets = cut && ppw >= BEM_BAR_PPW - 1e-9;
+    let validated = cut && ppw >= PHANTOM_VALIDATED_PPW - 1e-9;
     let note = if !cut {
         "the staircase boundary is first order: accurate on spheres only, several dB off on ear geometry"
+    } else if validated {
+        "meets the self-convergence goal on the 0.3 mm phantom pinna at 60–80 kHz (≤ 0.28 dB against a finer grid, one instant and source; BENCHMARKS.md); the bat head and the BEM on ear geometry are not checked"
+    } else if ppw >= 18.0 - 1e-9 {
+        "meets the BEM bar on the thin-walled cavity and the self-convergence goal on the 0.3 mm phantom pinna at 70 and 80 kHz (≤ 0.17 dB against 27 nodes/λ); at 60 kHz 0.43 dB but mainlobe IoU 0.86 < 0.9 (21 nodes/λ meets it; BENCHMARKS.md)"
     } else if meets {
-        "meets the BEM bar on the thin-walled cavity; not validated on ear geometry: on the 0.3 mm phantom pinna the pattern moves up to 0.88 dB at 12, 0.56 dB at 16 and 0.14 dB at 18 nodes/λ against 1.5× finer (18 and 16: 70 kHz only; BENCHMARKS.md)"
+        "meets the BEM bar on the thin-walled cavity; not validated on ear geometry: on the 0.3 mm phantom pinna the pattern moves up to 0.88 dB at 12 and 0.56 dB at 16 nodes/λ against 1.5× finer (BENCHMARKS.md)"
     } else {
         "below the resolution that meets the BEM bar on the thin-walled cavity, and not validated on ear geometry"
     };
     serde_json::json!({
         "nodes_per_wavelength": ppw, "boundary": boundary,
-        "validated_on_ear_geometry": false,
+        "validated_on_ear_geometry": validated,
+        "validated_nodes_per_wavelength": PHANTOM_VALIDATED_PPW,
         "meets_bem_bar_on_thin_cavity": meets,
         "bem_bar_nodes_per_wavelength": BEM_BAR_PPW,
         "predicted_rms_db_thin_cavity": measured(&CAVITY_RMS_DB),
@@ -283,14 +303,49 @@ pub fn resolution_check(ppw: f64, boundary: &str) -> serde_json::Value {
 pub fn resolution_warning(ppw: f64, boundary: &str) -> Option<String> {
     let c = resolution_check(ppw, boundary);
     let note = c["note"].as_str().unwrap_or("");
-    if c["meets_bem_bar_on_thin_cavity"].as_bool() == Some(true) {
+    if c["validated_on_ear_geometry"].as_bool() == Some(true) {
         return Some(format!("note: {ppw} nodes/λ, cut boundary: {note}"));
     }
-    let predicted = c["predicted_rms_db_thin_cavity"].as_f64().map_or(
-        "more than 1.4 dB (not measured below 8 nodes/λ)".to_string(),
-        |e| format!("≈ {e:.2} dB RMS"),
-    );
+    let db = |key: &str| c[key].as_f64().map(|e| format!("≈ {e:.2} dB RMS"));
+    let phantom = db("measured_rms_db_phantom_vs_finer")
+        .unwrap_or_else(|| "more than 1 dB (not measured below 8 nodes/λ)".into());
+    let cavity = db("predicted_rms_db_thin_cavity")
+        .unwrap_or_else(|| "more than 1.4 dB (not measured below 8 nodes/λ)".into());
+    if boundary != "cut" {
+        return Some(format!(
+            "warning: {ppw} nodes/λ with the {boundary} boundary is not validated ({note}); the cut boundary is validated on ear geometry from {PHANTOM_VALIDATED_PPW} nodes/λ"
+        ));
+    }
     Some(format!(
-        "warning: {ppw} nodes/λ with the {boundary} boundary is not validated ({note}; the BEM bar is met by the cut boundary at ≥ {BEM_BAR_PPW} nodes/λ); predicted error against the BEM peer on the thin-walled cavity: {predicted}"
+        "warning: {ppw} nodes/λ is below the resolution validated on ear geometry ({PHANTOM_VALIDATED_PPW} nodes/λ with the cut boundary): {note}; error the convergence tables give at this resolution: phantom pinna against a finer grid {phantom}, thin-walled cavity against the BEM peer {cavity}"
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The check reads the convergence tables: validated from the phantom's resolution on,
+    /// with the cut boundary only; below it, the phantom's measured error at the nearest
+    /// resolution not above.
+    #[test]
+    fn resolution_check_follows_the_tables() {
+        let v = resolution_check(PHANTOM_VALIDATED_PPW, "cut");
+        assert_eq!(v["validated_on_ear_geometry"], true);
+        assert_eq!(
+            resolution_check(PHANTOM_VALIDATED_PPW, "staircase")["validated_on_ear_geometry"],
+            false
+        );
+        let c = resolution_check(14.0, "cut");
+        assert_eq!(c["validated_on_ear_geometry"], false);
+        assert_eq!(c["meets_bem_bar_on_thin_cavity"], true);
+        assert_eq!(c["measured_rms_db_phantom_vs_finer"], 0.88);
+        assert!(resolution_check(6.0, "cut")["measured_rms_db_phantom_vs_finer"].is_null());
+        assert!(resolution_warning(12.0, "cut")
+            .unwrap()
+            .starts_with("warning:"));
+        assert!(resolution_warning(21.0, "cut")
+            .unwrap()
+            .starts_with("note:"));
+    }
 }
