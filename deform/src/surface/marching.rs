@@ -166,6 +166,11 @@ fn refine_impl(surf: &mut TriSurface, volume: &Volume, sigma: f64, correct: bool
                 return;
             }
             let s = (f - 0.5) / g2;
+            // A step longer than a voxel (a nearly flat field, as far from thin walls
+            // at small σ) would leave the kernel's reach: keep the vertex.
+            if !(s.abs() * g2.sqrt() <= h) {
+                return;
+            }
             p = [p[0] - s * g[0], p[1] - s * g[1], p[2] - s * g[2]];
         }
         let mut cap = h;
