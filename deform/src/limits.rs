@@ -178,16 +178,7 @@ pub fn decode_text(bytes: &[u8], path: &Path) -> Result<String> {
                 "UTF-16 text with an odd number of bytes (truncated?)",
             ));
         }
-        let units: Vec<u16> = rest
-            .chunks_exact(2)
-            .map(|c| {
-                if big {
-                    u16::from_be_bytes([c[0], c[1]])
-                } else {
-                    u16::from_le_bytes([c[0], c[1]])
-                }
-            })
-            .collect();
+        let units = u16s(rest, big);
         String::from_utf16(&units).map_err(|_| {
             DeformError::bad_file(path, "encoding", "invalid UTF-16 (unpaired surrogate)")
         })
@@ -199,6 +190,20 @@ pub fn decode_text(bytes: &[u8], path: &Path) -> Result<String> {
         return utf16(rest, true);
     }
     utf8(bytes, path, 0)
+}
+
+/// The 16-bit words of `bytes` (pairs; an odd last byte is ignored), big- or little-endian.
+pub fn u16s(bytes: &[u8], big: bool) -> Vec<u16> {
+    bytes
+        .chunks_exact(2)
+        .map(|c| {
+            if big {
+                u16::from_be_bytes([c[0], c[1]])
+            } else {
+                u16::from_le_bytes([c[0], c[1]])
+            }
+        })
+        .collect()
 }
 
 fn utf8(bytes: &[u8], path: &Path, offset: usize) -> Result<String> {

@@ -281,16 +281,7 @@ pub fn read_with_budget(
     let labels = if width == 1 {
         super::labels_from_values(path, "data", &data[..n], thresholds)?
     } else {
-        let vals: Vec<u16> = data[..2 * n]
-            .chunks_exact(2)
-            .map(|c| {
-                if big {
-                    u16::from_be_bytes([c[0], c[1]])
-                } else {
-                    u16::from_le_bytes([c[0], c[1]])
-                }
-            })
-            .collect();
+        let vals = crate::limits::u16s(&data[..2 * n], big);
         if thresholds.is_none() {
             return Err(bad("tissue_threshold", "16-bit gray values need thresholds (key/value tissue_threshold:=, landmark_threshold:=)".into()));
         }
