@@ -495,8 +495,10 @@ def solve(verts, tris, k, x0, **kw):
 
 
 def solve_many(verts, tris, k, sources, coupling="bm", tol=1e-8, quad_regular=None,
-               quad_singular=None, log=None):
-    """As solve for several sources: one assembly, one GMRES per source."""
+               quad_singular=None, log=None, device="numba"):
+    """As solve for several sources: one assembly, one GMRES per source. `device` is
+    bempp-cl's device interface for the dense assembly: "numba" or "opencl" (the same
+    quadrature, other kernels; on a CPU OpenCL such as pocl ≈ 1.6× faster here)."""
     bempp = import_bempp()
     if quad_regular:
         bempp.GLOBAL_PARAMETERS.quadrature.regular = quad_regular
@@ -517,7 +519,7 @@ def solve_many(verts, tris, k, sources, coupling="bm", tol=1e-8, quad_regular=No
     if (dof_of_vertex < 0).any() or len(np.unique(dof_of_vertex)) != len(verts):
         die("P1 dofs do not map one-to-one onto the mesh vertices")
     hl = bempp.operators.boundary.helmholtz
-    A = hl.double_layer(space, space, space, k).weak_form().to_dense()
+    A = hl.double_layer(space, space, space, k, device_interface=device).weak_form().to_dense()
     A *= -1.0
     # P1 mass matrix ∫ φ_i φ_j ds (exact: area/12 · [[2,1,1],[1,2,1],[1,1,2]] per triangle),
     # computed here instead of bempp's sparse identity, which costs ≈ 7 s of numba JIT
@@ -530,7 +532,7 @@ def solve_many(verts, tris, k, sources, coupling="bm", tol=1e-8, quad_regular=No
         log(f"double layer assembled, {time.time() - t0:.1f} s")
     if coupling == "bm":
         beta = 1j / k
-        W = hl.hypersingular(space, space, space, k).weak_form().to_dense()
+        W = hl.hypersingular(space, space, space, k, device_interface=device).weak_form().to_dense()
         W *= beta
         A += W
         del W

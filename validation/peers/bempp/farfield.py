@@ -54,6 +54,29 @@ def decimate(verts, tris, target):
     return np.asarray(v, float), np.asarray(f, int)
 
 
+def remesh(verts, tris, target_len, iterations):
+    """Isotropic explicit remeshing (MeshLab's filter through pymeshlab: split, collapse,
+    flip, tangential smoothing, reprojection onto the input) to edges of about
+    `target_len`, with the surface distance checked against target_len / 10, so the
+    remeshed surface stays within that distance of the input. For surfaces whose triangles
+    are far smaller than a BEM needs (a marching surface at the CT voxel)."""
+    try:
+        import pymeshlab
+    except ImportError:
+        bemcore.die("--remesh needs the PyPI package pymeshlab "
+                    "(bash validation/peers/bempp/setup.sh --extras installs it)")
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=verts.astype(np.float64),
+                               face_matrix=tris.astype(np.int32)))
+    ms.meshing_isotropic_explicit_remeshing(
+        iterations=iterations, targetlen=pymeshlab.PureValue(target_len), featuredeg=180.0,
+        checksurfdist=True, maxsurfdist=pymeshlab.PureValue(target_len / 10.0))
+    m = ms.current_mesh()
+    ms.compute_selection_by_self_intersections_per_face()
+    n_self = int(ms.current_mesh().selected_face_number())
+    return np.asarray(m.vertex_matrix(), float), np.asarray(m.face_matrix(), int), n_self
+
+
 def clean(verts, tris):
     """Drops unreferenced vertices and degenerate triangles."""
     ok = (tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2]) & (tris[:, 0] != tris[:, 2])
@@ -77,6 +100,11 @@ def main():
     ap.add_argument("--decimate", type=int, default=None, help="reduce to about N triangles first")
     ap.add_argument("--max-edge", type=float, default=None,
                     help="after decimation, split edges longer than this (STL units) at their midpoints")
+    ap.add_argument("--remesh", type=float, default=None,
+                    help="isotropic remeshing to this edge length (STL units; pymeshlab) first")
+    ap.add_argument("--remesh-iterations", type=int, default=10)
+    ap.add_argument("--device", choices=["numba", "opencl"], default="numba",
+                    help="bempp-cl assembly backend (opencl: pyopencl + a CPU OpenCL such as pocl)")
     ap.add_argument("--refine", type=int, default=0, help="midpoint subdivisions after decimation")
     ap.add_argument("--coupling", choices=["bm", "none"], default="bm")
     ap.add_argument("--tol", type=float, default=1e-8, help="GMRES relative residual")
@@ -103,8 +131,15 @@ def main():
     t0 = time.time()
     verts, tris = bemcore.read_stl(a.stl)
     n_in = len(tris)
+    vol_in = bemcore.check_closed(verts, tris)["signed_volume"]
+    n_self = None
     if a.decimate:
         verts, tris = decimate(verts, tris, a.decimate)
+    if a.remesh:
+        verts, tris, n_self = remesh(verts, tris, a.remesh, a.remesh_iterations)
+        if n_self:
+            print(f"warning: the remeshed surface has {n_self} self-intersecting triangles",
+                  file=sys.stderr)
     verts, tris = clean(verts, tris)
     if a.max_edge:
         verts, tris = bemcore.split_long_edges(verts, tris, a.max_edge)
@@ -139,7 +174,8 @@ def main():
         log(f"{len(tris)} triangles, {len(verts)} unknowns, λ/h_max = {lam / el.max():.1f}, "
             f"sources {', '.join(f'{d * 1e3:.3f}' for d in dists)} mm from the surface")
         sols = bemcore.solve_many(verts_m, tris, k, x0s, coupling=a.coupling, tol=a.tol,
-                                  quad_regular=a.quad_regular, quad_singular=a.quad_singular, log=log)
+                                  quad_regular=a.quad_regular, quad_singular=a.quad_singular, log=log,
+                                  device=a.device)
         for si, ((u, info), x0, wn, dist) in enumerate(zip(sols, x0s, wns, dists)):
             t1 = time.time()
             ff = bemcore.far_field(verts_m, tris, u, k, x0, xhat)
@@ -149,7 +185,8 @@ def main():
                 "time_convention": "exp(-i omega t)",
                 "normalisation": "u(r x) ~ u_inf(x) exp(ikr)/r; free monopole u_inf = exp(-ik x.x0)/(4 pi)",
                 "stl": a.stl, "scale": a.scale, "stl_triangles": n_in, "decimate": a.decimate,
-                "max_edge": a.max_edge,
+                "max_edge": a.max_edge, "remesh": a.remesh, "self_intersecting_triangles": n_self,
+                "stl_signed_volume": vol_in, "device_interface": a.device,
                 "refine": a.refine,
                 "source_m": x0.tolist(), "source_distance_to_surface_m": dist,
                 "source_winding_number": wn,

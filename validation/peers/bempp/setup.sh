@@ -5,8 +5,13 @@
 # Checked on Python 3.11 (numpy 2.4, scipy 1.17, numba 0.68.1). Idempotent: a second run
 # only checks the imports and exits 0. After an install a smoke test assembles a tiny
 # Helmholtz operator.
-# Usage: bash validation/peers/bempp/setup.sh   (PYTHON=python3.11 to pick another)
+# Usage: bash validation/peers/bempp/setup.sh [--extras]   (PYTHON=python3.11 to pick another)
+#   --extras also installs what the ear-geometry benchmarks use (not the tests):
+#   pymeshlab 2025.7.post1 (isotropic remeshing, farfield.py --remesh) and pyopencl with
+#   pocl-binary-distribution (a CPU OpenCL for bempp-cl's opencl kernels, --device opencl).
 set -euo pipefail
+EXTRAS=0
+[ "${1:-}" = --extras ] && EXTRAS=1
 PY=${PYTHON:-python3}
 BEMPP_PIN="bempp-cl==0.4.2"
 FS_PIN="fast-simplification==0.2.0"
@@ -31,6 +36,12 @@ if ! have bempp_cl.api || [ "$(bempp_version)" != "${BEMPP_PIN#bempp-cl==}" ]; t
     missing+=("$BEMPP_PIN")
 fi
 have fast_simplification || missing+=("$FS_PIN")
+if [ "$EXTRAS" = 1 ]; then
+    have pymeshlab || missing+=("pymeshlab==2025.7.post1")
+    have pyopencl || missing+=(pyopencl)
+    "$PY" -c 'import pyopencl as cl; assert cl.get_platforms()' >/dev/null 2>&1 ||
+        missing+=(pocl-binary-distribution)
+fi
 
 if [ ${#missing[@]} -eq 0 ]; then
     echo "bempp setup.sh: bempp-cl $(bempp_version) and fast-simplification already installed"
