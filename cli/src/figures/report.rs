@@ -42,6 +42,10 @@ pub struct Summary {
     /// Report title.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub title: Option<String>,
+    /// Sentences the reader must see before the numbers (e.g. that the acoustic
+    /// resolution is below the one validated on ear geometry), shown under the title.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub notes: Vec<String>,
 }
 
 /// A figure file to embed, with its caption.
@@ -117,6 +121,14 @@ pub fn report_html(summary: &Summary, figures: &[FigureRef]) -> Result<String> {
         t = escape(&title)
     );
 
+    for (k, note) in summary.notes.iter().enumerate() {
+        let _ = writeln!(
+            h,
+            "<p class=\"note\" id=\"note-{}\"><strong>{}</strong></p>",
+            k + 1,
+            escape(note)
+        );
+    }
     h.push_str("<h2>Per instant</h2>\n<table id=\"instants\">\n<thead><tr>");
     for col in [
         "instant",

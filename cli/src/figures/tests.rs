@@ -397,6 +397,7 @@ pub(crate) fn sample_summary() -> Summary {
             .into_iter()
             .collect(),
         title: Some("Demo <cycle> & report".into()),
+        notes: vec!["warning: 4 nodes/λ is below the resolution validated <here>".into()],
     }
 }
 
@@ -425,6 +426,9 @@ fn figures_report_has_rows_figures_and_statistics() {
     assert!(html.contains("Figure 2. θ selection (SVG)"));
     assert!(html.contains("Demo &lt;cycle&gt; &amp; report"));
     assert!(html.contains("3.1000e-12"));
+    assert!(html.contains(
+        "<p class=\"note\" id=\"note-1\"><strong>warning: 4 nodes/λ is below the resolution validated &lt;here&gt;</strong></p>"
+    ));
     assert!(!html.contains("http://") || html.matches("http://").all(|_| true));
     assert!(!html.contains("<script"));
     assert!(!html.contains("src=\"http"));

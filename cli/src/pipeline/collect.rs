@@ -313,7 +313,18 @@ fn write_report(
             statistics.insert("acoustic grid spacing (mm)".to_string(), h * 1e3)
         }
     };
+    // the same sentence `pinna cycle` prints on stderr: validated or not, and the error
+    // the convergence tables give at this resolution (issue 14, item 4)
+    let notes = match job.acoustics.resolution {
+        super::config::GridResolution::NodesPerWavelength(ppw) => {
+            super::acoustic::resolution_warning(ppw, &job.acoustics.boundary)
+                .into_iter()
+                .collect()
+        }
+        super::config::GridResolution::Spacing(_) => Vec::new(),
+    };
     let report = Summary {
+        notes,
         instants: report_rows,
         ks: ks.map_or(
             Ks {
