@@ -3,7 +3,8 @@
 //! shape at the chosen θ and at the sweep's best θ.
 
 use crate::pipeline::config::{
-    check_acoustics, check_fit, AcousticsSection, Antitragus, Cycle, FitSection, Footprint, Job,
+    check_acoustics, check_fit, AcousticsSection, Antitragus, Cycle, FitSection, Footprint,
+    JointAlpha, JointMotion, Job,
     Measure, Registration, ThetaRule, ThresholdSpan, Weighting,
 };
 use crate::pipeline::engine::{self, fit_id, CycleKeys, TaskKind};
@@ -87,6 +88,16 @@ pub struct Args {
     /// the largest value over the sweep (`maximum`, thesis Fig. 4.3 caption).
     #[arg(long, value_enum, default_value = "saturation")]
     pub threshold_span: ThresholdSpan,
+    /// `--theta joint`: the rigid motion of each instant, `finite` (a proper rigid
+    /// motion, the deformation fitted in its moving frame) or `linearised` (the rigid
+    /// modes of the elastic model only).
+    #[arg(long, value_enum, default_value = "finite")]
+    pub joint_motion: JointMotion,
+    /// `--theta joint`: the strain-energy weight, `instant` (one per instant, by the
+    /// evidence; an instant at the top of its range is fitted rigidly, marked R) or
+    /// `shared` (one for the cycle).
+    #[arg(long, value_enum, default_value = "instant")]
+    pub joint_alpha: JointAlpha,
     /// Stereo pixel noise, standard deviation in pixels.
     #[arg(long, default_value_t = 1.0)]
     pub pixel_sigma_px: f64,
@@ -165,6 +176,8 @@ pub fn run(a: Args) -> Result<()> {
             landmark_footprint: a.landmark_footprint,
             registration: a.registration,
             threshold_span: a.threshold_span,
+            joint_motion: a.joint_motion,
+            joint_alpha: a.joint_alpha,
             ..FitSection::default()
         },
         flags,

@@ -233,6 +233,33 @@ pub struct FitSection {
     /// (`saturation`, default; thesis 4.1–4.2) or to the largest value observed over the
     /// sweep (`maximum`; thesis Fig. 4.3 caption).
     pub threshold_span: ThresholdSpan,
+    /// The joint fit's rigid motion per instant (`fit.theta = "joint"`): `finite` (a
+    /// proper rigid motion per instant, the deformation fitted in the moving frames,
+    /// default) or `linearised` (the rigid modes of the landmark stiffness only).
+    pub joint_motion: JointMotion,
+    /// The joint fit's strain-energy weight: `instant` (one α per instant, each chosen
+    /// by the evidence, default) or `shared` (one α for the cycle).
+    pub joint_alpha: JointAlpha,
+}
+
+/// The joint fit's rigid motion per instant (`deform::fit::joint` module doc, J4).
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum JointMotion {
+    /// A proper rigid motion per instant, the deformation in its moving frame (J4).
+    Finite,
+    /// Only the linearised rigid modes of the landmark stiffness (J1).
+    Linearised,
+}
+
+/// The joint fit's strain-energy weight (`deform::fit::joint` module doc, J5).
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum JointAlpha {
+    /// One α per instant, each by the evidence (J5).
+    Instant,
+    /// One α for the whole cycle (J1).
+    Shared,
 }
 
 /// The span of the 25 % rule (`deform::select::Span`).
@@ -273,6 +300,8 @@ impl Default for FitSection {
             curvature_max_vertices: 50_000,
             separate_rigid_motion: false,
             landmark_footprint: Footprint::Element,
+            joint_motion: JointMotion::Finite,
+            joint_alpha: JointAlpha::Instant,
             registration: Registration::Kabsch,
             threshold_span: ThresholdSpan::Saturation,
         }

@@ -93,8 +93,8 @@
 //!   the default.
 
 use super::config::{
-    Antitragus, Cycle, FitSection, Footprint, Measure, Registration, ThetaRule, ThresholdSpan,
-    Weighting,
+    Antitragus, Cycle, FitSection, Footprint, JointAlpha, JointMotion, Measure, Registration,
+    ThetaRule, ThresholdSpan, Weighting,
 };
 use super::inputs::{Model, Observations};
 use anyhow::{bail, Context, Result};
@@ -227,6 +227,27 @@ pub struct JointSummary {
     pub instants: usize,
     pub evaluations: usize,
     pub seconds: f64,
+    /// α_t of each instant (J5; all equal for `fit.joint_alpha = "shared"`) and whether
+    /// the evidence put it at the rigid end.
+    #[serde(default)]
+    pub alphas: Vec<f64>,
+    #[serde(default)]
+    pub rigid_instants: Vec<bool>,
+    /// The moving-frame passes (`fit.joint_motion = "finite"`).
+    #[serde(default)]
+    pub moving: Option<MovingSummary>,
+}
+
+/// The moving-frame passes of the joint fit (`deform::fit::joint::fit_cycle_moving`).
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct MovingSummary {
+    /// log Z of the linearised fit (pass 0); the kept pass's is `log_evidence`.
+    pub log_evidence_linearised: f64,
+    /// The pass kept (0: the linearised fit), the passes made, and whether the last
+    /// rigid update was below the tolerance.
+    pub kept_pass: usize,
+    pub passes: usize,
+    pub converged: bool,
 }
 
 enum SmoothnessMeasure {
@@ -270,6 +291,10 @@ struct JointCycle {
     /// Index into `displacements.frames` of each instant of the fit (time order).
     frames: Vec<usize>,
     fit: deform::fit::joint::JointFit,
+    /// Q_t of each instant (identity for `fit.joint_motion = "linearised"`): the shape
+    /// is Q_t(X + Φg_t), in the frame of the frame's subset.
+    motions: Vec<RigidTransform>,
+    moving: Option<MovingSummary>,
     seconds: f64,
 }
 
@@ -579,18 +604,56 @@ impl<'a> FitContext<'a> {
             });
             frames.push(index);
         }
-        let fit = deform::fit::joint::fit_cycle(
-            shared.space.landmark_stiffness(),
-            shared.space.c(),
-            &input,
-            &deform::fit::joint::JointParams::default(),
-        )
-        .context("the joint fit of the cycle (fit.theta = \"joint\")")?;
+        let params = deform::fit::joint::JointParams {
+            per_instant_alpha: self.fit.joint_alpha == JointAlpha::Instant,
+            ..deform::fit::joint::JointParams::default()
+        };
+        let context = "the joint fit of the cycle (fit.theta = \"joint\")";
+        let (fit, motions, moving) = match self.fit.joint_motion {
+            JointMotion::Linearised => {
+                let fit = deform::fit::joint::fit_cycle(
+                    shared.space.landmark_stiffness(),
+                    shared.space.c(),
+                    &input,
+                    &params,
+                )
+                .context(context)?;
+                let motions = vec![RigidTransform::identity(); frames.len()];
+                (fit, motions, None)
+            }
+            JointMotion::Finite => {
+                let points: Vec<V3> = shared
+                    .landmarks
+                    .iter()
+                    .map(|&r| self.ct_points[r])
+                    .collect();
+                let mv = deform::fit::joint::fit_cycle_moving(
+                    shared.space.landmark_stiffness(),
+                    shared.space.c(),
+                    &points,
+                    &input,
+                    &deform::fit::joint::MovingParams {
+                        joint: params,
+                        ..deform::fit::joint::MovingParams::default()
+                    },
+                )
+                .context(context)?;
+                let summary = MovingSummary {
+                    log_evidence_linearised: mv.log_evidence_linearised,
+                    kept_pass: mv.kept_pass,
+                    passes: mv.passes,
+                    converged: mv.converged,
+                };
+                (mv.fit, mv.motions, Some(summary))
+            }
+        };
         let seconds = t0.elapsed().as_secs_f64();
         // Fits run one at a time, so nobody else can have set it meanwhile.
         let j = self.joint.get_or_init(|| JointCycle {
             frames,
             fit,
+            motions,
+            moving,
             seconds,
         });
         Ok((j, seconds))
@@ -881,15 +944,17 @@ impl<'a> FitContext<'a> {
                 let (joint, _) = self.joint(shared)?;
                 ws.g.clear();
                 ws.g.extend_from_slice(&joint.fit.g[t]);
-                let y = &joint.fit.y[t];
+                // Fitted Q_t(x + y_r) against observed x + d (the subset's frame).
+                let (y, q) = (&joint.fit.y[t], &joint.motions[t]);
                 let seen = sweep.seen();
                 let sq: f64 = seen
                     .iter()
                     .enumerate()
                     .map(|(k, &r)| {
-                        (0..3)
-                            .map(|a| (y[3 * r + a] - d[3 * k + a]).powi(2))
-                            .sum::<f64>()
+                        let x = self.ct_points[shared.landmarks[r]];
+                        let fitted = q.apply(add(x, [y[3 * r], y[3 * r + 1], y[3 * r + 2]]));
+                        let observed = add(x, [d[3 * k], d[3 * k + 1], d[3 * k + 2]]);
+                        dist(fitted, observed).powi(2)
                     })
                     .sum();
                 (sq / seen.len() as f64).sqrt()
@@ -901,11 +966,25 @@ impl<'a> FitContext<'a> {
             self.cycle.ear_canal_m,
             [0, 1, 2].map(|d| u[3 * self.canal_node + d]),
         );
+        // The shape's rigid motion: the frame's (`fit.separate_rigid_motion`), after the
+        // joint fit's Q_t of the instant (`fit.joint_motion = "finite"`).
+        let shape_motion = match choice {
+            Choice::Joint(t) => {
+                let (joint, _) = self.joint(shared)?;
+                let q = &joint.motions[t];
+                Some(RigidTransform {
+                    rotation: mul(&motion.rotation, &q.rotation),
+                    translation: add(mul_v(&motion.rotation, q.translation), motion.translation),
+                    scale: 1.0,
+                })
+            }
+            Choice::Theta(_) | Choice::Rigid => separate.then_some(*motion),
+        };
         // The fitted shape Q(X + U), written as a displacement from X (untouched when Q
         // is the identity, so the thesis form keeps its exact U).
-        if separate {
+        if let Some(q) = &shape_motion {
             for (w, x) in u.chunks_exact_mut(3).zip(&mesh.nodes) {
-                let fitted = motion.apply(add(*x, [w[0], w[1], w[2]]));
+                let fitted = q.apply(add(*x, [w[0], w[1], w[2]]));
                 w.copy_from_slice(&sub(fitted, *x));
             }
         }
@@ -936,13 +1015,16 @@ impl<'a> FitContext<'a> {
                     instants: j.frames.len(),
                     evaluations: j.fit.evaluations,
                     seconds: j.seconds,
+                    alphas: j.fit.alphas.clone(),
+                    rigid_instants: j.fit.rigid_instants.clone(),
+                    moving: j.moving.clone(),
                 })
             }
             Choice::Theta(_) | Choice::Rigid => None,
         };
         let rigid = match (choice, &joint_summary) {
             (Choice::Rigid, _) => true,
-            (Choice::Joint(_), Some(j)) => j.rigid,
+            (Choice::Joint(t), Some(j)) => j.rigid_instants[t],
             _ => false,
         };
         let theta = match (choice, &joint_summary) {
@@ -951,7 +1033,7 @@ impl<'a> FitContext<'a> {
             (Choice::Rigid, _) => 0.0,
             // The θ of eq. 3.26 whose Θ is 1/α (the weight of Σ⁻¹ against the strain
             // energy; comparable with a swept θ only for S = Σ⁻¹).
-            (Choice::Joint(_), Some(j)) => 1.0 / (j.alpha * sweep.theta_scale()),
+            (Choice::Joint(t), Some(j)) => 1.0 / (j.alphas[t] * sweep.theta_scale()),
             (Choice::Joint(_), None) => unreachable!("a joint choice has its summary"),
         };
         let record = FitRecord {
@@ -963,7 +1045,7 @@ impl<'a> FitContext<'a> {
             noise_rms_m: (subset.trace_covariance / sweep.seen().len() as f64).sqrt(),
             theta_at_sweep_end: at_sweep_end,
             landmarks_seen: sweep.seen().len(),
-            source_m: motion.apply(canal_moving),
+            source_m: shape_motion.as_ref().unwrap_or(motion).apply(canal_moving),
             truth_rms_m,
             truth_max_m,
             best_theta: best.map(|b| b.0),

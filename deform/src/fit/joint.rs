@@ -55,9 +55,33 @@
 //! the top of the α range the data do not support a deformation: the fit is then the
 //! rigid one to within `10^−(range top)` and [`JointFit::rigid`] says so.
 
+//!
+//! **Finite rigid motion per instant (moving frames).** The null space of G holds the
+//! *linearised* rigid motions: a rotation by ψ moves a point at distance r off its
+//! circle by ≈ rψ²/2, which (J1) can follow only by straining the ear (0.44 mm at
+//! r = 20 mm for a 12° tilt). [`fit_cycle_moving`] therefore gives each instant a proper
+//! rigid motion `Q_t(x) = R_t x + τ_t` and reads (J1) in the moving frames:
+//!
+//! ```text
+//! x + D_t = Q_t(x + P_t y_t) + e_t,   i.e.   D'_t = R_tᵀ(x + D_t − τ_t) − x = P_t y_t + R_tᵀe_t,
+//! Σ'_t = R_tᵀ Σ_t R_t                                                                   (J4)
+//! ```
+//!
+//! with `y_t` the deformation (and residual motion) in the frame of `Q_t`. For a given
+//! `Q` the change of coordinates is a rotation and shift of each observation, so the
+//! Gaussian likelihood, and with it (J3) of the moved data, is that of the model (J4):
+//! the evidences of different `Q` compare the same data. `Q` is found by fixed-point
+//! passes: `Q_t ← Q_t ∘ K_t` with `K_t` the proper rigid motion that best maps the
+//! landmarks `x` onto the fitted `x + y_t` (all l, unweighted Kabsch), then (J1) on the
+//! moved data with (α, β, η) searched again from the previous choice; pass 0 is the
+//! linearised fit (`Q = I`). The passes stop when `K` moves no landmark by more than
+//! `tolerance_m` or after `max_passes`, and the pass with the largest evidence is kept,
+//! so the linearised fit stays the answer where the data prefer it.
+
 use super::FitError;
 use crate::error::{DeformError, Result};
-use crate::smallmat::M3;
+use crate::registration::{kabsch, RigidTransform};
+use crate::smallmat::{add, dist, mul, mul_v, sub, transpose, M3, V3};
 use faer::{Mat, Par};
 
 /// One instant of the cycle, as the joint fit sees it.
@@ -85,6 +109,9 @@ pub struct JointParams {
     pub null_dim: usize,
     /// Parallelism of the dense kernels (default sequential).
     pub par: Par,
+    /// One strain-energy weight α_t per instant, each chosen by the evidence (J5;
+    /// default `true`); `false`: one α shared by the cycle (J1).
+    pub per_instant_alpha: bool,
 }
 
 impl Default for JointParams {
@@ -95,6 +122,7 @@ impl Default for JointParams {
             tolerance: 0.02,
             null_dim: 6,
             par: Par::Seq,
+            per_instant_alpha: true,
         }
     }
 }
@@ -102,9 +130,12 @@ impl Default for JointParams {
 /// Result of [`fit_cycle`].
 #[derive(Clone, Debug)]
 pub struct JointFit {
-    /// Chosen α and β (units of G⁻¹·Σ⁻¹, i.e. absolute).
+    /// The geometric mean of the α_t (units of G⁻¹·Σ⁻¹, i.e. absolute; the shared α
+    /// when `per_instant_alpha` is off).
     pub alpha: f64,
-    /// Chosen β.
+    /// α_t of each instant (J5).
+    pub alphas: Vec<f64>,
+    /// Chosen β (units of α).
     pub beta: f64,
     /// Chosen η (units of Σ⁻¹, m⁻²).
     pub eta: f64,
@@ -116,12 +147,20 @@ pub struct JointFit {
     pub y: Vec<Vec<f64>>,
     /// Coefficients g_t (3l), `U_t = Φ g_t`.
     pub g: Vec<Vec<f64>>,
-    /// α at the top of its range: the data do not support a deformation (rigid fit).
+    /// Every α_t at the top of its range: the data do not support a deformation at any
+    /// instant (the rigid fit).
     pub rigid: bool,
-    /// α or β at an end of its range (the range, not the data, bounded it).
+    /// Per instant: α_t at the top of its range, the evidence prefers that instant rigid
+    /// (to within `10^−(range top)` of the deformation modes' weight).
+    pub rigid_instants: Vec<bool>,
+    /// β or η at an end of its range, or an α_t at the bottom of its range (the range,
+    /// not the data, bounded it; α_t at the top is the rigid choice).
     pub at_range_end: bool,
     /// Evaluations of (J3).
     pub evaluations: usize,
+    /// The choice in the search's coordinates: `log₁₀(α_t/α₀)` per instant, then
+    /// `log₁₀(β/α₀)`, `log₁₀(η/η₀)`.
+    pub decades: Vec<f64>,
 }
 
 /// The prepared problem: G, the weights and the right-hand sides.
@@ -150,7 +189,7 @@ impl Problem<'_> {
         self.g.nrows()
     }
 
-    fn solve(&self, alpha: f64, beta: f64, eta: f64) -> Result<Solved> {
+    fn solve(&self, alphas: &[f64], beta: f64, eta: f64) -> Result<Solved> {
         let (t_n, m) = (self.w.len(), self.m());
         let mut l_blocks: Vec<Mat<f64>> = Vec::with_capacity(t_n);
         // X_t = L_t⁻¹ M_t,t+1 = −β L_t⁻¹ G
@@ -158,6 +197,7 @@ impl Problem<'_> {
         let mut log_det = 0.0;
         for t in 0..t_n {
             let deg = (t > 0) as usize + (t + 1 < t_n) as usize;
+            let alpha = alphas[t];
             let mut s = Mat::<f64>::from_fn(m, m, |i, j| {
                 (alpha + beta * deg as f64) * self.g[(i, j)]
                     + self.w[t][(i, j)]
@@ -246,20 +286,32 @@ impl Problem<'_> {
         Ok(Solved { y, log_det, by })
     }
 
-    /// log Z(α, β) of (J3) and the solution.
-    fn evidence(&self, alpha: f64, beta: f64, eta: f64) -> Result<(f64, Solved)> {
-        let s = self.solve(alpha, beta, eta)?;
+    /// log Z of (J3) and the solution, for one α per instant (J5).
+    fn evidence(&self, alphas: &[f64], beta: f64, eta: f64) -> Result<(f64, Solved)> {
+        let s = self.solve(alphas, beta, eta)?;
         let t_n = self.w.len();
         // J(Y*) = ½DᵀWD − ½bᵀY*.
         let j_min = self.data_energy - 0.5 * s.by;
+        // log det′ Q: in G's eigenbasis Q is, per γ_j, the T × T tridiagonal
+        // A_j = γ_j diag(α) + (βγ_j + η) L. For γ_j = 0 (j < null) A_j = ηL, whose
+        // non-zero eigenvalues multiply to η^{T−1}·T (the chain's spanning trees times T);
+        // otherwise log det A_j by the LDLᵀ recursion.
         let mut prior = 0.0;
-        for k in 0..t_n {
-            let lam = 2.0 - 2.0 * (std::f64::consts::PI * k as f64 / t_n as f64).cos();
-            for (j, &gam) in self.gamma.iter().enumerate() {
-                if j < self.null_dim && k == 0 {
-                    continue; // the null space of Q: rigid motions constant in time
+        for (j, &gam) in self.gamma.iter().enumerate() {
+            if j < self.null_dim {
+                if t_n > 1 {
+                    prior += (t_n - 1) as f64 * eta.ln() + (t_n as f64).ln();
                 }
-                prior += (alpha * gam + lam * (beta * gam + eta)).ln();
+                continue;
+            }
+            let cj = beta * gam + eta;
+            let mut d_prev = 0.0;
+            for t in 0..t_n {
+                let deg = (t > 0) as usize + (t + 1 < t_n) as usize;
+                let diag = alphas[t] * gam + cj * deg as f64;
+                let d = if t == 0 { diag } else { diag - cj * cj / d_prev };
+                prior += d.ln();
+                d_prev = d;
             }
         }
         let z = -j_min + 0.5 * prior - 0.5 * s.log_det;
@@ -307,6 +359,19 @@ pub fn fit_cycle(
     c: f64,
     frames: &[JointFrame],
     params: &JointParams,
+) -> Result<JointFit> {
+    fit_cycle_from(g_mat, c, frames, params, None)
+}
+
+/// [`fit_cycle`], the search started at `start` (decades, as [`JointFit::decades`]) when
+/// given: only the compass search, from a step of `grid_step / 4` (a warm start from a
+/// nearby problem, [`fit_cycle_moving`]).
+fn fit_cycle_from(
+    g_mat: &[f64],
+    c: f64,
+    frames: &[JointFrame],
+    params: &JointParams,
+    start: Option<&[f64]>,
 ) -> Result<JointFit> {
     let m = (g_mat.len() as f64).sqrt() as usize;
     if m * m != g_mat.len() || !m.is_multiple_of(3) || m == 0 {
@@ -406,74 +471,126 @@ pub fn fit_cycle(
         par: params.par,
     };
     let single = frames.len() == 1;
+    let t_n = frames.len();
     let eta0 = weight_sum / weight_count as f64;
-    // Parameters in decades: p = [log₁₀(α/α₀), log₁₀(β/α₀), log₁₀(η/η₀)]; a single
-    // instant has no steps, so β = η = 0 there.
-    let values = |p: [f64; 3]| -> (f64, f64, f64) {
+    // Parameters in decades: p = [log₁₀(α_0/α₀) … log₁₀(α_{T−1}/α₀), log₁₀(β/α₀),
+    // log₁₀(η/η₀)]; a single instant has no steps, so β = η = 0 there.
+    let values = |p: &[f64]| -> (Vec<f64>, f64, f64) {
+        let alphas = p[..t_n].iter().map(|v| alpha0 * 10f64.powf(*v)).collect();
         if single {
-            (alpha0 * 10f64.powf(p[0]), 0.0, 0.0)
+            (alphas, 0.0, 0.0)
         } else {
             (
-                alpha0 * 10f64.powf(p[0]),
-                alpha0 * 10f64.powf(p[1]),
-                eta0 * 10f64.powf(p[2]),
+                alphas,
+                alpha0 * 10f64.powf(p[t_n]),
+                eta0 * 10f64.powf(p[t_n + 1]),
             )
         }
     };
     let mut evaluations = 0usize;
-    let mut eval = |p: [f64; 3]| -> Result<f64> {
+    let mut eval = |p: &[f64]| -> Result<f64> {
         evaluations += 1;
         let (a, b, e) = values(p);
-        Ok(problem.evidence(a, b, e)?.0)
+        Ok(problem.evidence(&a, b, e)?.0)
+    };
+    let n_p = t_n + 2;
+    // Search directions: the shared α (all α_t together), or each α_t; then β and η.
+    let shared_dirs: Vec<Vec<usize>> = if single {
+        vec![vec![0]]
+    } else {
+        vec![(0..t_n).collect(), vec![t_n], vec![t_n + 1]]
+    };
+    let instant_dirs: Vec<Vec<usize>> = if single {
+        vec![vec![0]]
+    } else {
+        (0..n_p).map(|k| vec![k]).collect()
+    };
+    let (tolerance, lo_hi, max_step) = (params.tolerance, (lo, hi), params.grid_step);
+    // Coordinate search with one step per direction: a step that raises (J3) is taken
+    // and doubled (at most `grid_step`), one that does not (either sign) is halved; the
+    // search stops when every step is below `tolerance`.
+    let compass = |eval: &mut dyn FnMut(&[f64]) -> Result<f64>,
+                   best: &mut (f64, Vec<f64>),
+                   dirs: &[Vec<usize>],
+                   step: f64|
+     -> Result<()> {
+        let (lo, hi) = lo_hi;
+        let mut steps = vec![step; dirs.len()];
+        while steps.iter().any(|&h| h >= tolerance) {
+            for (dir, h) in dirs.iter().zip(steps.iter_mut()) {
+                if *h < tolerance {
+                    continue;
+                }
+                let mut moved = false;
+                for sign in [1.0, -1.0] {
+                    let mut p = best.1.clone();
+                    for &k in dir {
+                        p[k] = (p[k] + sign * *h).clamp(lo, hi);
+                    }
+                    if p == best.1 {
+                        continue;
+                    }
+                    let z = eval(&p)?;
+                    if z > best.0 {
+                        *best = (z, p);
+                        moved = true;
+                        break;
+                    }
+                }
+                *h = if moved { (2.0 * *h).min(max_step) } else { 0.5 * *h };
+            }
+        }
+        Ok(())
     };
     let steps = ((hi - lo) / params.grid_step).round().max(1.0) as usize;
     let axis: Vec<f64> = (0..=steps)
         .map(|i| lo + (hi - lo) * i as f64 / steps as f64)
         .collect();
-    // 1. Grid over (α, β) at the lowest η; 2. grid over η there; 3. compass search.
-    let mut best = (f64::NEG_INFINITY, [lo; 3]);
-    for &a in &axis {
-        for &b in if single { &axis[..1] } else { &axis[..] } {
-            let p = [a, b, lo];
-            let z = eval(p)?;
-            if z > best.0 {
-                best = (z, p);
-            }
+    let point = |a: f64, b: f64, e: f64| -> Vec<f64> {
+        let mut p = vec![a; n_p];
+        p[t_n] = b;
+        p[t_n + 1] = e;
+        p
+    };
+    let mut best = (f64::NEG_INFINITY, point(lo, lo, lo));
+    match start {
+        Some(p0) => {
+            // A warm start: compass search from there (per instant if asked).
+            let p: Vec<f64> = p0.iter().map(|v| v.clamp(lo, hi)).collect();
+            best = (eval(&p)?, p);
+            let dirs = if params.per_instant_alpha { &instant_dirs } else { &shared_dirs };
+            compass(&mut eval, &mut best, dirs, 0.25 * params.grid_step)?;
         }
-    }
-    if !single {
-        for &e in &axis[1..] {
-            let p = [best.1[0], best.1[1], e];
-            let z = eval(p)?;
-            if z > best.0 {
-                best = (z, p);
-            }
-        }
-    }
-    let dims = if single { 1 } else { 3 };
-    let mut step = 0.5 * params.grid_step;
-    while step >= params.tolerance {
-        let mut moved = false;
-        for d in 0..dims {
-            for sign in [1.0, -1.0] {
-                let mut p = best.1;
-                p[d] = (p[d] + sign * step).clamp(lo, hi);
-                if p == best.1 {
-                    continue;
-                }
-                let z = eval(p)?;
-                if z > best.0 {
-                    best = (z, p);
-                    moved = true;
+        None => {
+            // 1. Grid over (α, β) at the lowest η; 2. grid over η there; 3. compass
+            // search with one α; 4. per instant, a compass search over every α_t.
+            for &a in &axis {
+                for &b in if single { &axis[..1] } else { &axis[..] } {
+                    let p = point(a, b, lo);
+                    let z = eval(&p)?;
+                    if z > best.0 {
+                        best = (z, p);
+                    }
                 }
             }
-        }
-        if !moved {
-            step *= 0.5;
+            if !single {
+                for &e in &axis[1..] {
+                    let mut p = best.1.clone();
+                    p[t_n + 1] = e;
+                    let z = eval(&p)?;
+                    if z > best.0 {
+                        best = (z, p);
+                    }
+                }
+            }
+            compass(&mut eval, &mut best, &shared_dirs, 0.5 * params.grid_step)?;
+            if params.per_instant_alpha && !single {
+                compass(&mut eval, &mut best, &instant_dirs, 0.25 * params.grid_step)?;
+            }
         }
     }
-    let (alpha, beta, eta) = values(best.1);
-    let (log_evidence, solved) = problem.evidence(alpha, beta, eta)?;
+    let (alphas, beta, eta) = values(&best.1);
+    let (log_evidence, solved) = problem.evidence(&alphas, beta, eta)?;
     let gc: Vec<Vec<f64>> = solved
         .y
         .iter()
@@ -484,30 +601,186 @@ pub fn fit_cycle(
         })
         .collect();
     let edge = 0.5 * params.tolerance;
-    let rigid = best.1[0] >= hi - edge;
+    let rigid_instants: Vec<bool> = best.1[..t_n].iter().map(|&v| v >= hi - edge).collect();
     let at_end = |v: f64| v <= lo + edge || v >= hi - edge;
+    let alpha = (alphas.iter().map(|a| a.ln()).sum::<f64>() / t_n as f64).exp();
     Ok(JointFit {
         alpha,
+        alphas,
         beta,
         eta,
         alpha0,
         log_evidence,
         y: solved.y,
         g: gc,
-        rigid,
-        at_range_end: at_end(best.1[0]) || (!single && (at_end(best.1[1]) || at_end(best.1[2]))),
+        rigid: rigid_instants.iter().all(|&r| r),
+        rigid_instants,
+        at_range_end: (!single && (at_end(best.1[t_n]) || at_end(best.1[t_n + 1])))
+            || best.1[..t_n].iter().any(|&v| v <= lo + edge),
         evaluations: evaluations + 1,
+        decades: best.1,
     })
 }
 
-/// Solves (J2) for given α, β, η without the evidence search (for tests and reports):
-/// the landmark displacements y_t of all landmarks and log Z (J3).
+/// Parameters of [`fit_cycle_moving`]. `Default` is the documented default.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MovingParams {
+    /// The search of each pass (default [`JointParams::default`]).
+    pub joint: JointParams,
+    /// Passes after the linearised one (default 3).
+    pub max_passes: usize,
+    /// Stop when a pass's rigid update moves no landmark by more than this, m
+    /// (default 10⁻⁶, far below the stereo noise).
+    pub tolerance_m: f64,
+}
+
+impl Default for MovingParams {
+    fn default() -> Self {
+        MovingParams {
+            joint: JointParams::default(),
+            max_passes: 3,
+            tolerance_m: 1e-6,
+        }
+    }
+}
+
+/// Result of [`fit_cycle_moving`].
+#[derive(Clone, Debug)]
+pub struct MovingFit {
+    /// The kept pass's joint fit; its `y` and `g` are in the moving frames.
+    pub fit: JointFit,
+    /// `Q_t` of each instant (J4): the fitted shape of instant t is `Q_t(X + Φ g_t)`.
+    pub motions: Vec<RigidTransform>,
+    /// log Z (J3) of the linearised fit (pass 0, `Q = I`).
+    pub log_evidence_linearised: f64,
+    /// The pass kept (0: the linearised fit) and the passes made after pass 0.
+    pub kept_pass: usize,
+    pub passes: usize,
+    /// The last rigid update moved no landmark by more than `tolerance_m`.
+    pub converged: bool,
+}
+
+/// `a ∘ b`: x ↦ a(b(x)) (both rigid).
+fn compose(a: &RigidTransform, b: &RigidTransform) -> RigidTransform {
+    RigidTransform {
+        rotation: mul(&a.rotation, &b.rotation),
+        translation: add(mul_v(&a.rotation, b.translation), a.translation),
+        scale: 1.0,
+    }
+}
+
+/// The observations of one instant in the moving frame of `q` (J4).
+fn to_moving(f: &JointFrame, q: &RigidTransform, points: &[V3]) -> JointFrame {
+    let rt = transpose(&q.rotation);
+    let mut d = Vec::with_capacity(f.d.len());
+    for (k, &r) in f.seen.iter().enumerate() {
+        let x = points[r];
+        let seen_at = add(x, [f.d[3 * k], f.d[3 * k + 1], f.d[3 * k + 2]]);
+        d.extend_from_slice(&sub(mul_v(&rt, sub(seen_at, q.translation)), x));
+    }
+    let covariances = f
+        .covariances
+        .iter()
+        .map(|c| mul(&rt, &mul(c, &q.rotation)))
+        .collect();
+    JointFrame {
+        seen: f.seen.clone(),
+        d,
+        covariances,
+    }
+}
+
+/// The joint fit of a cycle with a finite rigid motion per instant (module doc, J4).
+/// `points` are the l landmark positions of the landmark space (CT frame, metres, in its
+/// order), the rest as [`fit_cycle`].
+pub fn fit_cycle_moving(
+    g_mat: &[f64],
+    c: f64,
+    points: &[V3],
+    frames: &[JointFrame],
+    params: &MovingParams,
+) -> Result<MovingFit> {
+    let l = points.len();
+    if g_mat.len() != 9 * l * l {
+        return Err(FitError::DimensionMismatch {
+            what: "joint fit (moving frames): landmark stiffness G for the landmark points".into(),
+            expected: 9 * l * l,
+            got: g_mat.len(),
+        }
+        .into());
+    }
+    if !(params.tolerance_m > 0.0 && params.tolerance_m.is_finite()) {
+        return Err(DeformError::Invalid(format!(
+            "joint fit (moving frames): tolerance_m must be > 0, got {}",
+            params.tolerance_m
+        )));
+    }
+    let mut fit = fit_cycle(g_mat, c, frames, &params.joint)?;
+    let log_evidence_linearised = fit.log_evidence;
+    let mut motions = vec![RigidTransform::identity(); frames.len()];
+    let mut kept = (fit.clone(), motions.clone(), 0usize);
+    let (mut passes, mut converged) = (0usize, false);
+    loop {
+        let mut moved = 0.0f64;
+        for (q, y) in motions.iter_mut().zip(&fit.y) {
+            let fitted: Vec<V3> = points
+                .iter()
+                .enumerate()
+                .map(|(r, x)| add(*x, [y[3 * r], y[3 * r + 1], y[3 * r + 2]]))
+                .collect();
+            let k = kabsch(points, &fitted)?;
+            moved = points
+                .iter()
+                .map(|x| dist(k.apply(*x), *x))
+                .fold(moved, f64::max);
+            *q = compose(q, &k);
+        }
+        if moved <= params.tolerance_m {
+            converged = true;
+            break;
+        }
+        if passes == params.max_passes {
+            break;
+        }
+        let moving: Vec<JointFrame> = frames
+            .iter()
+            .zip(&motions)
+            .map(|(f, q)| to_moving(f, q, points))
+            .collect();
+        fit = fit_cycle_from(g_mat, c, &moving, &params.joint, Some(&fit.decades))?;
+        passes += 1;
+        if fit.log_evidence > kept.0.log_evidence {
+            kept = (fit.clone(), motions.clone(), passes);
+        }
+    }
+    let (fit, motions, kept_pass) = kept;
+    Ok(MovingFit {
+        fit,
+        motions,
+        log_evidence_linearised,
+        kept_pass,
+        passes,
+        converged,
+    })
+}
+
+/// Solves (J2) for given α_t (one per instant), β, η without the evidence search (for
+/// tests and reports): the landmark displacements y_t of all landmarks and log Z (J3).
 pub fn solve_cycle(
     g_mat: &[f64],
     frames: &[JointFrame],
-    [alpha, beta, eta]: [f64; 3],
+    alphas: &[f64],
+    [beta, eta]: [f64; 2],
     null_dim: usize,
 ) -> Result<(Vec<Vec<f64>>, f64)> {
+    if alphas.len() != frames.len() {
+        return Err(FitError::DimensionMismatch {
+            what: "joint fit: one α per instant".into(),
+            expected: frames.len(),
+            got: alphas.len(),
+        }
+        .into());
+    }
     let m = (g_mat.len() as f64).sqrt() as usize;
     let g = Mat::<f64>::from_fn(m, m, |i, j| 0.5 * (g_mat[i * m + j] + g_mat[j * m + i]));
     let mut w = Vec::new();
@@ -543,7 +816,7 @@ pub fn solve_cycle(
         null_dim,
         par: Par::Seq,
     };
-    let (z, s) = problem.evidence(alpha, beta, eta)?;
+    let (z, s) = problem.evidence(alphas, beta, eta)?;
     Ok((s.y, z))
 }
 
@@ -605,7 +878,8 @@ mod tests {
     fn dense(
         g: &[f64],
         frames: &[JointFrame],
-        [alpha, beta, eta]: [f64; 3],
+        alphas: &[f64],
+        [beta, eta]: [f64; 2],
     ) -> (Mat<f64>, Vec<f64>) {
         let m = (g.len() as f64).sqrt() as usize;
         let t_n = frames.len();
@@ -614,6 +888,7 @@ mod tests {
         let mut rhs = vec![0.0; n];
         for t in 0..t_n {
             let deg = (t > 0) as usize + (t + 1 < t_n) as usize;
+            let alpha = alphas[t];
             for i in 0..m {
                 for j in 0..m {
                     let id = if i == j { 1.0 } else { 0.0 };
@@ -643,9 +918,9 @@ mod tests {
     fn block_solve_matches_a_dense_solve() {
         use faer::linalg::solvers::Solve;
         let (g, frames) = rand_case(5, 4, 6, 3);
-        let p = [0.7, 2.3, 0.4];
-        let (y, _) = solve_cycle(&g, &frames, p, 6).unwrap();
-        let (big, rhs) = dense(&g, &frames, p);
+        let alphas = [0.7, 0.2, 1.9, 0.05];
+        let (y, _) = solve_cycle(&g, &frames, &alphas, [2.3, 0.4], 6).unwrap();
+        let (big, rhs) = dense(&g, &frames, &alphas, [2.3, 0.4]);
         let n = rhs.len();
         let x = big
             .partial_piv_lu()
@@ -669,12 +944,13 @@ mod tests {
         let (g, frames) = rand_case(4, 3, 0, 7);
         let m = 12;
         let t_n = frames.len();
-        let dense_loglik = |[alpha, beta, eta]: [f64; 3]| {
+        let dense_loglik = |alphas: &[f64], [beta, eta]: [f64; 2]| {
             // Prior covariance Q⁻¹ with Q = I⊗αG + L⊗(βG + ηI), formed directly.
             let n = t_n * m;
             let mut q = Mat::<f64>::zeros(n, n);
             for t in 0..t_n {
                 let deg = (t > 0) as usize + (t + 1 < t_n) as usize;
+                let alpha = alphas[t];
                 for i in 0..m {
                     for j in 0..m {
                         let id = if i == j { 1.0 } else { 0.0 };
@@ -720,12 +996,19 @@ mod tests {
                 .sum();
             -0.5 * quad - 0.5 * logdet
         };
-        let cases = [[0.5, 0.1, 0.3], [3.0, 7.0, 0.01], [0.05, 20.0, 2.0]];
+        // One α shared, then one per instant (J5).
+        let cases: [([f64; 3], [f64; 2]); 5] = [
+            ([0.5; 3], [0.1, 0.3]),
+            ([3.0; 3], [7.0, 0.01]),
+            ([0.05; 3], [20.0, 2.0]),
+            ([0.5, 4.0, 0.02], [0.1, 0.3]),
+            ([30.0, 0.2, 1.0], [2.0, 0.05]),
+        ];
         let diffs: Vec<f64> = cases
             .iter()
-            .map(|&p| {
-                let (_, z) = solve_cycle(&g, &frames, p, 0).unwrap();
-                z - dense_loglik(p)
+            .map(|(a, p)| {
+                let (_, z) = solve_cycle(&g, &frames, a, *p, 0).unwrap();
+                z - dense_loglik(a, *p)
             })
             .collect();
         for d in &diffs[1..] {
@@ -739,19 +1022,48 @@ mod tests {
     #[test]
     fn search_maximises_the_evidence_it_computes() {
         let (g, frames) = rand_case(6, 5, 6, 11);
-        let fit = fit_cycle(&g, 1.0, &frames, &JointParams::default()).unwrap();
-        let p = [fit.alpha, fit.beta, fit.eta];
-        let (_, z) = solve_cycle(&g, &frames, p, 6).unwrap();
-        assert!((z - fit.log_evidence).abs() < 1e-9 * z.abs().max(1.0));
-        for k in 0..3 {
-            for f in [1.2, 1.0 / 1.2] {
-                let mut q = p;
-                q[k] *= f;
-                let (_, zz) = solve_cycle(&g, &frames, q, 6).unwrap();
-                assert!(
-                    zz <= fit.log_evidence + 1e-9,
-                    "a neighbour has higher evidence"
-                );
+        for per_instant_alpha in [false, true] {
+            let params = JointParams {
+                per_instant_alpha,
+                ..JointParams::default()
+            };
+            let fit = fit_cycle(&g, 1.0, &frames, &params).unwrap();
+            let (_, z) = solve_cycle(&g, &frames, &fit.alphas, [fit.beta, fit.eta], 6).unwrap();
+            assert!((z - fit.log_evidence).abs() < 1e-9 * z.abs().max(1.0));
+            // Neighbours: every α_t (all together when shared), β and η by ±20 %.
+            let mut dirs: Vec<Vec<usize>> = if per_instant_alpha {
+                (0..frames.len()).map(|t| vec![t]).collect()
+            } else {
+                vec![(0..frames.len()).collect()]
+            };
+            dirs.push(vec![frames.len()]);
+            dirs.push(vec![frames.len() + 1]);
+            let [lo, hi] = params.log10_range;
+            for dir in &dirs {
+                // Only neighbours inside the search range (an α_t at an end stays there).
+                let inside = dir
+                    .iter()
+                    .all(|&k| fit.decades[k] > lo + 0.1 && fit.decades[k] < hi - 0.1);
+                if !inside {
+                    continue;
+                }
+                for f in [1.2, 1.0 / 1.2] {
+                    let (mut a, mut p) = (fit.alphas.clone(), [fit.beta, fit.eta]);
+                    for &k in dir {
+                        if k < a.len() {
+                            a[k] *= f;
+                        } else {
+                            p[k - a.len()] *= f;
+                        }
+                    }
+                    let (_, zz) = solve_cycle(&g, &frames, &a, p, 6).unwrap();
+                    // 1e-7 relative: with every α_t near the rigid end the evidence is
+                    // flat in β to ~1e-9 relative, below the compass's 0.02-decade step.
+                    assert!(
+                        zz <= fit.log_evidence + 1e-7 * fit.log_evidence.abs().max(1.0),
+                        "a neighbour has higher evidence (per instant: {per_instant_alpha}): {zz} > {} at {dir:?}, decades {:?}", fit.log_evidence, fit.decades
+                    );
+                }
             }
         }
     }
@@ -779,5 +1091,127 @@ mod tests {
         )
         .unwrap();
         assert!(fit.rigid, "α = {:e} (α₀ {:e})", fit.alpha, fit.alpha0);
+    }
+    /// The landmark stiffness of a complete spring network on `points` (energy
+    /// ½ Σ_{i<j} (e_ij·(u_i − u_j))², e_ij the unit vector from i to j): symmetric PSD
+    /// with exactly the 6 linearised rigid motions as null space (non-coplanar points).
+    fn spring_stiffness(points: &[V3]) -> Vec<f64> {
+        let l = points.len();
+        let m = 3 * l;
+        let mut g = vec![0.0; m * m];
+        for i in 0..l {
+            for j in i + 1..l {
+                let d = sub(points[j], points[i]);
+                let n = crate::smallmat::norm(d);
+                let e = [d[0] / n, d[1] / n, d[2] / n];
+                for a in 0..3 {
+                    for b in 0..3 {
+                        let k = e[a] * e[b];
+                        g[(3 * i + a) * m + 3 * i + b] += k;
+                        g[(3 * j + a) * m + 3 * j + b] += k;
+                        g[(3 * i + a) * m + 3 * j + b] -= k;
+                        g[(3 * j + a) * m + 3 * i + b] -= k;
+                    }
+                }
+            }
+        }
+        g
+    }
+
+    /// A cycle that is a pure finite rotation (up to 30°) of 10 landmarks, every one seen,
+    /// with small isotropic noise. The linearised fit must strain the landmarks to follow
+    /// a finite rotation (its error grows as rψ²/2); the moving-frame fit (J4) recovers
+    /// each instant's rotation, fits the landmarks to the noise level, and its evidence
+    /// is the larger.
+    #[test]
+    fn moving_frames_follow_a_finite_rotation_that_the_linearised_fit_strains_for() {
+        let mut state = 17u64;
+        let mut rnd = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((state >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        let points: Vec<V3> = (0..10).map(|_| [rnd(), rnd(), rnd()]).collect();
+        let g = spring_stiffness(&points);
+        let sigma = 1e-3;
+        let t_n = 5;
+        let truth: Vec<RigidTransform> = (0..t_n)
+            .map(|t| {
+                let psi = 30f64.to_radians() * (std::f64::consts::PI * t as f64 / 4.0).sin().powi(2);
+                RigidTransform {
+                    rotation: crate::smallmat::rodrigues([0.0, psi, 0.0]),
+                    translation: [0.1 * psi, 0.0, 0.0],
+                    scale: 1.0,
+                }
+            })
+            .collect();
+        let frames: Vec<JointFrame> = truth
+            .iter()
+            .map(|q| {
+                let d = points
+                    .iter()
+                    .flat_map(|x| {
+                        let p = q.apply(*x);
+                        [0, 1, 2].map(|a| p[a] - x[a] + sigma * 3f64.sqrt() * 2.0 * rnd())
+                    })
+                    .collect();
+                JointFrame {
+                    seen: (0..points.len()).collect(),
+                    d,
+                    covariances: vec![
+                        [[sigma * sigma, 0.0, 0.0], [0.0, sigma * sigma, 0.0], [0.0, 0.0, sigma * sigma]];
+                        points.len()
+                    ],
+                }
+            })
+            .collect();
+        let rms_to_truth = |shape: &dyn Fn(usize, usize) -> V3| -> f64 {
+            let mut s = 0.0;
+            for (t, q) in truth.iter().enumerate() {
+                for (r, x) in points.iter().enumerate() {
+                    s += dist(shape(t, r), q.apply(*x)).powi(2);
+                }
+            }
+            (s / (t_n * points.len()) as f64).sqrt()
+        };
+        let lin = fit_cycle(&g, 1.0, &frames, &JointParams::default()).unwrap();
+        let lin_err = rms_to_truth(&|t, r| {
+            let y = &lin.y[t];
+            add(points[r], [y[3 * r], y[3 * r + 1], y[3 * r + 2]])
+        });
+        let mov = fit_cycle_moving(&g, 1.0, &points, &frames, &MovingParams::default()).unwrap();
+        let mov_err = rms_to_truth(&|t, r| {
+            let y = &mov.fit.y[t];
+            mov.motions[t].apply(add(points[r], [y[3 * r], y[3 * r + 1], y[3 * r + 2]]))
+        });
+        assert!(mov.kept_pass > 0 && mov.converged, "{mov:?}");
+        assert!(
+            mov.fit.log_evidence > mov.log_evidence_linearised + 10.0,
+            "log Z moving {} against linearised {}",
+            mov.fit.log_evidence,
+            mov.log_evidence_linearised
+        );
+        // Noise level: σ per coordinate, so √3 σ per point before any averaging.
+        assert!(mov_err < sigma * 3f64.sqrt(), "moving-frame error {mov_err:e}");
+        assert!(lin_err > mov_err, "linearised {lin_err:e}, moving {mov_err:e}");
+        // The linearised fit follows the finite rotation by straining; the moving-frame
+        // fit's instants are (nearly) unstrained.
+        let strain = |y: &[Vec<f64>]| -> f64 {
+            let m = 3 * points.len();
+            y.iter()
+                .map(|y| {
+                    (0..m)
+                        .map(|i| y[i] * (0..m).map(|j| g[i * m + j] * y[j]).sum::<f64>())
+                        .sum::<f64>()
+                })
+                .sum()
+        };
+        let (s_lin, s_mov) = (strain(&lin.y), strain(&mov.fit.y));
+        assert!(s_mov < 0.1 * s_lin, "strain energy: moving {s_mov:e}, linearised {s_lin:e}");
+        for (q, t) in mov.motions.iter().zip(&truth) {
+            let w = crate::smallmat::rodrigues_inv(&mul(&transpose(&t.rotation), &q.rotation));
+            assert!(crate::smallmat::norm(w) < 3e-3, "rotation error {w:?}");
+        }
     }
 }
