@@ -419,14 +419,25 @@ fn joint_fit_beats_the_per_frame_fit_and_fits_an_undeformed_cycle_nearly_rigidly
         let (obs, cal) = (ph.join("observations.csv"), ph.join("calibration.json"));
         let truth = ph.join("truth.h5");
         let run = |out: &str, theta: &str| {
-            let args = [
+            let mut args = vec![
                 "--truth",
                 truth.to_str().unwrap(),
                 "--registration",
                 "weighted",
                 "--theta",
-                theta,
             ];
+            // "joint-first": the joint fit of issue 15's first round (linearised rigid
+            // motion, one α for the cycle).
+            match theta {
+                "joint-first" => args.extend([
+                    "joint",
+                    "--joint-motion",
+                    "linearised",
+                    "--joint-alpha",
+                    "shared",
+                ]),
+                _ => args.push(theta),
+            }
             frames_of(&fit(
                 &ph,
                 &obs,
@@ -450,9 +461,17 @@ fn joint_fit_beats_the_per_frame_fit_and_fits_an_undeformed_cycle_nearly_rigidly
         let alpha = summary["alpha"].as_f64().unwrap();
         if scale > 0.0 {
             assert!(j < u, "joint {j} vs per-frame {u}");
+            // Moving frames and one α per instant (the defaults) beat the first round's
+            // joint fit on the truth.
+            let first = run("joint-first", "joint-first");
+            let f = mean(&first, "truth_rms_m");
+            eprintln!("deformed: first-round joint {:.3} mm", f * 1e3);
+            assert!(j < f, "joint {j} vs first-round joint {f}");
             deformed = Some((alpha, mean(&joint, "smoothness")));
         } else {
             let (alpha_deformed, energy_deformed) = deformed.unwrap();
+            let rigid = joint.iter().filter(|f| f["rigid"].as_bool().unwrap()).count();
+            eprintln!("undeformed: {rigid} of 9 instants fitted rigidly (R)");
             assert!(
                 alpha > 100.0 * alpha_deformed,
                 "α {alpha} vs {alpha_deformed}"

@@ -3,9 +3,8 @@
 //! shape at the chosen θ and at the sweep's best θ.
 
 use crate::pipeline::config::{
-    check_acoustics, check_fit, AcousticsSection, Antitragus, Cycle, FitSection, Footprint,
-    JointAlpha, JointMotion, Job,
-    Measure, Registration, ThetaRule, ThresholdSpan, Weighting,
+    check_acoustics, check_fit, AcousticsSection, Antitragus, Cycle, FitSection, Footprint, Job,
+    JointAlpha, JointMotion, Measure, Registration, ThetaRule, ThresholdSpan, Weighting,
 };
 use crate::pipeline::engine::{self, fit_id, CycleKeys, TaskKind};
 use crate::pipeline::fitting::FitRecord;

@@ -62,7 +62,14 @@
 //!   is the θ of eq. 3.26 whose Θ equals 1/α (0 when the evidence chose the rigid end:
 //!   `rigid`). A frame skipped for too few landmarks is left out of the chain (its
 //!   neighbours become adjacent). The curve, best θ and rigid fit in the record are the
-//!   per-frame sweep's, for comparison.
+//!   per-frame sweep's, for comparison. By default (`fit.joint_alpha = "instant"`) each
+//!   instant has its own α_t, chosen by the evidence with the others (J5); an instant
+//!   whose α_t is at the rigid end is fitted rigidly and marked `R`, and its `theta` is
+//!   0. By default (`fit.joint_motion = "finite"`) each instant also has a proper rigid
+//!   motion Q_t and the joint model is fitted in the moving frames (J4, passes kept by
+//!   the evidence); the shape is `Q_t(X + Φg_t)` (after the frame's own motion when
+//!   `fit.separate_rigid_motion` is on). `"linearised"` and `"shared"` are the fit of
+//!   issue 15's first round (BENCHMARKS.md compares them).
 //! * **Registration** (`fit.registration`, `pinna fit --registration`): `kabsch`
 //!   (default, thesis 3.1.3) or `weighted` by the inverse stereo covariances of the
 //!   reference frame (`deform::registration::kabsch_weighted`). The registration's error

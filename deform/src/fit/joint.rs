@@ -50,11 +50,26 @@
 //! (J3): a grid in `log₁₀(α/α₀), log₁₀(β/α₀)` over `params.log10_range` at the range's
 //! lowest η (α₀ = mean weight of the data over mean diagonal of G, so that 0 means
 //! "prior and data weigh alike"), a grid in `log₁₀(η/η₀)` there (η₀ = the mean weight
-//! of the data), then a compass search in all three down to `params.tolerance` decades. Nothing here reads the truth;
-//! only the noise model (Σ, hence the pixel σ) enters. When the evidence is largest at
-//! the top of the α range the data do not support a deformation: the fit is then the
-//! rigid one to within `10^−(range top)` and [`JointFit::rigid`] says so.
-
+//! of the data), then a coordinate search in all three down to `params.tolerance`
+//! decades (each direction's step doubled after a gain, halved after none). Nothing
+//! here reads the truth; only the noise model (Σ, hence the pixel σ) enters.
+//!
+//! **One α per instant (J5).** One shared α over-regularises the most bent instants
+//! and under-regularises the nearly rigid ones. With `params.per_instant_alpha` the
+//! prior's first term is `½ Σ_t α_t y_tᵀGy_t` (M_tt of (J2) with α_t), and per
+//! eigenvalue γ_j of G, Q is the T × T tridiagonal `A_j = γ_j diag(α) + (βγ_j + η) L`,
+//! so the prior term of (J3) becomes
+//!
+//! ```text
+//! ½ Σ_{j ≥ null} log det A_j + ½ Σ_{j < null} ((T − 1) log η + log T)                  (J5)
+//! ```
+//!
+//! (log det A_j by the LDLᵀ recursion, O(T) per j; for γ_j = 0, A_j = ηL, whose
+//! non-zero eigenvalues multiply to η^{T−1}·T); for equal α_t it is (J3). After the
+//! search with one α, a coordinate search over every α_t, β and η. This is the model
+//! comparison per instant: an α_t at the top of its range means the evidence prefers
+//! instant t rigid (to within `10^−(range top)` of the deformation modes' weight), and
+//! [`JointFit::rigid_instants`] says so; [`JointFit::rigid`] when every instant is.
 //!
 //! **Finite rigid motion per instant (moving frames).** The null space of G holds the
 //! *linearised* rigid motions: a rotation by ψ moves a point at distance r off its
@@ -309,7 +324,11 @@ impl Problem<'_> {
             for t in 0..t_n {
                 let deg = (t > 0) as usize + (t + 1 < t_n) as usize;
                 let diag = alphas[t] * gam + cj * deg as f64;
-                let d = if t == 0 { diag } else { diag - cj * cj / d_prev };
+                let d = if t == 0 {
+                    diag
+                } else {
+                    diag - cj * cj / d_prev
+                };
                 prior += d.ln();
                 d_prev = d;
             }
@@ -537,7 +556,11 @@ fn fit_cycle_from(
                         break;
                     }
                 }
-                *h = if moved { (2.0 * *h).min(max_step) } else { 0.5 * *h };
+                *h = if moved {
+                    (2.0 * *h).min(max_step)
+                } else {
+                    0.5 * *h
+                };
             }
         }
         Ok(())
@@ -558,7 +581,11 @@ fn fit_cycle_from(
             // A warm start: compass search from there (per instant if asked).
             let p: Vec<f64> = p0.iter().map(|v| v.clamp(lo, hi)).collect();
             best = (eval(&p)?, p);
-            let dirs = if params.per_instant_alpha { &instant_dirs } else { &shared_dirs };
+            let dirs = if params.per_instant_alpha {
+                &instant_dirs
+            } else {
+                &shared_dirs
+            };
             compass(&mut eval, &mut best, dirs, 0.25 * params.grid_step)?;
         }
         None => {
@@ -1138,7 +1165,8 @@ mod tests {
         let t_n = 5;
         let truth: Vec<RigidTransform> = (0..t_n)
             .map(|t| {
-                let psi = 30f64.to_radians() * (std::f64::consts::PI * t as f64 / 4.0).sin().powi(2);
+                let psi =
+                    30f64.to_radians() * (std::f64::consts::PI * t as f64 / 4.0).sin().powi(2);
                 RigidTransform {
                     rotation: crate::smallmat::rodrigues([0.0, psi, 0.0]),
                     translation: [0.1 * psi, 0.0, 0.0],
@@ -1160,7 +1188,11 @@ mod tests {
                     seen: (0..points.len()).collect(),
                     d,
                     covariances: vec![
-                        [[sigma * sigma, 0.0, 0.0], [0.0, sigma * sigma, 0.0], [0.0, 0.0, sigma * sigma]];
+                        [
+                            [sigma * sigma, 0.0, 0.0],
+                            [0.0, sigma * sigma, 0.0],
+                            [0.0, 0.0, sigma * sigma]
+                        ];
                         points.len()
                     ],
                 }
@@ -1193,8 +1225,14 @@ mod tests {
             mov.log_evidence_linearised
         );
         // Noise level: σ per coordinate, so √3 σ per point before any averaging.
-        assert!(mov_err < sigma * 3f64.sqrt(), "moving-frame error {mov_err:e}");
-        assert!(lin_err > mov_err, "linearised {lin_err:e}, moving {mov_err:e}");
+        assert!(
+            mov_err < sigma * 3f64.sqrt(),
+            "moving-frame error {mov_err:e}"
+        );
+        assert!(
+            lin_err > mov_err,
+            "linearised {lin_err:e}, moving {mov_err:e}"
+        );
         // The linearised fit follows the finite rotation by straining; the moving-frame
         // fit's instants are (nearly) unstrained.
         let strain = |y: &[Vec<f64>]| -> f64 {
@@ -1208,7 +1246,10 @@ mod tests {
                 .sum()
         };
         let (s_lin, s_mov) = (strain(&lin.y), strain(&mov.fit.y));
-        assert!(s_mov < 0.1 * s_lin, "strain energy: moving {s_mov:e}, linearised {s_lin:e}");
+        assert!(
+            s_mov < 0.1 * s_lin,
+            "strain energy: moving {s_mov:e}, linearised {s_lin:e}"
+        );
         for (q, t) in mov.motions.iter().zip(&truth) {
             let w = crate::smallmat::rodrigues_inv(&mul(&transpose(&t.rotation), &q.rotation));
             assert!(crate::smallmat::norm(w) < 3e-3, "rotation error {w:?}");
