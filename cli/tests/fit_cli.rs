@@ -470,7 +470,10 @@ fn joint_fit_beats_the_per_frame_fit_and_fits_an_undeformed_cycle_nearly_rigidly
             deformed = Some((alpha, mean(&joint, "smoothness")));
         } else {
             let (alpha_deformed, energy_deformed) = deformed.unwrap();
-            let rigid = joint.iter().filter(|f| f["rigid"].as_bool().unwrap()).count();
+            let rigid = joint
+                .iter()
+                .filter(|f| f["rigid"].as_bool().unwrap())
+                .count();
             eprintln!("undeformed: {rigid} of 9 instants fitted rigidly (R)");
             assert!(
                 alpha > 100.0 * alpha_deformed,
