@@ -4,7 +4,7 @@
 # its high-level library for SOFA dimension scales) and pkg-config; Chromium for the
 # headless check of the report page (cli/tests/report_chromium.rs; PINNA_SKIP_CHROMIUM=1
 # skips it, e.g. without apt). Python packages for the peer checks (meshio, h5py, scipy,
-# sofar, OpenEXR) go into the user site when pip exists.
+# sofar, OpenEXR, pydicom) go into the user site when pip exists.
 set -euo pipefail
 
 need_apt=()
@@ -45,7 +45,7 @@ fi
 if [ "${PINNA_SKIP_PYTHON:-0}" != 1 ] && command -v python3 >/dev/null 2>&1; then
   missing=$(python3 - <<'PY'
 import importlib.util
-mods = {"meshio": "meshio", "h5py": "h5py", "numpy": "numpy", "scipy": "scipy", "sofar": "sofar", "OpenEXR": "OpenEXR"}
+mods = {"meshio": "meshio", "h5py": "h5py", "numpy": "numpy", "scipy": "scipy", "sofar": "sofar", "OpenEXR": "OpenEXR", "pydicom": "pydicom"}
 print(" ".join(p for m, p in mods.items() if importlib.util.find_spec(m) is None))
 PY
 )

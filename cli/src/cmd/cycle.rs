@@ -53,8 +53,11 @@ fn preflight_checks(job: &Job, acoustics: bool) -> Result<()> {
             inputs::check_ear_canal(&volume, c)?;
         }
         let correspondence = inputs::read_correspondence(&c.correspondence, landmarks.len())?;
-        let calibration = deform::stereo::Calibration::read(&c.calibration)?;
-        let frames = inputs::check_observations(c, &calibration)?;
+        let rig = inputs::read_rig(c)?;
+        let (frames, tracks) = inputs::check_observations(c, &rig)?;
+        if tracks.format != deform::stereo::tracks::TrackFormat::Pinna || tracks.dropped_total() > 0 {
+            eprintln!("{}", inputs::tracks_summary(&c.observations, &tracks));
+        }
         inputs::check_fit_against_data(&job.fit, c, &volume, &frames, &correspondence)?;
         if let Some(t) = &c.truth {
             inputs::check_truth(t, &frames, volume.solid_corner_count())?;

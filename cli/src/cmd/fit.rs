@@ -20,15 +20,21 @@ use std::path::{Path, PathBuf};
     after_help = "Example (on a phantom from `pinna phantom --out ph`):\n  pinna fit --ct ph/ct.h5 --observations ph/observations.csv --calibration ph/calibration.json \\\n      --correspondence ph/correspondence.csv --truth ph/truth.h5 --out fit-out --json\n\nWrites DIR/shapes/frame_NN.h5 (/nodes, /elements, /displacement) and .vtk per frame.\nA rerun reuses finished frames (content hash of inputs and settings)."
 )]
 pub struct Args {
-    /// Labelled CT volume (tissue 1, landmark dots 2): HDF5, NRRD or a slice folder.
+    /// Labelled CT volume (tissue 1, landmark dots 2): HDF5, NRRD, a slice folder or a
+    /// DICOM folder (HU thresholds in its volume.json).
     #[arg(long)]
     pub ct: PathBuf,
-    /// Landmark pixels per frame: CSV `frame,id,xl,yl,xr,yr`.
+    /// Landmark pixels per frame: CSV `frame,id,xl,yl,xr,yr`, a DLTdv `*xypts.csv`, or a
+    /// folder of two DeepLabCut CSVs (optional tracks.json: cameras, likelihood_min).
     #[arg(long)]
     pub observations: PathBuf,
-    /// Stereo calibration JSON.
+    /// Stereo calibration: OpenCV JSON, or easyWand/DLTdv DLT coefficients (CSV, 11 rows,
+    /// one column per camera; cameras 1 and 2 are used).
     #[arg(long)]
     pub calibration: PathBuf,
+    /// Length unit of the calibration (OpenCV `T`, the DLT world frame).
+    #[arg(long, default_value = "m", value_parser = ["m", "mm"])]
+    pub calibration_units: String,
     /// `ct_id,observed_id` CSV.
     #[arg(long)]
     pub correspondence: PathBuf,
@@ -174,6 +180,7 @@ pub fn run(a: Args) -> Result<()> {
         name: String::new(),
         ct: existing("--ct", &a.ct)?,
         calibration: existing("--calibration", &a.calibration)?,
+        calibration_unit_m: crate::pipeline::config::calibration_unit(Some(&a.calibration_units))?,
         observations: existing("--observations", &a.observations)?,
         correspondence: existing("--correspondence", &a.correspondence)?,
         truth: a

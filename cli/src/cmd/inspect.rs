@@ -4,12 +4,13 @@ use anyhow::{Context, Result};
 use deform::volume_io::{self, ReadOptions};
 use std::path::{Path, PathBuf};
 
-/// Print what a file holds: CT volumes (HDF5, NRRD, slice folders, STL/PLY surfaces),
+/// Print what a file holds: CT volumes (HDF5, NRRD, slice folders, DICOM series — with
+/// their HU range, to choose thresholds —, STL/PLY surfaces),
 /// hex meshes (HDF5 `/nodes` + `/elements`), phantom ground truth, SOFA beampatterns,
 /// or any other HDF5 file's datasets.
 #[derive(clap::Args)]
 #[command(
-    after_help = "Examples:\n  pinna inspect phantom/ct.h5\n  pinna inspect scans/slices/ --json\n  pinna inspect head.stl --voxel-mm 0.2"
+    after_help = "Examples:\n  pinna inspect phantom/ct.h5\n  pinna inspect scans/slices/ --json\n  pinna inspect scans/dicom-series/\n  pinna inspect head.stl --voxel-mm 0.2"
 )]
 pub struct Args {
     /// File or slice folder to describe.
@@ -47,6 +48,68 @@ fn describe_volume(path: &Path, v: &deform::Volume, json: bool) -> Result<()> {
             "  solid       {:.2} mm³",
             (c[1] + c[2]) as f64 * h.powi(3) * 1e9
         );
+    }
+    Ok(())
+}
+
+/// A DICOM series: its grid, spacing, orientation and HU range; the labelled volume too
+/// when its folder has HU thresholds (volume.json).
+fn describe_dicom(path: &Path, json: bool) -> Result<()> {
+    use deform::volume_io::dicom;
+    let s = dicom::read_series(path, deform::limits::MemoryBudget::default())?;
+    let lo = s.hu.iter().cloned().fold(f32::INFINITY, f32::min);
+    let hi = s.hu.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
+    let thresholds = dicom::read_sidecar(path)?;
+    let volume = match thresholds {
+        Some(t) => Some(dicom::read(path, Some(t))?),
+        None => None,
+    };
+    if json {
+        let mut v = serde_json::json!({"kind": "dicom series", "path": path, "dims": s.dims,
+            "spacing_m": s.spacing_m, "first_centre_m": s.first_centre_m, "axes": s.axes,
+            "hu_min": lo, "hu_max": hi, "series_uid": s.series_uid, "files": s.files.len()});
+        if let Some(vol) = &volume {
+            let c = vol.label_counts();
+            v["volume"] = serde_json::json!({"dims": vol.dims, "voxel_size_m": vol.voxel_size_m,
+                "origin_m": vol.origin_m, "air_voxels": c[0], "tissue_voxels": c[1], "landmark_voxels": c[2]});
+        }
+        println!("{v}");
+        return Ok(());
+    }
+    println!("{}: DICOM series {}", path.display(), s.series_uid);
+    println!(
+        "  dims        {} × {} × {} voxels (columns, rows, slices), {} files",
+        s.dims[0],
+        s.dims[1],
+        s.dims[2],
+        s.files.len()
+    );
+    println!(
+        "  spacing     {:.6} × {:.6} × {:.6} mm",
+        s.spacing_m[0] * 1e3,
+        s.spacing_m[1] * 1e3,
+        s.spacing_m[2] * 1e3
+    );
+    println!(
+        "  axes        row {:?}, column {:?}, normal {:?} (patient frame)",
+        s.axes[0], s.axes[1], s.axes[2]
+    );
+    println!("  HU          {lo} – {hi}");
+    match &volume {
+        Some(v) => {
+            let c = v.label_counts();
+            println!(
+                "  labels      air {}, tissue {}, landmark {} (thresholds of {})",
+                c[0],
+                c[1],
+                c[2],
+                dicom::SIDECAR
+            );
+        }
+        None => println!(
+            "  labels      none yet: write {} with tissue_threshold_hu and landmark_threshold_hu",
+            dicom::SIDECAR
+        ),
     }
     Ok(())
 }
@@ -104,6 +167,9 @@ pub fn run(args: Args) -> Result<()> {
             anyhow::bail!("{}: no such file or folder", path.display());
         }
         anyhow::bail!("{}: cannot open: {e}", path.display());
+    }
+    if volume_io::dicom::is_dicom(path) {
+        return describe_dicom(path, args.json);
     }
     let ext = path
         .extension()

@@ -3,9 +3,7 @@
 //! eq. 3.46–3.48). Numerics live in `deform::stereo`.
 
 use anyhow::{Context, Result};
-use deform::stereo::{
-    read_pixel_pairs, triangulate_pairs, Calibration, PixelCovariance, StereoRig,
-};
+use deform::stereo::{read_pixel_pairs, PixelCovariance, Rig};
 use serde::Serialize;
 use std::path::PathBuf;
 
@@ -23,7 +21,8 @@ pub enum StereoCommand {
 
 #[derive(clap::Args)]
 pub struct TriangulateArgs {
-    /// Stereo calibration (JSON: image_size, left{K,dist}, right{K,dist}, R, T).
+    /// Stereo calibration: JSON (image_size, left{K,dist}, right{K,dist}, R, T), or
+    /// easyWand/DLTdv DLT coefficients (CSV: 11 rows, one column per camera; cameras 1, 2).
     #[arg(long)]
     pub calibration: PathBuf,
     /// Landmark pixels (CSV with header id,xl,yl,xr,yr; original image pixels).
@@ -62,18 +61,17 @@ fn triangulate(a: TriangulateArgs) -> Result<()> {
             a.pixel_sigma
         );
     }
-    let cal = Calibration::read(&a.calibration)?;
+    let rig = Rig::read(&a.calibration)?;
     let pairs = read_pixel_pairs(&a.pixels)?;
-    deform::stereo::check_pixels_in_image(
-        &a.pixels,
-        &cal,
-        pairs.iter().map(|p| (None, p.clone())),
-    )?;
-    let rig =
-        StereoRig::new(cal).with_context(|| format!("rectifying {}", a.calibration.display()))?;
+    rig.check_pixels(&a.pixels, pairs.iter().map(|p| (None, p.clone())))?;
     let pc = PixelCovariance::isotropic(a.pixel_sigma);
-    let points = triangulate_pairs(&rig, &pairs, &pc)
-        .with_context(|| format!("triangulating {}", a.pixels.display()))?;
+    let points = pairs
+        .iter()
+        .map(|p| {
+            rig.triangulate(p.left, p.right, &pc)
+                .with_context(|| format!("{}: landmark {}", a.pixels.display(), p.id))
+        })
+        .collect::<Result<Vec<_>>>()?;
     let out = Output {
         points: pairs
             .iter()
@@ -109,7 +107,7 @@ fn triangulate(a: TriangulateArgs) -> Result<()> {
                 p.cov[2][2].sqrt() * 1e6
             )?;
         }
-        writeln!(text, "{} points, left camera frame", out.points.len())?;
+        writeln!(text, "{} points, {}", out.points.len(), rig.frame())?;
     }
     use std::io::Write as _;
     match std::io::stdout().lock().write_all(text.as_bytes()) {

@@ -8,9 +8,10 @@
 //!
 //! ```toml
 //! [input]
-//! ct = "phantom/ct.h5"                     # labelled volume: HDF5, NRRD or a slice folder
-//! calibration = "phantom/calibration.json" # stereo rig (OpenCV model)
-//! observations = "phantom/observations.csv" # frame,id,xl,yl,xr,yr (pixels)
+//! ct = "phantom/ct.h5"                     # labelled volume: HDF5, NRRD, a slice or DICOM folder
+//! calibration = "phantom/calibration.json" # stereo rig: OpenCV model (.json) or DLT coefficients (.csv)
+//! observations = "phantom/observations.csv" # frame,id,xl,yl,xr,yr; a DLTdv xypts.csv; a DeepLabCut folder
+//! # calibration_units = "mm"              # length unit of the calibration (default "m")
 //! correspondence = "phantom/correspondence.csv" # ct_id,observed_id
 //! ear_canal_mm = [0.0, 0.0, 2.0]           # CT frame, millimetres
 //! truth = "phantom/truth.h5"               # optional: ground truth, scores the fits
@@ -47,9 +48,14 @@ pub const MIN_NODES_PER_WAVELENGTH: f64 = 3.0;
 pub struct InputSection {
     /// Labelled CT volume (tissue 1, landmark dots 2).
     pub ct: PathBuf,
-    /// Stereo calibration JSON.
+    /// Stereo calibration: OpenCV JSON, or easyWand/DLTdv DLT coefficients (CSV).
     pub calibration: PathBuf,
-    /// Landmark pixels per frame: `frame,id,xl,yl,xr,yr`.
+    /// Length unit of the calibration (`"m"` or `"mm"`: OpenCV's `T`, the DLT world
+    /// frame); default metres.
+    #[serde(default)]
+    pub calibration_units: Option<String>,
+    /// Landmark pixels per frame: `frame,id,xl,yl,xr,yr`, a DLTdv `xypts.csv`, or a
+    /// folder of two DeepLabCut CSVs (`deform::stereo::tracks`).
     pub observations: PathBuf,
     /// `ct_id,observed_id`.
     pub correspondence: PathBuf,
@@ -407,6 +413,8 @@ pub struct Cycle {
     pub name: String,
     pub ct: PathBuf,
     pub calibration: PathBuf,
+    /// Metres per length unit of the calibration (1, or 1e-3 for millimetres).
+    pub calibration_unit_m: f64,
     pub observations: PathBuf,
     pub correspondence: PathBuf,
     pub truth: Option<PathBuf>,
@@ -552,17 +560,29 @@ fn resolve_input(
             config.display()
         );
     }
+    let calibration_unit_m = calibration_unit(input.calibration_units.as_deref())
+        .map_err(|e| anyhow::anyhow!("{}: {section}.calibration_units {e}", config.display()))?;
     Ok(Cycle {
         individual,
         name,
         ct: file("ct", &input.ct)?,
         calibration: file("calibration", &input.calibration)?,
+        calibration_unit_m,
         observations: file("observations", &input.observations)?,
         correspondence: file("correspondence", &input.correspondence)?,
         truth: input.truth.as_ref().map(|t| file("truth", t)).transpose()?,
         ear_canal_m: canal.map(|v| v * 1e-3),
         out,
     })
+}
+
+/// Metres per unit of `calibration_units` (`None` → metres).
+pub fn calibration_unit(units: Option<&str>) -> Result<f64> {
+    match units {
+        None | Some("m") => Ok(1.0),
+        Some("mm") => Ok(1e-3),
+        Some(other) => bail!("= \"{other}\": expected \"m\" or \"mm\""),
+    }
 }
 
 /// Checks `[fit]`.

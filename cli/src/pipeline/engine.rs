@@ -165,6 +165,10 @@ impl CycleKeys {
         if let Some(t) = &cycle.truth {
             h.text("truth", &digests.of(t)?);
         }
+        // Only when not metres, so that the keys of metre calibrations stay as they were.
+        if cycle.calibration_unit_m != 1.0 {
+            h.json("calibration_unit_m", &cycle.calibration_unit_m);
+        }
         Ok(Self { inputs: h.finish() })
     }
 

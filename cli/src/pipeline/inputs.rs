@@ -8,7 +8,7 @@ use deform::landmarks::{extract_landmarks, CtLandmark};
 use deform::mesh::HexMesh;
 use deform::registration::FrameObservation;
 use deform::smallmat::M3;
-use deform::stereo::{Calibration, PixelCovariance, StereoRig};
+use deform::stereo::{PixelCovariance, Rig, Tracks};
 use deform::volume::Volume;
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
@@ -129,28 +129,62 @@ pub struct Observations {
     pub covariances: Vec<Vec<M3>>,
 }
 
-/// Reads the calibration and the observations and triangulates every point with its
-/// covariance (isotropic pixel noise `pixel_sigma_px`).
-pub fn triangulate_observations(cycle: &Cycle, pixel_sigma_px: f64) -> Result<Observations> {
-    let calibration = Calibration::read(&cycle.calibration)?;
-    let rig = StereoRig::new(calibration)
-        .with_context(|| format!("{}: rectifying the rig", cycle.calibration.display()))?;
-    let rows = deform::stereo::read_frame_pixel_pairs(&cycle.observations)?;
-    if rows.is_empty() {
-        bail!("{}: no observations", cycle.observations.display());
+/// The calibration of a cycle: OpenCV JSON or DLT coefficients.
+pub fn read_rig(cycle: &Cycle) -> Result<Rig> {
+    Rig::read(&cycle.calibration)
+        .with_context(|| format!("reading the calibration {}", cycle.calibration.display()))
+}
+
+/// The observations of a cycle in any supported track format (pinna CSV, DLTdv
+/// `xypts.csv`, DeepLabCut folder).
+pub fn read_tracks(path: &Path) -> Result<Tracks> {
+    Ok(deform::stereo::read_observations(path)?)
+}
+
+/// One line saying what was read and what was dropped (for the user).
+pub fn tracks_summary(path: &Path, t: &Tracks) -> String {
+    let frames: std::collections::BTreeSet<usize> = t.rows.iter().map(|r| r.frame).collect();
+    let mut s = format!(
+        "{}: {:?} tracks, {} points seen by both cameras in {} frames",
+        path.display(),
+        t.format,
+        t.rows.len(),
+        frames.len()
+    );
+    if t.dropped_total() > 0 {
+        let list: Vec<String> = t
+            .dropped
+            .iter()
+            .filter(|d| d.count > 0)
+            .map(|d| format!("{} × {} ({})", d.name, d.count, d.reason))
+            .collect();
+        s.push_str(&format!("; dropped {}: {}", t.dropped_total(), list.join(", ")));
     }
-    deform::stereo::check_pixels_in_image(
-        &cycle.observations,
-        &rig.calibration,
-        rows.iter().map(|r| (Some(r.frame), r.pair.clone())),
-    )?;
-    let pc = PixelCovariance::isotropic(pixel_sigma_px);
+    for d in t.dropped.iter().filter(|d| d.count == 0) {
+        s.push_str(&format!("; {}: {}", d.name, d.reason));
+    }
+    s
+}
+
+/// Plausible extent of one frame's landmarks, metres: an ear's landmarks span 1 mm to
+/// 0.5 m (a whole head and then some).
+const LANDMARK_EXTENT_M: std::ops::RangeInclusive<f64> = 1e-3..=0.5;
+
+/// Triangulates `rows` with `rig` (points scaled to metres by the calibration's unit)
+/// and checks each frame's extent for a unit slip.
+fn triangulate_rows(
+    cycle: &Cycle,
+    rig: &Rig,
+    rows: Vec<deform::stereo::FramePixelPair>,
+    pc: &PixelCovariance,
+) -> Result<Observations> {
+    let s = cycle.calibration_unit_m;
     // Per frame: (observed id, point) and its covariance, in file order.
     type FramePoints = (Vec<(String, [f64; 3])>, Vec<M3>);
     let mut by_frame: BTreeMap<usize, FramePoints> = BTreeMap::new();
     for r in rows {
         let p = rig
-            .triangulate(r.pair.left, r.pair.right, &pc)
+            .triangulate(r.pair.left, r.pair.right, pc)
             .with_context(|| {
                 format!(
                     "{}: frame {}, landmark `{}`",
@@ -160,8 +194,33 @@ pub fn triangulate_observations(cycle: &Cycle, pixel_sigma_px: f64) -> Result<Ob
                 )
             })?;
         let e = by_frame.entry(r.frame).or_default();
-        e.0.push((r.pair.id, p.xyz));
-        e.1.push(p.cov);
+        e.0.push((r.pair.id, p.xyz.map(|v| v * s)));
+        e.1.push(p.cov.map(|row| row.map(|v| v * s * s)));
+    }
+    for (frame, (points, _)) in &by_frame {
+        let mut extent = 0.0f64;
+        for (i, a) in points.iter().enumerate() {
+            for b in &points[i + 1..] {
+                extent = extent.max(deform::smallmat::dist(a.1, b.1));
+            }
+        }
+        if points.len() >= 2 && !LANDMARK_EXTENT_M.contains(&extent) {
+            let unit = if s == 1.0 { "m" } else { "mm" };
+            let hint = deform::limits::unit_slip(extent, LANDMARK_EXTENT_M, "m")
+                .map(|h| {
+                    let other = if extent > *LANDMARK_EXTENT_M.end() { "mm" } else { "m" };
+                    format!(" ({h}: the calibration's lengths look like {other}; set calibration_units = \"{other}\" / --calibration-units {other})")
+                })
+                .unwrap_or_default();
+            bail!(
+                "{}: the landmarks of frame {frame} triangulated with {} (calibration units {unit}) span {} m; an ear's landmarks span {}–{} m{hint}",
+                cycle.observations.display(),
+                cycle.calibration.display(),
+                deform::limits::short(extent),
+                LANDMARK_EXTENT_M.start(),
+                LANDMARK_EXTENT_M.end()
+            );
+        }
     }
     let mut frames = Vec::new();
     let mut covariances = Vec::new();
@@ -175,9 +234,24 @@ pub fn triangulate_observations(cycle: &Cycle, pixel_sigma_px: f64) -> Result<Ob
     })
 }
 
+/// Reads the calibration and the observations and triangulates every point with its
+/// covariance (isotropic pixel noise `pixel_sigma_px`), in metres.
+pub fn triangulate_observations(cycle: &Cycle, pixel_sigma_px: f64) -> Result<Observations> {
+    let rig = read_rig(cycle)?;
+    let rows = read_tracks(&cycle.observations)?.rows;
+    if rows.is_empty() {
+        bail!("{}: no observations", cycle.observations.display());
+    }
+    rig.check_pixels(
+        &cycle.observations,
+        rows.iter().map(|r| (Some(r.frame), r.pair.clone())),
+    )?;
+    triangulate_rows(cycle, &rig, rows, &PixelCovariance::isotropic(pixel_sigma_px))
+}
+
 /// The frame numbers in an observations file (cheap: no triangulation), for planning.
 pub fn observed_frames(path: &Path) -> Result<Vec<usize>> {
-    let rows = deform::stereo::read_frame_pixel_pairs(path)?;
+    let rows = read_tracks(path)?.rows;
     let mut frames: Vec<usize> = rows.iter().map(|r| r.frame).collect();
     frames.sort_unstable();
     frames.dedup();
@@ -214,25 +288,31 @@ pub fn check_ear_canal(v: &Volume, cycle: &Cycle) -> Result<()> {
     Ok(())
 }
 
-/// The observations checked against the calibration (every pixel inside its image) and
-/// their frame numbers, sorted; no triangulation.
-pub fn check_observations(cycle: &Cycle, calibration: &Calibration) -> Result<Vec<usize>> {
-    let rows = deform::stereo::read_frame_pixel_pairs(&cycle.observations)?;
-    if rows.is_empty() {
+/// The observations checked against the calibration (every pixel inside its image,
+/// the triangulated landmarks of plausible size for the calibration's unit), their
+/// frame numbers, sorted, and the tracks as read.
+pub fn check_observations(cycle: &Cycle, rig: &Rig) -> Result<(Vec<usize>, Tracks)> {
+    let tracks = read_tracks(&cycle.observations)?;
+    if tracks.rows.is_empty() {
         bail!(
-            "{}: no observations (expected rows frame,id,xl,yl,xr,yr)",
-            cycle.observations.display()
+            "{}: no observations (expected rows frame,id,xl,yl,xr,yr, a DLTdv xypts.csv or a DeepLabCut folder){}",
+            cycle.observations.display(),
+            if tracks.dropped_total() > 0 {
+                format!("; {}", tracks_summary(&cycle.observations, &tracks))
+            } else {
+                String::new()
+            }
         );
     }
-    deform::stereo::check_pixels_in_image(
+    rig.check_pixels(
         &cycle.observations,
-        calibration,
-        rows.iter().map(|r| (Some(r.frame), r.pair.clone())),
+        tracks.rows.iter().map(|r| (Some(r.frame), r.pair.clone())),
     )?;
-    let mut frames: Vec<usize> = rows.iter().map(|r| r.frame).collect();
+    triangulate_rows(cycle, rig, tracks.rows.clone(), &PixelCovariance::default())?;
+    let mut frames: Vec<usize> = tracks.rows.iter().map(|r| r.frame).collect();
     frames.sort_unstable();
     frames.dedup();
-    Ok(frames)
+    Ok((frames, tracks))
 }
 
 /// `[fit]` against this cycle's data: the reference frame is observed and sees at
@@ -254,7 +334,7 @@ pub fn check_fit_against_data(
             frames[frames.len() - 1]
         );
     }
-    let rows = deform::stereo::read_frame_pixel_pairs(&cycle.observations)?;
+    let rows = read_tracks(&cycle.observations)?.rows;
     let mapped = rows
         .iter()
         .filter(|row| row.frame == r && correspondence.contains_key(&row.pair.id))

@@ -5,11 +5,13 @@
 //! | HDF5 | [`hdf5_volume::read`], writer [`hdf5_volume::write`] | `/volume` uint8 labels, or uint8/uint16 gray values with thresholds |
 //! | slice folder | [`slices::read`] | PNG/TIFF/BMP, 8 or 16 bit, JSON sidecar `volume.json` |
 //! | NRRD | [`nrrd::read`] | raw or gzip, inline data |
+//! | DICOM series | [`dicom::read`] | a folder of `.dcm` slices (or one file); HU thresholds from the caller or `volume.json` |
 //! | STL / PLY | [`triangles::read_mesh`] + [`voxelize::voxelize`] | closed surfaces, winding-number voxelisation |
 //!
 //! [`read_any`] picks the reader from the path. Every reader validates what it returns
 //! (labels known, volume non-empty) and names the file and field on error.
 
+pub mod dicom;
 pub mod hdf5_volume;
 pub mod nrrd;
 pub mod slices;
@@ -23,7 +25,8 @@ use std::path::Path;
 /// Options for readers that need more than the file holds.
 #[derive(Clone, Debug, Default)]
 pub struct ReadOptions {
-    /// Gray thresholds overriding (or supplying) those in the file.
+    /// Gray thresholds overriding (or supplying) those in the file (Hounsfield units
+    /// for a DICOM series).
     pub thresholds: Option<GrayThresholds>,
     /// Voxel size for surface meshes (STL/PLY), metres.
     pub voxel_size_m: Option<f64>,
@@ -31,10 +34,14 @@ pub struct ReadOptions {
     pub mesh_unit_m: Option<f64>,
 }
 
-/// Reads a volume, choosing the reader from the path: a folder → slice stack;
+/// Reads a volume, choosing the reader from the path: a folder of DICOM files →
+/// DICOM series; another folder → slice stack; `.dcm` → one DICOM slice;
 /// `.h5`/`.hdf5` → HDF5; `.nrrd` → NRRD; `.stl`/`.ply` → voxelised surface.
 pub fn read_any(path: &Path, options: &ReadOptions) -> Result<Volume> {
     if path.is_dir() {
+        if dicom::is_dicom_folder(path) {
+            return dicom::read(path, options.thresholds);
+        }
         return slices::read(path, options.thresholds);
     }
     let ext = path
@@ -44,6 +51,7 @@ pub fn read_any(path: &Path, options: &ReadOptions) -> Result<Volume> {
     match ext.as_str() {
         "h5" | "hdf5" | "hdf" => hdf5_volume::read(path, options.thresholds),
         "nrrd" => nrrd::read(path, options.thresholds),
+        "dcm" | "dicom" => dicom::read(path, options.thresholds),
         "stl" | "ply" => {
             let h = options.voxel_size_m.ok_or_else(|| {
                 DeformError::bad_file(
@@ -61,7 +69,7 @@ pub fn read_any(path: &Path, options: &ReadOptions) -> Result<Volume> {
         _ => Err(DeformError::bad_file(
             path,
             "extension",
-            "expected a slice folder, .h5/.hdf5, .nrrd, .stl or .ply",
+            "expected a slice folder, a DICOM folder, .dcm, .h5/.hdf5, .nrrd, .stl or .ply",
         )),
     }
 }

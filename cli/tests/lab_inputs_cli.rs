@@ -1,0 +1,277 @@
+//! Lab data through the CLI (issue 16): a DICOM series written by pydicom from the
+//! phantom's CT is the same CT as the HDF5 volume for `pinna inspect` and `pinna fit`;
+//! the phantom's observations as DLTdv tracks with DLT coefficients converted from its
+//! OpenCV rig, and as a DeepLabCut folder, fit like the OpenCV observations; bad inputs
+//! (no HU thresholds, a missing camera, a unit slip) stop with the file named and no
+//! output.
+//!
+//! The DICOM part needs python3 with numpy, h5py and pydicom (scripts/setup.sh): it
+//! skips with a message without them, except under CI=true, where it fails.
+
+mod common;
+use common::{pinna, python_has};
+
+use deform::stereo::{Calibration, DltCamera};
+use std::path::{Path, PathBuf};
+use std::process::Output;
+
+fn phantom(dir: &Path) -> PathBuf {
+    let ph = dir.join("ph");
+    let o = pinna()
+        .args(["phantom", "--voxel-mm", "0.4", "--instants", "2", "--json", "--out"])
+        .arg(&ph)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ph
+}
+
+fn fit(ph: &Path, ct: &Path, obs: &Path, cal: &Path, out: &Path, extra: &[&str]) -> Output {
+    pinna()
+        .arg("fit")
+        .arg("--ct")
+        .arg(ct)
+        .arg("--observations")
+        .arg(obs)
+        .arg("--calibration")
+        .arg(cal)
+        .arg("--correspondence")
+        .arg(ph.join("correspondence.csv"))
+        .arg("--truth")
+        .arg(ph.join("truth.h5"))
+        .arg("--out")
+        .arg(out)
+        .args(["--antitragus-top-mm", "5", "--theta", "10", "--json"])
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+fn frames(o: &Output) -> Vec<serde_json::Value> {
+    assert!(
+        o.status.success(),
+        "pinna fit failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    v["frames"].as_array().unwrap().clone()
+}
+
+fn num(f: &serde_json::Value, k: &str) -> f64 {
+    f[k].as_f64()
+        .unwrap_or_else(|| panic!("{k} missing in {f}"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pinna-lab-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn dicom_series_is_the_same_ct_as_the_hdf5_volume() {
+    if !python_has(&["numpy", "h5py", "pydicom"]) {
+        let msg = "python3 with numpy, h5py and pydicom not available (scripts/setup.sh installs them)";
+        if std::env::var("CI").map(|v| v == "true").unwrap_or(false) {
+            panic!("CI=true but {msg}");
+        }
+        eprintln!("SKIPPED: {msg}");
+        return;
+    }
+    let dir = scratch("dicom");
+    let ph = phantom(&dir);
+    let series = dir.join("dicom");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deform/tests/peers/dicom_peer.py");
+    let o = std::process::Command::new("python3")
+        .arg(&script)
+        .arg("from-h5")
+        .arg(ph.join("ct.h5"))
+        .arg(&series)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    let inspect = |p: &Path| -> serde_json::Value {
+        let o = pinna().arg("inspect").arg(p).arg("--json").output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let (h5, dcm) = (inspect(&ph.join("ct.h5")), inspect(&series));
+    assert_eq!(dcm["kind"], "dicom series");
+    assert_eq!(dcm["hu_min"].as_f64(), Some(-1000.0));
+    assert_eq!(dcm["hu_max"].as_f64(), Some(2500.0));
+    let v = &dcm["volume"];
+    for k in ["dims", "air_voxels", "tissue_voxels", "landmark_voxels"] {
+        assert_eq!(v[k], h5[k], "{k}");
+    }
+    for a in 0..3 {
+        let (x, y) = (v["origin_m"][a].as_f64().unwrap(), h5["origin_m"][a].as_f64().unwrap());
+        assert!((x - y).abs() < 1e-9, "origin {x} vs {y}");
+    }
+
+    let (obs, cal) = (ph.join("observations.csv"), ph.join("calibration.json"));
+    let a = frames(&fit(&ph, &ph.join("ct.h5"), &obs, &cal, &dir.join("out-h5"), &[]));
+    let b = frames(&fit(&ph, &series, &obs, &cal, &dir.join("out-dicom"), &[]));
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        for k in ["rms_landmarks_m", "truth_rms_m"] {
+            let (p, q) = (num(x, k), num(y, k));
+            assert!((p - q).abs() <= 1e-6 * p.abs(), "{k}: HDF5 {p} vs DICOM {q}");
+        }
+    }
+
+    // Without thresholds: refused, the folder and the fix named, nothing written.
+    std::fs::remove_file(series.join("volume.json")).unwrap();
+    let out = dir.join("out-nothresholds");
+    let o = fit(&ph, &series, &obs, &cal, &out, &[]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(e.contains("dicom") && e.contains("tissue_threshold_hu"), "{e}");
+    assert!(!out.join("fit.json").exists());
+}
+
+/// Pinhole pixel of a distorted one (the DLT model has no distortion).
+fn undistorted(cam: &deform::stereo::Camera, px: [f64; 2]) -> [f64; 2] {
+    let ([x, y], _) = cam.undistort_pixel(px).unwrap();
+    [cam.k[0][0] * x + cam.k[0][2], cam.k[1][1] * y + cam.k[1][2]]
+}
+
+#[test]
+fn dltdv_and_deeplabcut_tracks_fit_like_the_opencv_observations() {
+    let dir = scratch("tracks");
+    let ph = phantom(&dir);
+    let cal = Calibration::read(&ph.join("calibration.json")).unwrap();
+    let rows = deform::stereo::read_frame_pixel_pairs(&ph.join("observations.csv")).unwrap();
+
+    // DLT coefficients of the same rig, world frame = left camera frame − C, with C the
+    // centroid of the landmarks (in front of both cameras), as easyWand's file.
+    let rig = deform::stereo::StereoRig::new(cal.clone()).unwrap();
+    let mut c = [0.0; 3];
+    for r in &rows {
+        let p = rig.triangulate_point(r.pair.left, r.pair.right).unwrap();
+        for a in 0..3 {
+            c[a] += p[a] / rows.len() as f64;
+        }
+    }
+    let proj = |k: &[[f64; 3]; 3], r: &[[f64; 3]; 3], t: [f64; 3]| {
+        let mut p = [[0.0; 4]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                p[i][j] = (0..3).map(|m| k[i][m] * r[m][j]).sum();
+            }
+            p[i][3] = (0..3).map(|m| k[i][m] * t[m]).sum();
+        }
+        DltCamera::from_projection(&p).unwrap()
+    };
+    let id = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    let rc: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| cal.r[i][j] * c[j]).sum());
+    let cams = [
+        proj(&cal.left.k, &id, c),
+        proj(&cal.right.k, &cal.r, std::array::from_fn(|i| rc[i] + cal.t[i])),
+    ];
+    let coef: String = (0..11)
+        .map(|k| format!("{:.17e},{:.17e}\n", cams[0].l[k], cams[1].l[k]))
+        .collect();
+    let dlt = dir.join("rig_dltCoefs.csv");
+    std::fs::write(&dlt, coef).unwrap();
+
+    // The observations as a DLTdv xypts.csv (row = frame) and as two DLC CSVs.
+    let ids: Vec<String> = {
+        let mut v: Vec<String> = rows.iter().map(|r| r.pair.id.clone()).collect();
+        v.sort();
+        v.dedup();
+        v
+    };
+    let nframes = rows.iter().map(|r| r.frame).max().unwrap() + 1;
+    let unsure = rows.iter().find(|r| r.frame == 1).unwrap().pair.id.clone();
+    let mut xy: String = ids
+        .iter()
+        .map(|n| format!("{n}_cam1_X,{n}_cam1_Y,{n}_cam2_X,{n}_cam2_Y"))
+        .collect::<Vec<_>>()
+        .join(",");
+    xy.push('\n');
+    let dlc = dir.join("dlc");
+    std::fs::create_dir_all(&dlc).unwrap();
+    let mut dlc_text = [String::new(), String::new()];
+    for t in &mut dlc_text {
+        t.push_str("scorer");
+        t.push_str(&",DLC_resnet50".repeat(3 * ids.len()));
+        t.push_str("\nbodyparts");
+        for n in &ids {
+            t.push_str(&format!(",{n},{n},{n}"));
+        }
+        t.push_str("\ncoords");
+        t.push_str(&",x,y,likelihood".repeat(ids.len()));
+        t.push('\n');
+    }
+    for f in 0..nframes {
+        let mut cells = Vec::new();
+        let mut dl = [format!("{f}"), format!("{f}")];
+        for n in &ids {
+            match rows.iter().find(|r| r.frame == f && &r.pair.id == n) {
+                Some(r) => {
+                    let l = undistorted(&cal.left, r.pair.left);
+                    let rr = undistorted(&cal.right, r.pair.right);
+                    cells.push(format!("{},{},{},{}", l[0], l[1], rr[0], rr[1]));
+                    // One point of frame 1 unsure in camera 2.
+                    let like = if f == 1 && *n == unsure { 0.2 } else { 0.98 };
+                    dl[0].push_str(&format!(",{},{},0.99", l[0], l[1]));
+                    dl[1].push_str(&format!(",{},{},{like}", rr[0], rr[1]));
+                }
+                None => {
+                    cells.push("NaN,NaN,NaN,NaN".into());
+                    dl[0].push_str(",,,");
+                    dl[1].push_str(",,,");
+                }
+            }
+        }
+        xy.push_str(&cells.join(","));
+        xy.push('\n');
+        for c in 0..2 {
+            dlc_text[c].push_str(&dl[c]);
+            dlc_text[c].push('\n');
+        }
+    }
+    let xypts = dir.join("trial-xypts.csv");
+    std::fs::write(&xypts, xy).unwrap();
+    std::fs::write(dlc.join("cam1DLC.csv"), &dlc_text[0]).unwrap();
+    std::fs::write(dlc.join("cam2DLC.csv"), &dlc_text[1]).unwrap();
+
+    let ct = ph.join("ct.h5");
+    let a = frames(&fit(&ph, &ct, &ph.join("observations.csv"), &ph.join("calibration.json"), &dir.join("out-cv"), &[]));
+    let o = fit(&ph, &ct, &xypts, &dlt, &dir.join("out-dltdv"), &[]);
+    let b = frames(&o);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("Dltdv tracks"));
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x["landmarks_seen"], y["landmarks_seen"]);
+        for k in ["rms_landmarks_m", "truth_rms_m"] {
+            let (p, q) = (num(x, k), num(y, k));
+            assert!((p - q).abs() <= 0.02 * p.abs(), "{k}: OpenCV {p} vs DLT {q}");
+        }
+    }
+    // DeepLabCut: the unsure point is dropped and counted; the rest fits as before.
+    let o = fit(&ph, &ct, &dlc, &dlt, &dir.join("out-dlc"), &[]);
+    let e = String::from_utf8_lossy(&o.stderr).into_owned();
+    let c = frames(&o);
+    assert!(e.contains("DeepLabCut tracks") && e.contains("dropped 1") && e.contains("likelihood < 0.6 in camera 2"), "{e}");
+    assert_eq!(num(&c[0], "landmarks_seen"), num(&a[0], "landmarks_seen"));
+    assert_eq!(num(&c[1], "landmarks_seen"), num(&a[1], "landmarks_seen") - 1.0);
+
+    // A unit slip: metre coefficients declared millimetres.
+    let out = dir.join("out-mm");
+    let o = fit(&ph, &ct, &xypts, &dlt, &out, &["--calibration-units", "mm"]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(e.contains("trial-xypts.csv") && e.contains("look like m") && e.contains("--calibration-units m"), "{e}");
+    assert!(!out.join("fit.json").exists());
+
+    // A missing camera.
+    let bad = dir.join("bad-xypts.csv");
+    std::fs::write(&bad, "a_cam1_X,a_cam1_Y\n1,2\n").unwrap();
+    let o = fit(&ph, &ct, &bad, &dlt, &dir.join("out-bad"), &[]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(e.contains("bad-xypts.csv") && e.contains("camera 2 missing"), "{e}");
+}

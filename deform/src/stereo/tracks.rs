@@ -1,0 +1,461 @@
+//! Landmark tracks from the lab's digitising tools, turned into the rows of an
+//! observations file (frame, landmark name, left pixel, right pixel).
+//!
+//! | input | format | frames | dropped (counted per name) |
+//! | --- | --- | --- | --- |
+//! | `frame,id,xl,yl,xr,yr` CSV | pinna's own ([`super::pixels`]) | the `frame` column | none |
+//! | DLTdv / Argus `*xypts.csv` | one row per frame, columns `<point>_cam<c>_X`, `_Y` (also `<point>_cam_<c>_x`); `NaN` or empty where not digitised | row − 1 (DLTdv's frame 1 is frame 0) | a point digitised in one camera only |
+//! | DeepLabCut folder | two CSVs with DLC's header rows `scorer`, (`individuals`,) `bodyparts`, `coords` (x, y, likelihood), one per camera; the first in name order is the left (camera 1 of the DLT file) | the index column | likelihood below the threshold (in either camera), or missing |
+//!
+//! A DeepLabCut folder may hold `tracks.json`:
+//! `{"cameras": ["cam1DLC….csv", "cam2DLC….csv"], "likelihood_min": 0.9}` (both
+//! optional; the default threshold is 0.6, DeepLabCut's own `pcutoff` default).
+//! Pixel coordinates are passed on unchanged: they must be in the convention of the
+//! calibration (see [`super::dlt`]).
+//! The names (DLTdv's point names, DLC's body parts, `individual/bodypart` in
+//! multi-animal files) are the observed ids of the correspondence table.
+
+use super::pixels::{parse_frame_pixel_pairs, FramePixelPair, PixelPair};
+use crate::error::{DeformError, Result};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Default DeepLabCut likelihood threshold (DLC's `pcutoff` default).
+pub const DEFAULT_LIKELIHOOD_MIN: f64 = 0.6;
+
+/// Name of the optional settings file in a DeepLabCut folder.
+pub const TRACKS_JSON: &str = "tracks.json";
+
+/// Which tool wrote the tracks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum TrackFormat {
+    /// `frame,id,xl,yl,xr,yr`.
+    Pinna,
+    /// DLTdv / Argus `xypts.csv`.
+    Dltdv,
+    /// DeepLabCut CSVs, one per camera.
+    DeepLabCut,
+}
+
+/// Points of one name left out, and why.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Dropped {
+    /// The point's name.
+    pub name: String,
+    /// How many frames lost it.
+    pub count: usize,
+    /// Why (e.g. "likelihood < 0.6 in camera 2").
+    pub reason: String,
+}
+
+/// Observations read from any supported track format.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Tracks {
+    /// The format found.
+    pub format: TrackFormat,
+    /// One row per point seen in both cameras, by frame then file order.
+    pub rows: Vec<FramePixelPair>,
+    /// What was left out, per name and reason.
+    pub dropped: Vec<Dropped>,
+}
+
+impl Tracks {
+    /// Total points dropped.
+    pub fn dropped_total(&self) -> usize {
+        self.dropped.iter().map(|d| d.count).sum()
+    }
+}
+
+/// Settings of a DeepLabCut folder (`tracks.json`).
+#[derive(Clone, Debug, Default, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DlcSettings {
+    /// The two camera files, left first (names in the folder).
+    #[serde(default)]
+    pub cameras: Option<[String; 2]>,
+    /// Lowest likelihood kept, in [0, 1].
+    #[serde(default)]
+    pub likelihood_min: Option<f64>,
+}
+
+/// Reads observations from a pinna CSV, a DLTdv `xypts.csv` or a DeepLabCut folder,
+/// recognised by content (see the module doc).
+pub fn read_observations(path: &Path) -> Result<Tracks> {
+    if path.is_dir() {
+        return read_deeplabcut_folder(path);
+    }
+    let text = crate::limits::read_text(path)?;
+    let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
+    let first = text
+        .lines()
+        .find(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#'))
+        .unwrap_or("");
+    let first_cell = first.split(',').next().unwrap_or("").trim().to_lowercase();
+    if first_cell == "scorer" {
+        return Err(DeformError::bad_file(
+            path,
+            "format",
+            "a DeepLabCut file holds one camera; put both cameras' DLC CSVs in one folder \
+             (left first in name order, or list them in tracks.json) and give the folder",
+        ));
+    }
+    if first.split(',').any(|c| xypts_column(c).is_some()) {
+        return parse_dltdv_xypts(text, path);
+    }
+    Ok(Tracks {
+        format: TrackFormat::Pinna,
+        rows: parse_frame_pixel_pairs(text, path)?,
+        dropped: Vec::new(),
+    })
+}
+
+/// `(point, camera ≥ 1, is_y)` of a DLTdv column name: `pt1_cam1_X`, `beak_cam_2_y`.
+fn xypts_column(name: &str) -> Option<(String, usize, bool)> {
+    let n = name.trim().trim_matches('"');
+    let lower = n.to_ascii_lowercase();
+    let at = lower.rfind("_cam")?;
+    let point = &n[..at];
+    let rest = lower[at + 4..].trim_start_matches('_');
+    let (digits, axis) = rest.split_once('_')?;
+    let cam: usize = digits.parse().ok()?;
+    let is_y = match axis {
+        "x" => false,
+        "y" => true,
+        _ => return None,
+    };
+    if point.is_empty() || cam == 0 {
+        return None;
+    }
+    Some((point.to_string(), cam, is_y))
+}
+
+fn parse_number(s: &str) -> Option<Option<f64>> {
+    let s = s.trim().trim_matches('"');
+    if s.is_empty() || s.eq_ignore_ascii_case("nan") {
+        return Some(None);
+    }
+    s.parse::<f64>().ok().map(|v| v.is_finite().then_some(v))
+}
+
+/// Parses a DLTdv `xypts.csv` (cameras 1 and 2; see the module doc).
+pub fn parse_dltdv_xypts(text: &str, path: &Path) -> Result<Tracks> {
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let (_, header) = lines
+        .next()
+        .ok_or_else(|| DeformError::bad_file(path, "header", "empty file"))?;
+    // point → [cam1 x, cam1 y, cam2 x, cam2 y] column indices.
+    let mut points: Vec<(String, [Option<usize>; 4])> = Vec::new();
+    let mut cameras = 0;
+    for (col, name) in header.split(',').enumerate() {
+        let Some((point, cam, is_y)) = xypts_column(name) else {
+            return Err(DeformError::bad_file(
+                path,
+                format!("header column {}", col + 1),
+                format!(
+                    "`{}` is not a DLTdv column name (expected <point>_cam<n>_X or _Y)",
+                    name.trim()
+                ),
+            ));
+        };
+        cameras = cameras.max(cam);
+        let i = match points.iter().position(|p| p.0 == point) {
+            Some(i) => i,
+            None => {
+                points.push((point.clone(), [None; 4]));
+                points.len() - 1
+            }
+        };
+        if cam <= 2 {
+            points[i].1[2 * (cam - 1) + is_y as usize] = Some(col);
+        }
+    }
+    for (name, cols) in &points {
+        for (k, c) in cols.iter().enumerate() {
+            if c.is_none() {
+                let cam = k / 2 + 1;
+                return Err(DeformError::bad_file(
+                    path,
+                    "header",
+                    format!(
+                        "point `{name}` has no column {name}_cam{cam}_{} (camera {cam} missing); \
+                         expected X and Y columns for cameras 1 and 2 of every point",
+                        if k % 2 == 0 { "X" } else { "Y" }
+                    ),
+                ));
+            }
+        }
+    }
+    let mut rows = Vec::new();
+    let mut one_camera: BTreeMap<String, usize> = BTreeMap::new();
+    for (frame, (lineno, line)) in lines.enumerate() {
+        let fields: Vec<&str> = line.split(',').collect();
+        for (name, cols) in &points {
+            let mut v = [None; 4];
+            for k in 0..4 {
+                let c = cols[k].unwrap_or(0);
+                let s = fields.get(c).copied().ok_or_else(|| {
+                    DeformError::bad_file(
+                        path,
+                        format!("line {}", lineno + 1),
+                        format!("{} fields, expected {}", fields.len(), header.split(',').count()),
+                    )
+                })?;
+                v[k] = parse_number(s).ok_or_else(|| {
+                    DeformError::bad_file(
+                        path,
+                        format!("line {}, column {}", lineno + 1, c + 1),
+                        format!("`{}` is not a number or NaN (point {name})", s.trim()),
+                    )
+                })?;
+            }
+            match v {
+                [Some(xl), Some(yl), Some(xr), Some(yr)] => rows.push(FramePixelPair {
+                    frame,
+                    pair: PixelPair {
+                        id: name.clone(),
+                        left: [xl, yl],
+                        right: [xr, yr],
+                    },
+                }),
+                [None, None, None, None] => {}
+                _ => *one_camera.entry(name.clone()).or_default() += 1,
+            }
+        }
+    }
+    let mut dropped: Vec<Dropped> = one_camera
+        .into_iter()
+        .map(|(name, count)| Dropped {
+            name,
+            count,
+            reason: "digitised in one camera only".into(),
+        })
+        .collect();
+    if cameras > 2 {
+        dropped.push(Dropped {
+            name: format!("cameras 3–{cameras}"),
+            count: 0,
+            reason: "not used: pinna triangulates cameras 1 and 2".into(),
+        });
+    }
+    Ok(Tracks {
+        format: TrackFormat::Dltdv,
+        rows,
+        dropped,
+    })
+}
+
+/// One DeepLabCut camera file: frame → name → (x, y, likelihood).
+type DlcCamera = BTreeMap<usize, BTreeMap<String, (Option<f64>, Option<f64>, Option<f64>)>>;
+
+/// Parses one DeepLabCut CSV (`scorer`, optional `individuals`, `bodyparts`, `coords`
+/// header rows; index column = frame). Returns the names in column order too.
+pub fn parse_deeplabcut_csv(text: &str, path: &Path) -> Result<(Vec<String>, DlcCamera)> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let lines: Vec<(usize, &str)> = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .collect();
+    let cell0 = |l: &str| l.split(',').next().unwrap_or("").trim().to_lowercase();
+    let find = |name: &str| lines.iter().take(4).position(|(_, l)| cell0(l) == name);
+    let (Some(_), Some(b), Some(c)) = (find("scorer"), find("bodyparts"), find("coords")) else {
+        return Err(DeformError::bad_file(
+            path,
+            "header",
+            "expected DeepLabCut's header rows `scorer`, `bodyparts`, `coords` (and `individuals` in multi-animal files)",
+        ));
+    };
+    let split = |l: &str| -> Vec<String> { l.split(',').map(|s| s.trim().to_string()).collect() };
+    let parts = split(lines[b].1);
+    let coords = split(lines[c].1);
+    let individuals = find("individuals").map(|i| split(lines[i].1));
+    let mut names: Vec<String> = Vec::new();
+    // column → (name, 0 x / 1 y / 2 likelihood)
+    let mut cols: Vec<(usize, String, usize)> = Vec::new();
+    for k in 1..coords.len() {
+        let which = match coords[k].to_lowercase().as_str() {
+            "x" => 0,
+            "y" => 1,
+            "likelihood" => 2,
+            other => {
+                return Err(DeformError::bad_file(
+                    path,
+                    format!("coords, column {}", k + 1),
+                    format!("`{other}`: expected x, y or likelihood"),
+                ))
+            }
+        };
+        let part = parts.get(k).cloned().unwrap_or_default();
+        let name = match &individuals {
+            Some(ind) => format!("{}/{part}", ind.get(k).cloned().unwrap_or_default()),
+            None => part,
+        };
+        if !names.contains(&name) {
+            names.push(name.clone());
+        }
+        cols.push((k, name, which));
+    }
+    for n in &names {
+        let has: Vec<usize> = cols.iter().filter(|c| &c.1 == n).map(|c| c.2).collect();
+        if !(has.contains(&0) && has.contains(&1) && has.contains(&2)) {
+            return Err(DeformError::bad_file(
+                path,
+                "coords",
+                format!("body part `{n}` lacks one of x, y, likelihood"),
+            ));
+        }
+    }
+    let start = b.max(c) + 1;
+    let mut out: DlcCamera = BTreeMap::new();
+    for &(lineno, line) in &lines[start..] {
+        let f: Vec<&str> = line.split(',').collect();
+        let idx = f[0].trim();
+        let frame: usize = idx.parse().map_err(|_| {
+            DeformError::bad_file(
+                path,
+                format!("line {}, index", lineno + 1),
+                format!(
+                    "`{idx}` is not a frame number (expected an analysed video's CSV, not labelled training frames)"
+                ),
+            )
+        })?;
+        let row = out.entry(frame).or_default();
+        for (k, name, which) in &cols {
+            let s = f.get(*k).copied().unwrap_or("");
+            let v = parse_number(s).ok_or_else(|| {
+                DeformError::bad_file(
+                    path,
+                    format!("line {}, column {}", lineno + 1, k + 1),
+                    format!("`{}` is not a number (body part {name})", s.trim()),
+                )
+            })?;
+            let e = row.entry(name.clone()).or_insert((None, None, None));
+            match which {
+                0 => e.0 = v,
+                1 => e.1 = v,
+                _ => e.2 = v,
+            }
+        }
+    }
+    Ok((names, out))
+}
+
+/// Reads a DeepLabCut folder: two camera CSVs (see the module doc).
+pub fn read_deeplabcut_folder(dir: &Path) -> Result<Tracks> {
+    let settings_path = dir.join(TRACKS_JSON);
+    let settings: DlcSettings = if settings_path.exists() {
+        let text = crate::limits::read_text(&settings_path)?;
+        serde_json::from_str(&text).map_err(|e| {
+            DeformError::bad_file(
+                &settings_path,
+                "settings",
+                format!("{e} (expected {{\"cameras\": [left.csv, right.csv], \"likelihood_min\": 0.6}})"),
+            )
+        })?
+    } else {
+        DlcSettings::default()
+    };
+    let like = settings.likelihood_min.unwrap_or(DEFAULT_LIKELIHOOD_MIN);
+    if !(0.0..=1.0).contains(&like) {
+        return Err(DeformError::bad_file(
+            &settings_path,
+            "likelihood_min",
+            format!("{like}: expected a likelihood in [0, 1] (not a percentage)"),
+        ));
+    }
+    let files: Vec<PathBuf> = match &settings.cameras {
+        Some(c) => c.iter().map(|n| dir.join(n)).collect(),
+        None => {
+            let mut f: Vec<PathBuf> = std::fs::read_dir(dir)
+                .map_err(|e| DeformError::io(dir, e))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| {
+                    p.is_file()
+                        && p.extension()
+                            .is_some_and(|e| e.eq_ignore_ascii_case("csv"))
+                })
+                .collect();
+            f.sort();
+            if f.len() != 2 {
+                return Err(DeformError::bad_file(
+                    dir,
+                    "cameras",
+                    format!(
+                        "{} CSV files in the folder; expected the two cameras' DeepLabCut CSVs \
+                         (or name them in {TRACKS_JSON}: {{\"cameras\": [left, right]}})",
+                        f.len()
+                    ),
+                ));
+            }
+            f
+        }
+    };
+    let mut cams = Vec::new();
+    for f in &files {
+        let text = crate::limits::read_text(f)?;
+        cams.push(parse_deeplabcut_csv(&text, f)?);
+    }
+    let (names_l, left) = &cams[0];
+    let (names_r, right) = &cams[1];
+    for n in names_l {
+        if !names_r.contains(n) {
+            return Err(DeformError::bad_file(
+                &files[1],
+                "bodyparts",
+                format!(
+                    "no body part `{n}`, which {} has: expected the same body parts in both cameras",
+                    files[0].display()
+                ),
+            ));
+        }
+    }
+    let mut rows = Vec::new();
+    let mut dropped: BTreeMap<(String, String), usize> = BTreeMap::new();
+    let frames: std::collections::BTreeSet<usize> = left.keys().chain(right.keys()).copied().collect();
+    for frame in frames {
+        for name in names_l {
+            let get = |cam: &DlcCamera| {
+                cam.get(&frame)
+                    .and_then(|r| r.get(name))
+                    .copied()
+                    .unwrap_or((None, None, None))
+            };
+            let (l, r) = (get(left), get(right));
+            let mut why = Vec::new();
+            for (c, (x, y, p)) in [(1, l), (2, r)] {
+                match (x, y, p) {
+                    (Some(_), Some(_), Some(p)) if p >= like => {}
+                    (Some(_), Some(_), Some(_)) => why.push(format!("likelihood < {like} in camera {c}")),
+                    _ => why.push(format!("missing in camera {c}")),
+                }
+            }
+            if why.is_empty() {
+                rows.push(FramePixelPair {
+                    frame,
+                    pair: PixelPair {
+                        id: name.clone(),
+                        left: [l.0.unwrap_or(0.0), l.1.unwrap_or(0.0)],
+                        right: [r.0.unwrap_or(0.0), r.1.unwrap_or(0.0)],
+                    },
+                });
+            } else {
+                *dropped.entry((name.clone(), why.join(", "))).or_default() += 1;
+            }
+        }
+    }
+    Ok(Tracks {
+        format: TrackFormat::DeepLabCut,
+        rows,
+        dropped: dropped
+            .into_iter()
+            .map(|((name, reason), count)| Dropped {
+                name,
+                count,
+                reason,
+            })
+            .collect(),
+    })
+}
