@@ -18,7 +18,15 @@ use std::process::Output;
 fn phantom(dir: &Path) -> PathBuf {
     let ph = dir.join("ph");
     let o = pinna()
-        .args(["phantom", "--voxel-mm", "0.4", "--instants", "2", "--json", "--out"])
+        .args([
+            "phantom",
+            "--voxel-mm",
+            "0.4",
+            "--instants",
+            "2",
+            "--json",
+            "--out",
+        ])
         .arg(&ph)
         .output()
         .unwrap();
@@ -72,7 +80,8 @@ fn scratch(name: &str) -> PathBuf {
 #[test]
 fn dicom_series_is_the_same_ct_as_the_hdf5_volume() {
     if !python_has(&["numpy", "h5py", "pydicom"]) {
-        let msg = "python3 with numpy, h5py and pydicom not available (scripts/setup.sh installs them)";
+        let msg =
+            "python3 with numpy, h5py and pydicom not available (scripts/setup.sh installs them)";
         if std::env::var("CI").map(|v| v == "true").unwrap_or(false) {
             panic!("CI=true but {msg}");
         }
@@ -93,7 +102,12 @@ fn dicom_series_is_the_same_ct_as_the_hdf5_volume() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 
     let inspect = |p: &Path| -> serde_json::Value {
-        let o = pinna().arg("inspect").arg(p).arg("--json").output().unwrap();
+        let o = pinna()
+            .arg("inspect")
+            .arg(p)
+            .arg("--json")
+            .output()
+            .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         serde_json::from_slice(&o.stdout).unwrap()
     };
@@ -106,18 +120,31 @@ fn dicom_series_is_the_same_ct_as_the_hdf5_volume() {
         assert_eq!(v[k], h5[k], "{k}");
     }
     for a in 0..3 {
-        let (x, y) = (v["origin_m"][a].as_f64().unwrap(), h5["origin_m"][a].as_f64().unwrap());
+        let (x, y) = (
+            v["origin_m"][a].as_f64().unwrap(),
+            h5["origin_m"][a].as_f64().unwrap(),
+        );
         assert!((x - y).abs() < 1e-9, "origin {x} vs {y}");
     }
 
     let (obs, cal) = (ph.join("observations.csv"), ph.join("calibration.json"));
-    let a = frames(&fit(&ph, &ph.join("ct.h5"), &obs, &cal, &dir.join("out-h5"), &[]));
+    let a = frames(&fit(
+        &ph,
+        &ph.join("ct.h5"),
+        &obs,
+        &cal,
+        &dir.join("out-h5"),
+        &[],
+    ));
     let b = frames(&fit(&ph, &series, &obs, &cal, &dir.join("out-dicom"), &[]));
     assert_eq!(a.len(), b.len());
     for (x, y) in a.iter().zip(&b) {
         for k in ["rms_landmarks_m", "truth_rms_m"] {
             let (p, q) = (num(x, k), num(y, k));
-            assert!((p - q).abs() <= 1e-6 * p.abs(), "{k}: HDF5 {p} vs DICOM {q}");
+            assert!(
+                (p - q).abs() <= 1e-6 * p.abs(),
+                "{k}: HDF5 {p} vs DICOM {q}"
+            );
         }
     }
 
@@ -127,7 +154,10 @@ fn dicom_series_is_the_same_ct_as_the_hdf5_volume() {
     let o = fit(&ph, &series, &obs, &cal, &out, &[]);
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
-    assert!(e.contains("dicom") && e.contains("tissue_threshold_hu"), "{e}");
+    assert!(
+        e.contains("dicom") && e.contains("tissue_threshold_hu"),
+        "{e}"
+    );
     assert!(!out.join("fit.json").exists());
 }
 
@@ -168,7 +198,11 @@ fn dltdv_and_deeplabcut_tracks_fit_like_the_opencv_observations() {
     let rc: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| cal.r[i][j] * c[j]).sum());
     let cams = [
         proj(&cal.left.k, &id, c),
-        proj(&cal.right.k, &cal.r, std::array::from_fn(|i| rc[i] + cal.t[i])),
+        proj(
+            &cal.right.k,
+            &cal.r,
+            std::array::from_fn(|i| rc[i] + cal.t[i]),
+        ),
     ];
     let coef: String = (0..11)
         .map(|k| format!("{:.17e},{:.17e}\n", cams[0].l[k], cams[1].l[k]))
@@ -239,7 +273,14 @@ fn dltdv_and_deeplabcut_tracks_fit_like_the_opencv_observations() {
     std::fs::write(dlc.join("cam2DLC.csv"), &dlc_text[1]).unwrap();
 
     let ct = ph.join("ct.h5");
-    let a = frames(&fit(&ph, &ct, &ph.join("observations.csv"), &ph.join("calibration.json"), &dir.join("out-cv"), &[]));
+    let a = frames(&fit(
+        &ph,
+        &ct,
+        &ph.join("observations.csv"),
+        &ph.join("calibration.json"),
+        &dir.join("out-cv"),
+        &[],
+    ));
     let o = fit(&ph, &ct, &xypts, &dlt, &dir.join("out-dltdv"), &[]);
     let b = frames(&o);
     assert!(String::from_utf8_lossy(&o.stderr).contains("Dltdv tracks"));
@@ -248,23 +289,39 @@ fn dltdv_and_deeplabcut_tracks_fit_like_the_opencv_observations() {
         assert_eq!(x["landmarks_seen"], y["landmarks_seen"]);
         for k in ["rms_landmarks_m", "truth_rms_m"] {
             let (p, q) = (num(x, k), num(y, k));
-            assert!((p - q).abs() <= 0.02 * p.abs(), "{k}: OpenCV {p} vs DLT {q}");
+            assert!(
+                (p - q).abs() <= 0.02 * p.abs(),
+                "{k}: OpenCV {p} vs DLT {q}"
+            );
         }
     }
     // DeepLabCut: the unsure point is dropped and counted; the rest fits as before.
     let o = fit(&ph, &ct, &dlc, &dlt, &dir.join("out-dlc"), &[]);
     let e = String::from_utf8_lossy(&o.stderr).into_owned();
     let c = frames(&o);
-    assert!(e.contains("DeepLabCut tracks") && e.contains("dropped 1") && e.contains("likelihood < 0.6 in camera 2"), "{e}");
+    assert!(
+        e.contains("DeepLabCut tracks")
+            && e.contains("dropped 1")
+            && e.contains("likelihood < 0.6 in camera 2"),
+        "{e}"
+    );
     assert_eq!(num(&c[0], "landmarks_seen"), num(&a[0], "landmarks_seen"));
-    assert_eq!(num(&c[1], "landmarks_seen"), num(&a[1], "landmarks_seen") - 1.0);
+    assert_eq!(
+        num(&c[1], "landmarks_seen"),
+        num(&a[1], "landmarks_seen") - 1.0
+    );
 
     // A unit slip: metre coefficients declared millimetres.
     let out = dir.join("out-mm");
     let o = fit(&ph, &ct, &xypts, &dlt, &out, &["--calibration-units", "mm"]);
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
-    assert!(e.contains("trial-xypts.csv") && e.contains("look like m") && e.contains("--calibration-units m"), "{e}");
+    assert!(
+        e.contains("trial-xypts.csv")
+            && e.contains("look like m")
+            && e.contains("--calibration-units m"),
+        "{e}"
+    );
     assert!(!out.join("fit.json").exists());
 
     // A missing camera.
@@ -273,5 +330,8 @@ fn dltdv_and_deeplabcut_tracks_fit_like_the_opencv_observations() {
     let o = fit(&ph, &ct, &bad, &dlt, &dir.join("out-bad"), &[]);
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
-    assert!(e.contains("bad-xypts.csv") && e.contains("camera 2 missing"), "{e}");
+    assert!(
+        e.contains("bad-xypts.csv") && e.contains("camera 2 missing"),
+        "{e}"
+    );
 }

@@ -10,7 +10,10 @@ use std::time::Instant;
 
 fn main() {
     let mut args = std::env::args().skip(1);
-    let dir = std::path::PathBuf::from(args.next().expect("usage: dicom_read_time SERIES_DIR [REPEATS]"));
+    let dir = std::path::PathBuf::from(
+        args.next()
+            .expect("usage: dicom_read_time SERIES_DIR [REPEATS]"),
+    );
     let repeats: usize = args.next().map_or(3, |s| s.parse().expect("REPEATS"));
     let t = GrayThresholds {
         tissue_min: -300.0,

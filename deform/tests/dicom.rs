@@ -83,7 +83,11 @@ fn assert_same_as_pydicom(s: &dicom::Series, expect: &Path) {
         .collect();
     assert_eq!(s.dims.to_vec(), dims);
     assert_close(s.spacing_m, vec3(&m["spacing_m"]), "spacing");
-    assert_close(s.first_centre_m, vec3(&m["first_centre_m"]), "first voxel centre");
+    assert_close(
+        s.first_centre_m,
+        vec3(&m["first_centre_m"]),
+        "first voxel centre",
+    );
     for q in 0..3 {
         assert_close(s.axes[q], vec3(&m["axes"][q]), "axes");
     }
@@ -102,12 +106,11 @@ fn assert_same_as_pydicom(s: &dicom::Series, expect: &Path) {
     assert_eq!(names, expected, "slice order");
     let hu = f32s(&expect.join("hu.f32"));
     assert_eq!(s.hu.len(), hu.len());
-    let worst = s
-        .hu
-        .iter()
-        .zip(&hu)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0f32, f32::max);
+    let worst =
+        s.hu.iter()
+            .zip(&hu)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
     assert_eq!(worst, 0.0, "HU differ from pydicom's by up to {worst}");
 }
 
@@ -219,7 +222,10 @@ fn bad_dicom_files_are_named() {
     let e = dicom::read_series(&dir, MemoryBudget::bytes(1000))
         .unwrap_err()
         .to_string();
-    assert!(e.contains("5 slices of 8 × 8") && e.contains("memory budget"), "{e}");
+    assert!(
+        e.contains("5 slices of 8 × 8") && e.contains("memory budget"),
+        "{e}"
+    );
 
     // A missing slice: uneven gaps, both files named.
     let s = dicom::read_series(&dir, MemoryBudget::default()).unwrap();
@@ -228,7 +234,9 @@ fn bad_dicom_files_are_named() {
     std::fs::remove_file(&middle).unwrap();
     let e = read(&dir);
     assert!(
-        e.contains("uneven slice spacing") && e.contains("0.200000 mm") && e.contains("ImagePositionPatient"),
+        e.contains("uneven slice spacing")
+            && e.contains("0.200000 mm")
+            && e.contains("ImagePositionPatient"),
         "{e}"
     );
     std::fs::write(&middle, &kept).unwrap();
@@ -238,7 +246,10 @@ fn bad_dicom_files_are_named() {
         std::fs::write(&middle, &kept[..cut]).unwrap();
         let e = read(&dir);
         let name = middle.file_name().unwrap().to_string_lossy().into_owned();
-        assert!(e.contains(&name) && e.contains("truncated"), "cut {cut}: {e}");
+        assert!(
+            e.contains(&name) && e.contains("truncated"),
+            "cut {cut}: {e}"
+        );
     }
     std::fs::write(&middle, &kept).unwrap();
 
@@ -257,7 +268,10 @@ fn bad_dicom_files_are_named() {
     let nosp = d.join("nospacing");
     gen(&nosp, &["--no-spacing"]);
     let e = read(&nosp);
-    assert!(e.contains("PixelSpacing (0028,0030)") && e.contains("missing"), "{e}");
+    assert!(
+        e.contains("PixelSpacing (0028,0030)") && e.contains("missing"),
+        "{e}"
+    );
 
     // A folder without DICOM files is not taken for one.
     let empty = d.join("empty");

@@ -13,7 +13,9 @@
 
 use deform::stereo::dlt::{parse_coefficients, DltCamera, DltRig};
 use deform::stereo::tracks::{read_observations, TrackFormat};
-use deform::stereo::{monte_carlo_covariance, Calibration, Camera, PixelCovariance, Rig, StereoRig};
+use deform::stereo::{
+    monte_carlo_covariance, Calibration, Camera, PixelCovariance, Rig, StereoRig,
+};
 use std::path::{Path, PathBuf};
 
 fn scratch(name: &str) -> PathBuf {
@@ -26,7 +28,7 @@ fn scratch(name: &str) -> PathBuf {
 /// A converging stereo pair 0.3 m from the origin, no lens distortion (the DLT has none).
 fn opencv_rig() -> Calibration {
     let a: f64 = 0.12; // half the convergence angle, rad
-    // Right camera rotated by 2a about y and shifted: x_right = R x_left + T.
+                       // Right camera rotated by 2a about y and shifted: x_right = R x_left + T.
     let r = [
         [(2.0 * a).cos(), 0.0, -(2.0 * a).sin()],
         [0.0, 1.0, 0.0],
@@ -67,7 +69,11 @@ fn dlt_of(cal: &Calibration) -> DltRig {
     DltRig {
         cameras: [
             proj(&cal.left.k, &id, C),
-            proj(&cal.right.k, &cal.r, std::array::from_fn(|i| rc[i] + cal.t[i])),
+            proj(
+                &cal.right.k,
+                &cal.r,
+                std::array::from_fn(|i| rc[i] + cal.t[i]),
+            ),
         ],
     }
 }
@@ -142,9 +148,13 @@ fn dlt_point_is_the_least_squares_solution_and_its_covariance_the_jacobians() {
         for c in 0..4 {
             let mut px = [l[0], l[1], r[0], r[1]];
             px[c] += h;
-            let up = rig.triangulate_point([px[0], px[1]], [px[2], px[3]]).unwrap();
+            let up = rig
+                .triangulate_point([px[0], px[1]], [px[2], px[3]])
+                .unwrap();
             px[c] -= 2.0 * h;
-            let dn = rig.triangulate_point([px[0], px[1]], [px[2], px[3]]).unwrap();
+            let dn = rig
+                .triangulate_point([px[0], px[1]], [px[2], px[3]])
+                .unwrap();
             for a in 0..3 {
                 let fd = (up[a] - dn[a]) / (2.0 * h);
                 let scale = p.jacobian[a].iter().fold(0.0f64, |m, v| m.max(v.abs()));
@@ -181,7 +191,10 @@ fn a_rig_described_both_ways_gives_the_same_points() {
         let xl = [x[0] + C[0], x[1] + C[1], x[2] + C[2]];
         let (l, r) = cal.project_pair(xl).unwrap();
         // The two descriptions project alike …
-        let (dl, dr) = (dlt.cameras[0].project(x).unwrap(), dlt.cameras[1].project(x).unwrap());
+        let (dl, dr) = (
+            dlt.cameras[0].project(x).unwrap(),
+            dlt.cameras[1].project(x).unwrap(),
+        );
         for k in 0..2 {
             assert!((dl[k] - l[k]).abs() < 1e-8 && (dr[k] - r[k]).abs() < 1e-8);
         }
@@ -199,7 +212,12 @@ fn a_rig_described_both_ways_gives_the_same_points() {
         // Their first-order covariances agree in the depth direction, which dominates
         // (the estimators weigh the rows' disagreement differently, so not exactly).
         let rel = (a.cov[2][2] - b.cov[2][2]).abs() / a.cov[2][2];
-        assert!(rel < 0.05, "σ_z²: OpenCV {} vs DLT {}", a.cov[2][2], b.cov[2][2]);
+        assert!(
+            rel < 0.05,
+            "σ_z²: OpenCV {} vs DLT {}",
+            a.cov[2][2],
+            b.cov[2][2]
+        );
     }
 }
 
@@ -214,7 +232,12 @@ fn dltdv_and_deeplabcut_tracks_read_with_drops_counted() {
     let dlt = dlt_of(&cal);
     // DLT coefficients as easyWand writes them: 11 rows, one column per camera.
     let coef: String = (0..11)
-        .map(|k| format!("{:.17e},{:.17e}\n", dlt.cameras[0].l[k], dlt.cameras[1].l[k]))
+        .map(|k| {
+            format!(
+                "{:.17e},{:.17e}\n",
+                dlt.cameras[0].l[k], dlt.cameras[1].l[k]
+            )
+        })
         .collect();
     let coef_path = d.join("rig_dltCoefs.csv");
     write(&coef_path, &coef);
@@ -223,7 +246,10 @@ fn dltdv_and_deeplabcut_tracks_read_with_drops_counted() {
     };
     for c in 0..2 {
         for k in 0..11 {
-            assert!((read.cameras[c].l[k] - dlt.cameras[c].l[k]).abs() <= 1e-15 * dlt.cameras[c].l[k].abs());
+            assert!(
+                (read.cameras[c].l[k] - dlt.cameras[c].l[k]).abs()
+                    <= 1e-15 * dlt.cameras[c].l[k].abs()
+            );
         }
     }
     let pts = points();
@@ -256,28 +282,47 @@ fn dltdv_and_deeplabcut_tracks_read_with_drops_counted() {
     write(&xy_path, &xy);
     let t = read_observations(&xy_path).unwrap();
     assert_eq!(t.format, TrackFormat::Dltdv);
-    let got: Vec<(usize, &str)> = t.rows.iter().map(|r| (r.frame, r.pair.id.as_str())).collect();
+    let got: Vec<(usize, &str)> = t
+        .rows
+        .iter()
+        .map(|r| (r.frame, r.pair.id.as_str()))
+        .collect();
     assert_eq!(got, vec![(0, "tip"), (0, "base"), (1, "tip"), (2, "base")]);
     assert_eq!(t.dropped_total(), 1);
     assert_eq!(t.dropped[0].name, "base");
     // The rows triangulate back to the points.
     let p = read
-        .triangulate(t.rows[1].pair.left, t.rows[1].pair.right, &PixelCovariance::default())
+        .triangulate(
+            t.rows[1].pair.left,
+            t.rows[1].pair.right,
+            &PixelCovariance::default(),
+        )
         .unwrap();
     for k in 0..3 {
         assert!((p.xyz[k] - pts[5][k]).abs() < 1e-9);
     }
 
     // A missing camera: only camera-1 columns for base.
-    write(&d.join("bad_xypts.csv"), "tip_cam1_X,tip_cam1_Y,tip_cam2_X,tip_cam2_Y,base_cam1_X,base_cam1_Y\n1,2,3,4,5,6\n");
-    let e = read_observations(&d.join("bad_xypts.csv")).unwrap_err().to_string();
-    assert!(e.contains("bad_xypts.csv") && e.contains("base_cam2_X") && e.contains("camera 2 missing"), "{e}");
+    write(
+        &d.join("bad_xypts.csv"),
+        "tip_cam1_X,tip_cam1_Y,tip_cam2_X,tip_cam2_Y,base_cam1_X,base_cam1_Y\n1,2,3,4,5,6\n",
+    );
+    let e = read_observations(&d.join("bad_xypts.csv"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("bad_xypts.csv") && e.contains("base_cam2_X") && e.contains("camera 2 missing"),
+        "{e}"
+    );
 
     // DeepLabCut: one CSV per camera, likelihoods; folder with tracks.json.
     let dlc = d.join("dlc");
     std::fs::create_dir_all(&dlc).unwrap();
     let header = "scorer,DLC_resnet50_earOct1shuffle1_100000,DLC_resnet50_earOct1shuffle1_100000,DLC_resnet50_earOct1shuffle1_100000,DLC_resnet50_earOct1shuffle1_100000,DLC_resnet50_earOct1shuffle1_100000,DLC_resnet50_earOct1shuffle1_100000\nbodyparts,tip,tip,tip,base,base,base\ncoords,x,y,likelihood,x,y,likelihood\n";
-    for (cam, name) in [(0usize, "cam1DLC_resnet50.csv"), (1, "cam2DLC_resnet50.csv")] {
+    for (cam, name) in [
+        (0usize, "cam1DLC_resnet50.csv"),
+        (1, "cam2DLC_resnet50.csv"),
+    ] {
         let mut s = header.to_string();
         for f in 0..4 {
             let (a, b) = (px(f), px(f + 5));
@@ -285,17 +330,30 @@ fn dltdv_and_deeplabcut_tracks_read_with_drops_counted() {
             // Frame 1: tip unsure in camera 2 (0.3); frame 3: base 0.7 in camera 1.
             let lt = if cam == 1 && f == 1 { 0.3 } else { 0.99 };
             let lb = if cam == 0 && f == 3 { 0.7 } else { 0.95 };
-            s.push_str(&format!("{f},{},{},{lt},{},{},{lb}\n", ta[0], ta[1], ba[0], ba[1]));
+            s.push_str(&format!(
+                "{f},{},{},{lt},{},{},{lb}\n",
+                ta[0], ta[1], ba[0], ba[1]
+            ));
         }
         write(&dlc.join(name), &s);
     }
     let t = read_observations(&dlc).unwrap();
     assert_eq!(t.format, TrackFormat::DeepLabCut);
-    assert_eq!(t.rows.len(), 7, "8 points, tip of frame 1 dropped (0.3 < 0.6)");
+    assert_eq!(
+        t.rows.len(),
+        7,
+        "8 points, tip of frame 1 dropped (0.3 < 0.6)"
+    );
     assert_eq!(t.dropped_total(), 1);
     assert!(t.dropped[0].reason.contains("likelihood < 0.6 in camera 2"));
-    let r = t.rows.iter().find(|r| r.frame == 2 && r.pair.id == "base").unwrap();
-    let p = read.triangulate(r.pair.left, r.pair.right, &PixelCovariance::default()).unwrap();
+    let r = t
+        .rows
+        .iter()
+        .find(|r| r.frame == 2 && r.pair.id == "base")
+        .unwrap();
+    let p = read
+        .triangulate(r.pair.left, r.pair.right, &PixelCovariance::default())
+        .unwrap();
     for k in 0..3 {
         assert!((p.xyz[k] - pts[7][k]).abs() < 1e-9);
     }
@@ -304,7 +362,10 @@ fn dltdv_and_deeplabcut_tracks_read_with_drops_counted() {
     assert_eq!((t.rows.len(), t.dropped_total()), (6, 2));
     write(&dlc.join("tracks.json"), r#"{"likelihood_min": 90}"#);
     let e = read_observations(&dlc).unwrap_err().to_string();
-    assert!(e.contains("likelihood_min") && e.contains("not a percentage"), "{e}");
+    assert!(
+        e.contains("likelihood_min") && e.contains("not a percentage"),
+        "{e}"
+    );
     std::fs::remove_file(dlc.join("tracks.json")).unwrap();
 
     // Multi-animal header: names individual/bodypart.
@@ -320,12 +381,19 @@ fn dltdv_and_deeplabcut_tracks_read_with_drops_counted() {
     assert_eq!(t.rows[0].pair.id, "bat1/tip");
 
     // Bad: a single DLC file; a folder with three; a coefficient file with 10 rows.
-    let e = read_observations(&dlc.join("cam1DLC_resnet50.csv")).unwrap_err().to_string();
+    let e = read_observations(&dlc.join("cam1DLC_resnet50.csv"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("one camera") && e.contains("folder"), "{e}");
     write(&dlc.join("extra.csv"), "x");
     let e = read_observations(&dlc).unwrap_err().to_string();
     assert!(e.contains("3 CSV files"), "{e}");
     let ten: String = coef.lines().take(10).map(|l| format!("{l}\n")).collect();
-    let e = parse_coefficients(&ten, Path::new("c.csv")).unwrap_err().to_string();
-    assert!(e.contains("10 non-empty rows") && e.contains("expected 11"), "{e}");
+    let e = parse_coefficients(&ten, Path::new("c.csv"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("10 non-empty rows") && e.contains("expected 11"),
+        "{e}"
+    );
 }

@@ -29,7 +29,7 @@ pub struct Args {
     /// surface (the voxel model's marching surface moved with U) is the sound-hard wall.
     #[arg(long)]
     pub shape: Option<PathBuf>,
-    /// A closed triangle surface (binary STL) as the sound-hard wall instead of `--shape`
+    /// A closed triangle surface (STL binary or ASCII, PLY, OBJ) as the sound-hard wall instead of `--shape`
     /// (solid inside; cut-cell boundary only).
     #[arg(long)]
     pub surface: Option<PathBuf>,
@@ -347,7 +347,7 @@ pub fn run(a: Args) -> Result<()> {
         }
         (None, Some(path)) => {
             let scale = if a.surface_unit == "mm" { 1e-3 } else { 1.0 };
-            let tris = acoustics::voxelize::read_binary_stl(path, scale)?;
+            let tris = crate::pipeline::inputs::read_surface(path, scale)?;
             check_surface_extent(&tris, path, &a.surface_unit)?;
             (Vec::new(), Vec::new(), tris, path.clone())
         }

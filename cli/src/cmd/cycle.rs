@@ -55,7 +55,8 @@ fn preflight_checks(job: &Job, acoustics: bool) -> Result<()> {
         let correspondence = inputs::read_correspondence(&c.correspondence, landmarks.len())?;
         let rig = inputs::read_rig(c)?;
         let (frames, tracks) = inputs::check_observations(c, &rig)?;
-        if tracks.format != deform::stereo::tracks::TrackFormat::Pinna || tracks.dropped_total() > 0 {
+        if tracks.format != deform::stereo::tracks::TrackFormat::Pinna || tracks.dropped_total() > 0
+        {
             eprintln!("{}", inputs::tracks_summary(&c.observations, &tracks));
         }
         inputs::check_fit_against_data(&job.fit, c, &volume, &frames, &correspondence)?;

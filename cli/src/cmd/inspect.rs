@@ -60,15 +60,16 @@ fn describe_dicom(path: &Path, json: bool) -> Result<()> {
     let lo = s.hu.iter().cloned().fold(f32::INFINITY, f32::min);
     let hi = s.hu.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
     let thresholds = dicom::read_sidecar(path)?;
-    let volume = match thresholds {
-        Some(t) => Some(dicom::read(path, Some(t))?),
-        None => None,
-    };
+    // A series that is not a pinna volume (anisotropic, oblique) is still described.
+    let volume = thresholds.map(|t| dicom::read(path, Some(t)).map_err(|e| e.to_string()));
     if json {
         let mut v = serde_json::json!({"kind": "dicom series", "path": path, "dims": s.dims,
             "spacing_m": s.spacing_m, "first_centre_m": s.first_centre_m, "axes": s.axes,
             "hu_min": lo, "hu_max": hi, "series_uid": s.series_uid, "files": s.files.len()});
-        if let Some(vol) = &volume {
+        if let Some(Err(e)) = &volume {
+            v["volume_error"] = serde_json::json!(e);
+        }
+        if let Some(Ok(vol)) = &volume {
             let c = vol.label_counts();
             v["volume"] = serde_json::json!({"dims": vol.dims, "voxel_size_m": vol.voxel_size_m,
                 "origin_m": vol.origin_m, "air_voxels": c[0], "tissue_voxels": c[1], "landmark_voxels": c[2]});
@@ -96,7 +97,8 @@ fn describe_dicom(path: &Path, json: bool) -> Result<()> {
     );
     println!("  HU          {lo} – {hi}");
     match &volume {
-        Some(v) => {
+        Some(Err(e)) => println!("  labels      not a pinna volume: {e}"),
+        Some(Ok(v)) => {
             let c = v.label_counts();
             println!(
                 "  labels      air {}, tissue {}, landmark {} (thresholds of {})",

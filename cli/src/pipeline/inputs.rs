@@ -129,6 +129,20 @@ pub struct Observations {
     pub covariances: Vec<Vec<M3>>,
 }
 
+/// A closed triangle surface (STL binary or ASCII, PLY, OBJ) as triangle corners,
+/// metres (`unit_m` per file unit); an open surface is refused with where its holes are.
+pub fn read_surface(path: &Path, unit_m: f64) -> Result<Vec<[[f64; 3]; 3]>> {
+    let mesh = deform::volume_io::triangles::read_mesh(path, unit_m)?;
+    if let Some(report) = mesh.open_surface_report() {
+        bail!("{}: {report}", path.display());
+    }
+    Ok(mesh
+        .triangles
+        .iter()
+        .map(|t| t.map(|v| mesh.vertices[v]))
+        .collect())
+}
+
 /// The calibration of a cycle: OpenCV JSON or DLT coefficients.
 pub fn read_rig(cycle: &Cycle) -> Result<Rig> {
     Rig::read(&cycle.calibration)
@@ -158,7 +172,11 @@ pub fn tracks_summary(path: &Path, t: &Tracks) -> String {
             .filter(|d| d.count > 0)
             .map(|d| format!("{} × {} ({})", d.name, d.count, d.reason))
             .collect();
-        s.push_str(&format!("; dropped {}: {}", t.dropped_total(), list.join(", ")));
+        s.push_str(&format!(
+            "; dropped {}: {}",
+            t.dropped_total(),
+            list.join(", ")
+        ));
     }
     for d in t.dropped.iter().filter(|d| d.count == 0) {
         s.push_str(&format!("; {}: {}", d.name, d.reason));
@@ -246,7 +264,12 @@ pub fn triangulate_observations(cycle: &Cycle, pixel_sigma_px: f64) -> Result<Ob
         &cycle.observations,
         rows.iter().map(|r| (Some(r.frame), r.pair.clone())),
     )?;
-    triangulate_rows(cycle, &rig, rows, &PixelCovariance::isotropic(pixel_sigma_px))
+    triangulate_rows(
+        cycle,
+        &rig,
+        rows,
+        &PixelCovariance::isotropic(pixel_sigma_px),
+    )
 }
 
 /// The frame numbers in an observations file (cheap: no triangulation), for planning.

@@ -99,7 +99,9 @@ fn inv3(m: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
         return None;
     }
     // inverse = adjugate / det; adj[k][r] = cofactor(r, k).
-    Some(std::array::from_fn(|k| std::array::from_fn(|r| c(r, k) / det)))
+    Some(std::array::from_fn(|k| {
+        std::array::from_fn(|r| c(r, k) / det)
+    }))
 }
 
 impl DltRig {
@@ -240,13 +242,17 @@ pub fn parse_coefficients(text: &str, path: &Path) -> Result<Vec<DltCamera>> {
             ));
         }
         for (c, s) in fields.iter().enumerate() {
-            let v: f64 = s.parse().ok().filter(|v: &f64| v.is_finite()).ok_or_else(|| {
-                DeformError::bad_file(
-                    path,
-                    format!("line {}, column {}", line + 1, c + 1),
-                    format!("`{s}` is not a finite number (DLT coefficient L{})", k + 1),
-                )
-            })?;
+            let v: f64 = s
+                .parse()
+                .ok()
+                .filter(|v: &f64| v.is_finite())
+                .ok_or_else(|| {
+                    DeformError::bad_file(
+                        path,
+                        format!("line {}, column {}", line + 1, c + 1),
+                        format!("`{s}` is not a finite number (DLT coefficient L{})", k + 1),
+                    )
+                })?;
             cams[c].l[k] = v;
         }
     }

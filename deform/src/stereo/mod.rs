@@ -21,11 +21,11 @@ pub mod triangulate;
 mod tests;
 
 pub use calibration::{Calibration, Camera};
+pub use dlt::{DltCamera, DltRig};
 pub use pixels::{
     check_pixels_in_image, parse_frame_pixel_pairs, parse_pixel_pairs, read_frame_pixel_pairs,
     read_pixel_pairs, triangulate_pairs, FramePixelPair, PixelPair,
 };
-pub use dlt::{DltCamera, DltRig};
 pub use rectify::{stereo_rectify, Rectification};
 pub use rig::Rig;
 pub use tracks::{read_observations, Tracks};

@@ -5,7 +5,7 @@
 //! | --- | --- | --- | --- |
 //! | `frame,id,xl,yl,xr,yr` CSV | pinna's own ([`super::pixels`]) | the `frame` column | none |
 //! | DLTdv / Argus `*xypts.csv` | one row per frame, columns `<point>_cam<c>_X`, `_Y` (also `<point>_cam_<c>_x`); `NaN` or empty where not digitised | row − 1 (DLTdv's frame 1 is frame 0) | a point digitised in one camera only |
-//! | DeepLabCut folder | two CSVs with DLC's header rows `scorer`, (`individuals`,) `bodyparts`, `coords` (x, y, likelihood), one per camera; the first in name order is the left (camera 1 of the DLT file) | the index column | likelihood below the threshold (in either camera), or missing |
+//! | DeepLabCut folder | two CSVs with DLC's header rows `scorer`, (`individuals`,) `bodyparts`, `coords` (x, y, likelihood), one per camera; the first in name order is the left (camera 1 of the DLT file) | the index column | likelihood below the threshold (in either camera), or missing in one camera |
 //!
 //! A DeepLabCut folder may hold `tracks.json`:
 //! `{"cameras": ["cam1DLC….csv", "cam2DLC….csv"], "likelihood_min": 0.9}` (both
@@ -200,7 +200,11 @@ pub fn parse_dltdv_xypts(text: &str, path: &Path) -> Result<Tracks> {
                     DeformError::bad_file(
                         path,
                         format!("line {}", lineno + 1),
-                        format!("{} fields, expected {}", fields.len(), header.split(',').count()),
+                        format!(
+                            "{} fields, expected {}",
+                            fields.len(),
+                            header.split(',').count()
+                        ),
                     )
                 })?;
                 v[k] = parse_number(s).ok_or_else(|| {
@@ -373,9 +377,7 @@ pub fn read_deeplabcut_folder(dir: &Path) -> Result<Tracks> {
                 .map_err(|e| DeformError::io(dir, e))?
                 .filter_map(|e| e.ok().map(|e| e.path()))
                 .filter(|p| {
-                    p.is_file()
-                        && p.extension()
-                            .is_some_and(|e| e.eq_ignore_ascii_case("csv"))
+                    p.is_file() && p.extension().is_some_and(|e| e.eq_ignore_ascii_case("csv"))
                 })
                 .collect();
             f.sort();
@@ -414,7 +416,8 @@ pub fn read_deeplabcut_folder(dir: &Path) -> Result<Tracks> {
     }
     let mut rows = Vec::new();
     let mut dropped: BTreeMap<(String, String), usize> = BTreeMap::new();
-    let frames: std::collections::BTreeSet<usize> = left.keys().chain(right.keys()).copied().collect();
+    let frames: std::collections::BTreeSet<usize> =
+        left.keys().chain(right.keys()).copied().collect();
     for frame in frames {
         for name in names_l {
             let get = |cam: &DlcCamera| {
@@ -424,11 +427,19 @@ pub fn read_deeplabcut_folder(dir: &Path) -> Result<Tracks> {
                     .unwrap_or((None, None, None))
             };
             let (l, r) = (get(left), get(right));
+            let absent =
+                |(x, y, _): (Option<f64>, Option<f64>, Option<f64>)| x.is_none() || y.is_none();
+            if absent(l) && absent(r) {
+                // Not tracked in either camera (as an undigitised DLTdv point): no row.
+                continue;
+            }
             let mut why = Vec::new();
             for (c, (x, y, p)) in [(1, l), (2, r)] {
                 match (x, y, p) {
                     (Some(_), Some(_), Some(p)) if p >= like => {}
-                    (Some(_), Some(_), Some(_)) => why.push(format!("likelihood < {like} in camera {c}")),
+                    (Some(_), Some(_), Some(_)) => {
+                        why.push(format!("likelihood < {like} in camera {c}"))
+                    }
                     _ => why.push(format!("missing in camera {c}")),
                 }
             }

@@ -324,7 +324,9 @@ fn header_of(path: &Path, obj: &DefaultDicomObject) -> Result<Header> {
         return Err(bad(
             path,
             "RescaleSlope (0028,1053), RescaleIntercept (0028,1052)",
-            format!("{slope}, {intercept}: expected a finite non-zero slope and a finite intercept"),
+            format!(
+                "{slope}, {intercept}: expected a finite non-zero slope and a finite intercept"
+            ),
         ));
     }
     let thickness_mm = float(obj, tags::SPACING_BETWEEN_SLICES)
@@ -373,7 +375,11 @@ fn read_slice(h: &Header, budget: MemoryBudget) -> Result<Vec<f32>> {
         .map_err(|e| unreadable(path, e))?;
     let now = header_of(path, &obj)?;
     if (now.rows, now.cols, now.bits_allocated) != (h.rows, h.cols, h.bits_allocated) {
-        return Err(bad(path, "Rows, Columns", "changed while the series was read"));
+        return Err(bad(
+            path,
+            "Rows, Columns",
+            "changed while the series was read",
+        ));
     }
     let n = h.rows * h.cols;
     let el = obj.element(tags::PIXEL_DATA).map_err(|_| {
@@ -385,7 +391,11 @@ fn read_slice(h: &Header, budget: MemoryBudget) -> Result<Vec<f32>> {
     })?;
     let sample = |raw: u32| -> f64 {
         let bits = h.bits_stored as u32;
-        let masked = if bits >= 32 { raw } else { raw & ((1u32 << bits) - 1) };
+        let masked = if bits >= 32 {
+            raw
+        } else {
+            raw & ((1u32 << bits) - 1)
+        };
         let v = if h.signed && bits < 32 && masked & (1 << (bits - 1)) != 0 {
             masked as i64 - (1i64 << bits)
         } else {
@@ -418,7 +428,10 @@ fn read_slice(h: &Header, budget: MemoryBudget) -> Result<Vec<f32>> {
             if v.len() < n {
                 return Err(short(2 * v.len()));
             }
-            v[..n].iter().map(|&s| sample(s as u16 as u32) as f32).collect()
+            v[..n]
+                .iter()
+                .map(|&s| sample(s as u16 as u32) as f32)
+                .collect()
         }
         (Value::Primitive(PrimitiveValue::U8(v)), 16) => {
             if v.len() < expected {
@@ -483,7 +496,10 @@ fn scan(path: &Path) -> Result<Geometry> {
             "none in the folder (expected .dcm files, or files with the DICM magic)",
         ));
     }
-    let mut headers: Vec<Header> = files.par_iter().map(|f| read_header(f)).collect::<Result<_>>()?;
+    let mut headers: Vec<Header> = files
+        .par_iter()
+        .map(|f| read_header(f))
+        .collect::<Result<_>>()?;
     // One series.
     let mut uids: Vec<(String, usize, PathBuf)> = Vec::new();
     for h in &headers {
@@ -590,7 +606,10 @@ fn scan(path: &Path) -> Result<Geometry> {
         })?
     } else {
         let gaps: Vec<f64> = s.windows(2).map(|w| w[1] - w[0]).collect();
-        if let Some(k) = gaps.iter().position(|&g| g <= SPACING_REL_TOL * h0.pixel_spacing_mm[0]) {
+        if let Some(k) = gaps
+            .iter()
+            .position(|&g| g <= SPACING_REL_TOL * h0.pixel_spacing_mm[0])
+        {
             return Err(bad(
                 &headers[k + 1].path,
                 F_IPP,
@@ -632,7 +651,11 @@ fn scan(path: &Path) -> Result<Geometry> {
         // Slices stacked straight along n (no gantry tilt): in-plane offsets agree.
         let p0 = headers[0].ipp_mm;
         for h in &headers[1..] {
-            let d = [h.ipp_mm[0] - p0[0], h.ipp_mm[1] - p0[1], h.ipp_mm[2] - p0[2]];
+            let d = [
+                h.ipp_mm[0] - p0[0],
+                h.ipp_mm[1] - p0[1],
+                h.ipp_mm[2] - p0[2],
+            ];
             let (dr, dc) = (dot(d, r), dot(d, c));
             if dr.abs().max(dc.abs()) > 0.01 * h0.pixel_spacing_mm[0].min(h0.pixel_spacing_mm[1]) {
                 return Err(bad(
@@ -655,7 +678,11 @@ fn scan(path: &Path) -> Result<Geometry> {
     ];
     check_voxel_size(&h0.path, F_SPACING, spacing_m[0])?;
     check_voxel_size(&h0.path, F_SPACING, spacing_m[1])?;
-    check_voxel_size(&what, "slice spacing (from ImagePositionPatient)", spacing_m[2])?;
+    check_voxel_size(
+        &what,
+        "slice spacing (from ImagePositionPatient)",
+        spacing_m[2],
+    )?;
     let dims = [h0.cols, h0.rows, headers.len()];
     let first_centre_m = headers[0].ipp_mm.map(|v| v * 1e-3);
     Ok(Geometry {
@@ -757,7 +784,10 @@ pub fn read_with_budget(
     t.check(&format!("{} (thresholds in HU)", path.display()))?;
     // Isotropic voxels.
     let h = g.spacing_m[0];
-    if g.spacing_m.iter().any(|s| (s - h).abs() > SPACING_REL_TOL * h) {
+    if g.spacing_m
+        .iter()
+        .any(|s| (s - h).abs() > SPACING_REL_TOL * h)
+    {
         let mm = g.spacing_m.map(|v| v * 1e3);
         return Err(bad(
             path,
@@ -777,7 +807,9 @@ pub fn read_with_budget(
     let mut sign = [1.0f64; 3];
     for q in 0..3 {
         let d = g.axes[q];
-        let a = (0..3).max_by(|&x, &y| d[x].abs().total_cmp(&d[y].abs())).unwrap_or(0);
+        let a = (0..3)
+            .max_by(|&x, &y| d[x].abs().total_cmp(&d[y].abs()))
+            .unwrap_or(0);
         if (d[a].abs() - 1.0).abs() > ORIENTATION_TOL
             || (0..3).any(|b| b != a && d[b].abs() > ORIENTATION_TOL)
         {
@@ -822,7 +854,11 @@ pub fn read_with_budget(
     let mut origin = [0.0f64; 3];
     for q in 0..3 {
         let a = axis[q];
-        let far = if sign[q] > 0.0 { 0.0 } else { (g.dims[q] - 1) as f64 * h };
+        let far = if sign[q] > 0.0 {
+            0.0
+        } else {
+            (g.dims[q] - 1) as f64 * h
+        };
         origin[a] = g.first_centre_m[a] - far - 0.5 * h;
     }
     let mut volume = Volume::new(dims, h, origin)?;

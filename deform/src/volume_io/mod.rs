@@ -6,7 +6,7 @@
 //! | slice folder | [`slices::read`] | PNG/TIFF/BMP, 8 or 16 bit, JSON sidecar `volume.json` |
 //! | NRRD | [`nrrd::read`] | raw or gzip, inline data |
 //! | DICOM series | [`dicom::read`] | a folder of `.dcm` slices (or one file); HU thresholds from the caller or `volume.json` |
-//! | STL / PLY | [`triangles::read_mesh`] + [`voxelize::voxelize`] | closed surfaces, winding-number voxelisation |
+//! | STL / PLY / OBJ | [`triangles::read_mesh`] + [`voxelize::voxelize`] | closed surfaces, winding-number voxelisation |
 //!
 //! [`read_any`] picks the reader from the path. Every reader validates what it returns
 //! (labels known, volume non-empty) and names the file and field on error.
@@ -36,7 +36,7 @@ pub struct ReadOptions {
 
 /// Reads a volume, choosing the reader from the path: a folder of DICOM files →
 /// DICOM series; another folder → slice stack; `.dcm` → one DICOM slice;
-/// `.h5`/`.hdf5` → HDF5; `.nrrd` → NRRD; `.stl`/`.ply` → voxelised surface.
+/// `.h5`/`.hdf5` → HDF5; `.nrrd` → NRRD; `.stl`/`.ply`/`.obj` → voxelised surface.
 pub fn read_any(path: &Path, options: &ReadOptions) -> Result<Volume> {
     if path.is_dir() {
         if dicom::is_dicom_folder(path) {
@@ -52,7 +52,7 @@ pub fn read_any(path: &Path, options: &ReadOptions) -> Result<Volume> {
         "h5" | "hdf5" | "hdf" => hdf5_volume::read(path, options.thresholds),
         "nrrd" => nrrd::read(path, options.thresholds),
         "dcm" | "dicom" => dicom::read(path, options.thresholds),
-        "stl" | "ply" => {
+        "stl" | "ply" | "obj" => {
             let h = options.voxel_size_m.ok_or_else(|| {
                 DeformError::bad_file(
                     path,
@@ -69,7 +69,7 @@ pub fn read_any(path: &Path, options: &ReadOptions) -> Result<Volume> {
         _ => Err(DeformError::bad_file(
             path,
             "extension",
-            "expected a slice folder, a DICOM folder, .dcm, .h5/.hdf5, .nrrd, .stl or .ply",
+            "expected a slice folder, a DICOM folder, .dcm, .h5/.hdf5, .nrrd, .stl, .ply or .obj",
         )),
     }
 }

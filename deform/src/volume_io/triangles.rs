@@ -1,5 +1,6 @@
-//! Closed triangle surfaces: STL (binary and ASCII) and PLY (ASCII and binary
-//! little/big endian) readers.
+//! Closed triangle surfaces: STL (binary and ASCII), PLY (ASCII and binary
+//! little/big endian) and Wavefront OBJ (`v` and `f` lines; polygons split into fans)
+//! readers, and where an open surface's holes are ([`TriangleMesh::holes`]).
 //!
 //! Vertices with bit-identical coordinates are merged (STL stores each triangle's
 //! corners separately), so that edges can be matched and closedness checked.
@@ -54,6 +55,102 @@ impl TriangleMesh {
         odd
     }
 
+    /// The holes of an open surface: the odd edges ([`Self::odd_edges`]) grouped into
+    /// connected boundary loops, largest first; empty for a closed surface.
+    pub fn holes(&self) -> Vec<Hole> {
+        let odd = self.odd_edges();
+        // Union–find over the boundary vertices.
+        let mut parent: HashMap<usize, usize> = HashMap::new();
+        fn find(p: &mut HashMap<usize, usize>, v: usize) -> usize {
+            let mut r = v;
+            while let Some(&q) = p.get(&r) {
+                if q == r {
+                    break;
+                }
+                r = q;
+            }
+            p.insert(v, r);
+            r
+        }
+        for &[a, b] in &odd {
+            parent.entry(a).or_insert(a);
+            parent.entry(b).or_insert(b);
+            let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+            if ra != rb {
+                parent.insert(ra, rb);
+            }
+        }
+        let mut groups: HashMap<usize, (usize, Vec<usize>)> = HashMap::new();
+        for &[a, b] in &odd {
+            let r = find(&mut parent, a);
+            let g = groups.entry(r).or_default();
+            g.0 += 1;
+            g.1.extend([a, b]);
+        }
+        let mut holes: Vec<Hole> = groups
+            .into_values()
+            .map(|(edges, mut vs)| {
+                vs.sort_unstable();
+                vs.dedup();
+                let mut lo = [f64::INFINITY; 3];
+                let mut hi = [f64::NEG_INFINITY; 3];
+                let mut c = [0.0; 3];
+                for &v in &vs {
+                    for d in 0..3 {
+                        lo[d] = lo[d].min(self.vertices[v][d]);
+                        hi[d] = hi[d].max(self.vertices[v][d]);
+                        c[d] += self.vertices[v][d] / vs.len() as f64;
+                    }
+                }
+                Hole {
+                    edges,
+                    centre_m: c,
+                    lo_m: lo,
+                    hi_m: hi,
+                }
+            })
+            .collect();
+        holes.sort_by(|a, b| {
+            b.edges
+                .cmp(&a.edges)
+                .then(a.centre_m[0].total_cmp(&b.centre_m[0]))
+        });
+        holes
+    }
+
+    /// `None` for a closed surface, else a sentence saying where its holes are
+    /// (millimetres), for error messages.
+    pub fn open_surface_report(&self) -> Option<String> {
+        let holes = self.holes();
+        if holes.is_empty() {
+            return None;
+        }
+        let mm = |v: [f64; 3]| format!("({:.3}, {:.3}, {:.3})", v[0] * 1e3, v[1] * 1e3, v[2] * 1e3);
+        let list: Vec<String> = holes
+            .iter()
+            .take(3)
+            .map(|h| {
+                format!(
+                    "{} boundary edges around {} mm, spanning {}–{} mm",
+                    h.edges,
+                    mm(h.centre_m),
+                    mm(h.lo_m),
+                    mm(h.hi_m)
+                )
+            })
+            .collect();
+        let more = if holes.len() > 3 {
+            format!(" and {} more", holes.len() - 3)
+        } else {
+            String::new()
+        };
+        Some(format!(
+            "the surface is open: {} hole(s) (edges used by an odd number of triangles): {}{more}; close it (e.g. fill holes in MeshLab or Blender) first",
+            holes.len(),
+            list.join("; ")
+        ))
+    }
+
     /// Axis-aligned bounding box.
     pub fn bounding_box(&self) -> ([f64; 3], [f64; 3]) {
         let mut lo = [f64::INFINITY; 3];
@@ -66,6 +163,19 @@ impl TriangleMesh {
         }
         (lo, hi)
     }
+}
+
+/// One hole of an open surface: a connected set of boundary edges.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Hole {
+    /// Boundary edges in it.
+    pub edges: usize,
+    /// Mean of its vertices, metres.
+    pub centre_m: [f64; 3],
+    /// Its axis-aligned box, metres.
+    pub lo_m: [f64; 3],
+    /// Its axis-aligned box, metres.
+    pub hi_m: [f64; 3],
 }
 
 /// Builds an indexed mesh from triangle corner triples, merging identical vertices.
@@ -112,7 +222,7 @@ fn from_soup(path: &Path, soup: Vec<[[f64; 3]; 3]>, unit: f64) -> Result<Triangl
     Ok(mesh)
 }
 
-/// Reads an STL or PLY file (by extension). The file must be a regular file within the
+/// Reads an STL, PLY or OBJ file (by extension). The file must be a regular file within the
 /// default [`MemoryBudget`]; PLY element counts are checked against the file's length.
 pub fn read_mesh(path: &Path, unit_m: f64) -> Result<TriangleMesh> {
     let bytes = crate::limits::read_bytes(path, MemoryBudget::default())?;
@@ -129,11 +239,12 @@ pub fn parse_mesh(path: &Path, bytes: &[u8], unit_m: f64) -> Result<TriangleMesh
     let mesh = match ext.as_str() {
         "stl" => read_stl(path, bytes, unit_m)?,
         "ply" => read_ply(path, bytes, unit_m)?,
+        "obj" => read_obj(path, bytes, unit_m)?,
         _ => {
             return Err(DeformError::bad_file(
                 path,
                 "extension",
-                "expected .stl or .ply",
+                "expected .stl, .ply or .obj",
             ))
         }
     };
@@ -208,6 +319,63 @@ fn read_stl(path: &Path, bytes: &[u8], unit: f64) -> Result<TriangleMesh> {
                 }
                 soup.push([corner[0], corner[1], corner[2]]);
                 corner.clear();
+            }
+            _ => {}
+        }
+    }
+    from_soup(path, soup, unit)
+}
+
+/// Wavefront OBJ: `v x y z` vertices and `f i j k …` faces (1-based indices, negative
+/// ones relative to the end; `i/t/n` forms); other lines are ignored. A polygon is split
+/// into a fan of triangles.
+fn read_obj(path: &Path, bytes: &[u8], unit: f64) -> Result<TriangleMesh> {
+    let text = crate::limits::decode_text(bytes, path)?;
+    let mut vertices: Vec<[f64; 3]> = Vec::new();
+    let mut soup = Vec::new();
+    for (line_no, line) in text.lines().enumerate() {
+        let mut words = line.split_whitespace();
+        let bad =
+            |problem: String| DeformError::bad_file(path, format!("line {}", line_no + 1), problem);
+        match words.next() {
+            Some("v") => {
+                let c: Vec<f64> = words
+                    .take(3)
+                    .map(|w| w.parse::<f64>())
+                    .collect::<std::result::Result<_, _>>()
+                    .map_err(|_| bad("`v` needs three numbers".into()))?;
+                if c.len() != 3 {
+                    return Err(bad("`v` needs three numbers".into()));
+                }
+                vertices.push([c[0], c[1], c[2]]);
+            }
+            Some("f") => {
+                let mut ids = Vec::new();
+                for w in words {
+                    let i: i64 = w
+                        .split('/')
+                        .next()
+                        .unwrap_or("")
+                        .parse()
+                        .map_err(|_| bad(format!("face index `{w}` is not an integer")))?;
+                    let n = vertices.len() as i64;
+                    let k = if i > 0 { i - 1 } else { n + i };
+                    if i == 0 || k < 0 || k >= n {
+                        return Err(bad(format!(
+                            "face index {i}: only {n} vertices are defined above this line"
+                        )));
+                    }
+                    ids.push(k as usize);
+                }
+                if ids.len() < 3 {
+                    return Err(bad(format!(
+                        "face with {} vertices, expected at least 3",
+                        ids.len()
+                    )));
+                }
+                for t in 1..ids.len() - 1 {
+                    soup.push([vertices[ids[0]], vertices[ids[t]], vertices[ids[t + 1]]]);
+                }
             }
             _ => {}
         }

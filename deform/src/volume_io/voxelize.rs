@@ -54,15 +54,8 @@ pub fn voxelize(mesh: &TriangleMesh, h: f64) -> Result<Volume> {
             "voxel size must be positive, got {h}"
         )));
     }
-    let odd = mesh.odd_edges();
-    if !odd.is_empty() {
-        let [a, b] = odd[0];
-        return Err(DeformError::Invalid(format!(
-            "the surface is open: {} edges belong to an odd number of triangles (e.g. between vertices {a} at {:?} and {b} at {:?}); close it before voxelising",
-            odd.len(),
-            mesh.vertices[a],
-            mesh.vertices[b]
-        )));
+    if let Some(report) = mesh.open_surface_report() {
+        return Err(DeformError::Invalid(report));
     }
     if !(h.is_finite() && h > 0.0) {
         return Err(DeformError::Invalid(format!(

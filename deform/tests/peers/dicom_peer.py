@@ -14,7 +14,7 @@
       --flip: row direction -x, slice normal -z. --no-spacing: PixelSpacing left out.
       At most 1009 slices (file names are a permutation modulo 1009).
   dicom_peer.py from-h5 CT.h5 DIR
-      writes pinna's HDF5 label volume (/volume [nz, ny, nx], voxel_size_m, origin_m) as a
+      writes pinna's HDF5 label volume (/volume [nz, ny, nx] with attributes voxel_size_m, origin_m) as a
       DICOM series (air -1000, tissue 200, landmark 2500 HU; axis-aligned, z slices) and
       DIR/volume.json with thresholds -300 / 1500 HU (needs h5py).
 
@@ -177,9 +177,10 @@ def main():
         import h5py
 
         with h5py.File(sys.argv[2], "r") as f:
-            vol = f["volume"][...]
-            h_mm = round(float(f.attrs["voxel_size_m"]) * 1e3, 9)
-            origin_mm = np.array(f.attrs["origin_m"], dtype=float) * 1e3
+            ds_ = f["volume"]
+            vol = ds_[...]
+            h_mm = round(float(np.ravel(ds_.attrs["voxel_size_m"])[0]) * 1e3, 9)
+            origin_mm = np.array(ds_.attrs.get("origin_m", [0.0, 0.0, 0.0]), dtype=float) * 1e3
         folder = sys.argv[3]
         os.makedirs(folder, exist_ok=True)
         hu_of = np.array([-1000.0, 200.0, 2500.0])
