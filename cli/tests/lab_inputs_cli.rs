@@ -335,3 +335,90 @@ fn dltdv_and_deeplabcut_tracks_fit_like_the_opencv_observations() {
         "{e}"
     );
 }
+
+/// `--surface` takes OBJ (and ASCII STL, PLY) as it took binary STL: the same box as OBJ
+/// quads and as binary STL gives the same beampattern values; the box with its top face
+/// removed is refused with the hole's place, and no SOFA file is written.
+#[test]
+fn beampattern_surface_formats_and_open_surfaces() {
+    let dir = scratch("surface");
+    // 4 × 3 × 2 mm box at (1, 2, 3) mm, outward quads.
+    let v: Vec<[f64; 3]> = (0..8)
+        .map(|c| {
+            [
+                1.0 + 4.0 * (c & 1) as f64,
+                2.0 + 3.0 * ((c >> 1) & 1) as f64,
+                3.0 + 2.0 * (c >> 2) as f64,
+            ]
+        })
+        .collect();
+    let quads = [
+        [0, 2, 3, 1],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+        [4, 5, 7, 6], // top, z = 5 mm: left out of the open box
+    ];
+    let obj = |faces: &[[usize; 4]]| {
+        let mut s: String = v
+            .iter()
+            .map(|p| format!("v {} {} {}\n", p[0], p[1], p[2]))
+            .collect();
+        for q in faces {
+            s.push_str(&format!(
+                "f {} {} {} {}\n",
+                q[0] + 1,
+                q[1] + 1,
+                q[2] + 1,
+                q[3] + 1
+            ));
+        }
+        s
+    };
+    let (closed, open) = (dir.join("box.obj"), dir.join("open.obj"));
+    std::fs::write(&closed, obj(&quads)).unwrap();
+    std::fs::write(&open, obj(&quads[..5])).unwrap();
+    let stl = dir.join("box.stl");
+    let mesh = deform::volume_io::triangles::read_mesh(&closed, 1e-3).unwrap();
+    deform::volume_io::triangles::write_stl(&stl, &mesh, 1e-3).unwrap();
+    let run = |surface: &Path, out: &Path| {
+        pinna()
+            .args(["beampattern", "--surface"])
+            .arg(surface)
+            .args([
+                "--source",
+                "0.003,0.0035,0.0055",
+                "--freqs",
+                "60e3",
+                "--ppw",
+                "8",
+            ])
+            .args(["--dir-step", "30", "--quiet", "--json", "--out"])
+            .arg(out)
+            .output()
+            .unwrap()
+    };
+    let values = |p: &Path| -> Vec<f64> {
+        let f = hdf5::File::open(p).unwrap();
+        let mut v: Vec<f64> = f.dataset("Data.Real").unwrap().read_raw().unwrap();
+        v.extend(f.dataset("Data.Imag").unwrap().read_raw::<f64>().unwrap());
+        v
+    };
+    let (a, b) = (dir.join("obj.sofa"), dir.join("stl.sofa"));
+    for (s, o) in [(&closed, &a), (&stl, &b)] {
+        let r = run(s, o);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    }
+    assert_eq!(values(&a), values(&b));
+
+    let c = dir.join("open.sofa");
+    let r = run(&open, &c);
+    let e = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success());
+    assert!(
+        e.contains("open.obj") && e.contains("1 hole") && e.contains("(3.000, 3.500, 5.000) mm"),
+        "{e}"
+    );
+    assert!(!c.exists());
+}
