@@ -8,6 +8,9 @@
 //! The DICOM part needs python3 with numpy, h5py and pydicom (scripts/setup.sh): it
 //! skips with a message without them, except under CI=true, where it fails.
 
+// Index loops mirror the formulas.
+#![allow(clippy::needless_range_loop)]
+
 mod common;
 use common::{pinna, python_has};
 

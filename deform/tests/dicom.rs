@@ -6,6 +6,9 @@
 //! Needs python3 with numpy and pydicom (scripts/setup.sh installs them); skips with a
 //! message without them, except under CI=true, where it fails.
 
+// Index loops mirror the formulas.
+#![allow(clippy::needless_range_loop)]
+
 use deform::limits::MemoryBudget;
 use deform::volume::GrayThresholds;
 use deform::volume_io::{dicom, read_any, ReadOptions};

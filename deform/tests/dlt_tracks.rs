@@ -11,6 +11,9 @@
 //!   same rows, with dropped points counted; bad files (a missing camera, a single DLC
 //!   file, a wrong coefficient count) named.
 
+// Index loops mirror the formulas.
+#![allow(clippy::needless_range_loop)]
+
 use deform::stereo::dlt::{parse_coefficients, DltCamera, DltRig};
 use deform::stereo::tracks::{read_observations, TrackFormat};
 use deform::stereo::{

@@ -7,6 +7,9 @@
 //! The meshio check skips with a message without python3/meshio, except under CI=true,
 //! where it fails (scripts/setup.sh installs meshio).
 
+// Index loops mirror the formulas.
+#![allow(clippy::needless_range_loop)]
+
 use deform::volume_io::triangles::{read_mesh, write_stl, TriangleMesh};
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -13,7 +13,7 @@ use std::path::Path;
 #[derive(Clone, Debug, PartialEq)]
 pub enum Rig {
     /// OpenCV model, rectified; points in the left camera frame.
-    OpenCv(StereoRig),
+    OpenCv(Box<StereoRig>),
     /// DLT cameras 1 and 2; points in the calibration's world frame.
     Dlt(DltRig),
 }
@@ -30,7 +30,7 @@ impl Rig {
             let rig = StereoRig::new(cal).map_err(|e| {
                 DeformError::bad_file(path, "calibration", format!("rectifying the rig: {e}"))
             })?;
-            Ok(Rig::OpenCv(rig))
+            Ok(Rig::OpenCv(Box::new(rig)))
         } else {
             Ok(Rig::Dlt(DltRig::read(path, [0, 1])?))
         }

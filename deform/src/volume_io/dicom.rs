@@ -39,6 +39,9 @@
 //! Sizes read from the headers (rows × columns × slices) are checked against the
 //! [`MemoryBudget`] before the pixel data is read.
 
+// Index loops mirror the formulas (axes q, patient axes a).
+#![allow(clippy::needless_range_loop)]
+
 use crate::error::{DeformError, Result};
 use crate::limits::{check_voxel_size, product, MemoryBudget};
 use crate::volume::{GrayThresholds, Volume};
