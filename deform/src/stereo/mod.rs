@@ -4,7 +4,8 @@
 //! as easyWand/DLTdv write them ([`dlt`]), either rig behind one type ([`rig`]), and
 //! tracks from DLTdv and DeepLabCut ([`tracks`]).
 //!
-//! Points are in the left camera frame (x right, y down, z along the view), metres.
+//! Points are in the left camera frame (x right, y down, z along the view), metres, for
+//! the OpenCV model, and in the calibration's world frame (its units) for a DLT rig.
 
 // `!(x > 0.0)` is deliberate: it rejects NaN as well. Index loops mirror the formulas.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
