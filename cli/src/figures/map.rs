@@ -416,10 +416,25 @@ pub fn beampattern_map(data: &BeampatternMapData, prefix: &Path) -> Result<Figur
     render(data, prefix)
 }
 
+/// Width of one entry of the contour figure's frequency legend, pixels.
+const LEGEND_STEP_PX: i32 = 110;
+
 impl ContourPanelsData {
     fn columns(&self) -> usize {
         let n = self.panels.len().max(1);
         (n as f64).sqrt().ceil() as usize
+    }
+
+    /// The figure's frequencies, sorted, each once (they define the colours).
+    fn frequencies(&self) -> Vec<f64> {
+        let mut freqs: Vec<f64> = self
+            .panels
+            .iter()
+            .flat_map(|p| p.maps.iter().map(|m| m.frequency_hz))
+            .collect();
+        freqs.sort_by(|a, b| a.total_cmp(b));
+        freqs.dedup();
+        freqs
     }
 }
 
@@ -427,7 +442,12 @@ impl Figure for ContourPanelsData {
     fn size(&self) -> (u32, u32) {
         let cols = self.columns();
         let rows = self.panels.len().max(1).div_ceil(cols);
-        (cols as u32 * 420, rows as u32 * 240 + 90)
+        // wide enough for the legend and the title when there are few panels
+        let legend = LEGEND_STEP_PX as u32 * self.frequencies().len() as u32 + 40;
+        (
+            (cols as u32 * 420).max(legend).max(640),
+            rows as u32 * 240 + 90,
+        )
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, _vector: bool) -> Result<()>
@@ -449,14 +469,7 @@ impl Figure for ContourPanelsData {
         let cols = self.columns();
         let rows = self.panels.len().div_ceil(cols);
         let cells = grid_area.split_evenly((rows, cols));
-        // Frequencies of the whole figure, sorted, define the colours.
-        let mut freqs: Vec<f64> = self
-            .panels
-            .iter()
-            .flat_map(|p| p.maps.iter().map(|m| m.frequency_hz))
-            .collect();
-        freqs.sort_by(|a, b| a.total_cmp(b));
-        freqs.dedup();
+        let freqs = self.frequencies();
         let colour_of_f = |f: f64| {
             let i = freqs.iter().position(|&g| g == f).unwrap_or(0);
             blue_red_index(i, freqs.len())
@@ -490,7 +503,7 @@ impl Figure for ContourPanelsData {
         }
         // Frequency legend.
         let font = label_font(14);
-        let step = 110i32;
+        let step = LEGEND_STEP_PX;
         let x0 = (w as i32 - step * freqs.len() as i32).max(0) / 2;
         for (k, &f) in freqs.iter().enumerate() {
             let x = x0 + k as i32 * step;

@@ -307,6 +307,26 @@ fn figures_contour_panels_render() {
     check_files(&f, "dB contours of all frequencies");
 }
 
+/// One instant with five frequencies: the figure is wide enough for its legend (five
+/// entries of 110 px) and its title, which the 420 px of one panel are not.
+#[test]
+fn figures_contour_panel_of_one_instant_fits_its_legend() {
+    let mut data = sample_contours();
+    data.panels.truncate(1);
+    let maps = data.panels[0].maps.clone();
+    for k in 0..5 {
+        let mut m = maps[0].clone();
+        m.frequency_hz = 60e3 + 5e3 * k as f64;
+        data.panels[0].maps.push(m);
+    }
+    data.panels[0].maps.drain(..maps.len());
+    let (w, _) = data.size();
+    assert!(w >= 5 * 110 + 40, "width {w}");
+    let d = out_dir("contours_one");
+    let f = contour_panels(&data, &d.join("contours")).unwrap();
+    check_files(&f, "dB contours of all frequencies");
+}
+
 #[test]
 fn figures_sensitivity_renders() {
     let d = out_dir("sensitivity");
