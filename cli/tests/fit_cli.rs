@@ -474,10 +474,12 @@ fn joint_fit_beats_the_per_frame_fit_and_fits_an_undeformed_cycle_nearly_rigidly
                 .iter()
                 .filter(|f| f["rigid"].as_bool().unwrap())
                 .count();
-            eprintln!("undeformed: {rigid} of 9 instants fitted rigidly (R)");
-            assert!(
-                alpha > 100.0 * alpha_deformed,
-                "α {alpha} vs {alpha_deformed}"
+            // The summary α is not asserted here: on an undeformed cycle the evidence is
+            // flat in the per-instant α (the data carry no strain), and builds that round
+            // differently (debug, release) stop the search at α from 8e10 to 5e15 with equal
+            // evidence. What must hold is the fit: nearly no strain, closer than rigid.
+            eprintln!(
+                "undeformed: {rigid} of 9 instants fitted rigidly (R); α {alpha:.3e} (deformed cycle {alpha_deformed:.3e})"
             );
             for f in &joint {
                 let e = f["smoothness"].as_f64().unwrap();
