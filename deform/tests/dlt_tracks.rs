@@ -14,7 +14,7 @@
 // Index loops mirror the formulas.
 #![allow(clippy::needless_range_loop)]
 
-use deform::stereo::dlt::{parse_coefficients, DltCamera, DltRig};
+use deform::stereo::dlt::{parse_coefficients, DltRig};
 use deform::stereo::tracks::{read_observations, TrackFormat};
 use deform::stereo::{
     monte_carlo_covariance, Calibration, Camera, PixelCovariance, Rig, StereoRig,
@@ -57,28 +57,7 @@ fn opencv_rig() -> Calibration {
 const C: [f64; 3] = [0.002, -0.001, 0.3];
 
 fn dlt_of(cal: &Calibration) -> DltRig {
-    let proj = |k: &[[f64; 3]; 3], r: &[[f64; 3]; 3], t: [f64; 3]| {
-        let mut p = [[0.0; 4]; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                p[i][j] = (0..3).map(|m| k[i][m] * r[m][j]).sum();
-            }
-            p[i][3] = (0..3).map(|m| k[i][m] * t[m]).sum();
-        }
-        DltCamera::from_projection(&p).unwrap()
-    };
-    let id = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    let rc: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| cal.r[i][j] * C[j]).sum());
-    DltRig {
-        cameras: [
-            proj(&cal.left.k, &id, C),
-            proj(
-                &cal.right.k,
-                &cal.r,
-                std::array::from_fn(|i| rc[i] + cal.t[i]),
-            ),
-        ],
-    }
+    DltRig::from_pinhole(cal, C).unwrap()
 }
 
 /// Least squares by modified Gram–Schmidt QR of the 4 × 3 DLT system.
@@ -188,6 +167,10 @@ fn dlt_point_is_the_least_squares_solution_and_its_covariance_the_jacobians() {
 fn a_rig_described_both_ways_gives_the_same_points() {
     let cal = opencv_rig();
     let dlt = dlt_of(&cal);
+    // the DLT has no lens distortion: a distorted rig has no DLT description
+    let mut distorted = cal.clone();
+    distorted.right.dist[0] = -0.1;
+    assert!(DltRig::from_pinhole(&distorted, C).is_none());
     let cv = StereoRig::new(cal.clone()).unwrap();
     let pc = PixelCovariance::isotropic(0.5);
     for x in points() {

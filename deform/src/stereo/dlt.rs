@@ -35,7 +35,7 @@
 //!
 //! so `J = ∂X/∂(u_l, v_l, u_r, v_r)` (3 × 4) and `Σ_P = J diag(Σ_l, Σ_r) Jᵀ`.
 
-use super::triangulate::{propagate, PixelCovariance, TriangulatedPoint};
+use super::triangulate::{check_pixels, propagate, PixelCovariance, TriangulatedPoint};
 use crate::error::{DeformError, Result};
 use std::path::Path;
 
@@ -87,24 +87,50 @@ pub struct DltRig {
     pub cameras: [DltCamera; 2],
 }
 
+/// `m⁻¹` by cofactors, or `None` when `m` is singular relative to its largest entry.
 fn inv3(m: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
-    let c = |r: usize, k: usize| {
-        let (r1, r2) = ((r + 1) % 3, (r + 2) % 3);
-        let (k1, k2) = ((k + 1) % 3, (k + 2) % 3);
-        m[r1][k1] * m[r2][k2] - m[r1][k2] * m[r2][k1]
-    };
-    let det = m[0][0] * c(0, 0) + m[0][1] * c(0, 1) + m[0][2] * c(0, 2);
+    use crate::landmark_selection::{det3, inverse3};
     let scale = m.iter().flatten().map(|v| v.abs()).fold(0.0, f64::max);
-    if !(det.abs() > 1e-12 * scale.powi(3)) {
-        return None;
-    }
-    // inverse = adjugate / det; adj[k][r] = cofactor(r, k).
-    Some(std::array::from_fn(|k| {
-        std::array::from_fn(|r| c(r, k) / det)
-    }))
+    (det3(m).abs() > 1e-12 * scale.powi(3)).then(|| inverse3(m))
 }
 
 impl DltRig {
+    /// The DLT rig of two distortion-free pinhole cameras, `P_l = K_l [I | C]` and
+    /// `P_r = K_r [R | R C + T]`: the DLT's world frame is the left camera frame shifted
+    /// by `c` (`x_left = x_world + c`, in the calibration's units; `c` must not lie in
+    /// the left image plane's `z = 0`). `None` when a camera has lens distortion (the DLT
+    /// has none) or a projection cannot be scaled to `P₃₄ = 1`.
+    pub fn from_pinhole(cal: &super::Calibration, c: [f64; 3]) -> Option<DltRig> {
+        if cal
+            .left
+            .dist
+            .iter()
+            .chain(&cal.right.dist)
+            .any(|&d| d != 0.0)
+        {
+            return None;
+        }
+        let proj = |k: &[[f64; 3]; 3], r: &[[f64; 3]; 3], t: [f64; 3]| {
+            let mut p = [[0.0; 4]; 3];
+            for i in 0..3 {
+                for j in 0..3 {
+                    p[i][j] = (0..3).map(|m| k[i][m] * r[m][j]).sum();
+                }
+                p[i][3] = (0..3).map(|m| k[i][m] * t[m]).sum();
+            }
+            DltCamera::from_projection(&p)
+        };
+        let id = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        let rc_t: [f64; 3] =
+            std::array::from_fn(|i| (0..3).map(|j| cal.r[i][j] * c[j]).sum::<f64>() + cal.t[i]);
+        Some(DltRig {
+            cameras: [
+                proj(&cal.left.k, &id, c)?,
+                proj(&cal.right.k, &cal.r, rc_t)?,
+            ],
+        })
+    }
+
     /// Reads an easyWand/DLTdv coefficient file: 11 rows of comma- (or white-space-)
     /// separated numbers, one column per camera; `cameras` picks the two columns
     /// (0-based) used as left and right.
@@ -131,11 +157,7 @@ impl DltRig {
 
     /// The least-squares point of a pixel pair and `∂X/∂(u_l, v_l, u_r, v_r)`.
     fn solve(&self, l: [f64; 2], r: [f64; 2]) -> Result<([f64; 3], [[f64; 4]; 3])> {
-        if l.iter().chain(&r).any(|v| !v.is_finite()) {
-            return Err(DeformError::Invalid(format!(
-                "non-finite pixel coordinates: left {l:?}, right {r:?}"
-            )));
-        }
+        check_pixels(l, r)?;
         // Rows: (camera, pixel value, numerator coefficients offset).
         let px = [l[0], l[1], r[0], r[1]];
         let mut a = [[0.0; 3]; 4];
@@ -188,6 +210,7 @@ impl DltRig {
         r: [f64; 2],
         pc: &PixelCovariance,
     ) -> Result<TriangulatedPoint> {
+        pc.check()?;
         let (xyz, jacobian) = self.solve(l, r)?;
         Ok(TriangulatedPoint {
             xyz,

@@ -61,7 +61,7 @@ impl PixelCovariance {
         PixelCovariance { left: m, right: m }
     }
 
-    fn check(&self) -> Result<()> {
+    pub(super) fn check(&self) -> Result<()> {
         for (name, m) in [("left", &self.left), ("right", &self.right)] {
             let ok = m.iter().flatten().all(|v| v.is_finite())
                 && m[0][0] >= 0.0
@@ -180,7 +180,7 @@ impl FrontalParallel {
     }
 }
 
-fn check_pixels(l: [f64; 2], r: [f64; 2]) -> Result<()> {
+pub(super) fn check_pixels(l: [f64; 2], r: [f64; 2]) -> Result<()> {
     if l.iter().chain(r.iter()).any(|v| !v.is_finite()) {
         return Err(DeformError::Invalid(format!(
             "non-finite pixel coordinates: left {l:?}, right {r:?}"
