@@ -3,7 +3,7 @@
 //! calibration field (clear errors), a frame with < 3 landmarks (a reported skip).
 
 mod common;
-use common::pinna;
+use common::{pinna, write_phantom};
 
 use std::path::{Path, PathBuf};
 use std::process::Output;
@@ -32,20 +32,7 @@ fn fit_reports_frames_scores_truth_and_explains_bad_input() {
     let dir: PathBuf = std::env::temp_dir().join(format!("pinna-fit-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let ph = dir.join("ph");
-    let o = pinna()
-        .args([
-            "phantom",
-            "--voxel-mm",
-            "0.4",
-            "--instants",
-            "3",
-            "--json",
-            "--out",
-        ])
-        .arg(&ph)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    write_phantom(&ph, "0.4", "3");
     let obs = ph.join("observations.csv");
     let cal = ph.join("calibration.json");
     let truth = ph.join("truth.h5");

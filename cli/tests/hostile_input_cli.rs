@@ -4,7 +4,7 @@
 //! output-folder lock and the interrupt summary. Each case failed on the code before.
 
 mod common;
-use common::pinna;
+use common::{pinna, write_phantom};
 
 use std::path::{Path, PathBuf};
 use std::process::Output;
@@ -22,20 +22,7 @@ fn phantom() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
         let d = temp("phantom");
-        let o = pinna()
-            .args([
-                "phantom",
-                "--voxel-mm",
-                "0.4",
-                "--instants",
-                "3",
-                "--json",
-                "--out",
-            ])
-            .arg(&d)
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        write_phantom(&d, "0.4", "3");
         d
     })
 }

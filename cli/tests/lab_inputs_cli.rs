@@ -12,28 +12,15 @@
 #![allow(clippy::needless_range_loop)]
 
 mod common;
-use common::{pinna, python_has};
+use common::{pinna, python_has, write_phantom};
 
-use deform::stereo::{Calibration, DltCamera};
+use deform::stereo::{Calibration, DltRig};
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
 fn phantom(dir: &Path) -> PathBuf {
     let ph = dir.join("ph");
-    let o = pinna()
-        .args([
-            "phantom",
-            "--voxel-mm",
-            "0.4",
-            "--instants",
-            "2",
-            "--json",
-            "--out",
-        ])
-        .arg(&ph)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    write_phantom(&ph, "0.4", "2");
     ph
 }
 
@@ -187,26 +174,11 @@ fn dltdv_and_deeplabcut_tracks_fit_like_the_opencv_observations() {
             c[a] += p[a] / rows.len() as f64;
         }
     }
-    let proj = |k: &[[f64; 3]; 3], r: &[[f64; 3]; 3], t: [f64; 3]| {
-        let mut p = [[0.0; 4]; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                p[i][j] = (0..3).map(|m| k[i][m] * r[m][j]).sum();
-            }
-            p[i][3] = (0..3).map(|m| k[i][m] * t[m]).sum();
-        }
-        DltCamera::from_projection(&p).unwrap()
-    };
-    let id = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    let rc: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| cal.r[i][j] * c[j]).sum());
-    let cams = [
-        proj(&cal.left.k, &id, c),
-        proj(
-            &cal.right.k,
-            &cal.r,
-            std::array::from_fn(|i| rc[i] + cal.t[i]),
-        ),
-    ];
+    // the pinhole part of the rig; the pixels are undistorted below
+    let mut pinhole = cal.clone();
+    pinhole.left.dist = [0.0; 5];
+    pinhole.right.dist = [0.0; 5];
+    let cams = DltRig::from_pinhole(&pinhole, c).unwrap().cameras;
     let coef: String = (0..11)
         .map(|k| format!("{:.17e},{:.17e}\n", cams[0].l[k], cams[1].l[k]))
         .collect();

@@ -9,6 +9,18 @@ pub fn pinna() -> Command {
     Command::new(env!("CARGO_BIN_EXE_pinna"))
 }
 
+/// Writes a phantom (`pinna phantom --voxel-mm VOXEL_MM --instants INSTANTS --json`)
+/// into `out` and asserts that it succeeded.
+pub fn write_phantom(out: &std::path::Path, voxel_mm: &str, instants: &str) {
+    let o = pinna()
+        .args(["phantom", "--voxel-mm", voxel_mm, "--instants", instants])
+        .args(["--json", "--out"])
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
 /// Whether `python3` can import every module (the peer checks skip otherwise).
 pub fn python_has(modules: &[&str]) -> bool {
     let code = modules
