@@ -90,6 +90,20 @@ def labels_in_patient_axes(hu, meta):
     return lab, dims, origin
 
 
+def new_ct_slice(name, study_uid, series_uid):
+    """An empty CT image dataset with its file meta and UIDs (the tags both writers set)."""
+    meta = FileMetaDataset()
+    meta.MediaStorageSOPClassUID = pydicom.uid.CTImageStorage
+    meta.MediaStorageSOPInstanceUID = generate_uid()
+    meta.TransferSyntaxUID = ExplicitVRLittleEndian
+    ds = FileDataset(name, {}, file_meta=meta, preamble=b"\0" * 128)
+    ds.SOPClassUID = meta.MediaStorageSOPClassUID
+    ds.SOPInstanceUID = meta.MediaStorageSOPInstanceUID
+    ds.StudyInstanceUID, ds.SeriesInstanceUID = study_uid, series_uid
+    ds.Modality = "CT"
+    return ds
+
+
 def write_series(folder, slices, size, flip, no_spacing):
     os.makedirs(folder, exist_ok=True)
     h_mm = 0.1
@@ -113,18 +127,9 @@ def write_series(folder, slices, size, flip, no_spacing):
         hu += rng.integers(-20, 21, size=hu.shape)  # keeps values off the thresholds' edges
         hu[0, 0] = -1024.0  # the lowest stored value, 0
         stored = np.round((hu + 1024.0) / 0.5).astype(np.uint16)
-        meta = FileMetaDataset()
-        meta.MediaStorageSOPClassUID = pydicom.uid.CTImageStorage
-        meta.MediaStorageSOPInstanceUID = generate_uid()
-        meta.TransferSyntaxUID = ExplicitVRLittleEndian
         # Name order is not slice order: files named by a scrambled number.
         name = os.path.join(folder, f"im{(k * 7919) % 1009:04d}.dcm")
-        ds = FileDataset(name, {}, file_meta=meta, preamble=b"\0" * 128)
-        ds.SOPClassUID = meta.MediaStorageSOPClassUID
-        ds.SOPInstanceUID = meta.MediaStorageSOPInstanceUID
-        ds.StudyInstanceUID = study_uid
-        ds.SeriesInstanceUID = series_uid
-        ds.Modality = "CT"
+        ds = new_ct_slice(name, study_uid, series_uid)
         ds.InstanceNumber = k + 1
         ds.Rows = size
         ds.Columns = size
@@ -186,16 +191,8 @@ def main():
         hu_of = np.array([-1000.0, 200.0, 2500.0])
         series_uid, study_uid = generate_uid(), generate_uid()
         for k in range(vol.shape[0]):
-            meta = FileMetaDataset()
-            meta.MediaStorageSOPClassUID = pydicom.uid.CTImageStorage
-            meta.MediaStorageSOPInstanceUID = generate_uid()
-            meta.TransferSyntaxUID = ExplicitVRLittleEndian
             name = os.path.join(folder, f"slice{k:04d}.dcm")
-            ds = FileDataset(name, {}, file_meta=meta, preamble=b"\0" * 128)
-            ds.SOPClassUID = meta.MediaStorageSOPClassUID
-            ds.SOPInstanceUID = meta.MediaStorageSOPInstanceUID
-            ds.StudyInstanceUID, ds.SeriesInstanceUID = study_uid, series_uid
-            ds.Modality = "CT"
+            ds = new_ct_slice(name, study_uid, series_uid)
             ds.Rows, ds.Columns = vol.shape[1], vol.shape[2]
             ds.PixelSpacing = [h_mm, h_mm]
             ds.SliceThickness = h_mm
