@@ -18,13 +18,13 @@ bash "$peer/setup.sh" --extras >&2
 mkdir -p "$out"
 set -- $lens
 lc=$1; lf=$2
-for f in $freqs; do
-  for l in "$lc" "$lf"; do
-    j=$out/bem_L${l}_${f}Hz.json
-    [ -s "$j" ] || NUMBA_NUM_THREADS=2 python3 "$peer/farfield.py" --stl "$stl" --scale 1e-3 \
-      --remesh "$l" --device "${BEM_DEVICE:-opencl}" --save-mesh "$out/bem_L$l.stl" \
-      --source="$src" --freq "$f" --dir-step 5 --out "$j" 2> "$j.log"
-  done
+# one run per edge length: the surface is remeshed once, the operators assembled per frequency
+for l in "$lc" "$lf"; do
+  done_all=1
+  for f in $freqs; do [ -s "$out/bem_L${l}_${f}Hz.json" ] || done_all=0; done
+  [ "$done_all" = 1 ] || NUMBA_NUM_THREADS=2 python3 "$peer/farfield.py" --stl "$stl" --scale 1e-3 \
+    --remesh "$l" --device "${BEM_DEVICE:-opencl}" --save-mesh "$out/bem_L$l.stl" \
+    --source="$src" --freq $freqs --dir-step 5 --out "$out/bem_L${l}_{freq}Hz.json" 2> "$out/bem_L$l.log"
 done
 [ "${BEM_ONLY:-0}" = 1 ] && exit 0
 [ -x "$bin" ] || (cd "$here" && cargo build --release -p acoustics --example cutcell_stl)

@@ -29,7 +29,7 @@ def main():
             dirs = np.array(f["directions_rad"])
             re = np.array(f["values_re"])
             im = np.array(f["values_im"])
-            freqs = np.array(f["frequencies_hz"]) if "frequencies_hz" in f else None
+            freqs = np.array(f["frequencies_hz"])
         az = np.unique(np.round(np.degrees(dirs[:, 0]), 9))
         el = np.unique(np.round(np.degrees(dirs[:, 1]), 9))
         g = {"n_az": len(az), "n_el": len(el), "az_start_deg": float(az.min() - 180.0 / len(az))}
@@ -44,7 +44,7 @@ def main():
         prev = None
         for fi in range(mags.shape[0]):
             gain = 20 * np.log10(np.maximum(mags[fi] / mags[fi].max(), 1e-3))
-            fr = float(freqs[fi]) if freqs is not None else float(fi)
+            fr = float(freqs[fi])
             maps.append({"frequency_hz": fr, "gain_db": gain.tolist()})
             region = gain >= -6.0
             if prev is not None:
