@@ -462,9 +462,12 @@ fn joint_fit_beats_the_per_frame_fit_and_fits_an_undeformed_cycle_nearly_rigidly
                 .filter(|f| f["rigid"].as_bool().unwrap())
                 .count();
             // The summary α is not asserted here: on an undeformed cycle the evidence is
-            // flat in the per-instant α (the data carry no strain), and builds that round
-            // differently (debug, release) stop the search at α from 8e10 to 5e15 with equal
-            // evidence. What must hold is the fit: nearly no strain, closer than rigid.
+            // nearly flat in the per-instant α (the data carry no strain). Before the
+            // search's least gain (`JointParams::min_gain`) a 10⁻¹⁴ change of the data,
+            // as another CPU rounds, moved the search to α from 8e10 to 5e15 and once to
+            // a mode with the strain 2.4 % of the deformed cycle's (CI, stop 22); it now
+            // gives the same α_t for perturbations of 10⁻¹⁴ to 10⁻¹². What must hold is
+            // the fit: nearly no strain, closer than rigid.
             eprintln!(
                 "undeformed: {rigid} of 9 instants fitted rigidly (R); α {alpha:.3e} (deformed cycle {alpha_deformed:.3e})"
             );

@@ -51,7 +51,8 @@
 //! lowest η (α₀ = mean weight of the data over mean diagonal of G, so that 0 means
 //! "prior and data weigh alike"), a grid in `log₁₀(η/η₀)` there (η₀ = the mean weight
 //! of the data), then a coordinate search in all three down to `params.tolerance`
-//! decades (each direction's step doubled after a gain, halved after none). Nothing
+//! decades (each direction's step doubled after a gain, halved after none; a gain is a
+//! rise of more than `params.min_gain` nats, so flat directions are left alone). Nothing
 //! here reads the truth; only the noise model (Σ, hence the pixel σ) enters.
 //!
 //! **One α per instant (J5).** One shared α over-regularises the most bent instants
@@ -127,6 +128,12 @@ pub struct JointParams {
     /// One strain-energy weight α_t per instant, each chosen by the evidence (J5;
     /// default `true`); `false`: one α shared by the cycle (J1).
     pub per_instant_alpha: bool,
+    /// The least rise of log Z (J3), nats, for which the search moves (default 10⁻⁴).
+    /// Smaller gains are statistically void (a Bayes factor of 1.0001) and, where the
+    /// evidence is flat in some α_t (an instant with no strain in its data), of the
+    /// order of log Z's rounding, which differs between CPUs; moving on them made the
+    /// chosen α_t depend on the machine.
+    pub min_gain: f64,
 }
 
 impl Default for JointParams {
@@ -138,6 +145,7 @@ impl Default for JointParams {
             null_dim: 6,
             par: Par::Seq,
             per_instant_alpha: true,
+            min_gain: 1e-4,
         }
     }
 }
@@ -413,12 +421,15 @@ fn fit_cycle_from(
         && hi > lo
         && params.grid_step > 0.0
         && params.tolerance > 0.0
+        && params.min_gain >= 0.0
+        && params.min_gain.is_finite()
         && params.null_dim < m;
     if !valid {
         return Err(DeformError::Invalid(format!(
             "joint fit: need a range lo < hi (got {lo}, {hi}), grid step and tolerance > 0 \
-             (got {}, {}) and a null space smaller than {m} (got {})",
-            params.grid_step, params.tolerance, params.null_dim
+             (got {}, {}), a finite least gain ≥ 0 (got {}) and a null space smaller than \
+             {m} (got {})",
+            params.grid_step, params.tolerance, params.min_gain, params.null_dim
         )));
     }
     let g = Mat::<f64>::from_fn(m, m, |i, j| 0.5 * (g_mat[i * m + j] + g_mat[j * m + i]));
@@ -525,6 +536,9 @@ fn fit_cycle_from(
         (0..n_p).map(|k| vec![k]).collect()
     };
     let (tolerance, lo_hi, max_step) = (params.tolerance, (lo, hi), params.grid_step);
+    // A point replaces the best only if it raises (J3) by more than `min_gain`: on ties
+    // the point found first stays, whatever the rounding.
+    let gain = params.min_gain;
     // Coordinate search with one step per direction: a step that raises (J3) is taken
     // and doubled (at most `grid_step`), one that does not (either sign) is halved; the
     // search stops when every step is below `tolerance`.
@@ -550,7 +564,7 @@ fn fit_cycle_from(
                         continue;
                     }
                     let z = eval(&p)?;
-                    if z > best.0 {
+                    if z > best.0 + gain {
                         *best = (z, p);
                         moved = true;
                         break;
@@ -595,7 +609,7 @@ fn fit_cycle_from(
                 for &b in if single { &axis[..1] } else { &axis[..] } {
                     let p = point(a, b, lo);
                     let z = eval(&p)?;
-                    if z > best.0 {
+                    if z > best.0 + gain {
                         best = (z, p);
                     }
                 }
@@ -605,7 +619,7 @@ fn fit_cycle_from(
                     let mut p = best.1.clone();
                     p[t_n + 1] = e;
                     let z = eval(&p)?;
-                    if z > best.0 {
+                    if z > best.0 + gain {
                         best = (z, p);
                     }
                 }
@@ -776,7 +790,7 @@ pub fn fit_cycle_moving(
             .collect();
         fit = fit_cycle_from(g_mat, c, &moving, &params.joint, Some(&fit.decades))?;
         passes += 1;
-        if fit.log_evidence > kept.0.log_evidence {
+        if fit.log_evidence > kept.0.log_evidence + params.joint.min_gain {
             kept = (fit.clone(), motions.clone(), passes);
         }
     }
@@ -1084,10 +1098,13 @@ mod tests {
                         }
                     }
                     let (_, zz) = solve_cycle(&g, &frames, &a, p, 6).unwrap();
-                    // 1e-7 relative: with every α_t near the rigid end the evidence is
-                    // flat in β to ~1e-9 relative, below the compass's 0.02-decade step.
+                    // The search moves only on gains above `min_gain`; and with every
+                    // α_t near the rigid end the evidence is flat in β to ~1e-9
+                    // relative, below the compass's 0.02-decade step.
                     assert!(
-                        zz <= fit.log_evidence + 1e-7 * fit.log_evidence.abs().max(1.0),
+                        zz <= fit.log_evidence
+                            + params.min_gain
+                            + 1e-7 * fit.log_evidence.abs().max(1.0),
                         "a neighbour has higher evidence (per instant: {per_instant_alpha}): {zz} > {} at {dir:?}, decades {:?}", fit.log_evidence, fit.decades
                     );
                 }
