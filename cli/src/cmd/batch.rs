@@ -39,6 +39,8 @@ pub enum Command {
         /// Memory budget for concurrent solves, GB (overrides acoustics.memory_gb).
         #[arg(long)]
         memory_gb: Option<f64>,
+        #[command(flatten)]
+        wait_lock: crate::pipeline::lock::WaitLockArg,
     },
     /// Merge finished tasks: per-cycle results and statistics over all shapes.
     Collect {
@@ -110,6 +112,7 @@ pub fn run(args: Args) -> Result<()> {
             common,
             shard,
             memory_gb,
+            wait_lock,
         } => {
             let (mut job, plan) = load(&common)?;
             if let Some(g) = memory_gb {
@@ -120,7 +123,7 @@ pub fn run(args: Args) -> Result<()> {
             }
             super::cycle::preflight(&job)?;
             let progress = Progress::new(common.quiet);
-            let report = engine::run(&job, &plan, shard, &progress)?;
+            let report = engine::run(&job, &plan, shard, wait_lock.get(), &progress)?;
             if common.json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {

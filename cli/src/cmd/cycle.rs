@@ -1,6 +1,7 @@
 //! `pinna cycle --config cycle.toml`: the whole pipeline on one recorded cycle, resumable.
 
 use crate::pipeline::config::Job;
+use crate::pipeline::lock::{LockWait, WaitLockArg};
 use crate::pipeline::progress::Progress;
 use crate::pipeline::{collect, config, engine, estimate, inputs};
 use anyhow::Result;
@@ -28,6 +29,8 @@ pub struct Args {
     /// Print summary.json (or, with --dry-run, the estimate) on stdout.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub wait_lock: WaitLockArg,
 }
 
 /// Every check the run makes before its first computation, shared by `--dry-run` and
@@ -74,10 +77,11 @@ fn preflight_checks(job: &Job, acoustics: bool) -> Result<()> {
 pub fn run_job(
     job: &Job,
     title: Option<&str>,
+    wait: LockWait,
     progress: &Progress,
 ) -> Result<collect::CycleResult> {
     let plan = engine::plan(job)?;
-    let report = engine::run(job, &plan, engine::Shard::all(), progress)?;
+    let report = engine::run(job, &plan, engine::Shard::all(), wait, progress)?;
     progress.line(format!(
         "tasks: {} fits run, {} reused; {} solves run, {} reused",
         report.fits_run, report.fits_reused, report.solves_run, report.solves_reused
@@ -142,6 +146,7 @@ pub fn run(args: Args) -> Result<()> {
     let result = run_job(
         &job,
         (!args.no_figures).then_some(title.as_str()),
+        args.wait_lock.get(),
         &progress,
     )?;
     if args.json {

@@ -57,6 +57,8 @@ pub struct Args {
     /// Print summary.json on stdout.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub wait_lock: crate::pipeline::lock::WaitLockArg,
 }
 
 fn parse_freqs(text: &str) -> Result<Vec<f64>> {
@@ -189,8 +191,12 @@ pub fn run(args: Args) -> Result<()> {
         ph.mesh.node_count()
     ));
     progress.line("[3/3] then lobes, statistics, figures and the report");
-    let result =
-        super::cycle::run_job(&job, Some("pinna demo: synthetic phantom cycle"), &progress)?;
+    let result = super::cycle::run_job(
+        &job,
+        Some("pinna demo: synthetic phantom cycle"),
+        args.wait_lock.get(),
+        &progress,
+    )?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&result.summary)?);
     } else {

@@ -115,6 +115,8 @@ pub struct Args {
     /// Print `{"frames": [...]}` on stdout.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub wait_lock: crate::pipeline::lock::WaitLockArg,
 }
 
 #[derive(Serialize)]
@@ -218,7 +220,13 @@ pub fn run(a: Args) -> Result<()> {
     let mut plan = engine::plan(&job)?;
     plan.tasks.retain(|t| t.kind == TaskKind::Fit);
     let progress = Progress::new(a.quiet);
-    engine::run(&job, &plan, engine::Shard::all(), &progress)?;
+    engine::run(
+        &job,
+        &plan,
+        engine::Shard::all(),
+        a.wait_lock.get(),
+        &progress,
+    )?;
 
     let cycle = &job.cycles[0];
     let store = TaskStore::open(&cycle.out)?;

@@ -199,11 +199,20 @@ pub struct RunReport {
 
 /// Runs the tasks of `plan` in `shard`, skipping finished ones.
 /// Holds the output folder's lock for the shard (`super::lock`): a second run of the
-/// same cycle or shard refuses, naming the process that holds it.
-pub fn run(job: &Job, plan: &Plan, shard: Shard, progress: &Progress) -> Result<RunReport> {
-    let _lock = super::lock::FolderLock::acquire(
+/// same cycle or shard refuses, naming the process that holds it, or waits as `wait`
+/// says (`--wait-lock`).
+pub fn run(
+    job: &Job,
+    plan: &Plan,
+    shard: Shard,
+    wait: super::lock::LockWait,
+    progress: &Progress,
+) -> Result<RunReport> {
+    let _lock = super::lock::FolderLock::acquire_waiting(
         &job.out,
         &super::lock::lock_name(Some((shard.index, shard.count))),
+        wait,
+        progress,
     )?;
     let _active = super::lock::Active::new(job.cycles.iter().map(|c| c.out.clone()).collect());
     let mut report = RunReport::default();

@@ -14,10 +14,12 @@
 //! 130. Every output is written atomically and a task's record last (`store`), so the
 //! finished tasks are exactly those the resumed run skips.
 
+use super::progress::Progress;
 use anyhow::{bail, Context, Result};
 use std::io::{Read, Seek, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
+use std::time::{Duration, Instant};
 
 /// An exclusive lock on an output folder, held until dropped (or the process ends).
 #[derive(Debug)]
@@ -33,10 +35,73 @@ pub fn lock_name(shard: Option<(usize, usize)>) -> String {
     }
 }
 
+/// What a run does when another run holds its output folder's lock (`--wait-lock`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum LockWait {
+    /// Refuse at once, naming the holder (no `--wait-lock`).
+    #[default]
+    Refuse,
+    /// Wait up to this long for the holder to finish (`--wait-lock SECONDS`).
+    For(Duration),
+    /// Wait as long as it takes (`--wait-lock` without a number).
+    Forever,
+}
+
+impl std::str::FromStr for LockWait {
+    type Err = String;
+
+    /// `SECONDS` (≥ 0, finite), or `forever` (what `--wait-lock` alone means).
+    fn from_str(text: &str) -> std::result::Result<Self, String> {
+        if text == "forever" {
+            return Ok(LockWait::Forever);
+        }
+        match text.trim().parse::<f64>() {
+            Ok(s) if s.is_finite() && s >= 0.0 => Ok(LockWait::For(Duration::from_secs_f64(s))),
+            _ => Err(format!(
+                "expected a number of seconds ≥ 0 (or no value: wait as long as it takes), got `{text}`"
+            )),
+        }
+    }
+}
+
+/// `--wait-lock [SECONDS]`, shared by the commands that lock an output folder.
+#[derive(clap::Args, Clone, Copy, Debug, Default)]
+pub struct WaitLockArg {
+    /// If another pinna run holds the output folder, wait for it to finish (up to
+    /// SECONDS; without a number, as long as it takes) instead of exiting 1; the wait is
+    /// reported on stderr, and a run still locked out at the end exits 1 naming the
+    /// holder. The waiting run then resumes from the tasks the other one finished.
+    #[arg(
+        long,
+        value_name = "SECONDS",
+        num_args = 0..=1,
+        default_missing_value = "forever"
+    )]
+    pub wait_lock: Option<LockWait>,
+}
+
+impl WaitLockArg {
+    pub fn get(&self) -> LockWait {
+        self.wait_lock.unwrap_or_default()
+    }
+}
+
+/// How often a waiting run tries the lock again, and repeats its progress line.
+const POLL: Duration = Duration::from_millis(200);
+const REPORT_EVERY: Duration = Duration::from_secs(30);
+
 impl FolderLock {
-    /// Takes the lock `name` in `dir` (created if needed), or refuses naming the PID
-    /// and command that hold it.
-    pub fn acquire(dir: &Path, name: &str) -> Result<Self> {
+    /// Takes the lock `name` in `dir` (created if needed). While another process holds
+    /// it: with [`LockWait::Refuse`] an error names the PID and command that hold it;
+    /// otherwise a line on stderr names the holder when the wait begins (always) and
+    /// every 30 s (unless `progress` is quiet), and at the time limit an error names the
+    /// folder, the lock file and the holder.
+    pub fn acquire_waiting(
+        dir: &Path,
+        name: &str,
+        wait: LockWait,
+        progress: &Progress,
+    ) -> Result<Self> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let path = dir.join(name);
         let mut file = std::fs::OpenOptions::new()
@@ -46,23 +111,75 @@ impl FolderLock {
             .truncate(false)
             .open(&path)
             .with_context(|| format!("{}: cannot open the run lock", path.display()))?;
-        let mut previous = String::new();
-        // Unreadable content only weakens the message.
-        let _ = file.read_to_string(&mut previous);
-        match file.try_lock() {
-            Ok(()) => {}
-            Err(std::fs::TryLockError::WouldBlock) => {
-                let holder = describe_holder(&previous);
-                bail!(
-                    "{}: another pinna run is using this output folder ({holder}; lock {}); wait for it to finish or stop it, then rerun — it resumes from the finished tasks",
+        let start = Instant::now();
+        let mut reported: Option<(Instant, String)> = None;
+        let previous = loop {
+            let mut previous = String::new();
+            // Unreadable content only weakens the message.
+            let _ = file
+                .rewind()
+                .and_then(|_| file.read_to_string(&mut previous));
+            match file.try_lock() {
+                Ok(()) => break previous,
+                Err(std::fs::TryLockError::WouldBlock) => {}
+                Err(std::fs::TryLockError::Error(e)) => {
+                    return Err(e).with_context(|| format!("{}: cannot lock", path.display()));
+                }
+            }
+            let holder = describe_holder(&previous);
+            let waited = start.elapsed();
+            let limit = match wait {
+                LockWait::Refuse => bail!(
+                    "{}: another pinna run is using this output folder ({holder}; lock {}); wait for it to finish (or rerun with --wait-lock [SECONDS]) or stop it, then rerun — it resumes from the finished tasks",
                     dir.display(),
+                    path.display()
+                ),
+                LockWait::For(d) => Some(d),
+                LockWait::Forever => None,
+            };
+            if limit.is_some_and(|d| waited >= d) {
+                bail!(
+                    "{}: still locked by another pinna run after waiting {:.0} s (--wait-lock): {holder}; lock {}; wait longer (--wait-lock without a number waits as long as it takes) or stop that run, then rerun — it resumes from the finished tasks",
+                    dir.display(),
+                    waited.as_secs_f64(),
                     path.display()
                 );
             }
-            Err(std::fs::TryLockError::Error(e)) => {
-                return Err(e).with_context(|| format!("{}: cannot lock", path.display()));
+            let due = match &reported {
+                None => true,
+                Some((at, who)) => {
+                    *who != holder || (!progress.is_quiet() && at.elapsed() >= REPORT_EVERY)
+                }
+            };
+            if due {
+                let up_to = limit.map_or("as long as it takes".to_string(), |d| {
+                    format!("up to {} s", d.as_secs_f64())
+                });
+                let verb = if reported.is_none() {
+                    "waiting"
+                } else {
+                    "still waiting"
+                };
+                let who = match holder_pid(&previous) {
+                    Some(pid) => format!("PID {pid}"),
+                    None => "a pinna run".to_string(),
+                };
+                let cmd = previous.lines().nth(1).unwrap_or("").trim();
+                let cmd = if cmd.is_empty() {
+                    String::new()
+                } else {
+                    format!(": {cmd}")
+                };
+                eprintln!(
+                    "{verb} for {who} holding {} ({:.0} s so far, {up_to}; --wait-lock){cmd}",
+                    path.display(),
+                    waited.as_secs_f64()
+                );
+                reported = Some((Instant::now(), holder));
             }
-        }
+            let nap = limit.map_or(POLL, |d| POLL.min(d.saturating_sub(waited)));
+            std::thread::sleep(nap.max(Duration::from_millis(1)));
+        };
         if let Some(pid) = holder_pid(&previous) {
             if pid != std::process::id() {
                 eprintln!(
@@ -186,24 +303,74 @@ fn finished_tasks(tasks: &Path) -> (usize, usize) {
 mod tests {
     use super::*;
 
+    fn acquire(dir: &Path, name: &str, wait: LockWait) -> Result<FolderLock> {
+        FolderLock::acquire_waiting(dir, name, wait, &Progress::new(true))
+    }
+
     #[test]
     fn a_second_lock_is_refused_naming_the_holder_and_freed_on_drop() {
         let dir = std::env::temp_dir().join(format!("pinna-lock-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        let first = FolderLock::acquire(&dir, ".pinna-run.lock").unwrap();
+        let first = acquire(&dir, ".pinna-run.lock", LockWait::Refuse).unwrap();
         let e = format!(
             "{:#}",
-            FolderLock::acquire(&dir, ".pinna-run.lock").unwrap_err()
+            acquire(&dir, ".pinna-run.lock", LockWait::Refuse).unwrap_err()
         );
         assert!(
             e.contains(&format!("PID {}", std::process::id())) && e.contains("another pinna run"),
             "{e}"
         );
         // Another shard's lock is independent.
-        let other = FolderLock::acquire(&dir, &lock_name(Some((1, 2)))).unwrap();
+        let other = acquire(&dir, &lock_name(Some((1, 2))), LockWait::Refuse).unwrap();
         drop(first);
         drop(other);
-        FolderLock::acquire(&dir, ".pinna-run.lock").unwrap();
+        acquire(&dir, ".pinna-run.lock", LockWait::Refuse).unwrap();
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_waiting_lock_is_taken_when_freed_or_refused_at_the_time_limit() {
+        let dir = std::env::temp_dir().join(format!("pinna-lock-wait-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let first = acquire(&dir, ".pinna-run.lock", LockWait::Refuse).unwrap();
+        let t = Instant::now();
+        let e = format!(
+            "{:#}",
+            acquire(
+                &dir,
+                ".pinna-run.lock",
+                LockWait::For(Duration::from_millis(300))
+            )
+            .unwrap_err()
+        );
+        assert!(t.elapsed() >= Duration::from_millis(300), "{e}");
+        assert!(
+            e.contains("still locked")
+                && e.contains(&dir.display().to_string())
+                && e.contains(&format!("PID {}", std::process::id())),
+            "{e}"
+        );
+        let release = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(300));
+            drop(first);
+        });
+        let t = Instant::now();
+        acquire(&dir, ".pinna-run.lock", LockWait::Forever).unwrap();
+        assert!(t.elapsed() >= Duration::from_millis(250));
+        release.join().unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn wait_lock_values_parse() {
+        assert_eq!("forever".parse::<LockWait>(), Ok(LockWait::Forever));
+        assert_eq!(
+            "2.5".parse::<LockWait>(),
+            Ok(LockWait::For(Duration::from_millis(2500)))
+        );
+        for bad in ["-1", "nan", "inf", "soon"] {
+            let e = bad.parse::<LockWait>().unwrap_err();
+            assert!(e.contains("seconds"), "{bad}: {e}");
+        }
     }
 }

@@ -21,6 +21,11 @@ impl Progress {
         }
     }
 
+    /// Whether progress is off (`--quiet`).
+    pub fn is_quiet(&self) -> bool {
+        self.quiet
+    }
+
     /// A line about a step (a heading).
     pub fn line(&self, msg: impl AsRef<str>) {
         if !self.quiet {
