@@ -427,8 +427,34 @@ fn flags_are_checked_before_any_output_or_solve() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// A second run on a locked output folder refuses naming the holder; Ctrl-C prints what
-/// was finished and how to resume, and exits 130.
+/// Not a test: the lock holder of [`output_folder_lock_and_interrupt_summary`], run by it
+/// as a second process (this test binary, `--ignored --exact`, with
+/// `PINNA_TEST_HOLD_LOCK` = the lock file). It takes the lock as a pinna run does, says
+/// `held` on stdout, and keeps the lock until its stdin closes.
+#[cfg(unix)]
+#[test]
+#[ignore = "helper process of output_folder_lock_and_interrupt_summary"]
+fn lock_holder_process() {
+    use std::io::{Read, Write};
+    let Some(path) = std::env::var_os("PINNA_TEST_HOLD_LOCK") else {
+        return;
+    };
+    let mut f = std::fs::File::create(path).unwrap();
+    f.lock().unwrap();
+    writeln!(
+        f,
+        "{}\npinna cycle (the test's lock holder)",
+        std::process::id()
+    )
+    .unwrap();
+    println!("held");
+    std::io::stdout().flush().unwrap();
+    let _ = std::io::stdin().read_to_end(&mut Vec::new());
+}
+
+/// A second run on a locked output folder refuses naming the holder, or with
+/// `--wait-lock` waits for it (and with a short limit gives up naming it); Ctrl-C prints
+/// what was finished and how to resume, and exits 130.
 #[cfg(unix)]
 #[test]
 fn output_folder_lock_and_interrupt_summary() {
@@ -437,9 +463,10 @@ fn output_folder_lock_and_interrupt_summary() {
     let cfg = config(&dir, &[], ACOUSTICS);
     let out = dir.join("out");
     std::fs::create_dir_all(&out).unwrap();
+    let lock = out.join(".pinna-run.lock");
     {
         // Hold the lock as another run would.
-        let mut f = std::fs::File::create(out.join(".pinna-run.lock")).unwrap();
+        let mut f = std::fs::File::create(&lock).unwrap();
         f.try_lock().unwrap();
         writeln!(f, "{}\npinna cycle (the test)", std::process::id()).unwrap();
         let o = pinna()
@@ -450,13 +477,58 @@ fn output_folder_lock_and_interrupt_summary() {
         expect_refusal(
             &o,
             "locked",
-            &["another pinna run", &format!("PID {}", std::process::id())],
+            &[
+                "another pinna run",
+                &format!("PID {}", std::process::id()),
+                "--wait-lock",
+            ],
         );
         assert!(!out.join("tasks").exists(), "the second run started work");
     }
-    // The lock file of a process that is gone is taken over; interrupt during the fits.
+    // A holder in another process: `--wait-lock 1` waits, reports it, and gives up
+    // naming the folder and the holder; `--wait-lock` without a number waits until the
+    // holder ends, then runs.
+    let mut holder = std::process::Command::new(std::env::current_exe().unwrap())
+        .args(["--ignored", "--exact", "lock_holder_process", "--nocapture"])
+        .env("PINNA_TEST_HOLD_LOCK", &lock)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut holder_out = std::io::BufReader::new(holder.stdout.take().unwrap());
+    let mut line = String::new();
+    while !line.contains("held") {
+        line.clear();
+        assert!(
+            holder_out.read_line(&mut line).unwrap() > 0,
+            "the lock holder ended before taking the lock"
+        );
+    }
+    let holder_pid = format!("PID {}", holder.id());
+    let t = std::time::Instant::now();
+    let o = pinna()
+        .args(["cycle", "--quiet", "--wait-lock", "1", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let waited = t.elapsed().as_secs_f64();
+    expect_refusal(
+        &o,
+        "--wait-lock 1",
+        &[
+            &format!("waiting for {holder_pid} holding {}", lock.display()),
+            "still locked",
+            &out.display().to_string(),
+            &holder_pid,
+        ],
+    );
+    assert!(waited >= 1.0, "gave up after {waited} s");
+    assert!(!out.join("tasks").exists(), "the refused run started work");
+
+    // Waits, then runs once the holder ends (its lock file is taken over); interrupt
+    // during the fits.
     let mut child = pinna()
-        .args(["cycle", "--no-figures", "--config"])
+        .args(["cycle", "--no-figures", "--wait-lock", "--config"])
         .arg(&cfg)
         .stderr(std::process::Stdio::piped())
         .stdout(std::process::Stdio::null())
@@ -470,15 +542,25 @@ fn output_folder_lock_and_interrupt_summary() {
             .lines()
             .map_while(Result::ok)
         {
+            if line.contains("waiting for") {
+                let _ = tx.send("waiting");
+            }
             if line.contains("fitting") {
-                let _ = tx.send(());
+                let _ = tx.send("fitting");
             }
             all.push_str(&line);
             all.push('\n');
         }
         all
     });
-    let started = rx.recv_timeout(std::time::Duration::from_secs(120)).is_ok();
+    let seconds = std::time::Duration::from_secs;
+    let waiting = rx.recv_timeout(seconds(60)) == Ok("waiting");
+    // Still waiting a moment later: nothing started while the holder lives.
+    std::thread::sleep(seconds(1));
+    let idle = !out.join("tasks").exists() && child.try_wait().unwrap().is_none();
+    drop(holder.stdin.take());
+    let holder_ended = holder.wait().unwrap().success();
+    let started = rx.recv_timeout(seconds(120)) == Ok("fitting");
     let killed = std::process::Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status()
@@ -486,7 +568,12 @@ fn output_folder_lock_and_interrupt_summary() {
         .success();
     let status = child.wait().unwrap();
     let err = reader.join().unwrap();
+    assert!(waiting && idle && holder_ended, "{err}");
     assert!(started && killed, "{err}");
+    assert!(
+        err.contains(&format!("waiting for {holder_pid} holding")),
+        "{err}"
+    );
     assert!(err.contains("taking over the lock"), "{err}");
     assert_eq!(status.code(), Some(130), "{err}");
     assert!(

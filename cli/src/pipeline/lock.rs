@@ -139,7 +139,7 @@ impl FolderLock {
             };
             if limit.is_some_and(|d| waited >= d) {
                 bail!(
-                    "{}: still locked by another pinna run after waiting {:.0} s (--wait-lock): {holder}; lock {}; wait longer (--wait-lock without a number waits as long as it takes) or stop that run, then rerun — it resumes from the finished tasks",
+                    "{}: still locked by another pinna run after waiting {:.1} s (--wait-lock): {holder}; lock {}; wait longer (--wait-lock without a number waits as long as it takes) or stop that run, then rerun — it resumes from the finished tasks",
                     dir.display(),
                     waited.as_secs_f64(),
                     path.display()
@@ -170,10 +170,14 @@ impl FolderLock {
                 } else {
                     format!(": {cmd}")
                 };
+                let so_far = if reported.is_none() {
+                    String::new()
+                } else {
+                    format!("{:.0} s so far, ", waited.as_secs_f64())
+                };
                 eprintln!(
-                    "{verb} for {who} holding {} ({:.0} s so far, {up_to}; --wait-lock){cmd}",
+                    "{verb} for {who} holding {} ({so_far}{up_to}; --wait-lock){cmd}",
                     path.display(),
-                    waited.as_secs_f64()
                 );
                 reported = Some((Instant::now(), holder));
             }
