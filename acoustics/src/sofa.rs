@@ -409,18 +409,43 @@ fn create_for_writing(path: &Path) -> Result<hdf5::File> {
         .map_err(|e| h5err(path, "creating the file", e))
 }
 
-fn read_f64(path: &Path, f: &hdf5::File, name: &str) -> Result<(Vec<f64>, Vec<usize>)> {
+/// Dataset `name` as float64 values and its shape. Its declared size (values × 8 bytes)
+/// is compared with `budget_bytes` before anything is read: a chunked dataset that was
+/// never written can declare terabytes in a file of a kilobyte. The budget comes from
+/// the caller (the CLI passes `deform::limits::MemoryBudget`'s; this crate does not
+/// depend on deform).
+fn read_f64(
+    path: &Path,
+    f: &hdf5::File,
+    name: &str,
+    budget_bytes: u64,
+) -> Result<(Vec<f64>, Vec<usize>)> {
     let ds = f.dataset(name).map_err(|_| SofaError::Format {
         path: path.to_path_buf(),
         field: name.into(),
         problem: "missing".into(),
     })?;
+    let shape = ds.shape();
+    let count = shape
+        .iter()
+        .fold(1u128, |p, &d| p.saturating_mul(d as u128));
+    let bytes = count.saturating_mul(8);
+    if bytes > u128::from(budget_bytes) {
+        return Err(SofaError::Format {
+            path: path.to_path_buf(),
+            field: name.into(),
+            problem: format!(
+                "declares shape {shape:?} ({count} float64 values = {:.3e} bytes), more than the memory budget of {:.3e} bytes (the file is corrupt, or give a smaller input)",
+                bytes as f64, budget_bytes as f64
+            ),
+        });
+    }
     let v = ds.read_raw::<f64>().map_err(|e| SofaError::Format {
         path: path.to_path_buf(),
         field: name.into(),
         problem: format!("not readable as float64: {e}"),
     })?;
-    Ok((v, ds.shape()))
+    Ok((v, shape))
 }
 
 fn read_str_attr(loc: &hdf5::Location, name: &str) -> Option<String> {
@@ -437,8 +462,9 @@ fn read_str_attr(loc: &hdf5::Location, name: &str) -> Option<String> {
 }
 
 /// Reads a SOFA FreeFieldDirectivityTF file (this module's or sofar's) into a
-/// [`Beampattern`]; only the first measurement (M index 0) is read.
-pub fn read_sofa(path: &Path) -> Result<Beampattern> {
+/// [`Beampattern`]; only the first measurement (M index 0) is read. No dataset larger
+/// than `budget_bytes` (as float64) is read: see [`read_f64`].
+pub fn read_sofa(path: &Path, budget_bytes: u64) -> Result<Beampattern> {
     let fmt = |field: &str, problem: String| SofaError::Format {
         path: path.to_path_buf(),
         field: field.into(),
@@ -452,8 +478,8 @@ pub fn read_sofa(path: &Path) -> Result<Beampattern> {
             format!("is '{conv}'; expected 'FreeFieldDirectivityTF'"),
         ));
     }
-    let (freqs, _) = read_f64(path, &f, "N")?;
-    let (rp, rshape) = read_f64(path, &f, "ReceiverPosition")?;
+    let (freqs, _) = read_f64(path, &f, "N", budget_bytes)?;
+    let (rp, rshape) = read_f64(path, &f, "ReceiverPosition", budget_bytes)?;
     if rshape.len() != 2 || rshape[1] != 3 {
         return Err(fmt(
             "ReceiverPosition",
@@ -497,8 +523,8 @@ pub fn read_sofa(path: &Path) -> Result<Beampattern> {
             ))
         }
     };
-    let (re, shape) = read_f64(path, &f, "Data.Real")?;
-    let (im, ishape) = read_f64(path, &f, "Data.Imag")?;
+    let (re, shape) = read_f64(path, &f, "Data.Real", budget_bytes)?;
+    let (im, ishape) = read_f64(path, &f, "Data.Imag", budget_bytes)?;
     if shape.len() != 3 || shape[1] != nd || shape[2] != nf || ishape != shape {
         return Err(fmt(
             "Data.Real/Data.Imag",
@@ -511,7 +537,7 @@ pub fn read_sofa(path: &Path) -> Result<Beampattern> {
             values[fi * nd + r] = Complex64::new(re[r * nf + fi], im[r * nf + fi]);
         }
     }
-    let source_m = match read_f64(path, &f, "EmitterPosition") {
+    let source_m = match read_f64(path, &f, "EmitterPosition", budget_bytes) {
         Ok((v, _)) if v.len() >= 3 => [v[0], v[1], v[2]],
         _ => [0.0; 3],
     };
@@ -554,24 +580,25 @@ pub fn write_hdf5(target: &Path, bp: &Beampattern) -> Result<()> {
     })
 }
 
-/// Reads a file written by [`write_hdf5`].
-pub fn read_hdf5(path: &Path) -> Result<Beampattern> {
+/// Reads a file written by [`write_hdf5`]; no dataset larger than `budget_bytes` (as
+/// float64) is read.
+pub fn read_hdf5(path: &Path, budget_bytes: u64) -> Result<Beampattern> {
     let fmt = |field: &str, problem: String| SofaError::Format {
         path: path.to_path_buf(),
         field: field.into(),
         problem,
     };
     let f = open_for_reading(path)?;
-    let (freqs, _) = read_f64(path, &f, "frequencies_hz")?;
-    let (d, dshape) = read_f64(path, &f, "directions_rad")?;
+    let (freqs, _) = read_f64(path, &f, "frequencies_hz", budget_bytes)?;
+    let (d, dshape) = read_f64(path, &f, "directions_rad", budget_bytes)?;
     if dshape.len() != 2 || dshape[1] != 2 {
         return Err(fmt(
             "directions_rad",
             format!("shape {dshape:?}; expected [D, 2]"),
         ));
     }
-    let (re, rs) = read_f64(path, &f, "values_re")?;
-    let (im, is) = read_f64(path, &f, "values_im")?;
+    let (re, rs) = read_f64(path, &f, "values_re", budget_bytes)?;
+    let (im, is) = read_f64(path, &f, "values_im", budget_bytes)?;
     let want = vec![freqs.len(), dshape[0]];
     if rs != want || is != want {
         return Err(fmt(
@@ -579,7 +606,7 @@ pub fn read_hdf5(path: &Path) -> Result<Beampattern> {
             format!("shapes {rs:?} / {is:?}; expected {want:?}"),
         ));
     }
-    let (s, _) = read_f64(path, &f, "source_m")?;
+    let (s, _) = read_f64(path, &f, "source_m", budget_bytes)?;
     if s.len() != 3 {
         return Err(fmt("source_m", format!("{} values; expected 3", s.len())));
     }
@@ -675,7 +702,7 @@ mod tests {
         let bp = sample();
         let p = tmpdir("rt").join("bp.sofa");
         write_sofa(&p, &bp, &SofaMetadata::default()).unwrap();
-        let back = read_sofa(&p).unwrap();
+        let back = read_sofa(&p, u64::MAX).unwrap();
         assert_eq!(back.frequencies_hz, bp.frequencies_hz);
         assert_eq!(back.values, bp.values);
         assert_eq!(back.source_m, bp.source_m);
@@ -689,11 +716,11 @@ mod tests {
         let bp = sample();
         let p = tmpdir("h5").join("bp.h5");
         write_hdf5(&p, &bp).unwrap();
-        assert_eq!(read_hdf5(&p).unwrap(), bp);
+        assert_eq!(read_hdf5(&p, u64::MAX).unwrap(), bp);
         // A SOFA file is not the plain layout: a clear error naming the dataset.
         let s = tmpdir("h5b").join("bp.sofa");
         write_sofa(&s, &bp, &SofaMetadata::default()).unwrap();
-        let e = read_hdf5(&s).unwrap_err().to_string();
+        let e = read_hdf5(&s, u64::MAX).unwrap_err().to_string();
         assert!(e.contains("frequencies_hz: missing"), "{e}");
     }
 
@@ -708,7 +735,7 @@ mod tests {
             "{e}"
         );
         assert!(!p.exists());
-        let e = read_sofa(&tmpdir("bad").join("missing.sofa")).unwrap_err();
+        let e = read_sofa(&tmpdir("bad").join("missing.sofa"), u64::MAX).unwrap_err();
         assert!(e.to_string().contains("missing.sofa"), "{e}");
     }
 
@@ -757,7 +784,7 @@ sofar.write_sofa(r"{q}", s)
         assert_eq!(nums[1], v.im);
         assert!((nums[2] - bp.directions_rad[7][0].to_degrees()).abs() < 1e-12);
         assert_eq!(nums[3], 80e3);
-        let theirs = read_sofa(&dir.join("sofar.sofa")).unwrap();
+        let theirs = read_sofa(&dir.join("sofar.sofa"), u64::MAX).unwrap();
         assert_eq!(theirs.values[bp.directions_rad.len() + 3].re, 0.25);
         assert_eq!(theirs.source_m, bp.source_m);
     }

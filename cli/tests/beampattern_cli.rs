@@ -196,7 +196,7 @@ fn numbers(v: &serde_json::Value) -> Vec<f64> {
 
 /// The far field of a run: directions `[azimuth °, elevation °]` and u∞ at frequency 0.
 fn far_field(sofa: &Path) -> (Vec<[f64; 2]>, Vec<Complex64>) {
-    let bp = acoustics::sofa::read_sofa(sofa).unwrap();
+    let bp = acoustics::sofa::read_sofa(sofa, u64::MAX).unwrap();
     let dirs = bp
         .directions_rad
         .iter()

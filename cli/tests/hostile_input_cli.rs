@@ -351,6 +351,121 @@ fn declared_sizes_and_absurd_coordinates_are_refused_without_abort() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Writes `datasets` = (name, declared shape, chunk) into a new HDF5 file at `path` as
+/// f64 datasets that are never written: chunked, so the file stays a few kB whatever
+/// shape it declares. `sofa`: the SOFA conventions attribute `pinna lobes` checks first.
+fn declared_only(path: &Path, datasets: &[(&str, &[usize], &[usize])], sofa: bool) {
+    let f = deform::hdf5_file::create(path).unwrap();
+    if sofa {
+        let v: hdf5::types::VarLenUnicode = "FreeFieldDirectivityTF".parse().unwrap();
+        f.new_attr::<hdf5::types::VarLenUnicode>()
+            .create("SOFAConventions")
+            .unwrap()
+            .write_scalar(&v)
+            .unwrap();
+    }
+    for (name, shape, chunk) in datasets {
+        f.new_dataset::<f64>()
+            .chunk(chunk.to_vec())
+            .shape(shape.to_vec())
+            .create(*name)
+            .unwrap();
+    }
+    drop(f);
+    assert!(std::fs::metadata(path).unwrap().len() < 100_000);
+}
+
+/// Every HDF5 dataset a reader takes from a file has its declared size checked against
+/// the memory budget before it is read (not only a CT's `/volume`): a shape file's
+/// `/nodes` (`pinna beampattern --shape`, the reader of the pipeline's `frame_NN.h5`), a
+/// ground truth's `/nodes_m` (the preflight of `pinna cycle`) and a beampattern's
+/// values (`pinna lobes`, `.h5` and `.sofa`). Each is a file of a few kB declaring
+/// terabytes: a clear error naming file, dataset and size, exit 1, no abort, no output.
+#[test]
+fn declared_dataset_sizes_are_refused_in_every_hdf5_reader() {
+    let dir = temp("datasets");
+    let huge = 1usize << 40;
+    // A shape file whose /nodes declares 2^40 × 3 values (26 TB).
+    let shape = dir.join("frame_00.h5");
+    declared_only(
+        &shape,
+        &[
+            ("nodes", &[huge, 3], &[1024, 3]),
+            ("elements", &[1, 8], &[1, 8]),
+        ],
+        false,
+    );
+    let sofa_out = dir.join("bp.sofa");
+    let o = pinna()
+        .args(["beampattern", "--shape"])
+        .arg(&shape)
+        .args(["--source", "0,0,0.002", "--freqs", "60e3", "--out"])
+        .arg(&sofa_out)
+        .output()
+        .unwrap();
+    let size = format!("[{huge}, 3]");
+    expect_refusal(
+        &o,
+        "shape /nodes",
+        &["frame_00.h5", "/nodes", &size, "TB", "memory budget"],
+    );
+    assert!(!sofa_out.exists());
+    // A ground truth whose /nodes_m declares 2^20 × 2^20 × 3 values: refused by the
+    // preflight, so by --dry-run too.
+    let truth = dir.join("truth.h5");
+    declared_only(
+        &truth,
+        &[("nodes_m", &[1 << 20, 1 << 20, 3], &[1, 1024, 3])],
+        false,
+    );
+    let cfg = config(&dir, &[("truth.h5", &truth)], ACOUSTICS);
+    let o = dry_run(&cfg);
+    expect_refusal(
+        &o,
+        "truth /nodes_m",
+        &[
+            "truth.h5",
+            "/nodes_m",
+            "[1048576, 1048576, 3]",
+            "memory budget",
+        ],
+    );
+    // Beampatterns for `pinna lobes`: the plain HDF5 layout and SOFA.
+    let bp = dir.join("bp.h5");
+    declared_only(
+        &bp,
+        &[
+            ("frequencies_hz", &[2], &[2]),
+            ("directions_rad", &[huge, 2], &[1024, 2]),
+        ],
+        false,
+    );
+    let sofa = dir.join("big.sofa");
+    declared_only(
+        &sofa,
+        &[
+            ("N", &[2], &[2]),
+            ("ReceiverPosition", &[4, 3], &[4, 3]),
+            ("Data.Real", &[1, huge, 2], &[1, 1024, 2]),
+        ],
+        true,
+    );
+    for (file, field) in [(&bp, "directions_rad"), (&sofa, "Data.Real")] {
+        let out = dir.join("lobes-out");
+        let o = pinna()
+            .arg("lobes")
+            .arg(file)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        let name = file.file_name().unwrap().to_str().unwrap();
+        expect_refusal(&o, field, &[name, field, "memory budget"]);
+        assert!(!out.exists(), "{name}: lobes wrote output");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn flags_are_checked_before_any_output_or_solve() {
     let dir = temp("flags");

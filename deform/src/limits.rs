@@ -99,6 +99,29 @@ impl MemoryBudget {
             )),
         }
     }
+
+    /// The shape of `dataset` (called `name` in the HDF5 file `path`), checked before it
+    /// is read into values of `T`: its declared element count × `size_of::<T>()` must fit
+    /// in the budget. A chunked dataset that was never written can declare terabytes in
+    /// a file of a kilobyte, and reading it would abort on the allocation; the error
+    /// names the file, the dataset and the size instead.
+    pub fn check_dataset<T>(
+        &self,
+        path: &Path,
+        name: &str,
+        dataset: &hdf5::Dataset,
+    ) -> Result<Vec<usize>> {
+        let shape = dataset.shape();
+        let count = product(&shape);
+        self.check(
+            path,
+            name,
+            &format!("shape {shape:?} ({count} values)"),
+            count,
+            std::mem::size_of::<T>() as u128,
+        )?;
+        Ok(shape)
+    }
 }
 
 /// Product of `dims` as u128 (no overflow for up to four u64 factors).

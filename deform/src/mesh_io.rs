@@ -18,6 +18,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::error::{DeformError, Result};
+use crate::limits::MemoryBudget;
 use crate::mesh::HexMesh;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -102,17 +103,23 @@ pub struct MeshFile {
 }
 
 /// Reads `/nodes`, `/elements` and (if present) `/displacement` of a mesh HDF5 file.
+/// Each dataset's shape is checked against the default [`MemoryBudget`] before it is read.
 pub fn read_mesh_hdf5(path: &Path) -> Result<MeshFile> {
+    read_mesh_hdf5_with_budget(path, MemoryBudget::default())
+}
+
+/// [`read_mesh_hdf5`] with an explicit memory budget for each dataset.
+pub fn read_mesh_hdf5_with_budget(path: &Path, budget: MemoryBudget) -> Result<MeshFile> {
     let h5 = |what: &str| {
         let what = what.to_string();
         move |e: hdf5::Error| DeformError::bad_file(path, what.clone(), e.to_string())
     };
     let file = crate::hdf5_file::open(path).map_err(h5("file"))?;
     let rows3 = |name: &str| -> Result<Vec<[f64; 3]>> {
-        let a = file
-            .dataset(name)
-            .and_then(|d| d.read_2d::<f64>())
-            .map_err(h5(name))?;
+        let d = file.dataset(name).map_err(h5(name))?;
+        // The declared size against the budget before anything is read.
+        budget.check_dataset::<f64>(path, &format!("/{name}"), &d)?;
+        let a = d.read_2d::<f64>().map_err(h5(name))?;
         if a.ncols() != 3 {
             return Err(DeformError::bad_file(
                 path,
@@ -123,10 +130,9 @@ pub fn read_mesh_hdf5(path: &Path) -> Result<MeshFile> {
         Ok(a.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect())
     };
     let nodes = rows3("nodes")?;
-    let e = file
-        .dataset("elements")
-        .and_then(|d| d.read_2d::<u64>())
-        .map_err(h5("elements"))?;
+    let e = file.dataset("elements").map_err(h5("elements"))?;
+    budget.check_dataset::<u64>(path, "/elements", &e)?;
+    let e = e.read_2d::<u64>().map_err(h5("elements"))?;
     if e.ncols() != 8 {
         return Err(DeformError::bad_file(
             path,
@@ -140,7 +146,19 @@ pub fn read_mesh_hdf5(path: &Path) -> Result<MeshFile> {
         .map(|r| std::array::from_fn(|a| r[a] as usize))
         .collect();
     let displacement = if file.link_exists("displacement") {
-        Some(rows3("displacement")?)
+        let d = rows3("displacement")?;
+        if d.len() != nodes.len() {
+            return Err(DeformError::bad_file(
+                path,
+                "displacement",
+                format!(
+                    "{} rows; expected {} like /nodes (metres)",
+                    d.len(),
+                    nodes.len()
+                ),
+            ));
+        }
+        Some(d)
     } else {
         None
     };

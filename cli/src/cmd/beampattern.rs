@@ -204,71 +204,14 @@ fn excitation_json(excitation: &Excitation, reference_m: [f64; 3]) -> serde_json
     }
 }
 
-/// Runs the subcommand.
-/// `/nodes`, `/elements` and, if present, `/displacement` of a shape file.
+/// `/nodes`, `/elements` and, if present, `/displacement` of a shape file (deform's
+/// reader: each dataset's declared size is checked against the memory budget first).
 #[allow(clippy::type_complexity)]
 fn read_shape(
     path: &std::path::Path,
 ) -> Result<(Vec<[f64; 3]>, Vec<[usize; 8]>, Option<Vec<[f64; 3]>>)> {
-    let file = deform::hdf5_file::open(path)
-        .with_context(|| format!("{}: not a readable HDF5 file", path.display()))?;
-    let nds = file
-        .dataset("nodes")
-        .with_context(|| format!("{}: no dataset /nodes", path.display()))?;
-    let shape = nds.shape();
-    if shape.len() != 2 || shape[1] != 3 {
-        bail!(
-            "{}: /nodes has shape {shape:?}; expected [n, 3] (metres)",
-            path.display()
-        );
-    }
-    let raw: Vec<f64> = nds
-        .read_raw()
-        .with_context(|| format!("{}: reading /nodes as f64", path.display()))?;
-    let nodes: Vec<[f64; 3]> = raw.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
-    let eds = file
-        .dataset("elements")
-        .with_context(|| format!("{}: no dataset /elements", path.display()))?;
-    let eshape = eds.shape();
-    if eshape.len() != 2 || eshape[1] != 8 {
-        bail!(
-            "{}: /elements has shape {eshape:?}; expected [m, 8] (VTK hex order)",
-            path.display()
-        );
-    }
-    let eraw: Vec<u64> = eds
-        .read_raw()
-        .with_context(|| format!("{}: reading /elements as u64", path.display()))?;
-    let elements: Vec<[usize; 8]> = eraw
-        .chunks(8)
-        .map(|c| {
-            let mut e = [0usize; 8];
-            for (d, s) in e.iter_mut().zip(c) {
-                *d = *s as usize;
-            }
-            e
-        })
-        .collect();
-    let displacement = if file.link_exists("displacement") {
-        let d = file
-            .dataset("displacement")
-            .with_context(|| format!("{}: reading /displacement", path.display()))?;
-        if d.shape() != [nodes.len(), 3] {
-            bail!(
-                "{}: /displacement has shape {:?}; expected [{}, 3] like /nodes (metres)",
-                path.display(),
-                d.shape(),
-                nodes.len()
-            );
-        }
-        let raw: Vec<f64> = d
-            .read_raw()
-            .with_context(|| format!("{}: reading /displacement as f64", path.display()))?;
-        Some(raw.chunks(3).map(|c| [c[0], c[1], c[2]]).collect())
-    } else {
-        None
-    };
-    Ok((nodes, elements, displacement))
+    let m = deform::mesh_io::read_mesh_hdf5(path)?;
+    Ok((m.nodes, m.elements, m.displacement))
 }
 
 /// Refuses a surface whose size says its unit is wrong (an ear or a head is 1 mm–0.5 m).
@@ -296,6 +239,7 @@ fn check_surface_extent(tris: &[[[f64; 3]; 3]], path: &std::path::Path, unit: &s
     Ok(())
 }
 
+/// Runs the subcommand.
 pub fn run(a: Args) -> Result<()> {
     // 1. parse and validate
     let freqs = parse_freqs(&a.freqs)?;

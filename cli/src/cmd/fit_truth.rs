@@ -83,7 +83,11 @@ fn read_t_n_3(file: &hdf5::File, path: &Path, name: &str, n: usize) -> Result<(u
     let ds = file
         .dataset(name)
         .with_context(|| format!("{}: dataset /{name} missing", path.display()))?;
-    let shape = ds.shape();
+    let shape = deform::limits::MemoryBudget::default().check_dataset::<f64>(
+        path,
+        &format!("/{name}"),
+        &ds,
+    )?;
     if shape.len() != 3 || shape[1] != n || shape[2] != 3 {
         bail!(
             "{}: /{name} has shape {shape:?}, expected [T, {n}, 3]",

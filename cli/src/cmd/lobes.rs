@@ -101,9 +101,11 @@ pub fn run(args: Args) -> Result<()> {
         .and_then(|e| e.to_str())
         .unwrap_or("")
         .to_ascii_lowercase();
+    // No dataset is read whose declared size exceeds the memory budget.
+    let budget = deform::limits::MemoryBudget::default().bytes;
     let bp = match ext.as_str() {
-        "sofa" => acoustics::sofa::read_sofa(path)?,
-        "h5" | "hdf5" => acoustics::sofa::read_hdf5(path)?,
+        "sofa" => acoustics::sofa::read_sofa(path, budget)?,
+        "h5" | "hdf5" => acoustics::sofa::read_hdf5(path, budget)?,
         _ => bail!(
             "{}: unknown beampattern format '.{ext}'; expected .sofa, .h5 or .hdf5",
             path.display()

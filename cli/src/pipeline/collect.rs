@@ -133,7 +133,10 @@ pub fn collect_cycle(
             if let Some(s) = solve {
                 timings.push(serde_json::json!({"task": bp_id(frame, f), "seconds": s.seconds, "iterations": s.iterations, "unknowns": s.unknowns}));
             }
-            let part = acoustics::sofa::read_hdf5(&bp_part_path(cycle, frame, f))?;
+            let part = acoustics::sofa::read_hdf5(
+                &bp_part_path(cycle, frame, f),
+                deform::limits::MemoryBudget::default().bytes,
+            )?;
             values.extend_from_slice(&part.values);
         }
         let bp = acoustics::beampattern::Beampattern {

@@ -391,7 +391,8 @@ pub fn check_fit_against_data(
 }
 
 /// The ground truth opens and matches the cycle: `/nodes_m` of shape [T, n, 3] with a
-/// row for every observed frame and one node per mesh node of the CT.
+/// row for every observed frame and one node per mesh node of the CT, and a declared
+/// size within the memory budget.
 pub fn check_truth(path: &Path, frames: &[usize], mesh_nodes: usize) -> Result<()> {
     let file = deform::hdf5_file::open(path)
         .map_err(|e| anyhow::anyhow!("{}: not a readable HDF5 file ({e})", path.display()))?;
@@ -401,7 +402,9 @@ pub fn check_truth(path: &Path, frames: &[usize], mesh_nodes: usize) -> Result<(
             path.display()
         )
     })?;
-    let shape = ds.shape();
+    // The run reads the whole dataset (`read_truth_nodes`): its declared size must fit.
+    let shape =
+        deform::limits::MemoryBudget::default().check_dataset::<f64>(path, "/nodes_m", &ds)?;
     let last = frames.last().copied().unwrap_or(0);
     if shape.len() != 3 || shape[2] != 3 || shape[0] <= last || shape[1] != mesh_nodes {
         bail!(

@@ -253,14 +253,17 @@ fn write_truth(ph: &Phantom, path: &Path) -> Result<(), PhantomError> {
     Ok(())
 }
 
-/// Reads the true node positions of one instant from `truth.h5` (`[n][3]`, metres).
+/// Reads the true node positions of one instant from `truth.h5` (`[n][3]`, metres);
+/// `/nodes_m`'s declared size is checked against the memory budget first.
 pub fn read_truth_nodes(path: &Path, instant: usize) -> Result<Vec<[f64; 3]>, PhantomError> {
     let e = |err: hdf5::Error| werr(path, err);
     let file = deform::hdf5_file::open(path).map_err(e)?;
     let ds = file
         .dataset("nodes_m")
         .map_err(|_| werr(path, "dataset /nodes_m missing"))?;
-    let shape = ds.shape();
+    // The declared size against the memory budget before the whole dataset is read.
+    let shape =
+        deform::limits::MemoryBudget::default().check_dataset::<f64>(path, "/nodes_m", &ds)?;
     if shape.len() != 3 || shape[2] != 3 || instant >= shape[0] {
         return Err(werr(
             path,
