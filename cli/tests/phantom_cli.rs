@@ -30,6 +30,25 @@ fn phantom_json_interface_and_files() {
     assert!(j["tissue_voxels"].as_u64().unwrap() > 1000);
     assert!((j["voxel_size_m"].as_f64().unwrap() - 4e-4).abs() < 1e-12);
     assert_eq!(j["instants"].as_u64(), Some(9));
+    assert_eq!(j["deformation_scale"].as_f64(), Some(1.0));
+    // `--deformation-scale` scales the bending (same seed, same everything else).
+    let half = scratch("phantom-half");
+    let o = pinna()
+        .args(["phantom", "--out"])
+        .arg(&half)
+        .args(["--voxel-mm", "0.4", "--deformation-scale", "0.5", "--json"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let h: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(h["deformation_scale"].as_f64(), Some(0.5));
+    let tip = |v: &serde_json::Value| v["max_tip_displacement_m"].as_f64().unwrap();
+    let ratio = tip(&h) / tip(&j);
+    assert!(
+        (0.3..0.7).contains(&ratio),
+        "tip displacement ratio {ratio}"
+    );
+    let _ = std::fs::remove_dir_all(&half);
     for key in [
         "ct",
         "calibration",
@@ -171,5 +190,20 @@ fn bad_input_is_refused_with_the_file_and_the_problem() {
         &["--voxel-mm"],
         Some(&out),
     );
+    for bad in ["-0.5", "1.4", "nan", "inf"] {
+        assert_refused(
+            &[
+                "phantom".as_ref(),
+                "--out".as_ref(),
+                out.as_os_str(),
+                "--voxel-mm".as_ref(),
+                "0.4".as_ref(),
+                "--deformation-scale".as_ref(),
+                bad.as_ref(),
+            ],
+            &["--deformation-scale", "0 (rigid) to 1"],
+            Some(&out),
+        );
+    }
     let _ = std::fs::remove_dir_all(&d);
 }

@@ -25,6 +25,12 @@ pub struct Args {
     /// Instants of the ground-truth cycle (frames 0 … N−1).
     #[arg(long, default_value_t = 9)]
     pub instants: usize,
+    /// Bending amplitude: a factor in [0, 1] on the cycle's bending a(t) (which is 0 at
+    /// the first and last instant and largest in the middle). 1 = the default bending,
+    /// 0 = a rigid ear (head motion and pixel noise only); individuals of different
+    /// amplitudes, e.g. 0.5, 0.75 and 1.
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    pub deformation_scale: f64,
     /// Print one JSON object on stdout instead of the summary.
     #[arg(long)]
     pub json: bool,
@@ -50,11 +56,18 @@ pub fn run(args: Args) -> Result<()> {
     if args.instants < 2 {
         anyhow::bail!("--instants: expected at least 2, got {}", args.instants);
     }
+    let s = args.deformation_scale;
+    if !(s.is_finite() && (0.0..=1.0).contains(&s)) {
+        anyhow::bail!(
+            "--deformation-scale {s}: expected a factor from 0 (rigid) to 1 (the default bending, the phantom's largest)"
+        );
+    }
     let params = PhantomParams {
         voxel_size_m: args.voxel_mm * 1e-3,
         seed: args.seed,
         noise_px: args.noise_px,
         instants: args.instants,
+        deformation_scale: s,
         ..PhantomParams::default()
     };
     let t0 = Instant::now();
@@ -82,6 +95,7 @@ pub fn run(args: Args) -> Result<()> {
             "nodes": ph.mesh.node_count(),
             "elements": ph.mesh.element_count(),
             "instants": ph.truth.amplitude.len(),
+            "deformation_scale": ph.params.deformation_scale,
             "observations": ph.observations.len(),
             "ear_canal_m": ph.params.shape.ear_canal(),
             "antitragus_top_m": ph.params.shape.antitragus_top_m,
