@@ -1,6 +1,7 @@
 //! `pinna batch slurm` on a real scheduler (issue 19): a single-node Slurm started by
-//! `scripts/slurm_local.sh`, a plan of 3 individuals × 2 cycles, the job array and the
-//! collect job it queues (afterok). The Slurm `batch_summary.json` must equal a local
+//! `scripts/slurm_local.sh`, a plan of 3 individuals (phantoms of different seeds and
+//! bending amplitudes) × 2 cycles, the job array and the collect job it queues
+//! (afterok). The Slurm `batch_summary.json` must equal a local
 //! `batch run` + `collect` on 2 threads byte for byte, although the shards run on 1
 //! CPU (and the resubmitted one on 2); an injected failing shard leaves collect not
 //! run and is shown FAILED by the scheduler; resubmitting that shard alone completes
@@ -113,35 +114,47 @@ impl Drop for Cluster {
     }
 }
 
-/// 3 individuals (phantom seeds 1–3) × 2 cycles (pixel noise 1 and 2 px on the same
-/// CT), one observed frame each, in `dir`, and their `batch.toml`.
+/// 3 individuals (phantom seeds 1–3, bending amplitudes 0.5, 0.75 and 1: `pinna phantom
+/// --deformation-scale`) × 2 cycles (pixel noise 1 and 2 px on the same CT), one
+/// observed frame each, in `dir`, and their `batch.toml`. The phantoms have 3 instants
+/// and the observed frame is the middle one, where the bending is largest (a(t) = 0 at
+/// the first and last instant); it is also the fit's reference frame.
 fn batch_folder(dir: &Path) {
     let mut toml = String::from(
-        "[fit]\nantitragus_top_mm = 5.0\ntheta_count = 24\n[acoustics]\nfrequencies_khz = [60, 80]\nnodes_per_wavelength = 4\ndirection_step_deg = 30\n[output]\ndir = \"out\"\n",
+        "[fit]\nantitragus_top_mm = 5.0\ntheta_count = 24\nreference_frame = 1\n[acoustics]\nfrequencies_khz = [60, 80]\nnodes_per_wavelength = 4\ndirection_step_deg = 30\n[output]\ndir = \"out\"\n",
     );
-    for seed in 1..=3 {
+    let mut tips = Vec::new();
+    for (seed, scale) in [(1, "0.5"), (2, "0.75"), (3, "1")] {
         for (c, noise) in [(1, "1"), (2, "2")] {
             let ph = dir.join(format!("bat{seed}/c{c}"));
             let o = pinna()
-                .args(["phantom", "--voxel-mm", "0.4", "--instants", "2", "--json"])
-                .args(["--seed", &seed.to_string(), "--noise-px", noise, "--out"])
+                .args(["phantom", "--voxel-mm", "0.4", "--instants", "3", "--json"])
+                .args(["--seed", &seed.to_string(), "--noise-px", noise])
+                .args(["--deformation-scale", scale, "--out"])
                 .arg(&ph)
                 .output()
                 .unwrap();
             assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+            tips.push(j["max_tip_displacement_m"].as_f64().unwrap());
             let obs = std::fs::read_to_string(ph.join("observations.csv")).unwrap();
             let kept: Vec<&str> = obs
                 .lines()
                 .enumerate()
-                .filter(|(i, l)| *i == 0 || l.starts_with("0,"))
+                .filter(|(i, l)| *i == 0 || l.starts_with("1,"))
                 .map(|(_, l)| l)
                 .collect();
-            std::fs::write(ph.join("obs0.csv"), kept.join("\n") + "\n").unwrap();
+            std::fs::write(ph.join("obs1.csv"), kept.join("\n") + "\n").unwrap();
             toml.push_str(&format!(
-                "[[cycle]]\nindividual = \"bat{seed}\"\nname = \"c{c}\"\n[cycle.input]\nct = \"bat{seed}/c1/ct.h5\"\ncalibration = \"bat{seed}/c{c}/calibration.json\"\nobservations = \"bat{seed}/c{c}/obs0.csv\"\ncorrespondence = \"bat{seed}/c{c}/correspondence.csv\"\near_canal_mm = [0.0, 0.0, 2.0]\n"
+                "[[cycle]]\nindividual = \"bat{seed}\"\nname = \"c{c}\"\n[cycle.input]\nct = \"bat{seed}/c1/ct.h5\"\ncalibration = \"bat{seed}/c{c}/calibration.json\"\nobservations = \"bat{seed}/c{c}/obs1.csv\"\ncorrespondence = \"bat{seed}/c{c}/correspondence.csv\"\near_canal_mm = [0.0, 0.0, 2.0]\n"
             ));
         }
     }
+    // The individuals differ in how far the ear bends (cycle 1 of each).
+    assert!(
+        tips[0] < tips[2] && tips[2] < tips[4],
+        "tip displacements {tips:?}"
+    );
     std::fs::write(dir.join("batch.toml"), toml).unwrap();
 }
 

@@ -1,10 +1,12 @@
 //! One run per output folder, and a clear stop on Ctrl-C / SIGTERM.
 //!
-//! **Lock.** A run of `pinna cycle`, `pinna demo` or `pinna batch run --shard I/N` holds
+//! **Lock.** A run of `pinna cycle`, `fit`, `demo` or `batch run --shard I/N` holds
 //! an exclusive advisory lock (`flock`, via `File::try_lock`) on a file in the job's
 //! output folder, `.pinna-run.lock` (a shard: `.pinna-shard-I-of-N.lock`, so shards of
 //! one batch run side by side but the same shard runs once). The file holds the PID
-//! and command line of the holder, for the refusal message of a second run. The kernel
+//! and command line of the holder, for the refusal message of a second run; with
+//! `--wait-lock [SECONDS]` the second run waits instead (polling, a line on stderr
+//! naming the holder) and then resumes from what the first finished. The kernel
 //! drops the lock when its process dies however it dies, so the lock of a dead process
 //! (the file is left behind) is simply taken over by the next run; the run notes the
 //! dead PID it replaces.
