@@ -317,6 +317,30 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("missing.h5"), "{e}");
+        // Each dataset's declared size is checked against the budget before it is read.
+        let e = read_mesh_hdf5_with_budget(&p, MemoryBudget::bytes(100))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("m.h5") && e.contains("/nodes") && e.contains("[8, 3]"),
+            "{e}"
+        );
+        assert!(e.contains("memory budget"), "{e}");
+        // A displacement with another row count than /nodes is refused.
+        {
+            let f = hdf5::File::open_rw(&p).unwrap();
+            f.new_dataset::<f64>()
+                .shape((4, 3))
+                .create("displacement")
+                .unwrap()
+                .write_raw(&[0.0; 12])
+                .unwrap();
+        }
+        let e = read_mesh_hdf5(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("displacement") && e.contains("4 rows; expected 8"),
+            "{e}"
+        );
         std::fs::remove_dir_all(&dir).ok();
     }
 }
