@@ -664,14 +664,6 @@ pub fn check_fit(fit: &FitSection, config: &Path) -> Result<FitSection> {
     Ok(fit.clone())
 }
 
-/// Available memory from `/proc/meminfo` (bytes), if readable.
-pub fn available_memory_bytes() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
-}
-
 /// Checks `[acoustics]` and turns it into SI units.
 pub fn check_acoustics(a: &AcousticsSection, config: &Path) -> Result<Acoustics> {
     let c = config.display();
@@ -766,7 +758,8 @@ pub fn check_acoustics(a: &AcousticsSection, config: &Path) -> Result<Acoustics>
     let memory_bytes = match a.memory_gb {
         Some(g) if g > 0.0 && g.is_finite() => (g * 1e9) as u64,
         Some(g) => bail!("{c}: acoustics.memory_gb = {g}: expected a positive number of GB"),
-        None => available_memory_bytes().map_or(8_000_000_000, |b| b / 10 * 8),
+        // 80 % of the available memory (8 GB when unknown), as for every input read.
+        None => deform::limits::MemoryBudget::default().bytes,
     };
     Ok(Acoustics {
         frequencies_hz: f.iter().map(|v| v * 1e3).collect(),
