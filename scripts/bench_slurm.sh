@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Local `pinna batch run` + `collect` against the same plan under the single-node Slurm
 # of scripts/slurm_local.sh (BENCHMARKS.md, "Batch under Slurm"). The plan is the
-# end-to-end test's: 3 phantom individuals × 2 cycles (0.4 mm, one frame each, 60 and
-# 80 kHz at 4 nodes/λ, 30° directions). Usage: scripts/bench_slurm.sh [SHARDS [CPUS]]
+# end-to-end test's: 3 phantom individuals (bending amplitudes 0.5, 0.75, 1) × 2 cycles
+# (0.4 mm, 3 instants of which the middle one is observed and the fit's reference frame,
+# 60 and 80 kHz at 4 nodes/λ, 30° directions). Usage: scripts/bench_slurm.sh [SHARDS [CPUS]]
 # (default 2 shards of 1 CPU). Needs target/release/pinna.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -15,13 +16,15 @@ trap '"$root"/scripts/slurm_local.sh stop "$work/cluster" || true; rm -rf "$work
 mkdir -p "$work/data"
 cd "$work/data"
 {
-  printf '[fit]\nantitragus_top_mm = 5.0\ntheta_count = 24\n[acoustics]\nfrequencies_khz = [60, 80]\n'
+  printf '[fit]\nantitragus_top_mm = 5.0\ntheta_count = 24\nreference_frame = 1\n[acoustics]\nfrequencies_khz = [60, 80]\n'
   printf 'nodes_per_wavelength = 4\ndirection_step_deg = 30\n[output]\ndir = "out"\n'
 } >batch.toml
+scales=(- 0.5 0.75 1) # bending amplitude of individual (seed) 1, 2, 3
 for s in 1 2 3; do
   for c in 1 2; do
-    "$P" phantom --voxel-mm 0.4 --seed $s --noise-px $c --instants 2 --out bat$s/c$c >/dev/null
-    awk -F, 'NR == 1 || $1 == 0' bat$s/c$c/observations.csv >bat$s/c$c/obs0.csv
+    "$P" phantom --voxel-mm 0.4 --seed $s --noise-px $c --instants 3 \
+      --deformation-scale "${scales[$s]}" --out bat$s/c$c >/dev/null
+    awk -F, 'NR == 1 || $1 == 1' bat$s/c$c/observations.csv >bat$s/c$c/obs1.csv
     cat >>batch.toml <<EOF
 [[cycle]]
 individual = "bat$s"
@@ -29,7 +32,7 @@ name = "c$c"
 [cycle.input]
 ct = "bat$s/c1/ct.h5"
 calibration = "bat$s/c$c/calibration.json"
-observations = "bat$s/c$c/obs0.csv"
+observations = "bat$s/c$c/obs1.csv"
 correspondence = "bat$s/c$c/correspondence.csv"
 ear_canal_mm = [0.0, 0.0, 2.0]
 EOF
