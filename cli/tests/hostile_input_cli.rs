@@ -599,6 +599,19 @@ fn output_folder_lock_and_interrupt_summary() {
             ],
         );
         assert!(!out.join("tasks").exists(), "the second run started work");
+        // A demo waits for (here: gives up on) the lock before writing its phantom.
+        let o = pinna()
+            .args(["demo", "--quiet", "--voxel-mm", "0.4", "--instants", "2"])
+            .args(["--wait-lock", "0.3", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        expect_refusal(
+            &o,
+            "demo locked",
+            &["still locked", &format!("PID {}", std::process::id())],
+        );
+        assert!(!out.join("phantom").exists(), "the demo wrote its phantom");
     }
     // A holder in another process: `--wait-lock 1` waits, reports it, and gives up
     // naming the folder and the holder; `--wait-lock` without a number waits until the

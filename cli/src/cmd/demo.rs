@@ -166,6 +166,14 @@ pub fn run(args: Args) -> Result<()> {
     let out = &args.out;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let progress = Progress::new(args.quiet);
+    // The folder's lock before the phantom is written: a second demo on it must not
+    // rewrite the inputs of the one running (the run below takes the same lock again).
+    let _lock = crate::pipeline::lock::FolderLock::acquire_waiting(
+        out,
+        &crate::pipeline::lock::lock_name(None),
+        args.wait_lock.get(),
+        &progress,
+    )?;
 
     progress.line(format!("[1/3] phantom at {voxel_mm} mm"));
     let params = PhantomParams {

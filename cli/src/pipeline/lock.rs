@@ -24,10 +24,17 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 /// An exclusive lock on an output folder, held until dropped (or the process ends).
+/// Taking a lock this process already holds gives a guard that holds nothing more (so
+/// `pinna demo` can lock its folder before writing the phantom, and the run inside it
+/// takes the same lock again).
 #[derive(Debug)]
 pub struct FolderLock {
-    file: std::fs::File,
+    /// The locked file and its canonical path; `None` for a re-entrant guard.
+    held: Option<(std::fs::File, PathBuf)>,
 }
+
+/// The lock files this process holds (canonical paths).
+static HELD: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
 
 /// The lock file name of a shard (`None`: the whole job).
 pub fn lock_name(shard: Option<(usize, usize)>) -> String {
@@ -106,6 +113,12 @@ impl FolderLock {
     ) -> Result<Self> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let path = dir.join(name);
+        let canonical = std::fs::canonicalize(dir)
+            .with_context(|| format!("{}: cannot resolve the folder", dir.display()))?
+            .join(name);
+        if HELD.lock().is_ok_and(|h| h.contains(&canonical)) {
+            return Ok(Self { held: None });
+        }
         let mut file = std::fs::OpenOptions::new()
             .read(true)
             .write(true)
@@ -204,14 +217,24 @@ impl FolderLock {
             .and_then(|_| file.write_all(me.as_bytes()))
             .and_then(|_| file.flush())
             .with_context(|| format!("{}: cannot write the run lock", path.display()))?;
-        Ok(Self { file })
+        if let Ok(mut h) = HELD.lock() {
+            h.push(canonical.clone());
+        }
+        Ok(Self {
+            held: Some((file, canonical)),
+        })
     }
 }
 
 impl Drop for FolderLock {
     fn drop(&mut self) {
-        // Closing the file releases the lock too; unlock explicitly for clarity.
-        let _ = self.file.unlock();
+        if let Some((file, canonical)) = &self.held {
+            if let Ok(mut h) = HELD.lock() {
+                h.retain(|p| p != canonical);
+            }
+            // Closing the file releases the lock too; unlock explicitly for clarity.
+            let _ = file.unlock();
+        }
     }
 }
 
@@ -313,11 +336,20 @@ mod tests {
         FolderLock::acquire_waiting(dir, name, wait, &Progress::new(true))
     }
 
+    /// Holds `dir/name` as another run would (its own open file, this PID written).
+    fn hold(dir: &Path, name: &str) -> std::fs::File {
+        std::fs::create_dir_all(dir).unwrap();
+        let mut f = std::fs::File::create(dir.join(name)).unwrap();
+        f.try_lock().unwrap();
+        writeln!(f, "{}\npinna (the test)", std::process::id()).unwrap();
+        f
+    }
+
     #[test]
     fn a_second_lock_is_refused_naming_the_holder_and_freed_on_drop() {
         let dir = std::env::temp_dir().join(format!("pinna-lock-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        let first = acquire(&dir, ".pinna-run.lock", LockWait::Refuse).unwrap();
+        let first = hold(&dir, ".pinna-run.lock");
         let e = format!(
             "{:#}",
             acquire(&dir, ".pinna-run.lock", LockWait::Refuse).unwrap_err()
@@ -335,10 +367,28 @@ mod tests {
     }
 
     #[test]
+    fn a_lock_this_process_holds_is_taken_again_and_kept_until_the_first_guard_drops() {
+        let dir = std::env::temp_dir().join(format!("pinna-lock-again-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let first = acquire(&dir, ".pinna-run.lock", LockWait::Refuse).unwrap();
+        // Through another spelling of the same folder.
+        let again = acquire(&dir.join("."), ".pinna-run.lock", LockWait::Refuse).unwrap();
+        drop(again);
+        let probe = std::fs::File::open(dir.join(".pinna-run.lock")).unwrap();
+        assert!(
+            probe.try_lock().is_err(),
+            "dropping the inner guard freed the lock"
+        );
+        drop(first);
+        probe.try_lock().unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
     fn a_waiting_lock_is_taken_when_freed_or_refused_at_the_time_limit() {
         let dir = std::env::temp_dir().join(format!("pinna-lock-wait-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        let first = acquire(&dir, ".pinna-run.lock", LockWait::Refuse).unwrap();
+        let first = hold(&dir, ".pinna-run.lock");
         let t = Instant::now();
         let e = format!(
             "{:#}",
