@@ -351,6 +351,121 @@ fn declared_sizes_and_absurd_coordinates_are_refused_without_abort() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Writes `datasets` = (name, declared shape, chunk) into a new HDF5 file at `path` as
+/// f64 datasets that are never written: chunked, so the file stays a few kB whatever
+/// shape it declares. `sofa`: the SOFA conventions attribute `pinna lobes` checks first.
+fn declared_only(path: &Path, datasets: &[(&str, &[usize], &[usize])], sofa: bool) {
+    let f = deform::hdf5_file::create(path).unwrap();
+    if sofa {
+        let v: hdf5::types::VarLenUnicode = "FreeFieldDirectivityTF".parse().unwrap();
+        f.new_attr::<hdf5::types::VarLenUnicode>()
+            .create("SOFAConventions")
+            .unwrap()
+            .write_scalar(&v)
+            .unwrap();
+    }
+    for (name, shape, chunk) in datasets {
+        f.new_dataset::<f64>()
+            .chunk(chunk.to_vec())
+            .shape(shape.to_vec())
+            .create(*name)
+            .unwrap();
+    }
+    drop(f);
+    assert!(std::fs::metadata(path).unwrap().len() < 100_000);
+}
+
+/// Every HDF5 dataset a reader takes from a file has its declared size checked against
+/// the memory budget before it is read (not only a CT's `/volume`): a shape file's
+/// `/nodes` (`pinna beampattern --shape`, the reader of the pipeline's `frame_NN.h5`), a
+/// ground truth's `/nodes_m` (the preflight of `pinna cycle`) and a beampattern's
+/// values (`pinna lobes`, `.h5` and `.sofa`). Each is a file of a few kB declaring
+/// terabytes: a clear error naming file, dataset and size, exit 1, no abort, no output.
+#[test]
+fn declared_dataset_sizes_are_refused_in_every_hdf5_reader() {
+    let dir = temp("datasets");
+    let huge = 1usize << 40;
+    // A shape file whose /nodes declares 2^40 × 3 values (26 TB).
+    let shape = dir.join("frame_00.h5");
+    declared_only(
+        &shape,
+        &[
+            ("nodes", &[huge, 3], &[1024, 3]),
+            ("elements", &[1, 8], &[1, 8]),
+        ],
+        false,
+    );
+    let sofa_out = dir.join("bp.sofa");
+    let o = pinna()
+        .args(["beampattern", "--shape"])
+        .arg(&shape)
+        .args(["--source", "0,0,0.002", "--freqs", "60e3", "--out"])
+        .arg(&sofa_out)
+        .output()
+        .unwrap();
+    let size = format!("[{huge}, 3]");
+    expect_refusal(
+        &o,
+        "shape /nodes",
+        &["frame_00.h5", "/nodes", &size, "TB", "memory budget"],
+    );
+    assert!(!sofa_out.exists());
+    // A ground truth whose /nodes_m declares 2^20 × 2^20 × 3 values: refused by the
+    // preflight, so by --dry-run too.
+    let truth = dir.join("truth.h5");
+    declared_only(
+        &truth,
+        &[("nodes_m", &[1 << 20, 1 << 20, 3], &[1, 1024, 3])],
+        false,
+    );
+    let cfg = config(&dir, &[("truth.h5", &truth)], ACOUSTICS);
+    let o = dry_run(&cfg);
+    expect_refusal(
+        &o,
+        "truth /nodes_m",
+        &[
+            "truth.h5",
+            "/nodes_m",
+            "[1048576, 1048576, 3]",
+            "memory budget",
+        ],
+    );
+    // Beampatterns for `pinna lobes`: the plain HDF5 layout and SOFA.
+    let bp = dir.join("bp.h5");
+    declared_only(
+        &bp,
+        &[
+            ("frequencies_hz", &[2], &[2]),
+            ("directions_rad", &[huge, 2], &[1024, 2]),
+        ],
+        false,
+    );
+    let sofa = dir.join("big.sofa");
+    declared_only(
+        &sofa,
+        &[
+            ("N", &[2], &[2]),
+            ("ReceiverPosition", &[4, 3], &[4, 3]),
+            ("Data.Real", &[1, huge, 2], &[1, 1024, 2]),
+        ],
+        true,
+    );
+    for (file, field) in [(&bp, "directions_rad"), (&sofa, "Data.Real")] {
+        let out = dir.join("lobes-out");
+        let o = pinna()
+            .arg("lobes")
+            .arg(file)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        let name = file.file_name().unwrap().to_str().unwrap();
+        expect_refusal(&o, field, &[name, field, "memory budget"]);
+        assert!(!out.exists(), "{name}: lobes wrote output");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn flags_are_checked_before_any_output_or_solve() {
     let dir = temp("flags");
@@ -427,8 +542,34 @@ fn flags_are_checked_before_any_output_or_solve() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// A second run on a locked output folder refuses naming the holder; Ctrl-C prints what
-/// was finished and how to resume, and exits 130.
+/// Not a test: the lock holder of [`output_folder_lock_and_interrupt_summary`], run by it
+/// as a second process (this test binary, `--ignored --exact`, with
+/// `PINNA_TEST_HOLD_LOCK` = the lock file). It takes the lock as a pinna run does, says
+/// `held` on stdout, and keeps the lock until its stdin closes.
+#[cfg(unix)]
+#[test]
+#[ignore = "helper process of output_folder_lock_and_interrupt_summary"]
+fn lock_holder_process() {
+    use std::io::{Read, Write};
+    let Some(path) = std::env::var_os("PINNA_TEST_HOLD_LOCK") else {
+        return;
+    };
+    let mut f = std::fs::File::create(path).unwrap();
+    f.lock().unwrap();
+    writeln!(
+        f,
+        "{}\npinna cycle (the test's lock holder)",
+        std::process::id()
+    )
+    .unwrap();
+    println!("held");
+    std::io::stdout().flush().unwrap();
+    let _ = std::io::stdin().read_to_end(&mut Vec::new());
+}
+
+/// A second run on a locked output folder refuses naming the holder, or with
+/// `--wait-lock` waits for it (and with a short limit gives up naming it); Ctrl-C prints
+/// what was finished and how to resume, and exits 130.
 #[cfg(unix)]
 #[test]
 fn output_folder_lock_and_interrupt_summary() {
@@ -437,9 +578,10 @@ fn output_folder_lock_and_interrupt_summary() {
     let cfg = config(&dir, &[], ACOUSTICS);
     let out = dir.join("out");
     std::fs::create_dir_all(&out).unwrap();
+    let lock = out.join(".pinna-run.lock");
     {
         // Hold the lock as another run would.
-        let mut f = std::fs::File::create(out.join(".pinna-run.lock")).unwrap();
+        let mut f = std::fs::File::create(&lock).unwrap();
         f.try_lock().unwrap();
         writeln!(f, "{}\npinna cycle (the test)", std::process::id()).unwrap();
         let o = pinna()
@@ -450,13 +592,71 @@ fn output_folder_lock_and_interrupt_summary() {
         expect_refusal(
             &o,
             "locked",
-            &["another pinna run", &format!("PID {}", std::process::id())],
+            &[
+                "another pinna run",
+                &format!("PID {}", std::process::id()),
+                "--wait-lock",
+            ],
         );
         assert!(!out.join("tasks").exists(), "the second run started work");
+        // A demo waits for (here: gives up on) the lock before writing its phantom.
+        let o = pinna()
+            .args(["demo", "--quiet", "--voxel-mm", "0.4", "--instants", "2"])
+            .args(["--wait-lock", "0.3", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        expect_refusal(
+            &o,
+            "demo locked",
+            &["still locked", &format!("PID {}", std::process::id())],
+        );
+        assert!(!out.join("phantom").exists(), "the demo wrote its phantom");
     }
-    // The lock file of a process that is gone is taken over; interrupt during the fits.
+    // A holder in another process: `--wait-lock 1` waits, reports it, and gives up
+    // naming the folder and the holder; `--wait-lock` without a number waits until the
+    // holder ends, then runs.
+    let mut holder = std::process::Command::new(std::env::current_exe().unwrap())
+        .args(["--ignored", "--exact", "lock_holder_process", "--nocapture"])
+        .env("PINNA_TEST_HOLD_LOCK", &lock)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut holder_out = std::io::BufReader::new(holder.stdout.take().unwrap());
+    let mut line = String::new();
+    while !line.contains("held") {
+        line.clear();
+        assert!(
+            holder_out.read_line(&mut line).unwrap() > 0,
+            "the lock holder ended before taking the lock"
+        );
+    }
+    let holder_pid = format!("PID {}", holder.id());
+    let t = std::time::Instant::now();
+    let o = pinna()
+        .args(["cycle", "--quiet", "--wait-lock", "1", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let waited = t.elapsed().as_secs_f64();
+    expect_refusal(
+        &o,
+        "--wait-lock 1",
+        &[
+            &format!("waiting for {holder_pid} holding {}", lock.display()),
+            "still locked",
+            &out.display().to_string(),
+            &holder_pid,
+        ],
+    );
+    assert!(waited >= 1.0, "gave up after {waited} s");
+    assert!(!out.join("tasks").exists(), "the refused run started work");
+
+    // Waits, then runs once the holder ends (its lock file is taken over); interrupt
+    // during the fits.
     let mut child = pinna()
-        .args(["cycle", "--no-figures", "--config"])
+        .args(["cycle", "--no-figures", "--wait-lock", "--config"])
         .arg(&cfg)
         .stderr(std::process::Stdio::piped())
         .stdout(std::process::Stdio::null())
@@ -470,15 +670,25 @@ fn output_folder_lock_and_interrupt_summary() {
             .lines()
             .map_while(Result::ok)
         {
+            if line.contains("waiting for") {
+                let _ = tx.send("waiting");
+            }
             if line.contains("fitting") {
-                let _ = tx.send(());
+                let _ = tx.send("fitting");
             }
             all.push_str(&line);
             all.push('\n');
         }
         all
     });
-    let started = rx.recv_timeout(std::time::Duration::from_secs(120)).is_ok();
+    let seconds = std::time::Duration::from_secs;
+    let waiting = rx.recv_timeout(seconds(60)) == Ok("waiting");
+    // Still waiting a moment later: nothing started while the holder lives.
+    std::thread::sleep(seconds(1));
+    let idle = !out.join("tasks").exists() && child.try_wait().unwrap().is_none();
+    drop(holder.stdin.take());
+    let holder_ended = holder.wait().unwrap().success();
+    let started = rx.recv_timeout(seconds(120)) == Ok("fitting");
     let killed = std::process::Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status()
@@ -486,7 +696,12 @@ fn output_folder_lock_and_interrupt_summary() {
         .success();
     let status = child.wait().unwrap();
     let err = reader.join().unwrap();
+    assert!(waiting && idle && holder_ended, "{err}");
     assert!(started && killed, "{err}");
+    assert!(
+        err.contains(&format!("waiting for {holder_pid} holding")),
+        "{err}"
+    );
     assert!(err.contains("taking over the lock"), "{err}");
     assert_eq!(status.code(), Some(130), "{err}");
     assert!(

@@ -57,6 +57,8 @@ pub struct Args {
     /// Print summary.json on stdout.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub wait_lock: crate::pipeline::lock::WaitLockArg,
 }
 
 fn parse_freqs(text: &str) -> Result<Vec<f64>> {
@@ -164,6 +166,14 @@ pub fn run(args: Args) -> Result<()> {
     let out = &args.out;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let progress = Progress::new(args.quiet);
+    // The folder's lock before the phantom is written: a second demo on it must not
+    // rewrite the inputs of the one running (the run below takes the same lock again).
+    let _lock = crate::pipeline::lock::FolderLock::acquire_waiting(
+        out,
+        &crate::pipeline::lock::lock_name(None),
+        args.wait_lock.get(),
+        &progress,
+    )?;
 
     progress.line(format!("[1/3] phantom at {voxel_mm} mm"));
     let params = PhantomParams {
@@ -189,8 +199,12 @@ pub fn run(args: Args) -> Result<()> {
         ph.mesh.node_count()
     ));
     progress.line("[3/3] then lobes, statistics, figures and the report");
-    let result =
-        super::cycle::run_job(&job, Some("pinna demo: synthetic phantom cycle"), &progress)?;
+    let result = super::cycle::run_job(
+        &job,
+        Some("pinna demo: synthetic phantom cycle"),
+        args.wait_lock.get(),
+        &progress,
+    )?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&result.summary)?);
     } else {
