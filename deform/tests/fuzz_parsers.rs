@@ -140,6 +140,28 @@ fn cube_stl_ascii() -> Vec<u8> {
     s.into_bytes()
 }
 
+fn cube_obj() -> Vec<u8> {
+    let m = cube_mesh();
+    let mut s = String::from("# cube, mm\n");
+    for v in &m.vertices {
+        s.push_str(&format!("v {} {} {}\n", v[0] * 1e3, v[1] * 1e3, v[2] * 1e3));
+    }
+    for t in &m.triangles {
+        s.push_str(&format!("f {}/1 {} {}//2\n", t[0] + 1, t[1] + 1, t[2] + 1));
+    }
+    s.into_bytes()
+}
+
+/// The OBJ seed is a valid file: the cube of the PLY seed (mutations start from a file
+/// the reader accepts).
+#[test]
+fn obj_seed_reads_as_the_ply_cube() {
+    let obj = triangles::parse_mesh(Path::new("seed.obj"), &cube_obj(), 1e-3).unwrap();
+    let ply = cube_mesh();
+    assert_eq!(obj.triangles.len(), ply.triangles.len());
+    assert_eq!(obj.vertices.len(), ply.vertices.len());
+}
+
 /// A parsed mesh must also voxelise without a panic (on a grid of at most ~64³).
 fn voxelise_small(mesh: &triangles::TriangleMesh) {
     let (lo, hi) = mesh.bounding_box();
@@ -189,6 +211,22 @@ proptest! {
             b.extend_from_slice(format!("{x} 0 0\n0 {x} 0\n0 0 {x}\n3 0 1 2\n").as_bytes());
         }
         check_mesh("m.ply", &b);
+    }
+
+    #[test]
+    fn obj_mutations_give_a_value_or_an_error(e in edits()) {
+        check_mesh("m.obj", &mutate(&cube_obj(), &e));
+    }
+
+    #[test]
+    fn obj_hostile_lines_give_a_value_or_an_error(
+        x in number_text(), i in number_text(), j in number_text(),
+        corners in 0usize..6, slashes in any::<bool>(),
+    ) {
+        let sep = if slashes { "/1/" } else { "" };
+        let face: String = (0..corners).map(|k| format!(" {}{sep}", [&i, &j][k % 2])).collect();
+        let b = format!("v {x} 0 0\nv 0 {x} 0\nv 0 0 {x}\nf 1 2 3\nf{face}\nf -1 -2 -3\n");
+        check_mesh("m.obj", b.as_bytes());
     }
 
     #[test]

@@ -373,6 +373,19 @@ fn read_obj(path: &Path, bytes: &[u8], unit: f64) -> Result<TriangleMesh> {
                         ids.len()
                     )));
                 }
+                // A face of k corners is k − 2 triangles of 72 bytes: a file of short
+                // index words could ask for ~36× its size, so the soup is held to the
+                // budget as it grows.
+                let triangles = soup.len() + ids.len() - 2;
+                if triangles > soup.capacity() {
+                    MemoryBudget::default().check(
+                        path,
+                        &format!("line {} (face)", line_no + 1),
+                        &format!("{triangles} triangles"),
+                        triangles as u128,
+                        std::mem::size_of::<[[f64; 3]; 3]>() as u128,
+                    )?;
+                }
                 for t in 1..ids.len() - 1 {
                     soup.push([vertices[ids[0]], vertices[ids[t]], vertices[ids[t + 1]]]);
                 }
