@@ -42,7 +42,10 @@ fn main() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../shared/data/bat-head-sonotracelab.stl");
     if !path.exists() {
-        eprintln!("skipped: {} not found", path.display());
+        eprintln!(
+            "skipped: the bat-head STL {} is absent (read in place from ../shared/data beside the workspace, whose README forbids copies in the repository)",
+            path.display()
+        );
         return;
     }
     let t0 = Instant::now();

@@ -2,8 +2,15 @@
 mod common;
 use common::series::*;
 
-fn reference() -> Option<serde_json_lite::Cases> {
-    serde_json_lite::load("../../shared/reference/farfield_directivity.json")
+/// `validation/reference/farfield_directivity.json` (written by
+/// `validation/reference/farfield_directivity.py` with scipy.special), embedded at compile
+/// time: a missing file fails the build instead of skipping the test.
+fn reference() -> serde_json_lite::Cases {
+    serde_json_lite::parse(include_str!(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../validation/reference/farfield_directivity.json"
+    )))
+    .expect("farfield_directivity.json has a \"cases\" list")
 }
 
 mod serde_json_lite {
@@ -40,9 +47,7 @@ mod serde_json_lite {
             .collect()
     }
 
-    pub fn load(rel: &str) -> Option<Cases> {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(rel);
-        let text = std::fs::read_to_string(&path).ok()?;
+    pub fn parse(text: &str) -> Option<Cases> {
         let body = &text[text.find("\"cases\"")?..];
         let mut out = Vec::new();
         for chunk in body.split("\"case\":").skip(1) {
@@ -64,10 +69,7 @@ mod serde_json_lite {
 
 #[test]
 fn series_match_scipy_reference() {
-    let Some(cases) = reference() else {
-        eprintln!("skipped: ../shared/reference/farfield_directivity.json not found");
-        return;
-    };
+    let cases = reference();
     assert!(cases.len() >= 4);
     for c in &cases {
         let mags: Vec<f64> = c

@@ -226,36 +226,31 @@ fn write_csv(p: &Path, header: bool, v: &[f64]) {
 
 #[test]
 fn stats_ks_matches_scipy() {
-    // Case 0 of shared/reference/ks_2samp.json (scipy 1.17.1).
-    let a = [
-        0.345584192064786,
-        0.8216181435011584,
-        0.33043707618338714,
-        -1.303157231604361,
-        0.9053558666731177,
-        0.4463745723640113,
-        -0.5369532353602852,
-        0.5811181041963531,
-    ];
-    let b = [
-        0.36457239618607573,
-        0.294132496655526,
-        0.02842224131579679,
-        0.5467129866124469,
-        -0.7364540870016669,
-        -0.16290994799305278,
-        -0.48211931267997826,
-        0.5988462126346276,
-    ];
+    // Case 0 of validation/reference/ks_2samp.json (scipy 1.17.1), embedded at compile time.
+    let r: serde_json::Value = serde_json::from_str(include_str!(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../validation/reference/ks_2samp.json"
+    )))
+    .unwrap();
+    let case = &r["cases"][0];
+    let sample = |k: &str| -> Vec<f64> {
+        case[k]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    };
+    let (a, b) = (sample("a"), sample("b"));
     let d = tmp("ks");
     let (pa, pb) = (d.join("a.csv"), d.join("b.csv"));
     write_csv(&pa, true, &a);
     write_csv(&pb, false, &b);
-    for (m, p) in [
-        ("exact", 0.6601398601398599),
-        ("asymp", 0.51953125),
-        ("auto", 0.6601398601398599),
-    ] {
+    for m in ["exact", "asymp", "auto"] {
+        let (d_want, p) = (
+            case[m]["statistic"].as_f64().unwrap(),
+            case[m]["pvalue"].as_f64().unwrap(),
+        );
         let j = run_json(&[
             "stats",
             "ks",
@@ -265,7 +260,7 @@ fn stats_ks_matches_scipy() {
             m,
             "--json",
         ]);
-        assert_eq!(j["statistic"].as_f64().unwrap(), 0.375);
+        assert_eq!(j["statistic"].as_f64().unwrap(), d_want);
         assert!((j["pvalue"].as_f64().unwrap() / p - 1.0).abs() < 1e-12);
         assert_eq!(j["method"], if m == "asymp" { "asymp" } else { "exact" });
     }

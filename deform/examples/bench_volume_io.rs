@@ -90,6 +90,9 @@ fn main() {
             median(t_vox)
         );
     } else {
-        println!("skipping the bat head: {} not present", stl.display());
+        println!(
+            "skipping the bat head: the STL {} is absent (read in place from ../shared/data beside the workspace, whose README forbids copies in the repository)",
+            stl.display()
+        );
     }
 }

@@ -1,7 +1,8 @@
 //! `deform`: from a labelled CT volume and sparse landmark displacements to complete,
 //! elastically fitted ear shapes (thesis chapters 3–4, appendix A).
 //!
-//! Units are SI throughout (metres). See `../shared/DESIGN.md` for the data flow.
+//! Units are SI throughout (metres). The workspace README ("What is where", "The demo")
+//! gives the data flow.
 
 pub mod dense;
 pub mod elasticity;

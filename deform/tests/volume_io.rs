@@ -274,7 +274,10 @@ fn bat_head_stl_volume() {
     let path =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/bat-head-sonotracelab.stl");
     if !path.exists() {
-        eprintln!("skipping: {} not present", path.display());
+        eprintln!(
+            "skipping: the bat-head STL {} is absent (read in place from ../shared/data beside the workspace, whose README forbids copies in the repository)",
+            path.display()
+        );
         return;
     }
     let mesh = triangles::read_mesh(&path, 1e-3).unwrap();

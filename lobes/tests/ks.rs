@@ -1,4 +1,4 @@
-//! KS test against scipy 1.17.1: `../shared/reference/ks_2samp.json` (statistic exact,
+//! KS test against scipy 1.17.1: `validation/reference/ks_2samp.json` (statistic exact,
 //! p within 1e-12 relative for exact, 1e-9 for asymp, `auto` choosing as scipy), and
 //! values of `scipy.stats.kstwo.sf` / `ks_2samp` computed with scipy 1.17.1 on this
 //! project's machine for the branches the JSON does not reach (n > 140, x ≥ 0.5,
@@ -6,17 +6,15 @@
 
 use lobes::ks::{kolmogn_sf, ks_2samp, KsMethod};
 use serde_json::Value;
-use std::path::PathBuf;
 
-fn reference() -> Option<Value> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/reference/ks_2samp.json");
-    match std::fs::read_to_string(&p) {
-        Ok(s) => Some(serde_json::from_str(&s).expect("ks_2samp.json parses")),
-        Err(_) => {
-            eprintln!("skipping: {} not found", p.display());
-            None
-        }
-    }
+/// `validation/reference/ks_2samp.json` (written by `validation/reference/ks_2samp.py`),
+/// embedded at compile time: a missing file fails the build instead of skipping the test.
+fn reference() -> Value {
+    serde_json::from_str(include_str!(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../validation/reference/ks_2samp.json"
+    )))
+    .expect("ks_2samp.json parses")
 }
 
 fn rel(a: f64, b: f64) -> f64 {
@@ -37,7 +35,7 @@ fn vec(v: &Value) -> Vec<f64> {
 
 #[test]
 fn matches_scipy_reference_json() {
-    let Some(r) = reference() else { return };
+    let r = reference();
     let mut worst = [0.0f64; 3];
     for (ci, c) in r["cases"].as_array().unwrap().iter().enumerate() {
         let a = vec(&c["a"]);

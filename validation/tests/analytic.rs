@@ -1,4 +1,4 @@
-//! Analytic series against `../shared/reference/farfield_directivity.json` (scipy) to
+//! Analytic series against `validation/reference/farfield_directivity.json` (scipy) to
 //! 1e-6 dB, and independent checks: the Wronskian form at r₀ = a against the general form,
 //! free space (jₙ part alone) against e^{−ikr₀cosθ}/(4π), the piston's small-ka limit
 //! 1 − x²/8, the small-cap limit against −ik·Q × the r₀ = a monopole, Bessel values
@@ -7,24 +7,22 @@
 use num_complex::Complex64;
 use serde_json::Value;
 use std::f64::consts::PI;
-use std::path::PathBuf;
 use validation::analytic::*;
 
-fn reference() -> Option<Value> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/reference/farfield_directivity.json");
-    match std::fs::read_to_string(&p) {
-        Ok(s) => Some(serde_json::from_str(&s).expect("farfield_directivity.json parses")),
-        Err(_) => {
-            eprintln!("skipping: {} not found", p.display());
-            None
-        }
-    }
+/// `validation/reference/farfield_directivity.json` (written by
+/// `validation/reference/farfield_directivity.py` with scipy.special), embedded at compile
+/// time: a missing file fails the build instead of skipping the test.
+fn reference() -> Value {
+    serde_json::from_str(include_str!(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/reference/farfield_directivity.json"
+    )))
+    .expect("farfield_directivity.json parses")
 }
 
 #[test]
 fn matches_reference_json_to_1e_6_db() {
-    let Some(r) = reference() else { return };
+    let r = reference();
     let cases = r["cases"].as_array().unwrap();
     assert_eq!(cases.len(), 4);
     for c in cases {

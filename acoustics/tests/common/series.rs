@@ -1,6 +1,6 @@
 //! Independent analytic series for tests and examples of `acoustics` (the project's
 //! reference implementation is `validation::analytic`; this copy exists so the crate's
-//! tests do not depend on it). Checked against ../shared/reference/farfield_directivity.json.
+//! tests do not depend on it). Checked against validation/reference/farfield_directivity.json.
 #![allow(dead_code)]
 
 use num_complex::Complex64;

@@ -58,7 +58,7 @@ impl Camera {
     ///
     /// **Skew is ignored, as in OpenCV** (`projectPoints`, `undistortPoints` and
     /// `stereoRectify` read only fx, fy, cx, cy; OpenCV's calibration never estimates
-    /// skew). `../shared/reference/stereo_opencv.json` has `K_left[0][1] = 0.3`, and its
+    /// skew). `validation/reference/stereo_opencv.json` has `K_left[0][1] = 0.3`, and its
     /// pixels agree with this model to 1e-13 px but differ by 5.5e-3 px if the skew is
     /// applied; the inverse map ([`Camera::undistort_pixel`]) follows the same rule.
     pub fn project(&self, p: [f64; 3]) -> Option<[f64; 2]> {

@@ -1,37 +1,18 @@
-//! Stereo tests against OpenCV 5.1 (`../shared/reference/stereo_opencv.json`), finite
+//! Stereo tests against OpenCV 5.1 (`validation/reference/stereo_opencv.json`), finite
 //! differences and Monte Carlo sampling.
 
 use super::*;
 use serde_json::Value;
 use std::path::Path;
 
-/// `shared/reference/stereo_opencv.json` in the first ancestor of the crate that has it
-/// (the workspace sits beside `shared/`), or under `$PINNA_SHARED_DIR`.
-fn reference_path() -> std::path::PathBuf {
-    let rel = "reference/stereo_opencv.json";
-    if let Ok(d) = std::env::var("PINNA_SHARED_DIR") {
-        return Path::new(&d).join(rel);
-    }
-    // The run-time manifest dir first: a shared target dir may hold a binary compiled
-    // from a copy of the workspace elsewhere, whose compile-time path has no `shared/`.
-    let roots: Vec<std::path::PathBuf> = [
-        std::env::var("CARGO_MANIFEST_DIR").ok().map(Into::into),
-        Some(env!("CARGO_MANIFEST_DIR").into()),
-        std::env::current_dir().ok(),
-    ]
-    .into_iter()
-    .flatten()
-    .collect();
-    roots
-        .iter()
-        .flat_map(|r| {
-            r.ancestors()
-                .map(|a| a.join("shared").join(rel))
-                .collect::<Vec<_>>()
-        })
-        .find(|p| p.exists())
-        .expect("shared/reference/stereo_opencv.json beside the workspace")
-}
+/// `validation/reference/stereo_opencv.json` (written by
+/// `validation/reference/stereo_opencv.py` with OpenCV), embedded at compile time: a
+/// missing file fails the build, and a binary built elsewhere still has its values.
+const REFERENCE: &str = include_str!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../validation/reference/stereo_opencv.json"
+));
+const REFERENCE_PATH: &str = "validation/reference/stereo_opencv.json";
 
 fn m3(v: &Value) -> [[f64; 3]; 3] {
     std::array::from_fn(|i| std::array::from_fn(|j| v[i][j].as_f64().unwrap()))
@@ -41,9 +22,7 @@ fn vecn<const N: usize>(v: &Value) -> [f64; N] {
 }
 
 fn reference() -> (Calibration, Value) {
-    let path = reference_path();
-    let text = std::fs::read_to_string(&path).expect("reference file");
-    let v: Value = serde_json::from_str(&text).unwrap();
+    let v: Value = serde_json::from_str(REFERENCE).unwrap();
     let cal = Calibration {
         image_size: [
             v["image_size"][0].as_u64().unwrap() as u32,
@@ -60,7 +39,7 @@ fn reference() -> (Calibration, Value) {
         r: m3(&v["R"]),
         t: vecn(&v["T"]),
     };
-    cal.check(&path).unwrap();
+    cal.check(Path::new(REFERENCE_PATH)).unwrap();
     (cal, v)
 }
 
