@@ -192,26 +192,6 @@ fn ball_errors(
     (c.mean_k_max * r - 1.0, rms, s.vertices.len())
 }
 
-/// Parses a survey spec `NB[/wW][/tN][/mMU]`: `NB` = `rK` (K rings), `hX` (radius X
-/// voxels of 0.1 mm), `RX` (radius X·R); `w` weight width, `t` Taubin pairs, `m` μ.
-fn parse_spec(spec: &str, r: f64) -> CurvatureParams {
-    let mut p = CurvatureParams::thesis();
-    for (i, tok) in spec.split('/').enumerate() {
-        let v: f64 = tok[1..].parse().unwrap();
-        match (i, &tok[..1]) {
-            (0, "r") => p.neighbourhood = Neighbourhood::Rings(v as usize),
-            (0, "h") => p.neighbourhood = Neighbourhood::Radius(v * 1e-4),
-            (0, "R") => p.neighbourhood = Neighbourhood::Radius(v * r),
-            (_, "w") => p.weight_width = v,
-            (_, "t") => p.taubin.iterations = v as usize,
-            (_, "m") => p.taubin.mu = v,
-            (_, "d") => p.degree = v as usize,
-            _ => panic!("bad spec {spec}"),
-        }
-    }
-    p
-}
-
 /// The surface of the smoothed measure: σ = 2.5 voxels with the blur correction.
 fn corrected_surface() -> MarchingParams {
     MarchingParams {
@@ -636,47 +616,15 @@ fn matching_rms_by_hand() {
     assert!(matching_rms(&hu, &d[..3]).is_err());
 }
 
-/// Survey (not a check): per-vertex errors on voxel balls for several surfaces and
-/// measures. `SURVEY_RH=10,20 SURVEY_SIGMA=1 SURVEY_SPEC=r3,R0.3/w0.5/t10
-/// cargo test -p deform --lib curvature_survey -- --ignored --nocapture` (see
-/// `parse_spec`).
-#[test]
-#[ignore]
-fn curvature_survey() {
-    let list = |k: &str, d: &str| -> Vec<String> {
-        std::env::var(k)
-            .unwrap_or(d.to_string())
-            .split(',')
-            .map(|x| x.to_string())
-            .collect()
-    };
-    let rhs: Vec<f64> = list("SURVEY_RH", "10,20")
-        .iter()
-        .map(|x| x.parse().unwrap())
-        .collect();
-    // `sX`: σ = X voxels; `cX`: σ = X with the blur correction.
-    for sigma in &list("SURVEY_SURF", "s1") {
-        let v: f64 = sigma[1..].parse().unwrap();
-        let mp = MarchingParams {
-            smoothing_sigma_voxels: v,
-            blur_correction: sigma.starts_with('c'),
-            ..Default::default()
-        };
-        for spec in &list("SURVEY_SPEC", "r3,h3,R0.3") {
-            for &rh in &rhs {
-                let t = std::time::Instant::now();
-                let (mean, rms, nv) = ball_errors(rh, &mp, |r| parse_spec(spec, r));
-                eprintln!(
-                    "σ={sigma} {spec:16} R/h={rh:2}: nv {nv:6} mean {:+7.2} % rms {:7.2} % ({:.1} s)",
-                    100.0 * mean,
-                    100.0 * rms,
-                    t.elapsed().as_secs_f64()
-                );
-            }
-        }
-    }
-}
-
+/// The stencils alone, without the voxel terraces: the marching surface of voxel balls
+/// R/h = 10 and 40 lies within 0.1 h (SD) of its mean radius (measured 0.061 h and
+/// 0.070 h), and with its vertices projected exactly onto the sphere both the thesis
+/// 3-ring and the radius-0.3 R fit give k_max within 1 % of 1/R, mean and per-vertex RMS
+/// (measured +0.49 % / 0.57 % and +0.78 % / 0.79 % at R/h = 10, +0.03 % / 0.03 % and
+/// +0.74 % / 0.74 % at 40): the errors of `voxel_sphere_achieved_accuracy` come from the
+/// surface, not from the fit. Ignored in CI (115 s, the radius fit at R/h = 40); run with
+/// `cargo test -p deform --lib curvature_projected_ball_diagnostic -- --ignored`. The
+/// survey over surfaces and measures that sat beside it is the `curvature_survey` example.
 #[test]
 #[ignore]
 fn curvature_projected_ball_diagnostic() {
@@ -693,6 +641,7 @@ fn curvature_projected_ball_diagnostic() {
             mean_r / h,
             sd / h
         );
+        assert!(sd < 0.1 * h, "R/h = {rh}: radial SD {} h", sd / h);
         let r = rh * h;
         for v in s.vertices.iter_mut() {
             let d = sub(*v, c);
@@ -703,10 +652,21 @@ fn curvature_projected_ball_diagnostic() {
             let ok: Vec<f64> = cu.k_max.iter().copied().filter(|k| k.is_finite()).collect();
             let rms =
                 (ok.iter().map(|k| (k * r - 1.0).powi(2)).sum::<f64>() / ok.len() as f64).sqrt();
+            let mean = cu.mean_k_max * r - 1.0;
             eprintln!(
-                "  projected exactly, {nb:?}: mean {:+.3} %, rms {:.3} %",
-                100.0 * (cu.mean_k_max * r - 1.0),
-                100.0 * rms
+                "  projected exactly, {nb:?}: mean {:+.3} %, rms {:.3} %, {} undefined",
+                100.0 * mean,
+                100.0 * rms,
+                cu.undefined
+            );
+            assert!(
+                mean.abs() < 0.01 && rms < 0.01,
+                "R/h = {rh}, {nb:?}: mean {mean}, rms {rms}"
+            );
+            assert!(
+                ok.len() > cu.k_max.len() * 9 / 10,
+                "R/h = {rh}: {} undefined",
+                cu.undefined
             );
         }
     }
