@@ -664,7 +664,12 @@ mod tests {
         {
             Ok(o) if o.status.success() => true,
             _ => {
-                eprintln!("skipping the sofar check: python3 with sofar is not available (scripts/setup.sh installs it)");
+                let msg = "python3 with sofar is not available (scripts/setup.sh installs it)";
+                // Under CI a missing peer fails instead of skipping (issue 18).
+                if std::env::var("CI").is_ok_and(|v| v == "true") {
+                    panic!("CI=true but {msg}");
+                }
+                eprintln!("SKIPPED the sofar check: {msg}");
                 false
             }
         }

@@ -2,7 +2,7 @@
 //! OpenEXR gain maps, the JSON report; a source inside tissue is refused with no output.
 
 mod common;
-use common::{pinna, python_has};
+use common::{pinna, require_python};
 use num_complex::Complex64;
 use std::path::Path;
 
@@ -96,10 +96,7 @@ fn beampattern_writes_sofa_and_gain_maps_on_one_grid_per_frequency() {
 /// column at −180° azimuth; `gain_db` = 20 log10(Y). Both are f32 roundings of one f64
 /// value, so they must agree to f32 precision (2⁻²⁴ ≈ 6e-8 relative; 1e-6 allowed).
 fn gain_maps_match_the_sofa_in_openexr(sofa: &std::path::Path, maps: &[std::path::PathBuf]) {
-    if !python_has(&["OpenEXR", "h5py", "numpy"]) {
-        eprintln!(
-            "SKIPPED: OpenEXR peer check: python3 with OpenEXR, h5py and numpy not available (scripts/setup.sh installs them)"
-        );
+    if !require_python(&["OpenEXR", "h5py", "numpy"], "the OpenEXR peer check") {
         return;
     }
     let script = r#"

@@ -4,7 +4,7 @@
 //! with the same `summary.json`.
 
 mod common;
-use common::python_has;
+use common::require_python;
 
 use std::path::Path;
 use std::process::Command;
@@ -78,7 +78,7 @@ fn tiny_demo_runs_end_to_end() {
             assert!(out.join(&f).is_file(), "{f} missing");
         }
     }
-    if python_has(&["h5py", "meshio", "sofar"]) {
+    if require_python(&["h5py", "meshio", "sofar"], "the h5py/meshio/sofar checks") {
         let script = r#"
 import sys, h5py, meshio, sofar, warnings
 d = sys.argv[1]
@@ -101,8 +101,6 @@ print(s.GLOBAL_SOFAConventions, s.Data_Real.shape)
             "python checks: {}",
             String::from_utf8_lossy(&p.stderr)
         );
-    } else {
-        eprintln!("skipping h5py/meshio/sofar checks: python modules missing (scripts/setup.sh installs them)");
     }
     resume_after_kill_gives_the_same_summary(&out);
     let _ = std::fs::remove_dir_all(Path::new(&out));

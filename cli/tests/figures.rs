@@ -2,7 +2,7 @@
 //! refused naming the file; the report page loads in headless Chromium when it exists.
 
 mod common;
-use common::pinna;
+use common::{ci, pinna};
 
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -182,7 +182,13 @@ fn figure_cli_report_loads_in_chromium() {
         .into_iter()
         .find(|p| Path::new(p).exists());
     let Some(chromium) = chromium else {
-        eprintln!("skipping the Chromium check: no /usr/bin/chromium");
+        let skip = std::env::var("PINNA_SKIP_CHROMIUM").is_ok_and(|v| v == "1");
+        if ci() && !skip {
+            panic!("CI=true but no /usr/bin/chromium (scripts/setup.sh installs it; PINNA_SKIP_CHROMIUM=1 skips)");
+        }
+        eprintln!(
+            "SKIPPED the Chromium check: no /usr/bin/chromium (scripts/setup.sh installs it)"
+        );
         return;
     };
     let out = Command::new(chromium)

@@ -3,7 +3,7 @@
 //! nothing written.
 
 mod common;
-use common::{pinna, python_has};
+use common::{pinna, require_python};
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -59,8 +59,7 @@ fn phantom_json_interface_and_files() {
     );
 
     // The files open in the tools users have: meshio (VTK), h5py (HDF5).
-    if !python_has(&["meshio", "h5py", "numpy"]) {
-        eprintln!("skipping the meshio/h5py checks: python3 with meshio, h5py, numpy not available (scripts/setup.sh installs them)");
+    if !require_python(&["meshio", "h5py", "numpy"], "the meshio/h5py checks") {
         return;
     }
     let script = r#"

@@ -15,20 +15,10 @@ use deform::volume_io::{dicom, read_any, ReadOptions};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+mod common;
+
 fn peer_available() -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", "import numpy, pydicom"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !ok {
-        let msg = "python3 with numpy and pydicom not available (scripts/setup.sh installs them)";
-        if std::env::var("CI").map(|v| v == "true").unwrap_or(false) {
-            panic!("CI=true but {msg}");
-        }
-        eprintln!("SKIPPED: {msg}");
-    }
-    ok
+    common::require_python(&["numpy", "pydicom"], "the pydicom peer")
 }
 
 fn scratch(name: &str) -> PathBuf {

@@ -1,5 +1,6 @@
 //! Tests of `deform::mesh_io` and `HexMesh::boundary_faces`: read the files back with
-//! independent readers (hdf5 crate; meshio and h5py through python3 when installed).
+//! independent readers (hdf5 crate; meshio and h5py through python3: skipped with a
+//! message without them, except under CI=true, where the test fails).
 
 // Index loops mirror the component formulas (a, b nodes; i, j axes) of the equations.
 #![allow(clippy::needless_range_loop)]
@@ -8,6 +9,8 @@ use deform::mesh::HexMesh;
 use deform::mesh_io::{write_deformed, write_mesh_hdf5};
 use deform::volume::{Volume, TISSUE};
 use std::process::Command;
+
+mod common;
 
 fn mesh() -> HexMesh {
     let mut v = Volume::new([3, 2, 2], 1e-3, [0.01, 0.02, 0.03]).unwrap();
@@ -20,14 +23,6 @@ fn field(m: &HexMesh) -> Vec<f64> {
     (0..3 * m.node_count())
         .map(|i| 1e-5 * (i as f64).sin())
         .collect()
-}
-
-fn python_has(module: &str) -> bool {
-    Command::new("python3")
-        .args(["-c", &format!("import {module}")])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false)
 }
 
 #[test]
@@ -93,10 +88,7 @@ fn hdf5_round_trip() {
 
 #[test]
 fn vtk_and_hdf5_read_by_meshio_and_h5py() {
-    if !python_has("meshio") || !python_has("numpy") {
-        eprintln!(
-            "SKIPPED: python3 with meshio and numpy not available (scripts/setup.sh installs them)"
-        );
+    if !common::require_python(&["meshio", "h5py", "numpy"], "the meshio/h5py check") {
         return;
     }
     let m = mesh();
@@ -124,7 +116,7 @@ fn vtk_and_hdf5_read_by_meshio_and_h5py() {
          hexes = [c.data for c in m.cells if c.type == 'hexahedron']\n\
          assert len(hexes) == 1 and (hexes[0] == C).all(), 'cells'\n\
          assert np.allclose(m.point_data['displacement'], U, rtol=1e-15, atol=0), 'displacement'\n\
-         try:\n    import h5py\nexcept ImportError:\n    sys.exit(0)\n\
+         import h5py\n\
          f = h5py.File(sys.argv[2], 'r')\n\
          assert np.allclose(f['nodes'][:], P, rtol=1e-15, atol=0)\n\
          assert (f['elements'][:] == C).all() and f['elements'].dtype == np.uint64\n\

@@ -14,6 +14,8 @@ use deform::volume_io::triangles::{read_mesh, write_stl, TriangleMesh};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+mod common;
+
 fn scratch(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("pinna-surf-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -177,17 +179,7 @@ fn an_open_surface_says_where_its_hole_is() {
 
 #[test]
 fn meshio_reads_what_pinna_reads() {
-    let ok = Command::new("python3")
-        .args(["-c", "import meshio, numpy"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !ok {
-        let msg = "python3 with meshio and numpy not available (scripts/setup.sh installs them)";
-        if std::env::var("CI").map(|v| v == "true").unwrap_or(false) {
-            panic!("CI=true but {msg}");
-        }
-        eprintln!("SKIPPED: {msg}");
+    if !common::require_python(&["meshio", "numpy"], "the meshio check") {
         return;
     }
     let d = scratch("meshio");

@@ -1,19 +1,15 @@
 //! Runs `validation/dispersion/q1_q2_dispersion.py` (numpy only), whose own checks — the
 //! P1 closed form, the O((kh)^{2p}) slopes of P1 and P2, the 3-D element matrices —
-//! exit non-zero on failure. Skipped (with a message) where python3 has no numpy;
-//! `scripts/setup.sh` installs it.
+//! exit non-zero on failure. Skipped (with a message) where python3 has no numpy, except
+//! under CI=true, where it fails; `scripts/setup.sh` installs it.
 
 use std::process::Command;
 
+mod common;
+
 #[test]
 fn q1_q2_dispersion_study_passes_its_checks() {
-    let has_numpy = Command::new("python3")
-        .args(["-c", "import numpy"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !has_numpy {
-        eprintln!("SKIPPED: python3 with numpy not available (scripts/setup.sh installs it)");
+    if !common::require_python(&["numpy"], "the dispersion study") {
         return;
     }
     let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))

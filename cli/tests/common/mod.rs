@@ -35,6 +35,29 @@ pub fn python_has(modules: &[&str]) -> bool {
         .unwrap_or(false)
 }
 
+/// Whether the tests run under CI (`CI=true`), where a missing peer fails instead of
+/// skipping (issue 18): CI's `scripts/setup.sh` installs every peer.
+pub fn ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| v == "true")
+}
+
+/// Whether `python3` can import every module for the peer check `what`. Where it
+/// cannot: under `CI=true` panics, elsewhere prints a skip message and returns false.
+pub fn require_python(modules: &[&str], what: &str) -> bool {
+    if python_has(modules) {
+        return true;
+    }
+    let msg = format!(
+        "{what}: python3 with {} not available (scripts/setup.sh installs them)",
+        modules.join(", ")
+    );
+    if ci() {
+        panic!("CI=true but {msg}");
+    }
+    eprintln!("SKIPPED {msg}");
+    false
+}
+
 /// The first of `names` that is an executable file in a PATH directory.
 pub fn find_on_path(names: &[&str]) -> Option<std::path::PathBuf> {
     let path = std::env::var_os("PATH")?;
