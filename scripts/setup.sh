@@ -4,7 +4,9 @@
 # its high-level library for SOFA dimension scales) and pkg-config; Chromium for the
 # headless check of the report page (cli/tests/report_chromium.rs; PINNA_SKIP_CHROMIUM=1
 # skips it, e.g. without apt). Python packages for the peer checks (meshio, h5py, scipy,
-# sofar, OpenEXR, pydicom) go into the user site when pip exists.
+# sofar, OpenEXR, pydicom, and OpenCV for regenerating validation/reference/) go into
+# the user site when pip exists; numpy, scipy and OpenCV pinned to the versions that
+# wrote validation/reference/. Under CI=true the tests fail where one is missing.
 set -euo pipefail
 
 need_apt=()
@@ -45,13 +47,14 @@ fi
 if [ "${PINNA_SKIP_PYTHON:-0}" != 1 ] && command -v python3 >/dev/null 2>&1; then
   missing=$(python3 - <<'PY'
 import importlib.util
-mods = {"meshio": "meshio", "h5py": "h5py", "numpy": "numpy", "scipy": "scipy", "sofar": "sofar", "OpenEXR": "OpenEXR", "pydicom": "pydicom"}
+# numpy, scipy and OpenCV at the versions that wrote validation/reference/ (its README).
+mods = {"meshio": "meshio", "h5py": "h5py", "numpy": "numpy==2.4.6", "scipy": "scipy==1.17.1", "sofar": "sofar", "OpenEXR": "OpenEXR", "pydicom": "pydicom", "cv2": "opencv-python-headless==5.1.0.95"}
 print(" ".join(p for m, p in mods.items() if importlib.util.find_spec(m) is None))
 PY
 )
   if [ -n "$missing" ]; then
     echo "setup: pip install $missing" >&2
-    python3 -m pip install -q $missing >&2 || echo "setup: pip install failed; Python peer checks will be skipped" >&2
+    python3 -m pip install -q $missing >&2 || echo "setup: pip install failed; Python peer checks will be skipped (and fail under CI=true)" >&2
   fi
   bash "$(dirname "$0")/../validation/peers/bempp/setup.sh" >&2 || echo "setup: bempp-cl peer install failed (validation/tests/bem_peer.rs fails under CI=true)" >&2
 fi
