@@ -1,7 +1,8 @@
 //! The DICOM reader (`deform::volume_io::dicom`) against pydicom: pydicom's own
 //! `CT_small.dcm` and a multi-slice series written by pydicom (file names out of slice
 //! order, a flipped orientation, slope 0.5), each read by both; and the bad files —
-//! truncated, mixed series, missing spacing, a missing slice, a budget too small.
+//! truncated, mixed series, missing spacing, a missing slice, a budget too small, a
+//! corrupt length field.
 //!
 //! Needs python3 with numpy and pydicom (scripts/setup.sh installs them); skips with a
 //! message without them, except under CI=true, where it fails.
@@ -256,6 +257,24 @@ fn bad_dicom_files_are_named() {
         "{e}"
     );
     std::fs::remove_file(dir.join("zz.dcm")).unwrap();
+
+    // A corrupt length field: CT_small's PixelData (explicit VR little endian, OW)
+    // declaring 2 GB is refused naming the element, before the parser reserves it.
+    let mut bytes = std::fs::read(ct.join("CT_small.dcm")).unwrap();
+    let at = bytes
+        .windows(6)
+        .rposition(|w| w == b"\xE0\x7F\x10\x00OW")
+        .expect("CT_small.dcm has an OW PixelData");
+    bytes[at + 8..at + 12].copy_from_slice(&0x7FFF_FFF0u32.to_le_bytes());
+    let corrupt = d.join("corrupt.dcm");
+    std::fs::write(&corrupt, &bytes).unwrap();
+    let e = read(&corrupt);
+    assert!(
+        e.contains("corrupt.dcm")
+            && e.contains("element (7FE0,0010)")
+            && e.contains("declares a value of 2147483632 bytes"),
+        "{e}"
+    );
 
     // Missing PixelSpacing.
     let nosp = d.join("nospacing");

@@ -12,7 +12,7 @@
 //! and replayed first on every run.
 
 use deform::limits::MemoryBudget;
-use deform::volume_io::{hdf5_volume, nrrd, triangles, voxelize};
+use deform::volume_io::{dicom, hdf5_volume, nrrd, triangles, voxelize};
 use proptest::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -429,6 +429,49 @@ proptest! {
         if let Ok(s) = std::str::from_utf8(&bytes) {
             if let Ok(sc) = serde_json::from_str::<deform::volume_io::slices::Sidecar>(s) {
                 let _ = deform::limits::check_voxel_size(Path::new("volume.json"), "voxel_size_m", sc.voxel_size_m);
+            }
+        }
+    }
+}
+
+/// pydicom's `CT_small.dcm` (a 128 × 128 CT slice, explicit VR little endian), the seed of
+/// the DICOM properties. Needs python3 with pydicom (scripts/setup.sh installs it); without
+/// it the properties skip with a message, except under CI=true, where they fail.
+fn ct_small_dicom() -> Option<Vec<u8>> {
+    let out = std::process::Command::new("python3")
+        .args([
+            "-c",
+            "from pydicom.data import get_testdata_file as g; print(g('CT_small.dcm'))",
+        ])
+        .output()
+        .ok()
+        .filter(|o| o.status.success());
+    match out {
+        Some(o) => Some(std::fs::read(String::from_utf8_lossy(&o.stdout).trim()).unwrap()),
+        None => {
+            let msg = "python3 with pydicom not available (scripts/setup.sh installs it)";
+            assert!(
+                std::env::var("CI").as_deref() != Ok("true"),
+                "CI=true but {msg}"
+            );
+            eprintln!("SKIPPED: {msg}");
+            None
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(config())]
+
+    #[test]
+    fn dicom_mutations_give_a_value_or_an_error(e in edits()) {
+        static SEED: std::sync::OnceLock<Option<Vec<u8>>> = std::sync::OnceLock::new();
+        if let Some(seed) = SEED.get_or_init(ct_small_dicom) {
+            let d = scratch("dicom");
+            let p = d.join("slice.dcm");
+            std::fs::write(&p, mutate(seed, &e)).unwrap();
+            if let Ok(s) = dicom::read_series(&p, BUDGET) {
+                prop_assert_eq!(s.hu.len() as u128, s.dims.iter().map(|&n| n as u128).product::<u128>());
             }
         }
     }

@@ -361,10 +361,12 @@ fn header_of(path: &Path, obj: &DefaultDicomObject) -> Result<Header> {
 }
 
 fn read_header(path: &Path) -> Result<Header> {
-    crate::limits::regular_file_len(path)?;
+    let bytes = crate::limits::read_bytes(path, MemoryBudget::default())?;
+    // The parser allocates each value's declared length: check them all first.
+    super::dicom_lengths::check(path, &bytes)?;
     let obj = OpenFileOptions::new()
         .read_until(tags::PIXEL_DATA)
-        .open_file(path)
+        .from_reader(&bytes[..])
         .map_err(|e| unreadable(path, e))?;
     header_of(path, &obj)
 }
@@ -373,6 +375,7 @@ fn read_header(path: &Path) -> Result<Header> {
 fn read_slice(h: &Header, budget: MemoryBudget) -> Result<Vec<f32>> {
     let path = &h.path;
     let bytes = crate::limits::read_bytes(path, budget)?;
+    super::dicom_lengths::check(path, &bytes)?;
     let obj = OpenFileOptions::new()
         .from_reader(&bytes[..])
         .map_err(|e| unreadable(path, e))?;

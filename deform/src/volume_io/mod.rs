@@ -12,6 +12,7 @@
 //! (labels known, volume non-empty) and names the file and field on error.
 
 pub mod dicom;
+mod dicom_lengths;
 pub mod hdf5_volume;
 pub mod nrrd;
 pub mod slices;
