@@ -14,6 +14,8 @@
 use deform::limits::MemoryBudget;
 use deform::volume_io::{dicom, hdf5_volume, nrrd, triangles, voxelize};
 use proptest::prelude::*;
+
+mod common;
 use std::path::{Path, PathBuf};
 
 const BUDGET: MemoryBudget = MemoryBudget { bytes: 64_000_000 };
@@ -438,26 +440,18 @@ proptest! {
 /// the DICOM properties. Needs python3 with pydicom (scripts/setup.sh installs it); without
 /// it the properties skip with a message, except under CI=true, where they fail.
 fn ct_small_dicom() -> Option<Vec<u8>> {
-    let out = std::process::Command::new("python3")
+    if !common::require_python(&["pydicom"], "DICOM mutation properties") {
+        return None;
+    }
+    let o = std::process::Command::new("python3")
         .args([
             "-c",
             "from pydicom.data import get_testdata_file as g; print(g('CT_small.dcm'))",
         ])
         .output()
-        .ok()
-        .filter(|o| o.status.success());
-    match out {
-        Some(o) => Some(std::fs::read(String::from_utf8_lossy(&o.stdout).trim()).unwrap()),
-        None => {
-            let msg = "python3 with pydicom not available (scripts/setup.sh installs it)";
-            assert!(
-                std::env::var("CI").as_deref() != Ok("true"),
-                "CI=true but {msg}"
-            );
-            eprintln!("SKIPPED: {msg}");
-            None
-        }
-    }
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    Some(std::fs::read(String::from_utf8_lossy(&o.stdout).trim()).unwrap())
 }
 
 proptest! {

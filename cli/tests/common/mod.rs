@@ -21,42 +21,11 @@ pub fn write_phantom(out: &std::path::Path, voxel_mm: &str, instants: &str) {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
-/// Whether `python3` can import every module (the peer checks skip otherwise).
-pub fn python_has(modules: &[&str]) -> bool {
-    let code = modules
-        .iter()
-        .map(|m| format!("import {m}"))
-        .collect::<Vec<_>>()
-        .join("; ");
-    Command::new("python3")
-        .args(["-c", &code])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false)
-}
-
-/// Whether the tests run under CI (`CI=true`), where a missing peer fails instead of
-/// skipping (issue 18): CI's `scripts/setup.sh` installs every peer.
-pub fn ci() -> bool {
-    std::env::var("CI").is_ok_and(|v| v == "true")
-}
-
-/// Whether `python3` can import every module for the peer check `what`. Where it
-/// cannot: under `CI=true` panics, elsewhere prints a skip message and returns false.
-pub fn require_python(modules: &[&str], what: &str) -> bool {
-    if python_has(modules) {
-        return true;
-    }
-    let msg = format!(
-        "{what}: python3 with {} not available (scripts/setup.sh installs them)",
-        modules.join(", ")
-    );
-    if ci() {
-        panic!("CI=true but {msg}");
-    }
-    eprintln!("SKIPPED {msg}");
-    false
-}
+#[path = "../../../tests/support/python_peer.rs"]
+mod python_peer;
+// Each test crate uses only some of them.
+#[allow(unused_imports)]
+pub use python_peer::{ci, python_has, require_python};
 
 /// The first of `names` that is an executable file in a PATH directory.
 pub fn find_on_path(names: &[&str]) -> Option<std::path::PathBuf> {
