@@ -5,6 +5,7 @@
 //! (`voxelize::fill_triangles_parity`) instead, for the prototype comparison.
 //! With GEOMETRY_ONLY=1 it stops after the cut (printing the solid volume).
 //! PML_R and PML_WAVELENGTHS set the layer's nominal reflection and least thickness.
+//! TOL sets the Krylov relative-residual tolerance (default: the solver's).
 //! With SHIFT=a,b,c the lattice is moved by (a, b, c)·h (a shift-invariance check).
 //! With OUT=file.json, writes the far field on the 5° cell-centre az/el grid
 //! (`lobes::AzElGrid::with_step_degrees(5)`) as `{directions_deg, re, im, ...}`, the
@@ -87,12 +88,16 @@ fn main() {
     if std::env::var("GEOMETRY_ONLY").is_ok_and(|v| v == "1") {
         return;
     }
+    let mut solver = SolverParams::default();
+    if let Ok(v) = std::env::var("TOL") {
+        solver.krylov.tol = v.parse().unwrap();
+    }
     let sol = cutcell::solve(
         &grid,
         &geo,
         k,
         [x0[0], x0[1], x0[2]],
-        &SolverParams::default(),
+        &solver,
         &mut |it, r| {
             if it % 100 == 0 {
                 eprintln!("  {it}: {r:.2e}");

@@ -837,6 +837,54 @@ fn near_cells(grid: &Grid, triangles: &[[[f64; 3]; 3]], band: f64) -> Vec<(usize
     out
 }
 
+/// Squared distance, clamped to `band²`, from each sub-node of cell `idx` to the nearest
+/// of the candidate triangles `tris` (sub-node (a, b, c) at index a + (s+1)(b + (s+1)c)).
+/// Triangle by triangle over the sub-nodes of its bounding box grown by the band: a
+/// triangle outside that box is farther than the band and cannot lower the clamped
+/// minimum, so the result is that of the full search over all pairs, bit for bit (min
+/// is exact and order-free), at the cost of the pairs within reach.
+fn band_distances(
+    grid: &Grid,
+    triangles: &[[[f64; 3]; 3]],
+    tris: &[u32],
+    idx: [usize; 3],
+    s: usize,
+    band: f64,
+) -> Vec<f64> {
+    let s1 = s + 1;
+    let delta = grid.h / s as f64;
+    let mut d2 = vec![band * band; s1 * s1 * s1];
+    // sub-node coordinates along each axis, as the full search computes them
+    let coord: [Vec<f64>; 3] = std::array::from_fn(|a| {
+        (0..s1)
+            .map(|l| grid.origin[a] + delta * (s * idx[a] + l) as f64)
+            .collect()
+    });
+    for &t in tris {
+        let tri = &triangles[t as usize];
+        // the sub-node range of each axis within [lo − band, hi + band]
+        let range: [(usize, usize); 3] = std::array::from_fn(|a| {
+            let lo = tri.iter().map(|p| p[a]).fold(f64::INFINITY, f64::min) - band;
+            let hi = tri.iter().map(|p| p[a]).fold(f64::NEG_INFINITY, f64::max) + band;
+            let c = &coord[a];
+            (
+                c.partition_point(|&x| x < lo),
+                c.partition_point(|&x| x <= hi),
+            )
+        });
+        for c in range[2].0..range[2].1 {
+            for b in range[1].0..range[1].1 {
+                for a in range[0].0..range[0].1 {
+                    let p = [coord[0][a], coord[1][b], coord[2][c]];
+                    let v = a + s1 * (b + s1 * c);
+                    d2[v] = d2[v].min(point_triangle_dist2(p, tri));
+                }
+            }
+        }
+    }
+    d2
+}
+
 /// Level set on a candidate cell's sub-nodes, its pieces and their moments.
 #[allow(clippy::too_many_arguments)]
 fn classify(
@@ -868,26 +916,18 @@ fn classify(
     if n_in == inside.len() {
         return CellKind::Solid;
     }
-    let mut phi = vec![0.0; s1 * s1 * s1];
-    for c in 0..s1 {
-        for b in 0..s1 {
-            for a in 0..s1 {
-                let (i, j, k) = (s * idx[0] + a, s * idx[1] + b, s * idx[2] + c);
-                let p = [
-                    grid.origin[0] + delta * i as f64,
-                    grid.origin[1] + delta * j as f64,
-                    grid.origin[2] + delta * k as f64,
-                ];
-                let d2 = tris
-                    .iter()
-                    .map(|&t| point_triangle_dist2(p, &triangles[t as usize]))
-                    .fold(band * band, f64::min);
-                let d = d2.sqrt().max(1e-12 * delta);
-                let v = a + s1 * (b + s1 * c);
-                phi[v] = if inside[v] { -d } else { d };
+    let phi = band_distances(grid, triangles, tris, idx, s, band)
+        .into_iter()
+        .zip(&inside)
+        .map(|(d2, &inside)| {
+            let d = d2.sqrt().max(1e-12 * delta);
+            if inside {
+                -d
+            } else {
+                d
             }
-        }
-    }
+        })
+        .collect::<Vec<f64>>();
     // components of the positive sub-nodes along Kuhn tetrahedron edges
     let sub = |a: usize, b: usize, c: usize| a + s1 * (b + s1 * c);
     let mut uf = UnionFind::new(phi.len());
