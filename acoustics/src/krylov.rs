@@ -92,6 +92,99 @@ fn axpy(a: Complex64, x: &[Complex64], y: &mut [Complex64]) {
         .for_each(|(y, x)| *y += a * x);
 }
 
+/// ⟨p, y⟩ for every p of `ps`, in one pass over y: each equal, bit for bit, to
+/// [`dot`]`(p, y)` (the same chunks, the same sums in the same order).
+fn dots<P: AsRef<[Complex64]> + Sync>(ps: &[P], y: &[Complex64]) -> Vec<Complex64> {
+    let parts: Vec<Vec<Complex64>> = y
+        .par_chunks(CHUNK)
+        .enumerate()
+        .map(|(c, b)| {
+            ps.iter()
+                .map(|p| {
+                    let a = &p.as_ref()[c * CHUNK..c * CHUNK + b.len()];
+                    a.iter().zip(b).map(|(a, b)| a.conj() * b).sum()
+                })
+                .collect()
+        })
+        .collect();
+    (0..ps.len())
+        .map(|i| parts.iter().map(|p| &p[i]).sum())
+        .collect()
+}
+
+/// out = head + Σ aᵢ xᵢ, term by term from the left (head = `base`, or `scale · base`):
+/// bit for bit a copy (or scaling) followed by one [`axpy`] per term, in one pass.
+fn combine(
+    out: &mut [Complex64],
+    scale: Option<Complex64>,
+    base: &[Complex64],
+    terms: &[(Complex64, &[Complex64])],
+) {
+    out.par_chunks_mut(CHUNK)
+        .zip(base.par_chunks(CHUNK))
+        .enumerate()
+        .for_each(|(c, (o, b))| {
+            let at = c * CHUNK;
+            for (j, (o, b)) in o.iter_mut().zip(b).enumerate() {
+                let mut acc = match scale {
+                    Some(a) => a * b,
+                    None => *b,
+                };
+                for (a, x) in terms {
+                    acc += a * x[at + j];
+                }
+                *o = acc;
+            }
+        });
+}
+
+/// r += a g and x += b u, returning ‖r‖ afterwards: bit for bit the two [`axpy`]s and
+/// [`norm`], in one pass.
+fn update_and_norm(
+    r: &mut [Complex64],
+    a: Complex64,
+    g: &[Complex64],
+    x: &mut [Complex64],
+    b: Complex64,
+    u: &[Complex64],
+) -> f64 {
+    let parts: Vec<f64> = r
+        .par_chunks_mut(CHUNK)
+        .zip(x.par_chunks_mut(CHUNK))
+        .zip(g.par_chunks(CHUNK).zip(u.par_chunks(CHUNK)))
+        .map(|((r, x), (g, u))| {
+            for (r, g) in r.iter_mut().zip(g) {
+                *r += a * g;
+            }
+            for (x, u) in x.iter_mut().zip(u) {
+                *x += b * u;
+            }
+            r.iter().map(|v| v.norm_sqr()).sum()
+        })
+        .collect();
+    parts.iter().sum::<f64>().sqrt()
+}
+
+/// (‖t‖, ‖r‖, ⟨t, r⟩) in one pass: bit for bit [`norm`], [`norm`] and [`dot`].
+fn norms_and_dot(t: &[Complex64], r: &[Complex64]) -> (f64, f64, Complex64) {
+    let parts: Vec<(f64, f64, Complex64)> = t
+        .par_chunks(CHUNK)
+        .zip(r.par_chunks(CHUNK))
+        .map(|(t, r)| {
+            (
+                t.iter().map(|v| v.norm_sqr()).sum(),
+                r.iter().map(|v| v.norm_sqr()).sum(),
+                t.iter().zip(r).map(|(a, b)| a.conj() * b).sum(),
+            )
+        })
+        .collect();
+    (
+        parts.iter().map(|p| &p.0).sum::<f64>().sqrt(),
+        parts.iter().map(|p| &p.1).sum::<f64>().sqrt(),
+        parts.iter().map(|p| &p.2).sum(),
+    )
+}
+
 /// Solves A x = b (x holds the initial guess) with right preconditioner M.
 /// `op(x, y)`: y = A x; `pre(r, z)`: z ≈ A⁻¹ r; `progress(iter, rel_residual)`.
 pub fn solve<A, P>(
@@ -350,11 +443,10 @@ fn fgmres(
 /// BiCGStab does on indefinite problems.
 fn idr_omega(t: &[Complex64], r: &[Complex64]) -> Complex64 {
     const KAPPA: f64 = 0.7;
-    let (nt, nr) = (norm(t), norm(r));
+    let (nt, nr, tr) = norms_and_dot(t, r);
     if nt == 0.0 || nr == 0.0 {
         return Complex64::new(0.0, 0.0);
     }
-    let tr = dot(t, r);
     let rho = tr.norm() / (nt * nr);
     let omega = tr / (nt * nt);
     if rho < KAPPA && rho > 0.0 {
@@ -427,7 +519,7 @@ fn idrs(
         }
         let mut omega = Complex64::new(1.0, 0.0);
         loop {
-            let mut f: Vec<Complex64> = shadow.iter().map(|p| dot(p, &r)).collect();
+            let mut f: Vec<Complex64> = dots(&shadow, &r);
             for k in 0..s {
                 // solve M[k.., k..] c = f[k..] (lower triangular)
                 let mut c = vec![z0; s - k];
@@ -439,20 +531,22 @@ fn idrs(
                     c[i] = acc / m[k + i][k + i];
                 }
                 // v = r − G[:, k..] c
-                v.copy_from_slice(&r);
-                for (i, ci) in c.iter().enumerate() {
-                    axpy(-ci, &g[k + i], &mut v);
-                }
+                let terms: Vec<(Complex64, &[Complex64])> = c
+                    .iter()
+                    .enumerate()
+                    .map(|(i, ci)| (-ci, &g[k + i][..]))
+                    .collect();
+                combine(&mut v, None, &r, &terms);
                 pre(&v, &mut pv);
                 // U[:, k] = U[:, k..] c + ω M⁻¹ v
                 // built in the spare buffers, then swapped in (the old U[:, k] is an input)
                 let (uk, gk) = (&mut spare_u, &mut spare_g);
-                uk.par_iter_mut()
-                    .zip(pv.par_iter())
-                    .for_each(|(u, p)| *u = omega * p);
-                for (i, ci) in c.iter().enumerate() {
-                    axpy(*ci, &u[k + i], uk);
-                }
+                let terms: Vec<(Complex64, &[Complex64])> = c
+                    .iter()
+                    .enumerate()
+                    .map(|(i, ci)| (*ci, &u[k + i][..]))
+                    .collect();
+                combine(uk, Some(omega), &pv, &terms);
                 op(uk, gk);
                 // biorthogonalise G[:, k] against P[:, ..k]
                 for i in 0..k {
@@ -460,8 +554,8 @@ fn idrs(
                     axpy(-alpha, &g[i], gk);
                     axpy(-alpha, &u[i], uk);
                 }
-                for i in k..s {
-                    m[i][k] = dot(&shadow[i], gk);
+                for (i, mik) in (k..s).zip(dots(&shadow[k..], gk)) {
+                    m[i][k] = mik;
                 }
                 std::mem::swap(&mut u[k], uk);
                 std::mem::swap(&mut g[k], gk);
@@ -471,9 +565,7 @@ fn idrs(
                     break 'restart;
                 }
                 let beta = f[k] / m[k][k];
-                axpy(-beta, &g[k], &mut r);
-                axpy(beta, &u[k], x);
-                rel = norm(&r) / bn;
+                rel = update_and_norm(&mut r, -beta, &g[k], x, beta, &u[k]) / bn;
                 info.history.push(rel);
                 progress(total, rel);
                 if rel <= params.tol || total >= params.max_iter || !rel.is_finite() {
@@ -497,9 +589,7 @@ fn idrs(
                 info.iterations = total;
                 break 'restart;
             }
-            axpy(omega, &pv, x);
-            axpy(-omega, &t, &mut r);
-            rel = norm(&r) / bn;
+            rel = update_and_norm(&mut r, -omega, &t, x, omega, &pv) / bn;
             info.history.push(rel);
             progress(total, rel);
             info.iterations = total;
@@ -513,4 +603,69 @@ fn idrs(
     }
     info.iterations = total;
     info
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Pseudo-random complex vector of length n (several chunks and a partial one).
+    fn vector(n: usize, seed: u64) -> Vec<Complex64> {
+        let mut s = seed;
+        let mut next = move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
+        };
+        (0..n).map(|_| Complex64::new(next(), next())).collect()
+    }
+
+    const N: usize = 3 * CHUNK + 1234;
+
+    #[test]
+    fn fused_kernels_equal_the_plain_ones_bit_for_bit() {
+        let ps: Vec<Vec<Complex64>> = (0..4).map(|i| vector(N, 10 + i)).collect();
+        let y = vector(N, 3);
+        let fused = dots(&ps, &y);
+        for (p, d) in ps.iter().zip(&fused) {
+            assert_eq!(dot(p, &y), *d);
+        }
+
+        let (a, b) = (Complex64::new(0.3, -1.7), Complex64::new(-2.1, 0.4));
+        let terms = [(a, &ps[0][..]), (b, &ps[1][..])];
+        let mut plain = y.clone();
+        axpy(a, &ps[0], &mut plain);
+        axpy(b, &ps[1], &mut plain);
+        let mut out = vec![Complex64::new(0.0, 0.0); N];
+        combine(&mut out, None, &y, &terms);
+        assert_eq!(plain, out);
+        let mut plain: Vec<Complex64> = y.iter().map(|v| b * v).collect();
+        axpy(a, &ps[0], &mut plain);
+        axpy(b, &ps[1], &mut plain);
+        combine(&mut out, Some(b), &y, &terms);
+        assert_eq!(plain, out);
+
+        let (mut r1, mut x1) = (ps[2].clone(), ps[3].clone());
+        let (mut r2, mut x2) = (r1.clone(), x1.clone());
+        axpy(a, &ps[0], &mut r1);
+        axpy(b, &ps[1], &mut x1);
+        let n1 = norm(&r1);
+        let n2 = update_and_norm(&mut r2, a, &ps[0], &mut x2, b, &ps[1]);
+        assert_eq!((r1, x1, n1), (r2, x2, n2));
+
+        assert_eq!(
+            norms_and_dot(&ps[0], &y),
+            (norm(&ps[0]), norm(&y), dot(&ps[0], &y))
+        );
+    }
+
+    #[test]
+    fn fused_dots_are_inner_products() {
+        // against a sum written out here, to rounding
+        let (p, y) = (vector(N, 7), vector(N, 8));
+        let exact: Complex64 = p.iter().zip(&y).map(|(a, b)| a.conj() * b).sum();
+        let d = dots(&[p], &y)[0];
+        assert!((d - exact).norm() <= 1e-12 * exact.norm().max(1.0));
+    }
 }
