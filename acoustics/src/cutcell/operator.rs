@@ -285,6 +285,18 @@ impl<F: Real> CutSystem<F> {
         }
     }
 
+    /// The first damped Jacobi step from x = 0, `x_next = ω D⁻¹ b`: [`Self::jacobi_step`]
+    /// with a zero x, without the product A·0.
+    fn jacobi_from_zero(&self, b: &[Complex<F>], omega: f64, x_next: &mut [Complex<F>]) {
+        let nl = self.nl;
+        self.lattice
+            .jacobi_from_zero(&b[..nl], omega, &mut x_next[..nl]);
+        let w = F::of(omega);
+        for e in 0..self.n - nl {
+            x_next[nl + e] = self.inv_diag_extra[e] * b[nl + e] * w;
+        }
+    }
+
     /// One damped Jacobi step `x_next = x + ω D⁻¹ (b − A x)` over all unknowns.
     fn jacobi_step(
         &mut self,
@@ -598,8 +610,12 @@ impl<F: Real> CutPreconditioner<F> {
         let (omega, pre, post) = (self.omega, self.pre, self.post);
         {
             let lev = &mut self.levels[l];
-            lev.x.iter_mut().for_each(|v| *v = zero);
-            Self::smooth(lev, pre, omega);
+            if pre > 0 {
+                lev.sys.jacobi_from_zero(&lev.b, omega, &mut lev.x);
+                Self::smooth(lev, pre - 1, omega);
+            } else {
+                lev.x.iter_mut().for_each(|v| *v = zero);
+            }
             lev.sys.residual(&lev.x, &lev.b, &mut lev.r);
         }
         if l + 1 < self.levels.len() {
