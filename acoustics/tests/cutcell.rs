@@ -110,13 +110,30 @@ fn cut_far_field(
     params: CutParams,
     dirs: &[[f64; 3]],
 ) -> (Vec<Complex64>, CutGeometry, Grid, Vec<Complex64>) {
+    let solver = SolverParams::default();
+    cut_far_field_with(surface, lo, hi, x0, h, f, params, &solver, dirs)
+}
+
+/// [`cut_far_field`] with the given solver parameters.
+#[allow(clippy::too_many_arguments)]
+fn cut_far_field_with(
+    surface: &[[[f64; 3]; 3]],
+    lo: [f64; 3],
+    hi: [f64; 3],
+    x0: [f64; 3],
+    h: f64,
+    f: f64,
+    params: CutParams,
+    solver: &SolverParams,
+    dirs: &[[f64; 3]],
+) -> (Vec<Complex64>, CutGeometry, Grid, Vec<Complex64>) {
     let lo2 = [lo[0].min(x0[0]), lo[1].min(x0[1]), lo[2].min(x0[2])];
     let hi2 = [hi[0].max(x0[0]), hi[1].max(x0[1]), hi[2].max(x0[2])];
     let mut grid = grid_around(lo2, hi2, h, f);
     let geo = CutGeometry::new(&grid, surface, params).unwrap();
     grid.tissue.copy_from_slice(&geo.solid);
     let k = 2.0 * PI * f / grid.c;
-    let sol = cutcell::solve(&grid, &geo, k, x0, &SolverParams::default(), &mut |_, _| {}).unwrap();
+    let sol = cutcell::solve(&grid, &geo, k, x0, solver, &mut |_, _| {}).unwrap();
     eprintln!(
         "  h {:.3e}: {} unknowns ({} extra), {} iterations, levels {:?}",
         h,
@@ -342,6 +359,28 @@ fn source_in_thin_walled_cavity_converges_at_order_above_1_5() {
     let order = (d1 / d2).ln() / 2f64.sqrt().ln();
     eprintln!("successive differences {d1:.3e}, {d2:.3e}: observed order {order:.2}");
     assert!(order >= 1.5, "observed order {order:.2}");
+    // The default Krylov tolerance leaves an algebraic error far below the discretisation
+    // error: the coarsest grid solved to 10⁻¹⁰ differs from its default solve by less
+    // than a twentieth of the finest step's difference d2.
+    let mut tight = SolverParams::default();
+    tight.krylov.tol = 1e-10;
+    let (exact, ..) = cut_far_field_with(
+        &surface,
+        [-ro; 3],
+        [ro; 3],
+        x0,
+        0.4e-3,
+        f,
+        CutParams::default(),
+        &tight,
+        &dirs2,
+    );
+    let algebraic = rel_l2(&far[0], &exact);
+    eprintln!("algebraic error at the default tolerance {algebraic:.3e} (d2 {d2:.3e})");
+    assert!(
+        algebraic < d2 / 20.0,
+        "algebraic {algebraic:.3e} vs d2 {d2:.3e}"
+    );
     // the cup radiates mostly through its opening (+x)
     let gain = |d: [f64; 3]| {
         let i = dirs2

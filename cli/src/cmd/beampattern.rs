@@ -88,7 +88,7 @@ pub struct Args {
     pub dir_step: f64,
     /// Krylov method around the shifted-Laplacian V-cycle: `idr4` (IDR(s) for any s ≥ 1
     /// as `idrS`; the default, measured fastest), `bicgstab`, or `fgmresM` (FGMRES
-    /// restarted every M ≥ 1 steps; 2M + 4 vectors of memory). Tolerance 1e-6 for all.
+    /// restarted every M ≥ 1 steps; 2M + 4 vectors of memory). Tolerance 1e-5 for all.
     #[arg(long, default_value = "idr4", value_parser = parse_krylov)]
     pub krylov: Method,
     /// Refuse grids whose estimated memory exceeds this, GiB.
