@@ -43,6 +43,13 @@ pub enum LobesError {
         value: f64,
         expected: String,
     },
+    /// A named setting has a value outside its list of choices.
+    #[error("invalid {name} \"{value}\"; expected {expected}")]
+    InvalidChoice {
+        name: String,
+        value: String,
+        expected: String,
+    },
     /// Directions that match no supported grid.
     #[error("directions do not form a supported grid: {0}")]
     UnrecognisedDirections(String),

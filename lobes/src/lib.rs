@@ -8,9 +8,11 @@
 //! * [`region`]: cell sets, connected components, overlap |A∩B|/|A∪B|.
 //! * [`lobe`]: mainlobe / sidelobe region / dominant sidelobe, total sensitivity
 //!   (eq. 6.1), strong-sidelobe test, adjacent-frequency overlaps.
-//! * [`ks`]: two-sample KS test as scipy computes it; [`stats`]: summaries.
+//! * [`ks`]: two-sample KS test as scipy computes it; [`sample`]: which shapes enter it
+//!   (thesis 6.1: the strong-sidelobe shapes); [`stats`]: summaries.
 //!
-//! Gains are linear amplitudes (dB = 20 log₁₀); the crate takes plain arrays and does not
+//! Gains are linear amplitudes (dB = 20 log₁₀; the total sensitivity may integrate their
+//! square, [`lobe::Directivity`]); the crate takes plain arrays and does not
 //! depend on `acoustics` or `deform`. Libraries never print.
 
 pub mod error;
@@ -20,12 +22,14 @@ pub mod ks;
 pub mod lobe;
 pub mod region;
 pub mod resample;
+pub mod sample;
 pub mod stats;
 
 pub use error::{LobesError, Result};
 pub use grid::{AzElGrid, Direction, Grid, SphericalGrid};
 pub use healpix::HealpixGrid;
 pub use ks::{ks_2samp, KsMethod, KsResult};
-pub use lobe::{analyse, find_lobes, LobeAnalysis, LobeParams};
+pub use lobe::{analyse, find_lobes, Directivity, LobeAnalysis, LobeParams};
 pub use region::{connected_components, overlap, Region};
 pub use resample::resample;
+pub use sample::{KsOutcome, KsSamples, KsSelection, ShapeOverlaps};

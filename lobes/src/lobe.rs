@@ -17,8 +17,20 @@
 //!   k × k sub-cells (k = 8) whose interpolated gain ([`SphericalGrid::interpolate`]) is at
 //!   or above the contour level;
 //! * **total sensitivity** (eq. 6.1, with the correct weight dΩ = cos ϑ dϑ dφ):
-//!   T_R = ∫_R D dΩ ≈ Σ_{i∈R} Dᵢ ΔΩᵢ, for R = ML and R = SL;
-//! * **strong sidelobes**: mean_f T_SL ≥ 3 · mean_f T_ML (ratio configurable);
+//!   T_R = ∫_R D dΩ ≈ Σ_{i∈R} Dᵢ ΔΩᵢ, for R = ML and R = SL, where the directivity D is
+//!   the normalised amplitude g / max g ([`Directivity::Amplitude`], default) or the
+//!   normalised power (g / max g)² ([`Directivity::Power`]); the thesis writes only
+//!   "D(θ, φ, f)" and does not say which ([`Directivity`]). The regions do not depend on
+//!   the choice (their contours are levels in dB, the same in amplitude and power);
+//! * **strong sidelobes** (thesis 6.1: "an average total sensitivity across frequency
+//!   three times greater than that of the mainlobe"): mean_f T_SL ≥ 3 · mean_f T_ML
+//!   (ratio configurable). The ratio is a ratio of the T of the chosen directivity, so
+//!   3 in power is not 3 in amplitude: T_power / T_amplitude of a region is the
+//!   D-weighted mean amplitude over it, ≥ 1/√2 on the mainlobe and < 1/√2 on every
+//!   sidelobe cell below −3 dB, so in power the sidelobes weigh less against the
+//!   mainlobe and fewer shapes pass the same ratio (a sidelobe region all at −15 dB,
+//!   amplitude 0.18, against a mainlobe of weighted mean amplitude 0.85 passes power
+//!   ratio 3 only at amplitude ratio 3 · 0.85 / 0.18 ≈ 14);
 //! * **beam overlap** between the same lobe at adjacent frequencies:
 //!   O = |A ∩ B| / |A ∪ B| in solid angle, and its mean over the adjacent pairs
 //!   (4 pairs for 60:5:80 kHz).
@@ -28,7 +40,67 @@ use crate::grid::{Direction, SphericalGrid};
 use crate::region::{check_len, component_containing, overlap, Region};
 use serde::Serialize;
 
-/// Thresholds of the lobe definitions, in dB relative to the relevant maximum.
+/// What the directivity D(θ, φ, f) of the total sensitivity (thesis eq. 6.1) is.
+///
+/// The thesis: "The total sensitivities of the main- and sidelobes were calculated as
+/// T_mainlobe = ∫_ML D(θ, φ, f) sin φ dφ dθ, T_sidelobe = ∫_SL D(θ, φ, f) sin φ dφ dθ"
+/// (eq. 6.1), the beampattern being "the distribution of receiver sensitivity over
+/// direction" (ch. 1) and its levels "beam gain" in dB. Whether D is the amplitude |p|
+/// or the power |p|² is not said; both are offered, normalised to 1 at the global
+/// maximum of each frequency.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Directivity {
+    /// D = |p| / max |p| (the gain as this crate takes it; dB = 20 log₁₀ D). Default:
+    /// the behaviour before the setting existed, and the quantity whose dB contours
+    /// (−3 dB, −15 dB) define the regions.
+    #[default]
+    Amplitude,
+    /// D = (|p| / max |p|)² (dB = 10 log₁₀ D).
+    Power,
+}
+
+impl Directivity {
+    /// The setting's name, as parsed and serialised (`amplitude`, `power`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Directivity::Amplitude => "amplitude",
+            Directivity::Power => "power",
+        }
+    }
+
+    /// D of a normalised amplitude `a` = |p| / max |p|.
+    pub fn of_amplitude(self, a: f64) -> f64 {
+        match self {
+            Directivity::Amplitude => a,
+            Directivity::Power => a * a,
+        }
+    }
+}
+
+impl std::str::FromStr for Directivity {
+    type Err = LobesError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "amplitude" => Ok(Directivity::Amplitude),
+            "power" => Ok(Directivity::Power),
+            _ => Err(LobesError::InvalidChoice {
+                name: "directivity".into(),
+                value: s.into(),
+                expected: "\"amplitude\" (D = |p|) or \"power\" (D = |p|²)".into(),
+            }),
+        }
+    }
+}
+
+impl std::fmt::Display for Directivity {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Thresholds of the lobe definitions, in dB relative to the relevant maximum, and the
+/// directivity of the total sensitivity.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct LobeParams {
     /// Mainlobe contour below the global maximum, dB (default 3).
@@ -37,8 +109,11 @@ pub struct LobeParams {
     pub sidelobe_floor_db: f64,
     /// Contour of the dominant sidelobe below its own maximum, dB (default 3).
     pub sidelobe_drop_db: f64,
-    /// Strong-sidelobe ratio of mean sensitivities (default 3).
+    /// Strong-sidelobe ratio of mean sensitivities (default 3, thesis 6.1: "three times
+    /// greater"); a ratio of T in the chosen [`Directivity`].
     pub strong_ratio: f64,
+    /// D of the total sensitivity (eq. 6.1): amplitude (default) or power.
+    pub directivity: Directivity,
 }
 
 impl Default for LobeParams {
@@ -48,12 +123,14 @@ impl Default for LobeParams {
             sidelobe_floor_db: 15.0,
             sidelobe_drop_db: 3.0,
             strong_ratio: 3.0,
+            directivity: Directivity::Amplitude,
         }
     }
 }
 
 impl LobeParams {
-    fn validate(&self) -> Result<()> {
+    /// Checks every threshold is a finite positive number (the error names the field).
+    pub fn validate(&self) -> Result<()> {
         for (name, v) in [
             ("mainlobe_drop_db", self.mainlobe_drop_db),
             ("sidelobe_floor_db", self.sidelobe_floor_db),
@@ -255,10 +332,11 @@ pub fn find_lobes(
             })
         }
     };
+    let dir = params.directivity;
     let sens = |r: &Region| -> f64 {
         r.cells()
             .iter()
-            .map(|&i| gains[i] * inv * solid_angles[i])
+            .map(|&i| dir.of_amplitude(gains[i] * inv) * solid_angles[i])
             .sum()
     };
     Ok(FrequencyLobes {
@@ -283,12 +361,14 @@ pub fn find_lobes(
 }
 
 /// Total sensitivity ∫_R D dΩ ≈ Σ_{i∈R} Dᵢ ΔΩᵢ (thesis eq. 6.1) of region `r` for linear
-/// gains `gains` normalised by `norm` (pass the pattern's maximum).
+/// amplitude gains `gains` normalised by `norm` (pass the pattern's maximum), with
+/// D = gain / norm ([`Directivity::Amplitude`]) or (gain / norm)² ([`Directivity::Power`]).
 pub fn total_sensitivity(
     r: &Region,
     gains: &[f64],
     norm: f64,
     solid_angles: &[f64],
+    directivity: Directivity,
 ) -> Result<f64> {
     if r.is_empty() {
         return Err(LobesError::EmptyRegion {
@@ -297,7 +377,7 @@ pub fn total_sensitivity(
     }
     Ok(r.cells()
         .iter()
-        .map(|&i| gains[i] / norm * solid_angles[i])
+        .map(|&i| directivity.of_amplitude(gains[i] / norm) * solid_angles[i])
         .sum())
 }
 
@@ -337,7 +417,7 @@ pub struct LobeAnalysis {
     pub mean_mainlobe_sensitivity: f64,
     /// Mean over frequency of T_SL.
     pub mean_sidelobe_sensitivity: f64,
-    /// mean T_SL ≥ ratio · mean T_ML.
+    /// mean T_SL ≥ ratio · mean T_ML (thesis 6.1, "strong sidelobes").
     pub strong_sidelobes: bool,
 }
 

@@ -7,7 +7,7 @@
 use lobes::grid::{AzElGrid, Direction, SphericalGrid};
 use lobes::healpix::HealpixGrid;
 use lobes::lobe::{
-    adjacent_overlaps, analyse, db_to_lin, find_lobes, total_sensitivity, LobeParams,
+    adjacent_overlaps, analyse, db_to_lin, find_lobes, total_sensitivity, Directivity, LobeParams,
 };
 use lobes::region::{connected_components, overlap, Region};
 use lobes::LobesError;
@@ -201,7 +201,8 @@ fn two_lobes_give_mainlobe_sidelobe_and_dominant_sidelobe() {
         .iter()
         .all(|&i| l.sidelobes.contains(i) && !l.mainlobe.contains(i)));
     // total_sensitivity agrees with the stored value.
-    let t = total_sensitivity(&l.mainlobe, &gains, l.peak_gain, &w).unwrap();
+    let t =
+        total_sensitivity(&l.mainlobe, &gains, l.peak_gain, &w, Directivity::Amplitude).unwrap();
     assert!((t - l.mainlobe_sensitivity).abs() < 1e-12);
 }
 
@@ -334,7 +335,7 @@ fn bad_input_is_a_clear_error() {
         Err(LobesError::EmptyRegion { .. })
     ));
     assert!(matches!(
-        total_sensitivity(&empty, &good, 1.0, &w),
+        total_sensitivity(&empty, &good, 1.0, &w, Directivity::Power),
         Err(LobesError::EmptyRegion { .. })
     ));
     // One frequency: overlaps are undefined.
@@ -357,4 +358,128 @@ fn bad_input_is_a_clear_error() {
         ..p
     };
     assert!(find_lobes(&g, &w, &good, &bad, 0).is_err());
+}
+
+/// Eq. 6.1 with D the power: a vMF amplitude lobe exp(κ(μ·x̂ − 1)) has power
+/// exp(2κ(μ·x̂ − 1)), so over the −3 dB cap (amplitude ≥ t = 10^(−3/20)) the power
+/// integrates to 2π(1 − t²)/(2κ), against 2π(1 − t)/κ for the amplitude; the regions
+/// are the same cells.
+#[test]
+fn power_directivity_of_a_vmf_mainlobe() {
+    let g = AzElGrid::with_step_degrees(0.5).unwrap();
+    let w = g.solid_angles();
+    let k = kappa_for(15.0, 3.0);
+    let gains = vmf_map(&g, &[(Direction::from_degrees(30.0, 10.0), k, 1.0)]);
+    let amp = find_lobes(&g, &w, &gains, &LobeParams::default(), 0).unwrap();
+    let pow_params = LobeParams {
+        directivity: Directivity::Power,
+        ..LobeParams::default()
+    };
+    let pow = find_lobes(&g, &w, &gains, &pow_params, 0).unwrap();
+    assert_eq!(amp.mainlobe, pow.mainlobe);
+    assert_eq!(amp.sidelobes, pow.sidelobes);
+    let t = db_to_lin(-3.0);
+    let want_amp = 2.0 * PI * (1.0 - t) / k;
+    let want_pow = 2.0 * PI * (1.0 - t * t) / (2.0 * k);
+    let (e_a, e_p) = (
+        amp.mainlobe_sensitivity / want_amp - 1.0,
+        pow.mainlobe_sensitivity / want_pow - 1.0,
+    );
+    eprintln!("T_ML relative error: amplitude {e_a:+.2e}, power {e_p:+.2e}");
+    assert!(e_a.abs() < 0.01 && e_p.abs() < 0.01, "{e_a} {e_p}");
+    // The two differ by far more than the discretisation error.
+    assert!(want_amp / want_pow > 1.1);
+    // total_sensitivity agrees with find_lobes in both.
+    let tp = total_sensitivity(&pow.mainlobe, &gains, pow.peak_gain, &w, Directivity::Power);
+    assert!((tp.unwrap() - pow.mainlobe_sensitivity).abs() < 1e-12);
+}
+
+/// A pattern that is constant in each 10° elevation row, so every T is a hand sum of
+/// row gains × exact row-band solid angles 2π(sin ϑ_top − sin ϑ_bottom):
+/// rows centred at 85°, 75°, 65° have amplitude 1, 0.9, 0.8 (all above −3 dB: the
+/// mainlobe is the cap above 60°), rows at 55° and 45° have 0.5 (−6 dB: the sidelobe
+/// region, 40°–60°), every other row 0.1 (−20 dB, below the floor).
+/// T_ML = 2π[(1 − sin 80°)·D(1) + (sin 80° − sin 70°)·D(0.9) + (sin 70° − sin 60°)·D(0.8)],
+/// T_SL = 2π(sin 60° − sin 40°)·D(0.5), with D(a) = a or a².
+/// T_SL / T_ML is 0.973 in amplitude and 0.564 in power, so strong_ratio 0.9 calls the
+/// sidelobes strong in amplitude and not in power: the ratio means different things.
+#[test]
+fn row_pattern_sensitivities_by_hand_in_amplitude_and_power() {
+    let g = AzElGrid::with_step_degrees(10.0).unwrap();
+    let w = g.solid_angles();
+    let row_gain = |el: f64| match el.round() as i64 {
+        85 => 1.0,
+        75 => 0.9,
+        65 => 0.8,
+        55 | 45 => 0.5,
+        _ => 0.1,
+    };
+    let gains: Vec<f64> = (0..g.len())
+        .map(|i| row_gain(g.centre(i).el.to_degrees()))
+        .collect();
+    let s = |deg: f64| deg.to_radians().sin();
+    let band = |lo: f64, hi: f64| 2.0 * PI * (s(hi) - s(lo));
+    for (dir, d) in [
+        (Directivity::Amplitude, (|a: f64| a) as fn(f64) -> f64),
+        (Directivity::Power, |a: f64| a * a),
+    ] {
+        let want_ml =
+            band(80.0, 90.0) * d(1.0) + band(70.0, 80.0) * d(0.9) + band(60.0, 70.0) * d(0.8);
+        let want_sl = band(40.0, 60.0) * d(0.5);
+        let p = LobeParams {
+            directivity: dir,
+            strong_ratio: 0.9,
+            ..LobeParams::default()
+        };
+        // Two identical frequencies: the means equal the single values.
+        let two: Vec<f64> = gains.iter().chain(gains.iter()).copied().collect();
+        let an = analyse(&g, &two, 2, &p).unwrap();
+        let l = &an.per_frequency[0];
+        assert!((l.mainlobe_solid_angle - band(60.0, 90.0)).abs() < 1e-12);
+        assert!((l.sidelobe_solid_angle - band(40.0, 60.0)).abs() < 1e-12);
+        assert!(
+            (an.mean_mainlobe_sensitivity - want_ml).abs() < 1e-12,
+            "{dir}: T_ML {} vs {want_ml}",
+            an.mean_mainlobe_sensitivity
+        );
+        assert!(
+            (an.mean_sidelobe_sensitivity - want_sl).abs() < 1e-12,
+            "{dir}: T_SL {} vs {want_sl}",
+            an.mean_sidelobe_sensitivity
+        );
+        let ratio = want_sl / want_ml;
+        match dir {
+            Directivity::Amplitude => {
+                assert!((ratio - 0.973).abs() < 1e-3, "{ratio}");
+                assert!(an.strong_sidelobes);
+            }
+            Directivity::Power => {
+                assert!((ratio - 0.564).abs() < 1e-3, "{ratio}");
+                assert!(!an.strong_sidelobes);
+            }
+        }
+        let cap: Vec<usize> = l.mainlobe.cells().to_vec();
+        let t = total_sensitivity(&Region::from_cells(cap), &gains, 1.0, &w, dir).unwrap();
+        assert!((t - want_ml).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn directivity_parses_and_names_the_choices() {
+    assert_eq!(
+        "amplitude".parse::<Directivity>(),
+        Ok(Directivity::Amplitude)
+    );
+    assert_eq!("power".parse::<Directivity>(), Ok(Directivity::Power));
+    assert_eq!(Directivity::default(), Directivity::Amplitude);
+    assert_eq!(LobeParams::default().directivity, Directivity::Amplitude);
+    let e = "intensity".parse::<Directivity>().unwrap_err().to_string();
+    assert!(
+        e.contains("directivity") && e.contains("intensity") && e.contains("\"power\""),
+        "{e}"
+    );
+    assert_eq!(
+        serde_json::to_string(&Directivity::Power).unwrap(),
+        "\"power\""
+    );
 }

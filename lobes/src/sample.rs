@@ -1,0 +1,174 @@
+//! Which shapes enter the two-sample KS test of mainlobe vs sidelobe mean beam overlaps
+//! (thesis 6.1–6.2), and the test on them.
+//!
+//! The thesis (6.1): "In order to compare the changes in main- and sidelobes with
+//! frequency, only beampatterns with strong sidelobes were selected. The strength of the
+//! sidelobes was determined by looking at their total sensitivity. Strong sidelobes were
+//! defined as having an average total sensitivity across frequency three times greater
+//! than that of the mainlobe." and (6.2) "the sidelobe locations overlapped much less
+//! across frequency than those of the mainlobes (Fig. 6.7, p < 0.1%, two-sample
+//! Kolmogorov-Smirnov test)".
+//!
+//! So by default ([`KsSelection::StrongSidelobes`]) both samples come from the same
+//! shapes, those with strong sidelobes ([`crate::lobe::LobeAnalysis::strong_sidelobes`]),
+//! one mainlobe and one sidelobe mean overlap each: equal sizes.
+//! [`KsSelection::WithSidelobe`] takes every shape whose dominant-sidelobe mean overlap is
+//! defined, again both samples from the same shapes. In both, a shape whose sidelobe
+//! overlap is undefined (two adjacent frequencies without a dominant sidelobe) is left
+//! out of both samples and counted. With fewer than [`KS_MIN_SHAPES`] shapes there is no
+//! test, and the reason says so.
+
+use crate::error::Result;
+use crate::ks::{ks_2samp, KsMethod, KsResult};
+use serde::Serialize;
+
+/// Fewest shapes per sample the KS test is run on: with one value per sample the
+/// statistic is 0 or 1 and the p-value 1 whatever the data.
+pub const KS_MIN_SHAPES: usize = 2;
+
+/// Which shapes enter the KS test.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum KsSelection {
+    /// The thesis: only shapes with strong sidelobes (mean T_SL ≥ ratio · mean T_ML).
+    #[default]
+    StrongSidelobes,
+    /// Every shape with a defined dominant-sidelobe mean overlap.
+    WithSidelobe,
+}
+
+impl KsSelection {
+    /// The setting's name, as parsed and serialised.
+    pub fn name(self) -> &'static str {
+        match self {
+            KsSelection::StrongSidelobes => "strong_sidelobes",
+            KsSelection::WithSidelobe => "with_sidelobe",
+        }
+    }
+
+    /// The shapes it takes, in words ("shapes with strong sidelobes").
+    pub fn describe(self) -> &'static str {
+        match self {
+            KsSelection::StrongSidelobes => "shapes with strong sidelobes",
+            KsSelection::WithSidelobe => "shapes with a sidelobe",
+        }
+    }
+
+    /// What a taken shape has ("strong sidelobes and a defined sidelobe overlap").
+    fn criterion(self) -> &'static str {
+        match self {
+            KsSelection::StrongSidelobes => "strong sidelobes and a defined sidelobe overlap",
+            KsSelection::WithSidelobe => "a defined sidelobe overlap",
+        }
+    }
+}
+
+impl std::str::FromStr for KsSelection {
+    type Err = crate::LobesError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "strong_sidelobes" => Ok(KsSelection::StrongSidelobes),
+            "with_sidelobe" => Ok(KsSelection::WithSidelobe),
+            _ => Err(crate::LobesError::InvalidChoice {
+                name: "KS sample".into(),
+                value: s.into(),
+                expected: "\"strong_sidelobes\" (the thesis: only shapes with strong sidelobes) or \"with_sidelobe\" (every shape with a sidelobe)".into(),
+            }),
+        }
+    }
+}
+
+impl std::fmt::Display for KsSelection {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// What the selection needs of one shape.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ShapeOverlaps {
+    /// Mean adjacent-frequency overlap of the mainlobe.
+    pub mainlobe: f64,
+    /// The same of the dominant sidelobe; `None` (or NaN) where undefined.
+    pub sidelobe: Option<f64>,
+    /// [`crate::lobe::LobeAnalysis::strong_sidelobes`].
+    pub strong_sidelobes: bool,
+}
+
+/// The two samples of the KS test.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct KsSamples {
+    pub selection: KsSelection,
+    /// Number of shapes it chose from.
+    pub candidates: usize,
+    /// Indices (into the input) of the shapes in both samples, in input order.
+    pub shapes: Vec<usize>,
+    /// Their mainlobe mean overlaps.
+    pub mainlobe: Vec<f64>,
+    /// Their sidelobe mean overlaps.
+    pub sidelobe: Vec<f64>,
+    /// Shapes the selection would take but whose sidelobe overlap is undefined.
+    pub undefined_sidelobe: Vec<usize>,
+}
+
+/// Picks the shapes of the KS test (module doc).
+pub fn select(shapes: &[ShapeOverlaps], selection: KsSelection) -> KsSamples {
+    let mut out = KsSamples {
+        selection,
+        candidates: shapes.len(),
+        shapes: Vec::new(),
+        mainlobe: Vec::new(),
+        sidelobe: Vec::new(),
+        undefined_sidelobe: Vec::new(),
+    };
+    for (i, s) in shapes.iter().enumerate() {
+        let wanted = match selection {
+            KsSelection::StrongSidelobes => s.strong_sidelobes,
+            KsSelection::WithSidelobe => true,
+        };
+        if !wanted {
+            continue;
+        }
+        match s.sidelobe.filter(|v| v.is_finite()) {
+            Some(sl) => {
+                out.shapes.push(i);
+                out.mainlobe.push(s.mainlobe);
+                out.sidelobe.push(sl);
+            }
+            // every shape "has" a mainlobe; only those with a sidelobe count as lacking one
+            None if selection == KsSelection::StrongSidelobes => out.undefined_sidelobe.push(i),
+            None => {}
+        }
+    }
+    out
+}
+
+/// The KS test on the selected shapes, or why there is none.
+#[derive(Clone, Debug, PartialEq)]
+pub enum KsOutcome {
+    Tested(KsResult),
+    NotTested { reason: String },
+}
+
+impl KsSamples {
+    /// Two-sided two-sample KS of the mainlobe vs the sidelobe sample ([`KsMethod::Auto`]),
+    /// or [`KsOutcome::NotTested`] with fewer than [`KS_MIN_SHAPES`] shapes.
+    pub fn test(&self) -> Result<KsOutcome> {
+        let n = self.shapes.len();
+        if n < KS_MIN_SHAPES {
+            return Ok(KsOutcome::NotTested {
+                reason: format!(
+                    "{n} of {} shapes {} {}; the KS test needs at least {KS_MIN_SHAPES}",
+                    self.candidates,
+                    if n == 1 { "has" } else { "have" },
+                    self.selection.criterion(),
+                ),
+            });
+        }
+        Ok(KsOutcome::Tested(ks_2samp(
+            &self.mainlobe,
+            &self.sidelobe,
+            KsMethod::Auto,
+        )?))
+    }
+}
