@@ -81,6 +81,34 @@ fn bad_configs_name_the_key_and_the_fix_before_computing() {
             &["fit.threshold", "fraction"],
         ),
         (
+            INPUT.to_string(),
+            "[lobes]\ndirectivity = \"intensity\"\n".into(),
+            &[
+                "lobes.directivity = \"intensity\"",
+                "\"amplitude\"",
+                "\"power\"",
+            ],
+        ),
+        (
+            INPUT.to_string(),
+            "[lobes]\nks_sample = \"all\"\n".into(),
+            &[
+                "lobes.ks_sample = \"all\"",
+                "\"strong_sidelobes\"",
+                "\"with_sidelobe\"",
+            ],
+        ),
+        (
+            INPUT.to_string(),
+            "[lobes]\nstrong_ratio = -3.0\n".into(),
+            &["lobes.strong_ratio = -3", "positive"],
+        ),
+        (
+            INPUT.to_string(),
+            "[lobes]\nratio = 3.0\n".into(),
+            &["ratio", "unknown field"],
+        ),
+        (
             INPUT.replace("[0.0, 0.0, 2.0]", "[0.0, 0.0, 200.0]"),
             String::new(),
             &["input.ear_canal_mm", "outside the CT volume", "millimetres"],
@@ -135,6 +163,64 @@ fn batch_config(dir: &Path, out: &str) -> PathBuf {
     let p = dir.join(format!("{out}.toml"));
     std::fs::write(&p, text).unwrap();
     p
+}
+
+/// The `ks` of a summary group against the rows it was computed from: the shapes
+/// `selection` takes (strong sidelobes, or any sidelobe, and a defined sidelobe overlap),
+/// both samples from them, and the statistic of `lobes::ks_2samp` on exactly those
+/// values, or no test with the reason below 2 shapes.
+fn check_ks(ks: &serde_json::Value, rows: &[(String, serde_json::Value)], selection: &str) {
+    let taken: Vec<&(String, serde_json::Value)> = rows
+        .iter()
+        .filter(|(_, r)| {
+            r["sidelobe_overlap"].is_number()
+                && (selection == "with_sidelobe" || r["strong_sidelobes"] == true)
+        })
+        .collect();
+    let n = taken.len();
+    assert_eq!(ks["sample"], selection, "{ks}");
+    assert_eq!(ks["candidates"], rows.len(), "{ks}");
+    assert_eq!(ks["shapes_in_sample"], n, "{ks}");
+    assert_eq!(
+        (ks["mainlobe_n"].as_u64(), ks["sidelobe_n"].as_u64()),
+        (Some(n as u64), Some(n as u64))
+    );
+    let names: Vec<serde_json::Value> = taken
+        .iter()
+        .map(|(name, r)| {
+            if name.is_empty() {
+                r["instant"].clone()
+            } else {
+                name.clone().into()
+            }
+        })
+        .collect();
+    assert_eq!(ks["shapes"], serde_json::Value::from(names), "{ks}");
+    if n >= 2 {
+        let v = |key: &str| -> Vec<f64> {
+            taken
+                .iter()
+                .map(|(_, r)| r[key].as_f64().unwrap())
+                .collect()
+        };
+        let want = lobes::ks_2samp(
+            &v("mainlobe_overlap"),
+            &v("sidelobe_overlap"),
+            lobes::KsMethod::Auto,
+        )
+        .unwrap();
+        assert_eq!(ks["statistic"].as_f64(), Some(want.statistic), "{ks}");
+        assert_eq!(ks["pvalue"].as_f64(), Some(want.pvalue), "{ks}");
+        assert!(ks["reason"].is_null());
+    } else {
+        assert!(ks["statistic"].is_null() && ks["pvalue"].is_null(), "{ks}");
+        let reason = ks["reason"].as_str().unwrap();
+        assert!(
+            reason.starts_with(&format!("{n} of {} shapes", rows.len()))
+                && reason.contains("the KS test needs at least 2"),
+            "{reason}"
+        );
+    }
 }
 
 fn batch(args: &[&str], config: &Path) -> serde_json::Value {
@@ -217,6 +303,71 @@ fn two_shards_and_collect_equal_one_unsharded_run() {
         assert!(dir
             .join(format!("whole/{bat}/c1/beampatterns/frame_00.sofa"))
             .is_file());
+    }
+    // The KS test takes the thesis's shapes (strong sidelobes) by default; with
+    // ks_sample = "with_sidelobe" every shape with a sidelobe. A changed [lobes] reruns
+    // no task, only the collection.
+    let rows = |summary: &serde_json::Value| -> Vec<(String, serde_json::Value)> {
+        let mut out = Vec::new();
+        for c in summary["cycles"].as_array().unwrap() {
+            for r in c["summary"]["instants"].as_array().unwrap() {
+                let name = format!(
+                    "{}/{}/{}",
+                    c["individual"].as_str().unwrap(),
+                    c["name"].as_str().unwrap(),
+                    r["instant"]
+                );
+                out.push((name, r.clone()));
+            }
+        }
+        out
+    };
+    for (lobes, selection) in [
+        ("", "strong_sidelobes"),
+        (
+            "[lobes]\nks_sample = \"with_sidelobe\"\ndirectivity = \"power\"\n",
+            "with_sidelobe",
+        ),
+    ] {
+        let cfg = dir.join("lobes.toml");
+        std::fs::write(&cfg, std::fs::read_to_string(&sharded).unwrap() + lobes).unwrap();
+        let rerun = batch(&["run"], &cfg);
+        assert_eq!(
+            (rerun["fits_run"].as_u64(), rerun["solves_run"].as_u64()),
+            (Some(0), Some(0))
+        );
+        let s = batch(&["collect"], &cfg);
+        assert_eq!(s["lobes"]["ks_sample"], selection);
+        assert_eq!(
+            s["lobes"]["directivity"],
+            if lobes.is_empty() {
+                "amplitude"
+            } else {
+                "power"
+            }
+        );
+        assert_eq!(s["lobes"]["strong_ratio"], 3.0);
+        let all = rows(&s);
+        check_ks(&s["pooled"]["ks"], &all, selection);
+        for bat in ["bat1", "bat2"] {
+            let mine: Vec<_> = all
+                .iter()
+                .filter(|(n, _)| n.starts_with(bat))
+                .cloned()
+                .collect();
+            check_ks(&s["individuals"][bat]["ks"], &mine, selection);
+        }
+        for c in s["cycles"].as_array().unwrap() {
+            let summary = &c["summary"];
+            assert_eq!(summary["settings"]["lobes"], s["lobes"]);
+            let mine: Vec<_> = summary["instants"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|r| (String::new(), r.clone()))
+                .collect();
+            check_ks(&summary["ks"], &mine, selection);
+        }
     }
 
     // The Slurm script: an array over the shards, valid bash.

@@ -58,7 +58,37 @@ fn tiny_demo_runs_end_to_end() {
         let o_ml = r["mainlobe_overlap"].as_f64().unwrap();
         assert!((0.0..=1.0).contains(&o_ml));
     }
-    assert!(summary["ks"]["statistic"].is_number() && summary["ks"]["pvalue"].is_number());
+    // The KS test takes the instants with strong sidelobes only (thesis 6.1), both
+    // samples from the same instants; below 2 of them there is no test, with the reason.
+    let ks = &summary["ks"];
+    let strong: Vec<serde_json::Value> = rows
+        .iter()
+        .filter(|r| r["strong_sidelobes"] == true && r["sidelobe_overlap"].is_number())
+        .map(|r| r["instant"].clone())
+        .collect();
+    assert_eq!(ks["sample"], "strong_sidelobes");
+    assert_eq!(
+        ks["shapes"],
+        serde_json::Value::from(strong.clone()),
+        "{ks}"
+    );
+    assert_eq!(ks["mainlobe_n"], strong.len());
+    assert_eq!(ks["sidelobe_n"], strong.len());
+    assert_eq!(ks["candidates"], 3);
+    if strong.len() >= 2 {
+        assert!(
+            ks["statistic"].is_number() && ks["pvalue"].is_number(),
+            "{ks}"
+        );
+    } else {
+        assert!(ks["statistic"].is_null() && ks["pvalue"].is_null(), "{ks}");
+        assert!(
+            ks["reason"].as_str().unwrap().contains("needs at least 2"),
+            "{ks}"
+        );
+    }
+    assert_eq!(summary["settings"]["lobes"]["directivity"], "amplitude");
+    assert_eq!(summary["settings"]["lobes"]["strong_ratio"], 3.0);
     for f in [
         "phantom/ct.h5",
         "phantom/truth.h5",

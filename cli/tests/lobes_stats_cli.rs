@@ -151,6 +151,101 @@ fn lobes_of_a_healpix_pattern() {
     assert!(j["sidelobe_mean_overlap"].is_null());
 }
 
+/// `--directivity power` integrates D = |p|² (thesis eq. 6.1 with the power): for the
+/// vMF lobes of [`pattern`] (amplitude l·exp(κ(u − 1)), power l²·exp(2κ(u − 1))) the
+/// parts above c × a lobe's peak integrate to 2π·l·(1 − c)/κ in amplitude and
+/// 2π·l²·(1 − c²)/(2κ) in power. T_ML: the mainlobe above t = −3 dB; T_SL: its ring
+/// from −3 to −15 dB plus the sidelobe above −15 dB of the global maximum (−9 dB of its
+/// own peak). `--strong-ratio` moves the strong-sidelobe verdict; bad values are named.
+#[test]
+fn lobes_directivity_power_and_strong_ratio() {
+    let d = tmp("lobes-power");
+    let f = d.join("bp.sofa");
+    write_sofa(&f, &pattern(2), &SofaMetadata::default()).unwrap();
+    let run = |extra: &[&str], out: &str| {
+        let o = d.join(out);
+        let mut args = vec![
+            "lobes",
+            f.to_str().unwrap(),
+            "--out",
+            o.to_str().unwrap(),
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        run_json(&args)
+    };
+    let amp = run(&[], "amp");
+    let pow = run(&["--directivity", "power"], "pow");
+    assert_eq!(amp["params"]["directivity"], "amplitude");
+    assert_eq!(pow["params"]["directivity"], "power");
+    let pi2 = 2.0 * std::f64::consts::PI;
+    let t3 = 10f64.powf(-3.0 / 20.0);
+    let t15 = 10f64.powf(-15.0 / 20.0);
+    let t9 = 10f64.powf(-9.0 / 20.0);
+    let kappa = |alpha_deg: f64| -t3.ln() / (1.0 - alpha_deg.to_radians().cos());
+    let (ka, kb, lb) = (kappa(15.0), kappa(10.0), 10f64.powf(-6.0 / 20.0));
+    let ml_amp = pi2 * (1.0 - t3) / ka;
+    let ml_pow = pi2 * (1.0 - t3 * t3) / (2.0 * ka);
+    let sl_amp = pi2 * (t3 - t15) / ka + pi2 * lb * (1.0 - t9) / kb;
+    let sl_pow =
+        pi2 * (t3 * t3 - t15 * t15) / (2.0 * ka) + pi2 * lb * lb * (1.0 - t9 * t9) / (2.0 * kb);
+    for (j, ml, sl) in [(&amp, ml_amp, sl_amp), (&pow, ml_pow, sl_pow)] {
+        let got_ml = j["mean_mainlobe_sensitivity_sr"].as_f64().unwrap();
+        let got_sl = j["mean_sidelobe_sensitivity_sr"].as_f64().unwrap();
+        assert!(
+            (got_ml / ml - 1.0).abs() < 0.03,
+            "{}: T_ML {got_ml} vs {ml}",
+            j["params"]["directivity"]
+        );
+        assert!(
+            (got_sl / sl - 1.0).abs() < 0.03,
+            "{}: T_SL {got_sl} vs {sl}",
+            j["params"]["directivity"]
+        );
+    }
+    // Same regions in both.
+    for (a, p) in amp["frequencies"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(pow["frequencies"].as_array().unwrap())
+    {
+        assert_eq!(a["mainlobe_solid_angle_sr"], p["mainlobe_solid_angle_sr"]);
+        assert_eq!(a["sidelobe_solid_angle_sr"], p["sidelobe_solid_angle_sr"]);
+    }
+    // T_SL / T_ML ≈ 2.3 in amplitude: strong at ratio 1.5, not at the thesis's 3.
+    assert_eq!(amp["strong_sidelobes"], false);
+    assert_eq!(amp["params"]["strong_ratio"], 3.0);
+    let loose = run(&["--strong-ratio", "1.5"], "loose");
+    assert_eq!(loose["strong_sidelobes"], true, "{}", sl_amp / ml_amp);
+    // In power the same 1.5 is not met (T_SL / T_ML ≈ 1.14).
+    let loose_pow = run(
+        &["--strong-ratio", "1.5", "--directivity", "power"],
+        "loose-pow",
+    );
+    assert_eq!(loose_pow["strong_sidelobes"], false, "{}", sl_pow / ml_pow);
+    for (args, want) in [
+        (vec!["--directivity", "intensity"], "--directivity"),
+        (vec!["--strong-ratio", "0"], "--strong-ratio 0"),
+        (vec!["--strong-ratio", "nan"], "--strong-ratio NaN"),
+    ] {
+        let o = pinna()
+            .args([
+                "lobes",
+                f.to_str().unwrap(),
+                "--out",
+                d.join("bad").to_str().unwrap(),
+            ])
+            .args(&args)
+            .output()
+            .unwrap();
+        assert!(!o.status.success());
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(e.contains(want), "{args:?}: {e}");
+        assert!(!d.join("bad").join("lobes.json").exists());
+    }
+}
+
 #[test]
 fn lobes_bad_input_fails_without_output() {
     let d = tmp("lobes-bad");

@@ -1,12 +1,16 @@
 //! `pinna batch plan|run|collect|slurm`: many cycles of many individuals, sharded.
 //!
 //! `batch_summary.json` (written by `collect`) holds, per individual and pooled over all
-//! shapes: the number of shapes, the mean mainlobe and sidelobe overlaps, the shapes
-//! with strong sidelobes (mean sidelobe sensitivity ≥ the lobes crate's ratio × the
-//! mainlobe's), and the two-sample KS test of mainlobe vs sidelobe mean overlaps over
-//! the shapes that have a sidelobe (thesis 6.3).
+//! shapes: the number of shapes, the mean mainlobe overlap (all shapes) and sidelobe
+//! overlap (shapes with a sidelobe), the shapes with strong sidelobes (mean sidelobe
+//! sensitivity ≥ `lobes.strong_ratio` × the mainlobe's, in `lobes.directivity`), and the
+//! two-sample KS test of mainlobe vs sidelobe mean overlaps over the shapes
+//! `lobes.ks_sample` selects: by default, as the thesis (6.1–6.2), only the shapes with
+//! strong sidelobes, both samples from the same shapes (`ks`: see
+//! `pipeline::collect`; null statistic with a `reason` below 2 shapes). `lobes` records
+//! the `[lobes]` settings used.
 
-use crate::pipeline::collect::{self, ks_json};
+use crate::pipeline::collect;
 use crate::pipeline::config::{self, Job};
 use crate::pipeline::engine::{self, Plan, Shard};
 use crate::pipeline::estimate;
@@ -105,6 +109,12 @@ fn load(common: &Common) -> Result<(Job, Plan)> {
     Ok((job, plan))
 }
 
+fn load_with_lobes(common: &Common) -> Result<(Job, config::LobeSettings, Plan)> {
+    let (job, lobes) = config::load_batch_with_lobes(&common.config)?;
+    let plan = engine::plan(&job)?;
+    Ok((job, lobes, plan))
+}
+
 pub fn run(args: Args) -> Result<()> {
     match args.command {
         Command::Plan(common) => plan(&common),
@@ -200,13 +210,19 @@ struct GroupStats {
     ks: serde_json::Value,
 }
 
-fn group_stats(rows: &[(String, &collect::InstantSummary)]) -> Result<GroupStats> {
+fn group_stats(
+    rows: &[(String, &collect::InstantSummary)],
+    settings: &config::LobeSettings,
+) -> Result<GroupStats> {
     let ml: Vec<f64> = rows.iter().map(|(_, r)| r.mainlobe_overlap).collect();
     let sl: Vec<f64> = rows
         .iter()
         .map(|(_, r)| r.sidelobe_overlap)
         .filter(|v| v.is_finite())
         .collect();
+    let shapes: Vec<lobes::sample::ShapeOverlaps> =
+        rows.iter().map(|(_, r)| r.overlaps()).collect();
+    let names: Vec<serde_json::Value> = rows.iter().map(|(n, _)| n.clone().into()).collect();
     let mean = collect::mean;
     Ok(GroupStats {
         shapes: rows.len(),
@@ -217,19 +233,25 @@ fn group_stats(rows: &[(String, &collect::InstantSummary)]) -> Result<GroupStats
             .filter(|(_, r)| r.strong_sidelobes)
             .map(|(n, _)| n.clone())
             .collect(),
-        ks: ks_json(collect::ks_of(&ml, &sl)?.as_ref()),
+        ks: collect::ks_report(&shapes, &names, settings)?.json(),
     })
 }
 
 fn collect_all(common: &Common, figures: bool) -> Result<()> {
-    let (job, plan) = load(common)?;
+    let (job, settings, plan) = load_with_lobes(common)?;
     let progress = Progress::new(common.quiet);
     let mut bar = progress.bar("collect", job.cycles.len());
     let mut results = Vec::new();
     for (ci, c) in job.cycles.iter().enumerate() {
         let title = format!("pinna batch: {} / {}", c.individual, c.name);
-        let r = collect::collect_cycle(&job, &plan, ci, figures.then_some(title.as_str()))
-            .with_context(|| format!("cycle {}/{}", c.individual, c.name))?;
+        let r = collect::collect_cycle(
+            &job,
+            &plan,
+            ci,
+            &settings,
+            figures.then_some(title.as_str()),
+        )
+        .with_context(|| format!("cycle {}/{}", c.individual, c.name))?;
         bar.finish_item(format!(
             "{}/{}: {} instants",
             c.individual,
@@ -254,11 +276,13 @@ fn collect_all(common: &Common, figures: bool) -> Result<()> {
     }
     let mut individuals = BTreeMap::new();
     for (ind, rows) in &by_individual {
-        individuals.insert(ind.clone(), group_stats(rows)?);
+        individuals.insert(ind.clone(), group_stats(rows, &settings)?);
     }
+    let pooled = group_stats(&pooled, &settings)?;
     let summary = serde_json::json!({
+        "lobes": settings,
         "individuals": individuals,
-        "pooled": group_stats(&pooled)?,
+        "pooled": pooled,
         "cycles": job.cycles.iter().zip(&results).map(|(c, r)| serde_json::json!({
             "individual": c.individual, "name": c.name, "summary": r.summary,
         })).collect::<Vec<_>>(),
@@ -269,17 +293,34 @@ fn collect_all(common: &Common, figures: bool) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         println!("batch → {}", path.display());
-        for (ind, s) in &individuals {
+        let groups = individuals
+            .iter()
+            .map(|(ind, s)| (ind.as_str(), s))
+            .chain([("pooled", &pooled)]);
+        for (ind, s) in groups {
             println!(
-                "  {ind}: {} shapes, mean overlap mainlobe {:.3}, sidelobe {:.3}, {} with strong sidelobes",
+                "  {ind}: {} shapes, mean overlap mainlobe {:.3}, sidelobe {:.3}, {} with strong sidelobes; {}",
                 s.shapes,
                 s.mean_mainlobe_overlap,
                 s.mean_sidelobe_overlap,
-                s.strong_sidelobe_shapes.len()
+                s.strong_sidelobe_shapes.len(),
+                ks_line(&s.ks)
             );
         }
     }
     Ok(())
+}
+
+/// The KS result of a `batch_summary.json` group in a few words.
+fn ks_line(ks: &serde_json::Value) -> String {
+    match (ks["statistic"].as_f64(), ks["pvalue"].as_f64()) {
+        (Some(d), Some(p)) => format!(
+            "KS on {} {}: D = {d:.3}, p = {p:.3e}",
+            ks["shapes_in_sample"],
+            ks["sample"].as_str().unwrap_or("")
+        ),
+        _ => format!("no KS test: {}", ks["reason"].as_str().unwrap_or("")),
+    }
 }
 
 /// What `pinna batch slurm` was asked for.

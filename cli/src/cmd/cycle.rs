@@ -76,6 +76,7 @@ fn preflight_checks(job: &Job, acoustics: bool) -> Result<()> {
 /// Runs a single-cycle job to the end and collects it (shared with `pinna demo`).
 pub fn run_job(
     job: &Job,
+    lobes: &config::LobeSettings,
     title: Option<&str>,
     wait: LockWait,
     progress: &Progress,
@@ -87,7 +88,7 @@ pub fn run_job(
         report.fits_run, report.fits_reused, report.solves_run, report.solves_reused
     ));
     progress.line("collecting: lobes, statistics, figures");
-    collect::collect_cycle(job, &plan, 0, title)
+    collect::collect_cycle(job, &plan, 0, lobes, title)
 }
 
 /// Prints the per-instant table of a collected cycle.
@@ -110,16 +111,17 @@ pub fn print_table(result: &collect::CycleResult) {
     for (f, why) in &result.skipped {
         println!("  frame {f} skipped: {why}");
     }
-    if let Some(k) = &result.ks {
+    if let Some(k) = &result.ks.result {
         println!(
             "  KS mainlobe vs sidelobe overlap: D = {:.3}, p = {:.3e}",
             k.statistic, k.pvalue
         );
     }
+    println!("  {}", result.ks.describe());
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let job = config::load_cycle(&args.config)?;
+    let (job, lobes) = config::load_cycle_with_lobes(&args.config)?;
     let progress = Progress::new(args.quiet);
     preflight(&job)?;
     if args.dry_run {
@@ -145,6 +147,7 @@ pub fn run(args: Args) -> Result<()> {
     let title = format!("pinna cycle: {}", args.config.display());
     let result = run_job(
         &job,
+        &lobes,
         (!args.no_figures).then_some(title.as_str()),
         args.wait_lock.get(),
         &progress,

@@ -124,6 +124,14 @@ nodes_per_wavelength = {ppw}
 margin_mm = 2.0
 direction_step_deg = {dir_step}
 
+[lobes]
+# D of the total sensitivity (thesis eq. 6.1): amplitude |p| or power |p|².
+directivity = "amplitude"
+# Strong sidelobes: mean T_SL ≥ strong_ratio × mean T_ML (thesis: three times).
+strong_ratio = 3.0
+# Shapes of the KS test: strong_sidelobes (the thesis) or with_sidelobe.
+ks_sample = "strong_sidelobes"
+
 [output]
 dir = "."
 "#,
@@ -189,7 +197,7 @@ pub fn run(args: Args) -> Result<()> {
         &config,
         cycle_toml(&params, &freqs, ppw, args.dir_step, voxel_mm).as_bytes(),
     )?;
-    let job = crate::pipeline::config::load_cycle(&config)?;
+    let (job, lobes) = crate::pipeline::config::load_cycle_with_lobes(&config)?;
     super::cycle::preflight(&job)?;
 
     progress.line(format!(
@@ -201,6 +209,7 @@ pub fn run(args: Args) -> Result<()> {
     progress.line("[3/3] then lobes, statistics, figures and the report");
     let result = super::cycle::run_job(
         &job,
+        &lobes,
         Some("pinna demo: synthetic phantom cycle"),
         args.wait_lock.get(),
         &progress,

@@ -13,6 +13,16 @@
 //! sidelobe and as dominant_sidelobe), both atomically. A single-frequency pattern needs
 //! `--no-overlaps` (overlaps compare adjacent frequencies). The dominant-sidelobe overlaps
 //! are null when two adjacent frequencies both have no sidelobe above the floor.
+//!
+//! `--directivity amplitude|power` chooses D of the total sensitivities T (thesis eq.
+//! 6.1: "T = ∫ D(θ, φ, f) dΩ" over the mainlobe ML and the sidelobes SL): the normalised
+//! amplitude |p| (default) or power |p|²; the regions are the same in both.
+//! `--strong-ratio R` (default 3, thesis: "an average total sensitivity across frequency
+//! three times greater than that of the mainlobe") sets `strong_sidelobes`: mean T_SL ≥
+//! R × mean T_ML, in the chosen directivity. That flag is what selects a beampattern for
+//! the thesis's KS test of mainlobe vs sidelobe overlaps (`pinna cycle`, `pinna batch`,
+//! `[lobes]`); the test itself needs many shapes: `pinna stats ks` on the
+//! `mainlobe_mean_overlap` / `sidelobe_mean_overlap` of the selected ones.
 
 use crate::output::write_bytes_atomic;
 use anyhow::{bail, Context, Result};
@@ -46,6 +56,12 @@ pub struct Args {
     /// Skip the adjacent-frequency overlaps (needed for a single frequency).
     #[arg(long)]
     no_overlaps: bool,
+    /// D of the total sensitivity (thesis eq. 6.1): amplitude (D = |p|) or power (D = |p|²).
+    #[arg(long, default_value_t = lobes::lobe::Directivity::Amplitude)]
+    directivity: lobes::lobe::Directivity,
+    /// Strong sidelobes: mean T_SL ≥ this × mean T_ML (thesis: 3), in the chosen directivity.
+    #[arg(long, default_value_t = 3.0)]
+    strong_ratio: f64,
 }
 
 #[derive(Serialize)]
@@ -93,8 +109,19 @@ pub fn run(args: Args) -> Result<()> {
         mainlobe_drop_db: args.mainlobe_db,
         sidelobe_floor_db: args.floor_db,
         sidelobe_drop_db: args.sidelobe_db,
-        ..LobeParams::default()
+        strong_ratio: args.strong_ratio,
+        directivity: args.directivity,
     };
+    for (flag, v) in [
+        ("--mainlobe-db", args.mainlobe_db),
+        ("--floor-db", args.floor_db),
+        ("--sidelobe-db", args.sidelobe_db),
+        ("--strong-ratio", args.strong_ratio),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            bail!("{flag} {v}: expected a finite positive number");
+        }
+    }
     let path = &args.beampattern;
     let ext = path
         .extension()
@@ -233,9 +260,11 @@ pub fn run(args: Args) -> Result<()> {
             );
         }
         println!(
-            "mean T_ML {:.4} sr, mean T_SL {:.4} sr, strong sidelobes: {}",
+            "mean T_ML {:.4} sr, mean T_SL {:.4} sr (D = {}), strong sidelobes (T_SL ≥ {} × T_ML): {}",
             summary.mean_mainlobe_sensitivity_sr,
             summary.mean_sidelobe_sensitivity_sr,
+            summary.params.directivity,
+            summary.params.strong_ratio,
             summary.strong_sidelobes
         );
         if let Some(m) = summary.mainlobe_mean_overlap {

@@ -3,7 +3,8 @@
 //! The summary's field names are a stable interface for scripts: `instants` = list of
 //! `{instant, theta, rms_landmarks_m, mainlobe_sensitivity, sidelobe_sensitivity,
 //! mainlobe_overlap, sidelobe_overlap}` (plus the optional `smoothness`), and
-//! `ks` = `{statistic, pvalue}`. The report embeds every figure (PNG as base64 data URI,
+//! `ks` = `{statistic, pvalue}` (NaN/null when no test was run), with the optional
+//! `ks_sample`, the sentence saying which shapes entered the test and how many. The report embeds every figure (PNG as base64 data URI,
 //! SVG inline), so it opens offline with no external resource and no JavaScript.
 
 use super::data::Ks;
@@ -36,6 +37,10 @@ pub struct Summary {
     pub instants: Vec<InstantRow>,
     /// Two-sample KS test of mainlobe vs sidelobe mean overlaps.
     pub ks: Ks,
+    /// Which shapes entered the KS test and how many, or why there was none (shown with
+    /// the test).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ks_sample: Option<String>,
     /// Further named statistics (e.g. mean overlaps, sample sizes), shown in the report.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub statistics: BTreeMap<String, f64>,
@@ -170,6 +175,13 @@ pub fn report_html(summary: &Summary, figures: &[FigureRef]) -> Result<String> {
         "<tr><th>KS p-value</th><td>{}</td></tr>",
         num(Some(summary.ks.pvalue), 4)
     );
+    if let Some(sample) = &summary.ks_sample {
+        let _ = writeln!(
+            h,
+            "<tr id=\"ks-sample\"><th>KS sample</th><td style=\"text-align: left\">{}</td></tr>",
+            escape(sample)
+        );
+    }
     for (k, v) in &summary.statistics {
         let _ = writeln!(
             h,

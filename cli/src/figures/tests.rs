@@ -413,6 +413,7 @@ pub(crate) fn sample_summary() -> Summary {
             statistic: 0.82,
             pvalue: 3.1e-12,
         },
+        ks_sample: Some("KS test on the 8 shapes with strong sidelobes <3×>".into()),
         statistics: [("mean mainlobe overlap".to_string(), 0.9)]
             .into_iter()
             .collect(),
@@ -446,6 +447,7 @@ fn figures_report_has_rows_figures_and_statistics() {
     assert!(html.contains("Figure 2. θ selection (SVG)"));
     assert!(html.contains("Demo &lt;cycle&gt; &amp; report"));
     assert!(html.contains("3.1000e-12"));
+    assert!(html.contains("KS test on the 8 shapes with strong sidelobes &lt;3×&gt;</td>"));
     assert!(html.contains(
         "<p class=\"note\" id=\"note-1\"><strong>warning: 4 nodes/λ is below the resolution validated &lt;here&gt;</strong></p>"
     ));
@@ -457,6 +459,7 @@ fn figures_report_has_rows_figures_and_statistics() {
     let back = read_summary(&d.join("summary.json")).unwrap();
     assert_eq!(back.instants.len(), summary.instants.len());
     assert_eq!(back.ks, summary.ks);
+    assert_eq!(back.ks_sample, summary.ks_sample);
     assert_eq!(back.instants[4].sidelobe_overlap, None);
     let text = std::fs::read_to_string(d.join("summary.json")).unwrap();
     for key in [

@@ -1,13 +1,21 @@
 //! From finished task records to results: one SOFA file per instant, lobes, sensitivities
-//! and adjacent-frequency overlaps (thesis 6.1), the KS test of mainlobe vs sidelobe mean
-//! overlaps (6.3), `summary.json`, and optionally every figure and `report.html`.
+//! and adjacent-frequency overlaps (thesis 6.1, with `[lobes]`: directivity and
+//! strong-sidelobe ratio), the KS test of mainlobe vs sidelobe mean overlaps (6.2) on the
+//! shapes `lobes.ks_sample` selects (default: the strong-sidelobe shapes, as the thesis;
+//! `lobes::sample`), `summary.json`, and optionally every figure and `report.html`.
+//!
+//! `summary.json`'s `ks` says what entered the test: `{statistic, pvalue, method,
+//! reason, sample, criterion, candidates, shapes_in_sample, mainlobe_n, sidelobe_n,
+//! shapes, undefined_sidelobe}`; with fewer than 2 selected shapes `statistic`,
+//! `pvalue` and `method` are null and `reason` says why. `settings.lobes` records the
+//! `[lobes]` settings used.
 //!
 //! `summary.json` holds only numbers that are functions of the inputs and settings (no
 //! timings, no paths of temporary folders), so a resumed or sharded run writes the same
 //! bytes as an uninterrupted one; timings go to `timings.json`.
 
 use super::acoustic::{direction_grid, SolveRecord};
-use super::config::{Cycle, Job};
+use super::config::{Cycle, Job, LobeSettings};
 use super::engine::{bp_id, bp_part_path, fit_id, shape_path, CycleKeys, Plan, TaskKind};
 use super::fitting::FitRecord;
 use super::store::{Digests, TaskStore};
@@ -53,37 +61,138 @@ pub struct InstantSummary {
 pub struct CycleResult {
     pub rows: Vec<InstantSummary>,
     pub skipped: Vec<(usize, String)>,
-    pub ks: Option<lobes::ks::KsResult>,
+    /// The KS test and what entered it.
+    pub ks: KsReport,
     /// The `summary.json` value.
     pub summary: serde_json::Value,
 }
 
-/// KS of mainlobe vs sidelobe overlaps (None without sidelobes).
-pub fn ks_of(ml: &[f64], sl: &[f64]) -> Result<Option<lobes::ks::KsResult>> {
-    if ml.is_empty() || sl.is_empty() {
-        return Ok(None);
+impl InstantSummary {
+    /// What the KS selection needs of this shape (`lobes::sample`).
+    pub fn overlaps(&self) -> lobes::sample::ShapeOverlaps {
+        lobes::sample::ShapeOverlaps {
+            mainlobe: self.mainlobe_overlap,
+            sidelobe: self
+                .sidelobe_overlap
+                .is_finite()
+                .then_some(self.sidelobe_overlap),
+            strong_sidelobes: self.strong_sidelobes,
+        }
     }
-    Ok(Some(lobes::ks::ks_2samp(
-        ml,
-        sl,
-        lobes::ks::KsMethod::Auto,
-    )?))
 }
 
-pub fn ks_json(ks: Option<&lobes::ks::KsResult>) -> serde_json::Value {
-    ks.map_or(
-        serde_json::Value::Null,
-        |k| serde_json::json!({"statistic": k.statistic, "pvalue": k.pvalue}),
-    )
+/// The KS test of mainlobe vs sidelobe mean overlaps on the shapes `[lobes].ks_sample`
+/// selects (thesis 6.1–6.2, `lobes::sample`), with what entered it.
+#[derive(Clone, Debug)]
+pub struct KsReport {
+    pub samples: lobes::sample::KsSamples,
+    /// The test, or `None` with fewer than `lobes::sample::KS_MIN_SHAPES` shapes.
+    pub result: Option<lobes::ks::KsResult>,
+    /// Why there is no test.
+    pub reason: Option<String>,
+    /// Which shapes may enter, in words, with the settings.
+    pub criterion: String,
+    /// Names of the shapes in both samples (instants, or `individual/cycle/instant`).
+    pub names: Vec<serde_json::Value>,
+    /// Names of the selected shapes left out for an undefined sidelobe overlap.
+    pub undefined: Vec<serde_json::Value>,
 }
 
-/// Collects cycle `ci` of `job`: writes `beampatterns/frame_NN.sofa`,
-/// `theta_selection.json`, `summary.json`, `timings.json`, and with `figures` the
-/// figures and `report.html`.
+/// Which shapes `settings` lets into the KS test, in words.
+pub fn ks_criterion(settings: &LobeSettings) -> String {
+    match settings.ks_sample {
+        lobes::sample::KsSelection::StrongSidelobes => format!(
+            "shapes with strong sidelobes (mean T_SL ≥ {} × mean T_ML, D = {})",
+            settings.params.strong_ratio, settings.params.directivity
+        ),
+        lobes::sample::KsSelection::WithSidelobe => "shapes with a sidelobe".into(),
+    }
+}
+
+/// Selects the KS shapes of `shapes` (named by `names`) and runs the test.
+pub fn ks_report(
+    shapes: &[lobes::sample::ShapeOverlaps],
+    names: &[serde_json::Value],
+    settings: &LobeSettings,
+) -> Result<KsReport> {
+    let samples = lobes::sample::select(shapes, settings.ks_sample);
+    let (result, reason) = match samples.test()? {
+        lobes::sample::KsOutcome::Tested(k) => (Some(k), None),
+        lobes::sample::KsOutcome::NotTested { reason } => (None, Some(reason)),
+    };
+    Ok(KsReport {
+        names: samples.shapes.iter().map(|&i| names[i].clone()).collect(),
+        undefined: samples
+            .undefined_sidelobe
+            .iter()
+            .map(|&i| names[i].clone())
+            .collect(),
+        samples,
+        result,
+        reason,
+        criterion: ks_criterion(settings),
+    })
+}
+
+impl KsReport {
+    /// The `ks` value of `summary.json` / `batch_summary.json` (module doc).
+    pub fn json(&self) -> serde_json::Value {
+        let n = self.samples.shapes.len();
+        serde_json::json!({
+            "statistic": self.result.map(|k| k.statistic),
+            "pvalue": self.result.map(|k| k.pvalue),
+            "method": self.result.map(|k| k.method.name()),
+            "reason": self.reason,
+            "sample": self.samples.selection.name(),
+            "criterion": self.criterion,
+            "candidates": self.samples.candidates,
+            "shapes_in_sample": n,
+            "mainlobe_n": self.samples.mainlobe.len(),
+            "sidelobe_n": self.samples.sidelobe.len(),
+            "shapes": self.names,
+            "undefined_sidelobe": self.undefined,
+        })
+    }
+
+    /// One sentence: which shapes entered the test and how many, or why there is none.
+    pub fn describe(&self) -> String {
+        let names: Vec<String> = self
+            .names
+            .iter()
+            .map(|v| v.as_str().map_or_else(|| v.to_string(), str::to_string))
+            .collect();
+        let left_out = if self.undefined.is_empty() {
+            String::new()
+        } else {
+            format!(
+                "; {} more left out, their sidelobe overlap undefined",
+                self.undefined.len()
+            )
+        };
+        match &self.reason {
+            None => format!(
+                "KS test on the {n} {c} of {t} shapes ({list}): {n} mainlobe and {n} sidelobe mean overlaps{left_out}.",
+                n = self.samples.shapes.len(),
+                c = self.criterion,
+                t = self.samples.candidates,
+                list = names.join(", "),
+            ),
+            Some(r) => format!(
+                "No KS test: {r} (KS sample: {}){left_out}.",
+                self.criterion
+            ),
+        }
+    }
+}
+
+/// Collects cycle `ci` of `job` with the `[lobes]` settings `settings`: writes
+/// `beampatterns/frame_NN.sofa`, `theta_selection.json`, `summary.json`, `timings.json`,
+/// and with `figures` the figures and `report.html`.
 pub fn collect_cycle(
     job: &Job,
     plan: &Plan,
     ci: usize,
+    settings: &LobeSettings,
     figures: Option<&str>,
 ) -> Result<CycleResult> {
     let cycle = &job.cycles[ci];
@@ -151,12 +260,7 @@ pub fn collect_cycle(
             &acoustics::sofa::SofaMetadata::default(),
         )?;
         let gains: Vec<f64> = bp.values.iter().map(|v| v.norm()).collect();
-        let analysis = lobes::lobe::analyse(
-            &grid,
-            &gains,
-            freqs.len(),
-            &lobes::lobe::LobeParams::default(),
-        )?;
+        let analysis = lobes::lobe::analyse(&grid, &gains, freqs.len(), &settings.params)?;
         fitted.push((record, gains, analysis));
     }
 
@@ -196,7 +300,10 @@ pub fn collect_cycle(
             best_truth_rms_m: f.best_truth_rms_m,
         });
     }
-    let ks = ks_of(&ml_all, &sl_all)?;
+    let shapes: Vec<lobes::sample::ShapeOverlaps> =
+        rows.iter().map(InstantSummary::overlaps).collect();
+    let names: Vec<serde_json::Value> = rows.iter().map(|r| r.instant.into()).collect();
+    let ks = ks_report(&shapes, &names, settings)?;
     let curves: Vec<serde_json::Value> = fitted
         .iter()
         .map(
@@ -206,10 +313,10 @@ pub fn collect_cycle(
     write_json(&cycle.out.join("theta_selection.json"), &curves)?;
     let summary = serde_json::json!({
         "instants": rows,
-        "ks": ks_json(ks.as_ref()),
+        "ks": ks.json(),
         "skipped_frames": skipped.iter().map(|(f, why)| serde_json::json!({"frame": f, "reason": why})).collect::<Vec<_>>(),
         "frequencies_hz": freqs,
-        "settings": {"fit": job.fit, "acoustics": job.acoustics},
+        "settings": {"fit": job.fit, "acoustics": job.acoustics, "lobes": settings},
         "acoustic_resolution": super::acoustic::resolution_check(
             job.acoustics.nodes_per_wavelength(),
             &job.acoustics.boundary,
@@ -241,21 +348,10 @@ pub fn collect_cycle(
             &grid,
             freqs,
             &rows,
-            &ml_all,
-            &sl_all,
-            ks.as_ref(),
+            &ks,
             job.fit.theta,
         )?;
-        write_report(
-            cycle,
-            job,
-            &rows,
-            ks.as_ref(),
-            &ml_all,
-            &sl_all,
-            &figs,
-            title,
-        )?;
+        write_report(cycle, job, &rows, &ks, &ml_all, &sl_all, &figs, title)?;
     }
     Ok(CycleResult {
         rows,
@@ -279,7 +375,7 @@ fn write_report(
     cycle: &Cycle,
     job: &Job,
     rows: &[InstantSummary],
-    ks: Option<&lobes::ks::KsResult>,
+    ks: &KsReport,
     ml: &[f64],
     sl: &[f64],
     figs: &[FigureRef],
@@ -299,8 +395,15 @@ fn write_report(
         })
         .collect();
     let mut statistics = std::collections::BTreeMap::new();
-    statistics.insert("mean mainlobe overlap".to_string(), mean(ml));
-    statistics.insert("mean sidelobe overlap".to_string(), mean(sl));
+    statistics.insert("mean mainlobe overlap (all shapes)".to_string(), mean(ml));
+    statistics.insert(
+        "mean sidelobe overlap (shapes with a sidelobe)".to_string(),
+        mean(sl),
+    );
+    statistics.insert(
+        "KS sample size (shapes per sample)".to_string(),
+        ks.samples.shapes.len() as f64,
+    );
     let truth: Vec<f64> = rows.iter().filter_map(|r| r.truth_rms_m).collect();
     if !truth.is_empty() {
         statistics.insert(
@@ -329,7 +432,7 @@ fn write_report(
     let report = Summary {
         notes,
         instants: report_rows,
-        ks: ks.map_or(
+        ks: ks.result.map_or(
             Ks {
                 statistic: f64::NAN,
                 pvalue: f64::NAN,
@@ -339,6 +442,7 @@ fn write_report(
                 pvalue: k.pvalue,
             },
         ),
+        ks_sample: Some(ks.describe()),
         statistics,
         title: Some(title.to_string()),
     };
@@ -370,9 +474,7 @@ fn render_figures(
     azel: &AzElGrid,
     freqs: &[f64],
     rows: &[InstantSummary],
-    ml: &[f64],
-    sl: &[f64],
-    ks: Option<&lobes::ks::KsResult>,
+    ks: &KsReport,
     rule: super::config::ThetaRule,
 ) -> Result<Vec<FigureRef>> {
     let mut figs = Vec::new();
@@ -527,21 +629,26 @@ fn render_figures(
     )?;
     figs.push(FigureRef { path: f.png, caption: "Total sensitivity of the mainlobe and the sidelobes over the cycle, mean over frequency (thesis Fig. 6.6).".into() });
     // Overlap histograms with the KS result (Fig. 6.7).
-    if let Some(k) = ks {
+    // Only the shapes that entered the KS test, and the caption says which.
+    if let Some(k) = ks.result {
+        let n = ks.samples.shapes.len();
         let f = crate::figures::charts::overlap_histograms(
             &OverlapData {
-                mainlobe: ml.to_vec(),
-                sidelobe: sl.to_vec(),
+                mainlobe: ks.samples.mainlobe.clone(),
+                sidelobe: ks.samples.sidelobe.clone(),
                 ks: Ks {
                     statistic: k.statistic,
                     pvalue: k.pvalue,
                 },
                 bins: None,
-                title: Some("Mean beam overlap: mainlobe vs dominant sidelobe".into()),
+                title: Some(format!(
+                    "Mean beam overlap of {n} {}: mainlobe vs dominant sidelobe",
+                    ks.samples.selection.describe()
+                )),
             },
             &dir.join("overlaps"),
         )?;
-        figs.push(FigureRef { path: f.png, caption: "Histograms of the mean adjacent-frequency overlap of the mainlobe and of the dominant sidelobe, with the two-sample KS test (thesis Fig. 6.7).".into() });
+        figs.push(FigureRef { path: f.png, caption: format!("Histograms of the mean adjacent-frequency overlap of the mainlobe and of the dominant sidelobe, with the two-sample KS test (thesis Fig. 6.7). {}", ks.describe()) });
     }
     // Fitted shapes over the cycle (Fig. 4.4): the boundary of the hex mesh.
     let quads = deform::surface::boundary_triangles(&model.mesh, |_| true);

@@ -25,6 +25,11 @@
 //! frequencies_khz = [60, 65, 70, 75, 80]
 //! nodes_per_wavelength = 4   # of each frequency (own grid per frequency); or grid_mm
 //!
+//! [lobes]                    # optional; these are the defaults
+//! directivity = "amplitude"  # amplitude | power: D of the total sensitivity (eq. 6.1)
+//! strong_ratio = 3.0         # strong sidelobes: mean T_SL ≥ strong_ratio × mean T_ML
+//! ks_sample = "strong_sidelobes" # strong_sidelobes (thesis) | with_sidelobe: KS shapes
+//!
 //! [output]
 //! dir = "cycle-out"
 //! ```
@@ -354,6 +359,45 @@ impl Default for AcousticsSection {
     }
 }
 
+/// `[lobes]`: the lobe statistics of thesis 6.1 (`lobes::lobe`, `lobes::sample`), as
+/// written; [`check_lobes`] turns it into [`LobeSettings`].
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct LobesSection {
+    /// D of the total sensitivity (thesis eq. 6.1): `"amplitude"` (D = |p|, default) or
+    /// `"power"` (D = |p|²); the thesis does not say which (`lobes::lobe::Directivity`).
+    pub directivity: String,
+    /// Strong sidelobes (thesis 6.1, "an average total sensitivity across frequency
+    /// three times greater than that of the mainlobe"): mean T_SL ≥ this × mean T_ML, in
+    /// the chosen directivity (default 3).
+    pub strong_ratio: f64,
+    /// Shapes of the KS test of mainlobe vs sidelobe mean overlaps: `"strong_sidelobes"`
+    /// (the thesis, default) or `"with_sidelobe"` (every shape with a sidelobe); both
+    /// samples always come from the same shapes (`lobes::sample`).
+    pub ks_sample: String,
+}
+
+impl Default for LobesSection {
+    fn default() -> Self {
+        let p = lobes::lobe::LobeParams::default();
+        Self {
+            directivity: p.directivity.name().into(),
+            strong_ratio: p.strong_ratio,
+            ks_sample: lobes::sample::KsSelection::default().name().into(),
+        }
+    }
+}
+
+/// `[lobes]` after validation.
+#[derive(Clone, Copy, Debug, Default, Serialize, PartialEq)]
+pub struct LobeSettings {
+    /// Lobe thresholds (the crate's defaults), directivity and strong-sidelobe ratio.
+    #[serde(flatten)]
+    pub params: lobes::lobe::LobeParams,
+    /// Which shapes enter the KS test.
+    pub ks_sample: lobes::sample::KsSelection,
+}
+
 /// `[output]`.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -371,6 +415,8 @@ pub struct CycleFile {
     pub fit: FitSection,
     #[serde(default)]
     pub acoustics: AcousticsSection,
+    #[serde(default)]
+    pub lobes: LobesSection,
     pub output: OutputSection,
 }
 
@@ -393,6 +439,8 @@ pub struct BatchFile {
     pub fit: FitSection,
     #[serde(default)]
     pub acoustics: AcousticsSection,
+    #[serde(default)]
+    pub lobes: LobesSection,
     pub output: OutputSection,
     pub cycle: Vec<BatchCycle>,
 }
@@ -468,9 +516,11 @@ fn read_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
     toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
 
-/// Reads and validates a `cycle.toml`.
-pub fn load_cycle(path: &Path) -> Result<Job> {
+/// Reads and validates a `cycle.toml` and its `[lobes]` (which only the collection
+/// reads: the tasks' keys do not hold it).
+pub fn load_cycle_with_lobes(path: &Path) -> Result<(Job, LobeSettings)> {
     let file: CycleFile = read_toml(path)?;
+    let lobes = check_lobes(&file.lobes, path)?;
     let base = base_dir(path);
     let out = base.join(&file.output.dir);
     let cycle = resolve_input(
@@ -482,17 +532,25 @@ pub fn load_cycle(path: &Path) -> Result<Job> {
         String::new(),
         out.clone(),
     )?;
-    Ok(Job {
+    let job = Job {
         fit: check_fit(&file.fit, path)?,
         acoustics: check_acoustics(&file.acoustics, path)?,
         cycles: vec![cycle],
         out,
-    })
+    };
+    Ok((job, lobes))
 }
 
-/// Reads and validates a `batch.toml`; each cycle's results go to `DIR/<individual>/<name>`.
+/// Reads and validates a `batch.toml` (without its `[lobes]`: [`load_batch_with_lobes`]);
+/// each cycle's results go to `DIR/<individual>/<name>`.
 pub fn load_batch(path: &Path) -> Result<Job> {
+    Ok(load_batch_with_lobes(path)?.0)
+}
+
+/// Reads and validates a `batch.toml` and its `[lobes]`.
+pub fn load_batch_with_lobes(path: &Path) -> Result<(Job, LobeSettings)> {
     let file: BatchFile = read_toml(path)?;
+    let lobes = check_lobes(&file.lobes, path)?;
     let base = base_dir(path);
     let out = base.join(&file.output.dir);
     if file.cycle.is_empty() {
@@ -532,12 +590,13 @@ pub fn load_batch(path: &Path) -> Result<Job> {
             out.join(&c.individual).join(&c.name),
         )?);
     }
-    Ok(Job {
+    let job = Job {
         fit: check_fit(&file.fit, path)?,
         acoustics: check_acoustics(&file.acoustics, path)?,
         cycles,
         out,
-    })
+    };
+    Ok((job, lobes))
 }
 
 /// The folder of a config file (its paths are relative to it): `.` for a bare name.
@@ -662,6 +721,37 @@ pub fn check_fit(fit: &FitSection, config: &Path) -> Result<FitSection> {
         );
     }
     Ok(fit.clone())
+}
+
+/// Checks `[lobes]`: every error names the key, the value and the choices.
+pub fn check_lobes(l: &LobesSection, config: &Path) -> Result<LobeSettings> {
+    let c = config.display();
+    let directivity = l.directivity.parse::<lobes::lobe::Directivity>().map_err(|_| {
+        anyhow::anyhow!(
+            "{c}: lobes.directivity = {:?}: expected \"amplitude\" (D = |p|, the default) or \"power\" (D = |p|²), the directivity D of the total sensitivity (thesis eq. 6.1)",
+            l.directivity
+        )
+    })?;
+    let ks_sample = l.ks_sample.parse::<lobes::sample::KsSelection>().map_err(|_| {
+        anyhow::anyhow!(
+            "{c}: lobes.ks_sample = {:?}: expected \"strong_sidelobes\" (the thesis: only shapes with strong sidelobes, the default) or \"with_sidelobe\" (every shape with a sidelobe)",
+            l.ks_sample
+        )
+    })?;
+    if !(l.strong_ratio.is_finite() && l.strong_ratio > 0.0) {
+        bail!(
+            "{c}: lobes.strong_ratio = {}: expected a finite positive ratio of mean sidelobe to mean mainlobe total sensitivity (thesis: 3)",
+            l.strong_ratio
+        );
+    }
+    Ok(LobeSettings {
+        params: lobes::lobe::LobeParams {
+            directivity,
+            strong_ratio: l.strong_ratio,
+            ..lobes::lobe::LobeParams::default()
+        },
+        ks_sample,
+    })
 }
 
 /// Checks `[acoustics]` and turns it into SI units.
@@ -816,6 +906,58 @@ mod tests {
         assert!(e.to_string().contains("frequency_khz"), "{e}");
         let e = toml::from_str::<AcousticsSection>("frequencies_khz = \"60 kHz\"").unwrap_err();
         assert!(e.to_string().contains("frequencies_khz"), "{e}");
+    }
+
+    fn lobes_section(text: &str) -> Result<LobeSettings> {
+        let l: LobesSection = toml::from_str(text)?;
+        check_lobes(&l, Path::new("c.toml"))
+    }
+
+    #[test]
+    fn lobes_section_defaults_and_choices() {
+        let d = lobes_section("").unwrap();
+        assert_eq!(d, LobeSettings::default());
+        assert_eq!(d.params.directivity, lobes::lobe::Directivity::Amplitude);
+        assert_eq!(d.params.strong_ratio, 3.0);
+        assert_eq!(d.ks_sample, lobes::sample::KsSelection::StrongSidelobes);
+        let p = lobes_section(
+            "directivity = \"power\"\nstrong_ratio = 2.5\nks_sample = \"with_sidelobe\"",
+        )
+        .unwrap();
+        assert_eq!(p.params.directivity, lobes::lobe::Directivity::Power);
+        assert_eq!(p.params.strong_ratio, 2.5);
+        assert_eq!(p.ks_sample, lobes::sample::KsSelection::WithSidelobe);
+        // the other thresholds stay the crate's
+        assert_eq!(p.params.sidelobe_floor_db, 15.0);
+    }
+
+    #[test]
+    fn bad_lobes_keys_are_named_with_value_and_choices() {
+        let e = format!(
+            "{:#}",
+            lobes_section("directivity = \"intensity\"").unwrap_err()
+        );
+        assert!(
+            e.contains("lobes.directivity = \"intensity\"") && e.contains("\"power\""),
+            "{e}"
+        );
+        let e = format!("{:#}", lobes_section("ks_sample = \"all\"").unwrap_err());
+        assert!(
+            e.contains("lobes.ks_sample = \"all\"") && e.contains("\"with_sidelobe\""),
+            "{e}"
+        );
+        for bad in ["0", "-3", "nan", "inf"] {
+            let e = format!(
+                "{:#}",
+                lobes_section(&format!("strong_ratio = {bad}")).unwrap_err()
+            );
+            assert!(
+                e.contains("lobes.strong_ratio") && e.contains("positive"),
+                "{bad}: {e}"
+            );
+        }
+        let e = toml::from_str::<LobesSection>("strong = 3.0").unwrap_err();
+        assert!(e.to_string().contains("strong"), "{e}");
     }
 
     #[test]
