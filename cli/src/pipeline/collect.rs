@@ -161,6 +161,11 @@ impl KsReport {
             .iter()
             .map(|v| v.as_str().map_or_else(|| v.to_string(), str::to_string))
             .collect();
+        // a cycle names its shapes by instant number, a batch by individual/cycle/instant
+        let list = match self.names.first() {
+            Some(v) if v.is_number() => format!("instants {}", names.join(", ")),
+            _ => names.join(", "),
+        };
         let left_out = if self.undefined.is_empty() {
             String::new()
         } else {
@@ -175,7 +180,6 @@ impl KsReport {
                 n = self.samples.shapes.len(),
                 c = self.criterion,
                 t = self.samples.candidates,
-                list = names.join(", "),
             ),
             Some(r) => format!(
                 "No KS test: {r} (KS sample: {}){left_out}.",
@@ -673,4 +677,75 @@ fn render_figures(
         caption: "The fitted ear shape at every instant of the cycle (thesis Fig. 4.4).".into(),
     });
     Ok(figs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lobes::sample::{KsSelection, ShapeOverlaps};
+
+    fn shapes() -> Vec<ShapeOverlaps> {
+        let s = |mainlobe, sidelobe, strong_sidelobes| ShapeOverlaps {
+            mainlobe,
+            sidelobe,
+            strong_sidelobes,
+        };
+        vec![
+            s(0.9, Some(0.2), true),
+            s(0.7, None, false),
+            s(0.8, Some(0.3), true),
+            s(0.6, Some(0.5), false),
+            s(0.85, None, true),
+        ]
+    }
+
+    #[test]
+    fn ks_report_names_the_tested_shapes_and_counts() {
+        let names: Vec<serde_json::Value> = (0..5).map(|i| (10 + i).into()).collect();
+        let r = ks_report(&shapes(), &names, &LobeSettings::default()).unwrap();
+        let j = r.json();
+        assert_eq!(j["shapes"], serde_json::json!([10, 12]));
+        assert_eq!(j["undefined_sidelobe"], serde_json::json!([14]));
+        assert_eq!(
+            (j["mainlobe_n"].as_u64(), j["sidelobe_n"].as_u64()),
+            (Some(2), Some(2))
+        );
+        assert_eq!(j["candidates"], 5);
+        assert_eq!(j["sample"], "strong_sidelobes");
+        // both mainlobe overlaps above both sidelobe ones: D = 1, exact p = 2 / C(4, 2)
+        assert_eq!(j["statistic"], 1.0);
+        assert!(
+            (j["pvalue"].as_f64().unwrap() - 1.0 / 3.0).abs() < 1e-12,
+            "{j}"
+        );
+        assert!(j["reason"].is_null());
+        let d = r.describe();
+        assert!(
+            d.contains("on the 2 shapes with strong sidelobes (mean T_SL ≥ 3 × mean T_ML, D = amplitude) of 5 shapes (instants 10, 12)")
+                && d.contains("1 more left out"),
+            "{d}"
+        );
+        // every shape with a sidelobe, named as a batch names them
+        let names: Vec<serde_json::Value> = (0..5).map(|i| format!("bat1/c1/{i}").into()).collect();
+        let settings = LobeSettings {
+            ks_sample: KsSelection::WithSidelobe,
+            ..LobeSettings::default()
+        };
+        let r = ks_report(&shapes(), &names, &settings).unwrap();
+        assert_eq!(
+            r.json()["shapes"],
+            serde_json::json!(["bat1/c1/0", "bat1/c1/2", "bat1/c1/3"])
+        );
+        assert!(r.describe().contains("(bat1/c1/0, bat1/c1/2, bat1/c1/3)"));
+        // one strong shape: no test, null statistic and the reason
+        let one = &shapes()[..2];
+        let r = ks_report(one, &names[..2], &LobeSettings::default()).unwrap();
+        let j = r.json();
+        assert!(j["statistic"].is_null() && j["pvalue"].is_null() && j["method"].is_null());
+        assert_eq!(
+            j["reason"],
+            "1 of 2 shapes has strong sidelobes and a defined sidelobe overlap; the KS test needs at least 2"
+        );
+        assert!(r.describe().starts_with("No KS test: 1 of 2 shapes"));
+    }
 }
