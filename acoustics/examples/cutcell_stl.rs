@@ -5,7 +5,8 @@
 //! (`voxelize::fill_triangles_parity`) instead, for the prototype comparison.
 //! With GEOMETRY_ONLY=1 it stops after the cut (printing the solid volume).
 //! PML_R and PML_WAVELENGTHS set the layer's nominal reflection and least thickness.
-//! TOL sets the Krylov relative-residual tolerance (default: the solver's).
+//! TOL sets the Krylov relative-residual tolerance (default: the solver's); MG_PRE,
+//! MG_POST, MG_OMEGA, IDR_S and BETA (the preconditioner's shift) the other solver knobs.
 //! With SHIFT=a,b,c the lattice is moved by (a, b, c)·h (a shift-invariance check).
 //! With OUT=file.json, writes the far field on the 5° cell-centre az/el grid
 //! (`lobes::AzElGrid::with_step_degrees(5)`) as `{directions_deg, re, im, ...}`, the
@@ -89,8 +90,24 @@ fn main() {
         return;
     }
     let mut solver = SolverParams::default();
-    if let Ok(v) = std::env::var("TOL") {
-        solver.krylov.tol = v.parse().unwrap();
+    let knob = |name: &str| std::env::var(name).ok().map(|v| v.parse::<f64>().unwrap());
+    if let Some(v) = knob("TOL") {
+        solver.krylov.tol = v;
+    }
+    if let Some(v) = knob("MG_PRE") {
+        solver.mg.pre = v as usize;
+    }
+    if let Some(v) = knob("MG_POST") {
+        solver.mg.post = v as usize;
+    }
+    if let Some(v) = knob("MG_OMEGA") {
+        solver.mg.omega = v;
+    }
+    if let Some(v) = knob("IDR_S") {
+        solver.krylov.method = acoustics::krylov::Method::Idrs(v as usize);
+    }
+    if let Some(v) = knob("BETA") {
+        solver.shift = v;
     }
     let sol = cutcell::solve(
         &grid,
