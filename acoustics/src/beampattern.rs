@@ -198,6 +198,19 @@ impl Scene {
         params: &SolverParams,
         progress: SweepProgress,
     ) -> Result<(Beampattern, Vec<SolveInfo>)> {
+        self.beampattern_keeping(frequencies_hz, directions_rad, params, progress, None)
+    }
+
+    /// As [`Scene::beampattern`]; with `keep`, each frequency's [`FarField`] is pushed
+    /// onto it (for a solution file, [`crate::solution`]).
+    pub fn beampattern_keeping(
+        &self,
+        frequencies_hz: &[f64],
+        directions_rad: &[[f64; 2]],
+        params: &SolverParams,
+        progress: SweepProgress,
+        mut keep: Option<&mut Vec<FarField>>,
+    ) -> Result<(Beampattern, Vec<SolveInfo>)> {
         freq_range(frequencies_hz)?;
         let dirs: Vec<[f64; 3]> = directions_rad
             .iter()
@@ -228,6 +241,9 @@ impl Scene {
             let mut info = sol.info;
             info.farfield_seconds = t_ff.elapsed().as_secs_f64();
             infos.push(info);
+            if let Some(keep) = keep.as_deref_mut() {
+                keep.push(ff);
+            }
         }
         Ok((
             Beampattern {
@@ -349,6 +365,31 @@ pub fn sweep_hex_mesh(
     on_grid: &mut dyn FnMut(&GridReport),
     progress: SweepProgress,
 ) -> Result<(Beampattern, Vec<SolveInfo>, Vec<GridReport>)> {
+    sweep_hex_mesh_keeping(
+        shape,
+        frequencies_hz,
+        grids,
+        directions_rad,
+        params,
+        on_grid,
+        progress,
+        None,
+    )
+}
+
+/// As [`sweep_hex_mesh`]; with `keep`, each frequency's [`FarField`] is pushed onto it
+/// (for a solution file, [`crate::solution`]).
+#[allow(clippy::too_many_arguments)]
+pub fn sweep_hex_mesh_keeping(
+    shape: HexShape<'_>,
+    frequencies_hz: &[f64],
+    grids: SweepGrids,
+    directions_rad: &[[f64; 2]],
+    params: &SolverParams,
+    on_grid: &mut dyn FnMut(&GridReport),
+    progress: SweepProgress,
+    mut keep: Option<&mut Vec<FarField>>,
+) -> Result<(Beampattern, Vec<SolveInfo>, Vec<GridReport>)> {
     freq_range(frequencies_hz)?;
     shape.excitation.validate(shape.source_m)?;
     let source_m = shape.source_m;
@@ -382,9 +423,13 @@ pub fn sweep_hex_mesh(
             extra_unknowns: scene.cut.as_ref().map_or(0, |g| g.extra()),
         };
         on_grid(&report);
-        let (bp, mut info) = scene.beampattern(&[f], directions_rad, params, &mut |_, it, r| {
-            progress(fi, it, r)
-        })?;
+        let (bp, mut info) = scene.beampattern_keeping(
+            &[f],
+            directions_rad,
+            params,
+            &mut |_, it, r| progress(fi, it, r),
+            keep.as_deref_mut(),
+        )?;
         values.extend(bp.values);
         infos.append(&mut info);
         reports.push(report);

@@ -22,6 +22,7 @@ pub mod helmholtz;
 pub mod krylov;
 pub mod multigrid;
 pub mod sofa;
+pub mod solution;
 pub mod source;
 pub mod stencil;
 pub mod stencil_classes;

@@ -122,7 +122,7 @@ extern "C" {
     ) -> sys::h5::herr_t;
 }
 
-fn h5err(path: &Path, action: &str, e: impl std::fmt::Display) -> SofaError {
+pub(crate) fn h5err(path: &Path, action: &str, e: impl std::fmt::Display) -> SofaError {
     SofaError::Hdf5 {
         path: path.to_path_buf(),
         action: action.to_string(),
@@ -131,7 +131,12 @@ fn h5err(path: &Path, action: &str, e: impl std::fmt::Display) -> SofaError {
 }
 
 /// Writes a fixed-length (NC_CHAR-like) string attribute on an object.
-fn write_str_attr(path: &Path, loc: sys::h5i::hid_t, name: &str, value: &str) -> Result<()> {
+pub(crate) fn write_str_attr(
+    path: &Path,
+    loc: sys::h5i::hid_t,
+    name: &str,
+    value: &str,
+) -> Result<()> {
     let value = if value.is_empty() { "unknown" } else { value };
     let cname = CString::new(name).map_err(|e| h5err(path, "naming an attribute", e))?;
     let cval =
@@ -199,7 +204,7 @@ fn attach(path: &Path, var: &hdf5::Dataset, scales: &[&hdf5::Dataset]) -> Result
     Ok(())
 }
 
-fn check(bp: &Beampattern) -> Result<()> {
+pub(crate) fn check(bp: &Beampattern) -> Result<()> {
     let (nf, nd) = (bp.frequencies_hz.len(), bp.directions_rad.len());
     if nf == 0 || nd == 0 {
         return Err(SofaError::Invalid(format!(
@@ -248,9 +253,9 @@ pub(crate) fn atomically(target: &Path, write: impl FnOnce(&Path) -> Result<()>)
     }
 }
 
-fn dataset(
+pub(crate) fn dataset(
     path: &Path,
-    f: &hdf5::File,
+    f: &hdf5::Group,
     name: &str,
     shape: &[usize],
     data: &[f64],
@@ -393,7 +398,7 @@ fn write_sofa_now(path: &Path, bp: &Beampattern, meta: &SofaMetadata) -> Result<
 /// in the program can inherit the descriptor of a file this process had open (HDF5 does
 /// not open with O_CLOEXEC), and its lock would make a later open fail with EAGAIN.
 /// Readers do not need the lock.
-fn open_for_reading(path: &Path) -> Result<hdf5::File> {
+pub(crate) fn open_for_reading(path: &Path) -> Result<hdf5::File> {
     hdf5::File::with_options()
         .with_fapl(|p| p.file_locking(false))
         .open(path)
@@ -402,7 +407,7 @@ fn open_for_reading(path: &Path) -> Result<hdf5::File> {
 
 /// Creates without the advisory lock, for the reason given at [`open_for_reading`]: the
 /// lock of a file being written would otherwise pass to any child started meanwhile.
-fn create_for_writing(path: &Path) -> Result<hdf5::File> {
+pub(crate) fn create_for_writing(path: &Path) -> Result<hdf5::File> {
     hdf5::File::with_options()
         .with_fapl(|p| p.file_locking(false))
         .create(path)
@@ -414,9 +419,9 @@ fn create_for_writing(path: &Path) -> Result<hdf5::File> {
 /// never written can declare terabytes in a file of a kilobyte. The budget comes from
 /// the caller (the CLI passes `deform::limits::MemoryBudget`'s; this crate does not
 /// depend on deform).
-fn read_f64(
+pub(crate) fn read_f64(
     path: &Path,
-    f: &hdf5::File,
+    f: &hdf5::Group,
     name: &str,
     budget_bytes: u64,
 ) -> Result<(Vec<f64>, Vec<usize>)> {
@@ -448,7 +453,7 @@ fn read_f64(
     Ok((v, shape))
 }
 
-fn read_str_attr(loc: &hdf5::Location, name: &str) -> Option<String> {
+pub(crate) fn read_str_attr(loc: &hdf5::Location, name: &str) -> Option<String> {
     let a = loc.attr(name).ok()?;
     if let Ok(s) = a.read_scalar::<hdf5::types::VarLenUnicode>() {
         return Some(s.as_str().to_string());
@@ -551,33 +556,163 @@ pub fn read_sofa(path: &Path, budget_bytes: u64) -> Result<Beampattern> {
     Ok(bp)
 }
 
+/// The directions of a measured grid in a SOFA file, and where they came from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SofaGrid {
+    /// `[azimuth, elevation]` per position, radians (SOFA convention).
+    pub directions_rad: Vec<[f64; 2]>,
+    /// The variable read: `SourcePosition`, or `ReceiverPosition` for a
+    /// FreeFieldDirectivityTF file (a directivity, such as `pinna beampattern` writes).
+    pub variable: &'static str,
+    /// The file's `SOFAConventions` attribute ("" if absent).
+    pub conventions: String,
+}
+
+/// Directions of the positions of a SOFA file, as a grid to evaluate a far field on.
+///
+/// A receiver measurement (SimpleFreeFieldHRIR/HRTF, GeneralTF, …: loudspeakers around
+/// the ear) gives its directions in `SourcePosition` [M or I, 3]; a directivity
+/// (FreeFieldDirectivityTF: microphones around the source, pinna's own output) in
+/// `ReceiverPosition` [R, 3]. The variable's `Type` attribute must be `spherical`
+/// (`Units` "degree, degree, metre": azimuth, elevation in degrees; the radius is
+/// ignored) or `cartesian` (`Units` "metre": the direction of the vector); `meter` is
+/// accepted for `metre`. Anything else is refused with an error naming the attribute
+/// (`SourcePosition:Type`, `SourcePosition:Units`), as are non-finite values, elevations
+/// outside ±90° and zero vectors (naming the row). The dataset's size is checked against
+/// `budget_bytes` before it is read.
+pub fn read_sofa_directions(path: &Path, budget_bytes: u64) -> Result<SofaGrid> {
+    let fmt = |field: String, problem: String| SofaError::Format {
+        path: path.to_path_buf(),
+        field,
+        problem,
+    };
+    let f = open_for_reading(path)?;
+    let conventions = read_str_attr(&f, "SOFAConventions").unwrap_or_default();
+    let variable = if conventions == "FreeFieldDirectivityTF" {
+        "ReceiverPosition"
+    } else {
+        "SourcePosition"
+    };
+    let (v, shape) = read_f64(path, &f, variable, budget_bytes)?;
+    if shape.len() != 2 || shape[1] != 3 || shape[0] == 0 {
+        return Err(fmt(
+            variable.into(),
+            format!("shape {shape:?}; expected [positions, 3] with at least one position"),
+        ));
+    }
+    let ds = f
+        .dataset(variable)
+        .map_err(|e| h5err(path, &format!("opening {variable}"), e))?;
+    let ty = read_str_attr(&ds, "Type").ok_or_else(|| {
+        fmt(
+            format!("{variable}:Type"),
+            "missing; expected 'spherical' or 'cartesian'".into(),
+        )
+    })?;
+    let units = read_str_attr(&ds, "Units").ok_or_else(|| {
+        fmt(
+            format!("{variable}:Units"),
+            "missing; expected 'degree, degree, metre' (spherical) or 'metre' (cartesian)".into(),
+        )
+    })?;
+    // "degree, degree, metre" / "degree,degree,meter" / "metre" …, case-insensitive
+    let unit_words: Vec<String> = units
+        .split(',')
+        .map(|w| w.trim().to_ascii_lowercase().replace("meter", "metre"))
+        .collect();
+    let mut directions_rad = Vec::with_capacity(shape[0]);
+    match ty.trim().to_ascii_lowercase().as_str() {
+        "spherical" => {
+            if unit_words.len() != 3 || unit_words[0] != "degree" || unit_words[1] != "degree" {
+                return Err(fmt(
+                    format!("{variable}:Units"),
+                    format!(
+                        "is '{units}'; expected 'degree, degree, metre' for spherical positions"
+                    ),
+                ));
+            }
+            for (r, c) in v.chunks(3).enumerate() {
+                if !(c[0].is_finite() && c[1].is_finite() && c[1].abs() <= 90.0) {
+                    return Err(fmt(
+                        variable.into(),
+                        format!(
+                            "row {r} is ({}, {}, {}); expected a finite azimuth and an elevation within ±90 degrees",
+                            c[0], c[1], c[2]
+                        ),
+                    ));
+                }
+                directions_rad.push([c[0].to_radians(), c[1].to_radians()]);
+            }
+        }
+        "cartesian" => {
+            if !unit_words.iter().all(|w| w == "metre") {
+                return Err(fmt(
+                    format!("{variable}:Units"),
+                    format!("is '{units}'; expected 'metre' for cartesian positions"),
+                ));
+            }
+            for (r, c) in v.chunks(3).enumerate() {
+                let n = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
+                if !(n.is_finite() && n > 0.0) {
+                    return Err(fmt(
+                        variable.into(),
+                        format!(
+                            "row {r} is ({}, {}, {}); expected a finite non-zero vector (its direction is used)",
+                            c[0], c[1], c[2]
+                        ),
+                    ));
+                }
+                directions_rad.push([c[1].atan2(c[0]), (c[2] / n).clamp(-1.0, 1.0).asin()]);
+            }
+        }
+        _ => {
+            return Err(fmt(
+                format!("{variable}:Type"),
+                format!("is '{ty}'; expected 'spherical' or 'cartesian'"),
+            ))
+        }
+    }
+    Ok(SofaGrid {
+        directions_rad,
+        variable,
+        conventions,
+    })
+}
+
 /// Writes `bp` as plain HDF5 (see the module doc for the dataset names).
 pub fn write_hdf5(target: &Path, bp: &Beampattern) -> Result<()> {
     check(bp)?;
     atomically(target, |path| {
-        let (nf, nd) = (bp.frequencies_hz.len(), bp.directions_rad.len());
         let f = create_for_writing(path)?;
-        for (k, v) in [
-            ("format", "pinna-beampattern-1"),
-            ("time_convention", "exp(-i omega t)"),
-            ("far_field", "u(r x) ~ u_inf(x) exp(i k r) / r"),
-        ] {
-            write_str_attr(path, f.id(), k, v)?;
-        }
-        dataset(path, &f, "frequencies_hz", &[nf], &bp.frequencies_hz)?;
-        let d: Vec<f64> = bp
-            .directions_rad
-            .iter()
-            .flat_map(|d| [d[0], d[1]])
-            .collect();
-        dataset(path, &f, "directions_rad", &[nd, 2], &d)?;
-        let re: Vec<f64> = bp.values.iter().map(|v| v.re).collect();
-        let im: Vec<f64> = bp.values.iter().map(|v| v.im).collect();
-        dataset(path, &f, "values_re", &[nf, nd], &re)?;
-        dataset(path, &f, "values_im", &[nf, nd], &im)?;
-        dataset(path, &f, "source_m", &[3], &bp.source_m)?;
+        write_hdf5_into(path, &f, bp)?;
         f.close().map_err(|e| h5err(path, "closing the file", e))
     })
+}
+
+/// The plain-HDF5 beampattern datasets and root attributes of [`write_hdf5`], into an
+/// open file (the solution files of [`crate::solution`] add their group beside them).
+pub(crate) fn write_hdf5_into(path: &Path, f: &hdf5::File, bp: &Beampattern) -> Result<()> {
+    let (nf, nd) = (bp.frequencies_hz.len(), bp.directions_rad.len());
+    for (k, v) in [
+        ("format", "pinna-beampattern-1"),
+        ("time_convention", "exp(-i omega t)"),
+        ("far_field", "u(r x) ~ u_inf(x) exp(i k r) / r"),
+    ] {
+        write_str_attr(path, f.id(), k, v)?;
+    }
+    dataset(path, f, "frequencies_hz", &[nf], &bp.frequencies_hz)?;
+    let d: Vec<f64> = bp
+        .directions_rad
+        .iter()
+        .flat_map(|d| [d[0], d[1]])
+        .collect();
+    dataset(path, f, "directions_rad", &[nd, 2], &d)?;
+    let re: Vec<f64> = bp.values.iter().map(|v| v.re).collect();
+    let im: Vec<f64> = bp.values.iter().map(|v| v.im).collect();
+    dataset(path, f, "values_re", &[nf, nd], &re)?;
+    dataset(path, f, "values_im", &[nf, nd], &im)?;
+    dataset(path, f, "source_m", &[3], &bp.source_m)?;
+    Ok(())
 }
 
 /// Reads a file written by [`write_hdf5`]; no dataset larger than `budget_bytes` (as
