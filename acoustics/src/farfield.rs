@@ -30,6 +30,14 @@
 //! sin(elevation)) and sums the remaining plane for a chunk of directions as one matrix
 //! product (see `Lines`). Both reorder the sum of [`FarField::eval_direct`], nothing else.
 //!
+//! Storing. What the sum needs — k, the lattice indices, the per-axis tables
+//! (`lattice_coords` for the plane waves, `point_coords` for the points), weights·∇χ, u
+//! and ∇u·∇χ — is [`FarFieldParts`]; [`FarField::to_parts`] / [`FarField::from_parts`]
+//! move it to and from a solution file ([`crate::solution`]) bit for bit, so a stored
+//! far field evaluates exactly as the one the solve produced. The staircase and the
+//! cut-cell paths both end in [`FarField::new`] on the grid's nodal solution (the
+//! transition layer lies in air away from every cut cell), so one format serves both.
+//!
 //! For a rigid plane (infinite baffle) y_a = p the domain is a half-space; with the image
 //! `w = e^{−ik x̂·y} + e^{−ik x̂·y*}` (y* the mirror of y) ∂w/∂n = 0 on the plane, as is
 //! ∂u/∂n, so the plane contributes nothing and χ need not fall off towards it.

@@ -54,6 +54,9 @@ enum Command {
     /// Receiver beampattern of a hex-mesh shape by Helmholtz FEM (or the far field of a
     /// rigid velocity patch on it).
     Beampattern(cmd::beampattern::Args),
+    /// Re-evaluate a stored solution (`beampattern --keep-farfield`) on a new direction
+    /// grid without solving again.
+    Farfield(cmd::farfield::Args),
     /// Render one figure (PNG + SVG) or the report from a JSON data file.
     Figure(cmd::figure::Args),
     // New subcommands: one line here, one arm in `main`, one module in `cmd/`.
@@ -92,6 +95,7 @@ fn main() {
         Command::Stereo(args) => cmd::stereo::run(args),
         Command::Validate(args) => cmd::validate::run(args),
         Command::Beampattern(args) => cmd::beampattern::run(args),
+        Command::Farfield(args) => cmd::farfield::run(args),
         Command::Figure(args) => cmd::figure::run(args),
     };
     if let Err(err) = result {

@@ -3,12 +3,15 @@
 //! or the radiated far field of a rigid velocity patch on the shape's surface.
 //! Glue only: parse and validate, read the mesh, `acoustics::beampattern::sweep_hex_mesh`
 //! (one grid per frequency), write
-//! with `acoustics::sofa` (SOFA if the output ends in `.sofa`, else plain HDF5).
+//! with `acoustics::sofa` (SOFA if the output ends in `.sofa`, else plain HDF5), or with
+//! `--keep-farfield` a solution file (`acoustics::solution`: the plain HDF5 beampattern
+//! plus each frequency's far-field data) that `pinna farfield` re-evaluates on new grids.
+//! The direction grid (`--dir-step`, `--healpix`, `--grid-from`) is `cmd::farfield`'s.
 
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 
-use acoustics::beampattern::{sweep_hex_mesh, Boundary, GridReport, HexShape, SweepGrids};
+use acoustics::beampattern::{sweep_hex_mesh_keeping, Boundary, GridReport, HexShape, SweepGrids};
 use acoustics::cutcell::CutParams;
 use acoustics::helmholtz::{method_name, SolverParams};
 use acoustics::krylov::Method;
@@ -83,9 +86,17 @@ pub struct Args {
     /// validated and give the error the convergence tables predict.
     #[arg(long, default_value_t = 21.0)]
     pub ppw: f64,
-    /// Direction grid step, degrees (azimuth −180..180, elevation −90..90).
-    #[arg(long, default_value_t = 10.0)]
-    pub dir_step: f64,
+    /// The directions: `--dir-step D` (degrees; 10 when none is given), `--healpix
+    /// NSIDE` or `--grid-from FILE.sofa`.
+    #[command(flatten)]
+    pub grid: crate::cmd::farfield::GridArgs,
+    /// Also store each frequency's far-field data (the quadrature points of the
+    /// transition layer: u, ∇u·∇χ, weights, lattice tables) in the output, so that
+    /// `pinna farfield --solution OUT` evaluates new directions without solving again.
+    /// Needs a plain-HDF5 `--out` (not `.sofa`); about 68 bytes per point on disk,
+    /// `--json` reports the points per frequency.
+    #[arg(long)]
+    pub keep_farfield: bool,
     /// Krylov method around the shifted-Laplacian V-cycle: `idr4` (IDR(s) for any s ≥ 1
     /// as `idrS`; the default, measured fastest), `bicgstab`, or `fgmresM` (FGMRES
     /// restarted every M ≥ 1 steps; 2M + 4 vectors of memory). Tolerance 1e-6 for all.
@@ -247,8 +258,18 @@ pub fn run(a: Args) -> Result<()> {
     if !(a.ppw >= 4.0) {
         bail!("--ppw {}: expected at least 4 nodes per wavelength", a.ppw);
     }
-    if !(a.dir_step > 0.0 && a.dir_step <= 90.0) {
-        bail!("--dir-step {}: expected 0 < D ≤ 90 degrees", a.dir_step);
+    a.grid.validate()?;
+    let is_sofa = a
+        .out
+        .extension()
+        .map(|e| e.eq_ignore_ascii_case("sofa"))
+        .unwrap_or(false);
+    if a.keep_farfield && is_sofa {
+        bail!(
+            "--keep-farfield stores the far-field data in a plain HDF5 file, but --out {} is SOFA: \
+             give --out FILE.h5, then `pinna farfield --solution FILE.h5 --out FILE.sofa` writes the SOFA",
+            a.out.display()
+        );
     }
     let boundary_name = match (a.boundary.as_str(), excitation) {
         ("auto", Excitation::Monopole) => "cut",
@@ -326,17 +347,7 @@ pub fn run(a: Args) -> Result<()> {
     let margin = 0.3 * acoustics::grid::SPEED_OF_SOUND / f_max;
     let limit = (a.max_memory_gib * (1u64 << 30) as f64) as u64;
     let report = crate::pipeline::progress::Progress::new(a.quiet);
-    let step = a.dir_step;
-    let mut dirs = Vec::new();
-    let ne = (180.0 / step + 1e-9).floor() as usize;
-    let na = (360.0 / step + 1e-9).floor() as usize;
-    for ie in 0..=ne {
-        let el = -90.0 + ie as f64 * step;
-        for ia in 0..na {
-            let az = -180.0 + ia as f64 * step;
-            dirs.push([az.to_radians(), el.to_radians()]);
-        }
-    }
+    let (dirs, grid_json) = a.grid.directions(10.0)?;
     let mut params = SolverParams {
         memory_limit_bytes: limit,
         ..Default::default()
@@ -384,7 +395,8 @@ pub fn run(a: Args) -> Result<()> {
         margin_m: margin,
         memory_limit_bytes: limit,
     };
-    let (bp, infos, grid_reports) = sweep_hex_mesh(
+    let mut kept = Vec::new();
+    let (bp, infos, grid_reports) = sweep_hex_mesh_keeping(
         shape,
         &freqs,
         grids,
@@ -392,6 +404,7 @@ pub fn run(a: Args) -> Result<()> {
         &params,
         &mut on_grid,
         &mut progress,
+        a.keep_farfield.then_some(&mut kept),
     )
     .with_context(|| {
         format!(
@@ -409,12 +422,11 @@ pub fn run(a: Args) -> Result<()> {
         ));
     }
     // 4. write (atomically, by the writer)
-    let is_sofa = a
-        .out
-        .extension()
-        .map(|e| e.eq_ignore_ascii_case("sofa"))
-        .unwrap_or(false);
-    if is_sofa {
+    if a.keep_farfield {
+        let meta = acoustics::sofa::SofaMetadata::for_excitation(&excitation);
+        acoustics::solution::write_solution(&a.out, &bp, &kept, &meta.source_type)
+            .with_context(|| format!("writing {}", a.out.display()))?;
+    } else if is_sofa {
         let meta = acoustics::sofa::SofaMetadata::for_excitation(&excitation);
         acoustics::sofa::write_sofa(&a.out, &bp, &meta)
             .with_context(|| format!("writing {}", a.out.display()))?;
@@ -455,6 +467,10 @@ pub fn run(a: Args) -> Result<()> {
                 s
             })
             .collect();
+        let mut solves = solves;
+        for (s, ff) in solves.iter_mut().zip(&kept) {
+            s["farfield_points"] = ff.len().into();
+        }
         println!(
             "{}",
             serde_json::to_string_pretty(
@@ -462,7 +478,8 @@ pub fn run(a: Args) -> Result<()> {
                     "krylov": method_name(a.krylov), "boundary": boundary_name,
                     "resolution": crate::pipeline::acoustic::resolution_check(a.ppw, boundary_name),
                     "subdivisions": cut.then_some(a.subdivisions),
-                    "surface_triangles": surface.len(), "gain_maps": gain_maps, "solves": solves})
+                    "surface_triangles": surface.len(), "gain_maps": gain_maps, "grid": grid_json,
+                    "keep_farfield": a.keep_farfield, "solves": solves})
             )?
         );
     } else {

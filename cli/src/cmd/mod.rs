@@ -5,6 +5,7 @@ pub mod beampattern;
 pub mod cycle;
 pub mod demo;
 pub mod figure;
+pub mod farfield;
 pub mod fit;
 pub mod fit_truth;
 pub mod inspect;
