@@ -5,7 +5,7 @@
 //! refused naming the file or flag, with exit ≠ 0 and no output.
 
 mod common;
-use common::pinna;
+use common::{pinna, require_python};
 use num_complex::Complex64;
 use std::path::{Path, PathBuf};
 
@@ -183,6 +183,59 @@ fn farfield_re_evaluates_a_stored_solution_on_new_grids_without_solving() {
     let m = acoustics::sofa::read_hdf5(&measured, u64::MAX).unwrap();
     let e = rel_diff(&m.values, &got.values);
     assert!(e < 1e-11, "{e:.3e}");
+
+    // 5. a receiver measurement written by sofar (SimpleFreeFieldHRIR: SourcePosition,
+    // spherical and cartesian): the output's directions are its positions
+    if require_python(&["sofar", "numpy"], "the sofar grid check") {
+        let script = r#"
+import sys, sofar, numpy as np
+pos = np.array([[az, el, 1.2] for az in (-150.0, -30.0, 0.0, 45.0, 170.0) for el in (-60.0, 0.0, 30.0, 80.0)])
+for path, cart in ((sys.argv[1], False), (sys.argv[2], True)):
+    s = sofar.Sofa("SimpleFreeFieldHRIR")
+    if cart:
+        a, e = np.radians(pos[:, 0]), np.radians(pos[:, 1])
+        s.SourcePosition = np.stack([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)], 1) * 2.0
+        s.SourcePosition_Type, s.SourcePosition_Units = "cartesian", "metre"
+    else:
+        s.SourcePosition = pos
+    s.Data_IR = np.zeros((len(pos), 2, 8))
+    sofar.write_sofa(path, s)
+"#;
+        let (sph, cart) = (dir.join("hrir-sph.sofa"), dir.join("hrir-cart.sofa"));
+        let o = std::process::Command::new("python3")
+            .args(["-c", script])
+            .arg(&sph)
+            .arg(&cart)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let mut want = Vec::new();
+        for az in [-150.0f64, -30.0, 0.0, 45.0, 170.0] {
+            for el in [-60.0f64, 0.0, 30.0, 80.0] {
+                want.push(acoustics::farfield::direction(
+                    az.to_radians(),
+                    el.to_radians(),
+                ));
+            }
+        }
+        for src in [&sph, &cart] {
+            let out = dir.join("hrir-grid.h5");
+            let r = ok(&farfield(
+                &sol,
+                &out,
+                &["--grid-from", src.to_str().unwrap()],
+            ));
+            assert_eq!(r["grid"]["variable"], "SourcePosition");
+            assert_eq!(r["grid"]["conventions"], "SimpleFreeFieldHRIR");
+            let bp = acoustics::sofa::read_hdf5(&out, u64::MAX).unwrap();
+            assert_eq!(bp.directions_rad.len(), want.len());
+            for (d, w) in bp.directions_rad.iter().zip(&want) {
+                let u = acoustics::farfield::direction(d[0], d[1]);
+                let e = (0..3).map(|i| (u[i] - w[i]).abs()).fold(0.0, f64::max);
+                assert!(e < 1e-12, "{}: {d:?} vs {w:?}", src.display());
+            }
+        }
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 
