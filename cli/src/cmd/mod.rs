@@ -4,6 +4,7 @@ pub mod batch;
 pub mod beampattern;
 pub mod cycle;
 pub mod demo;
+pub mod farfield;
 pub mod figure;
 pub mod fit;
 pub mod fit_truth;
