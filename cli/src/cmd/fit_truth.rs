@@ -5,10 +5,11 @@
 //! CT positions) and `DIR/truth.h5` (`/nodes_m`, `/landmarks_m`, both `[T, ·, 3]`).
 //! For each instant t: D = true landmark positions − CT landmark positions, the
 //! landmark-space fit at each θ (S = I), U = Φg, and the errors against the true node
-//! displacements.
+//! displacements (`deform::fit::truth`, the scoring of `pinna fit`).
 
 use anyhow::{bail, Context, Result};
 use deform::elasticity::{assemble_stiffness, Material};
+use deform::fit::truth::{displacement_from_nodes, score_thetas, TruthScore};
 use deform::fit::{LandmarkSpace, LandmarkSpaceParams, Workspace};
 use deform::landmark_selection::{LandmarkSelection, Weights};
 use deform::mesh::HexMesh;
@@ -35,10 +36,8 @@ pub struct Args {
 #[derive(serde::Serialize)]
 struct Frame {
     frame: usize,
-    theta: f64,
-    rms_landmarks_m: f64,
-    truth_rms_m: f64,
-    truth_max_m: f64,
+    #[serde(flatten)]
+    score: TruthScore,
 }
 
 fn read_landmark_elements(path: &Path) -> Result<(Vec<usize>, Vec<[f64; 3]>)> {
@@ -135,32 +134,19 @@ pub fn run(args: Args) -> Result<()> {
 
     let mut frames = Vec::new();
     let mut ws = Workspace::default();
-    let mut u = vec![0.0; 3 * n];
+    let mut u = Vec::new();
     for t in 0..t_nodes {
         let d: Vec<f64> = (0..l)
             .flat_map(|r| (0..3).map(move |c| (r, c)))
             .map(|(r, c)| landmarks_m[(t * l + r) * 3 + c] - ct_pos[r][c])
             .collect();
-        for &theta in &args.theta {
-            let ev = ls.evaluate_sweep(theta, &sweep, &d, &mut ws)?;
-            ls.displacement(&ws.g, &mut u);
-            let (mut sq, mut mx) = (0.0f64, 0.0f64);
-            for p in 0..n {
-                let e2: f64 = (0..3)
-                    .map(|c| {
-                        (mesh.nodes[p][c] + u[3 * p + c] - nodes_m[(t * n + p) * 3 + c]).powi(2)
-                    })
-                    .sum();
-                sq += e2;
-                mx = mx.max(e2.sqrt());
-            }
-            frames.push(Frame {
-                frame: t,
-                theta,
-                rms_landmarks_m: ev.rms_landmarks_m,
-                truth_rms_m: (sq / n as f64).sqrt(),
-                truth_max_m: mx,
-            });
+        let true_nodes: Vec<[f64; 3]> = nodes_m[t * n * 3..(t + 1) * n * 3]
+            .chunks_exact(3)
+            .map(|p| [p[0], p[1], p[2]])
+            .collect();
+        let truth = displacement_from_nodes(&true_nodes, &mesh.nodes)?;
+        for s in score_thetas(&ls, &sweep, &d, &args.theta, &truth, &mut ws, &mut u)? {
+            frames.push(Frame { frame: t, score: s });
         }
     }
     if args.json {
@@ -190,7 +176,11 @@ pub fn run(args: Args) -> Result<()> {
         for f in &frames {
             println!(
                 "{:>5} {:>10.3e} {:>16.4e} {:>14.4e} {:>14.4e}",
-                f.frame, f.theta, f.rms_landmarks_m, f.truth_rms_m, f.truth_max_m
+                f.frame,
+                f.score.theta,
+                f.score.rms_landmarks_m,
+                f.score.truth_rms_m,
+                f.score.truth_max_m
             );
         }
     }

@@ -226,7 +226,7 @@ pub struct FitSection {
     pub curvature_max_vertices: usize,
     /// Take each frame's rigid motion out before the elastic fit (a Kabsch fit of the
     /// CT landmarks to the frame's, then the fit of the residual in that moving frame;
-    /// `pipeline::fitting` module doc). `false` (default) is the thesis: one
+    /// `deform::fit::frame` module doc). `false` (default) is the thesis: one
     /// registration, the whole displacement fitted by linear elasticity.
     pub separate_rigid_motion: bool,
     /// Landmark model displacement: one element (thesis eq. 3.17, default) or the mean

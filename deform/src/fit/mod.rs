@@ -29,6 +29,12 @@
 //! [`joint`] fits all instants of a cycle at once in landmark space (stereo covariances,
 //! temporal smoothness, regularisation by the evidence; issue 15).
 //!
+//! The frame and cycle fit of the pipeline: [`cycle::CycleFit`] holds what the frames
+//! of a cycle share and fits one frame ([`cycle::CycleFit::fit_frame`], modelling
+//! decisions in the [`frame`] module doc) into a [`record::FitRecord`]; [`noise`] holds
+//! the stereo noise model (weights of eq. 3.51, predictive risk), [`smoothness`] the
+//! measures of the 25 % rule, [`truth`] the scoring against ground truth.
+//!
 //! [`ordering`] computes the geometric nested-dissection ordering of a voxel mesh that
 //! both Cholesky factorisations use ([`cholesky::SparseCholesky`]).
 
@@ -36,15 +42,24 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod cholesky;
+pub mod cycle;
+pub mod frame;
 pub mod joint;
 pub mod landmark_space;
+pub mod noise;
 pub mod ordering;
 pub mod penalty;
+pub mod record;
 pub mod reference_distance;
+pub mod smoothness;
 pub mod sweep;
+pub mod truth;
 
+pub use cycle::{CycleFit, CycleFitParams};
+pub use frame::ThetaRule;
 pub use landmark_space::{LandmarkFit, LandmarkSpace, LandmarkSpaceParams, Workspace};
 pub use penalty::solve_full;
+pub use record::FitRecord;
 pub use reference_distance::{PhiGram, ReferenceDistance};
 pub use sweep::SweepWeights;
 
@@ -116,6 +131,76 @@ pub enum FitError {
     /// mesh part without three non-collinear landmarks of its own, or out of memory).
     #[error("factorisation failed: {0}")]
     Factorization(String),
+    /// The plane sweep (thesis A.3.3) found no antitragus, on either surface.
+    #[error(
+        "the plane sweep found no antitragus (on the marching-cubes surface: {on_marching}; \
+         on the voxel faces: {on_faces})"
+    )]
+    NoAntitragus {
+        /// Why it failed on the marching-cubes surface.
+        on_marching: String,
+        /// Why it failed on the voxel faces of the mesh.
+        on_faces: String,
+    },
+    /// The smoothness measure has no surface above the antitragus.
+    #[error("no surface of the ear lies above the antitragus; lower it")]
+    NothingAboveAntitragus,
+    /// A step of a frame's or a cycle's fit failed (`source` says how).
+    #[error("{step}")]
+    Step {
+        /// Which step.
+        step: FitStep,
+        /// The failure.
+        #[source]
+        source: Box<crate::DeformError>,
+    },
+}
+
+/// The steps of the frame and cycle fit ([`cycle::CycleFit`]) that a failure names.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FitStep {
+    /// Preparing a frame's landmarks (subset, weights, rigid motion).
+    Landmarks { frame: usize },
+    /// The landmark-space operator of the cycle.
+    LandmarkSpace,
+    /// The 25 % rule's θ selection.
+    Selection { frame: usize },
+    /// The discrepancy rule.
+    Discrepancy { frame: usize },
+    /// The predictive-risk rule.
+    Risk { frame: usize },
+    /// The joint fit of the cycle.
+    Joint,
+}
+
+impl std::fmt::Display for FitStep {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            FitStep::Landmarks { frame } => write!(f, "frame {frame}: its landmarks"),
+            FitStep::LandmarkSpace => write!(f, "landmark-space operator of the cycle"),
+            FitStep::Selection { frame } => write!(f, "frame {frame}: θ selection"),
+            FitStep::Discrepancy { frame } => write!(f, "frame {frame}: θ by the discrepancy rule"),
+            FitStep::Risk { frame } => write!(f, "frame {frame}: θ by the predictive-risk rule"),
+            FitStep::Joint => write!(f, "the joint fit of the cycle"),
+        }
+    }
+}
+
+/// Names the step of a failure ([`FitError::Step`]).
+pub(crate) trait StepContext<T> {
+    fn step(self, step: FitStep) -> crate::Result<T>;
+}
+
+impl<T> StepContext<T> for crate::Result<T> {
+    fn step(self, step: FitStep) -> crate::Result<T> {
+        self.map_err(|e| {
+            FitError::Step {
+                step,
+                source: Box::new(e),
+            }
+            .into()
+        })
+    }
 }
 
 /// `trace(K) / (n · l)`: the factor of eq. 3.26, `Θ = θ · theta_scale`.

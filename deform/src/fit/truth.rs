@@ -1,0 +1,128 @@
+//! Scoring a fit against ground truth (a phantom's true node positions): the RMS and
+//! maximum over the mesh nodes of the distance between the fitted and the true
+//! position, `|X + U − x_true| = |U − U_true|` with `U_true = x_true − X`.
+//!
+//! One scoring serves `pinna fit` (the chosen θ, and every θ of the sweep through
+//! [`crate::fit::ReferenceDistance`]) and `pinna fit-truth` ([`score_thetas`], the fit
+//! from the true landmark displacements).
+
+use crate::fit::{LandmarkSpace, SweepWeights, Workspace};
+use crate::registration::RigidTransform;
+use crate::smallmat::{add, mul_v, sub, transpose, V3};
+use crate::{DeformError, Result};
+
+/// RMS and maximum over nodes of |u − t| (both 3n).
+pub fn rms_and_max(u: &[f64], t: &[f64]) -> (f64, f64) {
+    let (mut sq, mut mx) = (0.0f64, 0.0f64);
+    for (a, b) in u.chunks(3).zip(t.chunks(3)) {
+        let d2: f64 = (0..3).map(|k| (a[k] - b[k]).powi(2)).sum();
+        sq += d2;
+        mx = mx.max(d2.sqrt());
+    }
+    ((sq / (u.len() / 3).max(1) as f64).sqrt(), mx)
+}
+
+/// `U_true = x_true − X` (3n) from the true node positions and the mesh nodes.
+pub fn displacement_from_nodes(true_nodes: &[V3], nodes: &[V3]) -> Result<Vec<f64>> {
+    if true_nodes.len() != nodes.len() {
+        return Err(DeformError::Invalid(format!(
+            "true node positions: {} nodes, the mesh has {}",
+            true_nodes.len(),
+            nodes.len()
+        )));
+    }
+    Ok(true_nodes
+        .iter()
+        .zip(nodes)
+        .flat_map(|(t, x)| [t[0] - x[0], t[1] - x[1], t[2] - x[2]])
+        .collect())
+}
+
+/// The true displacement in the moving frame of a rigid motion Q = (R, t):
+/// `Rᵀ(x_true − t) − X`, at the same distance from X + U as x_true from Q(X + U).
+pub fn in_moving_frame(truth: &[f64], nodes: &[V3], motion: &RigidTransform) -> Vec<f64> {
+    let rt = transpose(&motion.rotation);
+    let mut out = vec![0.0; truth.len()];
+    for ((o, u), x) in out
+        .chunks_exact_mut(3)
+        .zip(truth.chunks_exact(3))
+        .zip(nodes)
+    {
+        let true_position = add(*x, [u[0], u[1], u[2]]);
+        o.copy_from_slice(&sub(mul_v(&rt, sub(true_position, motion.translation)), *x));
+    }
+    out
+}
+
+/// The fit at one θ scored against the truth.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct TruthScore {
+    pub theta: f64,
+    /// RMS landmark residual of the fit, m.
+    pub rms_landmarks_m: f64,
+    /// RMS and maximum over nodes of the distance to the true position, m.
+    pub truth_rms_m: f64,
+    pub truth_max_m: f64,
+}
+
+/// The fit of the landmark displacements `d` at each θ of `thetas` (weights `sweep`),
+/// scored against the true displacement `truth` (3n). `u` is scratch (3n).
+pub fn score_thetas(
+    space: &LandmarkSpace,
+    sweep: &SweepWeights,
+    d: &[f64],
+    thetas: &[f64],
+    truth: &[f64],
+    ws: &mut Workspace,
+    u: &mut Vec<f64>,
+) -> Result<Vec<TruthScore>> {
+    u.resize(truth.len(), 0.0);
+    thetas
+        .iter()
+        .map(|&theta| {
+            let ev = space.evaluate_sweep(theta, sweep, d, ws)?;
+            space.displacement(&ws.g, u);
+            let (truth_rms_m, truth_max_m) = rms_and_max(u, truth);
+            Ok(TruthScore {
+                theta,
+                rms_landmarks_m: ev.rms_landmarks_m,
+                truth_rms_m,
+                truth_max_m,
+            })
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rms_and_max_are_over_node_distances() {
+        let u = [0.0, 0.0, 0.0, 3.0, 4.0, 0.0];
+        let t = [0.0; 6];
+        let (rms, max) = rms_and_max(&u, &t);
+        assert!((max - 5.0).abs() < 1e-15);
+        assert!((rms - (25.0f64 / 2.0).sqrt()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_moving_frame_keeps_the_distance() {
+        let nodes = [[1.0, 0.0, 0.0], [0.0, 2.0, 0.0]];
+        let truth = [0.1, 0.0, 0.0, 0.0, 0.0, 0.2];
+        // 90° about z, shifted.
+        let q = RigidTransform {
+            rotation: [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
+            translation: [0.5, 0.0, 0.0],
+            scale: 1.0,
+        };
+        let m = in_moving_frame(&truth, &nodes, &q);
+        // Q(X + m) is the true position.
+        for (k, x) in nodes.iter().enumerate() {
+            let back = q.apply(add(*x, [m[3 * k], m[3 * k + 1], m[3 * k + 2]]));
+            let want = add(*x, [truth[3 * k], truth[3 * k + 1], truth[3 * k + 2]]);
+            assert!(crate::smallmat::dist(back, want) < 1e-12);
+        }
+        assert!(displacement_from_nodes(&[[0.0; 3]], &nodes).is_err());
+    }
+}
