@@ -5,16 +5,13 @@
 //! CT positions) and `DIR/truth.h5` (`/nodes_m`, `/landmarks_m`, both `[T, ·, 3]`).
 //! For each instant t: D = true landmark positions − CT landmark positions, the
 //! landmark-space fit at each θ (S = I), U = Φg, and the errors against the true node
-//! displacements (`deform::fit::truth`, the scoring of `pinna fit`).
+//! displacements (`deform::fit::truth::TrueLandmarkFit`, scored as `pinna fit` scores).
 
 use anyhow::{bail, Context, Result};
-use deform::elasticity::{assemble_stiffness, Material};
-use deform::fit::truth::{displacement_from_nodes, score_thetas, TruthScore};
-use deform::fit::{LandmarkSpace, LandmarkSpaceParams, Workspace};
-use deform::landmark_selection::{LandmarkSelection, Weights};
+use deform::fit::truth::{TrueLandmarkFit, TruthScore};
+use deform::fit::Workspace;
 use deform::mesh::HexMesh;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 /// Fit each ground-truth instant of a phantom from its true landmark displacements.
 #[derive(clap::Args)]
@@ -125,27 +122,24 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
 
-    let t0 = Instant::now();
-    let k = assemble_stiffness(&mesh, Material::default())?;
-    let sel = LandmarkSelection::from_elements(&mesh, &elements)?;
-    let ls = LandmarkSpace::build(&mesh, &k, &sel, LandmarkSpaceParams::default())?;
-    let sweep = ls.prepare_weights(&Weights::Identity)?;
-    let build_s = t0.elapsed().as_secs_f64();
-
+    let fit = TrueLandmarkFit::new(&mesh, &elements, ct_pos)?;
+    let build_s = fit.build_seconds;
+    let points =
+        |v: &[f64]| -> Vec<[f64; 3]> { v.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect() };
     let mut frames = Vec::new();
     let mut ws = Workspace::default();
     let mut u = Vec::new();
     for t in 0..t_nodes {
-        let d: Vec<f64> = (0..l)
-            .flat_map(|r| (0..3).map(move |c| (r, c)))
-            .map(|(r, c)| landmarks_m[(t * l + r) * 3 + c] - ct_pos[r][c])
-            .collect();
-        let true_nodes: Vec<[f64; 3]> = nodes_m[t * n * 3..(t + 1) * n * 3]
-            .chunks_exact(3)
-            .map(|p| [p[0], p[1], p[2]])
-            .collect();
-        let truth = displacement_from_nodes(&true_nodes, &mesh.nodes)?;
-        for s in score_thetas(&ls, &sweep, &d, &args.theta, &truth, &mut ws, &mut u)? {
+        let true_landmarks = points(&landmarks_m[t * l * 3..(t + 1) * l * 3]);
+        let true_nodes = points(&nodes_m[t * n * 3..(t + 1) * n * 3]);
+        for s in fit.score(
+            &mesh,
+            &true_landmarks,
+            &true_nodes,
+            &args.theta,
+            &mut ws,
+            &mut u,
+        )? {
             frames.push(Frame { frame: t, score: s });
         }
     }
@@ -155,7 +149,7 @@ pub fn run(args: Args) -> Result<()> {
             "nodes": n,
             "elements": mesh.element_count(),
             "landmarks": l,
-            "theta_scale": ls.theta_scale(),
+            "theta_scale": fit.theta_scale(),
             "build_s": build_s,
             "frames": frames,
         });
@@ -167,7 +161,7 @@ pub fn run(args: Args) -> Result<()> {
             n,
             l,
             build_s,
-            ls.theta_scale()
+            fit.theta_scale()
         );
         println!(
             "{:>5} {:>10} {:>16} {:>14} {:>14}",

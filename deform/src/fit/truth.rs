@@ -3,10 +3,14 @@
 //! position, `|X + U − x_true| = |U − U_true|` with `U_true = x_true − X`.
 //!
 //! One scoring serves `pinna fit` (the chosen θ, and every θ of the sweep through
-//! [`crate::fit::ReferenceDistance`]) and `pinna fit-truth` ([`score_thetas`], the fit
-//! from the true landmark displacements).
+//! [`crate::fit::ReferenceDistance`]) and `pinna fit-truth` ([`TrueLandmarkFit`], the
+//! fit from the true landmark displacements, without stereo noise: S = I, the element
+//! footprint of eq. 3.17, the default material).
 
-use crate::fit::{LandmarkSpace, SweepWeights, Workspace};
+use crate::elasticity::{assemble_stiffness, Material};
+use crate::fit::{LandmarkSpace, LandmarkSpaceParams, SweepWeights, Workspace};
+use crate::landmark_selection::{LandmarkSelection, Weights};
+use crate::mesh::HexMesh;
 use crate::registration::RigidTransform;
 use crate::smallmat::{add, mul_v, sub, transpose, V3};
 use crate::{DeformError, Result};
@@ -91,6 +95,74 @@ pub fn score_thetas(
             })
         })
         .collect()
+}
+
+/// The fit of ground-truth instants from their true landmark displacements (S = I),
+/// scored against the true node positions (module doc).
+pub struct TrueLandmarkFit {
+    space: LandmarkSpace,
+    sweep: SweepWeights,
+    /// CT positions of the landmarks, metres.
+    ct: Vec<V3>,
+    /// Seconds of the stiffness and landmark-space build (a timing, not a result).
+    pub build_seconds: f64,
+}
+
+impl TrueLandmarkFit {
+    /// The landmark space of the landmarks carried by `elements` (one per landmark), at
+    /// CT positions `ct`.
+    pub fn new(mesh: &HexMesh, elements: &[usize], ct: Vec<V3>) -> Result<Self> {
+        if ct.len() != elements.len() {
+            return Err(DeformError::Invalid(format!(
+                "{} landmark elements but {} CT positions",
+                elements.len(),
+                ct.len()
+            )));
+        }
+        let t0 = std::time::Instant::now();
+        let k = assemble_stiffness(mesh, Material::default())?;
+        let selection = LandmarkSelection::from_elements(mesh, elements)?;
+        let space = LandmarkSpace::build(mesh, &k, &selection, LandmarkSpaceParams::default())?;
+        let sweep = space.prepare_weights(&Weights::Identity)?;
+        Ok(Self {
+            space,
+            sweep,
+            ct,
+            build_seconds: t0.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// `Θ / θ` of eq. 3.26 for this landmark set.
+    pub fn theta_scale(&self) -> f64 {
+        self.space.theta_scale()
+    }
+
+    /// One instant: its true landmark positions (one per landmark) and true node
+    /// positions (one per mesh node), fitted and scored at each θ of `thetas`.
+    pub fn score(
+        &self,
+        mesh: &HexMesh,
+        true_landmarks: &[V3],
+        true_nodes: &[V3],
+        thetas: &[f64],
+        ws: &mut Workspace,
+        u: &mut Vec<f64>,
+    ) -> Result<Vec<TruthScore>> {
+        if true_landmarks.len() != self.ct.len() {
+            return Err(DeformError::Invalid(format!(
+                "true landmark positions: {} landmarks, the fit has {}",
+                true_landmarks.len(),
+                self.ct.len()
+            )));
+        }
+        let d: Vec<f64> = true_landmarks
+            .iter()
+            .zip(&self.ct)
+            .flat_map(|(t, x)| [t[0] - x[0], t[1] - x[1], t[2] - x[2]])
+            .collect();
+        let truth = displacement_from_nodes(true_nodes, &mesh.nodes)?;
+        score_thetas(&self.space, &self.sweep, &d, thetas, &truth, ws, u)
+    }
 }
 
 #[cfg(test)]
