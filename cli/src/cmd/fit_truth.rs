@@ -5,15 +5,13 @@
 //! CT positions) and `DIR/truth.h5` (`/nodes_m`, `/landmarks_m`, both `[T, ·, 3]`).
 //! For each instant t: D = true landmark positions − CT landmark positions, the
 //! landmark-space fit at each θ (S = I), U = Φg, and the errors against the true node
-//! displacements.
+//! displacements (`deform::fit::truth::TrueLandmarkFit`, scored as `pinna fit` scores).
 
 use anyhow::{bail, Context, Result};
-use deform::elasticity::{assemble_stiffness, Material};
-use deform::fit::{LandmarkSpace, LandmarkSpaceParams, Workspace};
-use deform::landmark_selection::{LandmarkSelection, Weights};
+use deform::fit::truth::{TrueLandmarkFit, TruthScore};
+use deform::fit::Workspace;
 use deform::mesh::HexMesh;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 /// Fit each ground-truth instant of a phantom from its true landmark displacements.
 #[derive(clap::Args)]
@@ -35,10 +33,8 @@ pub struct Args {
 #[derive(serde::Serialize)]
 struct Frame {
     frame: usize,
-    theta: f64,
-    rms_landmarks_m: f64,
-    truth_rms_m: f64,
-    truth_max_m: f64,
+    #[serde(flatten)]
+    score: TruthScore,
 }
 
 fn read_landmark_elements(path: &Path) -> Result<(Vec<usize>, Vec<[f64; 3]>)> {
@@ -126,41 +122,25 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
 
-    let t0 = Instant::now();
-    let k = assemble_stiffness(&mesh, Material::default())?;
-    let sel = LandmarkSelection::from_elements(&mesh, &elements)?;
-    let ls = LandmarkSpace::build(&mesh, &k, &sel, LandmarkSpaceParams::default())?;
-    let sweep = ls.prepare_weights(&Weights::Identity)?;
-    let build_s = t0.elapsed().as_secs_f64();
-
+    let fit = TrueLandmarkFit::new(&mesh, &elements, ct_pos)?;
+    let build_s = fit.build_seconds;
+    let points =
+        |v: &[f64]| -> Vec<[f64; 3]> { v.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect() };
     let mut frames = Vec::new();
     let mut ws = Workspace::default();
-    let mut u = vec![0.0; 3 * n];
+    let mut u = Vec::new();
     for t in 0..t_nodes {
-        let d: Vec<f64> = (0..l)
-            .flat_map(|r| (0..3).map(move |c| (r, c)))
-            .map(|(r, c)| landmarks_m[(t * l + r) * 3 + c] - ct_pos[r][c])
-            .collect();
-        for &theta in &args.theta {
-            let ev = ls.evaluate_sweep(theta, &sweep, &d, &mut ws)?;
-            ls.displacement(&ws.g, &mut u);
-            let (mut sq, mut mx) = (0.0f64, 0.0f64);
-            for p in 0..n {
-                let e2: f64 = (0..3)
-                    .map(|c| {
-                        (mesh.nodes[p][c] + u[3 * p + c] - nodes_m[(t * n + p) * 3 + c]).powi(2)
-                    })
-                    .sum();
-                sq += e2;
-                mx = mx.max(e2.sqrt());
-            }
-            frames.push(Frame {
-                frame: t,
-                theta,
-                rms_landmarks_m: ev.rms_landmarks_m,
-                truth_rms_m: (sq / n as f64).sqrt(),
-                truth_max_m: mx,
-            });
+        let true_landmarks = points(&landmarks_m[t * l * 3..(t + 1) * l * 3]);
+        let true_nodes = points(&nodes_m[t * n * 3..(t + 1) * n * 3]);
+        for s in fit.score(
+            &mesh,
+            &true_landmarks,
+            &true_nodes,
+            &args.theta,
+            &mut ws,
+            &mut u,
+        )? {
+            frames.push(Frame { frame: t, score: s });
         }
     }
     if args.json {
@@ -169,7 +149,7 @@ pub fn run(args: Args) -> Result<()> {
             "nodes": n,
             "elements": mesh.element_count(),
             "landmarks": l,
-            "theta_scale": ls.theta_scale(),
+            "theta_scale": fit.theta_scale(),
             "build_s": build_s,
             "frames": frames,
         });
@@ -181,7 +161,7 @@ pub fn run(args: Args) -> Result<()> {
             n,
             l,
             build_s,
-            ls.theta_scale()
+            fit.theta_scale()
         );
         println!(
             "{:>5} {:>10} {:>16} {:>14} {:>14}",
@@ -190,7 +170,11 @@ pub fn run(args: Args) -> Result<()> {
         for f in &frames {
             println!(
                 "{:>5} {:>10.3e} {:>16.4e} {:>14.4e} {:>14.4e}",
-                f.frame, f.theta, f.rms_landmarks_m, f.truth_rms_m, f.truth_max_m
+                f.frame,
+                f.score.theta,
+                f.score.rms_landmarks_m,
+                f.score.truth_rms_m,
+                f.score.truth_max_m
             );
         }
     }
