@@ -27,9 +27,7 @@
 //! failure never leaves a partial file.
 
 use crate::beampattern::Beampattern;
-use hdf5_metno_sys as sys;
 use num_complex::Complex64;
-use std::ffi::CString;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
@@ -109,100 +107,18 @@ impl SofaMetadata {
     }
 }
 
-#[link(name = "hdf5_hl")]
-extern "C" {
-    fn H5DSset_scale(
-        dsid: sys::h5i::hid_t,
-        dimname: *const std::os::raw::c_char,
-    ) -> sys::h5::herr_t;
-    fn H5DSattach_scale(
-        did: sys::h5i::hid_t,
-        dsid: sys::h5i::hid_t,
-        idx: std::os::raw::c_uint,
-    ) -> sys::h5::herr_t;
-}
+mod grid;
+mod hdf5_io;
+mod plain;
 
-pub(crate) fn h5err(path: &Path, action: &str, e: impl std::fmt::Display) -> SofaError {
-    SofaError::Hdf5 {
-        path: path.to_path_buf(),
-        action: action.to_string(),
-        message: e.to_string(),
-    }
-}
-
-/// Writes a fixed-length (NC_CHAR-like) string attribute on an object.
-pub(crate) fn write_str_attr(
-    path: &Path,
-    loc: sys::h5i::hid_t,
-    name: &str,
-    value: &str,
-) -> Result<()> {
-    let value = if value.is_empty() { "unknown" } else { value };
-    let cname = CString::new(name).map_err(|e| h5err(path, "naming an attribute", e))?;
-    let cval =
-        CString::new(value).map_err(|e| h5err(path, &format!("writing attribute {name}"), e))?;
-    let _lock = sys::LOCK.lock();
-    // SAFETY: plain HDF5 C calls on ids owned by this function or by a live hdf5-metno
-    // object; every id created here is closed before returning; the library lock is held.
-    unsafe {
-        let t = sys::h5t::H5Tcopy(*sys::h5t::H5T_C_S1);
-        if t < 0 {
-            return Err(h5err(path, "creating a string type", name));
-        }
-        sys::h5t::H5Tset_size(t, value.len());
-        sys::h5t::H5Tset_strpad(t, sys::h5t::H5T_str_t::H5T_STR_NULLTERM);
-        let s = sys::h5s::H5Screate(sys::h5s::H5S_class_t::H5S_SCALAR);
-        let a = sys::h5a::H5Acreate2(
-            loc,
-            cname.as_ptr(),
-            t,
-            s,
-            sys::h5p::H5P_DEFAULT,
-            sys::h5p::H5P_DEFAULT,
-        );
-        let ok = a >= 0 && sys::h5a::H5Awrite(a, t, cval.as_ptr().cast()) >= 0;
-        if a >= 0 {
-            sys::h5a::H5Aclose(a);
-        }
-        sys::h5s::H5Sclose(s);
-        sys::h5t::H5Tclose(t);
-        if !ok {
-            return Err(h5err(path, &format!("writing attribute {name}"), value));
-        }
-    }
-    Ok(())
-}
-
-fn set_scale(path: &Path, ds: &hdf5::Dataset, name: &str) -> Result<()> {
-    let c = CString::new(name).map_err(|e| h5err(path, "naming a dimension", e))?;
-    let _lock = sys::LOCK.lock();
-    // SAFETY: `ds` is a live dataset id; the library lock is held.
-    let r = unsafe { H5DSset_scale(ds.id(), c.as_ptr()) };
-    if r < 0 {
-        return Err(h5err(
-            path,
-            &format!("making {} a dimension scale", ds.name()),
-            name,
-        ));
-    }
-    Ok(())
-}
-
-fn attach(path: &Path, var: &hdf5::Dataset, scales: &[&hdf5::Dataset]) -> Result<()> {
-    let _lock = sys::LOCK.lock();
-    for (i, s) in scales.iter().enumerate() {
-        // SAFETY: live dataset ids; the library lock is held.
-        let r = unsafe { H5DSattach_scale(var.id(), s.id(), i as u32) };
-        if r < 0 {
-            return Err(h5err(
-                path,
-                &format!("attaching dimension {i} of {}", var.name()),
-                s.name(),
-            ));
-        }
-    }
-    Ok(())
-}
+pub use grid::{read_sofa_directions, SofaGrid};
+pub(crate) use hdf5_io::{
+    atomically, create_for_writing, dataset, h5err, open_for_reading, read_f64, read_str_attr,
+    write_str_attr,
+};
+use hdf5_io::{attach, set_scale};
+pub(crate) use plain::write_hdf5_into;
+pub use plain::{read_hdf5, write_hdf5};
 
 pub(crate) fn check(bp: &Beampattern) -> Result<()> {
     let (nf, nd) = (bp.frequencies_hz.len(), bp.directions_rad.len());
@@ -229,45 +145,6 @@ pub(crate) fn check(bp: &Beampattern) -> Result<()> {
         )));
     }
     Ok(())
-}
-
-fn temp_beside(target: &Path) -> PathBuf {
-    let name = target
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "beampattern".into());
-    target.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
-}
-
-pub(crate) fn atomically(target: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    let tmp = temp_beside(target);
-    match write(&tmp) {
-        Ok(()) => std::fs::rename(&tmp, target).map_err(|source| SofaError::Io {
-            path: target.to_path_buf(),
-            source,
-        }),
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            Err(e)
-        }
-    }
-}
-
-pub(crate) fn dataset(
-    path: &Path,
-    f: &hdf5::Group,
-    name: &str,
-    shape: &[usize],
-    data: &[f64],
-) -> Result<hdf5::Dataset> {
-    let ds = f
-        .new_dataset::<f64>()
-        .shape(shape)
-        .create(name)
-        .map_err(|e| h5err(path, &format!("creating {name}"), e))?;
-    ds.write_raw(data)
-        .map_err(|e| h5err(path, &format!("writing {name}"), e))?;
-    Ok(ds)
 }
 
 /// Writes `bp` as a SOFA FreeFieldDirectivityTF 1.1 file (see the module doc).
@@ -394,78 +271,6 @@ fn write_sofa_now(path: &Path, bp: &Beampattern, meta: &SofaMetadata) -> Result<
     Ok(())
 }
 
-/// Opens read-only without HDF5's advisory file lock: a child process started elsewhere
-/// in the program can inherit the descriptor of a file this process had open (HDF5 does
-/// not open with O_CLOEXEC), and its lock would make a later open fail with EAGAIN.
-/// Readers do not need the lock.
-pub(crate) fn open_for_reading(path: &Path) -> Result<hdf5::File> {
-    hdf5::File::with_options()
-        .with_fapl(|p| p.file_locking(false))
-        .open(path)
-        .map_err(|e| h5err(path, "opening", e))
-}
-
-/// Creates without the advisory lock, for the reason given at [`open_for_reading`]: the
-/// lock of a file being written would otherwise pass to any child started meanwhile.
-pub(crate) fn create_for_writing(path: &Path) -> Result<hdf5::File> {
-    hdf5::File::with_options()
-        .with_fapl(|p| p.file_locking(false))
-        .create(path)
-        .map_err(|e| h5err(path, "creating the file", e))
-}
-
-/// Dataset `name` as float64 values and its shape. Its declared size (values × 8 bytes)
-/// is compared with `budget_bytes` before anything is read: a chunked dataset that was
-/// never written can declare terabytes in a file of a kilobyte. The budget comes from
-/// the caller (the CLI passes `deform::limits::MemoryBudget`'s; this crate does not
-/// depend on deform).
-pub(crate) fn read_f64(
-    path: &Path,
-    f: &hdf5::Group,
-    name: &str,
-    budget_bytes: u64,
-) -> Result<(Vec<f64>, Vec<usize>)> {
-    let ds = f.dataset(name).map_err(|_| SofaError::Format {
-        path: path.to_path_buf(),
-        field: name.into(),
-        problem: "missing".into(),
-    })?;
-    let shape = ds.shape();
-    let count = shape
-        .iter()
-        .fold(1u128, |p, &d| p.saturating_mul(d as u128));
-    let bytes = count.saturating_mul(8);
-    if bytes > u128::from(budget_bytes) {
-        return Err(SofaError::Format {
-            path: path.to_path_buf(),
-            field: name.into(),
-            problem: format!(
-                "declares shape {shape:?} ({count} float64 values = {:.3e} bytes), more than the memory budget of {:.3e} bytes (the file is corrupt, or give a smaller input)",
-                bytes as f64, budget_bytes as f64
-            ),
-        });
-    }
-    let v = ds.read_raw::<f64>().map_err(|e| SofaError::Format {
-        path: path.to_path_buf(),
-        field: name.into(),
-        problem: format!("not readable as float64: {e}"),
-    })?;
-    Ok((v, shape))
-}
-
-pub(crate) fn read_str_attr(loc: &hdf5::Location, name: &str) -> Option<String> {
-    let a = loc.attr(name).ok()?;
-    if let Ok(s) = a.read_scalar::<hdf5::types::VarLenUnicode>() {
-        return Some(s.as_str().to_string());
-    }
-    if let Ok(s) = a.read_scalar::<hdf5::types::VarLenAscii>() {
-        return Some(s.as_str().to_string());
-    }
-    a.read_scalar::<hdf5::types::FixedAscii<1024>>()
-        .ok()
-        .map(|s| s.as_str().to_string())
-}
-
 /// Reads a SOFA FreeFieldDirectivityTF file (this module's or sofar's) into a
 /// [`Beampattern`]; only the first measurement (M index 0) is read. No dataset larger
 /// than `budget_bytes` (as float64) is read: see [`read_f64`].
@@ -551,209 +356,6 @@ pub fn read_sofa(path: &Path, budget_bytes: u64) -> Result<Beampattern> {
         directions_rad,
         values,
         source_m,
-    };
-    check(&bp).map_err(|e| fmt("data", e.to_string()))?;
-    Ok(bp)
-}
-
-/// The directions of a measured grid in a SOFA file, and where they came from.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SofaGrid {
-    /// `[azimuth, elevation]` per position, radians (SOFA convention).
-    pub directions_rad: Vec<[f64; 2]>,
-    /// The variable read: `SourcePosition`, or `ReceiverPosition` for a
-    /// FreeFieldDirectivityTF file (a directivity, such as `pinna beampattern` writes).
-    pub variable: &'static str,
-    /// The file's `SOFAConventions` attribute ("" if absent).
-    pub conventions: String,
-}
-
-/// Directions of the positions of a SOFA file, as a grid to evaluate a far field on.
-///
-/// A receiver measurement (SimpleFreeFieldHRIR/HRTF, GeneralTF, …: loudspeakers around
-/// the ear) gives its directions in `SourcePosition` [M or I, 3]; a directivity
-/// (FreeFieldDirectivityTF: microphones around the source, pinna's own output) in
-/// `ReceiverPosition` [R, 3]. The variable's `Type` attribute must be `spherical`
-/// (`Units` "degree, degree, metre": azimuth, elevation in degrees; the radius is
-/// ignored) or `cartesian` (`Units` "metre": the direction of the vector); `meter` is
-/// accepted for `metre`. Anything else is refused with an error naming the attribute
-/// (`SourcePosition:Type`, `SourcePosition:Units`), as are non-finite values, elevations
-/// outside ±90° and zero vectors (naming the row). The dataset's size is checked against
-/// `budget_bytes` before it is read.
-pub fn read_sofa_directions(path: &Path, budget_bytes: u64) -> Result<SofaGrid> {
-    let fmt = |field: String, problem: String| SofaError::Format {
-        path: path.to_path_buf(),
-        field,
-        problem,
-    };
-    let f = open_for_reading(path)?;
-    let conventions = read_str_attr(&f, "SOFAConventions").unwrap_or_default();
-    let variable = if conventions == "FreeFieldDirectivityTF" {
-        "ReceiverPosition"
-    } else {
-        "SourcePosition"
-    };
-    let (v, shape) = read_f64(path, &f, variable, budget_bytes)?;
-    if shape.len() != 2 || shape[1] != 3 || shape[0] == 0 {
-        return Err(fmt(
-            variable.into(),
-            format!("shape {shape:?}; expected [positions, 3] with at least one position"),
-        ));
-    }
-    let ds = f
-        .dataset(variable)
-        .map_err(|e| h5err(path, &format!("opening {variable}"), e))?;
-    let ty = read_str_attr(&ds, "Type").ok_or_else(|| {
-        fmt(
-            format!("{variable}:Type"),
-            "missing; expected 'spherical' or 'cartesian'".into(),
-        )
-    })?;
-    let units = read_str_attr(&ds, "Units").ok_or_else(|| {
-        fmt(
-            format!("{variable}:Units"),
-            "missing; expected 'degree, degree, metre' (spherical) or 'metre' (cartesian)".into(),
-        )
-    })?;
-    // "degree, degree, metre" / "degree,degree,meter" / "metre" …, case-insensitive
-    let unit_words: Vec<String> = units
-        .split(',')
-        .map(|w| w.trim().to_ascii_lowercase().replace("meter", "metre"))
-        .collect();
-    let mut directions_rad = Vec::with_capacity(shape[0]);
-    match ty.trim().to_ascii_lowercase().as_str() {
-        "spherical" => {
-            if unit_words.len() != 3 || unit_words[0] != "degree" || unit_words[1] != "degree" {
-                return Err(fmt(
-                    format!("{variable}:Units"),
-                    format!(
-                        "is '{units}'; expected 'degree, degree, metre' for spherical positions"
-                    ),
-                ));
-            }
-            for (r, c) in v.chunks(3).enumerate() {
-                if !(c[0].is_finite() && c[1].is_finite() && c[1].abs() <= 90.0) {
-                    return Err(fmt(
-                        variable.into(),
-                        format!(
-                            "row {r} is ({}, {}, {}); expected a finite azimuth and an elevation within ±90 degrees",
-                            c[0], c[1], c[2]
-                        ),
-                    ));
-                }
-                directions_rad.push([c[0].to_radians(), c[1].to_radians()]);
-            }
-        }
-        "cartesian" => {
-            if !unit_words.iter().all(|w| w == "metre") {
-                return Err(fmt(
-                    format!("{variable}:Units"),
-                    format!("is '{units}'; expected 'metre' for cartesian positions"),
-                ));
-            }
-            for (r, c) in v.chunks(3).enumerate() {
-                let n = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
-                if !(n.is_finite() && n > 0.0) {
-                    return Err(fmt(
-                        variable.into(),
-                        format!(
-                            "row {r} is ({}, {}, {}); expected a finite non-zero vector (its direction is used)",
-                            c[0], c[1], c[2]
-                        ),
-                    ));
-                }
-                directions_rad.push([c[1].atan2(c[0]), (c[2] / n).clamp(-1.0, 1.0).asin()]);
-            }
-        }
-        _ => {
-            return Err(fmt(
-                format!("{variable}:Type"),
-                format!("is '{ty}'; expected 'spherical' or 'cartesian'"),
-            ))
-        }
-    }
-    Ok(SofaGrid {
-        directions_rad,
-        variable,
-        conventions,
-    })
-}
-
-/// Writes `bp` as plain HDF5 (see the module doc for the dataset names).
-pub fn write_hdf5(target: &Path, bp: &Beampattern) -> Result<()> {
-    check(bp)?;
-    atomically(target, |path| {
-        let f = create_for_writing(path)?;
-        write_hdf5_into(path, &f, bp)?;
-        f.close().map_err(|e| h5err(path, "closing the file", e))
-    })
-}
-
-/// The plain-HDF5 beampattern datasets and root attributes of [`write_hdf5`], into an
-/// open file (the solution files of [`crate::solution`] add their group beside them).
-pub(crate) fn write_hdf5_into(path: &Path, f: &hdf5::File, bp: &Beampattern) -> Result<()> {
-    let (nf, nd) = (bp.frequencies_hz.len(), bp.directions_rad.len());
-    for (k, v) in [
-        ("format", "pinna-beampattern-1"),
-        ("time_convention", "exp(-i omega t)"),
-        ("far_field", "u(r x) ~ u_inf(x) exp(i k r) / r"),
-    ] {
-        write_str_attr(path, f.id(), k, v)?;
-    }
-    dataset(path, f, "frequencies_hz", &[nf], &bp.frequencies_hz)?;
-    let d: Vec<f64> = bp
-        .directions_rad
-        .iter()
-        .flat_map(|d| [d[0], d[1]])
-        .collect();
-    dataset(path, f, "directions_rad", &[nd, 2], &d)?;
-    let re: Vec<f64> = bp.values.iter().map(|v| v.re).collect();
-    let im: Vec<f64> = bp.values.iter().map(|v| v.im).collect();
-    dataset(path, f, "values_re", &[nf, nd], &re)?;
-    dataset(path, f, "values_im", &[nf, nd], &im)?;
-    dataset(path, f, "source_m", &[3], &bp.source_m)?;
-    Ok(())
-}
-
-/// Reads a file written by [`write_hdf5`]; no dataset larger than `budget_bytes` (as
-/// float64) is read.
-pub fn read_hdf5(path: &Path, budget_bytes: u64) -> Result<Beampattern> {
-    let fmt = |field: &str, problem: String| SofaError::Format {
-        path: path.to_path_buf(),
-        field: field.into(),
-        problem,
-    };
-    let f = open_for_reading(path)?;
-    let (freqs, _) = read_f64(path, &f, "frequencies_hz", budget_bytes)?;
-    let (d, dshape) = read_f64(path, &f, "directions_rad", budget_bytes)?;
-    if dshape.len() != 2 || dshape[1] != 2 {
-        return Err(fmt(
-            "directions_rad",
-            format!("shape {dshape:?}; expected [D, 2]"),
-        ));
-    }
-    let (re, rs) = read_f64(path, &f, "values_re", budget_bytes)?;
-    let (im, is) = read_f64(path, &f, "values_im", budget_bytes)?;
-    let want = vec![freqs.len(), dshape[0]];
-    if rs != want || is != want {
-        return Err(fmt(
-            "values_re/values_im",
-            format!("shapes {rs:?} / {is:?}; expected {want:?}"),
-        ));
-    }
-    let (s, _) = read_f64(path, &f, "source_m", budget_bytes)?;
-    if s.len() != 3 {
-        return Err(fmt("source_m", format!("{} values; expected 3", s.len())));
-    }
-    let bp = Beampattern {
-        frequencies_hz: freqs,
-        directions_rad: d.chunks(2).map(|c| [c[0], c[1]]).collect(),
-        values: re
-            .iter()
-            .zip(&im)
-            .map(|(&a, &b)| Complex64::new(a, b))
-            .collect(),
-        source_m: [s[0], s[1], s[2]],
     };
     check(&bp).map_err(|e| fmt("data", e.to_string()))?;
     Ok(bp)
