@@ -9,36 +9,9 @@ use common::{pinna, require_python};
 use num_complex::Complex64;
 use std::path::{Path, PathBuf};
 
-/// A 3 × 3 × 3 block of 1 mm hex elements (VTK order) written as a shape file.
+/// A 3 × 3 × 3 block of 1 mm hex elements written as a shape file.
 fn block_shape(path: &Path) {
-    let n = 4;
-    let id = |i: usize, j: usize, k: usize| i + n * (j + n * k);
-    let mut nodes = Vec::new();
-    for k in 0..n {
-        for j in 0..n {
-            for i in 0..n {
-                nodes.push([i as f64 * 1e-3, j as f64 * 1e-3, k as f64 * 1e-3]);
-            }
-        }
-    }
-    let mut elements = Vec::new();
-    for k in 0..n - 1 {
-        for j in 0..n - 1 {
-            for i in 0..n - 1 {
-                elements.push([
-                    id(i, j, k),
-                    id(i + 1, j, k),
-                    id(i + 1, j + 1, k),
-                    id(i, j + 1, k),
-                    id(i, j, k + 1),
-                    id(i + 1, j, k + 1),
-                    id(i + 1, j + 1, k + 1),
-                    id(i, j + 1, k + 1),
-                ]);
-            }
-        }
-    }
-    deform::mesh_io::write_mesh_hdf5(path, &nodes, &elements, None).unwrap();
+    common::block_shape(path, 1e-3);
 }
 
 fn tmpdir(name: &str) -> PathBuf {

@@ -480,34 +480,7 @@ fn flags_are_checked_before_any_output_or_solve() {
     assert!(!out.join("phantom").exists(), "the demo wrote the phantom");
     // beampattern: a source in mm in the metres flag, refused before any grid.
     let shape = dir.join("block.h5");
-    let n = 4;
-    let id = |i: usize, j: usize, k: usize| i + n * (j + n * k);
-    let mut nodes = Vec::new();
-    for k in 0..n {
-        for j in 0..n {
-            for i in 0..n {
-                nodes.push([i as f64 * 2e-3, j as f64 * 2e-3, k as f64 * 2e-3]);
-            }
-        }
-    }
-    let mut elements = Vec::new();
-    for k in 0..n - 1 {
-        for j in 0..n - 1 {
-            for i in 0..n - 1 {
-                elements.push([
-                    id(i, j, k),
-                    id(i + 1, j, k),
-                    id(i + 1, j + 1, k),
-                    id(i, j + 1, k),
-                    id(i, j, k + 1),
-                    id(i + 1, j, k + 1),
-                    id(i + 1, j + 1, k + 1),
-                    id(i, j + 1, k + 1),
-                ]);
-            }
-        }
-    }
-    deform::mesh_io::write_mesh_hdf5(&shape, &nodes, &elements, None).unwrap();
+    common::block_shape(&shape, 2e-3);
     let bp = |source: &str, out: &Path| {
         let t = std::time::Instant::now();
         let o = pinna()

@@ -21,6 +21,39 @@ pub fn write_phantom(out: &std::path::Path, voxel_mm: &str, instants: &str) {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
+/// A 3 × 3 × 3 block of hex elements of edge `edge_m` metres (VTK node order), written as
+/// a shape file.
+pub fn block_shape(path: &std::path::Path, edge_m: f64) {
+    let n = 4;
+    let id = |i: usize, j: usize, k: usize| i + n * (j + n * k);
+    let mut nodes = Vec::new();
+    for k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                nodes.push([i as f64 * edge_m, j as f64 * edge_m, k as f64 * edge_m]);
+            }
+        }
+    }
+    let mut elements = Vec::new();
+    for k in 0..n - 1 {
+        for j in 0..n - 1 {
+            for i in 0..n - 1 {
+                elements.push([
+                    id(i, j, k),
+                    id(i + 1, j, k),
+                    id(i + 1, j + 1, k),
+                    id(i, j + 1, k),
+                    id(i, j, k + 1),
+                    id(i + 1, j, k + 1),
+                    id(i + 1, j + 1, k + 1),
+                    id(i, j + 1, k + 1),
+                ]);
+            }
+        }
+    }
+    deform::mesh_io::write_mesh_hdf5(path, &nodes, &elements, None).unwrap();
+}
+
 #[path = "../../../tests/support/python_peer.rs"]
 mod python_peer;
 // Each test crate uses only some of them.
