@@ -98,25 +98,10 @@ fn grid_around(lo: [f64; 3], hi: [f64; 3], h: f64, f: f64) -> Grid {
     Grid::new(&spec).unwrap()
 }
 
-/// Cut-cell far field on `dirs` of a monopole at `x0` next to `surface`.
+/// Cut-cell far field on `dirs` of a monopole at `x0` next to `surface`, solved with
+/// `solver`.
 #[allow(clippy::too_many_arguments)]
 fn cut_far_field(
-    surface: &[[[f64; 3]; 3]],
-    lo: [f64; 3],
-    hi: [f64; 3],
-    x0: [f64; 3],
-    h: f64,
-    f: f64,
-    params: CutParams,
-    dirs: &[[f64; 3]],
-) -> (Vec<Complex64>, CutGeometry, Grid, Vec<Complex64>) {
-    let solver = SolverParams::default();
-    cut_far_field_with(surface, lo, hi, x0, h, f, params, &solver, dirs)
-}
-
-/// [`cut_far_field`] with the given solver parameters.
-#[allow(clippy::too_many_arguments)]
-fn cut_far_field_with(
     surface: &[[[f64; 3]; 3]],
     lo: [f64; 3],
     hi: [f64; 3],
@@ -184,6 +169,7 @@ fn sphere_monopole_converges_at_second_order_to_the_series() {
             lambda / ppw,
             f,
             CutParams::default(),
+            &SolverParams::default(),
             &dirs,
         );
         assert!(geo.cut_cells > 0);
@@ -223,7 +209,17 @@ fn thin_closed_shell_does_not_leak() {
             double_nodes: double,
             ..CutParams::default()
         };
-        let (_, geo, grid, u) = cut_far_field(&surface, [-ro; 3], [ro; 3], x0, h, f, params, &dirs);
+        let (_, geo, grid, u) = cut_far_field(
+            &surface,
+            [-ro; 3],
+            [ro; 3],
+            x0,
+            h,
+            f,
+            params,
+            &SolverParams::default(),
+            &dirs,
+        );
         let m = grid.nodes();
         let (mut inside, mut outside) = (0f64, 0f64);
         for kk in 0..m[2] {
@@ -344,6 +340,7 @@ fn source_in_thin_walled_cavity_converges_at_order_above_1_5() {
             h,
             f,
             CutParams::default(),
+            &SolverParams::default(),
             &dirs2,
         );
         eprintln!(
@@ -364,7 +361,7 @@ fn source_in_thin_walled_cavity_converges_at_order_above_1_5() {
     // than a twentieth of the finest step's difference d2.
     let mut tight = SolverParams::default();
     tight.krylov.tol = 1e-10;
-    let (exact, ..) = cut_far_field_with(
+    let (exact, ..) = cut_far_field(
         &surface,
         [-ro; 3],
         [ro; 3],
