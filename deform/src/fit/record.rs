@@ -172,22 +172,6 @@ mod tests {
     #[test]
     fn a_skipped_record_round_trips_through_json() {
         let r = FitRecord {
-            frame: 3,
-            skipped: Some("2 usable landmarks".into()),
-            theta: f64::NAN,
-            rms_landmarks_m: f64::NAN,
-            smoothness: f64::NAN,
-            noise_rms_m: f64::NAN,
-            theta_at_sweep_end: false,
-            landmarks_seen: 2,
-            source_m: [0.0; 3],
-            truth_rms_m: None,
-            truth_max_m: None,
-            best_theta: None,
-            best_truth_rms_m: None,
-            rigid: false,
-            rigid_truth_rms_m: None,
-            joint: None,
             curve: Some(ThetaCurve {
                 thetas: vec![1.0, 2.0],
                 rms_landmarks_m: vec![f64::NAN, 1.0],
@@ -200,6 +184,7 @@ mod tests {
             }),
             build_seconds: 1.0,
             selection_seconds: 2.0,
+            ..FitRecord::skipped(3, "2 usable landmarks".into(), 2, [0.0; 3])
         };
         let back: FitRecord = serde_json::from_str(&serde_json::to_string(&r).unwrap()).unwrap();
         assert!(back.theta.is_nan() && back.smoothness.is_nan());
