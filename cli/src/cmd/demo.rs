@@ -14,29 +14,38 @@
 //! `pinna cycle --config DIR/cycle.toml` runs (so a rerun resumes), with the ground
 //! truth scoring every fit. Glue only: every number comes from the library crates.
 
+use crate::pipeline::acoustic::PHANTOM_VALIDATED_PPW;
 use crate::pipeline::progress::Progress;
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use std::time::Instant;
 use validation::phantom::{self, PhantomParams};
 
+/// `--quick`'s resolution: enough for the pipeline to run in minutes, not validated.
+const QUICK_PPW: f64 = 4.0;
+
 /// Run the whole pipeline on the synthetic phantom: phantom → fitted shapes →
 /// beampatterns → lobes → statistics → summary.
 #[derive(clap::Args)]
 #[command(
-    after_help = "Examples:\n  pinna demo                      # default: 0.3 mm phantom, 4 nodes/λ acoustics (< 10 min)\n  pinna demo --out demo-out --full  # 0.1 mm phantom, 12 nodes/λ\n  pinna demo --voxel-mm 0.4 --ppw 4 --instants 3 --dir-step 15   # seconds, for a smoke test"
+    after_help = "Examples:\n  pinna demo                      # default: 0.3 mm phantom, 21 nodes/λ (validated), 45 solves: about half an hour on 2 cores\n  pinna demo --quick              # 4 nodes/λ: minutes, beampatterns NOT validated\n  pinna demo --out demo-out --full  # 0.1 mm phantom, 21 nodes/λ (hours)\n  pinna demo --voxel-mm 0.4 --ppw 4 --instants 3 --dir-step 15   # seconds, for a smoke test"
 )]
 pub struct Args {
     /// Output folder.
     #[arg(long, default_value = "demo-out")]
     pub out: PathBuf,
-    /// Full size: 0.1 mm phantom and 12 nodes per wavelength (hours on 2 cores).
+    /// Full size: the 0.1 mm phantom (hours on 2 cores).
     #[arg(long)]
     pub full: bool,
+    /// A quick look: 4 nodes per wavelength, minutes instead of half an hour; the
+    /// beampatterns are then not validated (said on stderr, in summary.json and the report).
+    #[arg(long, conflicts_with = "ppw")]
+    pub quick: bool,
     /// Phantom voxel edge, mm (default 0.3; 0.1 with --full).
     #[arg(long)]
     pub voxel_mm: Option<f64>,
-    /// Acoustic grid nodes per wavelength of each frequency (default 4; 12 with --full).
+    /// Acoustic grid nodes per wavelength of each frequency (default 21, the resolution
+    /// validated on ear geometry with the cut boundary; 4 with --quick).
     #[arg(long)]
     pub ppw: Option<f64>,
     /// Number of instants of the cycle (default 9).
@@ -146,7 +155,11 @@ dir = "."
 pub fn run(args: Args) -> Result<()> {
     let t_start = Instant::now();
     let voxel_mm = args.voxel_mm.unwrap_or(if args.full { 0.1 } else { 0.3 });
-    let ppw = args.ppw.unwrap_or(if args.full { 12.0 } else { 4.0 });
+    let ppw = args.ppw.unwrap_or(if args.quick {
+        QUICK_PPW
+    } else {
+        PHANTOM_VALIDATED_PPW
+    });
     let freqs = parse_freqs(&args.freqs)?;
     super::phantom::check_voxel_mm("--voxel-mm", voxel_mm)?;
     if !(ppw >= 3.0) {

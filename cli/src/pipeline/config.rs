@@ -23,7 +23,7 @@
 //!
 //! [acoustics]
 //! frequencies_khz = [60, 65, 70, 75, 80]
-//! nodes_per_wavelength = 4   # of each frequency (own grid per frequency); or grid_mm
+//! nodes_per_wavelength = 21  # of each frequency (own grid per frequency; 21 is validated on ear geometry); or grid_mm
 //!
 //! [lobes]                    # optional; these are the defaults
 //! directivity = "amplitude"  # amplitude | power: D of the total sensitivity (eq. 6.1)
@@ -325,7 +325,9 @@ impl Default for FitSection {
 pub struct AcousticsSection {
     /// Frequencies, kHz, increasing (overlaps are between neighbours).
     pub frequencies_khz: Vec<f64>,
-    /// Grid nodes per wavelength of each frequency (each frequency has its own grid).
+    /// Grid nodes per wavelength of each frequency (each frequency has its own grid);
+    /// default [`super::acoustic::PHANTOM_VALIDATED_PPW`], the resolution validated on
+    /// ear geometry with the cut boundary.
     pub nodes_per_wavelength: Option<f64>,
     /// Or one grid spacing for all frequencies, mm (every frequency must be resolved by it).
     pub grid_mm: Option<f64>,
@@ -802,10 +804,11 @@ pub fn check_acoustics(a: &AcousticsSection, config: &Path) -> Result<Acoustics>
             GridResolution::Spacing(h_m)
         }
         (ppw, None) => {
-            let ppw = ppw.unwrap_or(4.0);
+            let ppw = ppw.unwrap_or(super::acoustic::PHANTOM_VALIDATED_PPW);
             if !(MIN_NODES_PER_WAVELENGTH..=100.0).contains(&ppw) {
                 bail!(
-                    "{c}: acoustics.nodes_per_wavelength = {ppw}: expected {MIN_NODES_PER_WAVELENGTH}–100 (15 for < 0.5 dB, see BENCHMARKS.md)"
+                    "{c}: acoustics.nodes_per_wavelength = {ppw}: expected {MIN_NODES_PER_WAVELENGTH}–100 ({} with the cut boundary is validated on ear geometry, see BENCHMARKS.md)",
+                    super::acoustic::PHANTOM_VALIDATED_PPW
                 );
             }
             GridResolution::NodesPerWavelength(ppw)
@@ -898,6 +901,18 @@ mod tests {
     fn spacing_from_nodes_per_wavelength() {
         let a = acoustics("frequencies_khz = [60, 80]\nnodes_per_wavelength = 10").unwrap();
         assert_eq!(a.resolution, GridResolution::NodesPerWavelength(10.0));
+    }
+
+    /// Without a resolution a cycle runs at the one validated on ear geometry, with
+    /// the cut boundary (issue 14 item 4), not at a demonstration resolution.
+    #[test]
+    fn default_resolution_is_the_validated_one() {
+        let a = acoustics("frequencies_khz = [60, 80]").unwrap();
+        let ppw = super::super::acoustic::PHANTOM_VALIDATED_PPW;
+        assert_eq!(a.resolution, GridResolution::NodesPerWavelength(ppw));
+        assert_eq!(a.boundary, "cut");
+        let check = super::super::acoustic::resolution_check(a.nodes_per_wavelength(), &a.boundary);
+        assert_eq!(check["validated_on_ear_geometry"], true);
     }
 
     #[test]
