@@ -8,6 +8,8 @@
 //! TOL sets the Krylov relative-residual tolerance (default: the solver's); MG_PRE,
 //! MG_POST, MG_OMEGA, IDR_S and BETA (the preconditioner's shift) the other solver knobs.
 //! With SHIFT=a,b,c the lattice is moved by (a, b, c)·h (a shift-invariance check).
+//! MARGIN_MM sets the air margin (default 0.3 λ, at least 6 cells), MULTIPLE the multiple
+//! the cell counts are rounded to (default: `grid::auto_multiple`).
 //! With OUT=file.json, writes the far field on the 5° cell-centre az/el grid
 //! (`lobes::AzElGrid::with_step_degrees(5)`) as `{directions_deg, re, im, ...}`, the
 //! layout of the bempp peer (validation/peers/bempp), for `compare.py`.
@@ -44,7 +46,15 @@ fn main() {
             lo[k] -= s.parse::<f64>().unwrap() * h;
         }
     }
-    let mut spec = GridSpec::new(lo, hi, h, (0.3 * lambda).max(6.0 * h), f);
+    // MARGIN_MM=m sets the air margin (default 0.3 λ, at least 6 cells; `pinna cycle`
+    // uses 2 mm); MULTIPLE=m rounds the cell counts to multiples of m (default: auto).
+    let margin = std::env::var("MARGIN_MM").map_or((0.3 * lambda).max(6.0 * h), |v| {
+        v.parse::<f64>().unwrap() * 1e-3
+    });
+    let mut spec = GridSpec::new(lo, hi, h, margin, f);
+    if let Ok(v) = std::env::var("MULTIPLE") {
+        spec.multiple = v.parse().unwrap();
+    }
     // PML_R=R and PML_WAVELENGTHS=W change the layer (nominal reflection, thickness).
     if let Ok(v) = std::env::var("PML_R") {
         spec.pml.reflection = v.parse().unwrap();

@@ -112,6 +112,25 @@ pub struct GridSpec {
     pub memory_limit_bytes: u64,
 }
 
+/// Most nodes of the coarse grid `n/m` that [`auto_multiple`] accepts. The multigrid
+/// solves its coarsest level by sparse LU, which costs milliseconds at this size, so a
+/// coarse level this large is cheaper than the padding a larger multiple adds.
+pub const AUTO_COARSE_NODES: usize = 8000;
+
+/// The multiple the cell counts `n` are rounded up to when the spec leaves it at 0: the
+/// smallest power of two `m` whose coarse grid (`⌈n_a/m⌉` cells per axis) has at most
+/// [`AUTO_COARSE_NODES`] nodes, so that halving reaches a level the coarse LU takes.
+/// Every cell a larger `m` adds is padding (air beyond the margin): up to `m − 1` per
+/// axis, so the smallest sufficient `m` keeps the grid closest to what the accuracy
+/// needs.
+pub fn auto_multiple(n: [usize; 3]) -> usize {
+    let mut m = 1;
+    while n.iter().map(|&k| k.div_ceil(m) + 1).product::<usize>() > AUTO_COARSE_NODES {
+        m *= 2;
+    }
+    m
+}
+
 /// Speed of sound in air used by default, m/s.
 pub const SPEED_OF_SOUND: f64 = 343.0;
 
@@ -204,12 +223,7 @@ impl Grid {
         let multiple = if spec.multiple > 0 {
             spec.multiple
         } else {
-            let mx = *n.iter().max().unwrap();
-            let mut m = 1;
-            while mx / m > 12 {
-                m *= 2;
-            }
-            m
+            auto_multiple(n)
         };
         for a in 0..3 {
             let target = n[a].div_ceil(multiple) * multiple;
@@ -448,5 +462,45 @@ impl Grid {
     pub fn in_physical(&self, x: [f64; 3]) -> bool {
         let (lo, hi) = self.physical_box();
         (0..3).all(|a| x[a] >= lo[a] && x[a] <= hi[a])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The automatic multiple is the smallest power of two whose coarse grid the LU
+    /// takes: checked against the node counts written out by hand.
+    #[test]
+    fn auto_multiple_is_the_smallest_sufficient_power_of_two() {
+        // 99 × 101 × 173 cells (the 0.3 mm phantom at 80 kHz, 21 nodes/λ):
+        // m = 4 leaves 26·27·45 = 31 590 coarse nodes, m = 8 leaves 14·14·23 = 4 508.
+        assert_eq!(auto_multiple([99, 101, 173]), 8);
+        // 30³ cells: m = 1 → 31³ = 29 791 nodes, m = 2 → 16³ = 4 096.
+        assert_eq!(auto_multiple([30, 30, 30]), 2);
+        // 10³ cells: 11³ = 1 331 nodes already.
+        assert_eq!(auto_multiple([10, 10, 10]), 1);
+        // 200³: m = 8 → 26³ = 17 576, m = 16 → 14³ = 2 744.
+        assert_eq!(auto_multiple([200, 200, 200]), 16);
+    }
+
+    /// A grid from a spec with the automatic multiple pads each axis by less than the
+    /// multiple, and keeps the margin and the PML it was asked for.
+    #[test]
+    fn automatic_padding_is_below_the_multiple() {
+        let spec = GridSpec::new([0.0; 3], [11.4e-3, 12.0e-3, 26.7e-3], 0.204e-3, 2e-3, 80e3);
+        let g = Grid::new(&spec).unwrap();
+        let h = spec.h;
+        let pml = (0.5 * SPEED_OF_SOUND / 80e3 / h).ceil() as usize;
+        let margin = (2e-3 / h).ceil() as usize;
+        let needed: Vec<usize> = (0..3)
+            .map(|a| (spec.object_max[a] / h).ceil() as usize + 2 * margin + 2 * pml)
+            .collect();
+        let m = auto_multiple([needed[0], needed[1], needed[2]]);
+        for a in 0..3 {
+            assert_eq!(g.n[a] % m, 0, "axis {a}: {} cells", g.n[a]);
+            assert!(g.n[a] >= needed[a] && g.n[a] < needed[a] + m, "axis {a}");
+            assert_eq!(g.pml_cells[a], [pml, pml]);
+        }
     }
 }
