@@ -9,7 +9,9 @@
 //! * [`lobe`]: mainlobe / sidelobe region / dominant sidelobe, total sensitivity
 //!   (eq. 6.1), strong-sidelobe test, adjacent-frequency overlaps.
 //! * [`ks`]: two-sample KS test as scipy computes it; [`sample`]: which shapes enter it
-//!   (thesis 6.1: the strong-sidelobe shapes); [`stats`]: summaries.
+//!   (thesis 6.1: the strong-sidelobe shapes), and each group of shapes (an individual)
+//!   against the rest ([`sample::against_rest`]); [`stats`]: summaries, ECDF steps,
+//!   the Bonferroni adjustment.
 //!
 //! Gains are linear amplitudes (dB = 20 log₁₀; the total sensitivity may integrate their
 //! square, [`lobe::Directivity`]); the crate takes plain arrays and does not
@@ -32,4 +34,4 @@ pub use ks::{ks_2samp, KsMethod, KsResult};
 pub use lobe::{analyse, find_lobes, Directivity, LobeAnalysis, LobeParams};
 pub use region::{connected_components, overlap, Region};
 pub use resample::resample;
-pub use sample::{KsOutcome, KsSamples, KsSelection, ShapeOverlaps};
+pub use sample::{against_rest, GroupVsRest, KsOutcome, KsSamples, KsSelection, ShapeOverlaps};

@@ -172,3 +172,102 @@ impl KsSamples {
         )?))
     }
 }
+
+/// One group's (e.g. one individual's) mean overlaps against those of all other groups,
+/// for the mainlobe and the dominant sidelobe: [`against_rest`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct GroupVsRest {
+    /// The group's index.
+    pub group: usize,
+    /// Its shapes in the KS sample.
+    pub shapes: usize,
+    /// The other groups' shapes in the KS sample.
+    pub rest_shapes: usize,
+    /// KS of the group's mainlobe mean overlaps against the rest's.
+    pub mainlobe: KsOutcome,
+    /// KS of the group's sidelobe mean overlaps against the rest's.
+    pub sidelobe: KsOutcome,
+    /// Bonferroni-adjusted p-values, min(1, k · p) with k the number of groups tested
+    /// for that lobe (`None` where not tested).
+    pub mainlobe_pvalue_bonferroni: Option<f64>,
+    pub sidelobe_pvalue_bonferroni: Option<f64>,
+}
+
+/// The between-group comparison: for every group `g` in `0..groups`, the two-sided
+/// two-sample KS test ([`KsMethod::Auto`]) of the mean overlaps of `g`'s shapes in
+/// `samples` against those of every other group's shapes in `samples`, separately for
+/// the mainlobe and the sidelobe. `group_of[i]` is the group of input shape `i` (the
+/// indices of [`KsSamples::shapes`]). Both sides need at least [`KS_MIN_SHAPES`] shapes;
+/// otherwise that group is not tested and the reason says why. The Bonferroni
+/// adjustment counts the groups tested (the same for both lobes, whose samples come
+/// from the same shapes).
+pub fn against_rest(
+    samples: &KsSamples,
+    group_of: &[usize],
+    groups: usize,
+) -> Result<Vec<GroupVsRest>> {
+    if let Some(&i) = samples.shapes.iter().find(|&&i| i >= group_of.len()) {
+        return Err(crate::LobesError::BadSample {
+            sample: "groups".into(),
+            problem: format!(
+                "shape {i} has no group ({} group labels); expected one per shape",
+                group_of.len()
+            ),
+        });
+    }
+    let mut out = Vec::with_capacity(groups);
+    for g in 0..groups {
+        let (mut ml_in, mut ml_rest, mut sl_in, mut sl_rest) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for (k, &i) in samples.shapes.iter().enumerate() {
+            if group_of[i] == g {
+                ml_in.push(samples.mainlobe[k]);
+                sl_in.push(samples.sidelobe[k]);
+            } else {
+                ml_rest.push(samples.mainlobe[k]);
+                sl_rest.push(samples.sidelobe[k]);
+            }
+        }
+        let (n, m) = (ml_in.len(), ml_rest.len());
+        let (mainlobe, sidelobe) = if n < KS_MIN_SHAPES || m < KS_MIN_SHAPES {
+            let reason = format!(
+                "{n} of the group's shapes and {m} of the others' are in the KS sample ({}); \
+                 the KS test needs at least {KS_MIN_SHAPES} on each side",
+                samples.selection.describe()
+            );
+            (
+                KsOutcome::NotTested {
+                    reason: reason.clone(),
+                },
+                KsOutcome::NotTested { reason },
+            )
+        } else {
+            (
+                KsOutcome::Tested(ks_2samp(&ml_in, &ml_rest, KsMethod::Auto)?),
+                KsOutcome::Tested(ks_2samp(&sl_in, &sl_rest, KsMethod::Auto)?),
+            )
+        };
+        out.push(GroupVsRest {
+            group: g,
+            shapes: n,
+            rest_shapes: m,
+            mainlobe,
+            sidelobe,
+            mainlobe_pvalue_bonferroni: None,
+            sidelobe_pvalue_bonferroni: None,
+        });
+    }
+    let tested = out
+        .iter()
+        .filter(|c| matches!(c.mainlobe, KsOutcome::Tested(_)))
+        .count();
+    for c in &mut out {
+        let adjust = |o: &KsOutcome| match o {
+            KsOutcome::Tested(k) => Some(crate::stats::bonferroni(k.pvalue, tested)),
+            KsOutcome::NotTested { .. } => None,
+        };
+        c.mainlobe_pvalue_bonferroni = adjust(&c.mainlobe);
+        c.sidelobe_pvalue_bonferroni = adjust(&c.sidelobe);
+    }
+    Ok(out)
+}

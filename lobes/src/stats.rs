@@ -1,6 +1,7 @@
 //! Summary statistics over shapes or individuals: count, mean, sample standard deviation
 //! (n − 1 in the denominator), median (mean of the two middle values for even n),
-//! minimum and maximum.
+//! minimum and maximum; the empirical CDF as steps ([`ecdf`]) and the Bonferroni
+//! adjustment of a p-value ([`bonferroni`]).
 
 use crate::error::{LobesError, Result};
 use serde::Serialize;
@@ -58,4 +59,34 @@ pub fn summary(values: &[f64], name: &str) -> Result<Summary> {
         min: s[0],
         max: s[n - 1],
     })
+}
+
+/// Bonferroni-adjusted p-value of one of `tests` tests: min(1, tests · p) (p itself for
+/// `tests` ≤ 1).
+pub fn bonferroni(p: f64, tests: usize) -> f64 {
+    (p * tests.max(1) as f64).min(1.0)
+}
+
+/// The right-continuous empirical CDF of `values` as steps: the distinct values in
+/// increasing order, each with the share of values ≤ it (the last is 1). Non-finite
+/// values are an error; an empty sample gives no steps.
+pub fn ecdf(values: &[f64]) -> Result<Vec<(f64, f64)>> {
+    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+        return Err(LobesError::BadSample {
+            sample: "ECDF".into(),
+            problem: format!("value {i} is {}; expected a finite number", values[i]),
+        });
+    }
+    let mut s = values.to_vec();
+    s.sort_by(f64::total_cmp);
+    let n = s.len() as f64;
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    for (k, &v) in s.iter().enumerate() {
+        let f = (k + 1) as f64 / n;
+        match out.last_mut() {
+            Some(last) if last.0 == v => last.1 = f,
+            _ => out.push((v, f)),
+        }
+    }
+    Ok(out)
 }

@@ -198,3 +198,78 @@ fn selection_on_analyses_of_constructed_patterns() {
     let all = select(&shapes, KsSelection::WithSidelobe);
     assert!(all.shapes.len() > s.shapes.len(), "{:?}", all.shapes);
 }
+
+/// Each group against the rest, by hand: group 0 = shapes 0, 1 (mainlobe 0.9, 0.95;
+/// sidelobe 0.1, 0.6), group 1 = shapes 2–4 (mainlobe 0.5, 0.6, 0.7; sidelobe 0.2, 0.3,
+/// 0.4). Mainlobe: every value of group 0 above every other, D = 1, and the exact
+/// p-value for sizes 2 and 3 is the share of the C(5, 2) = 10 orderings as extreme,
+/// 2 / 10 = 0.2. Sidelobe: D = 1/2 (at 0.1, and at 0.4: 1/2 − 1); of the 10 orderings
+/// only y x y x y has D < 1/2 (1/3), so p = 9/10 (scipy 1.17.1 `ks_2samp(...,
+/// method="exact")` gives 0.2 and 0.9 too). Two groups tested: Bonferroni × 2.
+#[test]
+fn each_group_against_the_rest_by_hand() {
+    use lobes::sample::against_rest;
+    let s = |m, sl| shape(m, Some(sl), true);
+    let shapes = vec![
+        s(0.9, 0.1),
+        s(0.95, 0.6),
+        s(0.5, 0.2),
+        s(0.6, 0.3),
+        s(0.7, 0.4),
+    ];
+    let samples = select(&shapes, KsSelection::StrongSidelobes);
+    let c = against_rest(&samples, &[0, 0, 1, 1, 1], 2).unwrap();
+    assert_eq!(c.len(), 2);
+    for (g, (n, m)) in [(2, 3), (3, 2)].into_iter().enumerate() {
+        assert_eq!((c[g].group, c[g].shapes, c[g].rest_shapes), (g, n, m));
+        let (KsOutcome::Tested(ml), KsOutcome::Tested(sl)) = (&c[g].mainlobe, &c[g].sidelobe)
+        else {
+            panic!("{:?}", c[g]);
+        };
+        assert_eq!(ml.statistic, 1.0);
+        assert!((ml.pvalue - 0.2).abs() < 1e-12, "{}", ml.pvalue);
+        assert!((sl.statistic - 0.5).abs() < 1e-15, "{}", sl.statistic);
+        assert!((sl.pvalue - 0.9).abs() < 1e-12, "{}", sl.pvalue);
+        assert!((c[g].mainlobe_pvalue_bonferroni.unwrap() - 0.4).abs() < 1e-12);
+        assert_eq!(c[g].sidelobe_pvalue_bonferroni, Some(1.0));
+    }
+    // A third group of one shape is not tested (and not counted by Bonferroni); the
+    // others now have it in their rest.
+    let mut more = shapes.clone();
+    more.push(s(0.8, 0.5));
+    let samples = select(&more, KsSelection::StrongSidelobes);
+    let c = against_rest(&samples, &[0, 0, 1, 1, 1, 2], 3).unwrap();
+    assert_eq!((c[0].rest_shapes, c[1].rest_shapes), (4, 3));
+    match &c[2].mainlobe {
+        KsOutcome::NotTested { reason } => assert!(
+            reason.starts_with("1 of the group's shapes and 5 of the others'")
+                && reason.contains("at least 2 on each side"),
+            "{reason}"
+        ),
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(c[2].mainlobe_pvalue_bonferroni, None);
+    let KsOutcome::Tested(k) = &c[0].mainlobe else {
+        panic!("{:?}", c[0])
+    };
+    // group 0 (0.9, 0.95) against 0.5, 0.6, 0.7, 0.8: D = 1, p = 2 / C(6, 2) = 2/15
+    assert_eq!(k.statistic, 1.0);
+    assert!((k.pvalue - 2.0 / 15.0).abs() < 1e-12, "{}", k.pvalue);
+    assert!((c[0].mainlobe_pvalue_bonferroni.unwrap() - 4.0 / 15.0).abs() < 1e-12);
+    // Shapes outside the sample (weak sidelobes) do not enter, and a missing label fails.
+    assert!(against_rest(&samples, &[0, 0, 1], 2).is_err());
+}
+
+#[test]
+fn ecdf_steps_and_bonferroni() {
+    use lobes::stats::{bonferroni, ecdf};
+    assert_eq!(
+        ecdf(&[0.3, 0.1, 0.3, 0.2]).unwrap(),
+        vec![(0.1, 0.25), (0.2, 0.5), (0.3, 1.0)]
+    );
+    assert!(ecdf(&[]).unwrap().is_empty());
+    assert!(ecdf(&[0.1, f64::NAN]).is_err());
+    assert!((bonferroni(0.2, 3) - 0.6).abs() < 1e-15);
+    assert_eq!(bonferroni(0.5, 3), 1.0);
+    assert_eq!(bonferroni(0.5, 0), 0.5);
+}
