@@ -416,3 +416,236 @@ fn noise_rule_cycle_draws_its_theta_figure() {
     assert!(text.contains("upre rule"), "{}", svg.display());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// scipy's `ks_2samp(a, b)` (two-sided, method "auto") of each `[a, b]` pair, as
+/// `[statistic, pvalue]`; `None` where python3 with scipy is missing (skipped, or a
+/// failure under CI).
+fn scipy_ks(pairs: &[(Vec<f64>, Vec<f64>)]) -> Option<Vec<(f64, f64)>> {
+    if !common::require_python(&["scipy"], "the scipy KS check of the batch statistics") {
+        return None;
+    }
+    let input = serde_json::to_string(&pairs).unwrap();
+    let o = std::process::Command::new("python3")
+        .args([
+            "-c",
+            "import json, sys\nfrom scipy.stats import ks_2samp\n\
+             r = [ks_2samp(a, b) for a, b in json.loads(sys.argv[1])]\n\
+             print(json.dumps([[float(k.statistic), float(k.pvalue)] for k in r]))",
+            &input,
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: Vec<(f64, f64)> = serde_json::from_slice(&o.stdout).unwrap();
+    Some(v)
+}
+
+fn close(got: &serde_json::Value, want: f64, what: &str) {
+    let g = got.as_f64().unwrap_or_else(|| panic!("{what}: {got}"));
+    assert!(
+        (g - want).abs() <= 1e-12 * want.abs().max(1e-300),
+        "{what}: {g} vs scipy {want}"
+    );
+}
+
+/// The batch statistics over individuals (issue 19, item 4): per individual and pooled
+/// the KS test of mainlobe vs sidelobe overlaps, each individual against the rest, all
+/// checked against scipy on the overlaps of the cycle summaries; and the batch report
+/// page with its figures opens in headless Chromium without errors.
+#[test]
+fn batch_report_compares_individuals_and_opens_in_chromium() {
+    let dir = temp("batch-report");
+    // 3 individuals × 1 cycle × 2 observed frames (the rest and the most bent instant of
+    // a 3-instant phantom): 6 shapes, 2 per individual.
+    let mut text = String::from(
+        "[fit]\nantitragus_top_mm = 5.0\ntheta_count = 24\n[acoustics]\nfrequencies_khz = [60, 80]\nnodes_per_wavelength = 4\ndirection_step_deg = 30\n[lobes]\nks_sample = \"with_sidelobe\"\n[output]\ndir = \"out\"\n",
+    );
+    for (bat, seed) in [("bat1", 1), ("bat2", 2), ("bat3", 3)] {
+        phantom(&dir.join(bat), seed, 3);
+        let obs = dir.join(bat).join("observations.csv");
+        let csv = std::fs::read_to_string(&obs).unwrap();
+        let kept: Vec<&str> = csv
+            .lines()
+            .enumerate()
+            .filter(|(i, l)| *i == 0 || l.starts_with("0,") || l.starts_with("1,"))
+            .map(|(_, l)| l)
+            .collect();
+        std::fs::write(&obs, kept.join("\n") + "\n").unwrap();
+        text.push_str(&format!(
+            "[[cycle]]\nindividual = \"{bat}\"\nname = \"c1\"\n[cycle.input]\nct = \"{bat}/ct.h5\"\ncalibration = \"{bat}/calibration.json\"\nobservations = \"{bat}/observations.csv\"\ncorrespondence = \"{bat}/correspondence.csv\"\near_canal_mm = [0.0, 0.0, 2.0]\n"
+        ));
+    }
+    let cfg = dir.join("batch.toml");
+    std::fs::write(&cfg, text).unwrap();
+    let r = batch_on(&["run"], &cfg, Some(2));
+    assert_eq!(
+        (r["fits_run"].as_u64(), r["solves_run"].as_u64()),
+        (Some(6), Some(12))
+    );
+    let s = batch(&["collect", "--figures"], &cfg);
+    let file: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("out/batch_summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(file, s, "--json prints batch_summary.json");
+
+    // The overlaps of every shape, from the cycle summaries.
+    let mut rows: Vec<(String, serde_json::Value)> = Vec::new();
+    for c in s["cycles"].as_array().unwrap() {
+        for r in c["summary"]["instants"].as_array().unwrap() {
+            let name = format!(
+                "{}/{}/{}",
+                c["individual"].as_str().unwrap(),
+                c["name"].as_str().unwrap(),
+                r["instant"]
+            );
+            rows.push((name, r.clone()));
+        }
+    }
+    assert_eq!(rows.len(), 6);
+    let bats = ["bat1", "bat2", "bat3"];
+    let mine = |bat: &str| -> Vec<(String, serde_json::Value)> {
+        rows.iter()
+            .filter(|(n, _)| n.starts_with(&format!("{bat}/")))
+            .cloned()
+            .collect()
+    };
+    check_ks(&s["pooled"]["ks"], &rows, "with_sidelobe");
+    for bat in bats {
+        check_ks(&s["individuals"][bat]["ks"], &mine(bat), "with_sidelobe");
+    }
+    // The KS sample: shapes with a defined sidelobe overlap, as check_ks found them.
+    let in_sample = |(_, r): &&(String, serde_json::Value)| r["sidelobe_overlap"].is_number();
+    let overlaps = |set: &[&(String, serde_json::Value)], key: &str| -> Vec<f64> {
+        set.iter().map(|(_, r)| r[key].as_f64().unwrap()).collect()
+    };
+    let between = &s["between_individuals"];
+    assert_eq!(between["sample"], "with_sidelobe");
+    assert_eq!(between["correction"], "bonferroni");
+    let mut pairs = Vec::new();
+    let mut expect = Vec::new(); // (json path, index into pairs)
+    let sample: Vec<&(String, serde_json::Value)> = rows.iter().filter(in_sample).collect();
+    let pooled_ml = overlaps(&sample, "mainlobe_overlap");
+    if pooled_ml.len() >= 2 {
+        pairs.push((pooled_ml, overlaps(&sample, "sidelobe_overlap")));
+        expect.push((s["pooled"]["ks"].clone(), "pooled".to_string()));
+    }
+    let mut tested = 0;
+    for bat in bats {
+        let b = &between["individuals"][bat];
+        let (ours, rest): (Vec<&(String, serde_json::Value)>, Vec<_>) = sample
+            .iter()
+            .copied()
+            .partition(|(n, _)| n.starts_with(&format!("{bat}/")));
+        assert_eq!(b["shapes"], ours.len(), "{b}");
+        assert_eq!(b["rest_shapes"], rest.len(), "{b}");
+        if ours.len() >= 2 && rest.len() >= 2 {
+            tested += 1;
+            assert!(b["reason"].is_null(), "{b}");
+            for lobe in ["mainlobe", "sidelobe"] {
+                let key = format!("{lobe}_overlap");
+                pairs.push((overlaps(&ours, &key), overlaps(&rest, &key)));
+                expect.push((b[lobe].clone(), format!("{bat} vs rest, {lobe}")));
+            }
+        } else {
+            assert!(b["mainlobe"]["pvalue"].is_null() && b["sidelobe"]["pvalue"].is_null());
+            assert!(
+                b["reason"]
+                    .as_str()
+                    .unwrap()
+                    .contains("at least 2 on each side"),
+                "{b}"
+            );
+        }
+        let ks = &s["individuals"][bat]["ks"];
+        if ours.len() >= 2 {
+            pairs.push((
+                overlaps(&ours, "mainlobe_overlap"),
+                overlaps(&ours, "sidelobe_overlap"),
+            ));
+            expect.push((ks.clone(), bat.to_string()));
+        }
+    }
+    eprintln!(
+        "{} of 6 shapes in the KS sample, {tested} individuals tested against the rest",
+        sample.len()
+    );
+    assert!(
+        between["method"]
+            .as_str()
+            .unwrap()
+            .contains(&format!("Bonferroni over the {tested} individuals tested")),
+        "{between}"
+    );
+    if let Some(want) = scipy_ks(&pairs) {
+        for ((got, what), (d, p)) in expect.iter().zip(&want) {
+            close(&got["statistic"], *d, &format!("{what}: D"));
+            close(&got["pvalue"], *p, &format!("{what}: p"));
+            if what.contains("vs rest") {
+                close(
+                    &got["pvalue_bonferroni"],
+                    (p * tested as f64).min(1.0),
+                    &format!("{what}: Bonferroni p"),
+                );
+            }
+        }
+        eprintln!("{} KS tests equal scipy's", want.len());
+    }
+
+    // The batch report: self-contained, its figures, and links to the cycle reports.
+    let html_path = dir.join("out/batch_report.html");
+    let html = std::fs::read_to_string(&html_path).expect("batch_report.html");
+    for f in ["overlap_ecdf", "between_individuals"] {
+        for ext in ["png", "svg"] {
+            assert!(
+                dir.join(format!("out/batch_figures/{f}.{ext}")).is_file(),
+                "{f}.{ext}"
+            );
+        }
+    }
+    for bat in bats {
+        assert!(html.contains(&format!("<tr id=\"group-{bat}\">")), "{bat}");
+        assert!(
+            html.contains(&format!("<tr id=\"between-{bat}\">")),
+            "{bat}"
+        );
+        assert!(html.contains(&format!("href=\"{bat}/c1/report.html\"")));
+        assert!(dir.join(format!("out/{bat}/c1/report.html")).is_file());
+    }
+    assert!(!html.contains("<script") && !html.contains("src=\"http"));
+    #[cfg(unix)]
+    {
+        use common::chromium::{browser, check_screenshot, open_page, HEIGHT, WIDTH};
+        if let Some(browser) = browser("the batch report in Chromium") {
+            let shot = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("batch_report.png");
+            let r = open_page(&browser, &html_path, &shot);
+            assert!(
+                r.errors.is_empty(),
+                "batch_report.html in Chromium: {:#?}",
+                r.errors
+            );
+            assert!(
+                r.dom["title"]
+                    .as_str()
+                    .unwrap()
+                    .starts_with("pinna batch: 3 individuals, 3 cycles, 6 shapes"),
+                "{}",
+                r.dom
+            );
+            assert_eq!(
+                r.dom["tables"]["groups"], 4,
+                "3 individuals and pooled: {}",
+                r.dom
+            );
+            assert_eq!(r.dom["tables"]["between"], 3, "{}", r.dom);
+            let figures = 2 + usize::from(s["pooled"]["ks"]["pvalue"].is_number());
+            assert_eq!(r.dom["images"], figures, "{}", r.dom);
+            let differ = check_screenshot(&shot, &r.screenshot, 20_000);
+            assert!(
+                differ > (WIDTH * HEIGHT / 50) as usize,
+                "blank page? {differ}"
+            );
+            println!("batch report screenshot: {} ({})", shot.display(), r.dom);
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -8,7 +8,15 @@
 //! `lobes.ks_sample` selects: by default, as the thesis (6.1–6.2), only the shapes with
 //! strong sidelobes, both samples from the same shapes (`ks`: see
 //! `pipeline::collect`; null statistic with a `reason` below 2 shapes). `lobes` records
-//! the `[lobes]` settings used.
+//! the `[lobes]` settings used. `between_individuals` compares each individual with the
+//! rest (`lobes::sample::against_rest`): on the shapes of the pooled KS sample, the
+//! two-sample KS test of the individual's mainlobe mean overlaps against those of all
+//! other individuals, and the same of the sidelobe overlaps (`{method, sample,
+//! correction, individuals: {NAME: {shapes, rest_shapes, mainlobe: {statistic, pvalue,
+//! method, pvalue_bonferroni}, sidelobe: {…}, reason}}}`; null with a `reason` where
+//! either side has fewer than 2 shapes). `collect --figures` also writes
+//! `batch_report.html` (self-contained, like a cycle's `report.html`) with its figures
+//! in `batch_figures/`.
 
 use crate::pipeline::collect;
 use crate::pipeline::config::{self, Job};
@@ -50,7 +58,8 @@ pub enum Command {
     Collect {
         #[command(flatten)]
         common: Common,
-        /// Also render each cycle's figures and report.html.
+        /// Also render each cycle's figures and report.html, and the batch report:
+        /// DIR/batch_report.html with its figures in DIR/batch_figures/.
         #[arg(long)]
         figures: bool,
     },
@@ -208,6 +217,9 @@ struct GroupStats {
     mean_sidelobe_overlap: f64,
     strong_sidelobe_shapes: Vec<String>,
     ks: serde_json::Value,
+    /// The test itself, for the report and the between-individual comparison.
+    #[serde(skip)]
+    report: collect::KsReport,
 }
 
 fn group_stats(
@@ -224,6 +236,7 @@ fn group_stats(
         rows.iter().map(|(_, r)| r.overlaps()).collect();
     let names: Vec<serde_json::Value> = rows.iter().map(|(n, _)| n.clone().into()).collect();
     let mean = collect::mean;
+    let report = collect::ks_report(&shapes, &names, settings)?;
     Ok(GroupStats {
         shapes: rows.len(),
         mean_mainlobe_overlap: mean(&ml),
@@ -233,8 +246,110 @@ fn group_stats(
             .filter(|(_, r)| r.strong_sidelobes)
             .map(|(n, _)| n.clone())
             .collect(),
-        ks: collect::ks_report(&shapes, &names, settings)?.json(),
+        ks: report.json(),
+        report,
     })
+}
+
+fn tested(o: &lobes::sample::KsOutcome) -> Option<&lobes::ks::KsResult> {
+    match o {
+        lobes::sample::KsOutcome::Tested(k) => Some(k),
+        lobes::sample::KsOutcome::NotTested { .. } => None,
+    }
+}
+
+/// A KS outcome as `{statistic, pvalue, method, pvalue_bonferroni}` (nulls when not
+/// tested).
+fn outcome_json(o: &lobes::sample::KsOutcome, adjusted: Option<f64>) -> serde_json::Value {
+    let k = tested(o);
+    serde_json::json!({
+        "statistic": k.map(|k| k.statistic),
+        "pvalue": k.map(|k| k.pvalue),
+        "method": k.map(|k| k.method.name()),
+        "pvalue_bonferroni": adjusted,
+    })
+}
+
+fn figure_ks(k: Option<&lobes::ks::KsResult>) -> Option<crate::figures::Ks> {
+    k.map(|k| crate::figures::Ks {
+        statistic: k.statistic,
+        pvalue: k.pvalue,
+    })
+}
+
+/// Each individual against the pooled rest (`lobes::sample::against_rest`) on the
+/// pooled KS sample: `batch_summary.json`'s `between_individuals`.
+struct Between {
+    names: Vec<String>,
+    /// The individual (index into `names`) of each pooled shape.
+    group_of: Vec<usize>,
+    comparisons: Vec<lobes::sample::GroupVsRest>,
+    method: String,
+}
+
+impl Between {
+    fn new(
+        individuals: &BTreeMap<String, GroupStats>,
+        pooled_rows: &[(String, &collect::InstantSummary)],
+        pooled: &GroupStats,
+    ) -> Result<Self> {
+        let names: Vec<String> = individuals.keys().cloned().collect();
+        // pooled rows are named individual/cycle/instant
+        let group_of: Vec<usize> = pooled_rows
+            .iter()
+            .map(|(n, _)| {
+                let ind = n.rsplitn(3, '/').nth(2).unwrap_or("");
+                names.iter().position(|x| x == ind).unwrap_or(usize::MAX)
+            })
+            .collect();
+        let comparisons =
+            lobes::sample::against_rest(&pooled.report.samples, &group_of, names.len())?;
+        let method = format!(
+            "Each individual's mean overlaps (of the mainlobe, and of the dominant sidelobe) \
+             against those of all other individuals, two-sample KS, on the shapes of the \
+             pooled KS sample ({}); Bonferroni over the {} individuals tested.",
+            pooled.report.criterion,
+            comparisons
+                .iter()
+                .filter(|c| tested(&c.mainlobe).is_some())
+                .count()
+        );
+        Ok(Between {
+            names,
+            group_of,
+            comparisons,
+            method,
+        })
+    }
+
+    fn reason(c: &lobes::sample::GroupVsRest) -> Option<String> {
+        match &c.mainlobe {
+            lobes::sample::KsOutcome::NotTested { reason } => Some(reason.clone()),
+            lobes::sample::KsOutcome::Tested(_) => None,
+        }
+    }
+
+    fn json(&self, settings: &config::LobeSettings) -> serde_json::Value {
+        let mut by = serde_json::Map::new();
+        for (name, c) in self.names.iter().zip(&self.comparisons) {
+            by.insert(
+                name.clone(),
+                serde_json::json!({
+                    "shapes": c.shapes,
+                    "rest_shapes": c.rest_shapes,
+                    "mainlobe": outcome_json(&c.mainlobe, c.mainlobe_pvalue_bonferroni),
+                    "sidelobe": outcome_json(&c.sidelobe, c.sidelobe_pvalue_bonferroni),
+                    "reason": Self::reason(c),
+                }),
+            );
+        }
+        serde_json::json!({
+            "method": self.method,
+            "sample": settings.ks_sample.name(),
+            "correction": "bonferroni",
+            "individuals": by,
+        })
+    }
 }
 
 fn collect_all(common: &Common, figures: bool) -> Result<()> {
@@ -278,17 +393,23 @@ fn collect_all(common: &Common, figures: bool) -> Result<()> {
     for (ind, rows) in &by_individual {
         individuals.insert(ind.clone(), group_stats(rows, &settings)?);
     }
-    let pooled = group_stats(&pooled, &settings)?;
+    let pooled_rows = pooled;
+    let pooled = group_stats(&pooled_rows, &settings)?;
+    let between = Between::new(&individuals, &pooled_rows, &pooled)?;
     let summary = serde_json::json!({
         "lobes": settings,
         "individuals": individuals,
         "pooled": pooled,
+        "between_individuals": between.json(&settings),
         "cycles": job.cycles.iter().zip(&results).map(|(c, r)| serde_json::json!({
             "individual": c.individual, "name": c.name, "summary": r.summary,
         })).collect::<Vec<_>>(),
     });
     let path = job.out.join("batch_summary.json");
     crate::output::write_json_atomic(&path, &summary)?;
+    if figures {
+        batch_report(&job, &individuals, &pooled, &between)?;
+    }
     if common.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
@@ -309,6 +430,205 @@ fn collect_all(common: &Common, figures: bool) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// `batch_report.html` and its figures in `batch_figures/` of the batch output folder
+/// (`pinna batch collect --figures`): per individual and pooled the mainlobe vs sidelobe
+/// overlaps of the KS sample (empirical CDFs, KS), each individual against the rest,
+/// the pooled overlap histograms, and links to the cycles' reports.
+fn batch_report(
+    job: &Job,
+    individuals: &BTreeMap<String, GroupStats>,
+    pooled: &GroupStats,
+    between: &Between,
+) -> Result<()> {
+    use crate::figures::{
+        report::{BatchPage, BetweenRow, GroupRow},
+        EcdfPanel, EcdfPanelsData, EcdfSeries, FigureRef, Ks, OverlapData,
+    };
+    let dir = job.out.join("batch_figures");
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let groups: Vec<(&str, &GroupStats)> = individuals
+        .iter()
+        .map(|(n, g)| (n.as_str(), g))
+        .chain([("pooled", pooled)])
+        .collect();
+    let selection = pooled.report.samples.selection;
+    let mut figs = Vec::new();
+
+    // 1. Mainlobe vs sidelobe per individual and pooled (thesis Fig. 6.7 as ECDFs).
+    let panels = groups
+        .iter()
+        .map(|(name, g)| EcdfPanel {
+            label: name.to_string(),
+            first: EcdfSeries {
+                label: "mainlobe".into(),
+                values: g.report.samples.mainlobe.clone(),
+            },
+            second: EcdfSeries {
+                label: "sidelobe".into(),
+                values: g.report.samples.sidelobe.clone(),
+            },
+            ks: figure_ks(g.report.result.as_ref()),
+        })
+        .collect();
+    let f = crate::figures::ecdf_panels(
+        &EcdfPanelsData {
+            panels,
+            columns: None,
+            x_label: None,
+            title: Some(format!(
+                "Mean overlap, mainlobe vs dominant sidelobe, {}",
+                selection.describe()
+            )),
+        },
+        &dir.join("overlap_ecdf"),
+    )?;
+    figs.push(FigureRef {
+        path: f.png,
+        caption: format!(
+            "Empirical CDFs of the mean adjacent-frequency overlap of the mainlobe (blue) and \
+             of the dominant sidelobe (red, dashed) of the {} (the KS sample), one panel per \
+             individual and one pooled, with the two-sample KS test (the thesis's Fig. 6.7 \
+             test, per individual). {}",
+            selection.describe(),
+            pooled.report.describe()
+        ),
+    });
+
+    // 2. Each individual against the rest, per lobe.
+    let samples = &pooled.report.samples;
+    let mut panels = Vec::new();
+    for (gi, (name, c)) in between.names.iter().zip(&between.comparisons).enumerate() {
+        for (lobe, values, outcome) in [
+            ("mainlobe", &samples.mainlobe, &c.mainlobe),
+            ("sidelobe", &samples.sidelobe, &c.sidelobe),
+        ] {
+            let (mut mine, mut rest) = (Vec::new(), Vec::new());
+            for (k, &i) in samples.shapes.iter().enumerate() {
+                if between.group_of[i] == gi {
+                    mine.push(values[k]);
+                } else {
+                    rest.push(values[k]);
+                }
+            }
+            panels.push(EcdfPanel {
+                label: format!("{name} vs the rest, {lobe}"),
+                first: EcdfSeries {
+                    label: name.clone(),
+                    values: mine,
+                },
+                second: EcdfSeries {
+                    label: "the others".into(),
+                    values: rest,
+                },
+                ks: figure_ks(tested(outcome)),
+            });
+        }
+    }
+    if !panels.is_empty() {
+        let f = crate::figures::ecdf_panels(
+            &EcdfPanelsData {
+                panels,
+                columns: Some(2),
+                x_label: None,
+                title: Some("Each individual against the rest".into()),
+            },
+            &dir.join("between_individuals"),
+        )?;
+        figs.push(FigureRef {
+            path: f.png,
+            caption: format!(
+                "Empirical CDFs of each individual's mean overlaps (blue) against those of all \
+                 other individuals (red, dashed), mainlobe (left) and dominant sidelobe \
+                 (right), with the two-sample KS test (p unadjusted; the table gives the \
+                 Bonferroni-adjusted ones). {}",
+                between.method
+            ),
+        });
+    }
+
+    // 3. The pooled histograms (the cycle report's Fig. 6.7 figure, over the batch).
+    if let Some(k) = pooled.report.result {
+        let f = crate::figures::overlap_histograms(
+            &OverlapData {
+                mainlobe: samples.mainlobe.clone(),
+                sidelobe: samples.sidelobe.clone(),
+                ks: Ks {
+                    statistic: k.statistic,
+                    pvalue: k.pvalue,
+                },
+                bins: None,
+                title: Some(format!(
+                    "Pooled mean beam overlap of {} {}",
+                    samples.shapes.len(),
+                    selection.describe()
+                )),
+            },
+            &dir.join("overlaps_pooled"),
+        )?;
+        figs.push(FigureRef {
+            path: f.png,
+            caption: format!(
+                "Histograms of the pooled mean overlaps of the mainlobe and the dominant \
+                 sidelobe with the two-sample KS test (thesis Fig. 6.7). {}",
+                pooled.report.describe()
+            ),
+        });
+    }
+
+    let finite = |v: f64| v.is_finite().then_some(v);
+    let page = BatchPage {
+        title: format!(
+            "pinna batch: {} individuals, {} cycles, {} shapes",
+            individuals.len(),
+            job.cycles.len(),
+            pooled.shapes
+        ),
+        notes: collect::resolution_notes(job),
+        ks_sample: pooled.report.describe(),
+        groups: groups
+            .iter()
+            .map(|(name, g)| GroupRow {
+                group: name.to_string(),
+                shapes: g.shapes,
+                strong_sidelobe_shapes: g.strong_sidelobe_shapes.len(),
+                ks_shapes: g.report.samples.shapes.len(),
+                mean_mainlobe_overlap: finite(g.mean_mainlobe_overlap),
+                mean_sidelobe_overlap: finite(g.mean_sidelobe_overlap),
+                ks: figure_ks(g.report.result.as_ref()),
+                reason: g.report.reason.clone(),
+            })
+            .collect(),
+        between_method: between.method.clone(),
+        between: between
+            .names
+            .iter()
+            .zip(&between.comparisons)
+            .map(|(name, c)| BetweenRow {
+                individual: name.clone(),
+                shapes: c.shapes,
+                rest_shapes: c.rest_shapes,
+                mainlobe: figure_ks(tested(&c.mainlobe)),
+                mainlobe_pvalue_bonferroni: c.mainlobe_pvalue_bonferroni,
+                sidelobe: figure_ks(tested(&c.sidelobe)),
+                sidelobe_pvalue_bonferroni: c.sidelobe_pvalue_bonferroni,
+                reason: Between::reason(c),
+            })
+            .collect(),
+        cycle_reports: job
+            .cycles
+            .iter()
+            .filter_map(|c| {
+                let rel = c.out.strip_prefix(&job.out).ok()?.join("report.html");
+                Some((
+                    format!("{} / {}", c.individual, c.name),
+                    rel.to_string_lossy().into_owned(),
+                ))
+            })
+            .collect(),
+    };
+    crate::figures::report::write_batch_report(&page, &figs, &job.out.join("batch_report.html"))
 }
 
 /// The KS result of a `batch_summary.json` group in a few words.

@@ -4,7 +4,8 @@
 //! Kinds and their data: `theta` (ThetaSelectionData), `theta-noise` (NoiseRuleData),
 //! `curvature` (CurvatureData),
 //! `beampattern` (BeampatternMapData), `contours` (ContourPanelsData), `sensitivity`
-//! (SensitivityData), `overlap` (OverlapData), `shapes` (ShapesData). `report` takes
+//! (SensitivityData), `overlap` (OverlapData), `ecdf` (EcdfPanelsData), `shapes`
+//! (ShapesData). `report` takes
 //! `{"summary": Summary, "figures": [{"path", "caption"}]}` and writes `PREFIX.html`
 //! and `PREFIX.json` (the summary).
 
@@ -31,6 +32,8 @@ pub enum Kind {
     Sensitivity,
     /// Mainlobe vs sidelobe mean-overlap histograms with the KS result (Fig. 6.7).
     Overlap,
+    /// Empirical CDFs of two overlap samples per panel with their KS result (batch report).
+    Ecdf,
     /// Fitted shapes over the cycle (Fig. 4.4).
     Shapes,
     /// Self-contained HTML report + summary JSON.
@@ -94,6 +97,7 @@ pub fn run(args: Args) -> Result<()> {
                 Kind::Contours => figures::contour_panels(&read(d, "ContourPanelsData")?, p),
                 Kind::Sensitivity => figures::sensitivity_cycle(&read(d, "SensitivityData")?, p),
                 Kind::Overlap => figures::overlap_histograms(&read(d, "OverlapData")?, p),
+                Kind::Ecdf => figures::ecdf_panels(&read(d, "EcdfPanelsData")?, p),
                 Kind::Shapes => figures::shapes_cycle(&read(d, "ShapesData")?, p),
                 Kind::Report => unreachable!("handled above"),
             }

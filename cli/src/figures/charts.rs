@@ -1,8 +1,11 @@
 //! Line and histogram figures: θ selection (Fig. 4.3), total sensitivity over the cycle
-//! (Fig. 6.6), mainlobe vs sidelobe overlap histograms with the KS result (Fig. 6.7).
+//! (Fig. 6.6), mainlobe vs sidelobe overlap histograms with the KS result (Fig. 6.7),
+//! empirical CDFs of two overlap samples per panel (the batch report).
 
 use super::colour::blue_red_index;
-use super::data::{NoiseRuleData, OverlapData, SensitivityData, ThetaSelectionData};
+use super::data::{
+    EcdfPanelsData, NoiseRuleData, OverlapData, SensitivityData, ThetaSelectionData,
+};
 use super::{check_len, label_font, render, title_font, Figure, FigureFiles};
 use anyhow::{anyhow, Result};
 use plotters::coord::Shift;
@@ -538,5 +541,124 @@ impl Figure for OverlapData {
 
 /// Overlap histograms with the KS result in the title (thesis Fig. 6.7).
 pub fn overlap_histograms(data: &OverlapData, prefix: &Path) -> Result<FigureFiles> {
+    render(data, prefix)
+}
+
+impl EcdfPanelsData {
+    fn columns(&self) -> usize {
+        self.columns.unwrap_or(3).clamp(1, self.panels.len().max(1))
+    }
+}
+
+/// The step path of an ECDF over [0, 1] (`lobes::stats::ecdf`): 0 left of the smallest
+/// value, 1 from the largest on.
+fn ecdf_path(values: &[f64]) -> Result<Vec<(f64, f64)>> {
+    let steps = lobes::stats::ecdf(values)?;
+    let mut path = vec![(0.0, 0.0)];
+    let mut f = 0.0;
+    for (x, fx) in steps {
+        path.push((x, f));
+        path.push((x, fx));
+        f = fx;
+    }
+    path.push((1.0, f));
+    Ok(path)
+}
+
+impl Figure for EcdfPanelsData {
+    fn size(&self) -> (u32, u32) {
+        let cols = self.columns() as u32;
+        let rows = self.panels.len().max(1).div_ceil(cols as usize) as u32;
+        ((cols * 430).max(640), rows * 330 + 50)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, _vector: bool) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        if self.panels.is_empty() {
+            return Err(anyhow!("panels: expected at least one panel"));
+        }
+        let title = self
+            .title
+            .clone()
+            .unwrap_or_else(|| "Empirical CDFs of the mean beam overlap".into());
+        let root = root.titled(&title, title_font())?;
+        let cols = self.columns();
+        let rows = self.panels.len().div_ceil(cols);
+        let cells = root.split_evenly((rows, cols));
+        let x_label = self
+            .x_label
+            .clone()
+            .unwrap_or_else(|| "mean beam overlap of adjacent frequencies".into());
+        for (p, area) in self.panels.iter().zip(cells.iter()) {
+            let caption = match p.ks {
+                Some(k) => format!(
+                    "{}: D = {:.3}, p = {}",
+                    p.label,
+                    k.statistic,
+                    super::format_tick(k.pvalue)
+                ),
+                None => format!("{}: no KS test", p.label),
+            };
+            let mut chart = ChartBuilder::on(area)
+                .caption(caption, label_font(16))
+                .margin(10)
+                .x_label_area_size(40)
+                .y_label_area_size(45)
+                .build_cartesian_2d(0.0..1.0, 0.0..1.05)?;
+            chart
+                .configure_mesh()
+                .x_labels(6)
+                .y_labels(6)
+                .x_desc(x_label.clone())
+                .y_desc("share ≤ x")
+                .label_style(label_font(12))
+                .axis_desc_style(label_font(13))
+                .draw()?;
+            for (k, s) in [&p.first, &p.second].into_iter().enumerate() {
+                let colour = if k == 0 {
+                    RGBColor(30, 70, 220)
+                } else {
+                    RGBColor(220, 30, 30)
+                };
+                let label = format!("{} (n = {})", s.label, s.values.len());
+                if s.values.is_empty() {
+                    // an empty sample has no curve, only its legend entry
+                    chart
+                        .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
+                        .label(label)
+                        .legend(move |(x, y)| {
+                            PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2))
+                        });
+                    continue;
+                }
+                let path = ecdf_path(&s.values)
+                    .map_err(|e| anyhow!("panel '{}' series '{}': {e}", p.label, s.label))?;
+                let series = if k == 0 {
+                    chart.draw_series(LineSeries::new(path, colour.stroke_width(2)))?
+                } else {
+                    chart.draw_series(DashedLineSeries::new(path, 7, 4, colour.stroke_width(2)))?
+                };
+                series.label(label).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2))
+                });
+            }
+            // lower right: an ECDF of overlaps is near 1 there
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::LowerRight)
+                .label_font(label_font(12))
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .draw()?;
+        }
+        Ok(())
+    }
+}
+
+/// Empirical CDFs of two overlap samples per panel with their KS result (the batch
+/// report) → `PREFIX.png`, `PREFIX.svg`.
+pub fn ecdf_panels(data: &EcdfPanelsData, prefix: &Path) -> Result<FigureFiles> {
     render(data, prefix)
 }

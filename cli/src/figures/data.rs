@@ -244,3 +244,40 @@ pub struct ShapesData {
     #[serde(default)]
     pub title: Option<String>,
 }
+
+/// One sample of an [`EcdfPanel`].
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct EcdfSeries {
+    /// Legend text, e.g. "mainlobe" or "bat1"; the sample size is appended.
+    pub label: String,
+    /// The values (mean beam overlaps, in [0, 1]).
+    pub values: Vec<f64>,
+}
+
+/// One panel of [`EcdfPanelsData`]: the empirical CDFs of two samples and their KS test.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct EcdfPanel {
+    /// Panel title, e.g. "bat1" or "bat1 vs rest, mainlobe".
+    pub label: String,
+    /// First sample (blue, solid) and second (red, dashed).
+    pub first: EcdfSeries,
+    pub second: EcdfSeries,
+    /// The KS test of the two, shown under the label; `None`: "no test".
+    #[serde(default)]
+    pub ks: Option<Ks>,
+}
+
+/// Empirical CDFs of mean beam overlaps, two samples per panel (e.g. mainlobe vs
+/// sidelobe of each individual, or an individual vs the rest): the batch report.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct EcdfPanelsData {
+    pub panels: Vec<EcdfPanel>,
+    /// Panels per row (default: up to 3).
+    #[serde(default)]
+    pub columns: Option<usize>,
+    /// x-axis label (default "mean beam overlap of adjacent frequencies").
+    #[serde(default)]
+    pub x_label: Option<String>,
+    #[serde(default)]
+    pub title: Option<String>,
+}

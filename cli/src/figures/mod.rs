@@ -27,7 +27,7 @@ use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
 #[allow(unused_imports)]
-pub use charts::{noise_rule, overlap_histograms, sensitivity_cycle, theta_selection};
+pub use charts::{ecdf_panels, noise_rule, overlap_histograms, sensitivity_cycle, theta_selection};
 #[allow(unused_imports)]
 pub use data::*;
 #[allow(unused_imports)]

@@ -103,13 +103,8 @@ fn num(v: Option<f64>, digits: usize) -> String {
     }
 }
 
-/// The report page as a string.
-pub fn report_html(summary: &Summary, figures: &[FigureRef]) -> Result<String> {
-    let title = summary
-        .title
-        .clone()
-        .unwrap_or_else(|| "pinna cycle analysis".into());
-    let mut h = String::new();
+/// The page's head, its `<h1>` title and the notes under it.
+fn page_start(h: &mut String, title: &str, notes: &[String]) {
     let _ = write!(
         h,
         "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n\
@@ -123,10 +118,9 @@ pub fn report_html(summary: &Summary, figures: &[FigureRef]) -> Result<String> {
          figure img, figure svg {{ max-width: 100%; height: auto; border: 1px solid #ddd; }}\n\
          figcaption {{ font-size: 0.95em; color: #444; margin-top: 0.3em; }}\n\
          </style>\n</head>\n<body>\n<h1>{t}</h1>\n",
-        t = escape(&title)
+        t = escape(title)
     );
-
-    for (k, note) in summary.notes.iter().enumerate() {
+    for (k, note) in notes.iter().enumerate() {
         let _ = writeln!(
             h,
             "<p class=\"note\" id=\"note-{}\"><strong>{}</strong></p>",
@@ -134,6 +128,16 @@ pub fn report_html(summary: &Summary, figures: &[FigureRef]) -> Result<String> {
             escape(note)
         );
     }
+}
+
+/// The report page as a string.
+pub fn report_html(summary: &Summary, figures: &[FigureRef]) -> Result<String> {
+    let title = summary
+        .title
+        .clone()
+        .unwrap_or_else(|| "pinna cycle analysis".into());
+    let mut h = String::new();
+    page_start(&mut h, &title, &summary.notes);
     h.push_str("<h2>Per instant</h2>\n<table id=\"instants\">\n<thead><tr>");
     for col in [
         "instant",
@@ -192,6 +196,12 @@ pub fn report_html(summary: &Summary, figures: &[FigureRef]) -> Result<String> {
     }
     h.push_str("</tbody>\n</table>\n");
 
+    page_end(&mut h, figures)?;
+    Ok(h)
+}
+
+/// The figures (PNG as data URIs, SVG inline) with numbered captions, and the page's end.
+fn page_end(h: &mut String, figures: &[FigureRef]) -> Result<()> {
     if !figures.is_empty() {
         h.push_str("<h2>Figures</h2>\n");
     }
@@ -238,11 +248,186 @@ pub fn report_html(summary: &Summary, figures: &[FigureRef]) -> Result<String> {
         );
     }
     h.push_str("</body>\n</html>\n");
-    Ok(h)
+    Ok(())
 }
 
 /// Writes the self-contained report page to `path`, atomically.
 pub fn write_report(summary: &Summary, figures: &[FigureRef], path: &Path) -> Result<()> {
     let html = report_html(summary, figures)?;
+    crate::output::write_bytes_atomic(path, html.as_bytes())
+}
+
+/// One row of the batch report's table "Per individual and pooled".
+#[derive(Clone, Debug, PartialEq)]
+pub struct GroupRow {
+    /// The individual's name, or "pooled".
+    pub group: String,
+    pub shapes: usize,
+    /// Shapes with strong sidelobes.
+    pub strong_sidelobe_shapes: usize,
+    /// Shapes in the KS sample (each gives one mainlobe and one sidelobe overlap).
+    pub ks_shapes: usize,
+    pub mean_mainlobe_overlap: Option<f64>,
+    pub mean_sidelobe_overlap: Option<f64>,
+    /// The KS test of mainlobe vs sidelobe mean overlaps, or `None` (then `reason`).
+    pub ks: Option<Ks>,
+    pub reason: Option<String>,
+}
+
+/// One row of the batch report's table "Between individuals": an individual's mean
+/// overlaps against those of all other individuals (KS sample shapes).
+#[derive(Clone, Debug, PartialEq)]
+pub struct BetweenRow {
+    pub individual: String,
+    pub shapes: usize,
+    pub rest_shapes: usize,
+    pub mainlobe: Option<Ks>,
+    pub mainlobe_pvalue_bonferroni: Option<f64>,
+    pub sidelobe: Option<Ks>,
+    pub sidelobe_pvalue_bonferroni: Option<f64>,
+    pub reason: Option<String>,
+}
+
+/// Everything the batch report page shows besides its figures.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BatchPage {
+    pub title: String,
+    /// Shown under the title (e.g. the acoustic resolution warning).
+    pub notes: Vec<String>,
+    /// Which shapes entered the pooled KS test, in words.
+    pub ks_sample: String,
+    pub groups: Vec<GroupRow>,
+    /// How the between-individual comparison was made, in words.
+    pub between_method: String,
+    pub between: Vec<BetweenRow>,
+    /// Each cycle's report: (label, link relative to the page).
+    pub cycle_reports: Vec<(String, String)>,
+}
+
+/// An HTML table `id` with a header row and text cells (escaped), rows given ids.
+fn table(h: &mut String, id: &str, columns: &[&str], rows: &[(String, Vec<String>)]) {
+    let _ = write!(h, "<table id=\"{}\">\n<thead><tr>", escape(id));
+    for c in columns {
+        let _ = write!(h, "<th>{}</th>", escape(c));
+    }
+    h.push_str("</tr></thead>\n<tbody>\n");
+    for (row_id, cells) in rows {
+        let _ = write!(h, "<tr id=\"{}\">", escape(row_id));
+        for c in cells {
+            let _ = write!(h, "<td>{}</td>", escape(c));
+        }
+        h.push_str("</tr>\n");
+    }
+    h.push_str("</tbody>\n</table>\n");
+}
+
+/// The batch report page (`batch_report.html` of `pinna batch collect --figures`) as a
+/// string: per individual and pooled the KS test of mainlobe vs sidelobe overlaps, each
+/// individual against the rest, links to the cycle reports, and the figures.
+pub fn batch_report_html(page: &BatchPage, figures: &[FigureRef]) -> Result<String> {
+    let mut h = String::new();
+    page_start(&mut h, &page.title, &page.notes);
+    let text = |v: &Option<String>| v.clone().unwrap_or_default();
+    h.push_str("<h2>Per individual and pooled: mainlobe vs sidelobe overlap</h2>\n");
+    let _ = writeln!(h, "<p id=\"ks-sample\">{}</p>", escape(&page.ks_sample));
+    let rows: Vec<(String, Vec<String>)> = page
+        .groups
+        .iter()
+        .map(|g| {
+            (
+                format!("group-{}", g.group),
+                vec![
+                    g.group.clone(),
+                    g.shapes.to_string(),
+                    g.strong_sidelobe_shapes.to_string(),
+                    g.ks_shapes.to_string(),
+                    num(g.mean_mainlobe_overlap, 3),
+                    num(g.mean_sidelobe_overlap, 3),
+                    num(g.ks.map(|k| k.statistic), 3),
+                    num(g.ks.map(|k| k.pvalue), 4),
+                    text(&g.reason),
+                ],
+            )
+        })
+        .collect();
+    table(
+        &mut h,
+        "groups",
+        &[
+            "individual",
+            "shapes",
+            "strong sidelobes",
+            "KS sample",
+            "mean mainlobe overlap",
+            "mean sidelobe overlap",
+            "KS D",
+            "KS p",
+            "no test because",
+        ],
+        &rows,
+    );
+    h.push_str("<h2>Between individuals: each against the rest</h2>\n");
+    let _ = writeln!(
+        h,
+        "<p id=\"between-method\">{}</p>",
+        escape(&page.between_method)
+    );
+    let rows: Vec<(String, Vec<String>)> = page
+        .between
+        .iter()
+        .map(|b| {
+            (
+                format!("between-{}", b.individual),
+                vec![
+                    b.individual.clone(),
+                    b.shapes.to_string(),
+                    b.rest_shapes.to_string(),
+                    num(b.mainlobe.map(|k| k.statistic), 3),
+                    num(b.mainlobe.map(|k| k.pvalue), 4),
+                    num(b.mainlobe_pvalue_bonferroni, 4),
+                    num(b.sidelobe.map(|k| k.statistic), 3),
+                    num(b.sidelobe.map(|k| k.pvalue), 4),
+                    num(b.sidelobe_pvalue_bonferroni, 4),
+                    text(&b.reason),
+                ],
+            )
+        })
+        .collect();
+    table(
+        &mut h,
+        "between",
+        &[
+            "individual",
+            "its shapes",
+            "the others' shapes",
+            "mainlobe D",
+            "mainlobe p",
+            "mainlobe p (Bonferroni)",
+            "sidelobe D",
+            "sidelobe p",
+            "sidelobe p (Bonferroni)",
+            "no test because",
+        ],
+        &rows,
+    );
+    if !page.cycle_reports.is_empty() {
+        h.push_str("<h2>Cycles</h2>\n<ul id=\"cycles\">\n");
+        for (label, href) in &page.cycle_reports {
+            let _ = writeln!(
+                h,
+                "<li><a href=\"{}\">{}</a></li>",
+                escape(href),
+                escape(label)
+            );
+        }
+        h.push_str("</ul>\n");
+    }
+    page_end(&mut h, figures)?;
+    Ok(h)
+}
+
+/// Writes the batch report page to `path`, atomically.
+pub fn write_batch_report(page: &BatchPage, figures: &[FigureRef], path: &Path) -> Result<()> {
+    let html = batch_report_html(page, figures)?;
     crate::output::write_bytes_atomic(path, html.as_bytes())
 }

@@ -526,3 +526,103 @@ fn figures_fine_grid_and_dense_mesh_embed_a_raster_in_the_svg() {
     let svg = std::fs::read_to_string(&f.svg).unwrap();
     assert!(svg.contains("<image x=") && !svg.contains("@@pinna-raster"));
 }
+
+fn sample_ecdf() -> EcdfPanelsData {
+    let series = |label: &str, values: Vec<f64>| EcdfSeries {
+        label: label.into(),
+        values,
+    };
+    EcdfPanelsData {
+        panels: vec![
+            EcdfPanel {
+                label: "bat1".into(),
+                first: series("mainlobe", vec![0.9, 0.8, 0.85]),
+                second: series("sidelobe", vec![0.3, 0.5, 0.2]),
+                ks: Some(Ks {
+                    statistic: 1.0,
+                    pvalue: 0.1,
+                }),
+            },
+            EcdfPanel {
+                label: "bat2 vs the rest, sidelobe".into(),
+                first: series("bat2", vec![0.4]),
+                second: series("the others", vec![]),
+                ks: None,
+            },
+        ],
+        columns: None,
+        x_label: None,
+        title: Some("ECDF check".into()),
+    }
+}
+
+#[test]
+fn figures_ecdf_panels_render() {
+    let d = out_dir("ecdf");
+    let f = ecdf_panels(&sample_ecdf(), &d.join("ecdf")).unwrap();
+    check_files(&f, "ECDF check");
+    let svg = std::fs::read_to_string(&f.svg).unwrap();
+    assert!(
+        svg.contains("bat1: D = 1.000, p = 0.10"),
+        "KS in the panel caption"
+    );
+    assert!(svg.contains("no KS test") && svg.contains("the others (n = 0)"));
+    let mut bad = sample_ecdf();
+    bad.panels[0].first.values.push(f64::NAN);
+    let e = ecdf_panels(&bad, &d.join("bad")).unwrap_err();
+    assert!(format!("{e:#}").contains("mainlobe"), "{e:#}");
+}
+
+#[test]
+fn figures_batch_page_has_both_tables_links_and_figures() {
+    use super::report::{batch_report_html, BatchPage, BetweenRow, GroupRow};
+    let d = out_dir("batch-page");
+    let f = ecdf_panels(&sample_ecdf(), &d.join("ecdf")).unwrap();
+    let ks = Some(Ks {
+        statistic: 1.0,
+        pvalue: 0.1,
+    });
+    let page = BatchPage {
+        title: "pinna batch <2>".into(),
+        notes: vec!["low resolution".into()],
+        ks_sample: "KS test on the 3 shapes".into(),
+        groups: ["bat1", "pooled"]
+            .iter()
+            .map(|g| GroupRow {
+                group: g.to_string(),
+                shapes: 3,
+                strong_sidelobe_shapes: 2,
+                ks_shapes: 3,
+                mean_mainlobe_overlap: Some(0.85),
+                mean_sidelobe_overlap: None,
+                ks,
+                reason: None,
+            })
+            .collect(),
+        between_method: "each against the rest".into(),
+        between: vec![BetweenRow {
+            individual: "bat1".into(),
+            shapes: 1,
+            rest_shapes: 2,
+            mainlobe: None,
+            mainlobe_pvalue_bonferroni: None,
+            sidelobe: None,
+            sidelobe_pvalue_bonferroni: None,
+            reason: Some("1 of the group's shapes".into()),
+        }],
+        cycle_reports: vec![("bat1 / c1".into(), "bat1/c1/report.html".into())],
+    };
+    let figs = vec![FigureRef {
+        path: f.png,
+        caption: "ECDFs".into(),
+    }];
+    let html = batch_report_html(&page, &figs).unwrap();
+    assert!(html.contains("<h1>pinna batch &lt;2&gt;</h1>"));
+    assert!(html.contains("<tr id=\"group-bat1\"><td>bat1</td><td>3</td><td>2</td><td>3</td><td>0.850</td><td>—</td><td>1.000</td><td>0.1000</td><td></td></tr>"), "{html}");
+    assert!(html.contains("<tr id=\"group-pooled\">"));
+    assert!(html.contains("<tr id=\"between-bat1\"><td>bat1</td><td>1</td><td>2</td><td>—</td>"));
+    assert!(html.contains("<td>1 of the group&#39;s shapes</td>"));
+    assert!(html.contains("<a href=\"bat1/c1/report.html\">bat1 / c1</a>"));
+    assert!(html.contains("Figure 1. ECDFs") && html.contains("data:image/png;base64,"));
+    assert!(html.contains("id=\"note-1\"") && !html.contains("<script"));
+}

@@ -423,18 +423,8 @@ fn write_report(
             statistics.insert("acoustic grid spacing (mm)".to_string(), h * 1e3)
         }
     };
-    // the same sentence `pinna cycle` prints on stderr: validated or not, and the error
-    // the convergence tables give at this resolution (issue 14, item 4)
-    let notes = match job.acoustics.resolution {
-        super::config::GridResolution::NodesPerWavelength(ppw) => {
-            super::acoustic::resolution_warning(ppw, &job.acoustics.boundary)
-                .into_iter()
-                .collect()
-        }
-        super::config::GridResolution::Spacing(_) => Vec::new(),
-    };
     let report = Summary {
-        notes,
+        notes: resolution_notes(job),
         instants: report_rows,
         ks: ks.result.map_or(
             Ks {
@@ -451,6 +441,20 @@ fn write_report(
         title: Some(title.to_string()),
     };
     crate::figures::report::write_report(&report, figs, &cycle.out.join("report.html"))
+}
+
+/// The notes at the top of a report: the same sentence `pinna cycle` prints on stderr,
+/// validated or not, and the error the convergence tables give at this resolution
+/// (issue 14, item 4).
+pub fn resolution_notes(job: &Job) -> Vec<String> {
+    match job.acoustics.resolution {
+        super::config::GridResolution::NodesPerWavelength(ppw) => {
+            super::acoustic::resolution_warning(ppw, &job.acoustics.boundary)
+                .into_iter()
+                .collect()
+        }
+        super::config::GridResolution::Spacing(_) => Vec::new(),
+    }
 }
 
 /// Normalised gain in dB (0 dB at the maximum of one frequency), floored at −60 dB.

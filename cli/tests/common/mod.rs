@@ -54,6 +54,9 @@ pub fn block_shape(path: &std::path::Path, edge_m: f64) {
     deform::mesh_io::write_mesh_hdf5(path, &nodes, &elements, None).unwrap();
 }
 
+#[cfg(unix)]
+pub mod chromium;
+
 #[path = "../../../tests/support/python_peer.rs"]
 mod python_peer;
 // Each test crate uses only some of them.
