@@ -6,7 +6,7 @@
 # socket and free TCP ports, and all state, logs and pid files in one folder.
 #
 #   scripts/slurm_local.sh start DIR     # start; DIR must not exist or be empty
-#   export SLURM_CONF=DIR/slurm.conf     # then sbatch, squeue, sacct, scontrol use it
+#   export SLURM_CONF=DIR/slurm.conf     # then sbatch, squeue, sacct -c, scontrol use it
 #   scripts/slurm_local.sh stop DIR      # stop every daemon it started, remove DIR
 #   scripts/slurm_local.sh install       # only install the packages
 #
@@ -14,8 +14,10 @@
 # with the daemons' logs) when the cluster does not come up. `stop` leaves nothing
 # running. Accounting: the slurmdbd-free setup of Slurm 22.05 keeps finished jobs in
 # slurmctld's memory (MinJobAge = 1 h) for `scontrol show job` and writes a job
-# completion log (DIR/jobcomp.txt, state per job and array task); `sacct` needs
-# slurmdbd, which this script does not set up.
+# completion log (DIR/jobcomp.txt, state per job and array task). There is no slurmdbd,
+# so plain `sacct` says "accounting storage is disabled"; `sacct --completion` (-c)
+# reads the completion log instead (plain job ids, e.g. `sacct -c -j 3`; Slurm 22.05's
+# reader prints "Unknown type ArrayJobId" on stderr for the array fields it wrote).
 set -euo pipefail
 
 die() {

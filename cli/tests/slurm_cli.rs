@@ -4,8 +4,9 @@
 //! (afterok). The Slurm `batch_summary.json` must equal a local
 //! `batch run` + `collect` on 2 threads byte for byte, although the shards run on 1
 //! CPU (and the resubmitted one on 2); an injected failing shard leaves collect not
-//! run and is shown FAILED by the scheduler; resubmitting that shard alone completes
-//! the batch.
+//! run and is shown FAILED by the scheduler (`scontrol show job`, the completion log, and
+//! `sacct --completion`, which reads that log: there is no slurmdbd); resubmitting that
+//! shard alone completes the batch.
 //!
 //! The test fails where Slurm cannot start (scripts/setup.sh installs it); set
 //! `PINNA_SKIP_SLURM=1` to skip it where no Slurm can be installed (README).
@@ -87,6 +88,34 @@ impl Cluster {
             .find_map(|w| w.strip_prefix("JobState="))
             .unwrap_or("?")
             .to_string()
+    }
+
+    /// The plain job id of an array task `ARRAY_TASK` (`scontrol show job`).
+    fn job_id(&self, id: &str) -> String {
+        let s = self.run("scontrol", &["show", "job", id]);
+        s.split_whitespace()
+            .find_map(|w| w.strip_prefix("JobId="))
+            .unwrap_or_else(|| panic!("no JobId for {id}:\n{s}"))
+            .to_string()
+    }
+
+    /// `sacct --completion` (the job completion log, `jobcomp/filetxt`: the cluster has
+    /// no slurmdbd) for one plain job id: `jobid|jobname|state|exitcode`.
+    fn sacct(&self, job_id: &str) -> String {
+        self.run(
+            "sacct",
+            &[
+                "--completion",
+                "-j",
+                job_id,
+                "-n",
+                "-P",
+                "-o",
+                "jobid,jobname,state,exitcode",
+            ],
+        )
+        .trim()
+        .to_string()
     }
 
     fn logs(&self) -> String {
@@ -303,6 +332,18 @@ fn slurm_array_and_collect_equal_a_local_run_and_a_failed_shard_can_be_rerun() {
         .lines()
         .any(|l| l.contains(&format!("ArrayJobId={array} ArrayTaskId=1"))
             && l.contains("JobState=FAILED")));
+    // sacct shows the failed shard (and its exit code 7) from the completion log.
+    let failed = cluster.job_id(&format!("{array}_1"));
+    assert_eq!(
+        cluster.sacct(&failed),
+        format!("{failed}|pinna-batch|FAILED|7:0"),
+        "sacct --completion for array task {array}_1"
+    );
+    let done = cluster.job_id(&format!("{array}_0"));
+    assert_eq!(
+        cluster.sacct(&done),
+        format!("{done}|pinna-batch|COMPLETED|0:0")
+    );
     assert!(
         !remote.join("out/batch_summary.json").exists(),
         "collect ran although a shard failed"
