@@ -1,0 +1,289 @@
+//! The search for (α_t, β, η) that maximise the evidence (J3)/(J5): a grid in the shared
+//! α and β, a grid in η, then coordinate ("compass") searches, first with one α, then
+//! over every α_t, β and η (module doc of [`super`]). Steps in one α_t are evaluated by
+//! the twisted factorisation of [`super::twisted`], all others by the forward elimination
+//! of [`super::evidence`].
+
+use super::evidence::{Hyper, Problem};
+use super::twisted::Evaluator;
+use super::{inverse_spd3, JointFit, JointFrame, JointParams};
+use crate::error::{DeformError, Result};
+use crate::fit::FitError;
+use faer::Mat;
+
+/// [`fit_cycle`], the search started at `start` (decades, as [`JointFit::decades`]) when
+/// given: only the compass search, from a step of `grid_step / 4` (a warm start from a
+/// nearby problem, [`super::fit_cycle_moving`]).
+pub(super) fn fit_cycle_from(
+    g_mat: &[f64],
+    c: f64,
+    frames: &[JointFrame],
+    params: &JointParams,
+    start: Option<&[f64]>,
+) -> Result<JointFit> {
+    search(g_mat, c, frames, params, start, true)
+}
+
+/// [`fit_cycle_from`]; `twisted: false` evaluates every point by the forward
+/// elimination (the reference of the tests).
+pub(super) fn search(
+    g_mat: &[f64],
+    c: f64,
+    frames: &[JointFrame],
+    params: &JointParams,
+    start: Option<&[f64]>,
+    twisted: bool,
+) -> Result<JointFit> {
+    let m = (g_mat.len() as f64).sqrt() as usize;
+    if m * m != g_mat.len() || !m.is_multiple_of(3) || m == 0 {
+        return Err(FitError::DimensionMismatch {
+            what: "joint fit: landmark stiffness G (3l × 3l)".into(),
+            expected: m * m,
+            got: g_mat.len(),
+        }
+        .into());
+    }
+    let l = m / 3;
+    if frames.is_empty() {
+        return Err(DeformError::Invalid(
+            "joint fit: the cycle has no instant to fit".into(),
+        ));
+    }
+    let [lo, hi] = params.log10_range;
+    let valid = lo.is_finite()
+        && hi.is_finite()
+        && hi > lo
+        && params.grid_step > 0.0
+        && params.tolerance > 0.0
+        && params.min_gain >= 0.0
+        && params.min_gain.is_finite()
+        && params.null_dim < m;
+    if !valid {
+        return Err(DeformError::Invalid(format!(
+            "joint fit: need a range lo < hi (got {lo}, {hi}), grid step and tolerance > 0 \
+             (got {}, {}), a finite least gain ≥ 0 (got {}) and a null space smaller than \
+             {m} (got {})",
+            params.grid_step, params.tolerance, params.min_gain, params.null_dim
+        )));
+    }
+    let g = Mat::<f64>::from_fn(m, m, |i, j| 0.5 * (g_mat[i * m + j] + g_mat[j * m + i]));
+    let mut w = Vec::with_capacity(frames.len());
+    let mut b = Vec::with_capacity(frames.len());
+    let mut data_energy = 0.0;
+    let (mut weight_sum, mut weight_count) = (0.0, 0usize);
+    for (t, f) in frames.iter().enumerate() {
+        if f.seen.windows(2).any(|p| p[0] >= p[1]) || f.seen.iter().any(|&r| r >= l) {
+            return Err(DeformError::Invalid(format!(
+                "joint fit: instant {t}: seen landmarks must be strictly increasing and below {l}"
+            )));
+        }
+        if f.seen.len() < 3 {
+            return Err(FitError::TooFewLandmarks {
+                count: f.seen.len(),
+            }
+            .into());
+        }
+        crate::fit::check_displacements(&f.d, f.seen.len())?;
+        if f.covariances.len() != f.seen.len() {
+            return Err(FitError::DimensionMismatch {
+                what: format!("joint fit: instant {t}: covariance blocks"),
+                expected: f.seen.len(),
+                got: f.covariances.len(),
+            }
+            .into());
+        }
+        let mut wt = Mat::<f64>::zeros(m, m);
+        let mut bt = vec![0.0; m];
+        for (k, (&r, cov)) in f.seen.iter().zip(&f.covariances).enumerate() {
+            let inv = inverse_spd3(cov).ok_or_else(|| FitError::BadWeights {
+                landmark: r,
+                detail: format!(
+                    "joint fit: instant {t}: the covariance {cov:?} is not positive definite"
+                ),
+            })?;
+            let d = [f.d[3 * k], f.d[3 * k + 1], f.d[3 * k + 2]];
+            for a in 0..3 {
+                let mut s = 0.0;
+                for c2 in 0..3 {
+                    wt[(3 * r + a, 3 * r + c2)] = inv[a][c2];
+                    s += inv[a][c2] * d[c2];
+                }
+                bt[3 * r + a] = s;
+                data_energy += 0.5 * d[a] * s;
+                weight_sum += inv[a][a];
+                weight_count += 1;
+            }
+        }
+        w.push(wt);
+        b.push(bt);
+    }
+    let g_diag = (0..m).map(|i| g[(i, i)]).sum::<f64>() / m as f64;
+    if !(g_diag > 0.0 && g_diag.is_finite()) {
+        return Err(FitError::Factorization(format!(
+            "joint fit: the landmark stiffness has mean diagonal {g_diag:e}"
+        ))
+        .into());
+    }
+    let alpha0 = (weight_sum / weight_count as f64) / g_diag;
+    let problem = Problem::new(&g, &w, &b, data_energy, params.null_dim, params.par)?;
+    let single = frames.len() == 1;
+    let t_n = frames.len();
+    let eta0 = weight_sum / weight_count as f64;
+    // Parameters in decades: p = [log₁₀(α_0/α₀) … log₁₀(α_{T−1}/α₀), log₁₀(β/α₀),
+    // log₁₀(η/η₀)]; a single instant has no steps, so β = η = 0 there.
+    let values = |p: &[f64]| -> (Vec<f64>, f64, f64) {
+        let alphas = p[..t_n].iter().map(|v| alpha0 * 10f64.powf(*v)).collect();
+        if single {
+            (alphas, 0.0, 0.0)
+        } else {
+            (
+                alphas,
+                alpha0 * 10f64.powf(p[t_n]),
+                eta0 * 10f64.powf(p[t_n + 1]),
+            )
+        }
+    };
+    let mut eval = Evaluator::new(&problem, &values, twisted);
+    let n_p = t_n + 2;
+    // Search directions: the shared α (all α_t together), or each α_t; then β and η.
+    let shared_dirs: Vec<Vec<usize>> = if single {
+        vec![vec![0]]
+    } else {
+        vec![(0..t_n).collect(), vec![t_n], vec![t_n + 1]]
+    };
+    let instant_dirs: Vec<Vec<usize>> = if single {
+        vec![vec![0]]
+    } else {
+        (0..n_p).map(|k| vec![k]).collect()
+    };
+    let (tolerance, lo_hi, max_step) = (params.tolerance, (lo, hi), params.grid_step);
+    // A point replaces the best only if it raises (J3) by more than `min_gain`: on ties
+    // the point found first stays, whatever the rounding.
+    let gain = params.min_gain;
+    // Coordinate search with one step per direction: a step that raises (J3) is taken
+    // and doubled (at most `grid_step`), one that does not (either sign) is halved; the
+    // search stops when every step is below `tolerance`.
+    let compass = |eval: &mut Evaluator,
+                   best: &mut (f64, Vec<f64>),
+                   dirs: &[Vec<usize>],
+                   step: f64|
+     -> Result<()> {
+        let (lo, hi) = lo_hi;
+        let mut steps = vec![step; dirs.len()];
+        while steps.iter().any(|&h| h >= tolerance) {
+            for (dir, h) in dirs.iter().zip(steps.iter_mut()) {
+                if *h < tolerance {
+                    continue;
+                }
+                let mut moved = false;
+                for sign in [1.0, -1.0] {
+                    let mut p = best.1.clone();
+                    for &k in dir {
+                        p[k] = (p[k] + sign * *h).clamp(lo, hi);
+                    }
+                    if p == best.1 {
+                        continue;
+                    }
+                    let z = eval.eval(&p, &best.1)?;
+                    if z > best.0 + gain {
+                        *best = (z, p);
+                        moved = true;
+                        break;
+                    }
+                }
+                *h = if moved {
+                    (2.0 * *h).min(max_step)
+                } else {
+                    0.5 * *h
+                };
+            }
+        }
+        Ok(())
+    };
+    let steps = ((hi - lo) / params.grid_step).round().max(1.0) as usize;
+    let axis: Vec<f64> = (0..=steps)
+        .map(|i| lo + (hi - lo) * i as f64 / steps as f64)
+        .collect();
+    let point = |a: f64, b: f64, e: f64| -> Vec<f64> {
+        let mut p = vec![a; n_p];
+        p[t_n] = b;
+        p[t_n + 1] = e;
+        p
+    };
+    let mut best = (f64::NEG_INFINITY, point(lo, lo, lo));
+    match start {
+        Some(p0) => {
+            // A warm start: compass search from there (per instant if asked).
+            let p: Vec<f64> = p0.iter().map(|v| v.clamp(lo, hi)).collect();
+            best = (eval.eval(&p, &p)?, p);
+            let dirs = if params.per_instant_alpha {
+                &instant_dirs
+            } else {
+                &shared_dirs
+            };
+            compass(&mut eval, &mut best, dirs, 0.25 * params.grid_step)?;
+        }
+        None => {
+            // 1. Grid over (α, β) at the lowest η; 2. grid over η there; 3. compass
+            // search with one α; 4. per instant, a compass search over every α_t.
+            for &a in &axis {
+                for &b in if single { &axis[..1] } else { &axis[..] } {
+                    let p = point(a, b, lo);
+                    let z = eval.eval(&p, &best.1)?;
+                    if z > best.0 + gain {
+                        best = (z, p);
+                    }
+                }
+            }
+            if !single {
+                for &e in &axis[1..] {
+                    let mut p = best.1.clone();
+                    p[t_n + 1] = e;
+                    let z = eval.eval(&p, &best.1)?;
+                    if z > best.0 + gain {
+                        best = (z, p);
+                    }
+                }
+            }
+            compass(&mut eval, &mut best, &shared_dirs, 0.5 * params.grid_step)?;
+            if params.per_instant_alpha && !single {
+                compass(&mut eval, &mut best, &instant_dirs, 0.25 * params.grid_step)?;
+            }
+        }
+    }
+    let evaluations = eval.evaluations;
+    let (alphas, beta, eta) = values(&best.1);
+    let (log_evidence, y) = problem.solve(Hyper {
+        alphas: &alphas,
+        beta,
+        eta,
+    })?;
+    let gc: Vec<Vec<f64>> = y
+        .iter()
+        .map(|y| {
+            (0..m)
+                .map(|i| (0..m).map(|j| g[(i, j)] * y[j]).sum::<f64>() + c * y[i])
+                .collect()
+        })
+        .collect();
+    let edge = 0.5 * params.tolerance;
+    let rigid_instants: Vec<bool> = best.1[..t_n].iter().map(|&v| v >= hi - edge).collect();
+    let at_end = |v: f64| v <= lo + edge || v >= hi - edge;
+    let alpha = (alphas.iter().map(|a| a.ln()).sum::<f64>() / t_n as f64).exp();
+    Ok(JointFit {
+        alpha,
+        alphas,
+        beta,
+        eta,
+        alpha0,
+        log_evidence,
+        y,
+        g: gc,
+        rigid: rigid_instants.iter().all(|&r| r),
+        rigid_instants,
+        at_range_end: (!single && (at_end(best.1[t_n]) || at_end(best.1[t_n + 1])))
+            || best.1[..t_n].iter().any(|&v| v <= lo + edge),
+        evaluations: evaluations + 1,
+        decades: best.1,
+    })
+}
