@@ -28,8 +28,10 @@
 //! W_t = P_tᵀΣ_t⁻¹P_t,   b_t = P_tᵀΣ_t⁻¹D_t                                              (J2)
 //! ```
 //!
-//! (deg_t = number of neighbours of t in the chain), solved by block Cholesky in
-//! `T·O((3l)³)`. The unseen landmarks of an instant are unknowns like the others (their
+//! (deg_t = number of neighbours of t in the chain), solved by block elimination in G's
+//! eigenbasis, where the coupling blocks are diagonal (`evidence.rs`, E1–E2), in
+//! `T·O((3l)³)`; a search step in one α_t costs one block factor (`twisted.rs`, T1). The
+//! unseen landmarks of an instant are unknowns like the others (their
 //! weight is 0): for β = 0 this is exactly the per-instant fit of `super::sweep` with
 //! `ΘS = Σ⁻¹/α`. Each instant's model coefficients are `g_t = (G + cI) y_t = F⁻¹y_t`, so
 //! `U_t = Φ g_t` (the least-energy shape with `HU_t = y_t`).
