@@ -23,11 +23,14 @@
 use super::evidence::{Hyper, Pivot, Problem};
 use crate::error::Result;
 
+/// The search's coordinates → (α_t, β, η).
+pub(super) type Values<'a> = &'a dyn Fn(&[f64]) -> (Vec<f64>, f64, f64);
+
 /// Evaluations of (J3) for the search, with the pivots of its current best point.
 pub(super) struct Evaluator<'a> {
     problem: &'a Problem,
     /// Search coordinates → (α_t, β, η).
-    values: &'a dyn Fn(&[f64]) -> (Vec<f64>, f64, f64),
+    values: Values<'a>,
     /// The point the pivots belong to.
     base: Option<Vec<f64>>,
     forward: Vec<Option<Pivot>>,
@@ -51,11 +54,7 @@ fn one_alpha(p: &[f64], q: &[f64], t_n: usize) -> Option<usize> {
 }
 
 impl<'a> Evaluator<'a> {
-    pub fn new(
-        problem: &'a Problem,
-        values: &'a dyn Fn(&[f64]) -> (Vec<f64>, f64, f64),
-        twisted: bool,
-    ) -> Evaluator<'a> {
+    pub fn new(problem: &'a Problem, values: Values<'a>, twisted: bool) -> Evaluator<'a> {
         let t_n = problem.instants();
         Evaluator {
             problem,
