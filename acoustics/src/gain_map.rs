@@ -13,7 +13,7 @@
 //! Each file is written to a temporary name and renamed into place.
 
 use crate::beampattern::Beampattern;
-use crate::sofa::{atomically, Result, SofaError};
+use crate::sofa::{Result, SofaError};
 use exr::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -76,7 +76,7 @@ pub fn write_gain_maps(dir: &Path, stem: &str, bp: &Beampattern) -> Result<Vec<P
         }
         let gain = |x: usize, y: usize| values[index[(height - 1 - y) * width + x]].norm() / peak;
         let path = dir.join(format!("{stem}_{:.0}Hz.exr", f));
-        atomically(&path, |tmp| {
+        pinna_util::write_atomic(&path, |tmp| {
             let pixels = SpecificChannels::build()
                 .with_channel("Y")
                 .with_channel("gain_db")
@@ -132,7 +132,11 @@ mod tests {
 
     #[test]
     fn gain_maps_round_trip_with_up_at_the_top() {
-        let dir = std::env::temp_dir().join(format!("pinna-exr-{}", std::process::id()));
+        let dir_tmp = tempfile::Builder::new()
+            .prefix("pinna-exr-")
+            .tempdir()
+            .unwrap();
+        let dir = dir_tmp.path().join("exr");
         let bp = pattern();
         let paths = write_gain_maps(&dir, "bp", &bp).unwrap();
         assert_eq!(paths.len(), 2);
@@ -179,7 +183,11 @@ mod tests {
     fn a_scattered_direction_set_is_refused() {
         let mut bp = pattern();
         bp.directions_rad[3][0] += 0.01;
-        let dir = std::env::temp_dir().join(format!("pinna-exr-bad-{}", std::process::id()));
+        let dir_tmp = tempfile::Builder::new()
+            .prefix("pinna-exr-bad-")
+            .tempdir()
+            .unwrap();
+        let dir = dir_tmp.path().join("exr-bad");
         let err = write_gain_maps(&dir, "bp", &bp).unwrap_err();
         assert!(err.to_string().contains("lattice"), "{err}");
         assert!(!dir.join("bp_60000Hz.exr").exists());

@@ -46,7 +46,7 @@
 use crate::beampattern::Beampattern;
 use crate::farfield::{FarField, FarFieldParts, FARFIELD_BYTES_PER_POINT};
 use crate::sofa::{
-    atomically, check, create_for_writing, dataset, h5err, open_for_reading, read_f64, read_hdf5,
+    check, create_for_writing, dataset, h5err, open_for_reading, read_f64, read_hdf5,
     read_str_attr, write_hdf5_into, write_str_attr, Result, SofaError,
 };
 use num_complex::Complex64;
@@ -102,7 +102,7 @@ pub fn write_solution(
             bp.frequencies_hz.len()
         )));
     }
-    atomically(target, |path| {
+    pinna_util::write_atomic(target, |path| {
         let f = create_for_writing(path)?;
         write_hdf5_into(path, &f, bp)?;
         let g = f

@@ -343,9 +343,7 @@ pub fn write_binary_stl(
         }
         bytes.extend_from_slice(&[0, 0]);
     }
-    let tmp = path.with_extension("stl.tmp");
-    std::fs::write(&tmp, &bytes).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
+    pinna_util::write_bytes_atomic(path, &bytes).map_err(|e| io(e.source))
 }
 
 /// Marks cells whose centre is inside a closed triangle surface by ray parity along +z

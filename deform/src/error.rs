@@ -51,5 +51,16 @@ impl DeformError {
     }
 }
 
+/// A failed atomic write (making the temporary file, renaming it onto the target) is
+/// an I/O failure on the target.
+impl From<pinna_util::AtomicWriteError> for DeformError {
+    fn from(e: pinna_util::AtomicWriteError) -> Self {
+        DeformError::Io {
+            path: e.path,
+            source: e.source,
+        }
+    }
+}
+
 /// Result alias of the crate.
 pub type Result<T> = std::result::Result<T, DeformError>;

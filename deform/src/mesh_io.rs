@@ -21,15 +21,7 @@ use crate::error::{DeformError, Result};
 use crate::limits::MemoryBudget;
 use crate::mesh::HexMesh;
 use std::io::Write;
-use std::path::{Path, PathBuf};
-
-fn tmp_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "mesh".into());
-    path.with_file_name(format!(".{name}.tmp{}", std::process::id()))
-}
+use std::path::Path;
 
 fn check(nodes: &[[f64; 3]], elements: &[[usize; 8]], disp: Option<&[[f64; 3]]>) -> Result<()> {
     if let Some(d) = disp {
@@ -61,10 +53,9 @@ pub fn write_mesh_hdf5(
     displacement: Option<&[[f64; 3]]>,
 ) -> Result<()> {
     check(nodes, elements, displacement)?;
-    let tmp = tmp_path(path);
     let h5 = |e: hdf5::Error| DeformError::bad_file(path, "hdf5", e.to_string());
-    {
-        let file = crate::hdf5_file::create(&tmp).map_err(h5)?;
+    pinna_util::write_atomic(path, |tmp| {
+        let file = crate::hdf5_file::create(tmp).map_err(h5)?;
         let n = ndarray::Array2::from_shape_fn((nodes.len(), 3), |(i, d)| nodes[i][d]);
         file.new_dataset_builder()
             .with_data(&n)
@@ -87,8 +78,8 @@ pub fn write_mesh_hdf5(
             .create("units")
             .and_then(|a| a.write_scalar(&units))
             .map_err(h5)?;
-    }
-    std::fs::rename(&tmp, path).map_err(|e| DeformError::io(path, e))
+        Ok(())
+    })
 }
 
 /// A hex mesh read back from [`write_mesh_hdf5`]'s layout.
@@ -191,10 +182,9 @@ pub fn write_mesh_vtk(
     if nodes.len() > i32::MAX as usize || elements.len() * 9 > i32::MAX as usize {
         return Err(DeformError::Invalid("mesh too large for legacy VTK".into()));
     }
-    let tmp = tmp_path(path);
     let io = |e: std::io::Error| DeformError::io(path, e);
-    {
-        let f = std::fs::File::create(&tmp).map_err(io)?;
+    pinna_util::write_atomic(path, |tmp| {
+        let f = std::fs::File::create(tmp).map_err(io)?;
         let mut w = std::io::BufWriter::new(f);
         write!(
             w,
@@ -233,8 +223,8 @@ pub fn write_mesh_vtk(
         }
         w.write_all(b"\n").map_err(io)?;
         w.flush().map_err(io)?;
-    }
-    std::fs::rename(&tmp, path).map_err(|e| DeformError::io(path, e))
+        Ok(())
+    })
 }
 
 /// Per-node 3-vectors (positions or displacements), metres.
@@ -292,7 +282,11 @@ mod tests {
 
     #[test]
     fn hdf5_round_trip_and_bad_layout() {
-        let dir = std::env::temp_dir().join(format!("pinna-meshio-{}", std::process::id()));
+        let dir_tmp = tempfile::Builder::new()
+            .prefix("pinna-meshio-")
+            .tempdir()
+            .unwrap();
+        let dir = dir_tmp.path().join("meshio");
         std::fs::create_dir_all(&dir).unwrap();
         let nodes: Vec<[f64; 3]> = (0..8)
             .map(|i| {

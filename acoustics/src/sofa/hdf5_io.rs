@@ -1,13 +1,13 @@
 //! The HDF5 plumbing the beampattern files share: errors from HDF5 calls, string
 //! attributes, netCDF dimension scales (`H5DSset_scale`/`H5DSattach_scale` of Debian's
 //! `libhdf5_hl`, called through `extern "C"` because hdf5-metno does not bind them),
-//! lock-free opening, sized reads, and the atomic write (a temporary file beside the
-//! target, renamed into place).
+//! lock-free opening and sized reads (both naming the file in their errors), and the
+//! conversion of [`pinna_util::write_atomic`]'s errors.
 
 use super::{Result, SofaError};
 use hdf5_metno_sys as sys;
 use std::ffi::CString;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 #[link(name = "hdf5_hl")]
 extern "C" {
@@ -104,24 +104,13 @@ pub(super) fn attach(path: &Path, var: &hdf5::Dataset, scales: &[&hdf5::Dataset]
     Ok(())
 }
 
-fn temp_beside(target: &Path) -> PathBuf {
-    let name = target
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "beampattern".into());
-    target.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
-}
-
-pub(crate) fn atomically(target: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    let tmp = temp_beside(target);
-    match write(&tmp) {
-        Ok(()) => std::fs::rename(&tmp, target).map_err(|source| SofaError::Io {
-            path: target.to_path_buf(),
-            source,
-        }),
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            Err(e)
+/// The atomic write (a temporary file beside the target, renamed into place) is
+/// [`pinna_util::write_atomic`]; its failures are I/O errors on the target.
+impl From<pinna_util::AtomicWriteError> for SofaError {
+    fn from(e: pinna_util::AtomicWriteError) -> Self {
+        SofaError::Io {
+            path: e.path,
+            source: e.source,
         }
     }
 }
@@ -143,24 +132,16 @@ pub(crate) fn dataset(
     Ok(ds)
 }
 
-/// Opens read-only without HDF5's advisory file lock: a child process started elsewhere
-/// in the program can inherit the descriptor of a file this process had open (HDF5 does
-/// not open with O_CLOEXEC), and its lock would make a later open fail with EAGAIN.
-/// Readers do not need the lock.
+/// Opens read-only without HDF5's advisory file lock ([`pinna_util::hdf5`] says why),
+/// with errors naming the file.
 pub(crate) fn open_for_reading(path: &Path) -> Result<hdf5::File> {
-    hdf5::File::with_options()
-        .with_fapl(|p| p.file_locking(false))
-        .open(path)
-        .map_err(|e| h5err(path, "opening", e))
+    pinna_util::hdf5::open(path).map_err(|e| h5err(path, "opening", e))
 }
 
-/// Creates without the advisory lock, for the reason given at [`open_for_reading`]: the
-/// lock of a file being written would otherwise pass to any child started meanwhile.
+/// Creates without the advisory lock ([`pinna_util::hdf5`]), with errors naming the
+/// file.
 pub(crate) fn create_for_writing(path: &Path) -> Result<hdf5::File> {
-    hdf5::File::with_options()
-        .with_fapl(|p| p.file_locking(false))
-        .create(path)
-        .map_err(|e| h5err(path, "creating the file", e))
+    pinna_util::hdf5::create(path).map_err(|e| h5err(path, "creating the file", e))
 }
 
 /// Dataset `name` as float64 values and its shape. Its declared size (values × 8 bytes)

@@ -112,11 +112,10 @@ mod hdf5_io;
 mod plain;
 
 pub use grid::{read_sofa_directions, SofaGrid};
-pub(crate) use hdf5_io::{
-    atomically, create_for_writing, dataset, h5err, open_for_reading, read_f64, read_str_attr,
-    write_str_attr,
-};
 use hdf5_io::{attach, set_scale};
+pub(crate) use hdf5_io::{
+    create_for_writing, dataset, h5err, open_for_reading, read_f64, read_str_attr, write_str_attr,
+};
 pub(crate) use plain::write_hdf5_into;
 pub use plain::{read_hdf5, write_hdf5};
 
@@ -150,7 +149,7 @@ pub(crate) fn check(bp: &Beampattern) -> Result<()> {
 /// Writes `bp` as a SOFA FreeFieldDirectivityTF 1.1 file (see the module doc).
 pub fn write_sofa(target: &Path, bp: &Beampattern, meta: &SofaMetadata) -> Result<()> {
     check(bp)?;
-    atomically(target, |p| write_sofa_now(p, bp, meta))
+    pinna_util::write_atomic(target, |p| write_sofa_now(p, bp, meta))
 }
 
 fn write_sofa_now(path: &Path, bp: &Beampattern, meta: &SofaMetadata) -> Result<()> {
@@ -415,10 +414,12 @@ mod tests {
         }
     }
 
-    fn tmpdir(tag: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("pinna-sofa-{tag}-{}", std::process::id()));
-        std::fs::create_dir_all(&d).unwrap();
-        d
+    /// A fresh temporary folder, removed when the guard is dropped.
+    fn tmpdir(tag: &str) -> tempfile::TempDir {
+        tempfile::Builder::new()
+            .prefix(&format!("pinna-sofa-{tag}-"))
+            .tempdir()
+            .unwrap()
     }
 
     fn sofar_available() -> bool {

@@ -2,7 +2,7 @@
 //! parent module's doc).
 
 use super::hdf5_io::{
-    atomically, create_for_writing, dataset, h5err, open_for_reading, read_f64, write_str_attr,
+    create_for_writing, dataset, h5err, open_for_reading, read_f64, write_str_attr,
 };
 use super::{check, Result, SofaError};
 use crate::beampattern::Beampattern;
@@ -12,7 +12,7 @@ use std::path::Path;
 /// Writes `bp` as plain HDF5 (see the module doc for the dataset names).
 pub fn write_hdf5(target: &Path, bp: &Beampattern) -> Result<()> {
     check(bp)?;
-    atomically(target, |path| {
+    pinna_util::write_atomic(target, |path| {
         let f = create_for_writing(path)?;
         write_hdf5_into(path, &f, bp)?;
         f.close().map_err(|e| h5err(path, "closing the file", e))
