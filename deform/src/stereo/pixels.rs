@@ -1,5 +1,6 @@
-//! Landmark pixel pairs: CSV with the header `id,xl,yl,xr,yr` (any column order, extra
-//! columns ignored), one row per landmark, pixels of the original (distorted) images.
+//! Landmark pixel pairs: CSV with the header `id,xl,yl,xr,yr` (any column order and
+//! case, extra columns ignored), one row per landmark, pixels of the original
+//! (distorted) images; read with [`pinna_util::csv`].
 
 use super::triangulate::{PixelCovariance, StereoRig, TriangulatedPoint};
 use crate::error::{DeformError, Result};
@@ -48,83 +49,93 @@ pub fn read_frame_pixel_pairs(path: &Path) -> Result<Vec<FramePixelPair>> {
     parse_frame_pixel_pairs(&text, path)
 }
 
-/// The shared CSV walk: header lookup, numeric checks, unique ids (per frame when the
-/// file has a `frame` column, which is then required).
+/// A row of a pixel-pair file (columns by header name, any case).
+#[derive(serde::Deserialize)]
+struct PairRow {
+    id: String,
+    xl: f64,
+    yl: f64,
+    xr: f64,
+    yr: f64,
+}
+
+/// A row of an observations file: a pixel pair and its frame.
+#[derive(serde::Deserialize)]
+struct FrameRow {
+    frame: usize,
+    id: String,
+    xl: f64,
+    yl: f64,
+    xr: f64,
+    yr: f64,
+}
+
+/// A table error as this crate's: the field is the row's line and column.
+fn table_error(e: pinna_util::csv::CsvError) -> DeformError {
+    let field = match (e.line, &e.column) {
+        (Some(l), Some(c)) => format!("line {l}: {c}"),
+        (None, Some(c)) => c.clone(),
+        (Some(l), None) => format!("line {l}"),
+        (None, None) => "header".into(),
+    };
+    let problem = match e.column.as_deref() {
+        // Keep saying what a frame is (the generic text says "whole number").
+        Some("frame") if e.line.is_some() && e.problem.contains("whole number") => {
+            let value = e.problem.split('`').nth(1).unwrap_or("");
+            format!("`{value}` is not a frame number (a non-negative integer)")
+        }
+        _ => e.problem,
+    };
+    DeformError::bad_file(e.path, field, problem)
+}
+
+/// The shared CSV reading ([`pinna_util::csv`]: header by name in any case, `#` and
+/// blank lines skipped), numeric checks, unique ids (per frame when the file has a
+/// `frame` column, which is then required).
 fn parse_rows(text: &str, path: &Path, with_frame: bool) -> Result<Vec<(usize, PixelPair)>> {
+    use pinna_util::csv::{Header, Table};
     let expected = if with_frame {
         "frame,id,xl,yl,xr,yr"
     } else {
         "id,xl,yl,xr,yr"
     };
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-    let (_, header) = lines.next().ok_or_else(|| {
-        DeformError::bad_file(path, "header", format!("empty file, expected {expected}"))
-    })?;
-    let names: Vec<String> = header.split(',').map(|s| s.trim().to_lowercase()).collect();
-    let col = |name: &str| {
-        names.iter().position(|n| n == name).ok_or_else(|| {
-            DeformError::bad_file(
-                path,
-                name,
-                format!("missing column `{name}` in header `{header}` (expected {expected})"),
-            )
-        })
-    };
-    let cols = [col("id")?, col("xl")?, col("yl")?, col("xr")?, col("yr")?];
-    let frame_col = if with_frame {
-        Some(col("frame")?)
+    let table = Table::parse(path, text, Header::CaseInsensitive, expected).map_err(table_error)?;
+    table
+        .require(&["id", "xl", "yl", "xr", "yr"], expected)
+        .map_err(table_error)?;
+    let rows: Vec<(u64, usize, String, [f64; 4])> = if with_frame {
+        table.require(&["frame"], expected).map_err(table_error)?;
+        table
+            .rows::<FrameRow>(&["frame", "id", "xl", "yl", "xr", "yr"])
+            .map_err(table_error)?
+            .into_iter()
+            .map(|r| {
+                let v = r.value;
+                (r.line, v.frame, v.id, [v.xl, v.yl, v.xr, v.yr])
+            })
+            .collect()
     } else {
-        None
+        table
+            .rows::<PairRow>(&["id", "xl", "yl", "xr", "yr"])
+            .map_err(table_error)?
+            .into_iter()
+            .map(|r| {
+                let v = r.value;
+                (r.line, 0, v.id, [v.xl, v.yl, v.xr, v.yr])
+            })
+            .collect()
     };
     let mut out = Vec::new();
     let mut seen = std::collections::HashSet::new();
-    for (lineno, line) in lines {
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-        let get = |c: usize, name: &str| {
-            fields.get(c).copied().ok_or_else(|| {
-                DeformError::bad_file(
-                    path,
-                    format!("line {}: {name}", lineno + 1),
-                    format!("row has {} fields, expected column {}", fields.len(), c + 1),
-                )
-            })
-        };
-        let id = get(cols[0], "id")?.to_string();
-        let frame = match frame_col {
-            None => 0,
-            Some(c) => {
-                let s = get(c, "frame")?;
-                s.parse::<usize>().map_err(|_| {
-                    DeformError::bad_file(
-                        path,
-                        format!("line {}: frame", lineno + 1),
-                        format!("`{s}` is not a frame number (a non-negative integer)"),
-                    )
-                })?
-            }
-        };
-        let mut v = [0.0; 4];
-        for (k, name) in ["xl", "yl", "xr", "yr"].iter().enumerate() {
-            let s = get(cols[k + 1], name)?;
-            let x: f64 = s.parse().map_err(|_| {
-                DeformError::bad_file(
-                    path,
-                    format!("line {}: {name}", lineno + 1),
-                    format!("`{s}` is not a number (landmark {id})"),
-                )
-            })?;
+    for (line, frame, id, v) in rows {
+        for (x, name) in v.iter().zip(["xl", "yl", "xr", "yr"]) {
             if !x.is_finite() {
                 return Err(DeformError::bad_file(
                     path,
-                    format!("line {}: {name}", lineno + 1),
-                    format!("pixel coordinate `{s}` of landmark {id} is not finite"),
+                    format!("line {line}: {name}"),
+                    format!("pixel coordinate `{x}` of landmark {id} is not finite"),
                 ));
             }
-            v[k] = x;
         }
         if !seen.insert((frame, id.clone())) {
             let place = if with_frame {
@@ -134,7 +145,7 @@ fn parse_rows(text: &str, path: &Path, with_frame: bool) -> Result<Vec<(usize, P
             };
             return Err(DeformError::bad_file(
                 path,
-                format!("line {}: id", lineno + 1),
+                format!("line {line}: id"),
                 format!("landmark id `{id}` appears twice{place}"),
             ));
         }
