@@ -1,39 +1,18 @@
-//! Atomic output: write to a temporary file beside the target, then rename into place,
-//! so that a crash never leaves a half-written result.
+//! Atomic output for the commands: [`pinna_util::atomic`] (a temporary file beside the
+//! target, renamed into place, so that a crash never leaves a half-written result), with
+//! the output folder created first, and the up-front writability check.
 
 use anyhow::{Context, Result};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-/// The temporary path used while `target` is being written.
-pub fn temp_path(target: &Path) -> PathBuf {
-    let name = target
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "output".into());
-    target.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
-}
-
-/// Writes a file atomically: `write` fills the temporary path, which is then renamed
-/// onto `target`. On error the temporary file is removed.
-pub fn write_atomic<F>(target: &Path, write: F) -> Result<()>
-where
-    F: FnOnce(&Path) -> Result<()>,
-{
+fn create_parent(target: &Path) -> Result<()> {
     if let Some(dir) = target.parent() {
         if !dir.as_os_str().is_empty() {
             std::fs::create_dir_all(dir)
                 .with_context(|| format!("creating output folder {}", dir.display()))?;
         }
     }
-    let tmp = temp_path(target);
-    match write(&tmp) {
-        Ok(()) => std::fs::rename(&tmp, target)
-            .with_context(|| format!("moving {} into place", target.display())),
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            Err(e)
-        }
-    }
+    Ok(())
 }
 
 /// Writes a value as pretty JSON, atomically.
@@ -41,11 +20,11 @@ pub fn write_json_atomic(target: &Path, value: &impl serde::Serialize) -> Result
     write_bytes_atomic(target, serde_json::to_string_pretty(value)?.as_bytes())
 }
 
-/// Writes bytes atomically.
+/// Writes bytes atomically ([`pinna_util::write_bytes_atomic`]: a temporary file beside
+/// `target`, renamed onto it; removed on error), creating the target's folder first.
 pub fn write_bytes_atomic(target: &Path, bytes: &[u8]) -> Result<()> {
-    write_atomic(target, |tmp| {
-        std::fs::write(tmp, bytes).with_context(|| format!("writing {}", tmp.display()))
-    })
+    create_parent(target)?;
+    Ok(pinna_util::write_bytes_atomic(target, bytes)?)
 }
 
 /// Checks, before any long computation, that `path` can be written by `flag`: its

@@ -37,42 +37,29 @@ struct Frame {
     score: TruthScore,
 }
 
+/// A row of `ct_landmarks.csv` (extra columns ignored).
+#[derive(serde::Deserialize)]
+struct LandmarkRow {
+    element: usize,
+    x_m: f64,
+    y_m: f64,
+    z_m: f64,
+}
+
+/// The landmark elements and CT positions of `ct_landmarks.csv` ([`pinna_util::csv`]).
 fn read_landmark_elements(path: &Path) -> Result<(Vec<usize>, Vec<[f64; 3]>)> {
+    use pinna_util::csv::{Header, Table};
     let text =
         deform::limits::read_text(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut lines = text.lines();
-    let header = lines.next().unwrap_or_default();
-    let cols: Vec<&str> = header.split(',').collect();
-    let col = |name: &str| {
-        cols.iter()
-            .position(|c| c.trim() == name)
-            .with_context(|| format!("{}: header has no column `{name}`", path.display()))
-    };
-    let (ce, cx, cy, cz) = (col("element")?, col("x_m")?, col("y_m")?, col("z_m")?);
-    let mut elems = Vec::new();
-    let mut pos = Vec::new();
-    for (i, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-        let f: Vec<&str> = line.split(',').collect();
-        let get = |c: usize| {
-            f.get(c)
-                .map(|s| s.trim())
-                .with_context(|| format!("{}: line {}: missing column", path.display(), i + 2))
-        };
-        elems.push(
-            get(ce)?
-                .parse::<usize>()
-                .with_context(|| format!("{}: line {}: `element`", path.display(), i + 2))?,
-        );
-        let p = [cx, cy, cz]
-            .map(|c| get(c).and_then(|s| s.parse::<f64>().map_err(anyhow::Error::from)));
-        let [a, b, c] = p;
-        pos.push([
-            a.with_context(|| format!("{}: line {}: x_m", path.display(), i + 2))?,
-            b.with_context(|| format!("{}: line {}: y_m", path.display(), i + 2))?,
-            c.with_context(|| format!("{}: line {}: z_m", path.display(), i + 2))?,
-        ]);
-    }
-    Ok((elems, pos))
+    let expected = "element,x_m,y_m,z_m";
+    let table = Table::parse(path, &text, Header::Exact, expected)?;
+    let columns = ["element", "x_m", "y_m", "z_m"];
+    table.require(&columns, expected)?;
+    Ok(table
+        .rows::<LandmarkRow>(&columns)?
+        .into_iter()
+        .map(|r| (r.value.element, [r.value.x_m, r.value.y_m, r.value.z_m]))
+        .unzip())
 }
 
 fn read_t_n_3(file: &hdf5::File, path: &Path, name: &str, n: usize) -> Result<(usize, Vec<f64>)> {

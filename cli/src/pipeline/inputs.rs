@@ -49,42 +49,27 @@ pub fn load_model(ct: &Path) -> Result<Model> {
     })
 }
 
-/// `ct_id,observed_id` → observed id → CT landmark index.
+/// A row of the correspondence table.
+#[derive(serde::Deserialize)]
+struct CorrespondenceRow {
+    ct_id: usize,
+    observed_id: String,
+}
+
+/// `ct_id,observed_id` → observed id → CT landmark index. Read with
+/// [`pinna_util::csv`] (header by name, `#` and blank lines skipped, fields trimmed).
 pub fn read_correspondence(path: &Path, ct_landmarks: usize) -> Result<HashMap<String, usize>> {
+    use pinna_util::csv::{Header, Table};
     let text = deform::limits::read_text(path)
         .with_context(|| format!("{}: cannot read the correspondence table", path.display()))?;
-    let mut rows = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-    let (_, header) = rows
-        .next()
-        .with_context(|| format!("{}: empty file, expected ct_id,observed_id", path.display()))?;
-    let names: Vec<&str> = header.split(',').map(str::trim).collect();
-    let col = |n: &str| {
-        names.iter().position(|c| *c == n).with_context(|| {
-            format!(
-                "{}: header `{header}` has no column `{n}` (expected ct_id,observed_id)",
-                path.display()
-            )
-        })
-    };
-    let (c_ct, c_obs) = (col("ct_id")?, col("observed_id")?);
+    let expected = "ct_id,observed_id";
+    let table = Table::parse(path, &text, Header::Exact, expected)?;
+    table.require(&["ct_id", "observed_id"], expected)?;
     let mut map = HashMap::new();
     // CT id → (observed id, line): one CT dot is one physical landmark.
-    let mut by_ct: HashMap<usize, (String, usize)> = HashMap::new();
-    for (i, line) in rows {
-        let f: Vec<&str> = line.split(',').map(str::trim).collect();
-        let (Some(ct), Some(obs)) = (f.get(c_ct), f.get(c_obs)) else {
-            bail!("{}: line {}: expected two columns", path.display(), i + 1);
-        };
-        let ct: usize = ct.parse().with_context(|| {
-            format!(
-                "{}: line {}: ct_id `{ct}` is not a landmark index",
-                path.display(),
-                i + 1
-            )
-        })?;
+    let mut by_ct: HashMap<usize, (String, u64)> = HashMap::new();
+    for row in table.rows::<CorrespondenceRow>(&["ct_id", "observed_id"])? {
+        let (line, ct, obs) = (row.line, row.value.ct_id, row.value.observed_id);
         if ct >= ct_landmarks {
             // Found by the property test: no dots at all must not underflow the message.
             let ids = match ct_landmarks {
@@ -92,23 +77,20 @@ pub fn read_correspondence(path: &Path, ct_landmarks: usize) -> Result<HashMap<S
                 n => format!("ids 0–{}", n - 1),
             };
             bail!(
-                "{}: line {}: ct_id {ct}, but the CT volume has {ct_landmarks} landmark dots ({ids})",
+                "{}: line {line}: ct_id {ct}, but the CT volume has {ct_landmarks} landmark dots ({ids})",
                 path.display(),
-                i + 1,
             );
         }
-        if map.insert(obs.to_string(), ct).is_some() {
+        if map.insert(obs.clone(), ct).is_some() {
             bail!(
-                "{}: line {}: observed id `{obs}` appears twice",
+                "{}: line {line}: observed id `{obs}` appears twice",
                 path.display(),
-                i + 1
             );
         }
-        if let Some((other, line)) = by_ct.insert(ct, (obs.to_string(), i + 1)) {
+        if let Some((other, first)) = by_ct.insert(ct, (obs.clone(), line)) {
             bail!(
-                "{}: line {}: ct_id {ct} is mapped to observed id `{obs}`, but line {line} maps it to `{other}`; expected each CT landmark once",
+                "{}: line {line}: ct_id {ct} is mapped to observed id `{obs}`, but line {first} maps it to `{other}`; expected each CT landmark once",
                 path.display(),
-                i + 1
             );
         }
     }

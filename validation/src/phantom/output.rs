@@ -78,20 +78,16 @@ struct Metadata<'a> {
 /// Writes the phantom into `dir` (created if needed).
 pub fn write(phantom: &Phantom, dir: &Path) -> Result<PhantomFiles, PhantomError> {
     std::fs::create_dir_all(dir).map_err(|e| werr(dir, e))?;
-    let stage = dir.join(format!(".staging-{}", std::process::id()));
-    std::fs::create_dir_all(&stage).map_err(|e| werr(&stage, e))?;
-    let result = write_into(phantom, &stage);
-    let names = match result {
-        Ok(n) => n,
-        Err(e) => {
-            let _ = std::fs::remove_dir_all(&stage);
-            return Err(e);
-        }
-    };
+    // The staging folder is removed when `stage` is dropped, on success and on error.
+    let stage = tempfile::Builder::new()
+        .prefix(".staging-")
+        .tempdir_in(dir)
+        .map_err(|e| werr(dir, e))?;
+    let names = write_into(phantom, stage.path())?;
     for name in &names {
-        std::fs::rename(stage.join(name), dir.join(name)).map_err(|e| werr(&dir.join(name), e))?;
+        std::fs::rename(stage.path().join(name), dir.join(name))
+            .map_err(|e| werr(&dir.join(name), e))?;
     }
-    let _ = std::fs::remove_dir_all(&stage);
     let p = |n: &str| dir.join(n);
     Ok(PhantomFiles {
         ct: p("ct.h5"),
