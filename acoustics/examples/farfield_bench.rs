@@ -10,6 +10,7 @@ use acoustics::grid::{Grid, GridSpec};
 use acoustics::helmholtz::{solve, SolverParams};
 use acoustics::source::Source;
 use num_complex::Complex64;
+use pinna_util::median;
 use std::f64::consts::PI;
 use std::time::Instant;
 
@@ -28,11 +29,6 @@ fn cpu_seconds() -> f64 {
             .unwrap_or(0.0)
     };
     (tick(11) + tick(12)) / 100.0
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    v[v.len() / 2]
 }
 
 fn main() {

@@ -60,11 +60,13 @@ fn num(f: &serde_json::Value, k: &str) -> f64 {
         .unwrap_or_else(|| panic!("{k} missing in {f}"))
 }
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pinna-lab-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh folder under the system temporary folder, removed when the returned guard
+/// is dropped (also when the test fails).
+fn scratch(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pinna-lab-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 #[test]
@@ -78,7 +80,8 @@ fn dicom_series_is_the_same_ct_as_the_hdf5_volume() {
         eprintln!("SKIPPED: {msg}");
         return;
     }
-    let dir = scratch("dicom");
+    let dir_tmp = scratch("dicom");
+    let dir = dir_tmp.path();
     let ph = phantom(&dir);
     let series = dir.join("dicom");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deform/tests/peers/dicom_peer.py");
@@ -159,7 +162,8 @@ fn undistorted(cam: &deform::stereo::Camera, px: [f64; 2]) -> [f64; 2] {
 
 #[test]
 fn dltdv_and_deeplabcut_tracks_fit_like_the_opencv_observations() {
-    let dir = scratch("tracks");
+    let dir_tmp = scratch("tracks");
+    let dir = dir_tmp.path();
     let ph = phantom(&dir);
     let cal = Calibration::read(&ph.join("calibration.json")).unwrap();
     let rows = deform::stereo::read_frame_pixel_pairs(&ph.join("observations.csv")).unwrap();
@@ -316,7 +320,8 @@ fn dltdv_and_deeplabcut_tracks_fit_like_the_opencv_observations() {
 /// removed is refused with the hole's place, and no SOFA file is written.
 #[test]
 fn beampattern_surface_formats_and_open_surfaces() {
-    let dir = scratch("surface");
+    let dir_tmp = scratch("surface");
+    let dir = dir_tmp.path();
     // 4 × 3 × 2 mm box at (1, 2, 3) mm, outward quads.
     let v: Vec<[f64; 3]> = (0..8)
         .map(|c| {
@@ -327,14 +332,9 @@ fn beampattern_surface_formats_and_open_surfaces() {
             ]
         })
         .collect();
-    let quads = [
-        [0, 2, 3, 1],
-        [0, 1, 5, 4],
-        [2, 6, 7, 3],
-        [0, 4, 6, 2],
-        [1, 3, 7, 5],
-        [4, 5, 7, 6], // top, z = 5 mm: left out of the open box
-    ];
+    // The top, z = 5 mm (face 1 of the table), last: left out of the open box.
+    let f = deform::mesh_boundary::BOX_CORNER_FACES;
+    let quads = [f[0], f[2], f[3], f[4], f[5], f[1]];
     let obj = |faces: &[[usize; 4]]| {
         let mut s: String = v
             .iter()

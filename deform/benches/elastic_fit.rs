@@ -24,6 +24,7 @@ use deform::landmark_selection::{LandmarkSelection, Weights};
 use deform::mesh::HexMesh;
 use deform::volume::{Volume, TISSUE};
 use faer::Par;
+use pinna_util::median;
 use std::io::Write;
 use std::time::Instant;
 
@@ -65,11 +66,6 @@ fn peak_rss_gb() -> f64 {
             })
         })
         .map_or(f64::NAN, |kb| kb * 1024.0 / 1e9)
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
 }
 
 fn write_npy_f64(path: &std::path::Path, data: &[f64]) {

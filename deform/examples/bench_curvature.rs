@@ -7,6 +7,7 @@ use deform::quality::{
 };
 use deform::surface::{boundary_triangles, marching_surface, Embedding, MarchingParams};
 use deform::volume::{Volume, TISSUE};
+use pinna_util::median;
 use std::time::Instant;
 
 fn ball(r: f64, h: f64) -> Volume {
@@ -25,11 +26,6 @@ fn ball(r: f64, h: f64) -> Volume {
         }
     }
     v
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
 }
 
 fn main() {

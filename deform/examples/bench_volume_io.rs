@@ -8,12 +8,8 @@
 //! Prints each run and the median.
 
 use deform::volume_io::{slices, triangles, voxelize};
+use pinna_util::median;
 use std::time::Instant;
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
 
 fn main() {
     let runs: usize = std::env::args()

@@ -45,10 +45,7 @@ fn main() {
         k.n,
         rayon::current_num_threads()
     );
-    let median = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
+    let median = pinna_util::median;
     for (name, par) in [
         (
             "default (Par::Seq factor, column blocks over the pool)",

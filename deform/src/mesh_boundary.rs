@@ -20,6 +20,26 @@ pub const HEX_FACES: [[usize; 4]; 6] = [
     [4, 5, 6, 7],
 ];
 
+/// [`HEX_FACES`] for a box whose corners are numbered `i + 2j + 4k` (corner `(i, j, k)`,
+/// each 0 or 1) instead of in VTK order, listed z−, z+, y−, y+, x−, x+; outward. Derived
+/// from [`HEX_FACES`], so the two cannot disagree.
+pub const BOX_CORNER_FACES: [[usize; 4]; 6] = {
+    // VTK vertex → corner i + 2j + 4k, and the HEX_FACES index of each listed face.
+    const VTK_TO_CORNER: [usize; 8] = [0, 1, 3, 2, 4, 5, 7, 6];
+    const ORDER: [usize; 6] = [4, 5, 2, 3, 0, 1];
+    let mut out = [[0; 4]; 6];
+    let mut f = 0;
+    while f < 6 {
+        let mut v = 0;
+        while v < 4 {
+            out[f][v] = VTK_TO_CORNER[HEX_FACES[ORDER[f]][v]];
+            v += 1;
+        }
+        f += 1;
+    }
+    out
+};
+
 /// A boundary quad: its 4 nodes (outward orientation), element and local face.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct BoundaryFace {
@@ -58,5 +78,41 @@ impl HexMesh {
             }
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn box_corner_faces_are_the_hex_faces_in_corner_numbering() {
+        assert_eq!(
+            BOX_CORNER_FACES,
+            [
+                [0, 2, 3, 1],
+                [4, 5, 7, 6],
+                [0, 1, 5, 4],
+                [2, 6, 7, 3],
+                [0, 4, 6, 2],
+                [1, 3, 7, 5],
+            ]
+        );
+        // Outward: the normal (right-hand rule) points away from the box centre.
+        let c = |n: usize| [(n & 1) as f64, ((n >> 1) & 1) as f64, (n >> 2) as f64];
+        for f in BOX_CORNER_FACES {
+            let [a, b, d] = [c(f[0]), c(f[1]), c(f[3])];
+            let (u, v) = (
+                [b[0] - a[0], b[1] - a[1], b[2] - a[2]],
+                [d[0] - a[0], d[1] - a[1], d[2] - a[2]],
+            );
+            let n = [
+                u[1] * v[2] - u[2] * v[1],
+                u[2] * v[0] - u[0] * v[2],
+                u[0] * v[1] - u[1] * v[0],
+            ];
+            let out: f64 = (0..3).map(|k| n[k] * (a[k] - 0.5)).sum();
+            assert!(out > 0.0, "{f:?}");
+        }
     }
 }

@@ -38,10 +38,13 @@ fn config() -> ProptestConfig {
     }
 }
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pinna-fuzz-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh folder under the system temporary folder, removed when the returned guard
+/// is dropped (also when the test fails).
+fn scratch(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pinna-fuzz-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 /// One byte-level edit: (kind, position, byte).
@@ -100,14 +103,7 @@ fn cube_ply_ascii() -> Vec<u8> {
             }
         }
     }
-    for q in [
-        [0, 2, 3, 1],
-        [4, 5, 7, 6],
-        [0, 1, 5, 4],
-        [2, 6, 7, 3],
-        [0, 4, 6, 2],
-        [1, 3, 7, 5],
-    ] {
+    for q in deform::mesh_boundary::BOX_CORNER_FACES {
         s.push_str(&format!(
             "3 {} {} {}\n3 {} {} {}\n",
             q[0], q[1], q[2], q[0], q[2], q[3]
@@ -121,7 +117,8 @@ fn cube_mesh() -> triangles::TriangleMesh {
 }
 
 fn cube_stl_binary() -> Vec<u8> {
-    let d = scratch("seed-stl");
+    let d_tmp = scratch("seed-stl");
+    let d = d_tmp.path();
     let p = d.join("cube.stl");
     triangles::write_stl(&p, &cube_mesh(), 1e-3).unwrap();
     std::fs::read(p).unwrap()
@@ -269,7 +266,7 @@ proptest! {
 
     #[test]
     fn nrrd_mutations_give_a_value_or_an_error(e in edits()) {
-        read_nrrd(&scratch("nrrd-m"), &mutate(&nrrd_seed(), &e));
+        read_nrrd(scratch("nrrd-m").path(), &mutate(&nrrd_seed(), &e));
     }
 
     #[test]
@@ -291,7 +288,7 @@ proptest! {
         h.push('\n');
         let mut b = h.into_bytes();
         b.extend_from_slice(&body);
-        read_nrrd(&scratch("nrrd-h"), &b);
+        read_nrrd(scratch("nrrd-h").path(), &b);
     }
 }
 
@@ -357,7 +354,8 @@ proptest! {
         voxel in prop::collection::vec(prop_oneof![any::<f64>(), Just(1e-4), Just(0.3)], 0..4),
         origin in prop::option::of(prop::collection::vec(any::<f64>(), 0..4)),
     ) {
-        let d = scratch("h5");
+        let d_tmp = scratch("h5");
+        let d = d_tmp.path();
         let p = d.join("v.h5");
         let _ = std::fs::remove_file(&p);
         // The hdf5 crate itself overflows on shapes whose product exceeds 2⁶⁴ when
@@ -461,7 +459,8 @@ proptest! {
     fn dicom_mutations_give_a_value_or_an_error(e in edits()) {
         static SEED: std::sync::OnceLock<Option<Vec<u8>>> = std::sync::OnceLock::new();
         if let Some(seed) = SEED.get_or_init(ct_small_dicom) {
-            let d = scratch("dicom");
+            let d_tmp = scratch("dicom");
+            let d = d_tmp.path();
             let p = d.join("slice.dcm");
             std::fs::write(&p, mutate(seed, &e)).unwrap();
             if let Ok(s) = dicom::read_series(&p, BUDGET) {
@@ -475,7 +474,8 @@ proptest! {
 /// with a message naming the file and the field, and quickly.
 #[test]
 fn issue17_corpus_is_refused_with_named_fields() {
-    let d = scratch("corpus");
+    let d_tmp = scratch("corpus");
+    let d = d_tmp.path();
     let t0 = std::time::Instant::now();
     // PLY vertex at −1e308 (the panic in voxelize.rs).
     let ply =

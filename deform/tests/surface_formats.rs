@@ -16,11 +16,13 @@ use std::process::Command;
 
 mod common;
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pinna-surf-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh folder under the system temporary folder, removed when the returned guard
+/// is dropped (also when the test fails).
+fn scratch(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pinna-surf-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 /// An axis-aligned box 4 × 3 × 2 mm at (1, 2, 3) mm, as 6 quads (outward), millimetres.
@@ -35,14 +37,8 @@ fn box_quads() -> (Vec<[f64; 3]>, Vec<[usize; 4]>) {
             ]
         })
         .collect();
-    let q = vec![
-        [0, 2, 3, 1], // z = lo
-        [4, 5, 7, 6], // z = hi
-        [0, 1, 5, 4], // y = lo
-        [2, 6, 7, 3], // y = hi
-        [0, 4, 6, 2], // x = lo
-        [1, 3, 7, 5], // x = hi
-    ];
+    // z = lo, z = hi, y = lo, y = hi, x = lo, x = hi
+    let q = deform::mesh_boundary::BOX_CORNER_FACES.to_vec();
     (v, q)
 }
 
@@ -116,7 +112,8 @@ fn write_all(d: &Path, quads: &[[usize; 4]], v: &[[f64; 3]], negative: bool) -> 
 
 #[test]
 fn every_format_reads_the_same_closed_solid() {
-    let d = scratch("formats");
+    let d_tmp = scratch("formats");
+    let d = d_tmp.path();
     let (v, q) = box_quads();
     let mut paths = write_all(&d, &q, &v, true);
     let first = read_mesh(&paths[0], 1e-3).unwrap();
@@ -151,7 +148,8 @@ fn every_format_reads_the_same_closed_solid() {
 
 #[test]
 fn an_open_surface_says_where_its_hole_is() {
-    let d = scratch("open");
+    let d_tmp = scratch("open");
+    let d = d_tmp.path();
     let (v, mut q) = box_quads();
     q.remove(1); // the z = 5 mm face
     let paths = write_all(&d, &q, &v, true);
@@ -182,7 +180,8 @@ fn meshio_reads_what_pinna_reads() {
     if !common::require_python(&["meshio", "numpy"], "the meshio check") {
         return;
     }
-    let d = scratch("meshio");
+    let d_tmp = scratch("meshio");
+    let d = d_tmp.path();
     let (v, q) = box_quads();
     let mut paths = write_all(&d, &q, &v, false);
     let bin = d.join("box_binary.stl");
