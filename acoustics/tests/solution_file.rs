@@ -26,11 +26,13 @@ fn lcg(seed: &mut u64) -> f64 {
     ((*seed >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pinna-solution-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh folder under the system temporary folder, removed when the returned guard
+/// is dropped (also when the test fails).
+fn tmp(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pinna-solution-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 /// A grid of `ppw` nodes per wavelength at `f` around a box of half-side `half`
@@ -119,7 +121,8 @@ fn stored(dir: &Path) -> (PathBuf, Vec<FarField>, Beampattern) {
 
 #[test]
 fn stored_far_field_reproduces_the_beampattern_bitwise_and_the_direct_sum_on_new_grids() {
-    let dir = tmp("rt");
+    let dir_tmp = tmp("rt");
+    let dir = dir_tmp.path();
     let (p, ffs, bp) = stored(&dir);
     let sol = read_solution(&p, u64::MAX).unwrap();
     assert_eq!(sol.beampattern, bp);
@@ -187,7 +190,8 @@ fn stored_monopole_far_field_matches_the_analytic_one_on_a_new_grid() {
         values: ff.eval_many(&units(&dirs)),
         source_m: x0,
     };
-    let dir = tmp("mono");
+    let dir_tmp = tmp("mono");
+    let dir = dir_tmp.path();
     let p = dir.join("mono.h5");
     write_solution(&p, &bp, &[ff], "monopole").unwrap();
     let sol = read_solution(&p, u64::MAX).unwrap();
@@ -208,7 +212,8 @@ fn stored_monopole_far_field_matches_the_analytic_one_on_a_new_grid() {
 
 #[test]
 fn bad_solution_files_are_refused_naming_the_field() {
-    let dir = tmp("bad");
+    let dir_tmp = tmp("bad");
+    let dir = dir_tmp.path();
     let (p, _, bp) = stored(&dir);
     // a beampattern without far-field data
     let plain = dir.join("plain.h5");
@@ -314,7 +319,8 @@ fn sofa_positions(path: &Path, conventions: &str, rows: &[[f64; 3]], ty: &str, u
 
 #[test]
 fn sofa_position_grids_spherical_and_cartesian_agree_and_others_are_refused() {
-    let dir = tmp("sofa");
+    let dir_tmp = tmp("sofa");
+    let dir = dir_tmp.path();
     let sph: Vec<[f64; 3]> = (0..24)
         .map(|i| [-180.0 + 15.0 * i as f64, -80.0 + 7.0 * i as f64, 1.2])
         .collect();

@@ -13,8 +13,11 @@ fn block_shape(path: &Path) {
 
 #[test]
 fn beampattern_writes_sofa_and_gain_maps_on_one_grid_per_frequency() {
-    let dir = std::env::temp_dir().join(format!("pinna-bp-cli-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir_tmp = tempfile::Builder::new()
+        .prefix("pinna-bp-cli-")
+        .tempdir()
+        .unwrap();
+    let dir = dir_tmp.path().join("bp-cli");
     std::fs::create_dir_all(&dir).unwrap();
     let shape = dir.join("block.h5");
     block_shape(&shape);
@@ -127,14 +130,16 @@ print("OpenEXR vs SOFA: %d maps %dx%d, max relative Y error %.2e, max gain_db er
     eprintln!("{}", String::from_utf8_lossy(&p.stdout).trim());
 }
 
-/// A temporary folder with the block shape, removed by the caller.
-fn block_dir(name: &str) -> (std::path::PathBuf, std::path::PathBuf) {
-    let dir = std::env::temp_dir().join(format!("pinna-bp-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+/// A temporary folder with the block shape; the folder goes when the guard is dropped.
+fn block_dir(name: &str) -> (tempfile::TempDir, std::path::PathBuf, std::path::PathBuf) {
+    let tmp = tempfile::Builder::new()
+        .prefix(&format!("pinna-bp-{name}-"))
+        .tempdir()
+        .unwrap();
+    let dir = tmp.path().to_path_buf();
     let shape = dir.join("block.h5");
     block_shape(&shape);
-    (dir, shape)
+    (tmp, dir, shape)
 }
 
 /// `pinna beampattern` on `shape` with the direction step 30° and `args`, into `out`.
@@ -188,7 +193,7 @@ fn find(dirs: &[[f64; 2]], az: f64, el: f64) -> usize {
 /// and the staircase flux is V times the staircase top's area.
 #[test]
 fn a_patch_on_the_top_face_radiates_upwards_and_symmetrically() {
-    let (dir, shape) = block_dir("patch-top");
+    let (_dir_tmp, dir, shape) = block_dir("patch-top");
     let out = dir.join("top.sofa");
     let v = solved(
         &shape,
@@ -302,7 +307,7 @@ fn a_patch_on_the_top_face_radiates_upwards_and_symmetrically() {
 /// cancels its first order): allowed 5 % and 10° (measured ≈ 2 % and 7°).
 #[test]
 fn a_small_patch_radiates_as_a_monopole_of_minus_its_flux() {
-    let (dir, shape) = block_dir("patch-monopole");
+    let (_dir_tmp, dir, shape) = block_dir("patch-monopole");
     let (patch_out, mono_out) = (dir.join("patch.sofa"), dir.join("monopole.sofa"));
     let p = "0.0015,0.0015,0.0045";
     let vp = solved(
@@ -362,7 +367,7 @@ fn a_small_patch_radiates_as_a_monopole_of_minus_its_flux() {
 /// message naming the cause, no output file.
 #[test]
 fn bad_patches_are_refused_without_output() {
-    let (dir, shape) = block_dir("patch-bad");
+    let (_dir_tmp, dir, shape) = block_dir("patch-bad");
     let out = dir.join("bad.sofa");
     let refused = |args: &[&str], code: Option<i32>, says: &str| {
         let mut all = args.to_vec();
@@ -431,7 +436,7 @@ fn bad_patches_are_refused_without_output() {
 /// (exit 2) with no output.
 #[test]
 fn the_krylov_method_is_chosen_and_reported() {
-    let (dir, shape) = block_dir("krylov");
+    let (_dir_tmp, dir, shape) = block_dir("krylov");
     let source = "--source=0.0015,0.0015,0.0045";
     let run = |name: &str, krylov: Option<&str>| {
         let out = dir.join(format!("{name}.sofa"));

@@ -8,11 +8,13 @@ use common::pinna;
 
 use std::path::{Path, PathBuf};
 
-fn temp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pinna-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh folder under the system temporary folder, removed when the returned guard
+/// is dropped (also when the test fails).
+fn temp(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pinna-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 /// A coarse phantom (0.4 mm, `instants` frames) in `dir`.
@@ -47,7 +49,8 @@ fn cycle_config(dir: &Path, input: &str, rest: &str) -> PathBuf {
 
 #[test]
 fn bad_configs_name_the_key_and_the_fix_before_computing() {
-    let dir = temp("cycle-config");
+    let dir_tmp = temp("cycle-config");
+    let dir = dir_tmp.path();
     phantom(&dir.join("ph"), 1, 2);
     let cases: Vec<(String, String, &[&str])> = vec![
         (
@@ -250,7 +253,8 @@ fn batch_on(args: &[&str], config: &Path, threads: Option<usize>) -> serde_json:
 
 #[test]
 fn two_shards_and_collect_equal_one_unsharded_run() {
-    let dir = temp("batch");
+    let dir_tmp = temp("batch");
+    let dir = dir_tmp.path();
     // One observed frame per cycle keeps the test to 2 shapes × 2 solves per run.
     for (bat, seed) in [("bat1", 1), ("bat2", 2)] {
         phantom(&dir.join(bat), seed, 2);
@@ -398,7 +402,8 @@ fn two_shards_and_collect_equal_one_unsharded_run() {
 /// (landmark RMS against the stereo noise, estimated prediction RMS) into the report.
 #[test]
 fn noise_rule_cycle_draws_its_theta_figure() {
-    let dir = temp("cycle-upre");
+    let dir_tmp = temp("cycle-upre");
+    let dir = dir_tmp.path();
     phantom(&dir.join("ph"), 3, 2);
     let cfg = cycle_config(
         &dir,

@@ -11,8 +11,11 @@ use std::process::Command;
 
 #[test]
 fn tiny_demo_runs_end_to_end() {
-    let out = std::env::temp_dir().join(format!("pinna-demo-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
+    let out_tmp = tempfile::Builder::new()
+        .prefix("pinna-demo-")
+        .tempdir()
+        .unwrap();
+    let out = out_tmp.path().join("demo");
     let o = Command::new(env!("CARGO_BIN_EXE_pinna"))
         .args(["demo", "--quiet", "--json", "--out"])
         .arg(&out)

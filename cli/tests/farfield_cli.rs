@@ -14,11 +14,13 @@ fn block_shape(path: &Path) {
     common::block_shape(path, 1e-3);
 }
 
-fn tmpdir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("pinna-ff-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A fresh folder under the system temporary folder, removed when the returned guard
+/// is dropped (also when the test fails).
+fn tmpdir(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pinna-ff-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 const SOLVE: [&str; 8] = [
@@ -83,7 +85,8 @@ fn rel_diff(a: &[Complex64], b: &[Complex64]) -> f64 {
 
 #[test]
 fn farfield_re_evaluates_a_stored_solution_on_new_grids_without_solving() {
-    let dir = tmpdir("grids");
+    let dir_tmp = tmpdir("grids");
+    let dir = dir_tmp.path();
     let shape = dir.join("block.h5");
     block_shape(&shape);
     let sol = dir.join("sol.h5");
@@ -214,7 +217,8 @@ for path, cart in ((sys.argv[1], False), (sys.argv[2], True)):
 
 #[test]
 fn bad_grids_and_solutions_are_refused_without_output() {
-    let dir = tmpdir("bad");
+    let dir_tmp = tmpdir("bad");
+    let dir = dir_tmp.path();
     let shape = dir.join("block.h5");
     block_shape(&shape);
     let out = dir.join("out.sofa");

@@ -8,10 +8,13 @@ use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pinna-figure-cli-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh folder under the system temporary folder, removed when the returned guard
+/// is dropped (also when the test fails).
+fn tmp(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pinna-figure-cli-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 fn run_figure(kind: &str, data: &serde_json::Value, dir: &Path) -> (PathBuf, PathBuf) {
@@ -53,7 +56,8 @@ fn gain(n_az: usize, n_el: usize, az0: f64, el0: f64) -> Vec<f64> {
 
 #[test]
 fn figure_cli_every_kind() {
-    let d = tmp("kinds");
+    let d_tmp = tmp("kinds");
+    let d = d_tmp.path();
     let (na, ne) = (36, 18);
     let g = gain(na, ne, 20.0, 10.0);
     let gmax = g.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
@@ -117,7 +121,8 @@ fn figure_cli_every_kind() {
 
 #[test]
 fn figure_cli_bad_json_names_the_file_and_writes_nothing() {
-    let d = tmp("bad");
+    let d_tmp = tmp("bad");
+    let d = d_tmp.path();
     let file = d.join("bad.json");
     std::fs::write(&file, r#"{"theta": [1, 2]}"#).unwrap();
     let out = pinna()
@@ -135,7 +140,8 @@ fn figure_cli_bad_json_names_the_file_and_writes_nothing() {
 
 #[test]
 fn figure_cli_report_loads_in_chromium() {
-    let d = tmp("report");
+    let d_tmp = tmp("report");
+    let d = d_tmp.path();
     let (na, ne) = (36, 18);
     let g = gain(na, ne, 20.0, 10.0);
     let main: Vec<bool> = g.iter().map(|v| *v >= -3.0).collect();

@@ -29,8 +29,11 @@ fn fit(ph: &Path, obs: &Path, cal: &Path, out: &Path, extra: &[&str]) -> Output 
 
 #[test]
 fn fit_reports_frames_scores_truth_and_explains_bad_input() {
-    let dir: PathBuf = std::env::temp_dir().join(format!("pinna-fit-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir_tmp = tempfile::Builder::new()
+        .prefix("pinna-fit-")
+        .tempdir()
+        .unwrap();
+    let dir = dir_tmp.path().join("fit");
     let ph = dir.join("ph");
     write_phantom(&ph, "0.4", "3");
     let obs = ph.join("observations.csv");
@@ -196,8 +199,11 @@ fn fit_reports_frames_scores_truth_and_explains_bad_input() {
 /// least risk of its sweep.
 #[test]
 fn noise_model_rules_choose_theta_from_the_landmark_misfit() {
-    let dir: PathBuf = std::env::temp_dir().join(format!("pinna-fit-noise-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir_tmp = tempfile::Builder::new()
+        .prefix("pinna-fit-noise-")
+        .tempdir()
+        .unwrap();
+    let dir = dir_tmp.path().join("fit-noise");
     let ph = dir.join("ph");
     let o = pinna()
         .args(["phantom", "--voxel-mm", "0.4", "--instants", "3", "--out"])
@@ -382,8 +388,11 @@ fn noise_model_rules_choose_theta_from_the_landmark_misfit() {
 /// (The exact rigid end of the α range was not chosen there: α/α₀ ≈ 10³, not 10⁸.)
 #[test]
 fn joint_fit_beats_the_per_frame_fit_and_fits_an_undeformed_cycle_nearly_rigidly() {
-    let dir: PathBuf = std::env::temp_dir().join(format!("pinna-fit-joint-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir_tmp = tempfile::Builder::new()
+        .prefix("pinna-fit-joint-")
+        .tempdir()
+        .unwrap();
+    let dir = dir_tmp.path().join("fit-joint");
     let frames_of = |o: &Output| -> Vec<serde_json::Value> {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
@@ -486,9 +495,11 @@ fn joint_fit_beats_the_per_frame_fit_and_fits_an_undeformed_cycle_nearly_rigidly
 /// runs on the mesh's voxel faces), and a bad height is refused naming the flag.
 #[test]
 fn fit_finds_the_antitragus_on_a_coarse_phantom() {
-    let dir: PathBuf =
-        std::env::temp_dir().join(format!("pinna-fit-antitragus-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir_tmp = tempfile::Builder::new()
+        .prefix("pinna-fit-antitragus-")
+        .tempdir()
+        .unwrap();
+    let dir = dir_tmp.path().join("fit-antitragus");
     let ph = dir.join("ph");
     let o = pinna()
         .args(["phantom", "--voxel-mm", "0.3", "--instants", "2", "--out"])

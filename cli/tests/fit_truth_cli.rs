@@ -6,8 +6,11 @@ use common::pinna;
 
 #[test]
 fn fit_truth_json_frames_and_monotone_landmark_rms() {
-    let dir = std::env::temp_dir().join(format!("pinna-cli-fit-truth-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir_tmp = tempfile::Builder::new()
+        .prefix("pinna-cli-fit-truth-")
+        .tempdir()
+        .unwrap();
+    let dir = dir_tmp.path().join("cli-fit-truth");
     let st = pinna()
         .args(["phantom", "--out"])
         .arg(&dir)

@@ -10,18 +10,24 @@ use std::path::{Path, PathBuf};
 use std::process::Output;
 use std::sync::OnceLock;
 
-fn temp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pinna-hostile-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh folder under the system temporary folder, removed when the returned guard
+/// is dropped (also when the test fails).
+fn temp(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pinna-hostile-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
-/// One coarse phantom (0.4 mm, 3 instants) shared by the tests of this file.
+/// One coarse phantom (0.4 mm, 3 instants) shared by the tests of this file. A static is
+/// never dropped, so it lives under cargo's per-target scratch folder (rewritten by each
+/// run) rather than in a temporary folder that nothing would remove.
 fn phantom() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
-        let d = temp("phantom");
+        let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join("hostile_input_cli-phantom");
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
         write_phantom(&d, "0.4", "3");
         d
     })
@@ -77,7 +83,8 @@ type Case<'a> = (&'a str, Vec<(&'a str, &'a Path)>, String, Vec<&'a str>);
 
 #[test]
 fn dry_run_refuses_what_the_run_would_refuse() {
-    let dir = temp("dry");
+    let dir_tmp = temp("dry");
+    let dir = dir_tmp.path();
     let ph = phantom();
     // CT whose voxel_size_m holds millimetres.
     let mut ct = deform::volume_io::hdf5_volume::read(&ph.join("ct.h5"), None).unwrap();
@@ -209,7 +216,8 @@ fn dry_run_refuses_what_the_run_would_refuse() {
 
 #[test]
 fn byte_order_marks_are_accepted_everywhere() {
-    let dir = temp("bom");
+    let dir_tmp = temp("bom");
+    let dir = dir_tmp.path();
     let ph = phantom();
     let with_bom = |name: &str| -> PathBuf {
         let mut b = vec![0xEF, 0xBB, 0xBF];
@@ -266,7 +274,8 @@ fn byte_order_marks_are_accepted_everywhere() {
 
 #[test]
 fn declared_sizes_and_absurd_coordinates_are_refused_without_abort() {
-    let dir = temp("sizes");
+    let dir_tmp = temp("sizes");
+    let dir = dir_tmp.path();
     // HDF5 /volume declaring 16384³ (4.4 TB) in a few kB.
     let big = dir.join("big.h5");
     {
@@ -383,7 +392,8 @@ fn declared_only(path: &Path, datasets: &[(&str, &[usize], &[usize])], sofa: boo
 /// terabytes: a clear error naming file, dataset and size, exit 1, no abort, no output.
 #[test]
 fn declared_dataset_sizes_are_refused_in_every_hdf5_reader() {
-    let dir = temp("datasets");
+    let dir_tmp = temp("datasets");
+    let dir = dir_tmp.path();
     let huge = 1usize << 40;
     // A shape file whose /nodes declares 2^40 × 3 values (26 TB).
     let shape = dir.join("frame_00.h5");
@@ -468,7 +478,8 @@ fn declared_dataset_sizes_are_refused_in_every_hdf5_reader() {
 
 #[test]
 fn flags_are_checked_before_any_output_or_solve() {
-    let dir = temp("flags");
+    let dir_tmp = temp("flags");
+    let dir = dir_tmp.path();
     // demo: Hz flag given kHz names the flag and writes no phantom.
     let out = dir.join("demo");
     let o = pinna()
@@ -547,7 +558,8 @@ fn lock_holder_process() {
 #[test]
 fn output_folder_lock_and_interrupt_summary() {
     use std::io::{BufRead, Write};
-    let dir = temp("lock");
+    let dir_tmp = temp("lock");
+    let dir = dir_tmp.path();
     let cfg = config(&dir, &[], ACOUSTICS);
     let out = dir.join("out");
     std::fs::create_dir_all(&out).unwrap();

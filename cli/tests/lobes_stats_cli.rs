@@ -8,11 +8,13 @@ use acoustics::Beampattern;
 use num_complex::Complex64;
 use std::path::{Path, PathBuf};
 
-fn tmp(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pinna-cli-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh folder under the system temporary folder, removed when the returned guard
+/// is dropped (also when the test fails).
+fn tmp(tag: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pinna-cli-{tag}-"))
+        .tempdir()
+        .unwrap()
 }
 
 /// Two von Mises–Fisher lobes on a 2° grid: a mainlobe at (0°, 0°) with its −3 dB
@@ -65,7 +67,8 @@ fn run_json(args: &[&str]) -> serde_json::Value {
 
 #[test]
 fn lobes_of_a_synthetic_sofa_pattern() {
-    let d = tmp("lobes");
+    let d_tmp = tmp("lobes");
+    let d = d_tmp.path();
     let f = d.join("bp.sofa");
     write_sofa(&f, &pattern(5), &SofaMetadata::default()).unwrap();
     let out = d.join("out");
@@ -131,7 +134,8 @@ fn lobes_of_a_healpix_pattern() {
         values,
         source_m: [0.0; 3],
     };
-    let d = tmp("healpix");
+    let d_tmp = tmp("healpix");
+    let d = d_tmp.path();
     let f = d.join("hp.sofa");
     write_sofa(&f, &bp, &SofaMetadata::default()).unwrap();
     let j = run_json(&[
@@ -159,7 +163,8 @@ fn lobes_of_a_healpix_pattern() {
 /// own peak). `--strong-ratio` moves the strong-sidelobe verdict; bad values are named.
 #[test]
 fn lobes_directivity_power_and_strong_ratio() {
-    let d = tmp("lobes-power");
+    let d_tmp = tmp("lobes-power");
+    let d = d_tmp.path();
     let f = d.join("bp.sofa");
     write_sofa(&f, &pattern(2), &SofaMetadata::default()).unwrap();
     let run = |extra: &[&str], out: &str| {
@@ -248,7 +253,8 @@ fn lobes_directivity_power_and_strong_ratio() {
 
 #[test]
 fn lobes_bad_input_fails_without_output() {
-    let d = tmp("lobes-bad");
+    let d_tmp = tmp("lobes-bad");
+    let d = d_tmp.path();
     let f = d.join("one.sofa");
     write_sofa(&f, &pattern(1), &SofaMetadata::default()).unwrap();
     let out = d.join("out");
@@ -337,7 +343,8 @@ fn stats_ks_matches_scipy() {
             .collect()
     };
     let (a, b) = (sample("a"), sample("b"));
-    let d = tmp("ks");
+    let d_tmp = tmp("ks");
+    let d = d_tmp.path();
     let (pa, pb) = (d.join("a.csv"), d.join("b.csv"));
     write_csv(&pa, true, &a);
     write_csv(&pb, false, &b);

@@ -8,15 +8,19 @@ use common::{pinna, require_python};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pinna-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+/// A fresh folder under the system temporary folder, removed when the returned guard
+/// is dropped (also when the test fails).
+fn scratch(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pinna-cli-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 #[test]
 fn phantom_json_interface_and_files() {
-    let out = scratch("phantom");
+    let out_tmp = scratch("phantom");
+    let out = out_tmp.path();
     let o = pinna()
         .args(["phantom", "--out"])
         .arg(&out)
@@ -32,7 +36,8 @@ fn phantom_json_interface_and_files() {
     assert_eq!(j["instants"].as_u64(), Some(9));
     assert_eq!(j["deformation_scale"].as_f64(), Some(1.0));
     // `--deformation-scale` scales the bending (same seed, same everything else).
-    let half = scratch("phantom-half");
+    let half_tmp = scratch("phantom-half");
+    let half = half_tmp.path();
     let o = pinna()
         .args(["phantom", "--out"])
         .arg(&half)
@@ -138,7 +143,8 @@ fn assert_refused(args: &[&std::ffi::OsStr], needles: &[&str], out: Option<&Path
 
 #[test]
 fn bad_input_is_refused_with_the_file_and_the_problem() {
-    let d = scratch("bad");
+    let d_tmp = scratch("bad");
+    let d = d_tmp.path();
     std::fs::create_dir_all(&d).unwrap();
     // HDF5 file without /volume.
     let no_volume = d.join("novolume.h5");

@@ -187,8 +187,11 @@ fn slurm_array_and_collect_equal_a_local_run_and_a_failed_shard_can_be_rerun() {
         eprintln!("PINNA_SKIP_SLURM=1: the Slurm end-to-end test is skipped");
         return;
     }
-    let root = std::env::temp_dir().join(format!("pinna-slurm-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
+    let root_tmp = tempfile::Builder::new()
+        .prefix("pinna-slurm-")
+        .tempdir()
+        .unwrap();
+    let root = root_tmp.path().join("slurm");
     std::fs::create_dir_all(&root).unwrap();
     let cluster = Cluster::start(root.join("cluster"));
 

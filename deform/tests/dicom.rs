@@ -22,11 +22,13 @@ fn peer_available() -> bool {
     common::require_python(&["numpy", "pydicom"], "the pydicom peer")
 }
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pinna-dicom-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh folder under the system temporary folder, removed when the returned guard
+/// is dropped (also when the test fails).
+fn scratch(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pinna-dicom-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 fn peer(args: &[&str]) {
@@ -113,7 +115,8 @@ fn ct_small_reads_as_pydicom_reads_it() {
     if !peer_available() {
         return;
     }
-    let d = scratch("ctsmall");
+    let d_tmp = scratch("ctsmall");
+    let d = d_tmp.path();
     peer(&["ct-small", d.to_str().unwrap()]);
     let file = d.join("CT_small.dcm");
     let s = dicom::read_series(&file, MemoryBudget::default()).unwrap();
@@ -139,7 +142,8 @@ fn pydicom_series_reads_as_pydicom_reads_it() {
     if !peer_available() {
         return;
     }
-    let d = scratch("series");
+    let d_tmp = scratch("series");
+    let d = d_tmp.path();
     let (dir, expect) = (d.join("series"), d.join("expect"));
     peer(&[
         "series",
@@ -190,7 +194,8 @@ fn bad_dicom_files_are_named() {
     if !peer_available() {
         return;
     }
-    let d = scratch("bad");
+    let d_tmp = scratch("bad");
+    let d = d_tmp.path();
     let (dir, expect) = (d.join("series"), d.join("expect"));
     let arg = |p: &Path| p.to_str().unwrap().to_string();
     let gen = |dir: &Path, extra: &[&str]| {

@@ -21,11 +21,13 @@ use deform::stereo::{
 };
 use std::path::{Path, PathBuf};
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pinna-dlt-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh folder under the system temporary folder, removed when the returned guard
+/// is dropped (also when the test fails).
+fn scratch(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pinna-dlt-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 /// A converging stereo pair 0.3 m from the origin, no lens distortion (the DLT has none).
@@ -213,7 +215,8 @@ fn write(p: &Path, text: &str) {
 
 #[test]
 fn dltdv_and_deeplabcut_tracks_read_with_drops_counted() {
-    let d = scratch("tracks");
+    let d_tmp = scratch("tracks");
+    let d = d_tmp.path();
     let cal = opencv_rig();
     let dlt = dlt_of(&cal);
     // DLT coefficients as easyWand writes them: 11 rows, one column per camera.

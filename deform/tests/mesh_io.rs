@@ -53,7 +53,11 @@ fn boundary_faces_of_a_block() {
 fn hdf5_round_trip() {
     let m = mesh();
     let u = field(&m);
-    let dir = std::env::temp_dir().join(format!("pinna-meshio-{}", std::process::id()));
+    let dir_tmp = tempfile::Builder::new()
+        .prefix("pinna-meshio-")
+        .tempdir()
+        .unwrap();
+    let dir = dir_tmp.path().join("meshio");
     std::fs::create_dir_all(&dir).unwrap();
     let p = dir.join("deformed.h5");
     write_deformed(&m, Some(&u), Some(&p), None).unwrap();
@@ -93,7 +97,11 @@ fn vtk_and_hdf5_read_by_meshio_and_h5py() {
     }
     let m = mesh();
     let u = field(&m);
-    let dir = std::env::temp_dir().join(format!("pinna-meshio-py-{}", std::process::id()));
+    let dir_tmp = tempfile::Builder::new()
+        .prefix("pinna-meshio-py-")
+        .tempdir()
+        .unwrap();
+    let dir = dir_tmp.path().join("meshio-py");
     std::fs::create_dir_all(&dir).unwrap();
     let vtk = dir.join("deformed.vtk");
     let h5 = dir.join("deformed.h5");
@@ -166,7 +174,11 @@ fn reopen_while_a_child_holds_the_descriptor(
 /// advisory lock a later open of the file fails with EAGAIN for as long as the child runs.
 #[test]
 fn a_child_started_while_a_file_is_open_does_not_block_reopening_it() {
-    let dir = std::env::temp_dir().join(format!("pinna-h5lock-{}", std::process::id()));
+    let dir_tmp = tempfile::Builder::new()
+        .prefix("pinna-h5lock-")
+        .tempdir()
+        .unwrap();
+    let dir = dir_tmp.path().join("h5lock");
     std::fs::create_dir_all(&dir).unwrap();
     // HDF5's defaults: the hazard is real on this machine.
     let locked = reopen_while_a_child_holds_the_descriptor(

@@ -5,11 +5,13 @@ use deform::volume::{Volume, LANDMARK, TISSUE};
 use deform::volume_io::{self, hdf5_volume, nrrd, slices, triangles, voxelize, ReadOptions};
 use std::path::{Path, PathBuf};
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pinna-volio-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh folder under the system temporary folder, removed when the returned guard
+/// is dropped (also when the test fails).
+fn scratch(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pinna-volio-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 /// A small volume with all three labels and a non-trivial origin.
@@ -29,7 +31,8 @@ fn sample_volume() -> Volume {
 
 #[test]
 fn hdf5_round_trip() {
-    let d = scratch("h5");
+    let d_tmp = scratch("h5");
+    let d = d_tmp.path();
     let v = sample_volume();
     let p = d.join("v.h5");
     hdf5_volume::write(&p, &v).unwrap();
@@ -39,7 +42,8 @@ fn hdf5_round_trip() {
 
 #[test]
 fn nrrd_round_trip_raw_and_gzip() {
-    let d = scratch("nrrd");
+    let d_tmp = scratch("nrrd");
+    let d = d_tmp.path();
     let v = sample_volume();
     for gzip in [false, true] {
         let p = d.join(format!("v{gzip}.nrrd"));
@@ -60,13 +64,15 @@ fn nrrd_round_trip_raw_and_gzip() {
 
 #[test]
 fn slice_stack_round_trip_and_gray_thresholds() {
-    let d = scratch("slices");
+    let d_tmp = scratch("slices");
+    let d = d_tmp.path();
     let v = sample_volume();
     slices::write_labels(&d, &v).unwrap();
     let r = slices::read(&d, None).unwrap();
     assert_eq!(r, v);
     // 16-bit gray slices with thresholds from the sidecar.
-    let g = scratch("slices16");
+    let g_tmp = scratch("slices16");
+    let g = g_tmp.path();
     let [nx, ny, nz] = v.dims;
     for k in 0..nz {
         let px: Vec<u16> = (0..nx * ny)
@@ -94,7 +100,8 @@ fn expect_err(result: deform::Result<Volume>, needles: &[&str]) {
 
 #[test]
 fn bad_inputs_name_the_file_and_the_problem() {
-    let d = scratch("bad");
+    let d_tmp = scratch("bad");
+    let d = d_tmp.path();
     // Slice stack with mixed sizes.
     let mixed = d.join("mixed");
     std::fs::create_dir_all(&mixed).unwrap();
@@ -211,7 +218,8 @@ fn sphere_voxel_volume_matches_the_mesh_volume() {
     let rel = vox / sphere.enclosed_volume() - 1.0;
     assert!(rel.abs() < 0.01, "relative volume error {rel}");
     // Through the STL writer/reader (binary, f32 coordinates): same answer.
-    let d = scratch("sphere");
+    let d_tmp = scratch("sphere");
+    let d = d_tmp.path();
     let p = d.join("s.stl");
     triangles::write_stl(&p, &sphere, 1e-3).unwrap();
     let back = triangles::read_mesh(&p, 1e-3).unwrap();
@@ -223,7 +231,8 @@ fn sphere_voxel_volume_matches_the_mesh_volume() {
 
 #[test]
 fn ply_ascii_and_binary_read_the_same_surface() {
-    let d = scratch("ply");
+    let d_tmp = scratch("ply");
+    let d = d_tmp.path();
     let s = uv_sphere(2.0, 6, 10);
     let mut ascii = format!(
         "ply\nformat ascii 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n",
@@ -298,7 +307,8 @@ fn bat_head_stl_volume() {
 
 #[test]
 fn hdf5_gray_values_with_threshold_attributes() {
-    let d = scratch("h5gray");
+    let d_tmp = scratch("h5gray");
+    let d = d_tmp.path();
     let v = sample_volume();
     let p = d.join("gray.h5");
     {

@@ -420,7 +420,11 @@ fn generation_is_deterministic_in_the_seed() {
 #[test]
 fn files_round_trip() {
     let p = phantom_at(0.4);
-    let dir = std::env::temp_dir().join(format!("pinna-phantom-files-{}", std::process::id()));
+    let dir_tmp = tempfile::Builder::new()
+        .prefix("pinna-phantom-files-")
+        .tempdir()
+        .unwrap();
+    let dir = dir_tmp.path().join("phantom-files");
     let files = phantom::output::write(&p, &dir).unwrap();
     let v = deform::volume_io::hdf5_volume::read(&files.ct, None).unwrap();
     assert_eq!(v, p.volume);

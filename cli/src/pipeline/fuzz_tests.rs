@@ -112,7 +112,8 @@ proptest! {
         }
         let mut bytes = if bom { vec![0xEF, 0xBB, 0xBF] } else { Vec::new() };
         bytes.extend(mutate(text.as_bytes(), &edits));
-        let dir = std::env::temp_dir().join(format!("pinna-fuzz-corr-{}", std::process::id()));
+        let dir_tmp = tempfile::Builder::new().prefix("pinna-fuzz-corr-").tempdir().unwrap();
+        let dir = dir_tmp.path().join("fuzz-corr");
         std::fs::create_dir_all(&dir).unwrap();
         let p = dir.join("correspondence.csv");
         std::fs::write(&p, &bytes).unwrap();

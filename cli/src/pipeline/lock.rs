@@ -347,8 +347,11 @@ mod tests {
 
     #[test]
     fn a_second_lock_is_refused_naming_the_holder_and_freed_on_drop() {
-        let dir = std::env::temp_dir().join(format!("pinna-lock-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let dir_tmp = tempfile::Builder::new()
+            .prefix("pinna-lock-")
+            .tempdir()
+            .unwrap();
+        let dir = dir_tmp.path().join("lock");
         let first = hold(&dir, ".pinna-run.lock");
         let e = format!(
             "{:#}",
@@ -368,8 +371,11 @@ mod tests {
 
     #[test]
     fn a_lock_this_process_holds_is_taken_again_and_kept_until_the_first_guard_drops() {
-        let dir = std::env::temp_dir().join(format!("pinna-lock-again-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let dir_tmp = tempfile::Builder::new()
+            .prefix("pinna-lock-again-")
+            .tempdir()
+            .unwrap();
+        let dir = dir_tmp.path().join("lock-again");
         let first = acquire(&dir, ".pinna-run.lock", LockWait::Refuse).unwrap();
         // Through another spelling of the same folder.
         let again = acquire(&dir.join("."), ".pinna-run.lock", LockWait::Refuse).unwrap();
@@ -386,8 +392,11 @@ mod tests {
 
     #[test]
     fn a_waiting_lock_is_taken_when_freed_or_refused_at_the_time_limit() {
-        let dir = std::env::temp_dir().join(format!("pinna-lock-wait-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let dir_tmp = tempfile::Builder::new()
+            .prefix("pinna-lock-wait-")
+            .tempdir()
+            .unwrap();
+        let dir = dir_tmp.path().join("lock-wait");
         let first = hold(&dir, ".pinna-run.lock");
         let t = Instant::now();
         let e = format!(

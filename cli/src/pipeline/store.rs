@@ -168,7 +168,11 @@ mod tests {
             KeyHasher::new("k").text("a", "bc").finish()
         );
         // Known SHA-256 (of the empty string) for the digest helper.
-        let dir = std::env::temp_dir().join(format!("pinna-store-{}", std::process::id()));
+        let dir_tmp = tempfile::Builder::new()
+            .prefix("pinna-store-")
+            .tempdir()
+            .unwrap();
+        let dir = dir_tmp.path().join("store");
         std::fs::create_dir_all(&dir).unwrap();
         let empty = dir.join("empty");
         std::fs::write(&empty, b"").unwrap();

@@ -246,7 +246,11 @@ fn bad_pixels_are_errors() {
 
 #[test]
 fn missing_calibration_field_is_named() {
-    let dir = std::env::temp_dir().join(format!("pinna-stereo-{}", std::process::id()));
+    let dir_tmp = tempfile::Builder::new()
+        .prefix("pinna-stereo-")
+        .tempdir()
+        .unwrap();
+    let dir = dir_tmp.path().join("stereo");
     std::fs::create_dir_all(&dir).unwrap();
     let p = dir.join("cal.json");
     let (cal, _) = reference();
