@@ -123,7 +123,7 @@ fn stored(dir: &Path) -> (PathBuf, Vec<FarField>, Beampattern) {
 fn stored_far_field_reproduces_the_beampattern_bitwise_and_the_direct_sum_on_new_grids() {
     let dir_tmp = tmp("rt");
     let dir = dir_tmp.path();
-    let (p, ffs, bp) = stored(&dir);
+    let (p, ffs, bp) = stored(dir);
     let sol = read_solution(&p, u64::MAX).unwrap();
     assert_eq!(sol.beampattern, bp);
     assert_eq!(sol.source_type, "test source");
@@ -152,7 +152,7 @@ fn stored_far_field_reproduces_the_beampattern_bitwise_and_the_direct_sum_on_new
             assert!(e < 1e-11, "{name}, frequency {fi}: {e:.3e}");
         }
     }
-    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(dir);
 }
 
 /// The nodal values of the free monopole e^{ik|y−x₀|}/(4π|y−x₀|) have the far field
@@ -207,14 +207,14 @@ fn stored_monopole_far_field_matches_the_analytic_one_on_a_new_grid() {
     let e = rel_diff(&got.values, &exact);
     eprintln!("monopole at 10 ppw, 10° grid from a 45° solution: {e:.3e} relative");
     assert!(e < 0.05, "{e:.3e}");
-    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(dir);
 }
 
 #[test]
 fn bad_solution_files_are_refused_naming_the_field() {
     let dir_tmp = tmp("bad");
     let dir = dir_tmp.path();
-    let (p, _, bp) = stored(&dir);
+    let (p, _, bp) = stored(dir);
     // a beampattern without far-field data
     let plain = dir.join("plain.h5");
     write_hdf5(&plain, &bp).unwrap();
@@ -284,7 +284,7 @@ fn bad_solution_files_are_refused_naming_the_field() {
     }
     let e = read_solution(&wrong, u64::MAX).unwrap_err().to_string();
     assert!(e.contains("/farfield/0/frequency_hz"), "{e}");
-    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(dir);
 }
 
 /// A minimal SOFA-like file: `SourcePosition` with the given Type/Units attributes
@@ -415,5 +415,5 @@ fn sofa_position_grids_spherical_and_cartesian_agree_and_others_are_refused() {
     hdf5::File::create(&p).unwrap();
     let e = read_sofa_directions(&p, u64::MAX).unwrap_err().to_string();
     assert!(e.contains("SourcePosition: missing"), "{e}");
-    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(dir);
 }

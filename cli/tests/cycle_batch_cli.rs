@@ -118,7 +118,7 @@ fn bad_configs_name_the_key_and_the_fix_before_computing() {
         ),
     ];
     for (input, rest, expect) in cases {
-        let cfg = cycle_config(&dir, &input, &rest);
+        let cfg = cycle_config(dir, &input, &rest);
         let o = pinna()
             .args(["cycle", "--quiet", "--config"])
             .arg(&cfg)
@@ -136,7 +136,7 @@ fn bad_configs_name_the_key_and_the_fix_before_computing() {
     }
     // A valid config: --dry-run plans 2 shapes × (1 fit + 2 frequencies) and estimates.
     let cfg = cycle_config(
-        &dir,
+        dir,
         INPUT,
         "[fit]\nantitragus_top_mm = 5.0\n[acoustics]\nfrequencies_khz = [60, 80]\nnodes_per_wavelength = 4\ndirection_step_deg = 30\n",
     );
@@ -151,7 +151,7 @@ fn bad_configs_name_the_key_and_the_fix_before_computing() {
     let e = &v["estimate"][0];
     assert_eq!(e["fits_pending"], 2);
     assert!(e["solve_memory_bytes"].as_u64().unwrap() > 0 && e["seconds"].as_f64().unwrap() > 0.0);
-    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(dir);
 }
 
 fn batch_config(dir: &Path, out: &str) -> PathBuf {
@@ -268,8 +268,8 @@ fn two_shards_and_collect_equal_one_unsharded_run() {
             .collect();
         std::fs::write(&obs, kept.join("\n") + "\n").unwrap();
     }
-    let sharded = batch_config(&dir, "sharded");
-    let whole = batch_config(&dir, "whole");
+    let sharded = batch_config(dir, "sharded");
+    let whole = batch_config(dir, "whole");
 
     let plan = batch(&["plan"], &sharded);
     assert_eq!(plan["tasks"], 6, "2 cycles × 1 frame × (1 fit + 2 solves)");
@@ -395,7 +395,7 @@ fn two_shards_and_collect_equal_one_unsharded_run() {
         .status()
         .unwrap();
     assert!(syntax.success());
-    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(dir);
 }
 
 /// A cycle whose θ comes from the predictive-risk rule draws that rule's θ figure
@@ -406,7 +406,7 @@ fn noise_rule_cycle_draws_its_theta_figure() {
     let dir = dir_tmp.path();
     phantom(&dir.join("ph"), 3, 2);
     let cfg = cycle_config(
-        &dir,
+        dir,
         INPUT,
         "[fit]\ntheta = \"upre\"\nantitragus_top_mm = 5.0\ntheta_count = 24\n[acoustics]\nfrequencies_khz = [60, 80]\nnodes_per_wavelength = 4\ndirection_step_deg = 30\n",
     );
@@ -419,5 +419,5 @@ fn noise_rule_cycle_draws_its_theta_figure() {
     let svg = dir.join("out/figures/theta_selection.svg");
     let text = std::fs::read_to_string(&svg).expect("a θ figure");
     assert!(text.contains("upre rule"), "{}", svg.display());
-    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(dir);
 }

@@ -7,7 +7,7 @@
 mod common;
 use common::{pinna, require_python};
 use num_complex::Complex64;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// A 3 × 3 × 3 block of 1 mm hex elements written as a shape file.
 fn block_shape(path: &Path) {
@@ -212,7 +212,7 @@ for path, cart in ((sys.argv[1], False), (sys.argv[2], True)):
             }
         }
     }
-    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(dir);
 }
 
 #[test]
@@ -279,5 +279,5 @@ fn bad_grids_and_solutions_are_refused_without_output() {
             "spherical-harmonic",
         ],
     );
-    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(dir);
 }

@@ -67,7 +67,7 @@ fn figure_cli_every_kind() {
         "beampattern",
         &json!({"grid": {"n_az": na, "n_el": ne}, "gain_db": g, "mainlobe": main,
                 "sidelobe": side, "frequency_hz": 60000.0}),
-        &d,
+        d,
     );
     assert!(std::fs::read_to_string(svg)
         .unwrap()
@@ -77,7 +77,7 @@ fn figure_cli_every_kind() {
         &json!({"theta": [0.01, 0.1, 1.0, 10.0, 100.0], "rms_m": [1e-3, 8e-4, 4e-4, 1e-4, 5e-5],
                 "smoothness": [0.0, 0.05, 0.3, 0.9, 1.0], "fitted": [0.0, 0.06, 0.28, 0.92, 1.0],
                 "threshold": 0.25, "chosen_theta": 0.8}),
-        &d,
+        d,
     );
     run_figure(
         "contours",
@@ -85,19 +85,19 @@ fn figure_cli_every_kind() {
             {"label": "instant 0", "maps": [{"frequency_hz": 60000.0, "gain_db": g},
                                             {"frequency_hz": 80000.0, "gain_db": gain(na, ne, 40.0, 20.0)}]},
             {"label": "instant 1", "maps": [{"frequency_hz": 60000.0, "gain_db": gain(na, ne, 0.0, 0.0)}]}]}),
-        &d,
+        d,
     );
     run_figure(
         "sensitivity",
         &json!({"instants": [0, 1, 2], "series": [
             {"label": "mean", "mainlobe": [0.8, 0.9, 0.85], "sidelobe": [0.2, null, 0.25]}]}),
-        &d,
+        d,
     );
     run_figure(
         "overlap",
         &json!({"mainlobe": [0.9, 0.8, 0.85, 0.95], "sidelobe": [0.3, 0.5, 0.2],
                 "ks": {"statistic": 1.0, "pvalue": 0.028}}),
-        &d,
+        d,
     );
     let verts = json!([
         [0.0, 0.0, 0.0],
@@ -109,13 +109,13 @@ fn figure_cli_every_kind() {
     run_figure(
         "curvature",
         &json!({"surface": {"vertices": verts, "triangles": tris}, "curvature": [100.0, 200.0, 300.0, 400.0]}),
-        &d,
+        d,
     );
     run_figure(
         "shapes",
         &json!({"triangles": tris, "instants": [{"label": "instant 0", "vertices": verts},
                                                 {"label": "instant 1", "vertices": verts}]}),
-        &d,
+        d,
     );
 }
 
@@ -149,7 +149,7 @@ fn figure_cli_report_loads_in_chromium() {
         "beampattern",
         &json!({"grid": {"n_az": na, "n_el": ne}, "gain_db": g, "mainlobe": main,
                 "sidelobe": vec![false; na * ne], "frequency_hz": 70000.0}),
-        &d,
+        d,
     );
     let instants: Vec<_> = (0..3)
         .map(|i| {

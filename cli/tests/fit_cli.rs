@@ -5,7 +5,7 @@
 mod common;
 use common::{pinna, write_phantom};
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Output;
 
 fn fit(ph: &Path, obs: &Path, cal: &Path, out: &Path, extra: &[&str]) -> Output {

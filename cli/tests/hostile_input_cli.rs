@@ -194,7 +194,7 @@ fn dry_run_refuses_what_the_run_would_refuse() {
         vec!["input.ct", "cannot open", "symbolic links"],
     ));
     for (what, replace, rest, needles) in &cases {
-        let cfg = config(&dir, replace, rest);
+        let cfg = config(dir, replace, rest);
         let o = dry_run(&cfg);
         expect_refusal(&o, what, needles);
         // The real run refuses the same way, before any task.
@@ -211,7 +211,7 @@ fn dry_run_refuses_what_the_run_would_refuse() {
             );
         }
     }
-    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(dir);
 }
 
 #[test]
@@ -232,7 +232,7 @@ fn byte_order_marks_are_accepted_everywhere() {
         with_bom("calibration.json"),
     );
     let cfg = config(
-        &dir,
+        dir,
         &[
             ("observations.csv", &obs),
             ("correspondence.csv", &corr),
@@ -269,7 +269,7 @@ fn byte_order_marks_are_accepted_everywhere() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(dir);
 }
 
 #[test]
@@ -357,7 +357,7 @@ fn declared_sizes_and_absurd_coordinates_are_refused_without_abort() {
         .unwrap();
     expect_refusal(&o, "phantom voxel", &["--voxel-mm", "did you mean 0.4 mm?"]);
     assert!(!out.exists(), "phantom wrote output");
-    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(dir);
 }
 
 /// Writes `datasets` = (name, declared shape, chunk) into a new HDF5 file at `path` as
@@ -428,7 +428,7 @@ fn declared_dataset_sizes_are_refused_in_every_hdf5_reader() {
         &[("nodes_m", &[1 << 20, 1 << 20, 3], &[1, 1024, 3])],
         false,
     );
-    let cfg = config(&dir, &[("truth.h5", &truth)], ACOUSTICS);
+    let cfg = config(dir, &[("truth.h5", &truth)], ACOUSTICS);
     let o = dry_run(&cfg);
     expect_refusal(
         &o,
@@ -473,7 +473,7 @@ fn declared_dataset_sizes_are_refused_in_every_hdf5_reader() {
         expect_refusal(&o, field, &[name, field, "memory budget"]);
         assert!(!out.exists(), "{name}: lobes wrote output");
     }
-    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(dir);
 }
 
 #[test]
@@ -523,7 +523,7 @@ fn flags_are_checked_before_any_output_or_solve() {
     let (o, s) = bp("0.003,0.003,0.008", &dir.join("no/such/dir/x.sofa"));
     expect_refusal(&o, "--out", &["--out", "no/such/dir", "create it first"]);
     assert!(s < 20.0, "refused after {s} s: it solved first");
-    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(dir);
 }
 
 /// Not a test: the lock holder of [`output_folder_lock_and_interrupt_summary`], run by it
@@ -560,7 +560,7 @@ fn output_folder_lock_and_interrupt_summary() {
     use std::io::{BufRead, Write};
     let dir_tmp = temp("lock");
     let dir = dir_tmp.path();
-    let cfg = config(&dir, &[], ACOUSTICS);
+    let cfg = config(dir, &[], ACOUSTICS);
     let out = dir.join("out");
     std::fs::create_dir_all(&out).unwrap();
     let lock = out.join(".pinna-run.lock");
@@ -693,5 +693,5 @@ fn output_folder_lock_and_interrupt_summary() {
         err.contains("interrupted") && err.contains("fits and") && err.contains("resume with"),
         "{err}"
     );
-    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(dir);
 }

@@ -82,7 +82,7 @@ fn dicom_series_is_the_same_ct_as_the_hdf5_volume() {
     }
     let dir_tmp = scratch("dicom");
     let dir = dir_tmp.path();
-    let ph = phantom(&dir);
+    let ph = phantom(dir);
     let series = dir.join("dicom");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deform/tests/peers/dicom_peer.py");
     let o = std::process::Command::new("python3")
@@ -164,7 +164,7 @@ fn undistorted(cam: &deform::stereo::Camera, px: [f64; 2]) -> [f64; 2] {
 fn dltdv_and_deeplabcut_tracks_fit_like_the_opencv_observations() {
     let dir_tmp = scratch("tracks");
     let dir = dir_tmp.path();
-    let ph = phantom(&dir);
+    let ph = phantom(dir);
     let cal = Calibration::read(&ph.join("calibration.json")).unwrap();
     let rows = deform::stereo::read_frame_pixel_pairs(&ph.join("observations.csv")).unwrap();
 

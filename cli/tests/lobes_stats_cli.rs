@@ -6,7 +6,7 @@ use common::pinna;
 use acoustics::sofa::{write_hdf5, write_sofa, SofaMetadata};
 use acoustics::Beampattern;
 use num_complex::Complex64;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// A fresh folder under the system temporary folder, removed when the returned guard
 /// is dropped (also when the test fails).

@@ -5,7 +5,7 @@
 mod common;
 use common::{pinna, require_python};
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 /// A fresh folder under the system temporary folder, removed when the returned guard
@@ -23,7 +23,7 @@ fn phantom_json_interface_and_files() {
     let out = out_tmp.path();
     let o = pinna()
         .args(["phantom", "--out"])
-        .arg(&out)
+        .arg(out)
         .args(["--voxel-mm", "0.4", "--json"])
         .output()
         .unwrap();
@@ -40,7 +40,7 @@ fn phantom_json_interface_and_files() {
     let half = half_tmp.path();
     let o = pinna()
         .args(["phantom", "--out"])
-        .arg(&half)
+        .arg(half)
         .args(["--voxel-mm", "0.4", "--deformation-scale", "0.5", "--json"])
         .output()
         .unwrap();
@@ -53,7 +53,7 @@ fn phantom_json_interface_and_files() {
         (0.3..0.7).contains(&ratio),
         "tip displacement ratio {ratio}"
     );
-    let _ = std::fs::remove_dir_all(&half);
+    let _ = std::fs::remove_dir_all(half);
     for key in [
         "ct",
         "calibration",
@@ -106,7 +106,7 @@ print(json.dumps({"hexes": len(hexes), "points": len(m.points), "solid": solid,
 "#;
     let o = Command::new("python3")
         .args(["-c", script])
-        .arg(&out)
+        .arg(out)
         .output()
         .unwrap();
     assert!(
@@ -122,7 +122,7 @@ print(json.dumps({"hexes": len(hexes), "points": len(m.points), "solid": solid,
     assert_eq!(r["truth_nodes"][0], 9);
     assert_eq!(r["truth_nodes"][1], j["nodes"]);
     assert_eq!(r["truth_landmarks"][1], j["landmarks"]);
-    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(out);
 }
 
 fn assert_refused(args: &[&std::ffi::OsStr], needles: &[&str], out: Option<&Path>) {
@@ -145,7 +145,7 @@ fn assert_refused(args: &[&std::ffi::OsStr], needles: &[&str], out: Option<&Path
 fn bad_input_is_refused_with_the_file_and_the_problem() {
     let d_tmp = scratch("bad");
     let d = d_tmp.path();
-    std::fs::create_dir_all(&d).unwrap();
+    std::fs::create_dir_all(d).unwrap();
     // HDF5 file without /volume.
     let no_volume = d.join("novolume.h5");
     std::fs::write(&no_volume, b"not hdf5 at all").unwrap();
@@ -210,5 +210,5 @@ fn bad_input_is_refused_with_the_file_and_the_problem() {
             Some(&out),
         );
     }
-    let _ = std::fs::remove_dir_all(&d);
+    let _ = std::fs::remove_dir_all(d);
 }

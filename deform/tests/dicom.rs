@@ -13,7 +13,7 @@
 use deform::limits::MemoryBudget;
 use deform::volume::GrayThresholds;
 use deform::volume_io::{dicom, read_any, ReadOptions};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 mod common;
@@ -120,7 +120,7 @@ fn ct_small_reads_as_pydicom_reads_it() {
     peer(&["ct-small", d.to_str().unwrap()]);
     let file = d.join("CT_small.dcm");
     let s = dicom::read_series(&file, MemoryBudget::default()).unwrap();
-    assert_same_as_pydicom(&s, &d);
+    assert_same_as_pydicom(&s, d);
     // HU range as pydicom has it: stored 128–2191, intercept −1024.
     let lo = s.hu.iter().cloned().fold(f32::INFINITY, f32::min);
     let hi = s.hu.iter().cloned().fold(f32::NEG_INFINITY, f32::max);

@@ -19,7 +19,7 @@ use deform::stereo::tracks::{read_observations, TrackFormat};
 use deform::stereo::{
     monte_carlo_covariance, Calibration, Camera, PixelCovariance, Rig, StereoRig,
 };
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// A fresh folder under the system temporary folder, removed when the returned guard
 /// is dropped (also when the test fails).

@@ -16,7 +16,7 @@ use deform::volume_io::{dicom, hdf5_volume, nrrd, triangles, voxelize};
 use proptest::prelude::*;
 
 mod common;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 const BUDGET: MemoryBudget = MemoryBudget { bytes: 64_000_000 };
 

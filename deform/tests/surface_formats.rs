@@ -115,7 +115,7 @@ fn every_format_reads_the_same_closed_solid() {
     let d_tmp = scratch("formats");
     let d = d_tmp.path();
     let (v, q) = box_quads();
-    let mut paths = write_all(&d, &q, &v, true);
+    let mut paths = write_all(d, &q, &v, true);
     let first = read_mesh(&paths[0], 1e-3).unwrap();
     let bin = d.join("box_binary.stl");
     write_stl(&bin, &first, 1e-3).unwrap();
@@ -152,7 +152,7 @@ fn an_open_surface_says_where_its_hole_is() {
     let d = d_tmp.path();
     let (v, mut q) = box_quads();
     q.remove(1); // the z = 5 mm face
-    let paths = write_all(&d, &q, &v, true);
+    let paths = write_all(d, &q, &v, true);
     for p in &paths {
         let m = read_mesh(p, 1e-3).unwrap();
         let holes = m.holes();
@@ -183,7 +183,7 @@ fn meshio_reads_what_pinna_reads() {
     let d_tmp = scratch("meshio");
     let d = d_tmp.path();
     let (v, q) = box_quads();
-    let mut paths = write_all(&d, &q, &v, false);
+    let mut paths = write_all(d, &q, &v, false);
     let bin = d.join("box_binary.stl");
     write_stl(&bin, &read_mesh(&paths[0], 1e-3).unwrap(), 1e-3).unwrap();
     paths.push(bin);

@@ -3,7 +3,7 @@
 
 use deform::volume::{Volume, LANDMARK, TISSUE};
 use deform::volume_io::{self, hdf5_volume, nrrd, slices, triangles, voxelize, ReadOptions};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// A fresh folder under the system temporary folder, removed when the returned guard
 /// is dropped (also when the test fails).
@@ -67,8 +67,8 @@ fn slice_stack_round_trip_and_gray_thresholds() {
     let d_tmp = scratch("slices");
     let d = d_tmp.path();
     let v = sample_volume();
-    slices::write_labels(&d, &v).unwrap();
-    let r = slices::read(&d, None).unwrap();
+    slices::write_labels(d, &v).unwrap();
+    let r = slices::read(d, None).unwrap();
     assert_eq!(r, v);
     // 16-bit gray slices with thresholds from the sidecar.
     let g_tmp = scratch("slices16");
@@ -88,7 +88,7 @@ fn slice_stack_round_trip_and_gray_thresholds() {
         format!(r#"{{"voxel_size_m": {}, "origin_m": [0.001, -0.002, 0.00035], "tissue_threshold": 20000, "landmark_threshold": 50000}}"#, v.voxel_size_m),
     )
     .unwrap();
-    assert_eq!(slices::read(&g, None).unwrap(), v);
+    assert_eq!(slices::read(g, None).unwrap(), v);
 }
 
 fn expect_err(result: deform::Result<Volume>, needles: &[&str]) {

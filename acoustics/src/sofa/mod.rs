@@ -443,7 +443,8 @@ mod tests {
     #[test]
     fn sofa_round_trip_is_exact() {
         let bp = sample();
-        let p = tmpdir("rt").join("bp.sofa");
+        let p_dir = tmpdir("rt");
+        let p = p_dir.path().join("bp.sofa");
         write_sofa(&p, &bp, &SofaMetadata::default()).unwrap();
         let back = read_sofa(&p, u64::MAX).unwrap();
         assert_eq!(back.frequencies_hz, bp.frequencies_hz);
@@ -457,11 +458,13 @@ mod tests {
     #[test]
     fn hdf5_round_trip_is_exact() {
         let bp = sample();
-        let p = tmpdir("h5").join("bp.h5");
+        let p_dir = tmpdir("h5");
+        let p = p_dir.path().join("bp.h5");
         write_hdf5(&p, &bp).unwrap();
         assert_eq!(read_hdf5(&p, u64::MAX).unwrap(), bp);
         // A SOFA file is not the plain layout: a clear error naming the dataset.
-        let s = tmpdir("h5b").join("bp.sofa");
+        let s_dir = tmpdir("h5b");
+        let s = s_dir.path().join("bp.sofa");
         write_sofa(&s, &bp, &SofaMetadata::default()).unwrap();
         let e = read_hdf5(&s, u64::MAX).unwrap_err().to_string();
         assert!(e.contains("frequencies_hz: missing"), "{e}");
@@ -471,14 +474,15 @@ mod tests {
     fn bad_beampattern_leaves_no_file() {
         let mut bp = sample();
         bp.values.pop();
-        let p = tmpdir("bad").join("bp.sofa");
+        let p_dir = tmpdir("bad");
+        let p = p_dir.path().join("bp.sofa");
         let e = write_sofa(&p, &bp, &SofaMetadata::default()).unwrap_err();
         assert!(
             e.to_string().contains("expected frequencies × directions"),
             "{e}"
         );
         assert!(!p.exists());
-        let e = read_sofa(&tmpdir("bad").join("missing.sofa"), u64::MAX).unwrap_err();
+        let e = read_sofa(&tmpdir("bad").path().join("missing.sofa"), u64::MAX).unwrap_err();
         assert!(e.to_string().contains("missing.sofa"), "{e}");
     }
 
@@ -489,7 +493,7 @@ mod tests {
         }
         let bp = sample();
         let dir = tmpdir("sofar");
-        let p = dir.join("ours.sofa");
+        let p = dir.path().join("ours.sofa");
         write_sofa(&p, &bp, &SofaMetadata::default()).unwrap();
         // sofar reads with verify=True and must see the same numbers.
         let script = format!(
@@ -506,7 +510,7 @@ s.Data_Real[0, 3, 1] = 0.25
 sofar.write_sofa(r"{q}", s)
 "#,
             p = p.display(),
-            q = dir.join("sofar.sofa").display(),
+            q = dir.path().join("sofar.sofa").display(),
             nd = bp.directions_rad.len(),
             nf = bp.frequencies_hz.len()
         );
@@ -527,7 +531,7 @@ sofar.write_sofa(r"{q}", s)
         assert_eq!(nums[1], v.im);
         assert!((nums[2] - bp.directions_rad[7][0].to_degrees()).abs() < 1e-12);
         assert_eq!(nums[3], 80e3);
-        let theirs = read_sofa(&dir.join("sofar.sofa"), u64::MAX).unwrap();
+        let theirs = read_sofa(&dir.path().join("sofar.sofa"), u64::MAX).unwrap();
         assert_eq!(theirs.values[bp.directions_rad.len() + 3].re, 0.25);
         assert_eq!(theirs.source_m, bp.source_m);
     }
