@@ -7,18 +7,20 @@
 mod common;
 use common::{pinna, require_python};
 use num_complex::Complex64;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// A 3 × 3 × 3 block of 1 mm hex elements written as a shape file.
 fn block_shape(path: &Path) {
     common::block_shape(path, 1e-3);
 }
 
-fn tmpdir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("pinna-ff-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A fresh folder under the system temporary folder, removed when the returned guard
+/// is dropped (also when the test fails).
+fn tmpdir(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pinna-ff-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 const SOLVE: [&str; 8] = [
@@ -83,7 +85,8 @@ fn rel_diff(a: &[Complex64], b: &[Complex64]) -> f64 {
 
 #[test]
 fn farfield_re_evaluates_a_stored_solution_on_new_grids_without_solving() {
-    let dir = tmpdir("grids");
+    let dir_tmp = tmpdir("grids");
+    let dir = dir_tmp.path();
     let shape = dir.join("block.h5");
     block_shape(&shape);
     let sol = dir.join("sol.h5");
@@ -209,12 +212,13 @@ for path, cart in ((sys.argv[1], False), (sys.argv[2], True)):
             }
         }
     }
-    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(dir);
 }
 
 #[test]
 fn bad_grids_and_solutions_are_refused_without_output() {
-    let dir = tmpdir("bad");
+    let dir_tmp = tmpdir("bad");
+    let dir = dir_tmp.path();
     let shape = dir.join("block.h5");
     block_shape(&shape);
     let out = dir.join("out.sofa");
@@ -275,5 +279,5 @@ fn bad_grids_and_solutions_are_refused_without_output() {
             "spherical-harmonic",
         ],
     );
-    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(dir);
 }

@@ -5,21 +5,25 @@
 mod common;
 use common::{pinna, require_python};
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pinna-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+/// A fresh folder under the system temporary folder, removed when the returned guard
+/// is dropped (also when the test fails).
+fn scratch(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pinna-cli-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 #[test]
 fn phantom_json_interface_and_files() {
-    let out = scratch("phantom");
+    let out_tmp = scratch("phantom");
+    let out = out_tmp.path();
     let o = pinna()
         .args(["phantom", "--out"])
-        .arg(&out)
+        .arg(out)
         .args(["--voxel-mm", "0.4", "--json"])
         .output()
         .unwrap();
@@ -32,10 +36,11 @@ fn phantom_json_interface_and_files() {
     assert_eq!(j["instants"].as_u64(), Some(9));
     assert_eq!(j["deformation_scale"].as_f64(), Some(1.0));
     // `--deformation-scale` scales the bending (same seed, same everything else).
-    let half = scratch("phantom-half");
+    let half_tmp = scratch("phantom-half");
+    let half = half_tmp.path();
     let o = pinna()
         .args(["phantom", "--out"])
-        .arg(&half)
+        .arg(half)
         .args(["--voxel-mm", "0.4", "--deformation-scale", "0.5", "--json"])
         .output()
         .unwrap();
@@ -48,7 +53,7 @@ fn phantom_json_interface_and_files() {
         (0.3..0.7).contains(&ratio),
         "tip displacement ratio {ratio}"
     );
-    let _ = std::fs::remove_dir_all(&half);
+    let _ = std::fs::remove_dir_all(half);
     for key in [
         "ct",
         "calibration",
@@ -101,7 +106,7 @@ print(json.dumps({"hexes": len(hexes), "points": len(m.points), "solid": solid,
 "#;
     let o = Command::new("python3")
         .args(["-c", script])
-        .arg(&out)
+        .arg(out)
         .output()
         .unwrap();
     assert!(
@@ -117,7 +122,7 @@ print(json.dumps({"hexes": len(hexes), "points": len(m.points), "solid": solid,
     assert_eq!(r["truth_nodes"][0], 9);
     assert_eq!(r["truth_nodes"][1], j["nodes"]);
     assert_eq!(r["truth_landmarks"][1], j["landmarks"]);
-    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(out);
 }
 
 fn assert_refused(args: &[&std::ffi::OsStr], needles: &[&str], out: Option<&Path>) {
@@ -138,8 +143,9 @@ fn assert_refused(args: &[&std::ffi::OsStr], needles: &[&str], out: Option<&Path
 
 #[test]
 fn bad_input_is_refused_with_the_file_and_the_problem() {
-    let d = scratch("bad");
-    std::fs::create_dir_all(&d).unwrap();
+    let d_tmp = scratch("bad");
+    let d = d_tmp.path();
+    std::fs::create_dir_all(d).unwrap();
     // HDF5 file without /volume.
     let no_volume = d.join("novolume.h5");
     std::fs::write(&no_volume, b"not hdf5 at all").unwrap();
@@ -204,5 +210,5 @@ fn bad_input_is_refused_with_the_file_and_the_problem() {
             Some(&out),
         );
     }
-    let _ = std::fs::remove_dir_all(&d);
+    let _ = std::fs::remove_dir_all(d);
 }
