@@ -459,7 +459,8 @@ fn close(got: &serde_json::Value, want: f64, what: &str) {
 /// page with its figures opens in headless Chromium without errors.
 #[test]
 fn batch_report_compares_individuals_and_opens_in_chromium() {
-    let dir = temp("batch-report");
+    let dir_tmp = temp("batch-report");
+    let dir = dir_tmp.path();
     // 3 individuals × 1 cycle × 2 observed frames (the rest and the most bent instant of
     // a 3-instant phantom): 6 shapes, 2 per individual.
     let mut text = String::from(
@@ -652,5 +653,4 @@ fn batch_report_compares_individuals_and_opens_in_chromium() {
             println!("batch report screenshot: {} ({})", shot.display(), r.dom);
         }
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }
