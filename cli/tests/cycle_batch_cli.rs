@@ -10,6 +10,23 @@ use std::path::{Path, PathBuf};
 
 /// A fresh folder under the system temporary folder, removed when the returned guard
 /// is dropped (also when the test fails).
+/// Every shape of a batch summary as (`individual/cycle/instant`, its summary row).
+fn shape_rows(summary: &serde_json::Value) -> Vec<(String, serde_json::Value)> {
+    let mut out = Vec::new();
+    for c in summary["cycles"].as_array().unwrap() {
+        for r in c["summary"]["instants"].as_array().unwrap() {
+            let name = format!(
+                "{}/{}/{}",
+                c["individual"].as_str().unwrap(),
+                c["name"].as_str().unwrap(),
+                r["instant"]
+            );
+            out.push((name, r.clone()));
+        }
+    }
+    out
+}
+
 fn temp(name: &str) -> tempfile::TempDir {
     tempfile::Builder::new()
         .prefix(&format!("pinna-{name}-"))
@@ -311,21 +328,7 @@ fn two_shards_and_collect_equal_one_unsharded_run() {
     // The KS test takes the thesis's shapes (strong sidelobes) by default; with
     // ks_sample = "with_sidelobe" every shape with a sidelobe. A changed [lobes] reruns
     // no task, only the collection.
-    let rows = |summary: &serde_json::Value| -> Vec<(String, serde_json::Value)> {
-        let mut out = Vec::new();
-        for c in summary["cycles"].as_array().unwrap() {
-            for r in c["summary"]["instants"].as_array().unwrap() {
-                let name = format!(
-                    "{}/{}/{}",
-                    c["individual"].as_str().unwrap(),
-                    c["name"].as_str().unwrap(),
-                    r["instant"]
-                );
-                out.push((name, r.clone()));
-            }
-        }
-        out
-    };
+    let rows = shape_rows;
     for (lobes, selection) in [
         ("", "strong_sidelobes"),
         (
@@ -495,18 +498,7 @@ fn batch_report_compares_individuals_and_opens_in_chromium() {
     assert_eq!(file, s, "--json prints batch_summary.json");
 
     // The overlaps of every shape, from the cycle summaries.
-    let mut rows: Vec<(String, serde_json::Value)> = Vec::new();
-    for c in s["cycles"].as_array().unwrap() {
-        for r in c["summary"]["instants"].as_array().unwrap() {
-            let name = format!(
-                "{}/{}/{}",
-                c["individual"].as_str().unwrap(),
-                c["name"].as_str().unwrap(),
-                r["instant"]
-            );
-            rows.push((name, r.clone()));
-        }
-    }
+    let rows = shape_rows(&s);
     assert_eq!(rows.len(), 6);
     let bats = ["bat1", "bat2", "bat3"];
     let mine = |bat: &str| -> Vec<(String, serde_json::Value)> {

@@ -56,6 +56,34 @@ fn rand_case(l: usize, t_n: usize, null: usize, seed: u64) -> (Vec<f64>, Vec<Joi
     (g, frames)
 }
 
+/// The prior precision `Q = Σ_t α_t e_t e_tᵀ ⊗ G + L ⊗ (βG + ηI)` of (J1), dense
+/// (L the Laplacian of the chain of `t_n` instants, `g` the m×m matrix G row-major).
+fn prior_precision(
+    g: &[f64],
+    m: usize,
+    t_n: usize,
+    alphas: &[f64],
+    [beta, eta]: [f64; 2],
+) -> Mat<f64> {
+    let mut q = Mat::<f64>::zeros(t_n * m, t_n * m);
+    for t in 0..t_n {
+        let deg = (t > 0) as usize + (t + 1 < t_n) as usize;
+        let alpha = alphas[t];
+        for i in 0..m {
+            for j in 0..m {
+                let id = if i == j { 1.0 } else { 0.0 };
+                q[(t * m + i, t * m + j)] +=
+                    (alpha + beta * deg as f64) * g[i * m + j] + eta * deg as f64 * id;
+                if t + 1 < t_n {
+                    q[(t * m + i, (t + 1) * m + j)] -= beta * g[i * m + j] + eta * id;
+                    q[((t + 1) * m + i, t * m + j)] -= beta * g[i * m + j] + eta * id;
+                }
+            }
+        }
+    }
+    q
+}
+
 /// The dense (T·3l)² matrix M of (J2) and b.
 fn dense(
     g: &[f64],
@@ -66,22 +94,9 @@ fn dense(
     let m = (g.len() as f64).sqrt() as usize;
     let t_n = frames.len();
     let n = t_n * m;
-    let mut big = Mat::<f64>::zeros(n, n);
+    let mut big = prior_precision(g, m, t_n, alphas, [beta, eta]);
     let mut rhs = vec![0.0; n];
     for t in 0..t_n {
-        let deg = (t > 0) as usize + (t + 1 < t_n) as usize;
-        let alpha = alphas[t];
-        for i in 0..m {
-            for j in 0..m {
-                let id = if i == j { 1.0 } else { 0.0 };
-                big[(t * m + i, t * m + j)] +=
-                    (alpha + beta * deg as f64) * g[i * m + j] + eta * deg as f64 * id;
-                if t + 1 < t_n {
-                    big[(t * m + i, (t + 1) * m + j)] -= beta * g[i * m + j] + eta * id;
-                    big[((t + 1) * m + i, t * m + j)] -= beta * g[i * m + j] + eta * id;
-                }
-            }
-        }
         let f = &frames[t];
         for (k, (&r, c)) in f.seen.iter().zip(&f.covariances).enumerate() {
             let inv = crate::landmark_selection::inverse3(c);
@@ -128,23 +143,7 @@ fn evidence_matches_the_dense_gaussian_likelihood_up_to_a_constant() {
     let t_n = frames.len();
     let dense_loglik = |alphas: &[f64], [beta, eta]: [f64; 2]| {
         // Prior covariance Q⁻¹ with Q = I⊗αG + L⊗(βG + ηI), formed directly.
-        let n = t_n * m;
-        let mut q = Mat::<f64>::zeros(n, n);
-        for t in 0..t_n {
-            let deg = (t > 0) as usize + (t + 1 < t_n) as usize;
-            let alpha = alphas[t];
-            for i in 0..m {
-                for j in 0..m {
-                    let id = if i == j { 1.0 } else { 0.0 };
-                    q[(t * m + i, t * m + j)] +=
-                        (alpha + beta * deg as f64) * g[i * m + j] + eta * deg as f64 * id;
-                    if t + 1 < t_n {
-                        q[(t * m + i, (t + 1) * m + j)] -= beta * g[i * m + j] + eta * id;
-                        q[((t + 1) * m + i, t * m + j)] -= beta * g[i * m + j] + eta * id;
-                    }
-                }
-            }
-        }
+        let q = prior_precision(&g, m, t_n, alphas, [beta, eta]);
         let qinv = q.llt(Side::Lower).unwrap().inverse();
         // Observed rows.
         let rows: Vec<usize> = (0..t_n)
