@@ -208,6 +208,59 @@ fn inverse_spd3(c: &M3) -> Option<M3> {
     Some(inv)
 }
 
+/// The data side of (J2) for every instant, with the numbers the search needs.
+struct DataTerms {
+    /// `W_t = P_tᵀΣ_t⁻¹P_t` (m×m, nonzero on the seen landmarks' 3×3 blocks).
+    w: Vec<Mat<f64>>,
+    /// `b_t = P_tᵀΣ_t⁻¹D_t`.
+    b: Vec<Vec<f64>>,
+    /// `½ Σ_t D_tᵀΣ_t⁻¹D_t`, the data term of J at Y = 0.
+    data_energy: f64,
+    /// Mean diagonal weight of the data, `Σ diag(Σ⁻¹) / count` (α₀'s numerator).
+    mean_weight: f64,
+}
+
+/// [`DataTerms`] of `frames` in landmark space of dimension `m`; a covariance that is
+/// not positive definite is an error naming the instant and the landmark.
+fn data_terms(m: usize, frames: &[JointFrame]) -> Result<DataTerms> {
+    let mut w = Vec::with_capacity(frames.len());
+    let mut b = Vec::with_capacity(frames.len());
+    let mut data_energy = 0.0;
+    let (mut weight_sum, mut weight_count) = (0.0, 0usize);
+    for (t, f) in frames.iter().enumerate() {
+        let mut wt = Mat::<f64>::zeros(m, m);
+        let mut bt = vec![0.0; m];
+        for (k, (&r, cov)) in f.seen.iter().zip(&f.covariances).enumerate() {
+            let inv = inverse_spd3(cov).ok_or_else(|| FitError::BadWeights {
+                landmark: r,
+                detail: format!(
+                    "joint fit: instant {t}: the covariance {cov:?} is not positive definite"
+                ),
+            })?;
+            let d = [f.d[3 * k], f.d[3 * k + 1], f.d[3 * k + 2]];
+            for a in 0..3 {
+                let mut s = 0.0;
+                for c2 in 0..3 {
+                    wt[(3 * r + a, 3 * r + c2)] = inv[a][c2];
+                    s += inv[a][c2] * d[c2];
+                }
+                bt[3 * r + a] = s;
+                data_energy += 0.5 * d[a] * s;
+                weight_sum += inv[a][a];
+                weight_count += 1;
+            }
+        }
+        w.push(wt);
+        b.push(bt);
+    }
+    Ok(DataTerms {
+        w,
+        b,
+        data_energy,
+        mean_weight: weight_sum / weight_count as f64,
+    })
+}
+
 /// The joint fit of a cycle (module doc). `g_mat` is the landmark-space stiffness G
 /// (row-major 3l × 3l, `LandmarkSpace::landmark_stiffness`), `c` the shift of
 /// `LandmarkSpace::c`, `frames` the instants in time order (at least 1).
@@ -239,30 +292,9 @@ pub fn solve_cycle(
     }
     let m = (g_mat.len() as f64).sqrt() as usize;
     let g = Mat::<f64>::from_fn(m, m, |i, j| 0.5 * (g_mat[i * m + j] + g_mat[j * m + i]));
-    let mut w = Vec::new();
-    let mut b = Vec::new();
-    let mut data_energy = 0.0;
-    for f in frames {
-        let mut wt = Mat::<f64>::zeros(m, m);
-        let mut bt = vec![0.0; m];
-        for (k, (&r, cov)) in f.seen.iter().zip(&f.covariances).enumerate() {
-            let inv = inverse_spd3(cov).ok_or_else(|| FitError::BadWeights {
-                landmark: r,
-                detail: "joint fit: covariance not positive definite".into(),
-            })?;
-            for a in 0..3 {
-                let mut s = 0.0;
-                for c2 in 0..3 {
-                    wt[(3 * r + a, 3 * r + c2)] = inv[a][c2];
-                    s += inv[a][c2] * f.d[3 * k + c2];
-                }
-                bt[3 * r + a] = s;
-                data_energy += 0.5 * f.d[3 * k + a] * s;
-            }
-        }
-        w.push(wt);
-        b.push(bt);
-    }
+    let DataTerms {
+        w, b, data_energy, ..
+    } = data_terms(m, frames)?;
     let problem = Problem::new(&g, &w, &b, data_energy, null_dim, Par::Seq)?;
     let (z, y) = problem.solve(Hyper { alphas, beta, eta })?;
     Ok((y, z))

@@ -6,7 +6,7 @@
 
 use super::evidence::{Hyper, Problem};
 use super::twisted::Evaluator;
-use super::{inverse_spd3, JointFit, JointFrame, JointParams};
+use super::{data_terms, DataTerms, JointFit, JointFrame, JointParams};
 use crate::error::{DeformError, Result};
 use crate::fit::FitError;
 use faer::Mat;
@@ -67,10 +67,6 @@ pub(super) fn search(
         )));
     }
     let g = Mat::<f64>::from_fn(m, m, |i, j| 0.5 * (g_mat[i * m + j] + g_mat[j * m + i]));
-    let mut w = Vec::with_capacity(frames.len());
-    let mut b = Vec::with_capacity(frames.len());
-    let mut data_energy = 0.0;
-    let (mut weight_sum, mut weight_count) = (0.0, 0usize);
     for (t, f) in frames.iter().enumerate() {
         if f.seen.windows(2).any(|p| p[0] >= p[1]) || f.seen.iter().any(|&r| r >= l) {
             return Err(DeformError::Invalid(format!(
@@ -92,31 +88,13 @@ pub(super) fn search(
             }
             .into());
         }
-        let mut wt = Mat::<f64>::zeros(m, m);
-        let mut bt = vec![0.0; m];
-        for (k, (&r, cov)) in f.seen.iter().zip(&f.covariances).enumerate() {
-            let inv = inverse_spd3(cov).ok_or_else(|| FitError::BadWeights {
-                landmark: r,
-                detail: format!(
-                    "joint fit: instant {t}: the covariance {cov:?} is not positive definite"
-                ),
-            })?;
-            let d = [f.d[3 * k], f.d[3 * k + 1], f.d[3 * k + 2]];
-            for a in 0..3 {
-                let mut s = 0.0;
-                for c2 in 0..3 {
-                    wt[(3 * r + a, 3 * r + c2)] = inv[a][c2];
-                    s += inv[a][c2] * d[c2];
-                }
-                bt[3 * r + a] = s;
-                data_energy += 0.5 * d[a] * s;
-                weight_sum += inv[a][a];
-                weight_count += 1;
-            }
-        }
-        w.push(wt);
-        b.push(bt);
     }
+    let DataTerms {
+        w,
+        b,
+        data_energy,
+        mean_weight,
+    } = data_terms(m, frames)?;
     let g_diag = (0..m).map(|i| g[(i, i)]).sum::<f64>() / m as f64;
     if !(g_diag > 0.0 && g_diag.is_finite()) {
         return Err(FitError::Factorization(format!(
@@ -124,11 +102,11 @@ pub(super) fn search(
         ))
         .into());
     }
-    let alpha0 = (weight_sum / weight_count as f64) / g_diag;
+    let alpha0 = mean_weight / g_diag;
     let problem = Problem::new(&g, &w, &b, data_energy, params.null_dim, params.par)?;
     let single = frames.len() == 1;
     let t_n = frames.len();
-    let eta0 = weight_sum / weight_count as f64;
+    let eta0 = mean_weight;
     // Parameters in decades: p = [log₁₀(α_0/α₀) … log₁₀(α_{T−1}/α₀), log₁₀(β/α₀),
     // log₁₀(η/η₀)]; a single instant has no steps, so β = η = 0 there.
     let values = |p: &[f64]| -> (Vec<f64>, f64, f64) {

@@ -484,25 +484,9 @@ fn evidence_equals_a_dense_evaluation_of_j3() {
 fn problem_of(g: &[f64], frames: &[JointFrame], null: usize) -> Problem {
     let m = (g.len() as f64).sqrt() as usize;
     let gm = Mat::<f64>::from_fn(m, m, |i, j| g[i * m + j]);
-    let mut w = Vec::new();
-    let mut b = Vec::new();
-    let mut data_energy = 0.0;
-    for f in frames {
-        let mut wt = Mat::<f64>::zeros(m, m);
-        let mut bt = vec![0.0; m];
-        for (k, (&r, cov)) in f.seen.iter().zip(&f.covariances).enumerate() {
-            let inv = crate::landmark_selection::inverse3(cov);
-            for a in 0..3 {
-                for c2 in 0..3 {
-                    wt[(3 * r + a, 3 * r + c2)] = inv[a][c2];
-                    bt[3 * r + a] += inv[a][c2] * f.d[3 * k + c2];
-                }
-                data_energy += 0.5 * f.d[3 * k + a] * bt[3 * r + a];
-            }
-        }
-        w.push(wt);
-        b.push(bt);
-    }
+    let super::DataTerms {
+        w, b, data_energy, ..
+    } = super::data_terms(m, frames).unwrap();
     Problem::new(&gm, &w, &b, data_energy, null, Par::Seq).unwrap()
 }
 
