@@ -217,8 +217,15 @@ pub fn run(
     let _active = super::lock::Active::new(job.cycles.iter().map(|c| c.out.clone()).collect());
     let mut report = RunReport::default();
     let ppw = job.acoustics.nodes_per_wavelength();
-    if let Some(w) = super::acoustic::resolution_warning(ppw, &job.acoustics.boundary) {
-        eprintln!("{w}");
+    // only where this run solves: `pinna fit` plans fit tasks alone
+    let solves = plan
+        .tasks
+        .iter()
+        .any(|t| t.kind == TaskKind::Beampattern && shard.contains(t));
+    if solves {
+        if let Some(w) = super::acoustic::resolution_warning(ppw, &job.acoustics.boundary) {
+            eprintln!("{w}");
+        }
     }
     let mut digests = Digests::default();
     for (ci, cycle) in job.cycles.iter().enumerate() {
