@@ -49,6 +49,12 @@ fn fit_reports_frames_scores_truth_and_explains_bad_input() {
 
     let o = fit(&ph, &obs, &cal, &dir.join("out"), &scored);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // a fit solves nothing acoustic, so it says nothing about the acoustic resolution
+    assert!(
+        !String::from_utf8_lossy(&o.stderr).contains("nodes/λ"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let frames = v["frames"].as_array().unwrap();
     assert_eq!(frames.len(), 3);
