@@ -48,6 +48,25 @@ fn grid_for(a: &Acoustics, frequency_hz: f64) -> (Vec<f64>, f64) {
     }
 }
 
+/// Estimated solver memory of one shape's grid for each frequency of `a`, in its order,
+/// bytes (before allocating any).
+pub fn memory_estimates(
+    nodes: &[[f64; 3]],
+    elements: &[[usize; 8]],
+    source: [f64; 3],
+    a: &Acoustics,
+) -> Result<Vec<u64>> {
+    a.frequencies_hz
+        .iter()
+        .map(|&f| {
+            let (sized_for, ppw) = grid_for(a, f);
+            Ok(acoustics::beampattern::Scene::estimate_hex_mesh(
+                nodes, elements, source, &sized_for, ppw, a.margin_m,
+            )?)
+        })
+        .collect()
+}
+
 /// Estimated solver memory of the largest of one shape's grids, bytes (before
 /// allocating any).
 pub fn memory_estimate(
@@ -56,15 +75,10 @@ pub fn memory_estimate(
     source: [f64; 3],
     a: &Acoustics,
 ) -> Result<u64> {
-    let mut largest = 0;
-    for &f in &a.frequencies_hz {
-        let (sized_for, ppw) = grid_for(a, f);
-        let bytes = acoustics::beampattern::Scene::estimate_hex_mesh(
-            nodes, elements, source, &sized_for, ppw, a.margin_m,
-        )?;
-        largest = largest.max(bytes);
-    }
-    Ok(largest)
+    Ok(memory_estimates(nodes, elements, source, a)?
+        .into_iter()
+        .max()
+        .unwrap_or(0))
 }
 
 /// `pinna beampattern`: the source (or patch centre) must lie near the geometry read,

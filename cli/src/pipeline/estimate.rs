@@ -6,8 +6,12 @@
 //!   incl. the projections) growing as dofs^1.5, then ≈ 0.5 s per frame (energy; the
 //!   curvature measure ≈ 10 s per frame at 0.1 mm); memory ≈ 8.4 GB at 869 k dofs
 //!   growing as dofs^(4/3) (nested-dissection Cholesky);
-//! * beampattern, per solve: ≈ 8.7 s at 77 k unknowns (demo default), growing as
-//!   unknowns^1.2; memory from the solver's own per-node estimate.
+//! * beampattern, per solve, from the unknowns of each frequency's own grid: with the
+//!   cut boundary ≈ 57 s at 1.49 M unknowns (the 0.3 mm phantom at 80 kHz, 21 nodes/λ,
+//!   idle), with the staircase ≈ 8.7 s at 77 k (4 nodes/λ), both growing as
+//!   unknowns^1.2 (unknowns × iterations); the mean over the frequencies is charged to
+//!   every pending solve; memory from the solver's own per-node estimate (the largest
+//!   grid).
 
 use super::config::Job;
 use super::engine::{CycleKeys, Plan, TaskKind};
@@ -69,12 +73,13 @@ pub fn estimate(job: &Job, plan: &Plan) -> Result<Vec<CycleEstimate>> {
             })
             .count();
         let model = super::inputs::load_model(&cycle.ct)?;
-        let bytes = super::acoustic::memory_estimate(
+        let per_frequency = super::acoustic::memory_estimates(
             &model.mesh.nodes,
             &model.mesh.elements,
             cycle.ear_canal_m,
             &job.acoustics,
         )?;
+        let bytes = per_frequency.iter().copied().max().unwrap_or(0);
         let unknowns = bytes / acoustics::grid::BYTES_PER_NODE;
         let dofs = 3.0 * model.mesh.node_count() as f64;
         // Dot footprints fill the factor more: measured at 0.1 mm, 415 s and 15.0 GB
@@ -94,7 +99,19 @@ pub fn estimate(job: &Job, plan: &Plan) -> Result<Vec<CycleEstimate>> {
             0.0
         };
         let fit_bytes = (footprint_memory * 8.4e9 * (dofs / 869e3).powf(4.0 / 3.0)) as u64;
-        let solve_s = 8.7 * (unknowns as f64 / 77e3).powf(1.2);
+        let (rate_s, rate_unknowns) = if job.acoustics.boundary == "cut" {
+            (57.0, 1.49e6)
+        } else {
+            (8.7, 77e3)
+        };
+        let solve_s = per_frequency
+            .iter()
+            .map(|&b| {
+                let n = (b / acoustics::grid::BYTES_PER_NODE) as f64;
+                rate_s * (n / rate_unknowns).powf(1.2)
+            })
+            .sum::<f64>()
+            / per_frequency.len().max(1) as f64;
         let concurrent = (rayon::current_num_threads() as u64)
             .min(job.acoustics.memory_bytes / bytes.max(1))
             .max(1) as usize;
@@ -129,7 +146,7 @@ pub fn describe(e: &[CycleEstimate]) -> String {
             format!("{}/{}", c.individual, c.cycle)
         };
         s.push_str(&format!(
-            "{name}: {} frames ({} to fit), {} solves ({} to run, {} at a time)\n  mesh {} nodes; fit ≈ {:.1} GB peak; one solve ≈ {} unknowns, {:.2} GB\n  estimated time ≈ {:.0} s\n",
+            "{name}: {} frames ({} to fit), {} solves ({} to run, {} at a time)\n  mesh {} nodes; fit ≈ {:.1} GB peak; largest solve ≈ {} unknowns, {:.2} GB\n  estimated time ≈ {:.0} s\n",
             c.frames,
             c.fits_pending,
             c.solves,
