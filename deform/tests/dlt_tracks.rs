@@ -377,6 +377,17 @@ fn dltdv_and_deeplabcut_tracks_read_with_drops_counted() {
     write(&dlc.join("extra.csv"), "x");
     let e = read_observations(&dlc).unwrap_err().to_string();
     assert!(e.contains("3 CSV files"), "{e}");
+    // DeepLabCut's HDF5 output alone: refused with the way to its CSVs.
+    let h5 = d.join("dlc_h5");
+    std::fs::create_dir_all(&h5).unwrap();
+    for name in ["cam1DLC_resnet50.h5", "cam2DLC_resnet50.h5"] {
+        write(&h5.join(name), "not read");
+    }
+    let e = read_observations(&h5).unwrap_err().to_string();
+    assert!(
+        e.contains("0 CSV files") && e.contains("2 .h5 file(s)") && e.contains("save_as_csv=True"),
+        "{e}"
+    );
     let ten: String = coef.lines().take(10).map(|l| format!("{l}\n")).collect();
     let e = parse_coefficients(&ten, Path::new("c.csv"))
         .unwrap_err()

@@ -137,6 +137,28 @@ fn parse_number(s: &str) -> Option<Option<f64>> {
     s.parse::<f64>().ok().map(|v| v.is_finite().then_some(v))
 }
 
+/// What to do with DeepLabCut's HDF5 output, if the folder holds some: pandas writes it
+/// as a PyTables table whose column names (the body parts) are pickled Python objects,
+/// so it is not read here; DeepLabCut writes the same table as CSV on request.
+fn deeplabcut_hdf5_hint(dir: &Path) -> String {
+    let h5 = std::fs::read_dir(dir)
+        .map(|d| {
+            d.filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("h5")))
+                .count()
+        })
+        .unwrap_or(0);
+    if h5 == 0 {
+        return String::new();
+    }
+    format!(
+        "; the folder holds {h5} .h5 file(s): DeepLabCut's HDF5 tracks are not read (their \
+         column names are pickled); write CSVs with `deeplabcut.analyze_videos(..., \
+         save_as_csv=True)` or `python3 -c \"import pandas, sys; \
+         pandas.read_hdf(sys.argv[1]).to_csv(sys.argv[1][:-3] + '.csv')\" FILE.h5`"
+    )
+}
+
 /// Parses a DLTdv `xypts.csv` (cameras 1 and 2; see the module doc).
 pub fn parse_dltdv_xypts(text: &str, path: &Path) -> Result<Tracks> {
     let mut lines = text
@@ -387,8 +409,9 @@ pub fn read_deeplabcut_folder(dir: &Path) -> Result<Tracks> {
                     "cameras",
                     format!(
                         "{} CSV files in the folder; expected the two cameras' DeepLabCut CSVs \
-                         (or name them in {TRACKS_JSON}: {{\"cameras\": [left, right]}})",
-                        f.len()
+                         (or name them in {TRACKS_JSON}: {{\"cameras\": [left, right]}}){}",
+                        f.len(),
+                        deeplabcut_hdf5_hint(dir)
                     ),
                 ));
             }
