@@ -86,20 +86,29 @@ where
     A: FnMut(&[Complex64], &mut [Complex64]),
     P: FnMut(&[Complex64], &mut [Complex64]),
 {
-    if norm(b) == 0.0 {
+    let bn = norm(b);
+    if bn == 0.0 {
         // A x = 0 is solved by x = 0 exactly: no iteration, residual 0.
         x.par_iter_mut().for_each(|v| *v = Complex64::new(0.0, 0.0));
         return Ok(KrylovInfo::default());
     }
+    let problem = Problem {
+        op: &mut op,
+        pre: &mut pre,
+        b,
+        bn,
+        params,
+        progress,
+    };
     let info = match params.method {
-        Method::BiCgStab => bicgstab(&mut op, &mut pre, b, x, params, progress),
-        Method::Fgmres(m) => fgmres(&mut op, &mut pre, b, x, m.max(1), params, progress),
-        Method::Idrs(shadow) => idrs(&mut op, &mut pre, b, x, shadow.max(1), params, progress),
+        Method::BiCgStab => bicgstab(problem, x),
+        Method::Fgmres(m) => fgmres(problem, x, m.max(1)),
+        Method::Idrs(shadow) => idrs(problem, x, shadow.max(1)),
     };
     // True residual check.
     let mut r = vec![Complex64::new(0.0, 0.0); b.len()];
     residual_into(&mut op, b, x, &mut r);
-    let res = norm(&r) / norm(b);
+    let res = norm(&r) / bn;
     let mut info = info;
     info.residual = res;
     if !(res <= params.tol * 1.0001) {
@@ -111,6 +120,18 @@ where
         });
     }
     Ok(info)
+}
+
+/// What every method is given: the operator, the preconditioner, the right-hand side
+/// with its norm ‖b‖₂ (the scale of the relative residual), the parameters and the
+/// progress callback. [`solve`] builds it once, so the methods share one signature.
+struct Problem<'a> {
+    op: &'a mut dyn FnMut(&[Complex64], &mut [Complex64]),
+    pre: &'a mut dyn FnMut(&[Complex64], &mut [Complex64]),
+    b: &'a [Complex64],
+    bn: f64,
+    params: &'a KrylovParams,
+    progress: &'a mut dyn FnMut(usize, f64),
 }
 
 /// r = b − A x.
@@ -127,17 +148,17 @@ fn residual_into(
 }
 
 /// BiCGStab (`solve` has excluded b = 0, as for the other methods).
-fn bicgstab(
-    op: &mut dyn FnMut(&[Complex64], &mut [Complex64]),
-    pre: &mut dyn FnMut(&[Complex64], &mut [Complex64]),
-    b: &[Complex64],
-    x: &mut [Complex64],
-    params: &KrylovParams,
-    progress: &mut dyn FnMut(usize, f64),
-) -> KrylovInfo {
+fn bicgstab(problem: Problem<'_>, x: &mut [Complex64]) -> KrylovInfo {
+    let Problem {
+        op,
+        pre,
+        b,
+        bn,
+        params,
+        progress,
+    } = problem;
     let n = b.len();
     let z0 = Complex64::new(0.0, 0.0);
-    let bn = norm(b);
     let mut info = KrylovInfo::default();
     let mut r = vec![z0; n];
     residual_into(op, b, x, &mut r);
@@ -216,19 +237,17 @@ fn orthogonalize(basis: &[Vec<Complex64>], w: &mut [Complex64]) -> (Vec<Complex6
     (h, norm(w))
 }
 
-#[allow(clippy::too_many_arguments)]
-fn fgmres(
-    op: &mut dyn FnMut(&[Complex64], &mut [Complex64]),
-    pre: &mut dyn FnMut(&[Complex64], &mut [Complex64]),
-    b: &[Complex64],
-    x: &mut [Complex64],
-    m: usize,
-    params: &KrylovParams,
-    progress: &mut dyn FnMut(usize, f64),
-) -> KrylovInfo {
+fn fgmres(problem: Problem<'_>, x: &mut [Complex64], m: usize) -> KrylovInfo {
+    let Problem {
+        op,
+        pre,
+        b,
+        bn,
+        params,
+        progress,
+    } = problem;
     let n = b.len();
     let z0 = Complex64::new(0.0, 0.0);
-    let bn = norm(b);
     let mut info = KrylovInfo::default();
     let mut total = 0;
     let mut r = vec![z0; n];
@@ -349,19 +368,17 @@ fn idr_omega(t: &[Complex64], r: &[Complex64]) -> Complex64 {
 /// generator: runs repeat exactly), orthonormalised. When the recursive residual
 /// reaches the tolerance the true residual is computed; if it has drifted above, the
 /// iteration restarts from it.
-#[allow(clippy::too_many_arguments)]
-fn idrs(
-    op: &mut dyn FnMut(&[Complex64], &mut [Complex64]),
-    pre: &mut dyn FnMut(&[Complex64], &mut [Complex64]),
-    b: &[Complex64],
-    x: &mut [Complex64],
-    s: usize,
-    params: &KrylovParams,
-    progress: &mut dyn FnMut(usize, f64),
-) -> KrylovInfo {
+fn idrs(problem: Problem<'_>, x: &mut [Complex64], s: usize) -> KrylovInfo {
+    let Problem {
+        op,
+        pre,
+        b,
+        bn,
+        params,
+        progress,
+    } = problem;
     let n = b.len();
     let z0 = Complex64::new(0.0, 0.0);
-    let bn = norm(b);
     let mut info = KrylovInfo::default();
     // Shadow space: seeded pseudo-random, orthonormalised. It may be non-zero at inactive
     // nodes: r is zero there, so those entries never contribute.
