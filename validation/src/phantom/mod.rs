@@ -23,6 +23,8 @@
 //!
 //! The dots — placing, painting and moving them — are `dots`; the occlusion test of
 //! the observations is `occlusion`.
+//!
+//! [`LANDMARK`]: deform::volume::LANDMARK
 
 pub mod deformation;
 mod dots;
@@ -33,7 +35,7 @@ pub mod rig;
 
 use deform::landmarks::{extract_landmarks, CtLandmark};
 use deform::smallmat::{dist, mul_v, norm, rodrigues, scale, sub};
-use deform::volume::{Volume, LANDMARK, TISSUE};
+use deform::volume::{Volume, TISSUE};
 use deform::HexMesh;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
