@@ -31,7 +31,14 @@
 //!
 //! Per (θ, frame) the cost is forming `I + CF` (3·(3l)² flops), one dense LU
 //! ((3l)³/3) and two mat-vecs — independent of the mesh size. Full `U` is formed only on
-//! request ([`LandmarkSpace::displacement`]).
+//!
+//! Beside the operator: the exact rigid block of `F` and the landmark stiffness
+//! (`rigid`), the projection `ΦᵀMΦ` of a mesh matrix (`projection`) and the small
+//! dense kernels of the 3l-dimensional solve (`dense`).
+
+mod dense;
+mod projection;
+mod rigid;
 
 use super::cholesky::SparseCholesky;
 use super::ordering::nested_dissection_dofs;
@@ -41,8 +48,13 @@ use crate::elasticity::SymCsc;
 use crate::error::Result;
 use crate::landmark_selection::{LandmarkSelection, Weights};
 use crate::mesh::HexMesh;
+use dense::{lu_solve_in_place, mat_vec};
 use faer::{Mat, Par};
 use rayon::prelude::*;
+use rigid::{deflate_rigid, landmark_stiffness};
+
+pub(in crate::fit) use dense::ascending_eigen;
+pub use projection::quadratic_form;
 
 /// Fill-reducing ordering for the Cholesky of `K₀`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -379,61 +391,6 @@ impl LandmarkSpace {
         });
     }
 
-    /// `ΦᵀMΦ` (3l × 3l, row-major) for a symmetric sparse `M` of the mesh's dofs (e.g.
-    /// the surface stiffness K_srf): then `UᵀMU = gᵀ(ΦᵀMΦ)g` for every (θ, frame)
-    /// ([`quadratic_form`]). Only the dofs that `M` touches enter the product.
-    pub fn project(&self, mmat: &SymCsc) -> Result<Vec<f64>> {
-        let n = self.phi.nrows();
-        if mmat.n != n {
-            return Err(FitError::DimensionMismatch {
-                what: "matrix to project".into(),
-                expected: n,
-                got: mmat.n,
-            }
-            .into());
-        }
-        let m = 3 * self.l;
-        let active: Vec<usize> = (0..n)
-            .filter(|&c| mmat.col_ptr[c + 1] > mmat.col_ptr[c])
-            .collect();
-        // Y = M Φ restricted to active rows/columns; Q = Φ_aᵀ Y_a.
-        let q: Vec<Vec<f64>> = (0..m)
-            .into_par_iter()
-            .map(|j| {
-                let pj = self.phi.col_as_slice(j);
-                // y = M φ_j on active rows (column c of M == row c by symmetry)
-                let y: Vec<f64> = active
-                    .iter()
-                    .map(|&c| {
-                        (mmat.col_ptr[c]..mmat.col_ptr[c + 1])
-                            .map(|p| mmat.val[p] * pj[mmat.row_idx[p]])
-                            .sum::<f64>()
-                    })
-                    .collect();
-                (0..m)
-                    .map(|i| {
-                        let pi = self.phi.col_as_slice(i);
-                        active.iter().zip(&y).map(|(&c, yc)| pi[c] * yc).sum()
-                    })
-                    .collect()
-            })
-            .collect();
-        let mut out = vec![0.0; m * m];
-        for (j, col) in q.iter().enumerate() {
-            for (i, v) in col.iter().enumerate() {
-                out[i * m + j] = *v;
-            }
-        }
-        for i in 0..m {
-            for j in i + 1..m {
-                let v = 0.5 * (out[i * m + j] + out[j * m + i]);
-                out[i * m + j] = v;
-                out[j * m + i] = v;
-            }
-        }
-        Ok(out)
-    }
-
     /// 2-norm condition number of `I + (ΘS − cI)F` (dense SVD; for reports).
     pub fn condition_number(&self, theta: f64, s: &Weights) -> Result<f64> {
         let m = 3 * self.l;
@@ -471,232 +428,4 @@ impl LandmarkSpace {
         }
         Ok(())
     }
-}
-
-/// Replaces the rigid block of the computed `F` by its exact value.
-///
-/// For a rigid motion `r` (`Kr = 0`), `K₀r = cHᵀHr`, so `Φ(Hr) = r/c` and
-/// `F(Hr) = Hr/c` exactly. With `Q` an orthonormal basis of `range(HR)` (R: the six
-/// rigid modes) and `P = I − QQᵀ`, the exact `F` equals `QQᵀ/c + PFP`. Using this form
-/// removes the rounding of `I − cF` on `range(HR)`, which the solve would otherwise
-/// amplify by `c/Θ` at small θ, and makes the strain energy of rigid fits exactly 0.
-fn deflate_rigid(
-    f: &mut [f64],
-    m: usize,
-    mesh: &HexMesh,
-    h: &LandmarkSelection,
-    c: f64,
-) -> Vec<f64> {
-    let n = mesh.node_count() as f64;
-    let mut centre = [0.0; 3];
-    for x in &mesh.nodes {
-        for d in 0..3 {
-            centre[d] += x[d] / n;
-        }
-    }
-    let mut ext = 0.0f64;
-    for x in &h.centres {
-        for d in 0..3 {
-            ext = ext.max((x[d] - centre[d]).abs());
-        }
-    }
-    let ext = if ext > 0.0 { ext } else { 1.0 };
-    // HR: the rigid modes evaluated at the rows' weighted node centroids (exact: the
-    // modes are affine and each row's weights sum to 1).
-    let mut q = vec![vec![0.0; m]; 6];
-    for (r, x) in h.centres.iter().enumerate() {
-        let y = [
-            (x[0] - centre[0]) / ext,
-            (x[1] - centre[1]) / ext,
-            (x[2] - centre[2]) / ext,
-        ];
-        for d in 0..3 {
-            q[d][3 * r + d] = 1.0;
-        }
-        // ω = e_k: ω × y
-        q[3][3 * r + 1] = -y[2];
-        q[3][3 * r + 2] = y[1];
-        q[4][3 * r] = y[2];
-        q[4][3 * r + 2] = -y[0];
-        q[5][3 * r] = -y[1];
-        q[5][3 * r + 1] = y[0];
-    }
-    // Modified Gram–Schmidt, twice.
-    for _ in 0..2 {
-        for a in 0..6 {
-            for b in 0..a {
-                let dot: f64 = (0..m).map(|i| q[a][i] * q[b][i]).sum();
-                for i in 0..m {
-                    q[a][i] -= dot * q[b][i];
-                }
-            }
-            let nrm = q[a].iter().map(|v| v * v).sum::<f64>().sqrt();
-            for v in &mut q[a] {
-                *v /= nrm;
-            }
-        }
-    }
-    // PFP = F − Q(QᵀF) − (FQ)Qᵀ + Q(QᵀFQ)Qᵀ
-    let mut pfp = vec![0.0; m * m];
-    let fq: Vec<Vec<f64>> = q
-        .iter()
-        .map(|qa| {
-            (0..m)
-                .map(|i| (0..m).map(|j| f[i * m + j] * qa[j]).sum())
-                .collect()
-        })
-        .collect();
-    let mut qfq = [[0.0; 6]; 6];
-    for a in 0..6 {
-        for b in 0..6 {
-            qfq[a][b] = (0..m).map(|i| q[a][i] * fq[b][i]).sum();
-        }
-    }
-    for i in 0..m {
-        for j in 0..m {
-            let mut v = f[i * m + j];
-            for a in 0..6 {
-                v -= q[a][i] * fq[a][j] + fq[a][i] * q[a][j];
-                for b in 0..6 {
-                    v += q[a][i] * qfq[a][b] * q[b][j];
-                }
-            }
-            pfp[i * m + j] = v;
-        }
-    }
-    for i in 0..m {
-        for j in i + 1..m {
-            let v = 0.5 * (pfp[i * m + j] + pfp[j * m + i]);
-            pfp[i * m + j] = v;
-            pfp[j * m + i] = v;
-        }
-    }
-    for i in 0..m {
-        for j in 0..m {
-            let mut v = pfp[i * m + j];
-            for qa in &q {
-                v += qa[i] * qa[j] / c;
-            }
-            f[i * m + j] = v;
-        }
-    }
-    pfp
-}
-
-/// `G = F⁻¹ − cI = (PFP)⁺ − cP` from the eigen-decomposition of `PFP`, whose 6
-/// smallest eigenvalues belong to `range(HR)` (exactly zero in exact arithmetic) and
-/// are dropped: `G = Σ_{k ≥ 6} (1/λ_k − c) w_k w_kᵀ`.
-fn landmark_stiffness(pfp: &[f64], m: usize, c: f64) -> Result<Vec<f64>> {
-    let a = Mat::<f64>::from_fn(m, m, |i, j| pfp[i * m + j]);
-    let (lam, w) = ascending_eigen(a, "F")?;
-    let mut g = vec![0.0; m * m];
-    for k in 6..m {
-        if lam[k].is_nan() || lam[k] <= 0.0 {
-            return Err(FitError::Factorization(format!(
-                "F is not positive definite off the rigid modes (eigenvalue {:e})",
-                lam[k]
-            ))
-            .into());
-        }
-        let gk = (1.0 / lam[k] - c).max(0.0);
-        for i in 0..m {
-            let wi = gk * w[i * m + k];
-            for j in 0..m {
-                g[i * m + j] += wi * w[j * m + k];
-            }
-        }
-    }
-    Ok(g)
-}
-
-/// Eigen-decomposition of the symmetric `a` (lower triangle read) with the eigenvalues
-/// in ascending order and the eigenvectors as the columns of a row-major matrix in
-/// that order. `what` names the matrix in the error.
-pub(super) fn ascending_eigen(a: Mat<f64>, what: &str) -> Result<(Vec<f64>, Vec<f64>)> {
-    let m = a.nrows();
-    let (lam, u) = crate::dense::self_adjoint_eigen(a.as_ref())
-        .map_err(|e| FitError::Factorization(format!("eigen-decomposition of {what}: {e:?}")))?;
-    let mut order: Vec<usize> = (0..m).collect();
-    order.sort_by(|&p, &q| lam[p].total_cmp(&lam[q]));
-    let values = order.iter().map(|&k| lam[k]).collect();
-    let mut vectors = vec![0.0; m * m];
-    for (kk, &k) in order.iter().enumerate() {
-        for i in 0..m {
-            vectors[i * m + kk] = u[(i, k)];
-        }
-    }
-    Ok((values, vectors))
-}
-
-/// `gᵀ Q g` for a row-major m×m `Q` (from [`LandmarkSpace::project`]).
-pub fn quadratic_form(q: &[f64], g: &[f64]) -> f64 {
-    let m = g.len();
-    assert_eq!(q.len(), m * m);
-    (0..m)
-        .map(|i| g[i] * (0..m).map(|j| q[i * m + j] * g[j]).sum::<f64>())
-        .sum()
-}
-
-fn mat_vec(a: &[f64], m: usize, x: &[f64], y: &mut [f64]) {
-    for i in 0..m {
-        let row = &a[i * m..(i + 1) * m];
-        y[i] = row.iter().zip(x).map(|(p, q)| p * q).sum();
-    }
-}
-
-/// Dense LU with partial pivoting, row-major `a` (m×m, overwritten), `b` → solution.
-fn lu_solve_in_place(a: &mut [f64], m: usize, piv: &mut [usize], b: &mut [f64]) -> Result<()> {
-    for k in 0..m {
-        let mut p = k;
-        let mut best = a[k * m + k].abs();
-        for i in k + 1..m {
-            let v = a[i * m + k].abs();
-            if v > best {
-                best = v;
-                p = i;
-            }
-        }
-        if !(best > 0.0 && best.is_finite()) {
-            return Err(FitError::Factorization(format!(
-                "landmark-space system is singular at pivot {k}"
-            ))
-            .into());
-        }
-        piv[k] = p;
-        if p != k {
-            for j in 0..m {
-                a.swap(k * m + j, p * m + j);
-            }
-            b.swap(k, p);
-        }
-        let (top, bottom) = a.split_at_mut((k + 1) * m);
-        let rowk = &top[k * m..(k + 1) * m];
-        let inv = 1.0 / rowk[k];
-        for i in 0..m - k - 1 {
-            let rowi = &mut bottom[i * m..(i + 1) * m];
-            let lik = rowi[k] * inv;
-            rowi[k] = lik;
-            if lik != 0.0 {
-                for j in k + 1..m {
-                    rowi[j] -= lik * rowk[j];
-                }
-            }
-        }
-    }
-    // forward (unit L), already permuted b
-    for i in 0..m {
-        let mut s = b[i];
-        for j in 0..i {
-            s -= a[i * m + j] * b[j];
-        }
-        b[i] = s;
-    }
-    for i in (0..m).rev() {
-        let mut s = b[i];
-        for j in i + 1..m {
-            s -= a[i * m + j] * b[j];
-        }
-        b[i] = s / a[i * m + i];
-    }
-    Ok(())
 }
