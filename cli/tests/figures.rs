@@ -158,7 +158,7 @@ fn figure_cli_report_loads_in_chromium() {
                         "mainlobe_overlap": 0.9, "sidelobe_overlap": null})
         })
         .collect();
-    let input = json!({"summary": {"instants": instants, "ks": {"statistic": 0.5, "pvalue": 0.1}},
+    let input = json!({"page": {"instants": instants, "ks": {"statistic": 0.5, "pvalue": 0.1}},
                        "figures": [{"path": png, "caption": "map PNG"}, {"path": svg, "caption": "map SVG"}]});
     let file = d.join("report-in.json");
     std::fs::write(&file, input.to_string()).unwrap();
@@ -179,10 +179,10 @@ fn figure_cli_report_loads_in_chromium() {
     for i in 0..3 {
         assert!(html.contains(&format!("id=\"instant-{i}\"")));
     }
-    let summary: serde_json::Value =
+    let page: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("report.json")).unwrap()).unwrap();
-    assert_eq!(summary["ks"]["pvalue"], 0.1);
-    assert_eq!(summary["instants"][2]["instant"], 2);
+    assert_eq!(page["ks"]["pvalue"], 0.1);
+    assert_eq!(page["instants"][2]["instant"], 2);
 
     let chromium = ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
         .into_iter()

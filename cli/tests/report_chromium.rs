@@ -66,7 +66,7 @@ fn write_report(dir: &Path) -> PathBuf {
                    "mainlobe_overlap": 0.9, "sidelobe_overlap": 0.4, "smoothness": 0.25})
         })
         .collect();
-    let input = json!({"summary": {"title": "pinna report (Chromium check)", "instants": instants,
+    let input = json!({"page": {"title": "pinna report (Chromium check)", "instants": instants,
                                    "ks": {"statistic": 1.0, "pvalue": 0.028},
                                    "statistics": {"mainlobe mean overlap": 0.875}},
                        "figures": figures});

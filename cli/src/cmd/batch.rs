@@ -7,9 +7,10 @@
 //! two-sample KS test of mainlobe vs sidelobe mean overlaps over the shapes
 //! `lobes.ks_sample` selects: by default, as the thesis (6.1–6.2), only the shapes with
 //! strong sidelobes, both samples from the same shapes (`ks`: see
-//! `pipeline::collect`; null statistic with a `reason` below 2 shapes). `lobes` records
-//! the `[lobes]` settings used. `between_individuals` compares each individual with the
-//! rest (`lobes::sample::against_rest`): on the shapes of the pooled KS sample, the
+//! `pipeline::summary::KsSummary`; null statistic with a `reason` below 2 shapes);
+//! `lobes` records the `[lobes]` settings used; `cycles` each cycle's `summary.json`.
+//! `between_individuals` compares each individual with the rest
+//! (`lobes::sample::against_rest`): on the shapes of the pooled KS sample, the
 //! two-sample KS test of the individual's mainlobe mean overlaps against those of all
 //! other individuals, and the same of the sidelobe overlaps (`{method, sample,
 //! correction, individuals: {NAME: {shapes, rest_shapes, mainlobe: {statistic, pvalue,
@@ -23,6 +24,7 @@ use crate::pipeline::config::{self, Job};
 use crate::pipeline::engine::{self, Plan, Shard};
 use crate::pipeline::estimate;
 use crate::pipeline::progress::Progress;
+use crate::pipeline::summary::{InstantSummary, KsSummary, ShapeName};
 use anyhow::{bail, Context, Result};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -216,14 +218,14 @@ struct GroupStats {
     mean_mainlobe_overlap: f64,
     mean_sidelobe_overlap: f64,
     strong_sidelobe_shapes: Vec<String>,
-    ks: serde_json::Value,
+    ks: KsSummary,
     /// The test itself, for the report and the between-individual comparison.
     #[serde(skip)]
     report: collect::KsReport,
 }
 
 fn group_stats(
-    rows: &[(String, &collect::InstantSummary)],
+    rows: &[(String, &InstantSummary)],
     settings: &config::LobeSettings,
 ) -> Result<GroupStats> {
     let ml: Vec<f64> = rows.iter().map(|(_, r)| r.mainlobe_overlap).collect();
@@ -234,7 +236,10 @@ fn group_stats(
         .collect();
     let shapes: Vec<lobes::sample::ShapeOverlaps> =
         rows.iter().map(|(_, r)| r.overlaps()).collect();
-    let names: Vec<serde_json::Value> = rows.iter().map(|(n, _)| n.clone().into()).collect();
+    let names: Vec<ShapeName> = rows
+        .iter()
+        .map(|(n, _)| ShapeName::Path(n.clone()))
+        .collect();
     let mean = collect::mean;
     let report = collect::ks_report(&shapes, &names, settings)?;
     Ok(GroupStats {
@@ -246,7 +251,7 @@ fn group_stats(
             .filter(|(_, r)| r.strong_sidelobes)
             .map(|(n, _)| n.clone())
             .collect(),
-        ks: report.json(),
+        ks: report.summary(),
         report,
     })
 }
@@ -290,7 +295,7 @@ struct Between {
 impl Between {
     fn new(
         individuals: &BTreeMap<String, GroupStats>,
-        pooled_rows: &[(String, &collect::InstantSummary)],
+        pooled_rows: &[(String, &InstantSummary)],
         pooled: &GroupStats,
     ) -> Result<Self> {
         let names: Vec<String> = individuals.keys().cloned().collect();
@@ -371,16 +376,15 @@ fn collect_all(common: &Common, figures: bool) -> Result<()> {
             "{}/{}: {} instants",
             c.individual,
             c.name,
-            r.rows.len()
+            r.summary.instants.len()
         ));
         results.push(r);
     }
     drop(bar);
-    let mut by_individual: BTreeMap<String, Vec<(String, &collect::InstantSummary)>> =
-        BTreeMap::new();
+    let mut by_individual: BTreeMap<String, Vec<(String, &InstantSummary)>> = BTreeMap::new();
     let mut pooled = Vec::new();
     for (c, r) in job.cycles.iter().zip(&results) {
-        for row in &r.rows {
+        for row in &r.summary.instants {
             let name = format!("{}/{}/{}", c.individual, c.name, row.instant);
             by_individual
                 .entry(c.individual.clone())
@@ -585,7 +589,7 @@ fn batch_report(
             job.cycles.len(),
             pooled.shapes
         ),
-        notes: collect::resolution_notes(job),
+        notes: collect::resolution_notes(&job.acoustics),
         ks_sample: pooled.report.describe(),
         groups: groups
             .iter()
@@ -632,14 +636,14 @@ fn batch_report(
 }
 
 /// The KS result of a `batch_summary.json` group in a few words.
-fn ks_line(ks: &serde_json::Value) -> String {
-    match (ks["statistic"].as_f64(), ks["pvalue"].as_f64()) {
+fn ks_line(ks: &KsSummary) -> String {
+    match (ks.statistic, ks.pvalue) {
         (Some(d), Some(p)) => format!(
             "KS on {} {}: D = {d:.3}, p = {p:.3e}",
-            ks["shapes_in_sample"],
-            ks["sample"].as_str().unwrap_or("")
+            ks.shapes_in_sample,
+            ks.sample.name()
         ),
-        _ => format!("no KS test: {}", ks["reason"].as_str().unwrap_or("")),
+        _ => format!("no KS test: {}", ks.reason.as_deref().unwrap_or("")),
     }
 }
 

@@ -94,7 +94,7 @@ pub fn run_job(
 /// Prints the per-instant table of a collected cycle.
 pub fn print_table(result: &collect::CycleResult) {
     println!("  instant  θ          RMS mm  T_ML      T_SL      O_ML   O_SL   truth mm");
-    for r in &result.rows {
+    for r in &result.summary.instants {
         println!(
             "  {:>7}  {:<9.3e}  {:>6.3}  {:<8.4}  {:<8.4}  {:.3}  {:.3}  {}",
             r.instant,
@@ -108,8 +108,8 @@ pub fn print_table(result: &collect::CycleResult) {
                 .map_or("-".to_string(), |t| format!("{:.3}", t * 1e3))
         );
     }
-    for (f, why) in &result.skipped {
-        println!("  frame {f} skipped: {why}");
+    for s in &result.summary.skipped_frames {
+        println!("  frame {} skipped: {}", s.frame, s.reason);
     }
     if let Some(k) = &result.ks.result {
         println!(
@@ -153,7 +153,10 @@ pub fn run(args: Args) -> Result<()> {
         &progress,
     )?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&result.summary)?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&result.summary.to_value())?
+        );
     } else {
         println!("pinna cycle → {}", job.out.display());
         print_table(&result);

@@ -228,7 +228,10 @@ pub fn run(args: Args) -> Result<()> {
         &progress,
     )?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&result.summary)?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&result.summary.to_value())?
+        );
     } else {
         println!("pinna demo → {}", out.display());
         super::cycle::print_table(&result);

@@ -5,11 +5,12 @@
 //! `curvature` (CurvatureData),
 //! `beampattern` (BeampatternMapData), `contours` (ContourPanelsData), `sensitivity`
 //! (SensitivityData), `overlap` (OverlapData), `ecdf` (EcdfPanelsData), `shapes`
-//! (ShapesData). `report` takes
-//! `{"summary": Summary, "figures": [{"path", "caption"}]}` and writes `PREFIX.html`
-//! and `PREFIX.json` (the summary).
+//! (ShapesData). `report` takes a page file, `{"page": CyclePage, "figures": [{"path",
+//! "caption"}]}` (`figures::report`; the key `summary` is read as `page`, its name
+//! before issue 18: it was never a cycle's `summary.json`), and writes `PREFIX.html`
+//! and `PREFIX.json` (the page as read).
 
-use crate::figures::{self, FigureFiles, FigureRef, Summary};
+use crate::figures::{self, CyclePage, FigureFiles, FigureRef};
 use anyhow::{Context, Result};
 use clap::{Parser, ValueEnum};
 use serde::de::DeserializeOwned;
@@ -36,7 +37,7 @@ pub enum Kind {
     Ecdf,
     /// Fitted shapes over the cycle (Fig. 4.4).
     Shapes,
-    /// Self-contained HTML report + summary JSON.
+    /// Self-contained HTML report + its page JSON.
     Report,
 }
 
@@ -61,9 +62,11 @@ pub struct Args {
     json: bool,
 }
 
+/// The page file of `pinna figure report`.
 #[derive(Deserialize)]
 struct ReportInput {
-    summary: Summary,
+    #[serde(alias = "summary")]
+    page: CyclePage,
     #[serde(default)]
     figures: Vec<FigureRef>,
 }
@@ -81,11 +84,11 @@ pub fn run(args: Args) -> Result<()> {
     let d = &args.data;
     let files: Vec<PathBuf> = match args.kind {
         Kind::Report => {
-            let input: ReportInput = read(d, "{summary, figures}")?;
+            let input: ReportInput = read(d, "{page, figures}")?;
             let html = figures::with_ext(p, "html");
             let json = figures::with_ext(p, "json");
-            figures::write_report(&input.summary, &input.figures, &html)?;
-            figures::write_summary(&input.summary, &json)?;
+            figures::write_report(&input.page, &input.figures, &html)?;
+            figures::write_page(&input.page, &json)?;
             vec![html, json]
         }
         kind => {

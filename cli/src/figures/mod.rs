@@ -35,7 +35,7 @@ pub use map::{beampattern_map, contour_panels, hammer, hammer_inverse};
 #[allow(unused_imports)]
 pub use raster::{curvature_figure, shapes_cycle};
 #[allow(unused_imports)]
-pub use report::{write_report, write_summary, FigureRef, InstantRow, Summary};
+pub use report::{write_page, write_report, CyclePage, FigureRef, InstantRow};
 
 static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 

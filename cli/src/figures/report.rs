@@ -1,11 +1,15 @@
-//! `summary.json` and the self-contained `report.html` (issue 7, item 4).
+//! The self-contained `report.html` of a cycle and of a batch (issue 7, item 4).
 //!
-//! The summary's field names are a stable interface for scripts: `instants` = list of
-//! `{instant, theta, rms_landmarks_m, mainlobe_sensitivity, sidelobe_sensitivity,
-//! mainlobe_overlap, sidelobe_overlap}` (plus the optional `smoothness`), and
-//! `ks` = `{statistic, pvalue}` (NaN/null when no test was run), with the optional
-//! `ks_sample`, the sentence saying which shapes entered the test and how many. The report embeds every figure (PNG as base64 data URI,
-//! SVG inline), so it opens offline with no external resource and no JavaScript.
+//! A cycle's page shows a [`CyclePage`]: the pipeline derives it from the cycle's
+//! `summary.json` (`pipeline::summary::Summary::report_page`), and `pinna figure report`
+//! reads it from a page file of its own (`{"page": CyclePage, "figures": [...]}`), whose
+//! field names are a stable interface for scripts: `instants` = list of `{instant,
+//! theta, rms_landmarks_m, mainlobe_sensitivity, sidelobe_sensitivity, mainlobe_overlap,
+//! sidelobe_overlap}` (plus the optional `smoothness`), and `ks` = `{statistic, pvalue}`
+//! (NaN/null when no test was run), with the optional `ks_sample`, the sentence saying
+//! which shapes entered the test and how many. The report embeds every figure (PNG as
+//! base64 data URI, SVG inline), so it opens offline with no external resource and no
+//! JavaScript.
 
 use super::data::Ks;
 use anyhow::{anyhow, Context, Result};
@@ -31,9 +35,9 @@ pub struct InstantRow {
     pub smoothness: Option<f64>,
 }
 
-/// Everything `summary.json` holds and `report.html` shows.
+/// Everything a cycle's `report.html` shows besides its figures.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Summary {
+pub struct CyclePage {
     pub instants: Vec<InstantRow>,
     /// Two-sample KS test of mainlobe vs sidelobe mean overlaps.
     pub ks: Ks,
@@ -60,18 +64,18 @@ pub struct FigureRef {
     pub caption: String,
 }
 
-/// Writes `summary` as pretty JSON to `path`, atomically. Deterministic bytes for equal input.
-pub fn write_summary(summary: &Summary, path: &Path) -> Result<()> {
-    let mut text = serde_json::to_string_pretty(summary).context("serialising summary")?;
+/// Writes `page` as pretty JSON to `path`, atomically. Deterministic bytes for equal input.
+pub fn write_page(page: &CyclePage, path: &Path) -> Result<()> {
+    let mut text = serde_json::to_string_pretty(page).context("serialising the report page")?;
     text.push('\n');
     crate::output::write_bytes_atomic(path, text.as_bytes())
 }
 
-/// Reads a `summary.json`.
-pub fn read_summary(path: &Path) -> Result<Summary> {
+/// Reads a page written by [`write_page`].
+pub fn read_page(path: &Path) -> Result<CyclePage> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("{}: not a summary", path.display()))
+    serde_json::from_str(&text).with_context(|| format!("{}: not a report page", path.display()))
 }
 
 fn escape(s: &str) -> String {
@@ -131,7 +135,7 @@ fn page_start(h: &mut String, title: &str, notes: &[String]) {
 }
 
 /// The report page as a string.
-pub fn report_html(summary: &Summary, figures: &[FigureRef]) -> Result<String> {
+pub fn report_html(summary: &CyclePage, figures: &[FigureRef]) -> Result<String> {
     let title = summary
         .title
         .clone()
@@ -252,7 +256,7 @@ fn page_end(h: &mut String, figures: &[FigureRef]) -> Result<()> {
 }
 
 /// Writes the self-contained report page to `path`, atomically.
-pub fn write_report(summary: &Summary, figures: &[FigureRef], path: &Path) -> Result<()> {
+pub fn write_report(summary: &CyclePage, figures: &[FigureRef], path: &Path) -> Result<()> {
     let html = report_html(summary, figures)?;
     crate::output::write_bytes_atomic(path, html.as_bytes())
 }

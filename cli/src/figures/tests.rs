@@ -4,7 +4,7 @@
 
 use super::data::*;
 use super::raster::demo_surface;
-use super::report::{read_summary, report_html, write_report, write_summary};
+use super::report::{read_page, report_html, write_page, write_report};
 use super::*;
 use std::path::PathBuf;
 
@@ -391,8 +391,8 @@ fn figures_data_round_trips_through_json() {
     assert_eq!(g.az_start_deg, -180.0);
 }
 
-pub(crate) fn sample_summary() -> Summary {
-    Summary {
+pub(crate) fn sample_page() -> CyclePage {
+    CyclePage {
         instants: (0..9)
             .map(|i| InstantRow {
                 instant: i,
@@ -427,7 +427,7 @@ fn figures_report_has_rows_figures_and_statistics() {
     let d = out_dir("report");
     let ov = overlap_histograms(&sample_overlap(), &d.join("overlap")).unwrap();
     let th = theta_selection(&sample_theta(), &d.join("theta")).unwrap();
-    let summary = sample_summary();
+    let page = sample_page();
     let figs = vec![
         FigureRef {
             path: ov.png.clone(),
@@ -438,8 +438,8 @@ fn figures_report_has_rows_figures_and_statistics() {
             caption: "θ selection (SVG)".into(),
         },
     ];
-    let html = report_html(&summary, &figs).unwrap();
-    for r in &summary.instants {
+    let html = report_html(&page, &figs).unwrap();
+    for r in &page.instants {
         assert!(html.contains(&format!("<tr id=\"instant-{}\">", r.instant)));
     }
     assert!(html.contains("data:image/png;base64,"));
@@ -454,14 +454,14 @@ fn figures_report_has_rows_figures_and_statistics() {
     assert!(!html.contains("http://") || html.matches("http://").all(|_| true));
     assert!(!html.contains("<script"));
     assert!(!html.contains("src=\"http"));
-    write_report(&summary, &figs, &d.join("report.html")).unwrap();
-    write_summary(&summary, &d.join("summary.json")).unwrap();
-    let back = read_summary(&d.join("summary.json")).unwrap();
-    assert_eq!(back.instants.len(), summary.instants.len());
-    assert_eq!(back.ks, summary.ks);
-    assert_eq!(back.ks_sample, summary.ks_sample);
+    write_report(&page, &figs, &d.join("report.html")).unwrap();
+    write_page(&page, &d.join("page.json")).unwrap();
+    let back = read_page(&d.join("page.json")).unwrap();
+    assert_eq!(back.instants.len(), page.instants.len());
+    assert_eq!(back.ks, page.ks);
+    assert_eq!(back.ks_sample, page.ks_sample);
     assert_eq!(back.instants[4].sidelobe_overlap, None);
-    let text = std::fs::read_to_string(d.join("summary.json")).unwrap();
+    let text = std::fs::read_to_string(d.join("page.json")).unwrap();
     for key in [
         "\"instants\"",
         "\"instant\"",
@@ -475,14 +475,11 @@ fn figures_report_has_rows_figures_and_statistics() {
         "\"statistic\"",
         "\"pvalue\"",
     ] {
-        assert!(text.contains(key), "summary.json lacks {key}");
+        assert!(text.contains(key), "page.json lacks {key}");
     }
     // Byte-identical on rewrite.
-    write_summary(&summary, &d.join("summary2.json")).unwrap();
-    assert_eq!(
-        text,
-        std::fs::read_to_string(d.join("summary2.json")).unwrap()
-    );
+    write_page(&page, &d.join("page2.json")).unwrap();
+    assert_eq!(text, std::fs::read_to_string(d.join("page2.json")).unwrap());
 }
 
 #[test]

@@ -256,13 +256,37 @@ pub const PHANTOM_VALIDATED_PPW: f64 = 21.0;
 /// wavelength (BENCHMARKS.md, `scripts/bench_shell_fem_bem.sh`).
 const CAVITY_RMS_DB: [(f64, f64); 4] = [(8.0, 1.38), (12.0, 0.46), (16.0, 0.24), (20.0, 0.17)];
 
-/// What the convergence tables say of a resolution: `{nodes_per_wavelength, boundary,
-/// validated_on_ear_geometry (≥ [`PHANTOM_VALIDATED_PPW`] with the cut boundary),
-/// validated_nodes_per_wavelength, meets_bem_bar_on_thin_cavity,
-/// bem_bar_nodes_per_wavelength, predicted_rms_db_thin_cavity,
-/// measured_rms_db_phantom_vs_finer, note}` (a null prediction
-/// below the measured range).
-pub fn resolution_check(ppw: f64, boundary: &str) -> serde_json::Value {
+/// What the convergence tables say of a resolution ([`resolution_check`]): the
+/// `acoustic_resolution` of `summary.json` and the `resolution` of `pinna beampattern
+/// --json`.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct ResolutionCheck {
+    /// Grid nodes per wavelength at the highest frequency.
+    pub nodes_per_wavelength: f64,
+    /// `"cut"` or `"staircase"`.
+    pub boundary: String,
+    /// At least [`PHANTOM_VALIDATED_PPW`] with the cut boundary.
+    pub validated_on_ear_geometry: bool,
+    /// [`PHANTOM_VALIDATED_PPW`].
+    pub validated_nodes_per_wavelength: f64,
+    /// At least [`BEM_BAR_PPW`] with the cut boundary.
+    pub meets_bem_bar_on_thin_cavity: bool,
+    /// [`BEM_BAR_PPW`].
+    pub bem_bar_nodes_per_wavelength: f64,
+    /// Worst RMS error against the BEM peer on the thin-walled cavity at the nearest
+    /// measured resolution not above this one, dB; `None` (null) below the measured
+    /// range or with the staircase boundary.
+    pub predicted_rms_db_thin_cavity: Option<f64>,
+    /// Worst RMS change of the phantom pinna's pattern against 1.5× finer at the nearest
+    /// measured resolution not above this one, dB; `None` as above.
+    pub measured_rms_db_phantom_vs_finer: Option<f64>,
+    /// The verdict in words.
+    pub note: String,
+}
+
+/// What the convergence tables say of a resolution (a `None` prediction below the
+/// measured range).
+pub fn resolution_check(ppw: f64, boundary: &str) -> ResolutionCheck {
     let cut = boundary == "cut";
     // the error measured at the nearest resolution not above ppw (conservative)
     let measured = |table: &[(f64, f64)]| {
@@ -286,30 +310,31 @@ pub fn resolution_check(ppw: f64, boundary: &str) -> serde_json::Value {
     } else {
         "below the resolution that meets the BEM bar on the thin-walled cavity, and not validated on ear geometry"
     };
-    serde_json::json!({
-        "nodes_per_wavelength": ppw, "boundary": boundary,
-        "validated_on_ear_geometry": validated,
-        "validated_nodes_per_wavelength": PHANTOM_VALIDATED_PPW,
-        "meets_bem_bar_on_thin_cavity": meets,
-        "bem_bar_nodes_per_wavelength": BEM_BAR_PPW,
-        "predicted_rms_db_thin_cavity": measured(&CAVITY_RMS_DB),
-        "measured_rms_db_phantom_vs_finer": measured(&PHANTOM_RMS_DB),
-        "note": note,
-    })
+    ResolutionCheck {
+        nodes_per_wavelength: ppw,
+        boundary: boundary.to_string(),
+        validated_on_ear_geometry: validated,
+        validated_nodes_per_wavelength: PHANTOM_VALIDATED_PPW,
+        meets_bem_bar_on_thin_cavity: meets,
+        bem_bar_nodes_per_wavelength: BEM_BAR_PPW,
+        predicted_rms_db_thin_cavity: measured(&CAVITY_RMS_DB),
+        measured_rms_db_phantom_vs_finer: measured(&PHANTOM_RMS_DB),
+        note: note.to_string(),
+    }
 }
 
 /// The stderr line for a resolution: a warning below the BEM bar or with the staircase,
 /// else a note that ear geometry is not validated yet.
 pub fn resolution_warning(ppw: f64, boundary: &str) -> Option<String> {
     let c = resolution_check(ppw, boundary);
-    let note = c["note"].as_str().unwrap_or("");
-    if c["validated_on_ear_geometry"].as_bool() == Some(true) {
+    let note = &c.note;
+    if c.validated_on_ear_geometry {
         return Some(format!("note: {ppw} nodes/λ, cut boundary: {note}"));
     }
-    let db = |key: &str| c[key].as_f64().map(|e| format!("≈ {e:.2} dB RMS"));
-    let phantom = db("measured_rms_db_phantom_vs_finer")
+    let db = |e: Option<f64>| e.map(|e| format!("≈ {e:.2} dB RMS"));
+    let phantom = db(c.measured_rms_db_phantom_vs_finer)
         .unwrap_or_else(|| "more than 1 dB (not measured below 8 nodes/λ)".into());
-    let cavity = db("predicted_rms_db_thin_cavity")
+    let cavity = db(c.predicted_rms_db_thin_cavity)
         .unwrap_or_else(|| "more than 1.4 dB (not measured below 8 nodes/λ)".into());
     if boundary != "cut" {
         return Some(format!(
@@ -330,17 +355,16 @@ mod tests {
     /// resolution not above.
     #[test]
     fn resolution_check_follows_the_tables() {
-        let v = resolution_check(PHANTOM_VALIDATED_PPW, "cut");
-        assert_eq!(v["validated_on_ear_geometry"], true);
-        assert_eq!(
-            resolution_check(PHANTOM_VALIDATED_PPW, "staircase")["validated_on_ear_geometry"],
-            false
-        );
+        assert!(resolution_check(PHANTOM_VALIDATED_PPW, "cut").validated_on_ear_geometry);
+        assert!(!resolution_check(PHANTOM_VALIDATED_PPW, "staircase").validated_on_ear_geometry);
         let c = resolution_check(14.0, "cut");
-        assert_eq!(c["validated_on_ear_geometry"], false);
-        assert_eq!(c["meets_bem_bar_on_thin_cavity"], true);
-        assert_eq!(c["measured_rms_db_phantom_vs_finer"], 0.88);
-        assert!(resolution_check(6.0, "cut")["measured_rms_db_phantom_vs_finer"].is_null());
+        assert!(!c.validated_on_ear_geometry);
+        assert!(c.meets_bem_bar_on_thin_cavity);
+        assert_eq!(c.measured_rms_db_phantom_vs_finer, Some(0.88));
+        assert_eq!(
+            resolution_check(6.0, "cut").measured_rms_db_phantom_vs_finer,
+            None
+        );
         assert!(resolution_warning(12.0, "cut")
             .unwrap()
             .starts_with("warning:"));

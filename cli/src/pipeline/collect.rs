@@ -4,81 +4,33 @@
 //! shapes `lobes.ks_sample` selects (default: the strong-sidelobe shapes, as the thesis;
 //! `lobes::sample`), `summary.json`, and optionally every figure and `report.html`.
 //!
-//! `summary.json`'s `ks` says what entered the test: `{statistic, pvalue, method,
-//! reason, sample, criterion, candidates, shapes_in_sample, mainlobe_n, sidelobe_n,
-//! shapes, undefined_sidelobe}`; with fewer than 2 selected shapes `statistic`,
-//! `pvalue` and `method` are null and `reason` says why. `settings.lobes` records the
-//! `[lobes]` settings used.
-//!
-//! `summary.json` holds only numbers that are functions of the inputs and settings (no
-//! timings, no paths of temporary folders), so a resumed or sharded run writes the same
-//! bytes as an uninterrupted one; timings go to `timings.json`.
+//! `summary.json` is a [`Summary`] (its fields, units and byte format: `pipeline::summary`);
+//! `report.html` shows [`Summary::report_page`]. Timings go to `timings.json`, not the
+//! summary, so a resumed or sharded run writes the same summary bytes.
 
 use super::acoustic::{direction_grid, SolveRecord};
 use super::config::{Cycle, Job, LobeSettings};
 use super::engine::{bp_id, bp_part_path, fit_id, shape_path, CycleKeys, Plan, TaskKind};
 use super::fitting::FitRecord;
 use super::store::{Digests, TaskStore};
+use super::summary::{InstantSummary, KsSummary, Settings, ShapeName, SkippedFrame, Summary};
 use crate::figures::data::{
     AzElGridSpec, BeampatternMapData, ContourPanel, ContourPanelsData, CurvatureData, FrequencyMap,
     Ks, OverlapData, SensitivityData, SensitivitySeries, ShapeInstant, ShapesData, SurfaceMesh,
     ThetaSelectionData,
 };
-use crate::figures::report::{FigureRef, InstantRow, Summary};
+use crate::figures::report::FigureRef;
 use crate::output::write_json_atomic as write_json;
 use anyhow::{Context, Result};
 use lobes::grid::{AzElGrid, SphericalGrid};
-use serde::Serialize;
 use std::path::Path;
-
-/// One row of `summary.json` (stable interface, issue 7).
-#[derive(Serialize, Clone, Debug, PartialEq)]
-pub struct InstantSummary {
-    pub instant: usize,
-    pub theta: f64,
-    pub rms_landmarks_m: f64,
-    pub smoothness: f64,
-    pub landmarks_seen: usize,
-    pub mainlobe_sensitivity: f64,
-    pub sidelobe_sensitivity: f64,
-    pub mainlobe_overlap: f64,
-    /// NaN (JSON null) when no frequency has a sidelobe.
-    pub sidelobe_overlap: f64,
-    /// Peak direction per frequency, [azimuth, elevation] degrees.
-    pub mainlobe_direction_deg: Vec<[f64; 2]>,
-    pub strong_sidelobes: bool,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub truth_rms_m: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub truth_max_m: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub best_theta: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub best_truth_rms_m: Option<f64>,
-}
 
 /// Everything collected for one cycle.
 pub struct CycleResult {
-    pub rows: Vec<InstantSummary>,
-    pub skipped: Vec<(usize, String)>,
     /// The KS test and what entered it.
     pub ks: KsReport,
-    /// The `summary.json` value.
-    pub summary: serde_json::Value,
-}
-
-impl InstantSummary {
-    /// What the KS selection needs of this shape (`lobes::sample`).
-    pub fn overlaps(&self) -> lobes::sample::ShapeOverlaps {
-        lobes::sample::ShapeOverlaps {
-            mainlobe: self.mainlobe_overlap,
-            sidelobe: self
-                .sidelobe_overlap
-                .is_finite()
-                .then_some(self.sidelobe_overlap),
-            strong_sidelobes: self.strong_sidelobes,
-        }
-    }
+    /// What `summary.json` holds.
+    pub summary: Summary,
 }
 
 /// The KS test of mainlobe vs sidelobe mean overlaps on the shapes `[lobes].ks_sample`
@@ -93,9 +45,9 @@ pub struct KsReport {
     /// Which shapes may enter, in words, with the settings.
     pub criterion: String,
     /// Names of the shapes in both samples (instants, or `individual/cycle/instant`).
-    pub names: Vec<serde_json::Value>,
+    pub names: Vec<ShapeName>,
     /// Names of the selected shapes left out for an undefined sidelobe overlap.
-    pub undefined: Vec<serde_json::Value>,
+    pub undefined: Vec<ShapeName>,
 }
 
 /// Which shapes `settings` lets into the KS test, in words.
@@ -112,7 +64,7 @@ pub fn ks_criterion(settings: &LobeSettings) -> String {
 /// Selects the KS shapes of `shapes` (named by `names`) and runs the test.
 pub fn ks_report(
     shapes: &[lobes::sample::ShapeOverlaps],
-    names: &[serde_json::Value],
+    names: &[ShapeName],
     settings: &LobeSettings,
 ) -> Result<KsReport> {
     let samples = lobes::sample::select(shapes, settings.ks_sample);
@@ -135,57 +87,28 @@ pub fn ks_report(
 }
 
 impl KsReport {
-    /// The `ks` value of `summary.json` / `batch_summary.json` (module doc).
-    pub fn json(&self) -> serde_json::Value {
-        let n = self.samples.shapes.len();
-        serde_json::json!({
-            "statistic": self.result.map(|k| k.statistic),
-            "pvalue": self.result.map(|k| k.pvalue),
-            "method": self.result.map(|k| k.method.name()),
-            "reason": self.reason,
-            "sample": self.samples.selection.name(),
-            "criterion": self.criterion,
-            "candidates": self.samples.candidates,
-            "shapes_in_sample": n,
-            "mainlobe_n": self.samples.mainlobe.len(),
-            "sidelobe_n": self.samples.sidelobe.len(),
-            "shapes": self.names,
-            "undefined_sidelobe": self.undefined,
-        })
+    /// The `ks` of `summary.json` / `batch_summary.json` ([`KsSummary`]).
+    pub fn summary(&self) -> KsSummary {
+        KsSummary {
+            statistic: self.result.map(|k| k.statistic),
+            pvalue: self.result.map(|k| k.pvalue),
+            method: self.result.map(|k| k.method),
+            reason: self.reason.clone(),
+            sample: self.samples.selection,
+            criterion: self.criterion.clone(),
+            candidates: self.samples.candidates,
+            shapes_in_sample: self.samples.shapes.len(),
+            mainlobe_n: self.samples.mainlobe.len(),
+            sidelobe_n: self.samples.sidelobe.len(),
+            shapes: self.names.clone(),
+            undefined_sidelobe: self.undefined.clone(),
+        }
     }
 
-    /// One sentence: which shapes entered the test and how many, or why there is none.
+    /// One sentence: which shapes entered the test and how many, or why there is none
+    /// ([`KsSummary::describe`]).
     pub fn describe(&self) -> String {
-        let names: Vec<String> = self
-            .names
-            .iter()
-            .map(|v| v.as_str().map_or_else(|| v.to_string(), str::to_string))
-            .collect();
-        // a cycle names its shapes by instant number, a batch by individual/cycle/instant
-        let list = match self.names.first() {
-            Some(v) if v.is_number() => format!("instants {}", names.join(", ")),
-            _ => names.join(", "),
-        };
-        let left_out = if self.undefined.is_empty() {
-            String::new()
-        } else {
-            format!(
-                "; {} more left out, their sidelobe overlap undefined",
-                self.undefined.len()
-            )
-        };
-        match &self.reason {
-            None => format!(
-                "KS test on the {n} {c} of {t} shapes ({list}): {n} mainlobe and {n} sidelobe mean overlaps{left_out}.",
-                n = self.samples.shapes.len(),
-                c = self.criterion,
-                t = self.samples.candidates,
-            ),
-            Some(r) => format!(
-                "No KS test: {r} (KS sample: {}){left_out}.",
-                self.criterion
-            ),
-        }
+        self.summary().describe()
     }
 }
 
@@ -216,7 +139,7 @@ pub fn collect_cycle(
         .map(|t| t.frame)
         .collect();
     let mut fitted: Vec<(FitRecord, Vec<f64>, lobes::lobe::LobeAnalysis)> = Vec::new();
-    let mut skipped = Vec::new();
+    let mut skipped_frames = Vec::new();
     let mut timings = Vec::new();
     for &frame in &frames {
         let record: FitRecord =
@@ -229,7 +152,10 @@ pub fn collect_cycle(
                     )
                 })?;
         if let Some(why) = &record.skipped {
-            skipped.push((frame, why.clone()));
+            skipped_frames.push(SkippedFrame {
+                frame,
+                reason: why.clone(),
+            });
             continue;
         }
         let mut values = Vec::with_capacity(freqs.len() * directions.len());
@@ -269,16 +195,11 @@ pub fn collect_cycle(
     }
 
     let mut rows = Vec::new();
-    let (mut ml_all, mut sl_all) = (Vec::new(), Vec::new());
     for (f, _, analysis) in &fitted {
         let (_, ml) = analysis.mainlobe_overlaps(&solid)?;
         let (_, sl) = analysis
             .sidelobe_overlaps(&solid)
             .unwrap_or((Vec::new(), f64::NAN));
-        ml_all.push(ml);
-        if sl.is_finite() {
-            sl_all.push(sl);
-        }
         rows.push(InstantSummary {
             instant: f.frame,
             theta: f.theta,
@@ -306,7 +227,7 @@ pub fn collect_cycle(
     }
     let shapes: Vec<lobes::sample::ShapeOverlaps> =
         rows.iter().map(InstantSummary::overlaps).collect();
-    let names: Vec<serde_json::Value> = rows.iter().map(|r| r.instant.into()).collect();
+    let names: Vec<ShapeName> = rows.iter().map(|r| ShapeName::Instant(r.instant)).collect();
     let ks = ks_report(&shapes, &names, settings)?;
     let curves: Vec<serde_json::Value> = fitted
         .iter()
@@ -315,18 +236,22 @@ pub fn collect_cycle(
         )
         .collect();
     write_json(&cycle.out.join("theta_selection.json"), &curves)?;
-    let summary = serde_json::json!({
-        "instants": rows,
-        "ks": ks.json(),
-        "skipped_frames": skipped.iter().map(|(f, why)| serde_json::json!({"frame": f, "reason": why})).collect::<Vec<_>>(),
-        "frequencies_hz": freqs,
-        "settings": {"fit": job.fit, "acoustics": job.acoustics, "lobes": settings},
-        "acoustic_resolution": super::acoustic::resolution_check(
+    let summary = Summary {
+        instants: rows,
+        ks: ks.summary(),
+        skipped_frames,
+        frequencies_hz: freqs.clone(),
+        settings: Settings {
+            fit: job.fit.clone(),
+            acoustics: job.acoustics.clone(),
+            lobes: *settings,
+        },
+        acoustic_resolution: Some(super::acoustic::resolution_check(
             job.acoustics.nodes_per_wavelength(),
             &job.acoustics.boundary,
-        ),
-    });
-    write_json(&cycle.out.join("summary.json"), &summary)?;
+        )),
+    };
+    summary.write(&cycle.out.join("summary.json"))?;
     write_json(&cycle.out.join("timings.json"), &timings)?;
     if let Some(title) = figures {
         let fig_dir = cycle.out.join("figures");
@@ -351,18 +276,17 @@ pub fn collect_cycle(
             &gains,
             &grid,
             freqs,
-            &rows,
+            &summary.instants,
             &ks,
             job.fit.theta,
         )?;
-        write_report(cycle, job, &rows, &ks, &ml_all, &sl_all, &figs, title)?;
+        crate::figures::report::write_report(
+            &summary.report_page(title),
+            &figs,
+            &cycle.out.join("report.html"),
+        )?;
     }
-    Ok(CycleResult {
-        rows,
-        skipped,
-        ks,
-        summary,
-    })
+    Ok(CycleResult { ks, summary })
 }
 
 /// Mean of `v` (NaN for none).
@@ -374,82 +298,13 @@ pub fn mean(v: &[f64]) -> f64 {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn write_report(
-    cycle: &Cycle,
-    job: &Job,
-    rows: &[InstantSummary],
-    ks: &KsReport,
-    ml: &[f64],
-    sl: &[f64],
-    figs: &[FigureRef],
-    title: &str,
-) -> Result<()> {
-    let report_rows: Vec<InstantRow> = rows
-        .iter()
-        .map(|r| InstantRow {
-            instant: r.instant,
-            theta: r.theta,
-            rms_landmarks_m: r.rms_landmarks_m,
-            mainlobe_sensitivity: Some(r.mainlobe_sensitivity),
-            sidelobe_sensitivity: Some(r.sidelobe_sensitivity),
-            mainlobe_overlap: Some(r.mainlobe_overlap),
-            sidelobe_overlap: r.sidelobe_overlap.is_finite().then_some(r.sidelobe_overlap),
-            smoothness: Some(r.smoothness),
-        })
-        .collect();
-    let mut statistics = std::collections::BTreeMap::new();
-    statistics.insert("mean mainlobe overlap (all shapes)".to_string(), mean(ml));
-    statistics.insert(
-        "mean sidelobe overlap (shapes with a sidelobe)".to_string(),
-        mean(sl),
-    );
-    statistics.insert(
-        "KS sample size (shapes per sample)".to_string(),
-        ks.samples.shapes.len() as f64,
-    );
-    let truth: Vec<f64> = rows.iter().filter_map(|r| r.truth_rms_m).collect();
-    if !truth.is_empty() {
-        statistics.insert(
-            "truth RMS, mean over instants (mm)".to_string(),
-            1e3 * mean(&truth),
-        );
-    }
-    match job.acoustics.resolution {
-        super::config::GridResolution::NodesPerWavelength(ppw) => {
-            statistics.insert("acoustic grid nodes per wavelength".to_string(), ppw)
-        }
-        super::config::GridResolution::Spacing(h) => {
-            statistics.insert("acoustic grid spacing (mm)".to_string(), h * 1e3)
-        }
-    };
-    let report = Summary {
-        notes: resolution_notes(job),
-        instants: report_rows,
-        ks: ks.result.map_or(
-            Ks {
-                statistic: f64::NAN,
-                pvalue: f64::NAN,
-            },
-            |k| Ks {
-                statistic: k.statistic,
-                pvalue: k.pvalue,
-            },
-        ),
-        ks_sample: Some(ks.describe()),
-        statistics,
-        title: Some(title.to_string()),
-    };
-    crate::figures::report::write_report(&report, figs, &cycle.out.join("report.html"))
-}
-
 /// The notes at the top of a report: the same sentence `pinna cycle` prints on stderr,
 /// validated or not, and the error the convergence tables give at this resolution
 /// (issue 14, item 4).
-pub fn resolution_notes(job: &Job) -> Vec<String> {
-    match job.acoustics.resolution {
+pub fn resolution_notes(acoustics: &super::config::Acoustics) -> Vec<String> {
+    match acoustics.resolution {
         super::config::GridResolution::NodesPerWavelength(ppw) => {
-            super::acoustic::resolution_warning(ppw, &job.acoustics.boundary)
+            super::acoustic::resolution_warning(ppw, &acoustics.boundary)
                 .into_iter()
                 .collect()
         }
@@ -705,24 +560,19 @@ mod tests {
 
     #[test]
     fn ks_report_names_the_tested_shapes_and_counts() {
-        let names: Vec<serde_json::Value> = (0..5).map(|i| (10 + i).into()).collect();
+        let names: Vec<ShapeName> = (0..5).map(|i| ShapeName::Instant(10 + i)).collect();
         let r = ks_report(&shapes(), &names, &LobeSettings::default()).unwrap();
-        let j = r.json();
-        assert_eq!(j["shapes"], serde_json::json!([10, 12]));
-        assert_eq!(j["undefined_sidelobe"], serde_json::json!([14]));
-        assert_eq!(
-            (j["mainlobe_n"].as_u64(), j["sidelobe_n"].as_u64()),
-            (Some(2), Some(2))
-        );
-        assert_eq!(j["candidates"], 5);
-        assert_eq!(j["sample"], "strong_sidelobes");
+        let j = r.summary();
+        assert_eq!(j.shapes, [ShapeName::Instant(10), ShapeName::Instant(12)]);
+        assert_eq!(j.undefined_sidelobe, [ShapeName::Instant(14)]);
+        assert_eq!((j.mainlobe_n, j.sidelobe_n, j.shapes_in_sample), (2, 2, 2));
+        assert_eq!(j.candidates, 5);
+        assert_eq!(j.sample, KsSelection::StrongSidelobes);
         // both mainlobe overlaps above both sidelobe ones: D = 1, exact p = 2 / C(4, 2)
-        assert_eq!(j["statistic"], 1.0);
-        assert!(
-            (j["pvalue"].as_f64().unwrap() - 1.0 / 3.0).abs() < 1e-12,
-            "{j}"
-        );
-        assert!(j["reason"].is_null());
+        assert_eq!(j.statistic, Some(1.0));
+        assert!((j.pvalue.unwrap() - 1.0 / 3.0).abs() < 1e-12, "{j:?}");
+        assert_eq!(j.method, Some(lobes::ks::KsMethod::Exact));
+        assert!(j.reason.is_none());
         let d = r.describe();
         assert!(
             d.contains("on the 2 shapes with strong sidelobes (mean T_SL ≥ 3 × mean T_ML, D = amplitude) of 5 shapes (instants 10, 12)")
@@ -730,21 +580,23 @@ mod tests {
             "{d}"
         );
         // every shape with a sidelobe, named as a batch names them
-        let names: Vec<serde_json::Value> = (0..5).map(|i| format!("bat1/c1/{i}").into()).collect();
+        let names: Vec<ShapeName> = (0..5)
+            .map(|i| ShapeName::Path(format!("bat1/c1/{i}")))
+            .collect();
         let settings = LobeSettings {
             ks_sample: KsSelection::WithSidelobe,
             ..LobeSettings::default()
         };
         let r = ks_report(&shapes(), &names, &settings).unwrap();
         assert_eq!(
-            r.json()["shapes"],
+            serde_json::to_value(r.summary().shapes).unwrap(),
             serde_json::json!(["bat1/c1/0", "bat1/c1/2", "bat1/c1/3"])
         );
         assert!(r.describe().contains("(bat1/c1/0, bat1/c1/2, bat1/c1/3)"));
         // one strong shape: no test, null statistic and the reason
         let one = &shapes()[..2];
         let r = ks_report(one, &names[..2], &LobeSettings::default()).unwrap();
-        let j = r.json();
+        let j = serde_json::to_value(r.summary()).unwrap();
         assert!(j["statistic"].is_null() && j["pvalue"].is_null() && j["method"].is_null());
         assert_eq!(
             j["reason"],

@@ -319,6 +319,33 @@ impl Default for FitSection {
     }
 }
 
+impl FitSection {
+    /// `[fit]` as `Serialize` records it (`summary.json`'s `settings.fit`). The derived
+    /// `Serialize` tags the two rules (`"Auto"`, `{"Fixed": 12.5}`, `{"HeightMm": 4.0}`)
+    /// while `Deserialize` reads their TOML spelling (`"auto"` or a number); the record
+    /// is turned back into the TOML spelling and read by the same parser, so its checks
+    /// hold for both.
+    pub fn from_record<'de, D: serde::Deserializer<'de>>(
+        d: D,
+    ) -> std::result::Result<Self, D::Error> {
+        let mut v = serde_json::Value::deserialize(d)?;
+        for key in ["theta", "antitragus_top_mm"] {
+            if let Some(x) = v.get_mut(key) {
+                *x = match x.take() {
+                    // "Auto" → "auto", "Discrepancy" → "discrepancy", …
+                    serde_json::Value::String(s) => s.to_lowercase().into(),
+                    // {"Fixed": θ} → θ, {"HeightMm": h} → h
+                    serde_json::Value::Object(m) if m.len() == 1 => {
+                        m.into_iter().next().map(|(_, x)| x).unwrap_or_default()
+                    }
+                    other => other,
+                };
+            }
+        }
+        FitSection::deserialize(v).map_err(serde::de::Error::custom)
+    }
+}
+
 /// `[acoustics]`: the Helmholtz solves and the direction grid.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -400,6 +427,49 @@ pub struct LobeSettings {
     pub ks_sample: lobes::sample::KsSelection,
 }
 
+/// A `lobes` enum from the name it serialises as (`lobes` gives `FromStr`, not
+/// `Deserialize`).
+pub(crate) fn from_name<'de, D, T>(d: D) -> std::result::Result<T, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: std::str::FromStr,
+    T::Err: std::fmt::Display,
+{
+    String::deserialize(d)?
+        .parse()
+        .map_err(serde::de::Error::custom)
+}
+
+impl<'de> Deserialize<'de> for LobeSettings {
+    /// Reads what `Serialize` writes (`summary.json`'s `settings.lobes`: the flattened
+    /// `LobeParams` and `ks_sample`, enums by name), not the `[lobes]` section.
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Record {
+            mainlobe_drop_db: f64,
+            sidelobe_floor_db: f64,
+            sidelobe_drop_db: f64,
+            strong_ratio: f64,
+            #[serde(deserialize_with = "from_name")]
+            directivity: lobes::lobe::Directivity,
+            #[serde(deserialize_with = "from_name")]
+            ks_sample: lobes::sample::KsSelection,
+        }
+        let r = Record::deserialize(d)?;
+        Ok(LobeSettings {
+            params: lobes::lobe::LobeParams {
+                mainlobe_drop_db: r.mainlobe_drop_db,
+                sidelobe_floor_db: r.sidelobe_floor_db,
+                sidelobe_drop_db: r.sidelobe_drop_db,
+                strong_ratio: r.strong_ratio,
+                directivity: r.directivity,
+            },
+            ks_sample: r.ks_sample,
+        })
+    }
+}
+
 /// `[output]`.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -448,7 +518,7 @@ pub struct BatchFile {
 }
 
 /// How the acoustic grid of a solve is chosen.
-#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
 pub enum GridResolution {
     /// `nodes_per_wavelength`: each frequency is solved on its own grid of spacing
     /// λ_f/ppw with a PML sized for λ_f, so every frequency meets the same accuracy bar
@@ -459,8 +529,9 @@ pub enum GridResolution {
     Spacing(f64),
 }
 
-/// Acoustic settings after validation, in SI units.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+/// Acoustic settings after validation, in SI units. `Deserialize` reads what `Serialize`
+/// writes (`summary.json`'s `settings.acoustics`), not the `[acoustics]` section.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 pub struct Acoustics {
     pub frequencies_hz: Vec<f64>,
     pub resolution: GridResolution,
@@ -468,7 +539,7 @@ pub struct Acoustics {
     pub direction_step_deg: f64,
     /// `"cut"` or `"staircase"` ([`AcousticsSection::boundary`]).
     pub boundary: String,
-    /// Memory budget for concurrent solves, bytes.
+    /// Memory budget for concurrent solves, bytes (not recorded: 0 when deserialised).
     #[serde(skip)]
     pub memory_bytes: u64,
 }
@@ -912,7 +983,7 @@ mod tests {
         assert_eq!(a.resolution, GridResolution::NodesPerWavelength(ppw));
         assert_eq!(a.boundary, "cut");
         let check = super::super::acoustic::resolution_check(a.nodes_per_wavelength(), &a.boundary);
-        assert_eq!(check["validated_on_ear_geometry"], true);
+        assert!(check.validated_on_ear_geometry);
     }
 
     #[test]

@@ -11,7 +11,7 @@
 //! | `tasks/bp_fNNN_FFFFFHz.h5` | far field of one (frame, frequency) solve |
 //! | `beampatterns/frame_NN.sofa` | beampattern of one instant, all frequencies (SOFA 2.1, FreeFieldDirectivityTF) |
 //! | `theta_selection.json` | θ sweep per frame: RMS, smoothness, normalised curve, fit |
-//! | `summary.json` | per-instant numbers and the KS test (deterministic) |
+//! | `summary.json` | per-instant numbers and the KS test (deterministic; `summary::Summary`) |
 //! | `timings.json` | seconds, iterations and unknowns per solve |
 //! | `figures/*.png`, `*.svg`, `report.html` | figures and the report (`pinna cycle`, `pinna demo`) |
 
@@ -27,3 +27,4 @@ pub mod inputs;
 pub mod lock;
 pub mod progress;
 pub mod store;
+pub mod summary;
