@@ -9,7 +9,7 @@
 //! summary, so a resumed or sharded run writes the same summary bytes.
 
 use super::acoustic::{direction_grid, SolveRecord};
-use super::config::{Cycle, Job, LobeSettings};
+use super::config::{Job, LobeSettings};
 use super::engine::{bp_id, bp_part_path, fit_id, shape_path, CycleKeys, Plan, TaskKind};
 use super::fitting::FitRecord;
 use super::store::{Digests, TaskStore};

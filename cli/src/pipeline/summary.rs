@@ -1,5 +1,5 @@
 //! `summary.json`: one cycle's results, and the one type, [`Summary`], that writes and
-//! reads it (issue 18 item 4). `collect` builds it; `report.html`'s page
+//! reads it (`serde_json::from_str::<Summary>`; issue 18 item 4). `collect` builds it; `report.html`'s page
 //! ([`Summary::report_page`]), `pinna cycle --json` / `pinna demo --json` and each cycle
 //! of `batch_summary.json` are made from it.
 //!
@@ -24,7 +24,7 @@ use super::collect::mean;
 use super::config::{Acoustics, FitSection, GridResolution, LobeSettings};
 use crate::figures::report::{CyclePage, InstantRow};
 use crate::figures::Ks;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use serde::{Deserialize, Deserializer, Serialize};
 use std::path::Path;
 
@@ -223,14 +223,6 @@ impl Summary {
         crate::output::write_json_atomic(path, &self.to_value())
     }
 
-    /// Reads a `summary.json`.
-    pub fn read(path: &Path) -> Result<Self> {
-        let text = deform::limits::read_text(path)
-            .with_context(|| format!("reading {}", path.display()))?;
-        serde_json::from_str(&text)
-            .with_context(|| format!("{}: not a cycle's summary.json", path.display()))
-    }
-
     /// What `report.html` shows of the summary, besides its figures: the per-instant
     /// table, the KS test with the sentence saying what entered it, mean overlaps, the
     /// acoustic resolution, and under the title the resolution warning.
@@ -330,10 +322,7 @@ mod tests {
     /// A file the pipeline wrote reads back into `Summary` and writes the same bytes.
     #[test]
     fn pipeline_summary_round_trips_byte_for_byte() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("summary.json");
-        std::fs::write(&path, DEMO).unwrap();
-        let s = Summary::read(&path).unwrap();
+        let s: Summary = serde_json::from_str(DEMO).unwrap();
         assert!(!s.instants.is_empty());
         assert!(s.acoustic_resolution.is_some());
         assert_eq!(written(&s), DEMO);
