@@ -18,7 +18,6 @@ pub mod mesh_io;
 pub mod quality;
 pub mod registration;
 pub mod select;
-pub mod smallmat;
 pub mod stereo;
 pub mod surface;
 pub mod volume;

@@ -80,8 +80,8 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
 use crate::error::{DeformError, Result};
-use crate::smallmat::{cholesky_solve, cross, dot, norm, scale, sub, V3};
 use crate::surface::{QuadSurface, TriSurface};
+use nalgebra::Vector3;
 use rayon::prelude::*;
 
 /// Matching RMS error (eq. 3.28) between model landmark displacements `hu = HU` and
@@ -248,7 +248,7 @@ impl CurvatureStencil {
         }
         let adj = surface.vertex_neighbours();
         let smoothed;
-        let verts: &[V3] = if t.iterations > 0 {
+        let verts: &[[f64; 3]] = if t.iterations > 0 {
             smoothed = taubin_apply(&adj, &surface.vertices, t);
             &smoothed
         } else {
@@ -281,7 +281,7 @@ impl CurvatureStencil {
                                 }
                                 mark[b] = stamp;
                                 if let Neighbourhood::Radius(r) = nb {
-                                    if crate::smallmat::dist(verts[b], p) > r {
+                                    if (Vector3::from(verts[b]) - Vector3::from(p)).norm() > r {
                                         continue;
                                     }
                                 }
@@ -313,7 +313,7 @@ impl CurvatureStencil {
     }
 
     /// The pre-smoothed positions the fit sees (`positions` itself without smoothing).
-    pub fn smoothed_positions(&self, positions: &[V3]) -> Vec<V3> {
+    pub fn smoothed_positions(&self, positions: &[[f64; 3]]) -> Vec<[f64; 3]> {
         if self.params.taubin.iterations == 0 {
             return positions.to_vec();
         }
@@ -321,7 +321,7 @@ impl CurvatureStencil {
     }
 
     /// Principal curvatures at `positions` (same vertex count as the rest surface).
-    pub fn evaluate(&self, positions: &[V3]) -> Result<Curvature> {
+    pub fn evaluate(&self, positions: &[[f64; 3]]) -> Result<Curvature> {
         let n = self.neighbours.len();
         if positions.len() != n {
             return Err(DeformError::Invalid(format!(
@@ -349,7 +349,7 @@ impl CurvatureStencil {
     /// the stencil's surface; every vertex keeps its full neighbourhood), 1/m: the same
     /// per-vertex fit as [`CurvatureStencil::evaluate`], for a mean estimated on a
     /// subset of a large surface. Vertices whose fit is undefined are skipped.
-    pub fn mean_k_max_at(&self, positions: &[V3], sample: &[usize]) -> Result<f64> {
+    pub fn mean_k_max_at(&self, positions: &[[f64; 3]], sample: &[usize]) -> Result<f64> {
         let n = self.neighbours.len();
         if positions.len() != n || sample.iter().any(|&v| v >= n) {
             return Err(DeformError::Invalid(format!(
@@ -378,7 +378,7 @@ impl CurvatureStencil {
     /// reorders a floating-point sum — so its values are bit-identical to the portable
     /// copy's (test `avx2_curvature_is_bit_identical_to_the_portable_fit`); only the
     /// vectors are wider.
-    fn curvatures_at<I>(&self, positions: &[V3], vertices: I) -> Vec<(f64, f64)>
+    fn curvatures_at<I>(&self, positions: &[[f64; 3]], vertices: I) -> Vec<(f64, f64)>
     where
         I: IndexedParallelIterator<Item = usize>,
     {
@@ -400,13 +400,13 @@ impl CurvatureStencil {
     /// The CPU must support AVX2 and FMA ([`has_avx2_fma`]).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn vertex_curvature_avx2(&self, pos: &[V3], v: usize) -> (f64, f64) {
+    unsafe fn vertex_curvature_avx2(&self, pos: &[[f64; 3]], v: usize) -> (f64, f64) {
         self.vertex_curvature(pos, v)
     }
 
     /// The positions the per-vertex fits read: Taubin-smoothed when the parameters ask
     /// for it, else the input itself.
-    fn fit_positions<'a>(&self, positions: &'a [V3]) -> std::borrow::Cow<'a, [V3]> {
+    fn fit_positions<'a>(&self, positions: &'a [[f64; 3]]) -> std::borrow::Cow<'a, [[f64; 3]]> {
         if self.params.taubin.iterations > 0 {
             std::borrow::Cow::Owned(self.smoothed_positions(positions))
         } else {
@@ -415,35 +415,31 @@ impl CurvatureStencil {
     }
 
     #[inline(always)]
-    fn vertex_normal(&self, pos: &[V3], v: usize) -> Option<V3> {
-        let p = pos[v];
-        let mut nsum = [0.0; 3];
+    fn vertex_normal(&self, pos: &[[f64; 3]], v: usize) -> Option<Vector3<f64>> {
+        let p = Vector3::from(pos[v]);
+        let mut nsum = Vector3::zeros();
         for &t in &self.vertex_triangles[v] {
             let [a, b, c] = self.triangles[t].map(|i| pos[i]);
-            let fnr = cross(sub(b, a), sub(c, a));
-            let l = norm(fnr);
+            let [a, b, c] = [a, b, c].map(Vector3::from);
+            let fnr = (b - a).cross(&(c - a));
+            let l = fnr.norm();
             if !(l > 0.0) {
                 continue;
             }
-            let cen = scale(
-                [a[0] + b[0] + c[0], a[1] + b[1] + c[1], a[2] + b[2] + c[2]],
-                1.0 / 3.0,
-            );
-            let dcen = crate::smallmat::dist(p, cen);
+            let cen = (a + b + c) * (1.0 / 3.0);
+            let dcen = (p - cen).norm();
             if !(dcen > 0.0) {
                 continue;
             }
-            for d in 0..3 {
-                nsum[d] += fnr[d] / l / dcen;
-            }
+            nsum += fnr / l / dcen;
         }
-        let l = norm(nsum);
-        (l > 0.0).then(|| scale(nsum, 1.0 / l))
+        let l = nsum.norm();
+        (l > 0.0).then(|| nsum * (1.0 / l))
     }
 
     // Always inlined, so that the AVX2 copy compiles the whole fit for its features.
     #[inline(always)]
-    fn vertex_curvature(&self, pos: &[V3], v: usize) -> (f64, f64) {
+    fn vertex_curvature(&self, pos: &[[f64; 3]], v: usize) -> (f64, f64) {
         let nb = &self.neighbours[v];
         if nb.len() < if self.params.degree == 4 { 14 } else { 9 } {
             return (f64::NAN, f64::NAN);
@@ -453,19 +449,19 @@ impl CurvatureStencil {
         };
         // Any unit x ⟂ z, y = z × x.
         let a = if z[0].abs() < 0.9 {
-            [1.0, 0.0, 0.0]
+            Vector3::x()
         } else {
-            [0.0, 1.0, 0.0]
+            Vector3::y()
         };
         let x = {
-            let t = sub(a, scale(z, dot(a, z)));
-            scale(t, 1.0 / norm(t))
+            let t = a - z * a.dot(&z);
+            t * (1.0 / t.norm())
         };
-        let y = cross(z, x);
-        let p = pos[v];
+        let y = z.cross(&x);
+        let p = Vector3::from(pos[v]);
         let rho = nb
             .iter()
-            .map(|&j| crate::smallmat::dist(pos[j], p))
+            .map(|&j| (Vector3::from(pos[j]) - p).norm())
             .fold(0.0f64, f64::max);
         if !(rho > 0.0) {
             return (f64::NAN, f64::NAN);
@@ -483,11 +479,11 @@ impl CurvatureStencil {
         for chunk in nb.chunks(BATCH) {
             let len = chunk.len();
             for (q, &j) in chunk.iter().enumerate() {
-                let d = scale(sub(pos[j], p), 1.0 / rho);
-                (lx[q], ly[q], lz[q]) = (dot(d, x), dot(d, y), dot(d, z));
+                let d = (Vector3::from(pos[j]) - p) * (1.0 / rho);
+                (lx[q], ly[q], lz[q]) = (d.dot(&x), d.dot(&y), d.dot(&z));
                 w[q] = -(lx[q] * lx[q] + ly[q] * ly[q] + lz[q] * lz[q]) * inv_h2;
             }
-            crate::smallmat::exp_nonpositive_in_place(&mut w[..len]);
+            exp_nonpositive_in_place(&mut w[..len]);
             for q in 0..len {
                 let (lx, ly, lz, w) = (lx[q], ly[q], lz[q], w[q]);
                 let (x2, y2) = (lx * lx, ly * ly);
@@ -520,7 +516,12 @@ impl CurvatureStencil {
         for r in 0..m {
             ata[r * (m + 1)] += 1e-12 * tr;
         }
-        if !cholesky_solve(&mut ata[..m * m], &mut atb[..m], m) {
+        let solved = if m == 9 {
+            solve_spd::<9>(&ata, &mut atb)
+        } else {
+            solve_spd::<14>(&ata, &mut atb)
+        };
+        if !solved {
             return (f64::NAN, f64::NAN);
         }
         let (fx, fy) = (atb[0], atb[1]);
@@ -537,6 +538,76 @@ impl CurvatureStencil {
     }
 }
 
+/// Solves the normal equations `ata x = atb` (`M×M` row major in `ata`, symmetric
+/// positive definite) by nalgebra's Cholesky on the stack, `x` written over `atb[..M]`;
+/// `false` when `ata` is not numerically positive definite.
+#[inline(always)]
+fn solve_spd<const M: usize>(ata: &[f64], atb: &mut [f64]) -> bool {
+    let a = nalgebra::SMatrix::<f64, M, M>::from_row_slice(&ata[..M * M]);
+    let Some(c) = a.cholesky() else {
+        return false;
+    };
+    let x = c.solve(&nalgebra::SVector::<f64, M>::from_column_slice(&atb[..M]));
+    atb[..M].copy_from_slice(x.as_slice());
+    true
+}
+
+/// `e^x` in place for a batch of exponents `x ≤ 0` (Gaussian weights), written so the
+/// loop vectorises: Cody–Waite reduction `x = k ln 2 + r`, |r| ≤ ln2/2, the degree-13
+/// Taylor polynomial of `e^r` (truncation < 2e-16 relative), and `2^k` from the exponent
+/// bits. Agrees with `f64::exp` to a few ulp on [−708, 0]; below −708 (where `e^x` is
+/// subnormal, < 3e-308) it returns 0. Any NaN or positive input gives NaN, so misuse
+/// cannot pass silently.
+#[inline(always)]
+fn exp_nonpositive_in_place(x: &mut [f64]) {
+    // ln 2 split as in fdlibm: the high part has 32 trailing zero bits, so k·LN2_HI is
+    // exact for |k| < 2²⁰.
+    const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
+    const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
+    const INV_LN2: f64 = std::f64::consts::LOG2_E;
+    // 1/n! for n = 13 … 1
+    const C: [f64; 13] = [
+        1.0 / 6_227_020_800.0,
+        1.0 / 479_001_600.0,
+        1.0 / 39_916_800.0,
+        1.0 / 3_628_800.0,
+        1.0 / 362_880.0,
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+    ];
+    // Round to nearest by the 1.5·2⁵² trick (no libm call, so the loop vectorises on
+    // baseline x86-64): the integer k then sits in the low mantissa bits of `shifted`.
+    const SHIFT: f64 = 6_755_399_441_055_744.0; // 1.5 · 2^52
+    for v in x.iter_mut() {
+        let xv = *v;
+        let in_range = (-708.0..=0.0).contains(&xv);
+        let xc = if in_range { xv } else { 0.0 };
+        let shifted = xc * INV_LN2 + SHIFT;
+        let k = shifted - SHIFT;
+        let r = (xc - k * LN2_HI) - k * LN2_LO;
+        let mut p = C[0];
+        for c in &C[1..] {
+            p = p * r + c;
+        }
+        let e = p * r + 1.0;
+        let k_int = shifted.to_bits().wrapping_sub(SHIFT.to_bits()) as i64;
+        let two_k = f64::from_bits(((k_int + 1023) as u64) << 52);
+        *v = if in_range {
+            e * two_k
+        } else if xv < -708.0 {
+            0.0
+        } else {
+            f64::NAN
+        };
+    }
+}
+
 /// Curvature of a surface at its own positions (see the module doc), thesis fit.
 pub fn curvature(surface: &TriSurface, nb: Neighbourhood) -> Result<Curvature> {
     CurvatureStencil::new(surface, nb)?.evaluate(&surface.vertices)
@@ -548,7 +619,7 @@ pub fn curvature_with(surface: &TriSurface, params: CurvatureParams) -> Result<C
 }
 
 /// Applies the Taubin filter `t` with umbrella neighbours `adj` to `positions`.
-pub fn taubin_apply(adj: &[Vec<usize>], positions: &[V3], t: Taubin) -> Vec<V3> {
+pub fn taubin_apply(adj: &[Vec<usize>], positions: &[[f64; 3]], t: Taubin) -> Vec<[f64; 3]> {
     let mut cur = positions.to_vec();
     let mut next = cur.clone();
     for it in 0..2 * t.iterations {
@@ -628,18 +699,19 @@ impl SparseSym {
 
 /// Element stretching stiffness (9 × 9, row major, dofs `3·local + axis`) of the
 /// triangle `x` (eq. 3.40–3.44, α = I), and its area.
-pub fn triangle_stretch_stiffness(x: [V3; 3]) -> Option<([f64; 81], f64)> {
-    let e12 = sub(x[1], x[0]);
-    let l12 = norm(e12);
-    let nrm = cross(e12, sub(x[2], x[0]));
-    let ln = norm(nrm);
+pub fn triangle_stretch_stiffness(x: [[f64; 3]; 3]) -> Option<([f64; 81], f64)> {
+    let [x0, x1, x2] = x.map(Vector3::from);
+    let e12 = x1 - x0;
+    let l12 = e12.norm();
+    let nrm = e12.cross(&(x2 - x0));
+    let ln = nrm.norm();
     if !(l12 > 0.0 && ln > 0.0) {
         return None;
     }
-    let u = scale(e12, 1.0 / l12);
-    let w = scale(nrm, 1.0 / ln);
-    let v = cross(w, u);
-    let c: [[f64; 2]; 3] = x.map(|p| [dot(u, sub(p, x[0])), dot(v, sub(p, x[0]))]);
+    let u = e12 * (1.0 / l12);
+    let w = nrm * (1.0 / ln);
+    let v = w.cross(&u);
+    let c: [[f64; 2]; 3] = [x0, x1, x2].map(|p| [u.dot(&(p - x0)), v.dot(&(p - x0))]);
     let a2 = (c[1][0] - c[0][0]) * (c[2][1] - c[0][1]) - (c[2][0] - c[0][0]) * (c[1][1] - c[0][1]);
     let area = 0.5 * a2;
     let dndu = [
@@ -672,7 +744,7 @@ pub fn triangle_stretch_stiffness(x: [V3; 3]) -> Option<([f64; 81], f64)> {
 /// `nodes[v]` are the position and mesh node of triangle vertex `v`. Degenerate
 /// (zero-area) triangles are skipped.
 pub fn surface_stiffness(
-    positions: &[V3],
+    positions: &[[f64; 3]],
     triangles: &[[usize; 3]],
     nodes: &[usize],
     node_count: usize,

@@ -4,16 +4,16 @@
 
 use super::*;
 use crate::mesh::HexMesh;
-use crate::smallmat::{dist, dot, norm, rodrigues, scale, sub, V3};
 use crate::surface::tests::voxel_ball;
 use crate::surface::{boundary_triangles, marching_surface, MarchingParams, TriSurface};
 use crate::volume::{Volume, TISSUE};
+use nalgebra::{Rotation3, Vector3};
 use std::collections::HashMap;
 
 /// Subdivided icosahedron on a sphere of radius `r`, outward triangles.
 fn icosphere(r: f64, levels: usize) -> TriSurface {
     let t = (1.0 + 5f64.sqrt()) / 2.0;
-    let mut v: Vec<V3> = [
+    let mut v: Vec<[f64; 3]> = [
         [-1.0, t, 0.0],
         [1.0, t, 0.0],
         [-1.0, -t, 0.0],
@@ -28,7 +28,7 @@ fn icosphere(r: f64, levels: usize) -> TriSurface {
         [-t, 0.0, 1.0],
     ]
     .iter()
-    .map(|p| scale(*p, 1.0 / norm(*p)))
+    .map(|p| <[f64; 3]>::from(Vector3::from(*p) * (1.0 / Vector3::from(*p).norm())))
     .collect();
     let mut f: Vec<[usize; 3]> = vec![
         [0, 11, 5],
@@ -59,8 +59,10 @@ fn icosphere(r: f64, levels: usize) -> TriSurface {
             let m: [usize; 3] = std::array::from_fn(|k| {
                 let (a, b) = (tri[k], tri[(k + 1) % 3]);
                 *mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
-                    let p = scale(crate::smallmat::add(v[a], v[b]), 0.5);
-                    v.push(scale(p, 1.0 / norm(p)));
+                    let p = <[f64; 3]>::from((Vector3::from(v[a]) + Vector3::from(v[b])) * (0.5));
+                    v.push(<[f64; 3]>::from(
+                        Vector3::from(p) * (1.0 / Vector3::from(p).norm()),
+                    ));
                     v.len() - 1
                 })
             });
@@ -72,19 +74,42 @@ fn icosphere(r: f64, levels: usize) -> TriSurface {
         f = nf;
     }
     let mut s = TriSurface {
-        vertices: v.iter().map(|p| scale(*p, r)).collect(),
+        vertices: v
+            .iter()
+            .map(|p| <[f64; 3]>::from(Vector3::from(*p) * (r)))
+            .collect(),
         triangles: f,
     };
     for t in s.triangles.iter_mut() {
-        let n = crate::smallmat::cross(
-            sub(s.vertices[t[1]], s.vertices[t[0]]),
-            sub(s.vertices[t[2]], s.vertices[t[0]]),
+        let n = <[f64; 3]>::from(
+            (Vector3::from(s.vertices[t[1]]) - Vector3::from(s.vertices[t[0]]))
+                .cross(&(Vector3::from(s.vertices[t[2]]) - Vector3::from(s.vertices[t[0]]))),
         );
-        if dot(n, s.vertices[t[0]]) < 0.0 {
+        if Vector3::from(n).dot(&Vector3::from(s.vertices[t[0]])) < 0.0 {
             t.swap(1, 2);
         }
     }
     s
+}
+
+#[test]
+fn batched_exp_matches_libm_to_a_few_ulp() {
+    let mut xs: Vec<f64> = (0..200_001)
+        .map(|i| -708.0 * i as f64 / 200_000.0)
+        .collect();
+    xs.extend([0.0, -1e-300, -0.5 * std::f64::consts::LN_2, -1e-8]);
+    let mut e = xs.clone();
+    exp_nonpositive_in_place(&mut e);
+    let worst = xs
+        .iter()
+        .zip(&e)
+        .map(|(x, y)| (y / x.exp() - 1.0).abs())
+        .fold(0.0f64, f64::max);
+    assert!(worst < 1e-15, "max relative error {worst:e}");
+    let mut odd = [-800.0, 1.0, f64::NAN];
+    exp_nonpositive_in_place(&mut odd);
+    assert_eq!(odd[0], 0.0);
+    assert!(odd[1].is_nan() && odd[2].is_nan());
 }
 
 #[test]
@@ -124,7 +149,7 @@ fn avx2_curvature_is_bit_identical_to_the_portable_fit() {
     }
     let (vol, _) = voxel_ball(10.0, 1e-4);
     let s = marching_surface(&vol, &MarchingParams::default()).unwrap();
-    let moved: Vec<V3> = s
+    let moved: Vec<[f64; 3]> = s
         .vertices
         .iter()
         .map(|p| [p[0] + 2e-5 * (3e3 * p[1]).sin(), p[1], p[2] * 1.1])
@@ -285,7 +310,12 @@ fn blur_correction_restores_the_radius() {
     let (vol, c) = voxel_ball(rh, h);
     let mean_r = |mp: &MarchingParams| {
         let s = marching_surface(&vol, mp).unwrap();
-        s.vertices.iter().map(|p| dist(*p, c)).sum::<f64>() / s.vertices.len() as f64 / h
+        s.vertices
+            .iter()
+            .map(|p| (Vector3::from(*p) - Vector3::from(c)).norm())
+            .sum::<f64>()
+            / s.vertices.len() as f64
+            / h
     };
     let plain = mean_r(&MarchingParams {
         smoothing_sigma_voxels: 2.0,
@@ -379,12 +409,15 @@ fn taubin_is_linear_and_volume_preserving() {
     let mut s = icosphere(r, 4);
     for (i, p) in s.vertices.iter_mut().enumerate() {
         let f = 1.0 + 0.01 * (((i * 7919) % 101) as f64 / 50.0 - 1.0);
-        *p = scale(*p, f);
+        *p = <[f64; 3]>::from(Vector3::from(*p) * (f));
     }
-    let volume = |v: &[V3]| {
+    let volume = |v: &[[f64; 3]]| {
         s.triangles
             .iter()
-            .map(|t| dot(v[t[0]], crate::smallmat::cross(v[t[1]], v[t[2]])) / 6.0)
+            .map(|t| {
+                Vector3::from(v[t[0]]).dot(&Vector3::from(v[t[1]]).cross(&Vector3::from(v[t[2]])))
+                    / 6.0
+            })
             .sum::<f64>()
     };
     let v0 = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
@@ -394,23 +427,23 @@ fn taubin_is_linear_and_volume_preserving() {
         ..Taubin::NONE
     };
     let sm = taubin_apply(&adj, &s.vertices, t);
-    let lap: Vec<V3> = {
+    let lap: Vec<[f64; 3]> = {
         let mut p = s.vertices.clone();
         for _ in 0..40 {
             p = (0..p.len())
                 .map(|v| {
-                    let m = adj[v]
-                        .iter()
-                        .fold([0.0; 3], |a, &j| crate::smallmat::add(a, p[j]));
-                    let m = scale(m, 1.0 / adj[v].len() as f64);
-                    crate::smallmat::add(scale(p[v], 0.5), scale(m, 0.5))
+                    let m = adj[v].iter().fold([0.0; 3], |a, &j| {
+                        <[f64; 3]>::from(Vector3::from(a) + Vector3::from(p[j]))
+                    });
+                    let m = <[f64; 3]>::from(Vector3::from(m) * (1.0 / adj[v].len() as f64));
+                    <[f64; 3]>::from((Vector3::from(p[v]) * (0.5)) + (Vector3::from(m) * (0.5)))
                 })
                 .collect();
         }
         p
     };
-    let rad_sd = |v: &[V3]| {
-        let rs: Vec<f64> = v.iter().map(|p| norm(*p)).collect();
+    let rad_sd = |v: &[[f64; 3]]| {
+        let rs: Vec<f64> = v.iter().map(|p| Vector3::from(*p).norm()).collect();
         let m = rs.iter().sum::<f64>() / rs.len() as f64;
         (rs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / rs.len() as f64).sqrt() / r
     };
@@ -425,21 +458,25 @@ fn taubin_is_linear_and_volume_preserving() {
     assert!(rad_sd(&sm) < 0.3 * rad_sd(&s.vertices));
     assert!(dv_t.abs() < 5e-3 && dv_l < -0.02, "{dv_t} {dv_l}");
     // Linearity: T(a x + b y) = a T(x) + b T(y).
-    let y: Vec<V3> = s
+    let y: Vec<[f64; 3]> = s
         .vertices
         .iter()
         .map(|p| [p[1], -p[2], 2.0 * p[0]])
         .collect();
-    let comb: Vec<V3> = s
+    let comb: Vec<[f64; 3]> = s
         .vertices
         .iter()
         .zip(&y)
-        .map(|(a, b)| crate::smallmat::add(scale(*a, 0.7), scale(*b, -1.3)))
+        .map(|(a, b)| <[f64; 3]>::from((Vector3::from(*a) * (0.7)) + (Vector3::from(*b) * (-1.3))))
         .collect();
     let (tx, ty, tc) = (sm, taubin_apply(&adj, &y, t), taubin_apply(&adj, &comb, t));
     for v in 0..tc.len() {
-        let want = crate::smallmat::add(scale(tx[v], 0.7), scale(ty[v], -1.3));
-        assert!(dist(tc[v], want) < 1e-15, "{v}");
+        let want =
+            <[f64; 3]>::from((Vector3::from(tx[v]) * (0.7)) + (Vector3::from(ty[v]) * (-1.3)));
+        assert!(
+            (Vector3::from(tc[v]) - Vector3::from(want)).norm() < 1e-15,
+            "{v}"
+        );
     }
     // The stencil applies the same operator before the fit.
     let st = CurvatureStencil::with_params(
@@ -501,11 +538,15 @@ fn surface_energy_zero_for_rigid_motions() {
     let rot: Vec<f64> = mesh
         .nodes
         .iter()
-        .flat_map(|x| crate::smallmat::cross(w, *x))
+        .flat_map(|x| <[f64; 3]>::from(Vector3::from(w).cross(&Vector3::from(*x))))
         .collect();
     let e_r = surface_energy(&k, &rot).unwrap();
     // Scale: energy of a 1e-3 isotropic stretch, for comparison.
-    let st: Vec<f64> = mesh.nodes.iter().flat_map(|x| scale(*x, 1e-3)).collect();
+    let st: Vec<f64> = mesh
+        .nodes
+        .iter()
+        .flat_map(|x| <[f64; 3]>::from(Vector3::from(*x) * (1e-3)))
+        .collect();
     let e_s = surface_energy(&k, &st).unwrap();
     // "Zero" relative to the round-off scale ½ Σ |K_ij| |u_i| |u_j| of the same vector.
     let abs_form = |u: &[f64]| {
@@ -564,7 +605,7 @@ fn surface_energy_of_stretched_flat_plate() {
 /// isotropic in-plane stretch: E = s² A.
 #[test]
 fn surface_energy_isotropic_stretch_tilted_plate() {
-    let rot = rodrigues([0.4, -0.9, 0.3]);
+    let rot = Rotation3::new(Vector3::new(0.4, -0.9, 0.3)).into_inner();
     let (n, h) = (6, 1e-3);
     let mut pts = Vec::new();
     for j in 0..=n {
@@ -575,9 +616,8 @@ fn surface_energy_isotropic_stretch_tilted_plate() {
             } else {
                 0.0
             };
-            pts.push(crate::smallmat::mul_v(
-                &rot,
-                [i as f64 * h + jit, j as f64 * h - jit, 0.0],
+            pts.push(<[f64; 3]>::from(
+                rot * Vector3::new(i as f64 * h + jit, j as f64 * h - jit, 0.0),
             ));
         }
     }
@@ -596,15 +636,20 @@ fn surface_energy_isotropic_stretch_tilted_plate() {
         triangles: tris,
     };
     let s = 2e-3;
-    let u: Vec<f64> = pts.iter().flat_map(|x| scale(sub(*x, pts[0]), s)).collect();
+    let u: Vec<f64> = pts
+        .iter()
+        .flat_map(|x| <[f64; 3]>::from((Vector3::from(*x) - Vector3::from(pts[0])) * (s)))
+        .collect();
     let e = surface_energy(&k, &u).unwrap();
     let want = s * s * surf.area();
     assert!((e - want).abs() < 1e-12 * want, "{e:e} vs {want:e}");
     // Out-of-plane displacement along the normal costs nothing (pure stretching measure).
-    let nrm = crate::smallmat::mul_v(&rot, [0.0, 0.0, 1.0]);
-    let un: Vec<f64> = pts.iter().flat_map(|_| scale(nrm, 1e-4)).collect();
+    let nrm = <[f64; 3]>::from(rot * Vector3::new(0.0, 0.0, 1.0));
+    let un: Vec<f64> = pts
+        .iter()
+        .flat_map(|_| <[f64; 3]>::from(Vector3::from(nrm) * (1e-4)))
+        .collect();
     assert!(surface_energy(&k, &un).unwrap().abs() < 1e-20);
-    let _ = dist;
 }
 
 #[test]
@@ -632,7 +677,11 @@ fn curvature_projected_ball_diagnostic() {
         let h = 1e-4;
         let (vol, c) = voxel_ball(rh, h);
         let mut s = marching_surface(&vol, &MarchingParams::default()).unwrap();
-        let radial: Vec<f64> = s.vertices.iter().map(|p| dist(*p, c)).collect();
+        let radial: Vec<f64> = s
+            .vertices
+            .iter()
+            .map(|p| (Vector3::from(*p) - Vector3::from(c)).norm())
+            .collect();
         let mean_r = radial.iter().sum::<f64>() / radial.len() as f64;
         let sd =
             (radial.iter().map(|r| (r - mean_r).powi(2)).sum::<f64>() / radial.len() as f64).sqrt();
@@ -644,8 +693,10 @@ fn curvature_projected_ball_diagnostic() {
         assert!(sd < 0.1 * h, "R/h = {rh}: radial SD {} h", sd / h);
         let r = rh * h;
         for v in s.vertices.iter_mut() {
-            let d = sub(*v, c);
-            *v = crate::smallmat::add(c, scale(d, r / norm(d)));
+            let d = <[f64; 3]>::from(Vector3::from(*v) - Vector3::from(c));
+            *v = <[f64; 3]>::from(
+                Vector3::from(c) + (Vector3::from(d) * (r / Vector3::from(d).norm())),
+            );
         }
         for nb in [Neighbourhood::Rings(3), Neighbourhood::Radius(0.3 * r)] {
             let cu = curvature(&s, nb).unwrap();

@@ -2,11 +2,11 @@
 //!
 //! **With correspondences** ([`kabsch`], [`umeyama`]): minimise `Σ |s R aᵢ + t − bᵢ|²`
 //! over proper rotations `R` (det = +1), translations `t` (and optionally a scale `s`).
-//! With centroids `ā, b̄` and centred points `a'ᵢ, b'ᵢ`, `R` is the rotation of the unit
-//! quaternion `q` that maximises `qᵀ N q`, where `N` (4×4, symmetric) is built from
-//! `M = Σ a'ᵢ b'ᵢᵀ` (Horn 1987, "closed-form solution of absolute orientation using unit
-//! quaternions"): the eigenvector of the largest eigenvalue. This equals the Kabsch /
-//! Umeyama SVD solution with its det-correction, so a reflection can never come out.
+//! With centroids `ā, b̄` and centred points `a'ᵢ, b'ᵢ`, the cross-covariance
+//! `H = Σ a'ᵢ b'ᵢᵀ = U S Vᵀ` (SVD, singular values descending) gives
+//! `R = V diag(1, 1, d) Uᵀ` with `d = sign det(V Uᵀ)` (Kabsch 1976; Umeyama 1991): the
+//! correction `d` flips the axis of the least singular value, so a reflection can
+//! never come out.
 //! Then `s = Σ b'ᵢ·R a'ᵢ / Σ |a'ᵢ|²` (Umeyama) or 1, and `t = b̄ − s R ā`.
 //!
 //! **Without correspondences** ([`register_without_correspondences`]): the thesis's
@@ -15,13 +15,14 @@
 //! signs `D = diag(±1, ±1, ±1)` were given by the user (`rev`). Here every sign choice
 //! that makes `R₀` a proper rotation (4 of the 8) is tried, each refined by ICP
 //! (point-to-point: the points of the smaller set are matched to their nearest
-//! neighbours in the larger, as the thesis does by choosing the ICP "model"; then
-//! [`kabsch`] on the pairs; repeated until the RMS stops changing), and the hypothesis
+//! neighbours in the larger (exact, by a k-d tree), as the thesis does by choosing the
+//! ICP "model"; then [`kabsch`] on the pairs; repeated until the RMS stops changing), and the hypothesis
 //! with the least final RMS is kept.
 //!
 //! **Suggested correspondence** ([`suggest_correspondence`]): after registration, the
 //! one-to-one assignment of the smaller set to the larger with least total squared
-//! distance (Hungarian algorithm, [`hungarian`]). It is a *suggestion*: nearest points
+//! distance (Hungarian algorithm, [`hungarian`]; kept here because the crates'
+//! Kuhn–Munkres, e.g. `pathfinding`, needs integer weights). It is a *suggestion*: nearest points
 //! after a rigid fit of a shape that has since deformed can be wrong, so the caller
 //! shows it for review rather than using it silently.
 
@@ -29,15 +30,15 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
 use crate::error::{DeformError, Result};
-use crate::smallmat::{add, dist, dot, mul, mul_v, scale, sub, sym_eigen, sym_eigen3, M3, V3};
+use nalgebra::{Matrix3, Rotation3, SymmetricEigen, UnitQuaternion, Vector3};
 
 /// `x ↦ s R x + t`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RigidTransform {
     /// Proper rotation.
-    pub rotation: M3,
+    pub rotation: Matrix3<f64>,
     /// Translation, metres.
-    pub translation: V3,
+    pub translation: Vector3<f64>,
     /// Scale (1 for a rigid transform).
     pub scale: f64,
 }
@@ -46,38 +47,41 @@ impl RigidTransform {
     /// The identity.
     pub fn identity() -> Self {
         RigidTransform {
-            rotation: crate::smallmat::I3,
-            translation: [0.0; 3],
+            rotation: Matrix3::identity(),
+            translation: Vector3::zeros(),
             scale: 1.0,
         }
     }
 
     /// Applies the transform to a point.
-    pub fn apply(&self, x: V3) -> V3 {
-        add(
-            scale(mul_v(&self.rotation, x), self.scale),
-            self.translation,
-        )
+    pub fn apply(&self, x: [f64; 3]) -> [f64; 3] {
+        (self.rotation * Vector3::from(x) * self.scale + self.translation).into()
+    }
+
+    /// Applies the inverse of a rigid transform (`scale` 1) to a point: `Rᵀ(y − t)`.
+    pub fn apply_inverse(&self, y: [f64; 3]) -> [f64; 3] {
+        (self.rotation.tr_mul(&(Vector3::from(y) - self.translation))).into()
     }
 
     /// Angle (radians) of the rotation `R_selfᵀ R_other`.
     pub fn rotation_angle_to(&self, other: &RigidTransform) -> f64 {
-        // Through the rotation vector (atan2 of sine and cosine): accurate also for tiny
-        // angles, where acos of the trace loses half the digits.
-        let d = mul(&crate::smallmat::transpose(&self.rotation), &other.rotation);
-        crate::smallmat::norm(crate::smallmat::rodrigues_inv(&d))
+        // Through the unit quaternion, whose angle is 2 atan2(|v|, |w|): accurate also
+        // for tiny angles, where acos of the trace (`Rotation3::angle`) loses half the
+        // digits.
+        let d = Rotation3::from_matrix_unchecked(self.rotation.tr_mul(&other.rotation));
+        UnitQuaternion::from_rotation_matrix(&d).angle()
     }
 }
 
-fn centroid(p: &[V3]) -> V3 {
-    let mut c = [0.0; 3];
+fn centroid(p: &[[f64; 3]]) -> Vector3<f64> {
+    let mut c = Vector3::zeros();
     for x in p {
-        c = add(c, *x);
+        c += Vector3::from(*x);
     }
-    scale(c, 1.0 / p.len() as f64)
+    c / p.len() as f64
 }
 
-fn check_points(p: &[V3], what: &str) -> Result<()> {
+fn check_points(p: &[[f64; 3]], what: &str) -> Result<()> {
     if p.len() < 3 {
         return Err(DeformError::Invalid(format!(
             "rigid registration: {what} has {} points, at least 3 non-collinear are needed",
@@ -93,25 +97,27 @@ fn check_points(p: &[V3], what: &str) -> Result<()> {
     Ok(())
 }
 
-/// Centroid, covariance eigenvalues (ascending) and eigenvectors (columns) of a point set.
-pub fn pca_frame(p: &[V3]) -> Result<(V3, V3, M3)> {
+/// Centroid, covariance eigenvalues (ascending) and eigenvectors (columns, in the same
+/// order) of a point set.
+pub fn pca_frame(p: &[[f64; 3]]) -> Result<(Vector3<f64>, Vector3<f64>, Matrix3<f64>)> {
     check_points(p, "point set")?;
     let c = centroid(p);
-    let mut cov = [[0.0; 3]; 3];
+    let mut cov = Matrix3::zeros();
     for x in p {
-        let d = sub(*x, c);
-        for i in 0..3 {
-            for j in 0..3 {
-                cov[i][j] += d[i] * d[j] / p.len() as f64;
-            }
-        }
+        let d = Vector3::from(*x) - c;
+        cov += d * d.transpose() / p.len() as f64;
     }
-    let (vals, vecs) = sym_eigen3(&cov);
+    // nalgebra returns the eigenpairs unordered.
+    let e = SymmetricEigen::new(cov);
+    let mut order = [0, 1, 2];
+    order.sort_by(|&i, &j| e.eigenvalues[i].total_cmp(&e.eigenvalues[j]));
+    let vals = Vector3::from(order.map(|i| e.eigenvalues[i]));
+    let vecs = Matrix3::from_columns(&order.map(|i| e.eigenvectors.column(i).into_owned()));
     Ok((c, vals, vecs))
 }
 
 /// Rigid transform with known correspondences: `target[i] ≈ R source[i] + t`.
-pub fn kabsch(source: &[V3], target: &[V3]) -> Result<RigidTransform> {
+pub fn kabsch(source: &[[f64; 3]], target: &[[f64; 3]]) -> Result<RigidTransform> {
     umeyama(source, target, false)
 }
 
@@ -124,7 +130,11 @@ pub fn kabsch(source: &[V3], target: &[V3]) -> Result<RigidTransform> {
 /// points' extent (at most 100 steps; the cost never rises: a step that would raise
 /// it is halved). Errors as [`kabsch`], and for a weight count that differs from the
 /// points'.
-pub fn kabsch_weighted(source: &[V3], target: &[V3], weights: &[M3]) -> Result<RigidTransform> {
+pub fn kabsch_weighted(
+    source: &[[f64; 3]],
+    target: &[[f64; 3]],
+    weights: &[[[f64; 3]; 3]],
+) -> Result<RigidTransform> {
     if weights.len() != source.len() {
         return Err(DeformError::Invalid(format!(
             "weighted rigid registration: {} weights for {} points",
@@ -133,50 +143,44 @@ pub fn kabsch_weighted(source: &[V3], target: &[V3], weights: &[M3]) -> Result<R
         )));
     }
     let mut tr = kabsch(source, target)?;
+    // The weights are row-major plain data; as matrices once.
+    let weights: Vec<Matrix3<f64>> = weights
+        .iter()
+        .map(|w| Matrix3::from_row_slice(w.as_flattened()))
+        .collect();
     let extent = source
         .iter()
-        .map(|a| dist(*a, centroid(source)))
+        .map(|a| (Vector3::from(*a) - centroid(source)).norm())
         .fold(0.0f64, f64::max)
         .max(1e-300);
     let cost = |tr: &RigidTransform| -> f64 {
         source
             .iter()
             .zip(target)
-            .zip(weights)
+            .zip(&weights)
             .map(|((a, b), w)| {
-                let r = sub(add(mul_v(&tr.rotation, *a), tr.translation), *b);
-                dot(r, mul_v(w, r))
+                let r = tr.rotation * Vector3::from(*a) + tr.translation - Vector3::from(*b);
+                r.dot(&(w * r))
             })
             .sum()
     };
     let mut current = cost(&tr);
     for _ in 0..100 {
-        let mut n = [[0.0f64; 6]; 6];
-        let mut rhs = [0.0f64; 6];
-        for ((a, b), w) in source.iter().zip(target).zip(weights) {
-            let q = mul_v(&tr.rotation, *a);
-            let r = sub(add(q, tr.translation), *b);
-            // J = [−[q]× | I]: column k of −[q]× is e_k × q.
-            let mut j = [[0.0f64; 6]; 3];
-            for k in 0..3 {
-                let mut e = [0.0; 3];
-                e[k] = 1.0;
-                let c = crate::smallmat::cross(e, q);
-                for row in 0..3 {
-                    j[row][k] = c[row];
-                }
-                j[k][3 + k] = 1.0;
-            }
-            let wr = mul_v(w, r);
-            for p in 0..6 {
-                let wj: V3 = [0, 1, 2].map(|row| (0..3).map(|c| w[row][c] * j[c][p]).sum());
-                for q2 in 0..6 {
-                    n[p][q2] += (0..3).map(|row| j[row][q2] * wj[row]).sum::<f64>();
-                }
-                rhs[p] -= (0..3).map(|row| j[row][p] * wr[row]).sum::<f64>();
-            }
+        let mut n = nalgebra::Matrix6::<f64>::zeros();
+        let mut rhs = nalgebra::Vector6::<f64>::zeros();
+        for ((a, b), w) in source.iter().zip(target).zip(&weights) {
+            let q = tr.rotation * Vector3::from(*a);
+            let r = q + tr.translation - Vector3::from(*b);
+            // J = [−[q]× | I].
+            let mut j = nalgebra::Matrix3x6::<f64>::zeros();
+            j.fixed_view_mut::<3, 3>(0, 0)
+                .copy_from(&(-q.cross_matrix()));
+            j.fixed_view_mut::<3, 3>(0, 3)
+                .copy_from(&Matrix3::identity());
+            n += j.transpose() * (w * j);
+            rhs -= j.transpose() * (w * r);
         }
-        let nm = faer::Mat::<f64>::from_fn(6, 6, |i, k| n[i][k]);
+        let nm = faer::Mat::<f64>::from_fn(6, 6, |i, k| n[(i, k)]);
         let bm = faer::Mat::<f64>::from_fn(6, 1, |i, _| rhs[i]);
         let x = crate::dense::lu_solve(nm.as_ref(), bm.as_ref());
         let mut step: [f64; 6] = std::array::from_fn(|i| x[(i, 0)]);
@@ -187,10 +191,10 @@ pub fn kabsch_weighted(source: &[V3], target: &[V3], weights: &[M3]) -> Result<R
         }
         let mut accepted = false;
         for _ in 0..30 {
-            let w = [step[0], step[1], step[2]];
+            let w = Vector3::new(step[0], step[1], step[2]);
             let cand = RigidTransform {
-                rotation: mul(&crate::smallmat::rodrigues(w), &tr.rotation),
-                translation: add(tr.translation, [step[3], step[4], step[5]]),
+                rotation: Rotation3::from_scaled_axis(w).matrix() * tr.rotation,
+                translation: tr.translation + Vector3::new(step[3], step[4], step[5]),
                 scale: 1.0,
             };
             let c = cost(&cand);
@@ -214,7 +218,11 @@ pub fn kabsch_weighted(source: &[V3], target: &[V3], weights: &[M3]) -> Result<R
 /// Similarity (`with_scale`) or rigid transform with known correspondences (see the
 /// module doc). Errors for fewer than 3 pairs, mismatched lengths, non-finite input or
 /// collinear points.
-pub fn umeyama(source: &[V3], target: &[V3], with_scale: bool) -> Result<RigidTransform> {
+pub fn umeyama(
+    source: &[[f64; 3]],
+    target: &[[f64; 3]],
+    with_scale: bool,
+) -> Result<RigidTransform> {
     if source.len() != target.len() {
         return Err(DeformError::Invalid(format!(
             "rigid registration: {} source points but {} target points",
@@ -225,73 +233,34 @@ pub fn umeyama(source: &[V3], target: &[V3], with_scale: bool) -> Result<RigidTr
     check_points(source, "source")?;
     check_points(target, "target")?;
     let (ca, cb) = (centroid(source), centroid(target));
-    let mut m = [[0.0; 3]; 3];
+    let mut h = Matrix3::zeros();
     let mut saa = 0.0;
     for (a, b) in source.iter().zip(target) {
-        let (a, b) = (sub(*a, ca), sub(*b, cb));
-        saa += dot(a, a);
-        for i in 0..3 {
-            for j in 0..3 {
-                m[i][j] += a[i] * b[j];
-            }
-        }
+        let (a, b) = (Vector3::from(*a) - ca, Vector3::from(*b) - cb);
+        saa += a.dot(&a);
+        h += a * b.transpose();
     }
     // Collinearity: the source scatter must span a plane.
-    let (vals, _, _) = {
-        let (c, v, e) = pca_frame(source)?;
-        (v, c, e)
-    };
+    let (_, vals, _) = pca_frame(source)?;
     if !(vals[1] > 1e-12 * vals[2]) {
         return Err(DeformError::Invalid(
             "rigid registration: the source points are collinear (rotation undetermined)".into(),
         ));
     }
-    let (sxx, sxy, sxz) = (m[0][0], m[0][1], m[0][2]);
-    let (syx, syy, syz) = (m[1][0], m[1][1], m[1][2]);
-    let (szx, szy, szz) = (m[2][0], m[2][1], m[2][2]);
-    let n = [
-        sxx + syy + szz,
-        syz - szy,
-        szx - sxz,
-        sxy - syx,
-        syz - szy,
-        sxx - syy - szz,
-        sxy + syx,
-        szx + sxz,
-        szx - sxz,
-        sxy + syx,
-        -sxx + syy - szz,
-        syz + szy,
-        sxy - syx,
-        szx + sxz,
-        syz + szy,
-        -sxx - syy + szz,
-    ];
-    let (_, vecs) = sym_eigen(&n, 4);
-    let q: [f64; 4] = std::array::from_fn(|i| vecs[i * 4 + 3]);
-    let qn = (q.iter().map(|v| v * v).sum::<f64>()).sqrt();
-    let [q0, q1, q2, q3] = q.map(|v| v / qn);
-    let r = [
-        [
-            q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3,
-            2.0 * (q1 * q2 - q0 * q3),
-            2.0 * (q1 * q3 + q0 * q2),
-        ],
-        [
-            2.0 * (q1 * q2 + q0 * q3),
-            q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3,
-            2.0 * (q2 * q3 - q0 * q1),
-        ],
-        [
-            2.0 * (q1 * q3 - q0 * q2),
-            2.0 * (q2 * q3 + q0 * q1),
-            q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3,
-        ],
-    ];
+    // H = U S Vᵀ (singular values descending); R = V diag(1, 1, d) Uᵀ with
+    // d = sign det(V Uᵀ), so the least-determined axis flips instead of a reflection.
+    let svd = h.svd(true, true);
+    let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
+        return Err(DeformError::Invalid(
+            "rigid registration: the SVD of the cross-covariance failed".into(),
+        ));
+    };
+    let d = (v_t.transpose() * u.transpose()).determinant().signum();
+    let r = v_t.transpose() * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * u.transpose();
     let s = if with_scale {
         let mut num = 0.0;
         for (a, b) in source.iter().zip(target) {
-            num += dot(sub(*b, cb), mul_v(&r, sub(*a, ca)));
+            num += (Vector3::from(*b) - cb).dot(&(r * (Vector3::from(*a) - ca)));
         }
         num / saa
     } else {
@@ -299,7 +268,7 @@ pub fn umeyama(source: &[V3], target: &[V3], with_scale: bool) -> Result<RigidTr
     };
     Ok(RigidTransform {
         rotation: r,
-        translation: sub(cb, scale(mul_v(&r, ca), s)),
+        translation: cb - r * ca * s,
         scale: s,
     })
 }
@@ -339,33 +308,28 @@ pub struct Registration {
 }
 
 /// Nearest-neighbour pairs `(source index, target index)` between the transformed
-/// source and the target, from the smaller set into the larger.
-fn nearest_pairs(src_t: &[V3], target: &[V3]) -> (Vec<(usize, usize)>, f64) {
-    let mut pairs = Vec::new();
-    let mut ss = 0.0;
-    let nearest = |x: V3, set: &[V3]| {
-        let mut best = (usize::MAX, f64::INFINITY);
-        for (i, y) in set.iter().enumerate() {
-            let d = sub(x, *y);
-            let d2 = dot(d, d);
-            if d2 < best.1 {
-                best = (i, d2);
-            }
-        }
-        best
-    };
-    if target.len() <= src_t.len() {
-        for (j, y) in target.iter().enumerate() {
-            let (i, d2) = nearest(*y, src_t);
-            pairs.push((i, j));
-            ss += d2;
-        }
+/// source and the target, from the smaller set into the larger (a k-d tree over the
+/// larger set, exact nearest neighbour).
+fn nearest_pairs(src_t: &[[f64; 3]], target: &[[f64; 3]]) -> (Vec<(usize, usize)>, f64) {
+    let from_target = target.len() <= src_t.len();
+    let (queries, set) = if from_target {
+        (target, src_t)
     } else {
-        for (i, x) in src_t.iter().enumerate() {
-            let (j, d2) = nearest(*x, target);
-            pairs.push((i, j));
-            ss += d2;
-        }
+        (src_t, target)
+    };
+    let tree = kiddo::ImmutableKdTree::<f64, 3>::new_from_slice(set)
+        .expect("k-d tree of a finite, non-empty point set");
+    let mut pairs = Vec::with_capacity(queries.len());
+    let mut ss = 0.0;
+    for (k, x) in queries.iter().enumerate() {
+        let i = tree
+            .query(x)
+            .nearest_one::<kiddo::SquaredEuclidean<f64>>()
+            .execute()
+            .item as usize;
+        // The squared distance as the pairs' own difference, not the tree's sum.
+        ss += (Vector3::from(*x) - Vector3::from(set[i])).norm_squared();
+        pairs.push(if from_target { (i, k) } else { (k, i) });
     }
     let rms = (ss / pairs.len() as f64).sqrt();
     (pairs, rms)
@@ -373,8 +337,8 @@ fn nearest_pairs(src_t: &[V3], target: &[V3]) -> (Vec<(usize, usize)>, f64) {
 
 /// ICP from `start`: returns the transform, the final RMS and the iteration count.
 pub fn icp(
-    source: &[V3],
-    target: &[V3],
+    source: &[[f64; 3]],
+    target: &[[f64; 3]],
     start: RigidTransform,
     params: &IcpParams,
 ) -> Result<(RigidTransform, f64, usize)> {
@@ -382,13 +346,13 @@ pub fn icp(
     let mut last_pairs = Vec::new();
     let mut last_rms = f64::INFINITY;
     for it in 0..params.max_iterations {
-        let src_t: Vec<V3> = source.iter().map(|x| t.apply(*x)).collect();
+        let src_t: Vec<[f64; 3]> = source.iter().map(|x| t.apply(*x)).collect();
         let (pairs, rms) = nearest_pairs(&src_t, target);
         if pairs == last_pairs || (last_rms - rms).abs() <= params.rel_tolerance * rms {
             return Ok((t, rms, it));
         }
-        let a: Vec<V3> = pairs.iter().map(|&(i, _)| source[i]).collect();
-        let b: Vec<V3> = pairs.iter().map(|&(_, j)| target[j]).collect();
+        let a: Vec<[f64; 3]> = pairs.iter().map(|&(i, _)| source[i]).collect();
+        let b: Vec<[f64; 3]> = pairs.iter().map(|&(_, j)| target[j]).collect();
         t = match kabsch(&a, &b) {
             Ok(t) => t,
             // Many points matched to few (degenerate pairing): keep the last transform.
@@ -397,7 +361,7 @@ pub fn icp(
         last_pairs = pairs;
         last_rms = rms;
     }
-    let src_t: Vec<V3> = source.iter().map(|x| t.apply(*x)).collect();
+    let src_t: Vec<[f64; 3]> = source.iter().map(|x| t.apply(*x)).collect();
     let (_, rms) = nearest_pairs(&src_t, target);
     Ok((t, rms, params.max_iterations))
 }
@@ -406,8 +370,8 @@ pub fn icp(
 /// (see the module doc). `target ≈ T(source)`; the two sets need not have the same
 /// size or order.
 pub fn register_without_correspondences(
-    source: &[V3],
-    target: &[V3],
+    source: &[[f64; 3]],
+    target: &[[f64; 3]],
     params: &IcpParams,
 ) -> Result<Registration> {
     check_points(source, "source")?;
@@ -420,10 +384,10 @@ pub fn register_without_correspondences(
 /// As [`register_without_correspondences`], with given principal-axis frames (columns),
 /// whose signs are arbitrary: used by tests to flip them at random.
 pub fn register_from_frames(
-    source: &[V3],
-    target: &[V3],
-    frame_source: &M3,
-    frame_target: &M3,
+    source: &[[f64; 3]],
+    target: &[[f64; 3]],
+    frame_source: &Matrix3<f64>,
+    frame_target: &Matrix3<f64>,
     params: &IcpParams,
 ) -> Result<Registration> {
     check_points(source, "source")?;
@@ -434,20 +398,14 @@ pub fn register_from_frames(
     for code in 0..8u32 {
         let signs: [f64; 3] = std::array::from_fn(|k| if code >> k & 1 == 1 { -1.0 } else { 1.0 });
         // R0 = E_t D E_sᵀ
-        let mut r0 = [[0.0; 3]; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                r0[i][j] = (0..3)
-                    .map(|k| frame_target[i][k] * signs[k] * frame_source[j][k])
-                    .sum();
-            }
-        }
-        if crate::smallmat::det(&r0) < 0.0 {
+        let r0 =
+            frame_target * Matrix3::from_diagonal(&Vector3::from(signs)) * frame_source.transpose();
+        if r0.determinant() < 0.0 {
             continue;
         }
         let start = RigidTransform {
             rotation: r0,
-            translation: sub(cb, mul_v(&r0, ca)),
+            translation: cb - r0 * ca,
             scale: 1.0,
         };
         let (t, rms, iterations) = icp(source, target, start, params)?;
@@ -568,8 +526,8 @@ pub struct SuggestedCorrespondence {
 /// Optimal one-to-one assignment (least total squared distance) between `T(source)`
 /// and `target` (see the module doc).
 pub fn suggest_correspondence(
-    source: &[V3],
-    target: &[V3],
+    source: &[[f64; 3]],
+    target: &[[f64; 3]],
     transform: &RigidTransform,
 ) -> Result<SuggestedCorrespondence> {
     if source.is_empty() || target.is_empty() {
@@ -577,7 +535,7 @@ pub fn suggest_correspondence(
             "suggested correspondence: empty point set".into(),
         ));
     }
-    let st: Vec<V3> = source.iter().map(|x| transform.apply(*x)).collect();
+    let st: Vec<[f64; 3]> = source.iter().map(|x| transform.apply(*x)).collect();
     let source_rows = st.len() <= target.len();
     let (rows, cols) = if source_rows {
         (st.len(), target.len())
@@ -592,7 +550,7 @@ pub fn suggest_correspondence(
             } else {
                 (st[c], target[r])
             };
-            let d = dist(a, b);
+            let d = (Vector3::from(a) - Vector3::from(b)).norm();
             cost[r * cols + c] = d * d;
         }
     }
@@ -603,7 +561,7 @@ pub fn suggest_correspondence(
         .enumerate()
         .map(|(r, &c)| {
             let (s, t) = if source_rows { (r, c) } else { (c, r) };
-            let d = dist(st[s], target[t]);
+            let d = (Vector3::from(st[s]) - Vector3::from(target[t])).norm();
             ss += d * d;
             SuggestedMatch {
                 source: s,
@@ -626,7 +584,7 @@ pub struct FrameObservation {
     /// Frame number.
     pub frame: usize,
     /// Observed landmarks.
-    pub points: Vec<(String, V3)>,
+    pub points: Vec<(String, [f64; 3])>,
 }
 
 /// Displacements of one frame, in the **CT frame** (the frame of the mesh the fit uses).
@@ -666,7 +624,7 @@ pub struct Displacements {
 /// or has fewer than 3 landmarks. Other frames with fewer than 3 landmarks are returned
 /// with `skipped` set and no displacements.
 pub fn landmark_displacements(
-    ct: &[V3],
+    ct: &[[f64; 3]],
     frames: &[FrameObservation],
     correspondence: &std::collections::HashMap<String, usize>,
     reference_frame: usize,
@@ -679,13 +637,13 @@ pub fn landmark_displacements(
 /// e.g. the inverse stereo covariances in the camera frame) and the registration is
 /// [`kabsch_weighted`] instead of [`kabsch`]; `None` is [`landmark_displacements`].
 pub fn landmark_displacements_weighted(
-    ct: &[V3],
+    ct: &[[f64; 3]],
     frames: &[FrameObservation],
     correspondence: &std::collections::HashMap<String, usize>,
     reference_frame: usize,
-    reference_weights: Option<&[M3]>,
+    reference_weights: Option<&[[[f64; 3]; 3]]>,
 ) -> Result<Displacements> {
-    let mut resolved: Vec<Vec<(usize, V3)>> = Vec::with_capacity(frames.len());
+    let mut resolved: Vec<Vec<(usize, [f64; 3])>> = Vec::with_capacity(frames.len());
     for f in frames {
         let mut seen = std::collections::HashSet::new();
         let mut v = Vec::with_capacity(f.points.len());
@@ -733,8 +691,8 @@ pub fn landmark_displacements_weighted(
             resolved[r].len()
         )));
     }
-    let a: Vec<V3> = resolved[r].iter().map(|&(k, _)| ct[k]).collect();
-    let b: Vec<V3> = resolved[r].iter().map(|&(_, p)| p).collect();
+    let a: Vec<[f64; 3]> = resolved[r].iter().map(|&(k, _)| ct[k]).collect();
+    let b: Vec<[f64; 3]> = resolved[r].iter().map(|&(_, p)| p).collect();
     let transform = match reference_weights {
         None => kabsch(&a, &b)?,
         Some(w) => {
@@ -752,13 +710,12 @@ pub fn landmark_displacements_weighted(
         .iter()
         .zip(&b)
         .map(|(x, y)| {
-            let d = dist(transform.apply(*x), *y);
+            let d = (Vector3::from(transform.apply(*x)) - Vector3::from(*y)).norm();
             d * d
         })
         .sum::<f64>()
         / a.len() as f64)
         .sqrt();
-    let rt = crate::smallmat::transpose(&transform.rotation);
     let out = frames
         .iter()
         .zip(&resolved)
@@ -777,8 +734,8 @@ pub fn landmark_displacements_weighted(
             }
             let mut d = Vec::with_capacity(3 * v.len());
             for &(k, p) in v {
-                let q = mul_v(&rt, sub(p, transform.translation));
-                d.extend_from_slice(&sub(q, ct[k]));
+                let q = Vector3::from(transform.apply_inverse(p));
+                d.extend_from_slice((q - Vector3::from(ct[k])).as_slice());
             }
             FrameDisplacement {
                 frame: f.frame,
@@ -802,7 +759,7 @@ pub fn landmark_displacements_weighted(
 /// (3 per point). A shape fitted to the residuals as `X + U` is then placed as
 /// `Q(X + U)`; distances and rotation-invariant measures are the same in either frame.
 /// Errors as [`kabsch`] (fewer than 3 points, collinear points, non-finite input).
-pub fn separate_rigid_motion(points: &[V3], d: &mut [f64]) -> Result<RigidTransform> {
+pub fn separate_rigid_motion(points: &[[f64; 3]], d: &mut [f64]) -> Result<RigidTransform> {
     if d.len() != 3 * points.len() {
         return Err(DeformError::Invalid(format!(
             "rigid motion: {} displacement values for {} points",
@@ -810,15 +767,14 @@ pub fn separate_rigid_motion(points: &[V3], d: &mut [f64]) -> Result<RigidTransf
             points.len()
         )));
     }
-    let moved: Vec<V3> = points
+    let moved: Vec<[f64; 3]> = points
         .iter()
         .zip(d.chunks_exact(3))
-        .map(|(x, u)| add(*x, [u[0], u[1], u[2]]))
+        .map(|(x, u)| (Vector3::from(*x) + Vector3::new(u[0], u[1], u[2])).into())
         .collect();
     let q = kabsch(points, &moved)?;
-    let rt = crate::smallmat::transpose(&q.rotation);
     for ((x, y), u) in points.iter().zip(&moved).zip(d.chunks_exact_mut(3)) {
-        u.copy_from_slice(&sub(mul_v(&rt, sub(*y, q.translation)), *x));
+        u.copy_from_slice((Vector3::from(q.apply_inverse(*y)) - Vector3::from(*x)).as_slice());
     }
     Ok(q)
 }
@@ -826,13 +782,13 @@ pub fn separate_rigid_motion(points: &[V3], d: &mut [f64]) -> Result<RigidTransf
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::smallmat::{norm, rodrigues, transpose};
+    use nalgebra::Vector3 as V;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
     /// ~60 landmark-like points on the front of an obliquely cut horn (metres):
     /// height 0–22 mm, radius 7 → 2 mm, azimuth ±110°, the dots of issue 2's phantom.
-    fn horn_points(n: usize, seed: u64) -> Vec<V3> {
+    fn horn_points(n: usize, seed: u64) -> Vec<[f64; 3]> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         (0..n)
             .map(|_| {
@@ -851,40 +807,44 @@ mod tests {
     fn separate_rigid_motion_recovers_a_finite_rotation() {
         let x = horn_points(40, 3);
         let q = RigidTransform {
-            rotation: rodrigues([0.1, 0.4, -0.2]), // 0.46 rad = 26°
-            translation: [1e-3, -2e-3, 0.5e-3],
+            rotation: Rotation3::new(V::new(0.1, 0.4, -0.2)).into_inner(), // 0.46 rad = 26°
+            translation: V::new(1e-3, -2e-3, 0.5e-3),
             scale: 1.0,
         };
-        let wobble = |p: V3| {
+        let wobble = |p: [f64; 3]| {
             [
                 2e-6 * (900.0 * p[2]).sin(),
                 0.0,
                 1e-6 * (700.0 * p[0]).cos(),
             ]
         };
-        let moved: Vec<V3> = x.iter().map(|p| q.apply(add(*p, wobble(*p)))).collect();
+        let moved: Vec<[f64; 3]> = x
+            .iter()
+            .map(|p| q.apply((V::from(*p) + V::from(wobble(*p))).into()))
+            .collect();
         let mut d: Vec<f64> = x
             .iter()
             .zip(&moved)
-            .flat_map(|(a, b)| sub(*b, *a))
+            .flat_map(|(a, b)| <[f64; 3]>::from(V::from(*b) - V::from(*a)))
             .collect();
         let got = separate_rigid_motion(&x, &mut d).unwrap();
-        let angle_error = {
-            let r = mul(&transpose(&got.rotation), &q.rotation);
-            ((r[0][0] + r[1][1] + r[2][2] - 1.0) / 2.0)
-                .clamp(-1.0, 1.0)
-                .acos()
-        };
+        let angle_error = got.rotation_angle_to(&q);
         // The wobble (≤ 2 µm on a 20 mm horn) tilts the best fit by at most ~1e-4 rad.
         assert!(angle_error < 2e-4, "{angle_error}");
         for ((p, u), m) in x.iter().zip(d.chunks_exact(3)).zip(&moved) {
-            let back = got.apply(add(*p, [u[0], u[1], u[2]]));
-            assert!(dist(back, *m) < 1e-15, "{back:?} vs {m:?}");
+            let back = got.apply((V::from(*p) + V::new(u[0], u[1], u[2])).into());
+            assert!(
+                (V::from(back) - V::from(*m)).norm() < 1e-15,
+                "{back:?} vs {m:?}"
+            );
             // the residual is the small field, not the 26° rotation (up to 10 mm)
-            assert!(norm([u[0], u[1], u[2]]) < 2e-5, "{u:?}");
+            assert!(V::new(u[0], u[1], u[2]).norm() < 2e-5, "{u:?}");
         }
         // A pure rigid motion leaves no residual.
-        let mut d: Vec<f64> = x.iter().flat_map(|p| sub(q.apply(*p), *p)).collect();
+        let mut d: Vec<f64> = x
+            .iter()
+            .flat_map(|p| <[f64; 3]>::from(V::from(q.apply(*p)) - V::from(*p)))
+            .collect();
         separate_rigid_motion(&x, &mut d).unwrap();
         assert!(d.iter().all(|v| v.abs() < 1e-15), "{d:?}");
         assert!(separate_rigid_motion(&x, &mut d[..5].to_vec()).is_err());
@@ -892,8 +852,8 @@ mod tests {
 
     fn known() -> RigidTransform {
         RigidTransform {
-            rotation: rodrigues([0.7, -1.1, 0.4]),
-            translation: [0.012, -0.03, 0.61],
+            rotation: Rotation3::new(V::new(0.7, -1.1, 0.4)).into_inner(),
+            translation: V::new(0.012, -0.03, 0.61),
             scale: 1.0,
         }
     }
@@ -902,17 +862,17 @@ mod tests {
     fn kabsch_recovers_known_transform() {
         let src = horn_points(60, 1);
         let t0 = known();
-        let tgt: Vec<V3> = src.iter().map(|x| t0.apply(*x)).collect();
+        let tgt: Vec<[f64; 3]> = src.iter().map(|x| t0.apply(*x)).collect();
         let t = kabsch(&src, &tgt).unwrap();
         let ang = t.rotation_angle_to(&t0);
-        let dt = dist(t.translation, t0.translation);
+        let dt = (t.translation - t0.translation).norm();
         eprintln!("kabsch: rotation error {ang:e} rad, translation error {dt:e} m");
         assert!(ang < 1e-9 && dt < 1e-9);
-        assert!((crate::smallmat::det(&t.rotation) - 1.0).abs() < 1e-12);
+        assert!((t.rotation.determinant() - 1.0).abs() < 1e-12);
         // Umeyama with scale recovers a scale too.
-        let tgt2: Vec<V3> = src
+        let tgt2: Vec<[f64; 3]> = src
             .iter()
-            .map(|x| add(scale(mul_v(&t0.rotation, *x), 1.3), t0.translation))
+            .map(|x| (t0.rotation * V::from(*x) * 1.3 + t0.translation).into())
             .collect();
         let t2 = umeyama(&src, &tgt2, true).unwrap();
         let ang2 = t2.rotation_angle_to(&t0);
@@ -932,10 +892,10 @@ mod tests {
     fn weighted_registration_is_optimal_and_beats_kabsch_on_anisotropic_noise() {
         let src = horn_points(60, 4);
         let t0 = known();
-        let tgt: Vec<V3> = src.iter().map(|x| t0.apply(*x)).collect();
+        let tgt: Vec<[f64; 3]> = src.iter().map(|x| t0.apply(*x)).collect();
         let iso = vec![[[2.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 2.0]]; src.len()];
         let a = kabsch_weighted(&src, &tgt, &iso).unwrap();
-        assert!(a.rotation_angle_to(&t0) < 1e-9 && dist(a.translation, t0.translation) < 1e-9);
+        assert!(a.rotation_angle_to(&t0) < 1e-9 && (a.translation - t0.translation).norm() < 1e-9);
         let mut rng = ChaCha8Rng::seed_from_u64(9);
         let (lateral, depth) = (0.1e-3, 1.0e-3);
         let weights = vec![
@@ -948,7 +908,7 @@ mod tests {
         ];
         let (mut err_w, mut err_k) = (0.0, 0.0);
         for trial in 0..10 {
-            let noisy: Vec<V3> = tgt
+            let noisy: Vec<[f64; 3]> = tgt
                 .iter()
                 .map(|p| {
                     let g = |s: f64, rng: &mut ChaCha8Rng| {
@@ -966,7 +926,7 @@ mod tests {
             let k = kabsch(&src, &noisy).unwrap();
             let rms = |t: &RigidTransform| {
                 (src.iter()
-                    .map(|x| dist(t.apply(*x), t0.apply(*x)).powi(2))
+                    .map(|x| (V::from(t.apply(*x)) - V::from(t0.apply(*x))).norm_squared())
                     .sum::<f64>()
                     / src.len() as f64)
                     .sqrt()
@@ -979,19 +939,19 @@ mod tests {
                         .zip(&noisy)
                         .zip(&weights)
                         .map(|((a, b), wm)| {
-                            let r = sub(t.apply(*a), *b);
-                            dot(r, mul_v(wm, r))
+                            let r = V::from(t.apply(*a)) - V::from(*b);
+                            r.dot(&(Matrix3::from_row_slice(wm.as_flattened()) * r))
                         })
                         .sum()
                 };
                 let c0 = cost(&w);
                 for k in 0..6 {
                     for sgn in [-1.0, 1.0] {
-                        let mut v = [0.0; 3];
+                        let mut v = V::zeros();
                         let mut p = w;
                         if k < 3 {
                             v[k] = sgn * 1e-5;
-                            p.rotation = mul(&rodrigues(v), &w.rotation);
+                            p.rotation = Rotation3::new(v) * w.rotation;
                         } else {
                             p.translation[k - 3] += sgn * 1e-7;
                         }
@@ -1013,16 +973,16 @@ mod tests {
     fn kabsch_never_reflects() {
         // Mirror image target: the best proper rotation, not the reflection.
         let src = horn_points(30, 2);
-        let tgt: Vec<V3> = src.iter().map(|x| [-x[0], x[1], x[2]]).collect();
+        let tgt: Vec<[f64; 3]> = src.iter().map(|x| [-x[0], x[1], x[2]]).collect();
         let t = kabsch(&src, &tgt).unwrap();
-        assert!((crate::smallmat::det(&t.rotation) - 1.0).abs() < 1e-12);
+        assert!((t.rotation.determinant() - 1.0).abs() < 1e-12);
     }
 
     #[test]
     fn too_few_or_collinear_points_are_errors() {
         let p = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]];
         assert!(kabsch(&p, &p).is_err());
-        let line: Vec<V3> = (0..5).map(|i| [i as f64, 0.0, 0.0]).collect();
+        let line: Vec<[f64; 3]> = (0..5).map(|i| [i as f64, 0.0, 0.0]).collect();
         assert!(kabsch(&line, &line).is_err());
     }
 
@@ -1038,24 +998,22 @@ mod tests {
             idx.swap(i, rng.random_range(0..=i));
         }
         let noise = 20e-6;
-        let tgt: Vec<V3> = idx[..50]
+        let tgt: Vec<[f64; 3]> = idx[..50]
             .iter()
             .map(|&i| {
-                let n: V3 = std::array::from_fn(|_| rng.random_range(-1.0..1.0) * noise);
-                add(t0.apply(src[i]), n)
+                let n: [f64; 3] = std::array::from_fn(|_| rng.random_range(-1.0..1.0) * noise);
+                (V::from(t0.apply(src[i])) + V::from(n)).into()
             })
             .collect();
         let (_, _, es) = pca_frame(&src).unwrap();
         let (_, _, et) = pca_frame(&tgt).unwrap();
         let mut worst = (0.0f64, 0.0f64);
         for trial in 0..8 {
-            let flip = |e: &M3, code: u32| {
+            let flip = |e: &Matrix3<f64>, code: u32| {
                 let mut f = *e;
                 for k in 0..3 {
                     if code >> k & 1 == 1 {
-                        for row in f.iter_mut() {
-                            row[k] = -row[k];
-                        }
+                        f.column_mut(k).neg_mut();
                     }
                 }
                 f
@@ -1065,8 +1023,8 @@ mod tests {
             let ang = reg.transform.rotation_angle_to(&t0).to_degrees();
             // Translation error measured at the landmarks' centroid (the origin of the
             // CT frame is arbitrary, so its lever arm is not meaningful).
-            let c = centroid(&src);
-            let dt = dist(reg.transform.apply(c), t0.apply(c));
+            let c = centroid(&src).into();
+            let dt = (V::from(reg.transform.apply(c)) - V::from(t0.apply(c))).norm();
             worst = (worst.0.max(ang), worst.1.max(dt));
         }
         eprintln!(
@@ -1129,7 +1087,7 @@ mod tests {
         let src = horn_points(40, 7);
         let t0 = known();
         let perm: Vec<usize> = (0..40).map(|i| (i * 7 + 3) % 40).collect();
-        let tgt: Vec<V3> = perm.iter().map(|&i| t0.apply(src[i])).collect();
+        let tgt: Vec<[f64; 3]> = perm.iter().map(|&i| t0.apply(src[i])).collect();
         let reg = register_without_correspondences(&src, &tgt, &IcpParams::default()).unwrap();
         let s = suggest_correspondence(&src, &tgt, &reg.transform).unwrap();
         assert!(s.is_suggestion);
@@ -1150,7 +1108,7 @@ mod tests {
             .map(|(i, s)| (s, i))
             .collect();
         // Frame 0: rigidly moved CT; frame 1: CT displaced by a known field, then moved.
-        let disp = |x: V3| [1e-4 * x[2] / 0.022, 0.0, -5e-5];
+        let disp = |x: [f64; 3]| [1e-4 * x[2] / 0.022, 0.0, -5e-5];
         let f0 = FrameObservation {
             frame: 0,
             points: (0..20).map(|i| (ids[i].clone(), t0.apply(ct[i]))).collect(),
@@ -1158,7 +1116,12 @@ mod tests {
         let f1 = FrameObservation {
             frame: 1,
             points: (0..15)
-                .map(|i| (ids[i].clone(), t0.apply(add(ct[i], disp(ct[i])))))
+                .map(|i| {
+                    (
+                        ids[i].clone(),
+                        t0.apply((V::from(ct[i]) + V::from(disp(ct[i]))).into()),
+                    )
+                })
                 .collect(),
         };
         let f2 = FrameObservation {

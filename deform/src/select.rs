@@ -225,12 +225,12 @@ fn fit_and_cross(
             }
         }
     }
-    if !crate::smallmat::cholesky_solve(&mut ata, &mut atb, m) {
+    let Some(chol) = nalgebra::DMatrix::from_row_slice(m, m, &ata).cholesky() else {
         return Err(DeformError::Invalid(
             "θ selection: polynomial least squares is singular".into(),
         ));
-    }
-    let coefficients = atb;
+    };
+    let coefficients: Vec<f64> = chol.solve(&nalgebra::DVector::from_vec(atb)).data.into();
     let f = |t: f64| poly(&coefficients, t) - params.threshold;
     const GRID: usize = 4096;
     let mut cross = None;

@@ -6,12 +6,12 @@ use deform::registration::{
     kabsch, landmark_displacements, pca_frame, register_from_frames, FrameObservation, IcpParams,
     RigidTransform,
 };
-use deform::smallmat::{dist, rodrigues, V3};
 use deform::stereo::{PixelCovariance, StereoRig};
 use deform::surface::{
     align_principal, marching_surface, plane_sweep, AlignParams, MarchingParams, SweepParams,
     TriSurface,
 };
+use nalgebra::{Matrix3, Rotation3, Vector3};
 use std::collections::HashMap;
 
 fn phantom() -> validation::phantom::Phantom {
@@ -25,7 +25,7 @@ fn phantom() -> validation::phantom::Phantom {
 #[test]
 fn issue4_on_phantom() {
     let ph = phantom();
-    let ct: Vec<V3> = ph.ct_landmarks.iter().map(|l| l.element_centre_m).collect();
+    let ct: Vec<[f64; 3]> = ph.ct_landmarks.iter().map(|l| l.element_centre_m).collect();
     eprintln!(
         "phantom: {} CT landmarks, {} observations",
         ct.len(),
@@ -34,17 +34,20 @@ fn issue4_on_phantom() {
 
     // Registration with correspondences: 1e-9.
     let t0 = RigidTransform {
-        rotation: rodrigues([0.9, -0.4, 1.7]),
-        translation: [0.02, -0.01, 0.6],
+        rotation: Rotation3::new(Vector3::new(0.9, -0.4, 1.7)).into_inner(),
+        translation: Vector3::new(0.02, -0.01, 0.6),
         scale: 1.0,
     };
-    let moved: Vec<V3> = ct.iter().map(|x| t0.apply(*x)).collect();
+    let moved: Vec<[f64; 3]> = ct.iter().map(|x| t0.apply(*x)).collect();
     let t = kabsch(&ct, &moved).unwrap();
     let c = ct
         .iter()
         .fold([0.0; 3], |a, x| [a[0] + x[0], a[1] + x[1], a[2] + x[2]])
         .map(|v| v / ct.len() as f64);
-    let (ang, dt) = (t.rotation_angle_to(&t0), dist(t.apply(c), t0.apply(c)));
+    let (ang, dt) = (
+        t.rotation_angle_to(&t0),
+        (Vector3::from(t.apply(c)) - Vector3::from(t0.apply(c))).norm(),
+    );
     eprintln!("kabsch on phantom landmarks: {ang:e} rad, {dt:e} m");
     assert!(ang < 1e-9 && dt < 1e-9);
 
@@ -59,18 +62,16 @@ fn issue4_on_phantom() {
         .into_iter()
         .filter(|&i| !std::mem::replace(&mut seen[i], true))
         .collect();
-    let target: Vec<V3> = keep.iter().map(|&i| moved[i]).collect();
+    let target: Vec<[f64; 3]> = keep.iter().map(|&i| moved[i]).collect();
     let (_, _, es) = pca_frame(&ct).unwrap();
     let (_, _, et) = pca_frame(&target).unwrap();
     let mut worst = (0.0f64, 0.0f64);
     for code in 0..8u32 {
-        let flip = |e: &[[f64; 3]; 3], c: u32| {
+        let flip = |e: &Matrix3<f64>, c: u32| {
             let mut f = *e;
             for k in 0..3 {
                 if c >> k & 1 == 1 {
-                    for row in f.iter_mut() {
-                        row[k] = -row[k];
-                    }
+                    f.column_mut(k).neg_mut();
                 }
             }
             f
@@ -86,7 +87,9 @@ fn issue4_on_phantom() {
         worst.0 = worst
             .0
             .max(reg.transform.rotation_angle_to(&t0).to_degrees());
-        worst.1 = worst.1.max(dist(reg.transform.apply(c), t0.apply(c)));
+        worst.1 = worst
+            .1
+            .max((Vector3::from(reg.transform.apply(c)) - Vector3::from(t0.apply(c))).norm());
     }
     eprintln!(
         "PCA+ICP on phantom ({} of {n} landmarks): worst {:.2e}°, {:.2e} m",

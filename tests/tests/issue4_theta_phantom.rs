@@ -12,7 +12,6 @@ use deform::landmark_selection::{LandmarkSelection, Weights};
 use deform::quality::{matching_rms, surface_stiffness_of};
 use deform::registration::{landmark_displacements, FrameObservation};
 use deform::select::{log_sweep, select_theta, SelectParams};
-use deform::smallmat::V3;
 use deform::stereo::{PixelCovariance, StereoRig};
 use deform::surface::{
     align_principal, boundary_triangles, marching_surface, plane_sweep, AlignParams,
@@ -33,7 +32,7 @@ fn energy_theta_selection_on_phantom() {
     })
     .unwrap();
     let mesh = &ph.mesh;
-    let ct: Vec<V3> = ph.ct_landmarks.iter().map(|l| l.element_centre_m).collect();
+    let ct: Vec<[f64; 3]> = ph.ct_landmarks.iter().map(|l| l.element_centre_m).collect();
     let l = ct.len();
     let k = assemble_stiffness(mesh, Material::default()).unwrap();
     let elements: Vec<usize> = ph.ct_landmarks.iter().map(|c| c.element).collect();

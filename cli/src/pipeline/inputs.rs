@@ -7,9 +7,9 @@ use anyhow::{bail, Context, Result};
 use deform::landmarks::{extract_landmarks, CtLandmark};
 use deform::mesh::HexMesh;
 use deform::registration::FrameObservation;
-use deform::smallmat::M3;
 use deform::stereo::{PixelCovariance, Rig, Tracks};
 use deform::volume::Volume;
+use nalgebra::Vector3;
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
@@ -108,7 +108,7 @@ pub struct Observations {
     /// Frames in increasing frame number.
     pub frames: Vec<FrameObservation>,
     /// Covariance (left camera frame, m²) of each observed point, `[frame index][point]`.
-    pub covariances: Vec<Vec<M3>>,
+    pub covariances: Vec<Vec<[[f64; 3]; 3]>>,
 }
 
 /// A closed triangle surface (STL binary or ASCII, PLY, OBJ) as triangle corners,
@@ -180,7 +180,7 @@ fn triangulate_rows(
 ) -> Result<Observations> {
     let s = cycle.calibration_unit_m;
     // Per frame: (observed id, point) and its covariance, in file order.
-    type FramePoints = (Vec<(String, [f64; 3])>, Vec<M3>);
+    type FramePoints = (Vec<(String, [f64; 3])>, Vec<[[f64; 3]; 3]>);
     let mut by_frame: BTreeMap<usize, FramePoints> = BTreeMap::new();
     for r in rows {
         let p = rig
@@ -201,7 +201,7 @@ fn triangulate_rows(
         let mut extent = 0.0f64;
         for (i, a) in points.iter().enumerate() {
             for b in &points[i + 1..] {
-                extent = extent.max(deform::smallmat::dist(a.1, b.1));
+                extent = extent.max((Vector3::from(a.1) - Vector3::from(b.1)).norm());
             }
         }
         if points.len() >= 2 && !LANDMARK_EXTENT_M.contains(&extent) {

@@ -20,8 +20,8 @@ use crate::registration::{
     landmark_displacements_weighted, Displacements, FrameObservation, RigidTransform,
 };
 use crate::select::log_sweep;
-use crate::smallmat::{dist, M3, V3};
 use crate::{DeformError, Result};
+use nalgebra::Vector3;
 use std::collections::HashMap;
 use std::sync::OnceLock;
 
@@ -49,7 +49,7 @@ pub struct RegisteredCycle {
     /// Per frame (input order), the displacements of the landmarks it sees.
     pub displacements: Displacements,
     /// Covariances in the CT frame, aligned with `displacements.frames[i].landmarks`.
-    pub covariances_ct: Vec<Vec<M3>>,
+    pub covariances_ct: Vec<Vec<[[f64; 3]; 3]>>,
     /// Landmarks observed per frame (also for frames too sparse to fit).
     pub observed: Vec<usize>,
 }
@@ -60,12 +60,12 @@ pub struct RegisteredCycle {
 pub fn register_cycle(
     landmarks: &[CtLandmark],
     frames: &[FrameObservation],
-    covariances: &[Vec<M3>],
+    covariances: &[Vec<[[f64; 3]; 3]>],
     correspondence: &HashMap<String, usize>,
     reference_frame: usize,
     registration: Registration,
 ) -> Result<RegisteredCycle> {
-    let ct_points: Vec<V3> = landmarks.iter().map(|l| l.centroid_m).collect();
+    let ct_points: Vec<[f64; 3]> = landmarks.iter().map(|l| l.centroid_m).collect();
     let reference_weights = match registration {
         Registration::Kabsch => None,
         Registration::Weighted => {
@@ -77,7 +77,12 @@ pub fn register_cycle(
                         "reference frame {reference_frame} is not among the observed frames"
                     ))
                 })?;
-            Some(covariances[r].iter().map(inverse3).collect::<Vec<M3>>())
+            Some(
+                covariances[r]
+                    .iter()
+                    .map(inverse3)
+                    .collect::<Vec<[[f64; 3]; 3]>>(),
+            )
         }
     };
     let displacements = landmark_displacements_weighted(
@@ -128,11 +133,11 @@ pub struct CycleFit<'a> {
     pub(super) measure: SmoothnessMeasure,
     pub(super) displacements: Displacements,
     /// CT landmark positions the displacements refer to (centroids), metres.
-    pub(super) ct_points: Vec<V3>,
-    covariances_ct: Vec<Vec<M3>>,
+    pub(super) ct_points: Vec<[f64; 3]>,
+    covariances_ct: Vec<Vec<[[f64; 3]; 3]>>,
     pub(super) thetas: Vec<f64>,
     /// The ear-canal point (the acoustic source) and its nearest mesh node.
-    pub(super) ear_canal_m: V3,
+    pub(super) ear_canal_m: [f64; 3],
     pub(super) canal_node: usize,
     pub(super) observed: Vec<usize>,
     /// The cycle's landmark space, built when the first frame needs it.
@@ -173,7 +178,7 @@ impl<'a> CycleFit<'a> {
         landmarks: &'a [CtLandmark],
         measure: SmoothnessMeasure,
         registered: RegisteredCycle,
-        ear_canal_m: V3,
+        ear_canal_m: [f64; 3],
         params: CycleFitParams,
     ) -> Result<Self> {
         let stiffness = assemble_stiffness(
@@ -190,7 +195,9 @@ impl<'a> CycleFit<'a> {
         )?;
         let canal_node = (0..mesh.node_count())
             .min_by(|&a, &b| {
-                dist(mesh.nodes[a], ear_canal_m).total_cmp(&dist(mesh.nodes[b], ear_canal_m))
+                (Vector3::from(mesh.nodes[a]) - Vector3::from(ear_canal_m))
+                    .norm()
+                    .total_cmp(&(Vector3::from(mesh.nodes[b]) - Vector3::from(ear_canal_m)).norm())
             })
             .ok_or_else(|| DeformError::Invalid("the mesh has no nodes".into()))?;
         Ok(Self {
@@ -324,7 +331,7 @@ impl<'a> CycleFit<'a> {
                 (fit, motions, None)
             }
             JointMotion::Finite => {
-                let points: Vec<V3> = shared
+                let points: Vec<[f64; 3]> = shared
                     .landmarks
                     .iter()
                     .map(|&r| self.ct_points[r])
@@ -383,11 +390,11 @@ impl<'a> CycleFit<'a> {
             .iter()
             .flat_map(|&(_, i)| fd.d[3 * i..3 * i + 3].to_vec())
             .collect();
-        let ct: Vec<V3> = rows
+        let ct: Vec<[f64; 3]> = rows
             .iter()
             .map(|&(_, i)| self.ct_points[fd.landmarks[i]])
             .collect();
-        let covariances: Vec<M3> = rows
+        let covariances: Vec<[[f64; 3]; 3]> = rows
             .iter()
             .map(|&(_, i)| self.covariances_ct[index][i])
             .collect();

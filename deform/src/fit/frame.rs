@@ -90,8 +90,8 @@ use super::truth::{in_moving_frame, rms_and_max};
 use super::{FitStep, ReferenceDistance, StepContext, Workspace};
 use crate::registration::RigidTransform;
 use crate::select::{discrepancy_theta, min_risk_theta, select_theta, SelectParams, Span};
-use crate::smallmat::{add, dist, mul, mul_v, sub};
 use crate::{DeformError, Result};
+use nalgebra::Vector3;
 
 /// The joint fit's rigid motion per instant ([`super::joint`] module doc, J4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -296,9 +296,11 @@ impl CycleFit<'_> {
                     .enumerate()
                     .map(|(k, &r)| {
                         let x = self.ct_points[shared.landmarks[r]];
-                        let fitted = q.apply(add(x, [y[3 * r], y[3 * r + 1], y[3 * r + 2]]));
-                        let observed = add(x, [d[3 * k], d[3 * k + 1], d[3 * k + 2]]);
-                        dist(fitted, observed).powi(2)
+                        let fitted =
+                            q.apply([x[0] + y[3 * r], x[1] + y[3 * r + 1], x[2] + y[3 * r + 2]]);
+                        let observed =
+                            Vector3::from(x) + Vector3::new(d[3 * k], d[3 * k + 1], d[3 * k + 2]);
+                        (Vector3::from(fitted) - observed).norm().powi(2)
                     })
                     .sum();
                 (sq / seen.len() as f64).sqrt()
@@ -306,18 +308,16 @@ impl CycleFit<'_> {
         };
         let smoothness = self.measure.value(&shared.smoothness, &ws.g, &mut moved)?;
         ls.displacement(&ws.g, &mut u);
-        let canal_moving = add(
-            self.ear_canal_m,
-            [0, 1, 2].map(|d| u[3 * self.canal_node + d]),
-        );
+        let canal_moving: [f64; 3] =
+            std::array::from_fn(|d| self.ear_canal_m[d] + u[3 * self.canal_node + d]);
         // The shape's rigid motion: the frame's (`separate_rigid_motion`), after the
         // joint fit's Q_t of the instant (`JointMotion::Finite`).
         let shape_motion = match choice {
             Choice::Joint(joint, t) => {
                 let q = &joint.motions[t];
                 Some(RigidTransform {
-                    rotation: mul(&motion.rotation, &q.rotation),
-                    translation: add(mul_v(&motion.rotation, q.translation), motion.translation),
+                    rotation: motion.rotation * q.rotation,
+                    translation: motion.rotation * q.translation + motion.translation,
                     scale: 1.0,
                 })
             }
@@ -327,8 +327,8 @@ impl CycleFit<'_> {
         // is the identity, so the thesis form keeps its exact U).
         if let Some(q) = &shape_motion {
             for (w, x) in u.chunks_exact_mut(3).zip(&mesh.nodes) {
-                let fitted = q.apply(add(*x, [w[0], w[1], w[2]]));
-                w.copy_from_slice(&sub(fitted, *x));
+                let fitted = q.apply([x[0] + w[0], x[1] + w[1], x[2] + w[2]]);
+                w.copy_from_slice(&std::array::from_fn::<f64, 3, _>(|d| fitted[d] - x[d]));
             }
         }
         let (truth_rms_m, truth_max_m) = match truth {

@@ -24,8 +24,8 @@
 use crate::fit::{LandmarkSpace, SweepWeights};
 use crate::landmark_selection::Weights;
 use crate::registration::{separate_rigid_motion, RigidTransform};
-use crate::smallmat::{mul, sym_eigen3, transpose, M3, V3};
 use crate::{DeformError, Result};
+use nalgebra::Matrix3;
 
 /// The landmark weights S of a frame's fit (eq. 3.25).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -37,20 +37,29 @@ pub enum Weighting {
 }
 
 /// `Rᵀ Σ R`: a camera-frame covariance in the CT frame (x_ct = Rᵀ(x_cam − t)).
-pub fn rotate_to_ct(r: &M3, cov: &M3) -> M3 {
-    mul(&transpose(r), &mul(cov, r))
+/// Covariances stay row-major arrays: they are plain data between crates.
+pub fn rotate_to_ct(r: &Matrix3<f64>, cov: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    let c = r.transpose() * (Matrix3::from_row_slice(cov.as_flattened()) * r);
+    std::array::from_fn(|i| std::array::from_fn(|j| c[(i, j)]))
 }
 
 /// `S_r = s·Σ_r⁻¹` with s such that the mean smallest eigenvalue of S_r is 1 (eq. 3.51,
 /// module doc).
-pub fn normalised_inverse_covariances(cov: &[M3]) -> Result<Weights> {
+pub fn normalised_inverse_covariances(cov: &[[[f64; 3]; 3]]) -> Result<Weights> {
     let Weights::Blocks(mut blocks) = Weights::from_covariances(cov)? else {
         return Err(DeformError::Invalid(
             "inverse covariances: expected one weight block per landmark".into(),
         ));
     };
-    let mean_smallest: f64 =
-        blocks.iter().map(|b| sym_eigen3(b).0[0]).sum::<f64>() / blocks.len() as f64;
+    let mean_smallest: f64 = blocks
+        .iter()
+        .map(|b| {
+            Matrix3::from_row_slice(b.as_flattened())
+                .symmetric_eigenvalues()
+                .min()
+        })
+        .sum::<f64>()
+        / blocks.len() as f64;
     for b in &mut blocks {
         for row in b.iter_mut() {
             for v in row.iter_mut() {
@@ -76,7 +85,7 @@ pub struct FrameSubset {
     /// tr Σ over the seen landmarks (m²).
     pub trace_covariance: f64,
     /// Σ of each seen landmark in the fit's frame (m²).
-    pub covariances: Vec<M3>,
+    pub covariances: Vec<[[f64; 3]; 3]>,
 }
 
 impl FrameSubset {
@@ -89,8 +98,8 @@ impl FrameSubset {
         space: &LandmarkSpace,
         seen: &[usize],
         mut d: Vec<f64>,
-        ct: &[V3],
-        covariances_ct: &[M3],
+        ct: &[[f64; 3]],
+        covariances_ct: &[[[f64; 3]; 3]],
         weighting: Weighting,
         separate: bool,
     ) -> Result<Self> {
@@ -101,7 +110,7 @@ impl FrameSubset {
         } else {
             RigidTransform::identity()
         };
-        let covariances: Vec<M3> = covariances_ct
+        let covariances: Vec<[[f64; 3]; 3]> = covariances_ct
             .iter()
             .map(|c| rotate_to_ct(&motion.rotation, c))
             .collect();
@@ -158,7 +167,7 @@ mod tests {
     fn covariance_rotates_like_a_tensor_and_the_least_trusted_direction_has_unit_weight() {
         // Rotation by 90° about z: camera x = CT y. A covariance long along camera z
         // stays along z; one long along camera x becomes long along CT y.
-        let r = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]];
+        let r = Matrix3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
         let cov = [[4.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 9.0]];
         let c = rotate_to_ct(&r, &cov);
         assert_eq!(c, [[1.0, 0.0, 0.0], [0.0, 4.0, 0.0], [0.0, 0.0, 9.0]]);

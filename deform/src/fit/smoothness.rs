@@ -28,7 +28,6 @@ use crate::fit::landmark_space::quadratic_form;
 use crate::fit::{FitError, LandmarkSpace};
 use crate::mesh::HexMesh;
 use crate::quality::{surface_stiffness_of, CurvatureStencil, Neighbourhood};
-use crate::smallmat::V3;
 use crate::surface::{
     align_principal, boundary_triangles, marching_surface, plane_sweep, AlignParams, Alignment,
     EmbeddedBasis, Embedding, MarchingParams, SweepParams, TriSurface,
@@ -46,13 +45,13 @@ pub enum Antitragus {
 }
 
 /// A predicate on CT-frame points: above the antitragus.
-pub type Above = Box<dyn Fn(V3) -> bool + Sync>;
+pub type Above = Box<dyn Fn([f64; 3]) -> bool + Sync>;
 
 /// The part of the ear above the antitragus, as a predicate on CT-frame points (module
 /// doc).
 pub fn above_antitragus(volume: &Volume, mesh: &HexMesh, rule: Antitragus) -> Result<Above> {
     match rule {
-        Antitragus::HeightM(z) => Ok(Box::new(move |p: V3| p[2] > z)),
+        Antitragus::HeightM(z) => Ok(Box::new(move |p: [f64; 3]| p[2] > z)),
         Antitragus::Auto => {
             let sweep_on = |s: &TriSurface| -> Result<(Alignment, f64)> {
                 let al = align_principal(&s.vertices, &AlignParams::default())?;
@@ -74,7 +73,7 @@ pub fn above_antitragus(volume: &Volume, mesh: &HexMesh, rule: Antitragus) -> Re
                     })?
                 }
             };
-            Ok(Box::new(move |p: V3| al.apply(p)[2] > z_cut))
+            Ok(Box::new(move |p: [f64; 3]| al.apply(p)[2] > z_cut))
         }
     }
 }
@@ -173,7 +172,7 @@ impl SmoothnessMeasure {
     /// Smoothness of the fit `U = Φg`: the energy `gᵀ(ΦᵀK_srfΦ)g`, or the mean k_max
     /// of the embedded surface moved to `p + Bg` (U itself is not formed). `moved` is
     /// scratch.
-    pub fn value(&self, on: &SpaceSmoothness, g: &[f64], moved: &mut Vec<V3>) -> Result<f64> {
+    pub fn value(&self, on: &SpaceSmoothness, g: &[f64], moved: &mut Vec<[f64; 3]>) -> Result<f64> {
         match (self, on) {
             (SmoothnessMeasure::Energy { .. }, SpaceSmoothness::Energy { projected }) => {
                 Ok(quadratic_form(projected, g))

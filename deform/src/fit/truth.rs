@@ -12,7 +12,6 @@ use crate::fit::{LandmarkSpace, LandmarkSpaceParams, SweepWeights, Workspace};
 use crate::landmark_selection::{LandmarkSelection, Weights};
 use crate::mesh::HexMesh;
 use crate::registration::RigidTransform;
-use crate::smallmat::{add, mul_v, sub, transpose, V3};
 use crate::{DeformError, Result};
 
 /// RMS and maximum over nodes of |u − t| (both 3n).
@@ -27,7 +26,7 @@ pub fn rms_and_max(u: &[f64], t: &[f64]) -> (f64, f64) {
 }
 
 /// `U_true = x_true − X` (3n) from the true node positions and the mesh nodes.
-pub fn displacement_from_nodes(true_nodes: &[V3], nodes: &[V3]) -> Result<Vec<f64>> {
+pub fn displacement_from_nodes(true_nodes: &[[f64; 3]], nodes: &[[f64; 3]]) -> Result<Vec<f64>> {
     if true_nodes.len() != nodes.len() {
         return Err(DeformError::Invalid(format!(
             "true node positions: {} nodes, the mesh has {}",
@@ -44,16 +43,15 @@ pub fn displacement_from_nodes(true_nodes: &[V3], nodes: &[V3]) -> Result<Vec<f6
 
 /// The true displacement in the moving frame of a rigid motion Q = (R, t):
 /// `Rᵀ(x_true − t) − X`, at the same distance from X + U as x_true from Q(X + U).
-pub fn in_moving_frame(truth: &[f64], nodes: &[V3], motion: &RigidTransform) -> Vec<f64> {
-    let rt = transpose(&motion.rotation);
+pub fn in_moving_frame(truth: &[f64], nodes: &[[f64; 3]], motion: &RigidTransform) -> Vec<f64> {
     let mut out = vec![0.0; truth.len()];
     for ((o, u), x) in out
         .chunks_exact_mut(3)
         .zip(truth.chunks_exact(3))
         .zip(nodes)
     {
-        let true_position = add(*x, [u[0], u[1], u[2]]);
-        o.copy_from_slice(&sub(mul_v(&rt, sub(true_position, motion.translation)), *x));
+        let back = motion.apply_inverse([x[0] + u[0], x[1] + u[1], x[2] + u[2]]);
+        o.copy_from_slice(&std::array::from_fn::<f64, 3, _>(|d| back[d] - x[d]));
     }
     out
 }
@@ -103,7 +101,7 @@ pub struct TrueLandmarkFit {
     space: LandmarkSpace,
     sweep: SweepWeights,
     /// CT positions of the landmarks, metres.
-    ct: Vec<V3>,
+    ct: Vec<[f64; 3]>,
     /// Seconds of the stiffness and landmark-space build (a timing, not a result).
     pub build_seconds: f64,
 }
@@ -111,7 +109,7 @@ pub struct TrueLandmarkFit {
 impl TrueLandmarkFit {
     /// The landmark space of the landmarks carried by `elements` (one per landmark), at
     /// CT positions `ct`.
-    pub fn new(mesh: &HexMesh, elements: &[usize], ct: Vec<V3>) -> Result<Self> {
+    pub fn new(mesh: &HexMesh, elements: &[usize], ct: Vec<[f64; 3]>) -> Result<Self> {
         if ct.len() != elements.len() {
             return Err(DeformError::Invalid(format!(
                 "{} landmark elements but {} CT positions",
@@ -142,8 +140,8 @@ impl TrueLandmarkFit {
     pub fn score(
         &self,
         mesh: &HexMesh,
-        true_landmarks: &[V3],
-        true_nodes: &[V3],
+        true_landmarks: &[[f64; 3]],
+        true_nodes: &[[f64; 3]],
         thetas: &[f64],
         ws: &mut Workspace,
         u: &mut Vec<f64>,
@@ -168,6 +166,7 @@ impl TrueLandmarkFit {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::{Matrix3, Vector3};
 
     #[test]
     fn rms_and_max_are_over_node_distances() {
@@ -184,16 +183,17 @@ mod tests {
         let truth = [0.1, 0.0, 0.0, 0.0, 0.0, 0.2];
         // 90° about z, shifted.
         let q = RigidTransform {
-            rotation: [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
-            translation: [0.5, 0.0, 0.0],
+            rotation: Matrix3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0),
+            translation: Vector3::new(0.5, 0.0, 0.0),
             scale: 1.0,
         };
         let m = in_moving_frame(&truth, &nodes, &q);
         // Q(X + m) is the true position.
         for (k, x) in nodes.iter().enumerate() {
-            let back = q.apply(add(*x, [m[3 * k], m[3 * k + 1], m[3 * k + 2]]));
-            let want = add(*x, [truth[3 * k], truth[3 * k + 1], truth[3 * k + 2]]);
-            assert!(crate::smallmat::dist(back, want) < 1e-12);
+            let back = q.apply([x[0] + m[3 * k], x[1] + m[3 * k + 1], x[2] + m[3 * k + 2]]);
+            let want =
+                Vector3::from(*x) + Vector3::new(truth[3 * k], truth[3 * k + 1], truth[3 * k + 2]);
+            assert!((Vector3::from(back) - want).norm() < 1e-12);
         }
         assert!(displacement_from_nodes(&[[0.0; 3]], &nodes).is_err());
     }

@@ -11,6 +11,7 @@
 //! (camera looks along +z, x right, y down: OpenCV's convention).
 
 use crate::error::{DeformError, Result};
+use nalgebra::Matrix2;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -115,14 +116,16 @@ impl Camera {
                 break;
             }
             let j = self.distort_jacobian(x, y);
-            let jinv = crate::smallmat::inv2(j).ok_or_else(|| {
-                DeformError::Invalid(format!(
-                    "undistortion of pixel ({}, {}): singular distortion Jacobian",
-                    px[0], px[1]
-                ))
-            })?;
-            x -= jinv[0][0] * rx + jinv[0][1] * ry;
-            y -= jinv[1][0] * rx + jinv[1][1] * ry;
+            let jinv = Matrix2::from_row_slice(j.as_flattened())
+                .try_inverse()
+                .ok_or_else(|| {
+                    DeformError::Invalid(format!(
+                        "undistortion of pixel ({}, {}): singular distortion Jacobian",
+                        px[0], px[1]
+                    ))
+                })?;
+            x -= jinv[(0, 0)] * rx + jinv[(0, 1)] * ry;
+            y -= jinv[(1, 0)] * rx + jinv[(1, 1)] * ry;
         }
         if !converged {
             // Accept a last step that is at the limit of double precision.
@@ -135,18 +138,20 @@ impl Camera {
                 )));
             }
         }
-        let ji = crate::smallmat::inv2(self.distort_jacobian(x, y)).ok_or_else(|| {
-            DeformError::Invalid(format!(
-                "undistortion of pixel ({}, {}): singular distortion Jacobian",
-                px[0], px[1]
-            ))
-        })?;
+        let ji = Matrix2::from_row_slice(self.distort_jacobian(x, y).as_flattened())
+            .try_inverse()
+            .ok_or_else(|| {
+                DeformError::Invalid(format!(
+                    "undistortion of pixel ({}, {}): singular distortion Jacobian",
+                    px[0], px[1]
+                ))
+            })?;
         let (ifx, ify) = (1.0 / k[0][0], 1.0 / k[1][1]);
         Ok((
             [x, y],
             [
-                [ji[0][0] * ifx, ji[0][1] * ify],
-                [ji[1][0] * ifx, ji[1][1] * ify],
+                [ji[(0, 0)] * ifx, ji[(0, 1)] * ify],
+                [ji[(1, 0)] * ifx, ji[(1, 1)] * ify],
             ],
         ))
     }

@@ -23,15 +23,15 @@
 
 use super::calibration::{Calibration, Camera};
 use crate::error::{DeformError, Result};
-use crate::smallmat::{mul, mul_v, norm, rodrigues, rodrigues_inv, scale, transpose, M3};
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
 /// The output of [`stereo_rectify`] (same meaning as OpenCV's).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Rectification {
     /// Rotation from the left camera frame to the rectified left frame.
-    pub r1: M3,
+    pub r1: Matrix3<f64>,
     /// Rotation from the right camera frame to the rectified right frame.
-    pub r2: M3,
+    pub r2: Matrix3<f64>,
     /// Rectified left projection matrix `[[f,0,cx,0],[0,f,cy,0],[0,0,1,0]]`, pixels.
     pub p1: [[f64; 4]; 3],
     /// Rectified right projection matrix; `p2[0][3] = f · t'_x`.
@@ -52,16 +52,26 @@ impl Rectification {
 
 /// Rectified pixel (through `rot` and the rectified intrinsics `p`) of an image pixel,
 /// using OpenCV's 5-step undistortion (see the module doc).
-fn rectified_pixel_opencv(cam: &Camera, rot: &M3, p: &[[f64; 4]; 3], px: [f64; 2]) -> [f64; 2] {
+fn rectified_pixel_opencv(
+    cam: &Camera,
+    rot: &Matrix3<f64>,
+    p: &[[f64; 4]; 3],
+    px: [f64; 2],
+) -> [f64; 2] {
     let [x, y] = cam.undistort_fixed_point(px, 5);
-    let q = mul_v(rot, [x, y, 1.0]);
+    let q = rot * Vector3::new(x, y, 1.0);
     let (xn, yn) = (q[0] / q[2], q[1] / q[2]);
     [p[0][0] * xn + p[0][2], p[1][1] * yn + p[1][2]]
 }
 
 /// Inner and outer rectangles `[x0, y0, x1, y1]` of a 9 × 9 grid of rectified image
 /// points (OpenCV's `getRectangles`).
-fn rectangles(cam: &Camera, rot: &M3, p: &[[f64; 4]; 3], size: [u32; 2]) -> ([f64; 4], [f64; 4]) {
+fn rectangles(
+    cam: &Camera,
+    rot: &Matrix3<f64>,
+    p: &[[f64; 4]; 3],
+    size: [u32; 2],
+) -> ([f64; 4], [f64; 4]) {
     const N: usize = 9;
     let (mut i0, mut i1) = ([f64::MIN, f64::MIN], [f64::MAX, f64::MAX]);
     let (mut o0, mut o1) = ([f64::MAX, f64::MAX], [f64::MIN, f64::MIN]);
@@ -94,10 +104,13 @@ fn rectangles(cam: &Camera, rot: &M3, p: &[[f64; 4]; 3], size: [u32; 2]) -> ([f6
 /// Bouguet rectification of a horizontal rig (see the module doc). Errors for a
 /// vertical rig (`|t_y| ≥ |t_x|` after the half rotation) or a zero baseline.
 pub fn stereo_rectify(cal: &Calibration) -> Result<Rectification> {
-    let om = scale(rodrigues_inv(&cal.r), -0.5);
-    let r_r = rodrigues(om);
-    let t = mul_v(&r_r, cal.t);
-    let nt = norm(t);
+    // The rotation vector through the unit quaternion (atan2 of its angle: exact also
+    // near 0 and π, where `Rotation3::scaled_axis` uses acos of the trace).
+    let r = Rotation3::from_matrix_unchecked(Matrix3::from_row_slice(cal.r.as_flattened()));
+    let om = UnitQuaternion::from_rotation_matrix(&r).scaled_axis() * (-0.5);
+    let r_r = Rotation3::from_scaled_axis(om).into_inner();
+    let t = r_r * Vector3::from(cal.t);
+    let nt = t.norm();
     if !(nt > 0.0) {
         return Err(DeformError::Invalid(
             "stereo rectification: the baseline T is zero".into(),
@@ -110,16 +123,16 @@ pub fn stereo_rectify(cal: &Calibration) -> Result<Rectification> {
         )));
     }
     let c = t[0];
-    let uu = [c.signum(), 0.0, 0.0];
-    let mut ww = crate::smallmat::cross(t, uu);
-    let nw = norm(ww);
+    let uu = Vector3::new(c.signum(), 0.0, 0.0);
+    let mut ww = t.cross(&uu);
+    let nw = ww.norm();
     if nw > 0.0 {
-        ww = scale(ww, (c.abs() / nt).min(1.0).acos() / nw);
+        ww *= (c.abs() / nt).min(1.0).acos() / nw;
     }
-    let w_r = rodrigues(ww);
-    let r1 = mul(&w_r, &transpose(&r_r));
-    let r2 = mul(&w_r, &r_r);
-    let tr = mul_v(&r2, cal.t);
+    let w_r = Rotation3::from_scaled_axis(ww).into_inner();
+    let r1 = w_r * r_r.transpose();
+    let r2 = w_r * r_r;
+    let tr = r2 * Vector3::from(cal.t);
     let tx = tr[0];
 
     // Rectified intrinsics (OpenCV, alpha = 0, new size = image size).
@@ -135,7 +148,7 @@ pub fn stereo_rectify(cal: &Calibration) -> Result<Rectification> {
         for i in 0..4 {
             let px = [(i % 2) as f64 * (nxf - 1.0), (i / 2) as f64 * (nyf - 1.0)];
             let [x, y] = cam.undistort_fixed_point(px, 5);
-            let q = mul_v(rot, [x, y, 1.0]);
+            let q = rot * Vector3::new(x, y, 1.0);
             avg[0] += 0.25 * fc * q[0] / q[2];
             avg[1] += 0.25 * fc * q[1] / q[2];
         }

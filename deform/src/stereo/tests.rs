@@ -2,6 +2,7 @@
 //! differences and Monte Carlo sampling.
 
 use super::*;
+use nalgebra::Vector3;
 use serde_json::Value;
 use std::path::Path;
 
@@ -51,8 +52,8 @@ fn rectification_matches_opencv() {
     let mut e = 0.0f64;
     for i in 0..3 {
         for j in 0..3 {
-            e = e.max((rect.r1[i][j] - r1[i][j]).abs());
-            e = e.max((rect.r2[i][j] - r2[i][j]).abs());
+            e = e.max((rect.r1[(i, j)] - r1[i][j]).abs());
+            e = e.max((rect.r2[(i, j)] - r2[i][j]).abs());
         }
     }
     eprintln!("R1/R2 max deviation from OpenCV: {e:e}");
@@ -102,7 +103,7 @@ fn projection_round_trip_through_distortion() {
     for p in [[0.01, -0.02, 0.55], [-0.03, 0.025, 0.7], [0.0, 0.0, 0.6]] {
         let (l, r) = cal.project_pair(p).unwrap();
         let q = rig.triangulate_point(l, r).unwrap();
-        let e = crate::smallmat::dist(p, q);
+        let e = (Vector3::from(p) - Vector3::from(q)).norm();
         assert!(e < 1e-12, "{e:e}");
     }
 }
@@ -202,7 +203,7 @@ fn frontal_parallel_eq_3_46_and_monte_carlo() {
     let r = [640.0 + 6000.0 * (truth[0] - 0.1) / 0.6, l[1]];
     let pc = PixelCovariance::default();
     let tp = fp.triangulate(l, r, &pc).unwrap();
-    assert!(crate::smallmat::dist(tp.xyz, truth) < 1e-14);
+    assert!((Vector3::from(tp.xyz) - Vector3::from(truth)).norm() < 1e-14);
     // Analytic std of Z: Z²/(f d) · sqrt(2) px.
     let sz = 0.6f64 * 0.6 / (6000.0 * 0.1) * 2f64.sqrt();
     assert!((tp.cov[2][2].sqrt() - sz).abs() < 1e-12 * sz);

@@ -33,7 +33,7 @@
 use super::calibration::Calibration;
 use super::rectify::{stereo_rectify, Rectification};
 use crate::error::{DeformError, Result};
-use crate::smallmat::{mul_tv, mul_v, M3};
+use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 
@@ -84,13 +84,13 @@ pub struct TriangulatedPoint {
     /// Position, metres.
     pub xyz: [f64; 3],
     /// Covariance, m².
-    pub cov: M3,
+    pub cov: [[f64; 3]; 3],
     /// Jacobian `∂xyz/∂(x_l, y_l, x_r, y_r)`, metres per pixel.
     pub jacobian: [[f64; 4]; 3],
 }
 
 /// `J diag(Σ_l, Σ_r) Jᵀ` (eq. 3.47).
-pub fn propagate(j: &[[f64; 4]; 3], pc: &PixelCovariance) -> M3 {
+pub fn propagate(j: &[[f64; 4]; 3], pc: &PixelCovariance) -> [[f64; 3]; 3] {
     let mut s = [[0.0; 4]; 4];
     for a in 0..2 {
         for b in 0..2 {
@@ -217,7 +217,7 @@ impl StereoRig {
             (&self.calibration.left, &self.rectification.r1)
         };
         let ([x, y], ju) = cam.undistort_pixel(px)?;
-        let q = mul_v(rot, [x, y, 1.0]);
+        let q = rot * Vector3::new(x, y, 1.0);
         if !(q[2] > 0.0) {
             return Err(DeformError::Invalid(format!(
                 "pixel {px:?} maps behind the rectified camera"
@@ -228,12 +228,12 @@ impl StereoRig {
         let iz = 1.0 / q[2];
         let jr = [
             [
-                (rot[0][0] - xn * rot[2][0]) * iz,
-                (rot[0][1] - xn * rot[2][1]) * iz,
+                (rot[(0, 0)] - xn * rot[(2, 0)]) * iz,
+                (rot[(0, 1)] - xn * rot[(2, 1)]) * iz,
             ],
             [
-                (rot[1][0] - yn * rot[2][0]) * iz,
-                (rot[1][1] - yn * rot[2][1]) * iz,
+                (rot[(1, 0)] - yn * rot[(2, 0)]) * iz,
+                (rot[(1, 1)] - yn * rot[(2, 1)]) * iz,
             ],
         ];
         let mut j = [[0.0; 2]; 2];
@@ -259,7 +259,7 @@ impl StereoRig {
         let (rn, jr) = self.rectified(r, true)?;
         let (pr, jt) = frontal_parallel_normalised(ln, rn, self.rectification.tx)?;
         let r1 = &self.rectification.r1;
-        let xyz = mul_tv(r1, pr);
+        let xyz = <[f64; 3]>::from(r1.tr_mul(&Vector3::from(pr)));
         // J = R1ᵀ · J_tri · blockdiag(J_l, J_r).
         let mut jp = [[0.0; 4]; 3];
         for i in 0..3 {
@@ -271,7 +271,7 @@ impl StereoRig {
         let mut jacobian = [[0.0; 4]; 3];
         for i in 0..3 {
             for a in 0..4 {
-                jacobian[i][a] = (0..3).map(|k| r1[k][i] * jp[k][a]).sum();
+                jacobian[i][a] = (0..3).map(|k| r1[(k, i)] * jp[k][a]).sum();
             }
         }
         Ok(TriangulatedPoint {
@@ -287,7 +287,9 @@ impl StereoRig {
         let (ln, _) = self.rectified(l, false)?;
         let (rn, _) = self.rectified(r, true)?;
         let (pr, _) = frontal_parallel_normalised(ln, rn, self.rectification.tx)?;
-        Ok(mul_tv(&self.rectification.r1, pr))
+        Ok(<[f64; 3]>::from(
+            self.rectification.r1.tr_mul(&Vector3::from(pr)),
+        ))
     }
 }
 
@@ -301,7 +303,7 @@ pub fn monte_carlo_covariance<F>(
     pc: &PixelCovariance,
     draws: usize,
     seed: u64,
-) -> Result<([f64; 3], M3)>
+) -> Result<([f64; 3], [[f64; 3]; 3])>
 where
     F: Fn([f64; 2], [f64; 2]) -> Result<[f64; 3]>,
 {

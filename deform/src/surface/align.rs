@@ -13,7 +13,7 @@
 //! 3. `e₂ = e₃ × e₁`, so that the frame is right-handed.
 
 use crate::error::{DeformError, Result};
-use crate::smallmat::{cross, mul_v, sub, M3, V3};
+use nalgebra::{Matrix3, Vector3};
 
 /// Parameters of [`align_principal`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -33,20 +33,20 @@ impl Default for AlignParams {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Alignment {
     /// Proper rotation; rows `e₁, e₂, e₃`.
-    pub rotation: M3,
+    pub rotation: Matrix3<f64>,
     /// Centre of mass of the points, metres.
-    pub centroid: V3,
+    pub centroid: Vector3<f64>,
 }
 
 impl Alignment {
     /// Aligned coordinates of a point.
-    pub fn apply(&self, x: V3) -> V3 {
-        mul_v(&self.rotation, sub(x, self.centroid))
+    pub fn apply(&self, x: [f64; 3]) -> [f64; 3] {
+        (self.rotation * (Vector3::from(x) - self.centroid)).into()
     }
 }
 
 /// The A.3.1 alignment of a point set (mesh nodes or surface vertices).
-pub fn align_principal(points: &[V3], params: &AlignParams) -> Result<Alignment> {
+pub fn align_principal(points: &[[f64; 3]], params: &AlignParams) -> Result<Alignment> {
     let (c, vals, e) = crate::registration::pca_frame(points)?;
     if !(vals[0] < vals[1] && vals[1] < vals[2]) {
         return Err(DeformError::Invalid(format!(
@@ -54,18 +54,14 @@ pub fn align_principal(points: &[V3], params: &AlignParams) -> Result<Alignment>
              are undetermined"
         )));
     }
-    let col = |k: usize| [e[0][k], e[1][k], e[2][k]];
+    let col = |k: usize| e.column(k).into_owned();
     let (mut e1, mut e3) = (col(0), col(2));
     let e2 = col(1);
-    let local: Vec<V3> = points
+    let local: Vec<[f64; 3]> = points
         .iter()
         .map(|p| {
-            let d = sub(*p, c);
-            [
-                crate::smallmat::dot(e1, d),
-                crate::smallmat::dot(e2, d),
-                crate::smallmat::dot(e3, d),
-            ]
+            let d = Vector3::from(*p) - c;
+            [e1.dot(&d), e2.dot(&d), e3.dot(&d)]
         })
         .collect();
     let (zmin, zmax) = local
@@ -74,7 +70,7 @@ pub fn align_principal(points: &[V3], params: &AlignParams) -> Result<Alignment>
             (a.min(p[2]), b.max(p[2]))
         });
     if zmin.abs() > zmax.abs() {
-        e3 = e3.map(|v| -v);
+        e3 = -e3;
     }
     let (xmin, xmax) = local
         .iter()
@@ -89,11 +85,11 @@ pub fn align_principal(points: &[V3], params: &AlignParams) -> Result<Alignment>
         )));
     }
     if xmin.abs() > xmax.abs() {
-        e1 = e1.map(|v| -v);
+        e1 = -e1;
     }
-    let e2 = cross(e3, e1);
+    let e2 = e3.cross(&e1);
     Ok(Alignment {
-        rotation: [e1, e2, e3],
+        rotation: Matrix3::from_rows(&[e1.transpose(), e2.transpose(), e3.transpose()]),
         centroid: c,
     })
 }

@@ -21,7 +21,6 @@
 
 use crate::error::{DeformError, Result};
 use crate::mesh::{HexMesh, HEX_CORNERS};
-use crate::smallmat::V3;
 use crate::volume::Volume;
 use faer::MatRef;
 use rayon::prelude::*;
@@ -30,7 +29,7 @@ use rayon::prelude::*;
 #[derive(Clone, Debug, PartialEq)]
 pub struct Embedding {
     /// Rest positions, metres.
-    pub rest: Vec<V3>,
+    pub rest: Vec<[f64; 3]>,
     /// Element of each vertex.
     pub element: Vec<usize>,
     /// Trilinear weights over the element's 8 nodes (mesh vertex order); sum to 1.
@@ -40,7 +39,7 @@ pub struct Embedding {
 impl Embedding {
     /// Embeds `points` in the voxel mesh `mesh` built from `volume`
     /// ([`HexMesh::from_volume`]).
-    pub fn new(points: &[V3], volume: &Volume, mesh: &HexMesh) -> Result<Self> {
+    pub fn new(points: &[[f64; 3]], volume: &Volume, mesh: &HexMesh) -> Result<Self> {
         if mesh.element_voxel.len() != mesh.elements.len() {
             return Err(DeformError::Invalid(
                 "embedding: the mesh is not a voxel mesh (no element_voxel map)".into(),
@@ -159,7 +158,7 @@ impl Embedding {
     }
 
     /// Positions under the nodal displacement `u` (`3·node + axis`, metres).
-    pub fn deformed(&self, mesh: &HexMesh, u: &[f64]) -> Result<Vec<V3>> {
+    pub fn deformed(&self, mesh: &HexMesh, u: &[f64]) -> Result<Vec<[f64; 3]>> {
         if u.len() != 3 * mesh.nodes.len() {
             return Err(DeformError::Invalid(format!(
                 "embedding: displacement has {} entries, expected 3 × {} nodes",
@@ -173,7 +172,7 @@ impl Embedding {
     }
 
     /// As [`Embedding::deformed`], into a caller buffer (lengths are not rechecked).
-    pub fn deformed_into(&self, mesh: &HexMesh, u: &[f64], out: &mut [V3]) {
+    pub fn deformed_into(&self, mesh: &HexMesh, u: &[f64], out: &mut [[f64; 3]]) {
         for (i, o) in out.iter_mut().enumerate() {
             let nodes = &mesh.elements[self.element[i]];
             let mut p = self.rest[i];
@@ -199,7 +198,7 @@ impl Embedding {
 /// not depend on the mesh, instead of forming U on every node and interpolating it.
 #[derive(Clone, Debug)]
 pub struct EmbeddedBasis {
-    rest: Vec<V3>,
+    rest: Vec<[f64; 3]>,
     m: usize,
     /// B column-major: column k is `b[k·3v .. (k+1)·3v]`, row `3i + d`.
     b: Vec<f64>,
@@ -253,7 +252,7 @@ impl EmbeddedBasis {
 
     /// `out[i] = p_i + B_i g` (`g`: m coefficients; `out`: one per vertex). Parallel
     /// over vertex blocks, each summed in a fixed order (thread-count independent).
-    pub fn positions_into(&self, g: &[f64], out: &mut [V3]) {
+    pub fn positions_into(&self, g: &[f64], out: &mut [[f64; 3]]) {
         assert_eq!(g.len(), self.m);
         assert_eq!(out.len(), self.rest.len());
         let rows = 3 * self.rest.len();
@@ -343,7 +342,7 @@ impl EmbeddedBasis {
 #[derive(Clone, Debug)]
 pub struct PositionSweep {
     count: usize,
-    per_vertex: Vec<V3>,
+    per_vertex: Vec<[f64; 3]>,
 }
 
 impl PositionSweep {
@@ -353,7 +352,7 @@ impl PositionSweep {
     }
 
     /// The positions for coefficient vector `t` (one per vertex) into `out`.
-    pub fn positions_into(&self, t: usize, out: &mut Vec<V3>) {
+    pub fn positions_into(&self, t: usize, out: &mut Vec<[f64; 3]>) {
         assert!(t < self.count);
         out.clear();
         out.extend(self.per_vertex.iter().skip(t).step_by(self.count).copied());

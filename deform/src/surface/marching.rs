@@ -28,8 +28,8 @@
 
 use super::TriSurface;
 use crate::error::{DeformError, Result};
-use crate::smallmat::{cross, dot, sub, V3};
 use crate::volume::Volume;
+use nalgebra::Vector3;
 use std::collections::HashMap;
 
 /// Parameters of [`marching_surface`].
@@ -94,7 +94,7 @@ fn refine_impl(surf: &mut TriSurface, volume: &Volume, sigma: f64, correct: bool
     let norm1: f64 = (-radius..=radius)
         .map(|k| (-0.5 * (k as f64 / sigma).powi(2)).exp())
         .sum();
-    let eval = |p: V3| -> (f64, V3, [[f64; 3]; 3]) {
+    let eval = |p: [f64; 3]| -> (f64, [f64; 3], [[f64; 3]; 3]) {
         // Voxel-index coordinates of p relative to voxel centres.
         let g: [f64; 3] = std::array::from_fn(|d| (p[d] - o[d]) / h - 0.5);
         let c: [isize; 3] = g.map(|x| x.round() as isize);
@@ -161,7 +161,7 @@ fn refine_impl(surf: &mut TriSurface, volume: &Volume, sigma: f64, correct: bool
         let mut p = start;
         for _ in 0..3 {
             let (f, g, _) = eval(p);
-            let g2 = dot(g, g);
+            let g2 = Vector3::from(g).dot(&Vector3::from(g));
             if !(g2 > 0.0) {
                 return;
             }
@@ -176,7 +176,7 @@ fn refine_impl(surf: &mut TriSurface, volume: &Volume, sigma: f64, correct: bool
         let mut cap = h;
         if correct {
             let (_, g, hs) = eval(p);
-            let gl = dot(g, g).sqrt();
+            let gl = Vector3::from(g).dot(&Vector3::from(g)).sqrt();
             if !(gl > 0.0) {
                 return;
             }
@@ -195,8 +195,8 @@ fn refine_impl(surf: &mut TriSurface, volume: &Volume, sigma: f64, correct: bool
             ];
             cap += step.abs();
         }
-        let moved = sub(p, start);
-        if dot(moved, moved).sqrt() <= cap {
+        let moved = <[f64; 3]>::from(Vector3::from(p) - Vector3::from(start));
+        if Vector3::from(moved).dot(&Vector3::from(moved)).sqrt() <= cap {
             *v = p;
         }
     });
@@ -323,7 +323,7 @@ pub fn marching_surface(volume: &Volume, params: &MarchingParams) -> Result<TriS
     let h = volume.voxel_size_m;
     let o = volume.origin_m;
     let gidx = |i: usize, j: usize, k: usize| i + d[0] * (j + d[1] * k);
-    let pos = |g: usize| -> V3 {
+    let pos = |g: usize| -> [f64; 3] {
         let (i, j, k) = (g % d[0], (g / d[0]) % d[1], g / (d[0] * d[1]));
         [
             o[0] + (i as f64 - pad as f64 + 0.5) * h,
@@ -392,7 +392,9 @@ pub fn marching_surface(volume: &Volume, params: &MarchingParams) -> Result<TriS
                         }
                         c
                     };
-                    let out_dir = sub(centre(&outs), centre(&ins));
+                    let out_dir = <[f64; 3]>::from(
+                        Vector3::from(centre(&outs)) - Vector3::from(centre(&ins)),
+                    );
                     let mut tris = vec![[polygon[0], polygon[1], polygon[2]]];
                     if polygon.len() == 4 {
                         tris.push([polygon[0], polygon[2], polygon[3]]);
@@ -402,8 +404,11 @@ pub fn marching_surface(volume: &Volume, params: &MarchingParams) -> Result<TriS
                             continue;
                         }
                         let [pa, pb, pc] = t.map(|v| surf.vertices[v]);
-                        let n = cross(sub(pb, pa), sub(pc, pa));
-                        if dot(n, out_dir) < 0.0 {
+                        let n = <[f64; 3]>::from(
+                            (Vector3::from(pb) - Vector3::from(pa))
+                                .cross(&(Vector3::from(pc) - Vector3::from(pa))),
+                        );
+                        if Vector3::from(n).dot(&Vector3::from(out_dir)) < 0.0 {
                             t.swap(1, 2);
                         }
                         surf.triangles.push(t);

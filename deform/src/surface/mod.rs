@@ -39,14 +39,14 @@ pub use quads::{boundary_quads, boundary_triangles, QuadSurface};
 pub use shape_surface::{acoustic_shape_surface, shape_surface, AcousticSurface};
 pub use sweep::{plane_sweep, SweepParams, SweepResult};
 
-use crate::smallmat::{cross, norm, sub, V3};
+use nalgebra::Vector3;
 
 /// A triangle mesh: vertex positions (metres) and counter-clockwise triangles (normal
 /// `(v1 − v0) × (v2 − v0)` pointing out of the tissue).
 #[derive(Clone, Debug, PartialEq, Default)]
 pub struct TriSurface {
     /// Vertex positions, metres.
-    pub vertices: Vec<V3>,
+    pub vertices: Vec<[f64; 3]>,
     /// Triangles (vertex indices), outward orientation.
     pub triangles: Vec<[usize; 3]>,
 }
@@ -61,14 +61,16 @@ impl TriSurface {
     pub fn area(&self) -> f64 {
         self.triangles
             .iter()
-            .map(|t| 0.5 * norm(self.face_normal_raw(t)))
+            .map(|t| 0.5 * Vector3::from(self.face_normal_raw(t)).norm())
             .sum()
     }
 
     /// `(v1 − v0) × (v2 − v0)` (twice the area times the unit normal).
-    pub fn face_normal_raw(&self, t: &[usize; 3]) -> V3 {
+    pub fn face_normal_raw(&self, t: &[usize; 3]) -> [f64; 3] {
         let [a, b, c] = t.map(|i| self.vertices[i]);
-        cross(sub(b, a), sub(c, a))
+        <[f64; 3]>::from(
+            (Vector3::from(b) - Vector3::from(a)).cross(&(Vector3::from(c) - Vector3::from(a))),
+        )
     }
 
     /// Sorted, deduplicated neighbour lists of every vertex (edges of the triangles).

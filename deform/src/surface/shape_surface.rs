@@ -13,16 +13,15 @@ use std::collections::HashMap;
 use super::{marching_surface, Embedding, MarchingParams, TriSurface};
 use crate::error::{DeformError, Result};
 use crate::mesh::HexMesh;
-use crate::smallmat::V3;
 use crate::volume::{Volume, TISSUE};
 
 /// The smooth closed surface (outward triangles) of the voxel hex mesh with rest nodes
 /// `rest` and elements `elements` (any hex node order), moved by the nodal displacement
 /// `displacement` (same length as `rest`; zeros for the rest shape).
 pub fn shape_surface(
-    rest: &[V3],
+    rest: &[[f64; 3]],
     elements: &[[usize; 8]],
-    displacement: &[V3],
+    displacement: &[[f64; 3]],
     params: &MarchingParams,
 ) -> Result<TriSurface> {
     let (volume, mesh, u) = voxel_model(rest, elements, displacement)?;
@@ -63,9 +62,9 @@ impl AcousticSurface {
 /// iso-surface may separate), the first is returned with `topology_matches() == false`
 /// for the caller to report.
 pub fn acoustic_shape_surface(
-    rest: &[V3],
+    rest: &[[f64; 3]],
     elements: &[[usize; 8]],
-    displacement: &[V3],
+    displacement: &[[f64; 3]],
 ) -> Result<AcousticSurface> {
     let (volume, mesh, u) = voxel_model(rest, elements, displacement)?;
     let voxel_euler = super::topology::voxel_boundary_euler(&volume);
@@ -97,9 +96,9 @@ pub fn acoustic_shape_surface(
 
 /// The voxel volume, hex mesh and nodal displacement (the mesh's node order) of a shape.
 fn voxel_model(
-    rest: &[V3],
+    rest: &[[f64; 3]],
     elements: &[[usize; 8]],
-    displacement: &[V3],
+    displacement: &[[f64; 3]],
 ) -> Result<(Volume, HexMesh, Vec<f64>)> {
     let bad = |what: String| DeformError::Invalid(format!("shape surface: {what}"));
     if elements.is_empty() {
@@ -121,7 +120,7 @@ fn voxel_model(
             rest.len()
         )));
     }
-    let corner = |e: &[usize; 8]| -> (V3, V3) {
+    let corner = |e: &[usize; 8]| -> ([f64; 3], [f64; 3]) {
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
         for &n in e {
@@ -167,8 +166,9 @@ fn voxel_model(
     }
     let mesh = HexMesh::from_volume(&volume)?;
     // the rebuilt mesh's nodes carry the input nodes' displacements (same lattice points)
-    let key =
-        |p: &V3| -> [i64; 3] { std::array::from_fn(|a| ((p[a] - origin[a]) / h).round() as i64) };
+    let key = |p: &[f64; 3]| -> [i64; 3] {
+        std::array::from_fn(|a| ((p[a] - origin[a]) / h).round() as i64)
+    };
     let by_point: HashMap<[i64; 3], usize> =
         rest.iter().enumerate().map(|(i, p)| (key(p), i)).collect();
     let mut u = vec![0.0; 3 * mesh.nodes.len()];

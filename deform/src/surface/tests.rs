@@ -3,19 +3,19 @@
 
 use super::*;
 use crate::mesh::HexMesh;
-use crate::smallmat::{dist, dot, mul_v, norm, rodrigues, sub, V3};
 use crate::volume::{Volume, TISSUE};
+use nalgebra::{Matrix3, Rotation3, Vector3};
 use std::collections::HashMap;
 
 /// Voxelised ball: voxels whose centre is within `r` voxels of the grid centre.
-pub(crate) fn voxel_ball(r: f64, h: f64) -> (Volume, V3) {
+pub(crate) fn voxel_ball(r: f64, h: f64) -> (Volume, [f64; 3]) {
     let n = (2.0 * r).ceil() as usize + 4;
     let mut v = Volume::new([n, n, n], h, [0.0; 3]).unwrap();
     let c = [n as f64 * h / 2.0; 3];
     for k in 0..n {
         for j in 0..n {
             for i in 0..n {
-                if dist(v.voxel_centre([i, j, k]), c) <= r * h {
+                if (Vector3::from(v.voxel_centre([i, j, k])) - Vector3::from(c)).norm() <= r * h {
                     let idx = v.index(i, j, k);
                     v.labels[idx] = TISSUE;
                 }
@@ -58,15 +58,18 @@ fn marching_ball_is_closed_outward_and_round() {
         // Outward: every triangle normal points away from the centre.
         for t in &s.triangles {
             let n = s.face_normal_raw(t);
-            assert!(dot(n, sub(s.vertices[t[0]], c)) > 0.0);
+            assert!(
+                Vector3::from(n).dot(&(Vector3::from(s.vertices[t[0]]) - Vector3::from(c))) > 0.0
+            );
         }
         // Enclosed volume by the divergence theorem ≈ volume of the voxel ball.
         let vol_s: f64 = s
             .triangles
             .iter()
             .map(|t| {
-                let [a, b, cc] = t.map(|i| sub(s.vertices[i], c));
-                dot(a, crate::smallmat::cross(b, cc)) / 6.0
+                let [a, b, cc] =
+                    t.map(|i| <[f64; 3]>::from(Vector3::from(s.vertices[i]) - Vector3::from(c)));
+                Vector3::from(a).dot(&Vector3::from(b).cross(&Vector3::from(cc))) / 6.0
             })
             .sum();
         // Smoothing by σ moves the ½-level of a ball of radius R inwards by ≈ σ²/R
@@ -88,25 +91,28 @@ fn embedding_moves_vertices_with_affine_fields_exactly() {
     let emb = Embedding::new(&s.vertices, &vol, &mesh).unwrap();
     // u(x) = t + A x, reproduced exactly by the trilinear interpolation (also where it
     // extrapolates).
-    let a = [[1e-2, 2e-3, -3e-3], [4e-3, -2e-2, 1e-3], [0.0, 5e-3, 3e-2]];
+    let a = Matrix3::new(1e-2, 2e-3, -3e-3, 4e-3, -2e-2, 1e-3, 0.0, 5e-3, 3e-2);
     let t = [1e-4, -2e-4, 3e-5];
     let u: Vec<f64> = mesh
         .nodes
         .iter()
         .flat_map(|x| {
-            let ax = mul_v(&a, *x);
+            let ax = <[f64; 3]>::from(a * Vector3::from(*x));
             [t[0] + ax[0], t[1] + ax[1], t[2] + ax[2]]
         })
         .collect();
     let moved = emb.deformed(&mesh, &u).unwrap();
     for (p, q) in s.vertices.iter().zip(&moved) {
-        let ax = mul_v(&a, *p);
+        let ax = <[f64; 3]>::from(a * Vector3::from(*p));
         let want = [
             p[0] + t[0] + ax[0],
             p[1] + t[1] + ax[1],
             p[2] + t[2] + ax[2],
         ];
-        assert!(dist(*q, want) < 1e-15, "{q:?} vs {want:?}");
+        assert!(
+            (Vector3::from(*q) - Vector3::from(want)).norm() < 1e-15,
+            "{q:?} vs {want:?}"
+        );
     }
     for w in &emb.weights {
         assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-12);
@@ -135,7 +141,10 @@ fn embedded_basis_equals_interpolating_the_formed_field() {
     let mut got = vec![[0.0; 3]; basis.len()];
     basis.positions_into(&g, &mut got);
     for (a, b) in got.iter().zip(&want) {
-        assert!(dist(*a, *b) < 1e-15, "{a:?} vs {b:?}");
+        assert!(
+            (Vector3::from(*a) - Vector3::from(*b)).norm() < 1e-15,
+            "{a:?} vs {b:?}"
+        );
     }
     assert!(emb.basis(&mesh, phi.as_ref().subrows(0, n - 3)).is_err());
 }
@@ -178,7 +187,10 @@ fn position_sweep_equals_interpolating_each_formed_field_for_any_thread_count() 
         assert_eq!(got, got2, "thread count changed column {t}");
         assert_eq!(got.len(), want.len());
         for (a, b) in got.iter().zip(&want) {
-            assert!(dist(*a, *b) < 1e-15, "{a:?} vs {b:?}");
+            assert!(
+                (Vector3::from(*a) - Vector3::from(*b)).norm() < 1e-15,
+                "{a:?} vs {b:?}"
+            );
         }
     }
     assert!(basis.positions_many(&g[1..], count).is_err());
@@ -186,7 +198,7 @@ fn position_sweep_equals_interpolating_each_formed_field_for_any_thread_count() 
 
 /// A horn-like shell in its canonical frame (front +x, up +z), wider at the base so
 /// the centre of mass is low, opening towards +x.
-fn shell_points() -> Vec<V3> {
+fn shell_points() -> Vec<[f64; 3]> {
     let mut p = Vec::new();
     for iz in 0..60 {
         let z = iz as f64 * 0.02 / 59.0;
@@ -207,22 +219,21 @@ fn principal_alignment_sign_rules() {
         .iter()
         .enumerate()
     {
-        let r = rodrigues(*w);
-        let pts: Vec<V3> = base
+        let r = Rotation3::new(Vector3::from(*w)).into_inner();
+        let pts: Vec<[f64; 3]> = base
             .iter()
             .map(|x| {
-                let y = mul_v(&r, *x);
+                let y = <[f64; 3]>::from(r * Vector3::from(*x));
                 [y[0] + 0.1, y[1] - 0.2, y[2] + 0.6]
             })
             .collect();
         let al = align_principal(&pts, &AlignParams::default()).unwrap();
         // The aligned axes are the canonical ones carried by r.
-        for (axis, row) in al.rotation.iter().enumerate() {
-            let want = [r[0][axis], r[1][axis], r[2][axis]];
-            let c = dot(*row, want);
+        for axis in 0..3 {
+            let c = al.rotation.row(axis).transpose().dot(&r.column(axis));
             assert!(c > 0.95, "case {k} axis {axis}: cos = {c}");
         }
-        assert!((crate::smallmat::det(&al.rotation) - 1.0).abs() < 1e-12);
+        assert!((al.rotation.determinant() - 1.0).abs() < 1e-12);
     }
 }
 
@@ -315,7 +326,7 @@ fn boundary_quads_of_a_voxel_block() {
     let c = [1.5, 1.0, 0.5];
     for t in &qs.surface.triangles {
         let n = qs.surface.face_normal_raw(t);
-        let cen = sub(qs.surface.vertices[t[0]], c);
-        assert!(dot(n, cen) > 0.0 && norm(n) > 0.0);
+        let cen = <[f64; 3]>::from(Vector3::from(qs.surface.vertices[t[0]]) - Vector3::from(c));
+        assert!(Vector3::from(n).dot(&Vector3::from(cen)) > 0.0 && Vector3::from(n).norm() > 0.0);
     }
 }

@@ -27,9 +27,9 @@ pub mod output;
 pub mod rig;
 
 use deform::landmarks::{extract_landmarks, CtLandmark};
-use deform::smallmat::{dist, mul_v, norm, rodrigues, scale, sub};
 use deform::volume::{Volume, LANDMARK, TISSUE};
 use deform::HexMesh;
+use nalgebra::{Matrix3, Rotation3, Vector3};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -301,7 +301,10 @@ fn draw_dot(p: &PhantomParams, rng: &mut ChaCha8Rng, others: &[Dot], spacing: f6
             continue;
         }
         let surface = s.inner_point(phi, z);
-        if others.iter().any(|d| dist(d.surface_m, surface) < spacing) {
+        if others
+            .iter()
+            .any(|d| (Vector3::from(d.surface_m) - Vector3::from(surface)).norm() < spacing)
+        {
             continue;
         }
         let normal = s.inner_normal(phi);
@@ -479,7 +482,7 @@ fn paint_dot(volume: &mut Volume, shape: &EarShape, dot: &mut Dot, painted: &mut
                     continue;
                 }
                 let q = volume.voxel_centre([i, j, k]);
-                let d_nom = dist(q, dot.position_m);
+                let d_nom = (Vector3::from(q) - Vector3::from(dot.position_m)).norm();
                 if nearest.is_none_or(|(b, _)| d_nom < b) {
                     nearest = Some((d_nom, idx));
                 }
@@ -513,7 +516,9 @@ fn random_rotation(rng: &mut ChaCha8Rng, sigma: f64) -> [[f64; 3]; 3] {
     let normal = Normal::new(0.0, 1.0).expect("unit normal");
     let axis: [f64; 3] = [normal.sample(rng), normal.sample(rng), normal.sample(rng)];
     let angle = sigma * normal.sample(rng);
-    rodrigues(scale(axis, angle / norm(axis).max(1e-300)))
+    let axis = Vector3::from(axis);
+    let r = Rotation3::from_scaled_axis(axis * (angle / axis.norm().max(1e-300)));
+    std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)]))
 }
 
 /// Occupancy bitmap of deformed tissue on a grid of cell `h` (for occlusion tests).
@@ -599,7 +604,12 @@ pub fn generate(params: &PhantomParams) -> Result<Phantom, PhantomError> {
         let (best, d) = dots
             .iter()
             .enumerate()
-            .map(|(i, dot)| (i, dist(dot.position_m, lm.centroid_m)))
+            .map(|(i, dot)| {
+                (
+                    i,
+                    (Vector3::from(dot.position_m) - Vector3::from(lm.centroid_m)).norm(),
+                )
+            })
             .fold(
                 (usize::MAX, f64::INFINITY),
                 |a, b| if b.1 < a.1 { b } else { a },
@@ -673,7 +683,7 @@ pub fn generate(params: &PhantomParams) -> Result<Phantom, PhantomError> {
             .reduce(|| 0.0, f64::max);
         truth
             .tip_displacement_m
-            .push(dist(nodes[tip_node], mesh.nodes[tip_node]));
+            .push((Vector3::from(nodes[tip_node]) - Vector3::from(mesh.nodes[tip_node])).norm());
         truth.max_edge_strain.push(strain);
         truth.ear_canal_m.push(map.apply(shape.ear_canal()));
         truth.amplitude.push(a);
@@ -684,13 +694,13 @@ pub fn generate(params: &PhantomParams) -> Result<Phantom, PhantomError> {
             params.head_translation_sigma_m * Normal::new(0.0, 1.0).expect("unit").sample(&mut rng)
         });
         let to_world = |p: [f64; 3]| {
-            let q = mul_v(
-                &rot,
-                [
-                    p[0] - rig_target[0],
-                    p[1] - rig_target[1],
-                    p[2] - rig_target[2],
-                ],
+            let q = <[f64; 3]>::from(
+                Matrix3::from_row_slice(rot.as_flattened())
+                    * Vector3::from([
+                        p[0] - rig_target[0],
+                        p[1] - rig_target[1],
+                        p[2] - rig_target[2],
+                    ]),
             );
             [
                 q[0] + rig_target[0] + tr[0],
@@ -714,9 +724,13 @@ pub fn generate(params: &PhantomParams) -> Result<Phantom, PhantomError> {
             let surface = to_world(map.apply(dot.surface_m));
             let ahead =
                 to_world(map.apply([0, 1, 2].map(|d| dot.surface_m[d] + 1e-5 * dot.normal[d])));
-            let n = unit(sub(ahead, surface));
+            let n = unit(<[f64; 3]>::from(
+                Vector3::from(ahead) - Vector3::from(surface),
+            ));
             let visible_from = |centre: [f64; 3]| {
-                let to_cam = unit(sub(centre, surface));
+                let to_cam = unit(<[f64; 3]>::from(
+                    Vector3::from(centre) - Vector3::from(surface),
+                ));
                 let facing = (0..3).map(|d| n[d] * to_cam[d]).sum::<f64>() > cos_limit;
                 let start = [0, 1, 2].map(|d| surface[d] + 2.0 * h * to_cam[d]);
                 facing && !occupancy.blocked(start, to_cam, 40e-3)
@@ -773,8 +787,8 @@ fn max_edge_strain(before: &[[f64; 3]], after: &[[f64; 3]], e: &[usize; 8]) -> f
     EDGES
         .iter()
         .map(|&(a, b)| {
-            let l0 = dist(before[e[a]], before[e[b]]);
-            let l1 = dist(after[e[a]], after[e[b]]);
+            let l0 = (Vector3::from(before[e[a]]) - Vector3::from(before[e[b]])).norm();
+            let l1 = (Vector3::from(after[e[a]]) - Vector3::from(after[e[b]])).norm();
             (l1 / l0 - 1.0).abs()
         })
         .fold(0.0, f64::max)

@@ -6,19 +6,20 @@
 //! World frame = CT frame of the phantom, metres. A camera maps a world point to its
 //! own frame by x_c = R_c (x_w − C) (OpenCV: z forward, x right, y down).
 
-use deform::smallmat::{cross, mul, mul_v, norm, scale, sub, transpose};
 use deform::stereo::{Calibration, Camera};
+use nalgebra::{Matrix3, Vector3};
 
 /// The unit vector along `a`.
 pub(super) fn unit(a: [f64; 3]) -> [f64; 3] {
-    scale(a, 1.0 / norm(a))
+    let a = Vector3::from(a);
+    (a * (1.0 / a.norm())).into()
 }
 
 /// A camera's pose in the world: rotation world → camera and centre.
 #[derive(Clone, Debug)]
 pub struct Pose {
     /// Rotation world → camera.
-    pub rotation: [[f64; 3]; 3],
+    pub rotation: Matrix3<f64>,
     /// Camera centre in the world, metres.
     pub centre: [f64; 3],
 }
@@ -26,19 +27,19 @@ pub struct Pose {
 impl Pose {
     /// A camera at `centre` looking at `target`, with image "up" (−y_c) along world +z.
     pub fn look_at(centre: [f64; 3], target: [f64; 3]) -> Pose {
-        let z_c = unit(sub(target, centre));
-        let down = [0.0, 0.0, -1.0];
-        let x_c = unit(cross(down, z_c));
-        let y_c = cross(z_c, x_c);
+        let z_c = Vector3::from(unit(std::array::from_fn(|d| target[d] - centre[d])));
+        let down = Vector3::new(0.0, 0.0, -1.0);
+        let x_c = Vector3::from(unit(down.cross(&z_c).into()));
+        let y_c = z_c.cross(&x_c);
         Pose {
-            rotation: [x_c, y_c, z_c],
+            rotation: Matrix3::from_rows(&[x_c.transpose(), y_c.transpose(), z_c.transpose()]),
             centre,
         }
     }
 
     /// World point in this camera's frame.
     pub fn to_camera(&self, p: [f64; 3]) -> [f64; 3] {
-        mul_v(&self.rotation, sub(p, self.centre))
+        (self.rotation * (Vector3::from(p) - Vector3::from(self.centre))).into()
     }
 }
 
@@ -74,8 +75,11 @@ impl Rig {
             target,
         );
         // x_right = R_r (x_w − C_r) = R_r R_lᵀ x_left + R_r (C_l − C_r)
-        let r = mul(&right.rotation, &transpose(&left.rotation));
-        let t = mul_v(&right.rotation, sub(left.centre, right.centre));
+        let r = right.rotation * left.rotation.transpose();
+        // The calibration file's row-major arrays.
+        let r = std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)]));
+        let t =
+            (right.rotation * (Vector3::from(left.centre) - Vector3::from(right.centre))).into();
         let calibration = Calibration {
             image_size: [1280, 1024],
             left: Camera {

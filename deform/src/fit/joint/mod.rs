@@ -105,7 +105,6 @@ pub use moving::{fit_cycle_moving, MovingFit, MovingParams};
 
 use super::FitError;
 use crate::error::Result;
-use crate::smallmat::M3;
 use evidence::{Hyper, Problem};
 use faer::{Mat, Par};
 
@@ -117,7 +116,7 @@ pub struct JointFrame {
     /// Their displacements (3 per seen landmark), metres.
     pub d: Vec<f64>,
     /// Their covariances (one 3×3 block per seen landmark, m², SPD).
-    pub covariances: Vec<M3>,
+    pub covariances: Vec<[[f64; 3]; 3]>,
 }
 
 /// Parameters of [`fit_cycle`]. `Default` is the documented default.
@@ -196,7 +195,7 @@ pub struct JointFit {
 }
 
 /// Inverse of an SPD 3×3 block, or `None`.
-fn inverse_spd3(c: &M3) -> Option<M3> {
+fn inverse_spd3(c: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
     let det = c[0][0] * (c[1][1] * c[2][2] - c[1][2] * c[2][1])
         - c[0][1] * (c[1][0] * c[2][2] - c[1][2] * c[2][0])
         + c[0][2] * (c[1][0] * c[2][1] - c[1][1] * c[2][0]);

@@ -6,7 +6,7 @@ use super::{fit_cycle, JointFit, JointFrame, JointParams};
 use crate::error::{DeformError, Result};
 use crate::fit::FitError;
 use crate::registration::{kabsch, RigidTransform};
-use crate::smallmat::{add, dist, mul, mul_v, sub, transpose, V3};
+use nalgebra::Vector3;
 
 /// Parameters of [`fit_cycle_moving`]. `Default` is the documented default.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -49,25 +49,29 @@ pub struct MovingFit {
 /// `a ∘ b`: x ↦ a(b(x)) (both rigid).
 fn compose(a: &RigidTransform, b: &RigidTransform) -> RigidTransform {
     RigidTransform {
-        rotation: mul(&a.rotation, &b.rotation),
-        translation: add(mul_v(&a.rotation, b.translation), a.translation),
+        rotation: a.rotation * b.rotation,
+        translation: a.rotation * b.translation + a.translation,
         scale: 1.0,
     }
 }
 
 /// The observations of one instant in the moving frame of `q` (J4).
-fn to_moving(f: &JointFrame, q: &RigidTransform, points: &[V3]) -> JointFrame {
-    let rt = transpose(&q.rotation);
+fn to_moving(f: &JointFrame, q: &RigidTransform, points: &[[f64; 3]]) -> JointFrame {
     let mut d = Vec::with_capacity(f.d.len());
     for (k, &r) in f.seen.iter().enumerate() {
         let x = points[r];
-        let seen_at = add(x, [f.d[3 * k], f.d[3 * k + 1], f.d[3 * k + 2]]);
-        d.extend_from_slice(&sub(mul_v(&rt, sub(seen_at, q.translation)), x));
+        let seen_at = [
+            x[0] + f.d[3 * k],
+            x[1] + f.d[3 * k + 1],
+            x[2] + f.d[3 * k + 2],
+        ];
+        let back = q.apply_inverse(seen_at);
+        d.extend_from_slice(&std::array::from_fn::<f64, 3, _>(|a| back[a] - x[a]));
     }
     let covariances = f
         .covariances
         .iter()
-        .map(|c| mul(&rt, &mul(c, &q.rotation)))
+        .map(|c| crate::fit::noise::rotate_to_ct(&q.rotation, c))
         .collect();
     JointFrame {
         seen: f.seen.clone(),
@@ -82,7 +86,7 @@ fn to_moving(f: &JointFrame, q: &RigidTransform, points: &[V3]) -> JointFrame {
 pub fn fit_cycle_moving(
     g_mat: &[f64],
     c: f64,
-    points: &[V3],
+    points: &[[f64; 3]],
     frames: &[JointFrame],
     params: &MovingParams,
 ) -> Result<MovingFit> {
@@ -109,15 +113,19 @@ pub fn fit_cycle_moving(
     loop {
         let mut moved = 0.0f64;
         for (q, y) in motions.iter_mut().zip(&fit.y) {
-            let fitted: Vec<V3> = points
+            let fitted: Vec<[f64; 3]> = points
                 .iter()
                 .enumerate()
-                .map(|(r, x)| add(*x, [y[3 * r], y[3 * r + 1], y[3 * r + 2]]))
+                .map(|(r, x)| {
+                    <[f64; 3]>::from(
+                        Vector3::from(*x) + Vector3::from([y[3 * r], y[3 * r + 1], y[3 * r + 2]]),
+                    )
+                })
                 .collect();
             let k = kabsch(points, &fitted)?;
             moved = points
                 .iter()
-                .map(|x| dist(k.apply(*x), *x))
+                .map(|x| (Vector3::from(k.apply(*x)) - Vector3::from(*x)).norm())
                 .fold(moved, f64::max);
             *q = compose(q, &k);
         }

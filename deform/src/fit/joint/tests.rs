@@ -4,9 +4,9 @@
 use super::twisted::Evaluator;
 use super::*;
 use crate::registration::RigidTransform;
-use crate::smallmat::{add, dist, mul, sub, transpose, V3};
 use faer::linalg::solvers::DenseSolveCore;
 use faer::Side;
+use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 
 /// A small PSD "stiffness" with a known null space (dimension `null`), SPD
 /// covariances, random data: the block solve against a dense solve of (J2), and the
@@ -27,7 +27,7 @@ fn rand_case(l: usize, t_n: usize, null: usize, seed: u64) -> (Vec<f64>, Vec<Joi
     let frames = (0..t_n)
         .map(|t| {
             let seen: Vec<usize> = (0..l).filter(|r| (r + t) % 4 != 0).collect();
-            let covariances: Vec<M3> = seen
+            let covariances: Vec<[[f64; 3]; 3]> = seen
                 .iter()
                 .map(|_| {
                     let a = [
@@ -279,14 +279,14 @@ fn pure_noise_about_a_rigid_motion_is_fitted_rigidly() {
 /// The landmark stiffness of a complete spring network on `points` (energy
 /// ½ Σ_{i<j} (e_ij·(u_i − u_j))², e_ij the unit vector from i to j): symmetric PSD
 /// with exactly the 6 linearised rigid motions as null space (non-coplanar points).
-fn spring_stiffness(points: &[V3]) -> Vec<f64> {
+fn spring_stiffness(points: &[[f64; 3]]) -> Vec<f64> {
     let l = points.len();
     let m = 3 * l;
     let mut g = vec![0.0; m * m];
     for i in 0..l {
         for j in i + 1..l {
-            let d = sub(points[j], points[i]);
-            let n = crate::smallmat::norm(d);
+            let d = <[f64; 3]>::from(Vector3::from(points[j]) - Vector3::from(points[i]));
+            let n = Vector3::from(d).norm();
             let e = [d[0] / n, d[1] / n, d[2] / n];
             for a in 0..3 {
                 for b in 0..3 {
@@ -316,7 +316,7 @@ fn moving_frames_follow_a_finite_rotation_that_the_linearised_fit_strains_for() 
             .wrapping_add(1442695040888963407);
         ((state >> 11) as f64 / (1u64 << 53) as f64) - 0.5
     };
-    let points: Vec<V3> = (0..10).map(|_| [rnd(), rnd(), rnd()]).collect();
+    let points: Vec<[f64; 3]> = (0..10).map(|_| [rnd(), rnd(), rnd()]).collect();
     let g = spring_stiffness(&points);
     let sigma = 1e-3;
     let t_n = 5;
@@ -324,8 +324,8 @@ fn moving_frames_follow_a_finite_rotation_that_the_linearised_fit_strains_for() 
         .map(|t| {
             let psi = 30f64.to_radians() * (std::f64::consts::PI * t as f64 / 4.0).sin().powi(2);
             RigidTransform {
-                rotation: crate::smallmat::rodrigues([0.0, psi, 0.0]),
-                translation: [0.1 * psi, 0.0, 0.0],
+                rotation: Rotation3::new(Vector3::new(0.0, psi, 0.0)).into_inner(),
+                translation: Vector3::new(0.1 * psi, 0.0, 0.0),
                 scale: 1.0,
             }
         })
@@ -354,11 +354,13 @@ fn moving_frames_follow_a_finite_rotation_that_the_linearised_fit_strains_for() 
             }
         })
         .collect();
-    let rms_to_truth = |shape: &dyn Fn(usize, usize) -> V3| -> f64 {
+    let rms_to_truth = |shape: &dyn Fn(usize, usize) -> [f64; 3]| -> f64 {
         let mut s = 0.0;
         for (t, q) in truth.iter().enumerate() {
             for (r, x) in points.iter().enumerate() {
-                s += dist(shape(t, r), q.apply(*x)).powi(2);
+                s += (Vector3::from(shape(t, r)) - Vector3::from(q.apply(*x)))
+                    .norm()
+                    .powi(2);
             }
         }
         (s / (t_n * points.len()) as f64).sqrt()
@@ -366,12 +368,16 @@ fn moving_frames_follow_a_finite_rotation_that_the_linearised_fit_strains_for() 
     let lin = fit_cycle(&g, 1.0, &frames, &JointParams::default()).unwrap();
     let lin_err = rms_to_truth(&|t, r| {
         let y = &lin.y[t];
-        add(points[r], [y[3 * r], y[3 * r + 1], y[3 * r + 2]])
+        <[f64; 3]>::from(
+            Vector3::from(points[r]) + Vector3::from([y[3 * r], y[3 * r + 1], y[3 * r + 2]]),
+        )
     });
     let mov = fit_cycle_moving(&g, 1.0, &points, &frames, &MovingParams::default()).unwrap();
     let mov_err = rms_to_truth(&|t, r| {
         let y = &mov.fit.y[t];
-        mov.motions[t].apply(add(points[r], [y[3 * r], y[3 * r + 1], y[3 * r + 2]]))
+        mov.motions[t].apply(<[f64; 3]>::from(
+            Vector3::from(points[r]) + Vector3::from([y[3 * r], y[3 * r + 1], y[3 * r + 2]]),
+        ))
     });
     assert!(mov.kept_pass > 0 && mov.converged, "{mov:?}");
     assert!(
@@ -407,8 +413,13 @@ fn moving_frames_follow_a_finite_rotation_that_the_linearised_fit_strains_for() 
         "strain energy: moving {s_mov:e}, linearised {s_lin:e}"
     );
     for (q, t) in mov.motions.iter().zip(&truth) {
-        let w = crate::smallmat::rodrigues_inv(&mul(&transpose(&t.rotation), &q.rotation));
-        assert!(crate::smallmat::norm(w) < 3e-3, "rotation error {w:?}");
+        let w = <[f64; 3]>::from(
+            UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+                t.rotation.transpose() * q.rotation,
+            ))
+            .scaled_axis(),
+        );
+        assert!(Vector3::from(w).norm() < 3e-3, "rotation error {w:?}");
     }
 }
 
