@@ -23,6 +23,7 @@
 
 use crate::error::{LobesError, Result};
 use crate::grid::{Direction, SphericalGrid};
+use nalgebra::{Matrix3, Vector3};
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
 
 const JRLL: [i64; 12] = [2, 2, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4];
@@ -139,28 +140,16 @@ impl HealpixGrid {
         let mut out = [u32::MAX; 8];
         let mut count = 0;
         for (dx, dy) in [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)] {
-            let corner = self
-                .face_to_direction(f, (ix as f64 + dx) / ns, (iy as f64 + dy) / ns)
-                .to_unit();
-            // Orthonormal basis of the tangent plane at the corner.
-            let t1 = normalise(cross(
-                corner,
-                if corner[2].abs() < 0.9 {
-                    [0.0, 0.0, 1.0]
-                } else {
-                    [1.0, 0.0, 0.0]
-                },
-            ));
-            let t2 = cross(corner, t1);
+            let corner = Vector3::from(
+                self.face_to_direction(f, (ix as f64 + dx) / ns, (iy as f64 + dy) / ns)
+                    .to_unit(),
+            );
+            let (t1, t2) = tangent_basis(corner);
             for k in 0..16 {
                 let a = 2.0 * PI * (k as f64 + 0.5) / 16.0;
                 let (s, co) = a.sin_cos();
-                let q = [
-                    corner[0] + eps * (co * t1[0] + s * t2[0]),
-                    corner[1] + eps * (co * t1[1] + s * t2[1]),
-                    corner[2] + eps * (co * t1[2] + s * t2[2]),
-                ];
-                let j = self.locate(Direction::from_vector(q)) as u32;
+                let q = corner + (t1 * co + t2 * s) * eps;
+                let j = self.locate(Direction::from_vector(q.into())) as u32;
                 if j as usize != p && !out[..count].contains(&j) && count < 8 {
                     out[count] = j;
                     count += 1;
@@ -216,17 +205,15 @@ impl HealpixGrid {
     }
 }
 
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-fn normalise(a: [f64; 3]) -> [f64; 3] {
-    let r = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
-    [a[0] / r, a[1] / r, a[2] / r]
+/// An orthonormal basis `(t₁, t₂)` of the tangent plane at the unit vector `u`.
+fn tangent_basis(u: Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let helper = if u[2].abs() < 0.9 {
+        Vector3::z()
+    } else {
+        Vector3::x()
+    };
+    let t1 = u.cross(&helper).normalize();
+    (t1, u.cross(&t1))
 }
 
 impl SphericalGrid for HealpixGrid {
@@ -262,50 +249,26 @@ impl SphericalGrid for HealpixGrid {
     /// order for smooth fields.
     fn interpolate(&self, values: &[f64], d: Direction) -> f64 {
         let p = self.ang2pix(d);
-        let u = d.to_unit();
-        let t1 = normalise(cross(
-            u,
-            if u[2].abs() < 0.9 {
-                [0.0, 0.0, 1.0]
-            } else {
-                [1.0, 0.0, 0.0]
-            },
-        ));
-        let t2 = cross(u, t1);
-        let mut m = [[0.0f64; 3]; 3];
-        let mut rhs = [0.0f64; 3];
+        let u = Vector3::from(d.to_unit());
+        let (t1, t2) = tangent_basis(u);
+        let mut m = Matrix3::zeros();
+        let mut rhs = Vector3::zeros();
         let mut add = |j: usize| {
-            let c = self.centres[j].to_unit();
-            let dot = c[0] * u[0] + c[1] * u[1] + c[2] * u[2];
-            let xi = (c[0] * t1[0] + c[1] * t1[1] + c[2] * t1[2]) / dot;
-            let eta = (c[0] * t2[0] + c[1] * t2[1] + c[2] * t2[2]) / dot;
-            let row = [1.0, xi, eta];
-            for a in 0..3 {
-                for b in 0..3 {
-                    m[a][b] += row[a] * row[b];
-                }
-                rhs[a] += row[a] * values[j];
-            }
+            let c = Vector3::from(self.centres[j].to_unit());
+            let dot = c.dot(&u);
+            let row = Vector3::new(1.0, c.dot(&t1) / dot, c.dot(&t2) / dot);
+            m += row * row.transpose();
+            rhs += row * values[j];
         };
         add(p);
         for &j in self.neighbours[p].iter().take_while(|&&j| j != u32::MAX) {
             add(j as usize);
         }
-        // Solve the 3×3 normal equations by Cramer's rule.
-        let det3 = |m: &[[f64; 3]; 3]| {
-            m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-                - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-                + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-        };
-        let det = det3(&m);
-        if det.abs() < 1e-300 {
+        // The 3×3 normal equations; too few distinct neighbours: the pixel's own value.
+        if m.determinant().abs() < 1e-300 {
             return values[p];
         }
-        let mut m0 = m;
-        for a in 0..3 {
-            m0[a][0] = rhs[a];
-        }
-        det3(&m0) / det
+        m.lu().solve(&rhs).map_or(values[p], |a| a[0])
     }
 
     fn describe(&self) -> String {

@@ -12,6 +12,7 @@ use super::colour::{shade, viridis};
 use super::data::{CurvatureData, ShapesData, SurfaceMesh, View};
 use super::{check_len, colour_bar, label_font, render, title_font, Figure, FigureFiles};
 use anyhow::{anyhow, Result};
+use nalgebra::Vector3;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -20,25 +21,9 @@ use std::path::Path;
 /// Orthographic camera.
 #[derive(Clone, Copy, Debug)]
 struct Camera {
-    d: [f64; 3],
-    r: [f64; 3],
-    u: [f64; 3],
-}
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+    d: Vector3<f64>,
+    r: Vector3<f64>,
+    u: Vector3<f64>,
 }
 
 impl Camera {
@@ -47,14 +32,15 @@ impl Camera {
             view.azimuth_deg.to_radians(),
             view.elevation_deg.to_radians(),
         );
-        let d = [e.cos() * a.cos(), e.cos() * a.sin(), e.sin()];
-        let r = [-a.sin(), a.cos(), 0.0];
-        let u = cross(d, r);
+        let d = Vector3::new(e.cos() * a.cos(), e.cos() * a.sin(), e.sin());
+        let r = Vector3::new(-a.sin(), a.cos(), 0.0);
+        let u = d.cross(&r);
         Camera { d, r, u }
     }
     /// (screen x, screen y, depth) in model units.
     fn project(&self, p: [f64; 3]) -> (f64, f64, f64) {
-        (dot(p, self.r), dot(p, self.u), dot(p, self.d))
+        let p = Vector3::from(p);
+        (p.dot(&self.r), p.dot(&self.u), p.dot(&self.d))
     }
 }
 
@@ -151,13 +137,11 @@ where
         })
         .collect();
     let shade_of = |t: &[usize; 3]| {
-        let n = cross(
-            sub(vertices[t[1]], vertices[t[0]]),
-            sub(vertices[t[2]], vertices[t[0]]),
-        );
-        let len = dot(n, n).sqrt();
+        let [a, b, c] = t.map(|i| Vector3::from(vertices[i]));
+        let n = (b - a).cross(&(c - a));
+        let len = n.norm();
         if len > 0.0 {
-            0.35 + 0.65 * (dot(n, cam.d) / len).abs()
+            0.35 + 0.65 * (n.dot(&cam.d) / len).abs()
         } else {
             0.35
         }

@@ -259,7 +259,7 @@ impl StereoRig {
         let (rn, jr) = self.rectified(r, true)?;
         let (pr, jt) = frontal_parallel_normalised(ln, rn, self.rectification.tx)?;
         let r1 = &self.rectification.r1;
-        let xyz = <[f64; 3]>::from(r1.tr_mul(&Vector3::from(pr)));
+        let xyz = r1.tr_mul(&Vector3::from(pr)).into();
         // J = R1ᵀ · J_tri · blockdiag(J_l, J_r).
         let mut jp = [[0.0; 4]; 3];
         for i in 0..3 {
@@ -287,9 +287,7 @@ impl StereoRig {
         let (ln, _) = self.rectified(l, false)?;
         let (rn, _) = self.rectified(r, true)?;
         let (pr, _) = frontal_parallel_normalised(ln, rn, self.rectification.tx)?;
-        Ok(<[f64; 3]>::from(
-            self.rectification.r1.tr_mul(&Vector3::from(pr)),
-        ))
+        Ok(self.rectification.r1.tr_mul(&Vector3::from(pr)).into())
     }
 }
 

@@ -161,7 +161,7 @@ fn refine_impl(surf: &mut TriSurface, volume: &Volume, sigma: f64, correct: bool
         let mut p = start;
         for _ in 0..3 {
             let (f, g, _) = eval(p);
-            let g2 = Vector3::from(g).dot(&Vector3::from(g));
+            let g2 = Vector3::from(g).norm_squared();
             if !(g2 > 0.0) {
                 return;
             }
@@ -176,7 +176,7 @@ fn refine_impl(surf: &mut TriSurface, volume: &Volume, sigma: f64, correct: bool
         let mut cap = h;
         if correct {
             let (_, g, hs) = eval(p);
-            let gl = Vector3::from(g).dot(&Vector3::from(g)).sqrt();
+            let gl = Vector3::from(g).norm();
             if !(gl > 0.0) {
                 return;
             }
@@ -195,8 +195,7 @@ fn refine_impl(surf: &mut TriSurface, volume: &Volume, sigma: f64, correct: bool
             ];
             cap += step.abs();
         }
-        let moved = <[f64; 3]>::from(Vector3::from(p) - Vector3::from(start));
-        if Vector3::from(moved).dot(&Vector3::from(moved)).sqrt() <= cap {
+        if (Vector3::from(p) - Vector3::from(start)).norm() <= cap {
             *v = p;
         }
     });
@@ -392,9 +391,7 @@ pub fn marching_surface(volume: &Volume, params: &MarchingParams) -> Result<TriS
                         }
                         c
                     };
-                    let out_dir = <[f64; 3]>::from(
-                        Vector3::from(centre(&outs)) - Vector3::from(centre(&ins)),
-                    );
+                    let out_dir = Vector3::from(centre(&outs)) - Vector3::from(centre(&ins));
                     let mut tris = vec![[polygon[0], polygon[1], polygon[2]]];
                     if polygon.len() == 4 {
                         tris.push([polygon[0], polygon[2], polygon[3]]);
@@ -403,12 +400,8 @@ pub fn marching_surface(volume: &Volume, params: &MarchingParams) -> Result<TriS
                         if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
                             continue;
                         }
-                        let [pa, pb, pc] = t.map(|v| surf.vertices[v]);
-                        let n = <[f64; 3]>::from(
-                            (Vector3::from(pb) - Vector3::from(pa))
-                                .cross(&(Vector3::from(pc) - Vector3::from(pa))),
-                        );
-                        if Vector3::from(n).dot(&Vector3::from(out_dir)) < 0.0 {
+                        let [pa, pb, pc] = t.map(|v| Vector3::from(surf.vertices[v]));
+                        if (pb - pa).cross(&(pc - pa)).dot(&out_dir) < 0.0 {
                             t.swap(1, 2);
                         }
                         surf.triangles.push(t);

@@ -68,9 +68,8 @@ impl TriSurface {
     /// `(v1 − v0) × (v2 − v0)` (twice the area times the unit normal).
     pub fn face_normal_raw(&self, t: &[usize; 3]) -> [f64; 3] {
         let [a, b, c] = t.map(|i| self.vertices[i]);
-        <[f64; 3]>::from(
-            (Vector3::from(b) - Vector3::from(a)).cross(&(Vector3::from(c) - Vector3::from(a))),
-        )
+        let [a, b, c] = [a, b, c].map(Vector3::from);
+        (b - a).cross(&(c - a)).into()
     }
 
     /// Sorted, deduplicated neighbour lists of every vertex (edges of the triangles).

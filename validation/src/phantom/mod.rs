@@ -690,18 +690,17 @@ pub fn generate(params: &PhantomParams) -> Result<Phantom, PhantomError> {
 
         // Head motion about the rig target: world = R (p − target) + target + t.
         let rot = random_rotation(&mut rng, params.head_rotation_sigma_rad);
+        let rot_m = Matrix3::from_row_slice(rot.as_flattened());
         let tr = [0; 3].map(|_| {
             params.head_translation_sigma_m * Normal::new(0.0, 1.0).expect("unit").sample(&mut rng)
         });
         let to_world = |p: [f64; 3]| {
-            let q = <[f64; 3]>::from(
-                Matrix3::from_row_slice(rot.as_flattened())
-                    * Vector3::from([
-                        p[0] - rig_target[0],
-                        p[1] - rig_target[1],
-                        p[2] - rig_target[2],
-                    ]),
-            );
+            let q = rot_m
+                * Vector3::new(
+                    p[0] - rig_target[0],
+                    p[1] - rig_target[1],
+                    p[2] - rig_target[2],
+                );
             [
                 q[0] + rig_target[0] + tr[0],
                 q[1] + rig_target[1] + tr[1],
@@ -724,13 +723,9 @@ pub fn generate(params: &PhantomParams) -> Result<Phantom, PhantomError> {
             let surface = to_world(map.apply(dot.surface_m));
             let ahead =
                 to_world(map.apply([0, 1, 2].map(|d| dot.surface_m[d] + 1e-5 * dot.normal[d])));
-            let n = unit(<[f64; 3]>::from(
-                Vector3::from(ahead) - Vector3::from(surface),
-            ));
+            let n = unit((Vector3::from(ahead) - Vector3::from(surface)).into());
             let visible_from = |centre: [f64; 3]| {
-                let to_cam = unit(<[f64; 3]>::from(
-                    Vector3::from(centre) - Vector3::from(surface),
-                ));
+                let to_cam = unit((Vector3::from(centre) - Vector3::from(surface)).into());
                 let facing = (0..3).map(|d| n[d] * to_cam[d]).sum::<f64>() > cos_limit;
                 let start = [0, 1, 2].map(|d| surface[d] + 2.0 * h * to_cam[d]);
                 facing && !occupancy.blocked(start, to_cam, 40e-3)

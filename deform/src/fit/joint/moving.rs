@@ -116,11 +116,7 @@ pub fn fit_cycle_moving(
             let fitted: Vec<[f64; 3]> = points
                 .iter()
                 .enumerate()
-                .map(|(r, x)| {
-                    <[f64; 3]>::from(
-                        Vector3::from(*x) + Vector3::from([y[3 * r], y[3 * r + 1], y[3 * r + 2]]),
-                    )
-                })
+                .map(|(r, x)| [x[0] + y[3 * r], x[1] + y[3 * r + 1], x[2] + y[3 * r + 2]])
                 .collect();
             let k = kabsch(points, &fitted)?;
             moved = points
