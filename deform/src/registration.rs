@@ -318,7 +318,7 @@ fn nearest_pairs(src_t: &[[f64; 3]], target: &[[f64; 3]]) -> (Vec<(usize, usize)
         (src_t, target)
     };
     let tree = kiddo::ImmutableKdTree::<f64, 3>::new_from_slice(set)
-        .expect("k-d tree of a finite, non-empty point set");
+        .expect("k-d tree: its only error is more than 2³² points");
     let mut pairs = Vec::with_capacity(queries.len());
     let mut ss = 0.0;
     for (k, x) in queries.iter().enumerate() {

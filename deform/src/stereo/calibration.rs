@@ -106,6 +106,16 @@ impl Camera {
         let k = &self.k;
         let xd = (px[0] - k[0][2]) / k[0][0];
         let yd = (px[1] - k[1][2]) / k[1][1];
+        let inverse_jacobian = |x: f64, y: f64| {
+            Matrix2::from_row_slice(self.distort_jacobian(x, y).as_flattened())
+                .try_inverse()
+                .ok_or_else(|| {
+                    DeformError::Invalid(format!(
+                        "undistortion of pixel ({}, {}): singular distortion Jacobian",
+                        px[0], px[1]
+                    ))
+                })
+        };
         let (mut x, mut y) = (xd, yd);
         let mut converged = false;
         for _ in 0..50 {
@@ -115,15 +125,7 @@ impl Camera {
                 converged = true;
                 break;
             }
-            let j = self.distort_jacobian(x, y);
-            let jinv = Matrix2::from_row_slice(j.as_flattened())
-                .try_inverse()
-                .ok_or_else(|| {
-                    DeformError::Invalid(format!(
-                        "undistortion of pixel ({}, {}): singular distortion Jacobian",
-                        px[0], px[1]
-                    ))
-                })?;
+            let jinv = inverse_jacobian(x, y)?;
             x -= jinv[(0, 0)] * rx + jinv[(0, 1)] * ry;
             y -= jinv[(1, 0)] * rx + jinv[(1, 1)] * ry;
         }
@@ -138,14 +140,7 @@ impl Camera {
                 )));
             }
         }
-        let ji = Matrix2::from_row_slice(self.distort_jacobian(x, y).as_flattened())
-            .try_inverse()
-            .ok_or_else(|| {
-                DeformError::Invalid(format!(
-                    "undistortion of pixel ({}, {}): singular distortion Jacobian",
-                    px[0], px[1]
-                ))
-            })?;
+        let ji = inverse_jacobian(x, y)?;
         let (ifx, ify) = (1.0 / k[0][0], 1.0 / k[1][1]);
         Ok((
             [x, y],
