@@ -2,8 +2,8 @@
 //! and moving a dot that would touch another or fall apart.
 
 use super::{Dot, EarShape, PhantomError, PhantomParams};
-use deform::smallmat::dist;
 use deform::volume::{Volume, LANDMARK, TISSUE};
+use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -31,7 +31,10 @@ fn draw_dot(p: &PhantomParams, rng: &mut ChaCha8Rng, others: &[Dot], spacing: f6
             continue;
         }
         let surface = s.inner_point(phi, z);
-        if others.iter().any(|d| dist(d.surface_m, surface) < spacing) {
+        if others
+            .iter()
+            .any(|d| (Vector3::from(d.surface_m) - Vector3::from(surface)).norm() < spacing)
+        {
             continue;
         }
         let normal = s.inner_normal(phi);
@@ -209,7 +212,7 @@ fn paint_dot(volume: &mut Volume, shape: &EarShape, dot: &mut Dot, painted: &mut
                     continue;
                 }
                 let q = volume.voxel_centre([i, j, k]);
-                let d_nom = dist(q, dot.position_m);
+                let d_nom = (Vector3::from(q) - Vector3::from(dot.position_m)).norm();
                 if nearest.is_none_or(|(b, _)| d_nom < b) {
                     nearest = Some((d_nom, idx));
                 }
