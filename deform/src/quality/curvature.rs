@@ -1,103 +1,11 @@
-//! Deformation quality measures (thesis 3.3, A.3.4, A.4.2): matching RMS, curvature of
-//! the surface, and the surface stretching energy.
-//!
-//! **Matching RMS** (eq. 3.28): `e = sqrt((HU − D)ᵀ(HU − D) / l)` for `l` landmarks.
-//!
-//! **Curvature** (A.3.4, `getcurv.m`). At each vertex `p`:
-//! 1. the vertex normal `n` is the mean of the unit normals of the triangles at `p`,
-//!    each weighted by the inverse distance from `p` to the triangle's centroid;
-//! 2. the neighbourhood is the 3-ring (vertices within 3 edges, `p` itself excluded), or
-//!    — because a fixed ring shrinks in physical size as the mesh is refined and the fit
-//!    then sees more of the mesh noise — the vertices within a fixed physical radius
-//!    `r` of `p` that are connected to `p` through such vertices (so the far face of a
-//!    thin wall is not picked up);
-//! 3. in a frame with origin `p` and z along `n`, the cubic without constant term
-//!    `z = a₁x + a₂y + a₃x² + a₄xy + a₅y² + a₆x³ + a₇x²y + a₈xy² + a₉y³` is fitted by
-//!    weighted least squares with Gaussian weights `W = exp(−s²/h²)` (eq. 3.29; `s` the
-//!    distance to `p`, `h` one third of the farthest neighbour's distance). `getcurv.m`
-//!    codes `exp(−s/h²)`; we follow eq. 3.29;
-//! 4. the principal curvatures of the graph at the origin follow from the first and
-//!    second fundamental forms (`f_x = a₁, f_y = a₂, f_xx = 2a₃, f_xy = a₄, f_yy = 2a₅`):
-//!    `H = (E N − 2F M + G L) / (2(EG − F²))`, `K = (LN − M²)/(EG − F²)`,
-//!    `κ_max,min = H ± sqrt(H² − K)` (thesis: `k_max = H + sqrt(H² − K)`).
-//!
-//! **Variants** ([`CurvatureParams`]). [`CurvatureParams::thesis`] (the default, and
-//! what [`CurvatureStencil::new`] / [`curvature`] use) is the thesis measure above. The
-//! options, for surfaces extracted from voxels:
-//! - `neighbourhood: Radius(r)`, `weight_width` (thesis ⅓ of the farthest neighbour;
-//!   1 makes the weights nearly flat over the radius), `degree: 4` (adds the quartic
-//!   terms, removing the O((r/R)²) truncation bias of a wide fit);
-//! - `taubin`: Taubin λ|μ pre-smoothing of the positions, a fixed linear operator
-//!   (umbrella, connectivity-only weights) applied to each position set in
-//!   [`CurvatureStencil::evaluate`], so the deformed shapes of the θ sweep all see the
-//!   same filter; non-shrinking (tested: volume within 0.3 % where λ-only steps lose 16 %);
-//! - on the extraction side, [`crate::surface::MarchingParams`] `smoothing_sigma_voxels`
-//!   and `blur_correction` (the ½ level set of the blurred indicator moved back out by
-//!   `(σh)²(κ₁ + κ₂)/2`).
-//!
-//! **Accuracy on voxel data (issue 4), and why the thesis measure stays the default.**
-//! Marching on a voxelised ball leaves terraces of width ~√(R h) whose curvature is of
-//! order 1/R at every resolution; Gaussian smoothing of the indicator reduces but does
-//! not remove them (radial s.d. 0.06 h at σ = 1). The per-vertex error is unbiased in
-//! the mean curvature H (within ±1.7 % with the blur correction) but κ_max =
-//! H + |κ₁ − κ₂|/2 is biased up by the noise in |κ₁ − κ₂| on an umbilic surface
-//! (mean ≈ 0.9 × RMS). Measured mean k_max error / per-vertex RMS at R/h = 10 / 20 / 40
-//! (BENCHMARKS.md): thesis 3-ring on the default σ = 1 surface +39 / +74 / +119 %,
-//! 60 / 118 / 224 %; radius 0.3 R, width-ρ weights, σ = 2.5 blur-corrected surface
-//! +5.2 / +6.4 / +3.4 %, 8.7 / 10.1 / 5.3 %; radius 0.5 R quartic at R/h = 10 +3.9 %,
-//! 8.7 %. Taubin pre-smoothing hardly helps: the terraces lie inside its pass band
-//! (3-ring after 10 / 50 / 200 pairs: +41 / +36 / +31 % at R/h = 10, +76 / +70 / +65 %
-//! at R/h = 20). No variant reaches the issue's 3 % on the spheres
-//! (the cylinder does: k_max·R = 0.988, k_min·R = +0.001 at R/h = 10 with the radius
-//! 0.5 R quartic), and the wide ones cost 10–100× the thesis 3-ring at 100 k vertices
-//! (radius 0.3 R at R/h = 40: ~80 s), so none meets the bar for replacing the thesis
-//! measure as the θ-selection default, which stays [`CurvatureParams::thesis`]. (Whether
-//! the thesis measure's bias changes the θ ranking has not been measured.) Use a wide
-//! variant where absolute curvature values are wanted.
-//!
-//! **Sign convention**: with the normals pointing out of the tissue, a convex surface
-//! has *positive* curvature (a sphere of radius R: κ₁ = κ₂ = 1/R), i.e. κ is measured
-//! positive when the surface bends away from its outward normal. `κ_max` is the
-//! algebraically larger principal curvature; the smoothness measure is its mean over
-//! the vertices where the fit is defined.
-//!
-//! **Surface stretching energy** (eq. 3.30–3.45, A.4.2 `mkesrfsys.m`, α = I). For each
-//! triangle, `u` along edge 1→2, `w` its normal, `v = w × u`; with linear shape
-//! functions the in-plane displacements `ε = û·d`, `η = v̂·d` give constant strains
-//! `[∂ε/∂u, ∂η/∂v] = B d` (B: 2 × 9), and
-//!
-//! ```text
-//! E = ½ Σ_triangles ∫ [ε_u, η_v] α [ε_u, η_v]ᵀ dA = ½ Dᵀ K_srf D,   K_srf = Σ A_t B_tᵀ α B_t
-//! ```
-//!
-//! (the thesis's 3-point Gauss rule integrates the constant integrand exactly). Only
-//! the normal in-plane strains enter, as in the thesis (no shear term): the energy is
-//! zero for translations and for infinitesimal rotations. K_srf is assembled on the
-//! hex mesh's dofs (`3·node + axis`) from the boundary triangles ([`crate::surface::quads`]),
-//! so it can be projected into landmark space, `UᵀK_srfU = gᵀ(ΦᵀK_srfΦ)g`.
-
-// `!(x > 0.0)` is deliberate: it rejects NaN as well. Index loops mirror the formulas.
-#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+//! Curvature of a triangle surface (thesis A.3.4, `getcurv.m`; the derivation is in the
+//! doc of [`super`]): the per-vertex quadric fit on a neighbourhood, its prepared
+//! stencil with an AVX2/FMA path, and Taubin smoothing.
 
 use crate::error::{DeformError, Result};
-use crate::surface::{QuadSurface, TriSurface};
+use crate::surface::TriSurface;
 use nalgebra::Vector3;
 use rayon::prelude::*;
-
-/// Matching RMS error (eq. 3.28) between model landmark displacements `hu = HU` and
-/// measured ones `d` (both `3l`, metres).
-pub fn matching_rms(hu: &[f64], d: &[f64]) -> Result<f64> {
-    if hu.len() != d.len() || d.is_empty() || !d.len().is_multiple_of(3) {
-        return Err(DeformError::Invalid(format!(
-            "matching RMS: {} model and {} measured displacement entries (expected equal, 3·l > 0)",
-            hu.len(),
-            d.len()
-        )));
-    }
-    let l = d.len() / 3;
-    let ss: f64 = hu.iter().zip(d).map(|(a, b)| (a - b) * (a - b)).sum();
-    Ok((ss / l as f64).sqrt())
-}
 
 /// The neighbourhood of a vertex used for the curvature fit.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -400,7 +308,7 @@ impl CurvatureStencil {
     /// The CPU must support AVX2 and FMA ([`has_avx2_fma`]).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn vertex_curvature_avx2(&self, pos: &[[f64; 3]], v: usize) -> (f64, f64) {
+    pub(super) unsafe fn vertex_curvature_avx2(&self, pos: &[[f64; 3]], v: usize) -> (f64, f64) {
         self.vertex_curvature(pos, v)
     }
 
@@ -439,7 +347,7 @@ impl CurvatureStencil {
 
     // Always inlined, so that the AVX2 copy compiles the whole fit for its features.
     #[inline(always)]
-    fn vertex_curvature(&self, pos: &[[f64; 3]], v: usize) -> (f64, f64) {
+    pub(super) fn vertex_curvature(&self, pos: &[[f64; 3]], v: usize) -> (f64, f64) {
         let nb = &self.neighbours[v];
         if nb.len() < if self.params.degree == 4 { 14 } else { 9 } {
             return (f64::NAN, f64::NAN);
@@ -559,7 +467,7 @@ fn solve_spd<const M: usize>(ata: &[f64], atb: &mut [f64]) -> bool {
 /// subnormal, < 3e-308) it returns 0. Any NaN or positive input gives NaN, so misuse
 /// cannot pass silently.
 #[inline(always)]
-fn exp_nonpositive_in_place(x: &mut [f64]) {
+pub(super) fn exp_nonpositive_in_place(x: &mut [f64]) {
     // ln 2 split as in fdlibm: the high part has 32 trailing zero bits, so k·LN2_HI is
     // exact for |k| < 2²⁰.
     const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
@@ -645,209 +553,6 @@ pub fn taubin_apply(adj: &[Vec<usize>], positions: &[[f64; 3]], t: Taubin) -> Ve
     cur
 }
 
-/// A symmetric sparse matrix on mesh dofs: compressed columns holding **both**
-/// triangles with sorted row indices (the layout of the elastic model's `SymCsc`, so
-/// the arrays convert directly).
-#[derive(Clone, Debug, PartialEq)]
-pub struct SparseSym {
-    /// Dimension (3 × mesh nodes).
-    pub n: usize,
-    /// Column pointers, `n + 1`.
-    pub col_ptr: Vec<usize>,
-    /// Row indices, sorted per column.
-    pub row_idx: Vec<usize>,
-    /// Values.
-    pub val: Vec<f64>,
-}
-
-impl SparseSym {
-    /// `y = A x`.
-    pub fn mul_vec(&self, x: &[f64]) -> Vec<f64> {
-        (0..self.n)
-            .into_par_iter()
-            .map(|c| {
-                (self.col_ptr[c]..self.col_ptr[c + 1])
-                    .map(|p| self.val[p] * x[self.row_idx[p]])
-                    .sum()
-            })
-            .collect()
-    }
-
-    /// `xᵀ A x`.
-    pub fn quadratic_form(&self, x: &[f64]) -> f64 {
-        self.mul_vec(x).iter().zip(x).map(|(a, b)| a * b).sum()
-    }
-
-    /// The same matrix as the elastic model's sparse type, for the landmark-space
-    /// projection `ΦᵀK_srfΦ` (`deform::fit::LandmarkSpace::project`).
-    pub fn to_sym_csc(&self) -> Result<crate::elasticity::assembly::SymCsc> {
-        crate::elasticity::assembly::SymCsc::from_parts(
-            self.n,
-            self.col_ptr.clone(),
-            self.row_idx.clone(),
-            self.val.clone(),
-        )
-    }
-
-    /// Entry `(row, col)` (0 when not stored).
-    pub fn get(&self, row: usize, col: usize) -> f64 {
-        let s = &self.row_idx[self.col_ptr[col]..self.col_ptr[col + 1]];
-        s.binary_search(&row)
-            .map_or(0.0, |k| self.val[self.col_ptr[col] + k])
-    }
-}
-
-/// Element stretching stiffness (9 × 9, row major, dofs `3·local + axis`) of the
-/// triangle `x` (eq. 3.40–3.44, α = I), and its area.
-pub fn triangle_stretch_stiffness(x: [[f64; 3]; 3]) -> Option<([f64; 81], f64)> {
-    let [x0, x1, x2] = x.map(Vector3::from);
-    let e12 = x1 - x0;
-    let l12 = e12.norm();
-    let nrm = e12.cross(&(x2 - x0));
-    let ln = nrm.norm();
-    if !(l12 > 0.0 && ln > 0.0) {
-        return None;
-    }
-    let u = e12 * (1.0 / l12);
-    let w = nrm * (1.0 / ln);
-    let v = w.cross(&u);
-    let c: [[f64; 2]; 3] = [x0, x1, x2].map(|p| [u.dot(&(p - x0)), v.dot(&(p - x0))]);
-    let a2 = (c[1][0] - c[0][0]) * (c[2][1] - c[0][1]) - (c[2][0] - c[0][0]) * (c[1][1] - c[0][1]);
-    let area = 0.5 * a2;
-    let dndu = [
-        (c[1][1] - c[2][1]) / a2,
-        (c[2][1] - c[0][1]) / a2,
-        (c[0][1] - c[1][1]) / a2,
-    ];
-    let dndv = [
-        (c[2][0] - c[1][0]) / a2,
-        (c[0][0] - c[2][0]) / a2,
-        (c[1][0] - c[0][0]) / a2,
-    ];
-    let mut b = [[0.0; 9]; 2];
-    for a in 0..3 {
-        for d in 0..3 {
-            b[0][3 * a + d] = dndu[a] * u[d];
-            b[1][3 * a + d] = dndv[a] * v[d];
-        }
-    }
-    let mut k = [0.0; 81];
-    for i in 0..9 {
-        for j in 0..9 {
-            k[i * 9 + j] = area * (b[0][i] * b[0][j] + b[1][i] * b[1][j]);
-        }
-    }
-    Some((k, area))
-}
-
-/// `K_srf` on `node_count` mesh nodes from triangles over mesh nodes: `positions[v]` and
-/// `nodes[v]` are the position and mesh node of triangle vertex `v`. Degenerate
-/// (zero-area) triangles are skipped.
-pub fn surface_stiffness(
-    positions: &[[f64; 3]],
-    triangles: &[[usize; 3]],
-    nodes: &[usize],
-    node_count: usize,
-) -> Result<SparseSym> {
-    if positions.len() != nodes.len() {
-        return Err(DeformError::Invalid(format!(
-            "surface stiffness: {} positions but {} node ids",
-            positions.len(),
-            nodes.len()
-        )));
-    }
-    if let Some(&bad) = nodes.iter().find(|&&n| n >= node_count) {
-        return Err(DeformError::Invalid(format!(
-            "surface stiffness: node {bad} ≥ node count {node_count}"
-        )));
-    }
-    // Node adjacency (sorted, with self) from the triangles.
-    let mut nbr: Vec<Vec<usize>> = vec![Vec::new(); node_count];
-    for t in triangles {
-        for &a in t {
-            for &b in t {
-                nbr[nodes[a]].push(nodes[b]);
-            }
-        }
-    }
-    for l in nbr.iter_mut() {
-        l.sort_unstable();
-        l.dedup();
-    }
-    let mut start = vec![0usize; node_count + 1];
-    for a in 0..node_count {
-        start[a + 1] = start[a] + nbr[a].len();
-    }
-    let mut blocks = vec![[[0.0f64; 3]; 3]; start[node_count]];
-    for t in triangles {
-        let Some((k, _)) = triangle_stretch_stiffness(t.map(|v| positions[v])) else {
-            continue;
-        };
-        for (la, &va) in t.iter().enumerate() {
-            let a = nodes[va];
-            for (lb, &vb) in t.iter().enumerate() {
-                let b = nodes[vb];
-                let pos = start[a] + nbr[a].binary_search(&b).expect("adjacency");
-                for i in 0..3 {
-                    for j in 0..3 {
-                        blocks[pos][i][j] += k[(3 * la + i) * 9 + 3 * lb + j];
-                    }
-                }
-            }
-        }
-    }
-    // Column 3a+i holds rows 3b+j with value K[3b+j][3a+i] = block(a,b)[i][j] (symmetry).
-    let n = 3 * node_count;
-    let mut col_ptr = Vec::with_capacity(n + 1);
-    let mut row_idx = Vec::with_capacity(9 * start[node_count]);
-    let mut val = Vec::with_capacity(9 * start[node_count]);
-    col_ptr.push(0);
-    for a in 0..node_count {
-        for i in 0..3 {
-            for (q, &b) in nbr[a].iter().enumerate() {
-                for j in 0..3 {
-                    row_idx.push(3 * b + j);
-                    val.push(blocks[start[a] + q][i][j]);
-                }
-            }
-            col_ptr.push(row_idx.len());
-        }
-    }
-    Ok(SparseSym {
-        n,
-        col_ptr,
-        row_idx,
-        val,
-    })
-}
-
-/// `K_srf` of a boundary-triangle surface of a hex mesh with `node_count` nodes.
-pub fn surface_stiffness_of(quads: &QuadSurface, node_count: usize) -> Result<SparseSym> {
-    surface_stiffness(
-        &quads.surface.vertices,
-        &quads.surface.triangles,
-        &quads.nodes,
-        node_count,
-    )
-}
-
-/// Stretching energy `½ UᵀK_srfU` (eq. 3.45).
-pub fn surface_energy(k_srf: &SparseSym, u: &[f64]) -> Result<f64> {
-    if u.len() != k_srf.n {
-        return Err(DeformError::Invalid(format!(
-            "surface energy: displacement has {} entries, K_srf is {}×{}",
-            u.len(),
-            k_srf.n,
-            k_srf.n
-        )));
-    }
-    Ok(0.5 * k_srf.quadratic_form(u))
-}
-
-#[cfg(test)]
-#[path = "quality_tests.rs"]
-mod tests;
-
 /// `AᵀA += w φφᵀ`, `Aᵀb += w φ z` for the first `M` basis functions: the full square
 /// (both triangles, fixed size so the rows vectorise) rather than the upper triangle.
 #[inline(always)]
@@ -870,7 +575,7 @@ fn accumulate_normal_equations<const M: usize>(
 
 /// Whether this CPU runs the AVX2 + FMA copy of the curvature fit.
 #[cfg(target_arch = "x86_64")]
-fn has_avx2_fma() -> bool {
+pub(super) fn has_avx2_fma() -> bool {
     std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
 }
 

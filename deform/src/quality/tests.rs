@@ -2,6 +2,9 @@
 //! meshes and voxelised marching surfaces), stretching energy against closed-form
 //! values, matching RMS by hand.
 
+use super::curvature::exp_nonpositive_in_place;
+#[cfg(target_arch = "x86_64")]
+use super::curvature::has_avx2_fma;
 use super::*;
 use crate::mesh::HexMesh;
 use crate::surface::tests::voxel_ball;
