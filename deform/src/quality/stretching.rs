@@ -205,3 +205,7 @@ pub fn surface_energy(k_srf: &SparseSym, u: &[f64]) -> Result<f64> {
     }
     Ok(0.5 * k_srf.quadratic_form(u))
 }
+
+#[cfg(test)]
+#[path = "stretching_tests.rs"]
+mod tests;
