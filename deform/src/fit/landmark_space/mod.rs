@@ -304,28 +304,7 @@ impl LandmarkSpace {
         check_displacements(d, self.l)?;
         s.check(self.l)?;
         let m = 3 * self.l;
-        ws.ensure(m);
-        let big = theta * self.scale;
-        // A = I + (ΘS − cI) F, row block r uses S_r only.
-        for r in 0..self.l {
-            let sr = s.block(r);
-            for a in 0..3 {
-                let row = 3 * r + a;
-                let cr = [
-                    big * sr[a][0] - if a == 0 { self.c } else { 0.0 },
-                    big * sr[a][1] - if a == 1 { self.c } else { 0.0 },
-                    big * sr[a][2] - if a == 2 { self.c } else { 0.0 },
-                ];
-                let f0 = &self.f[(3 * r) * m..(3 * r + 1) * m];
-                let f1 = &self.f[(3 * r + 1) * m..(3 * r + 2) * m];
-                let f2 = &self.f[(3 * r + 2) * m..(3 * r + 3) * m];
-                let out = &mut ws.a[row * m..(row + 1) * m];
-                for j in 0..m {
-                    out[j] = cr[0] * f0[j] + cr[1] * f1[j] + cr[2] * f2[j];
-                }
-                out[row] += 1.0;
-            }
-        }
+        let big = self.assemble_into(theta, s, ws);
         s.apply(d, &mut ws.sd);
         for v in &mut ws.sd {
             *v *= big;
@@ -394,9 +373,11 @@ impl LandmarkSpace {
     /// 2-norm condition number of `I + (ΘS − cI)F` (dense SVD; for reports).
     pub fn condition_number(&self, theta: f64, s: &Weights) -> Result<f64> {
         let m = 3 * self.l;
+        check_theta(theta)?;
+        s.check(self.l)?;
         let mut ws = Workspace::default();
-        // Rebuild the matrix the way solve_into does, then take its singular values.
-        self.solve_into_matrix(theta, s, &mut ws)?;
+        // The matrix solve_into factorises, then its singular values.
+        self.assemble_into(theta, s, &mut ws);
         let a = Mat::<f64>::from_fn(m, m, |i, j| ws.a[i * m + j]);
         let sv = crate::dense::singular_values(a.as_ref())
             .map_err(|e| FitError::Factorization(format!("SVD: {e:?}")))?;
@@ -405,10 +386,9 @@ impl LandmarkSpace {
         Ok(max / min)
     }
 
-    fn solve_into_matrix(&self, theta: f64, s: &Weights, ws: &mut Workspace) -> Result<()> {
-        // Same assembly as solve_into, without the factorisation.
-        check_theta(theta)?;
-        s.check(self.l)?;
+    /// The system matrix `A = I + (ΘS − cI) F` into `ws.a` (row block r uses S_r only);
+    /// returns Θ = θ · scale. The arguments are checked by the callers.
+    fn assemble_into(&self, theta: f64, s: &Weights, ws: &mut Workspace) -> f64 {
         let m = 3 * self.l;
         ws.ensure(m);
         let big = theta * self.scale;
@@ -416,16 +396,21 @@ impl LandmarkSpace {
             let sr = s.block(r);
             for a in 0..3 {
                 let row = 3 * r + a;
+                let cr = [
+                    big * sr[a][0] - if a == 0 { self.c } else { 0.0 },
+                    big * sr[a][1] - if a == 1 { self.c } else { 0.0 },
+                    big * sr[a][2] - if a == 2 { self.c } else { 0.0 },
+                ];
+                let f0 = &self.f[(3 * r) * m..(3 * r + 1) * m];
+                let f1 = &self.f[(3 * r + 1) * m..(3 * r + 2) * m];
+                let f2 = &self.f[(3 * r + 2) * m..(3 * r + 3) * m];
+                let out = &mut ws.a[row * m..(row + 1) * m];
                 for j in 0..m {
-                    let mut v = 0.0;
-                    for b in 0..3 {
-                        let cab = big * sr[a][b] - if a == b { self.c } else { 0.0 };
-                        v += cab * self.f[(3 * r + b) * m + j];
-                    }
-                    ws.a[row * m + j] = v + if j == row { 1.0 } else { 0.0 };
+                    out[j] = cr[0] * f0[j] + cr[1] * f1[j] + cr[2] * f2[j];
                 }
+                out[row] += 1.0;
             }
         }
-        Ok(())
+        big
     }
 }
