@@ -40,7 +40,6 @@ pub struct CtLandmark {
 
 /// The 26-connected components of landmark voxels, with centroids and elements.
 pub fn extract_landmarks(volume: &Volume) -> Result<Vec<CtLandmark>> {
-    let [nx, ny, nz] = volume.dims;
     let mut component = vec![u32::MAX; volume.len()];
     let mut out = Vec::new();
     let mut stack = Vec::new();
@@ -74,26 +73,10 @@ pub fn extract_landmarks(volume: &Volume) -> Result<Vec<CtLandmark>> {
             }
             count += 1;
             dot_elements.push(element_of[v]);
-            let [i, j, k] = ijk;
-            for dk in -1i64..=1 {
-                for dj in -1i64..=1 {
-                    for di in -1i64..=1 {
-                        let (a, b, c) = (i as i64 + di, j as i64 + dj, k as i64 + dk);
-                        if a < 0
-                            || b < 0
-                            || c < 0
-                            || a >= nx as i64
-                            || b >= ny as i64
-                            || c >= nz as i64
-                        {
-                            continue;
-                        }
-                        let w = volume.index(a as usize, b as usize, c as usize);
-                        if volume.labels[w] == LANDMARK && component[w] == u32::MAX {
-                            component[w] = id as u32;
-                            stack.push(w);
-                        }
-                    }
+            for w in volume.neighbours26(v) {
+                if volume.labels[w] == LANDMARK && component[w] == u32::MAX {
+                    component[w] = id as u32;
+                    stack.push(w);
                 }
             }
         }

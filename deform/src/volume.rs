@@ -82,6 +82,30 @@ impl Volume {
         [index % nx, (index / nx) % ny, index / (nx * ny)]
     }
 
+    /// Linear indices of the (up to 26) voxels sharing a face, edge or corner with voxel
+    /// `index`, inside the grid, in k-, j-, i-major order of the offsets (−1, 0, +1).
+    pub fn neighbours26(&self, index: usize) -> impl Iterator<Item = usize> + '_ {
+        let [i, j, k] = self.ijk(index);
+        let inside = |c: usize, d: i64, n: usize| {
+            let x = c as i64 + d;
+            (0..n as i64).contains(&x).then_some(x as usize)
+        };
+        (-1i64..=1).flat_map(move |dk| {
+            (-1i64..=1).flat_map(move |dj| {
+                (-1i64..=1).filter_map(move |di| {
+                    if (di, dj, dk) == (0, 0, 0) {
+                        return None;
+                    }
+                    Some(self.index(
+                        inside(i, di, self.dims[0])?,
+                        inside(j, dj, self.dims[1])?,
+                        inside(k, dk, self.dims[2])?,
+                    ))
+                })
+            })
+        })
+    }
+
     /// Label of voxel `(i, j, k)`.
     #[inline]
     pub fn label(&self, i: usize, j: usize, k: usize) -> u8 {
@@ -296,6 +320,27 @@ mod tests {
             assert_eq!(v.index(i, j, k), idx);
         }
         assert_eq!(v.voxel_centre([0, 0, 0]), [0.5e-4; 3]);
+    }
+
+    /// The 26-neighbourhood equals the voxels at Chebyshev distance 1, found by brute
+    /// force over the whole grid: 7 at a corner, 26 inside.
+    #[test]
+    fn neighbours26_are_the_voxels_at_chebyshev_distance_one() {
+        let v = Volume::new([3, 4, 5], 1e-4, [0.0; 3]).unwrap();
+        for idx in 0..v.len() {
+            let a = v.ijk(idx);
+            let brute: Vec<usize> = (0..v.len())
+                .filter(|&w| {
+                    let b = v.ijk(w);
+                    (0..3).map(|d| a[d].abs_diff(b[d])).max() == Some(1)
+                })
+                .collect();
+            let mut got: Vec<usize> = v.neighbours26(idx).collect();
+            got.sort_unstable();
+            assert_eq!(got, brute, "voxel {a:?}");
+        }
+        assert_eq!(v.neighbours26(0).count(), 7);
+        assert_eq!(v.neighbours26(v.index(1, 1, 1)).count(), 26);
     }
 
     #[test]

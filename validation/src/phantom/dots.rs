@@ -131,34 +131,10 @@ fn is_isolated_component(volume: &Volume, own: &[usize]) -> bool {
     let mut sorted = own.to_vec();
     sorted.sort_unstable();
     let mine = |v: usize| sorted.binary_search(&v).is_ok();
-    let [nx, ny, nz] = volume.dims;
-    let neighbours = |v: usize| {
-        let [i, j, k] = volume.ijk(v);
-        let mut out = Vec::with_capacity(26);
-        for dk in -1i64..=1 {
-            for dj in -1i64..=1 {
-                for di in -1i64..=1 {
-                    let (a, b, c) = (i as i64 + di, j as i64 + dj, k as i64 + dk);
-                    if (di, dj, dk) == (0, 0, 0)
-                        || a < 0
-                        || b < 0
-                        || c < 0
-                        || a >= nx as i64
-                        || b >= ny as i64
-                        || c >= nz as i64
-                    {
-                        continue;
-                    }
-                    out.push(volume.index(a as usize, b as usize, c as usize));
-                }
-            }
-        }
-        out
-    };
     // Touching another dot?
     if own
         .iter()
-        .flat_map(|&v| neighbours(v))
+        .flat_map(|&v| volume.neighbours26(v))
         .any(|w| volume.labels[w] == LANDMARK && !mine(w))
     {
         return false;
@@ -169,7 +145,7 @@ fn is_isolated_component(volume: &Volume, own: &[usize]) -> bool {
     seen[0] = true;
     let mut reached = 1;
     while let Some(a) = stack.pop() {
-        for w in neighbours(sorted[a]) {
+        for w in volume.neighbours26(sorted[a]) {
             if let Ok(b) = sorted.binary_search(&w) {
                 if !seen[b] {
                     seen[b] = true;
