@@ -16,78 +16,30 @@ use deform::volume_io::{dicom, hdf5_volume, nrrd, triangles, voxelize};
 use proptest::prelude::*;
 
 mod common;
+#[path = "../../tests/support/fuzz.rs"]
+mod fuzz;
+use fuzz::{config, edits, mutate, number_text, scratch, within};
 use std::path::Path;
+
+#[global_allocator]
+static METER: fuzz::Meter = fuzz::Meter;
 
 const BUDGET: MemoryBudget = MemoryBudget { bytes: 64_000_000 };
 
-fn cases() -> u32 {
-    std::env::var("PINNA_FUZZ_CASES")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(64)
-}
+/// The most bytes a reader may hold at once on one input: the budget bounds what it
+/// keeps, and decoding may hold the raw bytes beside the decoded copy.
+const LIMIT: usize = 2 * BUDGET.bytes as usize;
 
-fn config() -> ProptestConfig {
-    ProptestConfig {
-        cases: cases(),
-        // The HDF5 property skips shapes the hdf5 crate cannot create (product ≥ 2⁶⁴).
-        max_global_rejects: cases().saturating_mul(4).saturating_add(1024),
-        // Shrinking long byte strings is slow and the failure is saved anyway.
-        max_shrink_iters: 256,
-        ..ProptestConfig::default()
-    }
-}
-
-/// A fresh folder under the system temporary folder, removed when the returned guard
-/// is dropped (also when the test fails).
-fn scratch(name: &str) -> tempfile::TempDir {
-    tempfile::Builder::new()
-        .prefix(&format!("pinna-fuzz-{name}-"))
-        .tempdir()
-        .unwrap()
-}
-
-/// One byte-level edit: (kind, position, byte).
-fn edits() -> impl Strategy<Value = Vec<(u8, usize, u8)>> {
-    prop::collection::vec((0u8..5, any::<usize>(), any::<u8>()), 0..8)
-}
-
-fn mutate(seed: &[u8], edits: &[(u8, usize, u8)]) -> Vec<u8> {
-    let mut b = seed.to_vec();
-    for &(kind, pos, byte) in edits {
-        let at = if b.is_empty() { 0 } else { pos % (b.len() + 1) };
-        match kind {
-            0 if at < b.len() => b[at] = byte,
-            1 => b.insert(at, byte),
-            2 if at < b.len() => {
-                b.remove(at);
-            }
-            3 => b.truncate(at),
-            4 => {
-                // Duplicate a run: repeated header lines, doubled records.
-                let end = (at + 1 + byte as usize).min(b.len());
-                let run = b[at..end].to_vec();
-                b.splice(at..at, run);
-            }
-            _ => {}
-        }
-    }
-    b
-}
-
-/// Hostile numbers as text.
-fn number_text() -> impl Strategy<Value = String> {
-    prop_oneof![
-        any::<f64>().prop_map(|v| format!("{v}")),
-        any::<i64>().prop_map(|v| format!("{v}")),
-        Just("-1e308".to_string()),
-        Just("1e309".to_string()),
-        Just("nan".to_string()),
-        Just("inf".to_string()),
-        Just("18446744073709551616".to_string()),
-        Just("0".to_string()),
-        Just("".to_string()),
-    ]
+/// The meter the properties rely on sees a large allocation, and `within` fails on it.
+#[test]
+fn the_allocation_meter_sees_a_large_allocation() {
+    let (_, peak) = fuzz::peak_bytes_during(|| std::hint::black_box(vec![1u8; 10_000_000]).len());
+    assert!((10_000_000..11_000_000).contains(&peak), "{peak}");
+    let big = within(1_000_000, "a 2 MB vector", || {
+        std::hint::black_box(vec![1u8; 2_000_000]).len()
+    });
+    assert!(big.is_err());
+    assert!(within(1_000_000, "nothing", || 1).is_ok());
 }
 
 // ---------------------------------------------------------------- STL / PLY
@@ -173,7 +125,11 @@ fn voxelise_small(mesh: &triangles::TriangleMesh) {
     let _ = voxelize::voxelize(mesh, h);
 }
 
-fn check_mesh(name: &str, bytes: &[u8]) {
+fn check_mesh(name: &str, bytes: &[u8]) -> Result<(), TestCaseError> {
+    within(LIMIT, name, || check_mesh_now(name, bytes))
+}
+
+fn check_mesh_now(name: &str, bytes: &[u8]) {
     if let Ok(mesh) = triangles::parse_mesh(Path::new(name), bytes, 1e-3) {
         for v in &mesh.vertices {
             assert!(v
@@ -192,7 +148,7 @@ proptest! {
 
     #[test]
     fn ply_mutations_give_a_value_or_an_error(e in edits()) {
-        check_mesh("m.ply", &mutate(&cube_ply_ascii(), &e));
+        check_mesh("m.ply", &mutate(&cube_ply_ascii(), &e))?;
     }
 
     #[test]
@@ -209,12 +165,12 @@ proptest! {
         } else {
             b.extend_from_slice(format!("{x} 0 0\n0 {x} 0\n0 0 {x}\n3 0 1 2\n").as_bytes());
         }
-        check_mesh("m.ply", &b);
+        check_mesh("m.ply", &b)?;
     }
 
     #[test]
     fn obj_mutations_give_a_value_or_an_error(e in edits()) {
-        check_mesh("m.obj", &mutate(&cube_obj(), &e));
+        check_mesh("m.obj", &mutate(&cube_obj(), &e))?;
     }
 
     #[test]
@@ -225,13 +181,13 @@ proptest! {
         let sep = if slashes { "/1/" } else { "" };
         let face: String = (0..corners).map(|k| format!(" {}{sep}", [&i, &j][k % 2])).collect();
         let b = format!("v {x} 0 0\nv 0 {x} 0\nv 0 0 {x}\nf 1 2 3\nf{face}\nf -1 -2 -3\n");
-        check_mesh("m.obj", b.as_bytes());
+        check_mesh("m.obj", b.as_bytes())?;
     }
 
     #[test]
     fn stl_mutations_give_a_value_or_an_error(e in edits(), ascii in any::<bool>()) {
         let seed = if ascii { cube_stl_ascii() } else { cube_stl_binary() };
-        check_mesh("m.stl", &mutate(&seed, &e));
+        check_mesh("m.stl", &mutate(&seed, &e))?;
     }
 
     #[test]
@@ -241,7 +197,7 @@ proptest! {
     ) {
         let mut m = cube_mesh();
         m.vertices[0][0] = far;
-        let _ = voxelize::voxelize(&m, h);
+        let _ = within(LIMIT, "voxelize", || voxelize::voxelize(&m, h))?;
     }
 }
 
@@ -253,12 +209,13 @@ fn nrrd_seed() -> Vec<u8> {
     b
 }
 
-fn read_nrrd(dir: &Path, bytes: &[u8]) {
+fn read_nrrd(dir: &Path, bytes: &[u8]) -> Result<(), TestCaseError> {
     let p = dir.join("v.nrrd");
     std::fs::write(&p, bytes).unwrap();
-    if let Ok(v) = nrrd::read_with_budget(&p, None, BUDGET) {
-        assert_eq!(v.labels.len(), v.dims.iter().product::<usize>());
+    if let Ok(v) = within(LIMIT, "nrrd", || nrrd::read_with_budget(&p, None, BUDGET))? {
+        prop_assert_eq!(v.labels.len(), v.dims.iter().product::<usize>());
     }
+    Ok(())
 }
 
 proptest! {
@@ -266,7 +223,7 @@ proptest! {
 
     #[test]
     fn nrrd_mutations_give_a_value_or_an_error(e in edits()) {
-        read_nrrd(scratch("nrrd-m").path(), &mutate(&nrrd_seed(), &e));
+        read_nrrd(scratch("nrrd-m").path(), &mutate(&nrrd_seed(), &e))?;
     }
 
     #[test]
@@ -288,7 +245,7 @@ proptest! {
         h.push('\n');
         let mut b = h.into_bytes();
         b.extend_from_slice(&body);
-        read_nrrd(scratch("nrrd-h").path(), &b);
+        read_nrrd(scratch("nrrd-h").path(), &b)?;
     }
 }
 
@@ -362,8 +319,8 @@ proptest! {
         // creating them; such files are not made here.
         prop_assume!(shape.iter().try_fold(1u64, |a, &d| a.checked_mul(d as u64)).is_some());
         if write_h5(&p, &shape, u16_values, Some(&labels), &voxel, origin.as_deref()).is_ok() {
-            if let Ok(v) = hdf5_volume::read_with_budget(&p, None, BUDGET) {
-                assert_eq!(v.labels.len(), v.dims.iter().product::<usize>());
+            if let Ok(v) = within(LIMIT, "hdf5", || hdf5_volume::read_with_budget(&p, None, BUDGET))? {
+                prop_assert_eq!(v.labels.len(), v.dims.iter().product::<usize>());
             }
         }
     }
@@ -394,7 +351,7 @@ proptest! {
         bytes.extend(mutate(text.as_bytes(), &e));
         let p = Path::new("obs.csv");
         if let Ok(s) = deform::limits::decode_text(&bytes, p) {
-            if let Ok(rows) = deform::stereo::parse_frame_pixel_pairs(&s, p) {
+            if let Ok(rows) = within(LIMIT, "csv", || deform::stereo::parse_frame_pixel_pairs(&s, p))? {
                 for r in rows {
                     prop_assert!(r.pair.left.iter().chain(&r.pair.right).all(|v| v.is_finite()));
                 }
@@ -434,6 +391,122 @@ proptest! {
     }
 }
 
+// ---------------------------------------------------------------- lab tracks: DLTdv, DeepLabCut, DLT
+
+const XYPTS_SEED: &str = "tip_cam1_X,tip_cam1_Y,tip_cam2_X,tip_cam2_Y,base_cam1_X,base_cam1_Y,base_cam2_X,base_cam2_Y\n\
+    610.5,480.25,655.0,470.5,700,500,745,490\nNaN,NaN,NaN,NaN,701,501,746,491\n";
+
+const DLC_SEED: &str = "scorer,s,s,s,s,s,s\nbodyparts,tip,tip,tip,base,base,base\n\
+    coords,x,y,likelihood,x,y,likelihood\n0,610.5,480.25,0.99,700,500,0.95\n1,611,481,0.2,701,501,0.97\n";
+
+/// Two cameras' 11 DLT coefficients (easyWand's layout: a row per coefficient).
+fn dlt_seed() -> String {
+    let cal: deform::stereo::Calibration = serde_json::from_str(&calibration_seed()).unwrap();
+    let rig = deform::stereo::DltRig::from_pinhole(&cal, [0.0, 0.0, 0.3]).unwrap();
+    (0..11)
+        .map(|k| format!("{},{}\n", rig.cameras[0].l[k], rig.cameras[1].l[k]))
+        .collect()
+}
+
+/// Writes `bytes` as `name` in a scratch folder and reads it as a track file.
+fn read_tracks(name: &str, bytes: &[u8]) -> Result<(), TestCaseError> {
+    let d = scratch("tracks");
+    let p = d.path().join(name);
+    std::fs::write(&p, bytes).unwrap();
+    if let Ok(t) = within(LIMIT, name, || deform::stereo::read_observations(&p))? {
+        for r in &t.rows {
+            prop_assert!(r.pair.left.iter().chain(&r.pair.right).all(|v| v.is_finite()));
+        }
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(config())]
+
+    #[test]
+    fn dltdv_xypts_gives_a_value_or_an_error(
+        e in edits(), bom in any::<bool>(), cells in prop::collection::vec(number_text(), 8),
+    ) {
+        let mut text = String::from(XYPTS_SEED);
+        text.push_str(&cells.join(","));
+        text.push('\n');
+        let mut bytes = if bom { vec![0xEF, 0xBB, 0xBF] } else { Vec::new() };
+        bytes.extend(mutate(text.as_bytes(), &e));
+        read_tracks("trial01xypts.csv", &bytes)?;
+    }
+
+    #[test]
+    fn deeplabcut_csv_gives_a_value_or_an_error(
+        e in edits(), bom in any::<bool>(), cells in prop::collection::vec(number_text(), 7),
+    ) {
+        let mut text = String::from(DLC_SEED);
+        text.push_str(&cells.join(","));
+        text.push('\n');
+        let mut bytes = if bom { vec![0xEF, 0xBB, 0xBF] } else { Vec::new() };
+        bytes.extend(mutate(text.as_bytes(), &e));
+        // One camera file alone (a missing camera), and the pair of a DLC folder.
+        read_tracks("earDLC_cam1.csv", &bytes)?;
+        let d = scratch("dlc");
+        std::fs::write(d.path().join("trial_cam1DLC_resnet50.csv"), &bytes).unwrap();
+        std::fs::write(d.path().join("trial_cam2DLC_resnet50.csv"), DLC_SEED).unwrap();
+        let r = within(LIMIT, "dlc folder", || deform::stereo::tracks::read_deeplabcut_folder(d.path()))?;
+        if let Ok(t) = r {
+            for row in &t.rows {
+                prop_assert!(row.pair.left.iter().chain(&row.pair.right).all(|v| v.is_finite()));
+            }
+        }
+    }
+
+    #[test]
+    fn dlt_coefficients_give_a_value_or_an_error(
+        e in edits(), cell in number_text(), row in 0usize..11, l in (number_text(), number_text()),
+    ) {
+        let mut lines: Vec<String> = dlt_seed().lines().map(str::to_string).collect();
+        lines[row] = format!("{cell},{}", lines[row].split(',').nth(1).unwrap_or(""));
+        let bytes = mutate(lines.join("\n").as_bytes(), &e);
+        let p = Path::new("dlt_coefs.csv");
+        if let Ok(s) = deform::limits::decode_text(&bytes, p) {
+            if let Ok(cams) = within(LIMIT, "dlt", || deform::stereo::dlt::parse_coefficients(&s, p))? {
+                if cams.len() >= 2 {
+                    let rig = deform::stereo::DltRig { cameras: [cams[0], cams[1]] };
+                    let px = |t: &str| t.parse::<f64>().unwrap_or(600.0);
+                    let pc = deform::stereo::PixelCovariance::default();
+                    if let Ok(pt) = rig.triangulate([px(&l.0), 480.0], [px(&l.1), 470.0], &pc) {
+                        prop_assert!(pt.xyz.iter().all(|v| v.is_finite()));
+                    }
+                }
+            }
+        }
+    }
+}
+
+// ---------------------------------------------------------------- HDF5 hex meshes
+
+proptest! {
+    #![proptest_config(config())]
+
+    /// A two-element hex mesh with a displacement field, rewritten (datasets removed,
+    /// reshaped to up to 2³⁰ per axis, refilled; attributes changed), read with the budget.
+    #[test]
+    fn mesh_hdf5_rewrites_give_a_value_or_an_error(h5 in fuzz::h5_edits()) {
+        let d = scratch("mesh");
+        let p = d.path().join("shape.h5");
+        let nodes: Vec<[f64; 3]> = (0..12)
+            .map(|i| [1e-3 * (i % 3) as f64, 1e-3 * ((i / 3) % 2) as f64, 1e-3 * (i / 6) as f64])
+            .collect();
+        let elements = vec![[0, 1, 4, 3, 6, 7, 10, 9], [1, 2, 5, 4, 7, 8, 11, 10]];
+        let u = vec![[1e-5, 0.0, 0.0]; 12];
+        deform::mesh_io::write_mesh_hdf5(&p, &nodes, &elements, Some(&u)).unwrap();
+        if fuzz::rewrite_h5(&p, &h5).is_ok() {
+            let r = within(LIMIT, "mesh", || deform::mesh_io::read_mesh_hdf5_with_budget(&p, BUDGET))?;
+            if let Ok(m) = r {
+                prop_assert!(m.elements.iter().flatten().all(|&i| i < m.nodes.len()));
+            }
+        }
+    }
+}
+
 /// pydicom's `CT_small.dcm` (a 128 × 128 CT slice, explicit VR little endian), the seed of
 /// the DICOM properties. Needs python3 with pydicom (scripts/setup.sh installs it); without
 /// it the properties skip with a message, except under CI=true, where they fail.
@@ -463,7 +536,7 @@ proptest! {
             let d = d_tmp.path();
             let p = d.join("slice.dcm");
             std::fs::write(&p, mutate(seed, &e)).unwrap();
-            if let Ok(s) = dicom::read_series(&p, BUDGET) {
+            if let Ok(s) = within(LIMIT, "dicom", || dicom::read_series(&p, BUDGET))? {
                 prop_assert_eq!(s.hu.len() as u128, s.dims.iter().map(|&n| n as u128).product::<u128>());
             }
         }

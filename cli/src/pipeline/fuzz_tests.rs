@@ -1,52 +1,16 @@
-//! Property tests of the CLI's own parsers (issue 17): `cycle.toml`/`batch.toml` and
-//! the correspondence CSV. Any input gives a value or an error naming the file — never
-//! a panic. Mutations of valid files plus hostile values; `PINNA_FUZZ_CASES` sets the
+//! Property tests of the CLI's own parsers (issue 17): `cycle.toml`/`batch.toml`, the
+//! correspondence CSV, a KS sample (`pinna stats`/`ks`) and a cycle's `summary.json`
+//! (`pinna report`). Any input gives a value or an error naming the file — never a
+//! panic. Mutations of valid files plus hostile values; `PINNA_FUZZ_CASES` sets the
 //! number of cases (default 64).
 
 use super::config::{check_acoustics, check_fit, BatchFile, CycleFile};
 use proptest::prelude::*;
 use std::path::Path;
 
-fn config() -> ProptestConfig {
-    ProptestConfig {
-        cases: std::env::var("PINNA_FUZZ_CASES")
-            .ok()
-            .and_then(|s| s.parse().ok())
-            .unwrap_or(64),
-        max_shrink_iters: 256,
-        ..ProptestConfig::default()
-    }
-}
-
-fn mutate(seed: &[u8], edits: &[(u8, usize, u8)]) -> Vec<u8> {
-    let mut b = seed.to_vec();
-    for &(kind, pos, byte) in edits {
-        let at = if b.is_empty() { 0 } else { pos % (b.len() + 1) };
-        match kind {
-            0 if at < b.len() => b[at] = byte,
-            1 => b.insert(at, byte),
-            2 if at < b.len() => {
-                b.remove(at);
-            }
-            3 => b.truncate(at),
-            _ => {}
-        }
-    }
-    b
-}
-
-fn number_text() -> impl Strategy<Value = String> {
-    prop_oneof![
-        any::<f64>().prop_map(|v| format!("{v:?}")),
-        any::<i64>().prop_map(|v| v.to_string()),
-        Just("1e-6".to_string()),
-        Just("-1e308".to_string()),
-        Just("nan".to_string()),
-        Just("inf".to_string()),
-        Just("\"auto\"".to_string()),
-        Just("[]".to_string()),
-    ]
-}
+#[path = "../../../tests/support/fuzz.rs"]
+mod fuzz;
+use fuzz::{config, edits, mutate, number_text};
 
 const SEED: &str = r#"[input]
 ct = "ph/ct.h5"
@@ -76,7 +40,7 @@ proptest! {
 
     #[test]
     fn cycle_toml_gives_a_value_or_an_error(
-        edits in prop::collection::vec((0u8..4, any::<usize>(), any::<u8>()), 0..8),
+        edits in edits(),
         values in prop::collection::vec(number_text(), 6),
     ) {
         let text = SEED
@@ -101,7 +65,7 @@ proptest! {
 
     #[test]
     fn correspondence_csv_gives_a_value_or_an_error(
-        edits in prop::collection::vec((0u8..4, any::<usize>(), any::<u8>()), 0..8),
+        edits in edits(),
         ids in prop::collection::vec((number_text(), "[a-z0-9_]{0,4}"), 0..6),
         bom in any::<bool>(),
         landmarks in 0usize..8,
@@ -127,4 +91,43 @@ proptest! {
             prop_assert_eq!(n, cts.len(), "one CT id mapped twice");
         }
     }
+
+    #[test]
+    fn ks_sample_gives_a_value_or_an_error(
+        edits in edits(), bom in any::<bool>(), values in prop::collection::vec(number_text(), 0..6),
+    ) {
+        let mut text = String::from("overlap,shape\n0.25,a\n# comment\n0.5,b\n");
+        for v in &values {
+            text.push_str(&format!("{v}\n"));
+        }
+        let mut bytes = if bom { vec![0xEF, 0xBB, 0xBF] } else { Vec::new() };
+        bytes.extend(mutate(text.as_bytes(), &edits));
+        let d = tempfile::Builder::new().prefix("pinna-fuzz-ks-").tempdir().unwrap();
+        let p = d.path().join("sample.csv");
+        std::fs::write(&p, &bytes).unwrap();
+        if let Ok(v) = crate::cmd::stats::read_sample(&p) {
+            prop_assert!(!v.is_empty() && v.iter().all(|x| x.is_finite()));
+        }
+    }
+
+    #[test]
+    fn summary_json_gives_a_value_or_an_error(edits in edits(), value in number_text()) {
+        let seed = include_str!("../../tests/data/demo_summary.json").replacen("0.", &format!("{value}"), 1);
+        let d = tempfile::Builder::new().prefix("pinna-fuzz-summary-").tempdir().unwrap();
+        let p = d.path().join("summary.json");
+        std::fs::write(&p, mutate(seed.as_bytes(), &edits)).unwrap();
+        let _ = crate::figures::report::read_page(&p);
+    }
+}
+
+/// The case the correspondence property found in development (saved in
+/// `proptest-regressions/`, kept here too so it survives a change of the strategies): a
+/// table checked against a CT with no landmarks is an error, not an underflow.
+#[test]
+fn correspondence_against_no_landmarks_is_an_error() {
+    let d = tempfile::Builder::new().prefix("pinna-fuzz-corr0-").tempdir().unwrap();
+    let p = d.path().join("correspondence.csv");
+    std::fs::write(&p, "ct_id,observed_id\n0,a\n1,b\n2,c\n").unwrap();
+    let e = super::inputs::read_correspondence(&p, 0).unwrap_err();
+    assert!(format!("{e:#}").contains("correspondence.csv"), "{e:#}");
 }

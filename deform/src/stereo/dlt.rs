@@ -199,6 +199,19 @@ impl DltRig {
                 j[i][row] = (0..3).map(|k| inv[i][k] * rhs[k]).sum();
             }
         }
+        // Finite coefficients can still overflow the normal equations (|L| near 1e308).
+        if !x.iter().chain(j.iter().flatten()).all(|v| v.is_finite()) {
+            let largest = self
+                .cameras
+                .iter()
+                .flat_map(|c| c.l)
+                .fold(0.0, |m: f64, v| m.max(v.abs()));
+            return Err(DeformError::Invalid(format!(
+                "DLT triangulation of left {l:?}, right {r:?} overflowed (point {x:?}); the \
+                 largest coefficient is {largest:e}: expected DLT coefficients of a calibrated \
+                 camera"
+            )));
+        }
         Ok((x, j))
     }
 
