@@ -61,7 +61,14 @@ fn write_seeds(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
         .collect();
     let ff = FarField::new(&grid, &u, 2.0 * PI / lambda, &cut).unwrap();
     let dirs: Vec<[f64; 2]> = (0..6)
-        .flat_map(|a| (0..3).map(move |e| [(a as f64 * 60.0 - 180.0).to_radians(), (e as f64 * 60.0 - 60.0).to_radians()]))
+        .flat_map(|a| {
+            (0..3).map(move |e| {
+                [
+                    (a as f64 * 60.0 - 180.0).to_radians(),
+                    (e as f64 * 60.0 - 60.0).to_radians(),
+                ]
+            })
+        })
         .collect();
     let units: Vec<[f64; 3]> = dirs
         .iter()
@@ -75,7 +82,11 @@ fn write_seeds(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
         values,
         source_m: [0.001, 0.0, -0.002],
     };
-    let (sofa, plain, sol) = (dir.join("bp.sofa"), dir.join("bp.h5"), dir.join("solution.h5"));
+    let (sofa, plain, sol) = (
+        dir.join("bp.sofa"),
+        dir.join("bp.h5"),
+        dir.join("solution.h5"),
+    );
     write_sofa(&sofa, &bp, &Default::default()).unwrap();
     write_hdf5(&plain, &bp).unwrap();
     write_solution(&sol, &bp, &[ff.clone(), ff], "test source").unwrap();

@@ -290,6 +290,83 @@ fn dltdv_and_deeplabcut_tracks_fit_like_the_opencv_observations() {
         num(&a[1], "landmarks_seen") - 1.0
     );
 
+    // A rig of three cameras: the pair is cameras 1 and 3 (`--cameras 1,3`); camera 2
+    // is a decoy (another column of coefficients, pixels shifted by 30 px). The fit is
+    // the two-camera DLTdv fit, to the last bit.
+    let coef3: String = (0..11)
+        .map(|k| {
+            let decoy = cams[0].l[k] * 1.01;
+            format!(
+                "{:.17e},{:.17e},{:.17e}\n",
+                cams[0].l[k], decoy, cams[1].l[k]
+            )
+        })
+        .collect();
+    let dlt3 = dir.join("rig3_dltCoefs.csv");
+    std::fs::write(&dlt3, coef3).unwrap();
+    let xy2 = std::fs::read_to_string(&xypts).unwrap();
+    let mut xy3 = String::new();
+    for (i, line) in xy2.lines().enumerate() {
+        let cells: Vec<&str> = line.split(',').collect();
+        let out: Vec<String> = cells
+            .chunks(4)
+            .zip(&ids)
+            .flat_map(|(c, n)| {
+                if i == 0 {
+                    ["1_X", "1_Y", "2_X", "2_Y", "3_X", "3_Y"]
+                        .map(|s| format!("{n}_cam{s}"))
+                        .to_vec()
+                } else {
+                    let shift = |v: &str| match v.parse::<f64>() {
+                        Ok(x) if x.is_finite() => (x + 30.0).to_string(),
+                        _ => v.to_string(),
+                    };
+                    vec![
+                        c[0].into(),
+                        c[1].into(),
+                        shift(c[0]),
+                        shift(c[1]),
+                        c[2].into(),
+                        c[3].into(),
+                    ]
+                }
+            })
+            .collect();
+        xy3.push_str(&(out.join(",") + "\n"));
+    }
+    let xypts3 = dir.join("trial3-xypts.csv");
+    std::fs::write(&xypts3, xy3).unwrap();
+    let o = fit(
+        &ph,
+        &ct,
+        &xypts3,
+        &dlt3,
+        &dir.join("out-3cam"),
+        &["--cameras", "1,3"],
+    );
+    let e = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(o.status.success(), "{e}");
+    assert!(
+        e.contains("not used: pinna triangulates cameras 1 and 3"),
+        "{e}"
+    );
+    let b3 = frames(&o);
+    for (x, y) in b.iter().zip(&b3) {
+        for k in ["rms_landmarks_m", "truth_rms_m"] {
+            assert_eq!(num(x, k), num(y, k), "{k}");
+        }
+    }
+    let o = fit(
+        &ph,
+        &ct,
+        &xypts3,
+        &dlt3,
+        &dir.join("out-3cam-bad"),
+        &["--cameras", "1,1"],
+    );
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("two different camera numbers"));
+
     // A unit slip: metre coefficients declared millimetres.
     let out = dir.join("out-mm");
     let o = fit(&ph, &ct, &xypts, &dlt, &out, &["--calibration-units", "mm"]);

@@ -17,7 +17,8 @@
 use deform::stereo::dlt::{parse_coefficients, DltRig};
 use deform::stereo::tracks::{read_observations, TrackFormat};
 use deform::stereo::{
-    monte_carlo_covariance, Calibration, Camera, PixelCovariance, Rig, StereoRig,
+    monte_carlo_covariance, read_observations_pair, Calibration, Camera, CameraPair,
+    PixelCovariance, Rig, StereoRig,
 };
 use std::path::Path;
 
@@ -374,9 +375,10 @@ fn dltdv_and_deeplabcut_tracks_read_with_drops_counted() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("one camera") && e.contains("folder"), "{e}");
+    // A third CSV is a third camera: it must be a DeepLabCut file too.
     write(&dlc.join("extra.csv"), "x");
     let e = read_observations(&dlc).unwrap_err().to_string();
-    assert!(e.contains("3 CSV files"), "{e}");
+    assert!(e.contains("extra.csv"), "{e}");
     // DeepLabCut's HDF5 output alone: refused with the way to its CSVs.
     let h5 = d.join("dlc_h5");
     std::fs::create_dir_all(&h5).unwrap();
@@ -394,6 +396,131 @@ fn dltdv_and_deeplabcut_tracks_read_with_drops_counted() {
         .to_string();
     assert!(
         e.contains("10 non-empty rows") && e.contains("expected 11"),
+        "{e}"
+    );
+}
+
+/// A rig of three cameras: `CameraPair` picks the DLT columns and the tracks' cameras.
+/// Camera 2 of the files is a decoy (another pinhole camera whose pixels are not the
+/// points'); cameras 1 and 3 are the stereo pair, so the points come back only with
+/// cameras 1 and 3, from the DLT file, a DLTdv xypts.csv and a DeepLabCut folder alike.
+#[test]
+fn a_third_camera_is_chosen_by_its_number() {
+    let d_tmp = scratch("three");
+    let d = d_tmp.path();
+    let pair = opencv_rig();
+    let dlt = dlt_of(&pair);
+    let mut decoy_cal = opencv_rig();
+    decoy_cal.t = [0.05, 0.02, 0.0];
+    let decoy = dlt_of(&decoy_cal).cameras[1];
+    let cams = [dlt.cameras[0], decoy, dlt.cameras[1]];
+    let coef: String = (0..11)
+        .map(|k| {
+            format!(
+                "{:.17e},{:.17e},{:.17e}\n",
+                cams[0].l[k], cams[1].l[k], cams[2].l[k]
+            )
+        })
+        .collect();
+    let coef_path = d.join("three_dltCoefs.csv");
+    write(&coef_path, &coef);
+    let one_three = CameraPair::new(1, 3).unwrap();
+    let rig = Rig::read_pair(&coef_path, one_three).unwrap();
+    let pts = points();
+    // Pixels of the three cameras; camera 2's are shifted, so they fit no point.
+    let px = |i: usize, c: usize| {
+        let p = cams[c].project(pts[i]).unwrap();
+        if c == 1 {
+            [p[0] + 40.0, p[1] - 25.0]
+        } else {
+            p
+        }
+    };
+    let mut xy =
+        String::from("tip_cam1_X,tip_cam1_Y,tip_cam2_X,tip_cam2_Y,tip_cam3_X,tip_cam3_Y\n");
+    for f in 0..3 {
+        let row: Vec<String> = (0..3)
+            .flat_map(|c| px(f, c).map(|v| v.to_string()))
+            .collect();
+        xy.push_str(&(row.join(",") + "\n"));
+    }
+    let xy_path = d.join("trial01xypts.csv");
+    write(&xy_path, &xy);
+    let dlc = d.join("dlc3");
+    std::fs::create_dir_all(&dlc).unwrap();
+    for c in 0..3 {
+        let mut s = String::from("scorer,s,s,s\nbodyparts,tip,tip,tip\ncoords,x,y,likelihood\n");
+        for f in 0..3 {
+            let p = px(f, c);
+            s.push_str(&format!("{f},{},{},0.99\n", p[0], p[1]));
+        }
+        write(&dlc.join(format!("cam{}DLC.csv", c + 1)), &s);
+    }
+    let pc = PixelCovariance::default();
+    for tracks_path in [&xy_path, &dlc] {
+        let t = read_observations_pair(tracks_path, one_three).unwrap();
+        assert_eq!(t.rows.len(), 3, "{}", tracks_path.display());
+        assert!(
+            t.dropped.iter().any(|d| d.name.contains("camera")
+                && d.name.contains('2')
+                && d.reason.contains("cameras 1 and 3")),
+            "{:?}",
+            t.dropped
+        );
+        for r in &t.rows {
+            let p = rig.triangulate(r.pair.left, r.pair.right, &pc).unwrap();
+            let want = mgs_solve(
+                &DltRig {
+                    cameras: [cams[0], cams[2]],
+                },
+                r.pair.left,
+                r.pair.right,
+            );
+            for k in 0..3 {
+                assert!(
+                    (p.xyz[k] - pts[r.frame][k]).abs() < 1e-9,
+                    "{:?} vs {:?}",
+                    p.xyz,
+                    pts[r.frame]
+                );
+                assert!((p.xyz[k] - want[k]).abs() < 1e-12);
+            }
+        }
+        // The default pair (1, 2) reads the decoy as the right camera: other points.
+        let t12 = read_observations_pair(tracks_path, CameraPair::default()).unwrap();
+        let rig12 = Rig::read(&coef_path).unwrap();
+        let p = rig12
+            .triangulate(t12.rows[0].pair.left, t12.rows[0].pair.right, &pc)
+            .unwrap();
+        assert!(
+            (0..3)
+                .map(|k| (p.xyz[k] - pts[0][k]).abs())
+                .fold(0.0, f64::max)
+                > 1e-4
+        );
+    }
+    // Refusals naming what is missing: a fourth camera the files lack; a pair of one
+    // camera; a pair other than 1, 2 for an OpenCV calibration.
+    let four = CameraPair::new(1, 4).unwrap();
+    let e = Rig::read_pair(&coef_path, four).unwrap_err().to_string();
+    assert!(e.contains("camera 4") && e.contains("3 column(s)"), "{e}");
+    let e = read_observations_pair(&xy_path, four)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("cameras 1 and 4") && e.contains("3 camera(s)"),
+        "{e}"
+    );
+    let e = read_observations_pair(&dlc, four).unwrap_err().to_string();
+    assert!(e.contains("3 CSV files") && e.contains("at least 4"), "{e}");
+    assert!(CameraPair::new(2, 2).unwrap_err().contains("two different"));
+    assert!("1;3".parse::<CameraPair>().is_err());
+    assert_eq!("1, 3".parse::<CameraPair>().unwrap(), one_three);
+    let json = d.join("cal.json");
+    write(&json, &serde_json::to_string(&pair).unwrap());
+    let e = Rig::read_pair(&json, one_three).unwrap_err().to_string();
+    assert!(
+        e.contains("cal.json") && e.contains("one stereo pair"),
         "{e}"
     );
 }

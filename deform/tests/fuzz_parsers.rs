@@ -122,7 +122,7 @@ fn voxelise_small(mesh: &triangles::TriangleMesh) {
     } else {
         1e-4
     };
-    let _ = voxelize::voxelize(mesh, h);
+    let _ = voxelize::voxelize_with_budget(mesh, h, BUDGET);
 }
 
 fn check_mesh(name: &str, bytes: &[u8]) -> Result<(), TestCaseError> {
@@ -197,7 +197,7 @@ proptest! {
     ) {
         let mut m = cube_mesh();
         m.vertices[0][0] = far;
-        let _ = within(LIMIT, "voxelize", || voxelize::voxelize(&m, h))?;
+        let _ = within(LIMIT, "voxelize", || voxelize::voxelize_with_budget(&m, h, BUDGET))?;
     }
 }
 
@@ -393,7 +393,8 @@ proptest! {
 
 // ---------------------------------------------------------------- lab tracks: DLTdv, DeepLabCut, DLT
 
-const XYPTS_SEED: &str = "tip_cam1_X,tip_cam1_Y,tip_cam2_X,tip_cam2_Y,base_cam1_X,base_cam1_Y,base_cam2_X,base_cam2_Y\n\
+const XYPTS_SEED: &str =
+    "tip_cam1_X,tip_cam1_Y,tip_cam2_X,tip_cam2_Y,base_cam1_X,base_cam1_Y,base_cam2_X,base_cam2_Y\n\
     610.5,480.25,655.0,470.5,700,500,745,490\nNaN,NaN,NaN,NaN,701,501,746,491\n";
 
 const DLC_SEED: &str = "scorer,s,s,s,s,s,s\nbodyparts,tip,tip,tip,base,base,base\n\
@@ -415,7 +416,12 @@ fn read_tracks(name: &str, bytes: &[u8]) -> Result<(), TestCaseError> {
     std::fs::write(&p, bytes).unwrap();
     if let Ok(t) = within(LIMIT, name, || deform::stereo::read_observations(&p))? {
         for r in &t.rows {
-            prop_assert!(r.pair.left.iter().chain(&r.pair.right).all(|v| v.is_finite()));
+            prop_assert!(r
+                .pair
+                .left
+                .iter()
+                .chain(&r.pair.right)
+                .all(|v| v.is_finite()));
         }
     }
     Ok(())
@@ -450,7 +456,7 @@ proptest! {
         let d = scratch("dlc");
         std::fs::write(d.path().join("trial_cam1DLC_resnet50.csv"), &bytes).unwrap();
         std::fs::write(d.path().join("trial_cam2DLC_resnet50.csv"), DLC_SEED).unwrap();
-        let r = within(LIMIT, "dlc folder", || deform::stereo::tracks::read_deeplabcut_folder(d.path()))?;
+        let r = within(LIMIT, "dlc folder", || deform::stereo::tracks::read_deeplabcut_folder(d.path(), Default::default()))?;
         if let Ok(t) = r {
             for row in &t.rows {
                 prop_assert!(row.pair.left.iter().chain(&row.pair.right).all(|v| v.is_finite()));

@@ -274,9 +274,7 @@ pub fn rewrite_h5(path: &Path, edits: &[H5Edit]) -> hdf5::Result<()> {
             Ok((loc, name))
         };
         let _ = match &e.action {
-            H5Action::DeleteDataset if !sets.is_empty() => {
-                f.unlink(&sets[e.target % sets.len()])
-            }
+            H5Action::DeleteDataset if !sets.is_empty() => f.unlink(&sets[e.target % sets.len()]),
             H5Action::ReshapeDataset { dtype, shape } if !sets.is_empty() => {
                 let name = sets[e.target % sets.len()].clone();
                 f.unlink(&name)?;

@@ -1,4 +1,5 @@
-//! `pinna beampattern`: receiver beampattern of one shape (a hex mesh in HDF5) at a list
+//! `pinna beampattern`: receiver beampattern of one shape (a hex mesh in HDF5, a labelled
+//! volume, or a closed triangle surface; see `--shape`) at a list
 //! of frequencies, by Helmholtz FEM with a monopole at the ear-canal point (reciprocity),
 //! or the radiated far field of a rigid velocity patch on the shape's surface.
 //! Glue only: parse and validate, read the mesh, `acoustics::beampattern::sweep_hex_mesh`
@@ -26,18 +27,22 @@ use acoustics::source::Excitation;
     after_help = "Examples:\n  pinna beampattern --shape fit/frame012.h5 --source 0.001,0.002,-0.003 --freqs 60e3:5e3:80e3 --out frame012.sofa\n  pinna beampattern --shape block.h5 --patch-centre 0.0015,0.0015,0.003 --patch-radius 0.001 --patch-velocity 0,0,1 --out piston.sofa"
 )]
 pub struct Args {
-    /// HDF5 file with `/nodes` (n×3 f64, metres) and `/elements` (m×8 u64, VTK hex order)
-    /// of a voxel mesh, and optionally `/displacement` (n×3, metres: the fit's U, so that
-    /// `/nodes − /displacement` is the voxel lattice). With `--boundary cut` its smooth
-    /// surface (the voxel model's marching surface moved with U) is the sound-hard wall.
+    /// The solid, recognised by content: a hex mesh (HDF5 with `/nodes`, n×3 f64, metres,
+    /// `/elements`, m×8, VTK hex order, and optionally `/displacement`, n×3, metres: the
+    /// fit's U, so that `/nodes − /displacement` is the voxel lattice); a labelled volume
+    /// (HDF5 `/volume`, NRRD, a DICOM series or slice folder, as `pinna inspect` reads
+    /// them: its tissue voxels are the solid); or a closed surface (STL, PLY, OBJ; unit
+    /// from `--units`), the same as `--surface`. With `--boundary cut` the smooth surface
+    /// (the voxel model's marching surface, moved with U) is the sound-hard wall.
     #[arg(long)]
     pub shape: Option<PathBuf>,
     /// A closed triangle surface (STL binary or ASCII, PLY, OBJ) as the sound-hard wall instead of `--shape`
     /// (solid inside; cut-cell boundary only).
     #[arg(long)]
     pub surface: Option<PathBuf>,
-    /// Length unit of the `--surface` STL: `mm` (default) or `m`.
-    #[arg(long, default_value = "mm", value_parser = ["mm", "m"])]
+    /// Length unit of a surface mesh (`--surface`, or `--shape` given an STL/PLY/OBJ):
+    /// `mm` (default) or `m`.
+    #[arg(long, alias = "units", default_value = "mm", value_parser = ["mm", "m"])]
     pub surface_unit: String,
     /// Sound-hard boundary: `cut` (cut cells against the smooth surface, second order
     /// in h, thin walls kept by node doubling), `staircase` (the conservative
@@ -215,6 +220,52 @@ fn excitation_json(excitation: &Excitation, reference_m: [f64; 3]) -> serde_json
     }
 }
 
+/// What a `--shape` file holds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum ShapeFile {
+    /// HDF5 `/nodes`, `/elements` (deform's mesh file).
+    HexMesh,
+    /// A labelled volume: HDF5 `/volume`, NRRD, DICOM, a slice folder.
+    Volume,
+    /// A closed triangle surface: STL, PLY, OBJ.
+    Surface,
+}
+
+/// Recognises a `--shape` file by its extension and, for HDF5, its datasets.
+fn shape_file(path: &std::path::Path) -> Result<ShapeFile> {
+    if path.is_dir() {
+        return Ok(ShapeFile::Volume);
+    }
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_lowercase())
+        .unwrap_or_default();
+    match ext.as_str() {
+        "stl" | "ply" | "obj" => Ok(ShapeFile::Surface),
+        "nrrd" | "nhdr" | "dcm" => Ok(ShapeFile::Volume),
+        _ => {
+            let f = pinna_util::hdf5::open(path).map_err(|e| {
+                anyhow::anyhow!(
+                    "--shape {}: {e}; expected a hex mesh or volume in HDF5, NRRD, DICOM, a \
+                     slice folder, or a surface (STL, PLY, OBJ)",
+                    path.display()
+                )
+            })?;
+            if f.link_exists("nodes") && f.link_exists("elements") {
+                Ok(ShapeFile::HexMesh)
+            } else if f.link_exists("volume") {
+                Ok(ShapeFile::Volume)
+            } else {
+                bail!(
+                    "--shape {}: an HDF5 file with neither `/nodes` and `/elements` (a hex mesh) \
+                     nor `/volume` (a labelled volume)",
+                    path.display()
+                )
+            }
+        }
+    }
+}
+
 /// `/nodes`, `/elements` and, if present, `/displacement` of a shape file (deform's
 /// reader: each dataset's declared size is checked against the memory budget first).
 #[allow(clippy::type_complexity)]
@@ -294,9 +345,29 @@ pub fn run(a: Args) -> Result<()> {
     }
     crate::output::check_writable_target("--out", &a.out)?;
     // 2. read the geometry
+    let shape_kind = a.shape.as_deref().map(shape_file).transpose()?;
+    let read_surface = |path: &PathBuf| -> Result<Vec<[[f64; 3]; 3]>> {
+        let scale = if a.surface_unit == "mm" { 1e-3 } else { 1.0 };
+        let tris = crate::pipeline::inputs::read_surface(path, scale)?;
+        check_surface_extent(&tris, path, &a.surface_unit)?;
+        Ok(tris)
+    };
+    if shape_kind == Some(ShapeFile::Surface) && !cut {
+        bail!("--shape {}: a triangle surface, which only --boundary cut uses (a staircase needs a hex mesh or a volume)", a.shape.as_ref().unwrap().display());
+    }
     let (nodes, elements, surface, geometry) = match (&a.shape, &a.surface) {
+        (Some(path), _) if shape_kind == Some(ShapeFile::Surface) => {
+            (Vec::new(), Vec::new(), read_surface(path)?, path.clone())
+        }
         (Some(path), _) => {
-            let (nodes, elements, displacement) = read_shape(path)?;
+            let (nodes, elements, displacement) = if shape_kind == Some(ShapeFile::Volume) {
+                let v = crate::pipeline::inputs::read_volume(path)?;
+                let m = deform::mesh::HexMesh::from_volume(&v)
+                    .with_context(|| format!("{}: building the hex mesh", path.display()))?;
+                (m.nodes, m.elements, None)
+            } else {
+                read_shape(path)?
+            };
             let surface = if cut {
                 crate::pipeline::acoustic::shape_triangles(
                     &nodes,
@@ -310,12 +381,7 @@ pub fn run(a: Args) -> Result<()> {
             };
             (nodes, elements, surface, path.clone())
         }
-        (None, Some(path)) => {
-            let scale = if a.surface_unit == "mm" { 1e-3 } else { 1.0 };
-            let tris = crate::pipeline::inputs::read_surface(path, scale)?;
-            check_surface_extent(&tris, path, &a.surface_unit)?;
-            (Vec::new(), Vec::new(), tris, path.clone())
-        }
+        (None, Some(path)) => (Vec::new(), Vec::new(), read_surface(path)?, path.clone()),
         (None, None) => bail!("expected --shape or --surface"),
     };
     let flag = if a.source.is_some() {

@@ -25,13 +25,17 @@ pub struct Args {
     #[arg(long)]
     pub ct: PathBuf,
     /// Landmark pixels per frame: CSV `frame,id,xl,yl,xr,yr`, a DLTdv `*xypts.csv`, or a
-    /// folder of two DeepLabCut CSVs (optional tracks.json: cameras, likelihood_min).
+    /// folder of DeepLabCut CSVs, one per camera (optional tracks.json: cameras, likelihood_min).
     #[arg(long)]
     pub observations: PathBuf,
     /// Stereo calibration: OpenCV JSON, or easyWand/DLTdv DLT coefficients (CSV, 11 rows,
-    /// one column per camera; cameras 1 and 2 are used).
+    /// one column per camera; `--cameras` picks two).
     #[arg(long)]
     pub calibration: PathBuf,
+    /// The two cameras of a larger rig that triangulate, left first, numbered from 1 as
+    /// the DLT file's columns and the tracks' cameras (DLTdv `_cam<n>_`, DeepLabCut files).
+    #[arg(long, default_value = "1,2")]
+    pub cameras: deform::stereo::CameraPair,
     /// Length unit of the calibration (OpenCV `T`, the DLT world frame).
     #[arg(long, default_value = "m", value_parser = ["m", "mm"])]
     pub calibration_units: String,
@@ -195,6 +199,7 @@ pub fn run(a: Args) -> Result<()> {
         ct: existing("--ct", &a.ct)?,
         calibration: existing("--calibration", &a.calibration)?,
         calibration_unit_m: crate::pipeline::config::calibration_unit(Some(&a.calibration_units))?,
+        cameras: a.cameras,
         observations: existing("--observations", &a.observations)?,
         correspondence: existing("--correspondence", &a.correspondence)?,
         truth: a

@@ -22,9 +22,12 @@ pub enum StereoCommand {
 #[derive(clap::Args)]
 pub struct TriangulateArgs {
     /// Stereo calibration: JSON (image_size, left{K,dist}, right{K,dist}, R, T), or
-    /// easyWand/DLTdv DLT coefficients (CSV: 11 rows, one column per camera; cameras 1, 2).
+    /// easyWand/DLTdv DLT coefficients (CSV: 11 rows, one column per camera).
     #[arg(long)]
     pub calibration: PathBuf,
+    /// The two DLT cameras (columns, numbered from 1) that triangulate, left first.
+    #[arg(long, default_value = "1,2")]
+    pub cameras: deform::stereo::CameraPair,
     /// Landmark pixels (CSV with header id,xl,yl,xr,yr; original image pixels).
     #[arg(long)]
     pub pixels: PathBuf,
@@ -61,7 +64,7 @@ fn triangulate(a: TriangulateArgs) -> Result<()> {
             a.pixel_sigma
         );
     }
-    let rig = Rig::read(&a.calibration)?;
+    let rig = Rig::read_pair(&a.calibration, a.cameras)?;
     let pairs = read_pixel_pairs(&a.pixels)?;
     rig.check_pixels(&a.pixels, pairs.iter().map(|p| (None, p.clone())))?;
     let pc = PixelCovariance::isotropic(a.pixel_sigma);

@@ -12,6 +12,7 @@
 //! calibration = "phantom/calibration.json" # stereo rig: OpenCV model (.json) or DLT coefficients (.csv)
 //! observations = "phantom/observations.csv" # frame,id,xl,yl,xr,yr; a DLTdv xypts.csv; a DeepLabCut folder
 //! # calibration_units = "mm"              # length unit of the calibration (default "m")
+//! # cameras = [1, 3]                      # the two cameras of a larger rig that triangulate (default [1, 2])
 //! correspondence = "phantom/correspondence.csv" # ct_id,observed_id
 //! ear_canal_mm = [0.0, 0.0, 2.0]           # CT frame, millimetres
 //! truth = "phantom/truth.h5"               # optional: ground truth, scores the fits
@@ -35,6 +36,7 @@
 //! ```
 
 use anyhow::{bail, Context, Result};
+use deform::stereo::CameraPair;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -60,8 +62,12 @@ pub struct InputSection {
     #[serde(default)]
     pub calibration_units: Option<String>,
     /// Landmark pixels per frame: `frame,id,xl,yl,xr,yr`, a DLTdv `xypts.csv`, or a
-    /// folder of two DeepLabCut CSVs (`deform::stereo::tracks`).
+    /// folder of DeepLabCut CSVs, one per camera (`deform::stereo::tracks`).
     pub observations: PathBuf,
+    /// The two cameras that triangulate, `[left, right]`, numbered from 1 as the DLT
+    /// file's columns and the tracks' cameras; default `[1, 2]`.
+    #[serde(default)]
+    pub cameras: Option<[usize; 2]>,
     /// `ct_id,observed_id`.
     pub correspondence: PathBuf,
     /// Ear-canal entrance (the receiver point, by reciprocity the source), CT frame, mm.
@@ -565,6 +571,8 @@ pub struct Cycle {
     pub calibration: PathBuf,
     /// Metres per length unit of the calibration (1, or 1e-3 for millimetres).
     pub calibration_unit_m: f64,
+    /// The two cameras that triangulate.
+    pub cameras: CameraPair,
     pub observations: PathBuf,
     pub correspondence: PathBuf,
     pub truth: Option<PathBuf>,
@@ -723,12 +731,19 @@ fn resolve_input(
     }
     let calibration_unit_m = calibration_unit(input.calibration_units.as_deref())
         .map_err(|e| anyhow::anyhow!("{}: {section}.calibration_units {e}", config.display()))?;
+    let cameras = match input.cameras {
+        None => CameraPair::default(),
+        Some([l, r]) => CameraPair::new(l, r).map_err(|e| {
+            anyhow::anyhow!("{}: {section}.cameras = [{l}, {r}]: {e}", config.display())
+        })?,
+    };
     Ok(Cycle {
         individual,
         name,
         ct: file("ct", &input.ct)?,
         calibration: file("calibration", &input.calibration)?,
         calibration_unit_m,
+        cameras,
         observations: file("observations", &input.observations)?,
         correspondence: file("correspondence", &input.correspondence)?,
         truth: input.truth.as_ref().map(|t| file("truth", t)).transpose()?,
@@ -942,6 +957,41 @@ mod tests {
     fn acoustics(text: &str) -> Result<Acoustics> {
         let a: AcousticsSection = toml::from_str(text)?;
         check_acoustics(&a, Path::new("c.toml"))
+    }
+
+    /// `[input] cameras` picks a pair of a larger rig; a pair of one camera is refused
+    /// naming the key.
+    #[test]
+    fn input_cameras_are_a_pair_of_two() {
+        let input = |cameras: &str| -> InputSection {
+            toml::from_str(&format!(
+                "ct = \"ct.h5\"\ncalibration = \"c.csv\"\nobservations = \"o.csv\"\n\
+                 correspondence = \"k.csv\"\near_canal_mm = [0, 0, 0]\n{cameras}"
+            ))
+            .unwrap()
+        };
+        let resolve = |i: &InputSection| {
+            resolve_input(
+                i,
+                Path::new("/no/such"),
+                Path::new("c.toml"),
+                "input",
+                String::new(),
+                String::new(),
+                PathBuf::new(),
+            )
+        };
+        let e = format!("{:#}", resolve(&input("cameras = [2, 2]")).unwrap_err());
+        assert!(
+            e.contains("c.toml")
+                && e.contains("input.cameras = [2, 2]")
+                && e.contains("two different"),
+            "{e}"
+        );
+        // A valid pair gets as far as the files.
+        let e = format!("{:#}", resolve(&input("cameras = [1, 3]")).unwrap_err());
+        assert!(e.contains("input.ct") && e.contains("no such file"), "{e}");
+        assert_eq!(input("").cameras, None);
     }
 
     #[test]

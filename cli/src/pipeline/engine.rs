@@ -85,7 +85,7 @@ pub fn plan(job: &Job) -> Result<Plan> {
     let mut tasks = Vec::new();
     let mut shape = 0;
     for (ci, c) in job.cycles.iter().enumerate() {
-        for frame in inputs::observed_frames(&c.observations)? {
+        for frame in inputs::observed_frames(c)? {
             let base = Task {
                 id: fit_id(frame),
                 kind: TaskKind::Fit,

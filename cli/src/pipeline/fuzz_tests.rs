@@ -112,7 +112,7 @@ proptest! {
 
     #[test]
     fn summary_json_gives_a_value_or_an_error(edits in edits(), value in number_text()) {
-        let seed = include_str!("../../tests/data/demo_summary.json").replacen("0.", &format!("{value}"), 1);
+        let seed = include_str!("../../tests/data/demo_summary.json").replacen("0.", &value, 1);
         let d = tempfile::Builder::new().prefix("pinna-fuzz-summary-").tempdir().unwrap();
         let p = d.path().join("summary.json");
         std::fs::write(&p, mutate(seed.as_bytes(), &edits)).unwrap();
@@ -125,7 +125,10 @@ proptest! {
 /// table checked against a CT with no landmarks is an error, not an underflow.
 #[test]
 fn correspondence_against_no_landmarks_is_an_error() {
-    let d = tempfile::Builder::new().prefix("pinna-fuzz-corr0-").tempdir().unwrap();
+    let d = tempfile::Builder::new()
+        .prefix("pinna-fuzz-corr0-")
+        .tempdir()
+        .unwrap();
     let p = d.path().join("correspondence.csv");
     std::fs::write(&p, "ct_id,observed_id\n0,a\n1,b\n2,c\n").unwrap();
     let e = super::inputs::read_correspondence(&p, 0).unwrap_err();

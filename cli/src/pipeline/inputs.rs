@@ -24,8 +24,7 @@ pub struct Model {
 
 /// Reads the labelled CT volume and extracts its landmark dots (at least 3).
 pub fn read_ct(ct: &Path) -> Result<(Volume, Vec<CtLandmark>)> {
-    let volume = deform::volume_io::read_any(ct, &Default::default())
-        .with_context(|| format!("reading the CT volume {}", ct.display()))?;
+    let volume = read_volume(ct)?;
     let landmarks = extract_landmarks(&volume)?;
     if landmarks.len() < 3 {
         bail!(
@@ -35,6 +34,12 @@ pub fn read_ct(ct: &Path) -> Result<(Volume, Vec<CtLandmark>)> {
         );
     }
     Ok((volume, landmarks))
+}
+
+/// Reads a labelled volume in any supported format (`deform::volume_io::read_any`).
+pub fn read_volume(path: &Path) -> Result<Volume> {
+    deform::volume_io::read_any(path, &Default::default())
+        .with_context(|| format!("reading the CT volume {}", path.display()))
 }
 
 /// Reads the labelled CT volume, extracts the landmark dots and builds the mesh.
@@ -127,14 +132,17 @@ pub fn read_surface(path: &Path, unit_m: f64) -> Result<Vec<[[f64; 3]; 3]>> {
 
 /// The calibration of a cycle: OpenCV JSON or DLT coefficients.
 pub fn read_rig(cycle: &Cycle) -> Result<Rig> {
-    Rig::read(&cycle.calibration)
+    Rig::read_pair(&cycle.calibration, cycle.cameras)
         .with_context(|| format!("reading the calibration {}", cycle.calibration.display()))
 }
 
 /// The observations of a cycle in any supported track format (pinna CSV, DLTdv
-/// `xypts.csv`, DeepLabCut folder).
-pub fn read_tracks(path: &Path) -> Result<Tracks> {
-    Ok(deform::stereo::read_observations(path)?)
+/// `xypts.csv`, DeepLabCut folder), its two cameras.
+pub fn read_tracks(cycle: &Cycle) -> Result<Tracks> {
+    Ok(deform::stereo::read_observations_pair(
+        &cycle.observations,
+        cycle.cameras,
+    )?)
 }
 
 /// One line saying what was read and what was dropped (for the user).
@@ -238,7 +246,7 @@ fn triangulate_rows(
 /// covariance (isotropic pixel noise `pixel_sigma_px`), in metres.
 pub fn triangulate_observations(cycle: &Cycle, pixel_sigma_px: f64) -> Result<Observations> {
     let rig = read_rig(cycle)?;
-    let rows = read_tracks(&cycle.observations)?.rows;
+    let rows = read_tracks(cycle)?.rows;
     if rows.is_empty() {
         bail!("{}: no observations", cycle.observations.display());
     }
@@ -255,13 +263,13 @@ pub fn triangulate_observations(cycle: &Cycle, pixel_sigma_px: f64) -> Result<Ob
 }
 
 /// The frame numbers in an observations file (cheap: no triangulation), for planning.
-pub fn observed_frames(path: &Path) -> Result<Vec<usize>> {
-    let rows = read_tracks(path)?.rows;
+pub fn observed_frames(cycle: &Cycle) -> Result<Vec<usize>> {
+    let rows = read_tracks(cycle)?.rows;
     let mut frames: Vec<usize> = rows.iter().map(|r| r.frame).collect();
     frames.sort_unstable();
     frames.dedup();
     if frames.is_empty() {
-        bail!("{}: no observations", path.display());
+        bail!("{}: no observations", cycle.observations.display());
     }
     Ok(frames)
 }
@@ -297,7 +305,7 @@ pub fn check_ear_canal(v: &Volume, cycle: &Cycle) -> Result<()> {
 /// the triangulated landmarks of plausible size for the calibration's unit), their
 /// frame numbers, sorted, and the tracks as read.
 pub fn check_observations(cycle: &Cycle, rig: &Rig) -> Result<(Vec<usize>, Tracks)> {
-    let tracks = read_tracks(&cycle.observations)?;
+    let tracks = read_tracks(cycle)?;
     if tracks.rows.is_empty() {
         bail!(
             "{}: no observations (expected rows frame,id,xl,yl,xr,yr, a DLTdv xypts.csv or a DeepLabCut folder){}",
@@ -339,7 +347,7 @@ pub fn check_fit_against_data(
             frames[frames.len() - 1]
         );
     }
-    let rows = read_tracks(&cycle.observations)?.rows;
+    let rows = read_tracks(cycle)?.rows;
     let mapped = rows
         .iter()
         .filter(|row| row.frame == r && correspondence.contains_key(&row.pair.id))

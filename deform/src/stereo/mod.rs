@@ -28,8 +28,8 @@ pub use pixels::{
     read_pixel_pairs, triangulate_pairs, FramePixelPair, PixelPair,
 };
 pub use rectify::{stereo_rectify, Rectification};
-pub use rig::Rig;
-pub use tracks::{read_observations, Tracks};
+pub use rig::{CameraPair, Rig};
+pub use tracks::{read_observations, read_observations_pair, Tracks};
 pub use triangulate::{
     monte_carlo_covariance, propagate, FrontalParallel, PixelCovariance, StereoRig,
     TriangulatedPoint,

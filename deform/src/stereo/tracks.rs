@@ -5,17 +5,22 @@
 //! | --- | --- | --- | --- |
 //! | `frame,id,xl,yl,xr,yr` CSV | pinna's own ([`super::pixels`]) | the `frame` column | none |
 //! | DLTdv / Argus `*xypts.csv` | one row per frame, columns `<point>_cam<c>_X`, `_Y` (also `<point>_cam_<c>_x`); `NaN` or empty where not digitised | row − 1 (DLTdv's frame 1 is frame 0) | a point digitised in one camera only |
-//! | DeepLabCut folder | two CSVs with DLC's header rows `scorer`, (`individuals`,) `bodyparts`, `coords` (x, y, likelihood), one per camera; the first in name order is the left (camera 1 of the DLT file) | the index column | likelihood below the threshold (in either camera), or missing in one camera |
+//! | DeepLabCut folder | a CSV per camera with DLC's header rows `scorer`, (`individuals`,) `bodyparts`, `coords` (x, y, likelihood); camera k is the k-th in name order (camera 1 of the DLT file first) | the index column | likelihood below the threshold (in either camera), or missing in one camera |
 //!
 //! A DeepLabCut folder may hold `tracks.json`:
 //! `{"cameras": ["cam1DLC….csv", "cam2DLC….csv"], "likelihood_min": 0.9}` (both
-//! optional; the default threshold is 0.6, DeepLabCut's own `pcutoff` default).
+//! optional; `cameras` lists the camera files in camera order; the default threshold is
+//! 0.6, DeepLabCut's own `pcutoff` default).
+//!
+//! A rig of more than two cameras: a [`CameraPair`] picks the two that triangulate (the
+//! same numbers as the DLT file's columns); the other cameras are listed as not used.
 //! Pixel coordinates are passed on unchanged: they must be in the convention of the
 //! calibration (see [`super::dlt`]).
 //! The names (DLTdv's point names, DLC's body parts, `individual/bodypart` in
 //! multi-animal files) are the observed ids of the correspondence table.
 
 use super::pixels::{parse_frame_pixel_pairs, FramePixelPair, PixelPair};
+use super::CameraPair;
 use crate::error::{DeformError, Result};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -70,9 +75,9 @@ impl Tracks {
 #[derive(Clone, Debug, Default, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DlcSettings {
-    /// The two camera files, left first (names in the folder).
+    /// The camera files in camera order (names in the folder), at least two.
     #[serde(default)]
-    pub cameras: Option<[String; 2]>,
+    pub cameras: Option<Vec<String>>,
     /// Lowest likelihood kept, in [0, 1].
     #[serde(default)]
     pub likelihood_min: Option<f64>,
@@ -81,8 +86,14 @@ pub struct DlcSettings {
 /// Reads observations from a pinna CSV, a DLTdv `xypts.csv` or a DeepLabCut folder,
 /// recognised by content (see the module doc).
 pub fn read_observations(path: &Path) -> Result<Tracks> {
+    read_observations_pair(path, CameraPair::default())
+}
+
+/// [`read_observations`] with the two cameras of `cameras` (DLTdv, DeepLabCut; pinna's
+/// own CSV holds one pair, so only the default is accepted for it).
+pub fn read_observations_pair(path: &Path, cameras: CameraPair) -> Result<Tracks> {
     if path.is_dir() {
-        return read_deeplabcut_folder(path);
+        return read_deeplabcut_folder(path, cameras);
     }
     let text = crate::limits::read_text(path)?;
     let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
@@ -100,7 +111,17 @@ pub fn read_observations(path: &Path) -> Result<Tracks> {
         ));
     }
     if first.split(',').any(|c| xypts_column(c).is_some()) {
-        return parse_dltdv_xypts(text, path);
+        return parse_dltdv_xypts(text, path, cameras);
+    }
+    if !cameras.is_default() {
+        return Err(DeformError::bad_file(
+            path,
+            "cameras",
+            format!(
+                "{cameras} asked for, but a frame,id,xl,yl,xr,yr file holds one camera pair: \
+                 expected cameras 1 and 2, or a DLTdv xypts.csv / DeepLabCut folder"
+            ),
+        ));
     }
     Ok(Tracks {
         format: TrackFormat::Pinna,
@@ -159,8 +180,9 @@ fn deeplabcut_hdf5_hint(dir: &Path) -> String {
     )
 }
 
-/// Parses a DLTdv `xypts.csv` (cameras 1 and 2; see the module doc).
-pub fn parse_dltdv_xypts(text: &str, path: &Path) -> Result<Tracks> {
+/// Parses a DLTdv `xypts.csv`, the columns of `cameras` (see the module doc).
+pub fn parse_dltdv_xypts(text: &str, path: &Path, cameras: CameraPair) -> Result<Tracks> {
+    let [cam_l, cam_r] = cameras.numbers();
     let mut lines = text
         .lines()
         .enumerate()
@@ -168,9 +190,9 @@ pub fn parse_dltdv_xypts(text: &str, path: &Path) -> Result<Tracks> {
     let (_, header) = lines
         .next()
         .ok_or_else(|| DeformError::bad_file(path, "header", "empty file"))?;
-    // point → [cam1 x, cam1 y, cam2 x, cam2 y] column indices.
+    // point → [left x, left y, right x, right y] column indices.
     let mut points: Vec<(String, [Option<usize>; 4])> = Vec::new();
-    let mut cameras = 0;
+    let mut in_file = 0;
     for (col, name) in header.split(',').enumerate() {
         let Some((point, cam, is_y)) = xypts_column(name) else {
             return Err(DeformError::bad_file(
@@ -182,7 +204,7 @@ pub fn parse_dltdv_xypts(text: &str, path: &Path) -> Result<Tracks> {
                 ),
             ));
         };
-        cameras = cameras.max(cam);
+        in_file = in_file.max(cam);
         let i = match points.iter().position(|p| p.0 == point) {
             Some(i) => i,
             None => {
@@ -190,20 +212,38 @@ pub fn parse_dltdv_xypts(text: &str, path: &Path) -> Result<Tracks> {
                 points.len() - 1
             }
         };
-        if cam <= 2 {
-            points[i].1[2 * (cam - 1) + is_y as usize] = Some(col);
+        let side = if cam == cam_l {
+            Some(0)
+        } else if cam == cam_r {
+            Some(1)
+        } else {
+            None
+        };
+        if let Some(side) = side {
+            points[i].1[2 * side + is_y as usize] = Some(col);
         }
+    }
+    if in_file < cameras.needs() {
+        return Err(DeformError::bad_file(
+            path,
+            "header",
+            format!(
+                "{cameras} asked for, but the columns name {in_file} camera(s) (camera {} \
+                 missing): expected <point>_cam<n>_X and _Y columns for both",
+                cameras.needs()
+            ),
+        ));
     }
     for (name, cols) in &points {
         for (k, c) in cols.iter().enumerate() {
             if c.is_none() {
-                let cam = k / 2 + 1;
+                let cam = [cam_l, cam_r][k / 2];
                 return Err(DeformError::bad_file(
                     path,
                     "header",
                     format!(
                         "point `{name}` has no column {name}_cam{cam}_{} (camera {cam} missing); \
-                         expected X and Y columns for cameras 1 and 2 of every point",
+                         expected X and Y columns for {cameras} of every point",
                         if k % 2 == 0 { "X" } else { "Y" }
                     ),
                 ));
@@ -259,11 +299,15 @@ pub fn parse_dltdv_xypts(text: &str, path: &Path) -> Result<Tracks> {
             reason: "digitised in one camera only".into(),
         })
         .collect();
-    if cameras > 2 {
+    let unused: Vec<String> = (1..=in_file)
+        .filter(|c| *c != cam_l && *c != cam_r)
+        .map(|c| c.to_string())
+        .collect();
+    if !unused.is_empty() {
         dropped.push(Dropped {
-            name: format!("cameras 3–{cameras}"),
+            name: format!("camera(s) {}", unused.join(", ")),
             count: 0,
-            reason: "not used: pinna triangulates cameras 1 and 2".into(),
+            reason: format!("not used: pinna triangulates {cameras}"),
         });
     }
     Ok(Tracks {
@@ -369,8 +413,9 @@ pub fn parse_deeplabcut_csv(text: &str, path: &Path) -> Result<(Vec<String>, Dlc
     Ok((names, out))
 }
 
-/// Reads a DeepLabCut folder: two camera CSVs (see the module doc).
-pub fn read_deeplabcut_folder(dir: &Path) -> Result<Tracks> {
+/// Reads a DeepLabCut folder: a CSV per camera, the two of `cameras` triangulate (see
+/// the module doc).
+pub fn read_deeplabcut_folder(dir: &Path, cameras: CameraPair) -> Result<Tracks> {
     let settings_path = dir.join(TRACKS_JSON);
     let settings: DlcSettings = if settings_path.exists() {
         let text = crate::limits::read_text(&settings_path)?;
@@ -392,7 +437,7 @@ pub fn read_deeplabcut_folder(dir: &Path) -> Result<Tracks> {
             format!("{like}: expected a likelihood in [0, 1] (not a percentage)"),
         ));
     }
-    let files: Vec<PathBuf> = match &settings.cameras {
+    let all: Vec<PathBuf> = match &settings.cameras {
         Some(c) => c.iter().map(|n| dir.join(n)).collect(),
         None => {
             let mut f: Vec<PathBuf> = std::fs::read_dir(dir)
@@ -403,21 +448,35 @@ pub fn read_deeplabcut_folder(dir: &Path) -> Result<Tracks> {
                 })
                 .collect();
             f.sort();
-            if f.len() != 2 {
-                return Err(DeformError::bad_file(
-                    dir,
-                    "cameras",
-                    format!(
-                        "{} CSV files in the folder; expected the two cameras' DeepLabCut CSVs \
-                         (or name them in {TRACKS_JSON}: {{\"cameras\": [left, right]}}){}",
-                        f.len(),
-                        deeplabcut_hdf5_hint(dir)
-                    ),
-                ));
-            }
             f
         }
     };
+    let need = cameras.needs().max(2);
+    if all.len() < need {
+        return Err(match settings.cameras {
+            Some(_) => DeformError::bad_file(
+                &settings_path,
+                "cameras",
+                format!(
+                    "{} camera file(s) listed; expected at least {need} for {cameras}",
+                    all.len()
+                ),
+            ),
+            None => DeformError::bad_file(
+                dir,
+                "cameras",
+                format!(
+                    "{} CSV files in the folder; expected a DeepLabCut CSV per camera, at least \
+                     {need} for {cameras} (or name them in {TRACKS_JSON}: {{\"cameras\": \
+                     [cam1.csv, cam2.csv, …]}}){}",
+                    all.len(),
+                    deeplabcut_hdf5_hint(dir)
+                ),
+            ),
+        });
+    }
+    let [il, ir] = cameras.indices();
+    let files = [all[il].clone(), all[ir].clone()];
     let mut cams = Vec::new();
     for f in &files {
         let text = crate::limits::read_text(f)?;
@@ -435,6 +494,12 @@ pub fn read_deeplabcut_folder(dir: &Path) -> Result<Tracks> {
                     files[0].display()
                 ),
             ));
+        }
+    }
+    // The other cameras' files must still be DeepLabCut files (a stray CSV is refused).
+    for (k, f) in all.iter().enumerate() {
+        if k != il && k != ir {
+            parse_deeplabcut_csv(&crate::limits::read_text(f)?, f)?;
         }
     }
     let mut rows = Vec::new();
@@ -457,7 +522,7 @@ pub fn read_deeplabcut_folder(dir: &Path) -> Result<Tracks> {
                 continue;
             }
             let mut why = Vec::new();
-            for (c, (x, y, p)) in [(1, l), (2, r)] {
+            for (c, (x, y, p)) in [(il + 1, l), (ir + 1, r)] {
                 match (x, y, p) {
                     (Some(_), Some(_), Some(p)) if p >= like => {}
                     (Some(_), Some(_), Some(_)) => {
@@ -480,16 +545,26 @@ pub fn read_deeplabcut_folder(dir: &Path) -> Result<Tracks> {
             }
         }
     }
+    let mut dropped: Vec<Dropped> = dropped
+        .into_iter()
+        .map(|((name, reason), count)| Dropped {
+            name,
+            count,
+            reason,
+        })
+        .collect();
+    for (k, f) in all.iter().enumerate() {
+        if k != il && k != ir {
+            dropped.push(Dropped {
+                name: format!("camera {} ({})", k + 1, f.display()),
+                count: 0,
+                reason: format!("not used: pinna triangulates {cameras}"),
+            });
+        }
+    }
     Ok(Tracks {
         format: TrackFormat::DeepLabCut,
         rows,
-        dropped: dropped
-            .into_iter()
-            .map(|((name, reason), count)| Dropped {
-                name,
-                count,
-                reason,
-            })
-            .collect(),
+        dropped,
     })
 }

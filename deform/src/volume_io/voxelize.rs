@@ -49,11 +49,15 @@ fn edge_sign(verts: &[[f64; 3]], a: usize, b: usize, p: [f64; 2]) -> f64 {
 /// Voxelises `mesh` on a grid of voxel edge `h` covering its bounding box plus one
 /// voxel of air on every side.
 pub fn voxelize(mesh: &TriangleMesh, h: f64) -> Result<Volume> {
-    if !(h.is_finite() && h > 0.0) {
-        return Err(DeformError::Invalid(format!(
-            "voxel size must be positive, got {h}"
-        )));
-    }
+    voxelize_with_budget(mesh, h, crate::limits::MemoryBudget::default())
+}
+
+/// [`voxelize`] refusing a grid whose labels and column bins would exceed `budget`.
+pub fn voxelize_with_budget(
+    mesh: &TriangleMesh,
+    h: f64,
+    budget: crate::limits::MemoryBudget,
+) -> Result<Volume> {
     if let Some(report) = mesh.open_surface_report() {
         return Err(DeformError::Invalid(report));
     }
@@ -67,8 +71,8 @@ pub fn voxelize(mesh: &TriangleMesh, h: f64) -> Result<Volume> {
     // an error, never a wrapped usize.
     let cells = [0, 1, 2].map(|d| ((hi[d] - lo[d]) / h).ceil() + 2.0);
     let voxels: f64 = cells.iter().product();
-    let budget = crate::limits::MemoryBudget::default();
-    // One label byte per voxel plus a triangle bin (24 bytes) per (y, z) column.
+    // One label byte per voxel (filled in place) plus a triangle bin (24 bytes) per
+    // (y, z) column.
     let bytes = voxels + 24.0 * cells[1] * cells[2];
     if !(cells.iter().all(|c| c.is_finite()) && voxels <= 4e9 && bytes <= budget.bytes as f64) {
         let extent: Vec<f64> = (0..3).map(|d| hi[d] - lo[d]).collect();
@@ -123,12 +127,14 @@ pub fn voxelize(mesh: &TriangleMesh, h: f64) -> Result<Volume> {
             }
         }
     }
-    let labels: Vec<u8> = (0..nz)
-        .into_par_iter()
-        .flat_map_iter(|k| {
+    // Each z slab of the labels is filled in place (no second copy of the grid).
+    volume
+        .labels
+        .par_chunks_mut(nx * ny)
+        .enumerate()
+        .for_each(|(k, slab)| {
             let bins = &bins;
             let mut crossings: Vec<(f64, i32)> = Vec::new();
-            let mut slab = vec![0u8; nx * ny];
             for j in 0..ny {
                 let p = [
                     origin[1] + (j as f64 + 0.5) * h,
@@ -171,10 +177,7 @@ pub fn voxelize(mesh: &TriangleMesh, h: f64) -> Result<Volume> {
                     }
                 }
             }
-            slab.into_iter()
-        })
-        .collect();
-    volume.labels = labels;
+        });
     if volume.label_counts()[1] == 0 {
         return Err(DeformError::Invalid(format!(
             "the surface encloses no voxel centre at voxel size {h} m (too small for this grid?)"
