@@ -54,6 +54,20 @@ impl KsSelection {
         }
     }
 
+    /// Why `shape` is left out of both samples, or `None` when it enters them: a shape
+    /// without strong sidelobes is [`Exclusion::NotStrong`] under
+    /// [`KsSelection::StrongSidelobes`] (whatever its sidelobe), otherwise one whose
+    /// sidelobe mean overlap is undefined (`None` or NaN) is [`Exclusion::NoSidelobe`].
+    pub fn excludes(self, shape: &ShapeOverlaps) -> Option<Exclusion> {
+        if self == KsSelection::StrongSidelobes && !shape.strong_sidelobes {
+            Some(Exclusion::NotStrong)
+        } else if !shape.sidelobe.is_some_and(f64::is_finite) {
+            Some(Exclusion::NoSidelobe)
+        } else {
+            None
+        }
+    }
+
     /// What a taken shape has ("strong sidelobes and a defined sidelobe overlap").
     fn criterion(self) -> &'static str {
         match self {
@@ -81,6 +95,29 @@ impl std::str::FromStr for KsSelection {
 impl std::fmt::Display for KsSelection {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
+    }
+}
+
+/// Why a shape is in neither sample ([`KsSelection::excludes`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Exclusion {
+    /// The selection takes only shapes with strong sidelobes, and this one's are not.
+    NotStrong,
+    /// Its dominant-sidelobe mean overlap is undefined (two adjacent frequencies
+    /// without a dominant sidelobe).
+    NoSidelobe,
+}
+
+impl Exclusion {
+    /// The reason in words.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Exclusion::NotStrong => "no strong sidelobes",
+            Exclusion::NoSidelobe => {
+                "sidelobe overlap undefined (two adjacent frequencies without a dominant sidelobe)"
+            }
+        }
     }
 }
 
@@ -122,22 +159,17 @@ pub fn select(shapes: &[ShapeOverlaps], selection: KsSelection) -> KsSamples {
         undefined_sidelobe: Vec::new(),
     };
     for (i, s) in shapes.iter().enumerate() {
-        let wanted = match selection {
-            KsSelection::StrongSidelobes => s.strong_sidelobes,
-            KsSelection::WithSidelobe => true,
-        };
-        if !wanted {
-            continue;
-        }
-        match s.sidelobe.filter(|v| v.is_finite()) {
-            Some(sl) => {
+        match (selection.excludes(s), s.sidelobe) {
+            (None, Some(sl)) => {
                 out.shapes.push(i);
                 out.mainlobe.push(s.mainlobe);
                 out.sidelobe.push(sl);
             }
             // every shape "has" a mainlobe; only those with a sidelobe count as lacking one
-            None if selection == KsSelection::StrongSidelobes => out.undefined_sidelobe.push(i),
-            None => {}
+            (Some(Exclusion::NoSidelobe), _) if selection == KsSelection::StrongSidelobes => {
+                out.undefined_sidelobe.push(i)
+            }
+            _ => {}
         }
     }
     out

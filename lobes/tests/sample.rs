@@ -4,7 +4,7 @@
 
 use lobes::grid::{AzElGrid, Direction, SphericalGrid};
 use lobes::lobe::{analyse, db_to_lin, LobeParams};
-use lobes::sample::{select, KsOutcome, KsSelection, ShapeOverlaps, KS_MIN_SHAPES};
+use lobes::sample::{select, Exclusion, KsOutcome, KsSelection, ShapeOverlaps, KS_MIN_SHAPES};
 use lobes::KsMethod;
 
 fn shape(mainlobe: f64, sidelobe: Option<f64>, strong: bool) -> ShapeOverlaps {
@@ -110,6 +110,30 @@ fn strong_shape_with_undefined_sidelobe_overlap_is_left_out_of_both_samples() {
     assert_eq!(s.shapes, vec![0]);
     assert_eq!(s.undefined_sidelobe, vec![2, 4]);
     assert_eq!(s.mainlobe.len(), s.sidelobe.len());
+}
+
+/// Every shape is either in both samples or excluded for a stated reason, and `select`
+/// agrees with `excludes`.
+#[test]
+fn excludes_names_why_a_shape_is_left_out() {
+    let mut v = five();
+    v[2].sidelobe = Some(f64::NAN);
+    use Exclusion::{NoSidelobe, NotStrong};
+    for (selection, want) in [
+        (
+            KsSelection::StrongSidelobes,
+            [None, Some(NotStrong), Some(NoSidelobe), Some(NotStrong), None],
+        ),
+        (
+            KsSelection::WithSidelobe,
+            [None, None, Some(NoSidelobe), Some(NoSidelobe), None],
+        ),
+    ] {
+        let got: Vec<_> = v.iter().map(|s| selection.excludes(s)).collect();
+        assert_eq!(got, want, "{selection}");
+        let taken: Vec<usize> = (0..v.len()).filter(|&i| want[i].is_none()).collect();
+        assert_eq!(select(&v, selection).shapes, taken, "{selection}");
+    }
 }
 
 #[test]
