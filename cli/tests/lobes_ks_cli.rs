@@ -210,10 +210,19 @@ fn ks_over_files_takes_the_strong_sidelobe_files_and_matches_a_hand_computation(
             {"file": "none.sofa", "reason": "not_strong", "why": "no strong sidelobes"},
         ])
     );
-    assert_eq!((ks["candidates"].as_u64(), ks["shapes_in_sample"].as_u64()), (Some(6), Some(4)));
-    assert_eq!((ks["mainlobe_n"].as_u64(), ks["sidelobe_n"].as_u64()), (Some(4), Some(4)));
+    assert_eq!(
+        (ks["candidates"].as_u64(), ks["shapes_in_sample"].as_u64()),
+        (Some(6), Some(4))
+    );
+    assert_eq!(
+        (ks["mainlobe_n"].as_u64(), ks["sidelobe_n"].as_u64()),
+        (Some(4), Some(4))
+    );
     assert!(ks["reason"].is_null());
-    assert!(ks["description"].as_str().unwrap().starts_with("KS test on the 4 shapes with strong sidelobes (mean T_SL ≥ 3 × mean T_ML"));
+    assert!(ks["description"]
+        .as_str()
+        .unwrap()
+        .starts_with("KS test on the 4 shapes with strong sidelobes (mean T_SL ≥ 3 × mean T_ML"));
     // Each file's analysis is in its own folder; the strong flags are as constructed.
     let per_file: Vec<Value> = ["s1", "s2", "s3", "s4", "weak", "none"]
         .iter()
@@ -222,16 +231,28 @@ fn ks_over_files_takes_the_strong_sidelobe_files_and_matches_a_hand_computation(
             read_json(&out.join(s).join("lobes.json"))
         })
         .collect();
-    let strong_flags: Vec<bool> = per_file.iter().map(|j| j["strong_sidelobes"].as_bool().unwrap()).collect();
+    let strong_flags: Vec<bool> = per_file
+        .iter()
+        .map(|j| j["strong_sidelobes"].as_bool().unwrap())
+        .collect();
     assert_eq!(strong_flags, [true, true, true, true, false, false]);
     assert!(per_file[4]["sidelobe_mean_overlap"].is_number());
     assert!(per_file[5]["sidelobe_mean_overlap"].is_null());
     // D and p from the per-file overlaps, computed here.
     let mean = |j: &Value, k: &str| j[k].as_f64().unwrap();
-    let ml: Vec<f64> = per_file[..4].iter().map(|j| mean(j, "mainlobe_mean_overlap")).collect();
-    let sl: Vec<f64> = per_file[..4].iter().map(|j| mean(j, "sidelobe_mean_overlap")).collect();
+    let ml: Vec<f64> = per_file[..4]
+        .iter()
+        .map(|j| mean(j, "mainlobe_mean_overlap"))
+        .collect();
+    let sl: Vec<f64> = per_file[..4]
+        .iter()
+        .map(|j| mean(j, "sidelobe_mean_overlap"))
+        .collect();
     let want_d = ks_statistic(&ml, &sl);
-    assert!(want_d > 0.0 && want_d < 1.0, "the samples should interleave: {ml:?} {sl:?}");
+    assert!(
+        want_d > 0.0 && want_d < 1.0,
+        "the samples should interleave: {ml:?} {sl:?}"
+    );
     assert_eq!(ks["statistic"].as_f64().unwrap(), want_d);
     assert_eq!(ks["method"], "exact");
     let p = ks["pvalue"].as_f64().unwrap();
@@ -253,8 +274,14 @@ fn ks_over_files_takes_the_strong_sidelobe_files_and_matches_a_hand_computation(
     assert_eq!(ks2["left_out"][0]["file"], "none.sofa");
     assert_eq!(ks2["left_out"][0]["reason"], "no_sidelobe");
     assert_eq!(ks2["left_out"].as_array().unwrap().len(), 1);
-    let ml5: Vec<f64> = per_file[..5].iter().map(|j| mean(j, "mainlobe_mean_overlap")).collect();
-    let sl5: Vec<f64> = per_file[..5].iter().map(|j| mean(j, "sidelobe_mean_overlap")).collect();
+    let ml5: Vec<f64> = per_file[..5]
+        .iter()
+        .map(|j| mean(j, "mainlobe_mean_overlap"))
+        .collect();
+    let sl5: Vec<f64> = per_file[..5]
+        .iter()
+        .map(|j| mean(j, "sidelobe_mean_overlap"))
+        .collect();
     let d5 = ks_statistic(&ml5, &sl5);
     assert_eq!(ks2["statistic"].as_f64().unwrap(), d5);
     assert!((ks2["pvalue"].as_f64().unwrap() - ks_exact_pvalue(d5, 5, 5)).abs() < 1e-12);
@@ -274,8 +301,14 @@ fn too_few_strong_files_is_no_test_with_a_reason_not_an_error() {
         reason,
         "1 of 2 shapes has strong sidelobes and a defined sidelobe overlap; the KS test needs at least 2"
     );
-    assert!(stderr.contains("no KS test") && stderr.contains(reason), "{stderr}");
-    assert!(stdout.contains("No KS test") && stdout.contains("left out: b.sofa"), "{stdout}");
+    assert!(
+        stderr.contains("no KS test") && stderr.contains(reason),
+        "{stderr}"
+    );
+    assert!(
+        stdout.contains("No KS test") && stdout.contains("left out: b.sofa"),
+        "{stdout}"
+    );
     assert_eq!(ks["shapes"], serde_json::json!(["a.sofa"]));
 }
 
@@ -283,7 +316,10 @@ fn too_few_strong_files_is_no_test_with_a_reason_not_an_error() {
 fn one_file_writes_what_it_always_did() {
     let d_tmp = tempfile::tempdir().unwrap();
     let d = d_tmp.path();
-    let files = write_all(d, &[("a.sofa", 2.0, strong(12.0)), ("b.sofa", 6.0, strong(4.0))]);
+    let files = write_all(
+        d,
+        &[("a.sofa", 2.0, strong(12.0)), ("b.sofa", 6.0, strong(4.0))],
+    );
     let single = d.join("single");
     let (stdout, _) = lobes(&files[..1], &single, &["--json"]);
     let mut listing: Vec<String> = std::fs::read_dir(&single)
@@ -312,15 +348,39 @@ fn duplicate_stems_and_no_overlaps_with_several_files_are_refused_without_output
     std::fs::create_dir(d.join("sub")).unwrap();
     let files = write_all(
         d,
-        &[("a.sofa", 2.0, strong(12.0)), ("sub/a.h5", 4.0, None), ("b.sofa", 4.0, None)],
+        &[
+            ("a.sofa", 2.0, strong(12.0)),
+            ("sub/a.h5", 4.0, None),
+            ("b.sofa", 4.0, None),
+        ],
     );
     for (args, want) in [
-        (files.clone(), vec!["a.sofa", "sub/a.h5", "same file stem 'a'"]),
-        (vec![files[0].clone(), files[2].clone(), "--no-overlaps".into()], vec!["--no-overlaps", "KS"]),
-        (vec![files[0].clone(), files[2].clone(), "--ks-sample".into(), "all".into()], vec!["--ks-sample", "with_sidelobe"]),
+        (
+            files.clone(),
+            vec!["a.sofa", "sub/a.h5", "same file stem 'a'"],
+        ),
+        (
+            vec![files[0].clone(), files[2].clone(), "--no-overlaps".into()],
+            vec!["--no-overlaps", "KS"],
+        ),
+        (
+            vec![
+                files[0].clone(),
+                files[2].clone(),
+                "--ks-sample".into(),
+                "all".into(),
+            ],
+            vec!["--ks-sample", "with_sidelobe"],
+        ),
     ] {
         let out = d.join("out");
-        let o = pinna().arg("lobes").args(&args).arg("--out").arg(&out).output().unwrap();
+        let o = pinna()
+            .arg("lobes")
+            .args(&args)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
         assert!(!o.status.success(), "{args:?}");
         let e = String::from_utf8_lossy(&o.stderr);
         for w in want {

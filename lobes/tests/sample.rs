@@ -122,7 +122,13 @@ fn excludes_names_why_a_shape_is_left_out() {
     for (selection, want) in [
         (
             KsSelection::StrongSidelobes,
-            [None, Some(NotStrong), Some(NoSidelobe), Some(NotStrong), None],
+            [
+                None,
+                Some(NotStrong),
+                Some(NoSidelobe),
+                Some(NotStrong),
+                None,
+            ],
         ),
         (
             KsSelection::WithSidelobe,

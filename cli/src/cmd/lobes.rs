@@ -277,8 +277,10 @@ pub fn run(args: Args) -> Result<()> {
 
 /// The file's name as `ks.json` lists it.
 fn file_name(path: &Path) -> String {
-    path.file_name()
-        .map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned())
+    path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
 }
 
 /// The output subfolder of each file, its stem; two files with one stem are refused.
@@ -417,9 +419,7 @@ fn analyse_file(path: &Path, params: &LobeParams, no_overlaps: bool) -> Result<F
 fn print_file(summary: &Summary, dir: &Path) {
     let nf = summary.frequencies.len();
     println!("{} ({}, {} frequencies)", summary.file, summary.grid, nf);
-    println!(
-        "freq_kHz  ML_az  ML_el  ML_sr   T_ML    SL_sr   T_SL    dominant(az, el, dB, sr)"
-    );
+    println!("freq_kHz  ML_az  ML_el  ML_sr   T_ML    SL_sr   T_SL    dominant(az, el, dB, sr)");
     for f in &summary.frequencies {
         let dom = f
             .dominant_sidelobe
