@@ -155,6 +155,11 @@ fn read_json(p: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
 }
 
+/// The number `key` of each file's `lobes.json`.
+fn sample(files: &[Value], key: &str) -> Vec<f64> {
+    files.iter().map(|j| j[key].as_f64().unwrap()).collect()
+}
+
 /// D = sup_x |F_a(x) − F_b(x)| of the two empirical CDFs, evaluated at every sample value
 /// (the supremum of two step functions is reached at one of their steps).
 fn ks_statistic(a: &[f64], b: &[f64]) -> f64 {
@@ -239,15 +244,10 @@ fn ks_over_files_takes_the_strong_sidelobe_files_and_matches_a_hand_computation(
     assert!(per_file[4]["sidelobe_mean_overlap"].is_number());
     assert!(per_file[5]["sidelobe_mean_overlap"].is_null());
     // D and p from the per-file overlaps, computed here.
-    let mean = |j: &Value, k: &str| j[k].as_f64().unwrap();
-    let ml: Vec<f64> = per_file[..4]
-        .iter()
-        .map(|j| mean(j, "mainlobe_mean_overlap"))
-        .collect();
-    let sl: Vec<f64> = per_file[..4]
-        .iter()
-        .map(|j| mean(j, "sidelobe_mean_overlap"))
-        .collect();
+    let (ml, sl) = (
+        sample(&per_file[..4], "mainlobe_mean_overlap"),
+        sample(&per_file[..4], "sidelobe_mean_overlap"),
+    );
     let want_d = ks_statistic(&ml, &sl);
     assert!(
         want_d > 0.0 && want_d < 1.0,
@@ -274,15 +274,10 @@ fn ks_over_files_takes_the_strong_sidelobe_files_and_matches_a_hand_computation(
     assert_eq!(ks2["left_out"][0]["file"], "none.sofa");
     assert_eq!(ks2["left_out"][0]["reason"], "no_sidelobe");
     assert_eq!(ks2["left_out"].as_array().unwrap().len(), 1);
-    let ml5: Vec<f64> = per_file[..5]
-        .iter()
-        .map(|j| mean(j, "mainlobe_mean_overlap"))
-        .collect();
-    let sl5: Vec<f64> = per_file[..5]
-        .iter()
-        .map(|j| mean(j, "sidelobe_mean_overlap"))
-        .collect();
-    let d5 = ks_statistic(&ml5, &sl5);
+    let d5 = ks_statistic(
+        &sample(&per_file[..5], "mainlobe_mean_overlap"),
+        &sample(&per_file[..5], "sidelobe_mean_overlap"),
+    );
     assert_eq!(ks2["statistic"].as_f64().unwrap(), d5);
     assert!((ks2["pvalue"].as_f64().unwrap() - ks_exact_pvalue(d5, 5, 5)).abs() < 1e-12);
 }
