@@ -43,7 +43,8 @@ enum Command {
     Inspect(cmd::inspect::Args),
     /// Stereo triangulation of landmark pixels with covariances.
     Stereo(cmd::stereo::Args),
-    /// Mainlobe, sidelobes, sensitivities and overlaps of a beampattern (thesis 6.1).
+    /// Mainlobe, sidelobes, sensitivities and overlaps of beampatterns (thesis 6.1), and
+    /// over several files the KS test of mainlobe vs sidelobe overlaps (6.2).
     Lobes(cmd::lobes::Args),
     /// Statistics over shapes or individuals (two-sample KS test, summaries).
     Stats(cmd::stats::Args),
