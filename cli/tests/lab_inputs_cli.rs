@@ -464,6 +464,75 @@ fn beampattern_surface_formats_and_open_surfaces() {
     }
     assert_eq!(values(&a), values(&b));
 
+    // `--shape` recognises the same surface (unit from `--units`), a labelled volume of
+    // the same box (NRRD) and that volume's hex mesh (HDF5): the surface gives the
+    // `--surface` values, the volume those of its own hex mesh, bit for bit.
+    let run_shape = |shape: &Path, out: &Path, extra: &[&str]| {
+        pinna()
+            .args(["beampattern", "--shape"])
+            .arg(shape)
+            .args(extra)
+            .args([
+                "--source",
+                "0.003,0.0035,0.0055",
+                "--freqs",
+                "60e3",
+                "--ppw",
+                "8",
+            ])
+            .args(["--dir-step", "30", "--quiet", "--json", "--out"])
+            .arg(out)
+            .output()
+            .unwrap()
+    };
+    let ok = |r: std::process::Output| {
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr))
+    };
+    let d = dir.join("shape-stl.sofa");
+    ok(run_shape(&stl, &d, &["--units", "mm"]));
+    assert_eq!(values(&d), values(&b));
+    let volume = deform::volume_io::voxelize::voxelize(&mesh, 0.25e-3).unwrap();
+    let nrrd = dir.join("box.nrrd");
+    deform::volume_io::nrrd::write(&nrrd, &volume, false).unwrap();
+    let hex = deform::mesh::HexMesh::from_volume(&volume).unwrap();
+    let hex_path = dir.join("box-mesh.h5");
+    deform::mesh_io::write_mesh_hdf5(&hex_path, &hex.nodes, &hex.elements, None).unwrap();
+    let (e, g) = (dir.join("shape-nrrd.sofa"), dir.join("shape-mesh.sofa"));
+    ok(run_shape(&nrrd, &e, &[]));
+    ok(run_shape(&hex_path, &g, &[]));
+    assert_eq!(values(&e), values(&g));
+    // The voxel box (0.25 mm voxels of the 4 × 3 × 2 mm box) is the box to within its
+    // voxels: the far fields agree to a few per cent, not to the last bit.
+    let (ve, vb) = (values(&e), values(&b));
+    let n = ve.len() / 2;
+    let amp = |v: &[f64], i: usize| v[i].hypot(v[i + n]);
+    let max = (0..n).map(|i| amp(&vb, i)).fold(0.0, f64::max);
+    let worst = (0..n)
+        .map(|i| (amp(&ve, i) - amp(&vb, i)).abs())
+        .fold(0.0, f64::max)
+        / max;
+    assert!(worst < 0.05, "voxel box vs surface box: {worst}");
+    // An HDF5 file that is neither a mesh nor a volume, and a staircase on a surface.
+    let neither = dir.join("neither.h5");
+    hdf5::File::create(&neither)
+        .unwrap()
+        .new_dataset::<f64>()
+        .shape(3)
+        .create("x")
+        .unwrap();
+    let r = run_shape(&neither, &dir.join("n.sofa"), &[]);
+    let msg = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && msg.contains("neither.h5") && msg.contains("/volume"),
+        "{msg}"
+    );
+    let r = run_shape(&stl, &dir.join("s.sofa"), &["--boundary", "staircase"]);
+    let msg = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && msg.contains("only --boundary cut"),
+        "{msg}"
+    );
+
     let c = dir.join("open.sofa");
     let r = run(&open, &c);
     let e = String::from_utf8_lossy(&r.stderr);
