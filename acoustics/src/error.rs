@@ -61,9 +61,24 @@ pub enum AcousticsError {
     /// The mesh given for voxelisation is malformed.
     #[error("mesh: {0}")]
     Mesh(String),
-    /// The direct (reference) factorisation failed.
-    #[error("direct solve failed: {0}")]
-    Direct(String),
+    /// The sparse matrix of a direct solve (the reference path, the coarsest multigrid
+    /// level) could not be built.
+    #[error(
+        "direct solve: assembling the {unknowns} × {unknowns} matrix from {entries} entries failed"
+    )]
+    DirectAssembly {
+        unknowns: usize,
+        entries: usize,
+        #[source]
+        source: faer::sparse::CreationError,
+    },
+    /// The sparse LU factorisation of a direct solve failed.
+    #[error("direct solve: the LU factorisation of the {unknowns} × {unknowns} matrix failed")]
+    DirectFactorisation {
+        unknowns: usize,
+        #[source]
+        source: faer::sparse::linalg::LuError,
+    },
 }
 
 /// Result alias of the crate.

@@ -5,15 +5,14 @@
 //! in f64, A from [`crate::stencil`] stored class-compressed ([`crate::stencil_classes`]),
 //! preconditioner one f32 V-cycle ([`crate::multigrid`]) of the shifted operator with mass
 //! term k²(1 + iβ)S, β = 0.5.
-//! Direct path ([`solve_direct`]): faer 0.24 sparse LU of the same matrix over the active
+//! Direct path ([`solve_direct`]): faer 0.24 sparse LU (`crate::direct`) of the same matrix over the active
 //! nodes — for small validation cases only (its fill grows fast in 3-D).
 
 use std::time::Instant;
 
-use faer::linalg::solvers::Solve;
-use faer::sparse::{SparseColMat, Triplet};
 use num_complex::Complex64;
 
+use crate::direct::SparseLu;
 use crate::error::{AcousticsError, Result};
 use crate::grid::Grid;
 use crate::krylov::{self, KrylovParams, Method};
@@ -206,30 +205,10 @@ pub fn solve_direct(grid: &Grid, k: f64, source: &Source, blend: f64) -> Result<
     let active = grid.active_nodes();
     let b = rhs(grid, source, &active)?;
     let a = Stencil::assemble_with_active(grid, k, Complex64::new(1.0, 0.0), active, blend);
-    let (map, trip) = a.triplets();
-    let n = a.unknowns();
-    let t: Vec<Triplet<usize, usize, Complex64>> = trip
-        .iter()
-        .map(|&(r, c, v)| Triplet::new(r, c, v))
-        .collect();
-    let mat = SparseColMat::<usize, Complex64>::try_new_from_triplets(n, n, &t)
-        .map_err(|e| AcousticsError::Direct(format!("{e:?}")))?;
-    let lu = mat
-        .sp_lu()
-        .map_err(|e| AcousticsError::Direct(format!("{e:?}")))?;
-    let mut x = vec![Complex64::new(0.0, 0.0); n];
-    for (node, &m) in map.iter().enumerate() {
-        if m != usize::MAX {
-            x[m] = b[node];
-        }
-    }
-    lu.solve_in_place(faer::MatMut::from_column_major_slice_mut(&mut x, n, 1));
+    let lu = SparseLu::new(&a)?;
+    let n = lu.unknowns();
     let mut u = vec![Complex64::new(0.0, 0.0); b.len()];
-    for (node, &m) in map.iter().enumerate() {
-        if m != usize::MAX {
-            u[node] = x[m];
-        }
-    }
+    lu.solve(&b, &mut u);
     let mut r = vec![Complex64::new(0.0, 0.0); b.len()];
     a.residual(&u, &b, &mut r);
     let residual = krylov::norm(&r) / krylov::norm(&b).max(f64::MIN_POSITIVE);

@@ -14,6 +14,7 @@
 pub mod beampattern;
 pub mod cases;
 pub mod cutcell;
+mod direct;
 pub mod error;
 pub mod farfield;
 pub mod gain_map;

@@ -21,14 +21,13 @@
 //! All loops are parallel over z planes with per-node ownership: results do not depend on
 //! the thread count.
 
-use faer::linalg::solvers::Solve;
-use faer::sparse::{SparseColMat, Triplet};
 use num_complex::{Complex, Complex64};
 use rayon::prelude::*;
 
-use crate::error::{AcousticsError, Result};
+use crate::direct::SparseLu;
+use crate::error::Result;
 use crate::stencil::{slot_offset, NodeMask, Stencil};
-use crate::stencil_classes::{convert, convert_into, ClassStencil, Real};
+use crate::stencil_classes::{convert_into, ClassStencil, Real};
 
 /// Multigrid parameters.
 #[derive(Clone, Debug)]
@@ -74,59 +73,8 @@ struct Level<F: Real> {
 /// memory traffic of the cycle, and the Krylov method around it stays in f64).
 pub struct Multigrid<F: Real = f64> {
     levels: Vec<Level<F>>,
-    coarse: CoarseSolver,
+    coarse: SparseLu,
     params: MgParams,
-}
-
-/// Sparse LU of the coarsest level.
-struct CoarseSolver {
-    map: Vec<usize>,
-    n: usize,
-    lu: Option<faer::sparse::linalg::solvers::Lu<usize, Complex64>>,
-}
-
-impl CoarseSolver {
-    fn new(a: &Stencil) -> Result<Self> {
-        let (map, trip) = a.triplets();
-        let n = a.unknowns();
-        if n == 0 {
-            return Ok(Self { map, n, lu: None });
-        }
-        let t: Vec<Triplet<usize, usize, Complex64>> = trip
-            .iter()
-            .map(|&(r, c, v)| Triplet::new(r, c, v))
-            .collect();
-        let mat = SparseColMat::<usize, Complex64>::try_new_from_triplets(n, n, &t)
-            .map_err(|e| AcousticsError::Direct(format!("{e:?}")))?;
-        let lu = mat
-            .sp_lu()
-            .map_err(|e| AcousticsError::Direct(format!("{e:?}")))?;
-        Ok(Self {
-            map,
-            n,
-            lu: Some(lu),
-        })
-    }
-
-    fn solve<F: Real>(&self, b: &[Complex<F>], x: &mut [Complex<F>]) {
-        let Some(lu) = &self.lu else { return };
-        let mut rhs = vec![Complex64::new(0.0, 0.0); self.n];
-        for (node, &k) in self.map.iter().enumerate() {
-            if k != usize::MAX {
-                rhs[k] = convert(b[node]);
-            }
-        }
-        lu.solve_in_place(faer::MatMut::from_column_major_slice_mut(
-            &mut rhs, self.n, 1,
-        ));
-        for (node, &k) in self.map.iter().enumerate() {
-            x[node] = if k != usize::MAX {
-                convert(rhs[k])
-            } else {
-                Complex::new(F::zero(), F::zero())
-            };
-        }
-    }
 }
 
 /// 1-D prolongation weights: coarse nodes (and weights) interpolating fine index l.
@@ -392,7 +340,7 @@ impl<F: Real> Multigrid<F> {
             compressed.push(ClassStencil::from_stencil(&dense));
             dense = coarser;
         }
-        let coarse = CoarseSolver::new(&dense)?;
+        let coarse = SparseLu::new(&dense)?;
         compressed.push(ClassStencil::from_stencil(&dense));
         drop(dense);
         let levels = compressed
