@@ -56,10 +56,7 @@ fn energy_theta_selection_on_phantom() {
     let top = boundary_triangles(mesh, |q| {
         q.iter().all(|&n| al.apply(mesh.nodes[n])[2] > sw.z_cut_m)
     });
-    let ksrf = surface_stiffness_of(&top, mesh.node_count())
-        .unwrap()
-        .to_sym_csc()
-        .unwrap();
+    let ksrf = surface_stiffness_of(&top, mesh.node_count()).unwrap();
     let t = Instant::now();
     let q = ls.project(&ksrf).unwrap();
     eprintln!(

@@ -115,7 +115,7 @@ impl SmoothnessMeasure {
         if quads.surface.triangles.is_empty() {
             return Err(nothing_above());
         }
-        let k_srf = surface_stiffness_of(&quads, mesh.node_count())?.to_sym_csc()?;
+        let k_srf = surface_stiffness_of(&quads, mesh.node_count())?;
         Ok(SmoothnessMeasure::Energy { k_srf })
     }
 

@@ -94,7 +94,7 @@ pub use curvature::{
     Neighbourhood, Taubin,
 };
 pub use stretching::{
-    surface_energy, surface_stiffness, surface_stiffness_of, triangle_stretch_stiffness, SparseSym,
+    surface_energy, surface_stiffness, surface_stiffness_of, triangle_stretch_stiffness,
 };
 
 /// Matching RMS error (eq. 3.28) between model landmark displacements `hu = HU` and

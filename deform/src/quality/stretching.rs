@@ -1,63 +1,12 @@
 //! The surface stretching energy (thesis 3.3, A.4.2; derivation in the doc of
 //! [`super`]): each boundary triangle's membrane stiffness, assembled on the hex
-//! mesh's dofs as a symmetric sparse matrix, and the energy `½ uᵀK_srf u`.
+//! mesh's dofs as a symmetric sparse matrix (the elastic model's [`SymCsc`]), and the
+//! energy `½ uᵀK_srf u`.
 
+use crate::elasticity::assembly::SymCsc;
 use crate::error::{DeformError, Result};
 use crate::surface::QuadSurface;
 use nalgebra::Vector3;
-use rayon::prelude::*;
-
-/// A symmetric sparse matrix on mesh dofs: compressed columns holding **both**
-/// triangles with sorted row indices (the layout of the elastic model's `SymCsc`, so
-/// the arrays convert directly).
-#[derive(Clone, Debug, PartialEq)]
-pub struct SparseSym {
-    /// Dimension (3 × mesh nodes).
-    pub n: usize,
-    /// Column pointers, `n + 1`.
-    pub col_ptr: Vec<usize>,
-    /// Row indices, sorted per column.
-    pub row_idx: Vec<usize>,
-    /// Values.
-    pub val: Vec<f64>,
-}
-
-impl SparseSym {
-    /// `y = A x`.
-    pub fn mul_vec(&self, x: &[f64]) -> Vec<f64> {
-        (0..self.n)
-            .into_par_iter()
-            .map(|c| {
-                (self.col_ptr[c]..self.col_ptr[c + 1])
-                    .map(|p| self.val[p] * x[self.row_idx[p]])
-                    .sum()
-            })
-            .collect()
-    }
-
-    /// `xᵀ A x`.
-    pub fn quadratic_form(&self, x: &[f64]) -> f64 {
-        self.mul_vec(x).iter().zip(x).map(|(a, b)| a * b).sum()
-    }
-
-    /// The same matrix as the elastic model's sparse type, for the landmark-space
-    /// projection `ΦᵀK_srfΦ` (`deform::fit::LandmarkSpace::project`).
-    pub fn to_sym_csc(&self) -> Result<crate::elasticity::assembly::SymCsc> {
-        crate::elasticity::assembly::SymCsc::from_parts(
-            self.n,
-            self.col_ptr.clone(),
-            self.row_idx.clone(),
-            self.val.clone(),
-        )
-    }
-
-    /// Entry `(row, col)` (0 when not stored).
-    pub fn get(&self, row: usize, col: usize) -> f64 {
-        let s = &self.row_idx[self.col_ptr[col]..self.col_ptr[col + 1]];
-        s.binary_search(&row)
-            .map_or(0.0, |k| self.val[self.col_ptr[col] + k])
-    }
-}
 
 /// Element stretching stiffness (9 × 9, row major, dofs `3·local + axis`) of the
 /// triangle `x` (eq. 3.40–3.44, α = I), and its area.
@@ -110,7 +59,7 @@ pub fn surface_stiffness(
     triangles: &[[usize; 3]],
     nodes: &[usize],
     node_count: usize,
-) -> Result<SparseSym> {
+) -> Result<SymCsc> {
     if positions.len() != nodes.len() {
         return Err(DeformError::Invalid(format!(
             "surface stiffness: {} positions but {} node ids",
@@ -175,16 +124,11 @@ pub fn surface_stiffness(
             col_ptr.push(row_idx.len());
         }
     }
-    Ok(SparseSym {
-        n,
-        col_ptr,
-        row_idx,
-        val,
-    })
+    SymCsc::from_parts(n, col_ptr, row_idx, val)
 }
 
 /// `K_srf` of a boundary-triangle surface of a hex mesh with `node_count` nodes.
-pub fn surface_stiffness_of(quads: &QuadSurface, node_count: usize) -> Result<SparseSym> {
+pub fn surface_stiffness_of(quads: &QuadSurface, node_count: usize) -> Result<SymCsc> {
     surface_stiffness(
         &quads.surface.vertices,
         &quads.surface.triangles,
@@ -194,7 +138,7 @@ pub fn surface_stiffness_of(quads: &QuadSurface, node_count: usize) -> Result<Sp
 }
 
 /// Stretching energy `½ UᵀK_srfU` (eq. 3.45).
-pub fn surface_energy(k_srf: &SparseSym, u: &[f64]) -> Result<f64> {
+pub fn surface_energy(k_srf: &SymCsc, u: &[f64]) -> Result<f64> {
     if u.len() != k_srf.n {
         return Err(DeformError::Invalid(format!(
             "surface energy: displacement has {} entries, K_srf is {}×{}",

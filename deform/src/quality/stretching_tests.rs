@@ -137,16 +137,38 @@ fn surface_energy_isotropic_stretch_tilted_plate() {
     assert!(surface_energy(&k, &un).unwrap().abs() < 1e-20);
 }
 
+/// The assembled `K_srf` (symmetric: `SymCsc::from_parts` checks it) has the quadratic
+/// form of its elements: uᵀK_srf u = Σ_t u_tᵀ K_t u_t over the triangles' 9 × 9
+/// stiffnesses, summed here without the sparse layout.
 #[test]
-fn k_srf_converts_to_the_elastic_sparse_type() {
+fn k_srf_is_the_sum_of_its_triangles() {
     let (vol, _) = voxel_ball(3.0, 1e-4);
     let mesh = HexMesh::from_volume(&vol).unwrap();
     let q = boundary_triangles(&mesh, |_| true);
     let k = surface_stiffness_of(&q, mesh.nodes.len()).unwrap();
-    let s = k.to_sym_csc().unwrap();
     let u: Vec<f64> = (0..k.n)
         .map(|i| ((i * 37 % 11) as f64 - 5.0) * 1e-6)
         .collect();
-    let (a, b) = (k.quadratic_form(&u), s.quadratic_form(&u));
-    assert!((a - b).abs() <= 1e-14 * a.abs(), "{a} {b}");
+    let mut by_triangle = 0.0;
+    for t in &q.surface.triangles {
+        let Some((ke, _)) = triangle_stretch_stiffness(t.map(|v| q.surface.vertices[v])) else {
+            continue;
+        };
+        let ue: Vec<f64> = t
+            .iter()
+            .flat_map(|&v| (0..3).map(move |a| (v, a)))
+            .map(|(v, a)| u[3 * q.nodes[v] + a])
+            .collect();
+        for r in 0..9 {
+            for c in 0..9 {
+                by_triangle += ue[r] * ke[9 * r + c] * ue[c];
+            }
+        }
+    }
+    let sparse = k.quadratic_form(&u);
+    assert!(by_triangle > 0.0);
+    assert!(
+        (sparse - by_triangle).abs() <= 1e-12 * by_triangle,
+        "{sparse} {by_triangle}"
+    );
 }
