@@ -281,6 +281,31 @@ fn bad_dicom_files_are_named() {
         "{e}"
     );
 
+    // A length the parser cannot take whole (the fuzz campaign's 775 MB case): CT_small's
+    // (0029,1034) SL of 4 bytes declared 122 bytes (not a multiple of 4), and a VR that
+    // does not exist. Both are refused naming the element, before the parser runs.
+    let pristine = std::fs::read(ct.join("CT_small.dcm")).unwrap();
+    let sl = pristine
+        .windows(8)
+        .position(|w| w == b"\x29\x00\x34\x10SL\x04\x00")
+        .expect("CT_small.dcm has (0029,1034) SL of 4 bytes");
+    let mut bytes = pristine.clone();
+    bytes[sl + 6] = 122;
+    std::fs::write(&corrupt, &bytes).unwrap();
+    let e = read(&corrupt);
+    assert!(
+        e.contains("element (0029,1034)") && e.contains("122 bytes of SL values"),
+        "{e}"
+    );
+    let mut bytes = pristine.clone();
+    bytes[sl + 4] = b'z';
+    std::fs::write(&corrupt, &bytes).unwrap();
+    let e = read(&corrupt);
+    assert!(
+        e.contains("element (0029,1034)") && e.contains("`zL` is not a DICOM VR"),
+        "{e}"
+    );
+
     // Missing PixelSpacing.
     let nosp = d.join("nospacing");
     gen(&nosp, &["--no-spacing"]);

@@ -19,12 +19,17 @@ const IMPLICIT_VR_LE: &str = "1.2.840.10008.1.2";
 const EXPLICIT_VR_BE: &str = "1.2.840.10008.1.2.2";
 const DEFLATED_LE: &str = "1.2.840.10008.1.2.1.99";
 const UNDEFINED: u32 = 0xFFFF_FFFF;
-/// VRs whose explicit encoding has a 2-byte length (PS3.5 §7.1.2); every other VR,
-/// an unknown one included (which the parser reads as UN), has 2 reserved bytes and a
-/// 4-byte length.
+/// VRs whose explicit encoding has a 2-byte length (PS3.5 §7.1.2).
 const SHORT_VRS: [&[u8; 2]; 21] = [
     b"AE", b"AS", b"AT", b"CS", b"DA", b"DS", b"DT", b"FL", b"FD", b"IS", b"LO", b"LT", b"PN",
     b"SH", b"SL", b"SS", b"ST", b"TM", b"UI", b"UL", b"US",
+];
+/// VRs with 2 reserved bytes and a 4-byte length (PS3.5 §7.1.2, 2024 edition). Any other
+/// VR is refused: the walk and the parser could read its header differently, and then
+/// the parser meets lengths the walk never checked (a flipped VR byte of a 39 kB slice
+/// made it hold 775 MB).
+const LONG_VRS: [&[u8; 2]; 13] = [
+    b"OB", b"OD", b"OF", b"OL", b"OV", b"OW", b"SQ", b"SV", b"UC", b"UN", b"UR", b"UT", b"UV",
 ];
 
 #[derive(Clone, Copy, PartialEq)]
@@ -91,10 +96,64 @@ pub fn check(path: &Path, bytes: &[u8]) -> Result<()> {
                 value_end(path, bytes, tag, len, value_at)?;
                 value_at
             }
-            _ => value_end(path, bytes, tag, len, value_at)?,
+            _ => {
+                check_value_size(path, bytes, pos, tag, len, encoding)?;
+                value_end(path, bytes, tag, len, value_at)?
+            }
         };
     }
     Ok(())
+}
+
+/// Bytes per value of the binary VRs of fixed size (PS3.5 §6.2).
+fn value_size(vr: &[u8; 2]) -> Option<u32> {
+    match vr {
+        b"SS" | b"US" | b"OW" => Some(2),
+        b"SL" | b"UL" | b"FL" | b"AT" | b"OF" | b"OL" => Some(4),
+        b"FD" | b"SV" | b"UV" | b"OD" | b"OV" => Some(8),
+        _ => None,
+    }
+}
+
+/// A binary value whose length is not a multiple of its value size is refused: the
+/// parser reads whole values only and would then take the next header from the wrong
+/// byte (a length 4 → 122 of an `SL` made it read text as a 775 MB `OB` length).
+fn check_value_size(
+    path: &Path,
+    bytes: &[u8],
+    pos: usize,
+    tag: (u16, u16),
+    len: u32,
+    enc: Encoding,
+) -> Result<()> {
+    let vr: [u8; 2] = match enc {
+        Encoding::Explicit { .. } => [bytes[pos + 4], bytes[pos + 5]],
+        Encoding::Implicit => {
+            use dicom_core::dictionary::{DataDictionary, DataDictionaryEntry};
+            match dicom_dictionary_std::StandardDataDictionary
+                .by_tag(dicom_core::Tag(tag.0, tag.1))
+                .and_then(|e| e.vr().exact())
+            {
+                Some(vr) => {
+                    let b = vr.to_bytes();
+                    [b[0], b[1]]
+                }
+                None => return Ok(()),
+            }
+        }
+    };
+    match value_size(&vr) {
+        Some(size) if len % size != 0 => Err(DeformError::bad_file(
+            path,
+            format!("element ({:04X},{:04X}) at byte {pos}", tag.0, tag.1),
+            format!(
+                "declares {len} bytes of {} values, which are {size} bytes each: a corrupt \
+                 length field?",
+                String::from_utf8_lossy(&vr)
+            ),
+        )),
+        _ => Ok(()),
+    }
 }
 
 /// Whether the element at `pos` is a sequence: its VR in explicit encodings; in the
@@ -150,6 +209,16 @@ fn header(path: &Path, b: &[u8], pos: usize, enc: Encoding) -> Result<((u16, u16
     let vr = [b[pos + 4], b[pos + 5]];
     if SHORT_VRS.iter().any(|v| **v == vr) {
         Ok((tag, u16_at(pos + 6) as u32, pos + 8))
+    } else if !LONG_VRS.iter().any(|v| **v == vr) {
+        Err(DeformError::bad_file(
+            path,
+            format!("element ({:04X},{:04X}) at byte {pos}", tag.0, tag.1),
+            format!(
+                "value representation `{}` is not a DICOM VR (expected e.g. US, OW, SQ): a \
+                 corrupt file?",
+                String::from_utf8_lossy(&vr).escape_debug()
+            ),
+        ))
     } else {
         if pos + 12 > b.len() {
             return Err(truncated(12));
