@@ -434,10 +434,12 @@ fn beampattern_surface_formats_and_open_surfaces() {
     let stl = dir.join("box.stl");
     let mesh = deform::volume_io::triangles::read_mesh(&closed, 1e-3).unwrap();
     deform::volume_io::triangles::write_stl(&stl, &mesh, 1e-3).unwrap();
-    let run = |surface: &Path, out: &Path| {
+    // `flag` is `--surface` or `--shape`.
+    let beampattern = |flag: &str, geometry: &Path, out: &Path, extra: &[&str]| {
         pinna()
-            .args(["beampattern", "--surface"])
-            .arg(surface)
+            .args(["beampattern", flag])
+            .arg(geometry)
+            .args(extra)
             .args([
                 "--source",
                 "0.003,0.0035,0.0055",
@@ -451,6 +453,7 @@ fn beampattern_surface_formats_and_open_surfaces() {
             .output()
             .unwrap()
     };
+    let run = |surface: &Path, out: &Path| beampattern("--surface", surface, out, &[]);
     let values = |p: &Path| -> Vec<f64> {
         let f = hdf5::File::open(p).unwrap();
         let mut v: Vec<f64> = f.dataset("Data.Real").unwrap().read_raw().unwrap();
@@ -467,24 +470,8 @@ fn beampattern_surface_formats_and_open_surfaces() {
     // `--shape` recognises the same surface (unit from `--units`), a labelled volume of
     // the same box (NRRD) and that volume's hex mesh (HDF5): the surface gives the
     // `--surface` values, the volume those of its own hex mesh, bit for bit.
-    let run_shape = |shape: &Path, out: &Path, extra: &[&str]| {
-        pinna()
-            .args(["beampattern", "--shape"])
-            .arg(shape)
-            .args(extra)
-            .args([
-                "--source",
-                "0.003,0.0035,0.0055",
-                "--freqs",
-                "60e3",
-                "--ppw",
-                "8",
-            ])
-            .args(["--dir-step", "30", "--quiet", "--json", "--out"])
-            .arg(out)
-            .output()
-            .unwrap()
-    };
+    let run_shape =
+        |shape: &Path, out: &Path, extra: &[&str]| beampattern("--shape", shape, out, extra);
     let ok = |r: std::process::Output| {
         assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr))
     };

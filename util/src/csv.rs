@@ -91,6 +91,59 @@ fn drop_comments(text: &str) -> (String, Vec<u64>) {
     (out, lines)
 }
 
+/// The records of `text` (no byte-order mark) with the file line each starts on; blank
+/// and `#` lines skipped, fields trimmed, records of any length.
+fn read_records(path: &Path, text: &str) -> Result<(Vec<::csv::StringRecord>, Vec<u64>), CsvError> {
+    let (cleaned, lines) = drop_comments(text);
+    // The csv reader's own line count is off after `\r\n`; its byte offsets are
+    // exact (a record may start on the terminator of the line before).
+    let starts: Vec<usize> = std::iter::once(0)
+        .chain(cleaned.match_indices('\n').map(|(i, _)| i + 1))
+        .collect();
+    let file_line = |p: Option<&::csv::Position>| {
+        p.map(|p| {
+            let bytes = cleaned.as_bytes();
+            let mut b = p.byte() as usize;
+            while b < bytes.len() && matches!(bytes[b], b'\r' | b'\n') {
+                b += 1;
+            }
+            let idx = starts.partition_point(|&s| s <= b).saturating_sub(1);
+            lines.get(idx).copied().unwrap_or(0)
+        })
+    };
+    let mut reader = ::csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .trim(::csv::Trim::All)
+        .from_reader(cleaned.as_bytes());
+    let mut records = Vec::new();
+    let mut at = Vec::new();
+    for r in reader.records() {
+        let r = r.map_err(|e| CsvError {
+            path: path.to_path_buf(),
+            line: file_line(e.position()),
+            column: None,
+            problem: e.to_string(),
+        })?;
+        at.push(file_line(r.position()).unwrap_or(0));
+        records.push(r);
+    }
+    Ok((records, at))
+}
+
+/// The records of a CSV text whose layout is not one header row (DLTdv, DeepLabCut):
+/// `(file line, fields)`, with the conventions of the module (byte-order mark, blank
+/// and `#` lines, trimmed and quoted fields); records may differ in length.
+pub fn records(path: &Path, text: &str) -> Result<Vec<(u64, Vec<String>)>, CsvError> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let (records, lines) = read_records(path, text)?;
+    Ok(lines
+        .into_iter()
+        .zip(records)
+        .map(|(l, r)| (l, r.iter().map(str::to_string).collect()))
+        .collect())
+}
+
 impl Table {
     /// Parses `text`; `path` names the source in errors. An empty table (no header) is
     /// an error saying `expected` (e.g. "ct_id,observed_id").
@@ -107,59 +160,27 @@ impl Table {
             problem,
         };
         let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-        let (cleaned, lines) = drop_comments(text);
-        // The csv reader's own line count is off after `\r\n`; its byte offsets are
-        // exact (a record may start on the terminator of the line before).
-        let starts: Vec<usize> = std::iter::once(0)
-            .chain(cleaned.match_indices('\n').map(|(i, _)| i + 1))
-            .collect();
-        let file_line = |p: Option<&::csv::Position>| {
-            p.map(|p| {
-                let bytes = cleaned.as_bytes();
-                let mut b = p.byte() as usize;
-                while b < bytes.len() && matches!(bytes[b], b'\r' | b'\n') {
-                    b += 1;
-                }
-                let idx = starts.partition_point(|&s| s <= b).saturating_sub(1);
-                lines.get(idx).copied().unwrap_or(0)
-            })
-        };
-        let mut reader = ::csv::ReaderBuilder::new()
-            .has_headers(false)
-            .flexible(true)
-            .trim(::csv::Trim::All)
-            .from_reader(cleaned.as_bytes());
-        let mut records = reader.records();
-        let next = |records: &mut ::csv::StringRecordsIter<&[u8]>| {
-            records
-                .next()
-                .map(|r| r.map_err(|e| err(file_line(e.position()), e.to_string())))
-        };
-        let mut head = match next(&mut records) {
-            None => return Err(err(None, format!("empty file, expected {expected}"))),
-            Some(h) => h?,
-        };
-        let header_line = file_line(head.position())
-            .and_then(|l| text.lines().nth(l as usize - 1))
+        let (mut records, mut lines) = read_records(path, text)?;
+        if records.is_empty() {
+            return Err(err(None, format!("empty file, expected {expected}")));
+        }
+        let mut head = records.remove(0);
+        let head_line = lines.remove(0);
+        let header_line = text
+            .lines()
+            .nth(head_line as usize - 1)
             .unwrap_or_default()
             .trim()
             .to_string();
         if header == Header::CaseInsensitive {
             head = head.iter().map(str::to_lowercase).collect();
         }
-        let mut rows = Vec::new();
-        let mut row_lines = Vec::new();
-        while let Some(r) = next(&mut records) {
-            let r = r?;
-            row_lines.push(file_line(r.position()).unwrap_or(0));
-            rows.push(r);
-        }
         Ok(Table {
             path: path.to_path_buf(),
             header_line,
             header: head,
-            records: rows,
-            lines: row_lines,
+            records,
+            lines,
         })
     }
 

@@ -109,28 +109,21 @@ pub fn read_sample(path: &Path) -> Result<Vec<f64>> {
     let text =
         deform::limits::read_text(path).with_context(|| format!("reading {}", path.display()))?;
     let mut out = Vec::new();
-    let mut first = true;
-    for (ln, line) in text.lines().enumerate() {
-        let t = line.trim();
-        if t.is_empty() || t.starts_with('#') {
-            continue;
-        }
-        let field = t.split(',').next().unwrap_or("").trim().trim_matches('"');
+    let records = pinna_util::csv::records(path, &text)?;
+    for (k, (ln, fields)) in records.iter().enumerate() {
+        let field = fields.first().map_or("", String::as_str);
         match field.parse::<f64>() {
             Ok(v) if v.is_finite() => out.push(v),
             Ok(v) => bail!(
-                "{}: line {}: value {v} is not finite; expected a finite number",
-                path.display(),
-                ln + 1
+                "{}: line {ln}: value {v} is not finite; expected a finite number",
+                path.display()
             ),
-            Err(_) if first => {} // header
+            Err(_) if k == 0 => {} // header
             Err(_) => bail!(
-                "{}: line {}: '{field}' is not a number; expected one number a line or a first column of numbers",
-                path.display(),
-                ln + 1
+                "{}: line {ln}: '{field}' is not a number; expected one number a line or a first column of numbers",
+                path.display()
             ),
         }
-        first = false;
     }
     if out.is_empty() {
         bail!(

@@ -71,7 +71,7 @@ struct FrameRow {
 }
 
 /// A table error as this crate's: the field is the row's line and column.
-fn table_error(e: pinna_util::csv::CsvError) -> DeformError {
+pub(crate) fn table_error(e: pinna_util::csv::CsvError) -> DeformError {
     let field = match (e.line, &e.column) {
         (Some(l), Some(c)) => format!("line {l}: {c}"),
         (None, Some(c)) => c.clone(),

@@ -183,17 +183,15 @@ fn deeplabcut_hdf5_hint(dir: &Path) -> String {
 /// Parses a DLTdv `xypts.csv`, the columns of `cameras` (see the module doc).
 pub fn parse_dltdv_xypts(text: &str, path: &Path, cameras: CameraPair) -> Result<Tracks> {
     let [cam_l, cam_r] = cameras.numbers();
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
+    let records = pinna_util::csv::records(path, text).map_err(super::pixels::table_error)?;
+    let mut lines = records.iter();
     let (_, header) = lines
         .next()
         .ok_or_else(|| DeformError::bad_file(path, "header", "empty file"))?;
     // point → [left x, left y, right x, right y] column indices.
     let mut points: Vec<(String, [Option<usize>; 4])> = Vec::new();
     let mut in_file = 0;
-    for (col, name) in header.split(',').enumerate() {
+    for (col, name) in header.iter().enumerate() {
         let Some((point, cam, is_y)) = xypts_column(name) else {
             return Err(DeformError::bad_file(
                 path,
@@ -252,28 +250,23 @@ pub fn parse_dltdv_xypts(text: &str, path: &Path, cameras: CameraPair) -> Result
     }
     let mut rows = Vec::new();
     let mut one_camera: BTreeMap<String, usize> = BTreeMap::new();
-    for (frame, (lineno, line)) in lines.enumerate() {
-        let fields: Vec<&str> = line.split(',').collect();
+    for (frame, (lineno, fields)) in lines.enumerate() {
         for (name, cols) in &points {
             let mut v = [None; 4];
             for k in 0..4 {
                 let c = cols[k].unwrap_or(0);
-                let s = fields.get(c).copied().ok_or_else(|| {
+                let s = fields.get(c).ok_or_else(|| {
                     DeformError::bad_file(
                         path,
-                        format!("line {}", lineno + 1),
-                        format!(
-                            "{} fields, expected {}",
-                            fields.len(),
-                            header.split(',').count()
-                        ),
+                        format!("line {lineno}"),
+                        format!("{} fields, expected {}", fields.len(), header.len()),
                     )
                 })?;
                 v[k] = parse_number(s).ok_or_else(|| {
                     DeformError::bad_file(
                         path,
-                        format!("line {}, column {}", lineno + 1, c + 1),
-                        format!("`{}` is not a number or NaN (point {name})", s.trim()),
+                        format!("line {lineno}, column {}", c + 1),
+                        format!("`{s}` is not a number or NaN (point {name})"),
                     )
                 })?;
             }
@@ -323,13 +316,8 @@ type DlcCamera = BTreeMap<usize, BTreeMap<String, (Option<f64>, Option<f64>, Opt
 /// Parses one DeepLabCut CSV (`scorer`, optional `individuals`, `bodyparts`, `coords`
 /// header rows; index column = frame). Returns the names in column order too.
 pub fn parse_deeplabcut_csv(text: &str, path: &Path) -> Result<(Vec<String>, DlcCamera)> {
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    let lines: Vec<(usize, &str)> = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty())
-        .collect();
-    let cell0 = |l: &str| l.split(',').next().unwrap_or("").trim().to_lowercase();
+    let lines = pinna_util::csv::records(path, text).map_err(super::pixels::table_error)?;
+    let cell0 = |l: &[String]| l.first().map(|c| c.to_lowercase()).unwrap_or_default();
     let find = |name: &str| lines.iter().take(4).position(|(_, l)| cell0(l) == name);
     let (Some(_), Some(b), Some(c)) = (find("scorer"), find("bodyparts"), find("coords")) else {
         return Err(DeformError::bad_file(
@@ -338,10 +326,9 @@ pub fn parse_deeplabcut_csv(text: &str, path: &Path) -> Result<(Vec<String>, Dlc
             "expected DeepLabCut's header rows `scorer`, `bodyparts`, `coords` (and `individuals` in multi-animal files)",
         ));
     };
-    let split = |l: &str| -> Vec<String> { l.split(',').map(|s| s.trim().to_string()).collect() };
-    let parts = split(lines[b].1);
-    let coords = split(lines[c].1);
-    let individuals = find("individuals").map(|i| split(lines[i].1));
+    let parts = &lines[b].1;
+    let coords = &lines[c].1;
+    let individuals = find("individuals").map(|i| &lines[i].1);
     let mut names: Vec<String> = Vec::new();
     // column → (name, 0 x / 1 y / 2 likelihood)
     let mut cols: Vec<(usize, String, usize)> = Vec::new();
@@ -380,13 +367,12 @@ pub fn parse_deeplabcut_csv(text: &str, path: &Path) -> Result<(Vec<String>, Dlc
     }
     let start = b.max(c) + 1;
     let mut out: DlcCamera = BTreeMap::new();
-    for &(lineno, line) in &lines[start..] {
-        let f: Vec<&str> = line.split(',').collect();
-        let idx = f[0].trim();
+    for (lineno, f) in &lines[start..] {
+        let idx = f.first().map_or("", String::as_str);
         let frame: usize = idx.parse().map_err(|_| {
             DeformError::bad_file(
                 path,
-                format!("line {}, index", lineno + 1),
+                format!("line {lineno}, index"),
                 format!(
                     "`{idx}` is not a frame number (expected an analysed video's CSV, not labelled training frames)"
                 ),
@@ -394,12 +380,12 @@ pub fn parse_deeplabcut_csv(text: &str, path: &Path) -> Result<(Vec<String>, Dlc
         })?;
         let row = out.entry(frame).or_default();
         for (k, name, which) in &cols {
-            let s = f.get(*k).copied().unwrap_or("");
+            let s = f.get(*k).map_or("", String::as_str);
             let v = parse_number(s).ok_or_else(|| {
                 DeformError::bad_file(
                     path,
-                    format!("line {}, column {}", lineno + 1, k + 1),
-                    format!("`{}` is not a number (body part {name})", s.trim()),
+                    format!("line {lineno}, column {}", k + 1),
+                    format!("`{s}` is not a number (body part {name})"),
                 )
             })?;
             let e = row.entry(name.clone()).or_insert((None, None, None));
