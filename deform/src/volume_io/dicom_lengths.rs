@@ -143,7 +143,7 @@ fn check_value_size(
         }
     };
     match value_size(&vr) {
-        Some(size) if len % size != 0 => Err(DeformError::bad_file(
+        Some(size) if !len.is_multiple_of(size) => Err(DeformError::bad_file(
             path,
             format!("element ({:04X},{:04X}) at byte {pos}", tag.0, tag.1),
             format!(
