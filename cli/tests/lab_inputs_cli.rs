@@ -520,6 +520,30 @@ fn beampattern_surface_formats_and_open_surfaces() {
         "{msg}"
     );
 
+    // Two overlapping boxes: solved as their union, with a warning naming where the
+    // surfaces cross.
+    let overlap = dir.join("overlap.obj");
+    let shifted: String = obj(&quads)
+        .lines()
+        .filter(|l| l.starts_with("v "))
+        .map(|l| {
+            let c: Vec<f64> = l[2..].split(' ').map(|x| x.parse().unwrap()).collect();
+            format!("v {} {} {}\n", c[0] + 2.0, c[1] + 1.5, c[2] - 1.0)
+        })
+        .collect();
+    let faces: String = quads
+        .iter()
+        .map(|q| format!("f {} {} {} {}\n", q[0] + 9, q[1] + 9, q[2] + 9, q[3] + 9))
+        .collect();
+    std::fs::write(&overlap, obj(&quads) + &shifted + &faces).unwrap();
+    let r = run(&overlap, &dir.join("overlap.sofa"));
+    let msg = String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.success(), "{msg}");
+    assert!(
+        msg.contains("overlap.obj") && msg.contains("crosses itself") && msg.contains(") mm"),
+        "{msg}"
+    );
+
     let c = dir.join("open.sofa");
     let r = run(&open, &c);
     let e = String::from_utf8_lossy(&r.stderr);

@@ -117,11 +117,21 @@ pub struct Observations {
 }
 
 /// A closed triangle surface (STL binary or ASCII, PLY, OBJ) as triangle corners,
-/// metres (`unit_m` per file unit); an open surface is refused with where its holes are.
+/// metres (`unit_m` per file unit); an open surface is refused with where its holes are,
+/// a surface that crosses itself is said on stderr with where.
 pub fn read_surface(path: &Path, unit_m: f64) -> Result<Vec<[[f64; 3]; 3]>> {
     let mesh = deform::volume_io::triangles::read_mesh(path, unit_m)?;
     if let Some(report) = mesh.open_surface_report() {
         bail!("{}: {report}", path.display());
+    }
+    // Overlapping shells still bound one solid (the cut cells and the voxeliser take
+    // the non-zero winding number), so a crossing is said, not refused.
+    if let Some(report) = mesh.self_crossing_report() {
+        eprintln!(
+            "warning: {}: {report}; the solid is taken where the winding number is not zero \
+             (the union of overlapping shells), check a fold or a wall pushed through another",
+            path.display()
+        );
     }
     Ok(mesh
         .triangles

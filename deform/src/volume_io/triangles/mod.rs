@@ -1,15 +1,18 @@
 //! Closed triangle surfaces: STL (binary and ASCII), PLY (ASCII and binary
 //! little/big endian) and Wavefront OBJ (`v` and `f` lines; polygons split into fans)
-//! readers, and where an open surface's holes are ([`TriangleMesh::holes`]).
+//! readers, where an open surface's holes are ([`TriangleMesh::holes`]) and where a
+//! surface crosses itself ([`TriangleMesh::self_crossings`]).
 //!
 //! Vertices with bit-identical coordinates are merged (STL stores each triangle's
 //! corners separately), so that edges can be matched and closedness checked.
 //! Coordinates are multiplied by `unit_m` (1e-3 for files in millimetres).
 //!
 //! The concepts, one module each: the readers of each format (`stl`, `obj`,
-//! `ply`) and the boundary of an open surface (`holes`); here the mesh, the merging
+//! `ply`), the boundary of an open surface (`holes`) and its self-crossings
+//! (`crossings`); here the mesh, the merging
 //! of vertices and the choice of reader.
 
+mod crossings;
 mod holes;
 mod obj;
 mod ply;
@@ -23,6 +26,7 @@ use std::collections::HashMap;
 use std::path::Path;
 use stl::read_stl;
 
+pub use crossings::Crossing;
 pub use holes::Hole;
 pub use stl::write_stl;
 

@@ -1,0 +1,319 @@
+//! Where a surface crosses itself: pairs of triangles, sharing no vertex, whose interiors
+//! intersect along a segment of positive length (two overlapping shells, a fold, a wall
+//! pushed through another). Touching (a vertex or an edge on another triangle) and
+//! coplanar overlaps are not counted.
+//!
+//! Candidate pairs come from a uniform grid of cells twice the mean edge long: each
+//! triangle is listed in every cell its bounding box meets, and a pair is tested only in
+//! the cell holding the low corner of the two boxes' intersection, so each pair is tested
+//! once. The test (after Möller 1997): each triangle's segment in the other's plane, and
+//! the overlap of the two segments on the planes' common line.
+
+use super::TriangleMesh;
+use rayon::prelude::*;
+use std::collections::HashMap;
+
+/// One crossing: the two triangles and the middle of their common segment, metres.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Crossing {
+    pub triangles: [usize; 2],
+    pub at_m: [f64; 3],
+}
+
+type V = [f64; 3];
+
+fn sub(a: V, b: V) -> V {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn dot(a: V, b: V) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+fn cross(a: V, b: V) -> V {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+fn norm(a: V) -> f64 {
+    dot(a, a).sqrt()
+}
+
+/// The segment of triangle `t` in the plane (unit normal `n`, offset `c`), if its
+/// vertices lie strictly on both sides (beyond `eps`) or one lies on the plane between
+/// the other two: `None` when the triangle only touches or misses the plane.
+fn segment_in_plane(t: [V; 3], n: V, c: f64, eps: f64) -> Option<[V; 2]> {
+    let d = t.map(|p| {
+        let s = dot(n, p) - c;
+        if s.abs() <= eps {
+            0.0
+        } else {
+            s
+        }
+    });
+    if d.iter().all(|&s| s >= 0.0) || d.iter().all(|&s| s <= 0.0) {
+        return None;
+    }
+    let mut pts = Vec::with_capacity(3);
+    for k in 0..3 {
+        let (i, j) = (k, (k + 1) % 3);
+        if d[i] == 0.0 {
+            pts.push(t[i]);
+        } else if d[i] * d[j] < 0.0 {
+            let s = d[i] / (d[i] - d[j]);
+            pts.push([0, 1, 2].map(|a| t[i][a] + s * (t[j][a] - t[i][a])));
+        }
+    }
+    (pts.len() >= 2).then(|| [pts[0], pts[1]])
+}
+
+/// Where triangles `a` and `b` cross (see the module doc), with `eps` the length below
+/// which distances count as zero.
+fn crossing(a: [V; 3], b: [V; 3], eps: f64) -> Option<V> {
+    let na = cross(sub(a[1], a[0]), sub(a[2], a[0]));
+    let nb = cross(sub(b[1], b[0]), sub(b[2], b[0]));
+    let (la, lb) = (norm(na), norm(nb));
+    if !(la > 0.0 && lb > 0.0) {
+        return None; // a degenerate triangle bounds nothing
+    }
+    let (na, nb) = (na.map(|v| v / la), nb.map(|v| v / lb));
+    let sa = segment_in_plane(a, nb, dot(nb, b[0]), eps)?;
+    let sb = segment_in_plane(b, na, dot(na, a[0]), eps)?;
+    let dir = cross(na, nb);
+    let ld = norm(dir);
+    if ld <= 1e-12 {
+        return None; // (nearly) coplanar: not counted
+    }
+    let dir = dir.map(|v| v / ld);
+    let interval = |s: [V; 2]| {
+        let (p, q) = (dot(dir, s[0]), dot(dir, s[1]));
+        (p.min(q), p.max(q))
+    };
+    let ((a0, a1), (b0, b1)) = (interval(sa), interval(sb));
+    let (lo, hi) = (a0.max(b0), a1.min(b1));
+    if hi - lo <= eps {
+        return None;
+    }
+    // The middle of the overlap, on segment `sa` (which lies on the common line).
+    let t_mid = 0.5 * (lo + hi);
+    let (p, q) = (dot(dir, sa[0]), dot(dir, sa[1]));
+    let s = if (q - p).abs() > 0.0 {
+        (t_mid - p) / (q - p)
+    } else {
+        0.0
+    };
+    Some([0, 1, 2].map(|k| sa[0][k] + s * (sa[1][k] - sa[0][k])))
+}
+
+impl TriangleMesh {
+    /// Pairs of triangles that cross each other (see the module doc), in increasing
+    /// order of the pair; at most `max` are returned, and the total count.
+    pub fn self_crossings(&self, max: usize) -> (usize, Vec<Crossing>) {
+        let n = self.triangles.len();
+        if n < 2 {
+            return (0, Vec::new());
+        }
+        let tri = |t: usize| self.triangles[t].map(|v| self.vertices[v]);
+        let mut edge_sum = 0.0;
+        for t in 0..n {
+            let p = tri(t);
+            edge_sum += norm(sub(p[1], p[0])) + norm(sub(p[2], p[1])) + norm(sub(p[0], p[2]));
+        }
+        let (lo, hi) = self.bounding_box();
+        let size = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
+        if !(size.is_finite() && size > 0.0) {
+            return (0, Vec::new());
+        }
+        let eps = 1e-9 * size;
+        // Cells of twice the mean edge, but at most 512 per axis.
+        let cell = (2.0 * edge_sum / (3 * n) as f64).max(size / 512.0);
+        let index = |x: f64, a: usize| (((x - lo[a]) / cell).floor().max(0.0)) as i64;
+        let boxes: Vec<([f64; 3], [f64; 3])> = (0..n)
+            .map(|t| {
+                let p = tri(t);
+                (
+                    [0, 1, 2].map(|a| p[0][a].min(p[1][a]).min(p[2][a])),
+                    [0, 1, 2].map(|a| p[0][a].max(p[1][a]).max(p[2][a])),
+                )
+            })
+            .collect();
+        let mut cells: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
+        for (t, (bl, bh)) in boxes.iter().enumerate() {
+            let l = [0, 1, 2].map(|a| index(bl[a], a));
+            let h = [0, 1, 2].map(|a| index(bh[a], a));
+            for i in l[0]..=h[0] {
+                for j in l[1]..=h[1] {
+                    for k in l[2]..=h[2] {
+                        cells.entry([i, j, k]).or_default().push(t as u32);
+                    }
+                }
+            }
+        }
+        let cells: Vec<([i64; 3], Vec<u32>)> = cells.into_iter().collect();
+        // In parallel over cells; sorted after, so the result does not depend on threads.
+        let mut found: Vec<Crossing> = cells
+            .par_iter()
+            .flat_map_iter(|(key, list)| {
+                let mut here = Vec::new();
+                for (x, &a) in list.iter().enumerate() {
+                    for &b in &list[x + 1..] {
+                        let (a, b) = (a.min(b) as usize, a.max(b) as usize);
+                        let (ta, tb) = (self.triangles[a], self.triangles[b]);
+                        if ta.iter().any(|v| tb.contains(v)) {
+                            continue; // neighbours meet at their shared vertex or edge
+                        }
+                        let (ba, bb) = (boxes[a], boxes[b]);
+                        if (0..3).any(|d| ba.0[d] > bb.1[d] || bb.0[d] > ba.1[d]) {
+                            continue;
+                        }
+                        // Test the pair once: in the cell of the boxes' common low corner.
+                        let low = [0, 1, 2].map(|d| index(ba.0[d].max(bb.0[d]), d));
+                        if low != *key {
+                            continue;
+                        }
+                        if let Some(at) = crossing(tri(a), tri(b), eps) {
+                            here.push(Crossing {
+                                triangles: [a, b],
+                                at_m: at,
+                            });
+                        }
+                    }
+                }
+                here
+            })
+            .collect();
+        found.sort_by_key(|c| c.triangles);
+        let total = found.len();
+        found.truncate(max);
+        (total, found)
+    }
+
+    /// A sentence saying where the surface crosses itself, or `None` when it does not.
+    pub fn self_crossing_report(&self) -> Option<String> {
+        let (total, first) = self.self_crossings(3);
+        if total == 0 {
+            return None;
+        }
+        let at: Vec<String> = first
+            .iter()
+            .map(|c| {
+                let p = c.at_m.map(|v| v * 1e3);
+                format!(
+                    "triangles {} and {} at ({:.3}, {:.3}, {:.3}) mm",
+                    c.triangles[0], c.triangles[1], p[0], p[1], p[2]
+                )
+            })
+            .collect();
+        Some(format!(
+            "the surface crosses itself: {total} pair(s) of triangles intersect, e.g. {}",
+            at.join("; ")
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An axis-aligned box surface, outward quads split in two.
+    fn cuboid(lo: V, hi: V, offset: usize) -> (Vec<V>, Vec<[usize; 3]>) {
+        let v: Vec<V> = (0..8)
+            .map(|c| {
+                [
+                    [lo[0], hi[0]][c & 1],
+                    [lo[1], hi[1]][(c >> 1) & 1],
+                    [lo[2], hi[2]][c >> 2],
+                ]
+            })
+            .collect();
+        let mut t = Vec::new();
+        for q in crate::mesh_boundary::BOX_CORNER_FACES {
+            t.push([q[0] + offset, q[1] + offset, q[2] + offset]);
+            t.push([q[0] + offset, q[2] + offset, q[3] + offset]);
+        }
+        (v, t)
+    }
+
+    fn mesh(parts: &[(V, V)]) -> TriangleMesh {
+        let mut m = TriangleMesh::default();
+        for &(lo, hi) in parts {
+            let (v, t) = cuboid(lo, hi, m.vertices.len());
+            m.vertices.extend(v);
+            m.triangles.extend(t);
+        }
+        m
+    }
+
+    /// Every pair by brute force, for comparison with the grid.
+    fn brute(m: &TriangleMesh) -> Vec<[usize; 2]> {
+        let size = {
+            let (lo, hi) = m.bounding_box();
+            (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max)
+        };
+        let tri = |t: usize| m.triangles[t].map(|v| m.vertices[v]);
+        let mut out = Vec::new();
+        for a in 0..m.triangles.len() {
+            for b in a + 1..m.triangles.len() {
+                if m.triangles[a].iter().any(|v| m.triangles[b].contains(v)) {
+                    continue;
+                }
+                if crossing(tri(a), tri(b), 1e-9 * size).is_some() {
+                    out.push([a, b]);
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_box_does_not_cross_itself_and_two_overlapping_boxes_do() {
+        let one = mesh(&[([0.0; 3], [1.0, 2.0, 3.0])]);
+        assert_eq!(one.self_crossings(10).0, 0);
+        assert!(one.self_crossing_report().is_none());
+        // Two boxes overlapping in [0.5, 1] × [0.5, 2] × [0.5, 3]: their faces cross
+        // along the overlap's edges.
+        let two = mesh(&[([0.0; 3], [1.0, 2.0, 3.0]), ([0.5; 3], [1.5, 2.5, 3.5])]);
+        let (n, found) = two.self_crossings(usize::MAX);
+        let pairs: Vec<[usize; 2]> = found.iter().map(|c| c.triangles).collect();
+        assert_eq!(pairs, brute(&two));
+        assert!(n > 0);
+        // Every crossing point lies on both boxes' surfaces.
+        let on_surface = |p: V, lo: V, hi: V| {
+            (0..3).all(|a| p[a] >= lo[a] - 1e-12 && p[a] <= hi[a] + 1e-12)
+                && (0..3).any(|a| (p[a] - lo[a]).abs() < 1e-12 || (p[a] - hi[a]).abs() < 1e-12)
+        };
+        for c in &found {
+            assert!(on_surface(c.at_m, [0.0; 3], [1.0, 2.0, 3.0]), "{c:?}");
+            assert!(on_surface(c.at_m, [0.5; 3], [1.5, 2.5, 3.5]), "{c:?}");
+        }
+        let r = two.self_crossing_report().unwrap();
+        assert!(
+            r.contains("crosses itself") && r.contains(&format!("{n} pair")),
+            "{r}"
+        );
+    }
+
+    #[test]
+    fn touching_boxes_and_a_box_inside_a_box_do_not_cross() {
+        // Face to face (the second box starts where the first ends), and nested.
+        let touching = mesh(&[([0.0; 3], [1.0; 3]), ([1.0, 0.0, 0.0], [2.0, 1.0, 1.0])]);
+        assert_eq!(touching.self_crossings(10).0, 0);
+        let nested = mesh(&[([0.0; 3], [3.0; 3]), ([1.0; 3], [2.0; 3])]);
+        assert_eq!(nested.self_crossings(10).0, 0);
+    }
+
+    #[test]
+    fn a_corner_pushed_through_the_opposite_face_is_found_there() {
+        let mut m = mesh(&[([0.0; 3], [1.0; 3])]);
+        // Corner 0 (at the origin) pushed through the far face x = 1, near (1.2, 0.3, 0.3).
+        m.vertices[0] = [1.2, 0.3, 0.3];
+        let (n, found) = m.self_crossings(usize::MAX);
+        assert!(n > 0);
+        let pairs: Vec<[usize; 2]> = found.iter().map(|c| c.triangles).collect();
+        assert_eq!(pairs, brute(&m));
+        assert!(
+            found.iter().all(|c| (c.at_m[0] - 1.0).abs() < 0.25),
+            "{found:?}"
+        );
+    }
+}
