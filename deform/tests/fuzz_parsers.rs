@@ -140,6 +140,8 @@ fn check_mesh_now(name: &str, bytes: &[u8]) {
             assert!(t.iter().all(|&i| i < mesh.vertices.len()));
         }
         voxelise_small(&mesh);
+        let c = mesh.self_crossings(4);
+        assert!(c.first.len() <= 4 && c.first.len() <= c.total);
     }
 }
 

@@ -13,6 +13,24 @@ use super::TriangleMesh;
 use rayon::prelude::*;
 use std::collections::HashMap;
 
+/// A triangle whose box covers more cells than this is tested against the others
+/// directly (by box overlap) instead of being listed in every cell.
+const MAX_CELLS_PER_TRIANGLE: i64 = 4096;
+/// At most this many such large triangles are tested (each costs a pass over all
+/// triangles); the rest are counted as not checked.
+const MAX_LARGE_TRIANGLES: usize = 2000;
+
+/// What [`TriangleMesh::self_crossings`] found.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Crossings {
+    /// Number of crossing pairs.
+    pub total: usize,
+    /// The first crossings, in increasing order of the pair.
+    pub first: Vec<Crossing>,
+    /// Large triangles (see the module doc) that were not tested.
+    pub unchecked: usize,
+}
+
 /// One crossing: the two triangles and the middle of their common segment, metres.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Crossing {
@@ -107,11 +125,16 @@ fn crossing(a: [V; 3], b: [V; 3], eps: f64) -> Option<V> {
 
 impl TriangleMesh {
     /// Pairs of triangles that cross each other (see the module doc), in increasing
-    /// order of the pair; at most `max` are returned, and the total count.
-    pub fn self_crossings(&self, max: usize) -> (usize, Vec<Crossing>) {
+    /// order of the pair; at most `max` are returned, with the total count.
+    pub fn self_crossings(&self, max: usize) -> Crossings {
+        let none = Crossings {
+            total: 0,
+            first: Vec::new(),
+            unchecked: 0,
+        };
         let n = self.triangles.len();
         if n < 2 {
-            return (0, Vec::new());
+            return none;
         }
         let tri = |t: usize| self.triangles[t].map(|v| self.vertices[v]);
         let mut edge_sum = 0.0;
@@ -122,7 +145,7 @@ impl TriangleMesh {
         let (lo, hi) = self.bounding_box();
         let size = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
         if !(size.is_finite() && size > 0.0) {
-            return (0, Vec::new());
+            return none;
         }
         let eps = 1e-9 * size;
         // Cells of twice the mean edge, but at most 512 per axis.
@@ -138,9 +161,14 @@ impl TriangleMesh {
             })
             .collect();
         let mut cells: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
+        let mut large: Vec<usize> = Vec::new();
         for (t, (bl, bh)) in boxes.iter().enumerate() {
             let l = [0, 1, 2].map(|a| index(bl[a], a));
             let h = [0, 1, 2].map(|a| index(bh[a], a));
+            if (0..3).map(|a| h[a] - l[a] + 1).product::<i64>() > MAX_CELLS_PER_TRIANGLE {
+                large.push(t);
+                continue;
+            }
             for i in l[0]..=h[0] {
                 for j in l[1]..=h[1] {
                     for k in l[2]..=h[2] {
@@ -182,17 +210,59 @@ impl TriangleMesh {
                 here
             })
             .collect();
+        // Large triangles against every other triangle (a large pair once: a < b).
+        let unchecked = large.len().saturating_sub(MAX_LARGE_TRIANGLES);
+        let is_large: std::collections::HashSet<usize> = large.iter().copied().collect();
+        found.par_extend(
+            large[..large.len() - unchecked]
+                .par_iter()
+                .flat_map_iter(|&a| {
+                    let mut here = Vec::new();
+                    for b in 0..n {
+                        if b == a || (is_large.contains(&b) && b < a) {
+                            continue;
+                        }
+                        let (ta, tb) = (self.triangles[a], self.triangles[b]);
+                        let (ba, bb) = (boxes[a], boxes[b]);
+                        if ta.iter().any(|v| tb.contains(v))
+                            || (0..3).any(|d| ba.0[d] > bb.1[d] || bb.0[d] > ba.1[d])
+                        {
+                            continue;
+                        }
+                        if let Some(at) = crossing(tri(a), tri(b), eps) {
+                            here.push(Crossing {
+                                triangles: [a.min(b), a.max(b)],
+                                at_m: at,
+                            });
+                        }
+                    }
+                    here
+                }),
+        );
         found.sort_by_key(|c| c.triangles);
-        let total = found.len();
-        found.truncate(max);
-        (total, found)
+        found.dedup_by_key(|c| c.triangles);
+        Crossings {
+            total: found.len(),
+            first: found.into_iter().take(max).collect(),
+            unchecked,
+        }
     }
 
     /// A sentence saying where the surface crosses itself, or `None` when it does not.
     pub fn self_crossing_report(&self) -> Option<String> {
-        let (total, first) = self.self_crossings(3);
+        let Crossings {
+            total,
+            first,
+            unchecked,
+        } = self.self_crossings(3);
+        let note = if unchecked > 0 {
+            format!(" ({unchecked} very large triangles were not checked)")
+        } else {
+            String::new()
+        };
         if total == 0 {
-            return None;
+            return (unchecked > 0)
+                .then(|| format!("the surface was checked for self-crossings only in part{note}"));
         }
         let at: Vec<String> = first
             .iter()
@@ -205,7 +275,7 @@ impl TriangleMesh {
             })
             .collect();
         Some(format!(
-            "the surface crosses itself: {total} pair(s) of triangles intersect, e.g. {}",
+            "the surface crosses itself: {total} pair(s) of triangles intersect, e.g. {}{note}",
             at.join("; ")
         ))
     }
@@ -268,12 +338,16 @@ mod tests {
     #[test]
     fn a_box_does_not_cross_itself_and_two_overlapping_boxes_do() {
         let one = mesh(&[([0.0; 3], [1.0, 2.0, 3.0])]);
-        assert_eq!(one.self_crossings(10).0, 0);
+        assert_eq!(one.self_crossings(10).total, 0);
         assert!(one.self_crossing_report().is_none());
         // Two boxes overlapping in [0.5, 1] × [0.5, 2] × [0.5, 3]: their faces cross
         // along the overlap's edges.
         let two = mesh(&[([0.0; 3], [1.0, 2.0, 3.0]), ([0.5; 3], [1.5, 2.5, 3.5])]);
-        let (n, found) = two.self_crossings(usize::MAX);
+        let Crossings {
+            total: n,
+            first: found,
+            ..
+        } = two.self_crossings(usize::MAX);
         let pairs: Vec<[usize; 2]> = found.iter().map(|c| c.triangles).collect();
         assert_eq!(pairs, brute(&two));
         assert!(n > 0);
@@ -297,9 +371,9 @@ mod tests {
     fn touching_boxes_and_a_box_inside_a_box_do_not_cross() {
         // Face to face (the second box starts where the first ends), and nested.
         let touching = mesh(&[([0.0; 3], [1.0; 3]), ([1.0, 0.0, 0.0], [2.0, 1.0, 1.0])]);
-        assert_eq!(touching.self_crossings(10).0, 0);
+        assert_eq!(touching.self_crossings(10).total, 0);
         let nested = mesh(&[([0.0; 3], [3.0; 3]), ([1.0; 3], [2.0; 3])]);
-        assert_eq!(nested.self_crossings(10).0, 0);
+        assert_eq!(nested.self_crossings(10).total, 0);
     }
 
     #[test]
@@ -307,7 +381,11 @@ mod tests {
         let mut m = mesh(&[([0.0; 3], [1.0; 3])]);
         // Corner 0 (at the origin) pushed through the far face x = 1, near (1.2, 0.3, 0.3).
         m.vertices[0] = [1.2, 0.3, 0.3];
-        let (n, found) = m.self_crossings(usize::MAX);
+        let Crossings {
+            total: n,
+            first: found,
+            ..
+        } = m.self_crossings(usize::MAX);
         assert!(n > 0);
         let pairs: Vec<[usize; 2]> = found.iter().map(|c| c.triangles).collect();
         assert_eq!(pairs, brute(&m));
@@ -315,5 +393,48 @@ mod tests {
             found.iter().all(|c| (c.at_m[0] - 1.0).abs() < 0.25),
             "{found:?}"
         );
+    }
+
+    /// A triangle larger than the cell budget (a slanted plane through a grid of small
+    /// boxes) is tested directly, and finds what brute force finds.
+    #[test]
+    fn a_very_large_triangle_is_tested_against_all_others() {
+        let boxes: Vec<(V, V)> = (0..4096)
+            .map(|i| {
+                let (x, y, z) = ((i % 16) as f64, ((i / 16) % 16) as f64, (i / 256) as f64);
+                ([x, y, z], [x + 0.2, y + 0.2, z + 0.2])
+            })
+            .collect();
+        let mut m = mesh(&boxes);
+        let k = m.vertices.len();
+        m.vertices
+            .extend([[-0.1, -0.1, 15.4], [15.6, -0.1, 0.1], [-0.1, 15.6, 0.1]]);
+        m.triangles.push([k, k + 1, k + 2]);
+        // The plane triangle's box covers more cells than the budget (cells of twice the
+        // mean edge, as in `self_crossings`), so it takes the direct path.
+        let edges: f64 = m
+            .triangles
+            .iter()
+            .map(|t| {
+                let p = t.map(|v| m.vertices[v]);
+                norm(sub(p[1], p[0])) + norm(sub(p[2], p[1])) + norm(sub(p[0], p[2]))
+            })
+            .sum();
+        let cell = 2.0 * edges / (3 * m.triangles.len()) as f64;
+        assert!((15.7 / cell).powi(3) > 2.0 * MAX_CELLS_PER_TRIANGLE as f64);
+        let c = m.self_crossings(usize::MAX);
+        assert_eq!(c.unchecked, 0);
+        assert!(c.total > 0);
+        let last = m.triangles.len() - 1;
+        assert!(c.first.iter().all(|x| x.triangles[1] == last));
+        // Brute force over the large triangle's pairs (the boxes do not cross).
+        let size = 15.7;
+        let tri = |t: usize| m.triangles[t].map(|v| m.vertices[v]);
+        let want: Vec<[usize; 2]> = (0..last)
+            .filter(|&a| crossing(tri(a), tri(last), 1e-9 * size).is_some())
+            .map(|a| [a, last])
+            .collect();
+        let got: Vec<[usize; 2]> = c.first.iter().map(|x| x.triangles).collect();
+        assert_eq!(got, want);
     }
 }

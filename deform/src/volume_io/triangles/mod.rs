@@ -26,7 +26,7 @@ use std::collections::HashMap;
 use std::path::Path;
 use stl::read_stl;
 
-pub use crossings::Crossing;
+pub use crossings::{Crossing, Crossings};
 pub use holes::Hole;
 pub use stl::write_stl;
 
