@@ -31,7 +31,10 @@ for line in sys.stdin:
     m = json.loads(line)
     if m.get("reason") == "compiler-artifact" and m.get("executable") and m["profile"]["test"]:
         print(m["target"]["name"], m["executable"])'
-)
+) || {
+    echo "fuzz_campaign: building the test binaries failed; run the three cargo test --no-run commands of this script to see why" >&2
+    exit 1
+}
 bin() { awk -v n="$1" '$1 == n { print $2 }' <<<"$bins"; }
 D=$(bin fuzz_parsers)
 A=$(bin fuzz_readers)
