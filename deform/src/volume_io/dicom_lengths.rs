@@ -126,21 +126,8 @@ fn check_value_size(
     len: u32,
     enc: Encoding,
 ) -> Result<()> {
-    let vr: [u8; 2] = match enc {
-        Encoding::Explicit { .. } => [bytes[pos + 4], bytes[pos + 5]],
-        Encoding::Implicit => {
-            use dicom_core::dictionary::{DataDictionary, DataDictionaryEntry};
-            match dicom_dictionary_std::StandardDataDictionary
-                .by_tag(dicom_core::Tag(tag.0, tag.1))
-                .and_then(|e| e.vr().exact())
-            {
-                Some(vr) => {
-                    let b = vr.to_bytes();
-                    [b[0], b[1]]
-                }
-                None => return Ok(()),
-            }
-        }
+    let Some(vr) = element_vr(bytes, pos, tag, enc) else {
+        return Ok(());
     };
     match value_size(&vr) {
         Some(size) if !len.is_multiple_of(size) => Err(DeformError::bad_file(
@@ -156,18 +143,27 @@ fn check_value_size(
     }
 }
 
-/// Whether the element at `pos` is a sequence: its VR in explicit encodings; in the
-/// implicit one, the standard dictionary's VR of its tag.
-fn is_sequence(bytes: &[u8], pos: usize, tag: (u16, u16), encoding: Encoding) -> bool {
+/// The VR of the element at `pos`: written in explicit encodings; in the implicit one,
+/// the standard dictionary's VR of its tag when it has exactly one (`None` otherwise).
+fn element_vr(bytes: &[u8], pos: usize, tag: (u16, u16), encoding: Encoding) -> Option<[u8; 2]> {
     match encoding {
-        Encoding::Explicit { .. } => &bytes[pos + 4..pos + 6] == b"SQ",
+        Encoding::Explicit { .. } => Some([bytes[pos + 4], bytes[pos + 5]]),
         Encoding::Implicit => {
             use dicom_core::dictionary::{DataDictionary, DataDictionaryEntry};
-            dicom_dictionary_std::StandardDataDictionary
-                .by_tag(dicom_core::Tag(tag.0, tag.1))
-                .is_some_and(|e| e.vr().relaxed() == dicom_core::VR::SQ)
+            let vr = dicom_dictionary_std::StandardDataDictionary
+                .by_tag(dicom_core::Tag(tag.0, tag.1))?
+                .vr()
+                .exact()?;
+            let b = vr.to_bytes();
+            Some([b[0], b[1]])
         }
     }
+}
+
+/// Whether the element at `pos` is a sequence (no dictionary VR that may be SQ is
+/// ambiguous, so the exact VR decides).
+fn is_sequence(bytes: &[u8], pos: usize, tag: (u16, u16), encoding: Encoding) -> bool {
+    element_vr(bytes, pos, tag, encoding) == Some(*b"SQ")
 }
 
 /// The element header at `pos`: (tag, declared length, offset of the value).
