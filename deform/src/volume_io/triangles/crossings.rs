@@ -177,70 +177,58 @@ impl TriangleMesh {
                 }
             }
         }
+        // Candidates: no shared vertex (neighbours meet there) and overlapping boxes.
+        let candidates = |a: usize, b: usize| {
+            let (ta, tb) = (self.triangles[a], self.triangles[b]);
+            let (ba, bb) = (boxes[a], boxes[b]);
+            !ta.iter().any(|v| tb.contains(v))
+                && (0..3).all(|d| ba.0[d] <= bb.1[d] && bb.0[d] <= ba.1[d])
+        };
+        let test = |a: usize, b: usize| {
+            crossing(tri(a), tri(b), eps).map(|at_m| Crossing {
+                triangles: [a.min(b), a.max(b)],
+                at_m,
+            })
+        };
         let cells: Vec<([i64; 3], Vec<u32>)> = cells.into_iter().collect();
         // In parallel over cells; sorted after, so the result does not depend on threads.
         let mut found: Vec<Crossing> = cells
             .par_iter()
             .flat_map_iter(|(key, list)| {
                 let mut here = Vec::new();
+                // A cell lists its triangles in increasing order, so a < b.
                 for (x, &a) in list.iter().enumerate() {
                     for &b in &list[x + 1..] {
-                        let (a, b) = (a.min(b) as usize, a.max(b) as usize);
-                        let (ta, tb) = (self.triangles[a], self.triangles[b]);
-                        if ta.iter().any(|v| tb.contains(v)) {
-                            continue; // neighbours meet at their shared vertex or edge
-                        }
-                        let (ba, bb) = (boxes[a], boxes[b]);
-                        if (0..3).any(|d| ba.0[d] > bb.1[d] || bb.0[d] > ba.1[d]) {
+                        let (a, b) = (a as usize, b as usize);
+                        if !candidates(a, b) {
                             continue;
                         }
                         // Test the pair once: in the cell of the boxes' common low corner.
-                        let low = [0, 1, 2].map(|d| index(ba.0[d].max(bb.0[d]), d));
-                        if low != *key {
-                            continue;
-                        }
-                        if let Some(at) = crossing(tri(a), tri(b), eps) {
-                            here.push(Crossing {
-                                triangles: [a, b],
-                                at_m: at,
-                            });
+                        let low = [0, 1, 2].map(|d| index(boxes[a].0[d].max(boxes[b].0[d]), d));
+                        if low == *key {
+                            here.extend(test(a, b));
                         }
                     }
                 }
                 here
             })
             .collect();
-        // Large triangles against every other triangle (a large pair once: a < b).
+        // Large triangles against every other triangle; a pair of two large ones from
+        // the smaller index only, so every pair is tested once.
         let unchecked = large.len().saturating_sub(MAX_LARGE_TRIANGLES);
         let is_large: std::collections::HashSet<usize> = large.iter().copied().collect();
+        let (is_large, candidates, test) = (&is_large, &candidates, &test);
         found.par_extend(
             large[..large.len() - unchecked]
                 .par_iter()
                 .flat_map_iter(|&a| {
-                    let mut here = Vec::new();
-                    for b in 0..n {
-                        if b == a || (is_large.contains(&b) && b < a) {
-                            continue;
-                        }
-                        let (ta, tb) = (self.triangles[a], self.triangles[b]);
-                        let (ba, bb) = (boxes[a], boxes[b]);
-                        if ta.iter().any(|v| tb.contains(v))
-                            || (0..3).any(|d| ba.0[d] > bb.1[d] || bb.0[d] > ba.1[d])
-                        {
-                            continue;
-                        }
-                        if let Some(at) = crossing(tri(a), tri(b), eps) {
-                            here.push(Crossing {
-                                triangles: [a.min(b), a.max(b)],
-                                at_m: at,
-                            });
-                        }
-                    }
-                    here
+                    (0..n)
+                        .filter(move |&b| b != a && !(is_large.contains(&b) && b < a))
+                        .filter(move |&b| candidates(a, b))
+                        .filter_map(move |b| test(a, b))
                 }),
         );
         found.sort_by_key(|c| c.triangles);
-        found.dedup_by_key(|c| c.triangles);
         Crossings {
             total: found.len(),
             first: found.into_iter().take(max).collect(),
