@@ -21,9 +21,7 @@ if ! command -v "$PY" >/dev/null 2>&1; then
     exit 1
 fi
 
-have() {  # have MODULE: the module imports
-    "$PY" -c "import $1" >/dev/null 2>&1
-}
+source "$(dirname "${BASH_SOURCE[0]}")/../pip_install.sh"
 bempp_version() {
     "$PY" -c 'import importlib.metadata as m; print(m.version("bempp-cl"))' 2>/dev/null || true
 }
@@ -47,18 +45,7 @@ if [ ${#missing[@]} -eq 0 ]; then
     echo "bempp setup.sh: bempp-cl $(bempp_version) and fast-simplification already installed"
     exit 0
 fi
-if true; then
-    # --user unless inside a virtual environment (where --user is refused)
-    user_flag=--user
-    if "$PY" -c 'import sys; sys.exit(0 if sys.prefix != sys.base_prefix else 1)'; then
-        user_flag=
-    fi
-    echo "bempp setup.sh: installing ${missing[*]} with $PY -m pip install $user_flag"
-    if ! "$PY" -m pip install $user_flag --quiet "${missing[@]}"; then
-        echo "bempp setup.sh: pip install of ${missing[*]} failed (is PyPI reachable? pip >= 21?)" >&2
-        exit 1
-    fi
-fi
+pip_install "bempp setup.sh" "${missing[@]}"
 
 if ! have bempp_cl.api; then
     echo "bempp setup.sh: bempp-cl installed but does not import; try: $PY -c 'import bempp_cl.api'" >&2

@@ -11,9 +11,7 @@ if ! command -v "$PY" >/dev/null 2>&1; then
     exit 1
 fi
 
-have() {  # have MODULE: the module imports
-    "$PY" -c "import $1" >/dev/null 2>&1
-}
+source "$(dirname "${BASH_SOURCE[0]}")/../pip_install.sh"
 have_pardiso() {  # ngsolve can factor with PARDISO (needs the mkl package)
     "$PY" - >/dev/null 2>&1 <<'PY'
 from ngsolve import *
@@ -37,16 +35,7 @@ if [ ${#missing[@]} -eq 0 ] && have_pardiso; then
 fi
 have_pardiso || missing+=(mkl)
 
-# --user unless inside a virtual environment (where --user is refused)
-user_flag=--user
-if "$PY" -c 'import sys; sys.exit(0 if sys.prefix != sys.base_prefix else 1)'; then
-    user_flag=
-fi
-echo "setup.sh: installing ${missing[*]} with $PY -m pip install $user_flag"
-if ! "$PY" -m pip install $user_flag --quiet "${missing[@]}"; then
-    echo "setup.sh: pip install of ${missing[*]} failed (is PyPI reachable? is pip >= 21?)" >&2
-    exit 1
-fi
+pip_install "setup.sh" "${missing[@]}"
 if ! have ngsolve; then
     echo "setup.sh: ngsolve installed but does not import; try: $PY -c 'import ngsolve'" >&2
     exit 1
