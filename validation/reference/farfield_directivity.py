@@ -13,14 +13,14 @@ Cases (time convention e^{-iwt}, outgoing h_n^(1); far field of h_n(kr) ~ (-i)^{
 
 Usage: python3 farfield_directivity.py [OUT.json]   (default: beside this script)
 """
-import datetime
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
 import scipy
 from scipy import special
+
+import provenance
 
 # (case, ka, param, polar angles in degrees)
 CASES = [
@@ -94,13 +94,9 @@ def main():
         )
     doc = {
         "source": "series solutions evaluated with scipy.special (validation/reference/farfield_directivity.py)",
-        "generated": {
-            "script": "validation/reference/farfield_directivity.py",
-            "python": sys.version.split()[0],
-            "numpy": np.__version__,
-            "scipy": scipy.__version__,
-            "date": datetime.date.today().isoformat(),
-        },
+        "generated": provenance.generated(
+            "farfield_directivity.py", {"numpy": np.__version__, "scipy": scipy.__version__}
+        ),
         "param_meaning": {
             "sphere-monopole": "r0/a, monopole on +z axis",
             "sphere-cap": "cap half-angle in degrees, cap centred on +z",
@@ -108,8 +104,7 @@ def main():
         },
         "cases": cases,
     }
-    out.write_text(json.dumps(doc, indent=1) + "\n")
-    print(f"wrote {out}")
+    provenance.write(out, doc)
 
 
 if __name__ == "__main__":

@@ -4,7 +4,6 @@ method='exact', 'asymp' and 'auto' on the samples of inputs/ks_2samp_samples.jso
 
 Usage: python3 ks_2samp.py [OUT.json]   (default: beside this script)
 """
-import datetime
 import json
 import sys
 from pathlib import Path
@@ -12,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import scipy
 from scipy import stats
+
+import provenance
 
 HERE = Path(__file__).resolve().parent
 
@@ -29,17 +30,12 @@ def main():
         cases.append(c)
     doc = {
         "source": "scipy.stats.ks_2samp, alternative='two-sided' (validation/reference/ks_2samp.py)",
-        "generated": {
-            "script": "validation/reference/ks_2samp.py",
-            "python": sys.version.split()[0],
-            "numpy": np.__version__,
-            "scipy": scipy.__version__,
-            "date": datetime.date.today().isoformat(),
-        },
+        "generated": provenance.generated(
+            "ks_2samp.py", {"numpy": np.__version__, "scipy": scipy.__version__}
+        ),
         "cases": cases,
     }
-    out.write_text(json.dumps(doc, indent=1) + "\n")
-    print(f"wrote {out}")
+    provenance.write(out, doc)
 
 
 if __name__ == "__main__":

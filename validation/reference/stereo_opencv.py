@@ -11,13 +11,14 @@ OpenCV ignores the skew K[0][1] in all four functions (see deform/src/stereo/cal
 
 Usage: python3 stereo_opencv.py [OUT.json]   (default: beside this script)
 """
-import datetime
 import json
 import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
+
+import provenance
 
 HERE = Path(__file__).resolve().parent
 
@@ -50,13 +51,9 @@ def main():
     doc = {
         "source": f"OpenCV {cv2.__version__}: projectPoints, undistortPoints, triangulatePoints, "
         "stereoRectify(CALIB_ZERO_DISPARITY, alpha=0) (validation/reference/stereo_opencv.py)",
-        "generated": {
-            "script": "validation/reference/stereo_opencv.py",
-            "python": sys.version.split()[0],
-            "numpy": np.__version__,
-            "opencv-python-headless": cv2.__version__,
-            "date": datetime.date.today().isoformat(),
-        },
+        "generated": provenance.generated(
+            "stereo_opencv.py", {"numpy": np.__version__, "opencv-python-headless": cv2.__version__}
+        ),
     }
     for k in ["distortion_model", "image_size", "K_left", "dist_left", "K_right", "dist_right", "R", "T", "note"]:
         doc[k] = inp[k]
@@ -65,8 +62,7 @@ def main():
     doc["points_true"] = inp["points_true"]
     doc["points_opencv"] = xo.tolist()
     doc["rectify"] = {"R1": r1.tolist(), "R2": r2.tolist(), "P1": pp1.tolist(), "P2": pp2.tolist(), "Q": q.tolist()}
-    out.write_text(json.dumps(doc, indent=1) + "\n")
-    print(f"wrote {out}")
+    provenance.write(out, doc)
 
 
 if __name__ == "__main__":
