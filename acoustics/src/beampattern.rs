@@ -100,13 +100,7 @@ impl Scene {
         margin_m: f64,
         memory_limit_bytes: u64,
     ) -> Result<Self> {
-        let shape = HexShape {
-            nodes,
-            elements,
-            source_m,
-            excitation: Excitation::Monopole,
-            boundary: Boundary::Staircase,
-        };
+        let shape = HexShape::monopole(nodes, elements, source_m);
         Self::from_hex_shape(shape, frequencies_hz, ppw, margin_m, memory_limit_bytes)
     }
 
@@ -171,13 +165,7 @@ impl Scene {
         ppw: f64,
         margin_m: f64,
     ) -> Result<u64> {
-        let shape = HexShape {
-            nodes,
-            elements,
-            source_m,
-            excitation: Excitation::Monopole,
-            boundary: Boundary::Staircase,
-        };
+        let shape = HexShape::monopole(nodes, elements, source_m);
         let (spec, _, _) = shape_spec(&shape, frequencies_hz, ppw, margin_m)?;
         // A 1-byte limit makes the grid refuse itself, with its estimate, before
         // allocating anything.
@@ -319,6 +307,19 @@ pub struct HexShape<'a> {
     pub boundary: Boundary<'a>,
 }
 
+impl<'a> HexShape<'a> {
+    /// The receiver case: a unit monopole at `source_m`, staircase boundary.
+    pub fn monopole(nodes: &'a [[f64; 3]], elements: &'a [[usize; 8]], source_m: [f64; 3]) -> Self {
+        HexShape {
+            nodes,
+            elements,
+            source_m,
+            excitation: Excitation::Monopole,
+            boundary: Boundary::Staircase,
+        }
+    }
+}
+
 /// Grid resolution of a sweep and the memory allowed for one grid.
 #[derive(Clone, Copy, Debug)]
 pub struct SweepGrids {
@@ -355,32 +356,11 @@ pub struct GridReport {
 /// The beampattern of a hex-mesh shape at each frequency, one grid per frequency
 /// ([`SweepGrids`]). Every grid's memory estimate is checked against the limit before
 /// the first solve, so an oversized sweep is refused without computing anything.
-/// `on_grid` is called when a frequency's grid is ready (for progress reports).
-pub fn sweep_hex_mesh(
-    shape: HexShape<'_>,
-    frequencies_hz: &[f64],
-    grids: SweepGrids,
-    directions_rad: &[[f64; 2]],
-    params: &SolverParams,
-    on_grid: &mut dyn FnMut(&GridReport),
-    progress: SweepProgress,
-) -> Result<(Beampattern, Vec<SolveInfo>, Vec<GridReport>)> {
-    sweep_hex_mesh_keeping(
-        shape,
-        frequencies_hz,
-        grids,
-        directions_rad,
-        params,
-        on_grid,
-        progress,
-        None,
-    )
-}
-
-/// As [`sweep_hex_mesh`]; with `keep`, each frequency's [`FarField`] is pushed onto it
-/// (for a solution file, [`crate::solution`]).
+/// `on_grid` is called when a frequency's grid is ready (for progress reports). With
+/// `keep`, each frequency's [`FarField`] is pushed onto it (for a solution file,
+/// [`crate::solution`]).
 #[allow(clippy::too_many_arguments)]
-pub fn sweep_hex_mesh_keeping(
+pub fn sweep_hex_mesh(
     shape: HexShape<'_>,
     frequencies_hz: &[f64],
     grids: SweepGrids,

@@ -66,6 +66,7 @@ fn each_frequency_is_solved_on_its_own_grid_and_equals_solving_it_alone() {
         &params,
         &mut |r: &GridReport| seen.push(r.h_m),
         &mut |_, _, _| {},
+        None,
     )
     .unwrap();
     assert_eq!(infos.len(), 2);
@@ -127,6 +128,7 @@ fn an_oversized_sweep_is_refused_before_any_solve() {
         &SolverParams::default(),
         &mut |_| grids_built += 1,
         &mut |_, _, _| {},
+        None,
     )
     .unwrap_err();
     assert!(

@@ -12,7 +12,7 @@
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 
-use acoustics::beampattern::{sweep_hex_mesh_keeping, Boundary, GridReport, HexShape, SweepGrids};
+use acoustics::beampattern::{sweep_hex_mesh, Boundary, GridReport, HexShape, SweepGrids};
 use acoustics::cutcell::CutParams;
 use acoustics::helmholtz::{method_name, SolverParams};
 use acoustics::krylov::Method;
@@ -462,7 +462,7 @@ pub fn run(a: Args) -> Result<()> {
         memory_limit_bytes: limit,
     };
     let mut kept = Vec::new();
-    let (bp, infos, grid_reports) = sweep_hex_mesh_keeping(
+    let (bp, infos, grid_reports) = sweep_hex_mesh(
         shape,
         &freqs,
         grids,
