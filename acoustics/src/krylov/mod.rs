@@ -124,7 +124,8 @@ where
 
 /// What every method is given: the operator, the preconditioner, the right-hand side
 /// with its norm ‖b‖₂ (the scale of the relative residual), the parameters and the
-/// progress callback. [`solve`] builds it once, so the methods share one signature.
+/// progress callback. [`solve`] builds it once, so the methods share one signature; they
+/// reach the operator, the preconditioner and the callback through its methods.
 struct Problem<'a> {
     op: &'a mut dyn FnMut(&[Complex64], &mut [Complex64]),
     pre: &'a mut dyn FnMut(&[Complex64], &mut [Complex64]),
@@ -132,6 +133,28 @@ struct Problem<'a> {
     bn: f64,
     params: &'a KrylovParams,
     progress: &'a mut dyn FnMut(usize, f64),
+}
+
+impl Problem<'_> {
+    /// y = A x.
+    fn apply(&mut self, x: &[Complex64], y: &mut [Complex64]) {
+        (self.op)(x, y)
+    }
+
+    /// z ≈ A⁻¹ r.
+    fn precondition(&mut self, r: &[Complex64], z: &mut [Complex64]) {
+        (self.pre)(r, z)
+    }
+
+    /// r = b − A x.
+    fn residual(&mut self, x: &[Complex64], r: &mut [Complex64]) {
+        residual_into(self.op, self.b, x, r)
+    }
+
+    /// Hands iteration `it` and its relative residual to the caller's progress callback.
+    fn report(&mut self, it: usize, rel: f64) {
+        (self.progress)(it, rel)
+    }
 }
 
 /// r = b − A x.
@@ -148,20 +171,13 @@ fn residual_into(
 }
 
 /// BiCGStab (`solve` has excluded b = 0, as for the other methods).
-fn bicgstab(problem: Problem<'_>, x: &mut [Complex64]) -> KrylovInfo {
-    let Problem {
-        op,
-        pre,
-        b,
-        bn,
-        params,
-        progress,
-    } = problem;
+fn bicgstab(mut problem: Problem<'_>, x: &mut [Complex64]) -> KrylovInfo {
+    let Problem { b, bn, params, .. } = problem;
     let n = b.len();
     let z0 = Complex64::new(0.0, 0.0);
     let mut info = KrylovInfo::default();
     let mut r = vec![z0; n];
-    residual_into(op, b, x, &mut r);
+    problem.residual(x, &mut r);
     let r0 = r.clone();
     let mut p = vec![z0; n];
     let mut v = vec![z0; n];
@@ -184,8 +200,8 @@ fn bicgstab(problem: Problem<'_>, x: &mut [Complex64]) -> KrylovInfo {
         p.par_iter_mut()
             .zip(r.par_iter().zip(v.par_iter()))
             .for_each(|(p, (r, v))| *p = r + beta * (*p - omega * v));
-        pre(&p, &mut phat);
-        op(&phat, &mut v);
+        problem.precondition(&p, &mut phat);
+        problem.apply(&phat, &mut v);
         alpha = rho / dot(&r0, &v);
         // s = r − α v (stored in r)
         axpy(-alpha, &v, &mut r);
@@ -194,11 +210,11 @@ fn bicgstab(problem: Problem<'_>, x: &mut [Complex64]) -> KrylovInfo {
         if sn <= params.tol {
             info.iterations = it;
             info.history.push(sn);
-            progress(it, sn);
+            problem.report(it, sn);
             break;
         }
-        pre(&r, &mut shat);
-        op(&shat, &mut t);
+        problem.precondition(&r, &mut shat);
+        problem.apply(&shat, &mut t);
         let tt = dot(&t, &t);
         omega = if tt.norm() == 0.0 {
             Complex64::new(0.0, 0.0)
@@ -210,7 +226,7 @@ fn bicgstab(problem: Problem<'_>, x: &mut [Complex64]) -> KrylovInfo {
         let rn = norm(&r) / bn;
         info.iterations = it;
         info.history.push(rn);
-        progress(it, rn);
+        problem.report(it, rn);
         if rn <= params.tol || !rn.is_finite() || omega.norm() == 0.0 {
             break;
         }
@@ -237,15 +253,8 @@ fn orthogonalize(basis: &[Vec<Complex64>], w: &mut [Complex64]) -> (Vec<Complex6
     (h, norm(w))
 }
 
-fn fgmres(problem: Problem<'_>, x: &mut [Complex64], m: usize) -> KrylovInfo {
-    let Problem {
-        op,
-        pre,
-        b,
-        bn,
-        params,
-        progress,
-    } = problem;
+fn fgmres(mut problem: Problem<'_>, x: &mut [Complex64], m: usize) -> KrylovInfo {
+    let Problem { b, bn, params, .. } = problem;
     let n = b.len();
     let z0 = Complex64::new(0.0, 0.0);
     let mut info = KrylovInfo::default();
@@ -255,7 +264,7 @@ fn fgmres(problem: Problem<'_>, x: &mut [Complex64], m: usize) -> KrylovInfo {
     let mut vs: Vec<Vec<Complex64>> = Vec::with_capacity(m + 1);
     let mut zs: Vec<Vec<Complex64>> = (0..m).map(|_| vec![z0; n]).collect();
     'outer: loop {
-        residual_into(op, b, x, &mut r);
+        problem.residual(x, &mut r);
         let beta = norm(&r);
         if beta / bn <= params.tol || total >= params.max_iter {
             break;
@@ -274,9 +283,9 @@ fn fgmres(problem: Problem<'_>, x: &mut [Complex64], m: usize) -> KrylovInfo {
         g[0] = Complex64::new(beta, 0.0);
         let mut kdone = 0;
         for j in 0..m {
-            pre(&vs[j], &mut zs[j]);
+            problem.precondition(&vs[j], &mut zs[j]);
             let mut w = fresh(&mut spare);
-            op(&zs[j], &mut w);
+            problem.apply(&zs[j], &mut w);
             let (h, hn) = orthogonalize(&vs, &mut w);
             for (i, hi) in h.into_iter().enumerate() {
                 hmat[i][j] = hi;
@@ -310,7 +319,7 @@ fn fgmres(problem: Problem<'_>, x: &mut [Complex64], m: usize) -> KrylovInfo {
             total += 1;
             let rel = g[j + 1].norm() / bn;
             info.history.push(rel);
-            progress(total, rel);
+            problem.report(total, rel);
             kdone = j + 1;
             if rel <= params.tol || total >= params.max_iter || !rel.is_finite() {
                 break;
@@ -368,15 +377,8 @@ fn idr_omega(t: &[Complex64], r: &[Complex64]) -> Complex64 {
 /// generator: runs repeat exactly), orthonormalised. When the recursive residual
 /// reaches the tolerance the true residual is computed; if it has drifted above, the
 /// iteration restarts from it.
-fn idrs(problem: Problem<'_>, x: &mut [Complex64], s: usize) -> KrylovInfo {
-    let Problem {
-        op,
-        pre,
-        b,
-        bn,
-        params,
-        progress,
-    } = problem;
+fn idrs(mut problem: Problem<'_>, x: &mut [Complex64], s: usize) -> KrylovInfo {
+    let Problem { b, bn, params, .. } = problem;
     let n = b.len();
     let z0 = Complex64::new(0.0, 0.0);
     let mut info = KrylovInfo::default();
@@ -407,7 +409,7 @@ fn idrs(problem: Problem<'_>, x: &mut [Complex64], s: usize) -> KrylovInfo {
     let (mut spare_u, mut spare_g) = (vec![z0; n], vec![z0; n]);
     let mut total = 0;
     'restart: loop {
-        residual_into(op, b, x, &mut r);
+        problem.residual(x, &mut r);
         let mut rel = norm(&r) / bn;
         if rel <= params.tol || total >= params.max_iter {
             break;
@@ -441,7 +443,7 @@ fn idrs(problem: Problem<'_>, x: &mut [Complex64], s: usize) -> KrylovInfo {
                     .map(|(i, ci)| (-ci, &g[k + i][..]))
                     .collect();
                 combine(&mut v, None, &r, &terms);
-                pre(&v, &mut pv);
+                problem.precondition(&v, &mut pv);
                 // U[:, k] = U[:, k..] c + ω M⁻¹ v
                 // built in the spare buffers, then swapped in (the old U[:, k] is an input)
                 let (uk, gk) = (&mut spare_u, &mut spare_g);
@@ -451,7 +453,7 @@ fn idrs(problem: Problem<'_>, x: &mut [Complex64], s: usize) -> KrylovInfo {
                     .map(|(i, ci)| (*ci, &u[k + i][..]))
                     .collect();
                 combine(uk, Some(omega), &pv, &terms);
-                op(uk, gk);
+                problem.apply(uk, gk);
                 // biorthogonalise G[:, k] against P[:, ..k]
                 for i in 0..k {
                     let alpha = dot(&shadow[i], gk) / m[i][i];
@@ -471,7 +473,7 @@ fn idrs(problem: Problem<'_>, x: &mut [Complex64], s: usize) -> KrylovInfo {
                 let beta = f[k] / m[k][k];
                 rel = update_and_norm(&mut r, -beta, &g[k], x, beta, &u[k]) / bn;
                 info.history.push(rel);
-                progress(total, rel);
+                problem.report(total, rel);
                 if rel <= params.tol || total >= params.max_iter || !rel.is_finite() {
                     info.iterations = total;
                     if rel <= params.tol && total < params.max_iter {
@@ -485,8 +487,8 @@ fn idrs(problem: Problem<'_>, x: &mut [Complex64], s: usize) -> KrylovInfo {
                 }
             }
             // dimension reduction: x += ω M⁻¹ r, r −= ω A M⁻¹ r
-            pre(&r, &mut pv);
-            op(&pv, &mut t);
+            problem.precondition(&r, &mut pv);
+            problem.apply(&pv, &mut t);
             omega = idr_omega(&t, &r);
             total += 1;
             if omega.norm() == 0.0 {
@@ -495,7 +497,7 @@ fn idrs(problem: Problem<'_>, x: &mut [Complex64], s: usize) -> KrylovInfo {
             }
             rel = update_and_norm(&mut r, -omega, &t, x, omega, &pv) / bn;
             info.history.push(rel);
-            progress(total, rel);
+            problem.report(total, rel);
             info.iterations = total;
             if rel <= params.tol || total >= params.max_iter || !rel.is_finite() {
                 if rel <= params.tol && total < params.max_iter {
