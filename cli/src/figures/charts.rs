@@ -8,6 +8,7 @@ use super::data::{
 };
 use super::{check_len, label_font, render, title_font, Figure, FigureFiles};
 use anyhow::{anyhow, Result};
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -47,13 +48,95 @@ fn theta_axis(theta: &[f64]) -> Result<(f64, f64)> {
     })
 }
 
+/// The primary axes of a θ-sweep figure: log θ, linear y.
+type ThetaChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<LogCoord<f64>, RangedCoordf64>>;
+
+/// A θ-sweep figure's chart builder: titled, with room for the θ labels and a y axis.
+fn theta_chart_builder<'a, 'b, DB: DrawingBackend>(
+    root: &'a DrawingArea<DB, Shift>,
+    title: String,
+) -> ChartBuilder<'a, 'b, DB> {
+    let mut builder = ChartBuilder::on(root);
+    builder
+        .caption(title, title_font())
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(70);
+    builder
+}
+
+/// The mesh of a θ-sweep chart: θ in powers of ten below, `y_desc` on the left.
+fn draw_theta_mesh<DB: DrawingBackend>(chart: &mut ThetaChart<'_, DB>, y_desc: &str) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    chart
+        .configure_mesh()
+        .x_desc("θ (log scale)")
+        .y_desc(y_desc)
+        .x_label_formatter(&|v| format!("{v:.0e}"))
+        .label_style(label_font(14))
+        .axis_desc_style(label_font(16))
+        .draw()?;
+    Ok(())
+}
+
+/// A dashed straight line between two points of a chart.
+type Dashes = DashedLineSeries<std::array::IntoIter<(f64, f64), 2>, i32>;
+
+/// The grey of reference levels (the smoothness threshold, the stereo noise).
+const LEVEL_GREY: RGBColor = RGBColor(90, 90, 90);
+
+/// A reference level `y` across the θ range, grey dashes.
+fn level_line(tlo: f64, thi: f64, y: f64) -> Dashes {
+    DashedLineSeries::new([(tlo, y), (thi, y)], 8, 5, LEVEL_GREY.stroke_width(2))
+}
+
+/// The green of the chosen θ.
+const CHOSEN_GREEN: RGBColor = RGBColor(0, 150, 60);
+
+/// The chosen θ as a vertical line over [lo, hi], green dashes.
+fn chosen_theta_line(theta: f64, lo: f64, hi: f64) -> Dashes {
+    DashedLineSeries::new(
+        [(theta, lo), (theta, hi)],
+        4,
+        4,
+        CHOSEN_GREEN.stroke_width(2),
+    )
+}
+
+/// The legend label of [`chosen_theta_line`].
+fn chosen_theta_label(theta: f64) -> String {
+    format!("chosen θ = {}", super::format_tick(theta))
+}
+
+/// A legend key: a horizontal stroke `length` pixels long.
+fn line_key(length: i32, style: ShapeStyle) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + length, y)], style)
+}
+
+/// The legend box of a chart at `position`: labels of `font_px`, on 85 % white, framed.
+fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+    font_px: u32,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    chart
+        .configure_series_labels()
+        .position(position)
+        .label_font(label_font(font_px))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()?;
+    Ok(())
+}
+
 /// The landmark RMS (mm) of a θ sweep as blue squares, with its legend entry.
 fn rms_squares<'a, DB: DrawingBackend + 'a>(
-    chart: &mut ChartContext<
-        'a,
-        DB,
-        Cartesian2d<LogCoord<f64>, plotters::coord::types::RangedCoordf64>,
-    >,
+    chart: &mut ThetaChart<'a, DB>,
     theta: &[f64],
     rms_mm: &[f64],
     label: &str,
@@ -87,10 +170,14 @@ impl Figure for ThetaSelectionData {
     where
         DB::ErrorType: 'static,
     {
-        let n = self.theta.len();
-        check_len("rms_m", &self.rms_m, n)?;
-        check_len("smoothness", &self.smoothness, n)?;
-        check_len("fitted", &self.fitted, n)?;
+        // one value per θ in each series
+        for (what, values) in [
+            ("rms_m", &self.rms_m),
+            ("smoothness", &self.smoothness),
+            ("fitted", &self.fitted),
+        ] {
+            check_len(what, values, self.theta.len())?;
+        }
         let (tlo, thi) = theta_axis(&self.theta)?;
         let rms_mm: Vec<f64> = self.rms_m.iter().map(|r| r * 1e3).collect();
         let (rlo, rhi) = finite_range(rms_mm.iter().copied()).unwrap_or((0.0, 1.0));
@@ -111,22 +198,11 @@ impl Figure for ThetaSelectionData {
                 super::format_tick(self.chosen_theta)
             )
         });
-        let mut chart = ChartBuilder::on(root)
-            .caption(title, title_font())
-            .margin(15)
-            .x_label_area_size(45)
-            .y_label_area_size(70)
+        let mut chart = theta_chart_builder(root, title)
             .right_y_label_area_size(70)
             .build_cartesian_2d((tlo..thi).log_scale(), rlo..rhi)?
             .set_secondary_coord((tlo..thi).log_scale(), slo..shi);
-        chart
-            .configure_mesh()
-            .x_desc("θ (log scale)")
-            .y_desc("landmark RMS (mm)")
-            .x_label_formatter(&|v| format!("{v:.0e}"))
-            .label_style(label_font(14))
-            .axis_desc_style(label_font(16))
-            .draw()?;
+        draw_theta_mesh(&mut chart, "landmark RMS (mm)")?;
         chart
             .configure_secondary_axes()
             .y_desc("normalised smoothness")
@@ -151,44 +227,21 @@ impl Figure for ThetaSelectionData {
                 RED.stroke_width(2),
             ))?
             .label("polynomial fit")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
+            .legend(line_key(20, RED.stroke_width(2)));
         chart
-            .draw_secondary_series(DashedLineSeries::new(
-                [(tlo, self.threshold), (thi, self.threshold)],
-                8,
-                5,
-                RGBColor(90, 90, 90).stroke_width(2),
-            ))?
+            .draw_secondary_series(level_line(tlo, thi, self.threshold))?
             .label(format!("threshold {:.2}", self.threshold))
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(90, 90, 90)));
-        let green = RGBColor(0, 150, 60);
+            .legend(line_key(20, LEVEL_GREY.into()));
         chart
-            .draw_secondary_series(DashedLineSeries::new(
-                [(self.chosen_theta, slo), (self.chosen_theta, shi)],
-                4,
-                4,
-                green.stroke_width(2),
-            ))?
-            .label(format!(
-                "chosen θ = {}",
-                super::format_tick(self.chosen_theta)
-            ))
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], green.stroke_width(2))
-            });
+            .draw_secondary_series(chosen_theta_line(self.chosen_theta, slo, shi))?
+            .label(chosen_theta_label(self.chosen_theta))
+            .legend(line_key(20, CHOSEN_GREEN.stroke_width(2)));
         chart.draw_secondary_series(std::iter::once(Circle::new(
             (self.chosen_theta, self.threshold),
             7,
-            green.filled(),
+            CHOSEN_GREEN.filled(),
         )))?;
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::MiddleLeft)
-            .label_font(label_font(14))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()?;
-        Ok(())
+        draw_legend(&mut chart, SeriesLabelPosition::MiddleLeft, 14)
     }
 }
 
@@ -226,36 +279,19 @@ impl Figure for NoiseRuleData {
                 super::format_tick(self.chosen_theta)
             )
         });
-        let mut chart = ChartBuilder::on(root)
-            .caption(title, title_font())
-            .margin(15)
-            .x_label_area_size(45)
-            .y_label_area_size(70)
-            .build_cartesian_2d((tlo..thi).log_scale(), lo..hi)?;
-        chart
-            .configure_mesh()
-            .x_desc("θ (log scale)")
-            .y_desc("RMS (mm)")
-            .x_label_formatter(&|v| format!("{v:.0e}"))
-            .label_style(label_font(14))
-            .axis_desc_style(label_font(16))
-            .draw()?;
+        let mut chart =
+            theta_chart_builder(root, title).build_cartesian_2d((tlo..thi).log_scale(), lo..hi)?;
+        draw_theta_mesh(&mut chart, "RMS (mm)")?;
         rms_squares(
             &mut chart,
             &self.theta,
             &rms_mm,
             "RMS to the landmarks (squares)",
         )?;
-        let grey = RGBColor(90, 90, 90);
         chart
-            .draw_series(DashedLineSeries::new(
-                [(tlo, noise_mm), (thi, noise_mm)],
-                8,
-                5,
-                grey.stroke_width(2),
-            ))?
+            .draw_series(level_line(tlo, thi, noise_mm))?
             .label(format!("stereo noise RMS {noise_mm:.3} mm"))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
+            .legend(line_key(20, LEVEL_GREY.into()));
         if !predicted_mm.is_empty() {
             chart
                 .draw_series(LineSeries::new(
@@ -263,31 +299,13 @@ impl Figure for NoiseRuleData {
                     RED.stroke_width(2),
                 ))?
                 .label("estimated landmark prediction RMS")
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
+                .legend(line_key(20, RED.stroke_width(2)));
         }
-        let green = RGBColor(0, 150, 60);
         chart
-            .draw_series(DashedLineSeries::new(
-                [(self.chosen_theta, lo), (self.chosen_theta, hi)],
-                4,
-                4,
-                green.stroke_width(2),
-            ))?
-            .label(format!(
-                "chosen θ = {}",
-                super::format_tick(self.chosen_theta)
-            ))
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], green.stroke_width(2))
-            });
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font(label_font(14))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()?;
-        Ok(())
+            .draw_series(chosen_theta_line(self.chosen_theta, lo, hi))?
+            .label(chosen_theta_label(self.chosen_theta))
+            .legend(line_key(20, CHOSEN_GREEN.stroke_width(2)));
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 14)
     }
 }
 
@@ -442,11 +460,7 @@ pub(crate) fn histogram(values: &[f64], lo: f64, hi: f64, bins: usize) -> Vec<us
 
 /// Draws histogram bars (counts over equal bins of [lo, hi]) in a chart.
 pub(crate) fn draw_bars<DB: DrawingBackend>(
-    chart: &mut ChartContext<
-        '_,
-        DB,
-        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
-    >,
+    chart: &mut ChartContext<'_, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
     counts: &[usize],
     lo: f64,
     hi: f64,
@@ -479,6 +493,39 @@ where
     Ok(())
 }
 
+/// A histogram's chart in `area` with its axes drawn: x over `x`, whole counts from 0 to
+/// `ymax`; captioned (title font) when `caption` is given.
+pub(crate) fn histogram_chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: Option<String>,
+    x: std::ops::Range<f64>,
+    ymax: f64,
+    x_desc: &str,
+    y_desc: &str,
+) -> Result<ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>>
+where
+    DB::ErrorType: 'static,
+{
+    let mut builder = ChartBuilder::on(area);
+    if let Some(caption) = caption {
+        builder.caption(caption, title_font());
+    }
+    let mut chart = builder
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x, 0.0..ymax)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .label_style(label_font(14))
+        .axis_desc_style(label_font(16))
+        .draw()?;
+    Ok(chart)
+}
+
 impl Figure for OverlapData {
     fn size(&self) -> (u32, u32) {
         (900, 560)
@@ -498,20 +545,14 @@ impl Figure for OverlapData {
                 self.ks.statistic, self.ks.pvalue
             )
         });
-        let mut chart = ChartBuilder::on(root)
-            .caption(title, title_font())
-            .margin(15)
-            .x_label_area_size(45)
-            .y_label_area_size(60)
-            .build_cartesian_2d(0.0..1.0, 0.0..ymax)?;
-        chart
-            .configure_mesh()
-            .x_desc("mean beam overlap of adjacent frequencies")
-            .y_desc("count")
-            .y_label_formatter(&|v| format!("{v:.0}"))
-            .label_style(label_font(14))
-            .axis_desc_style(label_font(16))
-            .draw()?;
+        let mut chart = histogram_chart(
+            root,
+            Some(title),
+            0.0..1.0,
+            ymax,
+            "mean beam overlap of adjacent frequencies",
+            "count",
+        )?;
         draw_bars(
             &mut chart,
             &main,
@@ -528,14 +569,7 @@ impl Figure for OverlapData {
             RGBColor(220, 30, 30),
             &format!("sidelobes (n = {})", self.sidelobe.len()),
         )?;
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .label_font(label_font(14))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()?;
-        Ok(())
+        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft, 14)
     }
 }
 
@@ -622,36 +656,29 @@ impl Figure for EcdfPanelsData {
                 } else {
                     RGBColor(220, 30, 30)
                 };
-                let label = format!("{} (n = {})", s.label, s.values.len());
-                if s.values.is_empty() {
+                let series = if s.values.is_empty() {
                     // an empty sample has no curve, only its legend entry
-                    chart
-                        .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
-                        .label(label)
-                        .legend(move |(x, y)| {
-                            PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2))
-                        });
-                    continue;
-                }
-                let path = ecdf_path(&s.values)
-                    .map_err(|e| anyhow!("panel '{}' series '{}': {e}", p.label, s.label))?;
-                let series = if k == 0 {
-                    chart.draw_series(LineSeries::new(path, colour.stroke_width(2)))?
+                    chart.draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
                 } else {
-                    chart.draw_series(DashedLineSeries::new(path, 7, 4, colour.stroke_width(2)))?
+                    let path = ecdf_path(&s.values)
+                        .map_err(|e| anyhow!("panel '{}' series '{}': {e}", p.label, s.label))?;
+                    if k == 0 {
+                        chart.draw_series(LineSeries::new(path, colour.stroke_width(2)))?
+                    } else {
+                        chart.draw_series(DashedLineSeries::new(
+                            path,
+                            7,
+                            4,
+                            colour.stroke_width(2),
+                        ))?
+                    }
                 };
-                series.label(label).legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2))
-                });
+                series
+                    .label(format!("{} (n = {})", s.label, s.values.len()))
+                    .legend(line_key(16, colour.stroke_width(2)));
             }
             // lower right: an ECDF of overlaps is near 1 there
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::LowerRight)
-                .label_font(label_font(12))
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .draw()?;
+            draw_legend(&mut chart, SeriesLabelPosition::LowerRight, 12)?;
         }
         Ok(())
     }

@@ -7,7 +7,7 @@
 //! interpolation of per-vertex colours; SVG: painter's algorithm (far to near) with one
 //! flat colour per triangle. Both are shaded two-sided Lambert, 0.35 + 0.65 |n·d|.
 
-use super::charts::{draw_bars, histogram};
+use super::charts::{draw_bars, histogram, histogram_chart};
 use super::colour::{shade, viridis};
 use super::data::{CurvatureData, ShapesData, SurfaceMesh, View};
 use super::{check_len, colour_bar, label_font, render, title_font, Figure, FigureFiles};
@@ -267,19 +267,14 @@ impl Figure for CurvatureData {
 
         let counts = histogram(&k_mm, lo, hi, self.bins.unwrap_or(40));
         let ymax = counts.iter().copied().max().unwrap_or(1).max(1) as f64 * 1.1;
-        let mut chart = ChartBuilder::on(&left)
-            .margin(15)
-            .x_label_area_size(45)
-            .y_label_area_size(60)
-            .build_cartesian_2d(lo..hi, 0.0..ymax)?;
-        chart
-            .configure_mesh()
-            .x_desc("maximum principal curvature (1/mm)")
-            .y_desc("vertices")
-            .y_label_formatter(&|v| format!("{v:.0}"))
-            .label_style(label_font(14))
-            .axis_desc_style(label_font(16))
-            .draw()?;
+        let mut chart = histogram_chart(
+            &left,
+            None,
+            lo..hi,
+            ymax,
+            "maximum principal curvature (1/mm)",
+            "vertices",
+        )?;
         draw_bars(
             &mut chart,
             &counts,
