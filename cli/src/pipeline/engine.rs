@@ -278,44 +278,48 @@ fn of_kind<'t>(tasks: &[&'t Task], kind: TaskKind) -> Vec<&'t Task> {
 impl CycleRun<'_> {
     /// The pending fit tasks among `tasks`: fit, write the shape, then the record.
     fn fits(&self, tasks: &[&Task], report: &mut RunReport) -> Result<()> {
-        let CycleRun {
-            job,
-            cycle,
-            keys,
-            store,
-            label,
-            progress,
-        } = *self;
         let fits = of_kind(tasks, TaskKind::Fit);
         let pending: Vec<&Task> = fits
             .iter()
             .copied()
-            .filter(|t| store.done::<FitRecord>(&t.id, &keys.fit(t.frame)).is_none())
+            .filter(|t| {
+                self.store
+                    .done::<FitRecord>(&t.id, &self.keys.fit(t.frame))
+                    .is_none()
+            })
             .collect();
         report.fits_reused += fits.len() - pending.len();
         if pending.is_empty() {
             return Ok(());
         }
-        progress.line(format!(
-            "{label}fitting {} frames ({} already done)",
+        self.progress.line(format!(
+            "{}fitting {} frames ({} already done)",
+            self.label,
             pending.len(),
             fits.len() - pending.len()
         ));
-        let model = inputs::load_model(&cycle.ct)?;
+        let model = inputs::load_model(&self.cycle.ct)?;
         let correspondence =
-            inputs::read_correspondence(&cycle.correspondence, model.landmarks.len())?;
-        let observations = inputs::triangulate_observations(cycle, job.fit.pixel_sigma_px)?;
-        let ctx = FitContext::new(&model, cycle, &job.fit, &observations, &correspondence)?;
-        let mut bar = progress.bar("fit", pending.len());
+            inputs::read_correspondence(&self.cycle.correspondence, model.landmarks.len())?;
+        let observations =
+            inputs::triangulate_observations(self.cycle, self.job.fit.pixel_sigma_px)?;
+        let ctx = FitContext::new(
+            &model,
+            self.cycle,
+            &self.job.fit,
+            &observations,
+            &correspondence,
+        )?;
+        let mut bar = self.progress.bar("fit", pending.len());
         for t in pending {
             bar.status(format!("frame {}", t.frame));
             let (record, u) = ctx.fit_frame(t.frame)?;
             if record.skipped.is_none() {
-                let (h5, vtk) = shape_path(cycle, t.frame);
+                let (h5, vtk) = shape_path(self.cycle, t.frame);
                 std::fs::create_dir_all(h5.parent().expect("shapes folder"))?;
                 deform::mesh_io::write_deformed(&model.mesh, Some(&u), Some(&h5), Some(&vtk))?;
             }
-            store.finish(&t.id, &keys.fit(t.frame), &record)?;
+            self.store.finish(&t.id, &self.keys.fit(t.frame), &record)?;
             report.fits_run += 1;
             bar.finish_item(match &record.skipped {
                 Some(why) => format!("frame {} skipped: {why}", t.frame),
@@ -337,25 +341,22 @@ impl CycleRun<'_> {
 
     /// The pending beampattern tasks among `tasks`, as many at a time as memory allows.
     fn solves(&self, tasks: &[&Task], report: &mut RunReport) -> Result<()> {
-        let CycleRun {
-            job,
-            cycle,
-            keys,
-            store,
-            label,
-            progress,
-        } = *self;
         let solves = of_kind(tasks, TaskKind::Beampattern);
         let mut pending = Vec::new();
         for t in &solves {
             let f = t.frequency_hz.expect("beampattern task has a frequency");
-            let key = keys.beampattern(job, t.frame, f);
-            if store.done::<Option<SolveRecord>>(&t.id, &key).is_some() {
+            let key = self.keys.beampattern(self.job, t.frame, f);
+            if self
+                .store
+                .done::<Option<SolveRecord>>(&t.id, &key)
+                .is_some()
+            {
                 report.solves_reused += 1;
                 continue;
             }
-            let fit: FitRecord = store
-                .done(&fit_id(t.frame), &keys.fit(t.frame))
+            let fit: FitRecord = self
+                .store
+                .done(&fit_id(t.frame), &self.keys.fit(t.frame))
                 .with_context(|| {
                     format!(
                         "frame {}: the fit task has not run (it is in the same shard; rerun)",
@@ -364,7 +365,7 @@ impl CycleRun<'_> {
                 })?;
             if fit.skipped.is_some() {
                 // No shape, no beampattern: recorded as done so collect knows.
-                store.finish(&t.id, &key, &None::<SolveRecord>)?;
+                self.store.finish(&t.id, &key, &None::<SolveRecord>)?;
                 continue;
             }
             pending.push((*t, f, key, fit.source_m));
@@ -372,40 +373,45 @@ impl CycleRun<'_> {
         if pending.is_empty() {
             return Ok(());
         }
-        let (h5, _) = shape_path(cycle, pending[0].0.frame);
+        let (h5, _) = shape_path(self.cycle, pending[0].0.frame);
         let shape = deform::mesh_io::read_mesh_hdf5(&h5)?;
-        let one =
-            acoustic::memory_estimate(&shape.nodes, &shape.elements, pending[0].3, &job.acoustics)?;
-        if one > job.acoustics.memory_bytes {
+        let one = acoustic::memory_estimate(
+            &shape.nodes,
+            &shape.elements,
+            pending[0].3,
+            &self.job.acoustics,
+        )?;
+        if one > self.job.acoustics.memory_bytes {
             bail!(
             "acoustics.memory_gb: one solve needs ≈ {:.1} GB, the budget is {:.1} GB; raise memory_gb or lower nodes_per_wavelength",
             one as f64 / 1e9,
-            job.acoustics.memory_bytes as f64 / 1e9
+            self.job.acoustics.memory_bytes as f64 / 1e9
         );
         }
         let concurrent = (rayon::current_num_threads() as u64)
-            .min(job.acoustics.memory_bytes / one.max(1))
+            .min(self.job.acoustics.memory_bytes / one.max(1))
             .max(1) as usize;
-        progress.line(format!(
-            "{label}{} beampattern solves ({} already done), {} at a time, ≈ {:.2} GB each",
+        self.progress.line(format!(
+            "{}{} beampattern solves ({} already done), {} at a time, ≈ {:.2} GB each",
+            self.label,
             pending.len(),
             solves.len() - pending.len(),
             concurrent,
             one as f64 / 1e9
         ));
-        let bar = std::sync::Mutex::new(progress.bar("beampattern", pending.len()));
+        let bar = std::sync::Mutex::new(self.progress.bar("beampattern", pending.len()));
         for chunk in pending.chunks(concurrent) {
             let results: Vec<Result<SolveRecord>> = chunk
                 .par_iter()
                 .map(|(t, f, key, source)| {
-                    let (h5, _) = shape_path(cycle, t.frame);
-                    let target = bp_part_path(cycle, t.frame, *f);
+                    let (h5, _) = shape_path(self.cycle, t.frame);
+                    let target = bp_part_path(self.cycle, t.frame, *f);
                     let rec = acoustic::solve_task(
                         &h5,
                         t.frame,
                         *source,
                         *f,
-                        &job.acoustics,
+                        &self.job.acoustics,
                         &target,
                         &mut |it, r| {
                             if it % 25 == 0 {
@@ -417,7 +423,7 @@ impl CycleRun<'_> {
                             }
                         },
                     )?;
-                    store.finish(&t.id, key, &Some(rec.clone()))?;
+                    self.store.finish(&t.id, key, &Some(rec.clone()))?;
                     bar.lock().expect("bar").finish_item(format!(
                         "frame {} at {:.1} kHz: {} unknowns, {} iterations, {:.1} s",
                         t.frame,
