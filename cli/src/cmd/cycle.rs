@@ -92,7 +92,7 @@ pub fn run_job(
 }
 
 /// Prints the per-instant table of a collected cycle.
-pub fn print_table(result: &collect::CycleResult) {
+fn print_table(result: &collect::CycleResult) {
     println!("  instant  θ          RMS mm  T_ML      T_SL      O_ML   O_SL   truth mm");
     for r in &result.summary.instants {
         println!(
@@ -152,14 +152,23 @@ pub fn run(args: Args) -> Result<()> {
         args.wait_lock.get(),
         &progress,
     )?;
-    if args.json {
+    print_result(
+        &result,
+        args.json,
+        &format!("pinna cycle → {}", job.out.display()),
+    )
+}
+
+/// Prints a collected cycle: its summary as JSON, or `heading` and the per-instant table.
+pub fn print_result(result: &collect::CycleResult, json: bool, heading: &str) -> Result<()> {
+    if json {
         println!(
             "{}",
             serde_json::to_string_pretty(&result.summary.to_value())?
         );
     } else {
-        println!("pinna cycle → {}", job.out.display());
-        print_table(&result);
+        println!("{heading}");
+        print_table(result);
     }
     Ok(())
 }

@@ -227,14 +227,12 @@ pub fn run(args: Args) -> Result<()> {
         args.wait_lock.get(),
         &progress,
     )?;
-    if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&result.summary.to_value())?
-        );
-    } else {
-        println!("pinna demo → {}", out.display());
-        super::cycle::print_table(&result);
+    super::cycle::print_result(
+        &result,
+        args.json,
+        &format!("pinna demo → {}", out.display()),
+    )?;
+    if !args.json {
         println!("  time: {:.1} s", t_start.elapsed().as_secs_f64());
     }
     Ok(())
