@@ -75,26 +75,8 @@ pub enum Command {
     Slurm {
         #[command(flatten)]
         common: Common,
-        /// Number of shards (array tasks).
-        #[arg(long)]
-        shards: usize,
-        /// Wall-time limit per array task, HH:MM:SS (default: 3 × the slowest shard's
-        /// estimate + 10 min).
-        #[arg(long)]
-        time: Option<String>,
-        /// CPUs per array task (the shard's threads).
-        #[arg(long, default_value_t = 8)]
-        cpus: usize,
-        /// Memory per array task, GB (default: 1.5 × the estimated peak + 1 GB); 90 %
-        /// of it is the shard's solve budget.
-        #[arg(long)]
-        mem_gb: Option<f64>,
-        /// Slurm partition (#SBATCH --partition).
-        #[arg(long)]
-        partition: Option<String>,
-        /// Slurm account (#SBATCH --account).
-        #[arg(long)]
-        account: Option<String>,
+        #[command(flatten)]
+        options: SlurmOptions,
         /// Write the script here instead of stdout.
         #[arg(long)]
         output: Option<PathBuf>,
@@ -163,25 +145,9 @@ pub fn run(args: Args) -> Result<()> {
         Command::Collect { common, figures } => collect_all(&common, figures),
         Command::Slurm {
             common,
-            shards,
-            time,
-            cpus,
-            mem_gb,
-            partition,
-            account,
+            options,
             output,
-        } => slurm(
-            &common,
-            &SlurmOptions {
-                shards,
-                time,
-                cpus,
-                mem_gb,
-                partition,
-                account,
-            },
-            output.as_deref(),
-        ),
+        } => slurm(&common, &options, output.as_deref()),
     }
 }
 
@@ -648,12 +614,27 @@ fn ks_line(ks: &KsSummary) -> String {
 }
 
 /// What `pinna batch slurm` was asked for.
-struct SlurmOptions {
+#[derive(clap::Args)]
+pub struct SlurmOptions {
+    /// Number of shards (array tasks).
+    #[arg(long)]
     shards: usize,
+    /// Wall-time limit per array task, HH:MM:SS (default: 3 × the slowest shard's
+    /// estimate + 10 min).
+    #[arg(long)]
     time: Option<String>,
+    /// CPUs per array task (the shard's threads).
+    #[arg(long, default_value_t = 8)]
     cpus: usize,
+    /// Memory per array task, GB (default: 1.5 × the estimated peak + 1 GB); 90 %
+    /// of it is the shard's solve budget.
+    #[arg(long)]
     mem_gb: Option<f64>,
+    /// Slurm partition (#SBATCH --partition).
+    #[arg(long)]
     partition: Option<String>,
+    /// Slurm account (#SBATCH --account).
+    #[arg(long)]
     account: Option<String>,
 }
 
