@@ -155,18 +155,15 @@ impl Scene {
         })
     }
 
-    /// The solver-memory estimate of [`Scene::from_hex_mesh`]'s grid, bytes, without
-    /// allocating it.
-    pub fn estimate_hex_mesh(
-        nodes: &[[f64; 3]],
-        elements: &[[usize; 8]],
-        source_m: [f64; 3],
+    /// The solver-memory estimate of [`Scene::from_hex_shape`]'s grid for `shape`, bytes,
+    /// without allocating it.
+    pub fn estimate_hex_shape(
+        shape: &HexShape<'_>,
         frequencies_hz: &[f64],
         ppw: f64,
         margin_m: f64,
     ) -> Result<u64> {
-        let shape = HexShape::monopole(nodes, elements, source_m);
-        let (spec, _, _) = shape_spec(&shape, frequencies_hz, ppw, margin_m)?;
+        let (spec, _, _) = shape_spec(shape, frequencies_hz, ppw, margin_m)?;
         // A 1-byte limit makes the grid refuse itself, with its estimate, before
         // allocating anything.
         match Grid::new_checked(&spec, 1) {

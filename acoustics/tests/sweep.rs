@@ -109,9 +109,7 @@ fn an_oversized_sweep_is_refused_before_any_solve() {
         excitation: Excitation::Monopole,
         boundary: Boundary::Staircase,
     };
-    let est = |f: f64| {
-        Scene::estimate_hex_mesh(&nodes, &elements, shape.source_m, &[f], 6.0, 10e-3).unwrap()
-    };
+    let est = |f: f64| Scene::estimate_hex_shape(&shape, &[f], 6.0, 10e-3).unwrap();
     let (small, large) = (est(40e3), est(80e3));
     assert!(small < large);
     let grids = SweepGrids {

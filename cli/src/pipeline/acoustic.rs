@@ -60,8 +60,11 @@ pub fn memory_estimates(
         .iter()
         .map(|&f| {
             let (sized_for, ppw) = grid_for(a, f);
-            Ok(acoustics::beampattern::Scene::estimate_hex_mesh(
-                nodes, elements, source, &sized_for, ppw, a.margin_m,
+            Ok(acoustics::beampattern::Scene::estimate_hex_shape(
+                &HexShape::monopole(nodes, elements, source),
+                &sized_for,
+                ppw,
+                a.margin_m,
             )?)
         })
         .collect()
