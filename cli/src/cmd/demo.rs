@@ -4,7 +4,8 @@
 //! 2. per frame: triangulate the observed landmarks, register the CT landmarks to the
 //!    upright frame 0 (Kabsch), displacements D in the CT frame (thesis A.1);
 //!    landmark-space fit over a 64-value θ sweep, surface stretching energy of the pinna
-//!    above the antitragus, θ by the 25 % rule (thesis ch. 4) → `shapes/`;
+//!    above the antitragus, θ by the 25 % rule (thesis ch. 4) → `shapes/` (or, with
+//!    `--theta joint`, the joint fit of the cycle with the weighted registration);
 //! 3. per frame: receiver beampattern at 60:5:80 kHz (Helmholtz FEM, monopole at the
 //!    ear-canal point moved with the fitted shape) → `beampatterns/*.sofa`;
 //! 4. lobes, sensitivities and adjacent-frequency overlaps per frame; KS test of the
@@ -20,6 +21,28 @@ use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use std::time::Instant;
 use validation::phantom::{self, PhantomParams};
+
+/// How the demo chooses each instant's regularisation (`--theta`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum DemoTheta {
+    /// The thesis's rule: θ per instant by the 25 % threshold on the stretching energy
+    /// (thesis ch. 4), landmarks registered by Kabsch (thesis 3.1.3).
+    Thesis,
+    /// The joint fit of the cycle (`deform::fit::joint`: the stereo covariances, a
+    /// temporal prior, the weights by the evidence) with the covariance-weighted
+    /// registration: the rule that measured closest to the truth (BENCHMARKS.md).
+    Joint,
+}
+
+impl DemoTheta {
+    /// The `[fit]` keys of `cycle.toml` that select the rule.
+    fn fit_keys(self) -> &'static str {
+        match self {
+            DemoTheta::Thesis => "theta = \"auto\"\nregistration = \"kabsch\"",
+            DemoTheta::Joint => "theta = \"joint\"\nregistration = \"weighted\"",
+        }
+    }
+}
 
 /// `--quick`'s resolution: enough for the pipeline to run in minutes, not validated.
 const QUICK_PPW: f64 = 4.0;
@@ -60,6 +83,11 @@ pub struct Args {
     /// Seed of the phantom.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// θ rule of the fits: `thesis` (the 25 % rule, the thesis's method) or `joint`
+    /// (the joint fit of the cycle from the stereo noise model: closer to the truth and
+    /// without the ≈ 0.2 mm landmark dimples of the 25 % rule; BENCHMARKS.md).
+    #[arg(long, value_enum, default_value_t = DemoTheta::Thesis)]
+    pub theta: DemoTheta,
     /// No progress lines on stderr.
     #[arg(long)]
     pub quiet: bool,
@@ -104,6 +132,7 @@ fn cycle_toml(
     ppw: f64,
     dir_step: f64,
     voxel_mm: f64,
+    theta: DemoTheta,
 ) -> String {
     let canal = params.shape.ear_canal().map(|x| x * 1e3);
     let khz: Vec<String> = freqs_hz.iter().map(|f| format!("{}", f / 1e3)).collect();
@@ -120,7 +149,7 @@ truth = "phantom/truth.h5"
 ear_canal_mm = [{}, {}, {}]
 
 [fit]
-theta = "auto"
+{}
 measure = "energy"
 weighting = "identity"
 threshold = 0.25
@@ -147,6 +176,7 @@ dir = "."
         canal[0],
         canal[1],
         canal[2],
+        theta.fit_keys(),
         params.shape.antitragus_top_m * 1e3,
         khz.join(", ")
     )
@@ -208,7 +238,7 @@ pub fn run(args: Args) -> Result<()> {
     let config = out.join("cycle.toml");
     crate::output::write_bytes_atomic(
         &config,
-        cycle_toml(&params, &freqs, ppw, args.dir_step, voxel_mm).as_bytes(),
+        cycle_toml(&params, &freqs, ppw, args.dir_step, voxel_mm, args.theta).as_bytes(),
     )?;
     let (job, lobes) = crate::pipeline::config::load_cycle_with_lobes(&config)?;
     super::cycle::preflight(&job)?;
@@ -236,4 +266,27 @@ pub fn run(args: Args) -> Result<()> {
         println!("  time: {:.1} s", t_start.elapsed().as_secs_f64());
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::config::{check_fit, CycleFile, Registration, ThetaRule};
+
+    /// The `cycle.toml` of each `--theta` parses, passes the config checks, and selects
+    /// the rule and registration it names.
+    #[test]
+    fn each_theta_choice_writes_its_fit_section() {
+        let params = PhantomParams::default();
+        for (choice, rule, registration) in [
+            (DemoTheta::Thesis, ThetaRule::Auto, Registration::Kabsch),
+            (DemoTheta::Joint, ThetaRule::Joint, Registration::Weighted),
+        ] {
+            let text = cycle_toml(&params, &[60e3, 80e3], 21.0, 5.0, 0.3, choice);
+            let file: CycleFile = toml::from_str(&text).unwrap();
+            let fit = check_fit(&file.fit, std::path::Path::new("cycle.toml")).unwrap();
+            assert_eq!(fit.theta, rule, "{choice:?}");
+            assert_eq!(fit.registration, registration, "{choice:?}");
+        }
+    }
 }
