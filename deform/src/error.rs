@@ -20,9 +20,104 @@ pub enum DeformError {
         field: String,
         problem: String,
     },
-    /// Input that is well-formed but unusable (empty volume, degenerate geometry, ...).
-    #[error("{0}")]
-    Invalid(String),
+    /// Two inputs whose lengths must agree do not: `found` items of `what` where
+    /// `expected` were needed (counts of items, not bytes).
+    #[error("{context}: {found} {what}, expected {expected}")]
+    LengthMismatch {
+        context: &'static str,
+        what: &'static str,
+        found: usize,
+        expected: usize,
+    },
+    /// Too few items of `what` to work with: `found`, at least `needed`.
+    #[error("{what}: {found}, at least {needed} needed")]
+    TooFew {
+        what: &'static str,
+        found: usize,
+        needed: usize,
+    },
+    /// An input that must not be empty is (no elements, no nodes, no tissue, ...).
+    #[error("{what}")]
+    Empty { what: &'static str },
+    /// A parameter outside its admissible range. `what` names it with its unit,
+    /// `expected` states the range (e.g. "> 0", "in (0, 1)").
+    #[error("{what} = {value}, expected {expected}")]
+    OutOfRange {
+        what: &'static str,
+        value: f64,
+        expected: &'static str,
+    },
+    /// A value that must be finite is NaN or infinite: item `index` of `what` (when
+    /// it is one of many), with the offending value as given (in its input unit).
+    #[error("{what}{} is not finite: {value:?}", index_suffix(*.index))]
+    NotFinite {
+        what: &'static str,
+        index: Option<usize>,
+        value: Vec<f64>,
+    },
+    /// An index into a collection of `len` items is `index ≥ len`.
+    #[error("{what} {index} is out of range (expected < {len})")]
+    IndexOutOfBounds {
+        what: &'static str,
+        index: usize,
+        len: usize,
+    },
+    /// A key (frame number, landmark id, ...) that is not among the known ones.
+    #[error("{what} {key} is not among {among}")]
+    NotFound {
+        what: &'static str,
+        key: String,
+        among: &'static str,
+    },
+    /// Input geometry or data for which the quantity is undetermined (collinear
+    /// landmarks, parallel rays, singular system, ...), with the measured quantities
+    /// that show it (each named with its unit).
+    #[error("{what}{}", quantities_suffix(.measured))]
+    Degenerate {
+        what: &'static str,
+        measured: Vec<(&'static str, f64)>,
+    },
+    /// A search over a parameter (θ, a sweep plane, an iteration) ended without an
+    /// answer; `searched` holds the numbers that describe how far it went (each named
+    /// with its unit).
+    #[error("{what}{}", quantities_suffix(.searched))]
+    NoSolution {
+        what: &'static str,
+        searched: Vec<(&'static str, f64)>,
+    },
+    /// A grid or buffer whose size would exceed the memory budget (or a hard size
+    /// limit): `needed_bytes` against `budget_bytes`, with the sizes that led to it
+    /// (each named with its unit).
+    #[error(
+        "{what}{}: {} against the memory budget of {}",
+        quantities_suffix(.measured),
+        crate::limits::human_bytes(*.needed_bytes),
+        crate::limits::human_bytes(*.budget_bytes)
+    )]
+    OverBudget {
+        what: &'static str,
+        needed_bytes: f64,
+        budget_bytes: f64,
+        measured: Vec<(&'static str, f64)>,
+    },
+    /// A surface that must be closed has holes (edges used by an odd number of
+    /// triangles); the message lists the largest (millimetres).
+    #[error("{}", crate::volume_io::triangles::open_surface_message(.holes))]
+    OpenSurface {
+        holes: Vec<crate::volume_io::triangles::Hole>,
+    },
+    /// An operation that is not made for this input or mode (the rule, mesh kind or
+    /// rig geometry it needs is named in `what`).
+    #[error("{what}")]
+    Unsupported { what: &'static str },
+    /// An error located in one item or source: `context` names it ("element 7",
+    /// "landmark `a`", a file path) and `inner` is the error itself (shown in the
+    /// message after the context).
+    #[error("{context}: {inner}")]
+    In {
+        context: String,
+        inner: Box<DeformError>,
+    },
     /// A failure of the elastic fit (degenerate landmarks, bad θ, NaN input, ...).
     #[error(transparent)]
     Fit(#[from] crate::fit::FitError),
@@ -39,6 +134,22 @@ impl DeformError {
             path: path.into(),
             field: field.into(),
             problem: problem.into(),
+        }
+    }
+
+    /// Shorthand for [`DeformError::In`].
+    pub fn within(context: impl Into<String>, inner: DeformError) -> Self {
+        DeformError::In {
+            context: context.into(),
+            inner: Box::new(inner),
+        }
+    }
+
+    /// The error itself, through any [`DeformError::In`] contexts.
+    pub fn innermost(&self) -> &DeformError {
+        match self {
+            DeformError::In { inner, .. } => inner.innermost(),
+            other => other,
         }
     }
 
@@ -60,6 +171,64 @@ impl From<pinna_util::AtomicWriteError> for DeformError {
             source: e.source,
         }
     }
+}
+
+/// Checks that `indices` are strictly increasing and below `len` (`what` names them).
+pub(crate) fn check_strictly_increasing(
+    what: &'static str,
+    indices: &[usize],
+    len: usize,
+) -> Result<()> {
+    if let Some(&r) = indices.iter().find(|&&r| r >= len) {
+        return Err(DeformError::IndexOutOfBounds {
+            what,
+            index: r,
+            len,
+        });
+    }
+    if let Some(w) = indices.windows(2).find(|w| w[0] >= w[1]) {
+        return Err(DeformError::Degenerate {
+            what: "indices must be strictly increasing",
+            measured: vec![("index", w[0] as f64), ("next index", w[1] as f64)],
+        });
+    }
+    Ok(())
+}
+
+/// Checks that every element of `elements` refers to nodes below `node_count`; the
+/// error names the element ("{context}: element 7") and the node.
+pub(crate) fn check_element_nodes(
+    context: &str,
+    elements: &[[usize; 8]],
+    node_count: usize,
+) -> Result<()> {
+    for (ei, e) in elements.iter().enumerate() {
+        if let Some(&p) = e.iter().find(|&&p| p >= node_count) {
+            return Err(DeformError::within(
+                format!("{context}: element {ei}"),
+                DeformError::IndexOutOfBounds {
+                    what: "node",
+                    index: p,
+                    len: node_count,
+                },
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// " 7" for an index, "" for none.
+fn index_suffix(index: Option<usize>) -> String {
+    index.map(|i| format!(" {i}")).unwrap_or_default()
+}
+
+/// " (a = 1, b = 2)" for named quantities, "" for none.
+fn quantities_suffix(q: &[(&'static str, f64)]) -> String {
+    if q.is_empty() {
+        return String::new();
+    }
+    let parts: Vec<String> = q.iter().map(|(n, v)| format!("{n} = {v}")).collect();
+    format!(" ({})", parts.join(", "))
 }
 
 /// Result alias of the crate.

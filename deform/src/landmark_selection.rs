@@ -67,9 +67,12 @@ impl LandmarkSelection {
         let mut centres = Vec::with_capacity(sets.len());
         for (r, set) in sets.iter().enumerate() {
             if set.is_empty() {
-                return Err(DeformError::Invalid(format!(
-                    "landmark {r}: its footprint has no elements"
-                )));
+                return Err(DeformError::within(
+                    format!("landmark {r}"),
+                    DeformError::Empty {
+                        what: "its footprint has no elements",
+                    },
+                ));
             }
             if let Some(&e) = set.iter().find(|&&e| e >= mesh.element_count()) {
                 return Err(FitError::LandmarkOutsideMesh {
@@ -116,9 +119,9 @@ impl LandmarkSelection {
     /// [`HexMesh::from_volume`]). A point in air or outside the grid is an error.
     pub fn from_points(mesh: &HexMesh, volume: &Volume, points: &[[f64; 3]]) -> Result<Self> {
         if mesh.element_voxel.len() != mesh.element_count() {
-            return Err(DeformError::Invalid(
-                "landmark selection from points needs a voxel mesh (element_voxel)".into(),
-            ));
+            return Err(DeformError::Unsupported {
+                what: "landmark selection from points needs a voxel mesh (element_voxel)",
+            });
         }
         let h = volume.voxel_size_m;
         let mut elements = Vec::with_capacity(points.len());

@@ -82,9 +82,17 @@ pub fn extract_landmarks(volume: &Volume) -> Result<Vec<CtLandmark>> {
         }
         let centroid = sum.map(|s| s / count as f64);
         let (voxel, in_air) = carrying_voxel(volume, centroid, bbox).ok_or_else(|| {
-            DeformError::Invalid(format!(
-                "landmark {id}: no solid voxel found near {centroid:?}"
-            ))
+            DeformError::within(
+                format!("landmark {id}"),
+                DeformError::NoSolution {
+                    what: "no solid voxel found near the centroid",
+                    searched: vec![
+                        ("centroid x (m)", centroid[0]),
+                        ("centroid y (m)", centroid[1]),
+                        ("centroid z (m)", centroid[2]),
+                    ],
+                },
+            )
         })?;
         out.push(CtLandmark {
             id,

@@ -60,9 +60,9 @@ impl HexMesh {
             .filter(|&v| Volume::is_solid_label(volume.labels[v]))
             .collect();
         if solid.is_empty() {
-            return Err(DeformError::Invalid(
-                "cannot mesh an empty volume: no tissue or landmark voxels".into(),
-            ));
+            return Err(DeformError::Empty {
+                what: "cannot mesh an empty volume: no tissue or landmark voxels",
+            });
         }
         // Mark used corners, then number them in corner-index order.
         const UNUSED: usize = usize::MAX;

@@ -26,23 +26,15 @@ use std::path::Path;
 fn check(nodes: &[[f64; 3]], elements: &[[usize; 8]], disp: Option<&[[f64; 3]]>) -> Result<()> {
     if let Some(d) = disp {
         if d.len() != nodes.len() {
-            return Err(DeformError::Invalid(format!(
-                "mesh writer: {} displacement vectors for {} nodes",
-                d.len(),
-                nodes.len()
-            )));
+            return Err(DeformError::LengthMismatch {
+                context: "mesh writer",
+                what: "displacement vectors (one per node)",
+                found: d.len(),
+                expected: nodes.len(),
+            });
         }
     }
-    if let Some(e) = elements
-        .iter()
-        .position(|e| e.iter().any(|&p| p >= nodes.len()))
-    {
-        return Err(DeformError::Invalid(format!(
-            "mesh writer: element {e} refers to a node ≥ {}",
-            nodes.len()
-        )));
-    }
-    Ok(())
+    crate::error::check_element_nodes("mesh writer", elements, nodes.len())
 }
 
 /// Writes nodes (metres), hex connectivity and an optional displacement field to HDF5.
@@ -179,8 +171,19 @@ pub fn write_mesh_vtk(
     displacement: Option<&[[f64; 3]]>,
 ) -> Result<()> {
     check(nodes, elements, displacement)?;
-    if nodes.len() > i32::MAX as usize || elements.len() * 9 > i32::MAX as usize {
-        return Err(DeformError::Invalid("mesh too large for legacy VTK".into()));
+    if nodes.len() > i32::MAX as usize {
+        return Err(DeformError::OutOfRange {
+            what: "legacy VTK: node count",
+            value: nodes.len() as f64,
+            expected: "≤ i32::MAX (mesh too large for legacy VTK)",
+        });
+    }
+    if elements.len() * 9 > i32::MAX as usize {
+        return Err(DeformError::OutOfRange {
+            what: "legacy VTK: cell list size (9 per element)",
+            value: (elements.len() * 9) as f64,
+            expected: "≤ i32::MAX (mesh too large for legacy VTK)",
+        });
     }
     let io = |e: std::io::Error| DeformError::io(path, e);
     pinna_util::write_atomic(path, |tmp| {
@@ -234,11 +237,12 @@ pub type NodeVectors = Vec<[f64; 3]>;
 /// length 3n (dof `3p + d`).
 pub fn deformed_nodes(mesh: &HexMesh, u: &[f64]) -> Result<(NodeVectors, NodeVectors)> {
     if u.len() != 3 * mesh.node_count() {
-        return Err(DeformError::Invalid(format!(
-            "displacement has length {}, expected 3 × {} nodes",
-            u.len(),
-            mesh.node_count()
-        )));
+        return Err(DeformError::LengthMismatch {
+            context: "deformed nodes",
+            what: "displacement entries (3 per node)",
+            found: u.len(),
+            expected: 3 * mesh.node_count(),
+        });
     }
     let disp: Vec<[f64; 3]> = (0..mesh.node_count())
         .map(|p| [u[3 * p], u[3 * p + 1], u[3 * p + 2]])

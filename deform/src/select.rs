@@ -64,10 +64,26 @@ use crate::error::{DeformError, Result};
 
 /// `n` values log-spaced from `lo` to `hi` (inclusive).
 pub fn log_sweep(lo: f64, hi: f64, n: usize) -> Result<Vec<f64>> {
-    if !(lo > 0.0 && hi > lo && hi.is_finite() && n >= 2) {
-        return Err(DeformError::Invalid(format!(
-            "θ sweep: need 0 < lo < hi and n ≥ 2, got lo {lo}, hi {hi}, n {n}"
-        )));
+    if !(lo > 0.0) {
+        return Err(DeformError::OutOfRange {
+            what: "θ sweep: lo",
+            value: lo,
+            expected: "> 0",
+        });
+    }
+    if !(hi > lo && hi.is_finite()) {
+        return Err(DeformError::OutOfRange {
+            what: "θ sweep: hi",
+            value: hi,
+            expected: "finite and > lo",
+        });
+    }
+    if n < 2 {
+        return Err(DeformError::TooFew {
+            what: "θ sweep: values",
+            found: n,
+            needed: 2,
+        });
     }
     let (a, b) = (lo.log10(), hi.log10());
     Ok((0..n)
@@ -147,26 +163,43 @@ pub fn select_theta(
     params: &SelectParams,
 ) -> Result<Selection> {
     let n = thetas.len();
-    if smoothness.len() != n || n < params.degree + 2 {
-        return Err(DeformError::Invalid(format!(
-            "θ selection: {n} θ values and {} smoothness values (need equal, > degree + 1 = {})",
-            smoothness.len(),
-            params.degree + 1
-        )));
+    if smoothness.len() != n {
+        return Err(DeformError::LengthMismatch {
+            context: "θ selection",
+            what: "smoothness values (one per θ value)",
+            found: smoothness.len(),
+            expected: n,
+        });
     }
-    check_increasing_and_finite("θ selection", thetas, smoothness, "smoothness")?;
+    if n < params.degree + 2 {
+        return Err(DeformError::TooFew {
+            what: "θ selection: θ values (more than the polynomial degree + 1)",
+            found: n,
+            needed: params.degree + 2,
+        });
+    }
+    check_increasing_and_finite(
+        thetas,
+        smoothness,
+        "θ selection: (θ, smoothness) at sweep index",
+    )?;
     if !(0.0..1.0).contains(&params.threshold) || params.threshold == 0.0 {
-        return Err(DeformError::Invalid(format!(
-            "θ selection: threshold {} must be in (0, 1)",
-            params.threshold
-        )));
+        return Err(DeformError::OutOfRange {
+            what: "θ selection: threshold",
+            value: params.threshold,
+            expected: "in (0, 1)",
+        });
     }
     let last = smoothness[n - 1];
     let span = (last - undeformed).abs();
     if !(span > 0.0) {
-        return Err(DeformError::Invalid(
-            "θ selection: the smoothness never leaves its undeformed value".into(),
-        ));
+        return Err(DeformError::Degenerate {
+            what: "θ selection: the smoothness never leaves its undeformed value",
+            measured: vec![
+                ("undeformed smoothness", undeformed),
+                ("last smoothness", last),
+            ],
+        });
     }
     let mut start = n - 1;
     while start > 0 && (smoothness[start - 1] - last).abs() <= params.saturation_rel_tol * span {
@@ -182,12 +215,19 @@ pub fn select_theta(
         return fit_and_cross(thetas, smoothness, undeformed, extreme, start, params);
     }
     if plateau < params.saturation_min_points {
-        return Err(DeformError::Invalid(format!(
-            "θ selection: no upper saturation within the sweep (only {plateau} trailing values \
-             within {} % of the span); extend θ_max beyond {:e}",
-            100.0 * params.saturation_rel_tol,
-            thetas[n - 1]
-        )));
+        return Err(DeformError::NoSolution {
+            what: "θ selection: no upper saturation within the sweep (too few trailing values \
+                   within the tolerance of the span); extend θ_max beyond the sweep's largest θ",
+            searched: vec![
+                ("trailing values", plateau as f64),
+                ("needed", params.saturation_min_points as f64),
+                (
+                    "tolerance (% of the span)",
+                    100.0 * params.saturation_rel_tol,
+                ),
+                ("largest θ", thetas[n - 1]),
+            ],
+        });
     }
     let saturation = smoothness[start..].iter().sum::<f64>() / plateau as f64;
     fit_and_cross(thetas, smoothness, undeformed, saturation, start, params)
@@ -226,9 +266,10 @@ fn fit_and_cross(
         }
     }
     let Some(chol) = nalgebra::DMatrix::from_row_slice(m, m, &ata).cholesky() else {
-        return Err(DeformError::Invalid(
-            "θ selection: polynomial least squares is singular".into(),
-        ));
+        return Err(DeformError::Degenerate {
+            what: "θ selection: polynomial least squares is singular",
+            measured: vec![("θ values", n as f64), ("coefficients", m as f64)],
+        });
     };
     let coefficients: Vec<f64> = chol.solve(&nalgebra::DVector::from_vec(atb)).data.into();
     let f = |t: f64| poly(&coefficients, t) - params.threshold;
@@ -253,11 +294,10 @@ fn fit_and_cross(
         }
         prev = cur;
     }
-    let t = cross.ok_or_else(|| {
-        DeformError::Invalid(format!(
-            "θ selection: the fitted curve never rises through {} within the sweep",
-            params.threshold
-        ))
+    let t = cross.ok_or_else(|| DeformError::NoSolution {
+        what: "θ selection: the fitted curve never rises through the threshold within the \
+                   sweep",
+        searched: vec![("threshold", params.threshold)],
     })?;
     let fitted = xs
         .iter()
@@ -287,34 +327,61 @@ pub struct NoiseRuleChoice {
     pub at_upper_end: bool,
 }
 
-fn check_sweep(rule: &str, thetas: &[f64], values: &[f64], what: &str) -> Result<()> {
-    let n = thetas.len();
-    if n < 3 || values.len() != n {
-        return Err(DeformError::Invalid(format!(
-            "{rule}: {n} θ values and {} {what} values (need equal, ≥ 3)",
-            values.len()
-        )));
-    }
-    check_increasing_and_finite(rule, thetas, values, &format!("the {what}"))
-}
-
-/// θ positive and increasing, every value finite (`what` names the values in the error).
-fn check_increasing_and_finite(
-    rule: &str,
+/// Equal lengths, at least 3 values, then [`check_increasing_and_finite`]; `what` names
+/// the values per θ, `not_finite` the (θ, value) pairs.
+fn check_sweep(
+    rule: &'static str,
     thetas: &[f64],
     values: &[f64],
-    what: &str,
+    what: &'static str,
+    not_finite: &'static str,
 ) -> Result<()> {
-    if thetas.windows(2).any(|w| !(w[1] > w[0])) || !(thetas[0] > 0.0) {
-        return Err(DeformError::Invalid(format!(
-            "{rule}: θ values must be positive and increasing"
-        )));
+    let n = thetas.len();
+    if values.len() != n {
+        return Err(DeformError::LengthMismatch {
+            context: rule,
+            what,
+            found: values.len(),
+            expected: n,
+        });
+    }
+    if n < 3 {
+        return Err(DeformError::TooFew {
+            what: "θ values of the sweep",
+            found: n,
+            needed: 3,
+        });
+    }
+    check_increasing_and_finite(thetas, values, not_finite)
+}
+
+/// θ positive and increasing, every value finite (`not_finite` names the (θ, value)
+/// pairs in the error).
+fn check_increasing_and_finite(
+    thetas: &[f64],
+    values: &[f64],
+    not_finite: &'static str,
+) -> Result<()> {
+    if !(thetas[0] > 0.0) {
+        return Err(DeformError::OutOfRange {
+            what: "first θ of the sweep",
+            value: thetas[0],
+            expected: "> 0 (θ values must be positive and increasing)",
+        });
+    }
+    if let Some(i) = thetas.windows(2).position(|w| !(w[1] > w[0])) {
+        return Err(DeformError::OutOfRange {
+            what: "θ of the sweep after a larger or equal one",
+            value: thetas[i + 1],
+            expected: "> the previous θ (θ values must be positive and increasing)",
+        });
     }
     if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-        return Err(DeformError::Invalid(format!(
-            "{rule}: {what} at θ = {:e} is not finite",
-            thetas[i]
-        )));
+        return Err(DeformError::NotFinite {
+            what: not_finite,
+            index: Some(i),
+            value: vec![thetas[i], values[i]],
+        });
     }
     Ok(())
 }
@@ -328,12 +395,20 @@ pub fn discrepancy_theta(
     bound: f64,
     mut misfit_at: impl FnMut(f64) -> Result<f64>,
 ) -> Result<NoiseRuleChoice> {
-    check_sweep("discrepancy rule", thetas, misfit, "misfit")?;
+    check_sweep(
+        "discrepancy rule",
+        thetas,
+        misfit,
+        "misfit values (one per θ)",
+        "discrepancy rule: (θ, misfit) at sweep index",
+    )?;
     let n = thetas.len();
     if !(bound > 0.0 && bound.is_finite()) {
-        return Err(DeformError::Invalid(format!(
-            "discrepancy rule: the bound must be positive and finite, got {bound}"
-        )));
+        return Err(DeformError::OutOfRange {
+            what: "discrepancy rule: the bound (m²)",
+            value: bound,
+            expected: "positive and finite",
+        });
     }
     if misfit[0] <= bound {
         return Ok(NoiseRuleChoice {
@@ -345,12 +420,16 @@ pub fn discrepancy_theta(
     }
     let Some(i) = misfit.iter().position(|&c| c <= bound) else {
         let least = misfit.iter().copied().fold(f64::INFINITY, f64::min);
-        return Err(DeformError::Invalid(format!(
-            "discrepancy rule: no θ up to {:e} brings the landmark misfit down to its noise \
-             bound {bound:.4e} (least misfit of the sweep {least:.4e}); the landmarks cannot \
-             be matched within their error model: check the pixel noise σ, or use another rule",
-            thetas[n - 1]
-        )));
+        return Err(DeformError::NoSolution {
+            what: "discrepancy rule: no θ of the sweep brings the landmark misfit down to its \
+                   noise bound; the landmarks cannot be matched within their error model: \
+                   check the pixel noise σ, or use another rule",
+            searched: vec![
+                ("largest θ", thetas[n - 1]),
+                ("bound (m²)", bound),
+                ("least misfit of the sweep (m²)", least),
+            ],
+        });
     };
     // Bisection in log θ: χ²(lo) > bound ≥ χ²(hi).
     let (mut lo, mut hi, mut misfit_hi) = (thetas[i - 1].ln(), thetas[i].ln(), misfit[i]);
@@ -358,10 +437,11 @@ pub fn discrepancy_theta(
         let mid = 0.5 * (lo + hi);
         let c = misfit_at(mid.exp())?;
         if !c.is_finite() {
-            return Err(DeformError::Invalid(format!(
-                "discrepancy rule: the misfit at θ = {:e} is not finite",
-                mid.exp()
-            )));
+            return Err(DeformError::NotFinite {
+                what: "discrepancy rule: (θ, misfit) in the bisection",
+                index: None,
+                value: vec![mid.exp(), c],
+            });
         }
         if c <= bound {
             (hi, misfit_hi) = (mid, c);
@@ -386,7 +466,13 @@ pub fn min_risk_theta(
     risk: &[f64],
     mut risk_at: impl FnMut(f64) -> Result<f64>,
 ) -> Result<NoiseRuleChoice> {
-    check_sweep("predictive-risk rule", thetas, risk, "risk estimate")?;
+    check_sweep(
+        "predictive-risk rule",
+        thetas,
+        risk,
+        "risk estimates (one per θ)",
+        "predictive-risk rule: (θ, risk estimate) at sweep index",
+    )?;
     let n = thetas.len();
     let i = (0..n)
         .min_by(|&a, &b| risk[a].total_cmp(&risk[b]))
@@ -407,10 +493,11 @@ pub fn min_risk_theta(
         if v.is_finite() {
             Ok(v)
         } else {
-            Err(DeformError::Invalid(format!(
-                "predictive-risk rule: the estimate at θ = {:e} is not finite",
-                x.exp()
-            )))
+            Err(DeformError::NotFinite {
+                what: "predictive-risk rule: (θ, risk estimate) in the search",
+                index: None,
+                value: vec![x.exp(), v],
+            })
         }
     };
     let (mut c, mut d) = (b - golden * (b - a), a + golden * (b - a));

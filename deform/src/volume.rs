@@ -37,19 +37,27 @@ impl Volume {
     /// A volume of air.
     pub fn new(dims: [usize; 3], voxel_size_m: f64, origin_m: [f64; 3]) -> Result<Self> {
         if !(voxel_size_m.is_finite() && voxel_size_m > 0.0) {
-            return Err(DeformError::Invalid(format!(
-                "voxel size must be a positive finite number of metres, got {voxel_size_m}"
-            )));
+            return Err(DeformError::OutOfRange {
+                what: "voxel size (m)",
+                value: voxel_size_m,
+                expected: "positive and finite",
+            });
         }
         if origin_m.iter().any(|v| !v.is_finite()) {
-            return Err(DeformError::Invalid(format!(
-                "volume origin must be finite, got {origin_m:?}"
-            )));
+            return Err(DeformError::NotFinite {
+                what: "volume origin (m)",
+                index: None,
+                value: origin_m.to_vec(),
+            });
         }
         let n = dims[0]
             .checked_mul(dims[1])
             .and_then(|v| v.checked_mul(dims[2]))
-            .ok_or_else(|| DeformError::Invalid(format!("volume dims {dims:?} overflow")))?;
+            .ok_or(DeformError::OutOfRange {
+                what: "volume voxel count",
+                value: dims.iter().map(|&d| d as f64).product(),
+                expected: "≤ usize::MAX (the dims overflow)",
+            })?;
         Ok(Volume {
             dims,
             voxel_size_m,
@@ -185,26 +193,38 @@ impl Volume {
     /// Checks that the volume can be used as an ear model: labels are known and at
     /// least one voxel is tissue. `what` names the source (a file) in the message.
     pub fn validate(&self, what: &str) -> Result<()> {
+        self.check_labels()
+            .map_err(|e| DeformError::within(what, e))
+    }
+
+    /// [`Volume::validate`] without the source's name.
+    fn check_labels(&self) -> Result<()> {
         let n = self.dims[0] * self.dims[1] * self.dims[2];
         if self.labels.len() != n {
-            return Err(DeformError::Invalid(format!(
-                "{what}: {} labels for dims {:?} (expected {n})",
-                self.labels.len(),
-                self.dims
-            )));
+            return Err(DeformError::LengthMismatch {
+                context: "volume",
+                what: "labels (one per voxel of the dims)",
+                found: self.labels.len(),
+                expected: n,
+            });
         }
         if let Some(pos) = self.labels.iter().position(|&l| l > LANDMARK) {
-            return Err(DeformError::Invalid(format!(
-                "{what}: voxel {:?} has label {} (expected 0 = air, 1 = tissue, 2 = landmark)",
-                self.ijk(pos),
-                self.labels[pos]
-            )));
+            return Err(DeformError::within(
+                format!("voxel {:?}", self.ijk(pos)),
+                DeformError::OutOfRange {
+                    what: "label",
+                    value: self.labels[pos] as f64,
+                    expected: "0 = air, 1 = tissue, 2 = landmark",
+                },
+            ));
         }
         let counts = self.label_counts();
         if counts[1] + counts[2] == 0 {
-            return Err(DeformError::Invalid(format!(
-                "{what}: the volume is empty (no tissue or landmark voxels among {n})"
-            )));
+            return Err(DeformError::TooFew {
+                what: "volume: tissue or landmark voxels (the volume is empty)",
+                found: 0,
+                needed: 1,
+            });
         }
         Ok(())
     }
@@ -228,11 +248,16 @@ impl GrayThresholds {
         if !(self.tissue_min.is_finite() && self.landmark_min.is_finite())
             || self.tissue_min >= self.landmark_min
         {
-            return Err(DeformError::Invalid(format!(
-                "{what}: gray thresholds must be finite with tissue_min < landmark_min, got \
-                 tissue_min = {}, landmark_min = {}",
-                self.tissue_min, self.landmark_min
-            )));
+            return Err(DeformError::within(
+                what,
+                DeformError::Degenerate {
+                    what: "gray thresholds must be finite with tissue_min < landmark_min",
+                    measured: vec![
+                        ("tissue_min", self.tissue_min),
+                        ("landmark_min", self.landmark_min),
+                    ],
+                },
+            ));
         }
         Ok(())
     }
@@ -265,9 +290,11 @@ impl Volume {
     /// The origin is unchanged (it is the corner of voxel 0 at both resolutions).
     pub fn downsample(&self, factor: usize) -> Result<Volume> {
         if factor == 0 {
-            return Err(DeformError::Invalid(
-                "downsampling factor must be ≥ 1".into(),
-            ));
+            return Err(DeformError::OutOfRange {
+                what: "downsampling factor",
+                value: 0.0,
+                expected: "≥ 1",
+            });
         }
         if factor == 1 {
             return Ok(self.clone());

@@ -47,20 +47,58 @@ impl SymCsc {
         row_idx: Vec<usize>,
         val: Vec<f64>,
     ) -> Result<Self> {
-        let bad = |m: String| Err(DeformError::Invalid(format!("sparse matrix: {m}")));
-        if col_ptr.len() != n + 1 || col_ptr[0] != 0 || col_ptr[n] != row_idx.len() {
-            return bad("column pointers do not match the dimension".into());
+        let mismatch = |what, found, expected| {
+            Err(DeformError::LengthMismatch {
+                context: "sparse matrix",
+                what,
+                found,
+                expected,
+            })
+        };
+        if col_ptr.len() != n + 1 {
+            return mismatch("column pointers (dimension + 1)", col_ptr.len(), n + 1);
+        }
+        if col_ptr[0] != 0 {
+            return Err(DeformError::OutOfRange {
+                what: "sparse matrix: first column pointer",
+                value: col_ptr[0] as f64,
+                expected: "0",
+            });
+        }
+        if col_ptr[n] != row_idx.len() {
+            return mismatch(
+                "row indices (the last column pointer)",
+                row_idx.len(),
+                col_ptr[n],
+            );
         }
         if val.len() != row_idx.len() {
-            return bad("values and row indices differ in length".into());
+            return mismatch("values (one per row index)", val.len(), row_idx.len());
         }
         for c in 0..n {
+            let in_column = |e| Err(DeformError::within(format!("sparse matrix: column {c}"), e));
             if col_ptr[c] > col_ptr[c + 1] {
-                return bad(format!("column pointer decreases at column {c}"));
+                return in_column(DeformError::Degenerate {
+                    what: "the column pointer decreases",
+                    measured: vec![
+                        ("pointer", col_ptr[c] as f64),
+                        ("next pointer", col_ptr[c + 1] as f64),
+                    ],
+                });
             }
             let rows = &row_idx[col_ptr[c]..col_ptr[c + 1]];
-            if rows.windows(2).any(|w| w[0] >= w[1]) || rows.iter().any(|&r| r >= n) {
-                return bad(format!("column {c}: rows not sorted, unique and < {n}"));
+            if let Some(&r) = rows.iter().find(|&&r| r >= n) {
+                return in_column(DeformError::IndexOutOfBounds {
+                    what: "row",
+                    index: r,
+                    len: n,
+                });
+            }
+            if let Some(w) = rows.windows(2).find(|w| w[0] >= w[1]) {
+                return in_column(DeformError::Degenerate {
+                    what: "rows not sorted and unique",
+                    measured: vec![("row", w[0] as f64), ("next row", w[1] as f64)],
+                });
             }
         }
         let m = SymCsc {
@@ -75,7 +113,17 @@ impl SymCsc {
                 let r = m.row_idx[p];
                 match m.position(c, r) {
                     Some(q) if (m.val[q] - m.val[p]).abs() <= 1e-12 * scale => {}
-                    _ => return bad(format!("entry ({r}, {c}) has no symmetric partner")),
+                    q => {
+                        return Err(DeformError::Degenerate {
+                            what: "sparse matrix: an entry has no symmetric partner",
+                            measured: vec![
+                                ("row", r as f64),
+                                ("column", c as f64),
+                                ("value", m.val[p]),
+                                ("partner value", q.map_or(f64::NAN, |q| m.val[q])),
+                            ],
+                        })
+                    }
                 }
             }
         }
@@ -216,18 +264,11 @@ fn node_elements(mesh: &HexMesh) -> (Vec<usize>, Vec<usize>) {
 fn check_mesh(mesh: &HexMesh) -> Result<()> {
     let n = mesh.node_count();
     if mesh.elements.is_empty() {
-        return Err(DeformError::Invalid(
-            "stiffness: mesh has no elements".into(),
-        ));
+        return Err(DeformError::Empty {
+            what: "stiffness: mesh has no elements",
+        });
     }
-    for (ei, e) in mesh.elements.iter().enumerate() {
-        if e.iter().any(|&p| p >= n) {
-            return Err(DeformError::Invalid(format!(
-                "stiffness: element {ei} refers to a node ≥ {n}"
-            )));
-        }
-    }
-    Ok(())
+    crate::error::check_element_nodes("stiffness", &mesh.elements, n)
 }
 
 /// Sorted, unique neighbour nodes of node `p` (nodes sharing an element), into `nbr`.
@@ -364,7 +405,7 @@ pub fn assemble_stiffness_general(mesh: &HexMesh, material: Material) -> Result<
         .map(|(ei, e)| {
             let x: [[f64; 3]; 8] = std::array::from_fn(|a| mesh.nodes[e[a]]);
             hex8_stiffness(&x, lame)
-                .map_err(|err| DeformError::Invalid(format!("element {ei}: {err}")))
+                .map_err(|err| DeformError::within(format!("element {ei}"), err))
         })
         .collect::<Result<_>>()?;
     Ok(assemble_with(mesh, |e| &kes[e]))

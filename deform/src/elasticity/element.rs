@@ -86,9 +86,15 @@ pub fn shape_gradients(x: &[[f64; 3]; 8], xi: [f64; 3]) -> Result<([[f64; 3]; 8]
         - jac[0][1] * (jac[1][0] * jac[2][2] - jac[1][2] * jac[2][0])
         + jac[0][2] * (jac[1][0] * jac[2][1] - jac[1][1] * jac[2][0]);
     if !(det > 0.0 && det.is_finite()) {
-        return Err(DeformError::Invalid(format!(
-            "hex8 element has non-positive Jacobian determinant {det:e} at ξ = {xi:?}"
-        )));
+        return Err(DeformError::Degenerate {
+            what: "hex8 element has a non-positive Jacobian determinant",
+            measured: vec![
+                ("det J (m³)", det),
+                ("ξ", xi[0]),
+                ("η", xi[1]),
+                ("ζ", xi[2]),
+            ],
+        });
     }
     // inv[j][i] = ∂ξ_j/∂x_i (cofactor formula).
     let inv = [

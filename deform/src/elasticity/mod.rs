@@ -52,14 +52,18 @@ impl Material {
     pub fn lame(&self) -> Result<Lame> {
         let (e, nu) = (self.youngs_modulus, self.poisson_ratio);
         if !(e.is_finite() && e > 0.0) {
-            return Err(DeformError::Invalid(format!(
-                "Young's modulus must be positive and finite, got {e}"
-            )));
+            return Err(DeformError::OutOfRange {
+                what: "Young's modulus E",
+                value: e,
+                expected: "positive and finite",
+            });
         }
         if !(nu > -1.0 && nu < 0.5) {
-            return Err(DeformError::Invalid(format!(
-                "Poisson's ratio must lie in (−1, 0.5), got {nu}"
-            )));
+            return Err(DeformError::OutOfRange {
+                what: "Poisson's ratio ν",
+                value: nu,
+                expected: "in (−1, 0.5)",
+            });
         }
         Ok(Lame {
             lambda: e * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)),

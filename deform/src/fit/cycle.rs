@@ -72,10 +72,10 @@ pub fn register_cycle(
             let r = frames
                 .iter()
                 .position(|f| f.frame == reference_frame)
-                .ok_or_else(|| {
-                    DeformError::Invalid(format!(
-                        "reference frame {reference_frame} is not among the observed frames"
-                    ))
+                .ok_or_else(|| DeformError::NotFound {
+                    what: "reference frame",
+                    key: reference_frame.to_string(),
+                    among: "the observed frames",
                 })?;
             Some(
                 covariances[r]
@@ -199,7 +199,9 @@ impl<'a> CycleFit<'a> {
                     .norm()
                     .total_cmp(&(Vector3::from(mesh.nodes[b]) - Vector3::from(ear_canal_m)).norm())
             })
-            .ok_or_else(|| DeformError::Invalid("the mesh has no nodes".into()))?;
+            .ok_or(DeformError::Empty {
+                what: "the mesh has no nodes",
+            })?;
         Ok(Self {
             mesh,
             landmarks,
@@ -293,9 +295,9 @@ impl<'a> CycleFit<'a> {
             per_instant_alpha,
         } = self.params.rule
         else {
-            return Err(DeformError::Invalid(
-                "the joint fit of the cycle is made only for the joint rule".into(),
-            ));
+            return Err(DeformError::Unsupported {
+                what: "the joint fit of the cycle is made only for the joint rule",
+            });
         };
         let t0 = std::time::Instant::now();
         let mut frames = Vec::new();
@@ -377,10 +379,14 @@ impl<'a> CycleFit<'a> {
         let mut rows: Vec<(usize, usize)> = Vec::with_capacity(fd.landmarks.len());
         for (i, r) in fd.landmarks.iter().enumerate() {
             let pos = shared.landmarks.binary_search(r).map_err(|_| {
-                DeformError::Invalid(format!(
-                    "frame {}: landmark {r} is not in the cycle's landmark space",
-                    fd.frame
-                ))
+                DeformError::within(
+                    format!("frame {}", fd.frame),
+                    DeformError::NotFound {
+                        what: "landmark",
+                        key: r.to_string(),
+                        among: "the cycle's landmark space",
+                    },
+                )
             })?;
             rows.push((pos, i));
         }

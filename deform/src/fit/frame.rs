@@ -141,8 +141,10 @@ impl CycleFit<'_> {
             .enumerate()
             .find(|(_, f)| f.frame == frame)
             .map(|(i, f)| (i, f.skipped.as_deref()))
-            .ok_or_else(|| {
-                DeformError::Invalid(format!("frame {frame} is not among the observations"))
+            .ok_or_else(|| DeformError::NotFound {
+                what: "frame",
+                key: frame.to_string(),
+                among: "the observations",
             })
     }
 
@@ -164,11 +166,15 @@ impl CycleFit<'_> {
         let mesh = self.mesh;
         if let Some(t) = truth {
             if t.len() != 3 * mesh.node_count() {
-                return Err(DeformError::Invalid(format!(
-                    "frame {frame}: the true displacement has {} values, the mesh {} nodes",
-                    t.len(),
-                    mesh.node_count()
-                )));
+                return Err(DeformError::within(
+                    format!("frame {frame}"),
+                    DeformError::LengthMismatch {
+                        context: "true displacement",
+                        what: "values (3 per mesh node)",
+                        found: t.len(),
+                        expected: 3 * mesh.node_count(),
+                    },
+                ));
             }
         }
         let (shared, build_seconds) = self.shared()?;
@@ -269,10 +275,10 @@ impl CycleFit<'_> {
                     .frames
                     .iter()
                     .position(|&i| i == index)
-                    .ok_or_else(|| {
-                        DeformError::Invalid(format!(
-                            "frame {frame}: not in the joint fit of the cycle"
-                        ))
+                    .ok_or_else(|| DeformError::NotFound {
+                        what: "frame",
+                        key: frame.to_string(),
+                        among: "the joint fit of the cycle",
                     })?;
                 (
                     Choice::Joint(joint, t),

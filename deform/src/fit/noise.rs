@@ -47,9 +47,9 @@ pub fn rotate_to_ct(r: &Matrix3<f64>, cov: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
 /// module doc).
 pub fn normalised_inverse_covariances(cov: &[[[f64; 3]; 3]]) -> Result<Weights> {
     let Weights::Blocks(mut blocks) = Weights::from_covariances(cov)? else {
-        return Err(DeformError::Invalid(
-            "inverse covariances: expected one weight block per landmark".into(),
-        ));
+        return Err(DeformError::Unsupported {
+            what: "inverse covariances: expected one weight block per landmark",
+        });
     };
     let mean_smallest: f64 = blocks
         .iter()
@@ -104,9 +104,8 @@ impl FrameSubset {
         separate: bool,
     ) -> Result<Self> {
         let motion = if separate {
-            separate_rigid_motion(ct, &mut d).map_err(|e| {
-                DeformError::Invalid(format!("the frame's rigid motion (Kabsch): {e}"))
-            })?
+            separate_rigid_motion(ct, &mut d)
+                .map_err(|e| DeformError::within("the frame's rigid motion (Kabsch)", e))?
         } else {
             RigidTransform::identity()
         };

@@ -234,7 +234,7 @@ impl SmoothnessMeasure {
 }
 
 fn mismatch() -> DeformError {
-    DeformError::Invalid(
-        "smoothness: the projection is of another measure (use SmoothnessMeasure::on_space)".into(),
-    )
+    DeformError::Unsupported {
+        what: "smoothness: the projection is of another measure (use SmoothnessMeasure::on_space)",
+    }
 }

@@ -189,12 +189,7 @@ impl LandmarkSpace {
     /// this space's landmarks; `s` has one block per seen landmark): the Schur
     /// complement of the module doc, one LU of `G_uu` and one eigen-decomposition.
     pub fn prepare_subset(&self, seen: &[usize], s: &Weights) -> Result<SweepWeights> {
-        if seen.windows(2).any(|w| w[0] >= w[1]) || seen.iter().any(|&r| r >= self.l) {
-            return Err(crate::DeformError::Invalid(format!(
-                "landmark subset: indices must be strictly increasing and below {}",
-                self.l
-            )));
-        }
+        crate::error::check_strictly_increasing("landmark subset: landmark", seen, self.l)?;
         let centres: Vec<[f64; 3]> = seen.iter().map(|&r| self.centres[r]).collect();
         check_landmark_geometry(&centres)?;
         s.check(seen.len())?;

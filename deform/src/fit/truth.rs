@@ -28,11 +28,12 @@ pub fn rms_and_max(u: &[f64], t: &[f64]) -> (f64, f64) {
 /// `U_true = x_true − X` (3n) from the true node positions and the mesh nodes.
 pub fn displacement_from_nodes(true_nodes: &[[f64; 3]], nodes: &[[f64; 3]]) -> Result<Vec<f64>> {
     if true_nodes.len() != nodes.len() {
-        return Err(DeformError::Invalid(format!(
-            "true node positions: {} nodes, the mesh has {}",
-            true_nodes.len(),
-            nodes.len()
-        )));
+        return Err(DeformError::LengthMismatch {
+            context: "true node positions",
+            what: "nodes (one per mesh node)",
+            found: true_nodes.len(),
+            expected: nodes.len(),
+        });
     }
     Ok(true_nodes
         .iter()
@@ -111,11 +112,12 @@ impl TrueLandmarkFit {
     /// CT positions `ct`.
     pub fn new(mesh: &HexMesh, elements: &[usize], ct: Vec<[f64; 3]>) -> Result<Self> {
         if ct.len() != elements.len() {
-            return Err(DeformError::Invalid(format!(
-                "{} landmark elements but {} CT positions",
-                elements.len(),
-                ct.len()
-            )));
+            return Err(DeformError::LengthMismatch {
+                context: "landmark space",
+                what: "CT positions (one per landmark element)",
+                found: ct.len(),
+                expected: elements.len(),
+            });
         }
         let t0 = std::time::Instant::now();
         let k = assemble_stiffness(mesh, Material::default())?;
@@ -147,11 +149,12 @@ impl TrueLandmarkFit {
         u: &mut Vec<f64>,
     ) -> Result<Vec<TruthScore>> {
         if true_landmarks.len() != self.ct.len() {
-            return Err(DeformError::Invalid(format!(
-                "true landmark positions: {} landmarks, the fit has {}",
-                true_landmarks.len(),
-                self.ct.len()
-            )));
+            return Err(DeformError::LengthMismatch {
+                context: "true landmark positions",
+                what: "landmarks (one per landmark of the fit)",
+                found: true_landmarks.len(),
+                expected: self.ct.len(),
+            });
         }
         let d: Vec<f64> = true_landmarks
             .iter()

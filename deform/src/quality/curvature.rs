@@ -129,30 +129,49 @@ impl CurvatureStencil {
         match nb {
             Neighbourhood::Rings(k) if k >= 1 => {}
             Neighbourhood::Radius(r) if r > 0.0 && r.is_finite() => {}
-            _ => {
-                return Err(DeformError::Invalid(format!(
-                    "curvature: neighbourhood {nb:?} must be ≥ 1 ring or a positive radius"
-                )))
+            Neighbourhood::Rings(k) => {
+                return Err(DeformError::OutOfRange {
+                    what: "curvature: neighbourhood rings",
+                    value: k as f64,
+                    expected: "≥ 1",
+                })
+            }
+            Neighbourhood::Radius(r) => {
+                return Err(DeformError::OutOfRange {
+                    what: "curvature: neighbourhood radius (m)",
+                    value: r,
+                    expected: "positive and finite",
+                })
             }
         }
         if !(params.weight_width > 0.0 && params.weight_width.is_finite()) {
-            return Err(DeformError::Invalid(format!(
-                "curvature: weight width {} must be positive",
-                params.weight_width
-            )));
+            return Err(DeformError::OutOfRange {
+                what: "curvature: weight width",
+                value: params.weight_width,
+                expected: "positive and finite",
+            });
         }
         if !(params.degree == 3 || params.degree == 4) {
-            return Err(DeformError::Invalid(format!(
-                "curvature: polynomial degree {} (expected 3 or 4)",
-                params.degree
-            )));
+            return Err(DeformError::OutOfRange {
+                what: "curvature: polynomial degree",
+                value: params.degree as f64,
+                expected: "3 or 4",
+            });
         }
         let t = params.taubin;
-        if t.iterations > 0 && !(t.lambda > 0.0 && t.lambda < 1.0 && t.mu < -t.lambda) {
-            return Err(DeformError::Invalid(format!(
-                "curvature: Taubin λ = {}, μ = {} (expected 0 < λ < 1, μ < −λ)",
-                t.lambda, t.mu
-            )));
+        if t.iterations > 0 && !(t.lambda > 0.0 && t.lambda < 1.0) {
+            return Err(DeformError::OutOfRange {
+                what: "curvature: Taubin λ",
+                value: t.lambda,
+                expected: "0 < λ < 1",
+            });
+        }
+        if t.iterations > 0 && !(t.mu < -t.lambda) {
+            return Err(DeformError::OutOfRange {
+                what: "curvature: Taubin μ",
+                value: t.mu,
+                expected: "μ < −λ",
+            });
         }
         let adj = surface.vertex_neighbours();
         let smoothed;
@@ -232,18 +251,21 @@ impl CurvatureStencil {
     pub fn evaluate(&self, positions: &[[f64; 3]]) -> Result<Curvature> {
         let n = self.neighbours.len();
         if positions.len() != n {
-            return Err(DeformError::Invalid(format!(
-                "curvature: {} positions for a stencil of {n} vertices",
-                positions.len()
-            )));
+            return Err(DeformError::LengthMismatch {
+                context: "curvature",
+                what: "positions (one per stencil vertex)",
+                found: positions.len(),
+                expected: n,
+            });
         }
         let positions = self.fit_positions(positions);
         let res = self.curvatures_at(&positions, (0..n).into_par_iter());
         let (sum, cnt) = finite_sum(res.iter().map(|r| r.0));
         if cnt == 0 {
-            return Err(DeformError::Invalid(
-                "curvature: the fit failed at every vertex (surface too small?)".into(),
-            ));
+            return Err(DeformError::NoSolution {
+                what: "curvature: the fit failed at every vertex (surface too small?)",
+                searched: vec![("vertices", n as f64)],
+            });
         }
         Ok(Curvature {
             k_max: res.iter().map(|r| r.0).collect(),
@@ -259,20 +281,30 @@ impl CurvatureStencil {
     /// subset of a large surface. Vertices whose fit is undefined are skipped.
     pub fn mean_k_max_at(&self, positions: &[[f64; 3]], sample: &[usize]) -> Result<f64> {
         let n = self.neighbours.len();
-        if positions.len() != n || sample.iter().any(|&v| v >= n) {
-            return Err(DeformError::Invalid(format!(
-                "curvature: {} positions / sample indices for a stencil of {n} vertices",
-                positions.len()
-            )));
+        if positions.len() != n {
+            return Err(DeformError::LengthMismatch {
+                context: "curvature",
+                what: "positions (one per stencil vertex)",
+                found: positions.len(),
+                expected: n,
+            });
+        }
+        if let Some(&v) = sample.iter().find(|&&v| v >= n) {
+            return Err(DeformError::IndexOutOfBounds {
+                what: "curvature: sample vertex",
+                index: v,
+                len: n,
+            });
         }
         let positions = self.fit_positions(positions);
         // Per-vertex values in parallel, summed in sample order (thread-count independent).
         let k = self.curvatures_at(&positions, sample.par_iter().copied());
         let (sum, cnt) = finite_sum(k.into_iter().map(|k| k.0));
         if cnt == 0 {
-            return Err(DeformError::Invalid(
-                "curvature: the fit failed at every sampled vertex".into(),
-            ));
+            return Err(DeformError::NoSolution {
+                what: "curvature: the fit failed at every sampled vertex",
+                searched: vec![("sampled vertices", sample.len() as f64)],
+            });
         }
         Ok(sum / cnt as f64)
     }

@@ -100,12 +100,20 @@ pub use stretching::{
 /// Matching RMS error (eq. 3.28) between model landmark displacements `hu = HU` and
 /// measured ones `d` (both `3l`, metres).
 pub fn matching_rms(hu: &[f64], d: &[f64]) -> Result<f64> {
-    if hu.len() != d.len() || d.is_empty() || !d.len().is_multiple_of(3) {
-        return Err(DeformError::Invalid(format!(
-            "matching RMS: {} model and {} measured displacement entries (expected equal, 3·l > 0)",
-            hu.len(),
-            d.len()
-        )));
+    if d.is_empty() || !d.len().is_multiple_of(3) {
+        return Err(DeformError::OutOfRange {
+            what: "matching RMS: measured displacement entries",
+            value: d.len() as f64,
+            expected: "3·l > 0",
+        });
+    }
+    if hu.len() != d.len() {
+        return Err(DeformError::LengthMismatch {
+            context: "matching RMS",
+            what: "model displacement entries (one per measured entry)",
+            found: hu.len(),
+            expected: d.len(),
+        });
     }
     let l = d.len() / 3;
     let ss: f64 = hu.iter().zip(d).map(|(a, b)| (a - b) * (a - b)).sum();

@@ -61,16 +61,19 @@ pub fn surface_stiffness(
     node_count: usize,
 ) -> Result<SymCsc> {
     if positions.len() != nodes.len() {
-        return Err(DeformError::Invalid(format!(
-            "surface stiffness: {} positions but {} node ids",
-            positions.len(),
-            nodes.len()
-        )));
+        return Err(DeformError::LengthMismatch {
+            context: "surface stiffness",
+            what: "positions (one per node id)",
+            found: positions.len(),
+            expected: nodes.len(),
+        });
     }
     if let Some(&bad) = nodes.iter().find(|&&n| n >= node_count) {
-        return Err(DeformError::Invalid(format!(
-            "surface stiffness: node {bad} ≥ node count {node_count}"
-        )));
+        return Err(DeformError::IndexOutOfBounds {
+            what: "surface stiffness: node",
+            index: bad,
+            len: node_count,
+        });
     }
     // Node adjacency (sorted, with self) from the triangles.
     let mut nbr: Vec<Vec<usize>> = vec![Vec::new(); node_count];
@@ -140,12 +143,12 @@ pub fn surface_stiffness_of(quads: &QuadSurface, node_count: usize) -> Result<Sy
 /// Stretching energy `½ UᵀK_srfU` (eq. 3.45).
 pub fn surface_energy(k_srf: &SymCsc, u: &[f64]) -> Result<f64> {
     if u.len() != k_srf.n {
-        return Err(DeformError::Invalid(format!(
-            "surface energy: displacement has {} entries, K_srf is {}×{}",
-            u.len(),
-            k_srf.n,
-            k_srf.n
-        )));
+        return Err(DeformError::LengthMismatch {
+            context: "surface energy",
+            what: "displacement entries (the order of K_srf)",
+            found: u.len(),
+            expected: k_srf.n,
+        });
     }
     Ok(0.5 * k_srf.quadratic_form(u))
 }

@@ -9,14 +9,27 @@ use nalgebra::Vector3;
 /// `result[r]` is the column of row `r`, minimising the total cost (Hungarian algorithm
 /// with potentials, O(rows² · cols)).
 pub fn hungarian(cost: &[f64], rows: usize, cols: usize) -> Result<Vec<usize>> {
-    if rows > cols || cost.len() != rows * cols {
-        return Err(DeformError::Invalid(format!(
-            "assignment: cost matrix {rows}×{cols} (len {}) must have rows ≤ cols",
-            cost.len()
-        )));
+    if cost.len() != rows * cols {
+        return Err(DeformError::LengthMismatch {
+            context: "assignment",
+            what: "cost matrix entries (rows × cols)",
+            found: cost.len(),
+            expected: rows * cols,
+        });
     }
-    if cost.iter().any(|c| !c.is_finite()) {
-        return Err(DeformError::Invalid("assignment: non-finite cost".into()));
+    if rows > cols {
+        return Err(DeformError::TooFew {
+            what: "assignment: cost matrix columns (at least one per row)",
+            found: cols,
+            needed: rows,
+        });
+    }
+    if let Some(i) = cost.iter().position(|c| !c.is_finite()) {
+        return Err(DeformError::NotFinite {
+            what: "assignment: cost entry",
+            index: Some(i),
+            value: vec![cost[i]],
+        });
     }
     // 1-based potentials formulation (rows = "workers", cols = "jobs").
     let inf = f64::INFINITY;
@@ -109,9 +122,9 @@ pub fn suggest_correspondence(
     transform: &RigidTransform,
 ) -> Result<SuggestedCorrespondence> {
     if source.is_empty() || target.is_empty() {
-        return Err(DeformError::Invalid(
-            "suggested correspondence: empty point set".into(),
-        ));
+        return Err(DeformError::Empty {
+            what: "suggested correspondence: empty point set",
+        });
     }
     let st: Vec<[f64; 3]> = source.iter().map(|x| transform.apply(*x)).collect();
     let source_rows = st.len() <= target.len();

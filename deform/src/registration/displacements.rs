@@ -76,30 +76,34 @@ pub fn landmark_displacements_weighted(
         let mut seen = std::collections::HashSet::new();
         let mut v = Vec::with_capacity(f.points.len());
         for (id, p) in &f.points {
+            let in_frame = |e| DeformError::within(format!("frame {}", f.frame), e);
             let &k = correspondence.get(id).ok_or_else(|| {
-                DeformError::Invalid(format!(
-                    "frame {}: observed landmark `{id}` is not in the correspondence table",
-                    f.frame
-                ))
+                in_frame(DeformError::NotFound {
+                    what: "observed landmark",
+                    key: format!("`{id}`"),
+                    among: "the correspondence table",
+                })
             })?;
+            let at_landmark = |e| in_frame(DeformError::within(format!("landmark `{id}`"), e));
             if k >= ct.len() {
-                return Err(DeformError::Invalid(format!(
-                    "frame {}: landmark `{id}` maps to CT landmark {k}, but the CT model has {}",
-                    f.frame,
-                    ct.len()
-                )));
+                return Err(at_landmark(DeformError::IndexOutOfBounds {
+                    what: "maps to CT landmark",
+                    index: k,
+                    len: ct.len(),
+                }));
             }
             if !seen.insert(k) {
-                return Err(DeformError::Invalid(format!(
-                    "frame {}: CT landmark {k} observed twice (id `{id}`)",
-                    f.frame
-                )));
+                return Err(at_landmark(DeformError::Degenerate {
+                    what: "its CT landmark is observed twice",
+                    measured: vec![("CT landmark", k as f64)],
+                }));
             }
             if p.iter().any(|x| !x.is_finite()) {
-                return Err(DeformError::Invalid(format!(
-                    "frame {}: landmark `{id}` has a non-finite position",
-                    f.frame
-                )));
+                return Err(at_landmark(DeformError::NotFinite {
+                    what: "position",
+                    index: None,
+                    value: p.to_vec(),
+                }));
             }
             v.push((k, *p));
         }
@@ -108,16 +112,20 @@ pub fn landmark_displacements_weighted(
     let r = frames
         .iter()
         .position(|f| f.frame == reference_frame)
-        .ok_or_else(|| {
-            DeformError::Invalid(format!(
-                "reference frame {reference_frame} is not among the frames"
-            ))
+        .ok_or_else(|| DeformError::NotFound {
+            what: "reference frame",
+            key: reference_frame.to_string(),
+            among: "the frames",
         })?;
     if resolved[r].len() < 3 {
-        return Err(DeformError::Invalid(format!(
-            "reference frame {reference_frame} has {} usable landmarks, at least 3 are needed",
-            resolved[r].len()
-        )));
+        return Err(DeformError::within(
+            format!("reference frame {reference_frame}"),
+            DeformError::TooFew {
+                what: "usable landmarks",
+                found: resolved[r].len(),
+                needed: 3,
+            },
+        ));
     }
     let a: Vec<[f64; 3]> = resolved[r].iter().map(|&(k, _)| ct[k]).collect();
     let b: Vec<[f64; 3]> = resolved[r].iter().map(|&(_, p)| p).collect();
@@ -125,11 +133,15 @@ pub fn landmark_displacements_weighted(
         None => kabsch(&a, &b)?,
         Some(w) => {
             if w.len() != frames[r].points.len() {
-                return Err(DeformError::Invalid(format!(
-                    "reference frame {reference_frame}: {} registration weights for {} points",
-                    w.len(),
-                    frames[r].points.len()
-                )));
+                return Err(DeformError::within(
+                    format!("reference frame {reference_frame}"),
+                    DeformError::LengthMismatch {
+                        context: "registration",
+                        what: "weights (one per point)",
+                        found: w.len(),
+                        expected: frames[r].points.len(),
+                    },
+                ));
             }
             kabsch_weighted(&a, &b, w)?
         }
@@ -189,11 +201,12 @@ pub fn landmark_displacements_weighted(
 /// Errors as [`kabsch`] (fewer than 3 points, collinear points, non-finite input).
 pub fn separate_rigid_motion(points: &[[f64; 3]], d: &mut [f64]) -> Result<RigidTransform> {
     if d.len() != 3 * points.len() {
-        return Err(DeformError::Invalid(format!(
-            "rigid motion: {} displacement values for {} points",
-            d.len(),
-            points.len()
-        )));
+        return Err(DeformError::LengthMismatch {
+            context: "rigid motion",
+            what: "displacement values (3 per point)",
+            found: d.len(),
+            expected: 3 * points.len(),
+        });
     }
     let moved: Vec<[f64; 3]> = points
         .iter()

@@ -9,7 +9,7 @@ use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 /// Centroid, covariance eigenvalues (ascending) and eigenvectors (columns, in the same
 /// order) of a point set.
 pub fn pca_frame(p: &[[f64; 3]]) -> Result<(Vector3<f64>, Vector3<f64>, Matrix3<f64>)> {
-    check_points(p, "point set")?;
+    check_points(p, "rigid registration: point set")?;
     let c = centroid(p);
     let mut cov = Matrix3::zeros();
     for x in p {
@@ -126,8 +126,8 @@ pub fn register_without_correspondences(
     target: &[[f64; 3]],
     params: &IcpParams,
 ) -> Result<Registration> {
-    check_points(source, "source")?;
-    check_points(target, "target")?;
+    check_points(source, "rigid registration: source points")?;
+    check_points(target, "rigid registration: target points")?;
     let (_, _, es) = pca_frame(source)?;
     let (_, _, et) = pca_frame(target)?;
     register_from_frames(source, target, &es, &et, params)
@@ -142,8 +142,8 @@ pub fn register_from_frames(
     frame_target: &Matrix3<f64>,
     params: &IcpParams,
 ) -> Result<Registration> {
-    check_points(source, "source")?;
-    check_points(target, "target")?;
+    check_points(source, "rigid registration: source points")?;
+    check_points(target, "rigid registration: target points")?;
     let (ca, cb) = (centroid(source), centroid(target));
     let mut best: Option<Registration> = None;
     let mut all = Vec::new();
@@ -172,8 +172,9 @@ pub fn register_from_frames(
             });
         }
     }
-    let mut best = best.ok_or_else(|| {
-        DeformError::Invalid("rigid registration: no proper sign hypothesis".into())
+    let mut best = best.ok_or_else(|| DeformError::NoSolution {
+        what: "rigid registration: no proper sign hypothesis",
+        searched: vec![("hypotheses", all.len() as f64)],
     })?;
     best.hypothesis_rms_m = all;
     Ok(best)

@@ -27,11 +27,12 @@ pub fn kabsch_weighted(
     weights: &[[[f64; 3]; 3]],
 ) -> Result<RigidTransform> {
     if weights.len() != source.len() {
-        return Err(DeformError::Invalid(format!(
-            "weighted rigid registration: {} weights for {} points",
-            weights.len(),
-            source.len()
-        )));
+        return Err(DeformError::LengthMismatch {
+            context: "weighted rigid registration",
+            what: "weights (one per point)",
+            found: weights.len(),
+            expected: source.len(),
+        });
     }
     let mut tr = kabsch(source, target)?;
     // The weights are row-major plain data; as matrices once.
@@ -76,9 +77,11 @@ pub fn kabsch_weighted(
         let x = crate::dense::lu_solve(nm.as_ref(), bm.as_ref());
         let mut step: [f64; 6] = std::array::from_fn(|i| x[(i, 0)]);
         if step.iter().any(|v| !v.is_finite()) {
-            return Err(DeformError::Invalid(
-                "weighted rigid registration: the weights do not fix the rigid motion".into(),
-            ));
+            return Err(DeformError::Degenerate {
+                what: "weighted rigid registration: the weights do not fix the rigid motion \
+                       (singular normal equations)",
+                measured: vec![("points", source.len() as f64)],
+            });
         }
         let mut accepted = false;
         for _ in 0..30 {
@@ -115,14 +118,15 @@ pub fn umeyama(
     with_scale: bool,
 ) -> Result<RigidTransform> {
     if source.len() != target.len() {
-        return Err(DeformError::Invalid(format!(
-            "rigid registration: {} source points but {} target points",
-            source.len(),
-            target.len()
-        )));
+        return Err(DeformError::LengthMismatch {
+            context: "rigid registration",
+            what: "target points (one per source point)",
+            found: target.len(),
+            expected: source.len(),
+        });
     }
-    check_points(source, "source")?;
-    check_points(target, "target")?;
+    check_points(source, "rigid registration: source points")?;
+    check_points(target, "rigid registration: target points")?;
     let (ca, cb) = (centroid(source), centroid(target));
     let mut h = Matrix3::zeros();
     let mut saa = 0.0;
@@ -134,17 +138,22 @@ pub fn umeyama(
     // Collinearity: the source scatter must span a plane.
     let (_, vals, _) = pca_frame(source)?;
     if !(vals[1] > 1e-12 * vals[2]) {
-        return Err(DeformError::Invalid(
-            "rigid registration: the source points are collinear (rotation undetermined)".into(),
-        ));
+        return Err(DeformError::Degenerate {
+            what: "rigid registration: the source points are collinear (rotation undetermined)",
+            measured: vec![
+                ("second scatter eigenvalue (m²)", vals[1]),
+                ("largest scatter eigenvalue (m²)", vals[2]),
+            ],
+        });
     }
     // H = U S Vᵀ (singular values descending); R = V diag(1, 1, d) Uᵀ with
     // d = sign det(V Uᵀ), so the least-determined axis flips instead of a reflection.
     let svd = h.svd(true, true);
     let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
-        return Err(DeformError::Invalid(
-            "rigid registration: the SVD of the cross-covariance failed".into(),
-        ));
+        return Err(DeformError::Degenerate {
+            what: "rigid registration: the SVD of the cross-covariance failed",
+            measured: vec![("points", source.len() as f64)],
+        });
     };
     let d = (v_t.transpose() * u.transpose()).determinant().signum();
     let r = v_t.transpose() * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * u.transpose();

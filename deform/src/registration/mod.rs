@@ -102,18 +102,21 @@ fn centroid(p: &[[f64; 3]]) -> Vector3<f64> {
     c / p.len() as f64
 }
 
-fn check_points(p: &[[f64; 3]], what: &str) -> Result<()> {
+/// `what` names the point set: "rigid registration: source points" or "… target points".
+fn check_points(p: &[[f64; 3]], what: &'static str) -> Result<()> {
     if p.len() < 3 {
-        return Err(DeformError::Invalid(format!(
-            "rigid registration: {what} has {} points, at least 3 non-collinear are needed",
-            p.len()
-        )));
+        return Err(DeformError::TooFew {
+            what,
+            found: p.len(),
+            needed: 3,
+        });
     }
     if let Some(i) = p.iter().position(|x| x.iter().any(|v| !v.is_finite())) {
-        return Err(DeformError::Invalid(format!(
-            "rigid registration: {what} point {i} is not finite: {:?}",
-            p[i]
-        )));
+        return Err(DeformError::NotFinite {
+            what,
+            index: Some(i),
+            value: p[i].to_vec(),
+        });
     }
     Ok(())
 }

@@ -98,10 +98,11 @@ impl Camera {
     /// implicit function theorem: `(∂distort/∂x)⁻¹ · diag(1/fx, 1/fy)`.
     pub fn undistort_pixel(&self, px: [f64; 2]) -> Result<([f64; 2], [[f64; 2]; 2])> {
         if !(px[0].is_finite() && px[1].is_finite()) {
-            return Err(DeformError::Invalid(format!(
-                "pixel ({}, {}) is not finite",
-                px[0], px[1]
-            )));
+            return Err(DeformError::NotFinite {
+                what: "pixel (px)",
+                index: None,
+                value: px.to_vec(),
+            });
         }
         let k = &self.k;
         let xd = (px[0] - k[0][2]) / k[0][0];
@@ -109,11 +110,9 @@ impl Camera {
         let inverse_jacobian = |x: f64, y: f64| {
             Matrix2::from_row_slice(self.distort_jacobian(x, y).as_flattened())
                 .try_inverse()
-                .ok_or_else(|| {
-                    DeformError::Invalid(format!(
-                        "undistortion of pixel ({}, {}): singular distortion Jacobian",
-                        px[0], px[1]
-                    ))
+                .ok_or_else(|| DeformError::Degenerate {
+                    what: "undistortion: singular distortion Jacobian",
+                    measured: vec![("pixel u (px)", px[0]), ("pixel v (px)", px[1])],
                 })
         };
         let (mut x, mut y) = (xd, yd);
@@ -133,11 +132,11 @@ impl Camera {
             // Accept a last step that is at the limit of double precision.
             let [fx, fy] = self.distort(x, y);
             if !((fx - xd).abs().max((fy - yd).abs()) < 1e-13) {
-                return Err(DeformError::Invalid(format!(
-                    "undistortion of pixel ({}, {}) did not converge (distortion too strong \
-                     or pixel far outside the calibrated field)",
-                    px[0], px[1]
-                )));
+                return Err(DeformError::NoSolution {
+                    what: "undistortion did not converge (distortion too strong or pixel far \
+                           outside the calibrated field)",
+                    searched: vec![("pixel u (px)", px[0]), ("pixel v (px)", px[1])],
+                });
             }
         }
         let ji = inverse_jacobian(x, y)?;

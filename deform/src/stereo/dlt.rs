@@ -35,7 +35,7 @@
 //!
 //! so `J = ∂X/∂(u_l, v_l, u_r, v_r)` (3 × 4) and `Σ_P = J diag(Σ_l, Σ_r) Jᵀ`.
 
-use super::triangulate::{check_pixels, propagate, PixelCovariance, TriangulatedPoint};
+use super::triangulate::{check_pixels, pixel_pair, propagate, PixelCovariance, TriangulatedPoint};
 use crate::error::{DeformError, Result};
 use std::path::Path;
 
@@ -181,11 +181,10 @@ impl DltRig {
                 }
             }
         }
-        let inv = inv3(&ata).ok_or_else(|| {
-            DeformError::Invalid(format!(
-                "DLT triangulation of left {l:?}, right {r:?}: the two rays are parallel or a \
-                 camera's coefficients are degenerate"
-            ))
+        let inv = inv3(&ata).ok_or_else(|| DeformError::Degenerate {
+            what: "DLT triangulation: the two rays are parallel or a camera's coefficients \
+                       are degenerate",
+            measured: pixel_pair(l, r),
         })?;
         let x: [f64; 3] = std::array::from_fn(|i| (0..3).map(|k| inv[i][k] * atb[k]).sum());
         let mut j = [[0.0; 4]; 3];
@@ -206,11 +205,18 @@ impl DltRig {
                 .iter()
                 .flat_map(|c| c.l)
                 .fold(0.0, |m: f64, v| m.max(v.abs()));
-            return Err(DeformError::Invalid(format!(
-                "DLT triangulation of left {l:?}, right {r:?} overflowed (point {x:?}); the \
-                 largest coefficient is {largest:e}: expected DLT coefficients of a calibrated \
-                 camera"
-            )));
+            let mut measured = pixel_pair(l, r);
+            measured.extend([
+                ("x", x[0]),
+                ("y", x[1]),
+                ("z", x[2]),
+                ("largest coefficient", largest),
+            ]);
+            return Err(DeformError::Degenerate {
+                what: "DLT triangulation overflowed: expected DLT coefficients of a calibrated \
+                       camera",
+                measured,
+            });
         }
         Ok((x, j))
     }

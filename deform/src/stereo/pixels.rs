@@ -199,7 +199,7 @@ pub fn triangulate_pairs(
         .iter()
         .map(|p| {
             rig.triangulate(p.left, p.right, pc)
-                .map_err(|e| DeformError::Invalid(format!("landmark {}: {e}", p.id)))
+                .map_err(|e| DeformError::within(format!("landmark {}", p.id), e))
         })
         .collect()
 }

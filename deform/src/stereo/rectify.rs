@@ -112,15 +112,17 @@ pub fn stereo_rectify(cal: &Calibration) -> Result<Rectification> {
     let t = r_r * Vector3::from(cal.t);
     let nt = t.norm();
     if !(nt > 0.0) {
-        return Err(DeformError::Invalid(
-            "stereo rectification: the baseline T is zero".into(),
-        ));
+        return Err(DeformError::Degenerate {
+            what: "stereo rectification: the baseline T is zero",
+            measured: vec![("|T|", nt)],
+        });
     }
     if t[0].abs() <= t[1].abs() {
-        return Err(DeformError::Invalid(format!(
-            "stereo rectification: only horizontal rigs are supported (|t_x| > |t_y|), \
-             half-rotated T = {t:?}"
-        )));
+        return Err(DeformError::Degenerate {
+            what: "stereo rectification: only horizontal rigs are supported (|t_x| > |t_y| of \
+                   the half-rotated T)",
+            measured: vec![("t_x", t[0]), ("t_y", t[1]), ("t_z", t[2])],
+        });
     }
     let c = t[0];
     let uu = Vector3::new(c.signum(), 0.0, 0.0);

@@ -69,9 +69,19 @@ impl PixelCovariance {
                 && (m[0][1] - m[1][0]).abs() <= 1e-12 * (m[0][0] + m[1][1])
                 && m[0][0] * m[1][1] - m[0][1] * m[1][0] >= 0.0;
             if !ok {
-                return Err(DeformError::Invalid(format!(
-                    "{name} pixel covariance {m:?} is not symmetric positive semi-definite"
-                )));
+                return Err(DeformError::Degenerate {
+                    what: if name == "left" {
+                        "left pixel covariance is not symmetric positive semi-definite"
+                    } else {
+                        "right pixel covariance is not symmetric positive semi-definite"
+                    },
+                    measured: vec![
+                        ("c_uu (px²)", m[0][0]),
+                        ("c_uv (px²)", m[0][1]),
+                        ("c_vu (px²)", m[1][0]),
+                        ("c_vv (px²)", m[1][1]),
+                    ],
+                });
             }
         }
         Ok(())
@@ -123,11 +133,12 @@ fn frontal_parallel_normalised(
     let d = -tx;
     let delta = l[0] - r[0];
     if !(delta * d > 0.0) {
-        return Err(DeformError::Invalid(format!(
-            "triangulation: disparity {delta:.3e} (normalised) has the wrong sign or is zero \
-             for baseline {d:.3e} m: the point is not in front of both cameras or the \
-             left/right pixels are swapped"
-        )));
+        return Err(DeformError::Degenerate {
+            what: "triangulation: the disparity has the wrong sign or is zero for the baseline: \
+                   the point is not in front of both cameras or the left/right pixels are \
+                   swapped",
+            measured: vec![("disparity (normalised)", delta), ("baseline (m)", d)],
+        });
     }
     let yb = 0.5 * (l[1] + r[1]);
     let z = d / delta;
@@ -182,11 +193,23 @@ impl FrontalParallel {
 
 pub(super) fn check_pixels(l: [f64; 2], r: [f64; 2]) -> Result<()> {
     if l.iter().chain(r.iter()).any(|v| !v.is_finite()) {
-        return Err(DeformError::Invalid(format!(
-            "non-finite pixel coordinates: left {l:?}, right {r:?}"
-        )));
+        return Err(DeformError::NotFinite {
+            what: "pixel coordinates (left u, v, right u, v; px)",
+            index: None,
+            value: vec![l[0], l[1], r[0], r[1]],
+        });
     }
     Ok(())
+}
+
+/// A left/right pixel pair as the measured quantities of an error (px).
+pub(super) fn pixel_pair(l: [f64; 2], r: [f64; 2]) -> Vec<(&'static str, f64)> {
+    vec![
+        ("left u (px)", l[0]),
+        ("left v (px)", l[1]),
+        ("right u (px)", r[0]),
+        ("right v (px)", r[1]),
+    ]
 }
 
 /// A calibrated stereo rig with its rectification (see the module doc).
@@ -219,9 +242,10 @@ impl StereoRig {
         let ([x, y], ju) = cam.undistort_pixel(px)?;
         let q = rot * Vector3::new(x, y, 1.0);
         if !(q[2] > 0.0) {
-            return Err(DeformError::Invalid(format!(
-                "pixel {px:?} maps behind the rectified camera"
-            )));
+            return Err(DeformError::Degenerate {
+                what: "the pixel maps behind the rectified camera",
+                measured: vec![("u (px)", px[0]), ("v (px)", px[1])],
+            });
         }
         let (xn, yn) = (q[0] / q[2], q[1] / q[2]);
         // ∂(xn, yn)/∂(x, y) of the rotation + perspective division.
@@ -307,9 +331,11 @@ where
 {
     pc.check()?;
     if draws < 2 {
-        return Err(DeformError::Invalid(
-            "Monte Carlo covariance needs at least 2 draws".into(),
-        ));
+        return Err(DeformError::TooFew {
+            what: "Monte Carlo covariance: draws",
+            found: draws,
+            needed: 2,
+        });
     }
     // Cholesky factors of the 2×2 covariances (semi-definite allowed).
     let chol = |m: [[f64; 2]; 2]| {

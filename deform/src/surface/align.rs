@@ -49,10 +49,15 @@ impl Alignment {
 pub fn align_principal(points: &[[f64; 3]], params: &AlignParams) -> Result<Alignment> {
     let (c, vals, e) = crate::registration::pca_frame(points)?;
     if !(vals[0] < vals[1] && vals[1] < vals[2]) {
-        return Err(DeformError::Invalid(format!(
-            "principal alignment: covariance eigenvalues {vals:?} are not distinct, the axes \
-             are undetermined"
-        )));
+        return Err(DeformError::Degenerate {
+            what: "principal alignment: covariance eigenvalues are not distinct, the axes are \
+                   undetermined",
+            measured: vec![
+                ("λ1 (m²)", vals[0]),
+                ("λ2 (m²)", vals[1]),
+                ("λ3 (m²)", vals[2]),
+            ],
+        });
     }
     let col = |k: usize| e.column(k).into_owned();
     let (mut e1, mut e3) = (col(0), col(2));
@@ -79,10 +84,11 @@ pub fn align_principal(points: &[[f64; 3]], params: &AlignParams) -> Result<Alig
             (a.min(p[0]), b.max(p[0]))
         });
     if !xmin.is_finite() {
-        return Err(DeformError::Invalid(format!(
-            "principal alignment: no point within ±{} m of the centre-of-mass height",
-            params.slab_half_m
-        )));
+        return Err(DeformError::NoSolution {
+            what: "principal alignment: no point within the slab around the centre-of-mass \
+                   height",
+            searched: vec![("slab half-width (m)", params.slab_half_m)],
+        });
     }
     if xmin.abs() > xmax.abs() {
         e1 = -e1;

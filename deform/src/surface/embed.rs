@@ -41,21 +41,33 @@ impl Embedding {
     /// ([`HexMesh::from_volume`]).
     pub fn new(points: &[[f64; 3]], volume: &Volume, mesh: &HexMesh) -> Result<Self> {
         if mesh.element_voxel.len() != mesh.elements.len() {
-            return Err(DeformError::Invalid(
-                "embedding: the mesh is not a voxel mesh (no element_voxel map)".into(),
-            ));
+            return Err(DeformError::LengthMismatch {
+                context: "embedding: the mesh is not a voxel mesh",
+                what: "element_voxel entries (one per element)",
+                found: mesh.element_voxel.len(),
+                expected: mesh.elements.len(),
+            });
         }
         let h = volume.voxel_size_m;
         if mesh.voxel_size_m.is_some_and(|m| (m - h).abs() > 1e-12 * h) {
-            return Err(DeformError::Invalid(
-                "embedding: mesh and volume voxel sizes differ".into(),
-            ));
+            return Err(DeformError::Degenerate {
+                what: "embedding: mesh and volume voxel sizes differ",
+                measured: vec![
+                    ("mesh voxel size (m)", mesh.voxel_size_m.unwrap_or(f64::NAN)),
+                    ("volume voxel size (m)", h),
+                ],
+            });
         }
         let mut voxel_element = vec![u32::MAX; volume.len()];
         for (e, &v) in mesh.element_voxel.iter().enumerate() {
             if v >= volume.len() {
-                return Err(DeformError::Invalid(
-                    "embedding: mesh element outside the volume (mesh from another volume?)".into(),
+                return Err(DeformError::within(
+                    format!("embedding: mesh element {e} (mesh from another volume?)"),
+                    DeformError::IndexOutOfBounds {
+                        what: "voxel",
+                        index: v,
+                        len: volume.len(),
+                    },
                 ));
             }
             voxel_element[v] = e as u32;
@@ -66,9 +78,11 @@ impl Embedding {
         let mut weights = Vec::with_capacity(points.len());
         for (pi, p) in points.iter().enumerate() {
             if p.iter().any(|v| !v.is_finite()) {
-                return Err(DeformError::Invalid(format!(
-                    "embedding: point {pi} is not finite"
-                )));
+                return Err(DeformError::NotFinite {
+                    what: "embedding: point",
+                    index: Some(pi),
+                    value: p.to_vec(),
+                });
             }
             let g: [f64; 3] = std::array::from_fn(|d| (p[d] - o[d]) / h);
             let c: [isize; 3] = g.map(|x| x.floor() as isize);
@@ -121,9 +135,13 @@ impl Embedding {
                 }
             }
             let (_, e, v) = best.ok_or_else(|| {
-                DeformError::Invalid(format!(
-                    "embedding: point {pi} at {p:?} m is more than 2 voxels from any tissue voxel"
-                ))
+                DeformError::within(
+                    format!("embedding: point {pi}"),
+                    DeformError::NoSolution {
+                        what: "no tissue voxel within 2 voxels of the point",
+                        searched: vec![("x (m)", p[0]), ("y (m)", p[1]), ("z (m)", p[2])],
+                    },
+                )
             })?;
             let xi: [f64; 3] = std::array::from_fn(|d| g[d] - v[d] as f64);
             let w: [f64; 8] = std::array::from_fn(|a| {
@@ -160,11 +178,12 @@ impl Embedding {
     /// Positions under the nodal displacement `u` (`3·node + axis`, metres).
     pub fn deformed(&self, mesh: &HexMesh, u: &[f64]) -> Result<Vec<[f64; 3]>> {
         if u.len() != 3 * mesh.nodes.len() {
-            return Err(DeformError::Invalid(format!(
-                "embedding: displacement has {} entries, expected 3 × {} nodes",
-                u.len(),
-                mesh.nodes.len()
-            )));
+            return Err(DeformError::LengthMismatch {
+                context: "embedding",
+                what: "displacement entries (3 per node)",
+                found: u.len(),
+                expected: 3 * mesh.nodes.len(),
+            });
         }
         let mut out = self.rest.clone();
         self.deformed_into(mesh, u, &mut out);
@@ -208,11 +227,12 @@ impl Embedding {
     /// `B = WΦ` for the basis `phi` (rows: mesh dofs `3·node + d`).
     pub fn basis(&self, mesh: &HexMesh, phi: MatRef<'_, f64>) -> Result<EmbeddedBasis> {
         if phi.nrows() != 3 * mesh.nodes.len() {
-            return Err(DeformError::Invalid(format!(
-                "embedded basis: Φ has {} rows, the mesh {} dofs",
-                phi.nrows(),
-                3 * mesh.nodes.len()
-            )));
+            return Err(DeformError::LengthMismatch {
+                context: "embedded basis",
+                what: "rows of Φ (one per mesh dof)",
+                found: phi.nrows(),
+                expected: 3 * mesh.nodes.len(),
+            });
         }
         let (rows, m) = (3 * self.rest.len(), phi.ncols());
         let mut b = vec![0.0; rows * m];
@@ -288,11 +308,12 @@ impl EmbeddedBasis {
     /// shared out among threads, so the result does not depend on the thread count.
     pub fn positions_many(&self, g: &[f64], count: usize) -> Result<PositionSweep> {
         if g.len() != self.m * count {
-            return Err(DeformError::Invalid(format!(
-                "embedded basis: {} coefficients for {count} columns of {}",
-                g.len(),
-                self.m
-            )));
+            return Err(DeformError::LengthMismatch {
+                context: "embedded basis",
+                what: "coefficients (basis size × columns)",
+                found: g.len(),
+                expected: self.m * count,
+            });
         }
         let (v, m) = (self.rest.len(), self.m);
         let rows = 3 * v;

@@ -314,9 +314,11 @@ fn field(volume: &Volume, sigma: f64) -> (Vec<f32>, [usize; 3], usize) {
 pub fn marching_surface(volume: &Volume, params: &MarchingParams) -> Result<TriSurface> {
     let sigma = params.smoothing_sigma_voxels;
     if !(sigma.is_finite() && (0.0..=10.0).contains(&sigma)) {
-        return Err(DeformError::Invalid(format!(
-            "marching surface: smoothing σ = {sigma} voxels, expected 0 ≤ σ ≤ 10"
-        )));
+        return Err(DeformError::OutOfRange {
+            what: "marching surface: smoothing σ (voxels)",
+            value: sigma,
+            expected: "0 ≤ σ ≤ 10",
+        });
     }
     let (f, d, pad) = field(volume, sigma);
     let h = volume.voxel_size_m;
@@ -411,9 +413,9 @@ pub fn marching_surface(volume: &Volume, params: &MarchingParams) -> Result<TriS
         }
     }
     if surf.triangles.is_empty() {
-        return Err(DeformError::Invalid(
-            "marching surface: the volume has no tissue boundary (empty volume?)".into(),
-        ));
+        return Err(DeformError::Empty {
+            what: "marching surface: the volume has no tissue boundary (empty volume?)",
+        });
     }
     if sigma > 0.0 && params.refine {
         refine_impl(&mut surf, volume, sigma, params.blur_correction);

@@ -100,26 +100,20 @@ fn voxel_model(
     elements: &[[usize; 8]],
     displacement: &[[f64; 3]],
 ) -> Result<(Volume, HexMesh, Vec<f64>)> {
-    let bad = |what: String| DeformError::Invalid(format!("shape surface: {what}"));
     if elements.is_empty() {
-        return Err(bad("the mesh has no elements".into()));
+        return Err(DeformError::Empty {
+            what: "shape surface: the mesh has no elements",
+        });
     }
     if displacement.len() != rest.len() {
-        return Err(bad(format!(
-            "{} displacements for {} nodes",
-            displacement.len(),
-            rest.len()
-        )));
+        return Err(DeformError::LengthMismatch {
+            context: "shape surface",
+            what: "displacements (one per node)",
+            found: displacement.len(),
+            expected: rest.len(),
+        });
     }
-    if let Some(e) = elements
-        .iter()
-        .position(|e| e.iter().any(|&n| n >= rest.len()))
-    {
-        return Err(bad(format!(
-            "element {e} refers to a node ≥ {}",
-            rest.len()
-        )));
-    }
+    crate::error::check_element_nodes("shape surface", elements, rest.len())?;
     let corner = |e: &[usize; 8]| -> ([f64; 3], [f64; 3]) {
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
@@ -134,7 +128,10 @@ fn voxel_model(
     let (lo0, hi0) = corner(&elements[0]);
     let h = hi0[0] - lo0[0];
     if !(h > 0.0) {
-        return Err(bad("the first element has no extent along x".into()));
+        return Err(DeformError::Degenerate {
+            what: "shape surface: the first element has no extent along x",
+            measured: vec![("extent (m)", h)],
+        });
     }
     let mut origin = [f64::INFINITY; 3];
     let mut top = [f64::NEG_INFINITY; 3];
@@ -156,10 +153,14 @@ fn voxel_model(
                 && ijk[a] < dims[a]
         });
         if !on_lattice {
-            return Err(bad(format!(
-                "element {ei} is not a voxel cube of side {h:.4e} m on the lattice of the first \
-                 element (rest nodes = /nodes − /displacement)"
-            )));
+            return Err(DeformError::within(
+                format!("shape surface: element {ei}"),
+                DeformError::Degenerate {
+                    what: "not a voxel cube on the lattice of the first element (rest nodes = \
+                           /nodes − /displacement)",
+                    measured: vec![("cube side (m)", h)],
+                },
+            ));
         }
         let v = volume.index(ijk[0], ijk[1], ijk[2]);
         volume.labels[v] = TISSUE;
@@ -174,9 +175,13 @@ fn voxel_model(
     let mut u = vec![0.0; 3 * mesh.nodes.len()];
     for (i, p) in mesh.nodes.iter().enumerate() {
         let Some(&j) = by_point.get(&key(p)) else {
-            return Err(bad(format!(
-                "rebuilt node {i} at {p:?} m has no input node"
-            )));
+            return Err(DeformError::within(
+                format!("shape surface: rebuilt node {i}"),
+                DeformError::NoSolution {
+                    what: "no input node at its position",
+                    searched: vec![("x (m)", p[0]), ("y (m)", p[1]), ("z (m)", p[2])],
+                },
+            ));
         };
         for a in 0..3 {
             u[3 * i + a] = displacement[j][a];

@@ -58,11 +58,19 @@ fn pieces_above(surf: &TriSurface, z: f64) -> usize {
 /// Sweeps the plane down over an aligned surface (see the module doc). The surface is
 /// reduced to its largest connected piece first.
 pub fn plane_sweep(aligned: &TriSurface, params: &SweepParams) -> Result<SweepResult> {
-    if !(params.step_m > 0.0 && params.step_m.is_finite() && params.start_below_top_m >= 0.0) {
-        return Err(DeformError::Invalid(format!(
-            "plane sweep: step {} m must be > 0 and start {} m ≥ 0",
-            params.step_m, params.start_below_top_m
-        )));
+    if !(params.step_m > 0.0 && params.step_m.is_finite()) {
+        return Err(DeformError::OutOfRange {
+            what: "plane sweep: step (m)",
+            value: params.step_m,
+            expected: "positive and finite",
+        });
+    }
+    if !(params.start_below_top_m >= 0.0) {
+        return Err(DeformError::OutOfRange {
+            what: "plane sweep: start below the top (m)",
+            value: params.start_below_top_m,
+            expected: "≥ 0",
+        });
     }
     let (surf, _) = aligned.largest_component();
     let (zb, zt) = surf
@@ -72,26 +80,32 @@ pub fn plane_sweep(aligned: &TriSurface, params: &SweepParams) -> Result<SweepRe
             (a.min(p[2]), b.max(p[2]))
         });
     if !zt.is_finite() {
-        return Err(DeformError::Invalid("plane sweep: empty surface".into()));
+        return Err(DeformError::Empty {
+            what: "plane sweep: empty surface",
+        });
     }
     for k in 0.. {
         let z = zt - params.start_below_top_m - k as f64 * params.step_m;
         if z < zb {
-            return Err(DeformError::Invalid(format!(
-                "plane sweep: the bottom of the ear (z = {zb:.6} m) was reached after {k} steps \
-                 of {} m from z = {:.6} m without the surface above the plane falling into two \
-                 pieces (no antitragus found)",
-                params.step_m,
-                zt - params.start_below_top_m
-            )));
+            return Err(DeformError::NoSolution {
+                what: "plane sweep: the bottom of the ear was reached without the surface above \
+                       the plane falling into two pieces (no antitragus found)",
+                searched: vec![
+                    ("bottom z (m)", zb),
+                    ("steps", k as f64),
+                    ("step (m)", params.step_m),
+                    ("start z (m)", zt - params.start_below_top_m),
+                ],
+            });
         }
         let n = pieces_above(&surf, z);
         if n >= 2 {
             if k == 0 {
-                return Err(DeformError::Invalid(format!(
-                    "plane sweep: already {n} pieces above the start plane z = {z:.6} m; \
-                     start closer to the tip"
-                )));
+                return Err(DeformError::Degenerate {
+                    what: "plane sweep: already two or more pieces above the start plane; start \
+                           closer to the tip",
+                    measured: vec![("pieces", n as f64), ("start plane z (m)", z)],
+                });
             }
             return Ok(SweepResult {
                 z_cut_m: z + params.step_m,

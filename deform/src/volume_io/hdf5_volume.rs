@@ -176,8 +176,16 @@ pub fn write(path: &Path, volume: &Volume) -> Result<()> {
     let err = |e: hdf5::Error| h5err(path, "write", e);
     let file = crate::hdf5_file::create(path).map_err(err)?;
     let [nx, ny, nz] = volume.dims;
+    if volume.labels.len() != nx * ny * nz {
+        return Err(DeformError::LengthMismatch {
+            context: "HDF5 volume writer",
+            what: "labels (one per voxel of the dims)",
+            found: volume.labels.len(),
+            expected: nx * ny * nz,
+        });
+    }
     let view = ndarray::ArrayView3::from_shape((nz, ny, nx), &volume.labels)
-        .map_err(|e| DeformError::Invalid(format!("volume shape: {e}")))?;
+        .expect("the label count matches the dims");
     let ds = file
         .new_dataset_builder()
         .chunk((1.max(nz.min(16)), ny.max(1), nx.max(1)))

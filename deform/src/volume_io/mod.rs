@@ -63,8 +63,8 @@ pub fn read_any(path: &Path, options: &ReadOptions) -> Result<Volume> {
             })?;
             let mesh = triangles::read_mesh(path, options.mesh_unit_m.unwrap_or(1e-3))?;
             voxelize::voxelize(&mesh, h).map_err(|e| match e {
-                DeformError::Invalid(msg) => DeformError::bad_file(path, "surface", msg),
-                other => other,
+                DeformError::Io { .. } | DeformError::BadFile { .. } => e,
+                other => DeformError::within(format!("{}: field `surface`", path.display()), other),
             })
         }
         _ => Err(DeformError::bad_file(

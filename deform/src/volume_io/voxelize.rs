@@ -58,13 +58,16 @@ pub fn voxelize_with_budget(
     h: f64,
     budget: crate::limits::MemoryBudget,
 ) -> Result<Volume> {
-    if let Some(report) = mesh.open_surface_report() {
-        return Err(DeformError::Invalid(report));
+    let holes = mesh.holes();
+    if !holes.is_empty() {
+        return Err(DeformError::OpenSurface { holes });
     }
     if !(h.is_finite() && h > 0.0) {
-        return Err(DeformError::Invalid(format!(
-            "voxel size {h} m: expected a positive length"
-        )));
+        return Err(DeformError::OutOfRange {
+            what: "voxel size (m)",
+            value: h,
+            expected: "a positive length",
+        });
     }
     let (lo, hi) = mesh.bounding_box();
     // The grid size in floating point first: a far vertex (or a tiny voxel) must give
@@ -76,19 +79,22 @@ pub fn voxelize_with_budget(
     let bytes = voxels + 24.0 * cells[1] * cells[2];
     if !(cells.iter().all(|c| c.is_finite()) && voxels <= 4e9 && bytes <= budget.bytes as f64) {
         let extent: Vec<f64> = (0..3).map(|d| hi[d] - lo[d]).collect();
-        return Err(DeformError::Invalid(format!(
-            "voxel grid of {:.3e} × {:.3e} × {:.3e} voxels ({voxels:.3e} voxels, {}) for an \
-             extent of {:.3e} × {:.3e} × {:.3e} m at voxel size {h} m: more than 4e9 voxels or \
-             the memory budget of {}; check the voxel size and the mesh unit",
-            cells[0],
-            cells[1],
-            cells[2],
-            crate::limits::human_bytes(bytes),
-            extent[0],
-            extent[1],
-            extent[2],
-            crate::limits::human_bytes(budget.bytes as f64)
-        )));
+        return Err(DeformError::OverBudget {
+            what: "voxel grid too large (more than 4e9 voxels or the memory budget); check the \
+                   voxel size and the mesh unit",
+            needed_bytes: bytes,
+            budget_bytes: budget.bytes as f64,
+            measured: vec![
+                ("voxels along x", cells[0]),
+                ("voxels along y", cells[1]),
+                ("voxels along z", cells[2]),
+                ("voxels", voxels),
+                ("extent x (m)", extent[0]),
+                ("extent y (m)", extent[1]),
+                ("extent z (m)", extent[2]),
+                ("voxel size (m)", h),
+            ],
+        });
     }
     let dims = cells.map(|c| c as usize);
     let origin = [0, 1, 2].map(|d| lo[d] - h);
@@ -179,9 +185,10 @@ pub fn voxelize_with_budget(
             }
         });
     if volume.label_counts()[1] == 0 {
-        return Err(DeformError::Invalid(format!(
-            "the surface encloses no voxel centre at voxel size {h} m (too small for this grid?)"
-        )));
+        return Err(DeformError::NoSolution {
+            what: "the surface encloses no voxel centre (too small for this grid?)",
+            searched: vec![("voxel size (m)", h)],
+        });
     }
     Ok(volume)
 }

@@ -100,10 +100,11 @@ pub fn fit_cycle_moving(
         .into());
     }
     if !(params.tolerance_m > 0.0 && params.tolerance_m.is_finite()) {
-        return Err(DeformError::Invalid(format!(
-            "joint fit (moving frames): tolerance_m must be > 0, got {}",
-            params.tolerance_m
-        )));
+        return Err(DeformError::OutOfRange {
+            what: "joint fit (moving frames): tolerance_m (m)",
+            value: params.tolerance_m,
+            expected: "positive and finite",
+        });
     }
     let mut fit = fit_cycle(g_mat, c, frames, &params.joint)?;
     let log_evidence_linearised = fit.log_evidence;

@@ -45,34 +45,44 @@ pub(super) fn search(
     }
     let l = m / 3;
     if frames.is_empty() {
-        return Err(DeformError::Invalid(
-            "joint fit: the cycle has no instant to fit".into(),
-        ));
+        return Err(DeformError::Empty {
+            what: "joint fit: the cycle has no instant to fit",
+        });
     }
     let [lo, hi] = params.log10_range;
-    let valid = lo.is_finite()
-        && hi.is_finite()
-        && hi > lo
-        && params.grid_step > 0.0
-        && params.tolerance > 0.0
-        && params.min_gain >= 0.0
-        && params.min_gain.is_finite()
-        && params.null_dim < m;
-    if !valid {
-        return Err(DeformError::Invalid(format!(
-            "joint fit: need a range lo < hi (got {lo}, {hi}), grid step and tolerance > 0 \
-             (got {}, {}), a finite least gain ≥ 0 (got {}) and a null space smaller than \
-             {m} (got {})",
-            params.grid_step, params.tolerance, params.min_gain, params.null_dim
-        )));
+    let out_of_range = |what, value, expected| {
+        Err(DeformError::OutOfRange {
+            what,
+            value,
+            expected,
+        })
+    };
+    if !lo.is_finite() {
+        return out_of_range("joint fit: log10 range lo", lo, "finite");
+    }
+    if !(hi.is_finite() && hi > lo) {
+        return out_of_range("joint fit: log10 range hi", hi, "finite and > lo");
+    }
+    if params.grid_step.is_nan() || params.grid_step <= 0.0 {
+        return out_of_range("joint fit: grid step", params.grid_step, "> 0");
+    }
+    if params.tolerance.is_nan() || params.tolerance <= 0.0 {
+        return out_of_range("joint fit: tolerance", params.tolerance, "> 0");
+    }
+    if !(params.min_gain >= 0.0 && params.min_gain.is_finite()) {
+        return out_of_range("joint fit: least gain", params.min_gain, "finite and ≥ 0");
+    }
+    if params.null_dim >= m {
+        return Err(DeformError::IndexOutOfBounds {
+            what: "joint fit: null space dimension",
+            index: params.null_dim,
+            len: m,
+        });
     }
     let g = Mat::<f64>::from_fn(m, m, |i, j| 0.5 * (g_mat[i * m + j] + g_mat[j * m + i]));
     for (t, f) in frames.iter().enumerate() {
-        if f.seen.windows(2).any(|p| p[0] >= p[1]) || f.seen.iter().any(|&r| r >= l) {
-            return Err(DeformError::Invalid(format!(
-                "joint fit: instant {t}: seen landmarks must be strictly increasing and below {l}"
-            )));
-        }
+        crate::error::check_strictly_increasing("seen landmark", &f.seen, l)
+            .map_err(|e| DeformError::within(format!("joint fit: instant {t}"), e))?;
         if f.seen.len() < 3 {
             return Err(FitError::TooFewLandmarks {
                 count: f.seen.len(),

@@ -191,10 +191,11 @@ impl LandmarkSpace {
             .into());
         }
         if !(params.c_factor.is_finite() && params.c_factor > 0.0) {
-            return Err(crate::DeformError::Invalid(format!(
-                "landmark space: c_factor must be positive, got {}",
-                params.c_factor
-            )));
+            return Err(crate::DeformError::OutOfRange {
+                what: "landmark space: c_factor",
+                value: params.c_factor,
+                expected: "positive and finite",
+            });
         }
         let scale = theta_scale(k, l);
         let c = params.c_factor * scale;

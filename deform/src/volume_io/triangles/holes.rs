@@ -94,6 +94,14 @@ impl TriangleMesh {
         if holes.is_empty() {
             return None;
         }
+        Some(open_surface_message(&holes))
+    }
+}
+
+/// The sentence of [`TriangleMesh::open_surface_report`] for the holes `holes` (at
+/// least one; the three largest are listed, millimetres).
+pub fn open_surface_message(holes: &[Hole]) -> String {
+    {
         let mm = |v: [f64; 3]| format!("({:.3}, {:.3}, {:.3})", v[0] * 1e3, v[1] * 1e3, v[2] * 1e3);
         let list: Vec<String> = holes
             .iter()
@@ -113,11 +121,11 @@ impl TriangleMesh {
         } else {
             String::new()
         };
-        Some(format!(
+        format!(
             "the surface is open: {} hole(s) (edges used by an odd number of triangles): {}{more}; close it (e.g. fill holes in MeshLab or Blender) first",
             holes.len(),
             list.join("; ")
-        ))
+        )
     }
 }
 

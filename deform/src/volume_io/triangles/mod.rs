@@ -27,7 +27,7 @@ use std::path::Path;
 use stl::read_stl;
 
 pub use crossings::{Crossing, Crossings};
-pub use holes::Hole;
+pub use holes::{open_surface_message, Hole};
 pub use stl::write_stl;
 
 /// Largest coordinate magnitude accepted, metres: an ear or a bat's head is centimetres
