@@ -35,7 +35,10 @@
 //!
 //! so `J = ∂X/∂(u_l, v_l, u_r, v_r)` (3 × 4) and `Σ_P = J diag(Σ_l, Σ_r) Jᵀ`.
 
-use super::triangulate::{check_pixels, pixel_pair, propagate, PixelCovariance, TriangulatedPoint};
+use super::triangulate::{
+    check_pixels, pixel_pair, triangulate_with, Pixel, PixelCovariance, PointAndJacobian,
+    Triangulated,
+};
 use crate::error::{DeformError, Result};
 use std::path::Path;
 
@@ -156,7 +159,7 @@ impl DltRig {
     }
 
     /// The least-squares point of a pixel pair and `∂X/∂(u_l, v_l, u_r, v_r)`.
-    fn solve(&self, l: [f64; 2], r: [f64; 2]) -> Result<([f64; 3], [[f64; 4]; 3])> {
+    fn solve(&self, l: Pixel, r: Pixel) -> Result<PointAndJacobian> {
         check_pixels(l, r)?;
         // Rows: (camera, pixel value, numerator coefficients offset).
         let px = [l[0], l[1], r[0], r[1]];
@@ -223,19 +226,8 @@ impl DltRig {
 
     /// Triangulates a pixel pair: the point in the calibration's world frame (its
     /// units) with its covariance propagated from `pc` (eq. 3.47).
-    pub fn triangulate(
-        &self,
-        l: [f64; 2],
-        r: [f64; 2],
-        pc: &PixelCovariance,
-    ) -> Result<TriangulatedPoint> {
-        pc.check()?;
-        let (xyz, jacobian) = self.solve(l, r)?;
-        Ok(TriangulatedPoint {
-            xyz,
-            cov: propagate(&jacobian, pc),
-            jacobian,
-        })
+    pub fn triangulate(&self, l: Pixel, r: Pixel, pc: &PixelCovariance) -> Result<Triangulated> {
+        triangulate_with(l, r, pc, |l, r| self.solve(l, r))
     }
 
     /// The point only, for sampling ([`super::monte_carlo_covariance`]).

@@ -31,6 +31,6 @@ pub use rectify::{stereo_rectify, Rectification};
 pub use rig::{CameraPair, Rig};
 pub use tracks::{read_observations, read_observations_pair, Tracks};
 pub use triangulate::{
-    monte_carlo_covariance, propagate, FrontalParallel, PixelCovariance, StereoRig,
-    TriangulatedPoint,
+    monte_carlo_covariance, propagate, FrontalParallel, Pixel, PixelCovariance, StereoRig,
+    Triangulated, TriangulatedPoint,
 };

@@ -4,7 +4,7 @@
 
 use super::dlt::DltRig;
 use super::pixels::PixelPair;
-use super::triangulate::{PixelCovariance, StereoRig, TriangulatedPoint};
+use super::triangulate::{Pixel, PixelCovariance, StereoRig, Triangulated};
 use super::Calibration;
 use crate::error::{DeformError, Result};
 use std::path::Path;
@@ -138,12 +138,7 @@ impl Rig {
     }
 
     /// Triangulates one pixel pair (see [`StereoRig::triangulate`], [`DltRig::triangulate`]).
-    pub fn triangulate(
-        &self,
-        l: [f64; 2],
-        r: [f64; 2],
-        pc: &PixelCovariance,
-    ) -> Result<TriangulatedPoint> {
+    pub fn triangulate(&self, l: Pixel, r: Pixel, pc: &PixelCovariance) -> Result<Triangulated> {
         match self {
             Rig::OpenCv(rig) => rig.triangulate(l, r, pc),
             Rig::Dlt(rig) => rig.triangulate(l, r, pc),

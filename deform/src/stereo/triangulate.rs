@@ -167,28 +167,45 @@ pub struct FrontalParallel {
 impl FrontalParallel {
     /// Triangulates rectified pixels (eq. 3.46) with covariance (eq. 3.47–3.48);
     /// the point is in the (rectified) left camera frame.
-    pub fn triangulate(
-        &self,
-        l: [f64; 2],
-        r: [f64; 2],
-        pc: &PixelCovariance,
-    ) -> Result<TriangulatedPoint> {
-        check_pixels(l, r)?;
-        pc.check()?;
-        let n = |p: [f64; 2]| [(p[0] - self.c[0]) / self.f, (p[1] - self.c[1]) / self.f];
-        let (xyz, jn) = frontal_parallel_normalised(n(l), n(r), -self.baseline_m)?;
-        let mut jacobian = jn;
-        for row in jacobian.iter_mut() {
-            for v in row.iter_mut() {
-                *v /= self.f;
+    pub fn triangulate(&self, l: Pixel, r: Pixel, pc: &PixelCovariance) -> Result<Triangulated> {
+        triangulate_with(l, r, pc, |l, r| {
+            let n = |p: Pixel| [(p[0] - self.c[0]) / self.f, (p[1] - self.c[1]) / self.f];
+            let (xyz, mut jacobian) = frontal_parallel_normalised(n(l), n(r), -self.baseline_m)?;
+            for row in jacobian.iter_mut() {
+                for v in row.iter_mut() {
+                    *v /= self.f;
+                }
             }
-        }
-        Ok(TriangulatedPoint {
-            xyz,
-            cov: propagate(&jacobian, pc),
-            jacobian,
+            Ok((xyz, jacobian))
         })
     }
+}
+
+/// A pixel position `[u, v]`, pixels.
+pub type Pixel = [f64; 2];
+
+/// Short name of a [`TriangulatedPoint`] result, for the rigs' `triangulate` methods.
+pub type Triangulated = TriangulatedPoint;
+
+/// A triangulated point (metres) and `∂X/∂(u_l, v_l, u_r, v_r)`.
+pub(super) type PointAndJacobian = ([f64; 3], [[f64; 4]; 3]);
+
+/// The one body of the rigs' `triangulate`: checks the pixel pair and `pc`, solves the
+/// pair with `solve` and propagates `pc` through its Jacobian (eq. 3.47).
+pub(super) fn triangulate_with(
+    l: Pixel,
+    r: Pixel,
+    pc: &PixelCovariance,
+    solve: impl FnOnce(Pixel, Pixel) -> Result<PointAndJacobian>,
+) -> Result<TriangulatedPoint> {
+    check_pixels(l, r)?;
+    pc.check()?;
+    let (xyz, jacobian) = solve(l, r)?;
+    Ok(TriangulatedPoint {
+        xyz,
+        cov: propagate(&jacobian, pc),
+        jacobian,
+    })
 }
 
 pub(super) fn check_pixels(l: [f64; 2], r: [f64; 2]) -> Result<()> {
@@ -271,37 +288,28 @@ impl StereoRig {
 
     /// Triangulates one pair of original image pixels: the point in the left camera
     /// frame (metres) with its covariance propagated from `pc` through the whole map.
-    pub fn triangulate(
-        &self,
-        l: [f64; 2],
-        r: [f64; 2],
-        pc: &PixelCovariance,
-    ) -> Result<TriangulatedPoint> {
-        check_pixels(l, r)?;
-        pc.check()?;
-        let (ln, jl) = self.rectified(l, false)?;
-        let (rn, jr) = self.rectified(r, true)?;
-        let (pr, jt) = frontal_parallel_normalised(ln, rn, self.rectification.tx)?;
-        let r1 = &self.rectification.r1;
-        let xyz = r1.tr_mul(&Vector3::from(pr)).into();
-        // J = R1ᵀ · J_tri · blockdiag(J_l, J_r).
-        let mut jp = [[0.0; 4]; 3];
-        for i in 0..3 {
-            for b in 0..2 {
-                jp[i][b] = jt[i][0] * jl[0][b] + jt[i][1] * jl[1][b];
-                jp[i][2 + b] = jt[i][2] * jr[0][b] + jt[i][3] * jr[1][b];
+    pub fn triangulate(&self, l: Pixel, r: Pixel, pc: &PixelCovariance) -> Result<Triangulated> {
+        triangulate_with(l, r, pc, |l, r| {
+            let (ln, jl) = self.rectified(l, false)?;
+            let (rn, jr) = self.rectified(r, true)?;
+            let (pr, jt) = frontal_parallel_normalised(ln, rn, self.rectification.tx)?;
+            let r1 = &self.rectification.r1;
+            let xyz = r1.tr_mul(&Vector3::from(pr)).into();
+            // J = R1ᵀ · J_tri · blockdiag(J_l, J_r).
+            let mut jp = [[0.0; 4]; 3];
+            for i in 0..3 {
+                for b in 0..2 {
+                    jp[i][b] = jt[i][0] * jl[0][b] + jt[i][1] * jl[1][b];
+                    jp[i][2 + b] = jt[i][2] * jr[0][b] + jt[i][3] * jr[1][b];
+                }
             }
-        }
-        let mut jacobian = [[0.0; 4]; 3];
-        for i in 0..3 {
-            for a in 0..4 {
-                jacobian[i][a] = (0..3).map(|k| r1[(k, i)] * jp[k][a]).sum();
+            let mut jacobian = [[0.0; 4]; 3];
+            for i in 0..3 {
+                for a in 0..4 {
+                    jacobian[i][a] = (0..3).map(|k| r1[(k, i)] * jp[k][a]).sum();
+                }
             }
-        }
-        Ok(TriangulatedPoint {
-            xyz,
-            cov: propagate(&jacobian, pc),
-            jacobian,
+            Ok((xyz, jacobian))
         })
     }
 
