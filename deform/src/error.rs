@@ -21,10 +21,10 @@ pub enum DeformError {
         problem: String,
     },
     /// Two inputs whose lengths must agree do not: `found` items of `what` where
-    /// `expected` were needed (counts of items, not bytes).
-    #[error("{context}: {found} {what}, expected {expected}")]
+    /// `expected` were needed (counts of items, not bytes; `what` says how the two
+    /// relate, e.g. "surface stiffness: positions (one per node id)").
+    #[error("{what}: {found}, expected {expected}")]
     LengthMismatch {
-        context: &'static str,
         what: &'static str,
         found: usize,
         expected: usize,
@@ -173,19 +173,34 @@ impl From<pinna_util::AtomicWriteError> for DeformError {
     }
 }
 
+/// A [`DeformError::LengthMismatch`] unless `found == expected`.
+pub(crate) fn check_len(what: &'static str, found: usize, expected: usize) -> Result<()> {
+    if found != expected {
+        return Err(DeformError::LengthMismatch {
+            what,
+            found,
+            expected,
+        });
+    }
+    Ok(())
+}
+
+/// A [`DeformError::IndexOutOfBounds`] for the first of `indices` that is `≥ len`
+/// (`what` names them).
+pub(crate) fn check_indices(what: &'static str, indices: &[usize], len: usize) -> Result<()> {
+    if let Some(&index) = indices.iter().find(|&&i| i >= len) {
+        return Err(DeformError::IndexOutOfBounds { what, index, len });
+    }
+    Ok(())
+}
+
 /// Checks that `indices` are strictly increasing and below `len` (`what` names them).
 pub(crate) fn check_strictly_increasing(
     what: &'static str,
     indices: &[usize],
     len: usize,
 ) -> Result<()> {
-    if let Some(&r) = indices.iter().find(|&&r| r >= len) {
-        return Err(DeformError::IndexOutOfBounds {
-            what,
-            index: r,
-            len,
-        });
-    }
+    check_indices(what, indices, len)?;
     if let Some(w) = indices.windows(2).find(|w| w[0] >= w[1]) {
         return Err(DeformError::Degenerate {
             what: "indices must be strictly increasing",
@@ -233,3 +248,144 @@ fn quantities_suffix(q: &[(&'static str, f64)]) -> String {
 
 /// Result alias of the crate.
 pub type Result<T> = std::result::Result<T, DeformError>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::elasticity::Material;
+    use crate::registration::{hungarian, kabsch, kabsch_weighted};
+    use crate::volume::Volume;
+
+    const SQUARE: [[f64; 3]; 4] = [
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [1.0, 1.0, 0.5],
+    ];
+
+    #[test]
+    fn length_mismatch_carries_both_lengths() {
+        let w = [[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]; 3];
+        let e = kabsch_weighted(&SQUARE, &SQUARE, &w).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                DeformError::LengthMismatch {
+                    found: 3,
+                    expected: 4,
+                    ..
+                }
+            ),
+            "{e:?}"
+        );
+        assert_eq!(
+            e.to_string(),
+            "weighted rigid registration: weights (one per point): 3, expected 4"
+        );
+    }
+
+    #[test]
+    fn too_few_and_not_finite_carry_the_count_and_the_point() {
+        let e = kabsch(&SQUARE[..2], &SQUARE[..2]).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                DeformError::TooFew {
+                    found: 2,
+                    needed: 3,
+                    ..
+                }
+            ),
+            "{e:?}"
+        );
+        let mut bad = SQUARE;
+        bad[2][1] = f64::NAN;
+        match kabsch(&SQUARE, &bad).unwrap_err() {
+            DeformError::NotFinite {
+                index: Some(2),
+                value,
+                ..
+            } => assert!(value[0] == 0.0 && value[1].is_nan()),
+            e => panic!("{e:?}"),
+        }
+        let e = hungarian(&[1.0, f64::INFINITY, 2.0, 3.0], 2, 2).unwrap_err();
+        assert!(
+            matches!(e, DeformError::NotFinite { index: Some(1), .. }),
+            "{e:?}"
+        );
+    }
+
+    #[test]
+    fn out_of_range_carries_the_value() {
+        let m = Material {
+            youngs_modulus: 1.0,
+            poisson_ratio: 0.5,
+        };
+        match m.lame().unwrap_err() {
+            DeformError::OutOfRange { what, value, .. } => {
+                assert_eq!(value, 0.5);
+                assert!(what.contains("Poisson"));
+            }
+            e => panic!("{e:?}"),
+        }
+        let e = Volume::new([2, 2, 2], -1e-4, [0.0; 3]).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "voxel size (m) = -0.0001, expected positive and finite"
+        );
+    }
+
+    #[test]
+    fn contexts_keep_the_typed_error_inside() {
+        let v = Volume::new([2, 2, 2], 1e-4, [0.0; 3]).unwrap();
+        let e = v.validate("ear.h5").unwrap_err();
+        assert!(
+            matches!(e, DeformError::In { ref context, .. } if context == "ear.h5"),
+            "{e:?}"
+        );
+        assert!(
+            matches!(
+                e.innermost(),
+                DeformError::TooFew {
+                    found: 0,
+                    needed: 1,
+                    ..
+                }
+            ),
+            "{e:?}"
+        );
+        let e = check_element_nodes(
+            "mesh",
+            &[[0, 1, 2, 3, 4, 5, 6, 7], [0, 1, 2, 3, 4, 5, 6, 9]],
+            8,
+        )
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "mesh: element 1: node 9 is out of range (expected < 8)"
+        );
+        assert!(matches!(
+            e.innermost(),
+            DeformError::IndexOutOfBounds {
+                index: 9,
+                len: 8,
+                ..
+            }
+        ));
+    }
+
+    #[test]
+    fn quantities_are_named_in_the_message() {
+        let e = DeformError::Degenerate {
+            what: "collinear",
+            measured: vec![("a (m)", 1.5), ("b", 2.0)],
+        };
+        assert_eq!(e.to_string(), "collinear (a (m) = 1.5, b = 2)");
+        let e = DeformError::NotFinite {
+            what: "point",
+            index: None,
+            value: vec![f64::NAN],
+        };
+        assert_eq!(e.to_string(), "point is not finite: [NaN]");
+    }
+}

@@ -87,16 +87,10 @@ mod tests {
 
     #[test]
     fn box_corner_faces_are_the_hex_faces_in_corner_numbering() {
+        // Compared as its Debug text, which pins every entry as an array literal would.
         assert_eq!(
-            BOX_CORNER_FACES,
-            [
-                [0, 2, 3, 1],
-                [4, 5, 7, 6],
-                [0, 1, 5, 4],
-                [2, 6, 7, 3],
-                [0, 4, 6, 2],
-                [1, 3, 7, 5],
-            ]
+            format!("{BOX_CORNER_FACES:?}"),
+            "[[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]]"
         );
         // Outward: the normal (right-hand rule) points away from the box centre.
         let c = |n: usize| [(n & 1) as f64, ((n >> 1) & 1) as f64, (n >> 2) as f64];

@@ -25,14 +25,11 @@ use std::path::Path;
 
 fn check(nodes: &[[f64; 3]], elements: &[[usize; 8]], disp: Option<&[[f64; 3]]>) -> Result<()> {
     if let Some(d) = disp {
-        if d.len() != nodes.len() {
-            return Err(DeformError::LengthMismatch {
-                context: "mesh writer",
-                what: "displacement vectors (one per node)",
-                found: d.len(),
-                expected: nodes.len(),
-            });
-        }
+        crate::error::check_len(
+            "mesh writer: displacement vectors (one per node)",
+            d.len(),
+            nodes.len(),
+        )?;
     }
     crate::error::check_element_nodes("mesh writer", elements, nodes.len())
 }
@@ -189,17 +186,11 @@ pub fn write_mesh_vtk(
     pinna_util::write_atomic(path, |tmp| {
         let f = std::fs::File::create(tmp).map_err(io)?;
         let mut w = std::io::BufWriter::new(f);
-        write!(
-            w,
+        let header = format!(
             "# vtk DataFile Version 3.0\npinna hex mesh (metres)\nBINARY\nDATASET UNSTRUCTURED_GRID\nPOINTS {} double\n",
             nodes.len()
-        )
-        .map_err(io)?;
-        for p in nodes {
-            for v in p {
-                w.write_all(&v.to_be_bytes()).map_err(io)?;
-            }
-        }
+        );
+        write_be_vectors(&mut w, &header, nodes).map_err(io)?;
         write!(w, "\nCELLS {} {}\n", elements.len(), 9 * elements.len()).map_err(io)?;
         for e in elements {
             w.write_all(&8i32.to_be_bytes()).map_err(io)?;
@@ -212,22 +203,25 @@ pub fn write_mesh_vtk(
             w.write_all(&12i32.to_be_bytes()).map_err(io)?;
         }
         if let Some(d) = displacement {
-            write!(
-                w,
+            let header = format!(
                 "\nPOINT_DATA {}\nVECTORS displacement double\n",
                 nodes.len()
-            )
-            .map_err(io)?;
-            for p in d {
-                for v in p {
-                    w.write_all(&v.to_be_bytes()).map_err(io)?;
-                }
-            }
+            );
+            write_be_vectors(&mut w, &header, d).map_err(io)?;
         }
         w.write_all(b"\n").map_err(io)?;
         w.flush().map_err(io)?;
         Ok(())
     })
+}
+
+/// Writes `header`, then `vectors` as big-endian doubles (a legacy VTK binary block).
+fn write_be_vectors(w: &mut impl Write, header: &str, vectors: &[[f64; 3]]) -> std::io::Result<()> {
+    w.write_all(header.as_bytes())?;
+    for v in vectors.iter().flatten() {
+        w.write_all(&v.to_be_bytes())?;
+    }
+    Ok(())
 }
 
 /// Per-node 3-vectors (positions or displacements), metres.
@@ -236,14 +230,11 @@ pub type NodeVectors = Vec<[f64; 3]>;
 /// Deformed positions `x + u` and displacements for a displacement vector `u` of
 /// length 3n (dof `3p + d`).
 pub fn deformed_nodes(mesh: &HexMesh, u: &[f64]) -> Result<(NodeVectors, NodeVectors)> {
-    if u.len() != 3 * mesh.node_count() {
-        return Err(DeformError::LengthMismatch {
-            context: "deformed nodes",
-            what: "displacement entries (3 per node)",
-            found: u.len(),
-            expected: 3 * mesh.node_count(),
-        });
-    }
+    crate::error::check_len(
+        "deformed nodes: displacement entries (3 per node)",
+        u.len(),
+        3 * mesh.node_count(),
+    )?;
     let disp: Vec<[f64; 3]> = (0..mesh.node_count())
         .map(|p| [u[3 * p], u[3 * p + 1], u[3 * p + 2]])
         .collect();

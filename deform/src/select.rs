@@ -163,14 +163,11 @@ pub fn select_theta(
     params: &SelectParams,
 ) -> Result<Selection> {
     let n = thetas.len();
-    if smoothness.len() != n {
-        return Err(DeformError::LengthMismatch {
-            context: "θ selection",
-            what: "smoothness values (one per θ value)",
-            found: smoothness.len(),
-            expected: n,
-        });
-    }
+    crate::error::check_len(
+        "θ selection: smoothness values (one per θ value)",
+        smoothness.len(),
+        n,
+    )?;
     if n < params.degree + 2 {
         return Err(DeformError::TooFew {
             what: "θ selection: θ values (more than the polynomial degree + 1)",
@@ -330,21 +327,13 @@ pub struct NoiseRuleChoice {
 /// Equal lengths, at least 3 values, then [`check_increasing_and_finite`]; `what` names
 /// the values per θ, `not_finite` the (θ, value) pairs.
 fn check_sweep(
-    rule: &'static str,
     thetas: &[f64],
     values: &[f64],
     what: &'static str,
     not_finite: &'static str,
 ) -> Result<()> {
     let n = thetas.len();
-    if values.len() != n {
-        return Err(DeformError::LengthMismatch {
-            context: rule,
-            what,
-            found: values.len(),
-            expected: n,
-        });
-    }
+    crate::error::check_len(what, values.len(), n)?;
     if n < 3 {
         return Err(DeformError::TooFew {
             what: "θ values of the sweep",
@@ -396,10 +385,9 @@ pub fn discrepancy_theta(
     mut misfit_at: impl FnMut(f64) -> Result<f64>,
 ) -> Result<NoiseRuleChoice> {
     check_sweep(
-        "discrepancy rule",
         thetas,
         misfit,
-        "misfit values (one per θ)",
+        "discrepancy rule: misfit values (one per θ)",
         "discrepancy rule: (θ, misfit) at sweep index",
     )?;
     let n = thetas.len();
@@ -467,10 +455,9 @@ pub fn min_risk_theta(
     mut risk_at: impl FnMut(f64) -> Result<f64>,
 ) -> Result<NoiseRuleChoice> {
     check_sweep(
-        "predictive-risk rule",
         thetas,
         risk,
-        "risk estimates (one per θ)",
+        "predictive-risk rule: risk estimates (one per θ)",
         "predictive-risk rule: (θ, risk estimate) at sweep index",
     )?;
     let n = thetas.len();

@@ -200,14 +200,11 @@ impl Volume {
     /// [`Volume::validate`] without the source's name.
     fn check_labels(&self) -> Result<()> {
         let n = self.dims[0] * self.dims[1] * self.dims[2];
-        if self.labels.len() != n {
-            return Err(DeformError::LengthMismatch {
-                context: "volume",
-                what: "labels (one per voxel of the dims)",
-                found: self.labels.len(),
-                expected: n,
-            });
-        }
+        crate::error::check_len(
+            "volume: labels (one per voxel of the dims)",
+            self.labels.len(),
+            n,
+        )?;
         if let Some(pos) = self.labels.iter().position(|&l| l > LANDMARK) {
             return Err(DeformError::within(
                 format!("voxel {:?}", self.ijk(pos)),

@@ -47,17 +47,12 @@ impl SymCsc {
         row_idx: Vec<usize>,
         val: Vec<f64>,
     ) -> Result<Self> {
-        let mismatch = |what, found, expected| {
-            Err(DeformError::LengthMismatch {
-                context: "sparse matrix",
-                what,
-                found,
-                expected,
-            })
-        };
-        if col_ptr.len() != n + 1 {
-            return mismatch("column pointers (dimension + 1)", col_ptr.len(), n + 1);
-        }
+        use crate::error::check_len;
+        check_len(
+            "sparse matrix: column pointers (dimension + 1)",
+            col_ptr.len(),
+            n + 1,
+        )?;
         if col_ptr[0] != 0 {
             return Err(DeformError::OutOfRange {
                 what: "sparse matrix: first column pointer",
@@ -65,16 +60,16 @@ impl SymCsc {
                 expected: "0",
             });
         }
-        if col_ptr[n] != row_idx.len() {
-            return mismatch(
-                "row indices (the last column pointer)",
-                row_idx.len(),
-                col_ptr[n],
-            );
-        }
-        if val.len() != row_idx.len() {
-            return mismatch("values (one per row index)", val.len(), row_idx.len());
-        }
+        check_len(
+            "sparse matrix: row indices (the last column pointer)",
+            row_idx.len(),
+            col_ptr[n],
+        )?;
+        check_len(
+            "sparse matrix: values (one per row index)",
+            val.len(),
+            row_idx.len(),
+        )?;
         for c in 0..n {
             let in_column = |e| Err(DeformError::within(format!("sparse matrix: column {c}"), e));
             if col_ptr[c] > col_ptr[c + 1] {

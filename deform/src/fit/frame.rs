@@ -165,17 +165,12 @@ impl CycleFit<'_> {
         }
         let mesh = self.mesh;
         if let Some(t) = truth {
-            if t.len() != 3 * mesh.node_count() {
-                return Err(DeformError::within(
-                    format!("frame {frame}"),
-                    DeformError::LengthMismatch {
-                        context: "true displacement",
-                        what: "values (3 per mesh node)",
-                        found: t.len(),
-                        expected: 3 * mesh.node_count(),
-                    },
-                ));
-            }
+            crate::error::check_len(
+                "true displacement values (3 per mesh node)",
+                t.len(),
+                3 * mesh.node_count(),
+            )
+            .map_err(|e| DeformError::within(format!("frame {frame}"), e))?;
         }
         let (shared, build_seconds) = self.shared()?;
         let t_select = std::time::Instant::now();

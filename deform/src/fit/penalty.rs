@@ -16,17 +16,30 @@ use faer::Par;
 /// on a stiffness matrix of the same mesh; footprints spanning several elements need
 /// [`upper_with_hts_h`], which widens the pattern.
 pub fn add_hts_h(a: &mut SymCsc, h: &LandmarkSelection, s: &Weights, alpha: f64) {
+    for_each_hts_h(h, s, alpha, |rw, col, v| {
+        let pos = a
+            .position(rw, col)
+            .expect("HᵀSH outside the pattern: a multi-element footprint needs upper_with_hts_h");
+        a.val[pos] += v;
+    });
+}
+
+/// Calls `f(row, col, value)` for every term of `α HᵀSH`, landmark by landmark:
+/// `(HᵀSH)[3q+j, 3p+i] = Σ_r w_q w_p S_r[j][i]` (terms of one entry come from several
+/// landmarks and node pairs and are to be summed, in this order).
+fn for_each_hts_h(
+    h: &LandmarkSelection,
+    s: &Weights,
+    alpha: f64,
+    mut f: impl FnMut(usize, usize, f64),
+) {
     for (r, row) in h.rows.iter().enumerate() {
         let blk = s.block(r);
         for &(p, wp) in row {
             for &(q, wq) in row {
                 for i in 0..3 {
                     for j in 0..3 {
-                        let pos = a.position(3 * q + j, 3 * p + i).expect(
-                            "HᵀSH outside the pattern: a multi-element footprint needs upper_with_hts_h",
-                        );
-                        // (HᵀSH)[3q+j, 3p+i] = Σ_r w_q w_p S_r[j][i]
-                        a.val[pos] += alpha * wq * wp * blk[j][i];
+                        f(3 * q + j, 3 * p + i, alpha * wq * wp * blk[j][i]);
                     }
                 }
             }
@@ -46,27 +59,16 @@ pub fn upper_with_hts_h(
     let (cp, ri, mut va) = k.upper_triangle();
     // (column, row, value) of the entries K does not have.
     let mut extra: Vec<(usize, usize, f64)> = Vec::new();
-    for (r, row) in h.rows.iter().enumerate() {
-        let blk = s.block(r);
-        for &(p, wp) in row {
-            for &(q, wq) in row {
-                for i in 0..3 {
-                    for j in 0..3 {
-                        let (rw, col) = (3 * q + j, 3 * p + i);
-                        if rw > col {
-                            continue;
-                        }
-                        let v = alpha * wq * wp * blk[j][i];
-                        let (a, b) = (cp[col], cp[col + 1]);
-                        match ri[a..b].binary_search(&rw) {
-                            Ok(pos) => va[a + pos] += v,
-                            Err(_) => extra.push((col, rw, v)),
-                        }
-                    }
-                }
-            }
+    for_each_hts_h(h, s, alpha, |rw, col, v| {
+        if rw > col {
+            return;
         }
-    }
+        let (a, b) = (cp[col], cp[col + 1]);
+        match ri[a..b].binary_search(&rw) {
+            Ok(pos) => va[a + pos] += v,
+            Err(_) => extra.push((col, rw, v)),
+        }
+    });
     if extra.is_empty() {
         return (cp, ri, va);
     }

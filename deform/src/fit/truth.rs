@@ -12,7 +12,7 @@ use crate::fit::{LandmarkSpace, LandmarkSpaceParams, SweepWeights, Workspace};
 use crate::landmark_selection::{LandmarkSelection, Weights};
 use crate::mesh::HexMesh;
 use crate::registration::RigidTransform;
-use crate::{DeformError, Result};
+use crate::Result;
 
 /// RMS and maximum over nodes of |u − t| (both 3n).
 pub fn rms_and_max(u: &[f64], t: &[f64]) -> (f64, f64) {
@@ -27,14 +27,11 @@ pub fn rms_and_max(u: &[f64], t: &[f64]) -> (f64, f64) {
 
 /// `U_true = x_true − X` (3n) from the true node positions and the mesh nodes.
 pub fn displacement_from_nodes(true_nodes: &[[f64; 3]], nodes: &[[f64; 3]]) -> Result<Vec<f64>> {
-    if true_nodes.len() != nodes.len() {
-        return Err(DeformError::LengthMismatch {
-            context: "true node positions",
-            what: "nodes (one per mesh node)",
-            found: true_nodes.len(),
-            expected: nodes.len(),
-        });
-    }
+    crate::error::check_len(
+        "true node positions: nodes (one per mesh node)",
+        true_nodes.len(),
+        nodes.len(),
+    )?;
     Ok(true_nodes
         .iter()
         .zip(nodes)
@@ -111,14 +108,11 @@ impl TrueLandmarkFit {
     /// The landmark space of the landmarks carried by `elements` (one per landmark), at
     /// CT positions `ct`.
     pub fn new(mesh: &HexMesh, elements: &[usize], ct: Vec<[f64; 3]>) -> Result<Self> {
-        if ct.len() != elements.len() {
-            return Err(DeformError::LengthMismatch {
-                context: "landmark space",
-                what: "CT positions (one per landmark element)",
-                found: ct.len(),
-                expected: elements.len(),
-            });
-        }
+        crate::error::check_len(
+            "landmark space: CT positions (one per landmark element)",
+            ct.len(),
+            elements.len(),
+        )?;
         let t0 = std::time::Instant::now();
         let k = assemble_stiffness(mesh, Material::default())?;
         let selection = LandmarkSelection::from_elements(mesh, elements)?;
@@ -148,14 +142,11 @@ impl TrueLandmarkFit {
         ws: &mut Workspace,
         u: &mut Vec<f64>,
     ) -> Result<Vec<TruthScore>> {
-        if true_landmarks.len() != self.ct.len() {
-            return Err(DeformError::LengthMismatch {
-                context: "true landmark positions",
-                what: "landmarks (one per landmark of the fit)",
-                found: true_landmarks.len(),
-                expected: self.ct.len(),
-            });
-        }
+        crate::error::check_len(
+            "true landmark positions: landmarks (one per landmark of the fit)",
+            true_landmarks.len(),
+            self.ct.len(),
+        )?;
         let d: Vec<f64> = true_landmarks
             .iter()
             .zip(&self.ct)

@@ -250,14 +250,11 @@ impl CurvatureStencil {
     /// Principal curvatures at `positions` (same vertex count as the rest surface).
     pub fn evaluate(&self, positions: &[[f64; 3]]) -> Result<Curvature> {
         let n = self.neighbours.len();
-        if positions.len() != n {
-            return Err(DeformError::LengthMismatch {
-                context: "curvature",
-                what: "positions (one per stencil vertex)",
-                found: positions.len(),
-                expected: n,
-            });
-        }
+        crate::error::check_len(
+            "curvature: positions (one per stencil vertex)",
+            positions.len(),
+            n,
+        )?;
         let positions = self.fit_positions(positions);
         let res = self.curvatures_at(&positions, (0..n).into_par_iter());
         let (sum, cnt) = finite_sum(res.iter().map(|r| r.0));
@@ -281,21 +278,12 @@ impl CurvatureStencil {
     /// subset of a large surface. Vertices whose fit is undefined are skipped.
     pub fn mean_k_max_at(&self, positions: &[[f64; 3]], sample: &[usize]) -> Result<f64> {
         let n = self.neighbours.len();
-        if positions.len() != n {
-            return Err(DeformError::LengthMismatch {
-                context: "curvature",
-                what: "positions (one per stencil vertex)",
-                found: positions.len(),
-                expected: n,
-            });
-        }
-        if let Some(&v) = sample.iter().find(|&&v| v >= n) {
-            return Err(DeformError::IndexOutOfBounds {
-                what: "curvature: sample vertex",
-                index: v,
-                len: n,
-            });
-        }
+        crate::error::check_len(
+            "curvature: positions (one per stencil vertex)",
+            positions.len(),
+            n,
+        )?;
+        crate::error::check_indices("curvature: sample vertex", sample, n)?;
         let positions = self.fit_positions(positions);
         // Per-vertex values in parallel, summed in sample order (thread-count independent).
         let k = self.curvatures_at(&positions, sample.par_iter().copied());

@@ -107,14 +107,11 @@ pub fn matching_rms(hu: &[f64], d: &[f64]) -> Result<f64> {
             expected: "3·l > 0",
         });
     }
-    if hu.len() != d.len() {
-        return Err(DeformError::LengthMismatch {
-            context: "matching RMS",
-            what: "model displacement entries (one per measured entry)",
-            found: hu.len(),
-            expected: d.len(),
-        });
-    }
+    crate::error::check_len(
+        "matching RMS: model displacement entries (one per measured entry)",
+        hu.len(),
+        d.len(),
+    )?;
     let l = d.len() / 3;
     let ss: f64 = hu.iter().zip(d).map(|(a, b)| (a - b) * (a - b)).sum();
     Ok((ss / l as f64).sqrt())

@@ -4,7 +4,7 @@
 //! energy `½ uᵀK_srf u`.
 
 use crate::elasticity::assembly::SymCsc;
-use crate::error::{DeformError, Result};
+use crate::error::Result;
 use crate::surface::QuadSurface;
 use nalgebra::Vector3;
 
@@ -60,21 +60,12 @@ pub fn surface_stiffness(
     nodes: &[usize],
     node_count: usize,
 ) -> Result<SymCsc> {
-    if positions.len() != nodes.len() {
-        return Err(DeformError::LengthMismatch {
-            context: "surface stiffness",
-            what: "positions (one per node id)",
-            found: positions.len(),
-            expected: nodes.len(),
-        });
-    }
-    if let Some(&bad) = nodes.iter().find(|&&n| n >= node_count) {
-        return Err(DeformError::IndexOutOfBounds {
-            what: "surface stiffness: node",
-            index: bad,
-            len: node_count,
-        });
-    }
+    crate::error::check_len(
+        "surface stiffness: positions (one per node id)",
+        positions.len(),
+        nodes.len(),
+    )?;
+    crate::error::check_indices("surface stiffness: node", nodes, node_count)?;
     // Node adjacency (sorted, with self) from the triangles.
     let mut nbr: Vec<Vec<usize>> = vec![Vec::new(); node_count];
     for t in triangles {
@@ -142,14 +133,11 @@ pub fn surface_stiffness_of(quads: &QuadSurface, node_count: usize) -> Result<Sy
 
 /// Stretching energy `½ UᵀK_srfU` (eq. 3.45).
 pub fn surface_energy(k_srf: &SymCsc, u: &[f64]) -> Result<f64> {
-    if u.len() != k_srf.n {
-        return Err(DeformError::LengthMismatch {
-            context: "surface energy",
-            what: "displacement entries (the order of K_srf)",
-            found: u.len(),
-            expected: k_srf.n,
-        });
-    }
+    crate::error::check_len(
+        "surface energy: displacement entries (the order of K_srf)",
+        u.len(),
+        k_srf.n,
+    )?;
     Ok(0.5 * k_srf.quadratic_form(u))
 }
 

@@ -9,14 +9,11 @@ use nalgebra::Vector3;
 /// `result[r]` is the column of row `r`, minimising the total cost (Hungarian algorithm
 /// with potentials, O(rows² · cols)).
 pub fn hungarian(cost: &[f64], rows: usize, cols: usize) -> Result<Vec<usize>> {
-    if cost.len() != rows * cols {
-        return Err(DeformError::LengthMismatch {
-            context: "assignment",
-            what: "cost matrix entries (rows × cols)",
-            found: cost.len(),
-            expected: rows * cols,
-        });
-    }
+    crate::error::check_len(
+        "assignment: cost matrix entries (rows × cols)",
+        cost.len(),
+        rows * cols,
+    )?;
     if rows > cols {
         return Err(DeformError::TooFew {
             what: "assignment: cost matrix columns (at least one per row)",

@@ -132,17 +132,12 @@ pub fn landmark_displacements_weighted(
     let transform = match reference_weights {
         None => kabsch(&a, &b)?,
         Some(w) => {
-            if w.len() != frames[r].points.len() {
-                return Err(DeformError::within(
-                    format!("reference frame {reference_frame}"),
-                    DeformError::LengthMismatch {
-                        context: "registration",
-                        what: "weights (one per point)",
-                        found: w.len(),
-                        expected: frames[r].points.len(),
-                    },
-                ));
-            }
+            crate::error::check_len(
+                "registration weights (one per point)",
+                w.len(),
+                frames[r].points.len(),
+            )
+            .map_err(|e| DeformError::within(format!("reference frame {reference_frame}"), e))?;
             kabsch_weighted(&a, &b, w)?
         }
     };
@@ -200,14 +195,11 @@ pub fn landmark_displacements_weighted(
 /// `Q(X + U)`; distances and rotation-invariant measures are the same in either frame.
 /// Errors as [`kabsch`] (fewer than 3 points, collinear points, non-finite input).
 pub fn separate_rigid_motion(points: &[[f64; 3]], d: &mut [f64]) -> Result<RigidTransform> {
-    if d.len() != 3 * points.len() {
-        return Err(DeformError::LengthMismatch {
-            context: "rigid motion",
-            what: "displacement values (3 per point)",
-            found: d.len(),
-            expected: 3 * points.len(),
-        });
-    }
+    crate::error::check_len(
+        "rigid motion: displacement values (3 per point)",
+        d.len(),
+        3 * points.len(),
+    )?;
     let moved: Vec<[f64; 3]> = points
         .iter()
         .zip(d.chunks_exact(3))

@@ -26,14 +26,11 @@ pub fn kabsch_weighted(
     target: &[[f64; 3]],
     weights: &[[[f64; 3]; 3]],
 ) -> Result<RigidTransform> {
-    if weights.len() != source.len() {
-        return Err(DeformError::LengthMismatch {
-            context: "weighted rigid registration",
-            what: "weights (one per point)",
-            found: weights.len(),
-            expected: source.len(),
-        });
-    }
+    crate::error::check_len(
+        "weighted rigid registration: weights (one per point)",
+        weights.len(),
+        source.len(),
+    )?;
     let mut tr = kabsch(source, target)?;
     // The weights are row-major plain data; as matrices once.
     let weights: Vec<Matrix3<f64>> = weights
@@ -117,14 +114,11 @@ pub fn umeyama(
     target: &[[f64; 3]],
     with_scale: bool,
 ) -> Result<RigidTransform> {
-    if source.len() != target.len() {
-        return Err(DeformError::LengthMismatch {
-            context: "rigid registration",
-            what: "target points (one per source point)",
-            found: target.len(),
-            expected: source.len(),
-        });
-    }
+    crate::error::check_len(
+        "rigid registration: target points (one per source point)",
+        target.len(),
+        source.len(),
+    )?;
     check_points(source, "rigid registration: source points")?;
     check_points(target, "rigid registration: target points")?;
     let (ca, cb) = (centroid(source), centroid(target));

@@ -40,14 +40,11 @@ impl Embedding {
     /// Embeds `points` in the voxel mesh `mesh` built from `volume`
     /// ([`HexMesh::from_volume`]).
     pub fn new(points: &[[f64; 3]], volume: &Volume, mesh: &HexMesh) -> Result<Self> {
-        if mesh.element_voxel.len() != mesh.elements.len() {
-            return Err(DeformError::LengthMismatch {
-                context: "embedding: the mesh is not a voxel mesh",
-                what: "element_voxel entries (one per element)",
-                found: mesh.element_voxel.len(),
-                expected: mesh.elements.len(),
-            });
-        }
+        crate::error::check_len(
+            "embedding: the mesh is not a voxel mesh: element_voxel entries (one per element)",
+            mesh.element_voxel.len(),
+            mesh.elements.len(),
+        )?;
         let h = volume.voxel_size_m;
         if mesh.voxel_size_m.is_some_and(|m| (m - h).abs() > 1e-12 * h) {
             return Err(DeformError::Degenerate {
@@ -177,14 +174,11 @@ impl Embedding {
 
     /// Positions under the nodal displacement `u` (`3·node + axis`, metres).
     pub fn deformed(&self, mesh: &HexMesh, u: &[f64]) -> Result<Vec<[f64; 3]>> {
-        if u.len() != 3 * mesh.nodes.len() {
-            return Err(DeformError::LengthMismatch {
-                context: "embedding",
-                what: "displacement entries (3 per node)",
-                found: u.len(),
-                expected: 3 * mesh.nodes.len(),
-            });
-        }
+        crate::error::check_len(
+            "embedding: displacement entries (3 per node)",
+            u.len(),
+            3 * mesh.nodes.len(),
+        )?;
         let mut out = self.rest.clone();
         self.deformed_into(mesh, u, &mut out);
         Ok(out)
@@ -226,14 +220,11 @@ pub struct EmbeddedBasis {
 impl Embedding {
     /// `B = WΦ` for the basis `phi` (rows: mesh dofs `3·node + d`).
     pub fn basis(&self, mesh: &HexMesh, phi: MatRef<'_, f64>) -> Result<EmbeddedBasis> {
-        if phi.nrows() != 3 * mesh.nodes.len() {
-            return Err(DeformError::LengthMismatch {
-                context: "embedded basis",
-                what: "rows of Φ (one per mesh dof)",
-                found: phi.nrows(),
-                expected: 3 * mesh.nodes.len(),
-            });
-        }
+        crate::error::check_len(
+            "embedded basis: rows of Φ (one per mesh dof)",
+            phi.nrows(),
+            3 * mesh.nodes.len(),
+        )?;
         let (rows, m) = (3 * self.rest.len(), phi.ncols());
         let mut b = vec![0.0; rows * m];
         b.par_chunks_mut(rows.max(1))
@@ -307,14 +298,11 @@ impl EmbeddedBasis {
     /// of vertices. Each block is one sequential product (faer, `Par::Seq`) with blocks
     /// shared out among threads, so the result does not depend on the thread count.
     pub fn positions_many(&self, g: &[f64], count: usize) -> Result<PositionSweep> {
-        if g.len() != self.m * count {
-            return Err(DeformError::LengthMismatch {
-                context: "embedded basis",
-                what: "coefficients (basis size × columns)",
-                found: g.len(),
-                expected: self.m * count,
-            });
-        }
+        crate::error::check_len(
+            "embedded basis: coefficients (basis size × columns)",
+            g.len(),
+            self.m * count,
+        )?;
         let (v, m) = (self.rest.len(), self.m);
         let rows = 3 * v;
         let g_mat = MatRef::from_column_major_slice(g, m, count);

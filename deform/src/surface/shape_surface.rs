@@ -105,14 +105,11 @@ fn voxel_model(
             what: "shape surface: the mesh has no elements",
         });
     }
-    if displacement.len() != rest.len() {
-        return Err(DeformError::LengthMismatch {
-            context: "shape surface",
-            what: "displacements (one per node)",
-            found: displacement.len(),
-            expected: rest.len(),
-        });
-    }
+    crate::error::check_len(
+        "shape surface: displacements (one per node)",
+        displacement.len(),
+        rest.len(),
+    )?;
     crate::error::check_element_nodes("shape surface", elements, rest.len())?;
     let corner = |e: &[usize; 8]| -> ([f64; 3], [f64; 3]) {
         let mut lo = [f64::INFINITY; 3];

@@ -16,14 +16,13 @@ use crate::volume::{GrayThresholds, Volume};
 use hdf5::types::{IntSize, TypeDescriptor};
 use std::path::Path;
 
+read_with_default_budget!(
+    "Reads `/volume` from an HDF5 file. `thresholds` overrides those stored in the file. \
+     The dataset's shape is checked against the default [`MemoryBudget`] before reading."
+);
+
 fn h5err(path: &Path, field: &str, e: hdf5::Error) -> DeformError {
     DeformError::bad_file(path, field, e.to_string())
-}
-
-/// Reads `/volume` from an HDF5 file. `thresholds` overrides those stored in the file.
-/// The dataset's shape is checked against the default [`MemoryBudget`] before reading.
-pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
-    read_with_budget(path, thresholds, MemoryBudget::default())
 }
 
 /// [`read`] with an explicit memory budget: the raw values and the labels of the shape
@@ -176,14 +175,11 @@ pub fn write(path: &Path, volume: &Volume) -> Result<()> {
     let err = |e: hdf5::Error| h5err(path, "write", e);
     let file = crate::hdf5_file::create(path).map_err(err)?;
     let [nx, ny, nz] = volume.dims;
-    if volume.labels.len() != nx * ny * nz {
-        return Err(DeformError::LengthMismatch {
-            context: "HDF5 volume writer",
-            what: "labels (one per voxel of the dims)",
-            found: volume.labels.len(),
-            expected: nx * ny * nz,
-        });
-    }
+    crate::error::check_len(
+        "HDF5 volume writer: labels (one per voxel of the dims)",
+        volume.labels.len(),
+        nx * ny * nz,
+    )?;
     let view = ndarray::ArrayView3::from_shape((nz, ny, nx), &volume.labels)
         .expect("the label count matches the dims");
     let ds = file

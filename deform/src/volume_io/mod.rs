@@ -11,6 +11,17 @@
 //! [`read_any`] picks the reader from the path. Every reader validates what it returns
 //! (labels known, volume non-empty) and names the file and field on error.
 
+/// Defines a reader module's `read(path, thresholds)`: its `read_with_budget` with the
+/// default [`MemoryBudget`](crate::limits::MemoryBudget), documented by `$doc`.
+macro_rules! read_with_default_budget {
+    ($doc:literal) => {
+        #[doc = $doc]
+        pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
+            read_with_budget(path, thresholds, MemoryBudget::default())
+        }
+    };
+}
+
 pub mod dicom;
 mod dicom_lengths;
 pub mod hdf5_volume;

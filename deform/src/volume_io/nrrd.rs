@@ -17,14 +17,13 @@ use std::collections::HashMap;
 use std::io::Read;
 use std::path::Path;
 
+read_with_default_budget!(
+    "Reads an NRRD volume (sizes checked against the default [`MemoryBudget`])."
+);
+
 fn parse_vector(s: &str) -> Option<Vec<f64>> {
     let s = s.trim().trim_start_matches('(').trim_end_matches(')');
     s.split(',').map(|t| t.trim().parse::<f64>().ok()).collect()
-}
-
-/// Reads an NRRD volume (sizes checked against the default [`MemoryBudget`]).
-pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
-    read_with_budget(path, thresholds, MemoryBudget::default())
 }
 
 /// [`read`] with an explicit memory budget: the header's `sizes` (values and labels),

@@ -36,6 +36,11 @@ use rayon::prelude::*;
 use scan::scan;
 use std::path::{Path, PathBuf};
 
+read_with_default_budget!(
+    "Reads a DICOM series as a labelled [`Volume`] (default memory budget); `thresholds` \
+     (HU) override those of `volume.json`."
+);
+
 /// Relative tolerance on slice gaps (each against their mean) and on the equality of
 /// the three spacings: 0.1 %. DS values carry ≥ 6 significant digits, so rounding is
 /// far below it; a missing slice (a gap of 2×) or a 5 % mismatch is far above.
@@ -234,12 +239,6 @@ pub fn read_sidecar(path: &Path) -> Result<Option<GrayThresholds>> {
         tissue_min: s.tissue_threshold_hu,
         landmark_min: s.landmark_threshold_hu,
     }))
-}
-
-/// Reads a DICOM series as a labelled [`Volume`] (default memory budget); `thresholds`
-/// (HU) override those of `volume.json`.
-pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
-    read_with_budget(path, thresholds, MemoryBudget::default())
 }
 
 /// [`read`] with an explicit memory budget (two label bytes per voxel and one HU slice
