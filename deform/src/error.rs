@@ -20,6 +20,18 @@ pub enum DeformError {
         field: String,
         problem: String,
     },
+    /// Another library (HDF5, serde_json) failed on a named file. `field` says where,
+    /// `problem` what was expected; the library's own error is kept as the source
+    /// (error reporters that walk the chain, such as anyhow's `{:#}`, print it after
+    /// the message).
+    #[error("{path}: field `{field}`: {problem}")]
+    Library {
+        path: PathBuf,
+        field: String,
+        problem: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     /// Two inputs whose lengths must agree do not: `found` items of `what` where
     /// `expected` were needed (counts of items, not bytes; `what` says how the two
     /// relate, e.g. "surface stiffness: positions (one per node id)").
@@ -134,6 +146,21 @@ impl DeformError {
             path: path.into(),
             field: field.into(),
             problem: problem.into(),
+        }
+    }
+
+    /// Shorthand for [`DeformError::Library`].
+    pub fn library(
+        path: impl Into<PathBuf>,
+        field: impl Into<String>,
+        problem: impl Into<String>,
+        source: impl std::error::Error + Send + Sync + 'static,
+    ) -> Self {
+        DeformError::Library {
+            path: path.into(),
+            field: field.into(),
+            problem: problem.into(),
+            source: Box::new(source),
         }
     }
 
@@ -372,6 +399,23 @@ mod tests {
                 ..
             }
         ));
+    }
+
+    #[test]
+    fn library_errors_keep_their_source() {
+        let dir = std::env::temp_dir().join(format!("deform-error-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("cal.json");
+        std::fs::write(&p, "{\"image_size\": [640, 480]}").unwrap();
+        let e = crate::stereo::Calibration::read(&p).unwrap_err();
+        assert!(
+            matches!(e, DeformError::Library { ref field, .. } if field == "calibration"),
+            "{e:?}"
+        );
+        let source = std::error::Error::source(&e).expect("the JSON error is the source");
+        assert!(source.downcast_ref::<serde_json::Error>().is_some());
+        assert!(source.to_string().contains("missing field"), "{source}");
+        let _ = std::fs::remove_dir_all(dir);
     }
 
     #[test]

@@ -42,7 +42,7 @@ pub fn write_mesh_hdf5(
     displacement: Option<&[[f64; 3]]>,
 ) -> Result<()> {
     check(nodes, elements, displacement)?;
-    let h5 = |e: hdf5::Error| DeformError::bad_file(path, "hdf5", e.to_string());
+    let h5 = |e: hdf5::Error| DeformError::library(path, "hdf5", "the HDF5 write failed", e);
     pinna_util::write_atomic(path, |tmp| {
         let file = crate::hdf5_file::create(tmp).map_err(h5)?;
         let n = ndarray::Array2::from_shape_fn((nodes.len(), 3), |(i, d)| nodes[i][d]);
@@ -92,7 +92,7 @@ pub fn read_mesh_hdf5(path: &Path) -> Result<MeshFile> {
 pub fn read_mesh_hdf5_with_budget(path: &Path, budget: MemoryBudget) -> Result<MeshFile> {
     let h5 = |what: &str| {
         let what = what.to_string();
-        move |e: hdf5::Error| DeformError::bad_file(path, what.clone(), e.to_string())
+        move |e: hdf5::Error| DeformError::library(path, what.clone(), "the HDF5 read failed", e)
     };
     let file = crate::hdf5_file::open(path).map_err(h5("file"))?;
     let rows3 = |name: &str| -> Result<Vec<[f64; 3]>> {

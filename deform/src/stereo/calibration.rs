@@ -218,10 +218,11 @@ impl Calibration {
     pub fn read(path: &Path) -> Result<Self> {
         let text = crate::limits::read_text(path)?;
         let cal: Calibration = serde_json::from_str(&text).map_err(|e| {
-            DeformError::bad_file(
+            DeformError::library(
                 path,
                 "calibration",
-                format!("{e} (expected image_size, left{{K,dist}}, right{{K,dist}}, R, T)"),
+                "expected image_size, left{K,dist}, right{K,dist}, R, T",
+                e,
             )
         })?;
         cal.check(path)?;

@@ -406,10 +406,11 @@ pub fn read_deeplabcut_folder(dir: &Path, cameras: CameraPair) -> Result<Tracks>
     let settings: DlcSettings = if settings_path.exists() {
         let text = crate::limits::read_text(&settings_path)?;
         serde_json::from_str(&text).map_err(|e| {
-            DeformError::bad_file(
+            DeformError::library(
                 &settings_path,
                 "settings",
-                format!("{e} (expected {{\"cameras\": [left.csv, right.csv], \"likelihood_min\": 0.6}})"),
+                "expected {\"cameras\": [left.csv, right.csv], \"likelihood_min\": 0.6}",
+                e,
             )
         })?
     } else {

@@ -22,7 +22,7 @@ read_with_default_budget!(
 );
 
 fn h5err(path: &Path, field: &str, e: hdf5::Error) -> DeformError {
-    DeformError::bad_file(path, field, e.to_string())
+    DeformError::library(path, field, "the HDF5 library refused it", e)
 }
 
 /// [`read`] with an explicit memory budget: the raw values and the labels of the shape

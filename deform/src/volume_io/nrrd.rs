@@ -244,7 +244,9 @@ pub fn read_with_budget(
             flate2::read::GzDecoder::new(&raw_data[..])
                 .take((n * width) as u64)
                 .read_to_end(&mut out)
-                .map_err(|e| bad("data", format!("gzip stream is corrupt or truncated: {e}")))?;
+                .map_err(|e| {
+                    DeformError::library(path, "data", "gzip stream is corrupt or truncated", e)
+                })?;
             out
         }
         other => {

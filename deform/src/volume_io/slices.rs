@@ -85,7 +85,8 @@ enum Slice {
 }
 
 fn decode(path: &Path) -> Result<(u32, u32, Slice)> {
-    let img = image::open(path).map_err(|e| DeformError::bad_file(path, "image", e.to_string()))?;
+    let img = image::open(path)
+        .map_err(|e| DeformError::library(path, "image", "not a readable image", e))?;
     let (w, h) = (img.width(), img.height());
     match img {
         image::DynamicImage::ImageLuma8(b) => Ok((w, h, Slice::Gray8(b.into_raw()))),
@@ -108,8 +109,14 @@ pub fn read(dir: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
             format!("{e} (a slice folder needs {SIDECAR} with voxel_size_m and thresholds)"),
         )
     })?;
-    let sidecar: Sidecar = serde_json::from_str(&text)
-        .map_err(|e| DeformError::bad_file(&sidecar_path, "sidecar", format!("{e} (expected voxel_size_m, origin_m, tissue_threshold, landmark_threshold or labels)")))?;
+    let sidecar: Sidecar = serde_json::from_str(&text).map_err(|e| {
+        DeformError::library(
+            &sidecar_path,
+            "sidecar",
+            "expected voxel_size_m, origin_m, tissue_threshold, landmark_threshold or labels",
+            e,
+        )
+    })?;
     crate::limits::check_voxel_size(&sidecar_path, "voxel_size_m", sidecar.voxel_size_m)?;
     let thresholds = match (
         thresholds,
@@ -145,7 +152,7 @@ pub fn read(dir: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
         .and_then(|r| r.with_guessed_format())
         .map_err(|e| DeformError::io(&files[0], e))?
         .into_dimensions()
-        .map_err(|e| DeformError::bad_file(&files[0], "image", e.to_string()))?;
+        .map_err(|e| DeformError::library(&files[0], "image", "no readable image header", e))?;
     crate::limits::MemoryBudget::default().check(
         dir,
         "slices",
@@ -196,7 +203,7 @@ pub fn write_labels(dir: &Path, volume: &Volume) -> Result<()> {
         let img = image::GrayImage::from_raw(nx as u32, ny as u32, slab).expect("slab size");
         let p = dir.join(format!("slice_{k:05}.png"));
         img.save(&p)
-            .map_err(|e| DeformError::bad_file(&p, "write", e.to_string()))
+            .map_err(|e| DeformError::library(&p, "write", "the PNG encoder failed", e))
     })?;
     let sidecar = Sidecar {
         voxel_size_m: volume.voxel_size_m,

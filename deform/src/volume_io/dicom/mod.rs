@@ -227,12 +227,13 @@ pub fn read_sidecar(path: &Path) -> Result<Option<GrayThresholds>> {
     }
     let text = crate::limits::read_text(&p)?;
     let s: Sidecar = serde_json::from_str(&text).map_err(|e| {
-        bad(
+        DeformError::library(
             &p,
             "sidecar",
             format!(
-                "{e} (a DICOM folder's {SIDECAR} holds tissue_threshold_hu and landmark_threshold_hu)"
+                "a DICOM folder's {SIDECAR} holds tissue_threshold_hu and landmark_threshold_hu"
             ),
+            e,
         )
     })?;
     Ok(Some(GrayThresholds {
