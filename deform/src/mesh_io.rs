@@ -25,24 +25,13 @@ use std::path::Path;
 
 fn check(nodes: &[[f64; 3]], elements: &[[usize; 8]], disp: Option<&[[f64; 3]]>) -> Result<()> {
     if let Some(d) = disp {
-        if d.len() != nodes.len() {
-            return Err(DeformError::Invalid(format!(
-                "mesh writer: {} displacement vectors for {} nodes",
-                d.len(),
-                nodes.len()
-            )));
-        }
+        crate::error::check_len(
+            "mesh writer: displacement vectors (one per node)",
+            d.len(),
+            nodes.len(),
+        )?;
     }
-    if let Some(e) = elements
-        .iter()
-        .position(|e| e.iter().any(|&p| p >= nodes.len()))
-    {
-        return Err(DeformError::Invalid(format!(
-            "mesh writer: element {e} refers to a node ≥ {}",
-            nodes.len()
-        )));
-    }
-    Ok(())
+    crate::error::check_element_nodes("mesh writer", elements, nodes.len())
 }
 
 /// Writes nodes (metres), hex connectivity and an optional displacement field to HDF5.
@@ -53,7 +42,7 @@ pub fn write_mesh_hdf5(
     displacement: Option<&[[f64; 3]]>,
 ) -> Result<()> {
     check(nodes, elements, displacement)?;
-    let h5 = |e: hdf5::Error| DeformError::bad_file(path, "hdf5", e.to_string());
+    let h5 = |e: hdf5::Error| DeformError::library(path, "hdf5", "the HDF5 write failed", e);
     pinna_util::write_atomic(path, |tmp| {
         let file = crate::hdf5_file::create(tmp).map_err(h5)?;
         let n = ndarray::Array2::from_shape_fn((nodes.len(), 3), |(i, d)| nodes[i][d]);
@@ -103,7 +92,7 @@ pub fn read_mesh_hdf5(path: &Path) -> Result<MeshFile> {
 pub fn read_mesh_hdf5_with_budget(path: &Path, budget: MemoryBudget) -> Result<MeshFile> {
     let h5 = |what: &str| {
         let what = what.to_string();
-        move |e: hdf5::Error| DeformError::bad_file(path, what.clone(), e.to_string())
+        move |e: hdf5::Error| DeformError::library(path, what.clone(), "the HDF5 read failed", e)
     };
     let file = crate::hdf5_file::open(path).map_err(h5("file"))?;
     let rows3 = |name: &str| -> Result<Vec<[f64; 3]>> {
@@ -179,24 +168,29 @@ pub fn write_mesh_vtk(
     displacement: Option<&[[f64; 3]]>,
 ) -> Result<()> {
     check(nodes, elements, displacement)?;
-    if nodes.len() > i32::MAX as usize || elements.len() * 9 > i32::MAX as usize {
-        return Err(DeformError::Invalid("mesh too large for legacy VTK".into()));
+    if nodes.len() > i32::MAX as usize {
+        return Err(DeformError::OutOfRange {
+            what: "legacy VTK: node count",
+            value: nodes.len() as f64,
+            expected: "≤ i32::MAX (mesh too large for legacy VTK)",
+        });
+    }
+    if elements.len() * 9 > i32::MAX as usize {
+        return Err(DeformError::OutOfRange {
+            what: "legacy VTK: cell list size (9 per element)",
+            value: (elements.len() * 9) as f64,
+            expected: "≤ i32::MAX (mesh too large for legacy VTK)",
+        });
     }
     let io = |e: std::io::Error| DeformError::io(path, e);
     pinna_util::write_atomic(path, |tmp| {
         let f = std::fs::File::create(tmp).map_err(io)?;
         let mut w = std::io::BufWriter::new(f);
-        write!(
-            w,
+        let header = format!(
             "# vtk DataFile Version 3.0\npinna hex mesh (metres)\nBINARY\nDATASET UNSTRUCTURED_GRID\nPOINTS {} double\n",
             nodes.len()
-        )
-        .map_err(io)?;
-        for p in nodes {
-            for v in p {
-                w.write_all(&v.to_be_bytes()).map_err(io)?;
-            }
-        }
+        );
+        write_be_vectors(&mut w, &header, nodes).map_err(io)?;
         write!(w, "\nCELLS {} {}\n", elements.len(), 9 * elements.len()).map_err(io)?;
         for e in elements {
             w.write_all(&8i32.to_be_bytes()).map_err(io)?;
@@ -209,22 +203,25 @@ pub fn write_mesh_vtk(
             w.write_all(&12i32.to_be_bytes()).map_err(io)?;
         }
         if let Some(d) = displacement {
-            write!(
-                w,
+            let header = format!(
                 "\nPOINT_DATA {}\nVECTORS displacement double\n",
                 nodes.len()
-            )
-            .map_err(io)?;
-            for p in d {
-                for v in p {
-                    w.write_all(&v.to_be_bytes()).map_err(io)?;
-                }
-            }
+            );
+            write_be_vectors(&mut w, &header, d).map_err(io)?;
         }
         w.write_all(b"\n").map_err(io)?;
         w.flush().map_err(io)?;
         Ok(())
     })
+}
+
+/// Writes `header`, then `vectors` as big-endian doubles (a legacy VTK binary block).
+fn write_be_vectors(w: &mut impl Write, header: &str, vectors: &[[f64; 3]]) -> std::io::Result<()> {
+    w.write_all(header.as_bytes())?;
+    for v in vectors.iter().flatten() {
+        w.write_all(&v.to_be_bytes())?;
+    }
+    Ok(())
 }
 
 /// Per-node 3-vectors (positions or displacements), metres.
@@ -233,13 +230,11 @@ pub type NodeVectors = Vec<[f64; 3]>;
 /// Deformed positions `x + u` and displacements for a displacement vector `u` of
 /// length 3n (dof `3p + d`).
 pub fn deformed_nodes(mesh: &HexMesh, u: &[f64]) -> Result<(NodeVectors, NodeVectors)> {
-    if u.len() != 3 * mesh.node_count() {
-        return Err(DeformError::Invalid(format!(
-            "displacement has length {}, expected 3 × {} nodes",
-            u.len(),
-            mesh.node_count()
-        )));
-    }
+    crate::error::check_len(
+        "deformed nodes: displacement entries (3 per node)",
+        u.len(),
+        3 * mesh.node_count(),
+    )?;
     let disp: Vec<[f64; 3]> = (0..mesh.node_count())
         .map(|p| [u[3 * p], u[3 * p + 1], u[3 * p + 2]])
         .collect();

@@ -141,8 +141,10 @@ impl CycleFit<'_> {
             .enumerate()
             .find(|(_, f)| f.frame == frame)
             .map(|(i, f)| (i, f.skipped.as_deref()))
-            .ok_or_else(|| {
-                DeformError::Invalid(format!("frame {frame} is not among the observations"))
+            .ok_or_else(|| DeformError::NotFound {
+                what: "frame",
+                key: frame.to_string(),
+                among: "the observations",
             })
     }
 
@@ -163,13 +165,12 @@ impl CycleFit<'_> {
         }
         let mesh = self.mesh;
         if let Some(t) = truth {
-            if t.len() != 3 * mesh.node_count() {
-                return Err(DeformError::Invalid(format!(
-                    "frame {frame}: the true displacement has {} values, the mesh {} nodes",
-                    t.len(),
-                    mesh.node_count()
-                )));
-            }
+            crate::error::check_len(
+                "true displacement values (3 per mesh node)",
+                t.len(),
+                3 * mesh.node_count(),
+            )
+            .map_err(|e| DeformError::within(format!("frame {frame}"), e))?;
         }
         let (shared, build_seconds) = self.shared()?;
         let t_select = std::time::Instant::now();
@@ -269,10 +270,10 @@ impl CycleFit<'_> {
                     .frames
                     .iter()
                     .position(|&i| i == index)
-                    .ok_or_else(|| {
-                        DeformError::Invalid(format!(
-                            "frame {frame}: not in the joint fit of the cycle"
-                        ))
+                    .ok_or_else(|| DeformError::NotFound {
+                        what: "frame",
+                        key: frame.to_string(),
+                        among: "the joint fit of the cycle",
                     })?;
                 (
                     Choice::Joint(joint, t),

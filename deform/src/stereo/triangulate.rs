@@ -69,9 +69,19 @@ impl PixelCovariance {
                 && (m[0][1] - m[1][0]).abs() <= 1e-12 * (m[0][0] + m[1][1])
                 && m[0][0] * m[1][1] - m[0][1] * m[1][0] >= 0.0;
             if !ok {
-                return Err(DeformError::Invalid(format!(
-                    "{name} pixel covariance {m:?} is not symmetric positive semi-definite"
-                )));
+                return Err(DeformError::Degenerate {
+                    what: if name == "left" {
+                        "left pixel covariance is not symmetric positive semi-definite"
+                    } else {
+                        "right pixel covariance is not symmetric positive semi-definite"
+                    },
+                    measured: vec![
+                        ("c_uu (px²)", m[0][0]),
+                        ("c_uv (px²)", m[0][1]),
+                        ("c_vu (px²)", m[1][0]),
+                        ("c_vv (px²)", m[1][1]),
+                    ],
+                });
             }
         }
         Ok(())
@@ -123,11 +133,12 @@ fn frontal_parallel_normalised(
     let d = -tx;
     let delta = l[0] - r[0];
     if !(delta * d > 0.0) {
-        return Err(DeformError::Invalid(format!(
-            "triangulation: disparity {delta:.3e} (normalised) has the wrong sign or is zero \
-             for baseline {d:.3e} m: the point is not in front of both cameras or the \
-             left/right pixels are swapped"
-        )));
+        return Err(DeformError::Degenerate {
+            what: "triangulation: the disparity has the wrong sign or is zero for the baseline: \
+                   the point is not in front of both cameras or the left/right pixels are \
+                   swapped",
+            measured: vec![("disparity (normalised)", delta), ("baseline (m)", d)],
+        });
     }
     let yb = 0.5 * (l[1] + r[1]);
     let z = d / delta;
@@ -156,37 +167,66 @@ pub struct FrontalParallel {
 impl FrontalParallel {
     /// Triangulates rectified pixels (eq. 3.46) with covariance (eq. 3.47–3.48);
     /// the point is in the (rectified) left camera frame.
-    pub fn triangulate(
-        &self,
-        l: [f64; 2],
-        r: [f64; 2],
-        pc: &PixelCovariance,
-    ) -> Result<TriangulatedPoint> {
-        check_pixels(l, r)?;
-        pc.check()?;
-        let n = |p: [f64; 2]| [(p[0] - self.c[0]) / self.f, (p[1] - self.c[1]) / self.f];
-        let (xyz, jn) = frontal_parallel_normalised(n(l), n(r), -self.baseline_m)?;
-        let mut jacobian = jn;
-        for row in jacobian.iter_mut() {
-            for v in row.iter_mut() {
-                *v /= self.f;
+    pub fn triangulate(&self, l: Pixel, r: Pixel, pc: &PixelCovariance) -> Result<Triangulated> {
+        triangulate_with(l, r, pc, |l, r| {
+            let n = |p: Pixel| [(p[0] - self.c[0]) / self.f, (p[1] - self.c[1]) / self.f];
+            let (xyz, mut jacobian) = frontal_parallel_normalised(n(l), n(r), -self.baseline_m)?;
+            for row in jacobian.iter_mut() {
+                for v in row.iter_mut() {
+                    *v /= self.f;
+                }
             }
-        }
-        Ok(TriangulatedPoint {
-            xyz,
-            cov: propagate(&jacobian, pc),
-            jacobian,
+            Ok((xyz, jacobian))
         })
     }
 }
 
+/// A pixel position `[u, v]`, pixels.
+pub type Pixel = [f64; 2];
+
+/// Short name of a [`TriangulatedPoint`] result, for the rigs' `triangulate` methods.
+pub type Triangulated = TriangulatedPoint;
+
+/// A triangulated point (metres) and `∂X/∂(u_l, v_l, u_r, v_r)`.
+pub(super) type PointAndJacobian = ([f64; 3], [[f64; 4]; 3]);
+
+/// The one body of the rigs' `triangulate`: checks the pixel pair and `pc`, solves the
+/// pair with `solve` and propagates `pc` through its Jacobian (eq. 3.47).
+pub(super) fn triangulate_with(
+    l: Pixel,
+    r: Pixel,
+    pc: &PixelCovariance,
+    solve: impl FnOnce(Pixel, Pixel) -> Result<PointAndJacobian>,
+) -> Result<TriangulatedPoint> {
+    check_pixels(l, r)?;
+    pc.check()?;
+    let (xyz, jacobian) = solve(l, r)?;
+    Ok(TriangulatedPoint {
+        xyz,
+        cov: propagate(&jacobian, pc),
+        jacobian,
+    })
+}
+
 pub(super) fn check_pixels(l: [f64; 2], r: [f64; 2]) -> Result<()> {
     if l.iter().chain(r.iter()).any(|v| !v.is_finite()) {
-        return Err(DeformError::Invalid(format!(
-            "non-finite pixel coordinates: left {l:?}, right {r:?}"
-        )));
+        return Err(DeformError::NotFinite {
+            what: "pixel coordinates (left u, v, right u, v; px)",
+            index: None,
+            value: vec![l[0], l[1], r[0], r[1]],
+        });
     }
     Ok(())
+}
+
+/// A left/right pixel pair as the measured quantities of an error (px).
+pub(super) fn pixel_pair(l: [f64; 2], r: [f64; 2]) -> Vec<(&'static str, f64)> {
+    vec![
+        ("left u (px)", l[0]),
+        ("left v (px)", l[1]),
+        ("right u (px)", r[0]),
+        ("right v (px)", r[1]),
+    ]
 }
 
 /// A calibrated stereo rig with its rectification (see the module doc).
@@ -219,9 +259,10 @@ impl StereoRig {
         let ([x, y], ju) = cam.undistort_pixel(px)?;
         let q = rot * Vector3::new(x, y, 1.0);
         if !(q[2] > 0.0) {
-            return Err(DeformError::Invalid(format!(
-                "pixel {px:?} maps behind the rectified camera"
-            )));
+            return Err(DeformError::Degenerate {
+                what: "the pixel maps behind the rectified camera",
+                measured: vec![("u (px)", px[0]), ("v (px)", px[1])],
+            });
         }
         let (xn, yn) = (q[0] / q[2], q[1] / q[2]);
         // ∂(xn, yn)/∂(x, y) of the rotation + perspective division.
@@ -247,37 +288,28 @@ impl StereoRig {
 
     /// Triangulates one pair of original image pixels: the point in the left camera
     /// frame (metres) with its covariance propagated from `pc` through the whole map.
-    pub fn triangulate(
-        &self,
-        l: [f64; 2],
-        r: [f64; 2],
-        pc: &PixelCovariance,
-    ) -> Result<TriangulatedPoint> {
-        check_pixels(l, r)?;
-        pc.check()?;
-        let (ln, jl) = self.rectified(l, false)?;
-        let (rn, jr) = self.rectified(r, true)?;
-        let (pr, jt) = frontal_parallel_normalised(ln, rn, self.rectification.tx)?;
-        let r1 = &self.rectification.r1;
-        let xyz = r1.tr_mul(&Vector3::from(pr)).into();
-        // J = R1ᵀ · J_tri · blockdiag(J_l, J_r).
-        let mut jp = [[0.0; 4]; 3];
-        for i in 0..3 {
-            for b in 0..2 {
-                jp[i][b] = jt[i][0] * jl[0][b] + jt[i][1] * jl[1][b];
-                jp[i][2 + b] = jt[i][2] * jr[0][b] + jt[i][3] * jr[1][b];
+    pub fn triangulate(&self, l: Pixel, r: Pixel, pc: &PixelCovariance) -> Result<Triangulated> {
+        triangulate_with(l, r, pc, |l, r| {
+            let (ln, jl) = self.rectified(l, false)?;
+            let (rn, jr) = self.rectified(r, true)?;
+            let (pr, jt) = frontal_parallel_normalised(ln, rn, self.rectification.tx)?;
+            let r1 = &self.rectification.r1;
+            let xyz = r1.tr_mul(&Vector3::from(pr)).into();
+            // J = R1ᵀ · J_tri · blockdiag(J_l, J_r).
+            let mut jp = [[0.0; 4]; 3];
+            for i in 0..3 {
+                for b in 0..2 {
+                    jp[i][b] = jt[i][0] * jl[0][b] + jt[i][1] * jl[1][b];
+                    jp[i][2 + b] = jt[i][2] * jr[0][b] + jt[i][3] * jr[1][b];
+                }
             }
-        }
-        let mut jacobian = [[0.0; 4]; 3];
-        for i in 0..3 {
-            for a in 0..4 {
-                jacobian[i][a] = (0..3).map(|k| r1[(k, i)] * jp[k][a]).sum();
+            let mut jacobian = [[0.0; 4]; 3];
+            for i in 0..3 {
+                for a in 0..4 {
+                    jacobian[i][a] = (0..3).map(|k| r1[(k, i)] * jp[k][a]).sum();
+                }
             }
-        }
-        Ok(TriangulatedPoint {
-            xyz,
-            cov: propagate(&jacobian, pc),
-            jacobian,
+            Ok((xyz, jacobian))
         })
     }
 
@@ -307,9 +339,11 @@ where
 {
     pc.check()?;
     if draws < 2 {
-        return Err(DeformError::Invalid(
-            "Monte Carlo covariance needs at least 2 draws".into(),
-        ));
+        return Err(DeformError::TooFew {
+            what: "Monte Carlo covariance: draws",
+            found: draws,
+            needed: 2,
+        });
     }
     // Cholesky factors of the 2×2 covariances (semi-definite allowed).
     let chol = |m: [[f64; 2]; 2]| {

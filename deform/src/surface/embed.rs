@@ -40,22 +40,31 @@ impl Embedding {
     /// Embeds `points` in the voxel mesh `mesh` built from `volume`
     /// ([`HexMesh::from_volume`]).
     pub fn new(points: &[[f64; 3]], volume: &Volume, mesh: &HexMesh) -> Result<Self> {
-        if mesh.element_voxel.len() != mesh.elements.len() {
-            return Err(DeformError::Invalid(
-                "embedding: the mesh is not a voxel mesh (no element_voxel map)".into(),
-            ));
-        }
+        crate::error::check_len(
+            "embedding: the mesh is not a voxel mesh: element_voxel entries (one per element)",
+            mesh.element_voxel.len(),
+            mesh.elements.len(),
+        )?;
         let h = volume.voxel_size_m;
         if mesh.voxel_size_m.is_some_and(|m| (m - h).abs() > 1e-12 * h) {
-            return Err(DeformError::Invalid(
-                "embedding: mesh and volume voxel sizes differ".into(),
-            ));
+            return Err(DeformError::Degenerate {
+                what: "embedding: mesh and volume voxel sizes differ",
+                measured: vec![
+                    ("mesh voxel size (m)", mesh.voxel_size_m.unwrap_or(f64::NAN)),
+                    ("volume voxel size (m)", h),
+                ],
+            });
         }
         let mut voxel_element = vec![u32::MAX; volume.len()];
         for (e, &v) in mesh.element_voxel.iter().enumerate() {
             if v >= volume.len() {
-                return Err(DeformError::Invalid(
-                    "embedding: mesh element outside the volume (mesh from another volume?)".into(),
+                return Err(DeformError::within(
+                    format!("embedding: mesh element {e} (mesh from another volume?)"),
+                    DeformError::IndexOutOfBounds {
+                        what: "voxel",
+                        index: v,
+                        len: volume.len(),
+                    },
                 ));
             }
             voxel_element[v] = e as u32;
@@ -66,9 +75,11 @@ impl Embedding {
         let mut weights = Vec::with_capacity(points.len());
         for (pi, p) in points.iter().enumerate() {
             if p.iter().any(|v| !v.is_finite()) {
-                return Err(DeformError::Invalid(format!(
-                    "embedding: point {pi} is not finite"
-                )));
+                return Err(DeformError::NotFinite {
+                    what: "embedding: point",
+                    index: Some(pi),
+                    value: p.to_vec(),
+                });
             }
             let g: [f64; 3] = std::array::from_fn(|d| (p[d] - o[d]) / h);
             let c: [isize; 3] = g.map(|x| x.floor() as isize);
@@ -121,9 +132,13 @@ impl Embedding {
                 }
             }
             let (_, e, v) = best.ok_or_else(|| {
-                DeformError::Invalid(format!(
-                    "embedding: point {pi} at {p:?} m is more than 2 voxels from any tissue voxel"
-                ))
+                DeformError::within(
+                    format!("embedding: point {pi}"),
+                    DeformError::NoSolution {
+                        what: "no tissue voxel within 2 voxels of the point",
+                        searched: vec![("x (m)", p[0]), ("y (m)", p[1]), ("z (m)", p[2])],
+                    },
+                )
             })?;
             let xi: [f64; 3] = std::array::from_fn(|d| g[d] - v[d] as f64);
             let w: [f64; 8] = std::array::from_fn(|a| {
@@ -159,13 +174,11 @@ impl Embedding {
 
     /// Positions under the nodal displacement `u` (`3·node + axis`, metres).
     pub fn deformed(&self, mesh: &HexMesh, u: &[f64]) -> Result<Vec<[f64; 3]>> {
-        if u.len() != 3 * mesh.nodes.len() {
-            return Err(DeformError::Invalid(format!(
-                "embedding: displacement has {} entries, expected 3 × {} nodes",
-                u.len(),
-                mesh.nodes.len()
-            )));
-        }
+        crate::error::check_len(
+            "embedding: displacement entries (3 per node)",
+            u.len(),
+            3 * mesh.nodes.len(),
+        )?;
         let mut out = self.rest.clone();
         self.deformed_into(mesh, u, &mut out);
         Ok(out)
@@ -207,13 +220,11 @@ pub struct EmbeddedBasis {
 impl Embedding {
     /// `B = WΦ` for the basis `phi` (rows: mesh dofs `3·node + d`).
     pub fn basis(&self, mesh: &HexMesh, phi: MatRef<'_, f64>) -> Result<EmbeddedBasis> {
-        if phi.nrows() != 3 * mesh.nodes.len() {
-            return Err(DeformError::Invalid(format!(
-                "embedded basis: Φ has {} rows, the mesh {} dofs",
-                phi.nrows(),
-                3 * mesh.nodes.len()
-            )));
-        }
+        crate::error::check_len(
+            "embedded basis: rows of Φ (one per mesh dof)",
+            phi.nrows(),
+            3 * mesh.nodes.len(),
+        )?;
         let (rows, m) = (3 * self.rest.len(), phi.ncols());
         let mut b = vec![0.0; rows * m];
         b.par_chunks_mut(rows.max(1))
@@ -287,13 +298,11 @@ impl EmbeddedBasis {
     /// of vertices. Each block is one sequential product (faer, `Par::Seq`) with blocks
     /// shared out among threads, so the result does not depend on the thread count.
     pub fn positions_many(&self, g: &[f64], count: usize) -> Result<PositionSweep> {
-        if g.len() != self.m * count {
-            return Err(DeformError::Invalid(format!(
-                "embedded basis: {} coefficients for {count} columns of {}",
-                g.len(),
-                self.m
-            )));
-        }
+        crate::error::check_len(
+            "embedded basis: coefficients (basis size × columns)",
+            g.len(),
+            self.m * count,
+        )?;
         let (v, m) = (self.rest.len(), self.m);
         let rows = 3 * v;
         let g_mat = MatRef::from_column_major_slice(g, m, count);

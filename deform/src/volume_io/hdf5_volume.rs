@@ -16,14 +16,13 @@ use crate::volume::{GrayThresholds, Volume};
 use hdf5::types::{IntSize, TypeDescriptor};
 use std::path::Path;
 
-fn h5err(path: &Path, field: &str, e: hdf5::Error) -> DeformError {
-    DeformError::bad_file(path, field, e.to_string())
-}
+read_with_default_budget!(
+    "Reads `/volume` from an HDF5 file. `thresholds` overrides those stored in the file. \
+     The dataset's shape is checked against the default [`MemoryBudget`] before reading."
+);
 
-/// Reads `/volume` from an HDF5 file. `thresholds` overrides those stored in the file.
-/// The dataset's shape is checked against the default [`MemoryBudget`] before reading.
-pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
-    read_with_budget(path, thresholds, MemoryBudget::default())
+fn h5err(path: &Path, field: &str, e: hdf5::Error) -> DeformError {
+    DeformError::library(path, field, "the HDF5 library refused it", e)
 }
 
 /// [`read`] with an explicit memory budget: the raw values and the labels of the shape
@@ -176,8 +175,13 @@ pub fn write(path: &Path, volume: &Volume) -> Result<()> {
     let err = |e: hdf5::Error| h5err(path, "write", e);
     let file = crate::hdf5_file::create(path).map_err(err)?;
     let [nx, ny, nz] = volume.dims;
+    crate::error::check_len(
+        "HDF5 volume writer: labels (one per voxel of the dims)",
+        volume.labels.len(),
+        nx * ny * nz,
+    )?;
     let view = ndarray::ArrayView3::from_shape((nz, ny, nx), &volume.labels)
-        .map_err(|e| DeformError::Invalid(format!("volume shape: {e}")))?;
+        .expect("the label count matches the dims");
     let ds = file
         .new_dataset_builder()
         .chunk((1.max(nz.min(16)), ny.max(1), nx.max(1)))

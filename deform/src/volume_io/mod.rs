@@ -11,6 +11,17 @@
 //! [`read_any`] picks the reader from the path. Every reader validates what it returns
 //! (labels known, volume non-empty) and names the file and field on error.
 
+/// Defines a reader module's `read(path, thresholds)`: its `read_with_budget` with the
+/// default [`MemoryBudget`](crate::limits::MemoryBudget), documented by `$doc`.
+macro_rules! read_with_default_budget {
+    ($doc:literal) => {
+        #[doc = $doc]
+        pub fn read(path: &Path, thresholds: Option<GrayThresholds>) -> Result<Volume> {
+            read_with_budget(path, thresholds, MemoryBudget::default())
+        }
+    };
+}
+
 pub mod dicom;
 mod dicom_lengths;
 pub mod hdf5_volume;
@@ -63,8 +74,8 @@ pub fn read_any(path: &Path, options: &ReadOptions) -> Result<Volume> {
             })?;
             let mesh = triangles::read_mesh(path, options.mesh_unit_m.unwrap_or(1e-3))?;
             voxelize::voxelize(&mesh, h).map_err(|e| match e {
-                DeformError::Invalid(msg) => DeformError::bad_file(path, "surface", msg),
-                other => other,
+                DeformError::Io { .. } | DeformError::BadFile { .. } => e,
+                other => DeformError::within(format!("{}: field `surface`", path.display()), other),
             })
         }
         _ => Err(DeformError::bad_file(
