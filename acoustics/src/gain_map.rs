@@ -91,7 +91,7 @@ pub fn write_gain_maps(dir: &Path, stem: &str, bp: &Beampattern) -> Result<Vec<P
                 .map_err(|e| SofaError::Hdf5 {
                     path: path.clone(),
                     action: "writing the OpenEXR gain map".into(),
-                    message: e.to_string(),
+                    source: e.into(),
                 })
         })?;
         paths.push(path);

@@ -22,11 +22,16 @@ extern "C" {
     ) -> sys::h5::herr_t;
 }
 
-pub(crate) fn h5err(path: &Path, action: &str, e: impl std::fmt::Display) -> SofaError {
+/// `e` is the library's error, or for a raw C call that failed the name it was given.
+pub(crate) fn h5err(
+    path: &Path,
+    action: &str,
+    e: impl Into<Box<dyn std::error::Error + Send + Sync>>,
+) -> SofaError {
     SofaError::Hdf5 {
         path: path.to_path_buf(),
         action: action.to_string(),
-        message: e.to_string(),
+        source: e.into(),
     }
 }
 

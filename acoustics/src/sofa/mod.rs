@@ -34,12 +34,14 @@ use thiserror::Error;
 /// Errors of the beampattern file formats.
 #[derive(Debug, Error)]
 pub enum SofaError {
-    /// An HDF5 call failed.
-    #[error("{path}: HDF5 error while {action}: {message}")]
+    /// An HDF5 (or OpenEXR) call failed while `action`; the library's own error is kept
+    /// as the source (anyhow's `{:#}` prints it after this message).
+    #[error("{path}: HDF5 error while {action}")]
     Hdf5 {
         path: PathBuf,
         action: String,
-        message: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
     },
     /// The file is readable but not what was expected.
     #[error("{path}: {field}: {problem}")]

@@ -500,6 +500,13 @@ def solve_many(verts, tris, k, sources, coupling="bm", tol=1e-8, quad_regular=No
     bempp-cl's device interface for the dense assembly: "numba" or "opencl" (the same
     quadrature, other kernels; on a CPU OpenCL such as pocl ≈ 1.6× faster here)."""
     bempp = import_bempp()
+    if device == "opencl":
+        # pocl 3.0 (pocl-binary-distribution) cannot compile bempp-cl's 8-wide double
+        # kernels on some CPUs ("LLVM ERROR: Cannot select fsqrt", AMD EPYC here) and its
+        # kernel cache returns programs without their kernel on a second run; 4-wide
+        # vectors and no cache give the numba backend's matrices to 1e-15.
+        bempp.VECTORIZATION_MODE = os.environ.get("BEMPP_VECTORIZATION", "vec4")
+        os.environ.setdefault("POCL_KERNEL_CACHE", "0")
     if quad_regular:
         bempp.GLOBAL_PARAMETERS.quadrature.regular = quad_regular
     if quad_singular:
