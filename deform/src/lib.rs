@@ -17,9 +17,9 @@ pub mod mesh_boundary;
 pub mod mesh_io;
 pub mod quality;
 pub mod registration;
-pub mod select;
 pub mod stereo;
 pub mod surface;
+pub mod theta_selection;
 pub mod volume;
 pub mod volume_io;
 

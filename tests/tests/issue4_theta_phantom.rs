@@ -11,12 +11,12 @@ use deform::fit::landmark_space::{LandmarkSpace, LandmarkSpaceParams};
 use deform::landmark_selection::{LandmarkSelection, Weights};
 use deform::quality::{matching_rms, surface_stiffness_of};
 use deform::registration::{landmark_displacements, FrameObservation};
-use deform::select::{log_sweep, select_theta, SelectParams};
 use deform::stereo::{PixelCovariance, StereoRig};
 use deform::surface::{
     align_principal, boundary_triangles, marching_surface, plane_sweep, AlignParams,
     MarchingParams, SweepParams, TriSurface,
 };
+use deform::theta_selection::{log_sweep, select_theta, SelectParams};
 use std::collections::HashMap;
 use std::time::Instant;
 

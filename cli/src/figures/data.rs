@@ -13,7 +13,7 @@ pub struct ThetaSelectionData {
     pub rms_m: Vec<f64>,
     /// Normalised smoothness per θ (0 = undeformed CT model, 1 = upper saturation).
     pub smoothness: Vec<f64>,
-    /// Fitted polynomial evaluated at each θ of the sweep (`deform::select::Selection::fitted`).
+    /// Fitted polynomial evaluated at each θ of the sweep (`deform::theta_selection::Selection::fitted`).
     pub fitted: Vec<f64>,
     /// Threshold on the normalised smoothness (0.25 for the thesis' 25 % rule).
     pub threshold: f64,
@@ -24,7 +24,7 @@ pub struct ThetaSelectionData {
     pub title: Option<String>,
 }
 
-/// θ from the stereo error model (`deform::select`, rules `discrepancy` and `upre`):
+/// θ from the stereo error model (`deform::theta_selection`, rules `discrepancy` and `upre`):
 /// landmark RMS over the sweep against the noise level, and for `upre` the estimated
 /// landmark prediction error.
 #[derive(Clone, Debug, Serialize, Deserialize)]

@@ -103,7 +103,7 @@ enum AutoOrNumber {
 
 /// θ rule: `"auto"` (the 25 % rule of thesis ch. 4), `"discrepancy"` (Morozov's
 /// discrepancy principle on the stereo error model), `"upre"` (least unbiased
-/// predictive risk; both in `deform::select`; both may choose the rigid fit),
+/// predictive risk; both in `deform::theta_selection`; both may choose the rigid fit),
 /// `"joint"` (the whole cycle at once, `deform::fit::joint`) or a fixed value.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub enum ThetaRule {
@@ -279,7 +279,7 @@ pub enum JointAlpha {
     Shared,
 }
 
-/// The span of the 25 % rule (`deform::select::Span`).
+/// The span of the 25 % rule (`deform::theta_selection::Span`).
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum ThresholdSpan {

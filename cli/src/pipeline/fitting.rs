@@ -33,8 +33,8 @@ pub fn cycle_fit_params(fit: &FitSection, with_truth: bool) -> CycleFitParams {
             ThetaRule::Fixed(t) => frame::ThetaRule::Fixed(t),
             ThetaRule::Auto => frame::ThetaRule::Auto {
                 span: match fit.threshold_span {
-                    ThresholdSpan::Saturation => deform::select::Span::Saturation,
-                    ThresholdSpan::Maximum => deform::select::Span::MaximumObserved,
+                    ThresholdSpan::Saturation => deform::theta_selection::Span::Saturation,
+                    ThresholdSpan::Maximum => deform::theta_selection::Span::MaximumObserved,
                 },
             },
             ThetaRule::Discrepancy => frame::ThetaRule::Discrepancy {

@@ -19,7 +19,7 @@ use crate::mesh::HexMesh;
 use crate::registration::{
     landmark_displacements_weighted, Displacements, FrameObservation, RigidTransform,
 };
-use crate::select::log_sweep;
+use crate::theta_selection::log_sweep;
 use crate::{DeformError, Result};
 use nalgebra::Vector3;
 use std::collections::HashMap;
@@ -69,14 +69,7 @@ pub fn register_cycle(
     let reference_weights = match registration {
         Registration::Kabsch => None,
         Registration::Weighted => {
-            let r = frames
-                .iter()
-                .position(|f| f.frame == reference_frame)
-                .ok_or_else(|| DeformError::NotFound {
-                    what: "reference frame",
-                    key: reference_frame.to_string(),
-                    among: "the observed frames",
-                })?;
+            let r = FrameObservation::position_in(frames, reference_frame)?;
             Some(
                 covariances[r]
                     .iter()

@@ -20,7 +20,7 @@
 //!   (A.3.4) ([`super::smoothness`] module doc). The 25 % rule ([`ThetaRule::Auto`],
 //!   thesis 4.1–4.2) reads it.
 //! * **Two rules from the stereo error model** beside the thesis's 25 % rule
-//!   (`crate::select` module doc): [`ThetaRule::Discrepancy`], the smallest θ (refined
+//!   (`crate::theta_selection` module doc): [`ThetaRule::Discrepancy`], the smallest θ (refined
 //!   by bisection) whose landmark misfit `Σ‖rᵢ‖²` is at most `τ·Σ tr Σᵢ`, and
 //!   [`ThetaRule::Upre`], the θ minimising the unbiased estimate
 //!   `Σ‖rᵢ‖² + 2 tr(AΣ) − tr Σ` of the landmark prediction error
@@ -89,7 +89,7 @@ use super::record::{FitRecord, JointSummary, ThetaCurve};
 use super::truth::{in_moving_frame, rms_and_max};
 use super::{FitStep, ReferenceDistance, StepContext, Workspace};
 use crate::registration::RigidTransform;
-use crate::select::{discrepancy_theta, min_risk_theta, select_theta, SelectParams, Span};
+use crate::theta_selection::{discrepancy_theta, min_risk_theta, select_theta, SelectParams, Span};
 use crate::{DeformError, Result};
 use nalgebra::Vector3;
 

@@ -1,6 +1,6 @@
 //! The stereo noise model of one frame's fit: landmark weights from the covariances
 //! (eq. 3.51), and the unbiased estimate of the landmark prediction error that the
-//! `upre` rule minimises (`crate::select` module doc).
+//! `upre` rule minimises (`crate::theta_selection` module doc).
 //!
 //! * **Covariances in the CT frame.** The stereo covariance Σ of a landmark is given in
 //!   the left camera's frame; the fit works in the CT frame, `x_ct = Rᵀ(x_cam − t)`

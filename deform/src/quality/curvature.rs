@@ -1,7 +1,8 @@
 //! Curvature of a triangle surface (thesis A.3.4, `getcurv.m`; the derivation is in the
 //! doc of [`super`]): the per-vertex quadric fit on a neighbourhood, its prepared
-//! stencil with an AVX2/FMA path, and Taubin smoothing.
+//! stencil with an AVX2/FMA path (the optional pre-smoothing is in `taubin.rs`).
 
+use super::taubin::{taubin_apply, Taubin};
 use crate::error::{DeformError, Result};
 use crate::surface::TriSurface;
 use nalgebra::Vector3;
@@ -34,30 +35,6 @@ pub struct Curvature {
     pub mean_k_max: f64,
     /// Vertices where the fit was undefined (fewer than 9 neighbours or singular).
     pub undefined: usize,
-}
-
-/// Taubin λ|μ smoothing of the vertex positions (Taubin 1995): `2·iterations` umbrella
-/// steps `p ← p + f (mean(neighbours) − p)`, alternately `f = λ > 0` (shrinking) and
-/// `f = μ < −λ` (inflating). Each step is `I + f L` with the fixed umbrella operator
-/// `L` (uniform weights 1/degree, from the connectivity only), so the whole filter is
-/// one fixed linear operator of the positions: the same for every deformed shape.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Taubin {
-    /// Number of λ|μ pairs (0: no smoothing).
-    pub iterations: usize,
-    /// Shrinking factor, `0 < λ < 1`.
-    pub lambda: f64,
-    /// Inflating factor, `μ < −λ`.
-    pub mu: f64,
-}
-
-impl Taubin {
-    /// No smoothing.
-    pub const NONE: Taubin = Taubin {
-        iterations: 0,
-        lambda: 0.5,
-        mu: -0.53,
-    };
 }
 
 /// Parameters of the curvature measure.
@@ -544,33 +521,6 @@ pub fn curvature(surface: &TriSurface, nb: Neighbourhood) -> Result<Curvature> {
 /// Curvature of a surface at its own positions with the measure `params`.
 pub fn curvature_with(surface: &TriSurface, params: CurvatureParams) -> Result<Curvature> {
     CurvatureStencil::with_params(surface, params)?.evaluate(&surface.vertices)
-}
-
-/// Applies the Taubin filter `t` with umbrella neighbours `adj` to `positions`.
-pub fn taubin_apply(adj: &[Vec<usize>], positions: &[[f64; 3]], t: Taubin) -> Vec<[f64; 3]> {
-    let mut cur = positions.to_vec();
-    let mut next = cur.clone();
-    for it in 0..2 * t.iterations {
-        let f = if it % 2 == 0 { t.lambda } else { t.mu };
-        next.par_iter_mut().enumerate().for_each(|(v, out)| {
-            let p = cur[v];
-            let nb = &adj[v];
-            if nb.is_empty() {
-                *out = p;
-                return;
-            }
-            let mut m = [0.0; 3];
-            for &j in nb {
-                for d in 0..3 {
-                    m[d] += cur[j][d];
-                }
-            }
-            let inv = 1.0 / nb.len() as f64;
-            *out = std::array::from_fn(|d| p[d] + f * (m[d] * inv - p[d]));
-        });
-        std::mem::swap(&mut cur, &mut next);
-    }
-    cur
 }
 
 /// `AᵀA += w φφᵀ`, `Aᵀb += w φ z` for the first `M` basis functions: the full square

@@ -76,7 +76,7 @@
 //! hex mesh's dofs (`3·node + axis`) from the boundary triangles ([`crate::surface::quads`]),
 //! so it can be projected into landmark space, `UᵀK_srfU = gᵀ(ΦᵀK_srfΦ)g`.
 //!
-//! Modules: `curvature` (the fit, its stencil, Taubin smoothing) and
+//! Modules: `curvature` (the fit and its stencil), `taubin` (its pre-smoothing) and
 //! `stretching` (the membrane stiffness and energy); the matching RMS is here.
 
 // `!(x > 0.0)` is deliberate: it rejects NaN as well. Index loops mirror the formulas.
@@ -86,16 +86,17 @@ use crate::error::{DeformError, Result};
 
 mod curvature;
 mod stretching;
+mod taubin;
 #[cfg(test)]
 mod tests;
 
 pub use curvature::{
-    curvature, curvature_with, taubin_apply, Curvature, CurvatureParams, CurvatureStencil,
-    Neighbourhood, Taubin,
+    curvature, curvature_with, Curvature, CurvatureParams, CurvatureStencil, Neighbourhood,
 };
 pub use stretching::{
     surface_energy, surface_stiffness, surface_stiffness_of, triangle_stretch_stiffness,
 };
+pub use taubin::{taubin_apply, Taubin};
 
 /// Matching RMS error (eq. 3.28) between model landmark displacements `hu = HU` and
 /// measured ones `d` (both `3l`, metres).

@@ -15,6 +15,21 @@ pub struct FrameObservation {
     pub points: Vec<(String, [f64; 3])>,
 }
 
+impl FrameObservation {
+    /// Index in `frames` of the frame numbered `frame` (the reference frame of a
+    /// registration), or `NotFound`.
+    pub fn position_in(frames: &[FrameObservation], frame: usize) -> Result<usize> {
+        frames
+            .iter()
+            .position(|f| f.frame == frame)
+            .ok_or_else(|| DeformError::NotFound {
+                what: "reference frame",
+                key: frame.to_string(),
+                among: "the observed frames",
+            })
+    }
+}
+
 /// Displacements of one frame, in the **CT frame** (the frame of the mesh the fit uses).
 #[derive(Clone, Debug, PartialEq)]
 pub struct FrameDisplacement {
@@ -109,14 +124,7 @@ pub fn landmark_displacements_weighted(
         }
         resolved.push(v);
     }
-    let r = frames
-        .iter()
-        .position(|f| f.frame == reference_frame)
-        .ok_or_else(|| DeformError::NotFound {
-            what: "reference frame",
-            key: reference_frame.to_string(),
-            among: "the frames",
-        })?;
+    let r = FrameObservation::position_in(frames, reference_frame)?;
     if resolved[r].len() < 3 {
         return Err(DeformError::within(
             format!("reference frame {reference_frame}"),
