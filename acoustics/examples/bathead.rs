@@ -6,6 +6,7 @@
 //! with the default IDR(4); a fourth
 //! sets the preconditioner's shift β, a fifth the Jacobi damping ω, a sixth the pre- and
 //! post-smoothing steps, a seventh 64 runs the V-cycle in f64 instead of f32).
+mod common;
 use acoustics::farfield::{Cutoff, FarField};
 use acoustics::grid::{Grid, GridSpec};
 use acoustics::helmholtz::{solve, SolverParams};
@@ -14,10 +15,7 @@ use acoustics::voxelize::{fill_triangles_parity, read_binary_stl};
 use std::time::Instant;
 
 fn main() {
-    let args: Vec<f64> = std::env::args()
-        .skip(1)
-        .map(|a| a.parse().unwrap())
-        .collect();
+    let args = common::numeric_args();
     let f = args.first().copied().unwrap_or(80e3);
     let ppw = args.get(1).copied().unwrap_or(12.0);
     let mut params = SolverParams::default();
@@ -81,16 +79,7 @@ fn main() {
     let t1 = Instant::now();
     let cut = Cutoff::for_grid(&grid, lo, omax, h).unwrap();
     let ff = FarField::new(&grid, &sol.u, k, &cut).unwrap();
-    let dirs: Vec<[f64; 3]> = (0..=18)
-        .flat_map(|e| {
-            (0..36).map(move |a| {
-                acoustics::farfield::direction(
-                    (a as f64 * 10.0 - 180.0).to_radians(),
-                    (e as f64 * 10.0 - 90.0).to_radians(),
-                )
-            })
-        })
-        .collect();
+    let dirs = common::grid_10deg();
     let v = ff.eval_many(&dirs);
     let t_ff = t1.elapsed().as_secs_f64();
     let mx = v.iter().map(|z| z.norm()).fold(0.0, f64::max);

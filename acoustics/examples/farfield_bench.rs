@@ -5,6 +5,7 @@
 //! The nodal field is the exact monopole e^{ikr}/(4πr) unless `SOLVE=1`, which solves
 //! (and reports the solve time).
 //! `cargo run --release -p acoustics --example farfield_bench -- [ppw] [half-size/λ] [reps]`
+mod common;
 use acoustics::farfield::{direction, Cutoff, FarField};
 use acoustics::grid::{Grid, GridSpec};
 use acoustics::helmholtz::{solve, SolverParams};
@@ -32,10 +33,7 @@ fn cpu_seconds() -> f64 {
 }
 
 fn main() {
-    let args: Vec<f64> = std::env::args()
-        .skip(1)
-        .map(|a| a.parse().unwrap())
-        .collect();
+    let args = common::numeric_args();
     let ppw = args.first().copied().unwrap_or(15.0);
     let half = args.get(1).copied().unwrap_or(1.5);
     let reps = args.get(2).copied().unwrap_or(3.0) as usize;

@@ -1,6 +1,7 @@
 //! Free-space monopole vs the exact e^{ikr}/(4πr): near-field error in the physical
 //! region (measures PML reflection + dispersion) and far field vs e^{−ik x̂·x₀}/(4π).
 //! `cargo run --release -p acoustics --example freefield -- [ppw] [kL] [R] [m]`
+mod common;
 use acoustics::farfield::{Cutoff, FarField};
 use acoustics::grid::{Grid, GridSpec};
 use acoustics::helmholtz::{solve, SolverParams};
@@ -9,10 +10,7 @@ use num_complex::Complex64;
 use std::f64::consts::PI;
 
 fn main() {
-    let args: Vec<f64> = std::env::args()
-        .skip(1)
-        .map(|a| a.parse().unwrap())
-        .collect();
+    let args = common::numeric_args();
     let ppw = args.first().copied().unwrap_or(12.0);
     let half = args.get(1).copied().unwrap_or(1.0); // object half-size in wavelengths
     let refl = args.get(2).copied().unwrap_or(1e-4);
@@ -76,16 +74,7 @@ fn main() {
         fe = fe.max((v - ex).norm() / ex.norm());
         fdb = fdb.max((20.0 * (v.norm() / ex.norm()).log10()).abs());
     }
-    let dirs: Vec<[f64; 3]> = (0..=18)
-        .flat_map(|e| {
-            (0..36).map(move |a| {
-                acoustics::farfield::direction(
-                    (a as f64 * 10.0 - 180.0).to_radians(),
-                    (e as f64 * 10.0 - 90.0).to_radians(),
-                )
-            })
-        })
-        .collect();
+    let dirs = common::grid_10deg();
     let tf = std::time::Instant::now();
     let _ = ff.eval_many(&dirs);
     eprintln!(

@@ -1,32 +1,14 @@
 //! Benchmark (issue 4): curvature on a ~100 k-vertex marching surface, plus surface
 //! extraction, embedding and K_srf assembly, and a per-vertex accuracy table on voxel
 //! balls. `cargo run --release -p deform --example bench_curvature [runs]`
+mod common;
 use deform::mesh::HexMesh;
 use deform::quality::{
     curvature_with, surface_stiffness_of, CurvatureParams, CurvatureStencil, Neighbourhood, Taubin,
 };
 use deform::surface::{boundary_triangles, marching_surface, Embedding, MarchingParams};
-use deform::volume::{Volume, TISSUE};
 use pinna_util::median;
 use std::time::Instant;
-
-fn ball(r: f64, h: f64) -> Volume {
-    let n = (2.0 * r).ceil() as usize + 4;
-    let mut v = Volume::new([n, n, n], h, [0.0; 3]).unwrap();
-    let c = n as f64 * h / 2.0;
-    for k in 0..n {
-        for j in 0..n {
-            for i in 0..n {
-                let p = v.voxel_centre([i, j, k]);
-                if ((p[0] - c).powi(2) + (p[1] - c).powi(2) + (p[2] - c).powi(2)).sqrt() <= r * h {
-                    let idx = v.index(i, j, k);
-                    v.labels[idx] = TISSUE;
-                }
-            }
-        }
-    }
-    v
-}
 
 fn main() {
     let runs: usize = std::env::args()
@@ -34,7 +16,7 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(5);
     let h = 1e-4;
-    let vol = ball(42.0, h);
+    let vol = common::voxel_ball(42.0, h);
     let t = Instant::now();
     let s = marching_surface(&vol, &MarchingParams::default()).unwrap();
     let t_mc = t.elapsed().as_secs_f64();
@@ -121,7 +103,7 @@ fn main() {
     println!("| R/h | vertices | surface | measure | mean k_max error | per-vertex RMS of k_max | mean H error |");
     println!("| --- | --- | --- | --- | --- | --- | --- |");
     for rh in [10.0, 20.0, 40.0] {
-        let vol = ball(rh, h);
+        let vol = common::voxel_ball(rh, h);
         let r = rh * h;
         let mut rows: Vec<(&str, MarchingParams, &str, CurvatureParams)> = vec![
             (

@@ -10,32 +10,12 @@
 //! with the blur correction. `SURVEY_SPEC`: `NB[/wW][/tN][/mMU][/dD]` with `NB` = `rK`
 //! (K rings), `hX` (radius X voxels of 0.1 mm) or `RX` (radius X·R); `w` weight width,
 //! `t` Taubin pairs, `m` Taubin μ, `d` polynomial degree (other fields: the thesis measure).
+mod common;
 use deform::quality::{curvature_with, CurvatureParams, Neighbourhood};
 use deform::surface::{marching_surface, MarchingParams};
-use deform::volume::{Volume, TISSUE};
 use std::time::Instant;
 
 const H: f64 = 1e-4;
-
-/// A voxel ball of radius `rh` voxels of 0.1 mm, centred in its box.
-fn voxel_ball(rh: f64) -> Volume {
-    let n = (2.0 * rh).ceil() as usize + 4;
-    let mut v = Volume::new([n, n, n], H, [0.0; 3]).unwrap();
-    let c = n as f64 * H / 2.0;
-    for k in 0..n {
-        for j in 0..n {
-            for i in 0..n {
-                let p = v.voxel_centre([i, j, k]);
-                let d = ((p[0] - c).powi(2) + (p[1] - c).powi(2) + (p[2] - c).powi(2)).sqrt();
-                if d <= rh * H {
-                    let idx = v.index(i, j, k);
-                    v.labels[idx] = TISSUE;
-                }
-            }
-        }
-    }
-    v
-}
 
 fn parse_spec(spec: &str, r: f64) -> CurvatureParams {
     let mut p = CurvatureParams::thesis();
@@ -77,7 +57,7 @@ fn main() {
         for spec in &list("SURVEY_SPEC", "r3,h3,R0.3") {
             for &rh in &rhs {
                 let t = Instant::now();
-                let s = marching_surface(&voxel_ball(rh), &mp).unwrap();
+                let s = marching_surface(&common::voxel_ball(rh, H), &mp).unwrap();
                 let r = rh * H;
                 let c = curvature_with(&s, parse_spec(spec, r)).unwrap();
                 let ok: Vec<f64> = c.k_max.iter().copied().filter(|k| k.is_finite()).collect();
