@@ -319,7 +319,7 @@ pub fn resolution_check(ppw: f64, boundary: &str) -> ResolutionCheck {
     let note = if !cut {
         "the staircase boundary is first order: accurate on spheres only, several dB off on ear geometry"
     } else if validated {
-        "meets the self-convergence goal on the 0.3 mm phantom pinna at 60–80 kHz (≤ 0.28 dB against a finer grid; instant 4 at 60, 70, 80 kHz and instant 0 at 80 kHz, each with its source) and on the 0.1 mm phantom (instant 4 at 60 and 80 kHz, ≤ 0.23 dB), and is within 0.38 dB RMS (mainlobe IoU ≥ 0.92, peak within 5°) of the bempp-cl BEM on the same phantom surface at 60 and 80 kHz (instant 4; BENCHMARKS.md); on the bat head (source 0.97 mm from the right pinna) it is within 0.12 dB at 60 kHz and 0.08 dB at 80 kHz of 27 nodes/λ"
+        "meets the self-convergence goal on the 0.3 mm phantom pinna at 60–80 kHz (≤ 0.28 dB against a finer grid; instant 4 at 60, 70, 80 kHz and instant 0 at 80 kHz, each with its source) and on the 0.1 mm phantom (instant 4 at 60 and 80 kHz, ≤ 0.23 dB), and is within 0.38 dB RMS (mainlobe IoU ≥ 0.92, peak within 5°) of the bempp-cl BEM on the same phantom surface at 60 and 80 kHz (instant 4; BENCHMARKS.md); on the bat head (source 0.97 mm from the right pinna) it is within 0.14 dB RMS of 1.5× finer and 0.16 dB of the bempp-cl BEM on the same surface at 60 and 80 kHz"
     } else if ppw >= 18.0 - 1e-9 {
         "meets the BEM bar on the thin-walled cavity and the self-convergence goal on the 0.3 mm phantom pinna at 70 and 80 kHz (≤ 0.17 dB against 27 nodes/λ); at 60 kHz 0.43 dB but mainlobe IoU 0.86 < 0.9 (21 nodes/λ meets it; BENCHMARKS.md)"
     } else if meets {
