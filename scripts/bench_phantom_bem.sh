@@ -22,7 +22,7 @@ lc=$1; lf=$2
 for l in "$lc" "$lf"; do
   done_all=1
   for f in $freqs; do [ -s "$out/bem_L${l}_${f}Hz.json" ] || done_all=0; done
-  [ "$done_all" = 1 ] || POCL_KERNEL_CACHE=0 NUMBA_NUM_THREADS=2 python3 "$peer/farfield.py" --stl "$stl" --scale 1e-3 \
+  [ "$done_all" = 1 ] || NUMBA_NUM_THREADS=2 python3 "$peer/farfield.py" --stl "$stl" --scale 1e-3 \
     --remesh "$l" --device "${BEM_DEVICE:-opencl}" --save-mesh "$out/bem_L$l.stl" \
     --source="$src" --freq $freqs --dir-step 5 --out "$out/bem_L${l}_{freq}Hz.json" 2> "$out/bem_L$l.log"
 done

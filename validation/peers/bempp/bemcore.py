@@ -476,6 +476,9 @@ def mass_matrix(verts, tris):
 def import_bempp():
     """bempp-cl's API module, or a clear exit (code 3) naming the install script."""
     os.environ.setdefault("NUMBA_NUM_THREADS", "2")
+    # pocl 3.0's kernel cache returns programs without their kernel on a second run
+    # (bempp-cl's OpenCL assembly then fails); read when OpenCL starts, so set it first.
+    os.environ.setdefault("POCL_KERNEL_CACHE", "0")
     try:
         import bempp_cl.api as bempp  # bempp-cl >= 0.4 (module bempp_cl)
     except ImportError:
@@ -502,11 +505,10 @@ def solve_many(verts, tris, k, sources, coupling="bm", tol=1e-8, quad_regular=No
     bempp = import_bempp()
     if device == "opencl":
         # pocl 3.0 (pocl-binary-distribution) cannot compile bempp-cl's 8-wide double
-        # kernels on some CPUs ("LLVM ERROR: Cannot select fsqrt", AMD EPYC here) and its
-        # kernel cache returns programs without their kernel on a second run; 4-wide
-        # vectors and no cache give the numba backend's matrices to 1e-15.
+        # kernels on some CPUs ("LLVM ERROR: Cannot select fsqrt", AMD EPYC here); 4-wide
+        # vectors (and no kernel cache, import_bempp) give the numba backend's matrices
+        # to 1e-15.
         bempp.VECTORIZATION_MODE = os.environ.get("BEMPP_VECTORIZATION", "vec4")
-        os.environ.setdefault("POCL_KERNEL_CACHE", "0")
     if quad_regular:
         bempp.GLOBAL_PARAMETERS.quadrature.regular = quad_regular
     if quad_singular:
