@@ -4,9 +4,13 @@
 //! With STAIRCASE=1 the same surface is an unbiased cell-centre staircase
 //! (`voxelize::fill_triangles_parity`) instead, for the prototype comparison.
 //! With GEOMETRY_ONLY=1 it stops after the cut (printing the solid volume).
-//! PML_R and PML_WAVELENGTHS set the layer's nominal reflection and least thickness.
+//! PML_R, PML_WAVELENGTHS and PML_CELLS set the layer's nominal reflection and least
+//! thickness (in wavelengths and in cells).
 //! TOL sets the Krylov relative-residual tolerance (default: the solver's); MG_PRE,
 //! MG_POST, MG_OMEGA, IDR_S and BETA (the preconditioner's shift) the other solver knobs.
+//! INIT_STL=other.stl with INIT_SOURCE=x,y,z (mm) solves that surface first on the same
+//! grid and starts from its solution (the previous instant as the initial guess); GUESS=0
+//! keeps that grid but starts from zero.
 //! With SHIFT=a,b,c the lattice is moved by (a, b, c)·h (a shift-invariance check).
 //! MARGIN_MM sets the air margin (default 0.3 λ, at least 6 cells), MULTIPLE the multiple
 //! the cell counts are rounded to (default: `grid::auto_multiple`).
@@ -37,6 +41,25 @@ fn main() {
             hi[k] = hi[k].max(p[k]);
         }
     }
+    // INIT_STL=other.stl INIT_SOURCE=x,y,z (mm): first solve that surface on the same
+    // grid (its box joins this one's) and start this solve from its solution.
+    let init = std::env::var("INIT_STL").ok().map(|p| {
+        let t = acoustics::voxelize::read_binary_stl(std::path::Path::new(&p), 1e-3).unwrap();
+        let s: Vec<f64> = std::env::var("INIT_SOURCE")
+            .expect("INIT_SOURCE with INIT_STL")
+            .split(',')
+            .map(|v| v.parse::<f64>().unwrap() * 1e-3)
+            .collect();
+        (t, [s[0], s[1], s[2]])
+    });
+    if let Some((t, s)) = &init {
+        for p in t.iter().flatten().chain(std::iter::once(s)) {
+            for k in 0..3 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+    }
     let lambda = SPEED_OF_SOUND / f;
     let h = lambda / ppw;
     // SHIFT=a,b,c moves the lattice by (a,b,c)·h: a second-order boundary is nearly
@@ -61,6 +84,9 @@ fn main() {
     }
     if let Ok(v) = std::env::var("PML_WAVELENGTHS") {
         spec.pml.min_wavelengths = v.parse().unwrap();
+    }
+    if let Ok(v) = std::env::var("PML_CELLS") {
+        spec.pml.min_cells = v.parse().unwrap();
     }
     let mut grid = Grid::new(&spec).unwrap();
     let k = 2.0 * std::f64::consts::PI * f / SPEED_OF_SOUND;
@@ -119,12 +145,26 @@ fn main() {
     if let Some(v) = knob("BETA") {
         solver.shift = v;
     }
-    let sol = cutcell::solve(
+    // GUESS=0 keeps INIT_STL's grid but starts from zero (the comparison).
+    let use_guess = std::env::var("GUESS").map_or(true, |v| v != "0");
+    let guess = init.filter(|_| use_guess).map(|(t, s)| {
+        let mut g = grid.clone();
+        let geo0 = CutGeometry::new(&g, &t, params).unwrap();
+        g.tissue.copy_from_slice(&geo0.solid);
+        let sol0 = cutcell::solve(&g, &geo0, k, s, &solver, &mut |_, _| {}).unwrap();
+        eprintln!(
+            "initial guess: {} iterations for the other surface",
+            sol0.info.iterations
+        );
+        sol0.u
+    });
+    let sol = cutcell::solve_from(
         &grid,
         &geo,
         k,
         [x0[0], x0[1], x0[2]],
         &solver,
+        guess.as_deref(),
         &mut |it, r| {
             if it % 100 == 0 {
                 eprintln!("  {it}: {r:.2e}");

@@ -134,6 +134,12 @@ pub fn auto_multiple(n: [usize; 3]) -> usize {
 /// Speed of sound in air used by default, m/s.
 pub const SPEED_OF_SOUND: f64 = 343.0;
 
+/// The default air margin between the object's box and the PML, in wavelengths of the
+/// highest frequency the grid is sized for: the margin of every grid the cut-cell
+/// default was validated with on ear geometry (BENCHMARKS.md). The far field's
+/// transition layer lies in it; a wider margin only adds unknowns.
+pub const DEFAULT_MARGIN_WAVELENGTHS: f64 = 0.3;
+
 impl GridSpec {
     /// A spec with PML on all faces and default PML parameters.
     pub fn new(

@@ -73,7 +73,43 @@ pub fn solve(
     params: &SolverParams,
     progress: Progress,
 ) -> Result<Solution> {
+    solve_from(grid, geo, k, source_m, params, None, progress)
+}
+
+/// As [`solve`], the Krylov method started from `guess` (node values on this grid, e.g.
+/// another shape's solution at the same k; each copy starts from its node's value)
+/// instead of zero. The stopping rule is the same relative residual, so the result
+/// differs from [`solve`]'s by the algebraic error only.
+pub fn solve_from(
+    grid: &Grid,
+    geo: &CutGeometry,
+    k: f64,
+    source_m: [f64; 3],
+    params: &SolverParams,
+    guess: Option<&[Complex64]>,
+    progress: Progress,
+) -> Result<Solution> {
     crate::helmholtz::check_solve(grid, k, params)?;
+    let nl = grid.node_count();
+    let x0: Vec<Complex64> = match guess {
+        Some(g) if g.len() == nl => (0..nl + geo.extra())
+            .map(|d| {
+                if d < nl {
+                    g[d]
+                } else {
+                    g[geo.extra_node[d - nl]]
+                }
+            })
+            .collect(),
+        Some(g) => {
+            return Err(crate::error::AcousticsError::InvalidParameter {
+                name: "guess",
+                value: format!("{} values", g.len()),
+                expected: "one value per node of the grid",
+            })
+        }
+        None => vec![Complex64::new(0.0, 0.0); nl + geo.extra()],
+    };
     let t0 = Instant::now();
     let b = monopole_rhs(grid, geo, source_m)?;
     let one = Complex64::new(1.0, 0.0);
@@ -82,10 +118,10 @@ pub fn solve(
     drop(lat);
     let (info, x) = if params.mg.single_precision {
         let pre = preconditioner::<f32>(grid, geo, k, params)?;
-        iterate(&mut a, pre, &b, params, t0, progress)?
+        iterate(&mut a, pre, &b, x0, params, t0, progress)?
     } else {
         let pre = preconditioner::<f64>(grid, geo, k, params)?;
-        iterate(&mut a, pre, &b, params, t0, progress)?
+        iterate(&mut a, pre, &b, x0, params, t0, progress)?
     };
     let mut u = x;
     // constrained primaries take their extrapolated values
@@ -113,13 +149,13 @@ fn iterate<F: crate::stencil_classes::Real>(
     a: &mut CutSystem<f64>,
     mut pre: CutPreconditioner<F>,
     b: &[Complex64],
+    mut x: Vec<Complex64>,
     params: &SolverParams,
     t0: Instant,
     progress: Progress,
 ) -> Result<(SolveInfo, Vec<Complex64>)> {
     let setup = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
-    let mut x = vec![Complex64::new(0.0, 0.0); b.len()];
     let unknowns = a.unknowns();
     let res = krylov::solve(
         |x: &[Complex64], y: &mut [Complex64]| a.apply(x, y),

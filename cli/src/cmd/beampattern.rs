@@ -410,7 +410,8 @@ pub fn run(a: Args) -> Result<()> {
     };
     // 3. grid (memory estimated and refused before allocation), voxelisation, sweep
     let f_max = freqs.iter().cloned().fold(0.0, f64::max);
-    let margin = 0.3 * acoustics::grid::SPEED_OF_SOUND / f_max;
+    let margin =
+        acoustics::grid::DEFAULT_MARGIN_WAVELENGTHS * acoustics::grid::SPEED_OF_SOUND / f_max;
     let limit = (a.max_memory_gib * (1u64 << 30) as f64) as u64;
     let report = crate::pipeline::progress::Progress::new(a.quiet);
     let (dirs, grid_json) = a.grid.directions(10.0)?;

@@ -159,7 +159,6 @@ antitragus_top_mm = {}
 [acoustics]
 frequencies_khz = [{}]
 nodes_per_wavelength = {ppw}
-margin_mm = 2.0
 direction_step_deg = {dir_step}
 
 [lobes]

@@ -64,7 +64,7 @@ pub fn memory_estimates(
                 &HexShape::monopole(nodes, elements, source),
                 &sized_for,
                 ppw,
-                a.margin_m,
+                a.margin_for(&sized_for),
             )?)
         })
         .collect()
@@ -181,7 +181,7 @@ pub fn solve_task(
         },
         &sized_for,
         ppw,
-        a.margin_m,
+        a.margin_for(&sized_for),
         a.memory_bytes,
     )
     .with_context(|| format!("frame {frame}: acoustic grid of {}", shape_h5.display()))?;

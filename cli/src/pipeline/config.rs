@@ -364,8 +364,10 @@ pub struct AcousticsSection {
     pub nodes_per_wavelength: Option<f64>,
     /// Or one grid spacing for all frequencies, mm (every frequency must be resolved by it).
     pub grid_mm: Option<f64>,
-    /// Air between the shape's box and the PML, mm.
-    pub margin_mm: f64,
+    /// Air between the shape's box and the PML, mm; default
+    /// [`acoustics::grid::DEFAULT_MARGIN_WAVELENGTHS`] wavelengths of each grid's
+    /// frequency, the margin the default resolution was validated with.
+    pub margin_mm: Option<f64>,
     /// Step of the azimuth/elevation direction grid, degrees (a divisor of 180).
     pub direction_step_deg: f64,
     /// Memory for concurrent solves, GB (default: 80 % of what is available).
@@ -386,7 +388,7 @@ impl Default for AcousticsSection {
             frequencies_khz: vec![60.0, 65.0, 70.0, 75.0, 80.0],
             nodes_per_wavelength: None,
             grid_mm: None,
-            margin_mm: 2.0,
+            margin_mm: None,
             direction_step_deg: 5.0,
             memory_gb: None,
             boundary: default_boundary(),
@@ -541,7 +543,9 @@ pub enum GridResolution {
 pub struct Acoustics {
     pub frequencies_hz: Vec<f64>,
     pub resolution: GridResolution,
-    pub margin_m: f64,
+    /// Air margin, m; `None`: [`acoustics::grid::DEFAULT_MARGIN_WAVELENGTHS`] of each
+    /// grid's highest frequency ([`Acoustics::margin_for`]).
+    pub margin_m: Option<f64>,
     pub direction_step_deg: f64,
     /// `"cut"` or `"staircase"` ([`AcousticsSection::boundary`]).
     pub boundary: String,
@@ -551,6 +555,14 @@ pub struct Acoustics {
 }
 
 impl Acoustics {
+    /// The air margin of a grid sized for `frequencies_hz`, m.
+    pub fn margin_for(&self, frequencies_hz: &[f64]) -> f64 {
+        self.margin_m.unwrap_or_else(|| {
+            let f_max = frequencies_hz.iter().cloned().fold(0.0, f64::max);
+            acoustics::grid::DEFAULT_MARGIN_WAVELENGTHS * SPEED_OF_SOUND / f_max
+        })
+    }
+
     /// Nodes per wavelength at the highest frequency (what the resolution check reads).
     pub fn nodes_per_wavelength(&self) -> f64 {
         match self.resolution {
@@ -906,18 +918,16 @@ pub fn check_acoustics(a: &AcousticsSection, config: &Path) -> Result<Acoustics>
             a.boundary
         );
     }
-    if a.margin_mm > 0.0 && a.margin_mm < 0.05 {
-        bail!(
-            "{c}: acoustics.margin_mm = {}: that looks like metres; the margin is in mm (write {})",
-            a.margin_mm,
-            a.margin_mm * 1e3
-        );
-    }
-    if !(a.margin_mm > 0.0 && a.margin_mm <= 100.0) {
-        bail!(
-            "{c}: acoustics.margin_mm = {}: expected (0, 100] mm",
-            a.margin_mm
-        );
+    if let Some(m) = a.margin_mm {
+        if m > 0.0 && m < 0.05 {
+            bail!(
+                "{c}: acoustics.margin_mm = {m}: that looks like metres; the margin is in mm (write {})",
+                m * 1e3
+            );
+        }
+        if !(m > 0.0 && m <= 100.0) {
+            bail!("{c}: acoustics.margin_mm = {m}: expected (0, 100] mm");
+        }
     }
     let s = a.direction_step_deg;
     if s > 0.0 && s < MIN_DIRECTION_STEP_DEG {
@@ -943,7 +953,7 @@ pub fn check_acoustics(a: &AcousticsSection, config: &Path) -> Result<Acoustics>
     Ok(Acoustics {
         frequencies_hz: f.iter().map(|v| v * 1e3).collect(),
         resolution,
-        margin_m: a.margin_mm * 1e-3,
+        margin_m: a.margin_mm.map(|m| m * 1e-3),
         direction_step_deg: s,
         boundary: a.boundary.clone(),
         memory_bytes,

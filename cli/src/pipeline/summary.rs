@@ -348,7 +348,7 @@ mod tests {
         let acoustics = Acoustics {
             frequencies_hz: vec![6e4, 8e4],
             resolution: GridResolution::Spacing(2.5e-4),
-            margin_m: 2e-3,
+            margin_m: Some(2e-3),
             direction_step_deg: 15.0,
             boundary: "staircase".into(),
             memory_bytes: 0,
