@@ -388,3 +388,43 @@ fn source_in_thin_walled_cavity_converges_at_order_above_1_5() {
     };
     assert!(gain([1.0, 0.0, 0.0]) > 1.5 * gain([-1.0, 0.0, 0.0]));
 }
+
+/// `solve_from`: started from a converged solution it stops within a few iterations
+/// (the guess is used), and reaches the zero-start solve's far field to the solver
+/// tolerance; a guess of the wrong length is refused.
+#[test]
+fn solve_from_a_converged_guess_stops_early_at_the_same_solution() {
+    let f = 40e3;
+    let k = 2.0 * PI * f / SPEED_OF_SOUND;
+    let a = 3.0 / k;
+    let surface = icosphere([0.0; 3], a, 4, false);
+    let x0 = [0.0, 0.0, 1.5 * a];
+    let h = SPEED_OF_SOUND / f / 6.0;
+    let mut grid = grid_around([-a, -a, -a], [a, a, 1.5 * a], h, f);
+    let geo = CutGeometry::new(&grid, &surface, CutParams::default()).unwrap();
+    grid.tissue.copy_from_slice(&geo.solid);
+    let solver = SolverParams::default();
+    let cold = cutcell::solve(&grid, &geo, k, x0, &solver, &mut |_, _| {}).unwrap();
+    let warm =
+        cutcell::solve_from(&grid, &geo, k, x0, &solver, Some(&cold.u), &mut |_, _| {}).unwrap();
+    eprintln!(
+        "iterations from zero {}, from the converged solution {}",
+        cold.info.iterations, warm.info.iterations
+    );
+    assert!(cold.info.iterations > 20, "{}", cold.info.iterations);
+    assert!(
+        warm.info.iterations * 4 <= cold.info.iterations,
+        "from the solution: {} iterations, from zero: {}",
+        warm.info.iterations,
+        cold.info.iterations
+    );
+    let (_, dirs) = polar_dirs(19);
+    let cut = Cutoff::for_grid(&grid, [-a, -a, -a], [a, a, 1.5 * a], h).unwrap();
+    let ff = |u: &[Complex64]| FarField::new(&grid, u, k, &cut).unwrap().eval_many(&dirs);
+    let e = rel_l2(&ff(&warm.u), &ff(&cold.u));
+    assert!(e < 1e-3, "far fields differ by {e:.2e}");
+    let short = vec![Complex64::new(0.0, 0.0); 3];
+    assert!(
+        cutcell::solve_from(&grid, &geo, k, x0, &solver, Some(&short), &mut |_, _| {}).is_err()
+    );
+}

@@ -13,7 +13,51 @@ use acoustics::cutcell::CutParams;
 use anyhow::{Context, Result};
 use lobes::grid::{AzElGrid, SphericalGrid};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+/// A shape's smooth surface, as the cut-cell boundary takes it.
+pub type Triangles = Vec<[[f64; 3]; 3]>;
+
+/// The smooth surfaces of the shapes a run's solves share: each shape file's surface
+/// ([`shape_triangles`], a pure function of the file) is extracted once for all its
+/// frequencies instead of once per solve; the `capacity` most recently extracted are
+/// kept.
+pub struct SurfaceCache {
+    capacity: usize,
+    entries: Mutex<VecDeque<(PathBuf, Arc<Triangles>)>>,
+}
+
+impl SurfaceCache {
+    /// A cache of at most `capacity` surfaces (at least one).
+    pub fn new(capacity: usize) -> Self {
+        Self {
+            capacity: capacity.max(1),
+            entries: Mutex::new(VecDeque::new()),
+        }
+    }
+
+    /// The surface of `shape_h5`, extracted by `extract` if it is not held. The lock is
+    /// held while extracting, so a second solve of the same shape waits for it rather
+    /// than extracting it again.
+    fn get_or_extract(
+        &self,
+        shape_h5: &Path,
+        extract: impl FnOnce() -> Result<Triangles>,
+    ) -> Result<Arc<Triangles>> {
+        let mut entries = self.entries.lock().expect("surface cache lock");
+        if let Some((_, s)) = entries.iter().find(|(p, _)| p == shape_h5) {
+            return Ok(Arc::clone(s));
+        }
+        let s = Arc::new(extract()?);
+        entries.push_back((shape_h5.to_path_buf(), Arc::clone(&s)));
+        while entries.len() > self.capacity {
+            entries.pop_front();
+        }
+        Ok(s)
+    }
+}
 
 /// What one solve reports (the beampattern task's record).
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
@@ -139,7 +183,9 @@ pub fn check_solve_memory(
 }
 
 /// Solves the shape in `shape_h5` (deformed nodes) at `frequency_hz` and writes the
-/// far field on the job's direction grid to `target` (plain HDF5 beampattern).
+/// far field on the job's direction grid to `target` (plain HDF5 beampattern); the
+/// shape's smooth surface comes from `surfaces`.
+#[allow(clippy::too_many_arguments)]
 pub fn solve_task(
     shape_h5: &Path,
     frame: usize,
@@ -147,21 +193,25 @@ pub fn solve_task(
     frequency_hz: f64,
     a: &Acoustics,
     target: &Path,
+    surfaces: &SurfaceCache,
     progress: &mut dyn FnMut(usize, f64),
 ) -> Result<SolveRecord> {
     let t = std::time::Instant::now();
     let shape = deform::mesh_io::read_mesh_hdf5(shape_h5)?;
     let (sized_for, ppw) = grid_for(a, frequency_hz);
     let surface = if a.boundary == "cut" {
-        shape_triangles(
-            &shape.nodes,
-            &shape.elements,
-            shape.displacement.as_deref(),
-            &shape_h5.display().to_string(),
-        )
-        .with_context(|| format!("frame {frame}: smooth surface of {}", shape_h5.display()))?
+        surfaces
+            .get_or_extract(shape_h5, || {
+                shape_triangles(
+                    &shape.nodes,
+                    &shape.elements,
+                    shape.displacement.as_deref(),
+                    &shape_h5.display().to_string(),
+                )
+            })
+            .with_context(|| format!("frame {frame}: smooth surface of {}", shape_h5.display()))?
     } else {
-        Vec::new()
+        Arc::new(Vec::new())
     };
     let boundary = if a.boundary == "cut" {
         Boundary::CutCell {

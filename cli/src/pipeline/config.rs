@@ -1028,6 +1028,20 @@ mod tests {
         );
     }
 
+    /// Without `margin_mm` each grid's margin is 0.3 of its own wavelength (the margin
+    /// of the validation runs); a given margin is used as it is, in mm; metres are named.
+    #[test]
+    fn margin_defaults_to_a_third_of_a_wavelength_per_grid() {
+        let a = acoustics("frequencies_khz = [60, 80]").unwrap();
+        assert_eq!(a.margin_m, None);
+        assert!((a.margin_for(&[80e3]) - 0.3 * 343.0 / 80e3).abs() < 1e-12);
+        assert!((a.margin_for(&[60e3]) - 0.3 * 343.0 / 60e3).abs() < 1e-12);
+        let a = acoustics("frequencies_khz = [60, 80]\nmargin_mm = 2.5").unwrap();
+        assert_eq!(a.margin_for(&[80e3]), 2.5e-3);
+        let msg = format!("{:#}", acoustics("margin_mm = 0.002").unwrap_err());
+        assert!(msg.contains("margin_mm") && msg.contains("metres"), "{msg}");
+    }
+
     #[test]
     fn spacing_from_nodes_per_wavelength() {
         let a = acoustics("frequencies_khz = [60, 80]\nnodes_per_wavelength = 10").unwrap();

@@ -21,7 +21,6 @@ use super::inputs;
 use super::progress::Progress;
 use super::store::{Digests, KeyHasher, TaskStore};
 use anyhow::{bail, Context, Result};
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -400,45 +399,70 @@ impl CycleRun<'_> {
             one as f64 / 1e9
         ));
         let bar = std::sync::Mutex::new(self.progress.bar("beampattern", pending.len()));
-        for chunk in pending.chunks(concurrent) {
-            let results: Vec<Result<SolveRecord>> = chunk
-                .par_iter()
-                .map(|(t, f, key, source)| {
-                    let (h5, _) = shape_path(self.cycle, t.frame);
-                    let target = bp_part_path(self.cycle, t.frame, *f);
-                    let rec = acoustic::solve_task(
-                        &h5,
-                        t.frame,
-                        *source,
-                        *f,
-                        &self.job.acoustics,
-                        &target,
-                        &mut |it, r| {
-                            if it % 25 == 0 {
-                                bar.lock().expect("bar").status(format!(
-                                    "frame {} {:.0} kHz: iteration {it}, residual {r:.1e}",
-                                    t.frame,
-                                    f / 1e3
-                                ));
-                            }
-                        },
-                    )?;
-                    self.store.finish(&t.id, key, &Some(rec.clone()))?;
-                    bar.lock().expect("bar").finish_item(format!(
-                        "frame {} at {:.1} kHz: {} unknowns, {} iterations, {:.1} s",
-                        t.frame,
-                        f / 1e3,
-                        rec.unknowns,
-                        rec.iterations,
-                        rec.seconds
-                    ));
-                    Ok(rec)
-                })
-                .collect();
-            for r in results {
-                r?;
-                report.solves_run += 1;
+        let surfaces = acoustic::SurfaceCache::new(concurrent + 1);
+        let run = |(t, f, key, source): &(&Task, f64, String, [f64; 3])| -> Result<SolveRecord> {
+            let (h5, _) = shape_path(self.cycle, t.frame);
+            let target = bp_part_path(self.cycle, t.frame, *f);
+            let rec = acoustic::solve_task(
+                &h5,
+                t.frame,
+                *source,
+                *f,
+                &self.job.acoustics,
+                &target,
+                &surfaces,
+                &mut |it, r| {
+                    if it % 25 == 0 {
+                        bar.lock().expect("bar").status(format!(
+                            "frame {} {:.0} kHz: iteration {it}, residual {r:.1e}",
+                            t.frame,
+                            f / 1e3
+                        ));
+                    }
+                },
+            )?;
+            self.store.finish(&t.id, key, &Some(rec.clone()))?;
+            bar.lock().expect("bar").finish_item(format!(
+                "frame {} at {:.1} kHz: {} unknowns, {} iterations, {:.1} s",
+                t.frame,
+                f / 1e3,
+                rec.unknowns,
+                rec.iterations,
+                rec.seconds
+            ));
+            Ok(rec)
+        };
+        // `concurrent` workers in the one thread pool, each taking the next pending task
+        // as soon as its last one is done (no pair waits for its slower half); the pool's
+        // threads serve whichever solve has parallel work. At most `concurrent` solves
+        // are in memory. Each task's result is a pure function of its inputs, so the
+        // order in which they finish changes nothing but the progress lines.
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let failed = std::sync::atomic::AtomicBool::new(false);
+        let done: std::sync::Mutex<Vec<(usize, Result<SolveRecord>)>> =
+            std::sync::Mutex::new(Vec::new());
+        rayon::scope(|s| {
+            for _ in 0..concurrent {
+                s.spawn(|_| loop {
+                    use std::sync::atomic::Ordering::Relaxed;
+                    if failed.load(Relaxed) {
+                        break;
+                    }
+                    let i = next.fetch_add(1, Relaxed);
+                    let Some(task) = pending.get(i) else { break };
+                    let r = run(task);
+                    if r.is_err() {
+                        failed.store(true, Relaxed);
+                    }
+                    done.lock().expect("results lock").push((i, r));
+                });
             }
+        });
+        let mut done = done.into_inner().expect("results lock");
+        done.sort_by_key(|(i, _)| *i);
+        for (_, r) in done {
+            r?;
+            report.solves_run += 1;
         }
         Ok(())
     }

@@ -214,24 +214,34 @@ pub(super) fn search(
         None => {
             // 1. Grid over (α, β) at the lowest η; 2. grid over η there; 3. compass
             // search with one α; 4. per instant, a compass search over every α_t.
-            for &a in &axis {
-                for &b in if single { &axis[..1] } else { &axis[..] } {
-                    let p = point(a, b, lo);
-                    let z = eval.eval(&p, &best.1)?;
+            // The grids' points do not depend on one another (a point of the η grid
+            // differs from the best so far in η only, which it sets), so they are
+            // evaluated in parallel and then taken in order, as one by one.
+            let beta_axis = if single { &axis[..1] } else { &axis[..] };
+            let grid: Vec<Vec<f64>> = axis
+                .iter()
+                .flat_map(|&a| beta_axis.iter().map(move |&b| point(a, b, lo)))
+                .collect();
+            let take = |best: &mut (f64, Vec<f64>), points: Vec<Vec<f64>>, zs: Vec<f64>| {
+                for (p, z) in points.into_iter().zip(zs) {
                     if z > best.0 + gain {
-                        best = (z, p);
+                        *best = (z, p);
                     }
                 }
-            }
+            };
+            let zs = eval.eval_full_many(&grid)?;
+            take(&mut best, grid, zs);
             if !single {
-                for &e in &axis[1..] {
-                    let mut p = best.1.clone();
-                    p[t_n + 1] = e;
-                    let z = eval.eval(&p, &best.1)?;
-                    if z > best.0 + gain {
-                        best = (z, p);
-                    }
-                }
+                let etas: Vec<Vec<f64>> = axis[1..]
+                    .iter()
+                    .map(|&e| {
+                        let mut p = best.1.clone();
+                        p[t_n + 1] = e;
+                        p
+                    })
+                    .collect();
+                let zs = eval.eval_full_many(&etas)?;
+                take(&mut best, etas, zs);
             }
             compass(&mut eval, &mut best, &shared_dirs, 0.5 * params.grid_step)?;
             if params.per_instant_alpha && !single {

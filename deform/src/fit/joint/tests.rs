@@ -581,3 +581,47 @@ fn search_with_twisted_steps_equals_the_plain_search_and_ignores_rounding() {
         );
     }
 }
+
+/// The grid's evaluation in parallel gives bit for bit the values of the points
+/// evaluated one by one, in a pool of one thread and of three, and leaves the evaluator
+/// as it would be after them (a following twisted step from the last point agrees).
+#[test]
+fn grid_evaluated_in_parallel_equals_one_by_one_for_any_thread_count() {
+    let (g, frames) = rand_case(5, 4, 6, 5);
+    let t_n = frames.len();
+    let problem = problem_of(&g, &frames, 6);
+    let values = |p: &[f64]| -> (Vec<f64>, f64, f64) {
+        let a = p[..t_n].iter().map(|v| 10f64.powf(*v)).collect();
+        (a, 10f64.powf(p[t_n]), 10f64.powf(p[t_n + 1]))
+    };
+    let points: Vec<Vec<f64>> = (0..7)
+        .map(|i| {
+            let a = -1.0 + 0.5 * i as f64;
+            let mut p = vec![a; t_n + 2];
+            p[t_n] = 0.3 * i as f64 - 1.0;
+            p[t_n + 1] = -0.2;
+            p
+        })
+        .collect();
+    let mut one = Evaluator::new(&problem, &values, true);
+    let serial: Vec<f64> = points.iter().map(|p| one.eval(p, p).unwrap()).collect();
+    let last = points.last().unwrap().clone();
+    let mut step = last.clone();
+    step[1] += 0.4;
+    let serial_step = one.eval(&step, &last).unwrap();
+    for threads in [1, 3] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let (zs, z_step, evaluations) = pool.install(|| {
+            let mut many = Evaluator::new(&problem, &values, true);
+            let zs = many.eval_full_many(&points).unwrap();
+            let z = many.eval(&step, &last).unwrap();
+            (zs, z, many.evaluations)
+        });
+        assert_eq!(zs, serial, "{threads} threads");
+        assert_eq!(z_step.to_bits(), serial_step.to_bits(), "{threads} threads");
+        assert_eq!(evaluations, points.len() + 1);
+    }
+}

@@ -24,7 +24,7 @@ use super::evidence::{Hyper, Pivot, Problem};
 use crate::error::Result;
 
 /// The search's coordinates → (α_t, β, η).
-pub(super) type Values<'a> = &'a dyn Fn(&[f64]) -> (Vec<f64>, f64, f64);
+pub(super) type Values<'a> = &'a (dyn Fn(&[f64]) -> (Vec<f64>, f64, f64) + Sync);
 
 /// Evaluations of (J3) for the search, with the pivots of its current best point.
 pub(super) struct Evaluator<'a> {
@@ -104,6 +104,42 @@ impl<'a> Evaluator<'a> {
                 return self.twisted(k, p);
             }
         }
+        let (z, pivots) = self.full(p)?;
+        self.last_full = Some((p.to_vec(), pivots));
+        Ok(z)
+    }
+
+    /// log Z at each of `points` by the forward elimination, the points evaluated in
+    /// parallel. Each value is a pure function of its point (sequential kernels, fixed
+    /// order), so they are bit for bit those of [`Evaluator::eval`] called on the points
+    /// in order, and the pivots kept are the last point's, as they would be then. For
+    /// points that differ from the current best in more than one α_t (a grid), where
+    /// `eval` also eliminates forwards.
+    pub fn eval_full_many(&mut self, points: &[Vec<f64>]) -> Result<Vec<f64>> {
+        use rayon::prelude::*;
+        let last = points.len().saturating_sub(1);
+        let this = &*self;
+        let values: Vec<(f64, Option<Vec<Pivot>>)> = points
+            .par_iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let (z, pivots) = this.full(p)?;
+                Ok((z, (i == last).then_some(pivots)))
+            })
+            .collect::<Result<_>>()?;
+        self.evaluations += points.len();
+        let mut zs = Vec::with_capacity(values.len());
+        for (p, (z, pivots)) in points.iter().zip(values) {
+            if let Some(pivots) = pivots {
+                self.last_full = Some((p.clone(), pivots));
+            }
+            zs.push(z);
+        }
+        Ok(zs)
+    }
+
+    /// log Z at `p` and the forward pivots of (E2).
+    fn full(&self, p: &[f64]) -> Result<(f64, Vec<Pivot>)> {
         let (alphas, beta, eta) = (self.values)(p);
         let h = Hyper {
             alphas: &alphas,
@@ -113,8 +149,7 @@ impl<'a> Evaluator<'a> {
         let pivots = self.problem.forward(h, false)?;
         let log_det = pivots.iter().map(|q| q.log_det).sum::<f64>();
         let quad = pivots.iter().map(|q| q.quad).sum::<f64>();
-        self.last_full = Some((p.to_vec(), pivots));
-        Ok(self.problem.log_z(h, log_det, quad))
+        Ok((self.problem.log_z(h, log_det, quad), pivots))
     }
 
     /// (T1) at `p`, which differs from the base only in α_k.
