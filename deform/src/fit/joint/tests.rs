@@ -501,6 +501,14 @@ fn problem_of(g: &[f64], frames: &[JointFrame], null: usize) -> Problem {
     Problem::new(&gm, &w, &b, data_energy, null, Par::Seq).unwrap()
 }
 
+/// The search's coordinates of `t_n` instants → (α_t, β, η): every one 10^p.
+fn decades(t_n: usize) -> impl Fn(&[f64]) -> (Vec<f64>, f64, f64) + Sync {
+    move |p: &[f64]| {
+        let a = p[..t_n].iter().map(|v| 10f64.powf(*v)).collect();
+        (a, 10f64.powf(p[t_n]), 10f64.powf(p[t_n + 1]))
+    }
+}
+
 /// The twisted evaluation (T1) of a step in one α_t against the dense evaluation, along
 /// a path of accepted steps (in α_t, then β, then α_t again) that exercises the dropping
 /// and rebuilding of the pivots.
@@ -509,10 +517,7 @@ fn twisted_steps_match_the_dense_evidence() {
     let (g, frames) = rand_case(5, 5, 6, 21);
     let t_n = frames.len();
     let problem = problem_of(&g, &frames, 6);
-    let values = |p: &[f64]| -> (Vec<f64>, f64, f64) {
-        let a = p[..t_n].iter().map(|v| 10f64.powf(*v)).collect();
-        (a, 10f64.powf(p[t_n]), 10f64.powf(p[t_n + 1]))
-    };
+    let values = decades(t_n);
     let mut ev = Evaluator::new(&problem, &values, true);
     let mut best = vec![0.0, 0.3, -0.5, 1.0, 0.2, 0.1, -0.7];
     let dense_at = |p: &[f64]| {
@@ -590,10 +595,7 @@ fn grid_evaluated_in_parallel_equals_one_by_one_for_any_thread_count() {
     let (g, frames) = rand_case(5, 4, 6, 5);
     let t_n = frames.len();
     let problem = problem_of(&g, &frames, 6);
-    let values = |p: &[f64]| -> (Vec<f64>, f64, f64) {
-        let a = p[..t_n].iter().map(|v| 10f64.powf(*v)).collect();
-        (a, 10f64.powf(p[t_n]), 10f64.powf(p[t_n + 1]))
-    };
+    let values = decades(t_n);
     let points: Vec<Vec<f64>> = (0..7)
         .map(|i| {
             let a = -1.0 + 0.5 * i as f64;
