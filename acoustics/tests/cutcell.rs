@@ -428,3 +428,61 @@ fn solve_from_a_converged_guess_stops_early_at_the_same_solution() {
         cutcell::solve_from(&grid, &geo, k, x0, &solver, Some(&short), &mut |_, _| {}).is_err()
     );
 }
+
+/// A coarse level of the preconditioner is made of its children's cut cells (their level
+/// set and moments mapped, nothing integrated again): it must be the level cut directly
+/// on the coarse grid with twice the sub-cells, the same sub-lattice. Thin closed shell,
+/// so that pieces, copies and constraints all occur.
+#[test]
+fn coarse_level_made_of_its_children_is_the_level_cut_directly() {
+    let f = 40e3;
+    let lambda = SPEED_OF_SOUND / f;
+    let h = lambda / 8.0;
+    let (ro, ri) = (1.6 * lambda / 2.0, 1.6 * lambda / 2.0 - 0.6 * h);
+    let mut surface = icosphere([0.0; 3], ro, 4, false);
+    surface.extend(icosphere([0.0; 3], ri, 4, true));
+    let grid = grid_around([-ro; 3], [ro; 3], h, f);
+    let fine = CutGeometry::new(&grid, &surface, CutParams::default()).unwrap();
+    let coarse_grid = grid
+        .coarsened()
+        .expect("the test grid has even cells per axis");
+    let made = fine.recut(&coarse_grid).unwrap();
+    let direct = CutGeometry::new(
+        &coarse_grid,
+        &surface,
+        CutParams {
+            subdivisions: 2 * CutParams::default().subdivisions,
+            ..CutParams::default()
+        },
+    )
+    .unwrap();
+    assert!(
+        direct.cut_cells > 100 && direct.extra() > 10,
+        "{} cut cells, {} copies",
+        direct.cut_cells,
+        direct.extra()
+    );
+    assert_eq!(made.cut_cells, direct.cut_cells);
+    assert_eq!(made.solid, direct.solid);
+    assert_eq!(made.active, direct.active);
+    assert_eq!(made.extra_node, direct.extra_node);
+    assert_eq!(made.constraints.len(), direct.constraints.len());
+    assert_eq!(made.specials.len(), direct.specials.len());
+    let mut worst = 0f64;
+    for (a, b) in made.specials.iter().zip(&direct.specials) {
+        assert_eq!(a.cell, b.cell);
+        assert_eq!(a.pieces.len(), b.pieces.len(), "cell {}", a.cell);
+        for (p, q) in a.pieces.iter().zip(&b.pieces) {
+            assert_eq!(p.dofs, q.dofs, "cell {}", a.cell);
+            worst = worst.max((p.air_fraction - q.air_fraction).abs());
+            for i in 0..p.moments.len() {
+                worst = worst.max((p.moments[i] - q.moments[i]).abs());
+            }
+        }
+    }
+    eprintln!("largest moment difference {worst:.2e}");
+    // the two sum the same few hundred clipped tetrahedra per cell (each exact to
+    // ~1e-15, signed Grundmann–Möller weights) in other frames and orders; a wrong map
+    // or a piece given to the wrong coarse piece moves a moment by ≥ 1e-4
+    assert!(worst < 1e-12, "moments differ by {worst:.2e}");
+}

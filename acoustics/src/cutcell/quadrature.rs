@@ -117,6 +117,35 @@ pub fn add_box_moments(m: &mut Moments, lo: [f64; 3], d: f64) {
     }
 }
 
+/// Adds to `out` the moments of the image of a piece under ξ ↦ lo + d·ξ, from the
+/// piece's moments `m`: (lo + dξ)^a = Σ_k C(a, k) lo^(a−k) d^k ξ^k on each axis, and the
+/// volume scales by d³. Exact for the 27 moments (they are closed under affine maps of
+/// each axis).
+pub fn add_mapped_moments(out: &mut Moments, m: &Moments, lo: [f64; 3], d: f64) {
+    // t[axis][a][k]: coefficient of ξ^k in (lo + dξ)^a
+    let t: [[[f64; 3]; 3]; 3] = std::array::from_fn(|ax| {
+        let l = lo[ax];
+        [[1.0, 0.0, 0.0], [l, d, 0.0], [l * l, 2.0 * l * d, d * d]]
+    });
+    let jac = d * d * d;
+    for c in 0..3 {
+        for b in 0..3 {
+            for a in 0..3 {
+                let mut v = 0.0;
+                for kc in 0..=c {
+                    for kb in 0..=b {
+                        let tbc = t[1][b][kb] * t[2][c][kc];
+                        for ka in 0..=a {
+                            v += t[0][a][ka] * tbc * m[ka + 3 * kb + 9 * kc];
+                        }
+                    }
+                }
+                out[a + 3 * b + 9 * c] += jac * v;
+            }
+        }
+    }
+}
+
 fn lerp(a: [f64; 3], b: [f64; 3], fa: f64, fb: f64) -> [f64; 3] {
     let t = fa / (fa - fb);
     [
@@ -300,6 +329,36 @@ mod tests {
                 add_clipped_tet_moments(&mut cut, t, t.map(|p| c - p[0] - p[1] - p[2]));
             }
             assert!((cut[0] - vol).abs() < 1e-14, "{} vs {vol}", cut[0]);
+        }
+    }
+
+    #[test]
+    fn mapped_moments_are_those_of_the_mapped_piece() {
+        // a box and a clipped cube, integrated where they are and mapped from [0, 1]³
+        let (lo, d) = ([0.5, 0.0, 0.5], 0.5);
+        let mut direct = [0.0; MOMENTS];
+        add_box_moments(&mut direct, lo, d);
+        let mut unit = [0.0; MOMENTS];
+        add_box_moments(&mut unit, [0.0; 3], 1.0);
+        let mut mapped = [0.0; MOMENTS];
+        add_mapped_moments(&mut mapped, &unit, lo, d);
+        for i in 0..MOMENTS {
+            assert!((mapped[i] - direct[i]).abs() < 1e-15, "box {i}");
+        }
+        let corner = |d: usize| [(d & 1) as f64, ((d >> 1) & 1) as f64, (d >> 2) as f64];
+        let phi = |p: [f64; 3]| 1.3 - p[0] - 0.7 * p[1] - 0.4 * p[2];
+        let (mut unit, mut direct) = ([0.0; MOMENTS], [0.0; MOMENTS]);
+        for tet in KUHN {
+            let t = tet.map(corner);
+            add_clipped_tet_moments(&mut unit, t, t.map(phi));
+            let tm = t.map(|p| std::array::from_fn(|a| lo[a] + d * p[a]));
+            // the same level set, carried along by the map
+            add_clipped_tet_moments(&mut direct, tm, t.map(phi));
+        }
+        let mut mapped = [0.0; MOMENTS];
+        add_mapped_moments(&mut mapped, &unit, lo, d);
+        for i in 0..MOMENTS {
+            assert!((mapped[i] - direct[i]).abs() < 1e-15, "clipped {i}");
         }
     }
 

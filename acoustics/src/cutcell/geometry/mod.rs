@@ -25,7 +25,7 @@ use super::levelset::XCrossings;
 use super::quadrature::Moments;
 use crate::error::{AcousticsError, Result};
 use crate::grid::Grid;
-use classify::{classify, near_cells, CellKind};
+use classify::{classify, near_cells, CellKind, CutCell, Cutter};
 
 /// Parameters of the cut-cell geometry.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -108,37 +108,50 @@ pub struct CutGeometry {
     labels: Vec<(usize, Vec<u8>)>,
     /// Level set at the sub-nodes of every cut cell (same order as `labels`).
     phi: Vec<Vec<f64>>,
+    /// Air moments of every cut cell's pieces, before the fictitious extension (same
+    /// order as `labels`; a coarser level's pieces are made of them).
+    air: Vec<Vec<Moments>>,
     /// The surface (the coarse levels of the preconditioner cut their grids by it too).
     pub surface: std::sync::Arc<Vec<[[f64; 3]; 3]>>,
+    /// Cells per axis, origin and spacing of the grid it cuts (a coarser level may take
+    /// its level set from this one where the two share a sub-lattice).
+    lattice: ([usize; 3], [f64; 3], f64),
 }
 
 const SOLID: u8 = 255;
 
-/// Most sub-cells per cell and axis (the coarse levels of the preconditioner; a user
-/// gives 2–8).
+/// Most sub-cells per cell and axis a user gives.
 const MAX_SUBDIVISIONS: usize = 8;
+
+/// Most sub-cells per cell and axis on the coarse levels of the preconditioner: up to it
+/// they share the finest level's sub-lattice, beyond it the sub-cells grow with the cells.
+const MAX_COARSE_SUBDIVISIONS: usize = 16;
 
 impl CutGeometry {
     /// Cuts `grid` by the closed surface `triangles` (metres; solid inside).
     /// The surface must lie in the physical region, one cell away from the PML.
     pub fn new(grid: &Grid, triangles: &[[[f64; 3]; 3]], params: CutParams) -> Result<Self> {
-        Self::build(grid, std::sync::Arc::new(triangles.to_vec()), params)
-    }
-
-    fn build(
-        grid: &Grid,
-        surface: std::sync::Arc<Vec<[[f64; 3]; 3]>>,
-        params: CutParams,
-    ) -> Result<Self> {
-        let triangles: &[[[f64; 3]; 3]] = &surface;
         let s = params.subdivisions;
         if !(2..=MAX_SUBDIVISIONS).contains(&s) || !s.is_multiple_of(2) {
             return Err(AcousticsError::InvalidParameter {
                 name: "subdivisions",
                 value: s.to_string(),
-                expected: "an even number of sub-cells per cell between 2 and 16",
+                expected: "an even number of sub-cells per cell between 2 and 8",
             });
         }
+        Self::build(grid, std::sync::Arc::new(triangles.to_vec()), params, None)
+    }
+
+    /// Cuts `grid`; with `finer` (the level of half the spacing on the same sub-lattice)
+    /// the cut cells are made of its cut cells.
+    fn build(
+        grid: &Grid,
+        surface: std::sync::Arc<Vec<[[f64; 3]; 3]>>,
+        params: CutParams,
+        finer: Option<&CutGeometry>,
+    ) -> Result<Self> {
+        let triangles: &[[[f64; 3]; 3]] = &surface;
+        let s = params.subdivisions;
         if !(params.fictitious >= 0.0 && params.fictitious < 1.0) {
             return Err(AcousticsError::InvalidParameter {
                 name: "fictitious",
@@ -175,21 +188,20 @@ impl CutGeometry {
         let near = near_cells(grid, triangles, band);
         let ncell = n[0] * n[1] * n[2];
         // candidate cells: level set on their sub-nodes
+        let cutter = Cutter {
+            grid,
+            crossings: &crossings,
+            triangles,
+            s,
+            band,
+            alpha: params.fictitious,
+            finer,
+        };
         let classified: Vec<(usize, CellKind)> = near
             .par_iter()
             .map(|(c, tris)| {
                 let idx = [c % n[0], (c / n[0]) % n[1], c / (n[0] * n[1])];
-                let kind = classify(
-                    grid,
-                    &crossings,
-                    triangles,
-                    tris,
-                    idx,
-                    s,
-                    band,
-                    params.fictitious,
-                );
-                (*c, kind)
+                (*c, classify(&cutter, tris, idx))
             })
             .collect();
         let mut solid = vec![false; ncell];
@@ -218,19 +230,22 @@ impl CutGeometry {
         let mut cut_index = vec![u32::MAX; ncell];
         let mut labels = Vec::new();
         let mut phis = Vec::new();
+        let mut airs = Vec::new();
         let mut cut_pieces = Vec::new();
         for (c, kind) in classified {
             match kind {
                 CellKind::Air => {}
                 CellKind::Solid => solid[c] = true,
-                CellKind::Cut {
+                CellKind::Cut(CutCell {
                     labels: l,
                     phi,
+                    air,
                     pieces,
-                } => {
+                }) => {
                     cut_index[c] = labels.len() as u32;
                     labels.push((c, l));
                     phis.push(phi);
+                    airs.push(air);
                     cut_pieces.push(pieces);
                 }
             }
@@ -249,7 +264,9 @@ impl CutGeometry {
             closed_air_unknowns: 0,
             labels,
             phi: phis,
+            air: airs,
             surface: surface.clone(),
+            lattice: (n, grid.origin, grid.h),
         };
         geo.number_copies(grid, &cut_index, cut_pieces);
         geo.remove_closed_air(grid);
@@ -260,11 +277,33 @@ impl CutGeometry {
     /// The same surface cut on another grid (a coarse level of the preconditioner),
     /// with the same parameters.
     /// On a grid of twice the spacing the sub-cells double too (up to 16 per cell), so
-    /// that both levels share one sub-lattice and so one discrete surface.
+    /// that both levels share one sub-lattice and so one discrete surface; the coarse cut
+    /// cells are then made of this level's (their level set and moments, not computed
+    /// again).
     pub fn recut(&self, grid: &Grid) -> Result<Self> {
         let mut params = self.params;
-        params.subdivisions = (2 * params.subdivisions).min(MAX_SUBDIVISIONS);
-        Self::build(grid, self.surface.clone(), params)
+        params.subdivisions = (2 * params.subdivisions).min(MAX_COARSE_SUBDIVISIONS);
+        let (n, origin, h) = self.lattice;
+        let shares_sub_lattice = params.subdivisions == 2 * self.params.subdivisions
+            && grid.h == 2.0 * h
+            && grid.origin == origin
+            && (0..3).all(|a| 2 * grid.n[a] == n[a]);
+        Self::build(
+            grid,
+            self.surface.clone(),
+            params,
+            shares_sub_lattice.then_some(self),
+        )
+    }
+
+    /// Index (in `labels`, `phi`, `air`) of the cut cell `idx`, if it is one.
+    fn cut_cell(&self, idx: [usize; 3]) -> Option<usize> {
+        let (n, _, _) = self.lattice;
+        if (0..3).any(|a| idx[a] >= n[a]) {
+            return None;
+        }
+        let ci = idx[0] + n[0] * (idx[1] + n[1] * idx[2]);
+        self.labels.binary_search_by(|(c, _)| c.cmp(&ci)).ok()
     }
 
     /// Whether unknown d (a lattice node, or `node_count + e` for extra copy e) is active.

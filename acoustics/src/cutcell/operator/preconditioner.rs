@@ -217,13 +217,13 @@ impl<F: Real> CutPreconditioner<F> {
         // the grids and geometries of the levels with copies
         let mut coarse_levels: Vec<(Grid, CutGeometry)> = Vec::new();
         while coarse_levels.len() + 1 < MAX_CUT_LEVELS {
-            let last = coarse_levels.last().map_or(grid, |l| &l.0);
+            let (last, last_geo) = coarse_levels.last().map_or((grid, geo), |l| (&l.0, &l.1));
             let Some(mut g) = last.coarsened() else { break };
             // the last level must still coarsen once for the lattice multigrid
             if g.coarsened().is_none() {
                 break;
             }
-            let Ok(gc) = geo.recut(&g) else { break };
+            let Ok(gc) = last_geo.recut(&g) else { break };
             g.tissue.copy_from_slice(&gc.solid);
             coarse_levels.push((g, gc));
         }
