@@ -28,12 +28,11 @@ fn lattice(directions: &[[f64; 2]]) -> Result<(Vec<f64>, Vec<f64>, Vec<usize>)> 
     el.sort_unstable();
     el.dedup();
     if az.len() * el.len() != directions.len() || directions.is_empty() {
-        return Err(SofaError::Invalid(format!(
-            "gain map: the {} directions are not a full azimuth × elevation lattice ({} azimuths, {} elevations)",
-            directions.len(),
-            az.len(),
-            el.len()
-        )));
+        return Err(SofaError::NotALattice {
+            directions: directions.len(),
+            azimuths: az.len(),
+            elevations: el.len(),
+        });
     }
     let mut index = vec![usize::MAX; directions.len()];
     for (i, d) in directions.iter().enumerate() {
@@ -41,10 +40,11 @@ fn lattice(directions: &[[f64; 2]]) -> Result<(Vec<f64>, Vec<f64>, Vec<usize>)> 
         let e = el.binary_search(&key(d[1])).expect("present");
         let slot = &mut index[e * az.len() + a];
         if *slot != usize::MAX {
-            return Err(SofaError::Invalid(format!(
-                "gain map: direction {i} repeats azimuth {:.6} rad, elevation {:.6} rad",
-                d[0], d[1]
-            )));
+            return Err(SofaError::RepeatedDirection {
+                index: i,
+                azimuth_rad: d[0],
+                elevation_rad: d[1],
+            });
         }
         *slot = i;
     }
@@ -70,9 +70,7 @@ pub fn write_gain_maps(dir: &Path, stem: &str, bp: &Beampattern) -> Result<Vec<P
         let values = bp.at_frequency(fi);
         let peak = values.iter().map(|v| v.norm()).fold(0.0f64, f64::max);
         if !(peak > 0.0 && peak.is_finite()) {
-            return Err(SofaError::Invalid(format!(
-                "gain map: the far field at {f} Hz is zero or not finite"
-            )));
+            return Err(SofaError::NoPeak { hz: *f, peak });
         }
         let gain = |x: usize, y: usize| values[index[(height - 1 - y) * width + x]].norm() / peak;
         let path = dir.join(format!("{stem}_{:.0}Hz.exr", f));

@@ -96,11 +96,10 @@ pub fn write_solution(
 ) -> Result<()> {
     check(bp)?;
     if farfields.len() != bp.frequencies_hz.len() {
-        return Err(SofaError::Invalid(format!(
-            "{} far fields for {} frequencies; expected one per frequency",
-            farfields.len(),
-            bp.frequencies_hz.len()
-        )));
+        return Err(SofaError::FarFieldCount {
+            farfields: farfields.len(),
+            frequencies: bp.frequencies_hz.len(),
+        });
     }
     pinna_util::write_atomic(target, |path| {
         let f = create_for_writing(path)?;

@@ -90,11 +90,47 @@ pub fn read_mesh_hdf5(path: &Path) -> Result<MeshFile> {
 
 /// [`read_mesh_hdf5`] with an explicit memory budget for each dataset.
 pub fn read_mesh_hdf5_with_budget(path: &Path, budget: MemoryBudget) -> Result<MeshFile> {
-    let h5 = |what: &str| {
-        let what = what.to_string();
-        move |e: hdf5::Error| DeformError::library(path, what.clone(), "the HDF5 read failed", e)
-    };
-    let file = crate::hdf5_file::open(path).map_err(h5("file"))?;
+    let file = crate::hdf5_file::open(path).map_err(h5(path, "file"))?;
+    read_mesh_open(&file, path, budget)
+}
+
+/// What an HDF5 shape file holds, recognised by its datasets.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ShapeHdf5 {
+    /// `/nodes`, `/elements` and maybe `/displacement`: a hex mesh ([`write_mesh_hdf5`]).
+    Mesh(MeshFile),
+    /// `/volume`: a labelled volume ([`crate::volume_io::hdf5_volume`]).
+    Volume(crate::volume::Volume),
+}
+
+/// Reads an HDF5 shape file — a hex mesh or a labelled volume, whichever its datasets
+/// say — opening it once; each dataset's declared size is checked against the default
+/// budget before it is read.
+pub fn read_shape_hdf5(path: &Path) -> Result<ShapeHdf5> {
+    crate::limits::regular_file_len(path)?;
+    let file = crate::hdf5_file::open(path).map_err(h5(path, "file"))?;
+    let budget = MemoryBudget::default();
+    if file.link_exists("nodes") && file.link_exists("elements") {
+        read_mesh_open(&file, path, budget).map(ShapeHdf5::Mesh)
+    } else if file.link_exists("volume") {
+        crate::volume_io::hdf5_volume::read_open(&file, path, None, budget).map(ShapeHdf5::Volume)
+    } else {
+        Err(DeformError::bad_file(
+            path,
+            "datasets",
+            "neither `/nodes` and `/elements` (a hex mesh) nor `/volume` (a labelled volume)",
+        ))
+    }
+}
+
+fn h5<'a>(path: &'a Path, what: &str) -> impl Fn(hdf5::Error) -> DeformError + 'a {
+    let what = what.to_string();
+    move |e: hdf5::Error| DeformError::library(path, what.clone(), "the HDF5 read failed", e)
+}
+
+/// [`read_mesh_hdf5_with_budget`] from a file already open (`path` names it in errors).
+fn read_mesh_open(file: &hdf5::File, path: &Path, budget: MemoryBudget) -> Result<MeshFile> {
+    let h5 = |what: &str| h5(path, what);
     let rows3 = |name: &str| -> Result<Vec<[f64; 3]>> {
         let d = file.dataset(name).map_err(h5(name))?;
         // The declared size against the budget before anything is read.

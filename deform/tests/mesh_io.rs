@@ -197,3 +197,48 @@ fn a_child_started_while_a_file_is_open_does_not_block_reopening_it() {
     assert_eq!(unlocked.unwrap(), [1.0, 2.0]);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `read_shape_hdf5` tells a hex mesh from a labelled volume by the datasets and reads
+/// either whole; a file with neither is refused, naming the datasets it looked for.
+#[test]
+fn shape_file_is_a_mesh_or_a_volume_by_its_datasets() {
+    use deform::mesh_io::{read_shape_hdf5, ShapeHdf5};
+    let dir = tempfile::Builder::new()
+        .prefix("pinna-shape-")
+        .tempdir()
+        .unwrap();
+    let m = mesh();
+    let mesh_path = dir.path().join("mesh.h5");
+    write_mesh_hdf5(&mesh_path, &m.nodes, &m.elements, None).unwrap();
+    match read_shape_hdf5(&mesh_path).unwrap() {
+        ShapeHdf5::Mesh(f) => {
+            assert_eq!(f.nodes, m.nodes);
+            assert_eq!(f.elements, m.elements);
+            assert!(f.displacement.is_none());
+        }
+        ShapeHdf5::Volume(_) => panic!("a hex mesh read as a volume"),
+    }
+    let mut v = Volume::new([3, 2, 2], 1e-3, [0.01, 0.02, 0.03]).unwrap();
+    v.labels[4] = TISSUE;
+    let volume_path = dir.path().join("volume.h5");
+    deform::volume_io::hdf5_volume::write(&volume_path, &v).unwrap();
+    match read_shape_hdf5(&volume_path).unwrap() {
+        ShapeHdf5::Volume(r) => {
+            assert_eq!(r.labels, v.labels);
+            assert_eq!(r.dims, v.dims);
+        }
+        ShapeHdf5::Mesh(_) => panic!("a volume read as a hex mesh"),
+    }
+    let neither = dir.path().join("neither.h5");
+    hdf5::File::create(&neither)
+        .unwrap()
+        .new_dataset::<f64>()
+        .shape([2])
+        .create("other")
+        .unwrap();
+    let e = read_shape_hdf5(&neither).unwrap_err().to_string();
+    assert!(
+        e.contains("neither.h5") && e.contains("/nodes") && e.contains("/volume"),
+        "{e}"
+    );
+}

@@ -50,9 +50,45 @@ pub enum SofaError {
         field: String,
         problem: String,
     },
-    /// The beampattern itself is inconsistent.
-    #[error("beampattern: {0}")]
-    Invalid(String),
+    /// A beampattern with no frequency or no direction.
+    #[error("beampattern: {frequencies} frequencies and {directions} directions; expected at least one of each")]
+    Empty {
+        frequencies: usize,
+        directions: usize,
+    },
+    /// The values do not fill the frequency × direction table.
+    #[error("beampattern: {values} values; expected frequencies × directions = {frequencies} × {directions} = {}", .frequencies * .directions)]
+    ValueCount {
+        values: usize,
+        frequencies: usize,
+        directions: usize,
+    },
+    /// A frequency that is not a positive number of hertz.
+    #[error("beampattern: frequency {index} is {hz}; expected a positive number of hertz")]
+    Frequency { index: usize, hz: f64 },
+    /// Not one far field per frequency.
+    #[error("{farfields} far fields for {frequencies} frequencies; expected one per frequency")]
+    FarFieldCount {
+        farfields: usize,
+        frequencies: usize,
+    },
+    /// A gain map needs the directions to be a full azimuth × elevation lattice.
+    #[error("gain map: the {directions} directions are not a full azimuth × elevation lattice ({azimuths} azimuths, {elevations} elevations)")]
+    NotALattice {
+        directions: usize,
+        azimuths: usize,
+        elevations: usize,
+    },
+    /// A gain map's lattice holds a direction twice.
+    #[error("gain map: direction {index} repeats azimuth {azimuth_rad:.6} rad, elevation {elevation_rad:.6} rad")]
+    RepeatedDirection {
+        index: usize,
+        azimuth_rad: f64,
+        elevation_rad: f64,
+    },
+    /// A gain map is normalised to the peak: a zero or non-finite far field has none.
+    #[error("gain map: the far field at {hz} Hz is zero or not finite (peak |u∞| = {peak})")]
+    NoPeak { hz: f64, peak: f64 },
     /// File system error (rename, remove).
     #[error("{path}: {source}")]
     Io {
@@ -124,26 +160,27 @@ pub use plain::{read_hdf5, write_hdf5};
 pub(crate) fn check(bp: &Beampattern) -> Result<()> {
     let (nf, nd) = (bp.frequencies_hz.len(), bp.directions_rad.len());
     if nf == 0 || nd == 0 {
-        return Err(SofaError::Invalid(format!(
-            "{nf} frequencies and {nd} directions; expected at least one of each"
-        )));
+        return Err(SofaError::Empty {
+            frequencies: nf,
+            directions: nd,
+        });
     }
     if bp.values.len() != nf * nd {
-        return Err(SofaError::Invalid(format!(
-            "{} values; expected frequencies × directions = {nf} × {nd} = {}",
-            bp.values.len(),
-            nf * nd
-        )));
+        return Err(SofaError::ValueCount {
+            values: bp.values.len(),
+            frequencies: nf,
+            directions: nd,
+        });
     }
     if let Some(i) = bp
         .frequencies_hz
         .iter()
         .position(|f| !(f.is_finite() && *f > 0.0))
     {
-        return Err(SofaError::Invalid(format!(
-            "frequency {i} is {}; expected a positive number of hertz",
-            bp.frequencies_hz[i]
-        )));
+        return Err(SofaError::Frequency {
+            index: i,
+            hz: bp.frequencies_hz[i],
+        });
     }
     Ok(())
 }

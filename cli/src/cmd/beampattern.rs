@@ -223,57 +223,58 @@ fn excitation_json(excitation: &Excitation, reference_m: [f64; 3]) -> serde_json
 /// What a `--shape` file holds.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum ShapeFile {
-    /// HDF5 `/nodes`, `/elements` (deform's mesh file).
-    HexMesh,
-    /// A labelled volume: HDF5 `/volume`, NRRD, DICOM, a slice folder.
+    /// HDF5: deform's mesh file (`/nodes`, `/elements`) or a labelled volume (`/volume`),
+    /// told apart by its datasets when it is read.
+    Hdf5,
+    /// A labelled volume: NRRD, DICOM, a slice folder.
     Volume,
     /// A closed triangle surface: STL, PLY, OBJ.
     Surface,
 }
 
-/// Recognises a `--shape` file by its extension and, for HDF5, its datasets.
-fn shape_file(path: &std::path::Path) -> Result<ShapeFile> {
+/// Recognises a `--shape` file by its extension (anything else is read as HDF5).
+fn shape_file(path: &std::path::Path) -> ShapeFile {
     if path.is_dir() {
-        return Ok(ShapeFile::Volume);
+        return ShapeFile::Volume;
     }
     let ext = path
         .extension()
         .map(|e| e.to_string_lossy().to_lowercase())
         .unwrap_or_default();
     match ext.as_str() {
-        "stl" | "ply" | "obj" => Ok(ShapeFile::Surface),
-        "nrrd" | "nhdr" | "dcm" => Ok(ShapeFile::Volume),
-        _ => {
-            let f = pinna_util::hdf5::open(path).map_err(|e| {
-                anyhow::anyhow!(
-                    "--shape {}: {e}; expected a hex mesh or volume in HDF5, NRRD, DICOM, a \
-                     slice folder, or a surface (STL, PLY, OBJ)",
-                    path.display()
-                )
-            })?;
-            if f.link_exists("nodes") && f.link_exists("elements") {
-                Ok(ShapeFile::HexMesh)
-            } else if f.link_exists("volume") {
-                Ok(ShapeFile::Volume)
-            } else {
-                bail!(
-                    "--shape {}: an HDF5 file with neither `/nodes` and `/elements` (a hex mesh) \
-                     nor `/volume` (a labelled volume)",
-                    path.display()
-                )
-            }
-        }
+        "stl" | "ply" | "obj" => ShapeFile::Surface,
+        "nrrd" | "nhdr" | "dcm" => ShapeFile::Volume,
+        _ => ShapeFile::Hdf5,
     }
 }
 
-/// `/nodes`, `/elements` and, if present, `/displacement` of a shape file (deform's
-/// reader: each dataset's declared size is checked against the memory budget first).
+/// `/nodes`, `/elements` and, if present, `/displacement` of a `--shape` file that is
+/// not a surface (a volume's are those of its voxel hex mesh, with no displacement);
+/// an HDF5 file is opened once, each dataset's declared size checked against the memory
+/// budget first.
 #[allow(clippy::type_complexity)]
 fn read_shape(
     path: &std::path::Path,
+    kind: ShapeFile,
 ) -> Result<(Vec<[f64; 3]>, Vec<[usize; 8]>, Option<Vec<[f64; 3]>>)> {
-    let m = deform::mesh_io::read_mesh_hdf5(path)?;
-    Ok((m.nodes, m.elements, m.displacement))
+    let volume = match kind {
+        ShapeFile::Hdf5 => match deform::mesh_io::read_shape_hdf5(path).with_context(|| {
+            format!(
+                "--shape {}: expected a hex mesh or volume in HDF5, NRRD, DICOM, a slice folder, \
+                 or a surface (STL, PLY, OBJ)",
+                path.display()
+            )
+        })? {
+            deform::mesh_io::ShapeHdf5::Mesh(m) => {
+                return Ok((m.nodes, m.elements, m.displacement))
+            }
+            deform::mesh_io::ShapeHdf5::Volume(v) => v,
+        },
+        _ => crate::pipeline::inputs::read_volume(path)?,
+    };
+    let m = deform::mesh::HexMesh::from_volume(&volume)
+        .with_context(|| format!("{}: building the hex mesh", path.display()))?;
+    Ok((m.nodes, m.elements, None))
 }
 
 /// Refuses a surface whose size says its unit is wrong (an ear or a head is 1 mm–0.5 m).
@@ -345,7 +346,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     crate::output::check_writable_target("--out", &a.out)?;
     // 2. read the geometry
-    let shape_kind = a.shape.as_deref().map(shape_file).transpose()?;
+    let shape_kind = a.shape.as_deref().map(shape_file);
     let read_surface = |path: &PathBuf| -> Result<Vec<[[f64; 3]; 3]>> {
         let scale = if a.surface_unit == "mm" { 1e-3 } else { 1.0 };
         let tris = crate::pipeline::inputs::read_surface(path, scale)?;
@@ -360,14 +361,7 @@ pub fn run(a: Args) -> Result<()> {
             (Vec::new(), Vec::new(), read_surface(path)?, path.clone())
         }
         (Some(path), _) => {
-            let (nodes, elements, displacement) = if shape_kind == Some(ShapeFile::Volume) {
-                let v = crate::pipeline::inputs::read_volume(path)?;
-                let m = deform::mesh::HexMesh::from_volume(&v)
-                    .with_context(|| format!("{}: building the hex mesh", path.display()))?;
-                (m.nodes, m.elements, None)
-            } else {
-                read_shape(path)?
-            };
+            let (nodes, elements, displacement) = read_shape(path, shape_kind.unwrap())?;
             let surface = if cut {
                 crate::pipeline::acoustic::shape_triangles(
                     &nodes,

@@ -34,6 +34,16 @@ pub fn read_with_budget(
 ) -> Result<Volume> {
     crate::limits::regular_file_len(path)?;
     let file = crate::hdf5_file::open(path).map_err(|e| h5err(path, "file", e))?;
+    read_open(&file, path, thresholds, budget)
+}
+
+/// [`read_with_budget`] from a file already open (`path` names it in errors).
+pub(crate) fn read_open(
+    file: &hdf5::File,
+    path: &Path,
+    thresholds: Option<GrayThresholds>,
+    budget: MemoryBudget,
+) -> Result<Volume> {
     let ds = file.dataset("volume").map_err(|_| {
         DeformError::bad_file(
             path,
