@@ -190,17 +190,24 @@ fn sphere_monopole_converges_at_second_order_to_the_series() {
     assert!(errs[1].2 < 0.5, "RMS {} dB at 8 nodes/λ", errs[1].2);
 }
 
+/// A closed spherical shell of outer radius 0.8 λ and wall thickness 0.6 h at
+/// frequency f, h = λ/8: its surface, outer radius and h.
+fn thin_shell(f: f64) -> (Vec<[[f64; 3]; 3]>, f64, f64) {
+    let lambda = SPEED_OF_SOUND / f;
+    let h = lambda / 8.0;
+    let (ro, ri) = (1.6 * lambda / 2.0, 1.6 * lambda / 2.0 - 0.6 * h);
+    let mut surface = icosphere([0.0; 3], ro, 4, false);
+    surface.extend(icosphere([0.0; 3], ri, 4, true));
+    (surface, ro, h)
+}
+
 /// A closed spherical shell of wall thickness 0.6 h with the source outside: with node
 /// doubling the cavity inside stays silent (to the solver tolerance); without it the
 /// two sides share unknowns and sound leaks in.
 #[test]
 fn thin_closed_shell_does_not_leak() {
     let f = 40e3;
-    let lambda = SPEED_OF_SOUND / f;
-    let h = lambda / 8.0;
-    let (ro, ri) = (1.6 * lambda / 2.0, 1.6 * lambda / 2.0 - 0.6 * h);
-    let mut surface = icosphere([0.0; 3], ro, 4, false);
-    surface.extend(icosphere([0.0; 3], ri, 4, true));
+    let (surface, ro, h) = thin_shell(f);
     let x0 = [0.0, 0.0, ro + 2.0 * h];
     let (_, dirs) = polar_dirs(5);
     let mut interior = Vec::new();
@@ -228,7 +235,7 @@ fn thin_closed_shell_does_not_leak() {
                     let p = grid.node_position(i, j, kk);
                     let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
                     let v = u[grid.node_index(i, j, kk)].norm();
-                    if r < ri - 1.5 * h {
+                    if r < ro - 2.1 * h {
                         inside = inside.max(v);
                     } else if r > ro + 1.5 * h && grid.in_physical(p) {
                         outside = outside.max(v);
@@ -436,11 +443,7 @@ fn solve_from_a_converged_guess_stops_early_at_the_same_solution() {
 #[test]
 fn coarse_level_made_of_its_children_is_the_level_cut_directly() {
     let f = 40e3;
-    let lambda = SPEED_OF_SOUND / f;
-    let h = lambda / 8.0;
-    let (ro, ri) = (1.6 * lambda / 2.0, 1.6 * lambda / 2.0 - 0.6 * h);
-    let mut surface = icosphere([0.0; 3], ro, 4, false);
-    surface.extend(icosphere([0.0; 3], ri, 4, true));
+    let (surface, ro, h) = thin_shell(f);
     let grid = grid_around([-ro; 3], [ro; 3], h, f);
     let fine = CutGeometry::new(&grid, &surface, CutParams::default()).unwrap();
     let coarse_grid = grid
