@@ -185,7 +185,26 @@ impl CutGeometry {
             )));
         }
         let band = 2.0 * delta;
-        let near = near_cells(grid, triangles, band);
+        // candidate cells: those near the surface or, made of a finer level, the parents
+        // of its cut cells (a cell with a sign change has a child with one; the triangle
+        // lists are then not needed)
+        let near = match finer {
+            None => near_cells(grid, triangles, band),
+            Some(f) => {
+                let nf = f.lattice.0;
+                let mut parents: Vec<usize> = f
+                    .labels
+                    .iter()
+                    .map(|&(c, _)| {
+                        let i = [c % nf[0], (c / nf[0]) % nf[1], c / (nf[0] * nf[1])];
+                        i[0] / 2 + n[0] * (i[1] / 2 + n[1] * (i[2] / 2))
+                    })
+                    .collect();
+                parents.sort_unstable();
+                parents.dedup();
+                parents.into_iter().map(|c| (c, Vec::new())).collect()
+            }
+        };
         let ncell = n[0] * n[1] * n[2];
         // candidate cells: level set on their sub-nodes
         let cutter = Cutter {
