@@ -90,6 +90,11 @@ fn main() {
     }
     let mut grid = Grid::new(&spec).unwrap();
     let k = 2.0 * std::f64::consts::PI * f / SPEED_OF_SOUND;
+    let case = Case {
+        object_box: [lo, hi],
+        f,
+        ppw,
+    };
     if std::env::var("STAIRCASE").is_ok_and(|v| v == "1") {
         acoustics::voxelize::fill_triangles_parity(&mut grid, &tris);
         let src = acoustics::source::Source::Monopole([x0[0], x0[1], x0[2]]);
@@ -100,7 +105,7 @@ fn main() {
             "staircase: {} unknowns, {} iterations",
             sol.info.unknowns, sol.info.iterations
         );
-        write_far_field(&grid, &sol, lo, hi, h, f, ppw, k, 0, 0);
+        write_far_field(&grid, &sol, &case, 0, 0);
         return;
     }
     let t = std::time::Instant::now();
@@ -180,34 +185,38 @@ fn main() {
         sol.info.setup_seconds,
         sol.info.solve_seconds
     );
-    write_far_field(
-        &grid,
-        &sol,
-        lo,
-        hi,
-        h,
-        f,
-        ppw,
-        k,
-        geo.extra(),
-        geo.cut_cells,
-    );
+    write_far_field(&grid, &sol, &case, geo.extra(), geo.cut_cells);
 }
 
-/// With OUT=file.json, the far field on the 5° cell-centre grid and the solve report.
-#[allow(clippy::too_many_arguments)]
+/// What the far-field report needs of the case.
+struct Case {
+    /// Lower and upper corners of the object box, m.
+    object_box: [[f64; 3]; 2],
+    /// Frequency, Hz.
+    f: f64,
+    /// Nodes per wavelength (the spacing is λ / ppw).
+    ppw: f64,
+}
+
+/// With OUT=file.json, the far field on the 5° cell-centre grid and the solve report
+/// (`extra` doubled nodes and `cut_cells` of the cut-cell geometry; 0 for a staircase).
 fn write_far_field(
     grid: &Grid,
     sol: &acoustics::helmholtz::Solution,
-    lo: [f64; 3],
-    hi: [f64; 3],
-    h: f64,
-    f: f64,
-    ppw: f64,
-    k: f64,
+    case: &Case,
     extra: usize,
     cut_cells: usize,
 ) {
+    let Case {
+        object_box: [lo, hi],
+        f,
+        ppw,
+    } = *case;
+    let lambda = SPEED_OF_SOUND / f;
+    let (h, k) = (
+        lambda / ppw,
+        2.0 * std::f64::consts::PI * f / SPEED_OF_SOUND,
+    );
     if let Ok(out) = std::env::var("OUT") {
         let step = 5.0f64;
         let (naz, nel) = ((360.0 / step) as usize, (180.0 / step) as usize);

@@ -38,11 +38,7 @@ fn main() {
     let half = args.get(1).copied().unwrap_or(1.5);
     let reps = args.get(2).copied().unwrap_or(3.0) as usize;
     let f = 80e3;
-    let c = 343.0;
-    let lambda = c / f;
-    let k = 2.0 * PI / lambda;
-    let h = lambda / ppw;
-    let l = half * lambda;
+    let common::CubeCase { k, h, l, .. } = common::CubeCase::new(f, ppw, half);
     let spec = GridSpec::new([-l; 3], [l; 3], h, 6.0 * h, f);
     let grid = Grid::new(&spec).unwrap();
     let x0 = [0.1 * h, 0.2 * h, 0.3 * h + 0.25 * l];
@@ -63,12 +59,8 @@ fn main() {
         for kk in 0..m[2] {
             for j in 0..m[1] {
                 for i in 0..m[0] {
-                    let p = grid.node_position(i, j, kk);
-                    let r =
-                        ((p[0] - x0[0]).powi(2) + (p[1] - x0[1]).powi(2) + (p[2] - x0[2]).powi(2))
-                            .sqrt();
                     u[grid.node_index(i, j, kk)] =
-                        Complex64::from_polar(1.0 / (4.0 * PI * r), k * r);
+                        common::monopole(grid.node_position(i, j, kk), x0, k);
                 }
             }
         }

@@ -16,11 +16,7 @@ fn main() {
     let refl = args.get(2).copied().unwrap_or(1e-4);
     let deg = args.get(3).copied().unwrap_or(2.0);
     let f = 40e3;
-    let c = 343.0;
-    let lambda = c / f;
-    let k = 2.0 * PI / lambda;
-    let h = lambda / ppw;
-    let l = half * lambda;
+    let common::CubeCase { lambda, k, h, l } = common::CubeCase::new(f, ppw, half);
     let mut spec = GridSpec::new([-l; 3], [l; 3], h, 0.5 * lambda, f);
     spec.pml.reflection = refl;
     spec.pml.degree = deg;
@@ -52,7 +48,7 @@ fn main() {
                 if r < 0.5 * lambda {
                     continue;
                 }
-                let ex = Complex64::from_polar(1.0 / (4.0 * PI * r), k * r);
+                let ex = common::monopole(p, x0, k);
                 let v = sol.u[grid.node_index(i, j, kk)];
                 e2 += (v - ex).norm_sqr();
                 n2 += ex.norm_sqr();

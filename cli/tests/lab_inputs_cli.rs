@@ -483,7 +483,9 @@ fn beampattern_surface_formats_and_open_surfaces() {
     deform::volume_io::nrrd::write(&nrrd, &volume, false).unwrap();
     let hex = deform::mesh::HexMesh::from_volume(&volume).unwrap();
     let hex_path = dir.join("box-mesh.h5");
-    deform::mesh_io::write_mesh_hdf5(&hex_path, &hex.nodes, &hex.elements, None).unwrap();
+    deform::mesh_io::MeshView::new(&hex.nodes, &hex.elements, None)
+        .and_then(|m| m.write_hdf5(&hex_path))
+        .unwrap();
     let (e, g) = (dir.join("shape-nrrd.sofa"), dir.join("shape-mesh.sofa"));
     ok(run_shape(&nrrd, &e, &[]));
     ok(run_shape(&hex_path, &g, &[]));

@@ -1,6 +1,6 @@
 //! Writers for hex meshes (undeformed or deformed) with an optional displacement field.
 //!
-//! **HDF5** ([`write_mesh_hdf5`]), datasets at the file root:
+//! **HDF5** ([`MeshView::write_hdf5`]), datasets at the file root:
 //! * `/nodes` — `n × 3` f64, node positions in metres (for a deformed mesh: the
 //!   *deformed* positions `x + u`);
 //! * `/elements` — `m × 8` u64, node indices in VTK_HEXAHEDRON vertex order
@@ -8,7 +8,7 @@
 //! * `/displacement` — `n × 3` f64, metres (present only when a field is given);
 //! * root attribute `units = "m"`.
 //!
-//! **VTK** ([`write_mesh_vtk`]): legacy `UNSTRUCTURED_GRID` format 3.0, BINARY
+//! **VTK** ([`MeshView::write_vtk`]): legacy `UNSTRUCTURED_GRID` format 3.0, BINARY
 //! (big-endian), cell type 12 (VTK_HEXAHEDRON), optional point data `displacement`
 //! (3 components, double). ParaView and meshio read it.
 //!
@@ -23,55 +23,73 @@ use crate::mesh::HexMesh;
 use std::io::Write;
 use std::path::Path;
 
-fn check(nodes: &[[f64; 3]], elements: &[[usize; 8]], disp: Option<&[[f64; 3]]>) -> Result<()> {
-    if let Some(d) = disp {
-        crate::error::check_len(
-            "mesh writer: displacement vectors (one per node)",
-            d.len(),
-            nodes.len(),
-        )?;
-    }
-    crate::error::check_element_nodes("mesh writer", elements, nodes.len())
+/// A hex mesh to write: node positions (metres), VTK-ordered hex connectivity and an
+/// optional per-node displacement field (metres), checked for consistency once.
+#[derive(Clone, Copy, Debug)]
+pub struct MeshView<'a> {
+    pub nodes: &'a [[f64; 3]],
+    pub elements: &'a [[usize; 8]],
+    pub displacement: Option<&'a [[f64; 3]]>,
 }
 
-/// Writes nodes (metres), hex connectivity and an optional displacement field to HDF5.
-pub fn write_mesh_hdf5(
-    path: &Path,
-    nodes: &[[f64; 3]],
-    elements: &[[usize; 8]],
-    displacement: Option<&[[f64; 3]]>,
-) -> Result<()> {
-    check(nodes, elements, displacement)?;
-    let h5 = |e: hdf5::Error| DeformError::library(path, "hdf5", "the HDF5 write failed", e);
-    pinna_util::write_atomic(path, |tmp| {
-        let file = crate::hdf5_file::create(tmp).map_err(h5)?;
-        let n = ndarray::Array2::from_shape_fn((nodes.len(), 3), |(i, d)| nodes[i][d]);
-        file.new_dataset_builder()
-            .with_data(&n)
-            .create("nodes")
-            .map_err(h5)?;
-        let e = ndarray::Array2::from_shape_fn((elements.len(), 8), |(i, a)| elements[i][a] as u64);
-        file.new_dataset_builder()
-            .with_data(&e)
-            .create("elements")
-            .map_err(h5)?;
+impl<'a> MeshView<'a> {
+    /// Errors when a displacement field is not one vector per node or an element names a
+    /// node that does not exist.
+    pub fn new(
+        nodes: &'a [[f64; 3]],
+        elements: &'a [[usize; 8]],
+        displacement: Option<&'a [[f64; 3]]>,
+    ) -> Result<Self> {
         if let Some(d) = displacement {
-            let d = ndarray::Array2::from_shape_fn((d.len(), 3), |(i, k)| d[i][k]);
-            file.new_dataset_builder()
-                .with_data(&d)
-                .create("displacement")
-                .map_err(h5)?;
+            crate::error::check_len(
+                "mesh writer: displacement vectors (one per node)",
+                d.len(),
+                nodes.len(),
+            )?;
         }
-        let units: hdf5::types::VarLenUnicode = "m".parse().expect("ascii");
-        file.new_attr::<hdf5::types::VarLenUnicode>()
-            .create("units")
-            .and_then(|a| a.write_scalar(&units))
-            .map_err(h5)?;
-        Ok(())
-    })
+        crate::error::check_element_nodes("mesh writer", elements, nodes.len())?;
+        Ok(MeshView {
+            nodes,
+            elements,
+            displacement,
+        })
+    }
+
+    /// Writes nodes, connectivity and the displacement field (if any) to HDF5.
+    pub fn write_hdf5(&self, path: &Path) -> Result<()> {
+        let (nodes, elements, displacement) = (self.nodes, self.elements, self.displacement);
+        let h5 = |e: hdf5::Error| DeformError::library(path, "hdf5", "the HDF5 write failed", e);
+        pinna_util::write_atomic(path, |tmp| {
+            let file = crate::hdf5_file::create(tmp).map_err(h5)?;
+            let n = ndarray::Array2::from_shape_fn((nodes.len(), 3), |(i, d)| nodes[i][d]);
+            file.new_dataset_builder()
+                .with_data(&n)
+                .create("nodes")
+                .map_err(h5)?;
+            let e =
+                ndarray::Array2::from_shape_fn((elements.len(), 8), |(i, a)| elements[i][a] as u64);
+            file.new_dataset_builder()
+                .with_data(&e)
+                .create("elements")
+                .map_err(h5)?;
+            if let Some(d) = displacement {
+                let d = ndarray::Array2::from_shape_fn((d.len(), 3), |(i, k)| d[i][k]);
+                file.new_dataset_builder()
+                    .with_data(&d)
+                    .create("displacement")
+                    .map_err(h5)?;
+            }
+            let units: hdf5::types::VarLenUnicode = "m".parse().expect("ascii");
+            file.new_attr::<hdf5::types::VarLenUnicode>()
+                .create("units")
+                .and_then(|a| a.write_scalar(&units))
+                .map_err(h5)?;
+            Ok(())
+        })
+    }
 }
 
-/// A hex mesh read back from [`write_mesh_hdf5`]'s layout.
+/// A hex mesh read back from [`MeshView::write_hdf5`]'s layout.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MeshFile {
     /// `/nodes`, metres.
@@ -97,7 +115,7 @@ pub fn read_mesh_hdf5_with_budget(path: &Path, budget: MemoryBudget) -> Result<M
 /// What an HDF5 shape file holds, recognised by its datasets.
 #[derive(Clone, Debug, PartialEq)]
 pub enum ShapeHdf5 {
-    /// `/nodes`, `/elements` and maybe `/displacement`: a hex mesh ([`write_mesh_hdf5`]).
+    /// `/nodes`, `/elements` and maybe `/displacement`: a hex mesh ([`MeshView::write_hdf5`]).
     Mesh(MeshFile),
     /// `/volume`: a labelled volume ([`crate::volume_io::hdf5_volume`]).
     Volume(crate::volume::Volume),
@@ -195,60 +213,57 @@ fn read_mesh_open(file: &hdf5::File, path: &Path, budget: MemoryBudget) -> Resul
     })
 }
 
-/// Writes a legacy binary VTK unstructured grid of hexahedra, with point data
-/// `displacement` when given.
-pub fn write_mesh_vtk(
-    path: &Path,
-    nodes: &[[f64; 3]],
-    elements: &[[usize; 8]],
-    displacement: Option<&[[f64; 3]]>,
-) -> Result<()> {
-    check(nodes, elements, displacement)?;
-    if nodes.len() > i32::MAX as usize {
-        return Err(DeformError::OutOfRange {
-            what: "legacy VTK: node count",
-            value: nodes.len() as f64,
-            expected: "≤ i32::MAX (mesh too large for legacy VTK)",
-        });
-    }
-    if elements.len() * 9 > i32::MAX as usize {
-        return Err(DeformError::OutOfRange {
-            what: "legacy VTK: cell list size (9 per element)",
-            value: (elements.len() * 9) as f64,
-            expected: "≤ i32::MAX (mesh too large for legacy VTK)",
-        });
-    }
-    let io = |e: std::io::Error| DeformError::io(path, e);
-    pinna_util::write_atomic(path, |tmp| {
-        let f = std::fs::File::create(tmp).map_err(io)?;
-        let mut w = std::io::BufWriter::new(f);
-        let header = format!(
+impl MeshView<'_> {
+    /// Writes a legacy binary VTK unstructured grid of hexahedra, with point data
+    /// `displacement` when given.
+    pub fn write_vtk(&self, path: &Path) -> Result<()> {
+        let (nodes, elements, displacement) = (self.nodes, self.elements, self.displacement);
+        if nodes.len() > i32::MAX as usize {
+            return Err(DeformError::OutOfRange {
+                what: "legacy VTK: node count",
+                value: nodes.len() as f64,
+                expected: "≤ i32::MAX (mesh too large for legacy VTK)",
+            });
+        }
+        if elements.len() * 9 > i32::MAX as usize {
+            return Err(DeformError::OutOfRange {
+                what: "legacy VTK: cell list size (9 per element)",
+                value: (elements.len() * 9) as f64,
+                expected: "≤ i32::MAX (mesh too large for legacy VTK)",
+            });
+        }
+        let io = |e: std::io::Error| DeformError::io(path, e);
+        pinna_util::write_atomic(path, |tmp| {
+            let f = std::fs::File::create(tmp).map_err(io)?;
+            let mut w = std::io::BufWriter::new(f);
+            let header = format!(
             "# vtk DataFile Version 3.0\npinna hex mesh (metres)\nBINARY\nDATASET UNSTRUCTURED_GRID\nPOINTS {} double\n",
             nodes.len()
         );
-        write_be_vectors(&mut w, &header, nodes).map_err(io)?;
-        write!(w, "\nCELLS {} {}\n", elements.len(), 9 * elements.len()).map_err(io)?;
-        for e in elements {
-            w.write_all(&8i32.to_be_bytes()).map_err(io)?;
-            for &p in e {
-                w.write_all(&(p as i32).to_be_bytes()).map_err(io)?;
+            write_be_vectors(&mut w, &header, nodes).map_err(io)?;
+            write!(w, "\nCELLS {} {}\n", elements.len(), 9 * elements.len()).map_err(io)?;
+            for e in elements {
+                w.write_all(&8i32.to_be_bytes()).map_err(io)?;
+                for &p in e {
+                    w.write_all(&(p as i32).to_be_bytes()).map_err(io)?;
+                }
             }
-        }
-        write!(w, "\nCELL_TYPES {}\n", elements.len()).map_err(io)?;
-        for _ in elements {
-            w.write_all(&12i32.to_be_bytes()).map_err(io)?;
-        }
-        if let Some(d) = displacement {
-            let header = format!(
-                "\nPOINT_DATA {}\nVECTORS displacement double\n",
-                nodes.len()
-            );
-            write_be_vectors(&mut w, &header, d).map_err(io)?;
-        }
-        w.write_all(b"\n").map_err(io)?;
-        w.flush().map_err(io)?;
-        Ok(())
-    })
+            write!(w, "\nCELL_TYPES {}\n", elements.len()).map_err(io)?;
+            for _ in elements {
+                w.write_all(&12i32.to_be_bytes()).map_err(io)?;
+            }
+            if let Some(d) = displacement {
+                let header = format!(
+                    "\nPOINT_DATA {}\nVECTORS displacement double\n",
+                    nodes.len()
+                );
+                write_be_vectors(&mut w, &header, d).map_err(io)?;
+            }
+            w.write_all(b"\n").map_err(io)?;
+            w.flush().map_err(io)?;
+            Ok(())
+        })
+    }
 }
 
 /// Writes `header`, then `vectors` as big-endian doubles (a legacy VTK binary block).
@@ -298,11 +313,12 @@ pub fn write_deformed(
         }
         None => (mesh.nodes.clone(), None),
     };
+    let view = MeshView::new(&pos, &mesh.elements, disp.as_deref())?;
     if let Some(p) = hdf5_path {
-        write_mesh_hdf5(p, &pos, &mesh.elements, disp.as_deref())?;
+        view.write_hdf5(p)?;
     }
     if let Some(p) = vtk_path {
-        write_mesh_vtk(p, &pos, &mesh.elements, disp.as_deref())?;
+        view.write_vtk(p)?;
     }
     Ok(())
 }
@@ -331,12 +347,16 @@ mod tests {
         let elements = vec![[0, 1, 3, 2, 4, 5, 7, 6]];
         let disp: Vec<[f64; 3]> = nodes.iter().map(|p| [p[2], -p[0], 0.25]).collect();
         let p = dir.join("m.h5");
-        write_mesh_hdf5(&p, &nodes, &elements, Some(&disp)).unwrap();
+        MeshView::new(&nodes, &elements, Some(&disp))
+            .and_then(|m| m.write_hdf5(&p))
+            .unwrap();
         let back = read_mesh_hdf5(&p).unwrap();
         assert_eq!(back.nodes, nodes);
         assert_eq!(back.elements, elements);
         assert_eq!(back.displacement.as_deref(), Some(&disp[..]));
-        write_mesh_hdf5(&p, &nodes, &elements, None).unwrap();
+        MeshView::new(&nodes, &elements, None)
+            .and_then(|m| m.write_hdf5(&p))
+            .unwrap();
         assert!(read_mesh_hdf5(&p).unwrap().displacement.is_none());
         let e = read_mesh_hdf5(&dir.join("missing.h5"))
             .unwrap_err()

@@ -505,7 +505,9 @@ proptest! {
             .collect();
         let elements = vec![[0, 1, 4, 3, 6, 7, 10, 9], [1, 2, 5, 4, 7, 8, 11, 10]];
         let u = vec![[1e-5, 0.0, 0.0]; 12];
-        deform::mesh_io::write_mesh_hdf5(&p, &nodes, &elements, Some(&u)).unwrap();
+        deform::mesh_io::MeshView::new(&nodes, &elements, Some(&u))
+            .and_then(|m| m.write_hdf5(&p))
+            .unwrap();
         if fuzz::rewrite_h5(&p, &h5).is_ok() {
             let r = within(LIMIT, "mesh", || deform::mesh_io::read_mesh_hdf5_with_budget(&p, BUDGET))?;
             if let Ok(m) = r {

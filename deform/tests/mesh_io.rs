@@ -6,7 +6,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use deform::mesh::HexMesh;
-use deform::mesh_io::{write_deformed, write_mesh_hdf5};
+use deform::mesh_io::{write_deformed, MeshView};
 use deform::volume::{Volume, TISSUE};
 use std::process::Command;
 
@@ -79,13 +79,9 @@ fn hdf5_round_trip() {
         }
     }
     // bad input is an error, not a file
-    assert!(write_mesh_hdf5(
-        &dir.join("bad.h5"),
-        &m.nodes,
-        &m.elements,
-        Some(&m.nodes[..1])
-    )
-    .is_err());
+    assert!(MeshView::new(&m.nodes, &m.elements, Some(&m.nodes[..1]))
+        .and_then(|v| v.write_hdf5(&dir.join("bad.h5")))
+        .is_err());
     assert!(!dir.join("bad.h5").exists());
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -209,7 +205,9 @@ fn shape_file_is_a_mesh_or_a_volume_by_its_datasets() {
         .unwrap();
     let m = mesh();
     let mesh_path = dir.path().join("mesh.h5");
-    write_mesh_hdf5(&mesh_path, &m.nodes, &m.elements, None).unwrap();
+    MeshView::new(&m.nodes, &m.elements, None)
+        .and_then(|v| v.write_hdf5(&mesh_path))
+        .unwrap();
     match read_shape_hdf5(&mesh_path).unwrap() {
         ShapeHdf5::Mesh(f) => {
             assert_eq!(f.nodes, m.nodes);

@@ -8,11 +8,14 @@
 //!   into place, so that no reader ever sees a half-written file;
 //! * [`hdf5`] — open and create HDF5 files without HDF5's advisory file lock;
 //! * [`csv`] — header-named CSV tables read into serde rows, errors naming file, line and column;
+//! * [`kuhn`] — the six-tetrahedron split of a cube that `deform`'s marching surface and
+//!   `acoustics`' cut cells both use;
 //! * [`median`] — the median of bench timings.
 
 pub mod atomic;
 pub mod csv;
 pub mod hdf5;
+pub mod kuhn;
 
 pub use atomic::{write_atomic, write_bytes_atomic, AtomicWriteError};
 

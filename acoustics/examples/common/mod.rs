@@ -27,3 +27,37 @@ pub fn grid_10deg() -> Vec<[f64; 3]> {
         })
         .collect()
 }
+
+/// A cube of free space `[-l, l]³` sampled at `ppw` nodes per wavelength at `f` Hz
+/// (c = 343 m/s): the layout of the free-field examples.
+#[allow(dead_code)]
+pub struct CubeCase {
+    pub lambda: f64,
+    /// Wavenumber, rad/m.
+    pub k: f64,
+    /// Grid spacing, m.
+    pub h: f64,
+    /// Half-size of the cube, m.
+    pub l: f64,
+}
+
+#[allow(dead_code)]
+impl CubeCase {
+    /// `half` is the cube's half-size in wavelengths.
+    pub fn new(f: f64, ppw: f64, half: f64) -> Self {
+        let lambda = 343.0 / f;
+        CubeCase {
+            lambda,
+            k: 2.0 * std::f64::consts::PI / lambda,
+            h: lambda / ppw,
+            l: half * lambda,
+        }
+    }
+}
+
+/// The free-space monopole e^{ikr}/(4πr) at `p` of a source at `x0`.
+#[allow(dead_code)]
+pub fn monopole(p: [f64; 3], x0: [f64; 3], k: f64) -> num_complex::Complex64 {
+    let r = ((p[0] - x0[0]).powi(2) + (p[1] - x0[1]).powi(2) + (p[2] - x0[2]).powi(2)).sqrt();
+    num_complex::Complex64::from_polar(1.0 / (4.0 * std::f64::consts::PI * r), k * r)
+}

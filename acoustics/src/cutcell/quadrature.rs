@@ -193,17 +193,9 @@ pub fn add_clipped_tet_moments(m: &mut Moments, t: [[f64; 3]; 4], f: [f64; 4]) {
     }
 }
 
-/// The six Kuhn tetrahedra of a cube, as corner indices `d = dx + 2dy + 4dz`: one per
-/// axis order, along the main diagonal 0 → 7. The same split in every cube makes the
-/// piecewise-linear level set continuous.
-pub const KUHN: [[usize; 4]; 6] = [
-    [0, 1, 3, 7],
-    [0, 1, 5, 7],
-    [0, 2, 3, 7],
-    [0, 2, 6, 7],
-    [0, 4, 5, 7],
-    [0, 4, 6, 7],
-];
+/// The six Kuhn tetrahedra of a cube (corner codes `dx + 2dy + 4dz`): the same split in
+/// every cube makes the piecewise-linear level set continuous.
+pub use pinna_util::kuhn::KUHN;
 
 /// Coefficients of ℓ_p ℓ_q in 1, ξ, ξ² (ℓ₀ = 1 − ξ, ℓ₁ = ξ).
 const fn lprod(p: usize, q: usize) -> [f64; 3] {

@@ -23,7 +23,6 @@ use crate::pipeline::collect;
 use crate::pipeline::config::{self, Job};
 use crate::pipeline::engine::{self, Plan, Shard};
 use crate::pipeline::estimate;
-use crate::pipeline::progress::Progress;
 use crate::pipeline::summary::{InstantSummary, KsSummary, ShapeName};
 use anyhow::{bail, Context, Result};
 use std::collections::BTreeMap;
@@ -88,9 +87,8 @@ pub struct Common {
     /// The batch TOML config.
     #[arg(long)]
     pub config: PathBuf,
-    /// No progress on stderr.
-    #[arg(long)]
-    pub quiet: bool,
+    #[command(flatten)]
+    pub quiet: crate::pipeline::progress::QuietArg,
     /// Machine-readable output on stdout.
     #[arg(long)]
     pub json: bool,
@@ -125,7 +123,7 @@ pub fn run(args: Args) -> Result<()> {
                 job.acoustics.memory_bytes = (g * 1e9) as u64;
             }
             super::cycle::preflight(&job)?;
-            let progress = Progress::new(common.quiet);
+            let progress = common.quiet.progress();
             let report = engine::run(&job, &plan, shard, wait_lock.get(), &progress)?;
             if common.json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
@@ -325,7 +323,7 @@ impl Between {
 
 fn collect_all(common: &Common, figures: bool) -> Result<()> {
     let (job, settings, plan) = load_with_lobes(common)?;
-    let progress = Progress::new(common.quiet);
+    let progress = common.quiet.progress();
     let mut bar = progress.bar("collect", job.cycles.len());
     let mut results = Vec::new();
     for (ci, c) in job.cycles.iter().enumerate() {

@@ -117,9 +117,8 @@ pub struct Args {
     /// (`<out stem>_<Hz>Hz.exr`; channels `Y` = |u∞|/max, `gain_db`; up at the top).
     #[arg(long)]
     pub exr_dir: Option<PathBuf>,
-    /// No progress on stderr.
-    #[arg(long)]
-    pub quiet: bool,
+    #[command(flatten)]
+    pub quiet: crate::pipeline::progress::QuietArg,
     /// Print the grid and per-frequency solve reports as JSON on stdout.
     #[arg(long)]
     pub json: bool,
@@ -407,7 +406,7 @@ pub fn run(a: Args) -> Result<()> {
     let margin =
         acoustics::grid::DEFAULT_MARGIN_WAVELENGTHS * acoustics::grid::SPEED_OF_SOUND / f_max;
     let limit = (a.max_memory_gib * (1u64 << 30) as f64) as u64;
-    let report = crate::pipeline::progress::Progress::new(a.quiet);
+    let report = a.quiet.progress();
     let (dirs, grid_json) = a.grid.directions(10.0)?;
     let mut params = SolverParams {
         memory_limit_bytes: limit,

@@ -1,7 +1,7 @@
 //! `pinna cycle --config cycle.toml`: the whole pipeline on one recorded cycle, resumable.
 
 use crate::pipeline::config::Job;
-use crate::pipeline::lock::{LockWait, WaitLockArg};
+use crate::pipeline::lock::LockWait;
 use crate::pipeline::progress::Progress;
 use crate::pipeline::{collect, config, engine, estimate, inputs};
 use anyhow::Result;
@@ -23,14 +23,11 @@ pub struct Args {
     /// Skip the figures and report.html.
     #[arg(long)]
     pub no_figures: bool,
-    /// No progress on stderr.
-    #[arg(long)]
-    pub quiet: bool,
+    #[command(flatten)]
+    pub run: super::FolderRunArgs,
     /// Print summary.json (or, with --dry-run, the estimate) on stdout.
     #[arg(long)]
     pub json: bool,
-    #[command(flatten)]
-    pub wait_lock: WaitLockArg,
 }
 
 /// Every check the run makes before its first computation, shared by `--dry-run` and
@@ -122,7 +119,7 @@ fn print_table(result: &collect::CycleResult) {
 
 pub fn run(args: Args) -> Result<()> {
     let (job, lobes) = config::load_cycle_with_lobes(&args.config)?;
-    let progress = Progress::new(args.quiet);
+    let progress = args.run.quiet.progress();
     preflight(&job)?;
     if args.dry_run {
         let plan = engine::plan(&job)?;
@@ -149,7 +146,7 @@ pub fn run(args: Args) -> Result<()> {
         &job,
         &lobes,
         (!args.no_figures).then_some(title.as_str()),
-        args.wait_lock.get(),
+        args.run.wait_lock.get(),
         &progress,
     )?;
     print_result(

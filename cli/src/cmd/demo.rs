@@ -16,7 +16,6 @@
 //! truth scoring every fit. Glue only: every number comes from the library crates.
 
 use crate::pipeline::acoustic::PHANTOM_VALIDATED_PPW;
-use crate::pipeline::progress::Progress;
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -88,14 +87,11 @@ pub struct Args {
     /// without the ≈ 0.2 mm landmark dimples of the 25 % rule; BENCHMARKS.md).
     #[arg(long, value_enum, default_value_t = DemoTheta::Thesis)]
     pub theta: DemoTheta,
-    /// No progress lines on stderr.
-    #[arg(long)]
-    pub quiet: bool,
+    #[command(flatten)]
+    pub run: super::FolderRunArgs,
     /// Print summary.json on stdout.
     #[arg(long)]
     pub json: bool,
-    #[command(flatten)]
-    pub wait_lock: crate::pipeline::lock::WaitLockArg,
 }
 
 fn parse_freqs(text: &str) -> Result<Vec<f64>> {
@@ -215,13 +211,13 @@ pub fn run(args: Args) -> Result<()> {
         })?;
     let out = &args.out;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let progress = Progress::new(args.quiet);
+    let progress = args.run.quiet.progress();
     // The folder's lock before the phantom is written: a second demo on it must not
     // rewrite the inputs of the one running (the run below takes the same lock again).
     let _lock = crate::pipeline::lock::FolderLock::acquire_waiting(
         out,
         &crate::pipeline::lock::lock_name(None),
-        args.wait_lock.get(),
+        args.run.wait_lock.get(),
         &progress,
     )?;
 
@@ -253,7 +249,7 @@ pub fn run(args: Args) -> Result<()> {
         &job,
         &lobes,
         Some("pinna demo: synthetic phantom cycle"),
-        args.wait_lock.get(),
+        args.run.wait_lock.get(),
         &progress,
     )?;
     super::cycle::print_result(
@@ -270,7 +266,7 @@ pub fn run(args: Args) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::pipeline::config::{check_fit, CycleFile, Registration, ThetaRule};
+    use crate::pipeline::config::{check_fit, PipelineFile, Registration, ThetaRule};
 
     /// The `cycle.toml` of each `--theta` parses, passes the config checks, and selects
     /// the rule and registration it names.
@@ -282,7 +278,7 @@ mod tests {
             (DemoTheta::Joint, ThetaRule::Joint, Registration::Weighted),
         ] {
             let text = cycle_toml(&params, &[60e3, 80e3], 21.0, 5.0, 0.3, choice);
-            let file: CycleFile = toml::from_str(&text).unwrap();
+            let file: PipelineFile = toml::from_str(&text).unwrap();
             let fit = check_fit(&file.fit, std::path::Path::new("cycle.toml")).unwrap();
             assert_eq!(fit.theta, rule, "{choice:?}");
             assert_eq!(fit.registration, registration, "{choice:?}");

@@ -132,9 +132,8 @@ pub struct Args {
     /// formats of `pinna beampattern`.
     #[arg(long)]
     pub out: PathBuf,
-    /// No progress on stderr.
-    #[arg(long)]
-    pub quiet: bool,
+    #[command(flatten)]
+    pub quiet: crate::pipeline::progress::QuietArg,
     /// Print a JSON report (grid, frequencies, points, seconds) on stdout.
     #[arg(long)]
     pub json: bool,
@@ -148,7 +147,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     a.grid.validate()?;
     crate::output::check_writable_target("--out", &a.out)?;
-    let report = crate::pipeline::progress::Progress::new(a.quiet);
+    let report = a.quiet.progress();
     let (dirs, grid_json) = a.grid.directions(10.0)?;
     let budget = deform::limits::MemoryBudget::default().bytes;
     let t_read = std::time::Instant::now();

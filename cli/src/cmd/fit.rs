@@ -8,7 +8,6 @@ use crate::pipeline::config::{
 };
 use crate::pipeline::engine::{self, fit_id, CycleKeys, TaskKind};
 use crate::pipeline::fitting::FitRecord;
-use crate::pipeline::progress::Progress;
 use crate::pipeline::store::{Digests, TaskStore};
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
@@ -113,14 +112,12 @@ pub struct Args {
     /// Ground truth (`/nodes_m [T, n, 3]`) to score the fits.
     #[arg(long)]
     pub truth: Option<PathBuf>,
-    /// No progress on stderr.
-    #[arg(long)]
-    pub quiet: bool,
-    /// Print `{"frames": [...]}` on stdout.
+    #[command(flatten)]
+    pub run: super::FolderRunArgs,
+    /// Print `{"frames": [...]}` on stdout: per frame the chosen θ, the RMS to the
+    /// landmarks and the noise's expected RMS (m), and with --truth the truth errors.
     #[arg(long)]
     pub json: bool,
-    #[command(flatten)]
-    pub wait_lock: crate::pipeline::lock::WaitLockArg,
 }
 
 #[derive(Serialize)]
@@ -224,12 +221,12 @@ pub fn run(a: Args) -> Result<()> {
     })?;
     let mut plan = engine::plan(&job)?;
     plan.tasks.retain(|t| t.kind == TaskKind::Fit);
-    let progress = Progress::new(a.quiet);
+    let progress = a.run.quiet.progress();
     engine::run(
         &job,
         &plan,
         engine::Shard::all(),
-        a.wait_lock.get(),
+        a.run.wait_lock.get(),
         &progress,
     )?;
 

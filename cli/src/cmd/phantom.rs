@@ -77,33 +77,19 @@ pub fn run(args: Args) -> Result<()> {
     let files = phantom::output::write(&ph, &args.out)
         .with_context(|| format!("writing the phantom into {}", args.out.display()))?;
     let t_write = t1.elapsed().as_secs_f64();
-    let counts = ph.volume.label_counts();
-    let max_strain = ph.truth.max_edge_strain.iter().cloned().fold(0.0, f64::max);
-    let max_tip = ph
-        .truth
-        .tip_displacement_m
-        .iter()
-        .cloned()
-        .fold(0.0, f64::max);
+    let summary = phantom::output::PhantomSummary::of(&ph);
     if args.json {
-        let out = serde_json::json!({
-            "landmarks": ph.ct_landmarks.len(),
-            "tissue_voxels": counts[1] + counts[2],
-            "landmark_voxels": counts[2],
-            "voxel_size_m": ph.volume.voxel_size_m,
-            "dims": ph.volume.dims,
-            "nodes": ph.mesh.node_count(),
-            "elements": ph.mesh.element_count(),
+        // phantom.json's fields, and what this run adds to them.
+        let mut out = serde_json::to_value(&summary)?;
+        let extra = serde_json::json!({
             "instants": ph.truth.amplitude.len(),
             "deformation_scale": ph.params.deformation_scale,
-            "observations": ph.observations.len(),
-            "ear_canal_m": ph.params.shape.ear_canal(),
-            "antitragus_top_m": ph.params.shape.antitragus_top_m,
-            "max_edge_strain": max_strain,
-            "max_tip_displacement_m": max_tip,
             "seconds": {"generate": t_gen, "write": t_write},
             "files": files,
         });
+        if let (Some(o), serde_json::Value::Object(e)) = (out.as_object_mut(), extra) {
+            o.extend(e);
+        }
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         let h = ph.volume.voxel_size_m;
@@ -121,9 +107,9 @@ pub fn run(args: Args) -> Result<()> {
         );
         println!(
             "  tissue     {} voxels ({} landmark), {:.1} mm³",
-            counts[1] + counts[2],
-            counts[2],
-            (counts[1] + counts[2]) as f64 * h.powi(3) * 1e9
+            summary.counts.tissue_voxels,
+            summary.counts.landmark_voxels,
+            summary.counts.tissue_voxels as f64 * h.powi(3) * 1e9
         );
         println!(
             "  mesh       {} nodes, {} hex elements",
@@ -138,7 +124,7 @@ pub fn run(args: Args) -> Result<()> {
         let per_frame: Vec<usize> = (0..ph.truth.amplitude.len())
             .map(|f| ph.observations.iter().filter(|o| o.frame == f).count())
             .collect();
-        println!("  cycle      {} instants, tip displacement up to {:.2} mm, edge-length change ≤ {:.2} %", per_frame.len(), max_tip * 1e3, max_strain * 100.0);
+        println!("  cycle      {} instants, tip displacement up to {:.2} mm, edge-length change ≤ {:.2} %", per_frame.len(), summary.max_tip_displacement_m * 1e3, summary.max_edge_strain * 100.0);
         println!(
             "  observed   {} rows; per frame {:?}",
             ph.observations.len(),

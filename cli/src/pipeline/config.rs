@@ -486,11 +486,11 @@ pub struct OutputSection {
     pub dir: PathBuf,
 }
 
-/// A `cycle.toml`.
+/// A `cycle.toml` (one `[input]`) or a `batch.toml` (`[[cycle]]` entries): the same
+/// settings around the two kinds of input; the loaders require the one their file has.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
-pub struct CycleFile {
-    pub input: InputSection,
+pub struct PipelineFile {
     #[serde(default)]
     pub fit: FitSection,
     #[serde(default)]
@@ -498,6 +498,11 @@ pub struct CycleFile {
     #[serde(default)]
     pub lobes: LobesSection,
     pub output: OutputSection,
+    /// A `cycle.toml`'s one cycle.
+    pub input: Option<InputSection>,
+    /// A `batch.toml`'s cycles.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub cycle: Vec<BatchCycle>,
 }
 
 /// One `[[cycle]]` of a `batch.toml`.
@@ -509,20 +514,6 @@ pub struct BatchCycle {
     /// Name of the cycle, unique within the individual.
     pub name: String,
     pub input: InputSection,
-}
-
-/// A `batch.toml`: shared fit and acoustics settings, a list of cycles.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct BatchFile {
-    #[serde(default)]
-    pub fit: FitSection,
-    #[serde(default)]
-    pub acoustics: AcousticsSection,
-    #[serde(default)]
-    pub lobes: LobesSection,
-    pub output: OutputSection,
-    pub cycle: Vec<BatchCycle>,
 }
 
 /// How the acoustic grid of a solve is chosen.
@@ -609,29 +600,67 @@ fn read_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
     toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
 
-/// Reads and validates a `cycle.toml` and its `[lobes]` (which only the collection
-/// reads: the tasks' keys do not hold it).
-pub fn load_cycle_with_lobes(path: &Path) -> Result<(Job, LobeSettings)> {
-    let file: CycleFile = read_toml(path)?;
+/// A config file read with its `[lobes]` checked, the folder its paths are relative to
+/// and its output folder.
+struct Loaded {
+    file: PipelineFile,
+    lobes: LobeSettings,
+    base: PathBuf,
+    out: PathBuf,
+}
+
+fn load_file(path: &Path) -> Result<Loaded> {
+    let file: PipelineFile = read_toml(path)?;
     let lobes = check_lobes(&file.lobes, path)?;
     let base = base_dir(path);
     let out = base.join(&file.output.dir);
+    Ok(Loaded {
+        file,
+        lobes,
+        base,
+        out,
+    })
+}
+
+impl Loaded {
+    /// The job of `cycles` with the file's checked `[fit]` and `[acoustics]`.
+    fn job(self, path: &Path, cycles: Vec<Cycle>) -> Result<(Job, LobeSettings)> {
+        let job = Job {
+            fit: check_fit(&self.file.fit, path)?,
+            acoustics: check_acoustics(&self.file.acoustics, path)?,
+            cycles,
+            out: self.out,
+        };
+        Ok((job, self.lobes))
+    }
+}
+
+/// Reads and validates a `cycle.toml` and its `[lobes]` (which only the collection
+/// reads: the tasks' keys do not hold it).
+pub fn load_cycle_with_lobes(path: &Path) -> Result<(Job, LobeSettings)> {
+    let loaded = load_file(path)?;
+    if !loaded.file.cycle.is_empty() {
+        bail!(
+            "{}: [[cycle]] entries: expected one [input] section in a cycle.toml ([[cycle]] lists belong in a batch.toml, for `pinna batch`)",
+            path.display()
+        );
+    }
+    let Some(input) = &loaded.file.input else {
+        bail!(
+            "{}: no [input] section: a cycle.toml names its CT, mesh, calibration and observations there",
+            path.display()
+        );
+    };
     let cycle = resolve_input(
-        &file.input,
-        &base,
+        input,
+        &loaded.base,
         path,
         "input",
         String::new(),
         String::new(),
-        out.clone(),
+        loaded.out.clone(),
     )?;
-    let job = Job {
-        fit: check_fit(&file.fit, path)?,
-        acoustics: check_acoustics(&file.acoustics, path)?,
-        cycles: vec![cycle],
-        out,
-    };
-    Ok((job, lobes))
+    loaded.job(path, vec![cycle])
 }
 
 /// Reads and validates a `batch.toml` (without its `[lobes]`: [`load_batch_with_lobes`]);
@@ -642,10 +671,14 @@ pub fn load_batch(path: &Path) -> Result<Job> {
 
 /// Reads and validates a `batch.toml` and its `[lobes]`.
 pub fn load_batch_with_lobes(path: &Path) -> Result<(Job, LobeSettings)> {
-    let file: BatchFile = read_toml(path)?;
-    let lobes = check_lobes(&file.lobes, path)?;
-    let base = base_dir(path);
-    let out = base.join(&file.output.dir);
+    let loaded = load_file(path)?;
+    let (file, base, out) = (&loaded.file, &loaded.base, &loaded.out);
+    if file.input.is_some() {
+        bail!(
+            "{}: an [input] section: expected [[cycle]] entries in a batch.toml (one [input] is a cycle.toml, for `pinna cycle`)",
+            path.display()
+        );
+    }
     if file.cycle.is_empty() {
         bail!("{}: no [[cycle]] entries", path.display());
     }
@@ -675,7 +708,7 @@ pub fn load_batch_with_lobes(path: &Path) -> Result<(Job, LobeSettings)> {
         }
         cycles.push(resolve_input(
             &c.input,
-            &base,
+            base,
             path,
             &format!("cycle[{i}].input"),
             c.individual.clone(),
@@ -683,13 +716,7 @@ pub fn load_batch_with_lobes(path: &Path) -> Result<(Job, LobeSettings)> {
             out.join(&c.individual).join(&c.name),
         )?);
     }
-    let job = Job {
-        fit: check_fit(&file.fit, path)?,
-        acoustics: check_acoustics(&file.acoustics, path)?,
-        cycles,
-        out,
-    };
-    Ok((job, lobes))
+    loaded.job(path, cycles)
 }
 
 /// The folder of a config file (its paths are relative to it): `.` for a bare name.

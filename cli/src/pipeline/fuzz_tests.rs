@@ -4,7 +4,7 @@
 //! panic. Mutations of valid files plus hostile values; `PINNA_FUZZ_CASES` sets the
 //! number of cases (default 64).
 
-use super::config::{check_acoustics, check_fit, BatchFile, CycleFile};
+use super::config::{check_acoustics, check_fit, PipelineFile};
 use proptest::prelude::*;
 use std::path::Path;
 
@@ -52,14 +52,13 @@ proptest! {
         let bytes = mutate(text.as_bytes(), &edits);
         let p = Path::new("cycle.toml");
         if let Ok(s) = deform::limits::decode_text(&bytes, p) {
-            if let Ok(f) = toml::from_str::<CycleFile>(&s) {
+            if let Ok(f) = toml::from_str::<PipelineFile>(&s) {
                 let _ = check_fit(&f.fit, p);
                 if let Ok(a) = check_acoustics(&f.acoustics, p) {
                     prop_assert!(a.direction_step_deg >= super::config::MIN_DIRECTION_STEP_DEG);
                     prop_assert!(a.frequencies_hz.iter().all(|f| f.is_finite() && *f > 0.0));
                 }
             }
-            let _ = toml::from_str::<BatchFile>(&s);
         }
     }
 

@@ -5,6 +5,21 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 use std::time::Instant;
 
+/// The `--quiet` flag of the commands that report progress.
+#[derive(clap::Args, Clone, Copy, Debug)]
+pub struct QuietArg {
+    /// No progress on stderr.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+impl QuietArg {
+    /// Progress for this process as the flag asks.
+    pub fn progress(&self) -> Progress {
+        Progress::new(self.quiet)
+    }
+}
+
 /// Where progress goes.
 #[derive(Clone, Copy, Debug)]
 pub struct Progress {

@@ -51,7 +51,9 @@ pub fn block_shape(path: &std::path::Path, edge_m: f64) {
             }
         }
     }
-    deform::mesh_io::write_mesh_hdf5(path, &nodes, &elements, None).unwrap();
+    deform::mesh_io::MeshView::new(&nodes, &elements, None)
+        .and_then(|m| m.write_hdf5(path))
+        .unwrap();
 }
 
 #[cfg(unix)]

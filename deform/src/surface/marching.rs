@@ -30,6 +30,7 @@ use super::TriSurface;
 use crate::error::{DeformError, Result};
 use crate::volume::Volume;
 use nalgebra::Vector3;
+use pinna_util::kuhn::KUHN;
 use std::collections::HashMap;
 
 /// Parameters of [`marching_surface`].
@@ -229,22 +230,6 @@ pub fn taubin_smooth(surf: &mut TriSurface, iterations: usize) {
         std::mem::swap(&mut surf.vertices, &mut next);
     }
 }
-
-/// The 6 Kuhn tetrahedra of a unit cube, as corner bit codes `x + 2y + 4z`.
-const KUHN: [[usize; 4]; 6] = {
-    // (000, e_p, e_p+e_q, 111) for the axis orders (p, q).
-    const fn b(a: usize) -> usize {
-        1 << a
-    }
-    [
-        [0, b(0), b(0) | b(1), 7],
-        [0, b(0), b(0) | b(2), 7],
-        [0, b(1), b(1) | b(0), 7],
-        [0, b(1), b(1) | b(2), 7],
-        [0, b(2), b(2) | b(0), 7],
-        [0, b(2), b(2) | b(1), 7],
-    ]
-};
 
 /// Support of the truncated Gaussian kernel, voxels: `⌈4σ⌉` (the truncated tail is
 /// below 3.4e-4 of the peak, so the continuous field of [`refine_to_isosurface`] has no

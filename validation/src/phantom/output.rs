@@ -54,25 +54,65 @@ fn werr(path: &Path, e: impl std::fmt::Display) -> PhantomError {
     }
 }
 
-/// Metadata written to `phantom.json`.
-#[derive(serde::Serialize)]
-struct Metadata<'a> {
-    params: &'a super::PhantomParams,
-    cycle: &'a super::CycleParams,
-    dims: [usize; 3],
-    voxel_size_m: f64,
-    origin_m: [f64; 3],
-    tissue_voxels: usize,
-    landmark_voxels: usize,
-    landmarks: usize,
-    nodes: usize,
-    elements: usize,
-    ear_canal_m: [f64; 3],
-    antitragus_top_m: f64,
-    rig_target_m: [f64; 3],
-    observations: usize,
-    max_edge_strain: f64,
-    max_tip_displacement_m: f64,
+/// What `phantom.json` holds (and `pinna phantom --json` prints): the parameters, the
+/// lattice, what the phantom is made of, and where its ear is. Lengths in metres.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct PhantomSummary {
+    pub params: super::PhantomParams,
+    pub cycle: super::CycleParams,
+    /// Voxels along x, y, z.
+    pub dims: [usize; 3],
+    pub voxel_size_m: f64,
+    pub origin_m: [f64; 3],
+    #[serde(flatten)]
+    pub counts: PhantomCounts,
+    pub ear_canal_m: [f64; 3],
+    pub antitragus_top_m: f64,
+    /// The point the stereo rig looks at, which the head motion turns about.
+    pub rig_target_m: [f64; 3],
+    /// Largest edge strain of the true motion over the cycle.
+    pub max_edge_strain: f64,
+    pub max_tip_displacement_m: f64,
+}
+
+/// How many of each thing the phantom has.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct PhantomCounts {
+    /// Tissue voxels, the landmark dots' included.
+    pub tissue_voxels: usize,
+    pub landmark_voxels: usize,
+    pub landmarks: usize,
+    pub nodes: usize,
+    pub elements: usize,
+    /// Landmark observations (rows of `observations.csv`) over the cycle.
+    pub observations: usize,
+}
+
+impl PhantomSummary {
+    pub fn of(ph: &Phantom) -> Self {
+        let counts = ph.volume.label_counts();
+        let max = |v: &[f64]| v.iter().cloned().fold(0.0, f64::max);
+        PhantomSummary {
+            params: ph.params.clone(),
+            cycle: ph.cycle.clone(),
+            dims: ph.volume.dims,
+            voxel_size_m: ph.volume.voxel_size_m,
+            origin_m: ph.volume.origin_m,
+            counts: PhantomCounts {
+                tissue_voxels: counts[1] + counts[2],
+                landmark_voxels: counts[2],
+                landmarks: ph.ct_landmarks.len(),
+                nodes: ph.mesh.node_count(),
+                elements: ph.mesh.element_count(),
+                observations: ph.observations.len(),
+            },
+            ear_canal_m: ph.params.shape.ear_canal(),
+            antitragus_top_m: ph.params.shape.antitragus_top_m,
+            rig_target_m: [0.0, 0.0, 0.5 * ph.params.shape.length_m],
+            max_edge_strain: max(&ph.truth.max_edge_strain),
+            max_tip_displacement_m: max(&ph.truth.tip_displacement_m),
+        }
+    }
 }
 
 /// Writes the phantom into `dir` (created if needed).
@@ -103,12 +143,8 @@ pub fn write(phantom: &Phantom, dir: &Path) -> Result<PhantomFiles, PhantomError
 
 fn write_into(ph: &Phantom, dir: &Path) -> Result<Vec<&'static str>, PhantomError> {
     hdf5_volume::write(&dir.join("ct.h5"), &ph.volume)?;
-    deform::mesh_io::write_mesh_vtk(
-        &dir.join("mesh.vtk"),
-        &ph.mesh.nodes,
-        &ph.mesh.elements,
-        None,
-    )?;
+    deform::mesh_io::MeshView::new(&ph.mesh.nodes, &ph.mesh.elements, None)?
+        .write_vtk(&dir.join("mesh.vtk"))?;
     let cal = dir.join("calibration.json");
     std::fs::write(&cal, ph.rig.calibration.to_json()).map_err(|e| werr(&cal, e))?;
 
@@ -144,30 +180,7 @@ fn write_into(ph: &Phantom, dir: &Path) -> Result<Vec<&'static str>, PhantomErro
 
     write_truth(ph, &dir.join("truth.h5"))?;
 
-    let counts = ph.volume.label_counts();
-    let meta = Metadata {
-        params: &ph.params,
-        cycle: &ph.cycle,
-        dims: ph.volume.dims,
-        voxel_size_m: ph.volume.voxel_size_m,
-        origin_m: ph.volume.origin_m,
-        tissue_voxels: counts[1] + counts[2],
-        landmark_voxels: counts[2],
-        landmarks: ph.ct_landmarks.len(),
-        nodes: ph.mesh.node_count(),
-        elements: ph.mesh.element_count(),
-        ear_canal_m: ph.params.shape.ear_canal(),
-        antitragus_top_m: ph.params.shape.antitragus_top_m,
-        rig_target_m: [0.0, 0.0, 0.5 * ph.params.shape.length_m],
-        observations: ph.observations.len(),
-        max_edge_strain: ph.truth.max_edge_strain.iter().cloned().fold(0.0, f64::max),
-        max_tip_displacement_m: ph
-            .truth
-            .tip_displacement_m
-            .iter()
-            .cloned()
-            .fold(0.0, f64::max),
-    };
+    let meta = PhantomSummary::of(ph);
     let p = dir.join("phantom.json");
     let json = serde_json::to_string_pretty(&meta).map_err(|e| werr(&p, e))?;
     std::fs::write(&p, json).map_err(|e| werr(&p, e))?;

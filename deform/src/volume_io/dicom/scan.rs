@@ -20,12 +20,9 @@ use super::{
 };
 use crate::error::Result;
 use crate::limits::check_voxel_size;
+use nalgebra::Vector3;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
 
 pub(super) fn scan(path: &Path) -> Result<Geometry> {
     let (files, what) = if path.is_dir() {
@@ -113,12 +110,11 @@ pub(super) fn scan(path: &Path) -> Result<Geometry> {
         }
     }
     // Orientation: orthonormal r, c; n = r × c.
-    let r = [h0.iop[0], h0.iop[1], h0.iop[2]];
-    let c = [h0.iop[3], h0.iop[4], h0.iop[5]];
-    let norm = |v: [f64; 3]| dot(v, v).sqrt();
-    if (norm(r) - 1.0).abs() > ORIENTATION_TOL
-        || (norm(c) - 1.0).abs() > ORIENTATION_TOL
-        || dot(r, c).abs() > ORIENTATION_TOL
+    let r = Vector3::new(h0.iop[0], h0.iop[1], h0.iop[2]);
+    let c = Vector3::new(h0.iop[3], h0.iop[4], h0.iop[5]);
+    if (r.norm() - 1.0).abs() > ORIENTATION_TOL
+        || (c.norm() - 1.0).abs() > ORIENTATION_TOL
+        || r.dot(&c).abs() > ORIENTATION_TOL
     {
         return Err(bad(
             &h0.path,
@@ -126,20 +122,17 @@ pub(super) fn scan(path: &Path) -> Result<Geometry> {
             format!(
                 "{:?}: expected two orthogonal unit vectors (|r| = {:.6}, |c| = {:.6}, r·c = {:.2e})",
                 h0.iop,
-                norm(r),
-                norm(c),
-                dot(r, c)
+                r.norm(),
+                c.norm(),
+                r.dot(&c)
             ),
         ));
     }
-    let n = [
-        r[1] * c[2] - r[2] * c[1],
-        r[2] * c[0] - r[0] * c[2],
-        r[0] * c[1] - r[1] * c[0],
-    ];
+    let n = r.cross(&c);
     // Slice order along n.
-    headers.sort_by(|a, b| dot(a.ipp_mm, n).total_cmp(&dot(b.ipp_mm, n)));
-    let s: Vec<f64> = headers.iter().map(|h| dot(h.ipp_mm, n)).collect();
+    let along_n = |h: &Header| n.dot(&Vector3::from(h.ipp_mm));
+    headers.sort_by(|a, b| along_n(a).total_cmp(&along_n(b)));
+    let s: Vec<f64> = headers.iter().map(along_n).collect();
     let slice_mm = if headers.len() == 1 {
         h0.thickness_mm.ok_or_else(|| {
             bad(
@@ -193,14 +186,10 @@ pub(super) fn scan(path: &Path) -> Result<Geometry> {
             ));
         }
         // Slices stacked straight along n (no gantry tilt): in-plane offsets agree.
-        let p0 = headers[0].ipp_mm;
+        let p0 = Vector3::from(headers[0].ipp_mm);
         for h in &headers[1..] {
-            let d = [
-                h.ipp_mm[0] - p0[0],
-                h.ipp_mm[1] - p0[1],
-                h.ipp_mm[2] - p0[2],
-            ];
-            let (dr, dc) = (dot(d, r), dot(d, c));
+            let d = Vector3::from(h.ipp_mm) - p0;
+            let (dr, dc) = (d.dot(&r), d.dot(&c));
             if dr.abs().max(dc.abs()) > 0.01 * h0.pixel_spacing_mm[0].min(h0.pixel_spacing_mm[1]) {
                 return Err(bad(
                     &h.path,
@@ -234,6 +223,6 @@ pub(super) fn scan(path: &Path) -> Result<Geometry> {
         dims,
         spacing_m,
         first_centre_m,
-        axes: [r, c, n],
+        axes: [r.into(), c.into(), n.into()],
     })
 }

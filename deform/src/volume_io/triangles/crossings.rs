@@ -10,6 +10,7 @@
 //! the overlap of the two segments on the planes' common line.
 
 use super::TriangleMesh;
+use nalgebra::Vector3;
 use rayon::prelude::*;
 use std::collections::HashMap;
 
@@ -38,31 +39,14 @@ pub struct Crossing {
     pub at_m: [f64; 3],
 }
 
-type V = [f64; 3];
-
-fn sub(a: V, b: V) -> V {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn dot(a: V, b: V) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-fn cross(a: V, b: V) -> V {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-fn norm(a: V) -> f64 {
-    dot(a, a).sqrt()
-}
+type V = Vector3<f64>;
 
 /// The segment of triangle `t` in the plane (unit normal `n`, offset `c`), if its
 /// vertices lie strictly on both sides (beyond `eps`) or one lies on the plane between
 /// the other two: `None` when the triangle only touches or misses the plane.
 fn segment_in_plane(t: [V; 3], n: V, c: f64, eps: f64) -> Option<[V; 2]> {
     let d = t.map(|p| {
-        let s = dot(n, p) - c;
+        let s = n.dot(&p) - c;
         if s.abs() <= eps {
             0.0
         } else {
@@ -79,7 +63,7 @@ fn segment_in_plane(t: [V; 3], n: V, c: f64, eps: f64) -> Option<[V; 2]> {
             pts.push(t[i]);
         } else if d[i] * d[j] < 0.0 {
             let s = d[i] / (d[i] - d[j]);
-            pts.push([0, 1, 2].map(|a| t[i][a] + s * (t[j][a] - t[i][a])));
+            pts.push(t[i] + s * (t[j] - t[i]));
         }
     }
     (pts.len() >= 2).then(|| [pts[0], pts[1]])
@@ -88,23 +72,23 @@ fn segment_in_plane(t: [V; 3], n: V, c: f64, eps: f64) -> Option<[V; 2]> {
 /// Where triangles `a` and `b` cross (see the module doc), with `eps` the length below
 /// which distances count as zero.
 fn crossing(a: [V; 3], b: [V; 3], eps: f64) -> Option<V> {
-    let na = cross(sub(a[1], a[0]), sub(a[2], a[0]));
-    let nb = cross(sub(b[1], b[0]), sub(b[2], b[0]));
-    let (la, lb) = (norm(na), norm(nb));
+    let na = (a[1] - a[0]).cross(&(a[2] - a[0]));
+    let nb = (b[1] - b[0]).cross(&(b[2] - b[0]));
+    let (la, lb) = (na.norm(), nb.norm());
     if !(la > 0.0 && lb > 0.0) {
         return None; // a degenerate triangle bounds nothing
     }
-    let (na, nb) = (na.map(|v| v / la), nb.map(|v| v / lb));
-    let sa = segment_in_plane(a, nb, dot(nb, b[0]), eps)?;
-    let sb = segment_in_plane(b, na, dot(na, a[0]), eps)?;
-    let dir = cross(na, nb);
-    let ld = norm(dir);
+    let (na, nb) = (na / la, nb / lb);
+    let sa = segment_in_plane(a, nb, nb.dot(&b[0]), eps)?;
+    let sb = segment_in_plane(b, na, na.dot(&a[0]), eps)?;
+    let dir = na.cross(&nb);
+    let ld = dir.norm();
     if ld <= 1e-12 {
         return None; // (nearly) coplanar: not counted
     }
-    let dir = dir.map(|v| v / ld);
+    let dir = dir / ld;
     let interval = |s: [V; 2]| {
-        let (p, q) = (dot(dir, s[0]), dot(dir, s[1]));
+        let (p, q) = (dir.dot(&s[0]), dir.dot(&s[1]));
         (p.min(q), p.max(q))
     };
     let ((a0, a1), (b0, b1)) = (interval(sa), interval(sb));
@@ -114,13 +98,13 @@ fn crossing(a: [V; 3], b: [V; 3], eps: f64) -> Option<V> {
     }
     // The middle of the overlap, on segment `sa` (which lies on the common line).
     let t_mid = 0.5 * (lo + hi);
-    let (p, q) = (dot(dir, sa[0]), dot(dir, sa[1]));
+    let (p, q) = (dir.dot(&sa[0]), dir.dot(&sa[1]));
     let s = if (q - p).abs() > 0.0 {
         (t_mid - p) / (q - p)
     } else {
         0.0
     };
-    Some([0, 1, 2].map(|k| sa[0][k] + s * (sa[1][k] - sa[0][k])))
+    Some(sa[0] + s * (sa[1] - sa[0]))
 }
 
 impl TriangleMesh {
@@ -136,11 +120,11 @@ impl TriangleMesh {
         if n < 2 {
             return none;
         }
-        let tri = |t: usize| self.triangles[t].map(|v| self.vertices[v]);
+        let tri = |t: usize| self.triangles[t].map(|v| V::from(self.vertices[v]));
         let mut edge_sum = 0.0;
         for t in 0..n {
             let p = tri(t);
-            edge_sum += norm(sub(p[1], p[0])) + norm(sub(p[2], p[1])) + norm(sub(p[0], p[2]));
+            edge_sum += (p[1] - p[0]).norm() + (p[2] - p[1]).norm() + (p[0] - p[2]).norm();
         }
         let (lo, hi) = self.bounding_box();
         let size = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
@@ -187,7 +171,7 @@ impl TriangleMesh {
         let test = |a: usize, b: usize| {
             crossing(tri(a), tri(b), eps).map(|at_m| Crossing {
                 triangles: [a.min(b), a.max(b)],
-                at_m,
+                at_m: at_m.into(),
             })
         };
         let cells: Vec<([i64; 3], Vec<u32>)> = cells.into_iter().collect();
@@ -273,9 +257,11 @@ impl TriangleMesh {
 mod tests {
     use super::*;
 
+    type P = [f64; 3];
+
     /// An axis-aligned box surface, outward quads split in two.
-    fn cuboid(lo: V, hi: V, offset: usize) -> (Vec<V>, Vec<[usize; 3]>) {
-        let v: Vec<V> = (0..8)
+    fn cuboid(lo: P, hi: P, offset: usize) -> (Vec<P>, Vec<[usize; 3]>) {
+        let v: Vec<P> = (0..8)
             .map(|c| {
                 [
                     [lo[0], hi[0]][c & 1],
@@ -292,7 +278,7 @@ mod tests {
         (v, t)
     }
 
-    fn mesh(parts: &[(V, V)]) -> TriangleMesh {
+    fn mesh(parts: &[(P, P)]) -> TriangleMesh {
         let mut m = TriangleMesh::default();
         for &(lo, hi) in parts {
             let (v, t) = cuboid(lo, hi, m.vertices.len());
@@ -308,7 +294,7 @@ mod tests {
             let (lo, hi) = m.bounding_box();
             (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max)
         };
-        let tri = |t: usize| m.triangles[t].map(|v| m.vertices[v]);
+        let tri = |t: usize| m.triangles[t].map(|v| V::from(m.vertices[v]));
         let mut out = Vec::new();
         for a in 0..m.triangles.len() {
             for b in a + 1..m.triangles.len() {
@@ -340,7 +326,7 @@ mod tests {
         assert_eq!(pairs, brute(&two));
         assert!(n > 0);
         // Every crossing point lies on both boxes' surfaces.
-        let on_surface = |p: V, lo: V, hi: V| {
+        let on_surface = |p: P, lo: P, hi: P| {
             (0..3).all(|a| p[a] >= lo[a] - 1e-12 && p[a] <= hi[a] + 1e-12)
                 && (0..3).any(|a| (p[a] - lo[a]).abs() < 1e-12 || (p[a] - hi[a]).abs() < 1e-12)
         };
@@ -387,7 +373,7 @@ mod tests {
     /// boxes) is tested directly, and finds what brute force finds.
     #[test]
     fn a_very_large_triangle_is_tested_against_all_others() {
-        let boxes: Vec<(V, V)> = (0..4096)
+        let boxes: Vec<(P, P)> = (0..4096)
             .map(|i| {
                 let (x, y, z) = ((i % 16) as f64, ((i / 16) % 16) as f64, (i / 256) as f64);
                 ([x, y, z], [x + 0.2, y + 0.2, z + 0.2])
@@ -404,8 +390,8 @@ mod tests {
             .triangles
             .iter()
             .map(|t| {
-                let p = t.map(|v| m.vertices[v]);
-                norm(sub(p[1], p[0])) + norm(sub(p[2], p[1])) + norm(sub(p[0], p[2]))
+                let p = t.map(|v| V::from(m.vertices[v]));
+                (p[1] - p[0]).norm() + (p[2] - p[1]).norm() + (p[0] - p[2]).norm()
             })
             .sum();
         let cell = 2.0 * edges / (3 * m.triangles.len()) as f64;
@@ -417,7 +403,7 @@ mod tests {
         assert!(c.first.iter().all(|x| x.triangles[1] == last));
         // Brute force over the large triangle's pairs (the boxes do not cross).
         let size = 15.7;
-        let tri = |t: usize| m.triangles[t].map(|v| m.vertices[v]);
+        let tri = |t: usize| m.triangles[t].map(|v| V::from(m.vertices[v]));
         let want: Vec<[usize; 2]> = (0..last)
             .filter(|&a| crossing(tri(a), tri(last), 1e-9 * size).is_some())
             .map(|a| [a, last])
