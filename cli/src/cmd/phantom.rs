@@ -31,7 +31,8 @@ pub struct Args {
     /// amplitudes, e.g. 0.5, 0.75 and 1.
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     pub deformation_scale: f64,
-    /// Print one JSON object on stdout instead of the summary.
+    /// Print one JSON object on stdout instead of the summary: `phantom.json`'s fields
+    /// and `instants`, `deformation_scale`, `seconds` and `files`.
     #[arg(long)]
     pub json: bool,
 }
