@@ -1031,6 +1031,59 @@ mod tests {
         assert_eq!(input("").cameras, None);
     }
 
+    /// `cycle.toml` and `batch.toml` share one file type; each loader refuses the other
+    /// kind's input, naming the file and where that input belongs, before any file it
+    /// names is opened.
+    #[test]
+    fn each_loader_refuses_the_other_kind_of_input() {
+        let dir = tempfile::tempdir().unwrap();
+        let input = "ct = \"ct.h5\"\ncalibration = \"c.json\"\nobservations = \"o.csv\"\n\
+                     correspondence = \"k.csv\"\near_canal_mm = [0, 0, 0]\n";
+        let write = |name: &str, body: String| {
+            let p = dir.path().join(name);
+            std::fs::write(&p, format!("{body}[output]\ndir = \"out\"\n")).unwrap();
+            p
+        };
+        let err = |r: Result<(Job, LobeSettings)>| format!("{:#}", r.err().expect("an error"));
+        let batch_entry =
+            format!("[[cycle]]\nindividual = \"b1\"\nname = \"c1\"\n[cycle.input]\n{input}");
+
+        let p = write("cycle.toml", batch_entry.clone());
+        let e = err(load_cycle_with_lobes(&p));
+        assert!(
+            e.contains("cycle.toml") && e.contains("[[cycle]] entries") && e.contains("batch.toml"),
+            "{e}"
+        );
+        let p = write("empty.toml", String::new());
+        let e = err(load_cycle_with_lobes(&p));
+        assert!(
+            e.contains("empty.toml") && e.contains("no [input] section"),
+            "{e}"
+        );
+
+        let p = write("batch.toml", format!("[input]\n{input}"));
+        let e = err(load_batch_with_lobes(&p));
+        assert!(
+            e.contains("batch.toml")
+                && e.contains("an [input] section")
+                && e.contains("pinna cycle"),
+            "{e}"
+        );
+        let p = write("none.toml", String::new());
+        let e = err(load_batch_with_lobes(&p));
+        assert!(
+            e.contains("none.toml") && e.contains("no [[cycle]] entries"),
+            "{e}"
+        );
+        // The right kind gets as far as the files it names.
+        let p = write("ok.toml", batch_entry);
+        let e = err(load_batch_with_lobes(&p));
+        assert!(
+            e.contains("cycle[0].input.ct") && e.contains("no such file"),
+            "{e}"
+        );
+    }
+
     #[test]
     fn hertz_in_a_khz_key_is_named() {
         let e = acoustics("frequencies_khz = [60000, 80000]").unwrap_err();
