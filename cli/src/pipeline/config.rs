@@ -1044,7 +1044,7 @@ mod tests {
             std::fs::write(&p, format!("{body}[output]\ndir = \"out\"\n")).unwrap();
             p
         };
-        let err = |r: Result<(Job, LobeSettings)>| format!("{:#}", r.err().expect("an error"));
+        let err = |r: Result<(Job, LobeSettings)>| format!("{:#}", r.expect_err("an error"));
         let batch_entry =
             format!("[[cycle]]\nindividual = \"b1\"\nname = \"c1\"\n[cycle.input]\n{input}");
 
