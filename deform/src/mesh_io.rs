@@ -27,9 +27,10 @@ use std::path::Path;
 /// optional per-node displacement field (metres), checked for consistency once.
 #[derive(Clone, Copy, Debug)]
 pub struct MeshView<'a> {
-    pub nodes: &'a [[f64; 3]],
-    pub elements: &'a [[usize; 8]],
-    pub displacement: Option<&'a [[f64; 3]]>,
+    // Private: a view exists only through `new`'s checks.
+    nodes: &'a [[f64; 3]],
+    elements: &'a [[usize; 8]],
+    displacement: Option<&'a [[f64; 3]]>,
 }
 
 impl<'a> MeshView<'a> {
