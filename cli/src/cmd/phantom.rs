@@ -37,6 +37,24 @@ pub struct Args {
     pub json: bool,
 }
 
+/// What `--json` prints: `phantom.json`'s fields and what this run adds to them.
+#[derive(serde::Serialize)]
+struct JsonReport<'a> {
+    #[serde(flatten)]
+    summary: &'a phantom::output::PhantomSummary,
+    instants: usize,
+    deformation_scale: f64,
+    seconds: Seconds,
+    files: &'a phantom::output::PhantomFiles,
+}
+
+/// Wall-clock seconds of the two steps.
+#[derive(serde::Serialize)]
+struct Seconds {
+    generate: f64,
+    write: f64,
+}
+
 /// Finest phantom voxel, mm: 0.05 mm is already ≈ 10⁸ voxels and 8× the 0.1 mm mesh.
 pub const MIN_VOXEL_MM: f64 = 0.05;
 
@@ -80,17 +98,16 @@ pub fn run(args: Args) -> Result<()> {
     let t_write = t1.elapsed().as_secs_f64();
     let summary = phantom::output::PhantomSummary::of(&ph);
     if args.json {
-        // phantom.json's fields, and what this run adds to them.
-        let mut out = serde_json::to_value(&summary)?;
-        let extra = serde_json::json!({
-            "instants": ph.truth.amplitude.len(),
-            "deformation_scale": ph.params.deformation_scale,
-            "seconds": {"generate": t_gen, "write": t_write},
-            "files": files,
-        });
-        if let (Some(o), serde_json::Value::Object(e)) = (out.as_object_mut(), extra) {
-            o.extend(e);
-        }
+        let out = JsonReport {
+            summary: &summary,
+            instants: ph.truth.amplitude.len(),
+            deformation_scale: ph.params.deformation_scale,
+            seconds: Seconds {
+                generate: t_gen,
+                write: t_write,
+            },
+            files: &files,
+        };
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         let h = ph.volume.voxel_size_m;
