@@ -9,10 +9,10 @@
 //! * beampattern, per solve, from the unknowns of each frequency's own grid: with the
 //!   cut boundary ≈ 46 s at 1.49 M unknowns (the 0.3 mm phantom at 80 kHz, 21 nodes/λ,
 //!   idle: 57 s measured before the coarse levels were made of the fine one's cut cells,
-//!   times the 0.8 that change saved beside the old code), with the staircase ≈ 8.7 s at 77 k (4 nodes/λ), both growing as
-//!   unknowns^1.2 (unknowns × iterations); the mean over the frequencies is charged to
-//!   every pending solve; memory from the solver's own per-node estimate (the largest
-//!   grid).
+//!   times the 0.8 that change saved beside the old code), with the staircase ≈ 8.7 s
+//!   at 77 k (4 nodes/λ), both growing as unknowns^1.2 (unknowns × iterations); the
+//!   mean over the frequencies is charged to every pending solve; memory from the
+//!   solver's own per-node estimate (the largest grid).
 
 use super::config::Job;
 use super::engine::{CycleKeys, Plan, TaskKind};
