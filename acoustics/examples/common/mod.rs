@@ -29,7 +29,7 @@ pub fn grid_10deg() -> Vec<[f64; 3]> {
 }
 
 /// A cube of free space `[-l, l]³` sampled at `ppw` nodes per wavelength at `f` Hz
-/// (c = 343 m/s): the layout of the free-field examples.
+/// (the solver's speed of sound): the layout of the free-field examples.
 #[allow(dead_code)]
 pub struct CubeCase {
     pub lambda: f64,
@@ -45,7 +45,7 @@ pub struct CubeCase {
 impl CubeCase {
     /// `half` is the cube's half-size in wavelengths.
     pub fn new(f: f64, ppw: f64, half: f64) -> Self {
-        let lambda = 343.0 / f;
+        let lambda = acoustics::grid::SPEED_OF_SOUND / f;
         CubeCase {
             lambda,
             k: 2.0 * std::f64::consts::PI / lambda,
