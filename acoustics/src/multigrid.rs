@@ -26,7 +26,7 @@ use rayon::prelude::*;
 
 use crate::direct::SparseLu;
 use crate::error::Result;
-use crate::stencil::{slot_offset, NodeMask, Stencil};
+use crate::stencil::{slot_offset, slot_strides, NodeMask, Stencil};
 use crate::stencil_classes::{convert_into, ClassStencil, Real};
 
 /// Multigrid parameters.
@@ -253,13 +253,36 @@ pub fn restrict<F: Real>(
     let (mf, mc) = (fine.nodes(), coarse.nodes());
     let (fine_active, coarse_active) = (fine.active(), coarse.active());
     let cplane = mc[0] * mc[1];
+    // the full-weighting weights (½ per axis off the coarse node) and fine index offsets
+    // of the 27 slots, in slot order: the sums below add in that order on every path
+    let weight: [F; 27] = std::array::from_fn(|fs| {
+        let d = slot_offset(fs);
+        F::of(
+            (0..3)
+                .map(|a| if d[a] == 0 { 1.0 } else { 0.5 })
+                .product::<f64>(),
+        )
+    });
+    let stride = slot_strides(mf);
     rc.par_chunks_mut(cplane).enumerate().for_each(|(kc, pl)| {
         for jc in 0..mc[1] {
+            let inner_line = kc > 0 && jc > 0 && kc + 1 < mc[2] && jc + 1 < mc[1];
             for ic in 0..mc[0] {
                 let cn = ic + mc[0] * (jc + mc[1] * kc);
                 let mut acc = Complex::new(F::zero(), F::zero());
-                if coarse_active[cn] {
+                if !coarse_active[cn] {
+                    // nothing to add
+                } else if inner_line && ic > 0 && ic + 1 < mc[0] {
+                    // every fine neighbour 2c ± 1 lies on the fine grid (m_f = 2 m_c − 1)
+                    let base = (2 * ic + mf[0] * (2 * jc + mf[1] * 2 * kc)) as isize;
                     for fs in 0..27 {
+                        let fi = (base + stride[fs]) as usize;
+                        if fine_active[fi] {
+                            acc = acc + rf[fi] * weight[fs];
+                        }
+                    }
+                } else {
+                    for (fs, &w) in weight.iter().enumerate() {
                         let d = slot_offset(fs);
                         let f = [
                             2 * ic as isize + d[0],
@@ -270,13 +293,9 @@ pub fn restrict<F: Real>(
                             continue;
                         }
                         let fi = f[0] as usize + mf[0] * (f[1] as usize + mf[1] * f[2] as usize);
-                        if !fine_active[fi] {
-                            continue;
+                        if fine_active[fi] {
+                            acc = acc + rf[fi] * w;
                         }
-                        let pw = (0..3)
-                            .map(|a| if d[a] == 0 { 1.0 } else { 0.5 })
-                            .product::<f64>();
-                        acc = acc + rf[fi] * F::of(pw);
                     }
                 }
                 pl[ic + mc[0] * jc] = acc;

@@ -265,6 +265,11 @@ impl<F: Real> ClassStencil<F> {
         let m = self.m;
         let plane = m[0] * m[1];
         let off = slot_strides(m);
+        // ω D⁻¹ per class, once per application instead of a second product per node
+        let scaled_inv_diag: Vec<Complex<F>> = match output {
+            Output::Jacobi { omega, .. } => self.inv_diag.iter().map(|&d| d * omega).collect(),
+            _ => Vec::new(),
+        };
         y.par_chunks_mut(plane).enumerate().for_each(|(kz, yp)| {
             for jy in 0..m[1] {
                 let first = m[0] * jy + plane * kz;
@@ -287,7 +292,7 @@ impl<F: Real> ClassStencil<F> {
                             *yv = *bv - *yv;
                         }
                     }
-                    Output::Jacobi { b, omega } => {
+                    Output::Jacobi { b, .. } => {
                         let line = first..first + m[0];
                         for ((yv, bv), (xv, &c)) in yrow
                             .iter_mut()
@@ -297,7 +302,7 @@ impl<F: Real> ClassStencil<F> {
                             *yv = if c == INACTIVE {
                                 Complex::new(F::zero(), F::zero())
                             } else {
-                                *xv + (*bv - *yv) * self.inv_diag[c as usize] * omega
+                                *xv + (*bv - *yv) * scaled_inv_diag[c as usize]
                             };
                         }
                     }
@@ -391,15 +396,16 @@ unsafe fn run_avx2(
     let len = out.len();
     let op = out.as_mut_ptr() as *mut f64;
     let mut j = 0;
-    // four nodes per step: two registers of two complex values each
+    // four nodes per step: two registers of two complex values each; even and odd
+    // slots in separate accumulators, so eight chains of dependent multiply-adds run
+    // side by side (four would leave the FMA units waiting on their latency)
     while j + 4 <= len {
-        let (mut re0, mut im0, mut re1, mut im1) = (
-            _mm256_setzero_pd(),
-            _mm256_setzero_pd(),
-            _mm256_setzero_pd(),
-            _mm256_setzero_pd(),
-        );
-        for s in 0..27 {
+        let z = _mm256_setzero_pd();
+        let (mut re0, mut im0, mut re1, mut im1) = (z, z, z, z);
+        let (mut re0b, mut im0b, mut re1b, mut im1b) = (z, z, z, z);
+        // slots 2p into the first accumulators, 2p + 1 into the second (slot 26 alone)
+        for p in 0..14 {
+            let s = 2 * p;
             let cr = _mm256_set1_pd(row[s].re);
             let ci = _mm256_set1_pd(row[s].im);
             let base = 2 * ((start + j) as isize + off[s]) as usize;
@@ -409,23 +415,73 @@ unsafe fn run_avx2(
             im0 = _mm256_fmadd_pd(ci, _mm256_permute_pd(v0, 0b0101), im0);
             re1 = _mm256_fmadd_pd(cr, v1, re1);
             im1 = _mm256_fmadd_pd(ci, _mm256_permute_pd(v1, 0b0101), im1);
+            if s + 1 < 27 {
+                let cr = _mm256_set1_pd(row[s + 1].re);
+                let ci = _mm256_set1_pd(row[s + 1].im);
+                let base = 2 * ((start + j) as isize + off[s + 1]) as usize;
+                let v0 = _mm256_loadu_pd(xp.add(base));
+                let v1 = _mm256_loadu_pd(xp.add(base + 4));
+                re0b = _mm256_fmadd_pd(cr, v0, re0b);
+                im0b = _mm256_fmadd_pd(ci, _mm256_permute_pd(v0, 0b0101), im0b);
+                re1b = _mm256_fmadd_pd(cr, v1, re1b);
+                im1b = _mm256_fmadd_pd(ci, _mm256_permute_pd(v1, 0b0101), im1b);
+            }
         }
+        let (re0, im0) = (_mm256_add_pd(re0, re0b), _mm256_add_pd(im0, im0b));
+        let (re1, im1) = (_mm256_add_pd(re1, re1b), _mm256_add_pd(im1, im1b));
         _mm256_storeu_pd(op.add(2 * j), _mm256_addsub_pd(re0, im0));
         _mm256_storeu_pd(op.add(2 * j + 4), _mm256_addsub_pd(re1, im1));
         j += 4;
     }
-    // the rest one node at a time, same arithmetic in 128-bit registers
+    // the rest one node at a time
     while j < len {
-        let (mut re, mut im) = (_mm_setzero_pd(), _mm_setzero_pd());
-        for s in 0..27 {
-            let base = 2 * ((start + j) as isize + off[s]) as usize;
-            let v = _mm_loadu_pd(xp.add(base));
-            re = _mm_fmadd_pd(_mm_set1_pd(row[s].re), v, re);
-            im = _mm_fmadd_pd(_mm_set1_pd(row[s].im), _mm_permute_pd(v, 0b01), im);
-        }
-        _mm_storeu_pd(op.add(2 * j), _mm_addsub_pd(re, im));
+        node_avx2(row, xp, (start + j) as isize, off, op.add(2 * j));
         j += 1;
     }
+}
+
+/// One node of [`run_avx2`] (a run's last nodes, and every run of one node: the PML's
+/// graded layers, the cut cells): the stencil as 9 x-lines of 3 slots, a line's three
+/// products in one 256-bit and one 128-bit register, so the chain of dependent
+/// multiply-adds is 9 long, not 27.
+///
+/// # Safety
+/// As [`run_avx2`] for the node `n`; `out` points at its output value.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn node_avx2(
+    row: &[Complex64; 27],
+    xp: *const f64,
+    n: isize,
+    off: &[isize; 27],
+    out: *mut f64,
+) {
+    use std::arch::x86_64::*;
+    let rp = row.as_ptr() as *const f64;
+    let (mut re01, mut im01) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+    let (mut re2, mut im2) = (_mm_setzero_pd(), _mm_setzero_pd());
+    for g in 0..9 {
+        // slots 3g, 3g + 1, 3g + 2: the x-neighbours −1, 0, +1 on one (y, z) line
+        let base = 2 * (n + off[3 * g]);
+        let x01 = _mm256_loadu_pd(xp.offset(base));
+        let x2 = _mm_loadu_pd(xp.offset(base + 4));
+        let c01 = _mm256_loadu_pd(rp.add(6 * g));
+        let c2 = _mm_loadu_pd(rp.add(6 * g + 4));
+        re01 = _mm256_fmadd_pd(_mm256_movedup_pd(c01), x01, re01);
+        im01 = _mm256_fmadd_pd(
+            _mm256_permute_pd(c01, 0b1111),
+            _mm256_permute_pd(x01, 0b0101),
+            im01,
+        );
+        re2 = _mm_fmadd_pd(_mm_movedup_pd(c2), x2, re2);
+        im2 = _mm_fmadd_pd(_mm_permute_pd(c2, 0b11), _mm_permute_pd(x2, 0b01), im2);
+    }
+    let t01 = _mm256_addsub_pd(re01, im01);
+    let sum = _mm_add_pd(
+        _mm_add_pd(_mm256_castpd256_pd128(t01), _mm256_extractf128_pd(t01, 1)),
+        _mm_addsub_pd(re2, im2),
+    );
+    _mm_storeu_pd(out, sum);
 }
 
 /// [`run_avx2`] in single precision: four nodes per 256-bit register, eight per step.
@@ -448,14 +504,14 @@ unsafe fn run_avx2_f32(
     // (re, im) → (im, re) in every complex pair
     const SWAP: i32 = 0b10_11_00_01;
     let mut j = 0;
+    // even and odd slots in separate accumulators, as in [`run_avx2`]
     while j + 8 <= len {
-        let (mut re0, mut im0, mut re1, mut im1) = (
-            _mm256_setzero_ps(),
-            _mm256_setzero_ps(),
-            _mm256_setzero_ps(),
-            _mm256_setzero_ps(),
-        );
-        for s in 0..27 {
+        let z = _mm256_setzero_ps();
+        let (mut re0, mut im0, mut re1, mut im1) = (z, z, z, z);
+        let (mut re0b, mut im0b, mut re1b, mut im1b) = (z, z, z, z);
+        // slots 2p into the first accumulators, 2p + 1 into the second (slot 26 alone)
+        for p in 0..14 {
+            let s = 2 * p;
             let cr = _mm256_set1_ps(row[s].re);
             let ci = _mm256_set1_ps(row[s].im);
             let base = 2 * ((start + j) as isize + off[s]) as usize;
@@ -465,25 +521,62 @@ unsafe fn run_avx2_f32(
             im0 = _mm256_fmadd_ps(ci, _mm256_permute_ps(v0, SWAP), im0);
             re1 = _mm256_fmadd_ps(cr, v1, re1);
             im1 = _mm256_fmadd_ps(ci, _mm256_permute_ps(v1, SWAP), im1);
+            if s + 1 < 27 {
+                let cr = _mm256_set1_ps(row[s + 1].re);
+                let ci = _mm256_set1_ps(row[s + 1].im);
+                let base = 2 * ((start + j) as isize + off[s + 1]) as usize;
+                let v0 = _mm256_loadu_ps(xp.add(base));
+                let v1 = _mm256_loadu_ps(xp.add(base + 8));
+                re0b = _mm256_fmadd_ps(cr, v0, re0b);
+                im0b = _mm256_fmadd_ps(ci, _mm256_permute_ps(v0, SWAP), im0b);
+                re1b = _mm256_fmadd_ps(cr, v1, re1b);
+                im1b = _mm256_fmadd_ps(ci, _mm256_permute_ps(v1, SWAP), im1b);
+            }
         }
+        let (re0, im0) = (_mm256_add_ps(re0, re0b), _mm256_add_ps(im0, im0b));
+        let (re1, im1) = (_mm256_add_ps(re1, re1b), _mm256_add_ps(im1, im1b));
         _mm256_storeu_ps(op.add(2 * j), _mm256_addsub_ps(re0, im0));
         _mm256_storeu_ps(op.add(2 * j + 8), _mm256_addsub_ps(re1, im1));
         j += 8;
     }
-    while j + 2 <= len {
-        let (mut re, mut im) = (_mm_setzero_ps(), _mm_setzero_ps());
-        for s in 0..27 {
-            let base = 2 * ((start + j) as isize + off[s]) as usize;
-            let v = _mm_loadu_ps(xp.add(base));
-            re = _mm_fmadd_ps(_mm_set1_ps(row[s].re), v, re);
-            im = _mm_fmadd_ps(_mm_set1_ps(row[s].im), _mm_permute_ps(v, SWAP), im);
-        }
-        _mm_storeu_ps(op.add(2 * j), _mm_addsub_ps(re, im));
-        j += 2;
+    // the rest one node at a time
+    while j < len {
+        node_avx2_f32(row, xp, (start + j) as isize, off, op.add(2 * j));
+        j += 1;
     }
-    if j < len {
-        run_scalar(row, x, start + j, off, &mut out[j..]);
+}
+
+/// One node of [`run_avx2_f32`], as [`node_avx2`]: a line's three products in the low six
+/// lanes of one 256-bit register (masked loads, so nothing past the line's third value is
+/// read).
+///
+/// # Safety
+/// As [`node_avx2`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn node_avx2_f32(
+    row: &[Complex<f32>; 27],
+    xp: *const f32,
+    n: isize,
+    off: &[isize; 27],
+    out: *mut f32,
+) {
+    use std::arch::x86_64::*;
+    const SWAP: i32 = 0b10_11_00_01;
+    let three = _mm256_setr_epi32(-1, -1, -1, -1, -1, -1, 0, 0);
+    let rp = row.as_ptr() as *const f32;
+    let (mut re, mut im) = (_mm256_setzero_ps(), _mm256_setzero_ps());
+    for g in 0..9 {
+        let x = _mm256_maskload_ps(xp.offset(2 * (n + off[3 * g])), three);
+        let c = _mm256_maskload_ps(rp.add(6 * g), three);
+        re = _mm256_fmadd_ps(_mm256_moveldup_ps(c), x, re);
+        im = _mm256_fmadd_ps(_mm256_movehdup_ps(c), _mm256_permute_ps(x, SWAP), im);
     }
+    // (p0, p1 | p2, 0): the three slots' complex sums, added lane-wise
+    let t = _mm256_addsub_ps(re, im);
+    let s = _mm_add_ps(_mm256_castps256_ps128(t), _mm256_extractf128_ps(t, 1));
+    let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
+    _mm_store_sd(out as *mut f64, _mm_castps_pd(s));
 }
 
 /// Whether this CPU runs the AVX2 + FMA run kernel.

@@ -15,7 +15,7 @@ use acoustics::source::Source;
 use acoustics::stencil::Stencil;
 use acoustics::stencil_classes::ClassStencil;
 use acoustics::voxelize::fill_sphere;
-use num_complex::Complex64;
+use num_complex::{Complex, Complex64};
 
 const C: f64 = 343.0;
 
@@ -107,6 +107,37 @@ fn stiffness_annihilates_constants_and_operator_is_symmetric() {
             "asymmetry at {r},{c}"
         );
     }
+}
+
+/// Restriction is the transpose of prolongation on a grid with a hole (inactive nodes on
+/// both sides of the interior fast path and on the faces): ⟨P x_c, y_f⟩ = ⟨x_c, Pᵀ y_f⟩
+/// for random vectors, and Pᵀ of a vector that vanishes off the active nodes ignores
+/// what the inactive entries hold.
+#[test]
+fn restriction_is_the_transpose_of_prolongation() {
+    let (mut grid, k, l) = free_grid(40e3, 6.0, 0.4);
+    fill_sphere(&mut grid, [0.1 * l, 0.0, 0.0], 0.45 * l);
+    let a = Stencil::assemble(&grid, k, Complex64::new(1.0, 0.5), 0.5);
+    let c = galerkin(&a);
+    let xc = random_on_active(&c.active, 3);
+    let yf = random_on_active(&a.active, 5);
+    let mut pxc = vec![Complex64::new(0.0, 0.0); a.len()];
+    prolong_add(&a, &c, &xc, &mut pxc);
+    let mut pty = vec![Complex64::new(0.0, 0.0); c.len()];
+    restrict(&a, &c, &yf, &mut pty);
+    let lhs: Complex64 = pxc.iter().zip(&yf).map(|(p, y)| p * y).sum();
+    let rhs: Complex64 = xc.iter().zip(&pty).map(|(x, p)| x * p).sum();
+    assert!((lhs - rhs).norm() <= 1e-12 * lhs.norm(), "{lhs} vs {rhs}");
+    // garbage on the inactive fine nodes is not read
+    let mut dirty = yf.clone();
+    for (v, &act) in dirty.iter_mut().zip(&a.active) {
+        if !act {
+            *v = Complex64::new(1e6, -1e6);
+        }
+    }
+    let mut pt_dirty = vec![Complex64::new(0.0, 0.0); c.len()];
+    restrict(&a, &c, &dirty, &mut pt_dirty);
+    assert_eq!(pt_dirty, pty);
 }
 
 #[test]
@@ -435,4 +466,58 @@ fn class_compressed_stencil_applies_the_dense_operator() {
         worst[4]
     );
     assert!(worst.iter().all(|&w| w < 1e-14), "{worst:?}");
+}
+
+/// The single-precision class stencil (the V-cycle's smoother) applies the dense
+/// operator to f32 rounding on the same grid: runs of one node (the PML's graded layers,
+/// the cells by the hole), short tails and long runs alike, on the vectorised and the
+/// portable path, relative to Σ|a_ij||x_j| per row. A wrong slot or row gives O(1).
+#[test]
+fn class_compressed_stencil_in_single_precision_applies_the_dense_operator() {
+    let (mut grid, k, l) = free_grid(40e3, 10.0, 0.5);
+    fill_sphere(&mut grid, [0.1 * l, 0.0, -0.05 * l], 0.45 * l);
+    let dense = Stencil::assemble(&grid, k, Complex64::new(1.0, 0.5), 0.5);
+    let classes = ClassStencil::<f32>::from_stencil(&dense);
+    let n = dense.len();
+    let x = random_on_active(&dense.active, 11);
+    let x32: Vec<Complex<f32>> = x
+        .iter()
+        .map(|v| Complex::new(v.re as f32, v.im as f32))
+        .collect();
+    let mut reference = vec![Complex64::new(0.0, 0.0); n];
+    dense.apply(&x, &mut reference);
+    let mut fast = vec![Complex::new(0.0f32, 0.0); n];
+    let mut portable = vec![Complex::new(0.0f32, 0.0); n];
+    classes.apply(&x32, &mut fast);
+    classes.apply_portable(&x32, &mut portable);
+    let mut worst = [0.0f64; 2];
+    for i in 0..n {
+        if !dense.active[i] {
+            assert_eq!(fast[i], Complex::new(0.0, 0.0));
+            continue;
+        }
+        let scale: f64 = (0..27)
+            .filter_map(|s| {
+                let d = acoustics::stencil::slot_offset(s);
+                let m = dense.m;
+                let c = [i % m[0], (i / m[0]) % m[1], i / (m[0] * m[1])];
+                let j: Option<Vec<usize>> = (0..3)
+                    .map(|a| c[a].checked_add_signed(d[a]).filter(|&v| v < m[a]))
+                    .collect();
+                j.map(|j| {
+                    dense.st[27 * i + s].norm() * x[j[0] + m[0] * (j[1] + m[1] * j[2])].norm()
+                })
+            })
+            .sum::<f64>()
+            .max(f64::MIN_POSITIVE);
+        for (w, y) in worst.iter_mut().zip([fast[i], portable[i]]) {
+            let y = Complex64::new(y.re as f64, y.im as f64);
+            *w = w.max((y - reference[i]).norm() / scale);
+        }
+    }
+    eprintln!(
+        "f32 class stencil: worst relative difference fast {:.1e}, portable {:.1e}",
+        worst[0], worst[1]
+    );
+    assert!(worst.iter().all(|&w| w < 4e-6), "{worst:?}");
 }
