@@ -50,7 +50,7 @@ const QUICK_PPW: f64 = 4.0;
 /// beampatterns → lobes → statistics → summary.
 #[derive(clap::Args)]
 #[command(
-    after_help = "Examples:\n  pinna demo                      # default: 0.3 mm phantom, 21 nodes/λ (validated), 45 solves: 20–30 min on 2 cores (measured)\n  pinna demo --quick              # 4 nodes/λ: minutes, beampatterns NOT validated\n  pinna demo --out demo-out --full  # 0.1 mm phantom, 21 nodes/λ: 20 min (measured), 9 GB\n  pinna demo --voxel-mm 0.4 --ppw 4 --instants 3 --dir-step 15   # seconds, for a smoke test"
+    after_help = "Examples:\n  pinna demo                      # default: 0.3 mm phantom, 21 nodes/λ (validated), 45 solves: 17.5–30 min on 2 cores (measured)\n  pinna demo --quick              # 4 nodes/λ: minutes, beampatterns NOT validated\n  pinna demo --out demo-out --full  # 0.1 mm phantom, 21 nodes/λ: 20 min (measured), 9 GB\n  pinna demo --voxel-mm 0.4 --ppw 4 --instants 3 --dir-step 15   # seconds, for a smoke test"
 )]
 pub struct Args {
     /// Output folder.
