@@ -49,7 +49,9 @@ pub enum AcousticsError {
     /// The Krylov solver did not reach the tolerance.
     #[error(
         "solver did not converge: relative residual {residual:.3e} after {iterations} \
-         iterations (tolerance {tolerance:.1e})"
+         iterations (tolerance {tolerance:.1e}); with the cut-cell boundary a few grids \
+         stagnate, and a resolution a few percent finer or coarser converged in every such \
+         case measured (BENCHMARKS.md, \"The stencil kernels' short runs\")"
     )]
     NotConverged {
         iterations: usize,
