@@ -251,6 +251,10 @@ pub fn restrict<F: Real>(
     rc: &mut [Complex<F>],
 ) {
     let (mf, mc) = (fine.nodes(), coarse.nodes());
+    assert!(
+        (0..3).all(|a| mf[a] + 1 == 2 * mc[a]),
+        "restrict: fine nodes {mf:?} are not 2 × coarse nodes {mc:?} − 1"
+    );
     let (fine_active, coarse_active) = (fine.active(), coarse.active());
     let cplane = mc[0] * mc[1];
     // the full-weighting weights (½ per axis off the coarse node) and fine index offsets
