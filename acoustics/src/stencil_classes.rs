@@ -18,7 +18,10 @@
 //! # Application
 //! Along each x-line the interior nodes come in runs of one class (long runs in the
 //! physical region), so the row is loaded once per run and the 27 products vectorise
-//! over consecutive nodes (AVX2 + FMA where the CPU has them, detected at run time).
+//! over consecutive nodes (AVX2 + FMA where the CPU has them, detected at run time). A
+//! run's last nodes, and the runs of one node (the PML's graded layers along x, where
+//! every node has its own row, and the cut cells), vectorise over the stencil instead:
+//! its 27 slots as 9 x-lines of 3 contiguous values.
 //! The summation order is fixed per node, so results do not depend on the thread count;
 //! they agree with [`Stencil::apply`] to rounding (tested), not bit for bit.
 
