@@ -406,30 +406,25 @@ unsafe fn run_avx2(
         let z = _mm256_setzero_pd();
         let (mut re0, mut im0, mut re1, mut im1) = (z, z, z, z);
         let (mut re0b, mut im0b, mut re1b, mut im1b) = (z, z, z, z);
-        // slots 2p into the first accumulators, 2p + 1 into the second (slot 26 alone)
-        for p in 0..14 {
-            let s = 2 * p;
-            let cr = _mm256_set1_pd(row[s].re);
-            let ci = _mm256_set1_pd(row[s].im);
-            let base = 2 * ((start + j) as isize + off[s]) as usize;
-            let v0 = _mm256_loadu_pd(xp.add(base));
-            let v1 = _mm256_loadu_pd(xp.add(base + 4));
-            re0 = _mm256_fmadd_pd(cr, v0, re0);
-            im0 = _mm256_fmadd_pd(ci, _mm256_permute_pd(v0, 0b0101), im0);
-            re1 = _mm256_fmadd_pd(cr, v1, re1);
-            im1 = _mm256_fmadd_pd(ci, _mm256_permute_pd(v1, 0b0101), im1);
-            if s + 1 < 27 {
-                let cr = _mm256_set1_pd(row[s + 1].re);
-                let ci = _mm256_set1_pd(row[s + 1].im);
-                let base = 2 * ((start + j) as isize + off[s + 1]) as usize;
+        // slot s's products for the step's nodes, added into one set of accumulators
+        macro_rules! slot {
+            ($s:expr, $re0:ident, $im0:ident, $re1:ident, $im1:ident) => {
+                let (cr, ci) = (_mm256_set1_pd(row[$s].re), _mm256_set1_pd(row[$s].im));
+                let base = 2 * ((start + j) as isize + off[$s]) as usize;
                 let v0 = _mm256_loadu_pd(xp.add(base));
                 let v1 = _mm256_loadu_pd(xp.add(base + 4));
-                re0b = _mm256_fmadd_pd(cr, v0, re0b);
-                im0b = _mm256_fmadd_pd(ci, _mm256_permute_pd(v0, 0b0101), im0b);
-                re1b = _mm256_fmadd_pd(cr, v1, re1b);
-                im1b = _mm256_fmadd_pd(ci, _mm256_permute_pd(v1, 0b0101), im1b);
-            }
+                $re0 = _mm256_fmadd_pd(cr, v0, $re0);
+                $im0 = _mm256_fmadd_pd(ci, _mm256_permute_pd(v0, 0b0101), $im0);
+                $re1 = _mm256_fmadd_pd(cr, v1, $re1);
+                $im1 = _mm256_fmadd_pd(ci, _mm256_permute_pd(v1, 0b0101), $im1);
+            };
         }
+        // slots 2p into the first accumulators, 2p + 1 into the second (slot 26 alone)
+        for p in 0..13 {
+            slot!(2 * p, re0, im0, re1, im1);
+            slot!(2 * p + 1, re0b, im0b, re1b, im1b);
+        }
+        slot!(26, re0, im0, re1, im1);
         let (re0, im0) = (_mm256_add_pd(re0, re0b), _mm256_add_pd(im0, im0b));
         let (re1, im1) = (_mm256_add_pd(re1, re1b), _mm256_add_pd(im1, im1b));
         _mm256_storeu_pd(op.add(2 * j), _mm256_addsub_pd(re0, im0));
@@ -512,30 +507,25 @@ unsafe fn run_avx2_f32(
         let z = _mm256_setzero_ps();
         let (mut re0, mut im0, mut re1, mut im1) = (z, z, z, z);
         let (mut re0b, mut im0b, mut re1b, mut im1b) = (z, z, z, z);
-        // slots 2p into the first accumulators, 2p + 1 into the second (slot 26 alone)
-        for p in 0..14 {
-            let s = 2 * p;
-            let cr = _mm256_set1_ps(row[s].re);
-            let ci = _mm256_set1_ps(row[s].im);
-            let base = 2 * ((start + j) as isize + off[s]) as usize;
-            let v0 = _mm256_loadu_ps(xp.add(base));
-            let v1 = _mm256_loadu_ps(xp.add(base + 8));
-            re0 = _mm256_fmadd_ps(cr, v0, re0);
-            im0 = _mm256_fmadd_ps(ci, _mm256_permute_ps(v0, SWAP), im0);
-            re1 = _mm256_fmadd_ps(cr, v1, re1);
-            im1 = _mm256_fmadd_ps(ci, _mm256_permute_ps(v1, SWAP), im1);
-            if s + 1 < 27 {
-                let cr = _mm256_set1_ps(row[s + 1].re);
-                let ci = _mm256_set1_ps(row[s + 1].im);
-                let base = 2 * ((start + j) as isize + off[s + 1]) as usize;
+        // slot s's products for the step's nodes, added into one set of accumulators
+        macro_rules! slot {
+            ($s:expr, $re0:ident, $im0:ident, $re1:ident, $im1:ident) => {
+                let (cr, ci) = (_mm256_set1_ps(row[$s].re), _mm256_set1_ps(row[$s].im));
+                let base = 2 * ((start + j) as isize + off[$s]) as usize;
                 let v0 = _mm256_loadu_ps(xp.add(base));
                 let v1 = _mm256_loadu_ps(xp.add(base + 8));
-                re0b = _mm256_fmadd_ps(cr, v0, re0b);
-                im0b = _mm256_fmadd_ps(ci, _mm256_permute_ps(v0, SWAP), im0b);
-                re1b = _mm256_fmadd_ps(cr, v1, re1b);
-                im1b = _mm256_fmadd_ps(ci, _mm256_permute_ps(v1, SWAP), im1b);
-            }
+                $re0 = _mm256_fmadd_ps(cr, v0, $re0);
+                $im0 = _mm256_fmadd_ps(ci, _mm256_permute_ps(v0, SWAP), $im0);
+                $re1 = _mm256_fmadd_ps(cr, v1, $re1);
+                $im1 = _mm256_fmadd_ps(ci, _mm256_permute_ps(v1, SWAP), $im1);
+            };
         }
+        // slots 2p into the first accumulators, 2p + 1 into the second (slot 26 alone)
+        for p in 0..13 {
+            slot!(2 * p, re0, im0, re1, im1);
+            slot!(2 * p + 1, re0b, im0b, re1b, im1b);
+        }
+        slot!(26, re0, im0, re1, im1);
         let (re0, im0) = (_mm256_add_ps(re0, re0b), _mm256_add_ps(im0, im0b));
         let (re1, im1) = (_mm256_add_ps(re1, re1b), _mm256_add_ps(im1, im1b));
         _mm256_storeu_ps(op.add(2 * j), _mm256_addsub_ps(re0, im0));
