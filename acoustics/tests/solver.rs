@@ -109,16 +109,22 @@ fn stiffness_annihilates_constants_and_operator_is_symmetric() {
     }
 }
 
+/// A shifted operator on a grid with a spherical hole, and its Galerkin coarse operator.
+fn sphere_hole_and_its_galerkin_operator() -> (Stencil, Stencil) {
+    let (mut grid, k, l) = free_grid(40e3, 6.0, 0.4);
+    fill_sphere(&mut grid, [0.1 * l, 0.0, 0.0], 0.45 * l);
+    let a = Stencil::assemble(&grid, k, Complex64::new(1.0, 0.5), 0.5);
+    let c = galerkin(&a);
+    (a, c)
+}
+
 /// Restriction is the transpose of prolongation on a grid with a hole (inactive nodes on
 /// both sides of the interior fast path and on the faces): ⟨P x_c, y_f⟩ = ⟨x_c, Pᵀ y_f⟩
 /// for random vectors, and Pᵀ of a vector that vanishes off the active nodes ignores
 /// what the inactive entries hold.
 #[test]
 fn restriction_is_the_transpose_of_prolongation() {
-    let (mut grid, k, l) = free_grid(40e3, 6.0, 0.4);
-    fill_sphere(&mut grid, [0.1 * l, 0.0, 0.0], 0.45 * l);
-    let a = Stencil::assemble(&grid, k, Complex64::new(1.0, 0.5), 0.5);
-    let c = galerkin(&a);
+    let (a, c) = sphere_hole_and_its_galerkin_operator();
     let xc = random_on_active(&c.active, 3);
     let yf = random_on_active(&a.active, 5);
     let mut pxc = vec![Complex64::new(0.0, 0.0); a.len()];
@@ -142,10 +148,7 @@ fn restriction_is_the_transpose_of_prolongation() {
 
 #[test]
 fn galerkin_operator_equals_pt_a_p() {
-    let (mut grid, k, l) = free_grid(40e3, 6.0, 0.4);
-    fill_sphere(&mut grid, [0.1 * l, 0.0, 0.0], 0.45 * l);
-    let a = Stencil::assemble(&grid, k, Complex64::new(1.0, 0.5), 0.5);
-    let c = galerkin(&a);
+    let (a, c) = sphere_hole_and_its_galerkin_operator();
     let xc = random_on_active(&c.active, 7);
     let mut xf = vec![Complex64::new(0.0, 0.0); a.len()];
     prolong_add(&a, &c, &xc, &mut xf);
@@ -389,6 +392,23 @@ fn bad_sources_and_sizes_are_refused() {
     }
 }
 
+/// Σ_j |a_ij| |x_j| per row of a dense stencil: the scale of the rounding of (A x)_i.
+fn rounding_scale(dense: &Stencil, x: &[Complex64]) -> Vec<f64> {
+    let abs_x: Vec<Complex64> = x.iter().map(|v| Complex64::new(v.norm(), 0.0)).collect();
+    let abs_dense = Stencil {
+        m: dense.m,
+        st: dense
+            .st
+            .iter()
+            .map(|v| Complex64::new(v.norm(), 0.0))
+            .collect(),
+        active: dense.active.clone(),
+    };
+    let mut scale = vec![Complex64::new(0.0, 0.0); x.len()];
+    abs_dense.apply(&abs_x, &mut scale);
+    scale.iter().map(|v| v.re).collect()
+}
+
 /// The class-compressed operator is the dense one: on a grid with PML on every face and
 /// a spherical hole (so runs of every length and boundary rows occur), both application
 /// paths agree with the dense stencil to rounding, relative to Σ|a_ij||x_j| per row; the
@@ -412,19 +432,7 @@ fn class_compressed_stencil_applies_the_dense_operator() {
     let b: Vec<Complex64> = (0..n).map(|i| Complex64::new(i as f64, 1.0)).collect();
     let mut reference = vec![Complex64::new(0.0, 0.0); n];
     dense.apply(&x, &mut reference);
-    // |A| |x| per row, the scale of the rounding
-    let abs_x: Vec<Complex64> = x.iter().map(|v| Complex64::new(v.norm(), 0.0)).collect();
-    let abs_dense = Stencil {
-        m: dense.m,
-        st: dense
-            .st
-            .iter()
-            .map(|v| Complex64::new(v.norm(), 0.0))
-            .collect(),
-        active: dense.active.clone(),
-    };
-    let mut scale = vec![Complex64::new(0.0, 0.0); n];
-    abs_dense.apply(&abs_x, &mut scale);
+    let scale = rounding_scale(&dense, &x);
     let mut fast = vec![Complex64::new(0.0, 0.0); n];
     let mut portable = vec![Complex64::new(0.0, 0.0); n];
     let mut residual = vec![Complex64::new(0.0, 0.0); n];
@@ -444,7 +452,7 @@ fn class_compressed_stencil_applies_the_dense_operator() {
             }
             continue;
         }
-        let s = scale[i].re.max(f64::MIN_POSITIVE);
+        let s = scale[i].max(f64::MIN_POSITIVE);
         let d = dense.st[27 * i + 13];
         worst[0] = worst[0].max((fast[i] - reference[i]).norm() / s);
         worst[1] = worst[1].max((portable[i] - reference[i]).norm() / s);
@@ -486,6 +494,7 @@ fn class_compressed_stencil_in_single_precision_applies_the_dense_operator() {
         .collect();
     let mut reference = vec![Complex64::new(0.0, 0.0); n];
     dense.apply(&x, &mut reference);
+    let scale = rounding_scale(&dense, &x);
     let mut fast = vec![Complex::new(0.0f32, 0.0); n];
     let mut portable = vec![Complex::new(0.0f32, 0.0); n];
     classes.apply(&x32, &mut fast);
@@ -496,20 +505,7 @@ fn class_compressed_stencil_in_single_precision_applies_the_dense_operator() {
             assert_eq!(fast[i], Complex::new(0.0, 0.0));
             continue;
         }
-        let scale: f64 = (0..27)
-            .filter_map(|s| {
-                let d = acoustics::stencil::slot_offset(s);
-                let m = dense.m;
-                let c = [i % m[0], (i / m[0]) % m[1], i / (m[0] * m[1])];
-                let j: Option<Vec<usize>> = (0..3)
-                    .map(|a| c[a].checked_add_signed(d[a]).filter(|&v| v < m[a]))
-                    .collect();
-                j.map(|j| {
-                    dense.st[27 * i + s].norm() * x[j[0] + m[0] * (j[1] + m[1] * j[2])].norm()
-                })
-            })
-            .sum::<f64>()
-            .max(f64::MIN_POSITIVE);
+        let scale = scale[i].max(f64::MIN_POSITIVE);
         for (w, y) in worst.iter_mut().zip([fast[i], portable[i]]) {
             let y = Complex64::new(y.re as f64, y.im as f64);
             *w = w.max((y - reference[i]).norm() / scale);
