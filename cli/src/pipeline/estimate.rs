@@ -7,9 +7,10 @@
 //!   curvature measure ≈ 10 s per frame at 0.1 mm); memory ≈ 8.4 GB at 869 k dofs
 //!   growing as dofs^(4/3) (nested-dissection Cholesky);
 //! * beampattern, per solve, from the unknowns of each frequency's own grid: with the
-//!   cut boundary ≈ 46 s at 1.49 M unknowns (the 0.3 mm phantom at 80 kHz, 21 nodes/λ,
+//!   cut boundary ≈ 41 s at 1.49 M unknowns (the 0.3 mm phantom at 80 kHz, 21 nodes/λ,
 //!   idle: 57 s measured before the coarse levels were made of the fine one's cut cells,
-//!   times the 0.8 that change saved beside the old code), with the staircase ≈ 8.7 s
+//!   times the 0.8 that change and the 0.9 the short-run stencil kernels saved, each
+//!   beside the old code), with the staircase ≈ 8.7 s
 //!   at 77 k (4 nodes/λ), both growing as unknowns^1.2 (unknowns × iterations); the
 //!   mean over the frequencies is charged to every pending solve; memory from the
 //!   solver's own per-node estimate (the largest grid).
@@ -101,7 +102,7 @@ pub fn estimate(job: &Job, plan: &Plan) -> Result<Vec<CycleEstimate>> {
         };
         let fit_bytes = (footprint_memory * 8.4e9 * (dofs / 869e3).powf(4.0 / 3.0)) as u64;
         let (rate_s, rate_unknowns) = if job.acoustics.boundary == "cut" {
-            (46.0, 1.49e6)
+            (41.0, 1.49e6)
         } else {
             (8.7, 77e3)
         };
