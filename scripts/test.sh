@@ -10,3 +10,10 @@ if [ "${PINNA_SKIP_CHROMIUM:-0}" != 1 ]; then
   export PINNA_REQUIRE_CHROMIUM=1
 fi
 cargo test --workspace --locked "$@"
+# The bat-head STL may not be copied into the repository: its test is ignored by default
+# and run here by name where the file is beside the workspace.
+if [ -f ../shared/data/bat-head-sonotracelab.stl ]; then
+  cargo test -p deform --test volume_io --locked -- --ignored bat_head_stl_volume
+else
+  echo "not run: deform volume_io bat_head_stl_volume (../shared/data/bat-head-sonotracelab.stl is absent)"
+fi

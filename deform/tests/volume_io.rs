@@ -277,18 +277,20 @@ fn ply_ascii_and_binary_read_the_same_surface() {
 
 /// The shared bat-head surface (`../shared/data`): voxelised at 0.1 mm its volume is
 /// ≈ 1440 mm³ (stated with the data); we require 2 % against the triangles' own
-/// divergence-theorem volume and report both.
+/// divergence-theorem volume and report both. The STL may not be copied into the
+/// repository, so the test is ignored by default and `scripts/test.sh` runs it by name
+/// where the file is beside the workspace (and says so where it is not), rather than
+/// passing without running.
 #[test]
+#[ignore = "needs ../shared/data/bat-head-sonotracelab.stl beside the workspace (run by scripts/test.sh where it is)"]
 fn bat_head_stl_volume() {
     let path =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/bat-head-sonotracelab.stl");
-    if !path.exists() {
-        eprintln!(
-            "skipping: the bat-head STL {} is absent (read in place from ../shared/data beside the workspace, whose README forbids copies in the repository)",
-            path.display()
-        );
-        return;
-    }
+    assert!(
+        path.exists(),
+        "the bat-head STL {} is absent (read in place from ../shared/data beside the workspace, whose README forbids copies in the repository)",
+        path.display()
+    );
     let mesh = triangles::read_mesh(&path, 1e-3).unwrap();
     let mesh_mm3 = mesh.enclosed_volume() * 1e9;
     assert!(
