@@ -325,6 +325,10 @@ pub struct SweepGrids {
     /// accuracy bar (the convergence tables are per nodes per wavelength) and the lower
     /// frequencies get coarser, smaller grids.
     pub ppw: f64,
+    /// Largest spacing of any frequency's grid, m: frequency f gets
+    /// [`crate::grid::nodes_per_wavelength_at`]`(f, ppw, max_spacing_m)` nodes per
+    /// wavelength (`None`: λ_f/ppw at every frequency).
+    pub max_spacing_m: Option<f64>,
     /// Air margin around the shape's box, m.
     pub margin_m: f64,
     /// Largest allowed solver-memory estimate of one grid, bytes.
@@ -370,10 +374,11 @@ pub fn sweep_hex_mesh(
     freq_range(frequencies_hz)?;
     shape.excitation.validate(shape.source_m)?;
     let source_m = shape.source_m;
+    let ppw_at = |f: f64| crate::grid::nodes_per_wavelength_at(f, grids.ppw, grids.max_spacing_m);
     for &f in frequencies_hz {
         // The grid refuses itself (typed, with its sizes) before allocating anything
         // but its cell flags; no voxelisation happens here.
-        let (spec, _, _) = shape_spec(&shape, &[f], grids.ppw, grids.margin_m)?;
+        let (spec, _, _) = shape_spec(&shape, &[f], ppw_at(f), grids.margin_m)?;
         Grid::new_checked(&spec, grids.memory_limit_bytes)?;
     }
     let mut values = Vec::new();
@@ -384,7 +389,7 @@ pub fn sweep_hex_mesh(
         let scene = Scene::from_hex_shape(
             shape,
             &[f],
-            grids.ppw,
+            ppw_at(f),
             grids.margin_m,
             grids.memory_limit_bytes,
         )?;

@@ -134,6 +134,16 @@ pub fn auto_multiple(n: [usize; 3]) -> usize {
 /// Speed of sound in air used by default, m/s.
 pub const SPEED_OF_SOUND: f64 = 343.0;
 
+/// Nodes per wavelength of the grid at `frequency_hz` for a resolution of `ppw` nodes per
+/// wavelength whose spacing may not exceed `max_spacing_m`: the finer of λ_f/ppw and
+/// `max_spacing_m`. A cap bounds the geometric error of thin walls and narrow gaps, which
+/// depends on the spacing, not on the wavelength (the default resolution of the pipeline,
+/// BENCHMARKS.md "A validated rule").
+pub fn nodes_per_wavelength_at(frequency_hz: f64, ppw: f64, max_spacing_m: Option<f64>) -> f64 {
+    let lambda = SPEED_OF_SOUND / frequency_hz;
+    max_spacing_m.map_or(ppw, |h| ppw.max(lambda / h))
+}
+
 /// The default air margin between the object's box and the PML, in wavelengths of the
 /// highest frequency the grid is sized for: the margin of every grid the cut-cell
 /// default was validated with on ear geometry (BENCHMARKS.md). The far field's

@@ -52,6 +52,7 @@ fn each_frequency_is_solved_on_its_own_grid_and_equals_solving_it_alone() {
     let freqs = [40e3, 80e3];
     let grids = SweepGrids {
         ppw: 6.0,
+        max_spacing_m: None,
         margin_m: 10e-3,
         memory_limit_bytes: 1 << 30,
     };
@@ -114,6 +115,7 @@ fn an_oversized_sweep_is_refused_before_any_solve() {
     assert!(small < large);
     let grids = SweepGrids {
         ppw: 6.0,
+        max_spacing_m: None,
         margin_m: 10e-3,
         memory_limit_bytes: large - 1,
     };
@@ -193,4 +195,55 @@ fn a_rigid_patch_is_checked_and_carries_its_flux() {
     )
     .unwrap();
     assert!(m.patch.is_none() && m.excitation == Excitation::Monopole);
+}
+
+/// With a spacing cap, a frequency whose λ/ppw would exceed it is solved on a grid of the
+/// cap's spacing; a frequency already finer keeps λ/ppw.
+#[test]
+fn a_spacing_cap_refines_only_the_frequencies_it_binds() {
+    let (nodes, elements) = block();
+    let shape = HexShape {
+        nodes: &nodes,
+        elements: &elements,
+        source_m: [1.5e-3, 1.5e-3, 6e-3],
+        excitation: Excitation::Monopole,
+        boundary: Boundary::Staircase,
+    };
+    // λ/6 is 1.43 mm at 40 kHz and 0.71 mm at 80 kHz; the cap of 1 mm binds at 40 kHz only.
+    let cap = 1e-3;
+    let grids = SweepGrids {
+        ppw: 6.0,
+        max_spacing_m: Some(cap),
+        margin_m: 10e-3,
+        memory_limit_bytes: 1 << 30,
+    };
+    let (_, _, reports) = sweep_hex_mesh(
+        shape,
+        &[40e3, 80e3],
+        grids,
+        &[[0.0, 0.0]],
+        &SolverParams::default(),
+        &mut |_| {},
+        &mut |_, _, _| {},
+        None,
+    )
+    .unwrap();
+    assert!((reports[0].h_m - cap).abs() < 1e-15, "{}", reports[0].h_m);
+    assert!(
+        (reports[1].h_m - 343.0 / 80e3 / 6.0).abs() < 1e-15,
+        "{}",
+        reports[1].h_m
+    );
+    assert_eq!(
+        acoustics::grid::nodes_per_wavelength_at(40e3, 6.0, Some(cap)),
+        343.0 / 40e3 / cap
+    );
+    assert_eq!(
+        acoustics::grid::nodes_per_wavelength_at(80e3, 6.0, Some(cap)),
+        6.0
+    );
+    assert_eq!(
+        acoustics::grid::nodes_per_wavelength_at(40e3, 6.0, None),
+        6.0
+    );
 }

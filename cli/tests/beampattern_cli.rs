@@ -65,6 +65,85 @@ fn beampattern_writes_sofa_and_gain_maps_on_one_grid_per_frequency() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `--max-grid-mm` caps the spacing of the frequencies whose λ/ppw is coarser, and the
+/// JSON's `resolution` reports the least nodes per wavelength and the largest spacing
+/// with the verdict (not validated here: 6 nodes/λ).
+#[test]
+fn a_spacing_cap_refines_the_lower_frequency_and_is_reported() {
+    let dir_tmp = tempfile::Builder::new()
+        .prefix("pinna-bp-cap-")
+        .tempdir()
+        .unwrap();
+    let shape = dir_tmp.path().join("block.h5");
+    block_shape(&shape);
+    let o = pinna()
+        .args(["beampattern", "--shape"])
+        .arg(&shape)
+        .args([
+            "--source",
+            "0.0015,0.0015,0.006",
+            "--freqs",
+            "40e3,80e3",
+            "--ppw",
+            "6",
+        ])
+        .args([
+            "--max-grid-mm",
+            "1.0",
+            "--dir-step",
+            "30",
+            "--quiet",
+            "--json",
+            "--out",
+        ])
+        .arg(dir_tmp.path().join("bp.h5"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let h: Vec<f64> = v["solves"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["h_m"].as_f64().unwrap())
+        .collect();
+    // λ/6 is 1.43 mm at 40 kHz (capped to 1 mm) and 0.71 mm at 80 kHz (kept)
+    assert!((h[0] - 1e-3).abs() < 1e-12, "{h:?}");
+    assert!((h[1] - 343.0 / 80e3 / 6.0).abs() < 1e-12, "{h:?}");
+    let r = &v["resolution"];
+    assert_eq!(r["nodes_per_wavelength"].as_f64(), Some(6.0));
+    assert!(
+        (r["spacing_mm"].as_f64().unwrap() - 1.0).abs() < 1e-9,
+        "{r}"
+    );
+    assert_eq!(r["validated_on_ear_geometry"].as_bool(), Some(false));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("warning: 6 nodes/λ, spacing ≤ 1.000 mm"),
+        "{stderr}"
+    );
+    // metres for millimetres are named
+    let o = pinna()
+        .args(["beampattern", "--shape"])
+        .arg(&shape)
+        .args([
+            "--source",
+            "0.0015,0.0015,0.006",
+            "--max-grid-mm",
+            "0.0003",
+            "--out",
+        ])
+        .arg(dir_tmp.path().join("bad.h5"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--max-grid-mm") && err.contains("metres"),
+        "{err}"
+    );
+}
+
 /// The peer check of the gain maps: python's `OpenEXR` (the reference implementation's
 /// bindings) opens each map, and every pixel of `Y` equals |u∞|/max computed by h5py
 /// from the SOFA file of the same run (`ReceiverPosition` rows in degrees, `Data.Real` /

@@ -38,10 +38,11 @@ pub enum Method {
 pub struct KrylovParams {
     /// Method.
     pub method: Method,
-    /// Relative residual tolerance ‖b − Ax‖/‖b‖. The default, 10⁻⁵, keeps the algebraic
-    /// error of the far field two orders below the discretisation error at the validated
-    /// resolution (measured on the phantom pinna against 10⁻⁸, BENCHMARKS.md), and is
-    /// held to a twentieth of it by a test (`acoustics/tests/cutcell.rs`).
+    /// Relative residual tolerance ‖b − Ax‖/‖b‖. The default, 3·10⁻⁵, keeps the
+    /// algebraic error of the far field below a fiftieth of the discretisation error at
+    /// the validated resolution (measured on the phantom pinna against 10⁻⁸; 10⁻⁴ left a
+    /// tenth of it at 60 kHz, where the pattern is weak; BENCHMARKS.md), and is held to a
+    /// twentieth of it by a test (`acoustics/tests/cutcell.rs`).
     pub tol: f64,
     /// Maximum iterations (preconditioner applications).
     pub max_iter: usize,
@@ -51,7 +52,7 @@ impl Default for KrylovParams {
     fn default() -> Self {
         Self {
             method: Method::Idrs(4),
-            tol: 1e-5,
+            tol: 3e-5,
             max_iter: 2000,
         }
     }

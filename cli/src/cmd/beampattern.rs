@@ -82,15 +82,21 @@ pub struct Args {
     #[arg(long, default_value = "60e3:5e3:80e3")]
     pub freqs: String,
     /// Grid nodes per wavelength of each frequency: every frequency is solved on its own
-    /// grid of spacing λ_f/ppw. The default, 21, is the coarsest that met the
-    /// self-convergence goal (≤ 0.5 dB RMS, mainlobe IoU ≥ 0.9, level within 3 % against a
-    /// finer grid) on the 0.3 mm phantom pinna at 60, 70 and 80 kHz with the cut boundary
-    /// (18 meets it at 70–80 kHz only; 12, which meets the BEM peer within 0.46 dB on the
-    /// thin-walled cavity, moves up to 0.88 dB on the phantom; BENCHMARKS.md). Below 21,
-    /// or with `--boundary staircase`, the JSON (`resolution`) and stderr say it is not
-    /// validated and give the error the convergence tables predict.
-    #[arg(long, default_value_t = 21.0)]
-    pub ppw: f64,
+    /// grid of spacing λ_f/ppw (no coarser than `--max-grid-mm` where given). Default: 18
+    /// with the spacing capped at 0.25 mm (0.25 mm up to 76 kHz, 18 nodes/λ above), the
+    /// coarsest rule that met the self-convergence goal (≤ 0.5 dB RMS, mainlobe IoU ≥ 0.9,
+    /// level within 3 % against 1.5× finer) on the phantom pinna and the bat head with the
+    /// cut boundary (0.272 mm missed it at 70 kHz; 12 nodes/λ, which meets the BEM peer
+    /// within 0.46 dB on the thin-walled cavity, moves up to 0.88 dB on the phantom;
+    /// BENCHMARKS.md). Coarser, or with `--boundary staircase`, the JSON (`resolution`)
+    /// and stderr say it is not validated and give the error the convergence tables
+    /// predict.
+    #[arg(long)]
+    pub ppw: Option<f64>,
+    /// Largest grid spacing, mm: a frequency whose λ/ppw is coarser is solved at this
+    /// spacing (default: 0.25 mm when `--ppw` is not given, no cap when it is).
+    #[arg(long)]
+    pub max_grid_mm: Option<f64>,
     /// The directions: `--dir-step D` (degrees; 10 when none is given), `--healpix
     /// NSIDE` or `--grid-from FILE.sofa`.
     #[command(flatten)]
@@ -301,14 +307,37 @@ fn check_surface_extent(tris: &[[[f64; 3]; 3]], path: &std::path::Path, unit: &s
     Ok(())
 }
 
+/// The nodes per wavelength and spacing cap (m) of `--ppw` and `--max-grid-mm`: neither
+/// given, the validated default rule; `--ppw` alone, λ_f/ppw without a cap.
+fn grid_rule(ppw: Option<f64>, max_grid_mm: Option<f64>) -> Result<(f64, Option<f64>)> {
+    use crate::pipeline::acoustic::{VALIDATED_MAX_SPACING_M, VALIDATED_PPW};
+    let p = ppw.unwrap_or(VALIDATED_PPW);
+    if !(p >= 4.0) {
+        bail!("--ppw {p}: expected at least 4 nodes per wavelength");
+    }
+    let cap = match (ppw, max_grid_mm) {
+        (None, None) => Some(VALIDATED_MAX_SPACING_M),
+        (Some(_), None) => None,
+        (_, Some(m)) if m > 0.0 && m < 0.01 => {
+            bail!(
+                "--max-grid-mm {m}: that looks like metres; the spacing is in mm (write {})",
+                m * 1e3
+            )
+        }
+        (_, Some(m)) if m > 0.0 && m <= 10.0 => Some(m * 1e-3),
+        (_, Some(m)) => bail!("--max-grid-mm {m}: expected a spacing in (0, 10] mm"),
+    };
+    Ok((p, cap))
+}
+
 /// Runs the subcommand.
 pub fn run(a: Args) -> Result<()> {
     // 1. parse and validate
     let freqs = parse_freqs(&a.freqs)?;
     let (excitation, reference_m) = parse_excitation(&a)?;
-    if !(a.ppw >= 4.0) {
-        bail!("--ppw {}: expected at least 4 nodes per wavelength", a.ppw);
-    }
+    let (ppw, max_spacing_m) = grid_rule(a.ppw, a.max_grid_mm)?;
+    let (ppw_min, spacing_max) =
+        crate::pipeline::acoustic::sweep_resolution(&freqs, ppw, max_spacing_m);
     a.grid.validate()?;
     let is_sofa = a
         .out
@@ -328,9 +357,12 @@ pub fn run(a: Args) -> Result<()> {
         (b, _) => b,
     };
     let cut = boundary_name == "cut";
-    if let Some(w) = crate::pipeline::acoustic::resolution_warning(a.ppw, boundary_name) {
-        eprintln!("{w}");
-    }
+    let resolution =
+        crate::pipeline::acoustic::resolution_check(ppw_min, spacing_max, boundary_name);
+    eprintln!(
+        "{}",
+        crate::pipeline::acoustic::resolution_warning(&resolution)
+    );
     if excitation != Excitation::Monopole && cut {
         bail!("--boundary cut takes a monopole (--source); a velocity patch needs --boundary staircase");
     }
@@ -451,7 +483,8 @@ pub fn run(a: Args) -> Result<()> {
         boundary,
     };
     let grids = SweepGrids {
-        ppw: a.ppw,
+        ppw,
+        max_spacing_m,
         margin_m: margin,
         memory_limit_bytes: limit,
     };
@@ -536,7 +569,7 @@ pub fn run(a: Args) -> Result<()> {
             serde_json::to_string_pretty(
                 &serde_json::json!({"out": a.out, "source": excitation_json(&excitation, reference_m),
                     "krylov": method_name(a.krylov), "boundary": boundary_name,
-                    "resolution": crate::pipeline::acoustic::resolution_check(a.ppw, boundary_name),
+                    "resolution": resolution,
                     "subdivisions": cut.then_some(a.subdivisions),
                     "surface_triangles": surface.len(), "gain_maps": gain_maps, "grid": grid_json,
                     "keep_farfield": a.keep_farfield, "solves": solves})

@@ -15,7 +15,7 @@
 //! `pinna cycle --config DIR/cycle.toml` runs (so a rerun resumes), with the ground
 //! truth scoring every fit. Glue only: every number comes from the library crates.
 
-use crate::pipeline::acoustic::PHANTOM_VALIDATED_PPW;
+use crate::pipeline::acoustic::{VALIDATED_MAX_SPACING_M, VALIDATED_PPW};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -50,7 +50,7 @@ const QUICK_PPW: f64 = 4.0;
 /// beampatterns → lobes → statistics → summary.
 #[derive(clap::Args)]
 #[command(
-    after_help = "Examples:\n  pinna demo                      # default: 0.3 mm phantom, 21 nodes/λ (validated), 45 solves: 17.5–30 min on 2 cores (measured)\n  pinna demo --quick              # 4 nodes/λ: minutes, beampatterns NOT validated\n  pinna demo --out demo-out --full  # 0.1 mm phantom, 21 nodes/λ: 20 min (measured), 9 GB\n  pinna demo --voxel-mm 0.4 --ppw 4 --instants 3 --dir-step 15   # seconds, for a smoke test"
+    after_help = "Examples:\n  pinna demo                      # default: 0.3 mm phantom, validated grid (18 nodes/λ, ≤ 0.25 mm), 45 solves: MINUTES min on 2 cores (measured)\n  pinna demo --quick              # 4 nodes/λ: minutes, beampatterns NOT validated\n  pinna demo --out demo-out --full  # 0.1 mm phantom: 20 min at 21 nodes/λ (measured), 9 GB\n  pinna demo --voxel-mm 0.4 --ppw 4 --instants 3 --dir-step 15   # seconds, for a smoke test"
 )]
 pub struct Args {
     /// Output folder.
@@ -59,15 +59,16 @@ pub struct Args {
     /// Full size: the 0.1 mm phantom (20 min and 9 GB on 2 cores, measured).
     #[arg(long)]
     pub full: bool,
-    /// A quick look: 4 nodes per wavelength, minutes instead of 20–30; the
+    /// A quick look: 4 nodes per wavelength, minutes instead of 12; the
     /// beampatterns are then not validated (said on stderr, in summary.json and the report).
     #[arg(long, conflicts_with = "ppw")]
     pub quick: bool,
     /// Phantom voxel edge, mm (default 0.3; 0.1 with --full).
     #[arg(long)]
     pub voxel_mm: Option<f64>,
-    /// Acoustic grid nodes per wavelength of each frequency (default 21, the resolution
-    /// validated on ear geometry with the cut boundary; 4 with --quick).
+    /// Acoustic grid nodes per wavelength of each frequency, λ_f/ppw (default: the
+    /// resolution validated on ear geometry with the cut boundary, 18 nodes/λ with the
+    /// spacing capped at 0.25 mm, i.e. 0.25 mm up to 76 kHz; 4 with --quick).
     #[arg(long)]
     pub ppw: Option<f64>,
     /// Number of instants of the cycle (default 9).
@@ -125,13 +126,22 @@ fn parse_freqs(text: &str) -> Result<Vec<f64>> {
 fn cycle_toml(
     params: &PhantomParams,
     freqs_hz: &[f64],
-    ppw: f64,
+    ppw: Option<f64>,
     dir_step: f64,
     voxel_mm: f64,
     theta: DemoTheta,
 ) -> String {
     let canal = params.shape.ear_canal().map(|x| x * 1e3);
     let khz: Vec<String> = freqs_hz.iter().map(|f| format!("{}", f / 1e3)).collect();
+    let resolution = ppw.map_or_else(
+        || {
+            format!(
+                "# the default grid, validated on ear geometry: {VALIDATED_PPW} nodes/λ with the spacing\n# capped at {:.3} mm (it binds below 76 kHz); or nodes_per_wavelength = …",
+                VALIDATED_MAX_SPACING_M * 1e3
+            )
+        },
+        |p| format!("nodes_per_wavelength = {p}"),
+    );
     format!(
         r#"# Written by `pinna demo` ({voxel_mm} mm phantom). Rerun with: pinna cycle --config cycle.toml
 # Paths are relative to this file's folder.
@@ -154,7 +164,7 @@ antitragus_top_mm = {}
 
 [acoustics]
 frequencies_khz = [{}]
-nodes_per_wavelength = {ppw}
+{resolution}
 direction_step_deg = {dir_step}
 
 [lobes]
@@ -180,14 +190,11 @@ dir = "."
 pub fn run(args: Args) -> Result<()> {
     let t_start = Instant::now();
     let voxel_mm = args.voxel_mm.unwrap_or(if args.full { 0.1 } else { 0.3 });
-    let ppw = args.ppw.unwrap_or(if args.quick {
-        QUICK_PPW
-    } else {
-        PHANTOM_VALIDATED_PPW
-    });
+    // None: the validated default rule of [acoustics] (18 nodes/λ, spacing capped)
+    let ppw = args.ppw.or(args.quick.then_some(QUICK_PPW));
     let freqs = parse_freqs(&args.freqs)?;
     super::phantom::check_voxel_mm("--voxel-mm", voxel_mm)?;
-    if !(ppw >= 3.0) {
+    if let Some(ppw) = ppw.filter(|p| !(*p >= 3.0)) {
         bail!("--ppw: expected at least 3 nodes per wavelength, got {ppw}");
     }
     if args.instants < 2 {
@@ -197,7 +204,7 @@ pub fn run(args: Args) -> Result<()> {
     // the message naming the flags the user gave (not a key of a file they never wrote).
     let section = crate::pipeline::config::AcousticsSection {
         frequencies_khz: freqs.iter().map(|f| f / 1e3).collect(),
-        nodes_per_wavelength: Some(ppw),
+        nodes_per_wavelength: ppw,
         direction_step_deg: args.dir_step,
         ..Default::default()
     };
@@ -277,11 +284,35 @@ mod tests {
             (DemoTheta::Thesis, ThetaRule::Auto, Registration::Kabsch),
             (DemoTheta::Joint, ThetaRule::Joint, Registration::Weighted),
         ] {
-            let text = cycle_toml(&params, &[60e3, 80e3], 21.0, 5.0, 0.3, choice);
+            let text = cycle_toml(&params, &[60e3, 80e3], Some(21.0), 5.0, 0.3, choice);
             let file: PipelineFile = toml::from_str(&text).unwrap();
             let fit = check_fit(&file.fit, std::path::Path::new("cycle.toml")).unwrap();
             assert_eq!(fit.theta, rule, "{choice:?}");
             assert_eq!(fit.registration, registration, "{choice:?}");
         }
+    }
+
+    /// Without `--ppw` the demo's `cycle.toml` names no resolution, so the cycle runs at
+    /// the validated default rule; with it, the given nodes per wavelength.
+    #[test]
+    fn the_default_demo_runs_the_validated_rule() {
+        use crate::pipeline::config::{check_acoustics, GridResolution};
+        let params = PhantomParams::default();
+        let path = std::path::Path::new("cycle.toml");
+        let resolution = |ppw| {
+            let text = cycle_toml(&params, &[60e3, 80e3], ppw, 5.0, 0.3, DemoTheta::Thesis);
+            let file: PipelineFile = toml::from_str(&text).unwrap();
+            check_acoustics(&file.acoustics, path).unwrap()
+        };
+        let a = resolution(None);
+        assert!(matches!(
+            a.resolution,
+            GridResolution::NodesPerWavelengthCapped { .. }
+        ));
+        assert!(crate::pipeline::acoustic::job_resolution_check(&a).validated_on_ear_geometry);
+        assert_eq!(
+            resolution(Some(4.0)).resolution,
+            GridResolution::NodesPerWavelength(4.0)
+        );
     }
 }

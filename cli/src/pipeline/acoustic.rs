@@ -81,7 +81,9 @@ pub fn direction_grid(a: &Acoustics) -> Result<AzElGrid> {
 /// per wavelength at the highest of them (the arguments of `Scene::from_hex_mesh`).
 fn grid_for(a: &Acoustics, frequency_hz: f64) -> (Vec<f64>, f64) {
     match a.resolution {
-        GridResolution::NodesPerWavelength(ppw) => (vec![frequency_hz], ppw),
+        GridResolution::NodesPerWavelength(_) | GridResolution::NodesPerWavelengthCapped { .. } => {
+            (vec![frequency_hz], a.nodes_per_wavelength_at(frequency_hz))
+        }
         GridResolution::Spacing(h) => {
             let f_max = a.frequencies_hz.iter().cloned().fold(0.0, f64::max);
             (
@@ -313,11 +315,38 @@ const PHANTOM_RMS_DB: [(f64, f64); 5] = [
     (21.0, 0.28),
 ];
 
-/// The coarsest resolution that met issue 14's self-convergence goal (≤ 0.5 dB RMS, −3 dB
-/// mainlobe IoU ≥ 0.9, peak level within 3 % against a finer grid) on the 0.3 mm phantom
-/// pinna at 60, 70 and 80 kHz; 18 nodes/λ meets it at 70 and 80 kHz and misses the IoU at
-/// 60 kHz (0.86).
-pub const PHANTOM_VALIDATED_PPW: f64 = 21.0;
+/// The default resolution's nodes per wavelength, and the least with which the
+/// self-convergence goal of issue 14 (≤ 0.5 dB RMS, −3 dB mainlobe IoU ≥ 0.9, peak level
+/// within 3 % against 1.5× finer) was met on ear geometry at 75–80 kHz: the phantom pinna
+/// (0.3 and 0.1 mm, four instants) and the bat head (BENCHMARKS.md, "A validated rule").
+pub const VALIDATED_PPW: f64 = 18.0;
+
+/// The default resolution's largest spacing, m (0.25 mm; it binds below 76 kHz). The
+/// phantom's thin walls (0.3–0.5 mm) set it, not the wavelength: at 0.272 mm the goal was
+/// missed at 70 kHz (instant 1: 0.48 dB, level 4.3 % against 1.5× finer) and met with a
+/// thin margin at 65 kHz (0.42 dB), while 0.25 mm and finer met it at 60–75 kHz.
+pub const VALIDATED_MAX_SPACING_M: f64 = 0.25e-3;
+
+/// The least nodes per wavelength and the largest spacing (m) of the grids of a sweep in
+/// which frequency f gets [`acoustics::grid::nodes_per_wavelength_at`]`(f, ppw,
+/// max_spacing_m)` (what [`resolution_check`] reads).
+pub fn sweep_resolution(
+    frequencies_hz: &[f64],
+    ppw: f64,
+    max_spacing_m: Option<f64>,
+) -> (f64, f64) {
+    let at = |f: f64| acoustics::grid::nodes_per_wavelength_at(f, ppw, max_spacing_m);
+    let spacing = |f: f64| acoustics::grid::SPEED_OF_SOUND / f / at(f);
+    let ppw_min = frequencies_hz
+        .iter()
+        .map(|&f| at(f))
+        .fold(f64::INFINITY, f64::min);
+    let h_max = frequencies_hz
+        .iter()
+        .map(|&f| spacing(f))
+        .fold(0.0, f64::max);
+    (ppw_min, h_max)
+}
 
 /// Worst RMS dB against the BEM peer on the thin-walled cavity, per nodes per
 /// wavelength (BENCHMARKS.md, `scripts/bench_shell_fem_bem.sh`).
@@ -328,14 +357,22 @@ const CAVITY_RMS_DB: [(f64, f64); 4] = [(8.0, 1.38), (12.0, 0.46), (16.0, 0.24),
 /// --json`.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct ResolutionCheck {
-    /// Grid nodes per wavelength at the highest frequency.
+    /// Grid nodes per wavelength, the least over the job's grids.
     pub nodes_per_wavelength: f64,
     /// `"cut"` or `"staircase"`.
     pub boundary: String,
-    /// At least [`PHANTOM_VALIDATED_PPW`] with the cut boundary.
+    /// At least [`VALIDATED_PPW`] at a spacing of at most [`VALIDATED_MAX_SPACING_M`]
+    /// on every grid, with the cut boundary.
     pub validated_on_ear_geometry: bool,
-    /// [`PHANTOM_VALIDATED_PPW`].
+    /// [`VALIDATED_PPW`].
     pub validated_nodes_per_wavelength: f64,
+    /// The largest spacing of the job's grids, mm (absent in files of versions that did
+    /// not record it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spacing_mm: Option<f64>,
+    /// [`VALIDATED_MAX_SPACING_M`] in mm (absent as above).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub validated_max_spacing_mm: Option<f64>,
     /// At least [`BEM_BAR_PPW`] with the cut boundary.
     pub meets_bem_bar_on_thin_cavity: bool,
     /// [`BEM_BAR_PPW`].
@@ -351,9 +388,10 @@ pub struct ResolutionCheck {
     pub note: String,
 }
 
-/// What the convergence tables say of a resolution (a `None` prediction below the
-/// measured range).
-pub fn resolution_check(ppw: f64, boundary: &str) -> ResolutionCheck {
+/// What the convergence tables say of a resolution whose grids have at least `ppw` nodes
+/// per wavelength and at most `spacing_m` spacing ([`sweep_resolution`]; a `None`
+/// prediction below the measured range).
+pub fn resolution_check(ppw: f64, spacing_m: f64, boundary: &str) -> ResolutionCheck {
     let cut = boundary == "cut";
     // the error measured at the nearest resolution not above ppw (conservative)
     let measured = |table: &[(f64, f64)]| {
@@ -365,78 +403,126 @@ pub fn resolution_check(ppw: f64, boundary: &str) -> ResolutionCheck {
             .filter(|_| cut)
     };
     let meets = cut && ppw >= BEM_BAR_PPW - 1e-9;
-    let validated = cut && ppw >= PHANTOM_VALIDATED_PPW - 1e-9;
+    let fine_enough = spacing_m <= VALIDATED_MAX_SPACING_M * (1.0 + 1e-9);
+    let validated = cut && ppw >= VALIDATED_PPW - 1e-9 && fine_enough;
     let note = if !cut {
-        "the staircase boundary is first order: accurate on spheres only, several dB off on ear geometry"
+        "the staircase boundary is first order: accurate on spheres only, several dB off on ear geometry".to_string()
     } else if validated {
-        "meets the self-convergence goal on the 0.3 mm phantom pinna at 60–80 kHz (≤ 0.28 dB against a finer grid; instant 4 at 60, 70, 80 kHz and instant 0 at 80 kHz, each with its source) and on the 0.1 mm phantom (instant 4 at 60 and 80 kHz, ≤ 0.23 dB), and is within 0.38 dB RMS (mainlobe IoU ≥ 0.92, peak within 5°) of the bempp-cl BEM on the same phantom surface at 60 and 80 kHz (instant 4; BENCHMARKS.md); on the bat head (source 0.97 mm from the right pinna) it is within 0.14 dB RMS of 1.5× finer and 0.16 dB of the bempp-cl BEM on the same surface at 60 and 80 kHz"
-    } else if ppw >= 18.0 - 1e-9 {
-        "meets the BEM bar on the thin-walled cavity and the self-convergence goal on the 0.3 mm phantom pinna at 70 and 80 kHz (≤ 0.17 dB against 27 nodes/λ); at 60 kHz 0.43 dB but mainlobe IoU 0.86 < 0.9 (21 nodes/λ meets it; BENCHMARKS.md)"
+        "meets the self-convergence goal on ear geometry against 1.5× finer grids (≤ 0.5 dB RMS, mainlobe IoU ≥ 0.9, level within 3 %): the phantom pinna at 60–80 kHz (0.3 mm: instants 0, 1, 2, 5, 6 at 60, 65, 70, 75 and 80 kHz, worst 0.32 dB, IoU 0.96, level 2.4 %; 0.1 mm: instant 4 at 80 kHz, 0.08 dB) and the bat head at 80 kHz (source 0.95 mm from the right pinna: 0.11 dB; below 76 kHz the rule is finer than the 21 nodes/λ that met the goal on it at 60 kHz); within 0.2 dB RMS of the bempp-cl BEM on the bat head at 80 kHz (IoU 0.92, peak 0°), and 21 nodes/λ within 0.4 dB of it on the phantom at 60 and 80 kHz (BENCHMARKS.md, \"A validated rule\")".to_string()
+    } else if ppw >= VALIDATED_PPW - 1e-9 {
+        format!(
+            "{:.3} mm spacing is coarser than the {:.3} mm validated on ear geometry: the phantom's thin walls need it (0.272 mm, 18 nodes/λ at 70 kHz: 0.48 dB and the peak level 4.3 % off against 1.5× finer; BENCHMARKS.md)",
+            spacing_m * 1e3,
+            VALIDATED_MAX_SPACING_M * 1e3
+        )
     } else if meets {
-        "meets the BEM bar on the thin-walled cavity; not validated on ear geometry: on the 0.3 mm phantom pinna the pattern moves up to 0.88 dB at 12 and 0.56 dB at 16 nodes/λ against 1.5× finer (BENCHMARKS.md)"
+        "meets the BEM bar on the thin-walled cavity; not validated on ear geometry: on the 0.3 mm phantom pinna the pattern moves up to 0.88 dB at 12 and 0.56 dB at 16 nodes/λ against 1.5× finer (BENCHMARKS.md)".to_string()
     } else {
-        "below the resolution that meets the BEM bar on the thin-walled cavity, and not validated on ear geometry"
+        "below the resolution that meets the BEM bar on the thin-walled cavity, and not validated on ear geometry".to_string()
     };
     ResolutionCheck {
         nodes_per_wavelength: ppw,
         boundary: boundary.to_string(),
         validated_on_ear_geometry: validated,
-        validated_nodes_per_wavelength: PHANTOM_VALIDATED_PPW,
+        validated_nodes_per_wavelength: VALIDATED_PPW,
+        spacing_mm: Some(spacing_m * 1e3),
+        validated_max_spacing_mm: Some(VALIDATED_MAX_SPACING_M * 1e3),
         meets_bem_bar_on_thin_cavity: meets,
         bem_bar_nodes_per_wavelength: BEM_BAR_PPW,
         predicted_rms_db_thin_cavity: measured(&CAVITY_RMS_DB),
         measured_rms_db_phantom_vs_finer: measured(&PHANTOM_RMS_DB),
-        note: note.to_string(),
+        note,
     }
 }
 
-/// The stderr line for a resolution: a warning below the BEM bar or with the staircase,
-/// else a note that ear geometry is not validated yet.
-pub fn resolution_warning(ppw: f64, boundary: &str) -> Option<String> {
-    let c = resolution_check(ppw, boundary);
+/// The resolution check of a job's acoustic settings (every frequency's grid).
+pub fn job_resolution_check(a: &Acoustics) -> ResolutionCheck {
+    resolution_check(a.nodes_per_wavelength(), a.largest_spacing_m(), &a.boundary)
+}
+
+/// The stderr line for a resolution: a warning where it is not validated on ear
+/// geometry, else a note saying what validated it.
+pub fn resolution_warning(c: &ResolutionCheck) -> String {
     let note = &c.note;
+    // 18, 4, 19.38: as given where it is a whole number
+    let ppw = (c.nodes_per_wavelength * 100.0).round() / 100.0;
+    let spacing = c
+        .spacing_mm
+        .map_or(String::new(), |h| format!(", spacing ≤ {h:.3} mm"));
+    let rule = format!(
+        "{VALIDATED_PPW} nodes/λ and a spacing of at most {:.3} mm with the cut boundary",
+        VALIDATED_MAX_SPACING_M * 1e3
+    );
     if c.validated_on_ear_geometry {
-        return Some(format!("note: {ppw} nodes/λ, cut boundary: {note}"));
+        return format!("note: {ppw} nodes/λ{spacing}, cut boundary: {note}");
     }
     let db = |e: Option<f64>| e.map(|e| format!("≈ {e:.2} dB RMS"));
     let phantom = db(c.measured_rms_db_phantom_vs_finer)
         .unwrap_or_else(|| "more than 1 dB (not measured below 8 nodes/λ)".into());
     let cavity = db(c.predicted_rms_db_thin_cavity)
         .unwrap_or_else(|| "more than 1.4 dB (not measured below 8 nodes/λ)".into());
-    if boundary != "cut" {
-        return Some(format!(
-            "warning: {ppw} nodes/λ with the {boundary} boundary is not validated ({note}); the cut boundary is validated on ear geometry from {PHANTOM_VALIDATED_PPW} nodes/λ"
-        ));
+    if c.boundary != "cut" {
+        return format!(
+            "warning: {ppw} nodes/λ with the {} boundary is not validated ({note}); validated on ear geometry: {rule}",
+            c.boundary
+        );
     }
-    Some(format!(
-        "warning: {ppw} nodes/λ is below the resolution validated on ear geometry ({PHANTOM_VALIDATED_PPW} nodes/λ with the cut boundary): {note}; error the convergence tables give at this resolution: phantom pinna against a finer grid {phantom}, thin-walled cavity against the BEM peer {cavity}"
-    ))
+    format!(
+        "warning: {ppw} nodes/λ{spacing} is not the resolution validated on ear geometry ({rule}): {note}; error the convergence tables give at this resolution: phantom pinna against a finer grid {phantom}, thin-walled cavity against the BEM peer {cavity}"
+    )
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// The check reads the convergence tables: validated from the phantom's resolution on,
-    /// with the cut boundary only; below it, the phantom's measured error at the nearest
-    /// resolution not above.
+    /// The check reads the convergence tables: validated from the rule's resolution and
+    /// spacing on, with the cut boundary only; below it, the phantom's measured error at
+    /// the nearest resolution not above.
     #[test]
     fn resolution_check_follows_the_tables() {
-        assert!(resolution_check(PHANTOM_VALIDATED_PPW, "cut").validated_on_ear_geometry);
-        assert!(!resolution_check(PHANTOM_VALIDATED_PPW, "staircase").validated_on_ear_geometry);
-        let c = resolution_check(14.0, "cut");
+        let h = VALIDATED_MAX_SPACING_M;
+        assert!(resolution_check(VALIDATED_PPW, h, "cut").validated_on_ear_geometry);
+        assert!(!resolution_check(VALIDATED_PPW, h, "staircase").validated_on_ear_geometry);
+        // 18 nodes/λ at 70 kHz is coarser than the spacing the thin walls need
+        let coarse = acoustics::grid::SPEED_OF_SOUND / 70e3 / 18.0;
+        let c = resolution_check(VALIDATED_PPW, coarse, "cut");
+        assert!(!c.validated_on_ear_geometry);
+        assert!(c.note.contains("0.272 mm"), "{}", c.note);
+        let c = resolution_check(14.0, 0.2e-3, "cut");
         assert!(!c.validated_on_ear_geometry);
         assert!(c.meets_bem_bar_on_thin_cavity);
         assert_eq!(c.measured_rms_db_phantom_vs_finer, Some(0.88));
         assert_eq!(
-            resolution_check(6.0, "cut").measured_rms_db_phantom_vs_finer,
+            resolution_check(6.0, 1e-3, "cut").measured_rms_db_phantom_vs_finer,
             None
         );
-        assert!(resolution_warning(12.0, "cut")
-            .unwrap()
-            .starts_with("warning:"));
-        assert!(resolution_warning(21.0, "cut")
-            .unwrap()
-            .starts_with("note:"));
+        assert!(resolution_warning(&resolution_check(12.0, 0.3e-3, "cut")).starts_with("warning:"));
+        assert!(resolution_warning(&resolution_check(18.0, h, "cut")).starts_with("note:"));
+    }
+
+    /// The default rule over 60–80 kHz: 0.25 mm (22.9 nodes/λ at 60 kHz, 19.6 at 70) up
+    /// to 76 kHz, 18 nodes/λ above; so its least nodes per wavelength is 18 and its
+    /// largest spacing the cap.
+    #[test]
+    fn the_default_rule_is_capped_below_76_khz() {
+        let at = |f| {
+            acoustics::grid::nodes_per_wavelength_at(
+                f,
+                VALIDATED_PPW,
+                Some(VALIDATED_MAX_SPACING_M),
+            )
+        };
+        assert!((at(60e3) - 343.0 / 60e3 / 0.25e-3).abs() < 1e-12);
+        assert!((at(70e3) - 343.0 / 70e3 / 0.25e-3).abs() < 1e-12);
+        assert_eq!(at(80e3), 18.0);
+        let freqs = [60e3, 65e3, 70e3, 75e3, 80e3];
+        let (p, h) = sweep_resolution(&freqs, VALIDATED_PPW, Some(VALIDATED_MAX_SPACING_M));
+        assert_eq!(p, 18.0);
+        assert!((h - VALIDATED_MAX_SPACING_M).abs() < 1e-18);
+        assert!(resolution_check(p, h, "cut").validated_on_ear_geometry);
+        // without the cap, 18 nodes/λ is too coarse below 76 kHz
+        let (p, h) = sweep_resolution(&freqs, VALIDATED_PPW, None);
+        assert!(!resolution_check(p, h, "cut").validated_on_ear_geometry);
     }
 }

@@ -246,10 +246,7 @@ pub fn collect_cycle(
             acoustics: job.acoustics.clone(),
             lobes: *settings,
         },
-        acoustic_resolution: Some(super::acoustic::resolution_check(
-            job.acoustics.nodes_per_wavelength(),
-            &job.acoustics.boundary,
-        )),
+        acoustic_resolution: Some(super::acoustic::job_resolution_check(&job.acoustics)),
     };
     summary.write(&cycle.out.join("summary.json"))?;
     write_json(&cycle.out.join("timings.json"), &timings)?;
@@ -302,14 +299,9 @@ pub fn mean(v: &[f64]) -> f64 {
 /// validated or not, and the error the convergence tables give at this resolution
 /// (issue 14, item 4).
 pub fn resolution_notes(acoustics: &super::config::Acoustics) -> Vec<String> {
-    match acoustics.resolution {
-        super::config::GridResolution::NodesPerWavelength(ppw) => {
-            super::acoustic::resolution_warning(ppw, &acoustics.boundary)
-                .into_iter()
-                .collect()
-        }
-        super::config::GridResolution::Spacing(_) => Vec::new(),
-    }
+    vec![super::acoustic::resolution_warning(
+        &super::acoustic::job_resolution_check(acoustics),
+    )]
 }
 
 /// Normalised gain in dB (0 dB at the maximum of one frequency), floored at −60 dB.

@@ -24,7 +24,10 @@
 //!
 //! [acoustics]
 //! frequencies_khz = [60, 65, 70, 75, 80]
-//! nodes_per_wavelength = 21  # of each frequency (own grid per frequency; 21 is validated on ear geometry); or grid_mm
+//! # grid: own grid per frequency; the default, validated on ear geometry, is 18 nodes/λ
+//! # with the spacing capped at 0.25 mm (0.25 mm up to 76 kHz, 18 nodes/λ above)
+//! # nodes_per_wavelength = 18  # λ_f/ppw at every frequency (no cap unless max_grid_mm)
+//! # max_grid_mm = 0.25         # cap on the spacing; or grid_mm: one spacing for all
 //!
 //! [lobes]                    # optional; these are the defaults
 //! directivity = "amplitude"  # amplitude | power: D of the total sensitivity (eq. 6.1)
@@ -35,6 +38,7 @@
 //! dir = "cycle-out"
 //! ```
 
+use super::acoustic::{VALIDATED_MAX_SPACING_M, VALIDATED_PPW};
 use anyhow::{bail, Context, Result};
 use deform::stereo::CameraPair;
 use serde::{Deserialize, Serialize};
@@ -358,10 +362,14 @@ impl FitSection {
 pub struct AcousticsSection {
     /// Frequencies, kHz, increasing (overlaps are between neighbours).
     pub frequencies_khz: Vec<f64>,
-    /// Grid nodes per wavelength of each frequency (each frequency has its own grid);
-    /// default [`super::acoustic::PHANTOM_VALIDATED_PPW`], the resolution validated on
-    /// ear geometry with the cut boundary.
+    /// Grid nodes per wavelength of each frequency (each frequency has its own grid).
+    /// Default: [`VALIDATED_PPW`] with the spacing capped at [`VALIDATED_MAX_SPACING_M`]
+    /// (0.25 mm up to 76 kHz, 18 nodes/λ above), the resolution validated on ear
+    /// geometry with the cut boundary. Given without `max_grid_mm`: λ_f/ppw, no cap.
     pub nodes_per_wavelength: Option<f64>,
+    /// Largest grid spacing, mm: a frequency whose λ/ppw is coarser is solved at this
+    /// spacing (default with neither given: the validated cap, 0.25 mm).
+    pub max_grid_mm: Option<f64>,
     /// Or one grid spacing for all frequencies, mm (every frequency must be resolved by it).
     pub grid_mm: Option<f64>,
     /// Air between the shape's box and the PML, mm; default
@@ -387,6 +395,7 @@ impl Default for AcousticsSection {
         Self {
             frequencies_khz: vec![60.0, 65.0, 70.0, 75.0, 80.0],
             nodes_per_wavelength: None,
+            max_grid_mm: None,
             grid_mm: None,
             margin_mm: None,
             direction_step_deg: 5.0,
@@ -523,6 +532,13 @@ pub enum GridResolution {
     /// λ_f/ppw with a PML sized for λ_f, so every frequency meets the same accuracy bar
     /// and the lower ones get coarser, smaller grids.
     NodesPerWavelength(f64),
+    /// The default, or `nodes_per_wavelength` with `max_grid_mm`: each frequency on its
+    /// own grid as above, but no grid coarser than `max_spacing_m` (m): frequency f gets
+    /// [`acoustics::grid::nodes_per_wavelength_at`] nodes per wavelength.
+    NodesPerWavelengthCapped {
+        nodes_per_wavelength: f64,
+        max_spacing_m: f64,
+    },
     /// `grid_mm` (here in m): one grid for all frequencies of the job, this spacing, the
     /// PML sized for the lowest frequency.
     Spacing(f64),
@@ -554,14 +570,35 @@ impl Acoustics {
         })
     }
 
-    /// Nodes per wavelength at the highest frequency (what the resolution check reads).
-    pub fn nodes_per_wavelength(&self) -> f64 {
+    /// Nodes per wavelength of the grid that solves `frequency_hz`.
+    pub fn nodes_per_wavelength_at(&self, frequency_hz: f64) -> f64 {
         match self.resolution {
             GridResolution::NodesPerWavelength(p) => p,
-            GridResolution::Spacing(h) => {
-                SPEED_OF_SOUND / self.frequencies_hz.iter().cloned().fold(0.0, f64::max) / h
-            }
+            GridResolution::NodesPerWavelengthCapped {
+                nodes_per_wavelength,
+                max_spacing_m,
+            } => acoustics::grid::nodes_per_wavelength_at(
+                frequency_hz,
+                nodes_per_wavelength,
+                Some(max_spacing_m),
+            ),
+            GridResolution::Spacing(h) => SPEED_OF_SOUND / frequency_hz / h,
         }
+    }
+
+    /// The least nodes per wavelength of the job's grids, at its highest frequency (what
+    /// the resolution check reads).
+    pub fn nodes_per_wavelength(&self) -> f64 {
+        let f_max = self.frequencies_hz.iter().cloned().fold(0.0, f64::max);
+        self.nodes_per_wavelength_at(f_max)
+    }
+
+    /// The largest spacing of the job's grids, m (at its lowest frequency).
+    pub fn largest_spacing_m(&self) -> f64 {
+        self.frequencies_hz
+            .iter()
+            .map(|&f| SPEED_OF_SOUND / f / self.nodes_per_wavelength_at(f))
+            .fold(0.0, f64::max)
     }
 }
 
@@ -909,6 +946,9 @@ pub fn check_acoustics(a: &AcousticsSection, config: &Path) -> Result<Acoustics>
         (Some(_), Some(_)) => {
             bail!("{c}: acoustics: give nodes_per_wavelength or grid_mm, not both")
         }
+        (None, Some(_)) if a.max_grid_mm.is_some() => {
+            bail!("{c}: acoustics: max_grid_mm caps the spacing of nodes_per_wavelength's grids; with grid_mm the spacing is given (remove one)")
+        }
         (None, Some(h)) => {
             if h < 0.01 && h > 0.0 {
                 bail!("{c}: acoustics.grid_mm = {h}: that looks like metres; the spacing is in mm (write {})", h * 1e3);
@@ -928,15 +968,34 @@ pub fn check_acoustics(a: &AcousticsSection, config: &Path) -> Result<Acoustics>
             }
             GridResolution::Spacing(h_m)
         }
-        (ppw, None) => {
-            let ppw = ppw.unwrap_or(super::acoustic::PHANTOM_VALIDATED_PPW);
+        (ppw_given, None) => {
+            let ppw = ppw_given.unwrap_or(VALIDATED_PPW);
             if !(MIN_NODES_PER_WAVELENGTH..=100.0).contains(&ppw) {
                 bail!(
-                    "{c}: acoustics.nodes_per_wavelength = {ppw}: expected {MIN_NODES_PER_WAVELENGTH}–100 ({} with the cut boundary is validated on ear geometry, see BENCHMARKS.md)",
-                    super::acoustic::PHANTOM_VALIDATED_PPW
+                    "{c}: acoustics.nodes_per_wavelength = {ppw}: expected {MIN_NODES_PER_WAVELENGTH}–100 (the default, {VALIDATED_PPW} with a spacing of at most {:.3} mm and the cut boundary, is validated on ear geometry, see BENCHMARKS.md)",
+                    VALIDATED_MAX_SPACING_M * 1e3
                 );
             }
-            GridResolution::NodesPerWavelength(ppw)
+            match (ppw_given, a.max_grid_mm) {
+                (Some(_), None) => GridResolution::NodesPerWavelength(ppw),
+                (_, max_mm) => {
+                    let max_m = match max_mm {
+                        None => VALIDATED_MAX_SPACING_M,
+                        Some(m) if m > 0.0 && m < 0.01 => bail!(
+                            "{c}: acoustics.max_grid_mm = {m}: that looks like metres; the spacing is in mm (write {})",
+                            m * 1e3
+                        ),
+                        Some(m) if m > 0.0 && m <= 10.0 => m * 1e-3,
+                        Some(m) => {
+                            bail!("{c}: acoustics.max_grid_mm = {m}: expected a spacing in (0, 10] mm")
+                        }
+                    };
+                    GridResolution::NodesPerWavelengthCapped {
+                        nodes_per_wavelength: ppw,
+                        max_spacing_m: max_m,
+                    }
+                }
+            }
         }
     };
     if a.boundary != "cut" && a.boundary != "staircase" {
@@ -1129,15 +1188,44 @@ mod tests {
     }
 
     /// Without a resolution a cycle runs at the one validated on ear geometry, with
-    /// the cut boundary (issue 14 item 4), not at a demonstration resolution.
+    /// the cut boundary (issue 14 item 4), not at a demonstration resolution: 18 nodes/λ
+    /// capped at 0.25 mm, i.e. 22.9 nodes/λ at 60 kHz.
     #[test]
     fn default_resolution_is_the_validated_one() {
         let a = acoustics("frequencies_khz = [60, 80]").unwrap();
-        let ppw = super::super::acoustic::PHANTOM_VALIDATED_PPW;
-        assert_eq!(a.resolution, GridResolution::NodesPerWavelength(ppw));
+        assert_eq!(
+            a.resolution,
+            GridResolution::NodesPerWavelengthCapped {
+                nodes_per_wavelength: VALIDATED_PPW,
+                max_spacing_m: VALIDATED_MAX_SPACING_M
+            }
+        );
         assert_eq!(a.boundary, "cut");
-        let check = super::super::acoustic::resolution_check(a.nodes_per_wavelength(), &a.boundary);
-        assert!(check.validated_on_ear_geometry);
+        assert!((a.nodes_per_wavelength_at(60e3) - 343.0 / 60e3 / 0.25e-3).abs() < 1e-12);
+        assert_eq!(a.nodes_per_wavelength_at(80e3), 18.0);
+        assert!(super::super::acoustic::job_resolution_check(&a).validated_on_ear_geometry);
+        // 18 nodes/λ given alone has no cap, and is too coarse at 60 kHz
+        let a = acoustics("frequencies_khz = [60, 80]\nnodes_per_wavelength = 18").unwrap();
+        assert_eq!(a.resolution, GridResolution::NodesPerWavelength(18.0));
+        assert!(!super::super::acoustic::job_resolution_check(&a).validated_on_ear_geometry);
+        // a cap of one's own, in mm; metres and grid_mm beside it are refused
+        let a =
+            acoustics("frequencies_khz = [60, 80]\nnodes_per_wavelength = 12\nmax_grid_mm = 0.3")
+                .unwrap();
+        assert!((a.largest_spacing_m() - 0.3e-3).abs() < 1e-15);
+        let msg = format!("{:#}", acoustics("max_grid_mm = 0.0003").unwrap_err());
+        assert!(
+            msg.contains("max_grid_mm") && msg.contains("metres"),
+            "{msg}"
+        );
+        let msg = format!(
+            "{:#}",
+            acoustics("grid_mm = 0.2\nmax_grid_mm = 0.3").unwrap_err()
+        );
+        assert!(
+            msg.contains("max_grid_mm") && msg.contains("grid_mm"),
+            "{msg}"
+        );
     }
 
     #[test]

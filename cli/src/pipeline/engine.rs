@@ -215,16 +215,14 @@ pub fn run(
     )?;
     let _active = super::lock::Active::new(job.cycles.iter().map(|c| c.out.clone()).collect());
     let mut report = RunReport::default();
-    let ppw = job.acoustics.nodes_per_wavelength();
     // only where this run solves: `pinna fit` plans fit tasks alone
     let solves = plan
         .tasks
         .iter()
         .any(|t| t.kind == TaskKind::Beampattern && shard.contains(t));
     if solves {
-        if let Some(w) = super::acoustic::resolution_warning(ppw, &job.acoustics.boundary) {
-            eprintln!("{w}");
-        }
+        let check = super::acoustic::job_resolution_check(&job.acoustics);
+        eprintln!("{}", super::acoustic::resolution_warning(&check));
     }
     let mut digests = Digests::default();
     for (ci, cycle) in job.cycles.iter().enumerate() {

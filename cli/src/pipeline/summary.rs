@@ -255,6 +255,19 @@ impl Summary {
             GridResolution::NodesPerWavelength(ppw) => {
                 statistics.insert("acoustic grid nodes per wavelength".to_string(), ppw)
             }
+            GridResolution::NodesPerWavelengthCapped {
+                nodes_per_wavelength,
+                max_spacing_m,
+            } => {
+                statistics.insert(
+                    "acoustic grid nodes per wavelength".to_string(),
+                    nodes_per_wavelength,
+                );
+                statistics.insert(
+                    "acoustic grid spacing at most (mm)".to_string(),
+                    max_spacing_m * 1e3,
+                )
+            }
             GridResolution::Spacing(h) => {
                 statistics.insert("acoustic grid spacing (mm)".to_string(), h * 1e3)
             }
@@ -383,10 +396,7 @@ mod tests {
                 acoustics: acoustics.clone(),
                 lobes: settings,
             },
-            acoustic_resolution: Some(super::super::acoustic::resolution_check(
-                acoustics.nodes_per_wavelength(),
-                &acoustics.boundary,
-            )),
+            acoustic_resolution: Some(super::super::acoustic::job_resolution_check(&acoustics)),
         };
         for theta in [ThetaRule::Fixed(12.5), ThetaRule::Upre, ThetaRule::Auto] {
             fit.theta = theta;
