@@ -11,7 +11,8 @@ if [ "${PINNA_SKIP_CHROMIUM:-0}" != 1 ]; then
 fi
 cargo test --workspace --locked "$@"
 # The bat-head STL may not be copied into the repository: its test is ignored by default
-# and run here by name where the file is beside the workspace.
+# and run here by name where the file is beside the workspace (in the dev profile, without
+# the arguments given to this script).
 if [ -f ../shared/data/bat-head-sonotracelab.stl ]; then
   cargo test -p deform --test volume_io --locked -- --ignored bat_head_stl_volume
 else

@@ -39,7 +39,7 @@ pub struct KrylovParams {
     /// Method.
     pub method: Method,
     /// Relative residual tolerance ‖b − Ax‖/‖b‖. The default, 3·10⁻⁵, keeps the
-    /// algebraic error of the far field below a fiftieth of the discretisation error at
+    /// algebraic error of the far field below a twentieth of the discretisation error at
     /// the validated resolution (measured on the phantom pinna against 10⁻⁸; 10⁻⁴ left a
     /// tenth of it at 60 kHz, where the pattern is weak; BENCHMARKS.md), and is held to a
     /// twentieth of it by a test (`acoustics/tests/cutcell.rs`).

@@ -94,7 +94,8 @@ pub struct Args {
     #[arg(long)]
     pub ppw: Option<f64>,
     /// Largest grid spacing, mm: a frequency whose λ/ppw is coarser is solved at this
-    /// spacing (default: 0.25 mm when `--ppw` is not given, no cap when it is).
+    /// spacing, in (0, 10] mm (default: 0.25 mm when `--ppw` is not given, no cap when it
+    /// is).
     #[arg(long)]
     pub max_grid_mm: Option<f64>,
     /// The directions: `--dir-step D` (degrees; 10 when none is given), `--healpix
@@ -110,7 +111,7 @@ pub struct Args {
     pub keep_farfield: bool,
     /// Krylov method around the shifted-Laplacian V-cycle: `idr4` (IDR(s) for any s ≥ 1
     /// as `idrS`; the default, measured fastest), `bicgstab`, or `fgmresM` (FGMRES
-    /// restarted every M ≥ 1 steps; 2M + 4 vectors of memory). Tolerance 1e-5 for all.
+    /// restarted every M ≥ 1 steps; 2M + 4 vectors of memory). Tolerance 3e-5 (relative residual) for all.
     #[arg(long, default_value = "idr4", value_parser = parse_krylov)]
     pub krylov: Method,
     /// Refuse grids whose estimated memory exceeds this, GiB.
@@ -338,6 +339,10 @@ pub fn run(a: Args) -> Result<()> {
     let (ppw, max_spacing_m) = grid_rule(a.ppw, a.max_grid_mm)?;
     let (ppw_min, spacing_max) =
         crate::pipeline::acoustic::sweep_resolution(&freqs, ppw, max_spacing_m);
+    let freq_band = [
+        freqs.iter().cloned().fold(f64::INFINITY, f64::min),
+        freqs.iter().cloned().fold(0.0, f64::max),
+    ];
     a.grid.validate()?;
     let is_sofa = a
         .out
@@ -358,7 +363,7 @@ pub fn run(a: Args) -> Result<()> {
     };
     let cut = boundary_name == "cut";
     let resolution =
-        crate::pipeline::acoustic::resolution_check(ppw_min, spacing_max, boundary_name);
+        crate::pipeline::acoustic::resolution_check(ppw_min, spacing_max, freq_band, boundary_name);
     eprintln!(
         "{}",
         crate::pipeline::acoustic::resolution_warning(&resolution)
@@ -582,4 +587,34 @@ pub fn run(a: Args) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::grid_rule;
+    use crate::pipeline::acoustic::{VALIDATED_MAX_SPACING_M, VALIDATED_PPW};
+
+    /// Neither flag: the validated rule; `--ppw` alone: no cap; `--max-grid-mm` alone:
+    /// 18 nodes/λ with that cap; out-of-range values are refused naming the flag.
+    #[test]
+    fn grid_rule_reads_the_two_flags() {
+        assert_eq!(
+            grid_rule(None, None).unwrap(),
+            (VALIDATED_PPW, Some(VALIDATED_MAX_SPACING_M))
+        );
+        assert_eq!(grid_rule(Some(21.0), None).unwrap(), (21.0, None));
+        assert_eq!(
+            grid_rule(None, Some(0.3)).unwrap(),
+            (VALIDATED_PPW, Some(0.3e-3))
+        );
+        assert_eq!(
+            grid_rule(Some(12.0), Some(1.0)).unwrap(),
+            (12.0, Some(1e-3))
+        );
+        for bad in [-1.0, 0.0, 11.0, f64::NAN] {
+            let msg = format!("{:#}", grid_rule(None, Some(bad)).unwrap_err());
+            assert!(msg.contains("--max-grid-mm"), "{msg}");
+        }
+        assert!(format!("{:#}", grid_rule(Some(3.0), None).unwrap_err()).contains("--ppw"));
+    }
 }

@@ -50,7 +50,7 @@ const QUICK_PPW: f64 = 4.0;
 /// beampatterns → lobes → statistics → summary.
 #[derive(clap::Args)]
 #[command(
-    after_help = "Examples:\n  pinna demo                      # default: 0.3 mm phantom, validated grid (18 nodes/λ, ≤ 0.25 mm), 45 solves: 8.7 min on 2 cores (measured; 10.4 for 21 nodes/λ in the same run)\n  pinna demo --quick              # 4 nodes/λ: minutes, beampatterns NOT validated\n  pinna demo --out demo-out --full  # 0.1 mm phantom: 10.7 min (measured), 9 GB\n  pinna demo --voxel-mm 0.4 --ppw 4 --instants 3 --dir-step 15   # seconds, for a smoke test"
+    after_help = "Examples:\n  pinna demo                      # default: 0.3 mm phantom, validated grid (18 nodes/λ, ≤ 0.25 mm), 45 solves: 8.7 min on 2 cores in a fast phase of the machine, ≈ 9–15 min (measured; 21 nodes/λ right after: 10.4)\n  pinna demo --quick              # 4 nodes/λ: minutes, beampatterns NOT validated\n  pinna demo --out demo-out --full  # 0.1 mm phantom: 10.7 min (measured), 8.8 GB\n  pinna demo --voxel-mm 0.4 --ppw 4 --instants 3 --dir-step 15   # seconds, for a smoke test"
 )]
 pub struct Args {
     /// Output folder.

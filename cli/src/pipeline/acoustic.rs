@@ -173,7 +173,7 @@ pub fn check_solve_memory(
             .map(|d| format!("{:.1}", (hi[d] - lo[d]) * 1e3))
             .collect();
         anyhow::bail!(
-            "acoustics.memory_gb: one solve needs ≈ {} for the ear of {} ({} mm across, voxel {} m), the budget is {}; raise memory_gb or lower nodes_per_wavelength (or check the CT's voxel size)",
+            "acoustics.memory_gb: one solve needs ≈ {} for the ear of {} ({} mm across, voxel {} m), the budget is {}; raise memory_gb or coarsen the grid (max_grid_mm, nodes_per_wavelength or grid_mm; the default is the validated one) (or check the CT's voxel size)",
             deform::limits::human_bytes(one as f64),
             cycle.ct.display(),
             extent.join(" × "),
@@ -327,6 +327,17 @@ pub const VALIDATED_PPW: f64 = 18.0;
 /// thin margin at 65 kHz (0.42 dB), while 0.25 mm and finer met it at 60–75 kHz.
 pub const VALIDATED_MAX_SPACING_M: f64 = 0.25e-3;
 
+/// The band the rule was validated in, Hz (the thesis's 60–80 kHz).
+pub const VALIDATED_BAND_HZ: [f64; 2] = [60e3, 80e3];
+
+/// Worst RMS dB of the rule's phantom patterns against 1.5× finer (60 kHz, instant 0).
+const RULE_WORST_RMS_DB: f64 = 0.32;
+
+/// The first cap tried, 0.272 mm, and its worst RMS dB against 1.5× finer (70 kHz,
+/// instant 1: the goal missed).
+const REJECTED_SPACING_M: f64 = 0.2725e-3;
+const REJECTED_SPACING_RMS_DB: f64 = 0.48;
+
 /// The least nodes per wavelength and the largest spacing (m) of the grids of a sweep in
 /// which frequency f gets [`acoustics::grid::nodes_per_wavelength_at`]`(f, ppw,
 /// max_spacing_m)` (what [`resolution_check`] reads).
@@ -391,7 +402,12 @@ pub struct ResolutionCheck {
 /// What the convergence tables say of a resolution whose grids have at least `ppw` nodes
 /// per wavelength and at most `spacing_m` spacing ([`sweep_resolution`]; a `None`
 /// prediction below the measured range).
-pub fn resolution_check(ppw: f64, spacing_m: f64, boundary: &str) -> ResolutionCheck {
+pub fn resolution_check(
+    ppw: f64,
+    spacing_m: f64,
+    frequency_range_hz: [f64; 2],
+    boundary: &str,
+) -> ResolutionCheck {
     let cut = boundary == "cut";
     // the error measured at the nearest resolution not above ppw (conservative)
     let measured = |table: &[(f64, f64)]| {
@@ -404,12 +420,24 @@ pub fn resolution_check(ppw: f64, spacing_m: f64, boundary: &str) -> ResolutionC
     };
     let meets = cut && ppw >= BEM_BAR_PPW - 1e-9;
     let fine_enough = spacing_m <= VALIDATED_MAX_SPACING_M * (1.0 + 1e-9);
-    let validated = cut && ppw >= VALIDATED_PPW - 1e-9 && fine_enough;
+    let [f_lo, f_hi] = frequency_range_hz;
+    let in_band =
+        f_lo >= VALIDATED_BAND_HZ[0] * (1.0 - 1e-9) && f_hi <= VALIDATED_BAND_HZ[1] * (1.0 + 1e-9);
+    let rule = cut && ppw >= VALIDATED_PPW - 1e-9;
+    let validated = rule && fine_enough && in_band;
     let note = if !cut {
         "the staircase boundary is first order: accurate on spheres only, several dB off on ear geometry".to_string()
     } else if validated {
-        "meets the self-convergence goal on ear geometry against 1.5× finer grids (≤ 0.5 dB RMS, mainlobe IoU ≥ 0.9, level within 3 %): the phantom pinna at 60–80 kHz (0.3 mm: instants 0, 1, 2, 5, 6 at 60, 65, 70, 75 and 80 kHz, worst 0.32 dB, IoU 0.96, level 2.4 %; 0.1 mm: instant 4 at 80 kHz, 0.08 dB) and the bat head at 80 kHz (source 0.95 mm from the right pinna: 0.11 dB; below 76 kHz the rule is finer than the 21 nodes/λ that met the goal on it at 60 kHz); within 0.2 dB RMS (mainlobe IoU ≥ 0.92, peak 0°) of the bempp-cl BEM on the same surfaces: the phantom at 60 and 80 kHz and the bat head at 80 kHz (BENCHMARKS.md, \"A validated rule\")".to_string()
-    } else if ppw >= VALIDATED_PPW - 1e-9 {
+        "meets the self-convergence goal on ear geometry against 1.5× finer grids (≤ 0.5 dB RMS, mainlobe IoU ≥ 0.9, level within 3 %): the phantom pinna at 60–80 kHz (0.3 mm: instants 0, 1, 2, 5, 6 at 60, 65, 70, 75 and 80 kHz, worst 0.32 dB, IoU 0.96, level 2.4 %; 0.1 mm: instant 4 at 80 kHz, 0.08 dB) and the bat head at 80 kHz (source 0.95 mm from the right pinna: 0.11 dB; at 60 kHz the rule is finer than the 21 nodes/λ that met the goal on it; not run at 65–75 kHz); within 0.2 dB RMS (mainlobe IoU ≥ 0.92, peak 0°) of the bempp-cl BEM on the same surfaces: the phantom at 60 and 80 kHz and the bat head at 80 kHz (BENCHMARKS.md, \"A validated rule\")".to_string()
+    } else if rule && fine_enough {
+        format!(
+            "validated at {:.0}–{:.0} kHz only: {:.1}–{:.1} kHz was not measured on ear geometry (the rule's grids there are not checked against finer ones)",
+            VALIDATED_BAND_HZ[0] / 1e3,
+            VALIDATED_BAND_HZ[1] / 1e3,
+            f_lo / 1e3,
+            f_hi / 1e3
+        )
+    } else if rule {
         format!(
             "{:.3} mm spacing is coarser than the {:.3} mm validated on ear geometry: the phantom's thin walls need it (0.272 mm, 18 nodes/λ at 70 kHz: 0.48 dB and the peak level 4.3 % off against 1.5× finer; BENCHMARKS.md)",
             spacing_m * 1e3,
@@ -430,14 +458,33 @@ pub fn resolution_check(ppw: f64, spacing_m: f64, boundary: &str) -> ResolutionC
         meets_bem_bar_on_thin_cavity: meets,
         bem_bar_nodes_per_wavelength: BEM_BAR_PPW,
         predicted_rms_db_thin_cavity: measured(&CAVITY_RMS_DB),
-        measured_rms_db_phantom_vs_finer: measured(&PHANTOM_RMS_DB),
+        // the rule's own measurements where the rule applies: its worst case, or the
+        // rejected 0.272 mm cap's where the spacing is what fails
+        measured_rms_db_phantom_vs_finer: if rule && fine_enough {
+            Some(RULE_WORST_RMS_DB)
+        } else if rule && spacing_m <= REJECTED_SPACING_M * (1.0 + 1e-9) {
+            Some(REJECTED_SPACING_RMS_DB)
+        } else {
+            measured(&PHANTOM_RMS_DB)
+        },
         note,
     }
 }
 
 /// The resolution check of a job's acoustic settings (every frequency's grid).
 pub fn job_resolution_check(a: &Acoustics) -> ResolutionCheck {
-    resolution_check(a.nodes_per_wavelength(), a.largest_spacing_m(), &a.boundary)
+    let lo = a
+        .frequencies_hz
+        .iter()
+        .cloned()
+        .fold(f64::INFINITY, f64::min);
+    let hi = a.frequencies_hz.iter().cloned().fold(0.0, f64::max);
+    resolution_check(
+        a.nodes_per_wavelength(),
+        a.largest_spacing_m(),
+        [lo, hi],
+        &a.boundary,
+    )
 }
 
 /// The stderr line for a resolution: a warning where it is not validated on ear
@@ -476,29 +523,49 @@ pub fn resolution_warning(c: &ResolutionCheck) -> String {
 mod tests {
     use super::*;
 
+    const BAND: [f64; 2] = VALIDATED_BAND_HZ;
+
     /// The check reads the convergence tables: validated from the rule's resolution and
     /// spacing on, with the cut boundary only; below it, the phantom's measured error at
     /// the nearest resolution not above.
     #[test]
     fn resolution_check_follows_the_tables() {
         let h = VALIDATED_MAX_SPACING_M;
-        assert!(resolution_check(VALIDATED_PPW, h, "cut").validated_on_ear_geometry);
-        assert!(!resolution_check(VALIDATED_PPW, h, "staircase").validated_on_ear_geometry);
+        assert!(resolution_check(VALIDATED_PPW, h, BAND, "cut").validated_on_ear_geometry);
+        assert!(!resolution_check(VALIDATED_PPW, h, BAND, "staircase").validated_on_ear_geometry);
         // 18 nodes/λ at 70 kHz is coarser than the spacing the thin walls need
         let coarse = acoustics::grid::SPEED_OF_SOUND / 70e3 / 18.0;
-        let c = resolution_check(VALIDATED_PPW, coarse, "cut");
+        let c = resolution_check(VALIDATED_PPW, coarse, BAND, "cut");
         assert!(!c.validated_on_ear_geometry);
         assert!(c.note.contains("0.272 mm"), "{}", c.note);
-        let c = resolution_check(14.0, 0.2e-3, "cut");
+        assert_eq!(
+            c.measured_rms_db_phantom_vs_finer,
+            Some(REJECTED_SPACING_RMS_DB)
+        );
+        // the rule itself reports its own worst case, and outside 60–80 kHz it is not
+        // validated (not measured there)
+        let c = resolution_check(VALIDATED_PPW, h, BAND, "cut");
+        assert_eq!(c.measured_rms_db_phantom_vs_finer, Some(RULE_WORST_RMS_DB));
+        let c = resolution_check(VALIDATED_PPW, h, [40e3, 80e3], "cut");
+        assert!(!c.validated_on_ear_geometry);
+        assert!(c.note.contains("not measured"), "{}", c.note);
+        assert!(
+            !resolution_check(VALIDATED_PPW, 0.2e-3, [60e3, 120e3], "cut")
+                .validated_on_ear_geometry
+        );
+        let c = resolution_check(14.0, 0.2e-3, BAND, "cut");
         assert!(!c.validated_on_ear_geometry);
         assert!(c.meets_bem_bar_on_thin_cavity);
         assert_eq!(c.measured_rms_db_phantom_vs_finer, Some(0.88));
         assert_eq!(
-            resolution_check(6.0, 1e-3, "cut").measured_rms_db_phantom_vs_finer,
+            resolution_check(6.0, 1e-3, BAND, "cut").measured_rms_db_phantom_vs_finer,
             None
         );
-        assert!(resolution_warning(&resolution_check(12.0, 0.3e-3, "cut")).starts_with("warning:"));
-        assert!(resolution_warning(&resolution_check(18.0, h, "cut")).starts_with("note:"));
+        assert!(
+            resolution_warning(&resolution_check(12.0, 0.3e-3, BAND, "cut"))
+                .starts_with("warning:")
+        );
+        assert!(resolution_warning(&resolution_check(18.0, h, BAND, "cut")).starts_with("note:"));
     }
 
     /// The default rule over 60–80 kHz: 0.25 mm (22.9 nodes/λ at 60 kHz, 19.6 at 70) up
@@ -520,9 +587,31 @@ mod tests {
         let (p, h) = sweep_resolution(&freqs, VALIDATED_PPW, Some(VALIDATED_MAX_SPACING_M));
         assert_eq!(p, 18.0);
         assert!((h - VALIDATED_MAX_SPACING_M).abs() < 1e-18);
-        assert!(resolution_check(p, h, "cut").validated_on_ear_geometry);
+        assert!(resolution_check(p, h, BAND, "cut").validated_on_ear_geometry);
         // without the cap, 18 nodes/λ is too coarse below 76 kHz
         let (p, h) = sweep_resolution(&freqs, VALIDATED_PPW, None);
-        assert!(!resolution_check(p, h, "cut").validated_on_ear_geometry);
+        assert!(!resolution_check(p, h, BAND, "cut").validated_on_ear_geometry);
+    }
+
+    /// The pipeline's grids follow the rule per frequency (what `solve_task`, the memory
+    /// checks and `--dry-run` build on): capped at 60 kHz, λ/18 at 80 kHz.
+    #[test]
+    fn a_capped_job_builds_each_frequency_on_the_rules_grid() {
+        let a = Acoustics {
+            frequencies_hz: vec![60e3, 80e3],
+            resolution: GridResolution::NodesPerWavelengthCapped {
+                nodes_per_wavelength: VALIDATED_PPW,
+                max_spacing_m: VALIDATED_MAX_SPACING_M,
+            },
+            margin_m: None,
+            direction_step_deg: 5.0,
+            boundary: "cut".into(),
+            memory_bytes: 0,
+        };
+        let (sized_for, ppw) = grid_for(&a, 60e3);
+        assert_eq!(sized_for, vec![60e3]);
+        assert!((ppw - 343.0 / 60e3 / 0.25e-3).abs() < 1e-12, "{ppw}");
+        assert_eq!(grid_for(&a, 80e3).1, 18.0);
+        assert!(job_resolution_check(&a).validated_on_ear_geometry);
     }
 }

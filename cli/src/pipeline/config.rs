@@ -24,9 +24,9 @@
 //!
 //! [acoustics]
 //! frequencies_khz = [60, 65, 70, 75, 80]
-//! # grid: own grid per frequency; the default, validated on ear geometry, is 18 nodes/λ
-//! # with the spacing capped at 0.25 mm (0.25 mm up to 76 kHz, 18 nodes/λ above)
-//! # nodes_per_wavelength = 18  # λ_f/ppw at every frequency (no cap unless max_grid_mm)
+//! # grid: own grid per frequency; with no resolution key the default, validated on ear
+//! # geometry: 18 nodes/λ with the spacing capped at 0.25 mm (0.25 mm up to 76 kHz)
+//! # nodes_per_wavelength = 21  # λ_f/ppw at every frequency (NO cap unless max_grid_mm)
 //! # max_grid_mm = 0.25         # cap on the spacing; or grid_mm: one spacing for all
 //!
 //! [lobes]                    # optional; these are the defaults
@@ -1223,7 +1223,7 @@ mod tests {
             acoustics("grid_mm = 0.2\nmax_grid_mm = 0.3").unwrap_err()
         );
         assert!(
-            msg.contains("max_grid_mm") && msg.contains("grid_mm"),
+            msg.contains("max_grid_mm") && msg.contains("with grid_mm"),
             "{msg}"
         );
     }

@@ -380,7 +380,7 @@ impl CycleRun<'_> {
         )?;
         if one > self.job.acoustics.memory_bytes {
             bail!(
-            "acoustics.memory_gb: one solve needs ≈ {:.1} GB, the budget is {:.1} GB; raise memory_gb or lower nodes_per_wavelength",
+            "acoustics.memory_gb: one solve needs ≈ {:.1} GB, the budget is {:.1} GB; raise memory_gb or coarsen the grid (max_grid_mm, nodes_per_wavelength or grid_mm; the default is the validated one)",
             one as f64 / 1e9,
             self.job.acoustics.memory_bytes as f64 / 1e9
         );

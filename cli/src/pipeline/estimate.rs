@@ -7,7 +7,8 @@
 //!   curvature measure ≈ 10 s per frame at 0.1 mm); memory ≈ 8.4 GB at 869 k dofs
 //!   growing as dofs^(4/3) (nested-dissection Cholesky);
 //! * beampattern, per solve, from the unknowns of each frequency's own grid: with the
-//!   cut boundary ≈ 41 s at 1.49 M unknowns (the 0.3 mm phantom at 80 kHz, 21 nodes/λ,
+//!   cut boundary ≈ 41 s at 1.49 M unknowns (calibrated at tolerance 10⁻⁵; the 0.3 mm
+//!   phantom at 80 kHz, 21 nodes/λ,
 //!   idle: 57 s measured before the coarse levels were made of the fine one's cut cells,
 //!   times the 0.8 that change and the 0.9 the short-run stencil kernels saved, each
 //!   beside the old code), with the staircase ≈ 8.7 s

@@ -16,7 +16,8 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 
 /// Bump when a change of the code changes results, so old records are not reused.
-pub const PIPELINE_VERSION: &str = "pinna-pipeline-3";
+/// (4: the Krylov tolerance 3·10⁻⁵, which moves every solve by its algebraic error.)
+pub const PIPELINE_VERSION: &str = "pinna-pipeline-4";
 
 /// Incremental SHA-256 over labelled parts.
 pub struct KeyHasher(Sha256);
