@@ -39,16 +39,21 @@ fn block() -> (Vec<[f64; 3]>, Vec<[usize; 8]>) {
     (nodes, elements)
 }
 
-#[test]
-fn each_frequency_is_solved_on_its_own_grid_and_equals_solving_it_alone() {
-    let (nodes, elements) = block();
-    let shape = HexShape {
-        nodes: &nodes,
-        elements: &elements,
+/// The block with a monopole 3 mm above its top face and the staircase boundary.
+fn monopole_above<'a>(nodes: &'a [[f64; 3]], elements: &'a [[usize; 8]]) -> HexShape<'a> {
+    HexShape {
+        nodes,
+        elements,
         source_m: [1.5e-3, 1.5e-3, 6e-3],
         excitation: Excitation::Monopole,
         boundary: Boundary::Staircase,
-    };
+    }
+}
+
+#[test]
+fn each_frequency_is_solved_on_its_own_grid_and_equals_solving_it_alone() {
+    let (nodes, elements) = block();
+    let shape = monopole_above(&nodes, &elements);
     let freqs = [40e3, 80e3];
     let grids = SweepGrids {
         ppw: 6.0,
@@ -103,13 +108,7 @@ fn each_frequency_is_solved_on_its_own_grid_and_equals_solving_it_alone() {
 #[test]
 fn an_oversized_sweep_is_refused_before_any_solve() {
     let (nodes, elements) = block();
-    let shape = HexShape {
-        nodes: &nodes,
-        elements: &elements,
-        source_m: [1.5e-3, 1.5e-3, 6e-3],
-        excitation: Excitation::Monopole,
-        boundary: Boundary::Staircase,
-    };
+    let shape = monopole_above(&nodes, &elements);
     let est = |f: f64| Scene::estimate_hex_shape(&shape, &[f], 6.0, 10e-3).unwrap();
     let (small, large) = (est(40e3), est(80e3));
     assert!(small < large);
@@ -202,13 +201,7 @@ fn a_rigid_patch_is_checked_and_carries_its_flux() {
 #[test]
 fn a_spacing_cap_refines_only_the_frequencies_it_binds() {
     let (nodes, elements) = block();
-    let shape = HexShape {
-        nodes: &nodes,
-        elements: &elements,
-        source_m: [1.5e-3, 1.5e-3, 6e-3],
-        excitation: Excitation::Monopole,
-        boundary: Boundary::Staircase,
-    };
+    let shape = monopole_above(&nodes, &elements);
     // λ/6 is 1.43 mm at 40 kHz and 0.71 mm at 80 kHz; the cap of 1 mm binds at 40 kHz only.
     let cap = 1e-3;
     let grids = SweepGrids {

@@ -76,29 +76,33 @@ fn a_spacing_cap_refines_the_lower_frequency_and_is_reported() {
         .unwrap();
     let shape = dir_tmp.path().join("block.h5");
     block_shape(&shape);
-    let o = pinna()
-        .args(["beampattern", "--shape"])
-        .arg(&shape)
-        .args([
-            "--source",
-            "0.0015,0.0015,0.006",
+    // the block with the monopole above it; `extra` are the flags under test
+    let run = |extra: &[&str], out: &str| {
+        pinna()
+            .args(["beampattern", "--shape"])
+            .arg(&shape)
+            .args(["--source", "0.0015,0.0015,0.006"])
+            .args(extra)
+            .arg("--out")
+            .arg(dir_tmp.path().join(out))
+            .output()
+            .unwrap()
+    };
+    let o = run(
+        &[
             "--freqs",
             "40e3,80e3",
             "--ppw",
             "6",
-        ])
-        .args([
             "--max-grid-mm",
             "1.0",
             "--dir-step",
             "30",
             "--quiet",
             "--json",
-            "--out",
-        ])
-        .arg(dir_tmp.path().join("bp.h5"))
-        .output()
-        .unwrap();
+        ],
+        "bp.h5",
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let h: Vec<f64> = v["solves"]
@@ -123,19 +127,7 @@ fn a_spacing_cap_refines_the_lower_frequency_and_is_reported() {
         "{stderr}"
     );
     // metres for millimetres are named
-    let o = pinna()
-        .args(["beampattern", "--shape"])
-        .arg(&shape)
-        .args([
-            "--source",
-            "0.0015,0.0015,0.006",
-            "--max-grid-mm",
-            "0.0003",
-            "--out",
-        ])
-        .arg(dir_tmp.path().join("bad.h5"))
-        .output()
-        .unwrap();
+    let o = run(&["--max-grid-mm", "0.0003"], "bad.h5");
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(

@@ -339,10 +339,6 @@ pub fn run(a: Args) -> Result<()> {
     let (ppw, max_spacing_m) = grid_rule(a.ppw, a.max_grid_mm)?;
     let (ppw_min, spacing_max) =
         crate::pipeline::acoustic::sweep_resolution(&freqs, ppw, max_spacing_m);
-    let freq_band = [
-        freqs.iter().cloned().fold(f64::INFINITY, f64::min),
-        freqs.iter().cloned().fold(0.0, f64::max),
-    ];
     a.grid.validate()?;
     let is_sofa = a
         .out
@@ -363,7 +359,7 @@ pub fn run(a: Args) -> Result<()> {
     };
     let cut = boundary_name == "cut";
     let resolution =
-        crate::pipeline::acoustic::resolution_check(ppw_min, spacing_max, freq_band, boundary_name);
+        crate::pipeline::acoustic::resolution_check(ppw_min, spacing_max, &freqs, boundary_name);
     eprintln!(
         "{}",
         crate::pipeline::acoustic::resolution_warning(&resolution)

@@ -400,12 +400,13 @@ pub struct ResolutionCheck {
 }
 
 /// What the convergence tables say of a resolution whose grids have at least `ppw` nodes
-/// per wavelength and at most `spacing_m` spacing ([`sweep_resolution`]; a `None`
+/// per wavelength and at most `spacing_m` spacing ([`sweep_resolution`]) for `frequencies_hz`
+/// (validated only inside [`VALIDATED_BAND_HZ`]; a `None`
 /// prediction below the measured range).
 pub fn resolution_check(
     ppw: f64,
     spacing_m: f64,
-    frequency_range_hz: [f64; 2],
+    frequencies_hz: &[f64],
     boundary: &str,
 ) -> ResolutionCheck {
     let cut = boundary == "cut";
@@ -420,7 +421,8 @@ pub fn resolution_check(
     };
     let meets = cut && ppw >= BEM_BAR_PPW - 1e-9;
     let fine_enough = spacing_m <= VALIDATED_MAX_SPACING_M * (1.0 + 1e-9);
-    let [f_lo, f_hi] = frequency_range_hz;
+    let f_lo = frequencies_hz.iter().cloned().fold(f64::INFINITY, f64::min);
+    let f_hi = frequencies_hz.iter().cloned().fold(0.0, f64::max);
     let in_band =
         f_lo >= VALIDATED_BAND_HZ[0] * (1.0 - 1e-9) && f_hi <= VALIDATED_BAND_HZ[1] * (1.0 + 1e-9);
     let rule = cut && ppw >= VALIDATED_PPW - 1e-9;
@@ -473,16 +475,10 @@ pub fn resolution_check(
 
 /// The resolution check of a job's acoustic settings (every frequency's grid).
 pub fn job_resolution_check(a: &Acoustics) -> ResolutionCheck {
-    let lo = a
-        .frequencies_hz
-        .iter()
-        .cloned()
-        .fold(f64::INFINITY, f64::min);
-    let hi = a.frequencies_hz.iter().cloned().fold(0.0, f64::max);
     resolution_check(
         a.nodes_per_wavelength(),
         a.largest_spacing_m(),
-        [lo, hi],
+        &a.frequencies_hz,
         &a.boundary,
     )
 }
@@ -531,11 +527,11 @@ mod tests {
     #[test]
     fn resolution_check_follows_the_tables() {
         let h = VALIDATED_MAX_SPACING_M;
-        assert!(resolution_check(VALIDATED_PPW, h, BAND, "cut").validated_on_ear_geometry);
-        assert!(!resolution_check(VALIDATED_PPW, h, BAND, "staircase").validated_on_ear_geometry);
+        assert!(resolution_check(VALIDATED_PPW, h, &BAND, "cut").validated_on_ear_geometry);
+        assert!(!resolution_check(VALIDATED_PPW, h, &BAND, "staircase").validated_on_ear_geometry);
         // 18 nodes/λ at 70 kHz is coarser than the spacing the thin walls need
         let coarse = acoustics::grid::SPEED_OF_SOUND / 70e3 / 18.0;
-        let c = resolution_check(VALIDATED_PPW, coarse, BAND, "cut");
+        let c = resolution_check(VALIDATED_PPW, coarse, &BAND, "cut");
         assert!(!c.validated_on_ear_geometry);
         assert!(c.note.contains("0.272 mm"), "{}", c.note);
         assert_eq!(
@@ -544,28 +540,28 @@ mod tests {
         );
         // the rule itself reports its own worst case, and outside 60–80 kHz it is not
         // validated (not measured there)
-        let c = resolution_check(VALIDATED_PPW, h, BAND, "cut");
+        let c = resolution_check(VALIDATED_PPW, h, &BAND, "cut");
         assert_eq!(c.measured_rms_db_phantom_vs_finer, Some(RULE_WORST_RMS_DB));
-        let c = resolution_check(VALIDATED_PPW, h, [40e3, 80e3], "cut");
+        let c = resolution_check(VALIDATED_PPW, h, &[40e3, 80e3], "cut");
         assert!(!c.validated_on_ear_geometry);
         assert!(c.note.contains("not measured"), "{}", c.note);
         assert!(
-            !resolution_check(VALIDATED_PPW, 0.2e-3, [60e3, 120e3], "cut")
+            !resolution_check(VALIDATED_PPW, 0.2e-3, &[60e3, 120e3], "cut")
                 .validated_on_ear_geometry
         );
-        let c = resolution_check(14.0, 0.2e-3, BAND, "cut");
+        let c = resolution_check(14.0, 0.2e-3, &BAND, "cut");
         assert!(!c.validated_on_ear_geometry);
         assert!(c.meets_bem_bar_on_thin_cavity);
         assert_eq!(c.measured_rms_db_phantom_vs_finer, Some(0.88));
         assert_eq!(
-            resolution_check(6.0, 1e-3, BAND, "cut").measured_rms_db_phantom_vs_finer,
+            resolution_check(6.0, 1e-3, &BAND, "cut").measured_rms_db_phantom_vs_finer,
             None
         );
         assert!(
-            resolution_warning(&resolution_check(12.0, 0.3e-3, BAND, "cut"))
+            resolution_warning(&resolution_check(12.0, 0.3e-3, &BAND, "cut"))
                 .starts_with("warning:")
         );
-        assert!(resolution_warning(&resolution_check(18.0, h, BAND, "cut")).starts_with("note:"));
+        assert!(resolution_warning(&resolution_check(18.0, h, &BAND, "cut")).starts_with("note:"));
     }
 
     /// The default rule over 60–80 kHz: 0.25 mm (22.9 nodes/λ at 60 kHz, 19.6 at 70) up
@@ -587,10 +583,10 @@ mod tests {
         let (p, h) = sweep_resolution(&freqs, VALIDATED_PPW, Some(VALIDATED_MAX_SPACING_M));
         assert_eq!(p, 18.0);
         assert!((h - VALIDATED_MAX_SPACING_M).abs() < 1e-18);
-        assert!(resolution_check(p, h, BAND, "cut").validated_on_ear_geometry);
+        assert!(resolution_check(p, h, &BAND, "cut").validated_on_ear_geometry);
         // without the cap, 18 nodes/λ is too coarse below 76 kHz
         let (p, h) = sweep_resolution(&freqs, VALIDATED_PPW, None);
-        assert!(!resolution_check(p, h, BAND, "cut").validated_on_ear_geometry);
+        assert!(!resolution_check(p, h, &BAND, "cut").validated_on_ear_geometry);
     }
 
     /// The pipeline's grids follow the rule per frequency (what `solve_task`, the memory
